@@ -1,0 +1,218 @@
+//! The radial query behind every polyblob: cast the ray from a skeletal point `s` through
+//! `P`, find where it leaves the mesh (`P'`) and its defining triangle, and express the
+//! distance ratio `|sP| / |sP'|` exactly from that triangle's plane.
+//!
+//! Triangles are found with an `obvhs` compressed wide BVH in `f32`; the answer is then
+//! verified and, near edges, corrected by walking to the neighbour in `f64`, so the ratio is
+//! exact to `f64` rounding regardless of the `f32` traversal.
+
+use crate::mesh::TriMesh;
+use glam::{DVec3, Vec3A};
+use obvhs::{
+    BvhBuildParams,
+    cwbvh::CwBvh,
+    cwbvh::builder::build_cwbvh_from_tris,
+    ray::{Ray, RayHit},
+    triangle::Triangle,
+};
+use std::time::Duration;
+
+/// Result of a radial query.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RadialHit {
+    /// `|sP| / |sP'|` (not clamped; 1 on the mesh, above 1 outside).
+    pub ratio: f64,
+    /// Gradient of `ratio` with respect to `P` (constant over a defining triangle).
+    pub gradient: DVec3,
+    /// Index of the defining triangle.
+    pub triangle: u32,
+    /// Barycentric coordinates of `P'` in the defining triangle.
+    pub barycentric: [f64; 3],
+}
+
+/// A validated mesh with its BVH, ready for radial queries from any centre it is
+/// star-shaped from.
+#[derive(Debug, Clone)]
+pub struct RadialMesh {
+    mesh: TriMesh,
+    bvh: CwBvh,
+    /// Triangles in BVH primitive order, `f32`, for the traversal callback.
+    bvh_tris: Vec<Triangle>,
+    /// Unit outward normals in `f64`, by original triangle index.
+    normals: Vec<DVec3>,
+}
+
+impl RadialMesh {
+    /// Builds the BVH over `mesh`.
+    pub fn new(mesh: TriMesh) -> Self {
+        let tris: Vec<Triangle> = (0..mesh.triangles().len())
+            .map(|t| {
+                let [a, b, c] = mesh.corners(t).map(|p| p.as_vec3().into());
+                Triangle {
+                    v0: a,
+                    v1: b,
+                    v2: c,
+                }
+            })
+            .collect();
+        let bvh = build_cwbvh_from_tris(
+            &tris,
+            BvhBuildParams::medium_build(),
+            &mut Duration::default(),
+        );
+        let bvh_tris = bvh
+            .primitive_indices
+            .iter()
+            .map(|&i| tris[i as usize])
+            .collect();
+        let normals = (0..mesh.triangles().len())
+            .map(|t| mesh.face_normal(t).normalize())
+            .collect();
+        RadialMesh {
+            mesh,
+            bvh,
+            bvh_tris,
+            normals,
+        }
+    }
+
+    /// The underlying mesh.
+    pub fn mesh(&self) -> &TriMesh {
+        &self.mesh
+    }
+
+    /// Radial query from `s` through `p`, using the BVH.
+    pub fn query(&self, s: DVec3, p: DVec3) -> RadialHit {
+        let dir = p - s;
+        let dir = if dir.length_squared() > 0.0 {
+            dir
+        } else {
+            DVec3::Y
+        };
+        let t = self
+            .cast(s, dir)
+            .unwrap_or_else(|| self.brute_force_triangle(s, dir));
+        let t = self.refine(s, dir, t);
+        self.hit_on(s, p, dir, t)
+    }
+
+    /// The same query by testing every triangle (the baseline the BVH is measured against).
+    pub fn query_brute_force(&self, s: DVec3, p: DVec3) -> RadialHit {
+        let dir = p - s;
+        let dir = if dir.length_squared() > 0.0 {
+            dir
+        } else {
+            DVec3::Y
+        };
+        let t = self.brute_force_triangle(s, dir);
+        self.hit_on(s, p, dir, t)
+    }
+
+    fn hit_on(&self, s: DVec3, p: DVec3, dir: DVec3, t: usize) -> RadialHit {
+        let n = self.normals[t];
+        let [a, b, c] = self.mesh.corners(t);
+        let denom = n.dot(a - s);
+        let ratio = n.dot(p - s) / denom;
+        let gradient = n / denom;
+        let bary = barycentric_of_ray(s, dir, a, b, c);
+        RadialHit {
+            ratio,
+            gradient,
+            triangle: t as u32,
+            barycentric: bary.map(|w| w.clamp(0.0, 1.0)),
+        }
+    }
+
+    /// BVH closest hit with a tolerant `f32` triangle test (never misses across edges).
+    fn cast(&self, s: DVec3, dir: DVec3) -> Option<usize> {
+        let d = dir.normalize();
+        let ray = Ray::new(s.as_vec3().into(), d.as_vec3().into(), 0.0, f32::INFINITY);
+        let mut hit = RayHit::none();
+        let found = self.bvh.ray_traverse(ray, &mut hit, |ray, id| {
+            tolerant_intersect(&self.bvh_tris[id], ray)
+        });
+        found.then(|| self.bvh.primitive_indices[hit.primitive_id as usize] as usize)
+    }
+
+    /// Walks from the candidate triangle to the one whose `f64` cone contains the ray.
+    fn refine(&self, s: DVec3, dir: DVec3, mut t: usize) -> usize {
+        for _ in 0..8 {
+            let [a, b, c] = self.mesh.corners(t);
+            let w = barycentric_of_ray(s, dir, a, b, c);
+            let (k, min) = w
+                .iter()
+                .enumerate()
+                .fold(
+                    (0, f64::INFINITY),
+                    |(bk, bm), (k, &v)| if v < bm { (k, v) } else { (bk, bm) },
+                );
+            if min >= -1e-12 {
+                return t;
+            }
+            t = self.mesh.neighbour(t, k);
+        }
+        t
+    }
+
+    fn brute_force_triangle(&self, s: DVec3, dir: DVec3) -> usize {
+        let mut best = (0usize, f64::NEG_INFINITY);
+        for t in 0..self.mesh.triangles().len() {
+            let [a, b, c] = self.mesh.corners(t);
+            // Only triangles in front of s along dir.
+            if self.normals[t].dot(dir) <= 0.0 {
+                continue;
+            }
+            let w = barycentric_of_ray(s, dir, a, b, c);
+            let m = w[0].min(w[1]).min(w[2]);
+            if m > best.1 {
+                best = (t, m);
+                if m >= 0.0 {
+                    break;
+                }
+            }
+        }
+        best.0
+    }
+}
+
+/// Barycentric coordinates (in the triangle's plane) of the point where the line through
+/// `s` with direction `dir` meets the plane of `a, b, c`. Signed: all ≥ 0 inside.
+fn barycentric_of_ray(s: DVec3, dir: DVec3, a: DVec3, b: DVec3, c: DVec3) -> [f64; 3] {
+    // Signed volumes of the tetrahedra (s, s+dir, edge): proportional to barycentrics.
+    let (pa, pb, pc) = (a - s, b - s, c - s);
+    let wa = dir.dot(pb.cross(pc));
+    let wb = dir.dot(pc.cross(pa));
+    let wc = dir.dot(pa.cross(pb));
+    let sum = wa + wb + wc;
+    if sum == 0.0 || !sum.is_finite() {
+        return [-1.0, -1.0, -1.0];
+    }
+    [wa / sum, wb / sum, wc / sum]
+}
+
+/// Möller–Trumbore with a small tolerance on the barycentrics so that rays through shared
+/// edges and vertices always hit one of the triangles.
+fn tolerant_intersect(tri: &Triangle, ray: &Ray) -> f32 {
+    const EPS: f32 = 1e-4;
+    let e1: Vec3A = tri.v1 - tri.v0;
+    let e2: Vec3A = tri.v2 - tri.v0;
+    let pv = ray.direction.cross(e2);
+    let det = e1.dot(pv);
+    if det.abs() < 1e-20 {
+        return f32::INFINITY;
+    }
+    let inv = 1.0 / det;
+    let tv = ray.origin - tri.v0;
+    let u = tv.dot(pv) * inv;
+    let qv = tv.cross(e1);
+    let v = ray.direction.dot(qv) * inv;
+    if u < -EPS || v < -EPS || u + v > 1.0 + EPS {
+        return f32::INFINITY;
+    }
+    let t = e2.dot(qv) * inv;
+    if t > ray.tmin && t < ray.tmax {
+        t
+    } else {
+        f32::INFINITY
+    }
+}

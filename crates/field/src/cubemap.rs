@@ -45,6 +45,12 @@ fn axes(m: usize) -> (usize, usize) {
 }
 
 impl RadialCubeMap {
+    /// Default texels per face edge. Measured by `tests/gpu_form.rs` (max surface error over
+    /// random points of the mesh, relative to the bounding-box diagonal): a thin forearm
+    /// limb (0.26 m × 0.04 m, 5120 triangles) needs 48 for 0.46% (32 gives 0.79%); a bumpy
+    /// blob is at 0.11% with 48. 216 KiB per map.
+    pub const DEFAULT_RESOLUTION: usize = 48;
+
     /// Bakes the map of `mesh` (already checked star-shaped from `centre`) at `resolution`
     /// texels per face edge (≥ 2).
     pub fn bake(mesh: &RadialMesh, centre: DVec3, resolution: usize) -> Self {

@@ -39,7 +39,8 @@ impl Shape {
 /// A density function of the distance ratio `g`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Density {
-    /// Wyvill's soft object `1 − 4/9 g⁶ + 17/9 g⁴ − 22/9 g²`.
+    /// Wyvill's soft object `1 − 4/9 g⁶ + 17/9 g⁴ − 22/9 g²` (which factors as
+    /// `(1 − g²)² (1 − 4/9 g²)`: the shaped family at `c = −4/9`).
     Wyvill,
     /// `(1 − g)²`.
     Quadratic,
@@ -74,7 +75,7 @@ impl Density {
         match u_coeffs(self) {
             Some(c) => {
                 let u = g * g;
-                ((c[3] * u + c[2]) * u + c[1]) * u + c[0]
+                (((c[3] * u + c[2]) * u + c[1]) * u + c[0]).clamp(0.0, 1.0)
             }
             None => (1.0 - g) * (1.0 - g),
         }
@@ -105,10 +106,8 @@ impl Density {
         match self {
             Density::Quadratic => 1.0 - t.sqrt(),
             Density::Quartic => (1.0 - t.sqrt()).max(0.0).sqrt(),
-            Density::Wyvill | Density::Shaped(_) => {
-                let c = u_coeffs(self).unwrap_or([1.0, -2.0, 1.0, 0.0]);
-                solve_monotone_cubic(c, t).sqrt()
-            }
+            Density::Wyvill => solve_shaped(-4.0 / 9.0, t).sqrt(),
+            Density::Shaped(Shape(c)) => solve_shaped(c, t).sqrt(),
         }
     }
 
@@ -135,83 +134,38 @@ impl Density {
     }
 }
 
-/// Solves `p(u) = t` for the unique `u ∈ [0,1]`, where `p` (coefficients `c`, ascending) is
-/// monotone decreasing from `p(0) = 1` to `p(1) = 0`. Closed-form cubic, then a Newton polish
-/// kept inside the bracket.
-fn solve_monotone_cubic(c: [f64; 4], t: f64) -> f64 {
-    let p = |u: f64| ((c[3] * u + c[2]) * u + c[1]) * u + c[0] - t;
-    let dp = |u: f64| (3.0 * c[3] * u + 2.0 * c[2]) * u + c[1];
-    let mut u = closed_form_root(c[3], c[2], c[1], c[0] - t)
-        .into_iter()
-        .filter(|r| r.is_finite() && *r >= -1e-9 && *r <= 1.0 + 1e-9)
-        .min_by(|a, b| p(*a).abs().total_cmp(&p(*b).abs()))
-        .unwrap_or(0.5)
-        .clamp(0.0, 1.0);
-    // Polish: Newton, falling back to bisection on the bracket [lo, hi].
+/// Solves `(1 − u)² (1 + c u) = t` for the unique `u ∈ [0,1]`. With `v = 1 − u` this is
+/// `v² (1 + c − c v) = t`, well conditioned near `v = 0` (where `f` is flat); safeguarded
+/// Newton from `v₀ = √(t / (1 + c))` converges to full `f64` precision in a few steps.
+fn solve_shaped(c: f64, t: f64) -> f64 {
+    let h = |v: f64| v * v * (1.0 + c - c * v) - t;
+    let dh = |v: f64| v * (2.0 * (1.0 + c) - 3.0 * c * v);
+    if t <= 0.0 {
+        return 1.0;
+    }
+    if t >= 1.0 {
+        return 0.0;
+    }
     let (mut lo, mut hi) = (0.0_f64, 1.0_f64);
-    for _ in 0..60 {
-        let v = p(u);
-        if v == 0.0 {
+    let mut v = (t / (1.0 + c).max(1e-12)).sqrt().clamp(0.0, 1.0);
+    for _ in 0..100 {
+        let r = h(v);
+        if r == 0.0 {
             break;
         }
-        if v > 0.0 {
-            lo = lo.max(u);
-        } else {
-            hi = hi.min(u);
-        }
-        let d = dp(u);
-        let mut next = if d != 0.0 { u - v / d } else { f64::NAN };
+        if r < 0.0 { lo = lo.max(v) } else { hi = hi.min(v) }
+        let d = dh(v);
+        let mut next = if d > 0.0 { v - r / d } else { f64::NAN };
         if !(next > lo && next < hi) {
             next = 0.5 * (lo + hi);
         }
-        if (next - u).abs() <= 1e-17 {
-            u = next;
+        if (next - v).abs() <= 4.0 * f64::EPSILON * v.max(1e-300) {
+            v = next;
             break;
         }
-        u = next;
+        v = next;
     }
-    u
-}
-
-/// Real roots of `a x³ + b x² + c x + d` (degrading to lower degree when leading terms vanish).
-fn closed_form_root(a: f64, b: f64, c: f64, d: f64) -> Vec<f64> {
-    if a.abs() < 1e-14 {
-        if b.abs() < 1e-14 {
-            return if c != 0.0 { vec![-d / c] } else { vec![] };
-        }
-        let disc = c * c - 4.0 * b * d;
-        if disc < 0.0 {
-            return vec![];
-        }
-        let s = disc.sqrt();
-        // Numerically stable quadratic roots.
-        let q = -0.5 * (c + c.signum() * s);
-        let mut r = Vec::new();
-        if q != 0.0 {
-            r.push(d / q);
-        }
-        r.push(q / b);
-        return r;
-    }
-    // Depressed cubic x = y − b/3a: y³ + p y + q = 0.
-    let (b, c, d) = (b / a, c / a, d / a);
-    let p = c - b * b / 3.0;
-    let q = 2.0 * b * b * b / 27.0 - b * c / 3.0 + d;
-    let shift = -b / 3.0;
-    let disc = q * q / 4.0 + p * p * p / 27.0;
-    if disc > 0.0 {
-        let s = disc.sqrt();
-        vec![(-q / 2.0 + s).cbrt() + (-q / 2.0 - s).cbrt() + shift]
-    } else if p == 0.0 {
-        vec![shift]
-    } else {
-        // Three real roots: trigonometric form.
-        let m = 2.0 * (-p / 3.0).sqrt();
-        let theta = ((3.0 * q / (p * m)).clamp(-1.0, 1.0)).acos() / 3.0;
-        (0..3)
-            .map(|k| m * (theta - 2.0 * std::f64::consts::PI * k as f64 / 3.0).cos() + shift)
-            .collect()
-    }
+    1.0 - v
 }
 
 #[cfg(test)]

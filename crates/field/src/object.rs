@@ -126,7 +126,7 @@ impl ImplicitObject {
     /// [`Primitive::ray_pieces`]; otherwise sampled at 1/512 of the object's size and refined
     /// by bisection.
     pub fn intersect_ray(&self, o: DVec3, d: DVec3, tmin: f64, tmax: f64) -> Option<SurfaceHit> {
-        if !o.is_finite() || !d.is_finite() || d.length_squared() == 0.0 {
+        if !o.is_finite() || !d.is_finite() || d.length_squared() == 0.0 || tmin.is_nan() || tmax.is_nan() {
             return None;
         }
         let (t0, t1) = self.bounds.ray_interval(o, d, tmin, tmax)?;

@@ -1,1 +1,70 @@
-fn main() {}
+//! Field evaluation benchmarks (issue: implicit field core).
+//!
+//! * polyblob value + gradient through the BVH vs brute force over all triangles, ~1,000
+//!   triangles, same points;
+//! * the GPU-ready radial cube-map form vs the exact (BVH) modified polyblob, same points.
+//!
+//! Run: `cargo bench --bench field`. Throughput is reported in evaluations per second.
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use glam::DVec3;
+use std::hint::black_box;
+use vistel_field::{BlendCentre, Density, ModifiedPolyblob, Polyblob, Primitive, RadialCubeMap, shapes};
+
+/// Deterministic points in and around the primitive's box.
+fn points(b: vistel_field::Aabb, n: usize) -> Vec<DVec3> {
+    let mut s = 0x1234_5678_u64;
+    let mut next = move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    (0..n).map(|_| b.min + b.size() * DVec3::new(next(), next(), next()) * 1.1 - b.size() * 0.05).collect()
+}
+
+/// A bumpy, 1,280-triangle (subdivision 3) star-shaped volume.
+fn volume() -> vistel_field::TriMesh {
+    shapes::radial_mesh("bench", DVec3::ZERO, 3, |d| 0.1 * (1.0 + 0.3 * d.x * d.x - 0.2 * d.y * d.z))
+        .expect("valid mesh")
+}
+
+fn polyblob(c: &mut Criterion) {
+    let mesh = volume();
+    let tris = mesh.triangles().len();
+    let blob = Polyblob::new(mesh, DVec3::ZERO, Density::Wyvill).expect("valid");
+    let pts = points(blob.volume().bounds(), 4096);
+    let mut g = c.benchmark_group(format!("polyblob_{tris}_tris"));
+    g.throughput(Throughput::Elements(pts.len() as u64));
+    g.bench_function(BenchmarkId::new("value_gradient", "bvh"), |b| {
+        b.iter(|| pts.iter().map(|&p| blob.sample_detailed(black_box(p)).value).sum::<f64>())
+    });
+    g.bench_function(BenchmarkId::new("value_gradient", "brute_force"), |b| {
+        b.iter(|| pts.iter().map(|&p| blob.sample_brute_force(black_box(p)).value).sum::<f64>())
+    });
+    let map = blob.radial_form(RadialCubeMap::DEFAULT_RESOLUTION);
+    g.bench_function(BenchmarkId::new("value_gradient", "radial_cube_map"), |b| {
+        b.iter(|| pts.iter().map(|&p| map.ratio(black_box(p)).0).sum::<f64>())
+    });
+    g.finish();
+}
+
+fn modified(c: &mut Criterion) {
+    let centres = [
+        BlendCentre { position: DVec3::new(-0.03, 0.0, 0.0), density: Density::Wyvill },
+        BlendCentre { position: DVec3::new(0.03, 0.0, 0.0), density: Density::Quartic },
+    ];
+    let m = ModifiedPolyblob::new(volume(), &centres, 0.5, 0.01).expect("valid");
+    let form = m.radial_form(RadialCubeMap::DEFAULT_RESOLUTION);
+    let pts = points(m.bounds(), 4096);
+    let mut g = c.benchmark_group("modified_polyblob_2_centres");
+    g.throughput(Throughput::Elements(pts.len() as u64));
+    g.bench_function("exact_bvh", |b| b.iter(|| pts.iter().map(|&p| m.sample(black_box(p)).value).sum::<f64>()));
+    g.bench_function("radial_cube_map", |b| {
+        b.iter(|| pts.iter().map(|&p| form.sample(black_box(p)).value).sum::<f64>())
+    });
+    g.finish();
+}
+
+criterion_group!(benches, polyblob, modified);
+criterion_main!(benches);

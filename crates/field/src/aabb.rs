@@ -13,17 +13,11 @@ pub struct Aabb {
 
 impl Aabb {
     /// The empty box (identity of [`Aabb::union`]).
-    pub const EMPTY: Aabb = Aabb {
-        min: DVec3::splat(f64::INFINITY),
-        max: DVec3::splat(f64::NEG_INFINITY),
-    };
+    pub const EMPTY: Aabb = Aabb { min: DVec3::splat(f64::INFINITY), max: DVec3::splat(f64::NEG_INFINITY) };
 
     /// The box spanned by two corners (in any order).
     pub fn new(a: DVec3, b: DVec3) -> Self {
-        Aabb {
-            min: a.min(b),
-            max: a.max(b),
-        }
+        Aabb { min: a.min(b), max: a.max(b) }
     }
 
     /// The smallest box holding all points.
@@ -38,34 +32,22 @@ impl Aabb {
 
     /// This box grown to hold `p`.
     pub fn include(self, p: DVec3) -> Self {
-        Aabb {
-            min: self.min.min(p),
-            max: self.max.max(p),
-        }
+        Aabb { min: self.min.min(p), max: self.max.max(p) }
     }
 
     /// The smallest box holding both.
     pub fn union(self, o: Aabb) -> Self {
-        Aabb {
-            min: self.min.min(o.min),
-            max: self.max.max(o.max),
-        }
+        Aabb { min: self.min.min(o.min), max: self.max.max(o.max) }
     }
 
     /// The common part (possibly empty) — the paper's intersection box.
     pub fn intersection(self, o: Aabb) -> Self {
-        Aabb {
-            min: self.min.max(o.min),
-            max: self.max.min(o.max),
-        }
+        Aabb { min: self.min.max(o.min), max: self.max.min(o.max) }
     }
 
     /// The box grown by `margin` on every side.
     pub fn expanded(self, margin: f64) -> Self {
-        Aabb {
-            min: self.min - DVec3::splat(margin),
-            max: self.max + DVec3::splat(margin),
-        }
+        Aabb { min: self.min - DVec3::splat(margin), max: self.max + DVec3::splat(margin) }
     }
 
     /// True when `p` lies in the closed box.
@@ -85,11 +67,7 @@ impl Aabb {
 
     /// Length of the diagonal (0 for an empty box).
     pub fn diagonal(&self) -> f64 {
-        if self.is_empty() {
-            0.0
-        } else {
-            self.size().length()
-        }
+        if self.is_empty() { 0.0 } else { self.size().length() }
     }
 
     /// The box scaled by `k` about `c`.

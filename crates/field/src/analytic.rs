@@ -11,28 +11,12 @@ use crate::primitive::{FieldSample, Piece, Primitive};
 use glam::{DQuat, DVec2, DVec3};
 
 fn check_point(what: &'static str, p: DVec3, index: usize) -> Result<()> {
-    if p.is_finite() {
-        Ok(())
-    } else {
-        Err(FieldError::NonFinite {
-            mesh: "analytic primitive".into(),
-            what,
-            index,
-        })
-    }
+    if p.is_finite() { Ok(()) } else { Err(FieldError::NonFinite { mesh: "analytic primitive".into(), what, index }) }
 }
 
 fn check_radius(r: f64) -> Result<()> {
     check_finite("radius", r)?;
-    if r > 0.0 {
-        Ok(())
-    } else {
-        Err(FieldError::InvalidParameter {
-            name: "radius",
-            value: r,
-            reason: "must be > 0",
-        })
-    }
+    if r > 0.0 { Ok(()) } else { Err(FieldError::InvalidParameter { name: "radius", value: r, reason: "must be > 0" }) }
 }
 
 /// `f(g)` and its gradient for `g = dist / r` given `dist` and `∇dist`.
@@ -42,29 +26,15 @@ fn radial_sample(density: Density, dist: f64, grad_dist: DVec3, r: f64) -> Field
         return FieldSample::default();
     }
     let (v, d) = density.value_and_derivative(g);
-    FieldSample {
-        value: v,
-        gradient: grad_dist * (d / r),
-    }
+    FieldSample { value: v, gradient: grad_dist * (d / r) }
 }
 
 /// Pieces of `f(√u(τ))` for a quadratic `u` (squared distance ratio) on `[lo, hi]`, cut where
 /// `u = 1`; needs an even density.
-fn quadratic_pieces(
-    density: Density,
-    u: &Poly,
-    lo: f64,
-    hi: f64,
-    out: &mut Vec<Piece>,
-) -> Option<()> {
+fn quadratic_pieces(density: Density, u: &Poly, lo: f64, hi: f64, out: &mut Vec<Piece>) -> Option<()> {
     let fu = density.poly_in_u()?;
     let mut cuts = vec![lo];
-    cuts.extend(
-        u.add(&Poly::constant(-1.0))
-            .roots_in(0.0, hi - lo)
-            .into_iter()
-            .map(|r| lo + r),
-    );
+    cuts.extend(u.add(&Poly::constant(-1.0)).roots_in(0.0, hi - lo).into_iter().map(|r| lo + r));
     cuts.push(hi);
     cuts.sort_by(f64::total_cmp);
     for w in cuts.windows(2) {
@@ -73,11 +43,7 @@ fn quadratic_pieces(
             continue;
         }
         let local = u.shifted(a - lo);
-        let poly = if local.eval(0.5 * (b - a)) < 1.0 {
-            fu.compose(&local)
-        } else {
-            Poly::constant(0.0)
-        };
+        let poly = if local.eval(0.5 * (b - a)) < 1.0 { fu.compose(&local) } else { Poly::constant(0.0) };
         out.push(Piece::polynomial(a, b, poly));
     }
     Some(())
@@ -100,20 +66,10 @@ pub struct PointOffset {
 
 impl PointOffset {
     /// A point blob.
-    pub fn new(
-        centre: DVec3,
-        radius: f64,
-        density: Density,
-        attributes: Attributes,
-    ) -> Result<Self> {
+    pub fn new(centre: DVec3, radius: f64, density: Density, attributes: Attributes) -> Result<Self> {
         check_point("centre", centre, 0)?;
         check_radius(radius)?;
-        Ok(PointOffset {
-            centre,
-            radius,
-            density,
-            attributes,
-        })
+        Ok(PointOffset { centre, radius, density, attributes })
     }
 }
 
@@ -125,23 +81,14 @@ impl Primitive for PointOffset {
         radial_sample(self.density, dist, grad, self.radius)
     }
     fn bounds(&self) -> Aabb {
-        Aabb::new(
-            self.centre - DVec3::splat(self.radius),
-            self.centre + DVec3::splat(self.radius),
-        )
+        Aabb::new(self.centre - DVec3::splat(self.radius), self.centre + DVec3::splat(self.radius))
     }
     fn attributes(&self, _p: DVec3) -> Attributes {
         self.attributes
     }
     fn ray_pieces(&self, o: DVec3, d: DVec3, t0: f64, t1: f64) -> Option<Vec<Piece>> {
         let mut out = Vec::new();
-        quadratic_pieces(
-            self.density,
-            &sq_dist_poly(o, d, self.centre, self.radius, t0),
-            t0,
-            t1,
-            &mut out,
-        )?;
+        quadratic_pieces(self.density, &sq_dist_poly(o, d, self.centre, self.radius, t0), t0, t1, &mut out)?;
         Some(out)
     }
 }
@@ -164,13 +111,7 @@ pub struct SegmentOffset {
 
 impl SegmentOffset {
     /// A capsule of radius `radius` around `[a, b]` (`a ≠ b`).
-    pub fn new(
-        a: DVec3,
-        b: DVec3,
-        radius: f64,
-        density: Density,
-        attributes: Attributes,
-    ) -> Result<Self> {
+    pub fn new(a: DVec3, b: DVec3, radius: f64, density: Density, attributes: Attributes) -> Result<Self> {
         check_point("segment end", a, 0)?;
         check_point("segment end", b, 1)?;
         check_radius(radius)?;
@@ -181,13 +122,7 @@ impl SegmentOffset {
                 reason: "segment ends coincide: use a point offset",
             });
         }
-        Ok(SegmentOffset {
-            a,
-            b,
-            radius,
-            density,
-            attributes,
-        })
+        Ok(SegmentOffset { a, b, radius, density, attributes })
     }
 }
 
@@ -200,15 +135,10 @@ impl Primitive for SegmentOffset {
         radial_sample(self.density, dist, grad, self.radius)
     }
     fn bounds(&self) -> Aabb {
-        Aabb::new(self.a, self.b)
-            .union(Aabb::new(self.b, self.a))
-            .expanded(self.radius)
+        Aabb::new(self.a, self.b).union(Aabb::new(self.b, self.a)).expanded(self.radius)
     }
     fn attributes(&self, p: DVec3) -> Attributes {
-        Attributes {
-            uv: DVec2::new(segment_param(self.a, self.b, p), 0.0),
-            ..self.attributes
-        }
+        Attributes { uv: DVec2::new(segment_param(self.a, self.b, p), 0.0), ..self.attributes }
     }
     fn ray_pieces(&self, o: DVec3, d: DVec3, t0: f64, t1: f64) -> Option<Vec<Piece>> {
         // Projection parameter s(t) is linear; regions s<0, 0≤s≤1, s>1 each have a quadratic
@@ -239,12 +169,8 @@ impl Primitive for SegmentOffset {
                 let q = o + d * lo - self.a;
                 let en = e / l2.sqrt();
                 let (qe, de) = (q.dot(en), d.dot(en));
-                Poly::new(vec![
-                    q.length_squared() - qe * qe,
-                    2.0 * (q.dot(d) - qe * de),
-                    d.length_squared() - de * de,
-                ])
-                .scale(1.0 / r2)
+                Poly::new(vec![q.length_squared() - qe * qe, 2.0 * (q.dot(d) - qe * de), d.length_squared() - de * de])
+                    .scale(1.0 / r2)
             };
             quadratic_pieces(self.density, &u, lo, hi, &mut out)?;
         }
@@ -291,12 +217,7 @@ impl CurveOffset {
         let at = |i: isize| control[i.clamp(0, n as isize - 1) as usize];
         let mut points = vec![control[0]];
         for i in 0..n - 1 {
-            let (p0, p1, p2, p3) = (
-                at(i as isize - 1),
-                at(i as isize),
-                at(i as isize + 1),
-                at(i as isize + 2),
-            );
+            let (p0, p1, p2, p3) = (at(i as isize - 1), at(i as isize), at(i as isize + 1), at(i as isize + 2));
             for k in 1..=m {
                 let t = k as f64 / m as f64;
                 let (t2, t3) = (t * t, t * t * t);
@@ -323,14 +244,7 @@ impl CurveOffset {
         let total = arc.last().copied().unwrap_or(1.0).max(1e-300);
         arc.iter_mut().for_each(|a| *a /= total);
         let bounds = Aabb::from_points(points.iter().copied()).expanded(radius);
-        Ok(CurveOffset {
-            points,
-            arc,
-            radius,
-            density,
-            attributes,
-            bounds,
-        })
+        Ok(CurveOffset { points, arc, radius, density, attributes, bounds })
     }
 
     /// The sampled polyline.
@@ -366,10 +280,7 @@ impl Primitive for CurveOffset {
         self.bounds
     }
     fn attributes(&self, p: DVec3) -> Attributes {
-        Attributes {
-            uv: DVec2::new(self.nearest(p).1, 0.0),
-            ..self.attributes
-        }
+        Attributes { uv: DVec2::new(self.nearest(p).1, 0.0), ..self.attributes }
     }
 }
 
@@ -412,11 +323,7 @@ impl Superellipsoid {
         for (name, e) in [("exponent e1", exponents.0), ("exponent e2", exponents.1)] {
             check_finite(name, e)?;
             if !(e > 0.05 && e <= 2.0) {
-                return Err(FieldError::InvalidParameter {
-                    name,
-                    value: e,
-                    reason: "must lie in (0.05, 2]",
-                });
+                return Err(FieldError::InvalidParameter { name, value: e, reason: "must lie in (0.05, 2]" });
             }
         }
         Ok(Superellipsoid {
@@ -461,10 +368,7 @@ impl Primitive for Superellipsoid {
             return FieldSample::default();
         }
         let (v, d) = self.density.value_and_derivative(g);
-        FieldSample {
-            value: v,
-            gradient: grad * d,
-        }
+        FieldSample { value: v, gradient: grad * d }
     }
     fn bounds(&self) -> Aabb {
         // The rotated box of the radii.

@@ -23,32 +23,18 @@ pub struct Attributes {
 
 impl Default for Attributes {
     fn default() -> Self {
-        Attributes {
-            uv: DVec2::ZERO,
-            color: DVec4::ONE,
-            stiffness: 1.0,
-            blend: 1.0,
-            weights: [0.0; 4],
-        }
+        Attributes { uv: DVec2::ZERO, color: DVec4::ONE, stiffness: 1.0, blend: 1.0, weights: [0.0; 4] }
     }
 }
 
 impl Attributes {
     /// All-zero attributes: the neutral element for weighted sums.
-    pub const ZERO: Attributes = Attributes {
-        uv: DVec2::ZERO,
-        color: DVec4::ZERO,
-        stiffness: 0.0,
-        blend: 0.0,
-        weights: [0.0; 4],
-    };
+    pub const ZERO: Attributes =
+        Attributes { uv: DVec2::ZERO, color: DVec4::ZERO, stiffness: 0.0, blend: 0.0, weights: [0.0; 4] };
 
     /// Attributes with the given colour and defaults elsewhere.
     pub fn with_color(color: DVec4) -> Self {
-        Attributes {
-            color,
-            ..Default::default()
-        }
+        Attributes { color, ..Default::default() }
     }
 
     /// True when every component is finite.
@@ -66,20 +52,9 @@ impl Attributes {
     }
 
     /// Weighted mix `Σ wᵢ aᵢ / Σ wᵢ`; `fallback` when the weights sum to zero.
-    pub fn weighted_mix(
-        items: impl IntoIterator<Item = (f64, Attributes)>,
-        fallback: Attributes,
-    ) -> Self {
-        let (sum, acc) = items
-            .into_iter()
-            .fold((0.0, Attributes::ZERO), |(s, acc), (w, a)| {
-                (s + w, acc + a * w)
-            });
-        if sum > 0.0 {
-            acc * (1.0 / sum)
-        } else {
-            fallback
-        }
+    pub fn weighted_mix(items: impl IntoIterator<Item = (f64, Attributes)>, fallback: Attributes) -> Self {
+        let (sum, acc) = items.into_iter().fold((0.0, Attributes::ZERO), |(s, acc), (w, a)| (s + w, acc + a * w));
+        if sum > 0.0 { acc * (1.0 / sum) } else { fallback }
     }
 }
 

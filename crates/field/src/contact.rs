@@ -35,11 +35,7 @@ impl ContactLaw {
     /// A law with propagation width `w > 0` (field units) and bulge shape `k ∈ [0, 2]`.
     pub fn new(width: f64, bulge: f64) -> Result<Self> {
         if !(width.is_finite() && width > 0.0) {
-            return Err(FieldError::InvalidParameter {
-                name: "contact width",
-                value: width,
-                reason: "must be > 0",
-            });
+            return Err(FieldError::InvalidParameter { name: "contact width", value: width, reason: "must be > 0" });
         }
         if !(bulge.is_finite() && (0.0..=2.0).contains(&bulge)) {
             return Err(FieldError::InvalidParameter {
@@ -124,11 +120,7 @@ impl ObjectSet {
         let count = self.objects.len();
         for i in [a, b] {
             if i >= count {
-                return Err(FieldError::NoSuchItem {
-                    what: "object",
-                    index: i,
-                    count,
-                });
+                return Err(FieldError::NoSuchItem { what: "object", index: i, count });
             }
         }
         if a == b {
@@ -143,14 +135,11 @@ impl ObjectSet {
     }
 
     fn pair(&self, pair: usize) -> Result<ContactPair> {
-        self.contacts
-            .get(pair)
-            .copied()
-            .ok_or(FieldError::NoSuchItem {
-                what: "contact pair",
-                index: pair,
-                count: self.contacts.len(),
-            })
+        self.contacts.get(pair).copied().ok_or(FieldError::NoSuchItem {
+            what: "contact pair",
+            index: pair,
+            count: self.contacts.len(),
+        })
     }
 
     /// The undeformed field of object `i`.
@@ -214,11 +203,7 @@ impl ObjectSet {
     pub fn volume(&self, i: usize, deformed: bool, region: Aabb, resolution: usize) -> f64 {
         let mut v = 0.0;
         grid(region, resolution, |p, dv| {
-            let f = if deformed {
-                self.deformed(i, p).value
-            } else {
-                self.undeformed(i, p).value
-            };
+            let f = if deformed { self.deformed(i, p).value } else { self.undeformed(i, p).value };
             if f > 0.0 {
                 v += dv;
             }
@@ -231,21 +216,15 @@ impl ObjectSet {
     /// reached (negative: volume lost). `resolution` is the grid used to measure volumes.
     pub fn calibrate_contact(&mut self, pair: usize, resolution: usize) -> Result<f64> {
         let c = self.pair(pair)?;
-        let region = self
-            .pair_box(&c)
-            .expanded(0.05 * self.pair_box(&c).diagonal());
-        let target = self.volume(c.a, false, region, resolution)
-            + self.volume(c.b, false, region, resolution);
+        let region = self.pair_box(&c).expanded(0.05 * self.pair_box(&c).diagonal());
+        let target = self.volume(c.a, false, region, resolution) + self.volume(c.b, false, region, resolution);
         if target <= 0.0 {
             return Ok(0.0);
         }
-        let t_max = self.objects[c.a]
-            .threshold()
-            .min(self.objects[c.b].threshold());
+        let t_max = self.objects[c.a].threshold().min(self.objects[c.b].threshold());
         let measure = |set: &mut ObjectSet, w: f64| -> Result<f64> {
             set.contacts[pair].law = ContactLaw::new(w, 2.0)?;
-            let v = set.volume(c.a, true, region, resolution)
-                + set.volume(c.b, true, region, resolution);
+            let v = set.volume(c.a, true, region, resolution) + set.volume(c.b, true, region, resolution);
             Ok(v / target - 1.0)
         };
         let (mut lo, mut hi) = (1e-4 * t_max, t_max);

@@ -66,9 +66,7 @@ impl RadialCubeMap {
                     c[a] = -1.0 + 2.0 * i as f64 / (n - 1) as f64;
                     c[b] = -1.0 + 2.0 * j as f64 / (n - 1) as f64;
                     let hit = mesh.query(centre, centre + c);
-                    let attr = mesh
-                        .mesh()
-                        .attributes_at(hit.triangle as usize, hit.barycentric);
+                    let attr = mesh.mesh().attributes_at(hit.triangle as usize, hit.barycentric);
                     texels.push(RadialTexel {
                         inv_radius: hit.ratio as f32,
                         u: attr.uv.x as f32,
@@ -78,21 +76,13 @@ impl RadialCubeMap {
                 }
             }
         }
-        RadialCubeMap {
-            centre,
-            resolution: n,
-            texels,
-        }
+        RadialCubeMap { centre, resolution: n, texels }
     }
 
     /// Convenience: bake straight from a mesh.
     pub fn bake_mesh(mesh: &TriMesh, centre: DVec3, resolution: usize) -> crate::Result<Self> {
         mesh.check_star_shaped(centre, 0)?;
-        Ok(Self::bake(
-            &RadialMesh::new(mesh.clone()),
-            centre,
-            resolution,
-        ))
+        Ok(Self::bake(&RadialMesh::new(mesh.clone()), centre, resolution))
     }
 
     /// Texels per face edge.
@@ -117,11 +107,7 @@ impl RadialCubeMap {
 
     /// Face, bilinear texel corner and weights for `p` relative to the centre.
     fn locate(&self, p: DVec3) -> (usize, usize, usize, f64, f64, DVec3) {
-        let q = if p.length_squared() > 0.0 {
-            p
-        } else {
-            DVec3::Y
-        };
+        let q = if p.length_squared() > 0.0 { p } else { DVec3::Y };
         let aq = q.abs();
         let m = if aq.x >= aq.y && aq.x >= aq.z {
             0
@@ -155,10 +141,7 @@ impl RadialCubeMap {
         let (face, i, j, fx, fy, c) = self.locate(p);
         let s = |di, dj| self.texel(face, i + di, j + dj).inv_radius as f64;
         let (s00, s10, s01, s11) = (s(0, 0), s(1, 0), s(0, 1), s(1, 1));
-        let sv = (1.0 - fx) * (1.0 - fy) * s00
-            + fx * (1.0 - fy) * s10
-            + (1.0 - fx) * fy * s01
-            + fx * fy * s11;
+        let sv = (1.0 - fx) * (1.0 - fy) * s00 + fx * (1.0 - fy) * s10 + (1.0 - fx) * fy * s01 + fx * fy * s11;
         let half = 0.5 * (self.resolution - 1) as f64;
         let ds_du = ((1.0 - fy) * (s10 - s00) + fy * (s11 - s01)) * half;
         let ds_dv = ((1.0 - fx) * (s01 - s00) + fx * (s11 - s10)) * half;
@@ -181,24 +164,14 @@ impl RadialCubeMap {
     /// Attributes (UV and blend) interpolated from the map.
     pub fn attributes(&self, point: DVec3) -> Attributes {
         let (face, i, j, fx, fy, _) = self.locate(point - self.centre);
-        let w = [
-            (1.0 - fx) * (1.0 - fy),
-            fx * (1.0 - fy),
-            (1.0 - fx) * fy,
-            fx * fy,
-        ];
+        let w = [(1.0 - fx) * (1.0 - fy), fx * (1.0 - fy), (1.0 - fx) * fy, fx * fy];
         let t = [
             self.texel(face, i, j),
             self.texel(face, i + 1, j),
             self.texel(face, i, j + 1),
             self.texel(face, i + 1, j + 1),
         ];
-        let mix =
-            |f: fn(&RadialTexel) -> f32| t.iter().zip(w).map(|(t, w)| f(t) as f64 * w).sum::<f64>();
-        Attributes {
-            uv: DVec2::new(mix(|t| t.u), mix(|t| t.v)),
-            blend: mix(|t| t.blend),
-            ..Default::default()
-        }
+        let mix = |f: fn(&RadialTexel) -> f32| t.iter().zip(w).map(|(t, w)| f(t) as f64 * w).sum::<f64>();
+        Attributes { uv: DVec2::new(mix(|t| t.u), mix(|t| t.v)), blend: mix(|t| t.blend), ..Default::default() }
     }
 }

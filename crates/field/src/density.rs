@@ -153,7 +153,11 @@ fn solve_shaped(c: f64, t: f64) -> f64 {
         if r == 0.0 {
             break;
         }
-        if r < 0.0 { lo = lo.max(v) } else { hi = hi.min(v) }
+        if r < 0.0 {
+            lo = lo.max(v)
+        } else {
+            hi = hi.min(v)
+        }
         let d = dh(v);
         let mut next = if d > 0.0 { v - r / d } else { f64::NAN };
         if !(next > lo && next < hi) {
@@ -218,11 +222,7 @@ mod tests {
             for t in grid().step_by(7) {
                 let g = d.inverse(t);
                 assert!((0.0..=1.0).contains(&g), "{d:?} inverse({t}) = {g}");
-                assert!(
-                    (d.value(g) - t).abs() < 1e-12,
-                    "{d:?} f(f⁻¹({t})) = {}",
-                    d.value(g)
-                );
+                assert!((d.value(g) - t).abs() < 1e-12, "{d:?} f(f⁻¹({t})) = {}", d.value(g));
             }
             for g in grid().step_by(7).filter(|g| *g > 1e-3 && *g < 0.999) {
                 let back = d.inverse(d.value(g));

@@ -39,31 +39,18 @@ impl DirectionalBlend {
         let (fa, fb) = (self.a.value(p), self.b.value(p));
         let sum = fa + fb;
         let (ba, bb) = (self.a.attributes(p).blend, self.b.attributes(p).blend);
-        if sum > 0.0 {
-            ((fa * ba + fb * bb) / sum).clamp(0.0, 1.0)
-        } else {
-            0.5 * (ba + bb).clamp(0.0, 2.0)
-        }
+        if sum > 0.0 { ((fa * ba + fb * bb) / sum).clamp(0.0, 1.0) } else { 0.5 * (ba + bb).clamp(0.0, 2.0) }
     }
 
     /// `F(P)` and its gradient.
     pub fn sample(&self, p: DVec3) -> FieldSample {
         let (sa, sb) = (self.a.sample(p), self.b.sample(p));
         let t = self.threshold;
-        let blend = FieldSample {
-            value: sa.value + sb.value - t,
-            gradient: sa.gradient + sb.gradient,
-        };
+        let blend = FieldSample { value: sa.value + sb.value - t, gradient: sa.gradient + sb.gradient };
         let union = if sa.value >= sb.value {
-            FieldSample {
-                value: sa.value - t,
-                gradient: sa.gradient,
-            }
+            FieldSample { value: sa.value - t, gradient: sa.gradient }
         } else {
-            FieldSample {
-                value: sb.value - t,
-                gradient: sb.gradient,
-            }
+            FieldSample { value: sb.value - t, gradient: sb.gradient }
         };
         let beta = self.blend_factor(p);
         let mut grad = blend.gradient * beta + union.gradient * (1.0 - beta);
@@ -76,10 +63,7 @@ impl DirectionalBlend {
             ) / (2.0 * h);
             grad += db * (blend.value - union.value);
         }
-        FieldSample {
-            value: beta * blend.value + (1.0 - beta) * union.value,
-            gradient: grad,
-        }
+        FieldSample { value: beta * blend.value + (1.0 - beta) * union.value, gradient: grad }
     }
 
     /// Box outside which `F = −T`.
@@ -90,9 +74,6 @@ impl DirectionalBlend {
     /// Field-weighted attributes of the two primitives.
     pub fn attributes(&self, p: DVec3) -> Attributes {
         let (fa, fb) = (self.a.value(p), self.b.value(p));
-        Attributes::weighted_mix(
-            [(fa, self.a.attributes(p)), (fb, self.b.attributes(p))],
-            self.a.attributes(p),
-        )
+        Attributes::weighted_mix([(fa, self.a.attributes(p)), (fb, self.b.attributes(p))], self.a.attributes(p))
     }
 }

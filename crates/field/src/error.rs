@@ -26,12 +26,7 @@ pub struct EdgeList(pub Vec<(u32, u32)>);
 impl fmt::Display for EdgeList {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         const SHOWN: usize = 8;
-        let shown: Vec<String> = self
-            .0
-            .iter()
-            .take(SHOWN)
-            .map(|(a, b)| format!("{a}-{b}"))
-            .collect();
+        let shown: Vec<String> = self.0.iter().take(SHOWN).map(|(a, b)| format!("{a}-{b}")).collect();
         write!(f, "[{}]", shown.join(", "))?;
         if self.0.len() > SHOWN {
             write!(f, " and {} more", self.0.len() - SHOWN)?;
@@ -64,9 +59,7 @@ pub enum FieldError {
         index: usize,
     },
     /// A triangle refers to a vertex that does not exist.
-    #[error(
-        "triangle {triangle} of `{mesh}` refers to vertex {vertex}, but there are only {vertex_count}"
-    )]
+    #[error("triangle {triangle} of `{mesh}` refers to vertex {vertex}, but there are only {vertex_count}")]
     IndexOutOfRange {
         /// Name of the mesh.
         mesh: String,
@@ -120,9 +113,7 @@ pub enum FieldError {
         edges: EdgeList,
     },
     /// The mesh is closed and oriented but its normals point inwards.
-    #[error(
-        "mesh `{mesh}` is inside out (winding number {winding:.3} around {centre}); reverse its triangles"
-    )]
+    #[error("mesh `{mesh}` is inside out (winding number {winding:.3} around {centre}); reverse its triangles")]
     InsideOut {
         /// Name of the mesh.
         mesh: String,
@@ -190,22 +181,10 @@ pub type Result<T> = std::result::Result<T, FieldError>;
 
 /// Checks that a parameter is finite, naming it in the error.
 pub(crate) fn check_finite(name: &'static str, value: f64) -> Result<()> {
-    if value.is_finite() {
-        Ok(())
-    } else {
-        Err(FieldError::InvalidParameter {
-            name,
-            value,
-            reason: "must be finite",
-        })
-    }
+    if value.is_finite() { Ok(()) } else { Err(FieldError::InvalidParameter { name, value, reason: "must be finite" }) }
 }
 
 /// Checks a threshold lies in (0, 1).
 pub(crate) fn check_threshold(t: f64) -> Result<()> {
-    if t.is_finite() && t > 0.0 && t < 1.0 {
-        Ok(())
-    } else {
-        Err(FieldError::InvalidThreshold(t))
-    }
+    if t.is_finite() && t > 0.0 && t < 1.0 { Ok(()) } else { Err(FieldError::InvalidThreshold(t)) }
 }

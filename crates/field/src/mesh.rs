@@ -21,11 +21,7 @@ pub struct TriMesh {
 
 impl TriMesh {
     /// Validates and builds a mesh with default attributes.
-    pub fn new(
-        name: impl Into<String>,
-        positions: Vec<DVec3>,
-        triangles: Vec<[u32; 3]>,
-    ) -> Result<Self> {
+    pub fn new(name: impl Into<String>, positions: Vec<DVec3>, triangles: Vec<[u32; 3]>) -> Result<Self> {
         let n = positions.len();
         Self::with_attributes(name, positions, triangles, vec![Attributes::default(); n])
     }
@@ -39,11 +35,7 @@ impl TriMesh {
     ) -> Result<Self> {
         let name = name.into();
         if positions.is_empty() || triangles.is_empty() {
-            return Err(FieldError::EmptyMesh {
-                mesh: name,
-                vertices: positions.len(),
-                triangles: triangles.len(),
-            });
+            return Err(FieldError::EmptyMesh { mesh: name, vertices: positions.len(), triangles: triangles.len() });
         }
         if attributes.len() != positions.len() {
             return Err(FieldError::AttributeCount {
@@ -53,18 +45,10 @@ impl TriMesh {
             });
         }
         if let Some(i) = positions.iter().position(|p| !p.is_finite()) {
-            return Err(FieldError::NonFinite {
-                mesh: name,
-                what: "vertex position",
-                index: i,
-            });
+            return Err(FieldError::NonFinite { mesh: name, what: "vertex position", index: i });
         }
         if let Some(i) = attributes.iter().position(|a| !a.is_finite()) {
-            return Err(FieldError::NonFinite {
-                mesh: name,
-                what: "vertex attribute",
-                index: i,
-            });
+            return Err(FieldError::NonFinite { mesh: name, what: "vertex attribute", index: i });
         }
         for (t, tri) in triangles.iter().enumerate() {
             if let Some(&v) = tri.iter().find(|&&v| v as usize >= positions.len()) {
@@ -76,9 +60,7 @@ impl TriMesh {
                 });
             }
         }
-        let scale = Aabb::from_points(positions.iter().copied())
-            .diagonal()
-            .max(1e-300);
+        let scale = Aabb::from_points(positions.iter().copied()).diagonal().max(1e-300);
         let degenerate: Vec<u32> = triangles
             .iter()
             .enumerate()
@@ -89,19 +71,10 @@ impl TriMesh {
             .map(|(i, _)| i as u32)
             .collect();
         if !degenerate.is_empty() {
-            return Err(FieldError::DegenerateTriangles {
-                mesh: name,
-                triangles: IndexList(degenerate),
-            });
+            return Err(FieldError::DegenerateTriangles { mesh: name, triangles: IndexList(degenerate) });
         }
         let neighbours = build_adjacency(&name, &triangles)?;
-        Ok(TriMesh {
-            name,
-            positions,
-            triangles,
-            attributes,
-            neighbours,
-        })
+        Ok(TriMesh { name, positions, triangles, attributes, neighbours })
     }
 
     /// The mesh's name (used in error messages).
@@ -157,9 +130,7 @@ impl TriMesh {
 
     /// Surface area.
     pub fn area(&self) -> f64 {
-        (0..self.triangles.len())
-            .map(|t| 0.5 * self.face_normal(t).length())
-            .sum()
+        (0..self.triangles.len()).map(|t| 0.5 * self.face_normal(t).length()).sum()
     }
 
     /// Interpolated attributes at barycentric coordinates `w` of triangle `t`.
@@ -187,27 +158,14 @@ impl TriMesh {
     /// `index` names the centre in errors.
     pub fn check_star_shaped(&self, centre: DVec3, index: usize) -> Result<()> {
         if !centre.is_finite() {
-            return Err(FieldError::NonFinite {
-                mesh: self.name.clone(),
-                what: "centre",
-                index,
-            });
+            return Err(FieldError::NonFinite { mesh: self.name.clone(), what: "centre", index });
         }
         let w = self.winding_number(centre);
         if w < -0.5 {
-            return Err(FieldError::InsideOut {
-                mesh: self.name.clone(),
-                centre,
-                winding: w,
-            });
+            return Err(FieldError::InsideOut { mesh: self.name.clone(), centre, winding: w });
         }
         if w < 0.5 {
-            return Err(FieldError::CentreOutside {
-                mesh: self.name.clone(),
-                index,
-                centre,
-                winding: w,
-            });
+            return Err(FieldError::CentreOutside { mesh: self.name.clone(), index, centre, winding: w });
         }
         let scale = self.bounds().diagonal();
         let facing: Vec<u32> = (0..self.triangles.len())
@@ -240,17 +198,17 @@ impl TriMesh {
     }
 }
 
+/// Uses of one undirected edge: (triangle, corner opposite, traversed low→high).
+type EdgeUses = HashMap<(u32, u32), Vec<(u32, u8, bool)>>;
+
 fn build_adjacency(name: &str, triangles: &[[u32; 3]]) -> Result<Vec<[u32; 3]>> {
     // Undirected edge → (triangle, corner opposite) uses, with direction flag.
-    let mut uses: HashMap<(u32, u32), Vec<(u32, u8, bool)>> =
-        HashMap::with_capacity(triangles.len() * 2);
+    let mut uses: EdgeUses = HashMap::with_capacity(triangles.len() * 2);
     for (t, tri) in triangles.iter().enumerate() {
         for k in 0..3 {
             let (a, b) = (tri[(k + 1) % 3], tri[(k + 2) % 3]);
             let key = (a.min(b), a.max(b));
-            uses.entry(key)
-                .or_default()
-                .push((t as u32, k as u8, a < b));
+            uses.entry(key).or_default().push((t as u32, k as u8, a < b));
         }
     }
     let mut open = Vec::new();
@@ -275,22 +233,13 @@ fn build_adjacency(name: &str, triangles: &[[u32; 3]]) -> Result<Vec<[u32; 3]>> 
         EdgeList(v)
     };
     if !non_manifold.is_empty() {
-        return Err(FieldError::NonManifold {
-            mesh: name.into(),
-            edges: sorted(non_manifold),
-        });
+        return Err(FieldError::NonManifold { mesh: name.into(), edges: sorted(non_manifold) });
     }
     if !open.is_empty() {
-        return Err(FieldError::OpenMesh {
-            mesh: name.into(),
-            edges: sorted(open),
-        });
+        return Err(FieldError::OpenMesh { mesh: name.into(), edges: sorted(open) });
     }
     if !misoriented.is_empty() {
-        return Err(FieldError::InconsistentOrientation {
-            mesh: name.into(),
-            edges: sorted(misoriented),
-        });
+        return Err(FieldError::InconsistentOrientation { mesh: name.into(), edges: sorted(misoriented) });
     }
     Ok(neighbours)
 }

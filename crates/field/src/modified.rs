@@ -71,20 +71,11 @@ pub struct ModifiedSample {
 impl ModifiedPolyblob {
     /// Builds the primitive. `shape` must be star-shaped from every centre; `threshold ∈ (0,1)`;
     /// `width ≥ 0` is the blend width `R` (0: pure nearest-centre rule, discontinuous).
-    pub fn new(
-        shape: TriMesh,
-        centres: &[BlendCentre],
-        threshold: f64,
-        width: f64,
-    ) -> Result<Self> {
+    pub fn new(shape: TriMesh, centres: &[BlendCentre], threshold: f64, width: f64) -> Result<Self> {
         check_threshold(threshold)?;
         check_finite("blend width", width)?;
         if width < 0.0 {
-            return Err(FieldError::InvalidParameter {
-                name: "blend width",
-                value: width,
-                reason: "must be >= 0",
-            });
+            return Err(FieldError::InvalidParameter { name: "blend width", value: width, reason: "must be >= 0" });
         }
         if centres.is_empty() {
             return Err(FieldError::Empty("blend centres"));
@@ -111,11 +102,7 @@ impl ModifiedPolyblob {
         let wb = shape.bounds();
         let centres: Vec<Centre> = centres
             .iter()
-            .map(|c| Centre {
-                position: c.position,
-                density: c.density,
-                g_star: c.density.inverse(threshold),
-            })
+            .map(|c| Centre { position: c.position, density: c.density, g_star: c.density.inverse(threshold) })
             .collect();
         if let Some(c) = centres.iter().find(|c| c.g_star <= 1e-9) {
             return Err(FieldError::InvalidParameter {
@@ -128,16 +115,8 @@ impl ModifiedPolyblob {
                 },
             });
         }
-        let bounds = centres.iter().fold(Aabb::EMPTY, |b, c| {
-            b.union(wb.scaled_about(c.position, 1.0 / c.g_star))
-        });
-        Ok(ModifiedPolyblob {
-            shape: Arc::new(RadialMesh::new(shape)),
-            centres,
-            threshold,
-            width,
-            bounds,
-        })
+        let bounds = centres.iter().fold(Aabb::EMPTY, |b, c| b.union(wb.scaled_about(c.position, 1.0 / c.g_star)));
+        Ok(ModifiedPolyblob { shape: Arc::new(RadialMesh::new(shape)), centres, threshold, width, bounds })
     }
 
     /// The isolated shape `W`.
@@ -200,10 +179,7 @@ impl ModifiedPolyblob {
         let (sk, sj) = (self.centres[k].position, self.centres[j].position);
         let axis = sk - sj;
         let len = axis.length();
-        (
-            ((p - sj).length_squared() - (p - sk).length_squared()) / (2.0 * len),
-            axis / len,
-        )
+        (((p - sj).length_squared() - (p - sk).length_squared()) / (2.0 * len), axis / len)
     }
 
     /// Normalised blend weights `wᵢ` and their gradients at `p`, and the nearest centre.
@@ -283,37 +259,21 @@ impl ModifiedPolyblob {
             hits[k] = Some(h);
             (h.ratio, h.gradient)
         });
-        ModifiedSample {
-            value,
-            gradient,
-            nearest,
-            weights,
-            hits,
-        }
+        ModifiedSample { value, gradient, nearest, weights, hits }
     }
 
     /// The GPU-ready form: one radial cube map per centre at `resolution` texels per face
     /// edge, evaluated with the same blend.
     pub fn radial_form(&self, resolution: usize) -> RadialModifiedPolyblob {
-        let maps = self
-            .centres
-            .iter()
-            .map(|c| RadialCubeMap::bake(&self.shape, c.position, resolution))
-            .collect();
-        RadialModifiedPolyblob {
-            exact: self.clone(),
-            maps,
-        }
+        let maps = self.centres.iter().map(|c| RadialCubeMap::bake(&self.shape, c.position, resolution)).collect();
+        RadialModifiedPolyblob { exact: self.clone(), maps }
     }
 
     /// The polynomial pieces (rational where three or more centres blend) along a ray.
     fn pieces(&self, o: DVec3, d: DVec3, t0: f64, t1: f64) -> Vec<Piece> {
         let n = self.centres.len();
-        let spans: Vec<Vec<Span>> = self
-            .centres
-            .iter()
-            .map(|c| defining_spans(&self.shape, c.position, o, d, t0, t1))
-            .collect();
+        let spans: Vec<Vec<Span>> =
+            self.centres.iter().map(|c| defining_spans(&self.shape, c.position, o, d, t0, t1)).collect();
         // Bisector distances are linear in t: h_kj(t) = hk + hs t.
         let mut lines = Vec::new();
         for k in 0..n {
@@ -363,11 +323,7 @@ impl ModifiedPolyblob {
                         }
                     })
                     .unwrap_or((0.0, 0.0, false));
-                let (ha, hb) = if flip {
-                    (-(a + b * lo), -b)
-                } else {
-                    (a + b * lo, b)
-                };
+                let (ha, hb) = if flip { (-(a + b * lo), -b) } else { (a + b * lo, b) };
                 let hm = ha + hb * (mid - lo);
                 let r = self.width;
                 if r == 0.0 || hm >= r {
@@ -382,7 +338,7 @@ impl ModifiedPolyblob {
             };
             let mut num = Poly::constant(0.0);
             let mut den = Poly::constant(0.0);
-            for k in 0..n {
+            for (k, (c, centre_spans)) in self.centres.iter().zip(&spans).enumerate() {
                 let mut wk = Poly::constant(1.0);
                 for j in (0..n).filter(|&j| j != k) {
                     wk = wk.mul(&sigma_poly(k, j));
@@ -393,16 +349,13 @@ impl ModifiedPolyblob {
                 if wk.coeffs().iter().all(|c| *c == 0.0) {
                     continue;
                 }
-                let c = &self.centres[k];
-                let Some(sp) = spans[k].iter().find(|s| mid >= s.t0 && mid <= s.t1) else {
+                let Some(sp) = centre_spans.iter().find(|s| mid >= s.t0 && mid <= s.t1) else {
                     continue;
                 };
                 let ratio_lo = sp.a + sp.b * (lo - sp.t0);
                 let g_mid = c.g_star * (sp.a + sp.b * (mid - sp.t0));
                 let v = if g_mid < 1.0 {
-                    c.density
-                        .poly_in_g()
-                        .compose_linear(c.g_star * ratio_lo, c.g_star * sp.b)
+                    c.density.poly_in_g().compose_linear(c.g_star * ratio_lo, c.g_star * sp.b)
                 } else {
                     Poly::constant(0.0)
                 };
@@ -412,12 +365,7 @@ impl ModifiedPolyblob {
             if den.coeffs().iter().all(|c| *c == 0.0) {
                 den = Poly::constant(1.0);
             }
-            out.push(Piece {
-                t0: lo,
-                t1: hi,
-                num,
-                den,
-            });
+            out.push(Piece { t0: lo, t1: hi, num, den });
         }
         out
     }
@@ -429,10 +377,7 @@ impl Primitive for ModifiedPolyblob {
             return FieldSample::default();
         }
         let s = self.sample_detailed(p);
-        FieldSample {
-            value: s.value,
-            gradient: s.gradient,
-        }
+        FieldSample { value: s.value, gradient: s.gradient }
     }
 
     fn bounds(&self) -> Aabb {
@@ -446,12 +391,7 @@ impl Primitive for ModifiedPolyblob {
         let mesh = self.shape.mesh();
         Attributes::weighted_mix(
             (0..self.centres.len()).filter_map(|k| {
-                s.hits[k].map(|h| {
-                    (
-                        s.weights[k],
-                        mesh.attributes_at(h.triangle as usize, h.barycentric),
-                    )
-                })
+                s.hits[k].map(|h| (s.weights[k], mesh.attributes_at(h.triangle as usize, h.barycentric)))
             }),
             Attributes::default(),
         )
@@ -498,10 +438,7 @@ impl Primitive for RadialModifiedPolyblob {
     fn attributes(&self, p: DVec3) -> Attributes {
         let (w, _, _) = self.exact.weights(p);
         Attributes::weighted_mix(
-            self.maps
-                .iter()
-                .enumerate()
-                .map(|(k, m)| (w[k], m.attributes(p))),
+            self.maps.iter().enumerate().map(|(k, m)| (w[k], m.attributes(p))),
             Attributes::default(),
         )
     }

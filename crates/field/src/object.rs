@@ -36,12 +36,7 @@ impl ImplicitObject {
     /// An empty object with threshold `T ∈ (0, 1)`.
     pub fn new(name: impl Into<String>, threshold: f64) -> Result<Self> {
         check_threshold(threshold)?;
-        Ok(ImplicitObject {
-            name: name.into(),
-            threshold,
-            primitives: Vec::new(),
-            bounds: Aabb::EMPTY,
-        })
+        Ok(ImplicitObject { name: name.into(), threshold, primitives: Vec::new(), bounds: Aabb::EMPTY })
     }
 
     /// Adds a primitive to the blend group.
@@ -78,10 +73,7 @@ impl ImplicitObject {
 
     /// `F(P)` and its gradient.
     pub fn sample(&self, p: DVec3) -> FieldSample {
-        let mut s = FieldSample {
-            value: -self.threshold,
-            gradient: DVec3::ZERO,
-        };
+        let mut s = FieldSample { value: -self.threshold, gradient: DVec3::ZERO };
         for prim in self.primitives.iter().filter(|q| q.bounds().contains(p)) {
             let q = prim.sample(p);
             s.value += q.value;
@@ -92,33 +84,18 @@ impl ImplicitObject {
 
     /// `F(P)` only.
     pub fn value(&self, p: DVec3) -> f64 {
-        self.primitives
-            .iter()
-            .filter(|q| q.bounds().contains(p))
-            .map(|q| q.value(p))
-            .sum::<f64>()
-            - self.threshold
+        self.primitives.iter().filter(|q| q.bounds().contains(p)).map(|q| q.value(p)).sum::<f64>() - self.threshold
     }
 
     /// Attributes at `P`: the contributing primitives' attributes weighted by their values.
     pub fn attributes(&self, p: DVec3) -> Attributes {
-        let live: Vec<_> = self
-            .primitives
-            .iter()
-            .filter(|q| q.bounds().contains(p))
-            .map(|q| (q.value(p), q))
-            .collect();
+        let live: Vec<_> = self.primitives.iter().filter(|q| q.bounds().contains(p)).map(|q| (q.value(p), q)).collect();
         let fallback = live
             .first()
             .map(|(_, q)| q.attributes(p))
             .or_else(|| self.primitives.first().map(|q| q.attributes(p)))
             .unwrap_or_default();
-        Attributes::weighted_mix(
-            live.iter()
-                .filter(|(v, _)| *v > 0.0)
-                .map(|(v, q)| (*v, q.attributes(p))),
-            fallback,
-        )
+        Attributes::weighted_mix(live.iter().filter(|(v, _)| *v > 0.0).map(|(v, q)| (*v, q.attributes(p))), fallback)
     }
 
     /// First intersection of the ray `o + t d`, `t ∈ [tmin, tmax]`, with the surface `F = 0`.
@@ -132,26 +109,15 @@ impl ImplicitObject {
         let (t0, t1) = self.bounds.ray_interval(o, d, tmin, tmax)?;
         match self.exact_root(o, d, t0, t1) {
             Some(found) => found.map(|t| self.hit(o, d, t, true)),
-            None => self
-                .sampled_root(o, d, t0, t1)
-                .map(|t| self.hit(o, d, t, false)),
+            None => self.sampled_root(o, d, t0, t1).map(|t| self.hit(o, d, t, false)),
         }
     }
 
     fn hit(&self, o: DVec3, d: DVec3, t: f64, exact: bool) -> SurfaceHit {
         let point = o + d * t;
         let g = self.sample(point).gradient;
-        let normal = if g.length_squared() > 0.0 {
-            -g.normalize()
-        } else {
-            -d.normalize()
-        };
-        SurfaceHit {
-            t,
-            point,
-            normal,
-            exact,
-        }
+        let normal = if g.length_squared() > 0.0 { -g.normalize() } else { -d.normalize() };
+        SurfaceHit { t, point, normal, exact }
     }
 
     /// `Some(root)` when solved exactly, `None` when some primitive has no pieces.
@@ -212,11 +178,7 @@ impl ImplicitObject {
                 let (mut lo, mut hi) = (a, b);
                 for _ in 0..60 {
                     let m = 0.5 * (lo + hi);
-                    if self.value(o + d * m) >= 0.0 {
-                        hi = m
-                    } else {
-                        lo = m
-                    }
+                    if self.value(o + d * m) >= 0.0 { hi = m } else { lo = m }
                 }
                 return Some(hi);
             }

@@ -58,14 +58,7 @@ impl Poly {
         if self.coeffs.len() <= 1 {
             return Poly::constant(0.0);
         }
-        Poly::new(
-            self.coeffs
-                .iter()
-                .enumerate()
-                .skip(1)
-                .map(|(k, &c)| c * k as f64)
-                .collect(),
-        )
+        Poly::new(self.coeffs.iter().enumerate().skip(1).map(|(k, &c)| c * k as f64).collect())
     }
 
     /// `self + other`.
@@ -73,10 +66,7 @@ impl Poly {
         let n = self.coeffs.len().max(other.coeffs.len());
         Poly::new(
             (0..n)
-                .map(|k| {
-                    self.coeffs.get(k).copied().unwrap_or(0.0)
-                        + other.coeffs.get(k).copied().unwrap_or(0.0)
-                })
+                .map(|k| self.coeffs.get(k).copied().unwrap_or(0.0) + other.coeffs.get(k).copied().unwrap_or(0.0))
                 .collect(),
         )
     }
@@ -100,22 +90,12 @@ impl Poly {
     /// `self(a + b x)`: substitution of a linear map.
     pub fn compose_linear(&self, a: f64, b: f64) -> Poly {
         let lin = Poly::linear(a, b);
-        self.coeffs
-            .iter()
-            .rev()
-            .fold(Poly::constant(0.0), |acc, &c| {
-                acc.mul(&lin).add(&Poly::constant(c))
-            })
+        self.coeffs.iter().rev().fold(Poly::constant(0.0), |acc, &c| acc.mul(&lin).add(&Poly::constant(c)))
     }
 
     /// `self(inner(x))`: general composition.
     pub fn compose(&self, inner: &Poly) -> Poly {
-        self.coeffs
-            .iter()
-            .rev()
-            .fold(Poly::constant(0.0), |acc, &c| {
-                acc.mul(inner).add(&Poly::constant(c))
-            })
+        self.coeffs.iter().rev().fold(Poly::constant(0.0), |acc, &c| acc.mul(inner).add(&Poly::constant(c)))
     }
 
     /// `self(x + shift)`: the same polynomial expressed around a new origin.
@@ -132,7 +112,7 @@ impl Poly {
     /// are reported when the touching value is zero to rounding.
     pub fn roots_in(&self, lo: f64, hi: f64) -> Vec<f64> {
         let mut out = Vec::new();
-        if !(lo <= hi) || !lo.is_finite() || !hi.is_finite() {
+        if lo > hi || !lo.is_finite() || !hi.is_finite() {
             return out;
         }
         self.collect_roots(lo, hi, &mut out);

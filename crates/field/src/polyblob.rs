@@ -41,12 +41,7 @@ impl Polyblob {
     pub fn new(volume: TriMesh, centre: DVec3, density: Density) -> Result<Self> {
         volume.check_star_shaped(centre, 0)?;
         let bounds = volume.bounds();
-        Ok(Polyblob {
-            shape: Arc::new(RadialMesh::new(volume)),
-            centre,
-            density,
-            bounds,
-        })
+        Ok(Polyblob { shape: Arc::new(RadialMesh::new(volume)), centre, density, bounds })
     }
 
     /// The bounding volume `V`.
@@ -82,13 +77,7 @@ impl Polyblob {
             let (v, d) = self.density.value_and_derivative(g);
             (v, h.gradient * d)
         };
-        PolyblobSample {
-            value,
-            gradient,
-            g,
-            triangle: h.triangle,
-            barycentric: h.barycentric,
-        }
+        PolyblobSample { value, gradient, g, triangle: h.triangle, barycentric: h.barycentric }
     }
 }
 
@@ -98,10 +87,7 @@ impl Primitive for Polyblob {
             return FieldSample::default();
         }
         let s = self.sample_detailed(p);
-        FieldSample {
-            value: s.value,
-            gradient: s.gradient,
-        }
+        FieldSample { value: s.value, gradient: s.gradient }
     }
 
     fn bounds(&self) -> Aabb {
@@ -110,9 +96,7 @@ impl Primitive for Polyblob {
 
     fn attributes(&self, p: DVec3) -> Attributes {
         let s = self.sample_detailed(p);
-        self.shape
-            .mesh()
-            .attributes_at(s.triangle as usize, s.barycentric)
+        self.shape.mesh().attributes_at(s.triangle as usize, s.barycentric)
     }
 
     fn ray_pieces(&self, o: DVec3, d: DVec3, t0: f64, t1: f64) -> Option<Vec<Piece>> {
@@ -140,17 +124,10 @@ pub(crate) struct Span {
 /// `s`: the ray stays in a triangle's cone (three planes through `s` and the edges) until it
 /// crosses one of them, so each span end is found exactly, and the next triangle is the
 /// neighbour across that edge.
-pub(crate) fn defining_spans(
-    shape: &RadialMesh,
-    s: DVec3,
-    o: DVec3,
-    d: DVec3,
-    t0: f64,
-    t1: f64,
-) -> Vec<Span> {
+pub(crate) fn defining_spans(shape: &RadialMesh, s: DVec3, o: DVec3, d: DVec3, t0: f64, t1: f64) -> Vec<Span> {
     let mesh = shape.mesh();
     let mut out = Vec::new();
-    if !(t0 < t1) {
+    if t0 >= t1 || t0.is_nan() || t1.is_nan() {
         return out;
     }
     let scale = (t1 - t0).max(1e-12);
@@ -182,12 +159,7 @@ pub(crate) fn defining_spans(
             }
         }
         let end = exit.0.min(t1);
-        out.push(Span {
-            t0: t,
-            t1: end,
-            a,
-            b,
-        });
+        out.push(Span { t0: t, t1: end, a, b });
         if end >= t1 {
             break;
         }
@@ -205,17 +177,8 @@ pub(crate) fn defining_spans(
 /// Pushes the polynomial pieces of `f(ratio)` for one span, cutting where `ratio` crosses
 /// `limit` (beyond it the value is 0). `make(a, b)` builds the polynomial in `τ` for
 /// `ratio(τ) = a + b τ`.
-pub(crate) fn push_clamped(
-    out: &mut Vec<Piece>,
-    sp: Span,
-    limit: f64,
-    make: impl Fn(f64, f64) -> Poly,
-) {
-    let cut = if sp.b != 0.0 {
-        sp.t0 + (limit - sp.a) / sp.b
-    } else {
-        f64::NAN
-    };
+pub(crate) fn push_clamped(out: &mut Vec<Piece>, sp: Span, limit: f64, make: impl Fn(f64, f64) -> Poly) {
+    let cut = if sp.b != 0.0 { sp.t0 + (limit - sp.a) / sp.b } else { f64::NAN };
     let inside_at = |t: f64| sp.a + sp.b * (t - sp.t0) < limit;
     let mut bounds = vec![sp.t0];
     if cut > sp.t0 && cut < sp.t1 {
@@ -224,11 +187,8 @@ pub(crate) fn push_clamped(
     bounds.push(sp.t1);
     for w in bounds.windows(2) {
         let (lo, hi) = (w[0], w[1]);
-        let poly = if inside_at(0.5 * (lo + hi)) {
-            make(sp.a + sp.b * (lo - sp.t0), sp.b)
-        } else {
-            Poly::constant(0.0)
-        };
+        let poly =
+            if inside_at(0.5 * (lo + hi)) { make(sp.a + sp.b * (lo - sp.t0), sp.b) } else { Poly::constant(0.0) };
         out.push(Piece::polynomial(lo, hi, poly));
     }
 }

@@ -31,12 +31,7 @@ pub struct Piece {
 impl Piece {
     /// A polynomial piece.
     pub fn polynomial(t0: f64, t1: f64, num: Poly) -> Self {
-        Piece {
-            t0,
-            t1,
-            num,
-            den: Poly::constant(1.0),
-        }
+        Piece { t0, t1, num, den: Poly::constant(1.0) }
     }
 
     /// Value at ray parameter `t`.

@@ -48,32 +48,13 @@ impl RadialMesh {
         let tris: Vec<Triangle> = (0..mesh.triangles().len())
             .map(|t| {
                 let [a, b, c] = mesh.corners(t).map(|p| p.as_vec3().into());
-                Triangle {
-                    v0: a,
-                    v1: b,
-                    v2: c,
-                }
+                Triangle { v0: a, v1: b, v2: c }
             })
             .collect();
-        let bvh = build_cwbvh_from_tris(
-            &tris,
-            BvhBuildParams::medium_build(),
-            &mut Duration::default(),
-        );
-        let bvh_tris = bvh
-            .primitive_indices
-            .iter()
-            .map(|&i| tris[i as usize])
-            .collect();
-        let normals = (0..mesh.triangles().len())
-            .map(|t| mesh.face_normal(t).normalize())
-            .collect();
-        RadialMesh {
-            mesh,
-            bvh,
-            bvh_tris,
-            normals,
-        }
+        let bvh = build_cwbvh_from_tris(&tris, BvhBuildParams::medium_build(), &mut Duration::default());
+        let bvh_tris = bvh.primitive_indices.iter().map(|&i| tris[i as usize]).collect();
+        let normals = (0..mesh.triangles().len()).map(|t| mesh.face_normal(t).normalize()).collect();
+        RadialMesh { mesh, bvh, bvh_tris, normals }
     }
 
     /// The underlying mesh.
@@ -84,14 +65,8 @@ impl RadialMesh {
     /// Radial query from `s` through `p`, using the BVH.
     pub fn query(&self, s: DVec3, p: DVec3) -> RadialHit {
         let dir = p - s;
-        let dir = if dir.length_squared() > 0.0 {
-            dir
-        } else {
-            DVec3::Y
-        };
-        let t = self
-            .cast(s, dir)
-            .unwrap_or_else(|| self.brute_force_triangle(s, dir));
+        let dir = if dir.length_squared() > 0.0 { dir } else { DVec3::Y };
+        let t = self.cast(s, dir).unwrap_or_else(|| self.brute_force_triangle(s, dir));
         let t = self.refine(s, dir, t);
         self.hit_on(s, p, dir, t)
     }
@@ -99,11 +74,7 @@ impl RadialMesh {
     /// The same query by testing every triangle (the baseline the BVH is measured against).
     pub fn query_brute_force(&self, s: DVec3, p: DVec3) -> RadialHit {
         let dir = p - s;
-        let dir = if dir.length_squared() > 0.0 {
-            dir
-        } else {
-            DVec3::Y
-        };
+        let dir = if dir.length_squared() > 0.0 { dir } else { DVec3::Y };
         let t = self.brute_force_triangle(s, dir);
         self.hit_on(s, p, dir, t)
     }
@@ -115,12 +86,7 @@ impl RadialMesh {
         let ratio = n.dot(p - s) / denom;
         let gradient = n / denom;
         let bary = barycentric_of_ray(s, dir, a, b, c);
-        RadialHit {
-            ratio,
-            gradient,
-            triangle: t as u32,
-            barycentric: bary.map(|w| w.clamp(0.0, 1.0)),
-        }
+        RadialHit { ratio, gradient, triangle: t as u32, barycentric: bary.map(|w| w.clamp(0.0, 1.0)) }
     }
 
     /// BVH closest hit with a tolerant `f32` triangle test (never misses across edges).
@@ -128,9 +94,7 @@ impl RadialMesh {
         let d = dir.normalize();
         let ray = Ray::new(s.as_vec3().into(), d.as_vec3().into(), 0.0, f32::INFINITY);
         let mut hit = RayHit::none();
-        let found = self.bvh.ray_traverse(ray, &mut hit, |ray, id| {
-            tolerant_intersect(&self.bvh_tris[id], ray)
-        });
+        let found = self.bvh.ray_traverse(ray, &mut hit, |ray, id| tolerant_intersect(&self.bvh_tris[id], ray));
         found.then(|| self.bvh.primitive_indices[hit.primitive_id as usize] as usize)
     }
 
@@ -142,10 +106,7 @@ impl RadialMesh {
             let (k, min) = w
                 .iter()
                 .enumerate()
-                .fold(
-                    (0, f64::INFINITY),
-                    |(bk, bm), (k, &v)| if v < bm { (k, v) } else { (bk, bm) },
-                );
+                .fold((0, f64::INFINITY), |(bk, bm), (k, &v)| if v < bm { (k, v) } else { (bk, bm) });
             if min >= -1e-12 {
                 return t;
             }
@@ -210,9 +171,5 @@ fn tolerant_intersect(tri: &Triangle, ray: &Ray) -> f32 {
         return f32::INFINITY;
     }
     let t = e2.dot(qv) * inv;
-    if t > ray.tmin && t < ray.tmax {
-        t
-    } else {
-        f32::INFINITY
-    }
+    if t > ray.tmin && t < ray.tmax { t } else { f32::INFINITY }
 }

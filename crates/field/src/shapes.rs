@@ -72,21 +72,13 @@ pub fn icosphere_topology(subdivisions: u32) -> (Vec<DVec3>, Vec<[u32; 3]>) {
 
 /// A closed mesh star-shaped from `centre`: each icosphere direction `ω` is placed at
 /// `centre + radius(ω) · ω`. UVs are spherical coordinates of `ω`.
-pub fn radial_mesh(
-    name: &str,
-    centre: DVec3,
-    subdivisions: u32,
-    radius: impl Fn(DVec3) -> f64,
-) -> Result<TriMesh> {
+pub fn radial_mesh(name: &str, centre: DVec3, subdivisions: u32, radius: impl Fn(DVec3) -> f64) -> Result<TriMesh> {
     let (dirs, tris) = icosphere_topology(subdivisions);
     let positions = dirs.iter().map(|&d| centre + d * radius(d)).collect();
     let attributes = dirs
         .iter()
         .map(|d| Attributes {
-            uv: DVec2::new(
-                0.5 + d.z.atan2(d.x) / std::f64::consts::TAU,
-                0.5 - d.y.asin() / std::f64::consts::PI,
-            ),
+            uv: DVec2::new(0.5 + d.z.atan2(d.x) / std::f64::consts::TAU, 0.5 - d.y.asin() / std::f64::consts::PI),
             ..Default::default()
         })
         .collect();

@@ -2,13 +2,18 @@
 
 use glam::{DQuat, DVec3};
 use vistel_field::{
-    BlendCentre, CurveOffset, Density, FieldError, ImplicitObject, ModifiedPolyblob, PointOffset, Polyblob, SegmentOffset,
-    Superellipsoid, TriMesh, shapes,
+    BlendCentre, CurveOffset, Density, FieldError, ImplicitObject, ModifiedPolyblob, PointOffset, Polyblob,
+    SegmentOffset, Superellipsoid, TriMesh, shapes,
 };
 
 fn tet() -> (Vec<DVec3>, Vec<[u32; 3]>) {
     (
-        vec![DVec3::new(1.0, 1.0, 1.0), DVec3::new(1.0, -1.0, -1.0), DVec3::new(-1.0, 1.0, -1.0), DVec3::new(-1.0, -1.0, 1.0)],
+        vec![
+            DVec3::new(1.0, 1.0, 1.0),
+            DVec3::new(1.0, -1.0, -1.0),
+            DVec3::new(-1.0, 1.0, -1.0),
+            DVec3::new(-1.0, -1.0, 1.0),
+        ],
         vec![[0, 1, 2], [0, 3, 1], [0, 2, 3], [1, 3, 2]],
     )
 }
@@ -99,7 +104,10 @@ fn centre_outside_and_non_star_shaped_volumes_are_refused() {
         BlendCentre { position: DVec3::new(0.6, 0.3, 0.0), density: Density::Wyvill },
     ];
     let e = ModifiedPolyblob::new(spiky, &c, 0.5, 0.1).unwrap_err();
-    assert!(matches!(e, FieldError::NotStarShaped { index: 1, .. } | FieldError::CentreOutside { index: 1, .. }), "{e}");
+    assert!(
+        matches!(e, FieldError::NotStarShaped { index: 1, .. } | FieldError::CentreOutside { index: 1, .. }),
+        "{e}"
+    );
 }
 
 #[test]
@@ -134,8 +142,21 @@ fn bad_analytic_parameters_are_refused() {
     assert!(CurveOffset::new(&[DVec3::ZERO], 4, 0.1, Density::Wyvill, a).is_err());
     assert!(CurveOffset::new(&[DVec3::ZERO, DVec3::ZERO], 4, 0.1, Density::Wyvill, a).is_err());
     assert!(Superellipsoid::new(DVec3::ZERO, DQuat::IDENTITY, DVec3::ONE, (3.0, 1.0), Density::Wyvill, a).is_err());
-    assert!(Superellipsoid::new(DVec3::ZERO, DQuat::from_xyzw(0.0, 0.0, 0.0, 0.0), DVec3::ONE, (1.0, 1.0), Density::Wyvill, a).is_err());
-    assert!(Superellipsoid::new(DVec3::ZERO, DQuat::IDENTITY, DVec3::new(1.0, -1.0, 1.0), (1.0, 1.0), Density::Wyvill, a).is_err());
+    assert!(
+        Superellipsoid::new(
+            DVec3::ZERO,
+            DQuat::from_xyzw(0.0, 0.0, 0.0, 0.0),
+            DVec3::ONE,
+            (1.0, 1.0),
+            Density::Wyvill,
+            a
+        )
+        .is_err()
+    );
+    assert!(
+        Superellipsoid::new(DVec3::ZERO, DQuat::IDENTITY, DVec3::new(1.0, -1.0, 1.0), (1.0, 1.0), Density::Wyvill, a)
+            .is_err()
+    );
 }
 
 #[test]
@@ -145,7 +166,10 @@ fn evaluation_at_nan_points_does_not_panic() {
     let nan = DVec3::splat(f64::NAN);
     let _ = vistel_field::Primitive::sample(&b, nan);
     let _ = b.sample_detailed(nan);
-    let c = [BlendCentre { position: DVec3::ZERO, density: Density::Wyvill }, BlendCentre { position: DVec3::X * 0.2, density: Density::Quartic }];
+    let c = [
+        BlendCentre { position: DVec3::ZERO, density: Density::Wyvill },
+        BlendCentre { position: DVec3::X * 0.2, density: Density::Quartic },
+    ];
     let mp = ModifiedPolyblob::new(m, &c, 0.5, 0.1).expect("valid");
     let _ = mp.sample_detailed(nan);
     let _ = vistel_field::Primitive::attributes(&mp, nan);

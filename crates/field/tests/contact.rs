@@ -81,7 +81,11 @@ fn deformed_field_is_c1_at_the_region_borders() {
         for eps in [1e-6, 1e-7] {
             let (l, r) = (set.deformed(0, p - dir * eps), set.deformed(0, p + dir * eps));
             assert!((l.value - r.value).abs() < 10.0 * eps, "value jump at level {x}");
-            assert!((l.gradient - r.gradient).length() < 1e-4, "gradient jump {} at level {x}", (l.gradient - r.gradient).length());
+            assert!(
+                (l.gradient - r.gradient).length() < 1e-4,
+                "gradient jump {} at level {x}",
+                (l.gradient - r.gradient).length()
+            );
         }
     }
     // And the law itself is C¹ in x.
@@ -143,7 +147,9 @@ fn contact_works_between_polyblob_objects() {
     let mut s = ObjectSet::new();
     let ball = |c: DVec3| {
         let mesh = bumpy(c, &[(DVec3::Y, 0.2)], 3);
-        ImplicitObject::new("ball", T).expect("T").with(Arc::new(Polyblob::new(mesh, c, Density::Quartic).expect("valid")))
+        ImplicitObject::new("ball", T)
+            .expect("T")
+            .with(Arc::new(Polyblob::new(mesh, c, Density::Quartic).expect("valid")))
     };
     let a = s.add(ball(DVec3::new(-0.3, 0.0, 0.0)));
     let b = s.add(ball(DVec3::new(0.3, 0.0, 0.0)));

@@ -37,12 +37,21 @@ fn surface_error_by_resolution_is_reported_and_the_default_is_under_half_a_perce
     let mut worst = 0.0f64;
     for (name, blob) in [
         ("forearm limb (5120 tris)", arm()),
-        ("bumpy blob (1280 tris)", Polyblob::new(bumpy(DVec3::ZERO, &[(DVec3::X, 0.3), (DVec3::Y, -0.2)], 3), DVec3::ZERO, Density::Wyvill).expect("valid")),
+        (
+            "bumpy blob (1280 tris)",
+            Polyblob::new(bumpy(DVec3::ZERO, &[(DVec3::X, 0.3), (DVec3::Y, -0.2)], 3), DVec3::ZERO, Density::Wyvill)
+                .expect("valid"),
+        ),
     ] {
         for res in [8, 16, 24, 32, 48, 64] {
             let map = blob.radial_form(res);
             let (max, mean) = surface_error(&blob, &map, &mut Rng(41), 4000);
-            table.push(format!("{name:26} N={res:3}  {:7} KiB  max {:.4}%  mean {:.5}%", map.byte_size() / 1024, 100.0 * max, 100.0 * mean));
+            table.push(format!(
+                "{name:26} N={res:3}  {:7} KiB  max {:.4}%  mean {:.5}%",
+                map.byte_size() / 1024,
+                100.0 * max,
+                100.0 * mean
+            ));
             if res == DEFAULT_RESOLUTION {
                 worst = worst.max(max);
             }

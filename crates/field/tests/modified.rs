@@ -38,25 +38,13 @@ prop_compose! {
     }
 }
 
-fn build(
-    bumps: &[(DVec3, f64)],
-    centres: &[BlendCentre],
-    t: f64,
-    r: f64,
-) -> Option<ModifiedPolyblob> {
+fn build(bumps: &[(DVec3, f64)], centres: &[BlendCentre], t: f64, r: f64) -> Option<ModifiedPolyblob> {
     let mesh = bumpy(DVec3::ZERO, bumps, 3);
     // Centres too close to each other are refused by construction; skip those draws.
-    if centres.iter().enumerate().any(|(i, a)| {
-        centres[..i]
-            .iter()
-            .any(|b| (a.position - b.position).length() < 0.05)
-    }) {
+    if centres.iter().enumerate().any(|(i, a)| centres[..i].iter().any(|b| (a.position - b.position).length() < 0.05)) {
         return None;
     }
-    Some(
-        ModifiedPolyblob::new(mesh, centres, t, r)
-            .expect("random bumpy meshes are star-shaped from central points"),
-    )
+    Some(ModifiedPolyblob::new(mesh, centres, t, r).expect("random bumpy meshes are star-shaped from central points"))
 }
 
 /// Samples points on the bisector plane of centres 0 and 1 that lie inside the mesh box.
@@ -65,9 +53,7 @@ fn bisector_points(m: &ModifiedPolyblob, rng: &mut Rng, count: usize) -> Vec<(DV
     let n = (c[0] - c[1]).normalize();
     let mid = 0.5 * (c[0] + c[1]);
     let (u, v) = n.any_orthonormal_pair();
-    (0..count)
-        .map(|_| (mid + u * rng.range(-1.3, 1.3) + v * rng.range(-1.3, 1.3), n))
-        .collect()
+    (0..count).map(|_| (mid + u * rng.range(-1.3, 1.3) + v * rng.range(-1.3, 1.3), n)).collect()
 }
 
 proptest! {
@@ -134,14 +120,8 @@ fn without_blend_width_the_nearest_centre_rule_jumps() {
     // Proves the continuity test can fail: R = 0 with two different densities.
     let mesh = bumpy(DVec3::ZERO, &[(DVec3::X, 0.2)], 3);
     let centres = [
-        BlendCentre {
-            position: DVec3::new(-0.3, 0.0, 0.0),
-            density: Density::Wyvill,
-        },
-        BlendCentre {
-            position: DVec3::new(0.3, 0.0, 0.0),
-            density: Density::shaped(2.0).expect("c"),
-        },
+        BlendCentre { position: DVec3::new(-0.3, 0.0, 0.0), density: Density::Wyvill },
+        BlendCentre { position: DVec3::new(0.3, 0.0, 0.0), density: Density::shaped(2.0).expect("c") },
     ];
     let m = ModifiedPolyblob::new(mesh.clone(), &centres, 0.5, 0.0).expect("valid");
     let p = DVec3::new(0.0, 0.45, 0.2);
@@ -159,34 +139,15 @@ fn thumb_and_forefinger_centres_blend_differently() {
     let soft = Density::shaped(-1.0).expect("c");
     let stiff = Density::shaped(2.0).expect("c");
     let c = [
-        BlendCentre {
-            position: DVec3::new(-0.5, 0.0, 0.0),
-            density: soft,
-        },
-        BlendCentre {
-            position: DVec3::new(0.5, 0.0, 0.0),
-            density: stiff,
-        },
+        BlendCentre { position: DVec3::new(-0.5, 0.0, 0.0), density: soft },
+        BlendCentre { position: DVec3::new(0.5, 0.0, 0.0), density: stiff },
     ];
     let m = ModifiedPolyblob::new(mesh, &c, 0.5, 0.1).expect("valid");
     // Just outside W, on either side along X: the soft side keeps more field.
-    let r_left = m
-        .shape()
-        .positions()
-        .iter()
-        .map(|p| -p.x)
-        .fold(0.0, f64::max);
-    let r_right = m
-        .shape()
-        .positions()
-        .iter()
-        .map(|p| p.x)
-        .fold(0.0, f64::max);
+    let r_left = m.shape().positions().iter().map(|p| -p.x).fold(0.0, f64::max);
+    let r_right = m.shape().positions().iter().map(|p| p.x).fold(0.0, f64::max);
     let left = m.value(DVec3::new(-r_left * 1.05, 0.0, 0.0));
     let right = m.value(DVec3::new(r_right * 1.05, 0.0, 0.0));
-    assert!(
-        left > 0.0 && right >= 0.0 && left != right,
-        "left {left}, right {right}"
-    );
+    assert!(left > 0.0 && right >= 0.0 && left != right, "left {left}, right {right}");
     assert!(m.volume_scale(0) != m.volume_scale(1));
 }

@@ -6,15 +6,8 @@ use glam::{DVec2, DVec3};
 use vistel_field::{Attributes, Density, Polyblob, Primitive, TriMesh, shapes};
 
 fn blob() -> Polyblob {
-    let mesh = bumpy(
-        DVec3::new(0.1, -0.2, 0.3),
-        &[
-            (DVec3::X, 0.3),
-            (DVec3::new(1.0, 1.0, 0.0), -0.2),
-            (DVec3::Z, 0.15),
-        ],
-        3,
-    );
+    let mesh =
+        bumpy(DVec3::new(0.1, -0.2, 0.3), &[(DVec3::X, 0.3), (DVec3::new(1.0, 1.0, 0.0), -0.2), (DVec3::Z, 0.15)], 3);
     Polyblob::new(mesh, DVec3::new(0.15, -0.1, 0.25), Density::Wyvill).expect("valid polyblob")
 }
 
@@ -68,12 +61,7 @@ fn bvh_and_brute_force_agree() {
     for _ in 0..3000 {
         let p = bx.min + (bx.max - bx.min) * rng.vec(0.0, 1.0);
         let (fast, slow) = (b.sample_detailed(p), b.sample_brute_force(p));
-        assert!(
-            (fast.value - slow.value).abs() < 1e-9,
-            "{p}: {} vs {}",
-            fast.value,
-            slow.value
-        );
+        assert!((fast.value - slow.value).abs() < 1e-9, "{p}: {} vs {}", fast.value, slow.value);
         assert!((fast.g - slow.g).abs() < 1e-9);
     }
 }
@@ -92,11 +80,7 @@ fn analytic_gradient_matches_finite_differences() {
             continue;
         }
         let fd = fd_gradient(|x| b.value(x), p, 1e-7);
-        assert!(
-            (fd - s.gradient).length() <= 1e-5 * (1.0 + s.gradient.length()),
-            "{p}: {fd} vs {}",
-            s.gradient
-        );
+        assert!((fd - s.gradient).length() <= 1e-5 * (1.0 + s.gradient.length()), "{p}: {fd} vs {}", s.gradient);
         checked += 1;
     }
     assert!(checked > 500, "too few interior points checked: {checked}");

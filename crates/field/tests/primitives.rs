@@ -5,22 +5,38 @@ use common::*;
 use glam::{DQuat, DVec3, DVec4};
 use std::sync::Arc;
 use vistel_field::{
-    Attributes, CurveOffset, Density, DirectionalBlend, ImplicitObject, PointOffset, Polyblob, Primitive, SegmentOffset,
-    Superellipsoid, TriMesh, shapes,
+    Attributes, CurveOffset, Density, DirectionalBlend, ImplicitObject, PointOffset, Polyblob, Primitive,
+    SegmentOffset, Superellipsoid, TriMesh, shapes,
 };
 
 fn analytic() -> Vec<Arc<dyn Primitive>> {
     let a = Attributes::default();
     vec![
         Arc::new(PointOffset::new(DVec3::new(0.1, 0.2, 0.3), 0.8, Density::Wyvill, a).expect("valid")),
-        Arc::new(SegmentOffset::new(DVec3::new(-0.5, 0.0, 0.0), DVec3::new(0.5, 0.2, 0.1), 0.3, Density::Quartic, a).expect("valid")),
         Arc::new(
-            CurveOffset::new(&[DVec3::ZERO, DVec3::new(0.3, 0.2, 0.0), DVec3::new(0.6, 0.1, 0.2), DVec3::new(0.9, 0.0, 0.0)], 8, 0.05, Density::Wyvill, a)
+            SegmentOffset::new(DVec3::new(-0.5, 0.0, 0.0), DVec3::new(0.5, 0.2, 0.1), 0.3, Density::Quartic, a)
                 .expect("valid"),
         ),
         Arc::new(
-            Superellipsoid::new(DVec3::ZERO, DQuat::from_rotation_y(0.4), DVec3::new(0.6, 0.4, 0.3), (0.6, 1.3), Density::shaped(0.5).expect("c"), a)
-                .expect("valid"),
+            CurveOffset::new(
+                &[DVec3::ZERO, DVec3::new(0.3, 0.2, 0.0), DVec3::new(0.6, 0.1, 0.2), DVec3::new(0.9, 0.0, 0.0)],
+                8,
+                0.05,
+                Density::Wyvill,
+                a,
+            )
+            .expect("valid"),
+        ),
+        Arc::new(
+            Superellipsoid::new(
+                DVec3::ZERO,
+                DQuat::from_rotation_y(0.4),
+                DVec3::new(0.6, 0.4, 0.3),
+                (0.6, 1.3),
+                Density::shaped(0.5).expect("c"),
+                a,
+            )
+            .expect("valid"),
         ),
     ]
 }
@@ -45,7 +61,11 @@ fn analytic_gradients_match_finite_differences_and_values_vanish_outside_bounds(
             inside += 1;
             let h = 1e-7 * b.diagonal();
             let fd = fd_gradient(|x| prim.value(x), p, h);
-            assert!((fd - s.gradient).length() <= 2e-4 * (1.0 + s.gradient.length()), "{prim:?} at {p}: {fd} vs {}", s.gradient);
+            assert!(
+                (fd - s.gradient).length() <= 2e-4 * (1.0 + s.gradient.length()),
+                "{prim:?} at {p}: {fd} vs {}",
+                s.gradient
+            );
         }
         assert!(inside > 50, "{prim:?}: only {inside} interior samples");
     }
@@ -55,13 +75,32 @@ fn analytic_gradients_match_finite_differences_and_values_vanish_outside_bounds(
 fn offset_isosurfaces_sit_at_the_offset_distance() {
     let t = 0.5;
     let r = 0.3 * Density::Quartic.inverse(t);
-    let seg = SegmentOffset::new(DVec3::new(-0.5, 0.0, 0.0), DVec3::new(0.5, 0.0, 0.0), 0.3, Density::Quartic, Default::default()).expect("valid");
+    let seg = SegmentOffset::new(
+        DVec3::new(-0.5, 0.0, 0.0),
+        DVec3::new(0.5, 0.0, 0.0),
+        0.3,
+        Density::Quartic,
+        Default::default(),
+    )
+    .expect("valid");
     for x in [-0.6f64, -0.2, 0.0, 0.4, 0.55] {
-        let p = if x.abs() <= 0.5 { DVec3::new(x, r, 0.0) } else { DVec3::new(x.signum() * 0.5, 0.0, 0.0) + DVec3::new(x.signum(), 0.0, 0.0) * r };
+        let p = if x.abs() <= 0.5 {
+            DVec3::new(x, r, 0.0)
+        } else {
+            DVec3::new(x.signum() * 0.5, 0.0, 0.0) + DVec3::new(x.signum(), 0.0, 0.0) * r
+        };
         assert!((seg.value(p) - t).abs() < 1e-12, "at {p}: {}", seg.value(p));
     }
     // A unit superellipsoid with e1 = e2 = 1 is the ellipsoid.
-    let se = Superellipsoid::new(DVec3::ZERO, DQuat::IDENTITY, DVec3::new(1.0, 2.0, 3.0), (1.0, 1.0), Density::Wyvill, Default::default()).expect("valid");
+    let se = Superellipsoid::new(
+        DVec3::ZERO,
+        DQuat::IDENTITY,
+        DVec3::new(1.0, 2.0, 3.0),
+        (1.0, 1.0),
+        Density::Wyvill,
+        Default::default(),
+    )
+    .expect("valid");
     let k = Density::Wyvill.inverse(t);
     for d in [DVec3::X, DVec3::Y, DVec3::Z, DVec3::new(1.0, 1.0, 1.0).normalize()] {
         let p = d / (d / DVec3::new(1.0, 2.0, 3.0)).length() * k;
@@ -113,7 +152,8 @@ fn elbow() -> DirectionalBlend {
         let k = Density::Wyvill.inverse(0.5);
         let c = DVec3::new(0.0, 0.3, 0.0);
         let pos: Vec<DVec3> = base.positions().iter().map(|&p| rot * (c + (p - c) / k)).collect();
-        let attrs: Vec<Attributes> = pos.iter().map(|&p| Attributes { blend: side(p, inner), ..Default::default() }).collect();
+        let attrs: Vec<Attributes> =
+            pos.iter().map(|&p| Attributes { blend: side(p, inner), ..Default::default() }).collect();
         let mesh = TriMesh::with_attributes(name, pos, base.triangles().to_vec(), attrs).expect("valid");
         Polyblob::new(mesh, rot * DVec3::new(0.0, 0.3, 0.0), Density::Wyvill).expect("star-shaped")
     };

@@ -89,11 +89,21 @@ fn modified_polyblob_rays_match_dense_bisection() {
 
 #[test]
 fn blended_object_of_polyblobs_and_offsets_is_solved_exactly() {
-    let a = Polyblob::new(bumpy(DVec3::new(-0.5, 0.0, 0.0), &[(DVec3::Y, 0.2)], 3), DVec3::new(-0.5, 0.0, 0.0), Density::Wyvill)
-        .expect("valid");
+    let a = Polyblob::new(
+        bumpy(DVec3::new(-0.5, 0.0, 0.0), &[(DVec3::Y, 0.2)], 3),
+        DVec3::new(-0.5, 0.0, 0.0),
+        Density::Wyvill,
+    )
+    .expect("valid");
     let b = PointOffset::new(DVec3::new(0.6, 0.0, 0.0), 0.9, Density::Quartic, Default::default()).expect("valid");
-    let c = SegmentOffset::new(DVec3::new(0.0, -0.8, 0.0), DVec3::new(0.0, 0.8, 0.3), 0.4, Density::Wyvill, Default::default())
-        .expect("valid");
+    let c = SegmentOffset::new(
+        DVec3::new(0.0, -0.8, 0.0),
+        DVec3::new(0.0, 0.8, 0.3),
+        0.4,
+        Density::Wyvill,
+        Default::default(),
+    )
+    .expect("valid");
     let o = ImplicitObject::new("blend", 0.5).expect("T").with(Arc::new(a)).with(Arc::new(b)).with(Arc::new(c));
     let (hits, exact) = check_object(&o, 13, 200);
     assert!(hits > 60);
@@ -102,8 +112,15 @@ fn blended_object_of_polyblobs_and_offsets_is_solved_exactly() {
 
 #[test]
 fn objects_without_polynomial_pieces_fall_back_to_sampling() {
-    let s = Superellipsoid::new(DVec3::ZERO, glam::DQuat::IDENTITY, DVec3::new(1.0, 0.6, 0.8), (0.5, 1.0), Density::Wyvill, Default::default())
-        .expect("valid");
+    let s = Superellipsoid::new(
+        DVec3::ZERO,
+        glam::DQuat::IDENTITY,
+        DVec3::new(1.0, 0.6, 0.8),
+        (0.5, 1.0),
+        Density::Wyvill,
+        Default::default(),
+    )
+    .expect("valid");
     let o = ImplicitObject::new("super", 0.5).expect("T").with(Arc::new(s));
     let (hits, exact) = check_object(&o, 14, 100);
     assert!(hits > 30);

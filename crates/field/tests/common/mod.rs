@@ -7,10 +7,7 @@ use vistel_field::{TriMesh, shapes};
 /// A bumpy closed mesh star-shaped from `centre`: radius `1 + Σ aᵢ (ω·dᵢ)²` style bumps.
 pub fn bumpy(centre: DVec3, bumps: &[(DVec3, f64)], subdiv: u32) -> TriMesh {
     shapes::radial_mesh("bumpy", centre, subdiv, |w| {
-        1.0 + bumps
-            .iter()
-            .map(|(d, a)| a * w.dot(d.normalize()).powi(2))
-            .sum::<f64>()
+        1.0 + bumps.iter().map(|(d, a)| a * w.dot(d.normalize()).powi(2)).sum::<f64>()
     })
     .expect("radial meshes are valid")
 }
@@ -44,8 +41,7 @@ impl Rng {
 
 /// A random point on the surface of `mesh` (uniform triangle, uniform barycentric).
 pub fn point_on(mesh: &TriMesh, rng: &mut Rng) -> DVec3 {
-    let t =
-        ((rng.next_f64() * mesh.triangles().len() as f64) as usize).min(mesh.triangles().len() - 1);
+    let t = ((rng.next_f64() * mesh.triangles().len() as f64) as usize).min(mesh.triangles().len() - 1);
     let [a, b, c] = mesh.corners(t);
     let (mut u, mut v) = (rng.next_f64(), rng.next_f64());
     if u + v > 1.0 {

@@ -1,0 +1,11 @@
+#!/usr/bin/env bash
+# Quick start, command 2: the whole test suite (what CI runs).
+# Installs missing system packages first; then builds once and runs every test.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+scripts/ensure-deps.sh
+export PATH="$HOME/.cargo/bin:$PATH"
+if [ ! -d ../shared/assets ]; then
+  echo "note: ../shared/assets is missing; tests that read its models will fail and say so" >&2
+fi
+cargo test --workspace --locked "$@"

@@ -1,0 +1,117 @@
+//! The field-core demo: an exact ray trace of a blended arm (paper §4 and Fig. 9).
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use glam::{DQuat, DVec3, DVec4};
+use rayon::prelude::*;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
+use vistel_field::{Attributes, BlendCentre, Density, ImplicitObject, ModifiedPolyblob, PointOffset, TriMesh, shapes};
+
+/// Options of `vistel demo`.
+#[derive(Debug, Args)]
+pub struct DemoArgs {
+    /// Output PNG file.
+    #[arg(long, default_value = "vistel-demo.png")]
+    pub out: PathBuf,
+    /// Image size as WxH.
+    #[arg(long, default_value = "480x360", value_parser = crate::parse_size)]
+    pub size: (u32, u32),
+    /// Elbow flexion in degrees (0 = straight arm, at most 150).
+    #[arg(long, default_value_t = 100.0)]
+    pub flex: f64,
+}
+
+const THRESHOLD: f64 = 0.5;
+
+/// A limb of `length` and radius `r` from `from` along `dir`, coloured `color`, as a modified
+/// polyblob with centres at a quarter and three quarters of its length.
+fn limb(name: &str, from: DVec3, dir: DVec3, length: f64, r: f64, color: DVec4) -> Result<ModifiedPolyblob> {
+    let base = shapes::limb(name, length, r, 4)?;
+    let rot = DQuat::from_rotation_arc(DVec3::Y, dir.normalize());
+    let pos: Vec<DVec3> = base.positions().iter().map(|&p| from + rot * p).collect();
+    let attrs: Vec<Attributes> = base.attributes().iter().map(|a| Attributes { color, ..*a }).collect();
+    let w = TriMesh::with_attributes(name, pos, base.triangles().to_vec(), attrs)?;
+    let centres =
+        [0.25, 0.75].map(|k| BlendCentre { position: from + dir.normalize() * (k * length), density: Density::Wyvill });
+    Ok(ModifiedPolyblob::new(w, &centres, THRESHOLD, 0.2 * length)?)
+}
+
+/// The arm: upper arm (sleeve blue) and forearm (skin) blending at the elbow, with the
+/// olecranon as a bone primitive near the skin.
+pub fn arm(flex_degrees: f64) -> Result<ImplicitObject> {
+    if !(0.0..=150.0).contains(&flex_degrees) {
+        bail!("--flex {flex_degrees} is outside the elbow's range 0..=150 degrees");
+    }
+    let elbow = DVec3::ZERO;
+    let upper_dir = DVec3::X;
+    let flex = flex_degrees.to_radians();
+    let fore_dir = DVec3::new(flex.cos(), flex.sin(), 0.0);
+    let upper = limb("upper arm", elbow - upper_dir * 0.30, upper_dir, 0.30, 0.055, DVec4::new(0.18, 0.30, 0.62, 1.0))?;
+    let fore = limb("forearm", elbow, fore_dir, 0.27, 0.045, DVec4::new(0.87, 0.64, 0.52, 1.0))?;
+    let bone_at = elbow - (upper_dir + fore_dir).normalize_or(DVec3::NEG_Y) * 0.035;
+    let bone =
+        PointOffset::new(bone_at, 0.06, Density::Wyvill, Attributes::with_color(DVec4::new(0.9, 0.7, 0.6, 1.0)))?;
+    Ok(ImplicitObject::new("arm", THRESHOLD)?.with(Arc::new(upper)).with(Arc::new(fore)).with(Arc::new(bone)))
+}
+
+/// Ray-traces `object` from a camera on +Z and returns RGBA8 pixels.
+pub fn trace(object: &ImplicitObject, width: u32, height: u32) -> Vec<u8> {
+    let b = object.bounds();
+    let target = b.center();
+    let eye = target + DVec3::new(0.15, 0.25, 1.0) * b.diagonal() * 0.62;
+    let forward = (target - eye).normalize();
+    let right = forward.cross(DVec3::Y).normalize();
+    let up = right.cross(forward);
+    let tan_half = (35f64.to_radians() * 0.5).tan();
+    let aspect = width as f64 / height as f64;
+    let key = DVec3::new(-0.4, 0.8, 0.6).normalize();
+    let fill = DVec3::new(0.7, 0.1, 0.4).normalize();
+    let mut px = vec![0u8; (width * height * 4) as usize];
+    px.par_chunks_mut((width * 4) as usize).enumerate().for_each(|(y, row)| {
+        for x in 0..width as usize {
+            let sx = ((x as f64 + 0.5) / width as f64 * 2.0 - 1.0) * tan_half * aspect;
+            let sy = (1.0 - (y as f64 + 0.5) / height as f64 * 2.0) * tan_half;
+            let d = (forward + right * sx + up * sy).normalize();
+            let sky = DVec3::new(0.93, 0.95, 0.98).lerp(DVec3::new(0.62, 0.70, 0.82), 0.5 * (sy / tan_half + 1.0));
+            let c = match object.intersect_ray(eye, d, 0.0, 10.0 * b.diagonal()) {
+                Some(hit) => {
+                    let albedo = object.attributes(hit.point).color.truncate();
+                    let n = hit.normal;
+                    let diffuse = 0.75 * n.dot(key).max(0.0) + 0.25 * n.dot(fill).max(0.0);
+                    let h = (key - d).normalize();
+                    let spec = 0.15 * n.dot(h).max(0.0).powf(40.0);
+                    albedo * (0.18 + diffuse) + DVec3::splat(spec)
+                }
+                None => sky,
+            };
+            let o = x * 4;
+            for k in 0..3 {
+                row[o + k] = (c[k].clamp(0.0, 1.0).powf(1.0 / 2.2) * 255.0).round() as u8;
+            }
+            row[o + 3] = 255;
+        }
+    });
+    px
+}
+
+/// `vistel demo`.
+pub fn run(args: &DemoArgs) -> Result<()> {
+    let (w, h) = args.size;
+    let start = Instant::now();
+    let object = arm(args.flex)?;
+    let build = start.elapsed();
+    let px = trace(&object, w, h);
+    let traced = start.elapsed() - build;
+    image::save_buffer(&args.out, &px, w, h, image::ColorType::Rgba8)
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    tracing::info!(
+        "wrote {} ({w}x{h}): arm built in {:.1} ms, exact ray trace in {:.2} s on {} threads",
+        args.out.display(),
+        build.as_secs_f64() * 1e3,
+        traced.as_secs_f64(),
+        rayon::current_num_threads()
+    );
+    Ok(())
+}

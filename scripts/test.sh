@@ -3,7 +3,8 @@
 # Installs missing system packages first; then builds once and runs every test.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-scripts/ensure-deps.sh
+# mesa-vulkan-drivers: lavapipe, the software Vulkan adapter the GPU tests run on.
+scripts/ensure-deps.sh mesa-vulkan-drivers
 export PATH="$HOME/.cargo/bin:$PATH"
 if [ ! -d ../shared/assets ]; then
   echo "note: ../shared/assets is missing; tests that read its models will fail and say so" >&2

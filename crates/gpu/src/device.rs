@@ -1,0 +1,137 @@
+//! Device setup: headless (tests, CI, benchmarks) with adapter choice and clear errors.
+
+use crate::error::{GpuError, Result};
+use std::time::Duration;
+
+/// Which adapter to prefer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum AdapterPreference {
+    /// A CPU (software) adapter such as lavapipe: reproducible results for tests.
+    #[default]
+    Cpu,
+    /// A discrete GPU if there is one.
+    HighPerformance,
+    /// An integrated GPU if there is one.
+    LowPower,
+}
+
+/// A wgpu device and queue with the adapter's description.
+#[derive(Debug)]
+pub struct GpuContext {
+    /// The adapter in use.
+    pub adapter: wgpu::Adapter,
+    /// The logical device.
+    pub device: wgpu::Device,
+    /// Its queue.
+    pub queue: wgpu::Queue,
+    /// Adapter name, backend and type.
+    pub info: wgpu::AdapterInfo,
+}
+
+fn rank(pref: AdapterPreference, t: wgpu::DeviceType) -> u32 {
+    use wgpu::DeviceType::*;
+    match pref {
+        AdapterPreference::Cpu => match t {
+            Cpu => 0,
+            IntegratedGpu => 1,
+            DiscreteGpu => 2,
+            _ => 3,
+        },
+        AdapterPreference::HighPerformance => match t {
+            DiscreteGpu => 0,
+            IntegratedGpu => 1,
+            Cpu => 3,
+            _ => 2,
+        },
+        AdapterPreference::LowPower => match t {
+            IntegratedGpu => 0,
+            DiscreteGpu => 1,
+            Cpu => 3,
+            _ => 2,
+        },
+    }
+}
+
+impl GpuContext {
+    /// A headless context on the preferred adapter, over the backends wgpu enables by
+    /// default (or `WGPU_BACKEND`). `VISTEL_ADAPTER=<name fragment>` picks an adapter by name.
+    pub fn headless(pref: AdapterPreference) -> Result<Self> {
+        Self::headless_with_backends(pref, wgpu::Backends::all().with_env())
+    }
+
+    /// As [`GpuContext::headless`], over the given backends only.
+    pub fn headless_with_backends(pref: AdapterPreference, backends: wgpu::Backends) -> Result<Self> {
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+        desc.backends = backends;
+        desc.flags = wgpu::InstanceFlags::default().with_env();
+        let instance = wgpu::Instance::new(desc);
+        let mut adapters = pollster::block_on(instance.enumerate_adapters(backends));
+        if adapters.is_empty() {
+            return Err(GpuError::NoAdapter { backends: format!("{backends:?}") });
+        }
+        let wanted = std::env::var("VISTEL_ADAPTER").ok().filter(|s| !s.is_empty());
+        let adapter = match wanted {
+            Some(w) => {
+                let lw = w.to_lowercase();
+                let pos = adapters.iter().position(|a| a.get_info().name.to_lowercase().contains(&lw));
+                match pos {
+                    Some(i) => adapters.swap_remove(i),
+                    None => {
+                        let available = adapters.iter().map(|a| a.get_info().name).collect::<Vec<_>>().join(", ");
+                        return Err(GpuError::AdapterNotFound { wanted: w, available });
+                    }
+                }
+            }
+            None => {
+                adapters.sort_by_key(|a| rank(pref, a.get_info().device_type));
+                adapters.swap_remove(0)
+            }
+        };
+        let info = adapter.get_info();
+        let limits = wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits());
+        let features = adapter.features() & wgpu::Features::TIMESTAMP_QUERY;
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("vistel"),
+            required_features: features,
+            required_limits: wgpu::Limits { max_storage_buffers_per_shader_stage: 8, ..limits },
+            experimental_features: wgpu::ExperimentalFeatures::disabled(),
+            memory_hints: wgpu::MemoryHints::Performance,
+            trace: wgpu::Trace::Off,
+        }))
+        .map_err(|source| GpuError::RequestDevice { adapter: info.name.clone(), source })?;
+        tracing::debug!("GPU adapter: {} ({:?}, {:?})", info.name, info.device_type, info.backend);
+        Ok(GpuContext { adapter, device, queue, info })
+    }
+
+    /// One line describing the adapter, for logs and benchmark reports.
+    pub fn describe(&self) -> String {
+        format!(
+            "{} ({:?}, {:?}, driver {})",
+            self.info.name, self.info.device_type, self.info.backend, self.info.driver
+        )
+    }
+
+    /// Blocks until submitted work is done (30 s at most).
+    pub fn wait(&self) -> Result<()> {
+        self.device
+            .poll(wgpu::PollType::Wait { submission_index: None, timeout: Some(Duration::from_secs(30)) })
+            .map(|_| ())
+            .map_err(|e| GpuError::Poll(e.to_string()))
+    }
+
+    /// Copies `buffer` (which must have `MAP_READ`) back to the CPU.
+    pub fn read_buffer(&self, buffer: &wgpu::Buffer) -> Result<Vec<u8>> {
+        let slice = buffer.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.wait()?;
+        rx.recv_timeout(Duration::from_secs(30))
+            .map_err(|e| GpuError::Readback(e.to_string()))?
+            .map_err(|e| GpuError::Readback(e.to_string()))?;
+        let data = slice.get_mapped_range().map_err(|e| GpuError::Readback(e.to_string()))?.to_vec();
+        buffer.unmap();
+        Ok(data)
+    }
+}

@@ -1,0 +1,15 @@
+//! # vistel-gpu — the GPU layer
+//!
+//! wgpu device setup (headless on lavapipe in tests and CI, with a clear error when there is
+//! no adapter), the WGSL shader library in `shaders/` with its include mechanism and naga
+//! validation, and the compute stages. Every stage has a CPU reference in Rust and a test
+//! comparing the two.
+
+pub mod device;
+pub mod error;
+pub mod radial;
+pub mod shader;
+
+pub use device::{AdapterPreference, GpuContext};
+pub use error::{GpuError, Result};
+pub use radial::{RadialEvaluator, RadialParams};

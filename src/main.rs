@@ -1,10 +1,11 @@
 //! `vistel` — the command-line entry point.
 //!
-//! Today it carries the field core's demo: an exact ray trace (paper §4) of a blended arm.
-//! The meeting commands (`render`, `demo` with the room, `join`, `server`, …) arrive with
+//! Today: `demo` (an exact ray trace, paper §4, of a blended arm) and `render` (the meeting
+//! room, headless, mono or stereo). The meeting commands (`join`, `server`, …) arrive with
 //! their issues.
 
 mod demo;
+mod render;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -22,6 +23,8 @@ enum Command {
     /// Ray-trace the exact implicit surface of a blended arm (upper arm, forearm and elbow
     /// bone as modified polyblobs and an offset point) and write it as a PNG.
     Demo(demo::DemoArgs),
+    /// Render the meeting room headless to a PNG, in mono or any stereo layout.
+    Render(render::RenderArgs),
 }
 
 fn main() -> Result<()> {
@@ -31,6 +34,7 @@ fn main() -> Result<()> {
         .init();
     match Cli::parse().command {
         Command::Demo(args) => demo::run(&args),
+        Command::Render(args) => render::run(&args),
     }
 }
 

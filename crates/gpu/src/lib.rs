@@ -5,11 +5,14 @@
 //! validation, and the compute stages. Every stage has a CPU reference in Rust and a test
 //! comparing the two.
 
+pub mod compose_cpu;
 pub mod device;
 pub mod error;
 pub mod radial;
+pub mod render;
 pub mod shader;
 
 pub use device::{AdapterPreference, GpuContext};
 pub use error::{GpuError, Result};
 pub use radial::{RadialEvaluator, RadialParams};
+pub use render::{FrameTimings, Image, SceneRenderer, StereoMode};

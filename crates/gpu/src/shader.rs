@@ -18,8 +18,11 @@ pub struct ShaderFile {
 }
 
 /// Every shader file, in `shaders/` order. A test checks this list against the directory.
-pub const SHADERS: &[ShaderFile] =
-    &[ShaderFile { name: "radial_map.wgsl", source: include_str!("../../../shaders/radial_map.wgsl") }];
+pub const SHADERS: &[ShaderFile] = &[
+    ShaderFile { name: "compose.wgsl", source: include_str!("../../../shaders/compose.wgsl") },
+    ShaderFile { name: "lit.wgsl", source: include_str!("../../../shaders/lit.wgsl") },
+    ShaderFile { name: "radial_map.wgsl", source: include_str!("../../../shaders/radial_map.wgsl") },
+];
 
 const DIRECTIVE: &str = "//! include \"";
 

@@ -1,0 +1,825 @@
+//! The renderer: lit, textured, shadowed scenes with MSAA 4×, rendered per eye and composed
+//! for a stereo display, headless (read back to RGBA8) or into a window's texture.
+
+use crate::device::GpuContext;
+use crate::error::{GpuError, Result};
+use bytemuck::{Pod, Zeroable};
+use glam::{Mat4, Vec3};
+use std::str::FromStr;
+use std::time::Instant;
+use vistel_scene::{CameraPose, Eye, EyeView, Scene, StereoRig, orthographic};
+use wgpu::util::DeviceExt;
+
+/// Colour format of eye and output images.
+pub const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+/// MSAA sample count.
+pub const SAMPLES: u32 = 4;
+const SHADOW_SIZE: u32 = 2048;
+const OBJECT_STRIDE: u64 = 256;
+
+/// Per-view uniforms. WGSL twin: `View` in `shaders/lit.wgsl`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct ViewUniform {
+    /// World → clip of the eye.
+    pub view_proj: [[f32; 4]; 4],
+    /// World → clip of the key light's shadow map.
+    pub light_view_proj: [[f32; 4]; 4],
+    /// Eye position (w unused).
+    pub eye: [f32; 4],
+    /// Direction towards the key light.
+    pub key_dir: [f32; 4],
+    /// Key light radiance.
+    pub key_color: [f32; 4],
+    /// Direction towards the fill light.
+    pub fill_dir: [f32; 4],
+    /// Fill radiance.
+    pub fill_color: [f32; 4],
+    /// Ambient from above.
+    pub sky: [f32; 4],
+    /// Ambient from below.
+    pub ground: [f32; 4],
+}
+const _: () = assert!(std::mem::size_of::<ViewUniform>() == 240);
+
+/// Per-object uniforms. WGSL twin: `Object` in `shaders/lit.wgsl`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct ObjectUniform {
+    /// Model → world.
+    pub model: [[f32; 4]; 4],
+    /// Inverse transpose of `model`.
+    pub normal_matrix: [[f32; 4]; 4],
+    /// Material base colour.
+    pub base_color: [f32; 4],
+    /// Emissive radiance (rgb) and roughness (w).
+    pub emissive_roughness: [f32; 4],
+}
+const _: () = assert!(std::mem::size_of::<ObjectUniform>() == 160);
+
+/// Compose parameters. WGSL twin: `Compose` in `shaders/compose.wgsl`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct ComposeUniform {
+    /// [`StereoMode::shader_mode`].
+    pub mode: u32,
+    /// Output width.
+    pub out_width: u32,
+    /// Output height.
+    pub out_height: u32,
+    /// Padding.
+    pub pad: u32,
+}
+const _: () = assert!(std::mem::size_of::<ComposeUniform>() == 16);
+
+/// How the output frame is laid out for a display.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StereoMode {
+    /// One centred eye.
+    Mono,
+    /// Left and right side by side, each at full width (output 2W × H).
+    SideBySide,
+    /// Side by side squeezed into W × H (frame-compatible 3D TVs).
+    SideBySideHalf,
+    /// Left above right (W × 2H).
+    TopBottom,
+    /// Red-cyan anaglyph (Dubois).
+    Anaglyph,
+    /// Even rows left, odd rows right (line-interleaved displays).
+    Interleaved,
+    /// Two separate images.
+    Separate,
+}
+
+impl StereoMode {
+    /// Every mode, with its command-line name.
+    pub const ALL: [(StereoMode, &'static str); 7] = [
+        (StereoMode::Mono, "mono"),
+        (StereoMode::SideBySide, "sbs"),
+        (StereoMode::SideBySideHalf, "sbs-half"),
+        (StereoMode::TopBottom, "top-bottom"),
+        (StereoMode::Anaglyph, "anaglyph"),
+        (StereoMode::Interleaved, "interleaved"),
+        (StereoMode::Separate, "separate"),
+    ];
+
+    /// The command-line name.
+    pub fn name(self) -> &'static str {
+        Self::ALL.iter().find(|(m, _)| *m == self).map_or("mono", |(_, n)| n)
+    }
+
+    fn shader_mode(self) -> u32 {
+        match self {
+            StereoMode::Mono | StereoMode::Separate => 0,
+            StereoMode::SideBySide => 1,
+            StereoMode::SideBySideHalf => 2,
+            StereoMode::TopBottom => 3,
+            StereoMode::Anaglyph => 4,
+            StereoMode::Interleaved => 5,
+        }
+    }
+
+    /// Output size for eyes of `w × h`.
+    pub fn output_size(self, w: u32, h: u32) -> (u32, u32) {
+        match self {
+            StereoMode::SideBySide => (2 * w, h),
+            StereoMode::TopBottom => (w, 2 * h),
+            _ => (w, h),
+        }
+    }
+}
+
+impl FromStr for StereoMode {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        Self::ALL.iter().find(|(_, n)| *n == s).map(|(m, _)| *m).ok_or_else(|| {
+            let names: Vec<&str> = Self::ALL.iter().map(|(_, n)| *n).collect();
+            format!("unknown stereo mode `{s}`; use one of: {}", names.join(", "))
+        })
+    }
+}
+
+/// An RGBA8 (sRGB) image read back from the GPU.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Image {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// `width · height · 4` bytes, rows from the top.
+    pub rgba: Vec<u8>,
+}
+
+/// CPU-side timings of one frame's stages, in milliseconds (each stage waits for the GPU).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct FrameTimings {
+    /// Shadow map and both eyes.
+    pub render_ms: f64,
+    /// Stereo composition.
+    pub compose_ms: f64,
+    /// Copy back to the CPU.
+    pub readback_ms: f64,
+}
+
+struct GpuMesh {
+    vertices: wgpu::Buffer,
+    indices: wgpu::Buffer,
+    count: u32,
+}
+
+struct EyeTargets {
+    msaa: wgpu::Texture,
+    depth: wgpu::Texture,
+    resolved: [wgpu::Texture; 2],
+    width: u32,
+    height: u32,
+}
+
+/// Renders one [`Scene`]. Build it once (uploads everything), then render frames.
+pub struct SceneRenderer {
+    lit: wgpu::RenderPipeline,
+    shadow: wgpu::RenderPipeline,
+    compose: wgpu::RenderPipeline,
+    compose_layout: wgpu::BindGroupLayout,
+    view_layout: wgpu::BindGroupLayout,
+    shadow_view_layout: wgpu::BindGroupLayout,
+    meshes: Vec<GpuMesh>,
+    objects: wgpu::Buffer,
+    object_group: wgpu::BindGroup,
+    materials: Vec<wgpu::BindGroup>,
+    draws: Vec<(usize, usize, u32, bool)>,
+    shadow_map: wgpu::Texture,
+    shadow_sampler: wgpu::Sampler,
+    linear: wgpu::Sampler,
+    light_view_proj: Mat4,
+    scene_lighting: vistel_scene::Lighting,
+    targets: Option<EyeTargets>,
+}
+
+fn mat(m: Mat4) -> [[f32; 4]; 4] {
+    m.to_cols_array_2d()
+}
+
+fn mip_chain(t: &vistel_scene::Texture) -> Vec<(u32, u32, Vec<u8>)> {
+    let mut out = vec![(t.width, t.height, t.rgba.clone())];
+    while let Some((w, h, px)) = out.last().filter(|(w, h, _)| *w > 1 || *h > 1) {
+        let (nw, nh) = ((w / 2).max(1), (h / 2).max(1));
+        let mut next = vec![0u8; (nw * nh * 4) as usize];
+        for y in 0..nh {
+            for x in 0..nw {
+                for c in 0..4 {
+                    let mut sum = 0u32;
+                    for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                        let sx = (2 * x + dx).min(w - 1);
+                        let sy = (2 * y + dy).min(h - 1);
+                        sum += px[((sy * w + sx) * 4 + c) as usize] as u32;
+                    }
+                    next[((y * nw + x) * 4 + c) as usize] = (sum / 4) as u8;
+                }
+            }
+        }
+        out.push((nw, nh, next));
+    }
+    out
+}
+
+impl SceneRenderer {
+    /// Uploads `scene` and builds the pipelines.
+    pub fn new(ctx: &GpuContext, scene: &Scene) -> Result<Self> {
+        let d = &ctx.device;
+        if scene.instances.iter().any(|i| i.mesh >= scene.meshes.len() || i.material >= scene.materials.len()) {
+            return Err(GpuError::InvalidInput("scene instance refers to a missing mesh or material".into()));
+        }
+        let lit_module = crate::shader::module(d, "lit.wgsl")?;
+        let compose_module = crate::shader::module(d, "compose.wgsl")?;
+        let uniform = |binding, vis, dynamic| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: vis,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Uniform,
+                has_dynamic_offset: dynamic,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        let vf = wgpu::ShaderStages::VERTEX_FRAGMENT;
+        let view_layout = d.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("view"),
+            entries: &[
+                uniform(0, vf, false),
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Depth,
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 2,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Comparison),
+                    count: None,
+                },
+            ],
+        });
+        let shadow_view_layout = d.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("shadow view"),
+            entries: &[uniform(0, wgpu::ShaderStages::VERTEX, false)],
+        });
+        let object_layout = d.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("object"),
+            entries: &[uniform(0, vf, true)],
+        });
+        let material_layout = d.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("material"),
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                    count: None,
+                },
+            ],
+        });
+        let vertex_layout = wgpu::VertexBufferLayout {
+            array_stride: std::mem::size_of::<vistel_scene::Vertex>() as u64,
+            step_mode: wgpu::VertexStepMode::Vertex,
+            attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x2, 3 => Float32x4],
+        };
+        let lit_layout = d.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("lit"),
+            bind_group_layouts: &[Some(&view_layout), Some(&object_layout), Some(&material_layout)],
+            immediate_size: 0,
+        });
+        let lit = d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("lit"),
+            layout: Some(&lit_layout),
+            vertex: wgpu::VertexState {
+                module: &lit_module,
+                entry_point: Some("vs_main"),
+                compilation_options: Default::default(),
+                buffers: &[Some(vertex_layout.clone())],
+            },
+            fragment: Some(wgpu::FragmentState {
+                module: &lit_module,
+                entry_point: Some("fs_main"),
+                compilation_options: Default::default(),
+                targets: &[Some(COLOR_FORMAT.into())],
+            }),
+            primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::Less),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: wgpu::MultisampleState { count: SAMPLES, ..Default::default() },
+            multiview_mask: None,
+            cache: None,
+        });
+        let shadow_layout = d.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("shadow"),
+            bind_group_layouts: &[Some(&shadow_view_layout), Some(&object_layout)],
+            immediate_size: 0,
+        });
+        let shadow = d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("shadow"),
+            layout: Some(&shadow_layout),
+            vertex: wgpu::VertexState {
+                module: &lit_module,
+                entry_point: Some("vs_shadow"),
+                compilation_options: Default::default(),
+                buffers: &[Some(vertex_layout.clone())],
+            },
+            fragment: None,
+            primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::Less),
+                stencil: Default::default(),
+                bias: wgpu::DepthBiasState { constant: 2, slope_scale: 2.0, clamp: 0.0 },
+            }),
+            multisample: Default::default(),
+            multiview_mask: None,
+            cache: None,
+        });
+        let compose_layout = d.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("compose"),
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 2,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                    count: None,
+                },
+                uniform(3, wgpu::ShaderStages::FRAGMENT, false),
+            ],
+        });
+        let compose_pl = d.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("compose"),
+            bind_group_layouts: &[Some(&compose_layout)],
+            immediate_size: 0,
+        });
+        let compose = d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("compose"),
+            layout: Some(&compose_pl),
+            vertex: wgpu::VertexState {
+                module: &compose_module,
+                entry_point: Some("vs_fullscreen"),
+                compilation_options: Default::default(),
+                buffers: &[],
+            },
+            fragment: Some(wgpu::FragmentState {
+                module: &compose_module,
+                entry_point: Some("fs_compose"),
+                compilation_options: Default::default(),
+                targets: &[Some(COLOR_FORMAT.into())],
+            }),
+            primitive: Default::default(),
+            depth_stencil: None,
+            multisample: Default::default(),
+            multiview_mask: None,
+            cache: None,
+        });
+
+        // Geometry.
+        let meshes = scene
+            .meshes
+            .iter()
+            .map(|m| GpuMesh {
+                vertices: d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some("vertices"),
+                    contents: if m.vertices.is_empty() { &[0u8; 48] } else { bytemuck::cast_slice(&m.vertices) },
+                    usage: wgpu::BufferUsages::VERTEX,
+                }),
+                indices: d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some("indices"),
+                    contents: if m.indices.is_empty() { &[0u8; 4] } else { bytemuck::cast_slice(&m.indices) },
+                    usage: wgpu::BufferUsages::INDEX,
+                }),
+                count: m.indices.len() as u32,
+            })
+            .collect();
+        // Object uniforms at 256-byte strides.
+        let mut object_bytes = vec![0u8; (scene.instances.len().max(1) as u64 * OBJECT_STRIDE) as usize];
+        let mut draws = Vec::new();
+        for (k, inst) in scene.instances.iter().enumerate() {
+            let m = &scene.materials[inst.material];
+            let u = ObjectUniform {
+                model: mat(inst.transform),
+                normal_matrix: mat(inst.transform.inverse().transpose()),
+                base_color: m.base_color.to_array(),
+                emissive_roughness: m.emissive.extend(m.roughness).to_array(),
+            };
+            let off = k * OBJECT_STRIDE as usize;
+            object_bytes[off..off + 160].copy_from_slice(bytemuck::bytes_of(&u));
+            draws.push((inst.mesh, inst.material, (k as u64 * OBJECT_STRIDE) as u32, inst.casts_shadow));
+        }
+        let objects = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("objects"),
+            contents: &object_bytes,
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let object_group = d.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("objects"),
+            layout: &object_layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                    buffer: &objects,
+                    offset: 0,
+                    size: wgpu::BufferSize::new(160),
+                }),
+            }],
+        });
+        // Textures and materials.
+        let linear = d.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("linear repeat"),
+            address_mode_u: wgpu::AddressMode::Repeat,
+            address_mode_v: wgpu::AddressMode::Repeat,
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            mipmap_filter: wgpu::MipmapFilterMode::Linear,
+            anisotropy_clamp: 4,
+            ..Default::default()
+        });
+        let white = vistel_scene::Texture::white();
+        let upload = |t: &vistel_scene::Texture| -> Result<wgpu::TextureView> {
+            if t.width == 0 || t.height == 0 || t.rgba.len() != (t.width * t.height * 4) as usize {
+                return Err(GpuError::InvalidInput(format!("texture `{}` has a bad size or data length", t.name)));
+            }
+            let chain = mip_chain(t);
+            let tex = d.create_texture(&wgpu::TextureDescriptor {
+                label: Some(&t.name),
+                size: wgpu::Extent3d { width: t.width, height: t.height, depth_or_array_layers: 1 },
+                mip_level_count: chain.len() as u32,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: COLOR_FORMAT,
+                usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+                view_formats: &[],
+            });
+            for (level, (w, h, px)) in chain.iter().enumerate() {
+                ctx.queue.write_texture(
+                    wgpu::TexelCopyTextureInfo { texture: &tex, mip_level: level as u32, origin: Default::default(), aspect: Default::default() },
+                    px,
+                    wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(w * 4), rows_per_image: Some(*h) },
+                    wgpu::Extent3d { width: *w, height: *h, depth_or_array_layers: 1 },
+                );
+            }
+            Ok(tex.create_view(&Default::default()))
+        };
+        let views = scene.textures.iter().map(&upload).collect::<Result<Vec<_>>>()?;
+        let white_view = upload(&white)?;
+        let materials = scene
+            .materials
+            .iter()
+            .map(|m| {
+                let view = m.texture.and_then(|i| views.get(i)).unwrap_or(&white_view);
+                d.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some(&m.name),
+                    layout: &material_layout,
+                    entries: &[
+                        wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(view) },
+                        wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::Sampler(&linear) },
+                    ],
+                })
+            })
+            .collect();
+        // Shadow map fitted around the scene.
+        let shadow_map = d.create_texture(&wgpu::TextureDescriptor {
+            label: Some("shadow map"),
+            size: wgpu::Extent3d { width: SHADOW_SIZE, height: SHADOW_SIZE, depth_or_array_layers: 1 },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: DEPTH_FORMAT,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+            view_formats: &[],
+        });
+        let shadow_sampler = d.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("shadow"),
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            compare: Some(wgpu::CompareFunction::LessEqual),
+            ..Default::default()
+        });
+        let (lo, hi) = scene.bounds().unwrap_or((Vec3::splat(-1.0), Vec3::splat(1.0)));
+        let centre = 0.5 * (lo + hi);
+        let radius = 0.5 * (hi - lo).length().max(1e-3);
+        let light = CameraPose::look_at(centre + scene.lighting.key_direction * radius * 2.0, centre);
+        let light_view_proj = orthographic(-radius, radius, -radius, radius, 0.01, radius * 4.0) * light.view_matrix();
+        Ok(SceneRenderer {
+            lit,
+            shadow,
+            compose,
+            compose_layout,
+            view_layout,
+            shadow_view_layout,
+            meshes,
+            objects,
+            object_group,
+            materials,
+            draws,
+            shadow_map,
+            shadow_sampler,
+            linear,
+            light_view_proj,
+            scene_lighting: scene.lighting,
+            targets: None,
+        })
+    }
+
+    fn targets(&mut self, ctx: &GpuContext, w: u32, h: u32) -> &EyeTargets {
+        if self.targets.as_ref().is_none_or(|t| t.width != w || t.height != h) {
+            let tex = |label, samples, format, usage| {
+                ctx.device.create_texture(&wgpu::TextureDescriptor {
+                    label: Some(label),
+                    size: wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
+                    mip_level_count: 1,
+                    sample_count: samples,
+                    dimension: wgpu::TextureDimension::D2,
+                    format,
+                    usage,
+                    view_formats: &[],
+                })
+            };
+            let eye_usage = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_SRC;
+            self.targets = Some(EyeTargets {
+                msaa: tex("eye msaa", SAMPLES, COLOR_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT),
+                depth: tex("eye depth", SAMPLES, DEPTH_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT),
+                resolved: [tex("left eye", 1, COLOR_FORMAT, eye_usage), tex("right eye", 1, COLOR_FORMAT, eye_usage)],
+                width: w,
+                height: h,
+            });
+        }
+        self.targets.as_ref().expect("just created")
+    }
+
+    fn view_uniform(&self, eye: &EyeView) -> ViewUniform {
+        let l = &self.scene_lighting;
+        ViewUniform {
+            view_proj: mat(eye.view_projection()),
+            light_view_proj: mat(self.light_view_proj),
+            eye: eye.position.extend(1.0).to_array(),
+            key_dir: l.key_direction.extend(0.0).to_array(),
+            key_color: l.key_color.extend(0.0).to_array(),
+            fill_dir: l.fill_direction.extend(0.0).to_array(),
+            fill_color: l.fill_color.extend(0.0).to_array(),
+            sky: l.sky_ambient.extend(0.0).to_array(),
+            ground: l.ground_ambient.extend(0.0).to_array(),
+        }
+    }
+
+    fn draw_all(&self, pass: &mut wgpu::RenderPass<'_>, with_materials: bool) {
+        for &(mesh, material, offset, casts) in &self.draws {
+            if !with_materials && !casts {
+                continue;
+            }
+            let m = &self.meshes[mesh];
+            if m.count == 0 {
+                continue;
+            }
+            pass.set_bind_group(1, &self.object_group, &[offset]);
+            if with_materials {
+                pass.set_bind_group(2, &self.materials[material], &[]);
+            }
+            pass.set_vertex_buffer(0, m.vertices.slice(..));
+            pass.set_index_buffer(m.indices.slice(..), wgpu::IndexFormat::Uint32);
+            pass.draw_indexed(0..m.count, 0, 0..1);
+        }
+    }
+
+    /// Renders a frame: the shadow map, each eye the mode needs at `w × h`, and the composed
+    /// output(s), read back as images (two for [`StereoMode::Separate`], else one).
+    pub fn render(&mut self, ctx: &GpuContext, rig: &StereoRig, mode: StereoMode, w: u32, h: u32) -> Result<(Vec<Image>, FrameTimings)> {
+        let max = ctx.device.limits().max_texture_dimension_2d;
+        let (ow, oh) = mode.output_size(w, h);
+        if w == 0 || h == 0 || ow > max || oh > max {
+            return Err(GpuError::InvalidInput(format!(
+                "image size {w}x{h} ({ow}x{oh} for {}) is outside 1..={max} per side on this device",
+                mode.name()
+            )));
+        }
+        let _ = &self.objects;
+        let mut timings = FrameTimings::default();
+        let start = Instant::now();
+        let aspect = w as f32 / h as f32;
+        let eyes: Vec<Eye> = if mode == StereoMode::Mono { vec![Eye::Centre] } else { vec![Eye::Left, Eye::Right] };
+        let views: Vec<EyeView> = eyes.iter().map(|&e| rig.eye(e, aspect)).collect();
+        let d = &ctx.device;
+        let view_buffers: Vec<wgpu::Buffer> = views
+            .iter()
+            .map(|v| {
+                d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some("view"),
+                    contents: bytemuck::bytes_of(&self.view_uniform(v)),
+                    usage: wgpu::BufferUsages::UNIFORM,
+                })
+            })
+            .collect();
+        let shadow_view = self.shadow_map.create_view(&Default::default());
+        let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
+        {
+            let group = d.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("shadow view"),
+                layout: &self.shadow_view_layout,
+                entries: &[wgpu::BindGroupEntry { binding: 0, resource: view_buffers[0].as_entire_binding() }],
+            });
+            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("shadow"),
+                color_attachments: &[],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &shadow_view,
+                    depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Store }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.shadow);
+            pass.set_bind_group(0, &group, &[]);
+            self.draw_all(&mut pass, false);
+        }
+        let view_groups: Vec<wgpu::BindGroup> = view_buffers
+            .iter()
+            .map(|b| {
+                d.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("view"),
+                    layout: &self.view_layout,
+                    entries: &[
+                        wgpu::BindGroupEntry { binding: 0, resource: b.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&shadow_view) },
+                        wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::Sampler(&self.shadow_sampler) },
+                    ],
+                })
+            })
+            .collect();
+        self.targets(ctx, w, h);
+        let t = self.targets.as_ref().expect("targets exist");
+        let msaa_view = t.msaa.create_view(&Default::default());
+        let depth_view = t.depth.create_view(&Default::default());
+        for (k, group) in view_groups.iter().enumerate() {
+            let resolve = t.resolved[k].create_view(&Default::default());
+            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("eye"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &msaa_view,
+                    depth_slice: None,
+                    resolve_target: Some(&resolve),
+                    ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color { r: 0.02, g: 0.02, b: 0.03, a: 1.0 }), store: wgpu::StoreOp::Discard },
+                })],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &depth_view,
+                    depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Discard }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.lit);
+            pass.set_bind_group(0, group, &[]);
+            self.draw_all(&mut pass, true);
+        }
+        ctx.queue.submit([enc.finish()]);
+        ctx.wait()?;
+        timings.render_ms = start.elapsed().as_secs_f64() * 1e3;
+
+        let start = Instant::now();
+        let images = if mode == StereoMode::Separate {
+            timings.compose_ms = 0.0;
+            vec![read_texture(ctx, &t.resolved[0], w, h)?, read_texture(ctx, &t.resolved[1], w, h)?]
+        } else {
+            let out = d.create_texture(&wgpu::TextureDescriptor {
+                label: Some("output"),
+                size: wgpu::Extent3d { width: ow, height: oh, depth_or_array_layers: 1 },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: COLOR_FORMAT,
+                usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+                view_formats: &[],
+            });
+            self.compose_into(ctx, mode, &out.create_view(&Default::default()), ow, oh)?;
+            ctx.wait()?;
+            timings.compose_ms = start.elapsed().as_secs_f64() * 1e3;
+            let r = Instant::now();
+            let img = read_texture(ctx, &out, ow, oh)?;
+            timings.readback_ms = r.elapsed().as_secs_f64() * 1e3;
+            vec![img]
+        };
+        if mode == StereoMode::Separate {
+            timings.readback_ms = start.elapsed().as_secs_f64() * 1e3;
+        }
+        Ok((images, timings))
+    }
+
+    /// Composes the last rendered eyes into `target` (e.g. a window's surface texture).
+    pub fn compose_into(&self, ctx: &GpuContext, mode: StereoMode, target: &wgpu::TextureView, ow: u32, oh: u32) -> Result<()> {
+        let t = self.targets.as_ref().ok_or_else(|| GpuError::InvalidInput("compose before render".into()))?;
+        let d = &ctx.device;
+        let params = ComposeUniform { mode: mode.shader_mode(), out_width: ow, out_height: oh, pad: 0 };
+        let ub = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("compose"),
+            contents: bytemuck::bytes_of(&params),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let (lv, rv) = (t.resolved[0].create_view(&Default::default()), t.resolved[1].create_view(&Default::default()));
+        let group = d.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("compose"),
+            layout: &self.compose_layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&lv) },
+                wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&rv) },
+                wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::Sampler(&self.linear) },
+                wgpu::BindGroupEntry { binding: 3, resource: ub.as_entire_binding() },
+            ],
+        });
+        let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("compose") });
+        {
+            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("compose"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: target,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::BLACK), store: wgpu::StoreOp::Store },
+                })],
+                depth_stencil_attachment: None,
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.compose);
+            pass.set_bind_group(0, &group, &[]);
+            pass.draw(0..3, 0..1);
+        }
+        ctx.queue.submit([enc.finish()]);
+        Ok(())
+    }
+}
+
+/// Copies an RGBA8 texture back to the CPU, removing row padding.
+fn read_texture(ctx: &GpuContext, tex: &wgpu::Texture, w: u32, h: u32) -> Result<Image> {
+    let padded = (w * 4).div_ceil(256) * 256;
+    let buf = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("readback"),
+        size: padded as u64 * h as u64,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
+    enc.copy_texture_to_buffer(
+        tex.as_image_copy(),
+        wgpu::TexelCopyBufferInfo {
+            buffer: &buf,
+            layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(padded), rows_per_image: Some(h) },
+        },
+        wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
+    );
+    ctx.queue.submit([enc.finish()]);
+    let data = ctx.read_buffer(&buf)?;
+    let mut rgba = Vec::with_capacity((w * h * 4) as usize);
+    for row in data.chunks(padded as usize).take(h as usize) {
+        rgba.extend_from_slice(&row[..(w * 4) as usize]);
+    }
+    Ok(Image { width: w, height: h, rgba })
+}

@@ -1,0 +1,15 @@
+//! # vistel-scene — what the renderer draws
+//!
+//! Meshes and materials, the meeting room the project builds itself (no external files),
+//! seats around the table, lighting, and the camera and stereo projection math (off-axis
+//! frusta for a physical screen, or parallel axes).
+
+pub mod camera;
+pub mod mesh;
+pub mod room;
+pub mod scene;
+
+pub use camera::{CameraPose, Eye, EyeView, PhysicalScreen, StereoProjection, StereoRig, frustum, orthographic, perspective};
+pub use mesh::{Mesh, MeshBuilder, Vertex};
+pub use room::meeting_room;
+pub use scene::{Instance, Lighting, Material, Scene, Seat, Texture};

@@ -1,0 +1,106 @@
+// Lit, textured, shadowed surfaces: the room and the participants.
+// Key light with a shadow map (3×3 PCF), fill light, hemispherical ambient, Blinn-Phong
+// highlights, emissive materials. Vertex layout: vistel_scene::Vertex.
+
+// Rust twin: vistel_gpu::render::ViewUniform (240 bytes).
+struct View {
+    view_proj: mat4x4<f32>,
+    light_view_proj: mat4x4<f32>,
+    eye: vec4<f32>,
+    key_dir: vec4<f32>,
+    key_color: vec4<f32>,
+    fill_dir: vec4<f32>,
+    fill_color: vec4<f32>,
+    sky: vec4<f32>,
+    ground: vec4<f32>,
+}
+
+// Rust twin: vistel_gpu::render::ObjectUniform (160 bytes, at 256-byte strides).
+struct Object {
+    model: mat4x4<f32>,
+    normal_matrix: mat4x4<f32>,
+    base_color: vec4<f32>,
+    // rgb: emissive radiance, w: roughness.
+    emissive_roughness: vec4<f32>,
+}
+
+@group(0) @binding(0) var<uniform> view: View;
+@group(0) @binding(1) var shadow_map: texture_depth_2d;
+@group(0) @binding(2) var shadow_sampler: sampler_comparison;
+@group(1) @binding(0) var<uniform> object: Object;
+@group(2) @binding(0) var albedo_tex: texture_2d<f32>;
+@group(2) @binding(1) var albedo_sampler: sampler;
+
+// Rust twin: vistel_scene::Vertex (48 bytes).
+struct VertexIn {
+    @location(0) position: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) uv: vec2<f32>,
+    @location(3) color: vec4<f32>,
+}
+
+struct VertexOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) world: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) uv: vec2<f32>,
+    @location(3) color: vec4<f32>,
+}
+
+@vertex
+fn vs_main(v: VertexIn) -> VertexOut {
+    var out: VertexOut;
+    let world = object.model * vec4<f32>(v.position, 1.0);
+    out.clip = view.view_proj * world;
+    out.world = world.xyz;
+    out.normal = (object.normal_matrix * vec4<f32>(v.normal, 0.0)).xyz;
+    out.uv = v.uv;
+    out.color = v.color;
+    return out;
+}
+
+@vertex
+fn vs_shadow(v: VertexIn) -> @builtin(position) vec4<f32> {
+    return view.light_view_proj * object.model * vec4<f32>(v.position, 1.0);
+}
+
+fn shadow_factor(world: vec3<f32>, n: vec3<f32>) -> f32 {
+    let offset = world + n * 0.01;
+    let lc = view.light_view_proj * vec4<f32>(offset, 1.0);
+    let ndc = lc.xyz / lc.w;
+    let uv = vec2<f32>(ndc.x * 0.5 + 0.5, 0.5 - ndc.y * 0.5);
+    if uv.x < 0.0 || uv.x > 1.0 || uv.y < 0.0 || uv.y > 1.0 || ndc.z > 1.0 {
+        return 1.0;
+    }
+    let texel = 1.0 / vec2<f32>(textureDimensions(shadow_map));
+    var lit = 0.0;
+    for (var dy = -1; dy <= 1; dy++) {
+        for (var dx = -1; dx <= 1; dx++) {
+            lit += textureSampleCompareLevel(shadow_map, shadow_sampler, uv + vec2<f32>(f32(dx), f32(dy)) * texel, ndc.z - 0.0015);
+        }
+    }
+    return lit / 9.0;
+}
+
+@fragment
+fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f32> {
+    var n = normalize(in.normal);
+    if !front {
+        n = -n;
+    }
+    let albedo = textureSample(albedo_tex, albedo_sampler, in.uv).rgb * object.base_color.rgb * in.color.rgb;
+    let v = normalize(view.eye.xyz - in.world);
+    let l = view.key_dir.xyz;
+    let shadow = shadow_factor(in.world, n);
+    let key = max(dot(n, l), 0.0) * shadow;
+    let fill = max(dot(n, view.fill_dir.xyz), 0.0);
+    let ambient = mix(view.ground.rgb, view.sky.rgb, 0.5 + 0.5 * n.y);
+    let rough = clamp(object.emissive_roughness.w, 0.05, 1.0);
+    let shininess = 2.0 / (rough * rough * rough) + 1.0;
+    let h = normalize(l + v);
+    let spec = pow(max(dot(n, h), 0.0), shininess) * (1.0 - rough) * 0.5 * shadow;
+    let color = albedo * (ambient + view.key_color.rgb * key + view.fill_color.rgb * fill)
+        + view.key_color.rgb * spec
+        + object.emissive_roughness.rgb;
+    return vec4<f32>(color, 1.0);
+}

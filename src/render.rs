@@ -1,0 +1,119 @@
+//! `vistel render`: a headless image of the meeting room.
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueEnum};
+use glam::Vec3;
+use std::path::{Path, PathBuf};
+use vistel_gpu::{AdapterPreference, GpuContext, Image, SceneRenderer, StereoMode};
+use vistel_scene::{CameraPose, PhysicalScreen, StereoProjection, StereoRig, meeting_room};
+
+/// Projection of the two eyes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Projection {
+    /// Asymmetric frusta through a physical screen's edges (zero parallax at the screen).
+    OffAxis,
+    /// Parallel eye axes (zero parallax at infinity).
+    Parallel,
+}
+
+/// Options of `vistel render`.
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// Number of seats around the table (1–16). Participant avatars are drawn once the avatar
+    /// pipeline lands; until then the chairs are empty.
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=16))]
+    pub participants: u32,
+    /// Output layout: mono, sbs, sbs-half, top-bottom, anaglyph, interleaved, separate.
+    #[arg(long, default_value = "mono", value_parser = parse_mode)]
+    pub stereo: StereoMode,
+    /// Size of one eye's image, WxH.
+    #[arg(long, default_value = "640x360", value_parser = crate::parse_size)]
+    pub size: (u32, u32),
+    /// Eye projection.
+    #[arg(long, value_enum, default_value_t = Projection::OffAxis)]
+    pub projection: Projection,
+    /// Inter-pupillary distance in metres.
+    #[arg(long, default_value_t = 0.063)]
+    pub ipd: f32,
+    /// Physical screen width in metres (off-axis projection).
+    #[arg(long, default_value_t = PhysicalScreen::VISTEL_70_INCH.width)]
+    pub screen_width: f32,
+    /// Viewer distance from the screen in metres (off-axis projection; VISTEL viewed its
+    /// 70-inch screen from about 2 m, 1.3 m gives a wider view of the room).
+    #[arg(long, default_value_t = 1.3)]
+    pub viewer_distance: f32,
+    /// Vertical field of view in degrees (parallel projection).
+    #[arg(long, default_value_t = 50.0)]
+    pub fov: f32,
+    /// Output PNG; with `--stereo separate`, `<name>-left.png` and `<name>-right.png`.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+fn parse_mode(s: &str) -> Result<StereoMode, String> {
+    s.parse()
+}
+
+/// The default overview camera: standing behind the first seat, looking at the table.
+pub fn default_camera() -> CameraPose {
+    CameraPose::look_at(Vec3::new(0.0, 1.45, 2.4), Vec3::new(0.0, 0.72, -0.4))
+}
+
+/// Builds the stereo rig from the options, checking them.
+pub fn rig(args: &RenderArgs) -> Result<StereoRig> {
+    let (w, h) = args.size;
+    if !(args.ipd.is_finite() && (0.0..=0.2).contains(&args.ipd)) {
+        bail!("--ipd {} must be between 0 and 0.2 m", args.ipd);
+    }
+    let projection = match args.projection {
+        Projection::OffAxis => {
+            if !(args.screen_width.is_finite() && args.screen_width > 0.01 && args.viewer_distance.is_finite() && args.viewer_distance > 0.05) {
+                bail!("--screen-width and --viewer-distance must be positive distances in metres");
+            }
+            StereoProjection::OffAxis(PhysicalScreen::with_aspect(args.screen_width, w as f32 / h as f32, args.viewer_distance))
+        }
+        Projection::Parallel => {
+            if !(args.fov.is_finite() && (1.0..=170.0).contains(&args.fov)) {
+                bail!("--fov {} must be between 1 and 170 degrees", args.fov);
+            }
+            StereoProjection::Parallel { fov_y: args.fov.to_radians() }
+        }
+    };
+    Ok(StereoRig { pose: default_camera(), ipd: args.ipd, projection, near: 0.05, far: 40.0 })
+}
+
+/// Writes an image as PNG.
+pub fn save(img: &Image, path: &Path) -> Result<()> {
+    image::save_buffer(path, &img.rgba, img.width, img.height, image::ColorType::Rgba8)
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+/// `<stem>-left.png` / `<stem>-right.png` next to `out`.
+pub fn eye_path(out: &Path, eye: &str) -> PathBuf {
+    let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "frame".into());
+    out.with_file_name(format!("{stem}-{eye}.png"))
+}
+
+/// `vistel render`.
+pub fn run(args: &RenderArgs) -> Result<()> {
+    let rig = rig(args)?;
+    let (w, h) = args.size;
+    let ctx = GpuContext::headless(AdapterPreference::Cpu)?;
+    let scene = meeting_room(args.participants as usize);
+    let mut renderer = SceneRenderer::new(&ctx, &scene)?;
+    let (images, t) = renderer.render(&ctx, &rig, args.stereo, w, h)?;
+    let paths: Vec<PathBuf> =
+        if images.len() == 2 { vec![eye_path(&args.out, "left"), eye_path(&args.out, "right")] } else { vec![args.out.clone()] };
+    for (img, p) in images.iter().zip(&paths) {
+        save(img, p)?;
+    }
+    tracing::info!(
+        "wrote {} on {}: render {:.1} ms, compose {:.1} ms, read-back {:.1} ms",
+        paths.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "),
+        ctx.describe(),
+        t.render_ms,
+        t.compose_ms,
+        t.readback_ms
+    );
+    Ok(())
+}

@@ -6,6 +6,8 @@ cd "$(dirname "$0")/.."
 # mesa-vulkan-drivers: lavapipe, the software Vulkan adapter the GPU tests run on.
 scripts/ensure-deps.sh mesa-vulkan-drivers
 export PATH="$HOME/.cargo/bin:$PATH"
+# Mesa probes for a Wayland/X runtime dir; give it one so headless runs stay quiet.
+export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$(mktemp -d)}"
 if [ ! -d ../shared/assets ]; then
   echo "note: ../shared/assets is missing; tests that read its models will fail and say so" >&2
 fi

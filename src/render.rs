@@ -67,10 +67,18 @@ pub fn rig(args: &RenderArgs) -> Result<StereoRig> {
     }
     let projection = match args.projection {
         Projection::OffAxis => {
-            if !(args.screen_width.is_finite() && args.screen_width > 0.01 && args.viewer_distance.is_finite() && args.viewer_distance > 0.05) {
+            if !(args.screen_width.is_finite()
+                && args.screen_width > 0.01
+                && args.viewer_distance.is_finite()
+                && args.viewer_distance > 0.05)
+            {
                 bail!("--screen-width and --viewer-distance must be positive distances in metres");
             }
-            StereoProjection::OffAxis(PhysicalScreen::with_aspect(args.screen_width, w as f32 / h as f32, args.viewer_distance))
+            StereoProjection::OffAxis(PhysicalScreen::with_aspect(
+                args.screen_width,
+                w as f32 / h as f32,
+                args.viewer_distance,
+            ))
         }
         Projection::Parallel => {
             if !(args.fov.is_finite() && (1.0..=170.0).contains(&args.fov)) {
@@ -102,8 +110,11 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     let scene = meeting_room(args.participants as usize);
     let mut renderer = SceneRenderer::new(&ctx, &scene)?;
     let (images, t) = renderer.render(&ctx, &rig, args.stereo, w, h)?;
-    let paths: Vec<PathBuf> =
-        if images.len() == 2 { vec![eye_path(&args.out, "left"), eye_path(&args.out, "right")] } else { vec![args.out.clone()] };
+    let paths: Vec<PathBuf> = if images.len() == 2 {
+        vec![eye_path(&args.out, "left"), eye_path(&args.out, "right")]
+    } else {
+        vec![args.out.clone()]
+    };
     for (img, p) in images.iter().zip(&paths) {
         save(img, p)?;
     }

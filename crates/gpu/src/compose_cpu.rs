@@ -27,8 +27,20 @@ pub fn compose(mode: StereoMode, left: &Image, right: &Image) -> Image {
     for y in 0..oh {
         for x in 0..ow {
             let c = match mode {
-                StereoMode::SideBySide => if x < w { texel(left, x, y) } else { texel(right, x - w, y) },
-                StereoMode::TopBottom => if y < h { texel(left, x, y) } else { texel(right, x, y - h) },
+                StereoMode::SideBySide => {
+                    if x < w {
+                        texel(left, x, y)
+                    } else {
+                        texel(right, x - w, y)
+                    }
+                }
+                StereoMode::TopBottom => {
+                    if y < h {
+                        texel(left, x, y)
+                    } else {
+                        texel(right, x, y - h)
+                    }
+                }
                 StereoMode::SideBySideHalf => {
                     let (img, sx) = if x < w / 2 { (left, 2 * x) } else { (right, 2 * (x - w / 2)) };
                     let (a, b) = (texel(img, sx, y), texel(img, sx + 1, y));
@@ -43,7 +55,13 @@ pub fn compose(mode: StereoMode, left: &Image, right: &Image) -> Image {
                         dot([-0.015, -0.021, -0.005], l) + dot([-0.072, -0.113, 1.226], r),
                     ]
                 }
-                StereoMode::Interleaved => if y % 2 == 0 { texel(left, x, y) } else { texel(right, x, y) },
+                StereoMode::Interleaved => {
+                    if y % 2 == 0 {
+                        texel(left, x, y)
+                    } else {
+                        texel(right, x, y)
+                    }
+                }
                 StereoMode::Mono | StereoMode::Separate => texel(left, x, y),
             };
             rgba.extend([to_srgb(c[0]), to_srgb(c[1]), to_srgb(c[2]), 255]);

@@ -185,13 +185,12 @@ pub struct SceneRenderer {
     view_layout: wgpu::BindGroupLayout,
     shadow_view_layout: wgpu::BindGroupLayout,
     meshes: Vec<GpuMesh>,
-    objects: wgpu::Buffer,
     object_group: wgpu::BindGroup,
     materials: Vec<wgpu::BindGroup>,
     draws: Vec<(usize, usize, u32, bool)>,
     shadow_map: wgpu::Texture,
     shadow_sampler: wgpu::Sampler,
-    linear: wgpu::Sampler,
+    eye_sampler: wgpu::Sampler,
     light_view_proj: Mat4,
     scene_lighting: vistel_scene::Lighting,
     targets: Option<EyeTargets>,
@@ -479,6 +478,14 @@ impl SceneRenderer {
             anisotropy_clamp: 4,
             ..Default::default()
         });
+        // Eye images are sampled at texel centres (or halfway between two, for sbs-half):
+        // plain bilinear, clamped, no anisotropy.
+        let eye_sampler = d.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("eye images"),
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            ..Default::default()
+        });
         let white = vistel_scene::Texture::white();
         let upload = |t: &vistel_scene::Texture| -> Result<wgpu::TextureView> {
             if t.width == 0 || t.height == 0 || t.rgba.len() != (t.width * t.height * 4) as usize {
@@ -497,7 +504,12 @@ impl SceneRenderer {
             });
             for (level, (w, h, px)) in chain.iter().enumerate() {
                 ctx.queue.write_texture(
-                    wgpu::TexelCopyTextureInfo { texture: &tex, mip_level: level as u32, origin: Default::default(), aspect: Default::default() },
+                    wgpu::TexelCopyTextureInfo {
+                        texture: &tex,
+                        mip_level: level as u32,
+                        origin: Default::default(),
+                        aspect: Default::default(),
+                    },
                     px,
                     wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(w * 4), rows_per_image: Some(*h) },
                     wgpu::Extent3d { width: *w, height: *h, depth_or_array_layers: 1 },
@@ -553,13 +565,12 @@ impl SceneRenderer {
             view_layout,
             shadow_view_layout,
             meshes,
-            objects,
             object_group,
             materials,
             draws,
             shadow_map,
             shadow_sampler,
-            linear,
+            eye_sampler,
             light_view_proj,
             scene_lighting: scene.lighting,
             targets: None,
@@ -580,7 +591,9 @@ impl SceneRenderer {
                     view_formats: &[],
                 })
             };
-            let eye_usage = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_SRC;
+            let eye_usage = wgpu::TextureUsages::RENDER_ATTACHMENT
+                | wgpu::TextureUsages::TEXTURE_BINDING
+                | wgpu::TextureUsages::COPY_SRC;
             self.targets = Some(EyeTargets {
                 msaa: tex("eye msaa", SAMPLES, COLOR_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT),
                 depth: tex("eye depth", SAMPLES, DEPTH_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT),
@@ -628,7 +641,14 @@ impl SceneRenderer {
 
     /// Renders a frame: the shadow map, each eye the mode needs at `w × h`, and the composed
     /// output(s), read back as images (two for [`StereoMode::Separate`], else one).
-    pub fn render(&mut self, ctx: &GpuContext, rig: &StereoRig, mode: StereoMode, w: u32, h: u32) -> Result<(Vec<Image>, FrameTimings)> {
+    pub fn render(
+        &mut self,
+        ctx: &GpuContext,
+        rig: &StereoRig,
+        mode: StereoMode,
+        w: u32,
+        h: u32,
+    ) -> Result<(Vec<Image>, FrameTimings)> {
         let max = ctx.device.limits().max_texture_dimension_2d;
         let (ow, oh) = mode.output_size(w, h);
         if w == 0 || h == 0 || ow > max || oh > max {
@@ -637,7 +657,6 @@ impl SceneRenderer {
                 mode.name()
             )));
         }
-        let _ = &self.objects;
         let mut timings = FrameTimings::default();
         let start = Instant::now();
         let aspect = w as f32 / h as f32;
@@ -687,7 +706,10 @@ impl SceneRenderer {
                     entries: &[
                         wgpu::BindGroupEntry { binding: 0, resource: b.as_entire_binding() },
                         wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&shadow_view) },
-                        wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::Sampler(&self.shadow_sampler) },
+                        wgpu::BindGroupEntry {
+                            binding: 2,
+                            resource: wgpu::BindingResource::Sampler(&self.shadow_sampler),
+                        },
                     ],
                 })
             })
@@ -704,7 +726,10 @@ impl SceneRenderer {
                     view: &msaa_view,
                     depth_slice: None,
                     resolve_target: Some(&resolve),
-                    ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color { r: 0.02, g: 0.02, b: 0.03, a: 1.0 }), store: wgpu::StoreOp::Discard },
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color { r: 0.02, g: 0.02, b: 0.03, a: 1.0 }),
+                        store: wgpu::StoreOp::Discard,
+                    },
                 })],
                 depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                     view: &depth_view,
@@ -753,7 +778,14 @@ impl SceneRenderer {
     }
 
     /// Composes the last rendered eyes into `target` (e.g. a window's surface texture).
-    pub fn compose_into(&self, ctx: &GpuContext, mode: StereoMode, target: &wgpu::TextureView, ow: u32, oh: u32) -> Result<()> {
+    pub fn compose_into(
+        &self,
+        ctx: &GpuContext,
+        mode: StereoMode,
+        target: &wgpu::TextureView,
+        ow: u32,
+        oh: u32,
+    ) -> Result<()> {
         let t = self.targets.as_ref().ok_or_else(|| GpuError::InvalidInput("compose before render".into()))?;
         let d = &ctx.device;
         let params = ComposeUniform { mode: mode.shader_mode(), out_width: ow, out_height: oh, pad: 0 };
@@ -769,7 +801,7 @@ impl SceneRenderer {
             entries: &[
                 wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&lv) },
                 wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&rv) },
-                wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::Sampler(&self.linear) },
+                wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::Sampler(&self.eye_sampler) },
                 wgpu::BindGroupEntry { binding: 3, resource: ub.as_entire_binding() },
             ],
         });
@@ -781,7 +813,10 @@ impl SceneRenderer {
                     view: target,
                     depth_slice: None,
                     resolve_target: None,
-                    ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::BLACK), store: wgpu::StoreOp::Store },
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                        store: wgpu::StoreOp::Store,
+                    },
                 })],
                 depth_stencil_attachment: None,
                 timestamp_writes: None,

@@ -175,7 +175,14 @@ impl StereoRig {
             StereoProjection::OffAxis(s) => {
                 // Screen edges relative to this eye, scaled onto the near plane.
                 let k = n / s.viewer_distance;
-                frustum((-0.5 * s.width - shift) * k, (0.5 * s.width - shift) * k, -0.5 * s.height * k, 0.5 * s.height * k, n, f)
+                frustum(
+                    (-0.5 * s.width - shift) * k,
+                    (0.5 * s.width - shift) * k,
+                    -0.5 * s.height * k,
+                    0.5 * s.height * k,
+                    n,
+                    f,
+                )
             }
         };
         EyeView { view, projection, position }

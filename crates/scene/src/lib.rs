@@ -9,7 +9,9 @@ pub mod mesh;
 pub mod room;
 pub mod scene;
 
-pub use camera::{CameraPose, Eye, EyeView, PhysicalScreen, StereoProjection, StereoRig, frustum, orthographic, perspective};
+pub use camera::{
+    CameraPose, Eye, EyeView, PhysicalScreen, StereoProjection, StereoRig, frustum, orthographic, perspective,
+};
 pub use mesh::{Mesh, MeshBuilder, Vertex};
 pub use room::meeting_room;
 pub use scene::{Instance, Lighting, Material, Scene, Seat, Texture};

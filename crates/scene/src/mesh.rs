@@ -71,7 +71,12 @@ impl MeshBuilder {
     }
 
     fn vertex(&mut self, p: Vec3, n: Vec3, uv: Vec2, c: Vec4) -> u32 {
-        self.mesh.vertices.push(Vertex { position: p.to_array(), normal: n.to_array(), uv: uv.to_array(), color: c.to_array() });
+        self.mesh.vertices.push(Vertex {
+            position: p.to_array(),
+            normal: n.to_array(),
+            uv: uv.to_array(),
+            color: c.to_array(),
+        });
         (self.mesh.vertices.len() - 1) as u32
     }
 
@@ -108,11 +113,20 @@ impl MeshBuilder {
     }
 
     /// A capped vertical cylinder (or frustum: `r_top ≠ r_bottom`) standing on `base`.
-    pub fn cylinder(&mut self, base: Vec3, r_bottom: f32, r_top: f32, height: f32, segments: u32, color: Vec4) -> &mut Self {
+    pub fn cylinder(
+        &mut self,
+        base: Vec3,
+        r_bottom: f32,
+        r_top: f32,
+        height: f32,
+        segments: u32,
+        color: Vec4,
+    ) -> &mut Self {
         let n = segments.clamp(3, 256);
         let slope = (r_bottom - r_top) / height.max(1e-6);
         for k in 0..n {
-            let (a0, a1) = (k as f32 / n as f32 * std::f32::consts::TAU, (k + 1) as f32 / n as f32 * std::f32::consts::TAU);
+            let (a0, a1) =
+                (k as f32 / n as f32 * std::f32::consts::TAU, (k + 1) as f32 / n as f32 * std::f32::consts::TAU);
             let (d0, d1) = (Vec3::new(a0.cos(), 0.0, -a0.sin()), Vec3::new(a1.cos(), 0.0, -a1.sin()));
             let up = Vec3::Y * height;
             let (n0, n1) = ((d0 + Vec3::Y * slope).normalize(), (d1 + Vec3::Y * slope).normalize());
@@ -131,8 +145,18 @@ impl MeshBuilder {
                     continue;
                 }
                 let c = self.vertex(base + Vec3::Y * y, normal, Vec2::splat(0.5), color);
-                let e0 = self.vertex(base + Vec3::Y * y + d0 * r, normal, Vec2::new(0.5 + 0.5 * d0.x, 0.5 + 0.5 * d0.z), color);
-                let e1 = self.vertex(base + Vec3::Y * y + d1 * r, normal, Vec2::new(0.5 + 0.5 * d1.x, 0.5 + 0.5 * d1.z), color);
+                let e0 = self.vertex(
+                    base + Vec3::Y * y + d0 * r,
+                    normal,
+                    Vec2::new(0.5 + 0.5 * d0.x, 0.5 + 0.5 * d0.z),
+                    color,
+                );
+                let e1 = self.vertex(
+                    base + Vec3::Y * y + d1 * r,
+                    normal,
+                    Vec2::new(0.5 + 0.5 * d1.x, 0.5 + 0.5 * d1.z),
+                    color,
+                );
                 if flip {
                     self.mesh.indices.extend([c, e1, e0]);
                 } else {

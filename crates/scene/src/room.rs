@@ -18,7 +18,8 @@ pub const SEAT_HEIGHT: f32 = 0.50;
 
 /// Small deterministic hash noise in `[0, 1)`.
 fn hash(x: i32, y: i32, seed: u32) -> f32 {
-    let mut h = (x as u32).wrapping_mul(374_761_393) ^ (y as u32).wrapping_mul(668_265_263) ^ seed.wrapping_mul(2_246_822_519);
+    let mut h =
+        (x as u32).wrapping_mul(374_761_393) ^ (y as u32).wrapping_mul(668_265_263) ^ seed.wrapping_mul(2_246_822_519);
     h = (h ^ (h >> 13)).wrapping_mul(1_274_126_177);
     (h ^ (h >> 16)) as f32 / u32::MAX as f32
 }
@@ -115,7 +116,13 @@ pub fn meeting_room(participants: usize) -> Scene {
     let (hx, hz, h) = (ROOM.x * 0.5, ROOM.z * 0.5, ROOM.y);
 
     let textured = |s: &mut Scene, name: &str, t: usize, rough: f32| {
-        s.add_material(Material { name: name.into(), base_color: Vec4::ONE, texture: Some(t), roughness: rough, emissive: Vec3::ZERO })
+        s.add_material(Material {
+            name: name.into(),
+            base_color: Vec4::ONE,
+            texture: Some(t),
+            roughness: rough,
+            emissive: Vec3::ZERO,
+        })
     };
     let floor_m = textured(&mut s, "floor", floor_t, 0.55);
     let wall_m = textured(&mut s, "wall", wall_t, 0.95);
@@ -139,11 +146,25 @@ pub fn meeting_room(participants: usize) -> Scene {
 
     // Floor and ceiling.
     let mut b = MeshBuilder::new();
-    b.quad(Vec3::new(-hx, 0.0, hz), Vec3::new(hx, 0.0, hz), Vec3::new(hx, 0.0, -hz), Vec3::new(-hx, 0.0, -hz), Vec4::ONE, Vec2::new(3.0, 2.5));
+    b.quad(
+        Vec3::new(-hx, 0.0, hz),
+        Vec3::new(hx, 0.0, hz),
+        Vec3::new(hx, 0.0, -hz),
+        Vec3::new(-hx, 0.0, -hz),
+        Vec4::ONE,
+        Vec2::new(3.0, 2.5),
+    );
     let floor = s.add_mesh(b.finish());
     s.place_unshadowed(floor, floor_m, Mat4::IDENTITY);
     let mut b = MeshBuilder::new();
-    b.quad(Vec3::new(-hx, h, -hz), Vec3::new(hx, h, -hz), Vec3::new(hx, h, hz), Vec3::new(-hx, h, hz), Vec4::splat(0.95), Vec2::ONE);
+    b.quad(
+        Vec3::new(-hx, h, -hz),
+        Vec3::new(hx, h, -hz),
+        Vec3::new(hx, h, hz),
+        Vec3::new(-hx, h, hz),
+        Vec4::splat(0.95),
+        Vec2::ONE,
+    );
     let ceiling = s.add_mesh(b.finish());
     s.place_unshadowed(ceiling, plain_m, Mat4::IDENTITY);
 
@@ -154,19 +175,55 @@ pub fn meeting_room(participants: usize) -> Scene {
     let uv = |w: f32, hh: f32| Vec2::new(w, hh) * 0.8;
     let back = -hz;
     for (x0, x1, y0, y1) in [(-hx, wx0, 0.0, h), (wx1, hx, 0.0, h), (wx0, wx1, 0.0, wy0), (wx0, wx1, wy1, h)] {
-        b.quad(Vec3::new(x0, y0, back), Vec3::new(x1, y0, back), Vec3::new(x1, y1, back), Vec3::new(x0, y1, back), wc, uv(x1 - x0, y1 - y0));
+        b.quad(
+            Vec3::new(x0, y0, back),
+            Vec3::new(x1, y0, back),
+            Vec3::new(x1, y1, back),
+            Vec3::new(x0, y1, back),
+            wc,
+            uv(x1 - x0, y1 - y0),
+        );
     }
-    b.quad(Vec3::new(hx, 0.0, hz), Vec3::new(-hx, 0.0, hz), Vec3::new(-hx, h, hz), Vec3::new(hx, h, hz), wc, uv(ROOM.x, h));
-    b.quad(Vec3::new(-hx, 0.0, hz), Vec3::new(-hx, 0.0, -hz), Vec3::new(-hx, h, -hz), Vec3::new(-hx, h, hz), wc, uv(ROOM.z, h));
-    b.quad(Vec3::new(hx, 0.0, -hz), Vec3::new(hx, 0.0, hz), Vec3::new(hx, h, hz), Vec3::new(hx, h, -hz), wc, uv(ROOM.z, h));
+    b.quad(
+        Vec3::new(hx, 0.0, hz),
+        Vec3::new(-hx, 0.0, hz),
+        Vec3::new(-hx, h, hz),
+        Vec3::new(hx, h, hz),
+        wc,
+        uv(ROOM.x, h),
+    );
+    b.quad(
+        Vec3::new(-hx, 0.0, hz),
+        Vec3::new(-hx, 0.0, -hz),
+        Vec3::new(-hx, h, -hz),
+        Vec3::new(-hx, h, hz),
+        wc,
+        uv(ROOM.z, h),
+    );
+    b.quad(
+        Vec3::new(hx, 0.0, -hz),
+        Vec3::new(hx, 0.0, hz),
+        Vec3::new(hx, h, hz),
+        Vec3::new(hx, h, -hz),
+        wc,
+        uv(ROOM.z, h),
+    );
     let walls = s.add_mesh(b.finish());
     s.place_unshadowed(walls, wall_m, Mat4::IDENTITY);
 
     // Window: the bright sky behind, a frame and mullions in front.
     let mut b = MeshBuilder::new();
-    b.quad(Vec3::new(wx0, wy0, back - 0.05), Vec3::new(wx1, wy0, back - 0.05), Vec3::new(wx1, wy1, back - 0.05), Vec3::new(wx0, wy1, back - 0.05), Vec4::ONE, Vec2::ONE);
+    b.quad(
+        Vec3::new(wx0, wy0, back - 0.05),
+        Vec3::new(wx1, wy0, back - 0.05),
+        Vec3::new(wx1, wy1, back - 0.05),
+        Vec3::new(wx0, wy1, back - 0.05),
+        Vec4::ONE,
+        Vec2::ONE,
+    );
     let sky = s.add_mesh(b.finish());
-    let mut inst = crate::scene::Instance { mesh: sky, material: sky_m, transform: Mat4::IDENTITY, casts_shadow: false };
+    let mut inst =
+        crate::scene::Instance { mesh: sky, material: sky_m, transform: Mat4::IDENTITY, casts_shadow: false };
     s.instances.push(inst.clone());
     let mut b = MeshBuilder::new();
     let frame = Vec4::new(0.92, 0.92, 0.9, 1.0);

@@ -61,7 +61,13 @@ pub struct Material {
 impl Material {
     /// A matte untextured material.
     pub fn matte(name: &str, color: Vec3) -> Self {
-        Material { name: name.into(), base_color: color.extend(1.0), texture: None, roughness: 0.9, emissive: Vec3::ZERO }
+        Material {
+            name: name.into(),
+            base_color: color.extend(1.0),
+            texture: None,
+            roughness: 0.9,
+            emissive: Vec3::ZERO,
+        }
     }
 }
 
@@ -177,9 +183,9 @@ impl Scene {
                         if k & 4 == 0 { lo.z } else { hi.z },
                     )
                 });
-                corners.map(|c| i.transform.transform_point3(c)).fold(None, |acc: Option<(Vec3, Vec3)>, p| {
-                    Some(acc.map_or((p, p), |(a, b)| (a.min(p), b.max(p))))
-                })
+                corners
+                    .map(|c| i.transform.transform_point3(c))
+                    .fold(None, |acc: Option<(Vec3, Vec3)>, p| Some(acc.map_or((p, p), |(a, b)| (a.min(p), b.max(p)))))
             })
             .reduce(|(a, b), (c, d)| (a.min(c), b.max(d)))
     }

@@ -1,0 +1,226 @@
+//! Headless rendering on lavapipe: reference images of the room in every stereo layout, the
+//! GPU composition against its CPU reference, stereo disparity, and bad input.
+//!
+//! References live in `assets/reference/`. On a mismatch the test writes
+//! `<name>-actual.png` and `<name>-diff.png` beside the reference. Regenerate with
+//! `VISTEL_BLESS=1 cargo test -p vistel-gpu --test render` (then look at every image).
+
+use glam::Vec3;
+use std::path::PathBuf;
+use vistel_gpu::compose_cpu;
+use vistel_gpu::{AdapterPreference, GpuContext, Image, SceneRenderer, StereoMode};
+use vistel_scene::{CameraPose, PhysicalScreen, StereoProjection, StereoRig, meeting_room};
+
+const W: u32 = 192;
+const H: u32 = 108;
+
+fn context() -> GpuContext {
+    GpuContext::headless(AdapterPreference::Cpu).unwrap_or_else(|e| panic!("GPU tests need an adapter: {e}"))
+}
+
+fn rig() -> StereoRig {
+    StereoRig {
+        pose: CameraPose::look_at(Vec3::new(0.0, 1.45, 2.4), Vec3::new(0.0, 0.72, -0.4)),
+        ipd: 0.063,
+        projection: StereoProjection::OffAxis(PhysicalScreen::with_aspect(1.55, W as f32 / H as f32, 1.3)),
+        near: 0.05,
+        far: 40.0,
+    }
+}
+
+fn reference_dir() -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../assets/reference"))
+}
+
+/// Per-pixel difference: the largest channel difference (0–255).
+fn diff(a: &Image, b: &Image) -> Vec<u8> {
+    a.rgba
+        .chunks(4)
+        .zip(b.rgba.chunks(4))
+        .map(|(p, q)| (0..3).map(|k| p[k].abs_diff(q[k])).max().unwrap_or(0))
+        .collect()
+}
+
+/// Mean and 99th percentile of the per-pixel difference.
+fn stats(d: &[u8]) -> (f64, u8) {
+    let mean = d.iter().map(|&v| v as f64).sum::<f64>() / d.len().max(1) as f64;
+    let mut s = d.to_vec();
+    s.sort_unstable();
+    (mean, s.get((s.len() * 99 / 100).min(s.len().saturating_sub(1))).copied().unwrap_or(0))
+}
+
+fn save(img: &Image, path: &std::path::Path) {
+    image::save_buffer(path, &img.rgba, img.width, img.height, image::ColorType::Rgba8).expect("writes png");
+}
+
+fn load(path: &std::path::Path) -> Option<Image> {
+    let img = image::open(path).ok()?.to_rgba8();
+    Some(Image { width: img.width(), height: img.height(), rgba: img.into_raw() })
+}
+
+/// Compares with `assets/reference/<name>.png` (mean ≤ 1.5, p99 ≤ 16 of 255).
+fn check_reference(name: &str, img: &Image) {
+    let dir = reference_dir();
+    let path = dir.join(format!("{name}.png"));
+    if std::env::var_os("VISTEL_BLESS").is_some() {
+        save(img, &path);
+        eprintln!("blessed {}", path.display());
+        return;
+    }
+    let Some(reference) = load(&path) else {
+        save(img, &dir.join(format!("{name}-actual.png")));
+        panic!(
+            "missing reference {}: run with VISTEL_BLESS=1 to create it (actual image written beside it)",
+            path.display()
+        );
+    };
+    let same_size = reference.width == img.width && reference.height == img.height;
+    let (mean, p99) = if same_size { stats(&diff(&reference, img)) } else { (255.0, 255) };
+    if mean > 1.5 || p99 > 16 {
+        save(img, &dir.join(format!("{name}-actual.png")));
+        if same_size {
+            let d = diff(&reference, img);
+            let rgba = d.iter().flat_map(|&v| [v.saturating_mul(8), 0, 0, 255]).collect();
+            save(&Image { width: img.width, height: img.height, rgba }, &dir.join(format!("{name}-diff.png")));
+        }
+        panic!(
+            "{name}: differs from its reference (mean {mean:.2}, p99 {p99}; size match {same_size}); see {name}-actual.png and {name}-diff.png in {}",
+            dir.display()
+        );
+    }
+}
+
+fn render(ctx: &GpuContext, r: &mut SceneRenderer, mode: StereoMode) -> Vec<Image> {
+    r.render(ctx, &rig(), mode, W, H).expect("renders").0
+}
+
+#[test]
+fn room_in_every_layout_matches_its_reference() {
+    let ctx = context();
+    let mut r = SceneRenderer::new(&ctx, &meeting_room(4)).expect("uploads");
+    for (mode, name) in StereoMode::ALL {
+        let imgs = render(&ctx, &mut r, mode);
+        if mode == StereoMode::Separate {
+            assert_eq!(imgs.len(), 2);
+            check_reference("room-separate-left", &imgs[0]);
+            check_reference("room-separate-right", &imgs[1]);
+        } else {
+            assert_eq!(imgs.len(), 1);
+            let (ow, oh) = mode.output_size(W, H);
+            assert_eq!((imgs[0].width, imgs[0].height), (ow, oh), "{name}");
+            check_reference(&format!("room-{name}"), &imgs[0]);
+        }
+    }
+}
+
+#[test]
+fn gpu_composition_matches_the_cpu_reference() {
+    let ctx = context();
+    let mut r = SceneRenderer::new(&ctx, &meeting_room(4)).expect("uploads");
+    let eyes = render(&ctx, &mut r, StereoMode::Separate);
+    for mode in [
+        StereoMode::SideBySide,
+        StereoMode::SideBySideHalf,
+        StereoMode::TopBottom,
+        StereoMode::Anaglyph,
+        StereoMode::Interleaved,
+    ] {
+        let gpu = render(&ctx, &mut r, mode).remove(0);
+        let cpu = compose_cpu::compose(mode, &eyes[0], &eyes[1]);
+        assert_eq!((gpu.width, gpu.height), (cpu.width, cpu.height));
+        let (mean, p99) = stats(&diff(&gpu, &cpu));
+        assert!(mean < 0.6 && p99 <= 3, "{}: GPU vs CPU composition mean {mean:.3}, p99 {p99}", mode.name());
+    }
+}
+
+fn luminance(img: &Image) -> Vec<f64> {
+    img.rgba.chunks(4).map(|p| 0.2126 * p[0] as f64 + 0.7152 * p[1] as f64 + 0.0722 * p[2] as f64).collect()
+}
+
+fn correlation(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len() as f64;
+    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+    let cov: f64 = a.iter().zip(b).map(|(x, y)| (x - ma) * (y - mb)).sum();
+    let va: f64 = a.iter().map(|x| (x - ma).powi(2)).sum();
+    let vb: f64 = b.iter().map(|y| (y - mb).powi(2)).sum();
+    cov / (va * vb).sqrt().max(1e-12)
+}
+
+#[test]
+fn anaglyph_takes_red_from_the_left_eye_and_cyan_from_the_right() {
+    let ctx = context();
+    let mut r = SceneRenderer::new(&ctx, &meeting_room(4)).expect("uploads");
+    let eyes = render(&ctx, &mut r, StereoMode::Separate);
+    let ana = render(&ctx, &mut r, StereoMode::Anaglyph).remove(0);
+    let channel = |k: usize| ana.rgba.chunks(4).map(|p| p[k] as f64).collect::<Vec<_>>();
+    let (l, rr) = (luminance(&eyes[0]), luminance(&eyes[1]));
+    let (red, green, blue) = (channel(0), channel(1), channel(2));
+    let (rl, rrr) = (correlation(&red, &l), correlation(&red, &rr));
+    let (gl, gr) = (correlation(&green, &l), correlation(&green, &rr));
+    let (bl, br) = (correlation(&blue, &l), correlation(&blue, &rr));
+    eprintln!("corr red: L {rl:.3} R {rrr:.3}; green: L {gl:.3} R {gr:.3}; blue: L {bl:.3} R {br:.3}");
+    assert!(rl > rrr, "red follows the left eye");
+    assert!(gr > gl && br > bl, "green and blue follow the right eye");
+}
+
+/// Horizontal shift (pixels) that best aligns `b` to `a` over rows `y0..y1`.
+fn best_shift(a: &Image, b: &Image, y0: u32, y1: u32) -> i32 {
+    let (la, lb) = (luminance(a), luminance(b));
+    let w = a.width as i32;
+    (-24..=24)
+        .min_by(|&s, &t| {
+            let cost = |s: i32| {
+                let mut sum = 0.0;
+                let mut n = 0;
+                for y in y0..y1 {
+                    for x in 30..w - 30 {
+                        let (i, j) = ((y as i32 * w + x) as usize, (y as i32 * w + x + s) as usize);
+                        sum += (la[i] - lb[j]).abs();
+                        n += 1;
+                    }
+                }
+                sum / n as f64
+            };
+            cost(s).total_cmp(&cost(t))
+        })
+        .unwrap_or(0)
+}
+
+#[test]
+fn eye_views_differ_by_the_expected_disparity() {
+    let ctx = context();
+    let mut r = SceneRenderer::new(&ctx, &meeting_room(4)).expect("uploads");
+    let (wide_w, wide_h) = (480, 270);
+    let rig = StereoRig {
+        projection: StereoProjection::OffAxis(PhysicalScreen::with_aspect(1.55, wide_w as f32 / wide_h as f32, 1.3)),
+        ..rig()
+    };
+    let (eyes, _) = r.render(&ctx, &rig, StereoMode::Separate, wide_w, wide_h).expect("renders");
+    assert_ne!(eyes[0].rgba, eyes[1].rgba, "the eyes must see different images");
+    // The back wall's window sits about 4.9 m from the viewer: beyond the 1.3 m screen, so it
+    // appears shifted right in the right eye by ipd (1 − D/d) on the screen.
+    let Some(ndc) = rig.eye(vistel_scene::Eye::Centre, 1.0).project(Vec3::new(0.0, 1.55, -2.5)) else {
+        panic!("window in view")
+    };
+    let row = ((0.5 - 0.5 * ndc.y) * wide_h as f32) as u32;
+    let d = 2.4 + 2.5;
+    let expected_m = 0.063 * (1.0 - 1.3 / d);
+    let expected_px = expected_m / 1.55 * wide_w as f32;
+    let measured = best_shift(&eyes[0], &eyes[1], row.saturating_sub(12), (row + 12).min(wide_h));
+    eprintln!("window disparity: expected {expected_px:.2} px, measured {measured} px");
+    assert!((measured as f32 - expected_px).abs() <= 1.5, "disparity {measured} px vs expected {expected_px:.2}");
+}
+
+#[test]
+fn bad_sizes_and_modes_are_refused() {
+    let ctx = context();
+    let mut r = SceneRenderer::new(&ctx, &meeting_room(2)).expect("uploads");
+    assert!(r.render(&ctx, &rig(), StereoMode::Mono, 0, 10).is_err());
+    let max = ctx.device.limits().max_texture_dimension_2d;
+    let e = r.render(&ctx, &rig(), StereoMode::SideBySide, max, 16).unwrap_err();
+    assert!(e.to_string().contains("outside"), "{e}");
+    assert!("3d".parse::<StereoMode>().unwrap_err().contains("anaglyph"));
+    for (m, n) in StereoMode::ALL {
+        assert_eq!(n.parse::<StereoMode>(), Ok(m));
+    }
+}

@@ -4,7 +4,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # mesa-vulkan-drivers: lavapipe, the software Vulkan adapter the GPU tests run on.
-scripts/ensure-deps.sh mesa-vulkan-drivers
+# assimp-testmodels: the CMU motion-capture clips (/usr/share/assimp/models/BVH/).
+scripts/ensure-deps.sh mesa-vulkan-drivers assimp-testmodels
 export PATH="$HOME/.cargo/bin:$PATH"
 # Mesa probes for a Wayland/X runtime dir; give it one so headless runs stay quiet.
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$(mktemp -d)}"

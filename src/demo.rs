@@ -7,7 +7,18 @@ use rayon::prelude::*;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
+use vistel_avatar::{Body, BodyParams, Pose, PosedBody};
 use vistel_field::{Attributes, BlendCentre, Density, ImplicitObject, ModifiedPolyblob, PointOffset, TriMesh, shapes};
+use vistel_humanoid::{Bone, Motion};
+
+/// What the demo shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Subject {
+    /// The procedural avatar, posed (its elbow flexed by `--flex`).
+    Avatar,
+    /// A single blended arm (upper arm, forearm and an elbow bone).
+    Arm,
+}
 
 /// Options of `vistel demo`.
 #[derive(Debug, Args)]
@@ -21,6 +32,9 @@ pub struct DemoArgs {
     /// Elbow flexion in degrees (0 = straight arm, at most 150).
     #[arg(long, default_value_t = 100.0)]
     pub flex: f64,
+    /// What to ray-trace.
+    #[arg(long, value_enum, default_value_t = Subject::Avatar)]
+    pub subject: Subject,
 }
 
 const THRESHOLD: f64 = 0.5;
@@ -56,16 +70,43 @@ pub fn arm(flex_degrees: f64) -> Result<ImplicitObject> {
     Ok(ImplicitObject::new("arm", THRESHOLD)?.with(Arc::new(upper)).with(Arc::new(fore)).with(Arc::new(bone)))
 }
 
-/// Ray-traces `object` from a camera on +Z and returns RGBA8 pixels.
-pub fn trace(object: &ImplicitObject, width: u32, height: u32) -> Vec<u8> {
+/// Anything the demo can ray-trace: the nearest hit, its colour.
+trait Traceable: Sync {
+    fn bounds(&self) -> vistel_field::Aabb;
+    fn hit(&self, o: DVec3, d: DVec3, tmax: f64) -> Option<(vistel_field::SurfaceHit, DVec3)>;
+}
+
+impl Traceable for ImplicitObject {
+    fn bounds(&self) -> vistel_field::Aabb {
+        ImplicitObject::bounds(self)
+    }
+    fn hit(&self, o: DVec3, d: DVec3, tmax: f64) -> Option<(vistel_field::SurfaceHit, DVec3)> {
+        self.intersect_ray(o, d, 0.0, tmax).map(|h| (h, self.attributes(h.point).color.truncate()))
+    }
+}
+
+impl Traceable for PosedBody {
+    fn bounds(&self) -> vistel_field::Aabb {
+        self.objects().objects().iter().fold(vistel_field::Aabb::EMPTY, |b, o| b.union(o.bounds()))
+    }
+    fn hit(&self, o: DVec3, d: DVec3, tmax: f64) -> Option<(vistel_field::SurfaceHit, DVec3)> {
+        self.intersect_ray(o, d, tmax).map(|(i, h)| (h, self.attributes(i, h.point).color.truncate()))
+    }
+}
+
+/// Ray-traces from a camera in front (+Z) and returns RGBA8 pixels.
+fn trace(object: &dyn Traceable, width: u32, height: u32) -> Vec<u8> {
     let b = object.bounds();
     let target = b.center();
-    let eye = target + DVec3::new(0.15, 0.25, 1.0) * b.diagonal() * 0.62;
+    let tan_half = (35f64.to_radians() * 0.5).tan();
+    let aspect = width as f64 / height as f64;
+    // Far enough that the whole box fits the view, from slightly right of and above front.
+    let size = b.size();
+    let fit = (0.5 * size.y).max(0.5 * size.x / aspect) / tan_half + 0.5 * size.z;
+    let eye = target + DVec3::new(0.15, 0.12, 1.0).normalize() * fit * 1.1;
     let forward = (target - eye).normalize();
     let right = forward.cross(DVec3::Y).normalize();
     let up = right.cross(forward);
-    let tan_half = (35f64.to_radians() * 0.5).tan();
-    let aspect = width as f64 / height as f64;
     let key = DVec3::new(-0.4, 0.8, 0.6).normalize();
     let fill = DVec3::new(0.7, 0.1, 0.4).normalize();
     let mut px = vec![0u8; (width * height * 4) as usize];
@@ -75,9 +116,8 @@ pub fn trace(object: &ImplicitObject, width: u32, height: u32) -> Vec<u8> {
             let sy = (1.0 - (y as f64 + 0.5) / height as f64 * 2.0) * tan_half;
             let d = (forward + right * sx + up * sy).normalize();
             let sky = DVec3::new(0.93, 0.95, 0.98).lerp(DVec3::new(0.62, 0.70, 0.82), 0.5 * (sy / tan_half + 1.0));
-            let c = match object.intersect_ray(eye, d, 0.0, 10.0 * b.diagonal()) {
-                Some(hit) => {
-                    let albedo = object.attributes(hit.point).color.truncate();
+            let c = match object.hit(eye, d, 10.0 * b.diagonal()) {
+                Some((hit, albedo)) => {
                     let n = hit.normal;
                     let diffuse = 0.75 * n.dot(key).max(0.0) + 0.25 * n.dot(fill).max(0.0);
                     let h = (key - d).normalize();
@@ -100,14 +140,24 @@ pub fn trace(object: &ImplicitObject, width: u32, height: u32) -> Vec<u8> {
 pub fn run(args: &DemoArgs) -> Result<()> {
     let (w, h) = args.size;
     let start = Instant::now();
-    let object = arm(args.flex)?;
+    let subject: Box<dyn Traceable> = match args.subject {
+        Subject::Arm => Box::new(arm(args.flex)?),
+        Subject::Avatar => {
+            let body = Body::procedural(BodyParams::default())?;
+            let mut pose = Pose::rest(body.skeleton.joints()[0].offset);
+            pose.set_motion(Bone::LeftLowerArm, Motion::Flexion, args.flex as f32)?;
+            pose.set_motion(Bone::RightUpperArm, Motion::Abduction, 20.0)?;
+            pose.set_motion(Bone::LeftUpperArm, Motion::Abduction, 60.0)?;
+            Box::new(PosedBody::new(&body, &pose)?)
+        }
+    };
     let build = start.elapsed();
-    let px = trace(&object, w, h);
+    let px = trace(subject.as_ref(), w, h);
     let traced = start.elapsed() - build;
     image::save_buffer(&args.out, &px, w, h, image::ColorType::Rgba8)
         .with_context(|| format!("writing {}", args.out.display()))?;
     tracing::info!(
-        "wrote {} ({w}x{h}): arm built in {:.1} ms, exact ray trace in {:.2} s on {} threads",
+        "wrote {} ({w}x{h}): built in {:.1} ms, exact ray trace in {:.2} s on {} threads",
         args.out.display(),
         build.as_secs_f64() * 1e3,
         traced.as_secs_f64(),

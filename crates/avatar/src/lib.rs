@@ -4,12 +4,16 @@
 //! forward kinematics, motion sources (BVH now; glTF clips and procedural gestures next), and
 //! the bodies built from the field core's primitives.
 
+pub mod body;
 pub mod bvh;
 pub mod error;
+pub mod posed;
 pub mod proportions;
 pub mod skeleton;
 
+pub use body::{BlendJoint, Body, BodyObject, Segment};
 pub use bvh::{BvhClip, Retarget};
 pub use error::{AvatarError, Result};
+pub use posed::PosedBody;
 pub use proportions::BodyParams;
 pub use skeleton::{Joint, Pose, Skeleton, canonical, parse_flex};

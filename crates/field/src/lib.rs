@@ -33,6 +33,7 @@ pub mod poly;
 pub mod polyblob;
 pub mod primitive;
 pub mod radial;
+pub mod rigid;
 pub mod shapes;
 
 pub use aabb::Aabb;
@@ -50,3 +51,4 @@ pub use poly::Poly;
 pub use polyblob::{Polyblob, PolyblobSample};
 pub use primitive::{FieldSample, Piece, Primitive};
 pub use radial::{RadialHit, RadialMesh};
+pub use rigid::Rigid;

@@ -195,3 +195,24 @@ fn elbow_blends_outside_and_creases_inside() {
     assert!(e.sample(p2).value.abs() < 1e-9 && e.sample(p3).value.abs() < 1e-9);
     assert!(e.blend_factor(p2) < 0.05 && e.blend_factor(p0) > 0.95);
 }
+
+#[test]
+fn rigid_motion_carries_values_gradients_and_rays() {
+    let base: Arc<dyn Primitive> = analytic()[1].clone();
+    let rot = DQuat::from_euler(glam::EulerRot::XYZ, 0.3, -1.1, 0.7);
+    let t = DVec3::new(0.4, -0.2, 1.5);
+    let moved = vistel_field::Rigid::new(base.clone(), rot, t);
+    let mut rng = Rng(33);
+    for _ in 0..500 {
+        let p = rng.vec(-1.0, 1.0);
+        let (a, b) = (base.sample(p), moved.sample(rot * p + t));
+        assert!((a.value - b.value).abs() < 1e-12);
+        assert!((rot * a.gradient - b.gradient).length() < 1e-9);
+    }
+    let o_local = DVec3::new(-2.0, 0.1, 0.05);
+    let d_local = DVec3::X;
+    let obj = |p: Arc<dyn Primitive>| ImplicitObject::new("o", 0.5).expect("T").with(p);
+    let h0 = obj(base).intersect_ray(o_local, d_local, 0.0, 10.0).expect("hits");
+    let h1 = obj(Arc::new(moved)).intersect_ray(rot * o_local + t, rot * d_local, 0.0, 10.0).expect("hits");
+    assert!((h0.t - h1.t).abs() < 1e-9 && h1.exact);
+}

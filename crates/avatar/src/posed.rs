@@ -1,0 +1,93 @@
+//! CPU evaluation of a posed avatar: every segment moved rigidly with its bone, grouped into
+//! its implicit object, with contact between objects. The reference that GPU output and the
+//! polygonizer are compared with.
+
+use crate::body::Body;
+use crate::error::{AvatarError, Result};
+use crate::skeleton::Pose;
+use glam::{DQuat, DVec3, Quat, Vec3};
+use std::sync::Arc;
+use vistel_field::{Attributes, ContactLaw, FieldSample, ImplicitObject, ObjectSet, Primitive, Rigid, SurfaceHit};
+use vistel_humanoid::BONE_COUNT;
+
+/// Propagation width of the contact law between body objects (field units).
+const CONTACT_WIDTH: f64 = 0.05;
+
+/// A body in a pose.
+#[derive(Debug, Clone)]
+pub struct PosedBody {
+    set: ObjectSet,
+    skinning: [(DQuat, DVec3); BONE_COUNT],
+    fixed: usize,
+}
+
+impl PosedBody {
+    /// Poses `body`. A pose with NaN or non-unit rotations is sanitised first (see
+    /// [`PosedBody::fixed_values`]).
+    pub fn new(body: &Body, pose: &Pose) -> Result<Self> {
+        let mut pose = *pose;
+        let fixed = pose.sanitize();
+        let rest = body.skeleton.forward_kinematics(Vec3::ZERO, Quat::IDENTITY, &[]);
+        let posed = body.skeleton.forward_kinematics(pose.root_position, pose.root_rotation, &pose.rotations);
+        let mut skinning = [(DQuat::IDENTITY, DVec3::ZERO); BONE_COUNT];
+        for (k, (r, p)) in rest.iter().zip(&posed).enumerate().take(BONE_COUNT) {
+            let rot = Quat::from_mat3a(&p.matrix3).normalize().as_dquat();
+            let rest_pos = DVec3::from(Vec3::from(r.translation));
+            let pos = DVec3::from(Vec3::from(p.translation));
+            skinning[k] = (rot, pos - rot * rest_pos);
+        }
+        let mut set = ObjectSet::new();
+        for o in &body.objects {
+            let mut obj = ImplicitObject::new(o.name.clone(), body.threshold)
+                .map_err(|source| AvatarError::Field { segment: o.name.clone(), source })?;
+            for &s in &o.segments {
+                let seg = &body.segments[s];
+                let (rot, t) = skinning[seg.bone.index()];
+                obj.push(Arc::new(Rigid::new(seg.primitive.clone() as Arc<dyn Primitive>, rot, t)));
+            }
+            set.add(obj);
+        }
+        let field_err = |source| AvatarError::Field { segment: "contact".into(), source };
+        let law = ContactLaw::new(CONTACT_WIDTH.min(body.threshold), 2.0).map_err(field_err)?;
+        for &(a, b) in &body.contacts {
+            set.add_contact(a, b, law).map_err(field_err)?;
+        }
+        Ok(PosedBody { set, skinning, fixed })
+    }
+
+    /// How many pose values had to be repaired (NaN, zero or non-unit quaternions).
+    pub fn fixed_values(&self) -> usize {
+        self.fixed
+    }
+
+    /// The objects and their contacts.
+    pub fn objects(&self) -> &ObjectSet {
+        &self.set
+    }
+
+    /// The rigid transform `x ↦ R x + t` that carries bone `index`'s rest geometry into the pose.
+    pub fn skinning(&self, index: usize) -> Option<(DQuat, DVec3)> {
+        self.skinning.get(index).copied()
+    }
+
+    /// The contact-deformed field of object `object` at `p`.
+    pub fn field(&self, object: usize, p: DVec3) -> FieldSample {
+        self.set.deformed(object, p)
+    }
+
+    /// Attributes of object `object` at `p` (field-weighted over its segments).
+    pub fn attributes(&self, object: usize, p: DVec3) -> Attributes {
+        self.set.objects().get(object).map(|o| o.attributes(p)).unwrap_or_default()
+    }
+
+    /// The nearest hit of a ray on any object's (undeformed) surface, with its object index;
+    /// exact where the primitives allow (paper §4).
+    pub fn intersect_ray(&self, o: DVec3, d: DVec3, tmax: f64) -> Option<(usize, SurfaceHit)> {
+        self.set
+            .objects()
+            .iter()
+            .enumerate()
+            .filter_map(|(i, obj)| obj.intersect_ray(o, d, 0.0, tmax).map(|h| (i, h)))
+            .min_by(|a, b| a.1.t.total_cmp(&b.1.t))
+    }
+}

@@ -1,0 +1,68 @@
+//! The procedural body: built from its data file, every segment a valid modified polyblob,
+//! deterministic, fast to build, and bad descriptions refused.
+
+use std::time::Instant;
+use vistel_avatar::{Body, BodyParams};
+use vistel_field::Primitive;
+
+#[test]
+fn procedural_body_builds_quickly_and_deterministically() {
+    let t = Instant::now();
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let took = t.elapsed();
+    eprintln!(
+        "procedural body: {} segments, {} triangles, built in {:.1} ms",
+        body.segments.len(),
+        body.triangle_count(),
+        took.as_secs_f64() * 1e3
+    );
+    assert_eq!(body.segments.len(), 19);
+    assert_eq!(body.objects.len(), 3);
+    assert_eq!(body.joints.len(), 16);
+    assert_eq!(body.contacts.len(), 2);
+    let again = Body::procedural(BodyParams::default()).expect("builds");
+    for (a, b) in body.segments.iter().zip(&again.segments) {
+        assert_eq!(a.primitive.shape().positions(), b.primitive.shape().positions());
+    }
+    // Every segment's isolated surface is its shape W: the field is T on W.
+    for s in &body.segments {
+        let p = s.primitive.shape().positions()[7];
+        assert!((s.primitive.value(p) - body.threshold).abs() < 1e-9, "{}", s.name);
+    }
+    // The hands have thumb and forefinger centres.
+    let hand = body.segments.iter().find(|s| s.name == "hand.R").expect("mirrored hand");
+    assert_eq!(hand.primitive.centre_count(), 2);
+    let (l, r) = (
+        body.segments.iter().find(|s| s.name == "hand.L").expect("left hand").primitive.shape().bounds().center(),
+        hand.primitive.shape().bounds().center(),
+    );
+    assert!((l.x + r.x).abs() < 1e-9 && l.x > 0.5, "hands mirror: {l} {r}");
+}
+
+#[test]
+fn proportions_change_the_body() {
+    let tall = Body::procedural(BodyParams { height: 1.9, build: 1.2, ..Default::default() }).expect("builds");
+    let base = Body::procedural(BodyParams::default()).expect("builds");
+    let top = |b: &Body| b.segments.iter().map(|s| s.primitive.shape().bounds().max.y).fold(0.0, f64::max);
+    assert!(top(&tall) > top(&base) + 0.15);
+    assert!((top(&base) - 1.70).abs() < 0.05, "the default figure is about 1.70 m tall: {}", top(&base));
+}
+
+#[test]
+fn bad_descriptions_are_refused_with_a_reason() {
+    let p = BodyParams::default();
+    let text = vistel_avatar::body::PROCEDURAL_TOML;
+    for (from, to, says) in [
+        ("threshold = 0.1", "threshold = 1.5", "threshold"),
+        ("bone = \"leftLowerArm\"", "bone = \"leftTentacle\"", "unknown bone"),
+        ("colour = \"shoes\"", "colour = \"plaid\"", "unknown colour"),
+        ("segments = [\"eye.L\"]", "segments = [\"eye.X\"]", "unknown segment"),
+        ("objects = [\"eye.L\", \"body\"]", "objects = [\"eye.L\", \"nobody\"]", "unknown object"),
+        ("kind = \"limb\"", "kind = \"blob\"", "blob"),
+    ] {
+        assert!(text.contains(from), "{from}");
+        let e = Body::from_toml("test", &text.replacen(from, to, 1), p).expect_err(to);
+        assert!(e.to_string().contains(says), "{to}: {e}");
+    }
+    assert!(Body::from_toml("test", "not toml [", p).is_err());
+}

@@ -1,0 +1,77 @@
+//! A primitive moved by a rigid transform (rotation + translation): how a segment follows
+//! its bone. Values, gradients, attributes and exact ray pieces all carry over, because a
+//! rigid map preserves distances and the ray parameter.
+
+use crate::aabb::Aabb;
+use crate::attributes::Attributes;
+use crate::primitive::{FieldSample, Piece, Primitive};
+use glam::{DQuat, DVec3};
+use std::sync::Arc;
+
+/// `inner` placed by `x ↦ rotation · x + translation`.
+#[derive(Debug, Clone)]
+pub struct Rigid {
+    inner: Arc<dyn Primitive>,
+    rotation: DQuat,
+    translation: DVec3,
+    bounds: Aabb,
+}
+
+impl Rigid {
+    /// Places `inner`; `rotation` is normalised (a non-finite one becomes the identity).
+    pub fn new(inner: Arc<dyn Primitive>, rotation: DQuat, translation: DVec3) -> Self {
+        let rotation = if rotation.is_finite() && rotation.length_squared() > 1e-12 {
+            rotation.normalize()
+        } else {
+            DQuat::IDENTITY
+        };
+        let translation = if translation.is_finite() { translation } else { DVec3::ZERO };
+        let b = inner.bounds();
+        let bounds = if b.is_empty() {
+            b
+        } else {
+            Aabb::from_points((0..8).map(|k| {
+                let c = DVec3::new(
+                    if k & 1 == 0 { b.min.x } else { b.max.x },
+                    if k & 2 == 0 { b.min.y } else { b.max.y },
+                    if k & 4 == 0 { b.min.z } else { b.max.z },
+                );
+                rotation * c + translation
+            }))
+        };
+        Rigid { inner, rotation, translation, bounds }
+    }
+
+    fn to_local(&self, p: DVec3) -> DVec3 {
+        self.rotation.inverse() * (p - self.translation)
+    }
+}
+
+impl Primitive for Rigid {
+    fn sample(&self, p: DVec3) -> FieldSample {
+        if !self.bounds.contains(p) {
+            return FieldSample::default();
+        }
+        let s = self.inner.sample(self.to_local(p));
+        FieldSample { value: s.value, gradient: self.rotation * s.gradient }
+    }
+
+    fn value(&self, p: DVec3) -> f64 {
+        if !self.bounds.contains(p) {
+            return 0.0;
+        }
+        self.inner.value(self.to_local(p))
+    }
+
+    fn bounds(&self) -> Aabb {
+        self.bounds
+    }
+
+    fn attributes(&self, p: DVec3) -> Attributes {
+        self.inner.attributes(self.to_local(p))
+    }
+
+    fn ray_pieces(&self, o: DVec3, d: DVec3, t0: f64, t1: f64) -> Option<Vec<Piece>> {
+        self.inner.ray_pieces(self.to_local(o), self.rotation.inverse() * d, t0, t1)
+    }
+}

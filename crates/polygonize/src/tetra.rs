@@ -1,0 +1,222 @@
+//! Marching tetrahedra on a regular grid.
+//!
+//! **Why tetrahedra.** Each cube is split into six tetrahedra around its main diagonal (the
+//! Kuhn/Freudenthal split). Every cube face is then cut by the same diagonal from both sides,
+//! so neighbouring cells agree on every shared face; and a tetrahedron has no ambiguous sign
+//! configuration (one or three corners inside give one triangle, two give a quad). So the
+//! output is a closed, consistently oriented 2-manifold whenever the surface stays inside the
+//! grid and no sample is exactly zero (exact zeros are nudged outside). Marching cubes needs
+//! extra case tables (asymptotic deciders) for the same guarantee; surface nets can produce
+//! non-manifold vertices. The price is about twice the triangles of marching cubes.
+//!
+//! Vertices sit on grid edges (axis edges, face and body diagonals) and are shared through
+//! an edge map, then moved onto the true isosurface of the exact field by bracketed secant
+//! steps along their edge, which keeps the topology; a vertex stays at least 1e-6 of its
+//! edge away from the grid points (so no triangle degenerates), otherwise it lands on the
+//! surface to rounding.
+
+use glam::DVec3;
+use rayon::prelude::*;
+use std::collections::HashMap;
+
+/// A regular grid of sample points.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Grid {
+    /// Position of point (0, 0, 0).
+    pub origin: DVec3,
+    /// Cell edge length.
+    pub cell: f64,
+    /// Points per axis (cells + 1).
+    pub points: [usize; 3],
+}
+
+impl Grid {
+    /// The grid covering `[min, max]` with cells of about `cell`, plus one cell of margin.
+    pub fn covering(min: DVec3, max: DVec3, cell: f64) -> Grid {
+        let cell = if cell.is_finite() && cell > 0.0 { cell } else { 0.01 };
+        let size = (max - min).max(DVec3::ZERO);
+        let n = |s: f64| ((s / cell).ceil() as usize + 3).clamp(2, 4096);
+        Grid { origin: min - DVec3::splat(cell), cell, points: [n(size.x), n(size.y), n(size.z)] }
+    }
+
+    /// Number of sample points.
+    pub fn point_count(&self) -> usize {
+        self.points[0] * self.points[1] * self.points[2]
+    }
+
+    /// Number of cells.
+    pub fn cell_count(&self) -> usize {
+        self.points.iter().map(|n| n.saturating_sub(1)).product()
+    }
+
+    fn index(&self, i: usize, j: usize, k: usize) -> usize {
+        (k * self.points[1] + j) * self.points[0] + i
+    }
+
+    /// Position of point `(i, j, k)`.
+    pub fn position(&self, i: usize, j: usize, k: usize) -> DVec3 {
+        self.origin + DVec3::new(i as f64, j as f64, k as f64) * self.cell
+    }
+
+    fn position_of(&self, idx: usize) -> DVec3 {
+        let i = idx % self.points[0];
+        let j = (idx / self.points[0]) % self.points[1];
+        let k = idx / (self.points[0] * self.points[1]);
+        self.position(i, j, k)
+    }
+}
+
+/// A triangle soup with shared vertices.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TriangleMesh {
+    /// Vertex positions.
+    pub positions: Vec<DVec3>,
+    /// Triangles (counter-clockwise seen from outside).
+    pub triangles: Vec<[u32; 3]>,
+}
+
+/// Corner offsets of a cube, bit 0 = x, bit 1 = y, bit 2 = z.
+const CORNER: [[usize; 3]; 8] =
+    [[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [0, 0, 1], [1, 0, 1], [0, 1, 1], [1, 1, 1]];
+/// The six Kuhn tetrahedra (paths from corner 0 to corner 7).
+const TETS: [[usize; 4]; 6] = [[0, 1, 3, 7], [0, 1, 5, 7], [0, 2, 3, 7], [0, 2, 6, 7], [0, 4, 5, 7], [0, 4, 6, 7]];
+
+/// Samples `field` at every grid point (in parallel); inside where positive.
+pub fn sample(grid: &Grid, field: &(dyn Fn(DVec3) -> f64 + Sync)) -> Vec<f64> {
+    let plane = grid.points[0] * grid.points[1];
+    let mut values = vec![0.0; grid.point_count()];
+    values.par_chunks_mut(plane).enumerate().for_each(|(k, slab)| {
+        for j in 0..grid.points[1] {
+            for i in 0..grid.points[0] {
+                let v = field(grid.position(i, j, k));
+                // NaN counts as outside; exact zeros are nudged outside.
+                slab[j * grid.points[0] + i] = if v > 0.0 {
+                    v
+                } else if v.is_nan() {
+                    -1.0
+                } else {
+                    v.min(-1e-300)
+                };
+            }
+        }
+    });
+    values
+}
+
+/// Extracts the surface `field = 0` from samples `values` of `grid`, refining vertices on
+/// the exact `field`.
+pub fn extract(grid: &Grid, values: &[f64], field: &(dyn Fn(DVec3) -> f64 + Sync)) -> TriangleMesh {
+    let [nx, ny, nz] = grid.points;
+    if values.len() != grid.point_count() || nx < 2 || ny < 2 || nz < 2 {
+        return TriangleMesh::default();
+    }
+    // Per z-slab of cells: triangles as edge keys, merged afterwards.
+    let slabs: Vec<Vec<[(usize, usize); 3]>> = (0..nz - 1)
+        .into_par_iter()
+        .map(|k| {
+            let mut tris = Vec::new();
+            for j in 0..ny - 1 {
+                for i in 0..nx - 1 {
+                    let idx: [usize; 8] = CORNER.map(|c| grid.index(i + c[0], j + c[1], k + c[2]));
+                    let inside = idx.map(|p| values[p] > 0.0);
+                    if inside.iter().all(|&b| b) || inside.iter().all(|&b| !b) {
+                        continue;
+                    }
+                    for t in TETS {
+                        tetra(&t.map(|c| idx[c]), &t.map(|c| inside[c]), grid, &mut tris);
+                    }
+                }
+            }
+            tris
+        })
+        .collect();
+    let mut map: HashMap<(usize, usize), u32> = HashMap::new();
+    let mut edges: Vec<(usize, usize)> = Vec::new();
+    let mut triangles = Vec::new();
+    for tri in slabs.into_iter().flatten() {
+        let ids = tri.map(|e| {
+            *map.entry(e).or_insert_with(|| {
+                edges.push(e);
+                (edges.len() - 1) as u32
+            })
+        });
+        if ids[0] != ids[1] && ids[1] != ids[2] && ids[0] != ids[2] {
+            triangles.push(ids);
+        }
+    }
+    let positions = edges
+        .par_iter()
+        .map(|&(a, b)| refine(grid.position_of(a), values[a], grid.position_of(b), values[b], field))
+        .collect();
+    TriangleMesh { positions, triangles }
+}
+
+/// Emits the triangles of one tetrahedron as (inside point, outside point) edge keys,
+/// oriented with normals pointing outside.
+fn tetra(v: &[usize; 4], inside: &[bool; 4], grid: &Grid, out: &mut Vec<[(usize, usize); 3]>) {
+    let ins: Vec<usize> = (0..4).filter(|&q| inside[q]).collect();
+    let outs: Vec<usize> = (0..4).filter(|&q| !inside[q]).collect();
+    let e = |a: usize, b: usize| (v[a], v[b]); // (inside, outside)
+    let p = |q: usize| grid.position_of(v[q]);
+    let mid = |e: (usize, usize)| 0.5 * (grid.position_of(e.0) + grid.position_of(e.1));
+    // Orient `tri` so that its normal points from the inside corners' centroid outwards.
+    let mut emit = |tri: [(usize, usize); 3], inner: DVec3| {
+        let (a, b, c) = (mid(tri[0]), mid(tri[1]), mid(tri[2]));
+        let n = (b - a).cross(c - a);
+        if n.dot(a - inner) >= 0.0 { out.push(tri) } else { out.push([tri[0], tri[2], tri[1]]) }
+    };
+    match ins.len() {
+        1 => {
+            let i = ins[0];
+            emit([e(i, outs[0]), e(i, outs[1]), e(i, outs[2])], p(i));
+        }
+        3 => {
+            let o = outs[0];
+            let inner = (p(ins[0]) + p(ins[1]) + p(ins[2])) / 3.0;
+            emit([e(ins[0], o), e(ins[1], o), e(ins[2], o)], inner);
+        }
+        2 => {
+            let (i0, i1, o0, o1) = (ins[0], ins[1], outs[0], outs[1]);
+            let inner = 0.5 * (p(i0) + p(i1));
+            // Quad i0o0, i0o1, i1o1, i1o0 (a cycle around the separating surface).
+            emit([e(i0, o0), e(i0, o1), e(i1, o1)], inner);
+            emit([e(i0, o0), e(i1, o1), e(i1, o0)], inner);
+        }
+        _ => {}
+    }
+}
+
+/// The zero of `field` on segment `[a, b]` (`fa > 0 ≥ fb`), by bracketed secant (Illinois).
+fn refine(a: DVec3, fa: f64, b: DVec3, fb: f64, field: &(dyn Fn(DVec3) -> f64 + Sync)) -> DVec3 {
+    let (mut lo, mut hi) = (0.0f64, 1.0f64);
+    let (mut flo, mut fhi) = (fa, fb);
+    let mut t = (fa / (fa - fb)).clamp(1e-6, 1.0 - 1e-6);
+    let len = (b - a).length().max(1e-300);
+    let mut side = 0i8;
+    for _ in 0..40 {
+        let f = field(a + (b - a) * t);
+        if f > 0.0 {
+            lo = t;
+            flo = f;
+            if side == 1 {
+                fhi *= 0.5;
+            }
+            side = 1;
+        } else {
+            hi = t;
+            fhi = f;
+            if side == -1 {
+                flo *= 0.5;
+            }
+            side = -1;
+        }
+        if (hi - lo) * len < 1e-12 {
+            break;
+        }
+        t = if flo - fhi != 0.0 { (lo + flo / (flo - fhi) * (hi - lo)).clamp(lo, hi) } else { 0.5 * (lo + hi) };
+        if t <= lo || t >= hi {
+            t = 0.5 * (lo + hi);
+        }
+    }
+    a + (b - a) * (0.5 * (lo + hi)).clamp(1e-6, 1.0 - 1e-6)
+}

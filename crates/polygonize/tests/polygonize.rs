@@ -1,0 +1,83 @@
+//! The reference polygonizer: watertight, on the exact surface, correct volume; and the
+//! posed procedural avatar stays watertight across joint sweeps.
+
+use glam::DVec3;
+use std::sync::Arc;
+use vistel_avatar::{Body, BodyParams, Pose, PosedBody};
+use vistel_field::{Density, ImplicitObject, PointOffset, Polyblob, shapes};
+use vistel_humanoid::{Bone, Motion};
+use vistel_polygonize::{check, polygonize, polygonize_body};
+
+#[test]
+fn a_sphere_is_watertight_on_the_surface_with_the_right_volume() {
+    let o = ImplicitObject::new("ball", 0.5).expect("T").with(Arc::new(
+        PointOffset::new(DVec3::new(0.1, -0.2, 0.3), 1.0, Density::Wyvill, Default::default()).expect("valid"),
+    ));
+    let field = |p: DVec3| o.value(p);
+    let (mesh, _) = polygonize(&field, o.bounds(), 0.05);
+    let s = check(&mesh);
+    assert!(s.is_watertight(), "{s:?}");
+    let r = Density::Wyvill.inverse(0.5);
+    let exact = 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
+    assert!((s.volume - exact).abs() / exact < 0.01, "volume {} vs {exact}", s.volume);
+    for p in &mesh.positions {
+        // On the surface to rounding, or within 1e-6 of an edge from a grid point.
+        assert!(o.value(*p).abs() < 1e-6, "vertex off the surface by {}", o.value(*p));
+    }
+}
+
+#[test]
+fn a_bumpy_polyblob_and_two_blobs_are_watertight() {
+    let mesh = shapes::radial_mesh("b", DVec3::ZERO, 3, |d| 1.0 + 0.3 * d.x * d.x - 0.25 * d.y * d.z).expect("mesh");
+    let b = Polyblob::new(mesh, DVec3::ZERO, Density::Quartic).expect("valid");
+    let o = ImplicitObject::new("o", 0.5).expect("T").with(Arc::new(b)).with(Arc::new(
+        PointOffset::new(DVec3::new(0.9, 0.0, 0.0), 0.8, Density::Wyvill, Default::default()).expect("valid"),
+    ));
+    for cell in [0.1, 0.037, 0.02] {
+        let field = |p: DVec3| o.value(p);
+        let (m, _) = polygonize(&field, o.bounds(), cell);
+        let s = check(&m);
+        assert!(s.is_watertight(), "cell {cell}: {s:?}");
+        assert!(s.volume > 0.0);
+    }
+}
+
+#[test]
+fn empty_and_degenerate_inputs_give_empty_meshes() {
+    let nothing = |_: DVec3| -1.0;
+    let (m, _) = polygonize(&nothing, vistel_field::Aabb::new(DVec3::ZERO, DVec3::ONE), 0.1);
+    assert!(m.triangles.is_empty());
+    let nan = |_: DVec3| f64::NAN;
+    let (m, _) = polygonize(&nan, vistel_field::Aabb::new(DVec3::ZERO, DVec3::ONE), 0.1);
+    assert!(m.triangles.is_empty());
+    let (m, _) = polygonize(&nothing, vistel_field::Aabb::EMPTY, 0.1);
+    assert!(m.triangles.is_empty());
+    let (m, _) = polygonize(&nothing, vistel_field::Aabb::new(DVec3::ZERO, DVec3::ONE), f64::NAN);
+    assert!(m.triangles.is_empty());
+}
+
+#[test]
+fn the_posed_avatar_stays_watertight_across_joint_sweeps() {
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let hips = body.skeleton.joints()[0].offset;
+    let mut checked = 0;
+    for (bone, motion, angles) in [
+        (Bone::LeftLowerArm, Motion::Flexion, &[0.0, 75.0, 150.0][..]),
+        (Bone::LeftLowerLeg, Motion::Flexion, &[0.0, 140.0][..]),
+        (Bone::LeftUpperArm, Motion::Abduction, &[0.0, 170.0][..]),
+    ] {
+        for &a in angles {
+            let mut pose = Pose::rest(hips);
+            pose.set_motion(bone, motion, a).expect("in range");
+            let posed = PosedBody::new(&body, &pose).expect("poses");
+            for m in polygonize_body(&posed, 0.02) {
+                let s = check(&m.mesh);
+                assert!(s.is_watertight(), "{} at {} {a}°: {s:?}", m.name, bone.name());
+                assert!(s.triangles > 0 && s.volume > 0.0, "{} is empty", m.name);
+                assert_eq!(m.normals.len(), m.mesh.positions.len());
+                checked += 1;
+            }
+        }
+    }
+    assert_eq!(checked, 7 * 3);
+}

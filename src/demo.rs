@@ -144,7 +144,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         Subject::Arm => Box::new(arm(args.flex)?),
         Subject::Avatar => {
             let body = Body::procedural(BodyParams::default())?;
-            let mut pose = Pose::rest(body.skeleton.joints()[0].offset);
+            let mut pose = Pose::rest(glam::Vec3::ZERO);
             pose.set_motion(Bone::LeftLowerArm, Motion::Flexion, args.flex as f32)?;
             pose.set_motion(Bone::RightUpperArm, Motion::Abduction, 20.0)?;
             pose.set_motion(Bone::LeftUpperArm, Motion::Abduction, 60.0)?;

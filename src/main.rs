@@ -5,6 +5,7 @@
 //! their issues.
 
 mod demo;
+mod meeting;
 mod render;
 
 use anyhow::Result;

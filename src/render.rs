@@ -19,10 +19,16 @@ pub enum Projection {
 /// Options of `vistel render`.
 #[derive(Debug, Args)]
 pub struct RenderArgs {
-    /// Number of seats around the table (1–16). Participant avatars are drawn once the avatar
-    /// pipeline lands; until then the chairs are empty.
-    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=16))]
+    /// Number of participants around the table (0–16).
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(0..=16))]
     pub participants: u32,
+    /// Display names for the seats, comma-separated (defaults fill the rest).
+    #[arg(long, value_delimiter = ',')]
+    pub names: Vec<String>,
+    /// Pose the first participant's joints: `<joint>[.<motion>]=<degrees>`, e.g.
+    /// `leftElbow=120`, `rightShoulder=150`, `head.twist=30` (repeatable).
+    #[arg(long = "flex", value_name = "JOINT=DEGREES")]
+    pub flex: Vec<String>,
     /// Output layout: mono, sbs, sbs-half, top-bottom, anaglyph, interleaved, separate.
     #[arg(long, default_value = "mono", value_parser = parse_mode)]
     pub stereo: StereoMode,
@@ -107,7 +113,13 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     let rig = rig(args)?;
     let (w, h) = args.size;
     let ctx = GpuContext::headless(AdapterPreference::Cpu)?;
-    let scene = meeting_room(args.participants as usize);
+    let flex = args.flex.iter().map(|f| vistel_avatar::parse_flex(f)).collect::<Result<Vec<_>, _>>()?;
+    let scene = if args.participants == 0 {
+        meeting_room(1)
+    } else {
+        let body = vistel_avatar::Body::procedural(vistel_avatar::BodyParams::default())?;
+        crate::meeting::meeting(&body, args.participants as usize, &args.names, &flex)?
+    };
     let mut renderer = SceneRenderer::new(&ctx, &scene)?;
     let (images, t) = renderer.render(&ctx, &rig, args.stereo, w, h)?;
     let paths: Vec<PathBuf> = if images.len() == 2 {

@@ -265,6 +265,8 @@ pub struct Retarget {
     align: [Quat; BONE_COUNT],
     /// File units → metres.
     scale: f32,
+    /// The canonical hips offset from the figure's origin.
+    hips_offset: Vec3,
 }
 
 impl Retarget {
@@ -308,7 +310,7 @@ impl Retarget {
         let rest = clip.skeleton().forward_kinematics(Vec3::ZERO, Quat::IDENTITY, &[]);
         let lowest = rest.iter().map(|t| t.translation.y).fold(0.0f32, f32::min);
         let scale = if lowest < -1e-6 { hips_height / -lowest } else { 0.01 };
-        Ok(Retarget { source, align, scale })
+        Ok(Retarget { source, align, scale, hips_offset: Vec3::Y * hips_height })
     }
 
     /// File units → metres.
@@ -331,9 +333,10 @@ impl Retarget {
         }
         let mut pose = Pose::default();
         let hips = self.source[Bone::Hips.index()].unwrap_or(0);
-        pose.root_position = world[hips].translation.into();
-        pose.root_position *= self.scale;
         pose.root_rotation = delta[Bone::Hips.index()];
+        // Put the canonical hips where the clip's hips are (scaled to metres).
+        let clip_hips = Vec3::from(world[hips].translation) * self.scale;
+        pose.root_position = clip_hips - pose.root_rotation * self.hips_offset;
         for b in ALL.iter().skip(1) {
             let parent = b.parent().map_or(Quat::IDENTITY, |p| delta[p.index()]);
             pose.rotations[b.index()] = (parent.inverse() * delta[b.index()]).normalize();

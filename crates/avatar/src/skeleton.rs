@@ -60,7 +60,8 @@ impl Skeleton {
         self.joints.iter().position(|j| j.name == name)
     }
 
-    /// World transforms of every joint for a root transform and local rotations
+    /// World transforms of every joint for a root transform (placing the whole figure: the
+    /// root joint sits at `root_rotation · offset + root_position`) and local rotations
     /// (`rotations[i]` is joint `i`'s rotation relative to its rest orientation, which is
     /// the identity: rest poses here are defined by offsets alone).
     pub fn forward_kinematics(&self, root_position: Vec3, root_rotation: Quat, rotations: &[Quat]) -> Vec<Affine3A> {
@@ -68,7 +69,10 @@ impl Skeleton {
         for (i, j) in self.joints.iter().enumerate() {
             let r = rotations.get(i).copied().unwrap_or(Quat::IDENTITY);
             let t = match j.parent {
-                None => Affine3A::from_rotation_translation(root_rotation * r, root_position + j.offset),
+                None => {
+                    Affine3A::from_rotation_translation(root_rotation, root_position)
+                        * Affine3A::from_rotation_translation(r, j.offset)
+                }
                 Some(p) => world[p] * Affine3A::from_rotation_translation(r, j.offset),
             };
             world.push(t);
@@ -81,7 +85,8 @@ impl Skeleton {
 /// bone (relative to the rest T-pose).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Pose {
-    /// Hips position in the avatar's frame (metres).
+    /// Where the figure's origin (between the feet, at floor level in the rest pose) is
+    /// placed, metres; the hips joint lands at `root_rotation · hips offset + root_position`.
     pub root_position: Vec3,
     /// Orientation of the whole figure.
     pub root_rotation: Quat,
@@ -96,7 +101,7 @@ impl Default for Pose {
 }
 
 impl Pose {
-    /// The rest pose with the hips at `root_position`.
+    /// The rest pose with the figure's origin at `root_position`.
     pub fn rest(root_position: Vec3) -> Self {
         Pose { root_position, ..Default::default() }
     }

@@ -59,7 +59,6 @@ fn empty_and_degenerate_inputs_give_empty_meshes() {
 #[test]
 fn the_posed_avatar_stays_watertight_across_joint_sweeps() {
     let body = Body::procedural(BodyParams::default()).expect("builds");
-    let hips = body.skeleton.joints()[0].offset;
     let mut checked = 0;
     for (bone, motion, angles) in [
         (Bone::LeftLowerArm, Motion::Flexion, &[0.0, 75.0, 150.0][..]),
@@ -67,7 +66,7 @@ fn the_posed_avatar_stays_watertight_across_joint_sweeps() {
         (Bone::LeftUpperArm, Motion::Abduction, &[0.0, 170.0][..]),
     ] {
         for &a in angles {
-            let mut pose = Pose::rest(hips);
+            let mut pose = Pose::rest(glam::Vec3::ZERO);
             pose.set_motion(bone, motion, a).expect("in range");
             let posed = PosedBody::new(&body, &pose).expect("poses");
             for m in polygonize_body(&posed, 0.02) {

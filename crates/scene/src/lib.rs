@@ -6,6 +6,7 @@
 
 pub mod camera;
 pub mod mesh;
+pub mod nametag;
 pub mod room;
 pub mod scene;
 
@@ -13,5 +14,6 @@ pub use camera::{
     CameraPose, Eye, EyeView, PhysicalScreen, StereoProjection, StereoRig, frustum, orthographic, perspective,
 };
 pub use mesh::{Mesh, MeshBuilder, Vertex};
+pub use nametag::add_name_card;
 pub use room::meeting_room;
 pub use scene::{Instance, Lighting, Material, Scene, Seat, Texture};

@@ -1,0 +1,104 @@
+//! The meeting scene: the room, and a participant seated on each chair.
+//!
+//! Participants are the procedural avatar in a seated pose, polygonized on the CPU with the
+//! reference polygonizer (until the GPU polygonizer lands), each object a closed mesh.
+
+use anyhow::{Context, Result};
+use glam::{Quat, Vec3};
+use std::time::Instant;
+use vistel_avatar::{Body, Pose, PosedBody};
+use vistel_humanoid::{Bone, Motion};
+use vistel_polygonize::{ShadedMesh, polygonize_body};
+use vistel_scene::{Material, Mesh, Scene, Seat, Vertex, add_name_card, meeting_room};
+
+/// Default display names of the seats.
+pub const NAMES: [&str; 16] = [
+    "Ada", "Grace", "Alan", "Edsger", "Barbara", "Donald", "Frances", "Ken", "Margaret", "Dennis", "Radia", "John",
+    "Hedy", "Niklaus", "Karen", "Tim",
+];
+
+/// Grid cell of the CPU reference polygonization of participants (metres).
+pub const PARTICIPANT_CELL: f64 = 0.02;
+
+/// A relaxed seated pose on `seat`, varied a little by `k`, with extra `flex` requests.
+pub fn seated_pose(body: &Body, seat: &Seat, k: usize, flex: &[(Bone, Motion, f32)]) -> Result<Pose> {
+    let hips = body.skeleton.joints()[0].offset;
+    let mut pose = Pose::default();
+    let yaw = seat.facing.x.atan2(seat.facing.z);
+    pose.root_rotation = Quat::from_rotation_y(yaw);
+    // Hips just above the cushion.
+    pose.root_position = seat.hips + Vec3::Y * 0.03 - pose.root_rotation * hips;
+    let wobble = (k as f32 * 1.7).sin();
+    for (bone, motion, deg) in [
+        (Bone::LeftUpperLeg, Motion::Flexion, 88.0),
+        (Bone::RightUpperLeg, Motion::Flexion, 88.0),
+        (Bone::LeftLowerLeg, Motion::Flexion, 85.0),
+        (Bone::RightLowerLeg, Motion::Flexion, 85.0),
+        (Bone::LeftUpperArm, Motion::Abduction, 12.0),
+        (Bone::RightUpperArm, Motion::Abduction, 12.0),
+        (Bone::LeftUpperArm, Motion::Flexion, 30.0 + 10.0 * wobble),
+        (Bone::RightUpperArm, Motion::Flexion, 30.0 - 10.0 * wobble),
+        (Bone::LeftLowerArm, Motion::Flexion, 70.0),
+        (Bone::RightLowerArm, Motion::Flexion, 70.0),
+        (Bone::Head, Motion::Twist, 15.0 * wobble),
+        (Bone::Neck, Motion::Flexion, 8.0),
+    ] {
+        pose.set_motion(bone, motion, deg)?;
+    }
+    for &(bone, motion, deg) in flex {
+        pose.set_motion(bone, motion, deg)?;
+    }
+    Ok(pose)
+}
+
+/// Converts a polygonized object into a render mesh.
+pub fn render_mesh(m: &ShadedMesh) -> Mesh {
+    let vertices = m
+        .mesh
+        .positions
+        .iter()
+        .zip(&m.normals)
+        .zip(&m.colors)
+        .map(|((p, n), c)| Vertex {
+            position: p.as_vec3().to_array(),
+            normal: n.as_vec3().to_array(),
+            uv: [0.0, 0.0],
+            color: c.as_vec4().to_array(),
+        })
+        .collect();
+    Mesh { vertices, indices: m.mesh.triangles.iter().flatten().copied().collect() }
+}
+
+/// Polygonizes a posed body and places its objects in `scene`.
+pub fn add_participant(scene: &mut Scene, posed: &PosedBody, material: usize) -> usize {
+    let meshes = polygonize_body(posed, PARTICIPANT_CELL);
+    let mut triangles = 0;
+    for m in &meshes {
+        triangles += m.mesh.triangles.len();
+        let mesh = scene.add_mesh(render_mesh(m));
+        scene.place(mesh, material, glam::Mat4::IDENTITY);
+    }
+    triangles
+}
+
+/// The room with `n` seated participants, names from `names` (defaults after them), and
+/// extra `flex` requests applied to the first participant.
+pub fn meeting(body: &Body, n: usize, names: &[String], flex: &[(Bone, Motion, f32)]) -> Result<Scene> {
+    let mut scene = meeting_room(n);
+    let skin = scene.add_material(Material { roughness: 0.7, ..Material::matte("avatar", Vec3::ONE) });
+    let t = Instant::now();
+    let mut triangles = 0;
+    for (k, seat) in scene.seats.clone().iter().enumerate() {
+        let extra = if k == 0 { flex } else { &[] };
+        let pose = seated_pose(body, seat, k, extra).with_context(|| format!("posing participant {k}"))?;
+        let posed = PosedBody::new(body, &pose)?;
+        triangles += add_participant(&mut scene, &posed, skin);
+        let name = names.get(k).map(String::as_str).unwrap_or(NAMES[k % NAMES.len()]);
+        add_name_card(&mut scene, seat, name);
+    }
+    tracing::info!(
+        "{n} participants polygonized on the CPU in {:.2} s ({triangles} triangles)",
+        t.elapsed().as_secs_f64()
+    );
+    Ok(scene)
+}

@@ -1,15 +1,15 @@
-//! The field-core demo: an exact ray trace of a blended arm (paper §4 and Fig. 9).
+//! `vistel raytrace`: an exact ray trace of the posed avatar or of a blended arm (paper §4).
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use glam::{DQuat, DVec3, DVec4};
-use rayon::prelude::*;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 use vistel_avatar::{Body, BodyParams, Pose, PosedBody};
 use vistel_field::{Attributes, BlendCentre, Density, ImplicitObject, ModifiedPolyblob, PointOffset, TriMesh, shapes};
 use vistel_humanoid::{Bone, Motion};
+use vistel_raytrace::Traceable;
 
 /// What the demo shows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -20,11 +20,11 @@ pub enum Subject {
     Arm,
 }
 
-/// Options of `vistel demo`.
+/// Options of `vistel raytrace`.
 #[derive(Debug, Args)]
 pub struct DemoArgs {
     /// Output PNG file.
-    #[arg(long, default_value = "vistel-demo.png")]
+    #[arg(long, default_value = "vistel-raytrace.png")]
     pub out: PathBuf,
     /// Image size as WxH.
     #[arg(long, default_value = "480x360", value_parser = crate::parse_size)]
@@ -70,73 +70,26 @@ pub fn arm(flex_degrees: f64) -> Result<ImplicitObject> {
     Ok(ImplicitObject::new("arm", THRESHOLD)?.with(Arc::new(upper)).with(Arc::new(fore)).with(Arc::new(bone)))
 }
 
-/// Anything the demo can ray-trace: the nearest hit, its colour.
-trait Traceable: Sync {
-    fn bounds(&self) -> vistel_field::Aabb;
-    fn hit(&self, o: DVec3, d: DVec3, tmax: f64) -> Option<(vistel_field::SurfaceHit, DVec3)>;
-}
-
-impl Traceable for ImplicitObject {
-    fn bounds(&self) -> vistel_field::Aabb {
-        ImplicitObject::bounds(self)
-    }
-    fn hit(&self, o: DVec3, d: DVec3, tmax: f64) -> Option<(vistel_field::SurfaceHit, DVec3)> {
-        self.intersect_ray(o, d, 0.0, tmax).map(|h| (h, self.attributes(h.point).color.truncate()))
-    }
-}
-
-impl Traceable for PosedBody {
-    fn bounds(&self) -> vistel_field::Aabb {
-        self.objects().objects().iter().fold(vistel_field::Aabb::EMPTY, |b, o| b.union(o.bounds()))
-    }
-    fn hit(&self, o: DVec3, d: DVec3, tmax: f64) -> Option<(vistel_field::SurfaceHit, DVec3)> {
-        self.intersect_ray(o, d, tmax).map(|(i, h)| (h, self.attributes(i, h.point).color.truncate()))
-    }
-}
-
-/// Ray-traces from a camera in front (+Z) and returns RGBA8 pixels.
-fn trace(object: &dyn Traceable, width: u32, height: u32) -> Vec<u8> {
-    let b = object.bounds();
-    let target = b.center();
-    let tan_half = (35f64.to_radians() * 0.5).tan();
-    let aspect = width as f64 / height as f64;
-    // Far enough that the whole box fits the view, from slightly right of and above front.
+/// A camera in front (+Z, slightly right and above) that frames `b` in a 35° view.
+fn framing(b: vistel_field::Aabb, width: u32, height: u32) -> vistel_scene::EyeView {
+    let fov = 35f32.to_radians();
+    let aspect = width as f32 / height as f32;
+    let tan_half = (0.5 * fov).tan() as f64;
     let size = b.size();
-    let fit = (0.5 * size.y).max(0.5 * size.x / aspect) / tan_half + 0.5 * size.z;
+    let fit = (0.5 * size.y).max(0.5 * size.x / aspect as f64) / tan_half + 0.5 * size.z;
+    let target = b.center();
     let eye = target + DVec3::new(0.15, 0.12, 1.0).normalize() * fit * 1.1;
-    let forward = (target - eye).normalize();
-    let right = forward.cross(DVec3::Y).normalize();
-    let up = right.cross(forward);
-    let key = DVec3::new(-0.4, 0.8, 0.6).normalize();
-    let fill = DVec3::new(0.7, 0.1, 0.4).normalize();
-    let mut px = vec![0u8; (width * height * 4) as usize];
-    px.par_chunks_mut((width * 4) as usize).enumerate().for_each(|(y, row)| {
-        for x in 0..width as usize {
-            let sx = ((x as f64 + 0.5) / width as f64 * 2.0 - 1.0) * tan_half * aspect;
-            let sy = (1.0 - (y as f64 + 0.5) / height as f64 * 2.0) * tan_half;
-            let d = (forward + right * sx + up * sy).normalize();
-            let sky = DVec3::new(0.93, 0.95, 0.98).lerp(DVec3::new(0.62, 0.70, 0.82), 0.5 * (sy / tan_half + 1.0));
-            let c = match object.hit(eye, d, 10.0 * b.diagonal()) {
-                Some((hit, albedo)) => {
-                    let n = hit.normal;
-                    let diffuse = 0.75 * n.dot(key).max(0.0) + 0.25 * n.dot(fill).max(0.0);
-                    let h = (key - d).normalize();
-                    let spec = 0.15 * n.dot(h).max(0.0).powf(40.0);
-                    albedo * (0.18 + diffuse) + DVec3::splat(spec)
-                }
-                None => sky,
-            };
-            let o = x * 4;
-            for k in 0..3 {
-                row[o + k] = (c[k].clamp(0.0, 1.0).powf(1.0 / 2.2) * 255.0).round() as u8;
-            }
-            row[o + 3] = 255;
-        }
-    });
-    px
+    let rig = vistel_scene::StereoRig {
+        pose: vistel_scene::CameraPose::look_at(eye.as_vec3(), target.as_vec3()),
+        ipd: 0.0,
+        projection: vistel_scene::StereoProjection::Parallel { fov_y: fov },
+        near: 0.05,
+        far: 100.0,
+    };
+    rig.eye(vistel_scene::Eye::Centre, aspect)
 }
 
-/// `vistel demo`.
+/// `vistel raytrace`.
 pub fn run(args: &DemoArgs) -> Result<()> {
     let (w, h) = args.size;
     let start = Instant::now();
@@ -152,7 +105,9 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         }
     };
     let build = start.elapsed();
-    let px = trace(subject.as_ref(), w, h);
+    let eye = framing(subject.bounds(), w, h);
+    let sky = glam::Vec3::new(0.80, 0.84, 0.90);
+    let px = vistel_raytrace::trace(subject.as_ref(), &eye, w, h, &vistel_scene::Lighting::default(), 0.6, sky).rgba;
     let traced = start.elapsed() - build;
     image::save_buffer(&args.out, &px, w, h, image::ColorType::Rgba8)
         .with_context(|| format!("writing {}", args.out.display()))?;

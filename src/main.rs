@@ -1,8 +1,8 @@
 //! `vistel` — the command-line entry point.
 //!
-//! Today: `demo` (an exact ray trace, paper §4, of a blended arm) and `render` (the meeting
-//! room, headless, mono or stereo). The meeting commands (`join`, `server`, …) arrive with
-//! their issues.
+//! Today: `render` (the meeting room with seated participants, headless, mono or any stereo
+//! layout) and `raytrace` (the exact implicit surface, paper §4). The interactive meeting
+//! (`demo` with a window, `join`, `server`, …) arrives with its issues.
 
 mod demo;
 mod meeting;
@@ -21,9 +21,9 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Ray-trace the exact implicit surface of a blended arm (upper arm, forearm and elbow
-    /// bone as modified polyblobs and an offset point) and write it as a PNG.
-    Demo(demo::DemoArgs),
+    /// Ray-trace the exact implicit surface (paper §4) of the posed avatar, or of a single
+    /// blended arm, and write it as a PNG.
+    Raytrace(demo::DemoArgs),
     /// Render the meeting room headless to a PNG, in mono or any stereo layout.
     Render(render::RenderArgs),
 }
@@ -34,7 +34,7 @@ fn main() -> Result<()> {
         .with_writer(std::io::stderr)
         .init();
     match Cli::parse().command {
-        Command::Demo(args) => demo::run(&args),
+        Command::Raytrace(args) => demo::run(&args),
         Command::Render(args) => render::run(&args),
     }
 }

@@ -194,6 +194,7 @@ pub struct SceneRenderer {
     light_view_proj: Mat4,
     scene_lighting: vistel_scene::Lighting,
     targets: Option<EyeTargets>,
+    clear: wgpu::Color,
 }
 
 fn mat(m: Mat4) -> [[f32; 4]; 4] {
@@ -574,7 +575,13 @@ impl SceneRenderer {
             light_view_proj,
             scene_lighting: scene.lighting,
             targets: None,
+            clear: wgpu::Color { r: 0.02, g: 0.02, b: 0.03, a: 1.0 },
         })
+    }
+
+    /// Sets the background colour (linear RGB) behind everything drawn.
+    pub fn set_clear_color(&mut self, rgb: Vec3) {
+        self.clear = wgpu::Color { r: rgb.x as f64, g: rgb.y as f64, b: rgb.z as f64, a: 1.0 };
     }
 
     fn targets(&mut self, ctx: &GpuContext, w: u32, h: u32) -> &EyeTargets {
@@ -726,10 +733,7 @@ impl SceneRenderer {
                     view: &msaa_view,
                     depth_slice: None,
                     resolve_target: Some(&resolve),
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color { r: 0.02, g: 0.02, b: 0.03, a: 1.0 }),
-                        store: wgpu::StoreOp::Discard,
-                    },
+                    ops: wgpu::Operations { load: wgpu::LoadOp::Clear(self.clear), store: wgpu::StoreOp::Discard },
                 })],
                 depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                     view: &depth_view,

@@ -4,13 +4,14 @@
 
 use crate::error::{AvatarError, Result};
 use crate::proportions::BodyParams;
+use crate::skeleton::Pose;
 use crate::skeleton::Skeleton;
 use glam::{DVec3, DVec4, Quat, Vec3};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::sync::Arc;
 use vistel_field::{Attributes, BlendCentre, Density, ModifiedPolyblob, TriMesh, shapes};
-use vistel_humanoid::Bone;
+use vistel_humanoid::{ALL, BONE_COUNT, Bone};
 
 /// The built-in description of the procedural human.
 pub const PROCEDURAL_TOML: &str = include_str!("../../../assets/body/procedural.toml");
@@ -305,6 +306,39 @@ impl Body {
             .map(|c| Ok((find_obj(&c.objects[0])?, find_obj(&c.objects[1])?)))
             .collect::<Result<Vec<_>>>()?;
         Ok(Body { params, skeleton, threshold: spec.threshold, segments, objects, joints, contacts })
+    }
+
+    /// The pose this body actually takes: bones that carry no segment but sit between
+    /// segments (upper chest, clavicles of the procedural human) have their rotation folded
+    /// into their children, so every segment moves with exactly one bone and every joint
+    /// centre stays fixed relative to both segments that meet there. World orientations of
+    /// all bones are unchanged; only the joints below a folded bone shift a little.
+    pub fn fold_pose(&self, pose: &Pose) -> Pose {
+        let mut has_segment = [false; BONE_COUNT];
+        for s in &self.segments {
+            has_segment[s.bone.index()] = true;
+        }
+        // Bones with a segment somewhere below them (children come after parents).
+        let mut feeds = has_segment;
+        for b in ALL.iter().rev() {
+            if let Some(p) = b.parent()
+                && feeds[b.index()]
+            {
+                feeds[p.index()] = true;
+            }
+        }
+        let mut out = *pose;
+        for b in ALL {
+            if has_segment[b.index()] || !feeds[b.index()] || b.parent().is_none() {
+                continue;
+            }
+            let q = out.rotations[b.index()];
+            out.rotations[b.index()] = Quat::IDENTITY;
+            for c in ALL.iter().filter(|c| c.parent() == Some(b)) {
+                out.rotations[c.index()] = (q * out.rotations[c.index()]).normalize();
+            }
+        }
+        out
     }
 
     /// Total surface triangles of all segments.

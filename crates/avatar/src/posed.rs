@@ -27,6 +27,7 @@ impl PosedBody {
     pub fn new(body: &Body, pose: &Pose) -> Result<Self> {
         let mut pose = *pose;
         let fixed = pose.sanitize();
+        let pose = body.fold_pose(&pose);
         let rest = body.skeleton.forward_kinematics(Vec3::ZERO, Quat::IDENTITY, &[]);
         let posed = body.skeleton.forward_kinematics(pose.root_position, pose.root_rotation, &pose.rotations);
         let mut skinning = [(DQuat::IDENTITY, DVec3::ZERO); BONE_COUNT];

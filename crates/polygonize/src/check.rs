@@ -63,3 +63,17 @@ pub fn check(mesh: &TriangleMesh) -> MeshStats {
     }
     stats
 }
+
+/// Edges used by more than two triangles, with their use counts (for diagnostics).
+pub fn non_manifold_edges(mesh: &TriangleMesh) -> Vec<((u32, u32), usize)> {
+    let mut edges: HashMap<(u32, u32), usize> = HashMap::new();
+    for t in &mesh.triangles {
+        for k in 0..3 {
+            let (p, q) = (t[k], t[(k + 1) % 3]);
+            *edges.entry((p.min(q), p.max(q))).or_default() += 1;
+        }
+    }
+    let mut v: Vec<_> = edges.into_iter().filter(|&(_, n)| n > 2).collect();
+    v.sort_unstable();
+    v
+}

@@ -7,9 +7,12 @@
 //! retained faces builds on the same extraction.
 
 pub mod check;
+pub mod clip;
+pub mod joints;
 pub mod tetra;
 
 pub use check::{MeshStats, check};
+pub use joints::{Layout, Polygonized, polygonize_regions};
 pub use tetra::{Grid, TriangleMesh, extract, sample};
 
 use glam::{DVec3, DVec4};

@@ -80,3 +80,54 @@ fn the_posed_avatar_stays_watertight_across_joint_sweeps() {
     }
     assert_eq!(checked, 7 * 3);
 }
+
+mod regions {
+    use super::*;
+    use std::time::Instant;
+    use vistel_polygonize::joints::BLEND_RANGE_DEGREES;
+    use vistel_polygonize::{Layout, polygonize_regions};
+
+    #[test]
+    fn region_polygonization_is_closed_and_manifold_within_the_blend_range() {
+        let body = Body::procedural(BodyParams::default()).expect("builds");
+        let t = Instant::now();
+        let layout = Layout::new(&body, 0.01);
+        eprintln!(
+            "layout in {:.0} ms: {} balls, {} regions, {:.1}% of {} triangles retained whole",
+            t.elapsed().as_secs_f64() * 1e3,
+            layout.balls.len(),
+            layout.regions.len(),
+            100.0 * layout.retained_fraction(),
+            layout.total_triangles,
+        );
+        assert!(layout.retained_fraction() > 0.25);
+        let lim = BLEND_RANGE_DEGREES;
+        for (bone, motion, angles) in [
+            (Bone::LeftLowerArm, Motion::Flexion, vec![0.0, lim * 0.5, lim]),
+            (Bone::LeftLowerLeg, Motion::Flexion, vec![0.0, lim]),
+            (Bone::LeftUpperArm, Motion::Abduction, vec![90.0 - lim, 90.0 + lim]),
+            (Bone::Head, Motion::Twist, vec![lim]),
+        ] {
+            for a in angles {
+                let mut pose = Pose::rest(glam::Vec3::ZERO);
+                pose.set_motion(bone, motion, a).expect("in range");
+                let p = polygonize_regions(&body, &layout, &pose, 0.01);
+                assert_eq!(p.unmatched_loops, 0, "{} {a}°: unmatched seams", bone.name());
+                for m in &p.meshes {
+                    let s = check(&m.mesh);
+                    let bad: Vec<_> = vistel_polygonize::check::non_manifold_edges(&m.mesh)
+                        .into_iter()
+                        .map(|((a, b), n)| (m.mesh.positions[a as usize], m.mesh.positions[b as usize], n))
+                        .collect();
+                    assert!(
+                        s.boundary_edges == 0 && s.non_manifold_edges == 0 && s.misoriented_edges == 0,
+                        "{} at {} {a}°: {s:?} {bad:?}",
+                        m.name,
+                        bone.name()
+                    );
+                    assert!(s.volume > 0.0);
+                }
+            }
+        }
+    }
+}

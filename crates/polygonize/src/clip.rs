@@ -1,0 +1,159 @@
+//! Clipping a triangle mesh by a solid (given by an inside test), keeping one side, with the
+//! cut's boundary loops; and zippering two nearby loops with a strip of triangles.
+
+use crate::tetra::TriangleMesh;
+use glam::DVec3;
+use std::collections::HashMap;
+
+/// A mesh cut by a solid: the kept part and its new boundary loops (vertex indices, ordered
+/// with the kept surface on the left, i.e. following the kept triangles' winding).
+#[derive(Debug, Clone, Default)]
+pub struct Clipped {
+    /// Kept triangles; vertices index `positions`.
+    pub mesh: TriangleMesh,
+    /// For every vertex: the source vertex it copies, or the source edge it was cut from.
+    pub origin: Vec<Origin>,
+    /// Boundary loops created by the cut.
+    pub loops: Vec<Vec<u32>>,
+}
+
+/// Where a clipped vertex comes from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Origin {
+    /// A vertex of the source mesh.
+    Vertex(u32),
+    /// A point on source edge `(a, b)` at parameter `t` from `a`.
+    Cut(u32, u32, f64),
+}
+
+/// The point where `inside` changes along `[a, b]` (`inside(a) != inside(b)`), as a
+/// parameter from `a`, by bisection.
+fn cut(a: DVec3, b: DVec3, inside: &dyn Fn(DVec3) -> bool) -> f64 {
+    let ia = inside(a);
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..48 {
+        let m = 0.5 * (lo + hi);
+        if inside(a.lerp(b, m)) == ia { lo = m } else { hi = m }
+    }
+    0.5 * (lo + hi)
+}
+
+/// Keeps the part of `mesh` where `inside(p) == keep_inside`.
+pub fn clip(mesh: &TriangleMesh, inside: &dyn Fn(DVec3) -> bool, keep_inside: bool) -> Clipped {
+    let keep: Vec<bool> = mesh.positions.iter().map(|&p| inside(p) == keep_inside).collect();
+    let mut out = Clipped::default();
+    let mut vmap: HashMap<u32, u32> = HashMap::new();
+    let mut emap: HashMap<(u32, u32), u32> = HashMap::new();
+    let mut boundary: HashMap<u32, u32> = HashMap::new();
+    let mut vertex = |out: &mut Clipped, v: u32| -> u32 {
+        *vmap.entry(v).or_insert_with(|| {
+            out.mesh.positions.push(mesh.positions[v as usize]);
+            out.origin.push(Origin::Vertex(v));
+            (out.mesh.positions.len() - 1) as u32
+        })
+    };
+    let mut cut_vertex = |out: &mut Clipped, a: u32, b: u32| -> u32 {
+        let key = (a.min(b), a.max(b));
+        *emap.entry(key).or_insert_with(|| {
+            let (p, q) = (mesh.positions[key.0 as usize], mesh.positions[key.1 as usize]);
+            let t = cut(p, q, inside);
+            out.mesh.positions.push(p.lerp(q, t));
+            out.origin.push(Origin::Cut(key.0, key.1, t));
+            (out.mesh.positions.len() - 1) as u32
+        })
+    };
+    for tri in &mesh.triangles {
+        let k = tri.map(|v| keep[v as usize]);
+        if k.iter().all(|&x| x) {
+            let t = tri.map(|v| vertex(&mut out, v));
+            out.mesh.triangles.push(t);
+            continue;
+        }
+        if k.iter().all(|&x| !x) {
+            continue;
+        }
+        // Sutherland–Hodgman over the three edges; remember the chord (exit → entry).
+        let mut poly: Vec<u32> = Vec::with_capacity(4);
+        let mut exit = None;
+        let mut entry = None;
+        for e in 0..3 {
+            let (a, b) = (tri[e], tri[(e + 1) % 3]);
+            let (ka, kb) = (keep[a as usize], keep[b as usize]);
+            if ka {
+                poly.push(vertex(&mut out, a));
+            }
+            if ka != kb {
+                let c = cut_vertex(&mut out, a, b);
+                poly.push(c);
+                if ka { exit = Some(c) } else { entry = Some(c) }
+            }
+        }
+        for i in 1..poly.len().saturating_sub(1) {
+            out.mesh.triangles.push([poly[0], poly[i], poly[i + 1]]);
+        }
+        if let (Some(x), Some(n)) = (exit, entry) {
+            boundary.insert(x, n);
+        }
+    }
+    // Chain the chords into loops.
+    while let Some(&start) = boundary.keys().next() {
+        let mut lp = vec![start];
+        let mut cur = start;
+        while let Some(next) = boundary.remove(&cur) {
+            if next == start {
+                break;
+            }
+            lp.push(next);
+            cur = next;
+        }
+        if lp.len() >= 3 {
+            out.loops.push(lp);
+        }
+    }
+    out
+}
+
+/// Triangles joining loop `a` (its surface on the left) and loop `b` (the neighbouring
+/// surface on the left, so it runs the other way along the seam), consistently oriented
+/// with both. `pa` and `pb` give the loops' vertex positions.
+pub fn zip(a: &[u32], pa: &dyn Fn(u32) -> DVec3, b: &[u32], pb: &dyn Fn(u32) -> DVec3) -> Vec<[Side; 3]> {
+    let (na, nb) = (a.len(), b.len());
+    if na == 0 || nb == 0 {
+        return Vec::new();
+    }
+    // Run b the same way as a, starting at the point nearest a[0].
+    let rb: Vec<u32> = b.iter().rev().copied().collect();
+    let start = (0..nb)
+        .min_by(|&i, &j| (pb(rb[i]) - pa(a[0])).length().total_cmp(&(pb(rb[j]) - pa(a[0])).length()))
+        .unwrap_or(0);
+    let bv = |j: usize| rb[(start + j) % nb];
+    let av = |i: usize| a[i % na];
+    let (mut i, mut j) = (0, 0);
+    let mut tris = Vec::with_capacity(na + nb);
+    while i < na || j < nb {
+        let adv_a = if i >= na {
+            false
+        } else if j >= nb {
+            true
+        } else {
+            (pa(av(i + 1)) - pb(bv(j))).length() <= (pb(bv(j + 1)) - pa(av(i))).length()
+        };
+        if adv_a {
+            tris.push([Side::A(av(i + 1)), Side::A(av(i)), Side::B(bv(j))]);
+            i += 1;
+        } else {
+            tris.push([Side::B(bv(j)), Side::B(bv(j + 1)), Side::A(av(i))]);
+            j += 1;
+        }
+    }
+    tris
+}
+
+/// A zipper vertex: from loop `a` or loop `b`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Side {
+    /// A vertex of the first loop's mesh.
+    A(u32),
+    /// A vertex of the second loop's mesh.
+    B(u32),
+}

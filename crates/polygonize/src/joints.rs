@@ -1,0 +1,514 @@
+//! The paper's polygonization (§4, §6): most of the skin is an isolated primitive whose
+//! surface is its shape `W` — those faces are kept as they are — and only the regions where
+//! primitives interact are polygonized, then joined to the kept faces without cracks.
+//!
+//! **Regions.** Each blending joint gets a ball around its centre, big enough to hold every
+//! point where the two segments' supports overlap over the joint's range of motion (sampled
+//! at load time); each contact pair gets a ball around its smaller object. A joint rotates
+//! about its centre, so the ball moves rigidly with both segments (bones without segments
+//! between them are folded, see `Body::fold_pose`). Overlapping balls merge into one region;
+//! a small ball touching a bigger one is absorbed into it.
+//!
+//! **Per frame.** Each segment's `W` moves with its bone and is cut by the posed regions
+//! (kept outside: the retained faces). Each region is polygonized on a small grid (marching
+//! tetrahedra on the exact posed field) and cut to the region (kept inside). Every retained
+//! loop is zippered to the matching loop of the region's mesh with a strip of triangles
+//! (`clip::zip`): both loops lie on the region's boundary and on the surface, a fraction of
+//! a cell apart, so the strip closes the seam. Where the boundary merely grazes the surface,
+//! the sub-cell sliver is dropped or its hole capped. This zippering stands in for the
+//! paper's Fig. 5 (DDA edge fragmentation and bevelling).
+//!
+//! **Limit.** Regions are sized for motions within [`BLEND_RANGE_DEGREES`] of the rest pose.
+//! Beyond it (an elbow flexed past ~60°, a knee folded), limbs press on each other outside
+//! the regions; that is contact between body parts, not yet modelled here, and the seams
+//! there may not match (reported in [`Polygonized::unmatched_loops`]).
+
+use crate::clip::{Clipped, Side, clip, zip};
+use crate::tetra::{Grid, TriangleMesh, extract, sample};
+use crate::{ShadedMesh, check};
+use glam::{DVec3, DVec4, Quat};
+use vistel_avatar::{Body, Pose, PosedBody};
+use vistel_field::{Aabb, Primitive};
+use vistel_humanoid::{Bone, Motion};
+
+/// An interaction ball, in the rest pose.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ball {
+    /// Centre (a joint centre, or a small object's centre), rest coordinates.
+    pub centre: DVec3,
+    /// Radius.
+    pub radius: f64,
+    /// The bone whose motion carries the centre.
+    pub bone: Bone,
+    /// Segments it clips.
+    pub segments: Vec<usize>,
+}
+
+/// A segment's retained faces (rest coordinates) and their loops.
+#[derive(Debug, Clone)]
+pub struct Retained {
+    /// Segment index.
+    pub segment: usize,
+    /// The kept part of the segment's `W` and its cut loops.
+    pub clipped: Clipped,
+    /// Outward normals of every vertex of `W` (of the isolated primitive).
+    pub normals: Vec<DVec3>,
+    /// Colours of every vertex of `W`.
+    pub colors: Vec<DVec4>,
+    /// Which region each loop belongs to.
+    pub loop_region: Vec<usize>,
+    /// Original triangles of `W` kept whole.
+    pub kept_whole: usize,
+}
+
+/// Everything computed once per body: balls, regions, retained faces.
+#[derive(Debug, Clone)]
+pub struct Layout {
+    /// Interaction balls.
+    pub balls: Vec<Ball>,
+    /// Regions: indices of overlapping balls.
+    pub regions: Vec<Vec<usize>>,
+    /// Retained faces per segment.
+    pub retained: Vec<Retained>,
+    /// Original triangles over all segments.
+    pub total_triangles: usize,
+}
+
+/// How far from the rest pose (degrees, per axis) the blend regions are sized for. Beyond
+/// it — a deeply flexed elbow or knee, an arm swung against the chest — limbs fold onto
+/// each other, which is contact between body parts, not blending: the regions do not grow
+/// to cover it (the retained faces stay as they are there).
+pub const BLEND_RANGE_DEGREES: f32 = 45.0;
+
+/// Rotations sampling each of a bone's anatomical motions, one axis at a time, within
+/// [`BLEND_RANGE_DEGREES`] of the rest pose.
+fn motion_samples(bone: Bone) -> Vec<Quat> {
+    let mut out = vec![Quat::IDENTITY];
+    for m in [Motion::Flexion, Motion::Abduction, Motion::Twist] {
+        let Some((lo, hi)) = bone.range(m) else { continue };
+        let rest =
+            if matches!((bone, m), (Bone::LeftUpperArm | Bone::RightUpperArm, Motion::Abduction)) { 90.0 } else { 0.0 };
+        let (lo, hi) = (lo.max(rest - BLEND_RANGE_DEGREES), hi.min(rest + BLEND_RANGE_DEGREES));
+        for k in 0..=6 {
+            let deg = lo + (hi - lo) * k as f32 / 6.0;
+            if let Some(q) = bone.anatomical_rotation(m, deg) {
+                // Relative to the rest pose (the abduction zero is the hanging arm).
+                let rest = bone.anatomical_rotation(
+                    m,
+                    if matches!((bone, m), (Bone::LeftUpperArm | Bone::RightUpperArm, Motion::Abduction)) {
+                        90.0
+                    } else {
+                        0.0
+                    },
+                );
+                out.push(q * rest.map_or(Quat::IDENTITY, |r| r.inverse()));
+            }
+        }
+    }
+    out
+}
+
+/// How far from the joint centre the two segments' surfaces are changed by each other over
+/// the joint's motion: points of the child's `W` (moved) where the parent's field is
+/// non-zero, and points of the parent's `W` where the moved child's field is non-zero.
+fn interaction_radius(
+    centre: DVec3,
+    parent: &dyn Primitive,
+    parent_w: &[DVec3],
+    child: &dyn Primitive,
+    child_w: &[DVec3],
+    rotations: &[Quat],
+) -> f64 {
+    let mut radius: f64 = 0.0;
+    for q in rotations {
+        let q = q.as_dquat();
+        for &w in child_w {
+            let x = centre + q * (w - centre);
+            if parent.value(x) > 0.0 {
+                radius = radius.max((x - centre).length());
+            }
+        }
+        for &y in parent_w {
+            if child.value(centre + q.inverse() * (y - centre)) > 0.0 {
+                radius = radius.max((y - centre).length());
+            }
+        }
+    }
+    radius
+}
+
+impl Layout {
+    /// Computes the balls, regions and retained faces of `body`; `cell` is the grid cell the
+    /// regions will be polygonized with (the balls get 1.5 cells of margin).
+    pub fn new(body: &Body, cell: f64) -> Layout {
+        let rest = body.skeleton.forward_kinematics(glam::Vec3::ZERO, Quat::IDENTITY, &[]);
+        let joint_pos = |b: Bone| DVec3::from(glam::Vec3::from(rest[b.index()].translation));
+        let mut balls = Vec::new();
+        for j in &body.joints {
+            let centre = joint_pos(j.bone);
+            let (parent, child) = (&body.segments[j.parent].primitive, &body.segments[j.child].primitive);
+            let radius = interaction_radius(
+                centre,
+                parent.as_ref(),
+                parent.shape().positions(),
+                child.as_ref(),
+                child.shape().positions(),
+                &motion_samples(j.bone),
+            );
+            balls.push(Ball { centre, radius: radius + 3.0 * cell, bone: j.bone, segments: vec![j.parent, j.child] });
+        }
+        for &(a, b) in &body.contacts {
+            let size = |o: usize| {
+                body.objects[o].segments.iter().map(|&s| body.segments[s].primitive.bounds().diagonal()).sum::<f64>()
+            };
+            let (small, big) = if size(a) <= size(b) { (a, b) } else { (b, a) };
+            let bounds = body.objects[small]
+                .segments
+                .iter()
+                .fold(Aabb::EMPTY, |bx, &s| bx.union(body.segments[s].primitive.bounds()));
+            let centre = bounds.center();
+            let radius = 0.5 * bounds.diagonal() + 1.5 * cell;
+            let Some(&first) = body.objects[small].segments.first() else { continue };
+            let mut segments = body.objects[small].segments.clone();
+            segments.extend(body.objects[big].segments.iter().copied().filter(|&s| {
+                body.segments[s].primitive.shape().positions().iter().any(|p| (*p - centre).length() < radius)
+            }));
+            balls.push(Ball { centre, radius, bone: body.segments[first].bone, segments });
+        }
+        // A small ball overlapping a bigger one (an eye next to the head joint) leaves thin
+        // slivers of kept skin between them whose seams cannot be matched: grow the bigger
+        // ball to enclose the small one and drop it.
+        loop {
+            let pair = (0..balls.len()).find_map(|i| {
+                (0..balls.len())
+                    .find(|&k| {
+                        k != i
+                            && balls[i].radius < 0.5 * balls[k].radius
+                            && (balls[i].centre - balls[k].centre).length() < balls[i].radius + balls[k].radius
+                    })
+                    .map(|k| (i, k))
+            });
+            let Some((small, big)) = pair else { break };
+            let (a, b) = (balls[small].clone(), balls[big].clone());
+            let d = (a.centre - b.centre).length();
+            let r = 0.5 * (d + a.radius + b.radius);
+            let centre = if d > 1e-12 { b.centre + (a.centre - b.centre) / d * (r - b.radius) } else { b.centre };
+            let mut segments = b.segments.clone();
+            segments.extend(a.segments.iter().filter(|s| !b.segments.contains(s)));
+            balls[big] = Ball { centre, radius: r.max(b.radius), bone: b.bone, segments };
+            balls.remove(small);
+        }
+        // Regions: connected components of overlapping balls.
+        let mut region_of: Vec<usize> = (0..balls.len()).collect();
+        fn root(r: &mut [usize], i: usize) -> usize {
+            let mut i = i;
+            while r[i] != i {
+                r[i] = r[r[i]];
+                i = r[i];
+            }
+            i
+        }
+        for i in 0..balls.len() {
+            for k in 0..i {
+                if (balls[i].centre - balls[k].centre).length() < balls[i].radius + balls[k].radius {
+                    let (a, b) = (root(&mut region_of, i), root(&mut region_of, k));
+                    region_of[a] = b;
+                }
+            }
+        }
+        let mut regions: Vec<Vec<usize>> = Vec::new();
+        let mut id = vec![usize::MAX; balls.len()];
+        for i in 0..balls.len() {
+            let r = root(&mut region_of, i);
+            if id[r] == usize::MAX {
+                id[r] = regions.len();
+                regions.push(Vec::new());
+            }
+            regions[id[r]].push(i);
+        }
+        let ball_region: Vec<usize> = (0..balls.len()).map(|i| id[root(&mut region_of, i)]).collect();
+        // Retained faces: each segment's W outside every ball that clips it.
+        let mut retained = Vec::new();
+        let mut total = 0;
+        for (si, s) in body.segments.iter().enumerate() {
+            let w = s.primitive.shape();
+            total += w.triangles().len();
+            // Every region cuts every segment it reaches (the cut is redone each frame in the
+            // pose; this rest-pose cut gives the statistics).
+            let mine: Vec<usize> = (0..balls.len()).collect();
+            let mesh = TriangleMesh { positions: w.positions().to_vec(), triangles: w.triangles().to_vec() };
+            let inside = |p: DVec3| mine.iter().any(|&b| (p - balls[b].centre).length() < balls[b].radius);
+            let clipped = clip(&mesh, &inside, false);
+            let kept_whole =
+                w.triangles().iter().filter(|t| t.iter().all(|&v| !inside(w.positions()[v as usize]))).count();
+            let normals = w
+                .positions()
+                .iter()
+                .map(|&p| {
+                    let g = s.primitive.sample(p).gradient;
+                    if g.length_squared() > 0.0 { -g.normalize() } else { DVec3::Y }
+                })
+                .collect();
+            let colors = w.positions().iter().map(|&p| s.primitive.attributes(p).color).collect();
+            let loop_region = clipped
+                .loops
+                .iter()
+                .map(|lp| {
+                    let c = lp.iter().map(|&v| clipped.mesh.positions[v as usize]).sum::<DVec3>() / lp.len() as f64;
+                    mine.iter()
+                        .copied()
+                        .min_by(|&a, &b| {
+                            ((c - balls[a].centre).length() - balls[a].radius)
+                                .abs()
+                                .total_cmp(&((c - balls[b].centre).length() - balls[b].radius).abs())
+                        })
+                        .map_or(0, |b| ball_region[b])
+                })
+                .collect();
+            retained.push(Retained { segment: si, clipped, normals, colors, loop_region, kept_whole });
+        }
+        Layout { balls, regions, retained, total_triangles: total }
+    }
+
+    /// Fraction of the skin's original triangles kept whole.
+    pub fn retained_fraction(&self) -> f64 {
+        self.retained.iter().map(|r| r.kept_whole).sum::<usize>() as f64 / self.total_triangles.max(1) as f64
+    }
+}
+
+/// Result of a region polygonization.
+#[derive(Debug, Clone, Default)]
+pub struct Polygonized {
+    /// One closed mesh per object.
+    pub meshes: Vec<ShadedMesh>,
+    /// Retained triangles placed (whole or clipped).
+    pub retained_triangles: usize,
+    /// Triangles made by the region polygonizer and the zippers.
+    pub generated_triangles: usize,
+    /// Grid cells evaluated in the regions.
+    pub cells: usize,
+    /// Seams that could not be matched (should be empty).
+    pub unmatched_loops: usize,
+}
+
+/// Polygonizes `body` in `pose` the paper's way, using `layout` (made for the same body)
+/// and regions gridded at `cell`.
+pub fn polygonize_regions(body: &Body, layout: &Layout, pose: &Pose, cell: f64) -> Polygonized {
+    let Ok(posed) = PosedBody::new(body, pose) else { return Polygonized::default() };
+    // A region boundary that happens to graze the surface can leave a seam that does not
+    // close; moving every boundary out by a fraction of a cell removes the coincidence.
+    let mut last = Polygonized::default();
+    for extra in [0.0, 0.37, 0.71, 1.13] {
+        last = attempt(body, layout, &posed, cell, extra * cell);
+        if watertight(&last) {
+            break;
+        }
+    }
+    last
+}
+
+fn attempt(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64, extra: f64) -> Polygonized {
+    let skin = |bone: Bone, p: DVec3| {
+        let (r, t) = posed.skinning(bone.index()).unwrap_or((glam::DQuat::IDENTITY, DVec3::ZERO));
+        (r * p + t, r)
+    };
+    let mut result = Polygonized::default();
+    // Regions in the pose.
+    let posed_regions: Vec<Vec<(DVec3, f64)>> = layout
+        .regions
+        .iter()
+        .map(|region| {
+            region
+                .iter()
+                .map(|&b| (skin(layout.balls[b].bone, layout.balls[b].centre).0, layout.balls[b].radius + extra))
+                .collect()
+        })
+        .collect();
+    let in_region = |ri: usize, p: DVec3| posed_regions[ri].iter().any(|&(c, r)| (p - c).length() < r);
+    let region_of = |p: DVec3| (0..posed_regions.len()).find(|&ri| in_region(ri, p));
+    for (oi, obj) in body.objects.iter().enumerate() {
+        let mut out = ShadedMesh { name: obj.name.clone(), ..Default::default() };
+        // Retained faces: each segment's W moved with its bone, then cut by the regions.
+        let mut loops: Vec<(usize, Vec<u32>)> = Vec::new();
+        let mut unmatched: Vec<Vec<u32>> = Vec::new();
+        for &si in &obj.segments {
+            let seg = &body.segments[si];
+            let r = &layout.retained[si];
+            let w = seg.primitive.shape();
+            let moved = TriangleMesh {
+                positions: w.positions().iter().map(|&p| skin(seg.bone, p).0).collect(),
+                triangles: w.triangles().to_vec(),
+            };
+            let (_, rot) = skin(seg.bone, DVec3::ZERO);
+            let kept = clip(&moved, &|p| region_of(p).is_some(), false);
+            let base = out.mesh.positions.len() as u32;
+            for (&p, o) in kept.mesh.positions.iter().zip(&kept.origin) {
+                out.mesh.positions.push(p);
+                let (n, c) = match *o {
+                    crate::clip::Origin::Vertex(v) => (rot * r.normals[v as usize], r.colors[v as usize]),
+                    crate::clip::Origin::Cut(a, b, t) => {
+                        let (a, b) = (a as usize, b as usize);
+                        (
+                            (rot * r.normals[a].lerp(r.normals[b], t)).normalize_or(DVec3::Y),
+                            r.colors[a].lerp(r.colors[b], t),
+                        )
+                    }
+                };
+                out.normals.push(n);
+                out.colors.push(c);
+            }
+            out.mesh.triangles.extend(kept.mesh.triangles.iter().map(|t| t.map(|v| v + base)));
+            result.retained_triangles += kept.mesh.triangles.len();
+            for lp in &kept.loops {
+                let c = lp.iter().map(|&v| kept.mesh.positions[v as usize]).sum::<DVec3>() / lp.len() as f64;
+                // A loop lies on a region's boundary: find the region nearest to it.
+                let reg = (0..posed_regions.len())
+                    .min_by(|&x, &y| {
+                        let d = |ri: usize| {
+                            posed_regions[ri]
+                                .iter()
+                                .map(|&(cc, rr)| ((c - cc).length() - rr).abs())
+                                .fold(f64::INFINITY, f64::min)
+                        };
+                        d(x).total_cmp(&d(y))
+                    })
+                    .unwrap_or(0);
+                loops.push((reg, lp.iter().map(|v| v + base).collect()));
+            }
+        }
+        // Each region that this object's surface enters: polygonize, clip, zip.
+        for (ri, region) in posed_regions.iter().enumerate() {
+            let has_loops = loops.iter().any(|(reg, _)| *reg == ri);
+            let bounds = region
+                .iter()
+                .fold(Aabb::EMPTY, |bx, &(c, r)| bx.union(Aabb::new(c - DVec3::splat(r), c + DVec3::splat(r))));
+            // Only where this object can have surface.
+            let bounds = bounds.intersection(posed.objects().objects()[oi].bounds());
+            if bounds.is_empty() {
+                continue;
+            }
+            let inside = |p: DVec3| in_region(ri, p);
+            let field = |p: DVec3| posed.field(oi, p).value;
+            let grid = Grid::covering(bounds.min, bounds.max, cell);
+            let values = sample(&grid, &field);
+            let mt = extract(&grid, &values, &field);
+            if mt.triangles.is_empty() && !has_loops {
+                continue;
+            }
+            result.cells += grid.cell_count();
+            let piece = clip(&mt, &inside, true);
+            let base = out.mesh.positions.len() as u32;
+            for &p in &piece.mesh.positions {
+                let g = posed.field(oi, p).gradient;
+                out.mesh.positions.push(p);
+                out.normals.push(if g.length_squared() > 0.0 { -g.normalize() } else { DVec3::Y });
+                out.colors.push(posed.attributes(oi, p).color);
+            }
+            out.mesh.triangles.extend(piece.mesh.triangles.iter().map(|t| t.map(|v| v + base)));
+            result.generated_triangles += piece.mesh.triangles.len();
+            // Match retained loops of this region with the piece's loops by centroid.
+            let centroid = |pts: &[DVec3]| pts.iter().sum::<DVec3>() / pts.len().max(1) as f64;
+            let mut piece_loops: Vec<(DVec3, Vec<u32>)> = piece
+                .loops
+                .iter()
+                .map(|lp| {
+                    let pts: Vec<DVec3> = lp.iter().map(|&v| piece.mesh.positions[v as usize]).collect();
+                    (centroid(&pts), lp.iter().map(|v| v + base).collect())
+                })
+                .collect();
+            for (_, lp) in loops.iter().filter(|(reg, _)| *reg == ri) {
+                let pts: Vec<DVec3> = lp.iter().map(|&v| out.mesh.positions[v as usize]).collect();
+                let c = centroid(&pts);
+                let Some(best) = (0..piece_loops.len())
+                    .min_by(|&a, &b| (piece_loops[a].0 - c).length().total_cmp(&(piece_loops[b].0 - c).length()))
+                else {
+                    unmatched.push(lp.clone());
+                    continue;
+                };
+                let (_, other) = piece_loops.swap_remove(best);
+                let pos = |v: u32| out.mesh.positions[v as usize];
+                let strip = zip(lp, &pos, &other, &pos);
+                result.generated_triangles += strip.len();
+                out.mesh.triangles.extend(strip.into_iter().map(|t| {
+                    t.map(|s| match s {
+                        Side::A(v) | Side::B(v) => v,
+                    })
+                }));
+            }
+            unmatched.extend(piece_loops.into_iter().map(|(_, lp)| lp));
+        }
+        // A loop left without a partner bounds a sliver where the region's boundary grazes
+        // the surface (a tiny dome of one side poking across it): drop the sliver. A large
+        // component without a partner is a real failure and is counted.
+        result.unmatched_loops += drop_slivers(&mut out.mesh, &unmatched);
+        out.cells = result.cells;
+        result.meshes.push(out);
+    }
+    result
+}
+
+/// Most triangles a grazing sliver may have.
+const SLIVER_TRIANGLES: usize = 400;
+/// Most vertices of a grazing hole that is capped.
+const SMALL_HOLE: usize = 12;
+
+/// Removes the connected components that contain the loops in `loops` when they are small,
+/// caps small holes in large ones; returns how many loops could be neither.
+fn drop_slivers(mesh: &mut TriangleMesh, loops: &[Vec<u32>]) -> usize {
+    if loops.is_empty() {
+        return 0;
+    }
+    let mut by_vertex: Vec<Vec<u32>> = vec![Vec::new(); mesh.positions.len()];
+    for (t, tri) in mesh.triangles.iter().enumerate() {
+        for &v in tri {
+            if let Some(list) = by_vertex.get_mut(v as usize) {
+                list.push(t as u32);
+            }
+        }
+    }
+    let mut remove = vec![false; mesh.triangles.len()];
+    let mut failures = 0;
+    let mut caps = Vec::new();
+    let mut done = std::collections::HashSet::new();
+    for lp in loops {
+        let mut key = lp.clone();
+        key.sort_unstable();
+        if !done.insert(key) {
+            continue;
+        }
+        let Some(&seed) = lp.first() else { continue };
+        let mut seen = std::collections::HashSet::new();
+        let mut stack: Vec<u32> = by_vertex.get(seed as usize).cloned().unwrap_or_default();
+        while let Some(t) = stack.pop() {
+            if seen.len() > SLIVER_TRIANGLES || !seen.insert(t) {
+                continue;
+            }
+            for &v in &mesh.triangles[t as usize] {
+                stack.extend(by_vertex[v as usize].iter().copied().filter(|n| !seen.contains(n)));
+            }
+        }
+        if seen.len() > SLIVER_TRIANGLES && lp.len() <= SMALL_HOLE {
+            // A sub-cell hole where the boundary grazes the surface: cap it (opposite winding
+            // to the kept surface around it).
+            for i in 1..lp.len() - 1 {
+                caps.push([lp[0], lp[i + 1], lp[i]]);
+            }
+        } else if seen.len() > SLIVER_TRIANGLES {
+            failures += 1;
+        } else {
+            seen.into_iter().for_each(|t| remove[t as usize] = true);
+        }
+    }
+    let mut k = 0;
+    mesh.triangles.retain(|_| {
+        k += 1;
+        !remove[k - 1]
+    });
+    mesh.triangles.extend(caps);
+    failures
+}
+
+/// Convenience: polygonize and check every object; returns the worst stats.
+pub fn watertight(p: &Polygonized) -> bool {
+    p.unmatched_loops == 0 && p.meshes.iter().all(|m| check(&m.mesh).is_watertight())
+}

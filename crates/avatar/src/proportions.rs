@@ -63,7 +63,7 @@ impl BodyParams {
             let b = |n: &str| {
                 Bone::from_name(&format!("{}{n}", if side == Side::Left { "left" } else { "right" })).unwrap_or(Hips)
             };
-            set(b("Eye"), Vec3::new(0.032 * x, 0.07, 0.085));
+            set(b("Eye"), Vec3::new(0.032 * x, 0.07, 0.09));
             set(b("UpperLeg"), Vec3::new(0.09 * x * self.hips, -0.05, 0.0));
             set(b("LowerLeg"), Vec3::new(0.0, -0.42 * leg, 0.0));
             set(b("Foot"), Vec3::new(0.0, -0.40 * leg, 0.0));

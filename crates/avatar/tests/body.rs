@@ -53,7 +53,7 @@ fn bad_descriptions_are_refused_with_a_reason() {
     let p = BodyParams::default();
     let text = vistel_avatar::body::PROCEDURAL_TOML;
     for (from, to, says) in [
-        ("threshold = 0.1", "threshold = 1.5", "threshold"),
+        ("threshold = 0.03", "threshold = 1.5", "threshold"),
         ("bone = \"leftLowerArm\"", "bone = \"leftTentacle\"", "unknown bone"),
         ("colour = \"shoes\"", "colour = \"plaid\"", "unknown colour"),
         ("segments = [\"eye.L\"]", "segments = [\"eye.X\"]", "unknown segment"),

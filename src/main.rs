@@ -5,7 +5,6 @@
 //! (`demo` with a window, `join`, `server`, …) arrives with its issues.
 
 mod demo;
-mod meeting;
 mod render;
 
 use anyhow::Result;

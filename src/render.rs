@@ -118,7 +118,7 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         meeting_room(1)
     } else {
         let body = vistel_avatar::Body::procedural(vistel_avatar::BodyParams::default())?;
-        crate::meeting::meeting(&body, args.participants as usize, &args.names, &flex)?
+        vistel::meeting::meeting(&body, args.participants as usize, &args.names, &flex)?
     };
     let mut renderer = SceneRenderer::new(&ctx, &scene)?;
     let (images, t) = renderer.render(&ctx, &rig, args.stereo, w, h)?;

@@ -1,0 +1,4 @@
+//! The `vistel` application library: what the binary's commands are built from, shared with
+//! the end-to-end tests in `tests/`.
+
+pub mod meeting;

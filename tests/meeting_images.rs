@@ -1,0 +1,97 @@
+//! End-to-end image tests of the meeting: four seated participants in the room and an elbow
+//! close-up, rendered headless on lavapipe through the whole pipeline (pose → posed body →
+//! CPU polygonizer → renderer), compared with committed references in `assets/reference/`
+//! (tolerance: mean ≤ 1.5 and 99th percentile ≤ 16 of 255 per pixel). On a mismatch,
+//! `<name>-actual.png` and `<name>-diff.png` are written beside the reference;
+//! `VISTEL_BLESS=1 cargo test --test meeting_images` regenerates them.
+
+use glam::Vec3;
+use std::path::{Path, PathBuf};
+use vistel::meeting::{add_participant, meeting};
+use vistel_avatar::{Body, BodyParams, Pose, PosedBody};
+use vistel_gpu::{AdapterPreference, GpuContext, Image, SceneRenderer, StereoMode};
+use vistel_humanoid::{Bone, Motion};
+use vistel_scene::{CameraPose, Lighting, Material, PhysicalScreen, Scene, StereoProjection, StereoRig};
+
+fn context() -> GpuContext {
+    GpuContext::headless(AdapterPreference::Cpu).unwrap_or_else(|e| panic!("GPU tests need an adapter: {e}"))
+}
+
+fn reference_dir() -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/reference"))
+}
+
+fn save(img: &Image, path: &Path) {
+    image::save_buffer(path, &img.rgba, img.width, img.height, image::ColorType::Rgba8).expect("writes png");
+}
+
+fn check_reference(name: &str, img: &Image) {
+    let dir = reference_dir();
+    let path = dir.join(format!("{name}.png"));
+    if std::env::var_os("VISTEL_BLESS").is_some() {
+        save(img, &path);
+        return;
+    }
+    let reference = image::open(&path).unwrap_or_else(|e| {
+        save(img, &dir.join(format!("{name}-actual.png")));
+        panic!("missing reference {} ({e}); run with VISTEL_BLESS=1 to create it", path.display())
+    });
+    let r = reference.to_rgba8();
+    assert_eq!((r.width(), r.height()), (img.width, img.height), "{name}: size differs from the reference");
+    let d: Vec<u8> = r.as_raw().chunks(4).zip(img.rgba.chunks(4)).map(|(p, q)| (0..3).map(|k| p[k].abs_diff(q[k])).max().unwrap_or(0)).collect();
+    let mean = d.iter().map(|&v| v as f64).sum::<f64>() / d.len() as f64;
+    let mut sorted = d.clone();
+    sorted.sort_unstable();
+    let p99 = sorted[sorted.len() * 99 / 100];
+    if mean > 1.5 || p99 > 16 {
+        save(img, &dir.join(format!("{name}-actual.png")));
+        let rgba = d.iter().flat_map(|&v| [v.saturating_mul(8), 0, 0, 255]).collect();
+        save(&Image { width: img.width, height: img.height, rgba }, &dir.join(format!("{name}-diff.png")));
+        panic!("{name}: mean {mean:.2}, p99 {p99}; see {name}-actual.png and {name}-diff.png in {}", dir.display());
+    }
+}
+
+#[test]
+fn four_participants_in_the_room() {
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let scene = meeting(&body, 4, &[], &[]).expect("builds the meeting");
+    assert!(scene.triangle_count() > 100_000);
+    let ctx = context();
+    let mut r = SceneRenderer::new(&ctx, &scene).expect("uploads");
+    let (w, h) = (256, 144);
+    let rig = StereoRig {
+        pose: CameraPose::look_at(Vec3::new(0.0, 1.45, 2.4), Vec3::new(0.0, 0.72, -0.4)),
+        ipd: 0.063,
+        projection: StereoProjection::OffAxis(PhysicalScreen::with_aspect(1.55, w as f32 / h as f32, 1.3)),
+        near: 0.05,
+        far: 40.0,
+    };
+    let (img, _) = r.render(&ctx, &rig, StereoMode::Mono, w, h).expect("renders");
+    check_reference("meeting-four", &img[0]);
+}
+
+#[test]
+fn elbow_close_up() {
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let mut pose = Pose::rest(Vec3::ZERO);
+    pose.set_motion(Bone::LeftLowerArm, Motion::Flexion, 120.0).expect("range");
+    pose.set_motion(Bone::LeftUpperArm, Motion::Abduction, 90.0).expect("range");
+    let posed = PosedBody::new(&body, &pose).expect("poses");
+    let mut scene = Scene { lighting: Lighting::default(), ..Default::default() };
+    let m = scene.add_material(Material { roughness: 0.7, ..Material::matte("avatar", Vec3::ONE) });
+    add_participant(&mut scene, &posed, m);
+    let ctx = context();
+    let mut r = SceneRenderer::new(&ctx, &scene).expect("uploads");
+    r.set_clear_color(Vec3::new(0.55, 0.6, 0.68));
+    // Looking at the left elbow (at x ≈ 0.46, y ≈ 1.42) from the front and a little above.
+    let elbow = Vec3::new(0.46, 1.42, 0.0);
+    let rig = StereoRig {
+        pose: CameraPose::look_at(elbow + Vec3::new(0.05, 0.12, 0.55), elbow + Vec3::new(0.0, 0.0, 0.08)),
+        ipd: 0.0,
+        projection: StereoProjection::Parallel { fov_y: 35f32.to_radians() },
+        near: 0.02,
+        far: 10.0,
+    };
+    let (img, _) = r.render(&ctx, &rig, StereoMode::Mono, 192, 144).expect("renders");
+    check_reference("elbow-close-up", &img[0]);
+}

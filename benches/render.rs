@@ -1,0 +1,59 @@
+//! Frame timing of the meeting renderer: 2 × 640×360 stereo (side by side) with 1 and 4
+//! participants, per stage (render = shadow map + both eyes, compose, read-back), p50 and
+//! p99 over the frames. Participants are polygonized once (the CPU reference path), so this
+//! measures rendering alone.
+//!
+//! Run: `cargo bench --bench render` (set `VISTEL_FRAMES` for more frames, default 40).
+
+use std::time::Instant;
+use vistel_avatar::{Body, BodyParams};
+use vistel_gpu::{AdapterPreference, FrameTimings, GpuContext, SceneRenderer, StereoMode};
+use vistel_scene::{CameraPose, PhysicalScreen, StereoProjection, StereoRig};
+
+fn percentile(v: &mut [f64], p: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+fn main() {
+    let frames: usize = std::env::var("VISTEL_FRAMES").ok().and_then(|s| s.parse().ok()).unwrap_or(40);
+    let ctx = GpuContext::headless(AdapterPreference::Cpu).expect("an adapter (install mesa-vulkan-drivers)");
+    println!("adapter: {}", ctx.describe());
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let (w, h) = (640, 360);
+    let rig = StereoRig {
+        pose: CameraPose::look_at(glam::Vec3::new(0.0, 1.45, 2.4), glam::Vec3::new(0.0, 0.72, -0.4)),
+        ipd: 0.063,
+        projection: StereoProjection::OffAxis(PhysicalScreen::with_aspect(1.55, w as f32 / h as f32, 1.3)),
+        near: 0.05,
+        far: 40.0,
+    };
+    for n in [1usize, 4] {
+        let scene = vistel::meeting::meeting(&body, n, &[], &[]).expect("meeting");
+        let mut r = SceneRenderer::new(&ctx, &scene).expect("uploads");
+        // Warm-up.
+        for _ in 0..3 {
+            r.render(&ctx, &rig, StereoMode::SideBySide, w, h).expect("renders");
+        }
+        let mut t: Vec<FrameTimings> = Vec::new();
+        let mut total = Vec::new();
+        for _ in 0..frames {
+            let start = Instant::now();
+            let (_, timings) = r.render(&ctx, &rig, StereoMode::SideBySide, w, h).expect("renders");
+            total.push(start.elapsed().as_secs_f64() * 1e3);
+            t.push(timings);
+        }
+        let mut col = |f: fn(&FrameTimings) -> f64| {
+            let mut v: Vec<f64> = t.iter().map(f).collect();
+            (percentile(&mut v, 0.5), percentile(&mut v, 0.99))
+        };
+        let (r50, r99) = col(|t| t.render_ms);
+        let (c50, c99) = col(|t| t.compose_ms);
+        let (b50, b99) = col(|t| t.readback_ms);
+        let (t50, t99) = (percentile(&mut total.clone(), 0.5), percentile(&mut total, 0.99));
+        println!(
+            "{n} participant(s), {} triangles, 2×{w}×{h} sbs, {frames} frames: total p50 {t50:.1} ms p99 {t99:.1} ms | render p50 {r50:.1} p99 {r99:.1} | compose p50 {c50:.1} p99 {c99:.1} | read-back p50 {b50:.1} p99 {b99:.1}",
+            scene.triangle_count()
+        );
+    }
+}

@@ -43,7 +43,7 @@ fn main() {
             total.push(start.elapsed().as_secs_f64() * 1e3);
             t.push(timings);
         }
-        let mut col = |f: fn(&FrameTimings) -> f64| {
+        let col = |f: fn(&FrameTimings) -> f64| {
             let mut v: Vec<f64> = t.iter().map(f).collect();
             (percentile(&mut v, 0.5), percentile(&mut v, 0.99))
         };

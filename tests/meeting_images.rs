@@ -38,7 +38,12 @@ fn check_reference(name: &str, img: &Image) {
     });
     let r = reference.to_rgba8();
     assert_eq!((r.width(), r.height()), (img.width, img.height), "{name}: size differs from the reference");
-    let d: Vec<u8> = r.as_raw().chunks(4).zip(img.rgba.chunks(4)).map(|(p, q)| (0..3).map(|k| p[k].abs_diff(q[k])).max().unwrap_or(0)).collect();
+    let d: Vec<u8> = r
+        .as_raw()
+        .chunks(4)
+        .zip(img.rgba.chunks(4))
+        .map(|(p, q)| (0..3).map(|k| p[k].abs_diff(q[k])).max().unwrap_or(0))
+        .collect();
     let mean = d.iter().map(|&v| v as f64).sum::<f64>() / d.len() as f64;
     let mut sorted = d.clone();
     sorted.sort_unstable();

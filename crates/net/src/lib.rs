@@ -1,0 +1,13 @@
+//! # vistel-net — skeleton streaming
+//!
+//! The pose wire format (version 1, `docs/protocol.md`): smallest-three quaternions at 11
+//! bits per component, fixed-point root position, identity joints as mask bits, and delta
+//! packets against an acknowledged baseline. QUIC transport, the room server, tokens and the
+//! VMC receiver build on it.
+
+pub mod bits;
+pub mod codec;
+pub mod error;
+
+pub use codec::{MAGIC, MAX_PACKET, PosePacket, QuantPose, QuantQuat, VERSION, decode, encode_delta, encode_full};
+pub use error::{DecodeError, DecodeResult};

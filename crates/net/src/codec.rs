@@ -261,12 +261,12 @@ fn read_rot_delta(r: &mut BitReader<'_>, base: Option<QuantQuat>) -> DecodeResul
         return Err(DecodeError::Malformed { what: "difference against an identity joint", at_bit: r.position() });
     };
     let mut c = [0i16; 3];
-    for k in 0..3 {
-        let v = b.c[k] as i32 + r.signed_golomb(GOLOMB_ROT)?;
+    for (slot, base) in c.iter_mut().zip(b.c) {
+        let v = base as i32 + r.signed_golomb(GOLOMB_ROT)?;
         if v.abs() > HALF {
             return Err(DecodeError::Malformed { what: "quaternion difference out of range", at_bit: r.position() });
         }
-        c[k] = v as i16;
+        *slot = v as i16;
     }
     let q = QuantQuat { largest: b.largest, c };
     q.check(r.position())?;

@@ -3,7 +3,8 @@
 //! p99 over the frames. Participants are polygonized once (the CPU reference path), so this
 //! measures rendering alone.
 //!
-//! Run: `cargo bench --bench render` (set `VISTEL_FRAMES` for more frames, default 40).
+//! Run: `cargo bench --bench render` (`VISTEL_FRAMES` frames, default 40;
+//! `VISTEL_PARTICIPANTS` counts, default `1,4`; 0 renders the empty room).
 
 use std::time::Instant;
 use vistel_avatar::{Body, BodyParams};
@@ -28,8 +29,12 @@ fn main() {
         near: 0.05,
         far: 40.0,
     };
-    for n in [1usize, 4] {
-        let scene = vistel::meeting::meeting(&body, n, &[], &[]).expect("meeting");
+    let counts: Vec<usize> = std::env::var("VISTEL_PARTICIPANTS")
+        .ok()
+        .map(|s| s.split(',').filter_map(|v| v.trim().parse().ok()).collect())
+        .unwrap_or_else(|| vec![1, 4]);
+    for n in counts {
+        let scene = if n == 0 { vistel_scene::meeting_room(1) } else { vistel::meeting::meeting(&body, n, &[], &[]).expect("meeting") };
         let mut r = SceneRenderer::new(&ctx, &scene).expect("uploads");
         // Warm-up.
         for _ in 0..3 {

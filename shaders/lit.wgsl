@@ -72,14 +72,14 @@ fn shadow_factor(world: vec3<f32>, n: vec3<f32>) -> f32 {
     if uv.x < 0.0 || uv.x > 1.0 || uv.y < 0.0 || uv.y > 1.0 || ndc.z > 1.0 {
         return 1.0;
     }
-    let texel = 1.0 / vec2<f32>(textureDimensions(shadow_map));
+    // Four bilinear comparison taps (each already a 2×2 PCF) half a texel apart.
+    let texel = 0.5 / vec2<f32>(textureDimensions(shadow_map));
     var lit = 0.0;
-    for (var dy = -1; dy <= 1; dy++) {
-        for (var dx = -1; dx <= 1; dx++) {
-            lit += textureSampleCompareLevel(shadow_map, shadow_sampler, uv + vec2<f32>(f32(dx), f32(dy)) * texel, ndc.z - 0.0015);
-        }
+    for (var k = 0; k < 4; k++) {
+        let o = vec2<f32>(f32(k & 1) * 2.0 - 1.0, f32(k >> 1u) * 2.0 - 1.0) * texel;
+        lit += textureSampleCompareLevel(shadow_map, shadow_sampler, uv + o, ndc.z - 0.002);
     }
-    return lit / 9.0;
+    return lit * 0.25;
 }
 
 @fragment

@@ -15,7 +15,7 @@ pub const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrg
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 /// MSAA sample count.
 pub const SAMPLES: u32 = 4;
-const SHADOW_SIZE: u32 = 2048;
+const SHADOW_SIZE: u32 = 1024;
 const OBJECT_STRIDE: u64 = 256;
 
 /// Per-view uniforms. WGSL twin: `View` in `shaders/lit.wgsl`.

@@ -34,7 +34,11 @@ fn main() {
         .map(|s| s.split(',').filter_map(|v| v.trim().parse().ok()).collect())
         .unwrap_or_else(|| vec![1, 4]);
     for n in counts {
-        let scene = if n == 0 { vistel_scene::meeting_room(1) } else { vistel::meeting::meeting(&body, n, &[], &[]).expect("meeting") };
+        let scene = if n == 0 {
+            vistel_scene::meeting_room(1)
+        } else {
+            vistel::meeting::meeting(&body, n, &[], &[]).expect("meeting")
+        };
         let mut r = SceneRenderer::new(&ctx, &scene).expect("uploads");
         // Warm-up.
         for _ in 0..3 {

@@ -8,6 +8,8 @@
 pub mod bits;
 pub mod codec;
 pub mod error;
+pub mod jitter;
 
 pub use codec::{MAGIC, MAX_PACKET, PosePacket, QuantPose, QuantQuat, VERSION, decode, encode_delta, encode_full};
 pub use error::{DecodeError, DecodeResult};
+pub use jitter::{ClockOffset, JitterBuffer, JitterConfig, PoseSample, SampleKind};

@@ -3,7 +3,8 @@
 //! A pose is the root position (fixed point, 0.5 mm), the root orientation and one local
 //! rotation per canonical bone, quantized "smallest three": the largest quaternion component
 //! is dropped (2 bits say which; the quaternion is negated so it is positive) and the other
-//! three, each within ±1/√2, take 11 bits with zero exactly representable. Joints at the
+//! three, each within ±1/√2, take 12 bits with zero exactly representable (worst-case
+//! rotation error 0.07°; 11 bits would allow 0.14°). Joints at the
 //! identity are sent as a bit in a mask. A delta packet codes each changed quantized value
 //! as a signed exponential-Golomb difference against a baseline the receiver acknowledged.
 
@@ -19,9 +20,9 @@ pub const VERSION: u8 = 1;
 /// Largest packet the decoder accepts (one QUIC datagram).
 pub const MAX_PACKET: usize = 1200;
 /// Bits per quaternion component.
-pub const QUAT_BITS: u32 = 11;
+pub const QUAT_BITS: u32 = 12;
 /// Quantization half-range: components in `[-HALF, HALF]` steps map to ±1/√2.
-const HALF: i32 = (1 << (QUAT_BITS - 1)) - 1; // 1023: zero is exact
+const HALF: i32 = (1 << (QUAT_BITS - 1)) - 1; // 2047: zero is exact
 /// Root position unit in metres.
 pub const POSITION_UNIT: f32 = 0.0005;
 /// Bits per root position coordinate (two's complement).
@@ -36,7 +37,7 @@ const GOLOMB_POS: u32 = 4;
 pub struct QuantQuat {
     /// Which component (x, y, z, w) was dropped.
     pub largest: u8,
-    /// The other three in order, each in `[-1023, 1023]`.
+    /// The other three in order, each in `[-2047, 2047]`.
     pub c: [i16; 3],
 }
 

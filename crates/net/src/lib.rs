@@ -1,6 +1,6 @@
 //! # vistel-net — skeleton streaming
 //!
-//! The pose wire format (version 1, `docs/protocol.md`): smallest-three quaternions at 11
+//! The pose wire format (version 1, `docs/protocol.md`): smallest-three quaternions at 12
 //! bits per component, fixed-point root position, identity joints as mask bits, and delta
 //! packets against an acknowledged baseline. QUIC transport, the room server, tokens and the
 //! VMC receiver build on it.

@@ -22,16 +22,18 @@ fn quantize(p: &vistel_avatar::Pose) -> QuantPose {
     QuantPose::new(p.root_position, p.root_rotation, &p.rotations, &[])
 }
 
-fn max_error(p: &vistel_avatar::Pose, q: &QuantPose) -> f32 {
+/// Largest rotation error (degrees, measured in f64).
+fn max_error(p: &vistel_avatar::Pose, q: &QuantPose) -> f64 {
     let r = q.rotations();
-    let joints = (0..BONE_COUNT).map(|i| p.rotations[i].angle_between(r[i]).to_degrees()).fold(0.0, f32::max);
-    joints.max(p.root_rotation.angle_between(q.root_rotation.to_quat()).to_degrees())
+    let angle = |a: Quat, b: Quat| a.as_dquat().angle_between(b.as_dquat()).to_degrees();
+    let joints = (0..BONE_COUNT).map(|i| angle(p.rotations[i], r[i])).fold(0.0, f64::max);
+    joints.max(angle(p.root_rotation, q.root_rotation.to_quat()))
 }
 
 #[test]
 fn full_packets_round_trip_within_a_tenth_of_a_degree() {
     let poses = clip_poses(1);
-    let (mut worst, mut bytes, mut present) = (0.0f32, 0usize, 0usize);
+    let (mut worst, mut bytes, mut present) = (0.0f64, 0usize, 0usize);
     let mut worst_pos = 0.0f32;
     for (k, p) in poses.iter().enumerate() {
         let q = quantize(p);
@@ -62,7 +64,7 @@ fn delta_packets_at_60_hz_are_small_and_exact_to_the_quantization() {
     let poses = clip_poses(2); // the clip is 120 Hz: every second frame is a 60 Hz stream
     let mut base = quantize(&poses[0]);
     let mut base_seq = 0u16;
-    let (mut bytes, mut worst) = (0usize, 0.0f32);
+    let (mut bytes, mut worst) = (0usize, 0.0f64);
     for (k, p) in poses.iter().enumerate().skip(1) {
         let q = quantize(p);
         let pkt = encode_delta(k as u16, 0, base_seq, &base, &q);
@@ -137,14 +139,17 @@ proptest! {
         let _ = decode(&pkt, Some((0, &q)));
     }
 
-    /// Every unit quaternion survives quantization within 0.1° (11 bits per component: each
-    /// off by at most 3.5e-4, the dropped one by its induced error; about 0.09° worst case).
+    /// Every unit quaternion survives quantization within 0.1° (12 bits per component: each
+    /// of the three off by at most 1.7e-4, the dropped one by up to three times that when
+    /// all four are equal: about 0.07° worst case). Measured in f64: f32's acos near 1 is
+    /// itself off by ~0.02°.
     #[test]
     fn quantization_error_is_bounded(x in -1.0f32..1.0, y in -1.0f32..1.0, z in -1.0f32..1.0, w in -1.0f32..1.0) {
         let q = Quat::from_xyzw(x, y, z, w);
         prop_assume!(q.length() > 0.1);
         let q = q.normalize();
         let back = vistel_net::QuantQuat::new(q).to_quat();
-        prop_assert!(q.angle_between(back).to_degrees() < 0.1, "{}°", q.angle_between(back).to_degrees());
+        let err = q.as_dquat().angle_between(back.as_dquat()).to_degrees();
+        prop_assert!(err < 0.1, "{err}°");
     }
 }

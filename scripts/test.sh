@@ -7,6 +7,14 @@ cd "$(dirname "$0")/.."
 # assimp-testmodels: the CMU motion-capture clips (/usr/share/assimp/models/BVH/).
 scripts/ensure-deps.sh mesa-vulkan-drivers assimp-testmodels
 export PATH="$HOME/.cargo/bin:$PATH"
+# python-osc (PyPI): a real VMC peer for the VMC receiver's test.
+if ! python3 -c 'import pythonosc' 2>/dev/null; then
+  command -v python3 >/dev/null 2>&1 || scripts/ensure-deps.sh python3 python3-pip
+  python3 -m pip --version >/dev/null 2>&1 || scripts/ensure-deps.sh python3-pip
+  echo "vistel: installing python-osc from PyPI" >&2
+  python3 -m pip install --quiet python-osc 2>/dev/null \
+    || python3 -m pip install --quiet --break-system-packages python-osc
+fi
 # Mesa probes for a Wayland/X runtime dir; give it one so headless runs stay quiet.
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$(mktemp -d)}"
 if [ ! -d ../shared/assets ]; then

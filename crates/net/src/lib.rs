@@ -2,14 +2,18 @@
 //!
 //! The pose wire format (version 1, `docs/protocol.md`): smallest-three quaternions at 12
 //! bits per component, fixed-point root position, identity joints as mask bits, and delta
-//! packets against an acknowledged baseline. QUIC transport, the room server, tokens and the
-//! VMC receiver build on it.
+//! packets against an acknowledged baseline; the receiving jitter buffer; and the VMC
+//! receiver (OSC over UDP from trackers such as VSeeFace). QUIC transport, the room server
+//! and tokens build on them.
 
 pub mod bits;
 pub mod codec;
 pub mod error;
 pub mod jitter;
+pub mod osc;
+pub mod vmc;
 
 pub use codec::{MAGIC, MAX_PACKET, PosePacket, QuantPose, QuantQuat, VERSION, decode, encode_delta, encode_full};
 pub use error::{DecodeError, DecodeResult};
 pub use jitter::{ClockOffset, JitterBuffer, JitterConfig, PoseSample, SampleKind};
+pub use vmc::{VmcReceiver, VmcState};

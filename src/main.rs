@@ -6,8 +6,8 @@
 
 mod demo;
 mod render;
+mod token;
 
-use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 /// Real-time teleconferencing avatars built from implicit muscle-and-skin surfaces.
@@ -25,16 +25,28 @@ enum Command {
     Raytrace(demo::DemoArgs),
     /// Render the meeting room headless to a PNG, in mono or any stereo layout.
     Render(render::RenderArgs),
+    /// Make a room token (HMAC-SHA256 over room, display name and expiry) for someone to
+    /// join a room hosted with the same secret.
+    Token(token::TokenArgs),
 }
 
-fn main() -> Result<()> {
+fn main() -> std::process::ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()))
         .with_writer(std::io::stderr)
         .init();
-    match Cli::parse().command {
+    let result = match Cli::parse().command {
         Command::Raytrace(args) => demo::run(&args),
         Command::Render(args) => render::run(&args),
+        Command::Token(args) => token::run(&args),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            // The whole cause chain on one line, without a backtrace: this is for people.
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
     }
 }
 

@@ -11,9 +11,11 @@ pub mod codec;
 pub mod error;
 pub mod jitter;
 pub mod osc;
+pub mod token;
 pub mod vmc;
 
 pub use codec::{MAGIC, MAX_PACKET, PosePacket, QuantPose, QuantQuat, VERSION, decode, encode_delta, encode_full};
 pub use error::{DecodeError, DecodeResult};
 pub use jitter::{ClockOffset, JitterBuffer, JitterConfig, PoseSample, SampleKind};
+pub use token::{Grant, TokenError};
 pub use vmc::{VmcReceiver, VmcState};

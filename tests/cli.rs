@@ -1,0 +1,62 @@
+//! The `vistel` command line: tokens made by `vistel token` verify; bad flags and inputs get
+//! clear errors (non-zero exit, a message on stderr), never a panic.
+
+use std::process::Command;
+
+fn vistel(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_vistel")).args(args).output().expect("runs vistel")
+}
+
+#[test]
+fn token_round_trip() {
+    let dir = std::env::temp_dir().join(format!("vistel-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let secret = dir.join("secret");
+    std::fs::write(&secret, "  a-long-enough-room-secret\n").expect("writes");
+    let out = vistel(&[
+        "token",
+        "--secret-file",
+        secret.to_str().expect("utf-8"),
+        "--room",
+        "standup",
+        "--name",
+        "Grace",
+        "--ttl",
+        "2h",
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let token = String::from_utf8(out.stdout).expect("utf-8");
+    let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).expect("clock").as_secs();
+    let g =
+        vistel_net::token::verify(b"a-long-enough-room-secret", Some(token.trim()), "standup", now).expect("verifies");
+    assert_eq!(g.name, "Grace");
+    assert!(g.expires > now + 7000 && g.expires <= now + 7200);
+    std::fs::write(&secret, "short").expect("writes");
+    let out = vistel(&["token", "--secret-file", secret.to_str().expect("utf-8"), "--room", "r", "--name", "n"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("at least 16"));
+    let out = vistel(&["token", "--secret-file", "/nonexistent/secret", "--room", "r", "--name", "n"]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("reading the secret file"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_flags_get_clear_errors() {
+    for (args, says) in [
+        (&["render", "--out", "x.png", "--size", "0x10"][..], "between 1x1"),
+        (&["render", "--out", "x.png", "--size", "wide"][..], "not WxH"),
+        (&["render", "--out", "x.png", "--stereo", "3d"][..], "unknown stereo mode"),
+        (&["render", "--out", "x.png", "--participants", "40"][..], "40"),
+        (&["render", "--out", "x.png", "--flex", "leftElbow=170"][..], "outside the joint's range"),
+        (&["render", "--out", "x.png", "--flex", "tail=3"][..], "unknown joint"),
+        (&["raytrace", "--flex", "200", "--out", "x.png"][..], "outside the joint's range"),
+        (&["raytrace", "--subject", "arm", "--flex", "200", "--out", "x.png"][..], "outside the elbow's range"),
+        (&["token", "--room", "r"][..], "--secret-file"),
+    ] {
+        let out = vistel(args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} should fail");
+        assert!(err.contains(says), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+    }
+}

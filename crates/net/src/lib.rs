@@ -12,10 +12,12 @@ pub mod error;
 pub mod jitter;
 pub mod osc;
 pub mod token;
+pub mod transport;
 pub mod vmc;
 
 pub use codec::{MAGIC, MAX_PACKET, PosePacket, QuantPose, QuantQuat, VERSION, decode, encode_delta, encode_full};
 pub use error::{DecodeError, DecodeResult};
 pub use jitter::{ClockOffset, JitterBuffer, JitterConfig, PoseSample, SampleKind};
 pub use token::{Grant, TokenError};
+pub use transport::{Client, Control, NetError, RoomServer, RoomView, ServerConfig, ServerStats};
 pub use vmc::{VmcReceiver, VmcState};

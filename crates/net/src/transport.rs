@@ -1,0 +1,569 @@
+//! QUIC transport (quinn): a room server and a client. Poses travel as unreliable datagrams,
+//! control (join, welcome, refusals, participant changes) on one reliable stream per
+//! connection. The server pins nothing; clients pin the server's certificate by its SHA-256
+//! fingerprint, which the server prints.
+//!
+//! Fan-out: every tick the server sends each member the latest pose packet of every other
+//! member that changed since the last tick, packed several to a datagram
+//! (`[sender id u16][length u16][packet]…`). Identity is bound to the connection: the server
+//! stamps the sender id itself, so no client can move another participant's avatar.
+
+use crate::codec::{MAX_PACKET, decode};
+use crate::token::{self, TokenError};
+use quinn::crypto::rustls::{QuicClientConfig, QuicServerConfig};
+use rustls::pki_types::{CertificateDer, PrivatePkcs8KeyDer, ServerName, UnixTime};
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use std::collections::BTreeMap;
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use tokio::sync::Mutex;
+
+/// Control messages on the reliable stream (JSON, u16 length prefix).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Control {
+    /// Client → server: join `room` with `token`.
+    Join {
+        /// Room name.
+        room: String,
+        /// Room token from `vistel token`.
+        token: String,
+    },
+    /// Server → client: admitted.
+    Welcome {
+        /// Your participant id.
+        id: u16,
+        /// Your display name (from the token).
+        name: String,
+        /// Everyone already in the room.
+        participants: Vec<(u16, String)>,
+    },
+    /// Server → client: refused, and why.
+    Refused {
+        /// Human-readable reason.
+        reason: String,
+    },
+    /// Server → client: someone joined.
+    Joined {
+        /// Their id.
+        id: u16,
+        /// Their name.
+        name: String,
+    },
+    /// Server → client: someone left or timed out.
+    Left {
+        /// Their id.
+        id: u16,
+    },
+}
+
+/// Errors of the transport.
+#[derive(Debug, thiserror::Error)]
+pub enum NetError {
+    /// Socket or endpoint trouble.
+    #[error("network: {0}")]
+    Io(#[from] std::io::Error),
+    /// QUIC connection failed or closed.
+    #[error("connection: {0}")]
+    Connection(String),
+    /// The server refused to admit us.
+    #[error("the server refused to join: {0}")]
+    Refused(String),
+    /// A control message could not be read or written.
+    #[error("control stream: {0}")]
+    Control(String),
+    /// TLS setup failed.
+    #[error("TLS: {0}")]
+    Tls(String),
+}
+
+const MAX_CONTROL: usize = 16 * 1024;
+
+async fn write_control(send: &mut quinn::SendStream, msg: &Control) -> Result<(), NetError> {
+    let body = serde_json::to_vec(msg).map_err(|e| NetError::Control(e.to_string()))?;
+    if body.len() > MAX_CONTROL {
+        return Err(NetError::Control("message too large".into()));
+    }
+    send.write_all(&(body.len() as u16).to_be_bytes()).await.map_err(|e| NetError::Control(e.to_string()))?;
+    send.write_all(&body).await.map_err(|e| NetError::Control(e.to_string()))?;
+    Ok(())
+}
+
+async fn read_control(recv: &mut quinn::RecvStream) -> Result<Control, NetError> {
+    let mut len = [0u8; 2];
+    recv.read_exact(&mut len).await.map_err(|e| NetError::Control(e.to_string()))?;
+    let n = u16::from_be_bytes(len) as usize;
+    if n > MAX_CONTROL {
+        return Err(NetError::Control("message too large".into()));
+    }
+    let mut body = vec![0u8; n];
+    recv.read_exact(&mut body).await.map_err(|e| NetError::Control(e.to_string()))?;
+    serde_json::from_slice(&body).map_err(|e| NetError::Control(format!("bad message: {e}")))
+}
+
+/// The `ring` crypto provider. (rustls marks it deprecated for lacking post-quantum key
+/// exchange; the alternative, aws-lc-rs, needs a C/CMake build we keep out of the project.)
+#[allow(deprecated)]
+fn ring_provider() -> Arc<rustls::crypto::CryptoProvider> {
+    Arc::new(rustls::crypto::ring::default_provider())
+}
+
+/// SHA-256 of a certificate, as lowercase hex: what clients pin.
+pub fn fingerprint(cert: &[u8]) -> String {
+    Sha256::digest(cert).iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Limits and timing of a [`RoomServer`].
+#[derive(Debug, Clone)]
+pub struct ServerConfig {
+    /// The secret tokens are checked against.
+    pub secret: Vec<u8>,
+    /// Most participants per room.
+    pub capacity: usize,
+    /// Fan-out period.
+    pub tick: Duration,
+    /// A client silent this long is dropped.
+    pub idle_timeout: Duration,
+    /// Most pose datagrams per second accepted from one connection.
+    pub max_packets_per_second: u32,
+}
+
+impl ServerConfig {
+    /// Defaults: 16 per room, 60 Hz fan-out, 5 s timeout, 240 packets/s per client.
+    pub fn new(secret: Vec<u8>) -> Self {
+        ServerConfig {
+            secret,
+            capacity: 16,
+            tick: Duration::from_millis(16),
+            idle_timeout: Duration::from_secs(5),
+            max_packets_per_second: 240,
+        }
+    }
+}
+
+/// Counters the server keeps.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ServerStats {
+    /// Pose packets accepted.
+    pub poses: u64,
+    /// Datagrams dropped as malformed.
+    pub malformed: u64,
+    /// Datagrams dropped by the rate limit.
+    pub rate_limited: u64,
+    /// Joins refused.
+    pub refused: u64,
+    /// Datagrams sent by the fan-out.
+    pub sent: u64,
+}
+
+struct Member {
+    name: String,
+    conn: quinn::Connection,
+    control: Arc<Mutex<quinn::SendStream>>,
+    latest: Option<(u64, Vec<u8>)>,
+    /// Version of each sender's packet this member last received.
+    seen: BTreeMap<u16, u64>,
+}
+
+/// The rooms and their members: all the state fan-out needs, behind one interface (a
+/// multi-server deployment would put this behind a message bus).
+#[derive(Default)]
+struct Rooms {
+    rooms: BTreeMap<String, BTreeMap<u16, Member>>,
+    next_id: u16,
+    version: u64,
+    stats: ServerStats,
+}
+
+/// A running room server.
+pub struct RoomServer {
+    endpoint: quinn::Endpoint,
+    fingerprint: String,
+    rooms: Arc<Mutex<Rooms>>,
+}
+
+impl RoomServer {
+    /// Binds `addr` with a fresh self-signed certificate and starts serving (on the current
+    /// tokio runtime).
+    pub fn bind(addr: SocketAddr, config: ServerConfig) -> Result<RoomServer, NetError> {
+        let cert =
+            rcgen::generate_simple_self_signed(vec!["vistel".into()]).map_err(|e| NetError::Tls(e.to_string()))?;
+        let der = CertificateDer::from(cert.cert);
+        let fp = fingerprint(&der);
+        let key = PrivatePkcs8KeyDer::from(cert.signing_key.serialize_der());
+        let provider = ring_provider();
+        let tls = rustls::ServerConfig::builder_with_provider(provider)
+            .with_protocol_versions(&[&rustls::version::TLS13])
+            .map_err(|e| NetError::Tls(e.to_string()))?
+            .with_no_client_auth()
+            .with_single_cert(vec![der], key.into())
+            .map_err(|e| NetError::Tls(e.to_string()))?;
+        let mut tls = tls;
+        tls.alpn_protocols = vec![b"vistel/1".to_vec()];
+        let qtls = QuicServerConfig::try_from(tls).map_err(|e| NetError::Tls(e.to_string()))?;
+        let mut sc = quinn::ServerConfig::with_crypto(Arc::new(qtls));
+        let mut transport = quinn::TransportConfig::default();
+        transport.max_idle_timeout(Some(
+            config.idle_timeout.try_into().map_err(|_| NetError::Tls("idle timeout too long".into()))?,
+        ));
+        transport.datagram_receive_buffer_size(Some(1 << 20));
+        sc.transport_config(Arc::new(transport));
+        let endpoint = quinn::Endpoint::server(sc, addr)?;
+        let rooms = Arc::new(Mutex::new(Rooms::default()));
+        let config = Arc::new(config);
+        let (ep, r, c) = (endpoint.clone(), rooms.clone(), config.clone());
+        tokio::spawn(async move {
+            while let Some(incoming) = ep.accept().await {
+                let (r, c) = (r.clone(), c.clone());
+                tokio::spawn(async move {
+                    if let Ok(conn) = incoming.await {
+                        serve(conn, r, c).await;
+                    }
+                });
+            }
+        });
+        let (r, tick) = (rooms.clone(), config.tick);
+        tokio::spawn(async move {
+            let mut interval = tokio::time::interval(tick);
+            loop {
+                interval.tick().await;
+                fan_out(&r).await;
+            }
+        });
+        Ok(RoomServer { endpoint, fingerprint: fp, rooms })
+    }
+
+    /// The address it listens on.
+    pub fn local_addr(&self) -> Result<SocketAddr, NetError> {
+        Ok(self.endpoint.local_addr()?)
+    }
+
+    /// SHA-256 fingerprint of its certificate (what clients pin).
+    pub fn fingerprint(&self) -> &str {
+        &self.fingerprint
+    }
+
+    /// Its counters.
+    pub async fn stats(&self) -> ServerStats {
+        self.rooms.lock().await.stats.clone()
+    }
+
+    /// Who is in `room`.
+    pub async fn participants(&self, room: &str) -> Vec<(u16, String)> {
+        self.rooms
+            .lock()
+            .await
+            .rooms
+            .get(room)
+            .map(|m| m.iter().map(|(id, m)| (*id, m.name.clone())).collect())
+            .unwrap_or_default()
+    }
+
+    /// Stops accepting and closes every connection.
+    pub fn close(&self) {
+        self.endpoint.close(0u32.into(), b"server shutting down");
+    }
+}
+
+async fn broadcast(rooms: &Rooms, room: &str, except: u16, msg: &Control) {
+    if let Some(members) = rooms.rooms.get(room) {
+        for (id, m) in members {
+            if *id != except {
+                let mut s = m.control.lock().await;
+                let _ = write_control(&mut s, msg).await;
+            }
+        }
+    }
+}
+
+async fn serve(conn: quinn::Connection, rooms: Arc<Mutex<Rooms>>, config: Arc<ServerConfig>) {
+    let Ok(Ok((mut send, mut recv))) = tokio::time::timeout(Duration::from_secs(5), conn.accept_bi()).await else {
+        return;
+    };
+    let Ok(Ok(Control::Join { room, token: tok })) =
+        tokio::time::timeout(Duration::from_secs(5), read_control(&mut recv)).await
+    else {
+        let _ = write_control(&mut send, &Control::Refused { reason: "expected a join request".into() }).await;
+        return;
+    };
+    let now = SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+    let grant = match token::verify(&config.secret, Some(&tok), &room, now) {
+        Ok(g) => g,
+        Err(e) => {
+            rooms.lock().await.stats.refused += 1;
+            let _ = write_control(&mut send, &Control::Refused { reason: e.to_string() }).await;
+            let _ = send.finish();
+            tokio::time::sleep(Duration::from_millis(100)).await;
+            conn.close(1u32.into(), b"refused");
+            return;
+        }
+    };
+    let control = Arc::new(Mutex::new(send));
+    let id = {
+        let mut g = rooms.lock().await;
+        let full = g.rooms.get(&room).is_some_and(|m| m.len() >= config.capacity);
+        if full {
+            g.stats.refused += 1;
+            let _ = write_control(
+                &mut *control.lock().await,
+                &Control::Refused { reason: format!("room `{room}` is full") },
+            )
+            .await;
+            return;
+        }
+        g.next_id = g.next_id.wrapping_add(1).max(1);
+        let id = g.next_id;
+        let participants: Vec<(u16, String)> =
+            g.rooms.get(&room).map(|m| m.iter().map(|(i, m)| (*i, m.name.clone())).collect()).unwrap_or_default();
+        let welcome = Control::Welcome { id, name: grant.name.clone(), participants };
+        if write_control(&mut *control.lock().await, &welcome).await.is_err() {
+            return;
+        }
+        broadcast(&g, &room, id, &Control::Joined { id, name: grant.name.clone() }).await;
+        g.rooms.entry(room.clone()).or_default().insert(
+            id,
+            Member {
+                name: grant.name.clone(),
+                conn: conn.clone(),
+                control: control.clone(),
+                latest: None,
+                seen: BTreeMap::new(),
+            },
+        );
+        id
+    };
+    // Datagrams until the connection goes (closed, timed out or reset).
+    let mut window = (Instant::now(), 0u32);
+    let mut one = [0u8; 1];
+    // The client closes its control stream (or the connection goes) when it leaves.
+    let closed = recv.read(&mut one);
+    tokio::pin!(closed);
+    loop {
+        tokio::select! {
+            d = conn.read_datagram() => {
+                let Ok(bytes) = d else { break };
+                let mut g = rooms.lock().await;
+                if window.0.elapsed() >= Duration::from_secs(1) {
+                    window = (Instant::now(), 0);
+                }
+                window.1 += 1;
+                if window.1 > config.max_packets_per_second {
+                    g.stats.rate_limited += 1;
+                    continue;
+                }
+                if bytes.len() > MAX_PACKET || decode(&bytes, None).is_err() {
+                    g.stats.malformed += 1;
+                    continue;
+                }
+                g.stats.poses += 1;
+                g.version += 1;
+                let v = g.version;
+                if let Some(m) = g.rooms.get_mut(&room).and_then(|r| r.get_mut(&id)) {
+                    m.latest = Some((v, bytes.to_vec()));
+                }
+            }
+            _ = &mut closed => break,
+        }
+    }
+    let mut g = rooms.lock().await;
+    if let Some(r) = g.rooms.get_mut(&room) {
+        r.remove(&id);
+        if r.is_empty() {
+            g.rooms.remove(&room);
+        }
+    }
+    broadcast(&g, &room, id, &Control::Left { id }).await;
+}
+
+async fn fan_out(rooms: &Arc<Mutex<Rooms>>) {
+    let mut g = rooms.lock().await;
+    let mut sent = 0;
+    for members in g.rooms.values_mut() {
+        let latest: Vec<(u16, u64, Vec<u8>)> =
+            members.iter().filter_map(|(id, m)| m.latest.as_ref().map(|(v, b)| (*id, *v, b.clone()))).collect();
+        for (id, m) in members.iter_mut() {
+            let limit = m.conn.max_datagram_size().unwrap_or(1200).min(1200);
+            let mut datagram = Vec::new();
+            for (sender, v, bytes) in &latest {
+                if sender == id || m.seen.get(sender) == Some(v) {
+                    continue;
+                }
+                if datagram.len() + 4 + bytes.len() > limit && !datagram.is_empty() {
+                    let _ = m.conn.send_datagram(std::mem::take(&mut datagram).into());
+                    sent += 1;
+                }
+                datagram.extend(sender.to_be_bytes());
+                datagram.extend((bytes.len() as u16).to_be_bytes());
+                datagram.extend(bytes);
+                m.seen.insert(*sender, *v);
+            }
+            if !datagram.is_empty() {
+                let _ = m.conn.send_datagram(datagram.into());
+                sent += 1;
+            }
+        }
+    }
+    g.stats.sent += sent;
+}
+
+/// Pins one server certificate by fingerprint.
+#[derive(Debug)]
+struct Pinned {
+    fingerprint: String,
+    provider: Arc<rustls::crypto::CryptoProvider>,
+}
+
+impl rustls::client::danger::ServerCertVerifier for Pinned {
+    fn verify_server_cert(
+        &self,
+        end_entity: &CertificateDer<'_>,
+        _intermediates: &[CertificateDer<'_>],
+        _server_name: &ServerName<'_>,
+        _ocsp: &[u8],
+        _now: UnixTime,
+    ) -> Result<rustls::client::danger::ServerCertVerified, rustls::Error> {
+        if fingerprint(end_entity) == self.fingerprint {
+            Ok(rustls::client::danger::ServerCertVerified::assertion())
+        } else {
+            Err(rustls::Error::General("server certificate does not match the pinned fingerprint".into()))
+        }
+    }
+    fn verify_tls12_signature(
+        &self,
+        message: &[u8],
+        cert: &CertificateDer<'_>,
+        dss: &rustls::DigitallySignedStruct,
+    ) -> Result<rustls::client::danger::HandshakeSignatureValid, rustls::Error> {
+        rustls::crypto::verify_tls12_signature(message, cert, dss, &self.provider.signature_verification_algorithms)
+    }
+    fn verify_tls13_signature(
+        &self,
+        message: &[u8],
+        cert: &CertificateDer<'_>,
+        dss: &rustls::DigitallySignedStruct,
+    ) -> Result<rustls::client::danger::HandshakeSignatureValid, rustls::Error> {
+        rustls::crypto::verify_tls13_signature(message, cert, dss, &self.provider.signature_verification_algorithms)
+    }
+    fn supported_verify_schemes(&self) -> Vec<rustls::SignatureScheme> {
+        self.provider.signature_verification_algorithms.supported_schemes()
+    }
+}
+
+/// What a client knows about the room.
+#[derive(Debug, Clone, Default)]
+pub struct RoomView {
+    /// Other participants: id → name.
+    pub participants: BTreeMap<u16, String>,
+    /// Latest pose packet of each (raw, to decode with the codec).
+    pub poses: BTreeMap<u16, Vec<u8>>,
+    /// Datagrams that could not be unpacked.
+    pub malformed: u64,
+}
+
+/// A connected participant.
+pub struct Client {
+    /// Our id in the room.
+    pub id: u16,
+    /// Our display name (from the token).
+    pub name: String,
+    conn: quinn::Connection,
+    _endpoint: quinn::Endpoint,
+    view: Arc<Mutex<RoomView>>,
+}
+
+impl Client {
+    /// Connects to `server` (pinning `fingerprint`) and joins `room` with `token`.
+    pub async fn join(server: SocketAddr, fingerprint: &str, room: &str, token: &str) -> Result<Client, NetError> {
+        let provider = ring_provider();
+        let mut tls = rustls::ClientConfig::builder_with_provider(provider.clone())
+            .with_protocol_versions(&[&rustls::version::TLS13])
+            .map_err(|e| NetError::Tls(e.to_string()))?
+            .dangerous()
+            .with_custom_certificate_verifier(Arc::new(Pinned { fingerprint: fingerprint.to_lowercase(), provider }))
+            .with_no_client_auth();
+        tls.alpn_protocols = vec![b"vistel/1".to_vec()];
+        let qtls = QuicClientConfig::try_from(tls).map_err(|e| NetError::Tls(e.to_string()))?;
+        let bind: SocketAddr = if server.is_ipv6() { "[::]:0".parse() } else { "0.0.0.0:0".parse() }
+            .map_err(|_| NetError::Connection("bind address".into()))?;
+        let mut endpoint = quinn::Endpoint::client(bind)?;
+        endpoint.set_default_client_config(quinn::ClientConfig::new(Arc::new(qtls)));
+        let conn = endpoint
+            .connect(server, "vistel")
+            .map_err(|e| NetError::Connection(e.to_string()))?
+            .await
+            .map_err(|e| NetError::Connection(e.to_string()))?;
+        let (mut send, mut recv) = conn.open_bi().await.map_err(|e| NetError::Connection(e.to_string()))?;
+        write_control(&mut send, &Control::Join { room: room.into(), token: token.into() }).await?;
+        let (id, name, participants) = match read_control(&mut recv).await? {
+            Control::Welcome { id, name, participants } => (id, name, participants),
+            Control::Refused { reason } => return Err(NetError::Refused(reason)),
+            other => return Err(NetError::Control(format!("unexpected {other:?}"))),
+        };
+        let view =
+            Arc::new(Mutex::new(RoomView { participants: participants.into_iter().collect(), ..Default::default() }));
+        let v = view.clone();
+        tokio::spawn(async move {
+            let _keep = send; // closing it tells the server we left
+            while let Ok(msg) = read_control(&mut recv).await {
+                let mut g = v.lock().await;
+                match msg {
+                    Control::Joined { id, name } => {
+                        g.participants.insert(id, name);
+                    }
+                    Control::Left { id } => {
+                        g.participants.remove(&id);
+                        g.poses.remove(&id);
+                    }
+                    _ => {}
+                }
+            }
+        });
+        let (c, v) = (conn.clone(), view.clone());
+        tokio::spawn(async move {
+            while let Ok(d) = c.read_datagram().await {
+                let mut g = v.lock().await;
+                let mut i = 0;
+                while i + 4 <= d.len() {
+                    let sender = u16::from_be_bytes([d[i], d[i + 1]]);
+                    let n = u16::from_be_bytes([d[i + 2], d[i + 3]]) as usize;
+                    if i + 4 + n > d.len() {
+                        g.malformed += 1;
+                        break;
+                    }
+                    if g.participants.contains_key(&sender) {
+                        g.poses.insert(sender, d[i + 4..i + 4 + n].to_vec());
+                    }
+                    i += 4 + n;
+                }
+            }
+        });
+        Ok(Client { id, name, conn, _endpoint: endpoint, view })
+    }
+
+    /// Sends one pose packet (from the codec) as a datagram.
+    pub fn send_pose(&self, packet: &[u8]) -> Result<(), NetError> {
+        self.conn.send_datagram(packet.to_vec().into()).map_err(|e| NetError::Connection(e.to_string()))
+    }
+
+    /// Sends raw bytes as a datagram (for tests of the server's defences).
+    pub fn send_raw(&self, bytes: &[u8]) -> Result<(), NetError> {
+        self.send_pose(bytes)
+    }
+
+    /// A copy of what we know about the room.
+    pub async fn view(&self) -> RoomView {
+        self.view.lock().await.clone()
+    }
+
+    /// Leaves the room.
+    pub fn leave(&self) {
+        self.conn.close(0u32.into(), b"bye");
+    }
+}
+
+impl From<TokenError> for NetError {
+    fn from(e: TokenError) -> Self {
+        NetError::Refused(e.to_string())
+    }
+}

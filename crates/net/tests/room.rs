@@ -1,0 +1,124 @@
+//! A loopback meeting through the QUIC room server: joins with tokens, fan-out of poses with
+//! identities stamped by the server, every refusal, malformed datagrams, and leaving.
+
+use glam::{Quat, Vec3};
+use std::net::SocketAddr;
+use std::time::{Duration, Instant};
+use vistel_humanoid::BONE_COUNT;
+use vistel_net::token::{Grant, issue};
+use vistel_net::{Client, NetError, QuantPose, RoomServer, ServerConfig, decode, encode_full};
+
+const SECRET: &[u8] = b"loopback-test-secret-0123456789";
+
+fn token(room: &str, name: &str, expires: u64) -> String {
+    issue(SECRET, &Grant { room: room.into(), name: name.into(), expires }).expect("issues")
+}
+
+fn future() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).expect("clock").as_secs() + 3600
+}
+
+fn pose(k: f32) -> QuantPose {
+    let mut rots = [Quat::IDENTITY; BONE_COUNT];
+    rots[5] = Quat::from_rotation_y(0.3 * k);
+    QuantPose::new(Vec3::new(k, 0.0, 0.0), Quat::from_rotation_y(k), &rots, &[])
+}
+
+async fn wait_for(mut f: impl AsyncFnMut() -> bool) -> bool {
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while Instant::now() < deadline {
+        if f().await {
+            return true;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    false
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_loopback_meeting() {
+    let server =
+        RoomServer::bind("127.0.0.1:0".parse().expect("addr"), ServerConfig::new(SECRET.to_vec())).expect("binds");
+    let addr: SocketAddr = server.local_addr().expect("addr");
+    let fp = server.fingerprint().to_string();
+    let names = ["Ada", "Grace", "Alan"];
+    let mut clients = Vec::new();
+    for n in names {
+        let c = Client::join(addr, &fp, "standup", &token("standup", n, future())).await.expect("joins");
+        assert_eq!(c.name, n, "the name comes from the token");
+        clients.push(c);
+    }
+    // Everyone sees the other two.
+    for c in &clients {
+        assert!(
+            wait_for(async || c.view().await.participants.len() == 2).await,
+            "{} sees {:?}",
+            c.name,
+            c.view().await.participants
+        );
+    }
+    // Each sends its own pose; each receives the others', stamped with their ids.
+    for _ in 0..5 {
+        for (k, c) in clients.iter().enumerate() {
+            c.send_pose(&encode_full(0, 0, &pose(k as f32))).expect("sends");
+        }
+        tokio::time::sleep(Duration::from_millis(30)).await;
+    }
+    for c in &clients {
+        assert!(
+            wait_for(async || c.view().await.poses.len() == 2).await,
+            "{} got {} poses",
+            c.name,
+            c.view().await.poses.len()
+        );
+        let v = c.view().await;
+        for (id, bytes) in &v.poses {
+            let sender = clients.iter().position(|o| o.id == *id).expect("a known participant");
+            assert_eq!(decode(bytes, None).expect("valid").pose, pose(sender as f32));
+        }
+    }
+    // Garbage datagrams are dropped and counted, and reach nobody.
+    clients[0].send_raw(b"definitely not a pose").expect("sends");
+    assert!(wait_for(async || server.stats().await.malformed >= 1).await);
+    // Leaving: the others see it, the server holds no ghost.
+    clients[2].leave();
+    for c in &clients[..2] {
+        assert!(wait_for(async || c.view().await.participants.len() == 1).await, "{} still sees a ghost", c.name);
+    }
+    assert!(wait_for(async || server.participants("standup").await.len() == 2).await);
+    let stats = server.stats().await;
+    assert!(stats.poses >= 15 && stats.sent > 0, "{stats:?}");
+    server.close();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_bad_token_is_refused() {
+    let server =
+        RoomServer::bind("127.0.0.1:0".parse().expect("addr"), ServerConfig::new(SECRET.to_vec())).expect("binds");
+    let (addr, fp) = (server.local_addr().expect("addr"), server.fingerprint().to_string());
+    let forged = issue(
+        b"some-other-secret-0123456789",
+        &Grant { room: "standup".into(), name: "Eve".into(), expires: future() },
+    )
+    .expect("issues");
+    for (tok, says) in [
+        (String::new(), "no room token"),
+        (token("standup", "Old", 1), "expired"),
+        (forged, "signature does not match"),
+        (token("retro", "Bob", future()), "is for room `retro`"),
+        ("garbage".to_string(), "malformed"),
+    ] {
+        match Client::join(addr, &fp, "standup", &tok).await {
+            Err(NetError::Refused(reason)) => assert!(reason.contains(says), "{reason}"),
+            other => panic!("expected a refusal containing `{says}`, got {:?}", other.map(|c| c.name)),
+        }
+    }
+    assert!(server.stats().await.refused >= 5);
+    // A client pinning another certificate does not connect at all.
+    let e = Client::join(addr, &"00".repeat(32), "standup", &token("standup", "Ada", future()))
+        .await
+        .err()
+        .expect("refused");
+    assert!(matches!(e, NetError::Connection(_)), "{e}");
+    server.close();
+}

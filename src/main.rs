@@ -6,6 +6,7 @@
 
 mod demo;
 mod render;
+mod server;
 mod token;
 
 use clap::{Parser, Subcommand};
@@ -28,6 +29,9 @@ enum Command {
     /// Make a room token (HMAC-SHA256 over room, display name and expiry) for someone to
     /// join a room hosted with the same secret.
     Token(token::TokenArgs),
+    /// Host meetings: a QUIC room server that admits holders of tokens made with the same
+    /// secret and relays their poses. Prints its certificate fingerprint for clients to pin.
+    Server(server::ServerArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -39,6 +43,7 @@ fn main() -> std::process::ExitCode {
         Command::Raytrace(args) => demo::run(&args),
         Command::Render(args) => render::run(&args),
         Command::Token(args) => token::run(&args),
+        Command::Server(args) => server::run(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

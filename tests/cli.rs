@@ -52,6 +52,8 @@ fn bad_flags_get_clear_errors() {
         (&["raytrace", "--flex", "200", "--out", "x.png"][..], "outside the joint's range"),
         (&["raytrace", "--subject", "arm", "--flex", "200", "--out", "x.png"][..], "outside the elbow's range"),
         (&["token", "--room", "r"][..], "--secret-file"),
+        (&["server", "--secret-file", "/nonexistent/secret"][..], "reading the secret file"),
+        (&["server", "--secret-file", "/dev/null", "--bind", "nowhere"][..], "invalid"),
     ] {
         let out = vistel(args);
         let err = String::from_utf8_lossy(&out.stderr);
@@ -59,4 +61,28 @@ fn bad_flags_get_clear_errors() {
         assert!(err.contains(says), "{args:?}: {err}");
         assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
     }
+}
+
+#[test]
+fn the_server_starts_and_prints_its_fingerprint() {
+    let secret = std::env::temp_dir().join(format!("vistel-server-secret-{}", std::process::id()));
+    std::fs::write(&secret, "server-secret-for-the-cli-test").expect("writes");
+    let out = vistel(&[
+        "server",
+        "--bind",
+        "127.0.0.1:0",
+        "--secret-file",
+        secret.to_str().expect("utf-8"),
+        "--seconds",
+        "1",
+    ]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let fp = text
+        .lines()
+        .find_map(|l| l.strip_prefix("certificate fingerprint (clients pin it): "))
+        .expect("prints the fingerprint");
+    assert_eq!(fp.len(), 64);
+    assert!(fp.chars().all(|c| c.is_ascii_hexdigit()));
+    let _ = std::fs::remove_file(&secret);
 }

@@ -5,6 +5,7 @@
 //! (`demo` with a window, `join`, `server`, …) arrives with its issues.
 
 mod demo;
+mod loadtest;
 mod render;
 mod server;
 mod token;
@@ -32,6 +33,9 @@ enum Command {
     /// Host meetings: a QUIC room server that admits holders of tokens made with the same
     /// secret and relays their poses. Prints its certificate fingerprint for clients to pin.
     Server(server::ServerArgs),
+    /// Load-test a room server with many simulated participants (starts its own server
+    /// unless `--server` is given): delivery, relay latency, bandwidth, CPU time.
+    Loadtest(loadtest::LoadtestArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -44,6 +48,7 @@ fn main() -> std::process::ExitCode {
         Command::Render(args) => render::run(&args),
         Command::Token(args) => token::run(&args),
         Command::Server(args) => server::run(&args),
+        Command::Loadtest(args) => loadtest::run(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -86,3 +86,28 @@ fn the_server_starts_and_prints_its_fingerprint() {
     assert!(fp.chars().all(|c| c.is_ascii_hexdigit()));
     let _ = std::fs::remove_file(&secret);
 }
+
+#[test]
+fn loadtest_reports_delivery_latency_and_bandwidth() {
+    let json = std::env::temp_dir().join(format!("vistel-loadtest-{}.json", std::process::id()));
+    let out = vistel(&[
+        "loadtest",
+        "--clients",
+        "4",
+        "--hz",
+        "30",
+        "--seconds",
+        "1",
+        "--json",
+        json.to_str().expect("utf-8"),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).expect("report written")).expect("JSON");
+    assert_eq!(report["clients"], 4);
+    assert!(report["sent"].as_u64().unwrap_or(0) >= 100, "{report}");
+    assert!(report["delivered_fraction"].as_f64().unwrap_or(0.0) > 0.8, "{report}");
+    assert!(report["relay_latency_ms"]["p99"].as_f64().is_some_and(|v| v > 0.0 && v < 1000.0), "{report}");
+    assert!(report["bytes_per_second_per_client"]["down"].as_f64().unwrap_or(0.0) > 0.0);
+    let _ = std::fs::remove_file(&json);
+}

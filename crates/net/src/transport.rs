@@ -130,7 +130,8 @@ pub struct ServerConfig {
 }
 
 impl ServerConfig {
-    /// Defaults: 16 per room, 60 Hz fan-out, 5 s timeout, 240 packets/s per client.
+    /// Defaults: 16 per room, fan-out every 4 ms (a pose waits at most that long before it
+    /// is relayed), 5 s timeout, 240 packets/s per client.
     pub fn new(secret: Vec<u8>) -> Self {
         ServerConfig {
             secret,
@@ -470,6 +471,20 @@ pub struct Client {
     conn: quinn::Connection,
     _endpoint: quinn::Endpoint,
     view: Arc<Mutex<RoomView>>,
+    feed: Feed,
+}
+
+type Feed = Arc<std::sync::Mutex<Option<tokio::sync::mpsc::UnboundedSender<Arrival>>>>;
+
+/// One pose packet as it arrived at a client.
+#[derive(Debug, Clone)]
+pub struct Arrival {
+    /// Sender's participant id (stamped by the server).
+    pub sender: u16,
+    /// The packet.
+    pub packet: Vec<u8>,
+    /// When it arrived.
+    pub at: Instant,
 }
 
 impl Client {
@@ -520,8 +535,11 @@ impl Client {
             }
         });
         let (c, v) = (conn.clone(), view.clone());
+        let feed: Feed = Arc::default();
+        let f = feed.clone();
         tokio::spawn(async move {
             while let Ok(d) = c.read_datagram().await {
+                let at = Instant::now();
                 let mut g = v.lock().await;
                 let mut i = 0;
                 while i + 4 <= d.len() {
@@ -532,13 +550,19 @@ impl Client {
                         break;
                     }
                     if g.participants.contains_key(&sender) {
-                        g.poses.insert(sender, d[i + 4..i + 4 + n].to_vec());
+                        let packet = d[i + 4..i + 4 + n].to_vec();
+                        if let Ok(guard) = f.lock()
+                            && let Some(tx) = guard.as_ref()
+                        {
+                            let _ = tx.send(Arrival { sender, packet: packet.clone(), at });
+                        }
+                        g.poses.insert(sender, packet);
                     }
                     i += 4 + n;
                 }
             }
         });
-        Ok(Client { id, name, conn, _endpoint: endpoint, view })
+        Ok(Client { id, name, conn, _endpoint: endpoint, view, feed })
     }
 
     /// Sends one pose packet (from the codec) as a datagram.
@@ -554,6 +578,16 @@ impl Client {
     /// A copy of what we know about the room.
     pub async fn view(&self) -> RoomView {
         self.view.lock().await.clone()
+    }
+
+    /// Every pose packet from now on, as it arrives (replacing an earlier subscription).
+    /// Packets queue until read: drop the receiver when done.
+    pub fn subscribe(&self) -> tokio::sync::mpsc::UnboundedReceiver<Arrival> {
+        let (tx, rx) = tokio::sync::mpsc::unbounded_channel();
+        if let Ok(mut g) = self.feed.lock() {
+            *g = Some(tx);
+        }
+        rx
     }
 
     /// Leaves the room.

@@ -1,0 +1,190 @@
+//! `vistel loadtest`: many simulated participants in one room.
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use glam::{Quat, Vec3};
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+use vistel_humanoid::BONE_COUNT;
+use vistel_net::token::{Grant, issue};
+use vistel_net::{Client, QuantPose, RoomServer, ServerConfig, decode, encode_full};
+
+/// Options of `vistel loadtest`.
+#[derive(Debug, Args)]
+pub struct LoadtestArgs {
+    /// Server to test; without it an in-process server on loopback is started.
+    #[arg(long)]
+    pub server: Option<SocketAddr>,
+    /// The server's certificate fingerprint (with `--server`).
+    #[arg(long, requires = "server")]
+    pub fingerprint: Option<String>,
+    /// The server's secret, to make tokens (with `--server`).
+    #[arg(long, requires = "server")]
+    pub secret_file: Option<PathBuf>,
+    /// Room to fill.
+    #[arg(long, default_value = "loadtest")]
+    pub room: String,
+    /// Simulated participants.
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(2..=1000))]
+    pub clients: u32,
+    /// Poses per second each sends.
+    #[arg(long, default_value_t = 60, value_parser = clap::value_parser!(u32).range(1..=240))]
+    pub hz: u32,
+    /// Duration of the measurement, seconds.
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=3600))]
+    pub seconds: u32,
+    /// Where to write the JSON report.
+    #[arg(long)]
+    pub json: PathBuf,
+}
+
+/// Latency histogram in 0.1 ms buckets up to 2 s.
+struct Histogram(Vec<AtomicU64>);
+
+impl Histogram {
+    fn new() -> Self {
+        Histogram((0..20_000).map(|_| AtomicU64::new(0)).collect())
+    }
+    fn add(&self, ms: f64) {
+        let i = ((ms.max(0.0) * 10.0) as usize).min(self.0.len() - 1);
+        self.0[i].fetch_add(1, Ordering::Relaxed);
+    }
+    fn percentile(&self, p: f64) -> f64 {
+        let total: u64 = self.0.iter().map(|c| c.load(Ordering::Relaxed)).sum();
+        let want = (total as f64 * p).ceil() as u64;
+        let mut acc = 0;
+        for (i, c) in self.0.iter().enumerate() {
+            acc += c.load(Ordering::Relaxed);
+            if acc >= want.max(1) {
+                return (i as f64 + 0.5) / 10.0;
+            }
+        }
+        f64::NAN
+    }
+}
+
+/// CPU time of this process (user + system), seconds (Linux; 0 elsewhere).
+fn cpu_seconds() -> f64 {
+    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else { return 0.0 };
+    let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r) else { return 0.0 };
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    (ticks(11) + ticks(12)) / 100.0
+}
+
+/// `vistel loadtest`.
+pub fn run(args: &LoadtestArgs) -> Result<()> {
+    let rt = tokio::runtime::Runtime::new().context("starting the async runtime")?;
+    rt.block_on(run_async(args))
+}
+
+async fn run_async(args: &LoadtestArgs) -> Result<()> {
+    let (addr, fingerprint, secret, server) = match args.server {
+        Some(addr) => {
+            let (Some(fp), Some(path)) = (&args.fingerprint, &args.secret_file) else {
+                bail!("--server needs --fingerprint and --secret-file");
+            };
+            (addr, fp.clone(), crate::token::read_secret(path)?, None)
+        }
+        None => {
+            let secret: Vec<u8> = (0..32).map(|i| (i * 37 + 11) as u8).collect();
+            let mut config = ServerConfig::new(secret.clone());
+            config.capacity = args.clients as usize;
+            let s = RoomServer::bind("127.0.0.1:0".parse()?, config)?;
+            (s.local_addr()?, s.fingerprint().to_string(), secret, Some(s))
+        }
+    };
+    let expires = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH)?.as_secs() + 3600;
+    let mut clients = Vec::new();
+    for k in 0..args.clients {
+        let t = issue(&secret, &Grant { room: args.room.clone(), name: format!("bot-{k}"), expires })?;
+        clients.push(Arc::new(
+            Client::join(addr, &fingerprint, &args.room, &t).await.with_context(|| format!("client {k} joining"))?,
+        ));
+    }
+    // Let everyone see everyone.
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let start = Instant::now();
+    let cpu0 = cpu_seconds();
+    let hist = Arc::new(Histogram::new());
+    let (sent, sent_bytes, delivered, recv_bytes) = (
+        Arc::new(AtomicU64::new(0)),
+        Arc::new(AtomicU64::new(0)),
+        Arc::new(AtomicU64::new(0)),
+        Arc::new(AtomicU64::new(0)),
+    );
+    let end = start + Duration::from_secs(args.seconds as u64);
+    let mut tasks = Vec::new();
+    for (k, c) in clients.iter().enumerate() {
+        let mut feed = c.subscribe();
+        let (h, d, rb) = (hist.clone(), delivered.clone(), recv_bytes.clone());
+        tasks.push(tokio::spawn(async move {
+            while let Ok(Some(a)) = tokio::time::timeout_at(end.into(), feed.recv()).await {
+                if let Ok(p) = decode(&a.packet, None) {
+                    let now_ms = a.at.duration_since(start).as_secs_f64() * 1e3;
+                    h.add(now_ms - p.timestamp_ms as f64 / 10.0);
+                    d.fetch_add(1, Ordering::Relaxed);
+                    rb.fetch_add(a.packet.len() as u64, Ordering::Relaxed);
+                }
+            }
+        }));
+        let (c, s, sb) = (c.clone(), sent.clone(), sent_bytes.clone());
+        let hz = args.hz;
+        tasks.push(tokio::spawn(async move {
+            let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / hz as f64));
+            let mut seq = 0u16;
+            while Instant::now() < end {
+                tick.tick().await;
+                let t = start.elapsed().as_secs_f32();
+                let mut rots = [Quat::IDENTITY; BONE_COUNT];
+                rots[5] = Quat::from_rotation_y((t * 2.0 + k as f32).sin() * 0.5);
+                let q = QuantPose::new(Vec3::new(k as f32, 0.0, 0.0), Quat::IDENTITY, &rots, &[]);
+                // Timestamps in 0.1 ms so the latency resolution is fine on loopback.
+                let pkt = encode_full(seq, (start.elapsed().as_secs_f64() * 1e4) as u32, &q);
+                seq = seq.wrapping_add(1);
+                if c.send_pose(&pkt).is_ok() {
+                    s.fetch_add(1, Ordering::Relaxed);
+                    sb.fetch_add(pkt.len() as u64, Ordering::Relaxed);
+                }
+            }
+        }));
+    }
+    for t in tasks {
+        let _ = t.await;
+    }
+    let secs = start.elapsed().as_secs_f64();
+    let cpu = cpu_seconds() - cpu0;
+    let n = args.clients as f64;
+    let expected = sent.load(Ordering::Relaxed) as f64 * (n - 1.0);
+    let stats = match &server {
+        Some(s) => Some(s.stats().await),
+        None => None,
+    };
+    let report = serde_json::json!({
+        "clients": args.clients,
+        "hz": args.hz,
+        "seconds": secs,
+        "sent": sent.load(Ordering::Relaxed),
+        "delivered": delivered.load(Ordering::Relaxed),
+        "expected_deliveries": expected,
+        "delivered_fraction": delivered.load(Ordering::Relaxed) as f64 / expected.max(1.0),
+        "relay_latency_ms": { "p50": hist.percentile(0.5), "p99": hist.percentile(0.99), "max_bucket": hist.percentile(1.0) },
+        "bytes_per_second_per_client": { "up": sent_bytes.load(Ordering::Relaxed) as f64 / secs / n, "down": recv_bytes.load(Ordering::Relaxed) as f64 / secs / n },
+        "process_cpu_seconds": cpu,
+        "cpu_note": if server.is_some() { "in-process server: the CPU time covers the server and all simulated clients" } else { "clients only" },
+        "server_stats": stats.map(|s| serde_json::json!({ "poses": s.poses, "sent_datagrams": s.sent, "malformed": s.malformed, "rate_limited": s.rate_limited, "refused": s.refused })),
+    });
+    std::fs::write(&args.json, serde_json::to_string_pretty(&report)?)
+        .with_context(|| format!("writing {}", args.json.display()))?;
+    println!("{}", serde_json::to_string_pretty(&report)?);
+    for c in &clients {
+        c.leave();
+    }
+    if let Some(s) = server {
+        s.close();
+    }
+    Ok(())
+}

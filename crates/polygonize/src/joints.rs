@@ -23,7 +23,7 @@
 //! the regions; that is contact between body parts, not yet modelled here, and the seams
 //! there may not match (reported in [`Polygonized::unmatched_loops`]).
 
-use crate::clip::{Clipped, Side, clip, zip};
+use crate::clip::{Side, clip, zip};
 use crate::tetra::{Grid, TriangleMesh, extract, sample};
 use crate::{ShadedMesh, check};
 use glam::{DVec3, DVec4, Quat};
@@ -44,20 +44,16 @@ pub struct Ball {
     pub segments: Vec<usize>,
 }
 
-/// A segment's retained faces (rest coordinates) and their loops.
+/// Shading data of a segment's retained faces (its `W`, rest coordinates).
 #[derive(Debug, Clone)]
 pub struct Retained {
     /// Segment index.
     pub segment: usize,
-    /// The kept part of the segment's `W` and its cut loops.
-    pub clipped: Clipped,
     /// Outward normals of every vertex of `W` (of the isolated primitive).
     pub normals: Vec<DVec3>,
     /// Colours of every vertex of `W`.
     pub colors: Vec<DVec4>,
-    /// Which region each loop belongs to.
-    pub loop_region: Vec<usize>,
-    /// Original triangles of `W` kept whole.
+    /// Triangles of `W` outside every region in the rest pose.
     pub kept_whole: usize,
 }
 
@@ -226,19 +222,14 @@ impl Layout {
             }
             regions[id[r]].push(i);
         }
-        let ball_region: Vec<usize> = (0..balls.len()).map(|i| id[root(&mut region_of, i)]).collect();
-        // Retained faces: each segment's W outside every ball that clips it.
+        // Per-vertex shading data of every segment's W, and how much of W lies outside all
+        // regions in the rest pose (the per-frame cut happens in the pose).
         let mut retained = Vec::new();
         let mut total = 0;
         for (si, s) in body.segments.iter().enumerate() {
             let w = s.primitive.shape();
             total += w.triangles().len();
-            // Every region cuts every segment it reaches (the cut is redone each frame in the
-            // pose; this rest-pose cut gives the statistics).
-            let mine: Vec<usize> = (0..balls.len()).collect();
-            let mesh = TriangleMesh { positions: w.positions().to_vec(), triangles: w.triangles().to_vec() };
-            let inside = |p: DVec3| mine.iter().any(|&b| (p - balls[b].centre).length() < balls[b].radius);
-            let clipped = clip(&mesh, &inside, false);
+            let inside = |p: DVec3| balls.iter().any(|b| (p - b.centre).length() < b.radius);
             let kept_whole =
                 w.triangles().iter().filter(|t| t.iter().all(|&v| !inside(w.positions()[v as usize]))).count();
             let normals = w
@@ -250,22 +241,7 @@ impl Layout {
                 })
                 .collect();
             let colors = w.positions().iter().map(|&p| s.primitive.attributes(p).color).collect();
-            let loop_region = clipped
-                .loops
-                .iter()
-                .map(|lp| {
-                    let c = lp.iter().map(|&v| clipped.mesh.positions[v as usize]).sum::<DVec3>() / lp.len() as f64;
-                    mine.iter()
-                        .copied()
-                        .min_by(|&a, &b| {
-                            ((c - balls[a].centre).length() - balls[a].radius)
-                                .abs()
-                                .total_cmp(&((c - balls[b].centre).length() - balls[b].radius).abs())
-                        })
-                        .map_or(0, |b| ball_region[b])
-                })
-                .collect();
-            retained.push(Retained { segment: si, clipped, normals, colors, loop_region, kept_whole });
+            retained.push(Retained { segment: si, normals, colors, kept_whole });
         }
         Layout { balls, regions, retained, total_triangles: total }
     }

@@ -6,7 +6,7 @@
 //! `VISTEL_BLESS=1 cargo test --test meeting_images` regenerates them.
 
 use glam::Vec3;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use vistel::meeting::{add_participant, meeting};
 use vistel_avatar::{Body, BodyParams, Pose, PosedBody};
 use vistel_gpu::{AdapterPreference, GpuContext, Image, SceneRenderer, StereoMode};
@@ -21,38 +21,9 @@ fn reference_dir() -> PathBuf {
     PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/reference"))
 }
 
-fn save(img: &Image, path: &Path) {
-    image::save_buffer(path, &img.rgba, img.width, img.height, image::ColorType::Rgba8).expect("writes png");
-}
-
 fn check_reference(name: &str, img: &Image) {
-    let dir = reference_dir();
-    let path = dir.join(format!("{name}.png"));
-    if std::env::var_os("VISTEL_BLESS").is_some() {
-        save(img, &path);
-        return;
-    }
-    let reference = image::open(&path).unwrap_or_else(|e| {
-        save(img, &dir.join(format!("{name}-actual.png")));
-        panic!("missing reference {} ({e}); run with VISTEL_BLESS=1 to create it", path.display())
-    });
-    let r = reference.to_rgba8();
-    assert_eq!((r.width(), r.height()), (img.width, img.height), "{name}: size differs from the reference");
-    let d: Vec<u8> = r
-        .as_raw()
-        .chunks(4)
-        .zip(img.rgba.chunks(4))
-        .map(|(p, q)| (0..3).map(|k| p[k].abs_diff(q[k])).max().unwrap_or(0))
-        .collect();
-    let mean = d.iter().map(|&v| v as f64).sum::<f64>() / d.len() as f64;
-    let mut sorted = d.clone();
-    sorted.sort_unstable();
-    let p99 = sorted[sorted.len() * 99 / 100];
-    if mean > 1.5 || p99 > 16 {
-        save(img, &dir.join(format!("{name}-actual.png")));
-        let rgba = d.iter().flat_map(|&v| [v.saturating_mul(8), 0, 0, 255]).collect();
-        save(&Image { width: img.width, height: img.height, rgba }, &dir.join(format!("{name}-diff.png")));
-        panic!("{name}: mean {mean:.2}, p99 {p99}; see {name}-actual.png and {name}-diff.png in {}", dir.display());
+    if let Err(e) = vistel_gpu::reference::check(&reference_dir(), name, img) {
+        panic!("{e}");
     }
 }
 

@@ -9,6 +9,7 @@ pub mod compose_cpu;
 pub mod device;
 pub mod error;
 pub mod radial;
+pub mod reference;
 pub mod render;
 pub mod shader;
 

@@ -8,6 +8,7 @@
 use glam::Vec3;
 use std::path::PathBuf;
 use vistel_gpu::compose_cpu;
+use vistel_gpu::reference::{self, difference as diff, stats};
 use vistel_gpu::{AdapterPreference, GpuContext, Image, SceneRenderer, StereoMode};
 use vistel_scene::{CameraPose, PhysicalScreen, StereoProjection, StereoRig, meeting_room};
 
@@ -32,61 +33,9 @@ fn reference_dir() -> PathBuf {
     PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../assets/reference"))
 }
 
-/// Per-pixel difference: the largest channel difference (0–255).
-fn diff(a: &Image, b: &Image) -> Vec<u8> {
-    a.rgba
-        .chunks(4)
-        .zip(b.rgba.chunks(4))
-        .map(|(p, q)| (0..3).map(|k| p[k].abs_diff(q[k])).max().unwrap_or(0))
-        .collect()
-}
-
-/// Mean and 99th percentile of the per-pixel difference.
-fn stats(d: &[u8]) -> (f64, u8) {
-    let mean = d.iter().map(|&v| v as f64).sum::<f64>() / d.len().max(1) as f64;
-    let mut s = d.to_vec();
-    s.sort_unstable();
-    (mean, s.get((s.len() * 99 / 100).min(s.len().saturating_sub(1))).copied().unwrap_or(0))
-}
-
-fn save(img: &Image, path: &std::path::Path) {
-    image::save_buffer(path, &img.rgba, img.width, img.height, image::ColorType::Rgba8).expect("writes png");
-}
-
-fn load(path: &std::path::Path) -> Option<Image> {
-    let img = image::open(path).ok()?.to_rgba8();
-    Some(Image { width: img.width(), height: img.height(), rgba: img.into_raw() })
-}
-
-/// Compares with `assets/reference/<name>.png` (mean ≤ 1.5, p99 ≤ 16 of 255).
 fn check_reference(name: &str, img: &Image) {
-    let dir = reference_dir();
-    let path = dir.join(format!("{name}.png"));
-    if std::env::var_os("VISTEL_BLESS").is_some() {
-        save(img, &path);
-        eprintln!("blessed {}", path.display());
-        return;
-    }
-    let Some(reference) = load(&path) else {
-        save(img, &dir.join(format!("{name}-actual.png")));
-        panic!(
-            "missing reference {}: run with VISTEL_BLESS=1 to create it (actual image written beside it)",
-            path.display()
-        );
-    };
-    let same_size = reference.width == img.width && reference.height == img.height;
-    let (mean, p99) = if same_size { stats(&diff(&reference, img)) } else { (255.0, 255) };
-    if mean > 1.5 || p99 > 16 {
-        save(img, &dir.join(format!("{name}-actual.png")));
-        if same_size {
-            let d = diff(&reference, img);
-            let rgba = d.iter().flat_map(|&v| [v.saturating_mul(8), 0, 0, 255]).collect();
-            save(&Image { width: img.width, height: img.height, rgba }, &dir.join(format!("{name}-diff.png")));
-        }
-        panic!(
-            "{name}: differs from its reference (mean {mean:.2}, p99 {p99}; size match {same_size}); see {name}-actual.png and {name}-diff.png in {}",
-            dir.display()
-        );
+    if let Err(e) = reference::check(&reference_dir(), name, img) {
+        panic!("{e}");
     }
 }
 

@@ -71,3 +71,26 @@ pub fn check(dir: &Path, name: &str, img: &Image) -> Result<(), String> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mismatches_are_reported_with_actual_and_diff_images() {
+        let dir = std::env::temp_dir().join(format!("vistel-ref-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let grey = Image { width: 8, height: 8, rgba: vec![128; 256] };
+        save(&grey, &dir.join("t.png")).expect("writes");
+        assert!(check(&dir, "t", &grey).is_ok());
+        let mut off = grey.clone();
+        off.rgba.iter_mut().step_by(4).for_each(|v| *v = 200);
+        let e = check(&dir, "t", &off).expect_err("differs");
+        assert!(e.contains("mean"), "{e}");
+        assert!(dir.join("t-actual.png").exists() && dir.join("t-diff.png").exists());
+        let small = Image { width: 4, height: 4, rgba: vec![0; 64] };
+        assert!(check(&dir, "t", &small).is_err());
+        assert!(check(&dir, "missing", &grey).expect_err("no reference").contains("VISTEL_BLESS"));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

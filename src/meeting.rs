@@ -6,7 +6,8 @@
 use anyhow::{Context, Result};
 use glam::{Quat, Vec3};
 use std::time::Instant;
-use vistel_avatar::{Body, Pose, PosedBody};
+use vistel_avatar::gestures::WAVE_SECONDS;
+use vistel_avatar::{Body, Gestures, Pose, PosedBody};
 use vistel_humanoid::{Bone, Motion};
 use vistel_polygonize::{ShadedMesh, polygonize_body};
 use vistel_scene::{Material, Mesh, Scene, Seat, Vertex, add_name_card, meeting_room};
@@ -81,16 +82,66 @@ pub fn add_participant(scene: &mut Scene, posed: &PosedBody, material: usize) ->
     triangles
 }
 
+/// How the participants move.
+#[derive(Debug, Clone, Default)]
+pub struct Liveliness {
+    /// Time into the meeting (seconds) for the procedural gestures; `None` for still poses.
+    pub time: Option<f32>,
+    /// Participants (by seat) waving at that time.
+    pub waving: Vec<usize>,
+    /// An upper-body pose from a motion clip for the first participant.
+    pub first_upper_body: Option<Pose>,
+}
+
+/// The upper body (spine, arms, head) of `clip_pose` on the seated `pose`.
+pub fn with_upper_body(pose: &Pose, clip_pose: &Pose) -> Pose {
+    use vistel_humanoid::ALL;
+    let mut out = *pose;
+    for b in ALL {
+        let upper = matches!(b, Bone::Spine | Bone::Chest | Bone::UpperChest | Bone::Neck | Bone::Head)
+            || b.name().contains("Arm")
+            || b.name().contains("Shoulder")
+            || b.name().contains("Hand");
+        if upper {
+            out.rotations[b.index()] = clip_pose.rotations[b.index()];
+        }
+    }
+    out
+}
+
 /// The room with `n` seated participants, names from `names` (defaults after them), and
 /// extra `flex` requests applied to the first participant.
 pub fn meeting(body: &Body, n: usize, names: &[String], flex: &[(Bone, Motion, f32)]) -> Result<Scene> {
+    meeting_at(body, n, names, flex, &Liveliness::default())
+}
+
+/// [`meeting`] with gestures, waves and motion-clip playback.
+pub fn meeting_at(
+    body: &Body,
+    n: usize,
+    names: &[String],
+    flex: &[(Bone, Motion, f32)],
+    live: &Liveliness,
+) -> Result<Scene> {
     let mut scene = meeting_room(n);
     let skin = scene.add_material(Material { roughness: 0.7, ..Material::matte("avatar", Vec3::ONE) });
     let t = Instant::now();
     let mut triangles = 0;
     for (k, seat) in scene.seats.clone().iter().enumerate() {
         let extra = if k == 0 { flex } else { &[] };
-        let pose = seated_pose(body, seat, k, extra).with_context(|| format!("posing participant {k}"))?;
+        let mut pose = seated_pose(body, seat, k, extra).with_context(|| format!("posing participant {k}"))?;
+        if k == 0
+            && let Some(clip) = &live.first_upper_body
+        {
+            pose = with_upper_body(&pose, clip);
+        }
+        if let Some(t) = live.time {
+            let mut g = Gestures::new(k as u32 + 1);
+            if live.waving.contains(&k) {
+                g.wave(t - WAVE_SECONDS / 2.0);
+            }
+            pose = g.apply(&pose, t);
+        }
         let posed = PosedBody::new(body, &pose)?;
         triangles += add_participant(&mut scene, &posed, skin);
         let name = names.get(k).map(String::as_str).unwrap_or(NAMES[k % NAMES.len()]);

@@ -29,6 +29,20 @@ pub struct RenderArgs {
     /// `leftElbow=120`, `rightShoulder=150`, `head.twist=30` (repeatable).
     #[arg(long = "flex", value_name = "JOINT=DEGREES")]
     pub flex: Vec<String>,
+    /// Time in seconds: into `--motion` for the first participant, and into the meeting for
+    /// everyone's procedural gestures (breathing, looking around, nods, talking hands).
+    #[arg(long, conflicts_with = "frame")]
+    pub time: Option<f32>,
+    /// Seats (0-based, comma-separated) that wave at `--time`.
+    #[arg(long, value_delimiter = ',', requires = "time")]
+    pub wave: Vec<usize>,
+    /// A BVH motion clip whose upper body the first participant takes (e.g. the CMU clips in
+    /// /usr/share/assimp/models/BVH/).
+    #[arg(long)]
+    pub motion: Option<PathBuf>,
+    /// Frame of `--motion` to show (instead of `--time`).
+    #[arg(long, requires = "motion")]
+    pub frame: Option<usize>,
     /// Output layout: mono, sbs, sbs-half, top-bottom, anaglyph, interleaved, separate.
     #[arg(long, default_value = "mono", value_parser = parse_mode)]
     pub stereo: StereoMode,
@@ -118,7 +132,24 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         meeting_room(1)
     } else {
         let body = vistel_avatar::Body::procedural(vistel_avatar::BodyParams::default())?;
-        vistel::meeting::meeting(&body, args.participants as usize, &args.names, &flex)?
+        let first_upper_body = match &args.motion {
+            Some(path) => {
+                let clip = vistel_avatar::BvhClip::load(path)?;
+                let rt =
+                    vistel_avatar::Retarget::cmu(&clip, &body.params.bone_directions(), body.params.offsets()[0].y)?;
+                Some(match (args.frame, args.time) {
+                    (Some(f), _) => rt.pose(&clip, f)?,
+                    (None, Some(t)) => rt.pose_at_time(&clip, t)?,
+                    (None, None) => rt.pose(&clip, 0)?,
+                })
+            }
+            None => None,
+        };
+        if let Some(&bad) = args.wave.iter().find(|&&k| k >= args.participants as usize) {
+            bail!("--wave {bad}: there are only {} seats (0-based)", args.participants);
+        }
+        let live = vistel::meeting::Liveliness { time: args.time, waving: args.wave.clone(), first_upper_body };
+        vistel::meeting::meeting_at(&body, args.participants as usize, &args.names, &flex, &live)?
     };
     let mut renderer = SceneRenderer::new(&ctx, &scene)?;
     let (images, t) = renderer.render(&ctx, &rig, args.stereo, w, h)?;

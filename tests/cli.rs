@@ -52,6 +52,9 @@ fn bad_flags_get_clear_errors() {
         (&["raytrace", "--flex", "200", "--out", "x.png"][..], "outside the joint's range"),
         (&["raytrace", "--subject", "arm", "--flex", "200", "--out", "x.png"][..], "outside the elbow's range"),
         (&["token", "--room", "r"][..], "--secret-file"),
+        (&["render", "--out", "x.png", "--participants", "2", "--time", "3", "--wave", "5"][..], "only 2 seats"),
+        (&["render", "--out", "x.png", "--motion", "/nonexistent.bvh"][..], "cannot read"),
+        (&["render", "--out", "x.png", "--frame", "3"][..], "--motion"),
         (&["server", "--secret-file", "/nonexistent/secret"][..], "reading the secret file"),
         (&["server", "--secret-file", "/dev/null", "--bind", "nowhere"][..], "invalid"),
     ] {

@@ -7,6 +7,7 @@
 pub mod body;
 pub mod bvh;
 pub mod error;
+pub mod gestures;
 pub mod posed;
 pub mod proportions;
 pub mod skeleton;
@@ -14,6 +15,7 @@ pub mod skeleton;
 pub use body::{BlendJoint, Body, BodyObject, Segment};
 pub use bvh::{BvhClip, Retarget};
 pub use error::{AvatarError, Result};
+pub use gestures::Gestures;
 pub use posed::PosedBody;
 pub use proportions::BodyParams;
 pub use skeleton::{Joint, Pose, Skeleton, canonical, parse_flex};

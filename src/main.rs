@@ -4,6 +4,7 @@
 //! layout) and `raytrace` (the exact implicit surface, paper §4). The interactive meeting
 //! (`demo` with a window, `join`, `server`, …) arrives with its issues.
 
+mod avatar_cmd;
 mod demo;
 mod loadtest;
 mod render;
@@ -36,6 +37,8 @@ enum Command {
     /// Load-test a room server with many simulated participants (starts its own server
     /// unless `--server` is given): delivery, relay latency, bandwidth, CPU time.
     Loadtest(loadtest::LoadtestArgs),
+    /// Inspect avatars.
+    Avatar(avatar_cmd::AvatarArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -49,6 +52,7 @@ fn main() -> std::process::ExitCode {
         Command::Token(args) => token::run(&args),
         Command::Server(args) => server::run(&args),
         Command::Loadtest(args) => loadtest::run(&args),
+        Command::Avatar(args) => avatar_cmd::run(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

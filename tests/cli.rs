@@ -114,3 +114,19 @@ fn loadtest_reports_delivery_latency_and_bandwidth() {
     assert!(report["bytes_per_second_per_client"]["down"].as_f64().unwrap_or(0.0) > 0.0);
     let _ = std::fs::remove_file(&json);
 }
+
+#[test]
+fn avatar_inspect_describes_the_procedural_body() {
+    let json = std::env::temp_dir().join(format!("vistel-inspect-{}.json", std::process::id()));
+    let out = vistel(&["avatar", "inspect", "procedural", "--json", json.to_str().expect("utf-8")]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).expect("written")).expect("JSON");
+    assert_eq!(v["segments"].as_array().map(Vec::len), Some(19));
+    assert_eq!(v["contacts"].as_array().map(Vec::len), Some(2));
+    assert!(v["retained_fraction"].as_f64().is_some_and(|f| f > 0.0 && f < 1.0));
+    let table = vistel(&["avatar", "inspect", "procedural"]);
+    assert!(String::from_utf8_lossy(&table.stdout).contains("hand.L"));
+    let bad = vistel(&["avatar", "inspect", "/nonexistent.toml"]);
+    assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("reading"));
+    let _ = std::fs::remove_file(&json);
+}

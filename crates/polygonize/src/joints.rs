@@ -151,7 +151,7 @@ impl Layout {
                 child.shape().positions(),
                 &motion_samples(j.bone),
             );
-            balls.push(Ball { centre, radius: radius + 3.0 * cell, bone: j.bone, segments: vec![j.parent, j.child] });
+            balls.push(Ball { centre, radius: radius + 1.5 * cell, bone: j.bone, segments: vec![j.parent, j.child] });
         }
         for &(a, b) in &body.contacts {
             let size = |o: usize| {

@@ -27,6 +27,7 @@ use crate::clip::{Side, clip, zip};
 use crate::tetra::{Grid, TriangleMesh, extract, sample};
 use crate::{ShadedMesh, check};
 use glam::{DVec3, DVec4, Quat};
+use rayon::prelude::*;
 use vistel_avatar::{Body, Pose, PosedBody};
 use vistel_field::{Aabb, Primitive};
 use vistel_humanoid::{Bone, Motion};
@@ -374,11 +375,19 @@ fn attempt(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64, extra: f6
             result.cells += grid.cell_count();
             let piece = clip(&mt, &inside, true);
             let base = out.mesh.positions.len() as u32;
-            for &p in &piece.mesh.positions {
-                let g = posed.field(oi, p).gradient;
-                out.mesh.positions.push(p);
-                out.normals.push(if g.length_squared() > 0.0 { -g.normalize() } else { DVec3::Y });
-                out.colors.push(posed.attributes(oi, p).color);
+            let shading: Vec<(DVec3, DVec4)> = piece
+                .mesh
+                .positions
+                .par_iter()
+                .map(|&p| {
+                    let g = posed.field(oi, p).gradient;
+                    (if g.length_squared() > 0.0 { -g.normalize() } else { DVec3::Y }, posed.attributes(oi, p).color)
+                })
+                .collect();
+            out.mesh.positions.extend_from_slice(&piece.mesh.positions);
+            for (n, c) in shading {
+                out.normals.push(n);
+                out.colors.push(c);
             }
             out.mesh.triangles.extend(piece.mesh.triangles.iter().map(|t| t.map(|v| v + base)));
             result.generated_triangles += piece.mesh.triangles.len();

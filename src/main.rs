@@ -6,6 +6,7 @@
 
 mod avatar_cmd;
 mod demo;
+mod join;
 mod loadtest;
 mod render;
 mod server;
@@ -39,6 +40,9 @@ enum Command {
     Loadtest(loadtest::LoadtestArgs),
     /// Inspect avatars.
     Avatar(avatar_cmd::AvatarArgs),
+    /// Join a meeting: connect to a room server with a token, send your pose (procedural
+    /// gestures or a BVH clip), see the others. Headless for now.
+    Join(join::JoinArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -53,6 +57,7 @@ fn main() -> std::process::ExitCode {
         Command::Server(args) => server::run(&args),
         Command::Loadtest(args) => loadtest::run(&args),
         Command::Avatar(args) => avatar_cmd::run(&args),
+        Command::Join(args) => join::run(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

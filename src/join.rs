@@ -41,7 +41,7 @@ pub struct JoinArgs {
 }
 
 enum Source {
-    Gestures(Gestures, Pose),
+    Gestures(Gestures, Box<Pose>),
     Clip(Box<BvhClip>, Box<Retarget>),
 }
 
@@ -58,7 +58,7 @@ pub fn run(args: &JoinArgs) -> Result<()> {
         .with_context(|| format!("`{}` resolves to no address", args.server))?;
     let body = Body::procedural(BodyParams::default())?;
     let source = if args.motion == "gestures" {
-        Source::Gestures(Gestures::new(std::process::id()), Pose::default())
+        Source::Gestures(Gestures::new(std::process::id()), Box::default())
     } else {
         let clip = BvhClip::load(&PathBuf::from(&args.motion))?;
         let rt = Retarget::cmu(&clip, &body.params.bone_directions(), body.params.offsets()[0].y)?;

@@ -8,6 +8,7 @@ mod avatar_cmd;
 mod demo;
 mod join;
 mod loadtest;
+mod mesh_cmd;
 mod render;
 mod server;
 mod token;
@@ -43,6 +44,8 @@ enum Command {
     /// Join a meeting: connect to a room server with a token, send your pose (procedural
     /// gestures or a BVH clip), see the others. Headless for now.
     Join(join::JoinArgs),
+    /// Polygonize a posed avatar and write it as OBJ or GLB, with mesh statistics.
+    Mesh(mesh_cmd::MeshArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -58,6 +61,7 @@ fn main() -> std::process::ExitCode {
         Command::Loadtest(args) => loadtest::run(&args),
         Command::Avatar(args) => avatar_cmd::run(&args),
         Command::Join(args) => join::run(&args),
+        Command::Mesh(args) => mesh_cmd::run(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -130,3 +130,49 @@ fn avatar_inspect_describes_the_procedural_body() {
     assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("reading"));
     let _ = std::fs::remove_file(&json);
 }
+
+#[test]
+fn mesh_export_is_readable_by_a_gltf_importer_and_watertight() {
+    let dir = std::env::temp_dir().join(format!("vistel-mesh-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let (glb, stats) = (dir.join("a.glb"), dir.join("a.json"));
+    let out = vistel(&[
+        "mesh",
+        "--cpu",
+        "--cell",
+        "0.02",
+        "--flex",
+        "leftElbow=30",
+        "--out",
+        glb.to_str().expect("utf-8"),
+        "--stats-json",
+        stats.to_str().expect("utf-8"),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let (doc, buffers, _) = gltf::import(&glb).expect("a third-party glTF reader loads it");
+    let mut vertices = 0;
+    for mesh in doc.meshes() {
+        for p in mesh.primitives() {
+            let r = p.reader(|b| Some(&buffers[b.index()]));
+            vertices += r.read_positions().expect("positions").count();
+            assert!(r.read_normals().is_some() && r.read_colors(0).is_some() && r.read_indices().is_some());
+        }
+    }
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).expect("stats")).expect("JSON");
+    assert!(vertices > 1000);
+    for o in s["objects"].as_array().expect("objects") {
+        assert_eq!(o["watertight"], true, "{o}");
+    }
+    let obj = dir.join("a.obj");
+    assert!(
+        vistel(&["mesh", "--cpu", "--cell", "0.03", "--method", "naive", "--out", obj.to_str().expect("utf-8")])
+            .status
+            .success()
+    );
+    assert!(std::fs::read_to_string(&obj).expect("obj").lines().any(|l| l.starts_with("f ")));
+    let no_gpu = vistel(&["mesh", "--out", "x.glb"]);
+    assert!(String::from_utf8_lossy(&no_gpu.stderr).contains("--cpu"));
+    let bad_ext = vistel(&["mesh", "--cpu", "--out", "x.stl"]);
+    assert!(String::from_utf8_lossy(&bad_ext.stderr).contains(".obj or .glb"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -76,7 +76,7 @@ fn write_glb(meshes: &[ShadedMesh]) -> Result<Vec<u8>> {
     let mut accessors = Vec::new();
     let mut primitives = Vec::new();
     let mut push_view = |bin: &mut Vec<u8>, bytes: &[u8], target: u32| -> usize {
-        while bin.len() % 4 != 0 {
+        while !bin.len().is_multiple_of(4) {
             bin.push(0);
         }
         views.push(
@@ -107,7 +107,7 @@ fn write_glb(meshes: &[ShadedMesh]) -> Result<Vec<u8>> {
             .push(serde_json::json!({ "bufferView": iv, "componentType": 5125, "count": idx.len(), "type": "SCALAR" }));
         primitives.push(serde_json::json!({ "attributes": { "POSITION": a0, "NORMAL": a0 + 1, "COLOR_0": a0 + 2 }, "indices": a0 + 3, "mode": 4 }));
     }
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let json = serde_json::json!({
@@ -117,7 +117,7 @@ fn write_glb(meshes: &[ShadedMesh]) -> Result<Vec<u8>> {
         "buffers": [{ "byteLength": bin.len() }], "bufferViews": views, "accessors": accessors,
     });
     let mut j = serde_json::to_vec(&json)?;
-    while j.len() % 4 != 0 {
+    while !j.len().is_multiple_of(4) {
         j.push(b' ');
     }
     let total = 12 + 8 + j.len() + 8 + bin.len();

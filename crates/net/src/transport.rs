@@ -9,6 +9,7 @@
 //! stamps the sender id itself, so no client can move another participant's avatar.
 
 use crate::codec::{MAX_PACKET, decode};
+use crate::jitter::{JitterBuffer, JitterConfig, PoseSample, SampleKind};
 use crate::token::{self, TokenError};
 use quinn::crypto::rustls::{QuicClientConfig, QuicServerConfig};
 use rustls::pki_types::{CertificateDer, PrivatePkcs8KeyDer, ServerName, UnixTime};
@@ -472,7 +473,12 @@ pub struct Client {
     _endpoint: quinn::Endpoint,
     view: Arc<Mutex<RoomView>>,
     feed: Feed,
+    playback: Playback,
+    epoch: Instant,
 }
+
+/// One jitter buffer per remote participant.
+type Playback = Arc<std::sync::Mutex<BTreeMap<u16, JitterBuffer>>>;
 
 type Feed = Arc<std::sync::Mutex<Option<tokio::sync::mpsc::UnboundedSender<Arrival>>>>;
 
@@ -518,6 +524,9 @@ impl Client {
         let view =
             Arc::new(Mutex::new(RoomView { participants: participants.into_iter().collect(), ..Default::default() }));
         let v = view.clone();
+        let playback: Playback = Arc::default();
+        let epoch = Instant::now();
+        let pbl = playback.clone();
         tokio::spawn(async move {
             let _keep = send; // closing it tells the server we left
             while let Ok(msg) = read_control(&mut recv).await {
@@ -529,6 +538,9 @@ impl Client {
                     Control::Left { id } => {
                         g.participants.remove(&id);
                         g.poses.remove(&id);
+                        if let Ok(mut b) = pbl.lock() {
+                            b.remove(&id);
+                        }
                     }
                     _ => {}
                 }
@@ -537,6 +549,7 @@ impl Client {
         let (c, v) = (conn.clone(), view.clone());
         let feed: Feed = Arc::default();
         let f = feed.clone();
+        let pb = playback.clone();
         tokio::spawn(async move {
             while let Ok(d) = c.read_datagram().await {
                 let at = Instant::now();
@@ -556,13 +569,28 @@ impl Client {
                         {
                             let _ = tx.send(Arrival { sender, packet: packet.clone(), at });
                         }
+                        if let Ok(p) = decode(&packet, None)
+                            && let Ok(mut buffers) = pb.lock()
+                        {
+                            let pose = PoseSample {
+                                root_position: p.pose.root_position(),
+                                root_rotation: p.pose.root_rotation.to_quat(),
+                                rotations: p.pose.rotations(),
+                            };
+                            let arrival = at.duration_since(epoch).as_secs_f64();
+                            buffers.entry(sender).or_insert_with(|| JitterBuffer::new(JitterConfig::default())).push(
+                                p.timestamp_ms as f64 / 1e3,
+                                arrival,
+                                pose,
+                            );
+                        }
                         g.poses.insert(sender, packet);
                     }
                     i += 4 + n;
                 }
             }
         });
-        Ok(Client { id, name, conn, _endpoint: endpoint, view, feed })
+        Ok(Client { id, name, conn, _endpoint: endpoint, view, feed, playback, epoch })
     }
 
     /// Sends one pose packet (from the codec) as a datagram.
@@ -588,6 +616,14 @@ impl Client {
             *g = Some(tx);
         }
         rx
+    }
+
+    /// Every remote participant's pose at `now`, played back smoothly through its jitter
+    /// buffer (interpolated a little behind, extrapolated briefly when packets are late).
+    pub fn sample(&self, now: Instant) -> BTreeMap<u16, (PoseSample, SampleKind)> {
+        let t = now.saturating_duration_since(self.epoch).as_secs_f64();
+        let Ok(mut buffers) = self.playback.lock() else { return BTreeMap::new() };
+        buffers.iter_mut().filter_map(|(id, b)| b.sample(t).map(|s| (*id, s))).collect()
     }
 
     /// Leaves the room.

@@ -58,9 +58,11 @@ async fn a_loopback_meeting() {
         );
     }
     // Each sends its own pose; each receives the others', stamped with their ids.
-    for _ in 0..5 {
+    let t0 = Instant::now();
+    for step in 0..8u16 {
+        let ms = t0.elapsed().as_millis() as u32;
         for (k, c) in clients.iter().enumerate() {
-            c.send_pose(&encode_full(0, 0, &pose(k as f32))).expect("sends");
+            c.send_pose(&encode_full(step, ms, &pose(k as f32))).expect("sends");
         }
         tokio::time::sleep(Duration::from_millis(30)).await;
     }
@@ -76,6 +78,13 @@ async fn a_loopback_meeting() {
             let sender = clients.iter().position(|o| o.id == *id).expect("a known participant");
             assert_eq!(decode(bytes, None).expect("valid").pose, pose(sender as f32));
         }
+    }
+    // Smooth playback through the per-participant jitter buffers.
+    let played = clients[0].sample(Instant::now());
+    assert_eq!(played.len(), 2, "poses of both others play back");
+    for (id, (p, _kind)) in &played {
+        let sender = clients.iter().position(|o| o.id == *id).expect("known");
+        assert!((p.root_position.x - sender as f32).abs() < 1e-3);
     }
     // Garbage datagrams are dropped and counted, and reach nobody.
     clients[0].send_raw(b"definitely not a pose").expect("sends");

@@ -124,6 +124,19 @@ pub fn meeting_at(
     live: &Liveliness,
 ) -> Result<Scene> {
     let mut scene = meeting_room(n);
+    populate(&mut scene, body, names, flex, live)?;
+    Ok(scene)
+}
+
+/// Seats a participant on every seat of `scene` (with a name card each).
+pub fn populate(
+    scene: &mut Scene,
+    body: &Body,
+    names: &[String],
+    flex: &[(Bone, Motion, f32)],
+    live: &Liveliness,
+) -> Result<()> {
+    let n = scene.seats.len();
     let skin = scene.add_material(Material { roughness: 0.7, ..Material::matte("avatar", Vec3::ONE) });
     let t = Instant::now();
     let mut triangles = 0;
@@ -143,13 +156,13 @@ pub fn meeting_at(
             pose = g.apply(&pose, t);
         }
         let posed = PosedBody::new(body, &pose)?;
-        triangles += add_participant(&mut scene, &posed, skin);
+        triangles += add_participant(scene, &posed, skin);
         let name = names.get(k).map(String::as_str).unwrap_or(NAMES[k % NAMES.len()]);
-        add_name_card(&mut scene, seat, name);
+        add_name_card(scene, seat, name);
     }
     tracing::info!(
         "{n} participants polygonized on the CPU in {:.2} s ({triangles} triangles)",
         t.elapsed().as_secs_f64()
     );
-    Ok(scene)
+    Ok(())
 }

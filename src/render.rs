@@ -65,6 +65,10 @@ pub struct RenderArgs {
     /// Vertical field of view in degrees (parallel projection).
     #[arg(long, default_value_t = 50.0)]
     pub fov: f32,
+    /// A room assembled from glTF pieces by a layout file (e.g. assets/room/kenney.json,
+    /// which uses the Kenney kit in ../shared/assets/room) instead of the built-in room.
+    #[arg(long)]
+    pub room: Option<PathBuf>,
     /// Output PNG; with `--stereo separate`, `<name>-left.png` and `<name>-right.png`.
     #[arg(long)]
     pub out: PathBuf,
@@ -128,8 +132,16 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     let (w, h) = args.size;
     let ctx = GpuContext::headless(AdapterPreference::Cpu)?;
     let flex = args.flex.iter().map(|f| vistel_avatar::parse_flex(f)).collect::<Result<Vec<_>, _>>()?;
+    let base = match &args.room {
+        Some(layout) => {
+            let mut room = vistel_scene::load_room(layout)?;
+            room.seats.truncate(args.participants.max(1) as usize);
+            Some(room)
+        }
+        None => None,
+    };
     let scene = if args.participants == 0 {
-        meeting_room(1)
+        base.unwrap_or_else(|| meeting_room(1))
     } else {
         let body = vistel_avatar::Body::procedural(vistel_avatar::BodyParams::default())?;
         let first_upper_body = match &args.motion {
@@ -149,7 +161,13 @@ pub fn run(args: &RenderArgs) -> Result<()> {
             bail!("--wave {bad}: there are only {} seats (0-based)", args.participants);
         }
         let live = vistel::meeting::Liveliness { time: args.time, waving: args.wave.clone(), first_upper_body };
-        vistel::meeting::meeting_at(&body, args.participants as usize, &args.names, &flex, &live)?
+        match base {
+            Some(mut room) => {
+                vistel::meeting::populate(&mut room, &body, &args.names, &flex, &live)?;
+                room
+            }
+            None => vistel::meeting::meeting_at(&body, args.participants as usize, &args.names, &flex, &live)?,
+        }
     };
     let mut renderer = SceneRenderer::new(&ctx, &scene)?;
     let (images, t) = renderer.render(&ctx, &rig, args.stereo, w, h)?;

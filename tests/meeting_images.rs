@@ -71,3 +71,25 @@ fn elbow_close_up() {
     let (img, _) = r.render(&ctx, &rig, StereoMode::Mono, 192, 144).expect("renders");
     check_reference("elbow-close-up", &img[0]);
 }
+
+#[test]
+fn the_kenney_room_from_shared_gltf_pieces() {
+    let layout = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/room/kenney.json"));
+    assert!(
+        std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/assets/room/wall.glb")).exists(),
+        "../shared/assets/room is missing: this test reads the shared Kenney pieces"
+    );
+    let scene = vistel_scene::load_room(layout).expect("assembles");
+    let ctx = context();
+    let mut r = SceneRenderer::new(&ctx, &scene).expect("uploads");
+    let (w, h) = (256, 144);
+    let rig = StereoRig {
+        pose: CameraPose::look_at(Vec3::new(0.0, 1.45, 2.4), Vec3::new(0.0, 0.72, -0.4)),
+        ipd: 0.063,
+        projection: StereoProjection::OffAxis(PhysicalScreen::with_aspect(1.55, w as f32 / h as f32, 1.3)),
+        near: 0.05,
+        far: 40.0,
+    };
+    let (img, _) = r.render(&ctx, &rig, StereoMode::Mono, w, h).expect("renders");
+    check_reference("kenney-room", &img[0]);
+}

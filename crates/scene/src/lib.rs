@@ -5,6 +5,7 @@
 //! frusta for a physical screen, or parallel axes).
 
 pub mod camera;
+pub mod gltf_room;
 pub mod mesh;
 pub mod nametag;
 pub mod room;
@@ -13,6 +14,7 @@ pub mod scene;
 pub use camera::{
     CameraPose, Eye, EyeView, PhysicalScreen, StereoProjection, StereoRig, frustum, orthographic, perspective,
 };
+pub use gltf_room::{RoomError, load_room};
 pub use mesh::{Mesh, MeshBuilder, Vertex};
 pub use nametag::add_name_card;
 pub use room::meeting_room;

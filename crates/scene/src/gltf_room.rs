@@ -109,7 +109,7 @@ pub fn load_piece(path: &Path) -> Result<Vec<(Mesh, [f32; 4])>, RoomError> {
                     Some(i) => i.into_u32().collect(),
                     None => (0..positions.len() as u32).collect(),
                 };
-                if indices.iter().any(|&i| i as usize >= positions.len()) || indices.len() % 3 != 0 {
+                if indices.iter().any(|&i| i as usize >= positions.len()) || !indices.len().is_multiple_of(3) {
                     return Err(err("indices out of range".into()));
                 }
                 let normals: Vec<[f32; 3]> = match r.read_normals() {
@@ -159,10 +159,11 @@ pub fn load_room(layout: &Path) -> Result<Scene, RoomError> {
     let mut scene = Scene::default();
     let mut cache: BTreeMap<String, Vec<(usize, usize)>> = BTreeMap::new();
     for p in &spec.pieces {
-        if !(p.scale.is_finite() && p.scale > 0.0)
-            || !p.position.iter().all(|v| v.is_finite())
-            || !p.yaw_degrees.is_finite()
-        {
+        let valid = p.scale.is_finite()
+            && p.scale > 0.0
+            && p.position.iter().all(|v| v.is_finite())
+            && p.yaw_degrees.is_finite();
+        if !valid {
             return Err(RoomError::Layout {
                 path: layout.to_path_buf(),
                 message: format!("piece {}: bad position, yaw or scale", p.file),

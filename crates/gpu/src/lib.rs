@@ -12,6 +12,7 @@ pub mod radial;
 pub mod reference;
 pub mod render;
 pub mod shader;
+pub mod skin;
 
 pub use device::{AdapterPreference, GpuContext};
 pub use error::{GpuError, Result};

@@ -22,6 +22,7 @@ pub const SHADERS: &[ShaderFile] = &[
     ShaderFile { name: "compose.wgsl", source: include_str!("../../../shaders/compose.wgsl") },
     ShaderFile { name: "lit.wgsl", source: include_str!("../../../shaders/lit.wgsl") },
     ShaderFile { name: "radial_map.wgsl", source: include_str!("../../../shaders/radial_map.wgsl") },
+    ShaderFile { name: "skin.wgsl", source: include_str!("../../../shaders/skin.wgsl") },
 ];
 
 const DIRECTIVE: &str = "//! include \"";

@@ -9,10 +9,12 @@
 pub mod check;
 pub mod clip;
 pub mod joints;
+pub mod skin;
 pub mod tetra;
 
 pub use check::{MeshStats, check};
 pub use joints::{Layout, Polygonized, polygonize_regions};
+pub use skin::{SkinnedMesh, bone_transforms};
 pub use tetra::{Grid, TriangleMesh, extract, sample};
 
 use glam::{DVec3, DVec4};

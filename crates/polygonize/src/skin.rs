@@ -1,0 +1,112 @@
+//! Linear-blend skinning of the same avatar: the familiar baseline the implicit model is
+//! compared with (paper Fig. 10). The rest-pose surface is polygonized once; each vertex gets
+//! up to four bone weights from the segments' fields there (a segment's weight goes to its
+//! bone), and each frame the vertices are blended by the bones' skinning transforms.
+
+use crate::{ShadedMesh, polygonize_body};
+use glam::{DQuat, DVec3, DVec4, Vec3};
+use vistel_avatar::{Body, Pose, PosedBody};
+use vistel_field::Primitive;
+
+/// A skinned mesh in the rest pose.
+#[derive(Debug, Clone, Default)]
+pub struct SkinnedMesh {
+    /// Rest-pose positions.
+    pub positions: Vec<DVec3>,
+    /// Rest-pose normals.
+    pub normals: Vec<DVec3>,
+    /// Colours.
+    pub colors: Vec<DVec4>,
+    /// Triangles.
+    pub triangles: Vec<[u32; 3]>,
+    /// Up to four bones per vertex (canonical bone indices).
+    pub joints: Vec<[u16; 4]>,
+    /// Their weights (sum 1).
+    pub weights: Vec<[f32; 4]>,
+}
+
+impl SkinnedMesh {
+    /// Polygonizes `body` in the rest pose at `cell` and derives the skin weights.
+    pub fn new(body: &Body, cell: f64) -> SkinnedMesh {
+        let Ok(rest) = PosedBody::new(body, &Pose::rest(Vec3::ZERO)) else { return SkinnedMesh::default() };
+        let meshes: Vec<ShadedMesh> = polygonize_body(&rest, cell);
+        let mut out = SkinnedMesh::default();
+        for (oi, m) in meshes.iter().enumerate() {
+            let base = out.positions.len() as u32;
+            let segs: Vec<usize> = body.objects.get(oi).map(|o| o.segments.clone()).unwrap_or_default();
+            for &p in &m.mesh.positions {
+                // Each segment's field value, grown a little beyond its support so every
+                // vertex gets a weight, goes to its bone.
+                let mut w: Vec<(u16, f64)> = segs
+                    .iter()
+                    .map(|&s| {
+                        let prim = &body.segments[s].primitive;
+                        (
+                            body.segments[s].bone.index() as u16,
+                            prim.value(p) + 1e-6 / (1.0 + (p - prim.bounds().center()).length_squared()),
+                        )
+                    })
+                    .collect();
+                // Merge segments sharing a bone, strongest first.
+                w.sort_by_key(|x| x.0);
+                w.dedup_by(|a, b| {
+                    if a.0 == b.0 {
+                        b.1 += a.1;
+                        true
+                    } else {
+                        false
+                    }
+                });
+                w.sort_by(|a, b| b.1.total_cmp(&a.1));
+                w.truncate(4);
+                let sum: f64 = w.iter().map(|x| x.1).sum::<f64>().max(1e-300);
+                let mut joints = [0u16; 4];
+                let mut weights = [0f32; 4];
+                for (k, (j, v)) in w.iter().enumerate() {
+                    joints[k] = *j;
+                    weights[k] = (*v / sum) as f32;
+                }
+                out.joints.push(joints);
+                out.weights.push(weights);
+            }
+            out.positions.extend(&m.mesh.positions);
+            out.normals.extend(&m.normals);
+            out.colors.extend(&m.colors);
+            out.triangles.extend(m.mesh.triangles.iter().map(|t| t.map(|v| v + base)));
+        }
+        out
+    }
+
+    /// CPU reference: positions and normals blended by the bones' skinning transforms
+    /// (`x ↦ R x + t` per canonical bone).
+    pub fn skin(&self, transforms: &[(DQuat, DVec3)]) -> (Vec<DVec3>, Vec<DVec3>) {
+        let mut pos = Vec::with_capacity(self.positions.len());
+        let mut nor = Vec::with_capacity(self.positions.len());
+        for i in 0..self.positions.len() {
+            let (mut p, mut n) = (DVec3::ZERO, DVec3::ZERO);
+            for k in 0..4 {
+                let w = self.weights[i][k] as f64;
+                if w == 0.0 {
+                    continue;
+                }
+                let (r, t) =
+                    transforms.get(self.joints[i][k] as usize).copied().unwrap_or((DQuat::IDENTITY, DVec3::ZERO));
+                p += (r * self.positions[i] + t) * w;
+                n += (r * self.normals[i]) * w;
+            }
+            pos.push(p);
+            nor.push(n.normalize_or(DVec3::Y));
+        }
+        (pos, nor)
+    }
+}
+
+/// The skinning transforms of every canonical bone for `pose`.
+pub fn bone_transforms(body: &Body, pose: &Pose) -> Vec<(DQuat, DVec3)> {
+    match PosedBody::new(body, pose) {
+        Ok(p) => {
+            (0..vistel_humanoid::BONE_COUNT).map(|k| p.skinning(k).unwrap_or((DQuat::IDENTITY, DVec3::ZERO))).collect()
+        }
+        Err(_) => vec![(DQuat::IDENTITY, DVec3::ZERO); vistel_humanoid::BONE_COUNT],
+    }
+}

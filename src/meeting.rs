@@ -91,6 +91,26 @@ pub struct Liveliness {
     pub waving: Vec<usize>,
     /// An upper-body pose from a motion clip for the first participant.
     pub first_upper_body: Option<Pose>,
+    /// Skin participants by linear-blend skinning of this rest-pose mesh (the baseline)
+    /// instead of polygonizing the implicit surface.
+    pub lbs: Option<std::sync::Arc<vistel_polygonize::SkinnedMesh>>,
+}
+
+/// A linear-blend-skinned participant as a render mesh.
+pub fn skinned_mesh(body: &Body, skin: &vistel_polygonize::SkinnedMesh, pose: &Pose) -> Mesh {
+    let (pos, nor) = skin.skin(&vistel_polygonize::bone_transforms(body, pose));
+    let vertices = pos
+        .iter()
+        .zip(&nor)
+        .zip(&skin.colors)
+        .map(|((p, n), c)| Vertex {
+            position: p.as_vec3().to_array(),
+            normal: n.as_vec3().to_array(),
+            uv: [0.0, 0.0],
+            color: c.as_vec4().to_array(),
+        })
+        .collect();
+    Mesh { vertices, indices: skin.triangles.iter().flatten().copied().collect() }
 }
 
 /// The upper body (spine, arms, head) of `clip_pose` on the seated `pose`.
@@ -155,14 +175,22 @@ pub fn populate(
             }
             pose = g.apply(&pose, t);
         }
-        let posed = PosedBody::new(body, &pose)?;
-        triangles += add_participant(scene, &posed, skin);
+        match &live.lbs {
+            Some(lbs) => {
+                let mesh = skinned_mesh(body, lbs, &pose);
+                triangles += mesh.triangle_count();
+                let id = scene.add_mesh(mesh);
+                scene.place(id, skin, glam::Mat4::IDENTITY);
+            }
+            None => {
+                let posed = PosedBody::new(body, &pose)?;
+                triangles += add_participant(scene, &posed, skin);
+            }
+        }
         let name = names.get(k).map(String::as_str).unwrap_or(NAMES[k % NAMES.len()]);
         add_name_card(scene, seat, name);
     }
-    tracing::info!(
-        "{n} participants polygonized on the CPU in {:.2} s ({triangles} triangles)",
-        t.elapsed().as_secs_f64()
-    );
+    let how = if live.lbs.is_some() { "linear-blend skinned" } else { "polygonized" };
+    tracing::info!("{n} participants {how} on the CPU in {:.2} s ({triangles} triangles)", t.elapsed().as_secs_f64());
     Ok(())
 }

@@ -16,6 +16,15 @@ pub enum Projection {
     Parallel,
 }
 
+/// Skinning methods.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Skinning {
+    /// Implicit muscle and skin, polygonized each frame.
+    Implicit,
+    /// Linear-blend skinning (baseline).
+    Lbs,
+}
+
 /// Options of `vistel render`.
 #[derive(Debug, Args)]
 pub struct RenderArgs {
@@ -65,6 +74,10 @@ pub struct RenderArgs {
     /// Vertical field of view in degrees (parallel projection).
     #[arg(long, default_value_t = 50.0)]
     pub fov: f32,
+    /// How participants' skin is made: `implicit` (the paper's model, polygonized) or `lbs`
+    /// (linear-blend skinning of the rest-pose mesh, the familiar baseline).
+    #[arg(long, value_enum, default_value_t = Skinning::Implicit)]
+    pub skinning: Skinning,
     /// A room assembled from glTF pieces by a layout file (e.g. assets/room/kenney.json,
     /// which uses the Kenney kit in ../shared/assets/room) instead of the built-in room.
     #[arg(long)]
@@ -160,7 +173,10 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         if let Some(&bad) = args.wave.iter().find(|&&k| k >= args.participants as usize) {
             bail!("--wave {bad}: there are only {} seats (0-based)", args.participants);
         }
-        let live = vistel::meeting::Liveliness { time: args.time, waving: args.wave.clone(), first_upper_body };
+        let lbs = (args.skinning == Skinning::Lbs).then(|| {
+            std::sync::Arc::new(vistel_polygonize::SkinnedMesh::new(&body, vistel::meeting::PARTICIPANT_CELL))
+        });
+        let live = vistel::meeting::Liveliness { time: args.time, waving: args.wave.clone(), first_upper_body, lbs };
         match base {
             Some(mut room) => {
                 vistel::meeting::populate(&mut room, &body, &args.names, &flex, &live)?;

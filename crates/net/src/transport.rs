@@ -128,11 +128,14 @@ pub struct ServerConfig {
     pub idle_timeout: Duration,
     /// Most pose datagrams per second accepted from one connection.
     pub max_packets_per_second: u32,
+    /// Most pose bytes per second sent to one receiver; when the room's poses exceed it, the
+    /// participants nearest the receiver are sent first and the rest wait for later ticks.
+    pub max_bytes_per_second_per_receiver: u32,
 }
 
 impl ServerConfig {
     /// Defaults: 16 per room, fan-out every 4 ms (a pose waits at most that long before it
-    /// is relayed), 5 s timeout, 240 packets/s per client.
+    /// is relayed), 5 s timeout, 240 packets/s per client, 5 Mbit/s per receiver.
     pub fn new(secret: Vec<u8>) -> Self {
         ServerConfig {
             secret,
@@ -140,6 +143,7 @@ impl ServerConfig {
             tick: Duration::from_millis(16),
             idle_timeout: Duration::from_secs(5),
             max_packets_per_second: 240,
+            max_bytes_per_second_per_receiver: 625_000,
         }
     }
 }
@@ -157,6 +161,8 @@ pub struct ServerStats {
     pub refused: u64,
     /// Datagrams sent by the fan-out.
     pub sent: u64,
+    /// Poses held back a tick by a receiver's bandwidth cap.
+    pub deferred: u64,
 }
 
 struct Member {
@@ -166,6 +172,8 @@ struct Member {
     latest: Option<(u64, Vec<u8>)>,
     /// Version of each sender's packet this member last received.
     seen: BTreeMap<u16, u64>,
+    /// Bytes this member may still receive (token bucket refilled each tick).
+    budget: f64,
 }
 
 /// The rooms and their members: all the state fan-out needs, behind one interface (a
@@ -225,12 +233,12 @@ impl RoomServer {
                 });
             }
         });
-        let (r, tick) = (rooms.clone(), config.tick);
+        let (r, c) = (rooms.clone(), config.clone());
         tokio::spawn(async move {
-            let mut interval = tokio::time::interval(tick);
+            let mut interval = tokio::time::interval(c.tick);
             loop {
                 interval.tick().await;
-                fan_out(&r).await;
+                fan_out(&r, &c).await;
             }
         });
         Ok(RoomServer { endpoint, fingerprint: fp, rooms })
@@ -331,6 +339,7 @@ async fn serve(conn: quinn::Connection, rooms: Arc<Mutex<Rooms>>, config: Arc<Se
                 control: control.clone(),
                 latest: None,
                 seen: BTreeMap::new(),
+                budget: config.max_bytes_per_second_per_receiver as f64 * config.tick.as_secs_f64(),
             },
         );
         id
@@ -378,23 +387,46 @@ async fn serve(conn: quinn::Connection, rooms: Arc<Mutex<Rooms>>, config: Arc<Se
     broadcast(&g, &room, id, &Control::Left { id }).await;
 }
 
-async fn fan_out(rooms: &Arc<Mutex<Rooms>>) {
+/// Root position of a pose packet (for priorities); `None` if it does not decode.
+fn root_of(packet: &[u8]) -> Option<glam::Vec3> {
+    decode(packet, None).ok().map(|p| p.pose.root_position())
+}
+
+async fn fan_out(rooms: &Arc<Mutex<Rooms>>, config: &ServerConfig) {
     let mut g = rooms.lock().await;
-    let mut sent = 0;
+    let (mut sent, mut deferred) = (0, 0);
+    let per_tick = config.max_bytes_per_second_per_receiver as f64 * config.tick.as_secs_f64();
     for members in g.rooms.values_mut() {
-        let latest: Vec<(u16, u64, Vec<u8>)> =
-            members.iter().filter_map(|(id, m)| m.latest.as_ref().map(|(v, b)| (*id, *v, b.clone()))).collect();
+        let latest: Vec<(u16, u64, Vec<u8>, Option<glam::Vec3>)> = members
+            .iter()
+            .filter_map(|(id, m)| m.latest.as_ref().map(|(v, b)| (*id, *v, b.clone(), root_of(b))))
+            .collect();
         for (id, m) in members.iter_mut() {
+            // Refill the bucket (at most one second's worth banked).
+            m.budget = (m.budget + per_tick).min(per_tick / config.tick.as_secs_f64().max(1e-6));
+            let me = latest.iter().find(|l| l.0 == *id).and_then(|l| l.3);
+            // Nearest participants first.
+            let mut order: Vec<&(u16, u64, Vec<u8>, Option<glam::Vec3>)> =
+                latest.iter().filter(|(sender, v, _, _)| sender != id && m.seen.get(sender) != Some(v)).collect();
+            order.sort_by(|a, b| {
+                let d = |x: &Option<glam::Vec3>| match (me, x) {
+                    (Some(p), Some(q)) => (p - *q).length(),
+                    _ => f32::MAX,
+                };
+                d(&a.3).total_cmp(&d(&b.3))
+            });
             let limit = m.conn.max_datagram_size().unwrap_or(1200).min(1200);
             let mut datagram = Vec::new();
-            for (sender, v, bytes) in &latest {
-                if sender == id || m.seen.get(sender) == Some(v) {
+            for (sender, v, bytes, _) in order {
+                if m.budget < bytes.len() as f64 {
+                    deferred += 1;
                     continue;
                 }
                 if datagram.len() + 4 + bytes.len() > limit && !datagram.is_empty() {
                     let _ = m.conn.send_datagram(std::mem::take(&mut datagram).into());
                     sent += 1;
                 }
+                m.budget -= bytes.len() as f64;
                 datagram.extend(sender.to_be_bytes());
                 datagram.extend((bytes.len() as u16).to_be_bytes());
                 datagram.extend(bytes);
@@ -407,6 +439,7 @@ async fn fan_out(rooms: &Arc<Mutex<Rooms>>) {
         }
     }
     g.stats.sent += sent;
+    g.stats.deferred += deferred;
 }
 
 /// Pins one server certificate by fingerprint.

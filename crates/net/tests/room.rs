@@ -131,3 +131,46 @@ async fn every_bad_token_is_refused() {
     assert!(matches!(e, NetError::Connection(_)), "{e}");
     server.close();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_bandwidth_cap_serves_the_nearest_first() {
+    let mut config = ServerConfig::new(SECRET.to_vec());
+    config.max_bytes_per_second_per_receiver = 4_000;
+    let server = RoomServer::bind("127.0.0.1:0".parse().expect("addr"), config).expect("binds");
+    let (addr, fp) = (server.local_addr().expect("addr"), server.fingerprint().to_string());
+    let receiver = Client::join(addr, &fp, "cap", &token("cap", "listener", future())).await.expect("joins");
+    let mut senders = Vec::new();
+    for k in 1..=4 {
+        senders.push(Client::join(addr, &fp, "cap", &token("cap", &format!("s{k}"), future())).await.expect("joins"));
+    }
+    assert!(wait_for(async || receiver.view().await.participants.len() == 4).await);
+    let mut feed = receiver.subscribe();
+    let start = Instant::now();
+    let mut step = 0u16;
+    while start.elapsed() < Duration::from_millis(1500) {
+        receiver.send_pose(&encode_full(step, 0, &pose(0.0))).expect("sends");
+        for (k, s) in senders.iter().enumerate() {
+            // Sender k stands k + 1 metres from the listener.
+            s.send_pose(&encode_full(step, 0, &pose(k as f32 + 1.0))).expect("sends");
+        }
+        step += 1;
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let secs = start.elapsed().as_secs_f64();
+    let (mut per_sender, mut bytes) = (std::collections::BTreeMap::new(), 0usize);
+    while let Ok(a) = feed.try_recv() {
+        *per_sender.entry(a.sender).or_insert(0usize) += 1;
+        bytes += a.packet.len();
+    }
+    let count = |c: &Client| per_sender.get(&c.id).copied().unwrap_or(0);
+    let counts: Vec<usize> = senders.iter().map(count).collect();
+    eprintln!(
+        "poses received per sender (nearest first): {counts:?}; {:.0} B/s; deferred {}",
+        bytes as f64 / secs,
+        server.stats().await.deferred
+    );
+    assert!(counts[0] > counts[3], "the nearest is served more often: {counts:?}");
+    assert!(bytes as f64 / secs < 4_000.0 * 1.3, "the cap holds: {} B/s", bytes as f64 / secs);
+    assert!(server.stats().await.deferred > 0);
+    server.close();
+}

@@ -36,6 +36,9 @@ pub struct LoadtestArgs {
     /// Duration of the measurement, seconds.
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=3600))]
     pub seconds: u32,
+    /// Per-receiver bandwidth cap of the in-process server, kB/s (default: the server's 625).
+    #[arg(long)]
+    pub receiver_cap_kbytes: Option<u32>,
     /// Where to write the JSON report.
     #[arg(long)]
     pub json: PathBuf,
@@ -93,6 +96,9 @@ async fn run_async(args: &LoadtestArgs) -> Result<()> {
             let secret: Vec<u8> = (0..32).map(|i| (i * 37 + 11) as u8).collect();
             let mut config = ServerConfig::new(secret.clone());
             config.capacity = args.clients as usize;
+            if let Some(k) = args.receiver_cap_kbytes {
+                config.max_bytes_per_second_per_receiver = k.saturating_mul(1000);
+            }
             let s = RoomServer::bind("127.0.0.1:0".parse()?, config)?;
             (s.local_addr()?, s.fingerprint().to_string(), secret, Some(s))
         }
@@ -175,7 +181,7 @@ async fn run_async(args: &LoadtestArgs) -> Result<()> {
         "bytes_per_second_per_client": { "up": sent_bytes.load(Ordering::Relaxed) as f64 / secs / n, "down": recv_bytes.load(Ordering::Relaxed) as f64 / secs / n },
         "process_cpu_seconds": cpu,
         "cpu_note": if server.is_some() { "in-process server: the CPU time covers the server and all simulated clients" } else { "clients only" },
-        "server_stats": stats.map(|s| serde_json::json!({ "poses": s.poses, "sent_datagrams": s.sent, "malformed": s.malformed, "rate_limited": s.rate_limited, "refused": s.refused })),
+        "server_stats": stats.map(|s| serde_json::json!({ "poses": s.poses, "sent_datagrams": s.sent, "deferred_by_cap": s.deferred, "malformed": s.malformed, "rate_limited": s.rate_limited, "refused": s.refused })),
     });
     std::fs::write(&args.json, serde_json::to_string_pretty(&report)?)
         .with_context(|| format!("writing {}", args.json.display()))?;

@@ -169,7 +169,8 @@ struct Member {
     name: String,
     conn: quinn::Connection,
     control: Arc<Mutex<quinn::SendStream>>,
-    latest: Option<(u64, Vec<u8>)>,
+    /// Latest pose: version, packet, root position (decoded once on arrival).
+    latest: Option<(u64, Vec<u8>, glam::Vec3)>,
     /// Version of each sender's packet this member last received.
     seen: BTreeMap<u16, u64>,
     /// Bytes this member may still receive (token bucket refilled each tick).
@@ -363,15 +364,18 @@ async fn serve(conn: quinn::Connection, rooms: Arc<Mutex<Rooms>>, config: Arc<Se
                     g.stats.rate_limited += 1;
                     continue;
                 }
-                if bytes.len() > MAX_PACKET || decode(&bytes, None).is_err() {
-                    g.stats.malformed += 1;
-                    continue;
-                }
+                let root = match (bytes.len() <= MAX_PACKET).then(|| decode(&bytes, None)) {
+                    Some(Ok(p)) => p.pose.root_position(),
+                    _ => {
+                        g.stats.malformed += 1;
+                        continue;
+                    }
+                };
                 g.stats.poses += 1;
                 g.version += 1;
                 let v = g.version;
                 if let Some(m) = g.rooms.get_mut(&room).and_then(|r| r.get_mut(&id)) {
-                    m.latest = Some((v, bytes.to_vec()));
+                    m.latest = Some((v, bytes.to_vec(), root));
                 }
             }
             _ = &mut closed => break,
@@ -387,34 +391,24 @@ async fn serve(conn: quinn::Connection, rooms: Arc<Mutex<Rooms>>, config: Arc<Se
     broadcast(&g, &room, id, &Control::Left { id }).await;
 }
 
-/// Root position of a pose packet (for priorities); `None` if it does not decode.
-fn root_of(packet: &[u8]) -> Option<glam::Vec3> {
-    decode(packet, None).ok().map(|p| p.pose.root_position())
-}
-
 async fn fan_out(rooms: &Arc<Mutex<Rooms>>, config: &ServerConfig) {
     let mut g = rooms.lock().await;
     let (mut sent, mut deferred) = (0, 0);
     let per_tick = config.max_bytes_per_second_per_receiver as f64 * config.tick.as_secs_f64();
     for members in g.rooms.values_mut() {
-        let latest: Vec<(u16, u64, Vec<u8>, Option<glam::Vec3>)> = members
-            .iter()
-            .filter_map(|(id, m)| m.latest.as_ref().map(|(v, b)| (*id, *v, b.clone(), root_of(b))))
-            .collect();
+        let latest: Vec<(u16, u64, Vec<u8>, glam::Vec3)> =
+            members.iter().filter_map(|(id, m)| m.latest.as_ref().map(|(v, b, r)| (*id, *v, b.clone(), *r))).collect();
         for (id, m) in members.iter_mut() {
             // Refill the bucket (at most one second's worth banked).
             m.budget = (m.budget + per_tick).min(per_tick / config.tick.as_secs_f64().max(1e-6));
-            let me = latest.iter().find(|l| l.0 == *id).and_then(|l| l.3);
-            // Nearest participants first.
-            let mut order: Vec<&(u16, u64, Vec<u8>, Option<glam::Vec3>)> =
+            let mut order: Vec<&(u16, u64, Vec<u8>, glam::Vec3)> =
                 latest.iter().filter(|(sender, v, _, _)| sender != id && m.seen.get(sender) != Some(v)).collect();
-            order.sort_by(|a, b| {
-                let d = |x: &Option<glam::Vec3>| match (me, x) {
-                    (Some(p), Some(q)) => (p - *q).length(),
-                    _ => f32::MAX,
-                };
-                d(&a.3).total_cmp(&d(&b.3))
-            });
+            // Only when the cap binds: nearest participants first (a receiver that has not
+            // sent a pose yet counts as standing at the origin).
+            if order.iter().map(|o| o.2.len() as f64).sum::<f64>() > m.budget {
+                let me = latest.iter().find(|l| l.0 == *id).map_or(glam::Vec3::ZERO, |l| l.3);
+                order.sort_by(|a, b| (me - a.3).length_squared().total_cmp(&(me - b.3).length_squared()));
+            }
             let limit = m.conn.max_datagram_size().unwrap_or(1200).min(1200);
             let mut datagram = Vec::new();
             for (sender, v, bytes, _) in order {
@@ -507,6 +501,7 @@ pub struct Client {
     view: Arc<Mutex<RoomView>>,
     feed: Feed,
     playback: Playback,
+    playback_on: Arc<std::sync::atomic::AtomicBool>,
     epoch: Instant,
 }
 
@@ -583,6 +578,8 @@ impl Client {
         let feed: Feed = Arc::default();
         let f = feed.clone();
         let pb = playback.clone();
+        let playback_on = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let on = playback_on.clone();
         tokio::spawn(async move {
             while let Ok(d) = c.read_datagram().await {
                 let at = Instant::now();
@@ -602,7 +599,8 @@ impl Client {
                         {
                             let _ = tx.send(Arrival { sender, packet: packet.clone(), at });
                         }
-                        if let Ok(p) = decode(&packet, None)
+                        if on.load(std::sync::atomic::Ordering::Relaxed)
+                            && let Ok(p) = decode(&packet, None)
                             && let Ok(mut buffers) = pb.lock()
                         {
                             let pose = PoseSample {
@@ -623,7 +621,7 @@ impl Client {
                 }
             }
         });
-        Ok(Client { id, name, conn, _endpoint: endpoint, view, feed, playback, epoch })
+        Ok(Client { id, name, conn, _endpoint: endpoint, view, feed, playback, playback_on, epoch })
     }
 
     /// Sends one pose packet (from the codec) as a datagram.
@@ -651,8 +649,19 @@ impl Client {
         rx
     }
 
+    /// Starts (or stops) feeding every arriving pose into a jitter buffer per participant,
+    /// for [`Client::sample`]. Off by default: decoding every pose costs CPU a relay-only
+    /// client (a load test, a bot) does not need.
+    pub fn play_back(&self, on: bool) {
+        self.playback_on.store(on, std::sync::atomic::Ordering::Relaxed);
+        if !on && let Ok(mut b) = self.playback.lock() {
+            b.clear();
+        }
+    }
+
     /// Every remote participant's pose at `now`, played back smoothly through its jitter
-    /// buffer (interpolated a little behind, extrapolated briefly when packets are late).
+    /// buffer (interpolated a little behind, extrapolated briefly when packets are late);
+    /// needs [`Client::play_back`] on.
     pub fn sample(&self, now: Instant) -> BTreeMap<u16, (PoseSample, SampleKind)> {
         let t = now.saturating_duration_since(self.epoch).as_secs_f64();
         let Ok(mut buffers) = self.playback.lock() else { return BTreeMap::new() };

@@ -58,6 +58,7 @@ async fn a_loopback_meeting() {
         );
     }
     // Each sends its own pose; each receives the others', stamped with their ids.
+    clients[0].play_back(true);
     let t0 = Instant::now();
     for step in 0..8u16 {
         let ms = t0.elapsed().as_millis() as u32;

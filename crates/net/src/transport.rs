@@ -536,7 +536,12 @@ impl Client {
         let bind: SocketAddr = if server.is_ipv6() { "[::]:0".parse() } else { "0.0.0.0:0".parse() }
             .map_err(|_| NetError::Connection("bind address".into()))?;
         let mut endpoint = quinn::Endpoint::client(bind)?;
-        endpoint.set_default_client_config(quinn::ClientConfig::new(Arc::new(qtls)));
+        let mut client_config = quinn::ClientConfig::new(Arc::new(qtls));
+        // Keep the connection alive while we only listen: the server drops silent clients.
+        let mut transport = quinn::TransportConfig::default();
+        transport.keep_alive_interval(Some(Duration::from_millis(400)));
+        client_config.transport_config(Arc::new(transport));
+        endpoint.set_default_client_config(client_config);
         let conn = endpoint
             .connect(server, "vistel")
             .map_err(|e| NetError::Connection(e.to_string()))?

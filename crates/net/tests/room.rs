@@ -175,3 +175,28 @@ async fn a_bandwidth_cap_serves_the_nearest_first() {
     assert!(server.stats().await.deferred > 0);
     server.close();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_silent_client_times_out_and_leaves_no_ghost() {
+    let mut config = ServerConfig::new(SECRET.to_vec());
+    config.idle_timeout = Duration::from_secs(1);
+    let server = RoomServer::bind("127.0.0.1:0".parse().expect("addr"), config).expect("binds");
+    let (addr, fp) = (server.local_addr().expect("addr"), server.fingerprint().to_string());
+    let watcher = Client::join(addr, &fp, "quiet", &token("quiet", "watcher", future())).await.expect("joins");
+    // A client on its own runtime, which then stops dead: no close, no more packets.
+    let (fp2, tok) = (fp.clone(), token("quiet", "ghost", future()));
+    std::thread::spawn(move || {
+        let rt = tokio::runtime::Runtime::new().expect("runtime");
+        let ghost = rt.block_on(Client::join(addr, &fp2, "quiet", &tok)).expect("joins");
+        std::mem::forget(ghost); // never closed
+        rt.shutdown_background();
+    })
+    .join()
+    .expect("ghost thread");
+    assert!(wait_for(async || watcher.view().await.participants.len() == 1).await, "the ghost is seen first");
+    let start = Instant::now();
+    assert!(wait_for(async || watcher.view().await.participants.is_empty()).await, "the silent client is dropped");
+    assert!(start.elapsed() < Duration::from_secs(4));
+    assert!(server.participants("quiet").await.len() == 1, "only the watcher remains");
+    server.close();
+}

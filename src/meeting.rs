@@ -91,14 +91,17 @@ pub struct Liveliness {
     pub waving: Vec<usize>,
     /// An upper-body pose from a motion clip for the first participant.
     pub first_upper_body: Option<Pose>,
-    /// Skin participants by linear-blend skinning of this rest-pose mesh (the baseline)
-    /// instead of polygonizing the implicit surface.
+    /// Skin participants by skinning this rest-pose mesh (the baselines) instead of
+    /// polygonizing the implicit surface.
     pub lbs: Option<std::sync::Arc<vistel_polygonize::SkinnedMesh>>,
+    /// With `lbs`: blend dual quaternions instead of matrices.
+    pub dual_quaternion: bool,
 }
 
-/// A linear-blend-skinned participant as a render mesh.
-pub fn skinned_mesh(body: &Body, skin: &vistel_polygonize::SkinnedMesh, pose: &Pose) -> Mesh {
-    let (pos, nor) = skin.skin(&vistel_polygonize::bone_transforms(body, pose));
+/// A skinned participant (linear-blend, or dual-quaternion when `dual`) as a render mesh.
+pub fn skinned_mesh(body: &Body, skin: &vistel_polygonize::SkinnedMesh, pose: &Pose, dual: bool) -> Mesh {
+    let t = vistel_polygonize::bone_transforms(body, pose);
+    let (pos, nor) = if dual { skin.skin_dual_quaternion(&t) } else { skin.skin(&t) };
     let vertices = pos
         .iter()
         .zip(&nor)
@@ -177,7 +180,7 @@ pub fn populate(
         }
         match &live.lbs {
             Some(lbs) => {
-                let mesh = skinned_mesh(body, lbs, &pose);
+                let mesh = skinned_mesh(body, lbs, &pose, live.dual_quaternion);
                 triangles += mesh.triangle_count();
                 let id = scene.add_mesh(mesh);
                 scene.place(id, skin, glam::Mat4::IDENTITY);
@@ -190,7 +193,11 @@ pub fn populate(
         let name = names.get(k).map(String::as_str).unwrap_or(NAMES[k % NAMES.len()]);
         add_name_card(scene, seat, name);
     }
-    let how = if live.lbs.is_some() { "linear-blend skinned" } else { "polygonized" };
+    let how = match (&live.lbs, live.dual_quaternion) {
+        (Some(_), false) => "linear-blend skinned",
+        (Some(_), true) => "dual-quaternion skinned",
+        (None, _) => "polygonized",
+    };
     tracing::info!("{n} participants {how} on the CPU in {:.2} s ({triangles} triangles)", t.elapsed().as_secs_f64());
     Ok(())
 }

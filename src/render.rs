@@ -23,6 +23,8 @@ pub enum Skinning {
     Implicit,
     /// Linear-blend skinning (baseline).
     Lbs,
+    /// Dual-quaternion skinning (baseline).
+    Dqs,
 }
 
 /// Options of `vistel render`.
@@ -74,8 +76,9 @@ pub struct RenderArgs {
     /// Vertical field of view in degrees (parallel projection).
     #[arg(long, default_value_t = 50.0)]
     pub fov: f32,
-    /// How participants' skin is made: `implicit` (the paper's model, polygonized) or `lbs`
-    /// (linear-blend skinning of the rest-pose mesh, the familiar baseline).
+    /// How participants' skin is made: `implicit` (the paper's model, polygonized), `lbs`
+    /// (linear-blend skinning of the rest-pose mesh, the familiar baseline) or `dqs`
+    /// (dual-quaternion skinning of the same mesh).
     #[arg(long, value_enum, default_value_t = Skinning::Implicit)]
     pub skinning: Skinning,
     /// A room assembled from glTF pieces by a layout file (e.g. assets/room/kenney.json,
@@ -173,10 +176,16 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         if let Some(&bad) = args.wave.iter().find(|&&k| k >= args.participants as usize) {
             bail!("--wave {bad}: there are only {} seats (0-based)", args.participants);
         }
-        let lbs = (args.skinning == Skinning::Lbs).then(|| {
+        let lbs = (args.skinning != Skinning::Implicit).then(|| {
             std::sync::Arc::new(vistel_polygonize::SkinnedMesh::new(&body, vistel::meeting::PARTICIPANT_CELL))
         });
-        let live = vistel::meeting::Liveliness { time: args.time, waving: args.wave.clone(), first_upper_body, lbs };
+        let live = vistel::meeting::Liveliness {
+            time: args.time,
+            waving: args.wave.clone(),
+            first_upper_body,
+            lbs,
+            dual_quaternion: args.skinning == Skinning::Dqs,
+        };
         match base {
             Some(mut room) => {
                 vistel::meeting::populate(&mut room, &body, &args.names, &flex, &live)?;

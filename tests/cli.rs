@@ -55,7 +55,7 @@ fn bad_flags_get_clear_errors() {
         (&["render", "--out", "x.png", "--participants", "2", "--time", "3", "--wave", "5"][..], "only 2 seats"),
         (&["render", "--out", "x.png", "--motion", "/nonexistent.bvh"][..], "cannot read"),
         (&["render", "--out", "x.png", "--frame", "3"][..], "--motion"),
-        (&["render", "--out", "x.png", "--skinning", "dqs"][..], "dqs"),
+        (&["render", "--out", "x.png", "--skinning", "spline"][..], "spline"),
         (&["server", "--secret-file", "/nonexistent/secret"][..], "reading the secret file"),
         (&["server", "--secret-file", "/dev/null", "--bind", "nowhere"][..], "invalid"),
     ] {

@@ -101,6 +101,50 @@ impl SkinnedMesh {
     }
 }
 
+impl SkinnedMesh {
+    /// Dual-quaternion skinning (Kavan et al. 2007): the bones' rigid transforms blended as
+    /// unit dual quaternions (signs aligned to the first bone), so bent joints keep their
+    /// volume better than with linear blending; no candy-wrapper collapse on twists.
+    pub fn skin_dual_quaternion(&self, transforms: &[(DQuat, DVec3)]) -> (Vec<DVec3>, Vec<DVec3>) {
+        // (real, dual) with dual = ½ t · real.
+        let dq = |(r, t): (DQuat, DVec3)| (r, DQuat::from_xyzw(t.x, t.y, t.z, 0.0) * r * 0.5);
+        let mut pos = Vec::with_capacity(self.positions.len());
+        let mut nor = Vec::with_capacity(self.positions.len());
+        for i in 0..self.positions.len() {
+            let mut real = DQuat::from_xyzw(0.0, 0.0, 0.0, 0.0);
+            let mut dual = DQuat::from_xyzw(0.0, 0.0, 0.0, 0.0);
+            let mut pivot: Option<DQuat> = None;
+            for k in 0..4 {
+                let w = self.weights[i][k] as f64;
+                if w == 0.0 {
+                    continue;
+                }
+                let t = transforms.get(self.joints[i][k] as usize).copied().unwrap_or((DQuat::IDENTITY, DVec3::ZERO));
+                let (mut r, mut d) = dq(t);
+                let p = *pivot.get_or_insert(r);
+                if p.dot(r) < 0.0 {
+                    r = -r;
+                    d = -d;
+                }
+                real = real + r * w;
+                dual = dual + d * w;
+            }
+            let len = real.length();
+            if len < 1e-12 {
+                pos.push(self.positions[i]);
+                nor.push(self.normals[i]);
+                continue;
+            }
+            let (real, dual) = (real * (1.0 / len), dual * (1.0 / len));
+            // Translation t = 2 · dual · conj(real) (vector part).
+            let t = dual * real.conjugate() * 2.0;
+            pos.push(real * self.positions[i] + DVec3::new(t.x, t.y, t.z));
+            nor.push((real * self.normals[i]).normalize_or(DVec3::Y));
+        }
+        (pos, nor)
+    }
+}
+
 /// The skinning transforms of every canonical bone for `pose`.
 pub fn bone_transforms(body: &Body, pose: &Pose) -> Vec<(DQuat, DVec3)> {
     match PosedBody::new(body, pose) {

@@ -126,8 +126,8 @@ impl SkinnedMesh {
                     r = -r;
                     d = -d;
                 }
-                real = real + r * w;
-                dual = dual + d * w;
+                real += r * w;
+                dual += d * w;
             }
             let len = real.length();
             if len < 1e-12 {

@@ -19,6 +19,12 @@ pub struct ServerArgs {
     /// Most participants per room.
     #[arg(long, default_value_t = 16, value_parser = clap::value_parser!(u32).range(1..=256))]
     pub capacity: u32,
+    /// Serve this certificate chain (PEM) instead of a fresh self-signed one; needs `--key`.
+    #[arg(long, requires = "key")]
+    pub cert: Option<PathBuf>,
+    /// Private key (PEM) of `--cert`.
+    #[arg(long, requires = "cert")]
+    pub key: Option<PathBuf>,
     /// Stop after this many seconds (for scripts and tests); runs until Ctrl-C otherwise.
     #[arg(long)]
     pub seconds: Option<u64>,
@@ -31,6 +37,7 @@ pub fn run(args: &ServerArgs) -> Result<()> {
     rt.block_on(async {
         let mut config = ServerConfig::new(secret);
         config.capacity = args.capacity as usize;
+        config.certificate = args.cert.clone().zip(args.key.clone());
         let server = RoomServer::bind(args.bind, config).with_context(|| format!("listening on {}", args.bind))?;
         let addr = server.local_addr()?;
         println!("vistel room server on {addr}");

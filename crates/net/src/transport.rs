@@ -128,6 +128,9 @@ pub struct ServerConfig {
     pub idle_timeout: Duration,
     /// Most pose datagrams per second accepted from one connection.
     pub max_packets_per_second: u32,
+    /// A certificate chain and private key (PEM files) to serve instead of a fresh
+    /// self-signed certificate.
+    pub certificate: Option<(std::path::PathBuf, std::path::PathBuf)>,
     /// Most pose bytes per second sent to one receiver; when the room's poses exceed it, the
     /// participants nearest the receiver are sent first and the rest wait for later ticks.
     pub max_bytes_per_second_per_receiver: u32,
@@ -144,6 +147,7 @@ impl ServerConfig {
             idle_timeout: Duration::from_secs(5),
             max_packets_per_second: 240,
             max_bytes_per_second_per_receiver: 625_000,
+            certificate: None,
         }
     }
 }
@@ -198,17 +202,39 @@ impl RoomServer {
     /// Binds `addr` with a fresh self-signed certificate and starts serving (on the current
     /// tokio runtime).
     pub fn bind(addr: SocketAddr, config: ServerConfig) -> Result<RoomServer, NetError> {
-        let cert =
-            rcgen::generate_simple_self_signed(vec!["vistel".into()]).map_err(|e| NetError::Tls(e.to_string()))?;
-        let der = CertificateDer::from(cert.cert);
-        let fp = fingerprint(&der);
-        let key = PrivatePkcs8KeyDer::from(cert.signing_key.serialize_der());
+        let (chain, key): (Vec<CertificateDer<'static>>, rustls::pki_types::PrivateKeyDer<'static>) =
+            match &config.certificate {
+                Some((cert_path, key_path)) => {
+                    use rustls::pki_types::pem::PemObject;
+                    let chain = CertificateDer::pem_file_iter(cert_path)
+                        .and_then(|it| it.collect::<Result<Vec<_>, _>>())
+                        .map_err(|e| NetError::Tls(format!("certificate {}: {e}", cert_path.display())))?;
+                    if chain.is_empty() {
+                        return Err(NetError::Tls(format!(
+                            "certificate {}: no certificate in the file",
+                            cert_path.display()
+                        )));
+                    }
+                    let key = rustls::pki_types::PrivateKeyDer::from_pem_file(key_path)
+                        .map_err(|e| NetError::Tls(format!("private key {}: {e}", key_path.display())))?;
+                    (chain, key)
+                }
+                None => {
+                    let cert = rcgen::generate_simple_self_signed(vec!["vistel".into()])
+                        .map_err(|e| NetError::Tls(e.to_string()))?;
+                    (
+                        vec![CertificateDer::from(cert.cert)],
+                        PrivatePkcs8KeyDer::from(cert.signing_key.serialize_der()).into(),
+                    )
+                }
+            };
+        let fp = fingerprint(&chain[0]);
         let provider = ring_provider();
         let tls = rustls::ServerConfig::builder_with_provider(provider)
             .with_protocol_versions(&[&rustls::version::TLS13])
             .map_err(|e| NetError::Tls(e.to_string()))?
             .with_no_client_auth()
-            .with_single_cert(vec![der], key.into())
+            .with_single_cert(chain, key)
             .map_err(|e| NetError::Tls(e.to_string()))?;
         let mut tls = tls;
         tls.alpn_protocols = vec![b"vistel/1".to_vec()];

@@ -200,3 +200,28 @@ async fn a_silent_client_times_out_and_leaves_no_ghost() {
     assert!(server.participants("quiet").await.len() == 1, "only the watcher remains");
     server.close();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_provided_certificate_is_served_and_pinned() {
+    let dir = std::env::temp_dir().join(format!("vistel-cert-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let cert = rcgen::generate_simple_self_signed(vec!["meet.example".into()]).expect("cert");
+    let (cert_path, key_path) = (dir.join("cert.pem"), dir.join("key.pem"));
+    std::fs::write(&cert_path, cert.cert.pem()).expect("writes");
+    std::fs::write(&key_path, cert.signing_key.serialize_pem()).expect("writes");
+    let mut config = ServerConfig::new(SECRET.to_vec());
+    config.certificate = Some((cert_path.clone(), key_path.clone()));
+    let server = RoomServer::bind("127.0.0.1:0".parse().expect("addr"), config).expect("binds");
+    assert_eq!(server.fingerprint(), vistel_net::transport::fingerprint(cert.cert.der()));
+    let c = Client::join(server.local_addr().expect("addr"), server.fingerprint(), "r", &token("r", "Ada", future()))
+        .await
+        .expect("joins");
+    assert_eq!(c.name, "Ada");
+    // Unreadable files are refused with the path.
+    let mut bad = ServerConfig::new(SECRET.to_vec());
+    bad.certificate = Some((dir.join("missing.pem"), key_path));
+    let e = RoomServer::bind("127.0.0.1:0".parse().expect("addr"), bad).err().expect("refused");
+    assert!(e.to_string().contains("missing.pem"), "{e}");
+    server.close();
+    let _ = std::fs::remove_dir_all(&dir);
+}

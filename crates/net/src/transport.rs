@@ -128,6 +128,8 @@ pub struct ServerConfig {
     pub idle_timeout: Duration,
     /// Most pose datagrams per second accepted from one connection.
     pub max_packets_per_second: u32,
+    /// Most pose bytes per second accepted from one connection.
+    pub max_bytes_per_second_per_sender: u32,
     /// A certificate chain and private key (PEM files) to serve instead of a fresh
     /// self-signed certificate.
     pub certificate: Option<(std::path::PathBuf, std::path::PathBuf)>,
@@ -138,7 +140,8 @@ pub struct ServerConfig {
 
 impl ServerConfig {
     /// Defaults: 16 per room, fan-out every 4 ms (a pose waits at most that long before it
-    /// is relayed), 5 s timeout, 240 packets/s per client, 5 Mbit/s per receiver.
+    /// is relayed), 5 s timeout, 240 packets and 64 kB per second from each client, 5 Mbit/s
+    /// to each receiver.
     pub fn new(secret: Vec<u8>) -> Self {
         ServerConfig {
             secret,
@@ -146,6 +149,7 @@ impl ServerConfig {
             tick: Duration::from_millis(16),
             idle_timeout: Duration::from_secs(5),
             max_packets_per_second: 240,
+            max_bytes_per_second_per_sender: 64_000,
             max_bytes_per_second_per_receiver: 625_000,
             certificate: None,
         }
@@ -372,7 +376,8 @@ async fn serve(conn: quinn::Connection, rooms: Arc<Mutex<Rooms>>, config: Arc<Se
         id
     };
     // Datagrams until the connection goes (closed, timed out or reset).
-    let mut window = (Instant::now(), 0u32);
+    // Packets and bytes received in the current one-second window.
+    let mut window = (Instant::now(), 0u32, 0usize);
     let mut one = [0u8; 1];
     // The client closes its control stream (or the connection goes) when it leaves.
     let closed = recv.read(&mut one);
@@ -383,10 +388,11 @@ async fn serve(conn: quinn::Connection, rooms: Arc<Mutex<Rooms>>, config: Arc<Se
                 let Ok(bytes) = d else { break };
                 let mut g = rooms.lock().await;
                 if window.0.elapsed() >= Duration::from_secs(1) {
-                    window = (Instant::now(), 0);
+                    window = (Instant::now(), 0, 0);
                 }
                 window.1 += 1;
-                if window.1 > config.max_packets_per_second {
+                window.2 += bytes.len();
+                if window.1 > config.max_packets_per_second || window.2 > config.max_bytes_per_second_per_sender as usize {
                     g.stats.rate_limited += 1;
                     continue;
                 }

@@ -225,3 +225,28 @@ async fn a_provided_certificate_is_served_and_pinned() {
     server.close();
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_flooding_client_is_limited_and_the_others_do_not_notice() {
+    let mut config = ServerConfig::new(SECRET.to_vec());
+    config.max_bytes_per_second_per_sender = 3_000;
+    let server = RoomServer::bind("127.0.0.1:0".parse().expect("addr"), config).expect("binds");
+    let (addr, fp) = (server.local_addr().expect("addr"), server.fingerprint().to_string());
+    let flood = Client::join(addr, &fp, "f", &token("f", "flood", future())).await.expect("joins");
+    let calm = Client::join(addr, &fp, "f", &token("f", "calm", future())).await.expect("joins");
+    let listener = Client::join(addr, &fp, "f", &token("f", "listener", future())).await.expect("joins");
+    assert!(wait_for(async || listener.view().await.participants.len() == 2).await);
+    for k in 0..400u16 {
+        let _ = flood.send_pose(&encode_full(k, 0, &pose(9.0)));
+        if k % 40 == 0 {
+            calm.send_pose(&encode_full(k, 0, &pose(1.0))).expect("sends");
+        }
+        tokio::task::yield_now().await;
+    }
+    assert!(wait_for(async || server.stats().await.rate_limited > 0).await, "{:?}", server.stats().await);
+    assert!(
+        wait_for(async || listener.view().await.poses.contains_key(&calm.id)).await,
+        "the calm participant still gets through"
+    );
+    server.close();
+}

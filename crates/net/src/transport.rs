@@ -81,6 +81,10 @@ pub enum NetError {
 
 const MAX_CONTROL: usize = 16 * 1024;
 
+/// Expression id of the speaking (mouth-open) weight: speakers are relayed first when a
+/// receiver's bandwidth is short.
+pub const SPEAKING: u8 = 0;
+
 async fn write_control(send: &mut quinn::SendStream, msg: &Control) -> Result<(), NetError> {
     let body = serde_json::to_vec(msg).map_err(|e| NetError::Control(e.to_string()))?;
     if body.len() > MAX_CONTROL {
@@ -177,8 +181,9 @@ struct Member {
     name: String,
     conn: quinn::Connection,
     control: Arc<Mutex<quinn::SendStream>>,
-    /// Latest pose: version, packet, root position (decoded once on arrival).
-    latest: Option<(u64, Vec<u8>, glam::Vec3)>,
+    /// Latest pose: version, packet, root position and speaking weight (decoded once on
+    /// arrival).
+    latest: Option<(u64, Vec<u8>, glam::Vec3, f32)>,
     /// Version of each sender's packet this member last received.
     seen: BTreeMap<u16, u64>,
     /// Bytes this member may still receive (token bucket refilled each tick).
@@ -396,8 +401,8 @@ async fn serve(conn: quinn::Connection, rooms: Arc<Mutex<Rooms>>, config: Arc<Se
                     g.stats.rate_limited += 1;
                     continue;
                 }
-                let root = match (bytes.len() <= MAX_PACKET).then(|| decode(&bytes, None)) {
-                    Some(Ok(p)) => p.pose.root_position(),
+                let (root, speaking) = match (bytes.len() <= MAX_PACKET).then(|| decode(&bytes, None)) {
+                    Some(Ok(p)) => (p.pose.root_position(), p.pose.expression_weights().iter().find(|(k, _)| *k == SPEAKING).map_or(0.0, |e| e.1)),
                     _ => {
                         g.stats.malformed += 1;
                         continue;
@@ -407,7 +412,7 @@ async fn serve(conn: quinn::Connection, rooms: Arc<Mutex<Rooms>>, config: Arc<Se
                 g.version += 1;
                 let v = g.version;
                 if let Some(m) = g.rooms.get_mut(&room).and_then(|r| r.get_mut(&id)) {
-                    m.latest = Some((v, bytes.to_vec(), root));
+                    m.latest = Some((v, bytes.to_vec(), root, speaking));
                 }
             }
             _ = &mut closed => break,
@@ -428,22 +433,27 @@ async fn fan_out(rooms: &Arc<Mutex<Rooms>>, config: &ServerConfig) {
     let (mut sent, mut deferred) = (0, 0);
     let per_tick = config.max_bytes_per_second_per_receiver as f64 * config.tick.as_secs_f64();
     for members in g.rooms.values_mut() {
-        let latest: Vec<(u16, u64, Vec<u8>, glam::Vec3)> =
-            members.iter().filter_map(|(id, m)| m.latest.as_ref().map(|(v, b, r)| (*id, *v, b.clone(), *r))).collect();
+        let latest: Vec<(u16, u64, Vec<u8>, glam::Vec3, f32)> = members
+            .iter()
+            .filter_map(|(id, m)| m.latest.as_ref().map(|(v, b, r, sp)| (*id, *v, b.clone(), *r, *sp)))
+            .collect();
         for (id, m) in members.iter_mut() {
             // Refill the bucket (at most one second's worth banked).
             m.budget = (m.budget + per_tick).min(per_tick / config.tick.as_secs_f64().max(1e-6));
-            let mut order: Vec<&(u16, u64, Vec<u8>, glam::Vec3)> =
-                latest.iter().filter(|(sender, v, _, _)| sender != id && m.seen.get(sender) != Some(v)).collect();
-            // Only when the cap binds: nearest participants first (a receiver that has not
-            // sent a pose yet counts as standing at the origin).
+            let mut order: Vec<&(u16, u64, Vec<u8>, glam::Vec3, f32)> =
+                latest.iter().filter(|(sender, v, ..)| sender != id && m.seen.get(sender) != Some(v)).collect();
+            // Only when the cap binds: speaking and nearer participants first (a speaker
+            // counts as four times nearer; a receiver that has not sent a pose yet stands at
+            // the origin).
             if order.iter().map(|o| o.2.len() as f64).sum::<f64>() > m.budget {
                 let me = latest.iter().find(|l| l.0 == *id).map_or(glam::Vec3::ZERO, |l| l.3);
-                order.sort_by(|a, b| (me - a.3).length_squared().total_cmp(&(me - b.3).length_squared()));
+                let key =
+                    |o: &(u16, u64, Vec<u8>, glam::Vec3, f32)| (me - o.3).length() / (1.0 + 3.0 * o.4.clamp(0.0, 1.0));
+                order.sort_by(|a, b| key(a).total_cmp(&key(b)));
             }
             let limit = m.conn.max_datagram_size().unwrap_or(1200).min(1200);
             let mut datagram = Vec::new();
-            for (sender, v, bytes, _) in order {
+            for (sender, v, bytes, ..) in order {
                 if m.budget < bytes.len() as f64 {
                     deferred += 1;
                     continue;

@@ -250,3 +250,38 @@ async fn a_flooding_client_is_limited_and_the_others_do_not_notice() {
     );
     server.close();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn under_a_cap_the_speaker_goes_first() {
+    let mut config = ServerConfig::new(SECRET.to_vec());
+    config.max_bytes_per_second_per_receiver = 2_500;
+    let server = RoomServer::bind("127.0.0.1:0".parse().expect("addr"), config).expect("binds");
+    let (addr, fp) = (server.local_addr().expect("addr"), server.fingerprint().to_string());
+    let listener = Client::join(addr, &fp, "s", &token("s", "listener", future())).await.expect("joins");
+    let quiet = Client::join(addr, &fp, "s", &token("s", "quiet", future())).await.expect("joins");
+    let talker = Client::join(addr, &fp, "s", &token("s", "talker", future())).await.expect("joins");
+    assert!(wait_for(async || listener.view().await.participants.len() == 2).await);
+    let mut feed = listener.subscribe();
+    let at = |speaking: f32| {
+        let mut rots = [Quat::IDENTITY; BONE_COUNT];
+        rots[5] = Quat::from_rotation_y(0.2);
+        QuantPose::new(Vec3::new(2.0, 0.0, 0.0), Quat::IDENTITY, &rots, &[(vistel_net::transport::SPEAKING, speaking)])
+    };
+    let start = Instant::now();
+    let mut k = 0u16;
+    while start.elapsed() < Duration::from_millis(1200) {
+        listener.send_pose(&encode_full(k, 0, &pose(0.0))).expect("sends");
+        quiet.send_pose(&encode_full(k, 0, &at(0.0))).expect("sends");
+        talker.send_pose(&encode_full(k, 0, &at(1.0))).expect("sends");
+        k += 1;
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let mut got = std::collections::BTreeMap::new();
+    while let Ok(a) = feed.try_recv() {
+        *got.entry(a.sender).or_insert(0usize) += 1;
+    }
+    let (q, t) = (got.get(&quiet.id).copied().unwrap_or(0), got.get(&talker.id).copied().unwrap_or(0));
+    eprintln!("equally far: talker {t} poses, quiet {q}");
+    assert!(t > q, "the speaker is served first: talker {t}, quiet {q}");
+    server.close();
+}

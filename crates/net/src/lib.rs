@@ -19,5 +19,7 @@ pub use codec::{MAGIC, MAX_PACKET, PosePacket, QuantPose, QuantQuat, VERSION, de
 pub use error::{DecodeError, DecodeResult};
 pub use jitter::{ClockOffset, JitterBuffer, JitterConfig, PoseSample, SampleKind};
 pub use token::{Grant, TokenError};
-pub use transport::{Arrival, Client, Control, NetError, RoomServer, RoomView, ServerConfig, ServerStats};
+pub use transport::{
+    Arrival, Client, Control, NetError, RoomServer, RoomView, ServerConfig, ServerStats, Session, SessionState,
+};
 pub use vmc::{VmcReceiver, VmcState};

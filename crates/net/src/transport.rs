@@ -726,3 +726,93 @@ impl From<TokenError> for NetError {
         NetError::Refused(e.to_string())
     }
 }
+
+impl Client {
+    /// Resolves when the connection is gone (closed by either side, timed out, or reset).
+    pub async fn closed(&self) {
+        self.conn.closed().await;
+    }
+}
+
+/// Where a [`Session`] stands.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum SessionState {
+    /// In the room.
+    Connected,
+    /// The server went away; trying again (attempt number, last error).
+    Reconnecting {
+        /// Attempts so far.
+        attempt: u32,
+        /// Why the last attempt failed.
+        last_error: String,
+    },
+}
+
+/// A participant that stays in the room: when the server goes away it joins again (with
+/// growing pauses, 0.2 s up to 5 s) until the server is back, pinning the same certificate.
+pub struct Session {
+    current: Arc<Mutex<Option<Arc<Client>>>>,
+    state: Arc<Mutex<SessionState>>,
+    task: tokio::task::JoinHandle<()>,
+}
+
+impl Session {
+    /// Joins like [`Client::join`] (failing the same way the first time), then keeps the
+    /// connection up.
+    pub async fn join(server: SocketAddr, fingerprint: &str, room: &str, token: &str) -> Result<Session, NetError> {
+        let first = Arc::new(Client::join(server, fingerprint, room, token).await?);
+        let current = Arc::new(Mutex::new(Some(first.clone())));
+        let state = Arc::new(Mutex::new(SessionState::Connected));
+        let (c, st) = (current.clone(), state.clone());
+        let (fp, room, token) = (fingerprint.to_string(), room.to_string(), token.to_string());
+        let task = tokio::spawn(async move {
+            let mut client = first;
+            loop {
+                client.closed().await;
+                *c.lock().await = None;
+                let mut attempt = 0u32;
+                let mut pause = Duration::from_millis(200);
+                client = loop {
+                    attempt += 1;
+                    match Client::join(server, &fp, &room, &token).await {
+                        Ok(k) => break Arc::new(k),
+                        Err(e) => {
+                            *st.lock().await = SessionState::Reconnecting { attempt, last_error: e.to_string() };
+                            tokio::time::sleep(pause).await;
+                            pause = (pause * 2).min(Duration::from_secs(5));
+                        }
+                    }
+                };
+                *c.lock().await = Some(client.clone());
+                *st.lock().await = SessionState::Connected;
+            }
+        });
+        Ok(Session { current, state, task })
+    }
+
+    /// The connected client, if connected now.
+    pub async fn client(&self) -> Option<Arc<Client>> {
+        self.current.lock().await.clone()
+    }
+
+    /// Where the session stands.
+    pub async fn state(&self) -> SessionState {
+        self.state.lock().await.clone()
+    }
+
+    /// Sends a pose if connected (dropped while reconnecting: poses are not queued).
+    pub async fn send_pose(&self, packet: &[u8]) -> bool {
+        match self.client().await {
+            Some(c) => c.send_pose(packet).is_ok(),
+            None => false,
+        }
+    }
+
+    /// Leaves for good.
+    pub async fn leave(self) {
+        self.task.abort();
+        if let Some(c) = self.current.lock().await.take() {
+            c.leave();
+        }
+    }
+}

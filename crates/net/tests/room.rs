@@ -285,3 +285,41 @@ async fn under_a_cap_the_speaker_goes_first() {
     assert!(t > q, "the speaker is served first: talker {t}, quiet {q}");
     server.close();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_session_rejoins_when_the_server_comes_back() {
+    use vistel_net::{Session, SessionState};
+    // A persistent certificate, so the restarted server has the same fingerprint.
+    let dir = std::env::temp_dir().join(format!("vistel-reconnect-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let cert = rcgen::generate_simple_self_signed(vec!["vistel".into()]).expect("cert");
+    let (cp, kp) = (dir.join("c.pem"), dir.join("k.pem"));
+    std::fs::write(&cp, cert.cert.pem()).expect("writes");
+    std::fs::write(&kp, cert.signing_key.serialize_pem()).expect("writes");
+    let config = || {
+        let mut c = ServerConfig::new(SECRET.to_vec());
+        c.certificate = Some((cp.clone(), kp.clone()));
+        c
+    };
+    let server = RoomServer::bind("127.0.0.1:0".parse().expect("addr"), config()).expect("binds");
+    let addr = server.local_addr().expect("addr");
+    let fp = server.fingerprint().to_string();
+    let session = Session::join(addr, &fp, "r", &token("r", "Ada", future())).await.expect("joins");
+    assert_eq!(session.state().await, SessionState::Connected);
+    server.close();
+    drop(server);
+    assert!(wait_for(async || session.client().await.is_none()).await, "notices the server is gone");
+    assert!(!session.send_pose(&encode_full(0, 0, &pose(1.0))).await, "nothing is sent while away");
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let again = RoomServer::bind(addr, config()).expect("the same port again");
+    assert!(
+        wait_for(async || session.state().await == SessionState::Connected && session.client().await.is_some()).await,
+        "rejoins: {:?}",
+        session.state().await
+    );
+    assert!(wait_for(async || again.participants("r").await.len() == 1).await);
+    assert!(session.send_pose(&encode_full(1, 0, &pose(1.0))).await);
+    session.leave().await;
+    again.close();
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -7,7 +7,7 @@ use std::net::{SocketAddr, ToSocketAddrs};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use vistel_avatar::{Body, BodyParams, BvhClip, Gestures, Pose, Retarget};
-use vistel_net::{Client, QuantPose, decode, encode_full};
+use vistel_net::{QuantPose, Session, SessionState, decode, encode_full};
 
 /// Options of `vistel join`.
 #[derive(Debug, Args)]
@@ -66,15 +66,17 @@ pub fn run(args: &JoinArgs) -> Result<()> {
     };
     let rt = tokio::runtime::Runtime::new().context("starting the async runtime")?;
     rt.block_on(async {
-        let client = Client::join(addr, &args.fingerprint, &args.room, &args.token)
+        let session = Session::join(addr, &args.fingerprint, &args.room, &args.token)
             .await
             .with_context(|| format!("joining room `{}` at {addr}", args.room))?;
+        let Some(first) = session.client().await else { bail!("lost the connection right after joining") };
         if let Some(n) = &args.name
-            && n != &client.name
+            && n != &first.name
         {
-            tracing::warn!("the token names you `{}`, not `{n}`; others see `{}`", client.name, client.name);
+            tracing::warn!("the token names you `{}`, not `{n}`; others see `{}`", first.name, first.name);
         }
-        println!("joined `{}` as `{}` (id {})", args.room, client.name, client.id);
+        println!("joined `{}` as `{}` (id {})", args.room, first.name, first.id);
+        let mut was_connected = true;
         let start = Instant::now();
         let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / args.hz as f64));
         let mut seen: Vec<(u16, String)> = Vec::new();
@@ -90,10 +92,24 @@ pub fn run(args: &JoinArgs) -> Result<()> {
                 Source::Clip(clip, rt) => rt.pose_at_time(clip, t)?,
             };
             let q = QuantPose::new(pose.root_position, pose.root_rotation, &pose.rotations, &[]);
-            if let Err(e) = client.send_pose(&encode_full(seq, (t * 1e3) as u32, &q)) {
-                bail!("the server went away ({e})");
-            }
             seq = seq.wrapping_add(1);
+            // While the server is away, keep trying (the session rejoins by itself).
+            let Some(client) = session.client().await else {
+                if was_connected {
+                    println!("the server went away; reconnecting…");
+                    was_connected = false;
+                }
+                if let SessionState::Reconnecting { attempt, last_error } = session.state().await {
+                    tracing::debug!("reconnect attempt {attempt}: {last_error}");
+                }
+                continue;
+            };
+            if !was_connected {
+                println!("reconnected as id {}", client.id);
+                was_connected = true;
+                seen.clear();
+            }
+            let _ = client.send_pose(&encode_full(seq, (t * 1e3) as u32, &q));
             let view = client.view().await;
             let now: Vec<(u16, String)> = view.participants.iter().map(|(i, n)| (*i, n.clone())).collect();
             if now != seen {
@@ -111,9 +127,12 @@ pub fn run(args: &JoinArgs) -> Result<()> {
                 seen = now;
             }
         }
-        let view = client.view().await;
-        println!("leaving; saw poses from {} participant(s)", view.poses.len());
-        client.leave();
+        let seen_poses = match session.client().await {
+            Some(c) => c.view().await.poses.len(),
+            None => 0,
+        };
+        println!("leaving; saw poses from {seen_poses} participant(s)");
+        session.leave().await;
         tokio::time::sleep(Duration::from_millis(100)).await;
         Ok(())
     })

@@ -59,9 +59,10 @@ fn main() {
         let (r50, r99) = col(|t| t.render_ms);
         let (c50, c99) = col(|t| t.compose_ms);
         let (b50, b99) = col(|t| t.readback_ms);
+        let (g50, g99) = col(|t| t.gpu_render_ms.unwrap_or(f64::NAN));
         let (t50, t99) = (percentile(&mut total.clone(), 0.5), percentile(&mut total, 0.99));
         println!(
-            "{n} participant(s), {} triangles, 2×{w}×{h} sbs, {frames} frames: total p50 {t50:.1} ms p99 {t99:.1} ms | render p50 {r50:.1} p99 {r99:.1} | compose p50 {c50:.1} p99 {c99:.1} | read-back p50 {b50:.1} p99 {b99:.1}",
+            "{n} participant(s), {} triangles, 2×{w}×{h} sbs, {frames} frames: total p50 {t50:.1} ms p99 {t99:.1} ms | render p50 {r50:.1} p99 {r99:.1} | compose p50 {c50:.1} p99 {c99:.1} | read-back p50 {b50:.1} p99 {b99:.1} | GPU timestamps, render p50 {g50:.1} p99 {g99:.1}",
             scene.triangle_count()
         );
     }

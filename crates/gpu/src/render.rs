@@ -160,6 +160,9 @@ pub struct FrameTimings {
     pub compose_ms: f64,
     /// Copy back to the CPU.
     pub readback_ms: f64,
+    /// GPU time of the shadow map and both eyes, from timestamp queries (when the adapter
+    /// supports them).
+    pub gpu_render_ms: Option<f64>,
 }
 
 struct GpuMesh {
@@ -665,6 +668,13 @@ impl SceneRenderer {
             })
             .collect();
         let shadow_view = self.shadow_map.create_view(&Default::default());
+        let queries = d.features().contains(wgpu::Features::TIMESTAMP_QUERY).then(|| {
+            d.create_query_set(&wgpu::QuerySetDescriptor {
+                label: Some("frame timestamps"),
+                ty: wgpu::QueryType::Timestamp,
+                count: 2,
+            })
+        });
         let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
         {
             let group = d.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -680,7 +690,11 @@ impl SceneRenderer {
                     depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Store }),
                     stencil_ops: None,
                 }),
-                timestamp_writes: None,
+                timestamp_writes: queries.as_ref().map(|q| wgpu::RenderPassTimestampWrites {
+                    query_set: q,
+                    beginning_of_pass_write_index: Some(0),
+                    end_of_pass_write_index: None,
+                }),
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
@@ -724,7 +738,13 @@ impl SceneRenderer {
                     depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Discard }),
                     stencil_ops: None,
                 }),
-                timestamp_writes: None,
+                timestamp_writes: queries.as_ref().filter(|_| k + 1 == view_groups.len()).map(|q| {
+                    wgpu::RenderPassTimestampWrites {
+                        query_set: q,
+                        beginning_of_pass_write_index: None,
+                        end_of_pass_write_index: Some(1),
+                    }
+                }),
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
@@ -732,9 +752,34 @@ impl SceneRenderer {
             pass.set_bind_group(0, group, &[]);
             self.draw_all(&mut pass, true);
         }
+        let stamps = queries.as_ref().map(|q| {
+            let resolve = d.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("timestamps"),
+                size: 16,
+                usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            });
+            let read = d.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("timestamps readback"),
+                size: 16,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            enc.resolve_query_set(q, 0..2, &resolve, 0);
+            enc.copy_buffer_to_buffer(&resolve, 0, &read, 0, 16);
+            read
+        });
         ctx.queue.submit([enc.finish()]);
         ctx.wait()?;
         timings.render_ms = start.elapsed().as_secs_f64() * 1e3;
+        if let Some(read) = stamps {
+            let data = ctx.read_buffer(&read)?;
+            let t: &[u64] = bytemuck::cast_slice(&data);
+            let period = ctx.queue.get_timestamp_period() as f64;
+            if t.len() == 2 && t[1] >= t[0] {
+                timings.gpu_render_ms = Some((t[1] - t[0]) as f64 * period / 1e6);
+            }
+        }
 
         let start = Instant::now();
         let images = if mode == StereoMode::Separate {

@@ -173,3 +173,17 @@ fn bad_sizes_and_modes_are_refused() {
         assert_eq!(n.parse::<StereoMode>(), Ok(m));
     }
 }
+
+#[test]
+fn frame_timings_come_from_the_gpu_where_it_can_tell() {
+    let ctx = context();
+    let mut r = SceneRenderer::new(&ctx, &meeting_room(4)).expect("uploads");
+    let (_, t) = r.render(&ctx, &rig(), StereoMode::SideBySide, W, H).expect("renders");
+    assert!(t.render_ms > 0.0 && t.compose_ms > 0.0);
+    if ctx.device.features().contains(wgpu::Features::TIMESTAMP_QUERY) {
+        let g = t.gpu_render_ms.expect("timestamps are supported");
+        assert!(g > 0.0 && g < 10.0 * t.render_ms + 50.0, "GPU {g} ms vs CPU {} ms", t.render_ms);
+    } else {
+        assert!(t.gpu_render_ms.is_none());
+    }
+}

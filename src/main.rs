@@ -11,6 +11,7 @@ mod loadtest;
 mod mesh_cmd;
 mod render;
 mod server;
+mod skin_report;
 mod token;
 
 use clap::{Parser, Subcommand};
@@ -46,6 +47,9 @@ enum Command {
     Join(join::JoinArgs),
     /// Polygonize a posed avatar and write it as OBJ or GLB, with mesh statistics.
     Mesh(mesh_cmd::MeshArgs),
+    /// Compare the implicit skin with linear-blend and dual-quaternion skinning of the same
+    /// body over a sweep of joint angles: volume, area near the joint, closedness.
+    SkinReport(skin_report::SkinReportArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -62,6 +66,7 @@ fn main() -> std::process::ExitCode {
         Command::Avatar(args) => avatar_cmd::run(&args),
         Command::Join(args) => join::run(&args),
         Command::Mesh(args) => mesh_cmd::run(&args),
+        Command::SkinReport(args) => skin_report::run(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

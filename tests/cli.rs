@@ -177,3 +177,79 @@ fn mesh_export_is_readable_by_a_gltf_importer_and_watertight() {
     assert!(String::from_utf8_lossy(&bad_ext.stderr).contains(".obj or .glb"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn skin_report_shows_linear_blending_collapse_beside_the_implicit_model() {
+    let dir = std::env::temp_dir().join(format!("vistel-skin-report-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let json = dir.join("report.json");
+    let md = dir.join("report.md");
+    let (json_s, md_s) = (json.to_str().expect("utf-8"), md.to_str().expect("utf-8"));
+    let out = vistel(&[
+        "skin-report",
+        "--joints",
+        "leftLowerArm",
+        "--angles",
+        "0:150:150",
+        "--json",
+        json_s,
+        "--markdown",
+        md_s,
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).expect("json")).expect("parses");
+    let row = |method: &str, deg: f64| {
+        report["rows"]
+            .as_array()
+            .expect("rows")
+            .iter()
+            .find(|r| r["method"] == method && r["degrees"].as_f64() == Some(deg))
+            .cloned()
+            .unwrap_or_else(|| panic!("no {method} row at {deg}°"))
+    };
+    let num = |r: &serde_json::Value, k: &str| r[k].as_f64().unwrap_or_else(|| panic!("{k} missing"));
+    let (lbs, implicit) = (row("lbs", 150.0), row("implicit", 150.0));
+    // The implicit model keeps the elbow's volume and never passes through itself ...
+    // (Near the joint the contact bulge partly leaves the measuring ball, hence a few percent.)
+    assert!(num(&implicit, "near_joint_volume_change_percent").abs() < 10.0, "{implicit}");
+    assert!(num(&implicit, "volume_change_percent").abs() < 3.0, "{implicit}");
+    assert_eq!(num(&implicit, "self_overlap_m3"), 0.0, "{implicit}");
+    assert_eq!(implicit["closed_manifold"], true);
+    // ... while linear blending collapses the elbow into itself.
+    assert!(num(&lbs, "near_joint_volume_change_percent") < -15.0, "{lbs}");
+    assert!(
+        num(&lbs, "near_joint_volume_change_percent")
+            < 3.0 * num(&implicit, "near_joint_volume_change_percent").min(-1.0),
+        "{lbs} vs {implicit}"
+    );
+    assert!(num(&lbs, "self_overlap_m3") > 1e-5, "{lbs}");
+    assert_eq!(num(&row("dqs", 0.0), "near_joint_volume_change_percent"), 0.0);
+    let table = std::fs::read_to_string(&md).expect("markdown");
+    assert_eq!(table.lines().count(), 2 + 2 * 3, "{table}");
+
+    // Bad requests are refused before any work, with the reason.
+    for (args, want) in [
+        (vec!["--joints", "leftElbowz"], "unknown joint"),
+        (vec!["--joints", "leftLowerLeg", "--angles", "0:150:10"], "outside leftLowerLeg's flexion range"),
+        (vec!["--angles", "0:90"], "FROM:TO:STEP"),
+        (vec!["--angles", "0:90:0"], "STEP must be positive"),
+    ] {
+        let mut a = vec!["skin-report", "--json", json_s];
+        a.extend(args);
+        let out = vistel(&a);
+        assert!(!out.status.success());
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains(want),
+            "{want}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let out = vistel(&["skin-report", "--joints", "leftLowerArm", "--json", "/nonexistent/dir/report.json"]);
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("cannot be written"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,0 +1,306 @@
+//! `vistel skin-report`: the implicit model against linear-blend and dual-quaternion skinning
+//! of the same body, joint by joint and angle by angle (volume, closedness, area near the
+//! joint), as JSON and a Markdown table.
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use glam::{DQuat, DVec3, Quat, Vec3};
+use std::path::{Path, PathBuf};
+use vistel_avatar::{Body, BodyParams, Pose, PosedBody};
+use vistel_humanoid::{Bone, Motion};
+use vistel_polygonize::{SkinnedMesh, TriangleMesh, bone_transforms, check, polygonize_body};
+
+/// Options of `vistel skin-report`.
+#[derive(Debug, Args)]
+pub struct SkinReportArgs {
+    /// `procedural`, or a body description file (TOML).
+    #[arg(long, default_value = "procedural")]
+    pub avatar: String,
+    /// Joints to flex (canonical bone names; each is swept in flexion).
+    #[arg(long, value_delimiter = ',', default_value = "leftLowerArm,leftLowerLeg,leftUpperArm")]
+    pub joints: Vec<String>,
+    /// Angles `FROM:TO:STEP` in degrees; every one must lie in each joint's flexion range.
+    /// Without it each joint is swept from 0° to its limit in six steps.
+    #[arg(long)]
+    pub angles: Option<String>,
+    /// Grid cell of the rest mesh and of the implicit polygonization, metres.
+    #[arg(long, default_value_t = 0.02)]
+    pub cell: f64,
+    /// Radius around the joint within which the surface area change is measured, metres.
+    #[arg(long, default_value_t = 0.12)]
+    pub radius: f64,
+    /// Where to write the report (JSON).
+    #[arg(long)]
+    pub json: PathBuf,
+    /// Where to write the report as a Markdown table.
+    #[arg(long)]
+    pub markdown: Option<PathBuf>,
+}
+
+/// Parses `FROM:TO:STEP` into the angles it names (TO included when the steps land on it).
+fn parse_angles(s: &str) -> Result<Vec<f32>> {
+    let parts: Vec<&str> = s.split(':').collect();
+    let [from, to, step] = parts.as_slice() else { bail!("--angles `{s}`: use FROM:TO:STEP, e.g. 0:150:10") };
+    let num = |v: &str| v.trim().parse::<f32>().ok().filter(|x| x.is_finite());
+    let (Some(from), Some(to), Some(step)) = (num(from), num(to), num(step)) else {
+        bail!("--angles `{s}`: FROM, TO and STEP must be numbers")
+    };
+    if step <= 0.0 || to < from {
+        bail!("--angles `{s}`: STEP must be positive and TO at least FROM");
+    }
+    let n = ((to - from) / step + 1e-4).floor() as usize + 1;
+    if n > 1000 {
+        bail!("--angles `{s}` names {n} angles; at most 1000");
+    }
+    Ok((0..n).map(|i| from + step * i as f32).collect())
+}
+
+/// Checks that `path` can be written (creating it, leaving any content) before work starts.
+fn writable(path: &Path) -> Result<()> {
+    std::fs::OpenOptions::new()
+        .append(true)
+        .create(true)
+        .open(path)
+        .map(|_| ())
+        .with_context(|| format!("{} cannot be written", path.display()))
+}
+
+/// One method's numbers at one pose.
+struct Measure {
+    volume: f64,
+    near_area: f64,
+    near_volume: f64,
+    overlap_volume: f64,
+    closed: bool,
+}
+
+/// Winding numbers of `mesh` at the points of a grid of spacing `h` inside the ball
+/// (`centre`, `radius`): the signed count of surface crossings on a ray up +z. An outward
+/// closed surface gives 1 inside, 0 outside, and 2 where the surface passes through itself.
+fn winding_numbers(mesh: &TriangleMesh, centre: DVec3, radius: f64, h: f64) -> Vec<i32> {
+    // Only triangles over the ball's xy square can cross such a ray; bucket them in xy.
+    let n = (2.0 * radius / h).ceil() as usize;
+    let lo = centre - DVec3::splat(radius);
+    let mut buckets: Vec<Vec<[DVec3; 3]>> = vec![Vec::new(); n * n];
+    for t in &mesh.triangles {
+        let v = t.map(|i| mesh.positions.get(i as usize).copied().unwrap_or_default());
+        let (mn, mx) = (v[0].min(v[1]).min(v[2]), v[0].max(v[1]).max(v[2]));
+        if mx.z < lo.z {
+            continue;
+        }
+        let cell = |x: f64, o: f64| ((x - o) / h).floor().clamp(-1.0, n as f64) as i64;
+        let (x0, x1, y0, y1) = (cell(mn.x, lo.x), cell(mx.x, lo.x), cell(mn.y, lo.y), cell(mx.y, lo.y));
+        for y in y0.max(0)..=y1.min(n as i64 - 1) {
+            for x in x0.max(0)..=x1.min(n as i64 - 1) {
+                buckets[y as usize * n + x as usize].push(v);
+            }
+        }
+    }
+    let mut out = Vec::new();
+    // Cell centres, nudged by a small irrational offset so that rays miss the edges and
+    // vertices of axis-aligned meshes.
+    let jitter = DVec3::new(0.031_830_989, 0.014_142_136, 0.017_320_508) * h;
+    for j in 0..n {
+        for i in 0..n {
+            let Some(tris) = buckets.get(j * n + i) else { continue };
+            for k in 0..n {
+                let p = lo + (DVec3::new(i as f64, j as f64, k as f64) + 0.5) * h + jitter;
+                if p.distance(centre) > radius {
+                    continue;
+                }
+                let mut w = 0;
+                for [a, b, c] in tris {
+                    let nz = (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x);
+                    if nz == 0.0 {
+                        continue;
+                    }
+                    // Barycentrics of p's xy in the triangle's xy projection.
+                    let u = ((b.x - p.x) * (c.y - p.y) - (b.y - p.y) * (c.x - p.x)) / nz;
+                    let v = ((c.x - p.x) * (a.y - p.y) - (c.y - p.y) * (a.x - p.x)) / nz;
+                    let t = 1.0 - u - v;
+                    if u < 0.0 || v < 0.0 || t < 0.0 {
+                        continue;
+                    }
+                    if u * a.z + v * b.z + t * c.z > p.z {
+                        w += if nz > 0.0 { 1 } else { -1 };
+                    }
+                }
+                out.push(w);
+            }
+        }
+    }
+    out
+}
+
+fn measure(mesh: &TriangleMesh, joint: DVec3, radius: f64) -> Measure {
+    let s = check(mesh);
+    let near_area = mesh
+        .triangles
+        .iter()
+        .filter_map(|t| {
+            let [a, b, c] = t.map(|v| mesh.positions.get(v as usize).copied().unwrap_or_default());
+            ((a + b + c) / 3.0).distance(joint).le(&radius).then(|| 0.5 * (b - a).cross(c - a).length())
+        })
+        .sum();
+    let h = radius / 12.0;
+    let w = winding_numbers(mesh, joint, radius, h);
+    let cube = h * h * h;
+    let near_volume = w.iter().filter(|w| **w >= 1).count() as f64 * cube;
+    let overlap_volume = w.iter().filter(|w| **w >= 2).count() as f64 * cube;
+    Measure { volume: s.volume, near_area, near_volume, overlap_volume, closed: s.is_watertight() }
+}
+
+/// The implicit model's surface: every object polygonized on the grid, merged into one mesh.
+fn implicit_mesh(body: &Body, pose: &Pose, cell: f64) -> Result<TriangleMesh> {
+    let mut all = TriangleMesh { positions: Vec::new(), triangles: Vec::new() };
+    for m in polygonize_body(&PosedBody::new(body, pose)?, cell) {
+        let base = all.positions.len() as u32;
+        all.positions.extend(&m.mesh.positions);
+        all.triangles.extend(m.mesh.triangles.iter().map(|t| t.map(|v| v + base)));
+    }
+    Ok(all)
+}
+
+/// Runs `vistel skin-report`.
+pub fn run(args: &SkinReportArgs) -> Result<()> {
+    // Everything that can be wrong with the request is reported before any work.
+    let mut sweeps = Vec::new();
+    for name in &args.joints {
+        let bone = Bone::from_name(name.trim()).with_context(|| format!("--joints: unknown joint `{name}`"))?;
+        let (min, max) =
+            bone.range(Motion::Flexion).with_context(|| format!("--joints: `{name}` has no flexion to sweep"))?;
+        let angles = match &args.angles {
+            Some(s) => parse_angles(s)?,
+            None => (0..=6).map(|i| max.max(0.0) * i as f32 / 6.0).collect(),
+        };
+        if let Some(a) = angles.iter().find(|a| **a < min || **a > max) {
+            bail!("--angles: {a}° is outside {name}'s flexion range {min}°..{max}°");
+        }
+        sweeps.push((bone, angles));
+    }
+    if sweeps.is_empty() {
+        bail!("--joints: name at least one joint");
+    }
+    if !(args.cell.is_finite() && (0.004..=0.1).contains(&args.cell)) {
+        bail!("--cell {}: use 0.004 to 0.1 m", args.cell);
+    }
+    if !(args.radius.is_finite() && args.radius > 0.0) {
+        bail!("--radius {}: must be positive", args.radius);
+    }
+    writable(&args.json)?;
+    if let Some(p) = &args.markdown {
+        writable(p)?;
+    }
+
+    let body = if args.avatar == "procedural" {
+        Body::procedural(BodyParams::default())?
+    } else {
+        let text = std::fs::read_to_string(&args.avatar).with_context(|| format!("reading {}", args.avatar))?;
+        Body::from_toml(&args.avatar, &text, BodyParams::default())?
+    };
+    let skin = SkinnedMesh::new(&body, args.cell);
+    let rest_mesh = TriangleMesh { positions: skin.positions.clone(), triangles: skin.triangles.clone() };
+    let rest_pose = Pose::rest(Vec3::ZERO);
+    let rest_joints = body.skeleton.forward_kinematics(Vec3::ZERO, Quat::IDENTITY, &rest_pose.rotations);
+    let rest_implicit = implicit_mesh(&body, &rest_pose, args.cell)?;
+
+    let mut rows = Vec::new();
+    let mut md = String::from(
+        "| joint | angle | method | volume vs rest | near the joint: volume | area | self-overlap | closed |\n|---|---:|---|---:|---:|---:|---:|:---:|\n",
+    );
+    for (bone, angles) in &sweeps {
+        let joint_rest =
+            rest_joints.get(bone.index()).map(|a| Vec3::from(a.translation).as_dvec3()).unwrap_or_default();
+        let rest_skin = measure(&rest_mesh, joint_rest, args.radius);
+        let rest_imp = measure(&rest_implicit, joint_rest, args.radius);
+        for &angle in angles {
+            let mut pose = Pose::rest(Vec3::ZERO);
+            pose.set_motion(*bone, Motion::Flexion, angle)?;
+            let t = bone_transforms(&body, &pose);
+            let (q, d) = t.get(bone.index()).copied().unwrap_or((DQuat::IDENTITY, DVec3::ZERO));
+            let joint = q * joint_rest + d;
+            let positions = |p: Vec<DVec3>| TriangleMesh { positions: p, triangles: skin.triangles.clone() };
+            let methods = [
+                ("lbs", measure(&positions(skin.skin(&t).0), joint, args.radius), &rest_skin),
+                ("dqs", measure(&positions(skin.skin_dual_quaternion(&t).0), joint, args.radius), &rest_skin),
+                ("implicit", measure(&implicit_mesh(&body, &pose, args.cell)?, joint, args.radius), &rest_imp),
+            ];
+            for (method, m, rest) in methods {
+                let vol = 100.0 * (m.volume / rest.volume - 1.0);
+                let area = 100.0 * (m.near_area / rest.near_area.max(1e-12) - 1.0);
+                let near = 100.0 * (m.near_volume / rest.near_volume.max(1e-12) - 1.0);
+                let overlap = m.overlap_volume * 1e6;
+                md.push_str(&format!(
+                    "| {} | {angle:.0}° | {method} | {vol:+.3}% | {near:+.2}% | {area:+.2}% | {overlap:.1} cm³ | {} |\n",
+                    bone.name(),
+                    if m.closed { "yes" } else { "no" }
+                ));
+                rows.push(serde_json::json!({
+                    "joint": bone.name(), "motion": "flexion", "degrees": angle, "method": method,
+                    "volume_m3": m.volume, "volume_change_percent": vol,
+                    "near_joint_area_m2": m.near_area, "near_joint_area_change_percent": area,
+                    "near_joint_volume_m3": m.near_volume, "near_joint_volume_change_percent": near,
+                    "self_overlap_m3": m.overlap_volume,
+                    "closed_manifold": m.closed,
+                }));
+            }
+        }
+        tracing::info!("{}: {} angles measured", bone.name(), angles.len());
+    }
+    let report = serde_json::json!({
+        "avatar": args.avatar, "cell_m": args.cell, "radius_m": args.radius,
+        "methods": ["lbs", "dqs", "implicit"], "rows": rows,
+    });
+    std::fs::write(&args.json, serde_json::to_string_pretty(&report)?)
+        .with_context(|| format!("writing {}", args.json.display()))?;
+    if let Some(p) = &args.markdown {
+        std::fs::write(p, &md).with_context(|| format!("writing {}", p.display()))?;
+    }
+    print!("{md}");
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{measure, parse_angles};
+    use glam::DVec3;
+    use vistel_polygonize::TriangleMesh;
+
+    /// The cube [-1, 1]³, outward (counter-clockwise seen from outside).
+    fn cube() -> TriangleMesh {
+        let positions =
+            (0..8).map(|i| DVec3::new([-1.0, 1.0][i & 1], [-1.0, 1.0][(i >> 1) & 1], [-1.0, 1.0][i >> 2])).collect();
+        let quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
+        let triangles = quads.iter().flat_map(|[a, b, c, d]| [[*a, *b, *c], [*a, *c, *d]]).collect();
+        TriangleMesh { positions, triangles }
+    }
+
+    #[test]
+    fn winding_volumes_match_the_exact_ball_volumes() {
+        let ball = 4.0 / 3.0 * std::f64::consts::PI * 0.5f64.powi(3);
+        let m = measure(&cube(), DVec3::ZERO, 0.5);
+        assert!((m.volume - 8.0).abs() < 1e-12 && m.closed);
+        assert!((m.near_volume / ball - 1.0).abs() < 0.03, "{} vs {ball}", m.near_volume);
+        assert_eq!(m.overlap_volume, 0.0);
+        // Centred on the top face: half the ball is inside.
+        let half = measure(&cube(), DVec3::new(0.1, -0.2, 1.0), 0.5);
+        assert!((half.near_volume / (ball / 2.0) - 1.0).abs() < 0.06, "{}", half.near_volume);
+        // A surface passing through itself (two copies, one shifted) overlaps where both enclose.
+        let mut two = cube();
+        let shifted: Vec<DVec3> = two.positions.iter().map(|p| *p + DVec3::new(1.0, 0.0, 0.0)).collect();
+        two.triangles.extend(cube().triangles.iter().map(|t| t.map(|v| v + 8)));
+        two.positions.extend(shifted);
+        let m = measure(&two, DVec3::new(0.5, 0.0, 0.0), 0.3);
+        let small = 4.0 / 3.0 * std::f64::consts::PI * 0.3f64.powi(3);
+        assert!((m.overlap_volume / small - 1.0).abs() < 0.04, "{} vs {small}", m.overlap_volume);
+    }
+
+    #[test]
+    fn angle_ranges_parse_and_bad_ones_are_refused() {
+        assert_eq!(parse_angles("0:150:50").expect("parses"), vec![0.0, 50.0, 100.0, 150.0]);
+        assert_eq!(parse_angles("10:10:5").expect("parses"), vec![10.0]);
+        for bad in ["0:150", "a:1:1", "0:10:0", "10:0:1", "0:1e9:0.001", "0:nan:1"] {
+            assert!(parse_angles(bad).is_err(), "{bad}");
+        }
+    }
+}

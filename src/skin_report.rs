@@ -1,6 +1,6 @@
 //! `vistel skin-report`: the implicit model against linear-blend and dual-quaternion skinning
 //! of the same body, joint by joint and angle by angle (volume, closedness, area near the
-//! joint), as JSON and a Markdown table.
+//! joint, self-overlap, the sharpest crease), as JSON and a Markdown table.
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -71,7 +71,28 @@ struct Measure {
     near_area: f64,
     near_volume: f64,
     overlap_volume: f64,
+    /// Largest angle between the normals of two edge-adjacent triangles near the joint, degrees.
+    crease_degrees: f64,
     closed: bool,
+}
+
+/// The largest angle between the normals of edge-adjacent triangles among `near`.
+fn largest_crease(mesh: &TriangleMesh, near: &[usize]) -> f64 {
+    let mut edges: std::collections::HashMap<(u32, u32), Vec<DVec3>> = std::collections::HashMap::new();
+    for &i in near {
+        let Some(t) = mesh.triangles.get(i) else { continue };
+        let [a, b, c] = t.map(|v| mesh.positions.get(v as usize).copied().unwrap_or_default());
+        let Some(n) = (b - a).cross(c - a).try_normalize() else { continue };
+        for k in 0..3 {
+            let (p, q) = (t[k], t[(k + 1) % 3]);
+            edges.entry((p.min(q), p.max(q))).or_default().push(n);
+        }
+    }
+    edges
+        .values()
+        .filter(|ns| ns.len() == 2)
+        .map(|ns| ns[0].dot(ns[1]).clamp(-1.0, 1.0).acos().to_degrees())
+        .fold(0.0, f64::max)
 }
 
 /// Winding numbers of `mesh` at the points of a grid of spacing `h` inside the ball
@@ -134,20 +155,22 @@ fn winding_numbers(mesh: &TriangleMesh, centre: DVec3, radius: f64, h: f64) -> V
 
 fn measure(mesh: &TriangleMesh, joint: DVec3, radius: f64) -> Measure {
     let s = check(mesh);
-    let near_area = mesh
-        .triangles
-        .iter()
-        .filter_map(|t| {
-            let [a, b, c] = t.map(|v| mesh.positions.get(v as usize).copied().unwrap_or_default());
-            ((a + b + c) / 3.0).distance(joint).le(&radius).then(|| 0.5 * (b - a).cross(c - a).length())
-        })
-        .sum();
+    let mut near = Vec::new();
+    let mut near_area = 0.0;
+    for (i, t) in mesh.triangles.iter().enumerate() {
+        let [a, b, c] = t.map(|v| mesh.positions.get(v as usize).copied().unwrap_or_default());
+        if ((a + b + c) / 3.0).distance(joint) <= radius {
+            near.push(i);
+            near_area += 0.5 * (b - a).cross(c - a).length();
+        }
+    }
+    let crease_degrees = largest_crease(mesh, &near);
     let h = radius / 12.0;
     let w = winding_numbers(mesh, joint, radius, h);
     let cube = h * h * h;
     let near_volume = w.iter().filter(|w| **w >= 1).count() as f64 * cube;
     let overlap_volume = w.iter().filter(|w| **w >= 2).count() as f64 * cube;
-    Measure { volume: s.volume, near_area, near_volume, overlap_volume, closed: s.is_watertight() }
+    Measure { volume: s.volume, near_area, near_volume, overlap_volume, crease_degrees, closed: s.is_watertight() }
 }
 
 /// The implicit model's surface: every object polygonized on the grid, merged into one mesh.
@@ -206,7 +229,7 @@ pub fn run(args: &SkinReportArgs) -> Result<()> {
 
     let mut rows = Vec::new();
     let mut md = String::from(
-        "| joint | angle | method | volume vs rest | near the joint: volume | area | self-overlap | closed |\n|---|---:|---|---:|---:|---:|---:|:---:|\n",
+        "| joint | angle | method | volume vs rest | near the joint: volume | area | self-overlap | largest crease | closed |\n|---|---:|---|---:|---:|---:|---:|---:|:---:|\n",
     );
     for (bone, angles) in &sweeps {
         let joint_rest =
@@ -231,8 +254,9 @@ pub fn run(args: &SkinReportArgs) -> Result<()> {
                 let near = 100.0 * (m.near_volume / rest.near_volume.max(1e-12) - 1.0);
                 let overlap = m.overlap_volume * 1e6;
                 md.push_str(&format!(
-                    "| {} | {angle:.0}° | {method} | {vol:+.3}% | {near:+.2}% | {area:+.2}% | {overlap:.1} cm³ | {} |\n",
+                    "| {} | {angle:.0}° | {method} | {vol:+.3}% | {near:+.2}% | {area:+.2}% | {overlap:.1} cm³ | {:.0}° | {} |\n",
                     bone.name(),
+                    m.crease_degrees,
                     if m.closed { "yes" } else { "no" }
                 ));
                 rows.push(serde_json::json!({
@@ -240,7 +264,7 @@ pub fn run(args: &SkinReportArgs) -> Result<()> {
                     "volume_m3": m.volume, "volume_change_percent": vol,
                     "near_joint_area_m2": m.near_area, "near_joint_area_change_percent": area,
                     "near_joint_volume_m3": m.near_volume, "near_joint_volume_change_percent": near,
-                    "self_overlap_m3": m.overlap_volume,
+                    "self_overlap_m3": m.overlap_volume, "largest_crease_degrees": m.crease_degrees,
                     "closed_manifold": m.closed,
                 }));
             }
@@ -282,6 +306,10 @@ mod tests {
         assert!((m.volume - 8.0).abs() < 1e-12 && m.closed);
         assert!((m.near_volume / ball - 1.0).abs() < 0.03, "{} vs {ball}", m.near_volume);
         assert_eq!(m.overlap_volume, 0.0);
+        // The cube's edges are right angles; its face diagonals are flat.
+        let all: Vec<usize> = (0..12).collect();
+        assert!((super::largest_crease(&cube(), &all) - 90.0).abs() < 1e-9);
+        assert_eq!(super::largest_crease(&cube(), &[0, 1]), 0.0);
         // Centred on the top face: half the ball is inside.
         let half = measure(&cube(), DVec3::new(0.1, -0.2, 1.0), 0.5);
         assert!((half.near_volume / (ball / 2.0) - 1.0).abs() < 0.06, "{}", half.near_volume);

@@ -224,6 +224,11 @@ fn skin_report_shows_linear_blending_collapse_beside_the_implicit_model() {
         "{lbs} vs {implicit}"
     );
     assert!(num(&lbs, "self_overlap_m3") > 1e-5, "{lbs}");
+    // LBS folds the skin at the crease; the implicit surface stays smooth there.
+    assert!(
+        num(&lbs, "largest_crease_degrees") > 2.0 * num(&implicit, "largest_crease_degrees"),
+        "{lbs} vs {implicit}"
+    );
     assert_eq!(num(&row("dqs", 0.0), "near_joint_volume_change_percent"), 0.0);
     let table = std::fs::read_to_string(&md).expect("markdown");
     assert_eq!(table.lines().count(), 2 + 2 * 3, "{table}");

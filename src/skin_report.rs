@@ -6,9 +6,12 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use glam::{DQuat, DVec3, Quat, Vec3};
 use std::path::{Path, PathBuf};
+use vistel::meeting::{add_participant, skinned_mesh};
 use vistel_avatar::{Body, BodyParams, Pose, PosedBody};
+use vistel_gpu::{AdapterPreference, GpuContext, Image, SceneRenderer, StereoMode};
 use vistel_humanoid::{Bone, Motion};
 use vistel_polygonize::{SkinnedMesh, TriangleMesh, bone_transforms, check, polygonize_body};
+use vistel_scene::{CameraPose, Lighting, Material, Scene, StereoProjection, StereoRig};
 
 /// Options of `vistel skin-report`.
 #[derive(Debug, Args)]
@@ -35,6 +38,64 @@ pub struct SkinReportArgs {
     /// Where to write the report as a Markdown table.
     #[arg(long)]
     pub markdown: Option<PathBuf>,
+    /// A folder for PNG close-ups of the joint, LBS | DQS | implicit side by side, one per
+    /// joint and angle (rendered headless; needs a Vulkan adapter, lavapipe will do).
+    #[arg(long)]
+    pub thumbnails: Option<PathBuf>,
+}
+
+/// Thumbnail size of one method, pixels.
+const THUMB: (u32, u32) = (192, 144);
+
+/// Renders a close-up of `joint` on the body skinned by `method` (`lbs`, `dqs`, `implicit`).
+fn thumbnail(
+    ctx: &GpuContext,
+    body: &Body,
+    skin: &SkinnedMesh,
+    pose: &Pose,
+    bone: Bone,
+    joint: Vec3,
+    method: &str,
+) -> Result<Image> {
+    let mut scene = Scene { lighting: Lighting::default(), ..Default::default() };
+    let m = scene.add_material(Material { roughness: 0.7, ..Material::matte("avatar", Vec3::ONE) });
+    if method == "implicit" {
+        add_participant(&mut scene, &PosedBody::new(body, pose)?, m);
+    } else {
+        let mesh = scene.add_mesh(skinned_mesh(body, skin, pose, method == "dqs"));
+        scene.place(mesh, m, glam::Mat4::IDENTITY);
+    }
+    let mut r = SceneRenderer::new(ctx, &scene)?;
+    r.set_clear_color(Vec3::new(0.55, 0.6, 0.68));
+    // Along the flexion axis (the fold is seen edge-on to the bending plane), from outside the
+    // body or from above, tilted towards the front so that "up" stays well defined.
+    let mut axis = bone.axis(Motion::Flexion).unwrap_or(Vec3::X).normalize_or(Vec3::X);
+    if (axis.x.abs() > 0.5 && axis.x * joint.x < 0.0) || (axis.x.abs() <= 0.5 && axis.y < 0.0) {
+        axis = -axis;
+    }
+    let rig = StereoRig {
+        pose: CameraPose::look_at(joint + axis * 0.6 + Vec3::new(0.0, 0.0, 0.25), joint),
+        ipd: 0.0,
+        projection: StereoProjection::Parallel { fov_y: 35f32.to_radians() },
+        near: 0.02,
+        far: 10.0,
+    };
+    let (mut img, _) = r.render(ctx, &rig, StereoMode::Mono, THUMB.0, THUMB.1)?;
+    img.pop().context("the renderer returned no image")
+}
+
+/// The images side by side (all of the same height).
+fn side_by_side(images: &[Image]) -> Image {
+    let height = images.iter().map(|i| i.height).max().unwrap_or(0);
+    let width: u32 = images.iter().map(|i| i.width).sum();
+    let mut rgba = Vec::with_capacity((width * height * 4) as usize);
+    for y in 0..height as usize {
+        for img in images {
+            let row = img.width as usize * 4;
+            rgba.extend(img.rgba.get(y * row..(y + 1) * row).unwrap_or(&vec![0; row][..]));
+        }
+    }
+    Image { width, height, rgba }
 }
 
 /// Parses `FROM:TO:STEP` into the angles it names (TO included when the steps land on it).
@@ -214,6 +275,16 @@ pub fn run(args: &SkinReportArgs) -> Result<()> {
     if let Some(p) = &args.markdown {
         writable(p)?;
     }
+    let gpu = match &args.thumbnails {
+        Some(dir) => {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("--thumbnails {} cannot be created", dir.display()))?;
+            writable(&dir.join(".vistel-write-test"))?;
+            let _ = std::fs::remove_file(dir.join(".vistel-write-test"));
+            Some(GpuContext::headless(AdapterPreference::Cpu)?)
+        }
+        None => None,
+    };
 
     let body = if args.avatar == "procedural" {
         Body::procedural(BodyParams::default())?
@@ -248,6 +319,13 @@ pub fn run(args: &SkinReportArgs) -> Result<()> {
                 ("dqs", measure(&positions(skin.skin_dual_quaternion(&t).0), joint, args.radius), &rest_skin),
                 ("implicit", measure(&implicit_mesh(&body, &pose, args.cell)?, joint, args.radius), &rest_imp),
             ];
+            if let (Some(ctx), Some(dir)) = (&gpu, &args.thumbnails) {
+                let images = ["lbs", "dqs", "implicit"]
+                    .iter()
+                    .map(|m| thumbnail(ctx, &body, &skin, &pose, *bone, joint.as_vec3(), m))
+                    .collect::<Result<Vec<_>>>()?;
+                crate::render::save(&side_by_side(&images), &dir.join(format!("{}-{angle:.0}.png", bone.name())))?;
+            }
             for (method, m, rest) in methods {
                 let vol = 100.0 * (m.volume / rest.volume - 1.0);
                 let area = 100.0 * (m.near_area / rest.near_area.max(1e-12) - 1.0);

@@ -195,6 +195,8 @@ fn skin_report_shows_linear_blending_collapse_beside_the_implicit_model() {
         json_s,
         "--markdown",
         md_s,
+        "--thumbnails",
+        dir.join("thumbs").to_str().expect("utf-8"),
     ]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let report: serde_json::Value =
@@ -230,6 +232,19 @@ fn skin_report_shows_linear_blending_collapse_beside_the_implicit_model() {
         "{lbs} vs {implicit}"
     );
     assert_eq!(num(&row("dqs", 0.0), "near_joint_volume_change_percent"), 0.0);
+    // One close-up per angle: LBS | DQS | implicit, each showing the body, and not all alike.
+    let img = image::open(dir.join("thumbs/leftLowerArm-150.png")).expect("thumbnail").to_rgba8();
+    assert_eq!(img.dimensions(), (3 * 192, 144));
+    let img = &img;
+    let panel = |k: u32| -> Vec<u8> {
+        (0..144u32).flat_map(|y| (0..192u32).flat_map(move |x| img.get_pixel(k * 192 + x, y).0)).collect()
+    };
+    let (l, i) = (panel(0), panel(2));
+    let background = image::Rgba([l[0], l[1], l[2], l[3]]);
+    let covered = l.chunks(4).filter(|p| *p != background.0).count();
+    assert!(covered > 192 * 144 / 10, "the close-up shows little of the body: {covered} pixels");
+    let differing = l.chunks(4).zip(i.chunks(4)).filter(|(a, b)| a != b).count();
+    assert!(differing > 100, "LBS and implicit close-ups are nearly identical ({differing} pixels differ)");
     let table = std::fs::read_to_string(&md).expect("markdown");
     assert_eq!(table.lines().count(), 2 + 2 * 3, "{table}");
 

@@ -7,7 +7,7 @@ use clap::Args;
 use glam::{DQuat, DVec3, Quat, Vec3};
 use std::path::{Path, PathBuf};
 use vistel::meeting::{add_participant, skinned_mesh};
-use vistel_avatar::{Body, BodyParams, Pose, PosedBody};
+use vistel_avatar::{Body, BodyParams, BvhClip, Pose, PosedBody, Retarget};
 use vistel_gpu::{AdapterPreference, GpuContext, Image, SceneRenderer, StereoMode};
 use vistel_humanoid::{Bone, Motion};
 use vistel_polygonize::{SkinnedMesh, TriangleMesh, bone_transforms, check, polygonize_body};
@@ -38,10 +38,29 @@ pub struct SkinReportArgs {
     /// Where to write the report as a Markdown table.
     #[arg(long)]
     pub markdown: Option<PathBuf>,
+    /// A BVH clip (CMU skeleton) to measure instead of the angle sweeps: every `--every`-th
+    /// frame, near each of `--joints`.
+    #[arg(long, conflicts_with = "angles")]
+    pub motion: Option<PathBuf>,
+    /// With `--motion`: measure every N-th frame.
+    #[arg(long, default_value_t = 10, requires = "motion")]
+    pub every: usize,
     /// A folder for PNG close-ups of the joint, LBS | DQS | implicit side by side, one per
     /// joint and angle (rendered headless; needs a Vulkan adapter, lavapipe will do).
     #[arg(long)]
     pub thumbnails: Option<PathBuf>,
+}
+
+/// One pose to measure, near some joints.
+struct Case {
+    pose: Pose,
+    bones: Vec<Bone>,
+    /// For the table: `150°` or `frame 40`.
+    label: String,
+    /// For thumbnail names.
+    file_label: String,
+    /// Fields added to each JSON row.
+    json: serde_json::Value,
 }
 
 /// Thumbnail size of one method, pixels.
@@ -286,12 +305,58 @@ pub fn run(args: &SkinReportArgs) -> Result<()> {
         None => None,
     };
 
+    let clip = match &args.motion {
+        Some(p) => {
+            if args.every == 0 {
+                bail!("--every 0: sample at least every frame (1)");
+            }
+            let clip = BvhClip::load(p)?;
+            if clip.frame_count() == 0 {
+                bail!("--motion {}: the clip has no frames", p.display());
+            }
+            Some((clip, args.every))
+        }
+        None => None,
+    };
     let body = if args.avatar == "procedural" {
         Body::procedural(BodyParams::default())?
     } else {
         let text = std::fs::read_to_string(&args.avatar).with_context(|| format!("reading {}", args.avatar))?;
         Body::from_toml(&args.avatar, &text, BodyParams::default())?
     };
+    let mut cases = Vec::new();
+    match &clip {
+        Some((clip, every)) => {
+            let rt = Retarget::cmu(clip, &body.params.bone_directions(), body.params.offsets()[0].y)?;
+            for frame in (0..clip.frame_count()).step_by(*every) {
+                let mut pose = rt.pose(clip, frame)?;
+                pose.root_position = Vec3::ZERO;
+                pose.root_rotation = Quat::IDENTITY;
+                cases.push(Case {
+                    bones: sweeps.iter().map(|(b, _)| *b).collect(),
+                    label: format!("frame {frame}"),
+                    file_label: format!("frame{frame}"),
+                    json: serde_json::json!({ "frame": frame }),
+                    pose,
+                });
+            }
+        }
+        None => {
+            for (bone, angles) in &sweeps {
+                for &angle in angles {
+                    let mut pose = Pose::rest(Vec3::ZERO);
+                    pose.set_motion(*bone, Motion::Flexion, angle)?;
+                    cases.push(Case {
+                        bones: vec![*bone],
+                        label: format!("{angle:.0}°"),
+                        file_label: format!("{angle:.0}"),
+                        json: serde_json::json!({ "motion": "flexion", "degrees": angle }),
+                        pose,
+                    });
+                }
+            }
+        }
+    }
     let skin = SkinnedMesh::new(&body, args.cell);
     let rest_mesh = TriangleMesh { positions: skin.positions.clone(), triangles: skin.triangles.clone() };
     let rest_pose = Pose::rest(Vec3::ZERO);
@@ -300,54 +365,60 @@ pub fn run(args: &SkinReportArgs) -> Result<()> {
 
     let mut rows = Vec::new();
     let mut md = String::from(
-        "| joint | angle | method | volume vs rest | near the joint: volume | area | self-overlap | largest crease | closed |\n|---|---:|---|---:|---:|---:|---:|---:|:---:|\n",
+        "| joint | pose | method | volume vs rest | near the joint: volume | area | self-overlap | largest crease | closed |\n|---|---:|---|---:|---:|---:|---:|---:|:---:|\n",
     );
-    for (bone, angles) in &sweeps {
-        let joint_rest =
-            rest_joints.get(bone.index()).map(|a| Vec3::from(a.translation).as_dvec3()).unwrap_or_default();
-        let rest_skin = measure(&rest_mesh, joint_rest, args.radius);
-        let rest_imp = measure(&rest_implicit, joint_rest, args.radius);
-        for &angle in angles {
-            let mut pose = Pose::rest(Vec3::ZERO);
-            pose.set_motion(*bone, Motion::Flexion, angle)?;
-            let t = bone_transforms(&body, &pose);
+    for case in &cases {
+        let t = bone_transforms(&body, &case.pose);
+        let positions = |p: Vec<DVec3>| TriangleMesh { positions: p, triangles: skin.triangles.clone() };
+        let meshes = [
+            ("lbs", positions(skin.skin(&t).0)),
+            ("dqs", positions(skin.skin_dual_quaternion(&t).0)),
+            ("implicit", implicit_mesh(&body, &case.pose, args.cell)?),
+        ];
+        for bone in &case.bones {
+            let joint_rest =
+                rest_joints.get(bone.index()).map(|a| Vec3::from(a.translation).as_dvec3()).unwrap_or_default();
             let (q, d) = t.get(bone.index()).copied().unwrap_or((DQuat::IDENTITY, DVec3::ZERO));
             let joint = q * joint_rest + d;
-            let positions = |p: Vec<DVec3>| TriangleMesh { positions: p, triangles: skin.triangles.clone() };
-            let methods = [
-                ("lbs", measure(&positions(skin.skin(&t).0), joint, args.radius), &rest_skin),
-                ("dqs", measure(&positions(skin.skin_dual_quaternion(&t).0), joint, args.radius), &rest_skin),
-                ("implicit", measure(&implicit_mesh(&body, &pose, args.cell)?, joint, args.radius), &rest_imp),
-            ];
             if let (Some(ctx), Some(dir)) = (&gpu, &args.thumbnails) {
                 let images = ["lbs", "dqs", "implicit"]
                     .iter()
-                    .map(|m| thumbnail(ctx, &body, &skin, &pose, *bone, joint.as_vec3(), m))
+                    .map(|m| thumbnail(ctx, &body, &skin, &case.pose, *bone, joint.as_vec3(), m))
                     .collect::<Result<Vec<_>>>()?;
-                crate::render::save(&side_by_side(&images), &dir.join(format!("{}-{angle:.0}.png", bone.name())))?;
+                let name = format!("{}-{}.png", bone.name(), case.file_label);
+                crate::render::save(&side_by_side(&images), &dir.join(name))?;
             }
-            for (method, m, rest) in methods {
+            let rest_skin = measure(&rest_mesh, joint_rest, args.radius);
+            let rest_imp = measure(&rest_implicit, joint_rest, args.radius);
+            for (method, mesh) in &meshes {
+                let rest = if *method == "implicit" { &rest_imp } else { &rest_skin };
+                let m = measure(mesh, joint, args.radius);
                 let vol = 100.0 * (m.volume / rest.volume - 1.0);
                 let area = 100.0 * (m.near_area / rest.near_area.max(1e-12) - 1.0);
                 let near = 100.0 * (m.near_volume / rest.near_volume.max(1e-12) - 1.0);
                 let overlap = m.overlap_volume * 1e6;
                 md.push_str(&format!(
-                    "| {} | {angle:.0}° | {method} | {vol:+.3}% | {near:+.2}% | {area:+.2}% | {overlap:.1} cm³ | {:.0}° | {} |\n",
+                    "| {} | {} | {method} | {vol:+.3}% | {near:+.2}% | {area:+.2}% | {overlap:.1} cm³ | {:.0}° | {} |\n",
                     bone.name(),
+                    case.label,
                     m.crease_degrees,
                     if m.closed { "yes" } else { "no" }
                 ));
-                rows.push(serde_json::json!({
-                    "joint": bone.name(), "motion": "flexion", "degrees": angle, "method": method,
+                let mut row = serde_json::json!({
+                    "joint": bone.name(), "method": method,
                     "volume_m3": m.volume, "volume_change_percent": vol,
                     "near_joint_area_m2": m.near_area, "near_joint_area_change_percent": area,
                     "near_joint_volume_m3": m.near_volume, "near_joint_volume_change_percent": near,
                     "self_overlap_m3": m.overlap_volume, "largest_crease_degrees": m.crease_degrees,
                     "closed_manifold": m.closed,
-                }));
+                });
+                if let (Some(obj), serde_json::Value::Object(extra)) = (row.as_object_mut(), &case.json) {
+                    obj.extend(extra.clone());
+                }
+                rows.push(row);
             }
         }
-        tracing::info!("{}: {} angles measured", bone.name(), angles.len());
+        tracing::info!("{}: measured", case.label);
     }
     let report = serde_json::json!({
         "avatar": args.avatar, "cell_m": args.cell, "radius_m": args.radius,

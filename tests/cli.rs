@@ -273,3 +273,29 @@ fn skin_report_shows_linear_blending_collapse_beside_the_implicit_model() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn skin_report_over_a_motion_clip() {
+    const CMU: &str = "/usr/share/assimp/models/BVH/01_01.bvh";
+    assert!(std::path::Path::new(CMU).exists(), "{CMU} is missing: install assimp-testmodels (scripts/ensure-deps.sh)");
+    let json = std::env::temp_dir().join(format!("vistel-skin-motion-{}.json", std::process::id()));
+    let json_s = json.to_str().expect("utf-8");
+    let out =
+        vistel(&["skin-report", "--motion", CMU, "--every", "1000", "--joints", "leftLowerArm", "--json", json_s]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).expect("json")).expect("parses");
+    let rows = report["rows"].as_array().expect("rows");
+    let frames: std::collections::BTreeSet<u64> = rows.iter().filter_map(|r| r["frame"].as_u64()).collect();
+    assert_eq!(frames.into_iter().collect::<Vec<_>>(), vec![0, 1000, 2000]);
+    assert_eq!(rows.len(), 3 * 3);
+    for r in rows.iter().filter(|r| r["method"] == "implicit") {
+        assert_eq!(r["self_overlap_m3"].as_f64(), Some(0.0), "{r}");
+        assert!(r["volume_change_percent"].as_f64().expect("volume").abs() < 3.0, "{r}");
+    }
+    let out = vistel(&["skin-report", "--motion", CMU, "--every", "0", "--json", json_s]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--every 0"));
+    let out = vistel(&["skin-report", "--motion", "/nonexistent.bvh", "--json", json_s]);
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("/nonexistent.bvh"));
+    let _ = std::fs::remove_file(&json);
+}

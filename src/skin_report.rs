@@ -156,13 +156,25 @@ struct Measure {
     closed: bool,
 }
 
-/// The largest angle between the normals of edge-adjacent triangles among `near`.
+/// Area over squared longest edge below which a triangle counts as a sliver (an equilateral
+/// triangle has 0.43; a right isosceles one 0.25).
+const SLIVER: f64 = 0.05;
+
+/// The largest angle between the normals of edge-adjacent triangles among `near`, slivers
+/// left out.
 fn largest_crease(mesh: &TriangleMesh, near: &[usize]) -> f64 {
     let mut edges: std::collections::HashMap<(u32, u32), Vec<DVec3>> = std::collections::HashMap::new();
     for &i in near {
         let Some(t) = mesh.triangles.get(i) else { continue };
         let [a, b, c] = t.map(|v| mesh.positions.get(v as usize).copied().unwrap_or_default());
-        let Some(n) = (b - a).cross(c - a).try_normalize() else { continue };
+        let cross = (b - a).cross(c - a);
+        // Slivers (the thin triangles marching tetrahedra leaves where the surface grazes a
+        // cell corner) have arbitrary normals: they would report creases the surface lacks.
+        let longest = (b - a).length_squared().max((c - b).length_squared()).max((a - c).length_squared());
+        if 0.5 * cross.length() < SLIVER * longest {
+            continue;
+        }
+        let Some(n) = cross.try_normalize() else { continue };
         for k in 0..3 {
             let (p, q) = (t[k], t[(k + 1) % 3]);
             edges.entry((p.min(q), p.max(q))).or_default().push(n);

@@ -31,6 +31,16 @@ enum AvatarCommand {
     },
 }
 
+/// The avatar named by an `--avatar` flag: `procedural`, or a body description file (TOML).
+pub fn load_body(avatar: &str) -> Result<Body> {
+    if avatar == "procedural" {
+        return Ok(Body::procedural(BodyParams::default())?);
+    }
+    let text = std::fs::read_to_string(avatar)
+        .map_err(|e| anyhow::anyhow!("reading {avatar}: {e} (use `procedural`, or a body TOML file)"))?;
+    Ok(Body::from_toml(avatar, &text, BodyParams::default())?)
+}
+
 /// Runs `vistel avatar …`.
 pub fn run(args: &AvatarArgs) -> Result<()> {
     let AvatarCommand::Inspect { avatar, json, cell } = &args.command;
@@ -38,13 +48,7 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
         bail!("--cell {cell} must be between 0.001 and 0.2 m");
     }
     let t = Instant::now();
-    let body = if avatar == "procedural" {
-        Body::procedural(BodyParams::default())?
-    } else {
-        let text = std::fs::read_to_string(avatar)
-            .map_err(|e| anyhow::anyhow!("reading {avatar}: {e} (use `procedural`, or a body TOML file)"))?;
-        Body::from_toml(avatar, &text, BodyParams::default())?
-    };
+    let body = load_body(avatar)?;
     let build_ms = t.elapsed().as_secs_f64() * 1e3;
     let t = Instant::now();
     let layout = Layout::new(&body, *cell);

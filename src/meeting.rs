@@ -4,7 +4,7 @@
 //! reference polygonizer (until the GPU polygonizer lands), each object a closed mesh.
 
 use anyhow::{Context, Result};
-use glam::{Quat, Vec3};
+use glam::{DVec3, DVec4, Quat, Vec3};
 use std::time::Instant;
 use vistel_avatar::gestures::WAVE_SECONDS;
 use vistel_avatar::{Body, Gestures, Pose, PosedBody};
@@ -54,12 +54,15 @@ pub fn seated_pose(body: &Body, seat: &Seat, k: usize, flex: &[(Bone, Motion, f3
 
 /// Converts a polygonized object into a render mesh.
 pub fn render_mesh(m: &ShadedMesh) -> Mesh {
-    let vertices = m
-        .mesh
-        .positions
+    render_vertices(&m.mesh.positions, &m.normals, &m.colors, &m.mesh.triangles)
+}
+
+/// A render mesh (f32, no texture coordinates) from per-vertex positions, normals, colours.
+fn render_vertices(positions: &[DVec3], normals: &[DVec3], colors: &[DVec4], triangles: &[[u32; 3]]) -> Mesh {
+    let vertices = positions
         .iter()
-        .zip(&m.normals)
-        .zip(&m.colors)
+        .zip(normals)
+        .zip(colors)
         .map(|((p, n), c)| Vertex {
             position: p.as_vec3().to_array(),
             normal: n.as_vec3().to_array(),
@@ -67,7 +70,7 @@ pub fn render_mesh(m: &ShadedMesh) -> Mesh {
             color: c.as_vec4().to_array(),
         })
         .collect();
-    Mesh { vertices, indices: m.mesh.triangles.iter().flatten().copied().collect() }
+    Mesh { vertices, indices: triangles.iter().flatten().copied().collect() }
 }
 
 /// Polygonizes a posed body and places its objects in `scene`.
@@ -102,18 +105,7 @@ pub struct Liveliness {
 pub fn skinned_mesh(body: &Body, skin: &vistel_polygonize::SkinnedMesh, pose: &Pose, dual: bool) -> Mesh {
     let t = vistel_polygonize::bone_transforms(body, pose);
     let (pos, nor) = if dual { skin.skin_dual_quaternion(&t) } else { skin.skin(&t) };
-    let vertices = pos
-        .iter()
-        .zip(&nor)
-        .zip(&skin.colors)
-        .map(|((p, n), c)| Vertex {
-            position: p.as_vec3().to_array(),
-            normal: n.as_vec3().to_array(),
-            uv: [0.0, 0.0],
-            color: c.as_vec4().to_array(),
-        })
-        .collect();
-    Mesh { vertices, indices: skin.triangles.iter().flatten().copied().collect() }
+    render_vertices(&pos, &nor, &skin.colors, &skin.triangles)
 }
 
 /// The upper body (spine, arms, head) of `clip_pose` on the seated `pose`.

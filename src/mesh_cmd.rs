@@ -5,7 +5,7 @@ use clap::{Args, ValueEnum};
 use glam::Vec3;
 use std::path::PathBuf;
 use std::time::Instant;
-use vistel_avatar::{Body, BodyParams, BvhClip, Pose, PosedBody, Retarget, parse_flex};
+use vistel_avatar::{BvhClip, Pose, PosedBody, Retarget, parse_flex};
 use vistel_polygonize::{Layout, ShadedMesh, check, polygonize_body, polygonize_regions};
 
 /// How the surface is polygonized.
@@ -150,12 +150,7 @@ pub fn run(args: &MeshArgs) -> Result<()> {
     if !matches!(ext.as_deref(), Some("obj" | "glb")) {
         bail!("--out {}: use a .obj or .glb file name", args.out.display());
     }
-    let body = if args.avatar == "procedural" {
-        Body::procedural(BodyParams::default())?
-    } else {
-        let text = std::fs::read_to_string(&args.avatar).with_context(|| format!("reading {}", args.avatar))?;
-        Body::from_toml(&args.avatar, &text, BodyParams::default())?
-    };
+    let body = crate::avatar_cmd::load_body(&args.avatar)?;
     let mut pose = match &args.motion {
         Some(p) => {
             let clip = BvhClip::load(p)?;

@@ -7,7 +7,7 @@ use clap::Args;
 use glam::{DQuat, DVec3, Quat, Vec3};
 use std::path::{Path, PathBuf};
 use vistel::meeting::{add_participant, skinned_mesh};
-use vistel_avatar::{Body, BodyParams, BvhClip, Pose, PosedBody, Retarget};
+use vistel_avatar::{Body, BvhClip, Pose, PosedBody, Retarget};
 use vistel_gpu::{AdapterPreference, GpuContext, Image, SceneRenderer, StereoMode};
 use vistel_humanoid::{Bone, Motion};
 use vistel_polygonize::{SkinnedMesh, TriangleMesh, bone_transforms, check, polygonize_body};
@@ -330,12 +330,7 @@ pub fn run(args: &SkinReportArgs) -> Result<()> {
         }
         None => None,
     };
-    let body = if args.avatar == "procedural" {
-        Body::procedural(BodyParams::default())?
-    } else {
-        let text = std::fs::read_to_string(&args.avatar).with_context(|| format!("reading {}", args.avatar))?;
-        Body::from_toml(&args.avatar, &text, BodyParams::default())?
-    };
+    let body = crate::avatar_cmd::load_body(&args.avatar)?;
     let mut cases = Vec::new();
     match &clip {
         Some((clip, every)) => {
@@ -379,6 +374,15 @@ pub fn run(args: &SkinReportArgs) -> Result<()> {
     let mut md = String::from(
         "| joint | pose | method | volume vs rest | near the joint: volume | area | self-overlap | largest crease | closed |\n|---|---:|---|---:|---:|---:|---:|---:|:---:|\n",
     );
+    // The rest-pose measurements near each joint, made once and shared by all its poses.
+    let mut rest = std::collections::HashMap::new();
+    for (bone, _) in &sweeps {
+        let joint = rest_joints.get(bone.index()).map(|a| Vec3::from(a.translation).as_dvec3()).unwrap_or_default();
+        rest.insert(
+            *bone,
+            (joint, measure(&rest_mesh, joint, args.radius), measure(&rest_implicit, joint, args.radius)),
+        );
+    }
     for case in &cases {
         let t = bone_transforms(&body, &case.pose);
         let positions = |p: Vec<DVec3>| TriangleMesh { positions: p, triangles: skin.triangles.clone() };
@@ -388,10 +392,9 @@ pub fn run(args: &SkinReportArgs) -> Result<()> {
             ("implicit", implicit_mesh(&body, &case.pose, args.cell)?),
         ];
         for bone in &case.bones {
-            let joint_rest =
-                rest_joints.get(bone.index()).map(|a| Vec3::from(a.translation).as_dvec3()).unwrap_or_default();
+            let Some((joint_rest, rest_skin, rest_imp)) = rest.get(bone) else { continue };
             let (q, d) = t.get(bone.index()).copied().unwrap_or((DQuat::IDENTITY, DVec3::ZERO));
-            let joint = q * joint_rest + d;
+            let joint = q * *joint_rest + d;
             if let (Some(ctx), Some(dir)) = (&gpu, &args.thumbnails) {
                 let images = ["lbs", "dqs", "implicit"]
                     .iter()
@@ -400,10 +403,8 @@ pub fn run(args: &SkinReportArgs) -> Result<()> {
                 let name = format!("{}-{}.png", bone.name(), case.file_label);
                 crate::render::save(&side_by_side(&images), &dir.join(name))?;
             }
-            let rest_skin = measure(&rest_mesh, joint_rest, args.radius);
-            let rest_imp = measure(&rest_implicit, joint_rest, args.radius);
             for (method, mesh) in &meshes {
-                let rest = if *method == "implicit" { &rest_imp } else { &rest_skin };
+                let rest = if *method == "implicit" { rest_imp } else { rest_skin };
                 let m = measure(mesh, joint, args.radius);
                 let vol = 100.0 * (m.volume / rest.volume - 1.0);
                 let area = 100.0 * (m.near_area / rest.near_area.max(1e-12) - 1.0);

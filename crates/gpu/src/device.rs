@@ -134,4 +134,44 @@ impl GpuContext {
         buffer.unmap();
         Ok(data)
     }
+
+    /// Runs a one-dimensional compute `pipeline` over `threads` invocations (workgroups of 64,
+    /// spilling into y past 65,535 groups; the shader folds `(x, y)` back into one index) with
+    /// `buffers` bound at 0, 1, … of group 0, then reads `output` (one of them) back.
+    pub fn dispatch_and_read(
+        &self,
+        pipeline: &wgpu::ComputePipeline,
+        label: &str,
+        buffers: &[&wgpu::Buffer],
+        threads: u32,
+        output: &wgpu::Buffer,
+    ) -> Result<Vec<u8>> {
+        let d = &self.device;
+        let readback = d.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size: output.size(),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let entries: Vec<wgpu::BindGroupEntry> = buffers
+            .iter()
+            .enumerate()
+            .map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() })
+            .collect();
+        let layout = pipeline.get_bind_group_layout(0);
+        let bind =
+            d.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(label), layout: &layout, entries: &entries });
+        let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes: None });
+            pass.set_pipeline(pipeline);
+            pass.set_bind_group(0, &bind, &[]);
+            let groups = threads.div_ceil(64);
+            let (x, y) = if groups <= 65_535 { (groups, 1) } else { (65_535, groups.div_ceil(65_535)) };
+            pass.dispatch_workgroups(x, y, 1);
+        }
+        enc.copy_buffer_to_buffer(output, 0, &readback, 0, output.size());
+        self.queue.submit([enc.finish()]);
+        self.read_buffer(&readback)
+    }
 }

@@ -100,35 +100,8 @@ impl SkinStage {
             usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::VERTEX,
             mapped_at_creation: false,
         });
-        let readback = d.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("skinned readback"),
-            size: out_bytes,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let layout = self.pipeline.get_bind_group_layout(0);
-        let bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("skin"),
-            layout: &layout,
-            entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: rest_buf.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: bone_buf.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 2, resource: out.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 3, resource: param_buf.as_entire_binding() },
-            ],
-        });
-        let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("skin") });
-        {
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes: None });
-            pass.set_pipeline(&self.pipeline);
-            pass.set_bind_group(0, &bind, &[]);
-            let groups = count.div_ceil(64);
-            let (x, y) = if groups <= 65_535 { (groups, 1) } else { (65_535, groups.div_ceil(65_535)) };
-            pass.dispatch_workgroups(x, y, 1);
-        }
-        enc.copy_buffer_to_buffer(&out, 0, &readback, 0, out_bytes);
-        ctx.queue.submit([enc.finish()]);
-        let data = ctx.read_buffer(&readback)?;
+        let data =
+            ctx.dispatch_and_read(&self.pipeline, "skin", &[&rest_buf, &bone_buf, &out, &param_buf], count, &out)?;
         Ok(bytemuck::cast_slice(&data).to_vec())
     }
 }

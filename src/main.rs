@@ -5,6 +5,7 @@
 //! (`demo` with a window, `join`, `server`, …) arrives with its issues.
 
 mod avatar_cmd;
+mod bench;
 mod demo;
 mod join;
 mod loadtest;
@@ -50,6 +51,10 @@ enum Command {
     /// Compare the implicit skin with linear-blend and dual-quaternion skinning of the same
     /// body over a sweep of joint angles: volume, area near the joint, closedness.
     SkinReport(skin_report::SkinReportArgs),
+    /// Time a headless meeting frame by frame — the implicit model, linear-blend skinning
+    /// and naive whole-body polygonization on the same frames — per stage, with ratios, as
+    /// JSON and a plot.
+    Bench(bench::BenchArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -67,6 +72,7 @@ fn main() -> std::process::ExitCode {
         Command::Join(args) => join::run(&args),
         Command::Mesh(args) => mesh_cmd::run(&args),
         Command::SkinReport(args) => skin_report::run(&args),
+        Command::Bench(args) => bench::run(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

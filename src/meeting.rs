@@ -57,8 +57,17 @@ pub fn render_mesh(m: &ShadedMesh) -> Mesh {
     render_vertices(&m.mesh.positions, &m.normals, &m.colors, &m.mesh.triangles)
 }
 
+/// All objects of a polygonized participant as one render mesh.
+pub fn participant_mesh(objects: &[ShadedMesh]) -> Mesh {
+    let mut out = Mesh::default();
+    for m in objects {
+        out.append(&render_mesh(m), glam::Mat4::IDENTITY);
+    }
+    out
+}
+
 /// A render mesh (f32, no texture coordinates) from per-vertex positions, normals, colours.
-fn render_vertices(positions: &[DVec3], normals: &[DVec3], colors: &[DVec4], triangles: &[[u32; 3]]) -> Mesh {
+pub fn render_vertices(positions: &[DVec3], normals: &[DVec3], colors: &[DVec4], triangles: &[[u32; 3]]) -> Mesh {
     let vertices = positions
         .iter()
         .zip(normals)

@@ -99,6 +99,19 @@ pub fn default_camera() -> CameraPose {
     CameraPose::look_at(Vec3::new(0.0, 1.45, 2.4), Vec3::new(0.0, 0.72, -0.4))
 }
 
+/// The stereo rig `vistel render` uses by default for eye images of `w × h`: the overview
+/// camera, 63 mm between the eyes, off-axis through a 70-inch screen viewed from 1.3 m.
+pub fn default_rig(w: u32, h: u32) -> StereoRig {
+    let screen = PhysicalScreen::with_aspect(PhysicalScreen::VISTEL_70_INCH.width, w as f32 / h.max(1) as f32, 1.3);
+    StereoRig {
+        pose: default_camera(),
+        ipd: 0.063,
+        projection: StereoProjection::OffAxis(screen),
+        near: 0.05,
+        far: 40.0,
+    }
+}
+
 /// Builds the stereo rig from the options, checking them.
 pub fn rig(args: &RenderArgs) -> Result<StereoRig> {
     let (w, h) = args.size;

@@ -299,3 +299,97 @@ fn skin_report_over_a_motion_clip() {
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("/nonexistent.bvh"));
     let _ = std::fs::remove_file(&json);
 }
+
+#[test]
+fn bench_times_the_model_and_its_baselines_on_the_same_frames() {
+    const CMU: &str = "/usr/share/assimp/models/BVH/01_01.bvh";
+    assert!(std::path::Path::new(CMU).exists(), "{CMU} is missing: install assimp-testmodels (scripts/ensure-deps.sh)");
+    let dir = std::env::temp_dir().join(format!("vistel-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let (json, plot) = (dir.join("bench.json"), dir.join("bench.png"));
+    let (json_s, plot_s) = (json.to_str().expect("utf-8"), plot.to_str().expect("utf-8"));
+    let out = vistel(&[
+        "bench",
+        "--participants",
+        "1,2",
+        "--frames",
+        "2",
+        "--warmup",
+        "1",
+        "--size",
+        "64x36",
+        "--cell",
+        "0.04",
+        "--json",
+        json_s,
+        "--plot",
+        plot_s,
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).expect("json")).expect("parses");
+    assert!(r["adapter"].as_str().is_some_and(|a| !a.is_empty()));
+    assert_eq!(r["motion"], CMU);
+    assert_eq!(r["stereo"], "sbs");
+    let runs = r["runs"].as_array().expect("runs");
+    assert_eq!(runs.iter().map(|x| x["participants"].as_u64()).collect::<Vec<_>>(), vec![Some(1), Some(2)]);
+    for run in runs {
+        let n = run["participants"].as_f64().expect("n");
+        for method in ["implicit", "lbs", "naive"] {
+            let m = &run["methods"][method];
+            let f = &m["frame_ms"];
+            let q = |k: &str| f[k].as_f64().unwrap_or_else(|| panic!("{method} {k}: {m}"));
+            assert!(0.0 < q("p50") && q("p50") <= q("p95") && q("p95") <= q("p99"), "{method}: {f}");
+            assert_eq!(m["frames_ms"].as_array().map(Vec::len), Some(2), "{method}: two measured frames");
+            // The stages add up to no more than the frame.
+            let stages: f64 = ["pose", "field", "surface", "upload", "render", "compose", "readback"]
+                .iter()
+                .map(|s| m["stages_ms"][s]["mean"].as_f64().unwrap_or_else(|| panic!("{method} {s}")))
+                .sum();
+            assert!(stages <= q("mean") * 1.01 + 0.1, "{method}: stages {stages} vs frame {}", q("mean"));
+            assert!(m["stages_ms"]["render"]["p50"].as_f64() > Some(0.0));
+            let tris = m["triangles"].as_f64().expect("triangles");
+            assert!(tris > 2000.0 * n, "{method}: {tris} triangles for {n}");
+        }
+        let attempts = run["methods"]["implicit"]["attempts"].as_f64().expect("attempts");
+        assert!((1.0..=4.0).contains(&attempts), "{attempts} attempts per participant");
+        // Skinning evaluates no field; the polygonizers do.
+        assert_eq!(run["methods"]["lbs"]["stages_ms"]["field"]["p50"].as_f64(), Some(0.0));
+        for method in ["implicit", "naive"] {
+            assert!(run["methods"][method]["stages_ms"]["field"]["p50"].as_f64() > Some(0.0));
+            assert!(run["methods"][method]["cells"].as_f64() > Some(0.0));
+        }
+        for k in
+            ["implicit_over_lbs_frame_p50", "naive_over_implicit_frame_p50", "naive_over_implicit_polygonization_p50"]
+        {
+            assert!(run["ratios"][k].as_f64().is_some_and(|v| v > 0.0), "{k}: {}", run["ratios"]);
+        }
+    }
+    let png = image::open(&plot).expect("the plot is a PNG").to_rgb8();
+    assert_eq!(png.dimensions(), (2 * 520, 360), "one panel per participant count");
+    // Drawn: the three methods' colours appear.
+    for c in [[200u8, 60, 40], [40, 110, 200], [120, 120, 120]] {
+        assert!(png.pixels().any(|p| p.0 == c), "no line of colour {c:?}");
+    }
+    // Bad input: a clear error before any work.
+    let nowhere = "/nonexistent/dir/bench.json";
+    for (args, says) in [
+        (&["bench", "--frames", "0", "--json", json_s][..], "--frames 0"),
+        (&["bench", "--participants", "0", "--json", json_s][..], "1 to 16"),
+        (&["bench", "--participants", "4,17", "--json", json_s][..], "--participants 17"),
+        (&["bench", "--participants", "x", "--json", json_s][..], "invalid"),
+        (&["bench", "--cell", "0", "--json", json_s][..], "--cell"),
+        (&["bench", "--json", nowhere][..], nowhere),
+        (&["bench", "--json", json_s, "--plot", "/nonexistent/plot.png"][..], "/nonexistent/plot.png"),
+        (&["bench", "--json", json_s, "--motion", "/nonexistent.bvh"][..], "/nonexistent.bvh"),
+        (&["bench", "--json", json_s, "--stereo", "holo"][..], "holo"),
+        (&["bench", "--json", json_s, "--adapter", "tpu"][..], "tpu"),
+        (&["bench", "--size", "0x3", "--json", json_s][..], "between 1x1"),
+    ] {
+        let out = vistel(args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} should fail");
+        assert!(err.contains(says), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

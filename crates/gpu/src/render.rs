@@ -7,7 +7,7 @@ use bytemuck::{Pod, Zeroable};
 use glam::{Mat4, Vec3};
 use std::str::FromStr;
 use std::time::Instant;
-use vistel_scene::{CameraPose, Eye, EyeView, Scene, StereoRig, orthographic};
+use vistel_scene::{CameraPose, Eye, EyeView, Mesh, Scene, StereoRig, orthographic};
 use wgpu::util::DeviceExt;
 
 /// Colour format of eye and output images.
@@ -169,6 +169,26 @@ struct GpuMesh {
     vertices: wgpu::Buffer,
     indices: wgpu::Buffer,
     count: u32,
+}
+
+impl GpuMesh {
+    /// New buffers holding `m` (rewritable, see [`SceneRenderer::set_mesh`]).
+    fn upload(d: &wgpu::Device, m: &Mesh) -> GpuMesh {
+        let usage = wgpu::BufferUsages::COPY_DST;
+        GpuMesh {
+            vertices: d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("vertices"),
+                contents: if m.vertices.is_empty() { &[0u8; 48] } else { bytemuck::cast_slice(&m.vertices) },
+                usage: wgpu::BufferUsages::VERTEX | usage,
+            }),
+            indices: d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("indices"),
+                contents: if m.indices.is_empty() { &[0u8; 4] } else { bytemuck::cast_slice(&m.indices) },
+                usage: wgpu::BufferUsages::INDEX | usage,
+            }),
+            count: m.indices.len() as u32,
+        }
+    }
 }
 
 struct EyeTargets {
@@ -406,23 +426,7 @@ impl SceneRenderer {
         });
 
         // Geometry.
-        let meshes = scene
-            .meshes
-            .iter()
-            .map(|m| GpuMesh {
-                vertices: d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                    label: Some("vertices"),
-                    contents: if m.vertices.is_empty() { &[0u8; 48] } else { bytemuck::cast_slice(&m.vertices) },
-                    usage: wgpu::BufferUsages::VERTEX,
-                }),
-                indices: d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                    label: Some("indices"),
-                    contents: if m.indices.is_empty() { &[0u8; 4] } else { bytemuck::cast_slice(&m.indices) },
-                    usage: wgpu::BufferUsages::INDEX,
-                }),
-                count: m.indices.len() as u32,
-            })
-            .collect();
+        let meshes = scene.meshes.iter().map(|m| GpuMesh::upload(d, m)).collect();
         // Object uniforms at 256-byte strides.
         let mut object_bytes = vec![0u8; (scene.instances.len().max(1) as u64 * OBJECT_STRIDE) as usize];
         let mut draws = Vec::new();
@@ -564,6 +568,36 @@ impl SceneRenderer {
             targets: None,
             clear: wgpu::Color { r: 0.02, g: 0.02, b: 0.03, a: 1.0 },
         })
+    }
+
+    /// Replaces the geometry of mesh `index` of the scene (participants re-polygonized or
+    /// re-skinned each frame). Rewrites its buffers in place when they are big enough, else
+    /// makes bigger ones; the transfer happens with the next [`SceneRenderer::render`].
+    pub fn set_mesh(&mut self, ctx: &GpuContext, index: usize, mesh: &Mesh) -> Result<()> {
+        let count = self.meshes.len();
+        let Some(slot) = self.meshes.get_mut(index) else {
+            return Err(GpuError::InvalidInput(format!("mesh {index} does not exist (the scene has {count})")));
+        };
+        let n = mesh.vertices.len();
+        if let Some(bad) = mesh.indices.iter().find(|&&i| i as usize >= n) {
+            return Err(GpuError::InvalidInput(format!("mesh {index}: index {bad} refers past its {n} vertices")));
+        }
+        if !mesh.indices.len().is_multiple_of(3) || u32::try_from(mesh.indices.len()).is_err() {
+            return Err(GpuError::InvalidInput(format!(
+                "mesh {index}: {} indices are not a whole number of triangles",
+                mesh.indices.len()
+            )));
+        }
+        let vertex_bytes: &[u8] = bytemuck::cast_slice(&mesh.vertices);
+        let index_bytes: &[u8] = bytemuck::cast_slice(&mesh.indices);
+        if vertex_bytes.len() as u64 > slot.vertices.size() || index_bytes.len() as u64 > slot.indices.size() {
+            *slot = GpuMesh::upload(&ctx.device, mesh);
+        } else {
+            ctx.queue.write_buffer(&slot.vertices, 0, vertex_bytes);
+            ctx.queue.write_buffer(&slot.indices, 0, index_bytes);
+            slot.count = mesh.indices.len() as u32;
+        }
+        Ok(())
     }
 
     /// Sets the background colour (linear RGB) behind everything drawn.

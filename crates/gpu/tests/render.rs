@@ -187,3 +187,47 @@ fn frame_timings_come_from_the_gpu_where_it_can_tell() {
         assert!(t.gpu_render_ms.is_none());
     }
 }
+
+/// The room with one extra mesh on the table: `big` a tall ellipsoid, else a small box.
+fn room_with_prop(big: bool) -> vistel_scene::Scene {
+    use vistel_scene::{Material, MeshBuilder};
+    let mut scene = meeting_room(2);
+    let mut b = MeshBuilder::new();
+    if big {
+        b.ellipsoid(Vec3::new(0.0, 1.0, 0.0), Vec3::new(0.15, 0.3, 0.15), 24, 32, glam::Vec4::new(0.9, 0.2, 0.1, 1.0));
+    } else {
+        b.cuboid(Vec3::new(0.3, 0.8, 0.0), Vec3::splat(0.1), glam::Quat::IDENTITY, glam::Vec4::ONE);
+    }
+    let mesh = scene.add_mesh(b.finish());
+    let material = scene.add_material(Material::matte("prop", Vec3::ONE));
+    scene.place(mesh, material, glam::Mat4::IDENTITY);
+    scene
+}
+
+#[test]
+fn replacing_a_mesh_renders_like_a_scene_built_with_it() {
+    let ctx = context();
+    let (small, big) = (room_with_prop(false), room_with_prop(true));
+    let prop = small.meshes.len() - 1;
+    let mut r = SceneRenderer::new(&ctx, &small).expect("uploads");
+    let before = render(&ctx, &mut r, StereoMode::Mono);
+    // Grows the buffers (the ellipsoid has more vertices than the box) ...
+    r.set_mesh(&ctx, prop, &big.meshes[prop]).expect("replaces");
+    let grown = render(&ctx, &mut r, StereoMode::Mono);
+    let mut fresh = SceneRenderer::new(&ctx, &big).expect("uploads");
+    let expected = render(&ctx, &mut fresh, StereoMode::Mono);
+    assert_ne!(before[0].rgba, expected[0].rgba, "the two props must look different");
+    assert_eq!(grown[0].rgba, expected[0].rgba, "grown in place");
+    // ... and writes the smaller one into them in place.
+    r.set_mesh(&ctx, prop, &small.meshes[prop]).expect("replaces");
+    let shrunk = render(&ctx, &mut r, StereoMode::Mono);
+    assert_eq!(shrunk[0].rgba, before[0].rgba, "rewritten in place");
+    // Bad replacements are refused.
+    let mut broken = small.meshes[prop].clone();
+    broken.indices.push(broken.vertices.len() as u32);
+    assert!(r.set_mesh(&ctx, prop, &broken).is_err(), "index out of range");
+    broken.indices.pop();
+    broken.indices.pop();
+    assert!(r.set_mesh(&ctx, prop, &broken).is_err(), "not whole triangles");
+    assert!(r.set_mesh(&ctx, small.meshes.len(), &small.meshes[prop]).is_err(), "no such mesh");
+}

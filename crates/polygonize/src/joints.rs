@@ -24,10 +24,11 @@
 //! there may not match (reported in [`Polygonized::unmatched_loops`]).
 
 use crate::clip::{Side, clip, zip};
-use crate::tetra::{Grid, TriangleMesh, extract, sample};
+use crate::tetra::{Grid, TriangleMesh, extract, sample_where};
 use crate::{ShadedMesh, check};
 use glam::{DVec3, DVec4, Quat};
 use rayon::prelude::*;
+use std::time::{Duration, Instant};
 use vistel_avatar::{Body, Pose, PosedBody};
 use vistel_field::{Aabb, Primitive};
 use vistel_humanoid::{Bone, Motion};
@@ -266,21 +267,43 @@ pub struct Polygonized {
     pub cells: usize,
     /// Seams that could not be matched (should be empty).
     pub unmatched_loops: usize,
+    /// Attempts made: a failed one (a seam left open) is retried with the region boundaries
+    /// moved out by a fraction of a cell, up to four in all.
+    pub attempts: usize,
+    /// Wall time spent sampling the field on the region grids (all attempts).
+    pub field_time: Duration,
+    /// Wall time spent on everything else: moving and cutting the retained faces,
+    /// extracting, cutting and shading the region meshes, zippering (all attempts).
+    pub extract_time: Duration,
 }
 
 /// Polygonizes `body` in `pose` the paper's way, using `layout` (made for the same body)
 /// and regions gridded at `cell`.
 pub fn polygonize_regions(body: &Body, layout: &Layout, pose: &Pose, cell: f64) -> Polygonized {
     let Ok(posed) = PosedBody::new(body, pose) else { return Polygonized::default() };
+    polygonize_regions_posed(body, layout, &posed, cell)
+}
+
+/// [`polygonize_regions`] for a body already posed (`posed` made from `body`), so callers
+/// can time posing apart from polygonization.
+pub fn polygonize_regions_posed(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64) -> Polygonized {
+    let start = Instant::now();
+    let (mut field_time, mut total, mut attempts) = (Duration::ZERO, Duration::ZERO, 0);
     // A region boundary that happens to graze the surface can leave a seam that does not
     // close; moving every boundary out by a fraction of a cell removes the coincidence.
     let mut last = Polygonized::default();
     for extra in [0.0, 0.37, 0.71, 1.13] {
-        last = attempt(body, layout, &posed, cell, extra * cell);
+        last = attempt(body, layout, posed, cell, extra * cell);
+        attempts += 1;
+        field_time += last.field_time;
+        total = start.elapsed();
         if watertight(&last) {
             break;
         }
     }
+    last.attempts = attempts;
+    last.field_time = field_time;
+    last.extract_time = total.saturating_sub(field_time);
     last
 }
 
@@ -367,7 +390,12 @@ fn attempt(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64, extra: f6
             let inside = |p: DVec3| in_region(ri, p);
             let field = |p: DVec3| posed.field(oi, p).value;
             let grid = Grid::covering(bounds.min, bounds.max, cell);
-            let values = sample(&grid, &field);
+            let sampling = Instant::now();
+            // Only points whose cells can meet the region (within a cell diagonal of it).
+            let reach = cell * 1.75;
+            let near = |p: DVec3| region.iter().any(|&(c, r)| (p - c).length() < r + reach);
+            let values = sample_where(&grid, &field, &near);
+            result.field_time += sampling.elapsed();
             let mt = extract(&grid, &values, &field);
             if mt.triangles.is_empty() && !has_loops {
                 continue;

@@ -13,9 +13,9 @@ pub mod skin;
 pub mod tetra;
 
 pub use check::{MeshStats, check};
-pub use joints::{Layout, Polygonized, polygonize_regions};
+pub use joints::{Layout, Polygonized, polygonize_regions, polygonize_regions_posed};
 pub use skin::{SkinnedMesh, bone_transforms};
-pub use tetra::{Grid, TriangleMesh, extract, sample};
+pub use tetra::{Grid, TriangleMesh, extract, sample, sample_where};
 
 use glam::{DVec3, DVec4};
 use rayon::prelude::*;
@@ -68,4 +68,58 @@ pub fn polygonize_body(body: &PosedBody, cell: f64) -> Vec<ShadedMesh> {
             ShadedMesh { name: obj.name().to_string(), mesh, normals, colors, cells: grid.cell_count() }
         })
         .collect()
+}
+
+/// The naive baseline of the benchmarks: the whole body on one grid at `cell`, the field at
+/// each point the largest of the objects' fields there (objects culled by their bounds),
+/// with normals and colours from the object that wins.
+#[derive(Debug, Clone, Default)]
+pub struct OneGrid {
+    /// The surface of the whole body (objects that touch merge).
+    pub mesh: ShadedMesh,
+    /// Wall time of sampling the field on the grid.
+    pub field_time: std::time::Duration,
+    /// Wall time of extraction, refinement and shading.
+    pub extract_time: std::time::Duration,
+}
+
+/// Polygonizes all of `body` on one grid of `cell` (see [`OneGrid`]).
+pub fn polygonize_one_grid(body: &PosedBody, cell: f64) -> OneGrid {
+    let set = body.objects();
+    let objects = set.objects();
+    let bounds = objects.iter().fold(Aabb::EMPTY, |b, o| b.union(o.bounds()));
+    // The winning object at `p` and its value (−1 outside every object's bounds).
+    let best = |p: DVec3| {
+        (0..objects.len())
+            .filter(|&i| objects[i].bounds().contains(p))
+            .map(|i| (i, body.field(i, p).value))
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+    };
+    let field = |p: DVec3| best(p).map_or(-1.0, |(_, v)| v);
+    let start = std::time::Instant::now();
+    if bounds.is_empty() {
+        return OneGrid::default();
+    }
+    let grid = Grid::covering(bounds.min, bounds.max, cell);
+    let values = sample(&grid, &field);
+    let field_time = start.elapsed();
+    let mesh = extract(&grid, &values, &field);
+    let (normals, colors): (Vec<DVec3>, Vec<DVec4>) = mesh
+        .positions
+        .par_iter()
+        .map(|&p| match best(p) {
+            Some((i, _)) => {
+                let g = body.field(i, p).gradient;
+                let n = if g.length_squared() > 0.0 { -g.normalize() } else { DVec3::Y };
+                (n, body.attributes(i, p).color)
+            }
+            None => (DVec3::Y, DVec4::ONE),
+        })
+        .unzip();
+    let extract_time = start.elapsed().saturating_sub(field_time);
+    OneGrid {
+        mesh: ShadedMesh { name: "body".into(), mesh, normals, colors, cells: grid.cell_count() },
+        field_time,
+        extract_time,
+    }
 }

@@ -83,12 +83,28 @@ const TETS: [[usize; 4]; 6] = [[0, 1, 3, 7], [0, 1, 5, 7], [0, 2, 3, 7], [0, 2, 
 
 /// Samples `field` at every grid point (in parallel); inside where positive.
 pub fn sample(grid: &Grid, field: &(dyn Fn(DVec3) -> f64 + Sync)) -> Vec<f64> {
+    sample_where(grid, field, &|_| true)
+}
+
+/// Samples `field` at the grid points where `wanted` holds; the others are left NaN, and
+/// [`extract`] skips every cell with a NaN corner. To polygonize the part of the surface in
+/// a region exactly, want every point within a cell diagonal of it.
+pub fn sample_where(
+    grid: &Grid,
+    field: &(dyn Fn(DVec3) -> f64 + Sync),
+    wanted: &(dyn Fn(DVec3) -> bool + Sync),
+) -> Vec<f64> {
     let plane = grid.points[0] * grid.points[1];
     let mut values = vec![0.0; grid.point_count()];
     values.par_chunks_mut(plane).enumerate().for_each(|(k, slab)| {
         for j in 0..grid.points[1] {
             for i in 0..grid.points[0] {
-                let v = field(grid.position(i, j, k));
+                let p = grid.position(i, j, k);
+                if !wanted(p) {
+                    slab[j * grid.points[0] + i] = f64::NAN;
+                    continue;
+                }
+                let v = field(p);
                 // NaN counts as outside; exact zeros are nudged outside.
                 slab[j * grid.points[0] + i] = if v > 0.0 {
                     v
@@ -118,6 +134,9 @@ pub fn extract(grid: &Grid, values: &[f64], field: &(dyn Fn(DVec3) -> f64 + Sync
             for j in 0..ny - 1 {
                 for i in 0..nx - 1 {
                     let idx: [usize; 8] = CORNER.map(|c| grid.index(i + c[0], j + c[1], k + c[2]));
+                    if idx.iter().any(|&p| values[p].is_nan()) {
+                        continue;
+                    }
                     let inside = idx.map(|p| values[p] > 0.0);
                     if inside.iter().all(|&b| b) || inside.iter().all(|&b| !b) {
                         continue;

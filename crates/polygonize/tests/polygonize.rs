@@ -6,7 +6,7 @@ use std::sync::Arc;
 use vistel_avatar::{Body, BodyParams, Pose, PosedBody};
 use vistel_field::{Density, ImplicitObject, PointOffset, Polyblob, shapes};
 use vistel_humanoid::{Bone, Motion};
-use vistel_polygonize::{check, polygonize, polygonize_body};
+use vistel_polygonize::{Grid, check, extract, polygonize, polygonize_body, polygonize_one_grid, sample, sample_where};
 
 #[test]
 fn a_sphere_is_watertight_on_the_surface_with_the_right_volume() {
@@ -134,4 +134,61 @@ mod regions {
             }
         }
     }
+}
+
+#[test]
+fn masked_sampling_extracts_exactly_the_cells_it_was_asked_for() {
+    let o = ImplicitObject::new("ball", 0.5)
+        .expect("T")
+        .with(Arc::new(PointOffset::new(DVec3::ZERO, 1.0, Density::Wyvill, Default::default()).expect("valid")));
+    let field = |p: DVec3| o.value(p);
+    let b = o.bounds();
+    let cell = 0.04;
+    let grid = Grid::covering(b.min, b.max, cell);
+    let full = extract(&grid, &sample(&grid, &field), &field);
+    // A ball on the surface; points within a cell diagonal of it are sampled.
+    let (c, r) = (DVec3::new(Density::Wyvill.inverse(0.5), 0.0, 0.0), 0.15);
+    let values = sample_where(&grid, &field, &|p| (p - c).length() < r + 1.75 * cell);
+    let evaluated = values.iter().filter(|v| !v.is_nan()).count();
+    assert!(evaluated * 4 < values.len(), "most of the grid is skipped ({evaluated} of {})", values.len());
+    let part = extract(&grid, &values, &field);
+    assert!(!part.triangles.is_empty());
+    // Same vertices where both have them (bitwise: same edges, same refinement) ...
+    let key = |p: DVec3| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()];
+    let known: std::collections::HashSet<_> = full.positions.iter().map(|&p| key(p)).collect();
+    assert!(part.positions.iter().all(|&p| known.contains(&key(p))), "a vertex the full grid does not have");
+    // ... and every triangle of the full mesh inside the ball is in the part.
+    let tri = |m: &vistel_polygonize::TriangleMesh, t: &[u32; 3]| {
+        let mut k = t.map(|v| key(m.positions[v as usize]));
+        k.sort();
+        k
+    };
+    let have: std::collections::HashSet<_> = part.triangles.iter().map(|t| tri(&part, t)).collect();
+    let inside = full.triangles.iter().filter(|t| t.iter().all(|&v| (full.positions[v as usize] - c).length() < r));
+    let mut n = 0;
+    for t in inside {
+        assert!(have.contains(&tri(&full, t)), "a triangle inside the ball is missing");
+        n += 1;
+    }
+    assert!(n > 20, "the ball holds {n} triangles");
+}
+
+#[test]
+fn the_one_grid_baseline_is_closed_and_holds_the_whole_body() {
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let mut pose = Pose::rest(glam::Vec3::ZERO);
+    pose.set_motion(Bone::LeftLowerArm, Motion::Flexion, 60.0).expect("range");
+    let posed = PosedBody::new(&body, &pose).expect("poses");
+    let cell = 0.03;
+    let one = polygonize_one_grid(&posed, cell);
+    let s = check(&one.mesh.mesh);
+    assert!(s.is_watertight(), "{s:?}");
+    assert_eq!(one.mesh.normals.len(), one.mesh.mesh.positions.len());
+    assert_eq!(one.mesh.colors.len(), one.mesh.mesh.positions.len());
+    assert!(one.mesh.normals.iter().all(|n| (n.length() - 1.0).abs() < 1e-9));
+    // The objects do not overlap (contact keeps them apart), so the union holds the volume of
+    // all of them, polygonized one by one.
+    let separate: f64 = polygonize_body(&posed, cell).iter().map(|m| check(&m.mesh).volume).sum();
+    assert!((s.volume - separate).abs() / separate < 0.01, "one grid {} vs objects {separate}", s.volume);
+    assert!(one.field_time > std::time::Duration::ZERO && one.extract_time > std::time::Duration::ZERO);
 }

@@ -1,0 +1,405 @@
+//! `vistel bench`: frame timing of a headless meeting, the implicit model against its
+//! baselines on the same frames.
+//!
+//! Every frame, for each method in turn, the bots' poses are computed (the CMU clip's upper
+//! body on even seats, procedural gestures on all), the participants' skins are made, the
+//! meshes uploaded and the room rendered and composed in the stereo layout, then read back:
+//! - `implicit` — the paper's model: retained faces plus the polygonized interaction regions
+//!   ([`polygonize_regions_posed`]);
+//! - `lbs` — linear-blend skinning of the rest-pose mesh of the same body (the baseline the
+//!   frame-cost target is measured against);
+//! - `naive` — the whole body polygonized on one grid at the same cell size each frame (the
+//!   baseline of the "box polygonization ≥ 20× faster" target).
+//!
+//! Participants are processed one after another; each polygonization is parallel inside.
+
+mod plot;
+mod stats;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use serde_json::{Value, json};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use vistel::meeting::{self, PARTICIPANT_CELL};
+use vistel_avatar::{Body, BodyParams, BvhClip, Gestures, Pose, PosedBody, Retarget};
+use vistel_gpu::{AdapterPreference, GpuContext, SceneRenderer, StereoMode};
+use vistel_polygonize::{Layout, SkinnedMesh, bone_transforms, polygonize_one_grid, polygonize_regions_posed};
+use vistel_scene::{Material, Mesh, Scene, StereoRig, add_name_card, meeting_room};
+
+pub use stats::{MethodRun, STAGES};
+
+/// The CMU clip of Debian's `assimp-testmodels`.
+pub const CMU_CLIP: &str = "/usr/share/assimp/models/BVH/01_01.bvh";
+
+/// The methods compared, in the order they run each frame.
+pub const METHODS: [&str; 3] = ["implicit", "lbs", "naive"];
+
+/// Options of `vistel bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Participant counts to measure, comma-separated (1–16 each).
+    #[arg(long, value_delimiter = ',', default_value = "1,4,16")]
+    pub participants: Vec<usize>,
+    /// Output layout: mono, sbs, sbs-half, top-bottom, anaglyph, interleaved, separate.
+    #[arg(long, default_value = "sbs", value_parser = parse_mode)]
+    pub stereo: StereoMode,
+    /// Size of one eye's image, WxH.
+    #[arg(long, default_value = "640x360", value_parser = crate::parse_size)]
+    pub size: (u32, u32),
+    /// Frames measured per participant count (each frame runs every method).
+    #[arg(long, default_value_t = 30)]
+    pub frames: usize,
+    /// Frames run first and not measured.
+    #[arg(long, default_value_t = 3)]
+    pub warmup: usize,
+    /// Grid cell of the polygonizations (metres), the same for the model and the naive
+    /// baseline.
+    #[arg(long, default_value_t = PARTICIPANT_CELL)]
+    pub cell: f64,
+    /// Seconds of meeting time between frames (the bots move this much per frame).
+    #[arg(long, default_value_t = 1.0 / 30.0)]
+    pub step: f32,
+    /// The BVH clip the bots on even seats play (upper body), or `gestures` for procedural
+    /// gestures only.
+    #[arg(long, default_value = CMU_CLIP)]
+    pub motion: String,
+    /// Adapter: `cpu` (lavapipe, reproducible), `gpu` (a discrete GPU if any) or
+    /// `low-power`. `VISTEL_ADAPTER=<name>` picks one by name.
+    #[arg(long, default_value = "cpu", value_parser = parse_adapter)]
+    pub adapter: AdapterPreference,
+    /// Where to write the results (JSON).
+    #[arg(long)]
+    pub json: PathBuf,
+    /// A plot of the frame times (PNG).
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+}
+
+fn parse_mode(s: &str) -> Result<StereoMode, String> {
+    s.parse()
+}
+
+fn parse_adapter(s: &str) -> Result<AdapterPreference, String> {
+    match s {
+        "cpu" => Ok(AdapterPreference::Cpu),
+        "gpu" | "high-performance" => Ok(AdapterPreference::HighPerformance),
+        "low-power" => Ok(AdapterPreference::LowPower),
+        _ => Err(format!("`{s}` is not an adapter choice (cpu, gpu, low-power)")),
+    }
+}
+
+/// Checks the options and that the outputs can be written, before any work.
+fn check(args: &BenchArgs) -> Result<()> {
+    if args.participants.is_empty() {
+        bail!("--participants: give at least one count");
+    }
+    if let Some(&n) = args.participants.iter().find(|&&n| !(1..=16).contains(&n)) {
+        bail!("--participants {n}: the room seats 1 to 16");
+    }
+    if args.frames == 0 {
+        bail!("--frames 0: measure at least one frame");
+    }
+    if !(args.cell.is_finite() && (0.005..=0.1).contains(&args.cell)) {
+        bail!("--cell {}: use 0.005 to 0.1 m", args.cell);
+    }
+    if !(args.step.is_finite() && args.step >= 0.0 && args.step <= 10.0) {
+        bail!("--step {}: use 0 to 10 seconds", args.step);
+    }
+    writable(&args.json)?;
+    if let Some(p) = &args.plot {
+        writable(p)?;
+    }
+    Ok(())
+}
+
+/// Fails unless `path` can be created (it is created empty, and filled at the end).
+fn writable(path: &Path) -> Result<()> {
+    std::fs::File::create(path).with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}
+
+/// The bots: a seated pose per seat, gestures, and the clip for even seats.
+struct Bots<'a> {
+    base: Vec<Pose>,
+    gestures: Vec<Gestures>,
+    clip: Option<&'a (BvhClip, Retarget)>,
+}
+
+impl<'a> Bots<'a> {
+    fn new(body: &Body, scene: &Scene, clip: Option<&'a (BvhClip, Retarget)>) -> Result<Self> {
+        let seats = &scene.seats;
+        let base =
+            seats.iter().enumerate().map(|(k, s)| meeting::seated_pose(body, s, k, &[])).collect::<Result<Vec<_>>>()?;
+        let gestures = (0..seats.len())
+            .map(|k| {
+                let mut g = Gestures::new(k as u32 + 1);
+                if k % 2 == 1 {
+                    // Odd seats wave once, at staggered times.
+                    g.wave(0.4 * k as f32);
+                }
+                g
+            })
+            .collect();
+        Ok(Bots { base, gestures, clip })
+    }
+
+    /// Participant `k`'s pose at meeting time `t`.
+    fn pose(&self, k: usize, t: f32) -> Result<Pose> {
+        let mut pose = self.base[k];
+        if k.is_multiple_of(2)
+            && let Some((clip, rt)) = self.clip
+        {
+            let offset = 1.7 * k as f32;
+            let clip_pose = rt.pose_at_time(clip, (t + offset) % clip.duration().max(1e-3))?;
+            pose = meeting::with_upper_body(&pose, &clip_pose);
+        }
+        Ok(self.gestures[k].apply(&pose, t))
+    }
+}
+
+/// Everything a frame needs that is made once.
+struct Harness<'a> {
+    body: &'a Body,
+    layout: &'a Layout,
+    skin: &'a SkinnedMesh,
+    bots: Bots<'a>,
+    cell: f64,
+    /// Scene mesh index of each participant's skin.
+    slots: Vec<usize>,
+}
+
+/// Milliseconds since `t`.
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+impl Harness<'_> {
+    /// Participants' meshes by `method` at time `t`, with the frame's timings so far (pose,
+    /// field, surface, upload into `renderer`).
+    fn geometry(
+        &self,
+        method: &str,
+        t: f32,
+        ctx: &GpuContext,
+        renderer: &mut SceneRenderer,
+        run: &mut MethodRun,
+    ) -> Result<()> {
+        let [mut pose, mut field, mut surface, mut upload, mut triangles, mut cells] = [0.0; 6];
+        for (k, &slot) in self.slots.iter().enumerate() {
+            let start = Instant::now();
+            let p = self.bots.pose(k, t)?;
+            let mesh: Mesh = match method {
+                "lbs" => {
+                    let transforms = bone_transforms(self.body, &p);
+                    pose += ms(start);
+                    let s = Instant::now();
+                    let (positions, normals) = self.skin.skin(&transforms);
+                    surface += ms(s);
+                    let s = Instant::now();
+                    let m = meeting::render_vertices(&positions, &normals, &self.skin.colors, &self.skin.triangles);
+                    upload += ms(s);
+                    m
+                }
+                _ => {
+                    let posed = PosedBody::new(self.body, &p)?;
+                    pose += ms(start);
+                    let (objects, f, e) = if method == "naive" {
+                        let g = polygonize_one_grid(&posed, self.cell);
+                        (vec![g.mesh], g.field_time, g.extract_time)
+                    } else {
+                        let r = polygonize_regions_posed(self.body, self.layout, &posed, self.cell);
+                        run.unmatched_seams += r.unmatched_loops;
+                        run.attempts.push(r.attempts as f64);
+                        (r.meshes, r.field_time, r.extract_time)
+                    };
+                    field += f.as_secs_f64() * 1e3;
+                    surface += e.as_secs_f64() * 1e3;
+                    cells += objects.iter().map(|m| m.cells).max().unwrap_or(0) as f64;
+                    let s = Instant::now();
+                    let m = meeting::participant_mesh(&objects);
+                    upload += ms(s);
+                    m
+                }
+            };
+            let s = Instant::now();
+            triangles += mesh.triangle_count() as f64;
+            renderer.set_mesh(ctx, slot, &mesh)?;
+            upload += ms(s);
+        }
+        for (name, v) in [("pose", pose), ("field", field), ("surface", surface), ("upload", upload)] {
+            run.stages[STAGES.iter().position(|s| *s == name).unwrap_or(0)].push(v);
+        }
+        run.triangles.push(triangles);
+        run.cells.push(cells);
+        Ok(())
+    }
+}
+
+/// Results of one participant count.
+struct CountRun {
+    participants: usize,
+    methods: Vec<MethodRun>,
+}
+
+/// Loads the bots' clip, or none for `gestures`.
+fn load_clip(motion: &str, body: &Body) -> Result<Option<(BvhClip, Retarget)>> {
+    if motion == "gestures" {
+        return Ok(None);
+    }
+    let path = Path::new(motion);
+    if !path.exists() {
+        bail!(
+            "motion clip {motion} not found: install Debian's assimp-testmodels (scripts/ensure-deps.sh does), \
+             pass another BVH file with --motion, or --motion gestures"
+        );
+    }
+    let clip = BvhClip::load(path)?;
+    let rt = Retarget::cmu(&clip, &body.params.bone_directions(), body.params.offsets()[0].y)?;
+    Ok(Some((clip, rt)))
+}
+
+/// `vistel bench`.
+pub fn run(args: &BenchArgs) -> Result<()> {
+    check(args)?;
+    let body = Body::procedural(BodyParams::default())?;
+    let clip = load_clip(&args.motion, &body)?;
+    let ctx = GpuContext::headless(args.adapter)?;
+    let (w, h) = args.size;
+    let rig: StereoRig = crate::render::default_rig(w, h);
+    let layout_start = Instant::now();
+    let layout = Layout::new(&body, args.cell);
+    let skin = SkinnedMesh::new(&body, args.cell);
+    tracing::info!(
+        "avatar prepared in {:.2} s: {:.1}% of the skin retained, LBS mesh {} triangles",
+        layout_start.elapsed().as_secs_f64(),
+        100.0 * layout.retained_fraction(),
+        skin.triangles.len()
+    );
+    let per_count = (args.warmup + args.frames) as u64;
+    let bar = ProgressBar::new(per_count * args.participants.len() as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} frames, {elapsed} (eta {eta})")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    let mut runs = Vec::new();
+    for &n in &args.participants {
+        bar.set_prefix(format!("{n:>2} participant(s)"));
+        let mut scene = meeting_room(n);
+        let material = scene.add_material(Material { roughness: 0.7, ..Material::matte("avatar", glam::Vec3::ONE) });
+        let bots = Bots::new(&body, &scene, clip.as_ref())?;
+        let mut slots = Vec::new();
+        for (k, seat) in scene.seats.clone().iter().enumerate() {
+            let id = scene.add_mesh(Mesh::default());
+            scene.place(id, material, glam::Mat4::IDENTITY);
+            slots.push(id);
+            add_name_card(&mut scene, seat, meeting::NAMES[k % meeting::NAMES.len()]);
+        }
+        let mut renderer = SceneRenderer::new(&ctx, &scene)?;
+        let harness = Harness { body: &body, layout: &layout, skin: &skin, bots, cell: args.cell, slots };
+        let mut methods = vec![MethodRun::default(); METHODS.len()];
+        for f in 0..args.warmup + args.frames {
+            let t = f as f32 * args.step;
+            for (mi, method) in METHODS.iter().enumerate() {
+                let mut run = MethodRun::default();
+                let start = Instant::now();
+                harness.geometry(method, t, &ctx, &mut renderer, &mut run)?;
+                let (_, timings) = renderer.render(&ctx, &rig, args.stereo, w, h)?;
+                run.frame.push(ms(start));
+                for (name, v) in
+                    [("render", timings.render_ms), ("compose", timings.compose_ms), ("readback", timings.readback_ms)]
+                {
+                    run.stages[STAGES.iter().position(|s| *s == name).unwrap_or(0)].push(v);
+                }
+                if f >= args.warmup {
+                    merge(&mut methods[mi], run);
+                }
+            }
+            bar.inc(1);
+        }
+        summarize(n, &methods);
+        runs.push(CountRun { participants: n, methods });
+    }
+    bar.finish_and_clear();
+    let report = report(args, &ctx, clip.is_some(), &layout, &runs);
+    let text = serde_json::to_string_pretty(&report)?;
+    std::fs::write(&args.json, text + "\n").with_context(|| format!("writing {}", args.json.display()))?;
+    tracing::info!("wrote {}", args.json.display());
+    if let Some(p) = &args.plot {
+        plot::frame_times(p, &runs.iter().map(|r| (r.participants, &r.methods[..])).collect::<Vec<_>>())?;
+        tracing::info!("wrote {}", p.display());
+    }
+    Ok(())
+}
+
+/// Appends one frame's samples to the totals.
+fn merge(total: &mut MethodRun, frame: MethodRun) {
+    total.frame.0.extend(frame.frame.0);
+    for (a, b) in total.stages.iter_mut().zip(frame.stages) {
+        a.0.extend(b.0);
+    }
+    total.triangles.0.extend(frame.triangles.0);
+    total.cells.0.extend(frame.cells.0);
+    total.unmatched_seams += frame.unmatched_seams;
+    total.attempts.0.extend(frame.attempts.0);
+}
+
+/// One line per method on the log.
+fn summarize(n: usize, methods: &[MethodRun]) {
+    for (name, m) in METHODS.iter().zip(methods) {
+        tracing::info!(
+            "{n} participant(s), {name}: frame p50 {:.1} ms p95 {:.1} p99 {:.1}; geometry p50 {:.1} ms; {:.0} triangles{}",
+            m.frame.percentile(0.5),
+            m.frame.percentile(0.95),
+            m.frame.percentile(0.99),
+            m.geometry().percentile(0.5),
+            m.triangles.mean(),
+            if m.attempts.0.is_empty() {
+                String::new()
+            } else {
+                format!("; {:.2} attempts per participant, {} seams left open", m.attempts.mean(), m.unmatched_seams)
+            }
+        );
+    }
+}
+
+/// The JSON report.
+fn report(args: &BenchArgs, ctx: &GpuContext, clip: bool, layout: &Layout, runs: &[CountRun]) -> Value {
+    let runs: Vec<Value> = runs
+        .iter()
+        .map(|r| {
+            let [implicit, lbs, naive] = [0, 1, 2].map(|i| &r.methods[i]);
+            let p50 = |m: &MethodRun| m.frame.percentile(0.5);
+            let g50 = |m: &MethodRun| m.geometry().percentile(0.5);
+            json!({
+                "participants": r.participants,
+                "methods": METHODS.iter().zip(&r.methods).map(|(n, m)| (n.to_string(), m.to_json()))
+                    .collect::<serde_json::Map<_, _>>(),
+                "ratios": {
+                    "implicit_over_lbs_frame_p50": stats::ratio(p50(implicit), p50(lbs)),
+                    "naive_over_implicit_frame_p50": stats::ratio(p50(naive), p50(implicit)),
+                    "naive_over_implicit_polygonization_p50": stats::ratio(g50(naive), g50(implicit)),
+                },
+            })
+        })
+        .collect();
+    json!({
+        "command": std::env::args().collect::<Vec<_>>().join(" "),
+        "adapter": ctx.describe(),
+        "cpus": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+        "os": std::env::consts::OS,
+        "stereo": args.stereo.name(),
+        "eye_size": [args.size.0, args.size.1],
+        "frames": args.frames,
+        "warmup": args.warmup,
+        "step_s": args.step,
+        "cell_m": args.cell,
+        "motion": if clip { args.motion.as_str() } else { "gestures" },
+        "retained_fraction": stats::round(layout.retained_fraction()),
+        "stages": STAGES,
+        "methods": METHODS,
+        "runs": runs,
+    })
+}

@@ -1,6 +1,7 @@
 //! `vistel skin-report`: the implicit model against linear-blend and dual-quaternion skinning
-//! of the same body, joint by joint and angle by angle (volume, closedness, area near the
-//! joint, self-overlap, the sharpest crease), as JSON and a Markdown table.
+//! of the same body, and the paper's hybrid (FFD torso, joint-local right elbow, implicit left
+//! elbow), joint by joint and angle by angle (volume, closedness, area near the joint,
+//! self-overlap, penetration depth, the sharpest crease), as JSON and a Markdown table.
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -10,7 +11,7 @@ use vistel::meeting::{add_participant, skinned_mesh};
 use vistel_avatar::{Body, BvhClip, Pose, PosedBody, Retarget};
 use vistel_gpu::{AdapterPreference, GpuContext, Image, SceneRenderer, StereoMode};
 use vistel_humanoid::{Bone, Motion};
-use vistel_polygonize::{SkinnedMesh, TriangleMesh, bone_transforms, check, polygonize_body};
+use vistel_polygonize::{Hybrid, SkinnedMesh, TriangleMesh, bone_transforms, check, polygonize_body};
 use vistel_scene::{CameraPose, Lighting, Material, Scene, StereoProjection, StereoRig};
 
 /// Options of `vistel skin-report`.
@@ -45,7 +46,7 @@ pub struct SkinReportArgs {
     /// With `--motion`: measure every N-th frame.
     #[arg(long, default_value_t = 10, requires = "motion")]
     pub every: usize,
-    /// A folder for PNG close-ups of the joint, LBS | DQS | implicit side by side, one per
+    /// A folder for PNG close-ups of the joint, LBS | DQS | hybrid | implicit side by side, one per
     /// joint and angle (rendered headless; needs a Vulkan adapter, lavapipe will do).
     #[arg(long)]
     pub thumbnails: Option<PathBuf>,
@@ -66,11 +67,17 @@ struct Case {
 /// Thumbnail size of one method, pixels.
 const THUMB: (u32, u32) = (192, 144);
 
-/// Renders a close-up of `joint` on the body skinned by `method` (`lbs`, `dqs`, `implicit`).
+/// The methods compared, in table order.
+const METHODS: [&str; 4] = ["lbs", "dqs", "hybrid", "implicit"];
+
+/// Renders a close-up of `joint` on the body skinned by `method` (one of [`METHODS`]).
+#[allow(clippy::too_many_arguments)]
 fn thumbnail(
     ctx: &GpuContext,
     body: &Body,
     skin: &SkinnedMesh,
+    hybrid: &Hybrid,
+    cell: f64,
     pose: &Pose,
     bone: Bone,
     joint: Vec3,
@@ -80,6 +87,15 @@ fn thumbnail(
     let m = scene.add_material(Material { roughness: 0.7, ..Material::matte("avatar", Vec3::ONE) });
     if method == "implicit" {
         add_participant(&mut scene, &PosedBody::new(body, pose)?, m);
+    } else if method == "hybrid" {
+        let h = hybrid.mesh(body, skin, pose, cell);
+        let mesh = scene.add_mesh(vistel::meeting::render_vertices(
+            &h.mesh.positions,
+            &h.normals,
+            &h.colors,
+            &h.mesh.triangles,
+        ));
+        scene.place(mesh, m, glam::Mat4::IDENTITY);
     } else {
         let mesh = scene.add_mesh(skinned_mesh(body, skin, pose, method == "dqs"));
         scene.place(mesh, m, glam::Mat4::IDENTITY);
@@ -151,6 +167,9 @@ struct Measure {
     near_area: f64,
     near_volume: f64,
     overlap_volume: f64,
+    /// Interpenetration depth between body parts near the joint (metres): the thickness of
+    /// the thickest doubly covered part, see [`penetration_depth`].
+    penetration_depth: f64,
     /// Largest angle between the normals of two edge-adjacent triangles near the joint, degrees.
     crease_degrees: f64,
     closed: bool,
@@ -187,10 +206,67 @@ fn largest_crease(mesh: &TriangleMesh, near: &[usize]) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// Closest point to `p` on the triangle `abc` (Ericson, *Real-Time Collision Detection*, 5.1.5).
+fn closest_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> DVec3 {
+    let (ab, ac, ap) = (b - a, c - a, p - a);
+    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return a;
+    }
+    let bp = p - b;
+    let (d3, d4) = (ab.dot(bp), ac.dot(bp));
+    if d3 >= 0.0 && d4 <= d3 {
+        return b;
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        return a + ab * (d1 / (d1 - d3));
+    }
+    let cp = p - c;
+    let (d5, d6) = (ab.dot(cp), ac.dot(cp));
+    if d6 >= 0.0 && d5 <= d6 {
+        return c;
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        return a + ac * (d2 / (d2 - d6));
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && d4 - d3 >= 0.0 && d5 - d6 >= 0.0 {
+        return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
+    }
+    let denom = va + vb + vc;
+    if denom.abs() < 1e-300 {
+        return a;
+    }
+    a + ab * (vb / denom) + ac * (vc / denom)
+}
+
+/// How deep body parts pass into each other near the joint: the thickness of the thickest
+/// doubly covered part (winding number ≥ 2), estimated as twice the largest distance from a
+/// doubly covered grid point to the surface (the centre of an overlap lens is half its
+/// thickness from either sheet). 0 when no grid point is covered twice; the grid spacing
+/// bounds the resolution.
+fn penetration_depth(mesh: &TriangleMesh, near: &[usize], overlapping: &[DVec3]) -> f64 {
+    let tris: Vec<[DVec3; 3]> = near
+        .iter()
+        .filter_map(|&i| mesh.triangles.get(i))
+        .map(|t| t.map(|v| mesh.positions.get(v as usize).copied().unwrap_or_default()))
+        .collect();
+    let deepest = overlapping
+        .iter()
+        .map(|&p| {
+            tris.iter().map(|&[a, b, c]| closest_on_triangle(p, a, b, c).distance(p)).fold(f64::INFINITY, f64::min)
+        })
+        .filter(|d| d.is_finite())
+        .fold(0.0, f64::max);
+    2.0 * deepest
+}
+
 /// Winding numbers of `mesh` at the points of a grid of spacing `h` inside the ball
 /// (`centre`, `radius`): the signed count of surface crossings on a ray up +z. An outward
 /// closed surface gives 1 inside, 0 outside, and 2 where the surface passes through itself.
-fn winding_numbers(mesh: &TriangleMesh, centre: DVec3, radius: f64, h: f64) -> Vec<i32> {
+fn winding_numbers(mesh: &TriangleMesh, centre: DVec3, radius: f64, h: f64) -> Vec<(DVec3, i32)> {
     // Only triangles over the ball's xy square can cross such a ray; bucket them in xy.
     let n = (2.0 * radius / h).ceil() as usize;
     let lo = centre - DVec3::splat(radius);
@@ -238,7 +314,7 @@ fn winding_numbers(mesh: &TriangleMesh, centre: DVec3, radius: f64, h: f64) -> V
                         w += if nz > 0.0 { 1 } else { -1 };
                     }
                 }
-                out.push(w);
+                out.push((p, w));
             }
         }
     }
@@ -260,9 +336,26 @@ fn measure(mesh: &TriangleMesh, joint: DVec3, radius: f64) -> Measure {
     let h = radius / 12.0;
     let w = winding_numbers(mesh, joint, radius, h);
     let cube = h * h * h;
-    let near_volume = w.iter().filter(|w| **w >= 1).count() as f64 * cube;
-    let overlap_volume = w.iter().filter(|w| **w >= 2).count() as f64 * cube;
-    Measure { volume: s.volume, near_area, near_volume, overlap_volume, crease_degrees, closed: s.is_watertight() }
+    let near_volume = w.iter().filter(|(_, w)| *w >= 1).count() as f64 * cube;
+    let overlapping: Vec<DVec3> = w.iter().filter(|(_, w)| *w >= 2).map(|(p, _)| *p).collect();
+    let overlap_volume = overlapping.len() as f64 * cube;
+    // The surface nearest to a point inside the ball lies within twice the radius.
+    let around: Vec<usize> = (0..mesh.triangles.len())
+        .filter(|&i| {
+            let t = mesh.triangles[i].map(|v| mesh.positions.get(v as usize).copied().unwrap_or_default());
+            t.iter().any(|p| p.distance(joint) <= 2.0 * radius)
+        })
+        .collect();
+    let penetration_depth = penetration_depth(mesh, &around, &overlapping);
+    Measure {
+        volume: s.volume,
+        near_area,
+        near_volume,
+        overlap_volume,
+        penetration_depth,
+        crease_degrees,
+        closed: s.is_watertight(),
+    }
 }
 
 /// The implicit model's surface: every object polygonized on the grid, merged into one mesh.
@@ -365,6 +458,7 @@ pub fn run(args: &SkinReportArgs) -> Result<()> {
         }
     }
     let skin = SkinnedMesh::new(&body, args.cell);
+    let hybrid = Hybrid::new(&body, &skin);
     let rest_mesh = TriangleMesh { positions: skin.positions.clone(), triangles: skin.triangles.clone() };
     let rest_pose = Pose::rest(Vec3::ZERO);
     let rest_joints = body.skeleton.forward_kinematics(Vec3::ZERO, Quat::IDENTITY, &rest_pose.rotations);
@@ -372,7 +466,7 @@ pub fn run(args: &SkinReportArgs) -> Result<()> {
 
     let mut rows = Vec::new();
     let mut md = String::from(
-        "| joint | pose | method | volume vs rest | near the joint: volume | area | self-overlap | largest crease | closed |\n|---|---:|---|---:|---:|---:|---:|---:|:---:|\n",
+        "| joint | pose | method | volume vs rest | near the joint: volume | area | self-overlap | penetration | largest crease | closed |\n|---|---:|---|---:|---:|---:|---:|---:|---:|:---:|\n",
     );
     // The rest-pose measurements near each joint, made once and shared by all its poses.
     let mut rest = std::collections::HashMap::new();
@@ -389,6 +483,7 @@ pub fn run(args: &SkinReportArgs) -> Result<()> {
         let meshes = [
             ("lbs", positions(skin.skin(&t).0)),
             ("dqs", positions(skin.skin_dual_quaternion(&t).0)),
+            ("hybrid", hybrid.mesh(&body, &skin, &case.pose, args.cell).mesh),
             ("implicit", implicit_mesh(&body, &case.pose, args.cell)?),
         ];
         for bone in &case.bones {
@@ -396,9 +491,9 @@ pub fn run(args: &SkinReportArgs) -> Result<()> {
             let (q, d) = t.get(bone.index()).copied().unwrap_or((DQuat::IDENTITY, DVec3::ZERO));
             let joint = q * *joint_rest + d;
             if let (Some(ctx), Some(dir)) = (&gpu, &args.thumbnails) {
-                let images = ["lbs", "dqs", "implicit"]
+                let images = METHODS
                     .iter()
-                    .map(|m| thumbnail(ctx, &body, &skin, &case.pose, *bone, joint.as_vec3(), m))
+                    .map(|m| thumbnail(ctx, &body, &skin, &hybrid, args.cell, &case.pose, *bone, joint.as_vec3(), m))
                     .collect::<Result<Vec<_>>>()?;
                 let name = format!("{}-{}.png", bone.name(), case.file_label);
                 crate::render::save(&side_by_side(&images), &dir.join(name))?;
@@ -411,9 +506,10 @@ pub fn run(args: &SkinReportArgs) -> Result<()> {
                 let near = 100.0 * (m.near_volume / rest.near_volume.max(1e-12) - 1.0);
                 let overlap = m.overlap_volume * 1e6;
                 md.push_str(&format!(
-                    "| {} | {} | {method} | {vol:+.3}% | {near:+.2}% | {area:+.2}% | {overlap:.1} cm³ | {:.0}° | {} |\n",
+                    "| {} | {} | {method} | {vol:+.3}% | {near:+.2}% | {area:+.2}% | {overlap:.1} cm³ | {:.1} cm | {:.0}° | {} |\n",
                     bone.name(),
                     case.label,
+                    m.penetration_depth * 100.0,
                     m.crease_degrees,
                     if m.closed { "yes" } else { "no" }
                 ));
@@ -422,7 +518,8 @@ pub fn run(args: &SkinReportArgs) -> Result<()> {
                     "volume_m3": m.volume, "volume_change_percent": vol,
                     "near_joint_area_m2": m.near_area, "near_joint_area_change_percent": area,
                     "near_joint_volume_m3": m.near_volume, "near_joint_volume_change_percent": near,
-                    "self_overlap_m3": m.overlap_volume, "largest_crease_degrees": m.crease_degrees,
+                    "self_overlap_m3": m.overlap_volume, "penetration_depth_m": m.penetration_depth,
+                    "largest_crease_degrees": m.crease_degrees,
                     "closed_manifold": m.closed,
                 });
                 if let (Some(obj), serde_json::Value::Object(extra)) = (row.as_object_mut(), &case.json) {
@@ -435,7 +532,7 @@ pub fn run(args: &SkinReportArgs) -> Result<()> {
     }
     let report = serde_json::json!({
         "avatar": args.avatar, "cell_m": args.cell, "radius_m": args.radius,
-        "methods": ["lbs", "dqs", "implicit"], "rows": rows,
+        "methods": METHODS, "rows": rows,
     });
     std::fs::write(&args.json, serde_json::to_string_pretty(&report)?)
         .with_context(|| format!("writing {}", args.json.display()))?;
@@ -467,7 +564,7 @@ mod tests {
         let m = measure(&cube(), DVec3::ZERO, 0.5);
         assert!((m.volume - 8.0).abs() < 1e-12 && m.closed);
         assert!((m.near_volume / ball - 1.0).abs() < 0.03, "{} vs {ball}", m.near_volume);
-        assert_eq!(m.overlap_volume, 0.0);
+        assert_eq!((m.overlap_volume, m.penetration_depth), (0.0, 0.0));
         // The cube's edges are right angles; its face diagonals are flat.
         let all: Vec<usize> = (0..12).collect();
         assert!((super::largest_crease(&cube(), &all) - 90.0).abs() < 1e-9);
@@ -483,6 +580,29 @@ mod tests {
         let m = measure(&two, DVec3::new(0.5, 0.0, 0.0), 0.3);
         let small = 4.0 / 3.0 * std::f64::consts::PI * 0.3f64.powi(3);
         assert!((m.overlap_volume / small - 1.0).abs() < 0.04, "{} vs {small}", m.overlap_volume);
+        // The two cubes overlap in the slab 0 ≤ x ≤ 1: one unit deep.
+        assert!((m.penetration_depth - 1.0).abs() < 0.05, "depth {}", m.penetration_depth);
+        // Shifted by 1.8 they overlap 0.2 deep.
+        let mut thin = cube();
+        thin.positions.extend(cube().positions.iter().map(|p| *p + DVec3::new(1.8, 0.0, 0.0)));
+        thin.triangles.extend(cube().triangles.iter().map(|t| t.map(|v| v + 8)));
+        let m = measure(&thin, DVec3::new(0.9, 0.0, 0.0), 0.3);
+        assert!((m.penetration_depth - 0.2).abs() < 0.05, "depth {}", m.penetration_depth);
+    }
+
+    #[test]
+    fn closest_points_on_a_triangle_cover_every_region() {
+        use super::closest_on_triangle as c;
+        let (a, b, t) = (DVec3::ZERO, DVec3::X, DVec3::Y);
+        assert_eq!(c(DVec3::new(-1.0, -1.0, 0.0), a, b, t), a);
+        assert_eq!(c(DVec3::new(2.0, -0.5, 0.0), a, b, t), b);
+        assert_eq!(c(DVec3::new(-0.5, 2.0, 0.0), a, b, t), t);
+        assert!((c(DVec3::new(0.5, -1.0, 0.0), a, b, t) - DVec3::new(0.5, 0.0, 0.0)).length() < 1e-12);
+        assert!((c(DVec3::new(-1.0, 0.5, 0.0), a, b, t) - DVec3::new(0.0, 0.5, 0.0)).length() < 1e-12);
+        assert!((c(DVec3::new(1.0, 1.0, 0.0), a, b, t) - DVec3::new(0.5, 0.5, 0.0)).length() < 1e-12);
+        assert!((c(DVec3::new(0.2, 0.3, 5.0), a, b, t) - DVec3::new(0.2, 0.3, 0.0)).length() < 1e-12);
+        // A degenerate triangle does not divide by zero.
+        assert!(c(DVec3::ONE, a, a, a).is_finite());
     }
 
     #[test]

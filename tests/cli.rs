@@ -217,6 +217,7 @@ fn skin_report_shows_linear_blending_collapse_beside_the_implicit_model() {
     assert!(num(&implicit, "near_joint_volume_change_percent").abs() < 10.0, "{implicit}");
     assert!(num(&implicit, "volume_change_percent").abs() < 3.0, "{implicit}");
     assert_eq!(num(&implicit, "self_overlap_m3"), 0.0, "{implicit}");
+    assert_eq!(num(&implicit, "penetration_depth_m"), 0.0, "{implicit}");
     assert_eq!(implicit["closed_manifold"], true);
     // ... while linear blending collapses the elbow into itself.
     assert!(num(&lbs, "near_joint_volume_change_percent") < -15.0, "{lbs}");
@@ -226,27 +227,35 @@ fn skin_report_shows_linear_blending_collapse_beside_the_implicit_model() {
         "{lbs} vs {implicit}"
     );
     assert!(num(&lbs, "self_overlap_m3") > 1e-5, "{lbs}");
+    // The forearm sinks centimetres into the upper arm (at most the arm's thickness).
+    assert!((0.01..0.15).contains(&num(&lbs, "penetration_depth_m")), "{lbs}");
+    assert_eq!(num(&row("lbs", 0.0), "penetration_depth_m"), 0.0, "nothing overlaps at rest");
     // LBS folds the skin at the crease; the implicit surface stays smooth there.
     assert!(
         num(&lbs, "largest_crease_degrees") > 2.0 * num(&implicit, "largest_crease_degrees"),
         "{lbs} vs {implicit}"
     );
     assert_eq!(num(&row("dqs", 0.0), "near_joint_volume_change_percent"), 0.0);
-    // One close-up per angle: LBS | DQS | implicit, each showing the body, and not all alike.
+    // The hybrid's left elbow is the implicit model's: no collapse into itself there.
+    let hybrid = row("hybrid", 150.0);
+    assert!(num(&hybrid, "self_overlap_m3") < 0.5 * num(&lbs, "self_overlap_m3"), "{hybrid} vs {lbs}");
+    assert!(num(&hybrid, "near_joint_volume_change_percent") > num(&lbs, "near_joint_volume_change_percent"));
+    assert_eq!(hybrid["closed_manifold"], true);
+    // One close-up per angle: LBS | DQS | hybrid | implicit, each showing the body, not alike.
     let img = image::open(dir.join("thumbs/leftLowerArm-150.png")).expect("thumbnail").to_rgba8();
-    assert_eq!(img.dimensions(), (3 * 192, 144));
+    assert_eq!(img.dimensions(), (4 * 192, 144));
     let img = &img;
     let panel = |k: u32| -> Vec<u8> {
         (0..144u32).flat_map(|y| (0..192u32).flat_map(move |x| img.get_pixel(k * 192 + x, y).0)).collect()
     };
-    let (l, i) = (panel(0), panel(2));
+    let (l, i) = (panel(0), panel(3));
     let background = image::Rgba([l[0], l[1], l[2], l[3]]);
     let covered = l.chunks(4).filter(|p| *p != background.0).count();
     assert!(covered > 192 * 144 / 10, "the close-up shows little of the body: {covered} pixels");
     let differing = l.chunks(4).zip(i.chunks(4)).filter(|(a, b)| a != b).count();
     assert!(differing > 100, "LBS and implicit close-ups are nearly identical ({differing} pixels differ)");
     let table = std::fs::read_to_string(&md).expect("markdown");
-    assert_eq!(table.lines().count(), 2 + 2 * 3, "{table}");
+    assert_eq!(table.lines().count(), 2 + 2 * 4, "{table}");
 
     // Bad requests are refused before any work, with the reason.
     for (args, want) in [
@@ -288,7 +297,7 @@ fn skin_report_over_a_motion_clip() {
     let rows = report["rows"].as_array().expect("rows");
     let frames: std::collections::BTreeSet<u64> = rows.iter().filter_map(|r| r["frame"].as_u64()).collect();
     assert_eq!(frames.into_iter().collect::<Vec<_>>(), vec![0, 1000, 2000]);
-    assert_eq!(rows.len(), 3 * 3);
+    assert_eq!(rows.len(), 3 * 4);
     for r in rows.iter().filter(|r| r["method"] == "implicit") {
         assert_eq!(r["self_overlap_m3"].as_f64(), Some(0.0), "{r}");
         assert!(r["volume_change_percent"].as_f64().expect("volume").abs() < 3.0, "{r}");

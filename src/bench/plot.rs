@@ -32,9 +32,9 @@ pub fn frame_times(path: &Path, runs: &[(usize, &[MethodRun])]) -> Result<()> {
         let panels = root.split_evenly((1, runs.len().max(1)));
         for (area, (n, methods)) in panels.iter().zip(runs) {
             let frames = methods.iter().map(|m| m.frame.0.len()).max().unwrap_or(1).max(2);
-            let top = methods.iter().flat_map(|m| m.frame.0.iter().copied()).fold(1.0f64, f64::max) * 1.1;
+            let top = methods.iter().flat_map(|m| m.frame.0.iter().copied()).fold(1.0f64, f64::max) * 1.4; // headroom for the legend
             let mut chart = ChartBuilder::on(area)
-                .caption(format!("{n} participant(s)"), ("sans-serif", 20))
+                .caption(format!("{n} participant{}", if *n == 1 { "" } else { "s" }), ("sans-serif", 20))
                 .margin(10)
                 .x_label_area_size(35)
                 .y_label_area_size(55)

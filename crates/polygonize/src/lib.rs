@@ -8,11 +8,13 @@
 
 pub mod check;
 pub mod clip;
+pub mod hybrid;
 pub mod joints;
 pub mod skin;
 pub mod tetra;
 
 pub use check::{MeshStats, check};
+pub use hybrid::{Hybrid, HybridMesh, vertex_normals};
 pub use joints::{Layout, Polygonized, polygonize_regions, polygonize_regions_posed};
 pub use skin::{SkinnedMesh, bone_transforms};
 pub use tetra::{Grid, TriangleMesh, extract, sample, sample_where};

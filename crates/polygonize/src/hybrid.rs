@@ -24,8 +24,9 @@ use crate::clip::{Clipped, Origin, Side, clip, zip};
 use crate::skin::{SkinnedMesh, bone_transforms};
 use crate::tetra::{Grid, TriangleMesh, extract, sample_where};
 use glam::{DQuat, DVec3, DVec4, Quat, Vec3};
-use vistel_avatar::{Body, Pose, PosedBody};
-use vistel_field::Aabb;
+use std::sync::Arc;
+use vistel_avatar::{Body, Pose};
+use vistel_field::{Aabb, ImplicitObject, Primitive, Rigid};
 use vistel_humanoid::Bone;
 
 /// The spine chain the lattice follows, bottom to top.
@@ -182,7 +183,25 @@ impl Hybrid {
         let t = bone_transforms(body, pose);
         let (r, d) = t.get(Bone::LeftLowerArm.index()).copied().unwrap_or((DQuat::IDENTITY, DVec3::ZERO));
         let elbow = r * self.joints.get(Bone::LeftLowerArm.index()).copied().unwrap_or_default() + d;
-        let inside = |p: DVec3| p.distance(elbow) < IMPLICIT_RADIUS;
+        // The region: the ball, on the arm's side of the skeleton (nearer to the arm's bones
+        // than to any other), so torso skin the ball reaches stays the deformed skin's.
+        let posed_joint = |b: Bone| {
+            let (r, d) = t.get(b.index()).copied().unwrap_or((DQuat::IDENTITY, DVec3::ZERO));
+            r * self.joints.get(b.index()).copied().unwrap_or_default() + d
+        };
+        let bones: Vec<(DVec3, DVec3, bool)> = vistel_humanoid::ALL
+            .iter()
+            .filter_map(|&b| b.parent().map(|parent| (posed_joint(parent), posed_joint(b), arm_bone(b))))
+            .collect();
+        let arm_side = |p: DVec3| {
+            let (mut arm, mut other) = (f64::INFINITY, f64::INFINITY);
+            for &(a, b, is_arm) in &bones {
+                let d = distance_to_segment(p, a, b);
+                if is_arm { arm = arm.min(d) } else { other = other.min(d) }
+            }
+            arm < other
+        };
+        let inside = |p: DVec3| p.distance(elbow) < IMPLICIT_RADIUS && arm_side(p);
         let mut out = HybridMesh::default();
         // Outside the ball: the deformed skin, its normals and colours carried through the cut.
         let kept = clip(&deformed, &inside, false);
@@ -200,14 +219,14 @@ impl Hybrid {
         }
         out.mesh.triangles = kept.mesh.triangles.clone();
         let outer_loops = kept.loops.clone();
-        // Inside: the implicit model.
-        let (Some(object), Ok(posed)) = (self.left_arm_object, PosedBody::new(body, pose)) else {
+        // Inside: the implicit model of the arm (its segments moved with their bones, blended).
+        let Some(arm) = self.arm_object(body, &t) else {
             out.unmatched_loops = outer_loops.len();
             return out;
         };
         let ball = Aabb::new(elbow - DVec3::splat(IMPLICIT_RADIUS), elbow + DVec3::splat(IMPLICIT_RADIUS));
-        let bounds = ball.intersection(posed.objects().objects()[object].bounds());
-        let field = |p: DVec3| posed.field(object, p).value;
+        let bounds = ball.intersection(arm.bounds());
+        let field = |p: DVec3| arm.value(p);
         let mut piece = Clipped::default();
         if !bounds.is_empty() {
             let grid = Grid::covering(bounds.min, bounds.max, cell);
@@ -217,10 +236,10 @@ impl Hybrid {
         }
         let base = out.mesh.positions.len() as u32;
         for &p in &piece.mesh.positions {
-            let g = posed.field(object, p).gradient;
+            let g = arm.sample(p).gradient;
             out.mesh.positions.push(p);
             out.normals.push(if g.length_squared() > 0.0 { -g.normalize() } else { DVec3::Y });
-            out.colors.push(posed.attributes(object, p).color);
+            out.colors.push(arm.attributes(p).color);
         }
         out.mesh.triangles.extend(piece.mesh.triangles.iter().map(|t| t.map(|v| v + base)));
         // Zip each outer loop to the nearest inner loop (both lie on the ball's boundary).
@@ -237,12 +256,13 @@ impl Hybrid {
                 )
             })
             .collect();
+        let mut leftover = Vec::new();
         for lp in &outer_loops {
             let c = centroid(&out.mesh, lp);
             let Some(best) =
                 (0..inner.len()).min_by(|&a, &b| inner[a].0.distance(c).total_cmp(&inner[b].0.distance(c)))
             else {
-                out.unmatched_loops += 1;
+                leftover.push(lp.clone());
                 continue;
             };
             let (_, other) = inner.swap_remove(best);
@@ -254,9 +274,44 @@ impl Hybrid {
                 })
             }));
         }
-        out.unmatched_loops += inner.len();
+        // Seams without a partner stay open and are counted (where the arm hangs against the
+        // torso the arm's implicit surface and the skinned torso meet the region's boundary
+        // in different places).
+        out.unmatched_loops += leftover.len() + inner.len();
         out
     }
+}
+
+impl Hybrid {
+    /// The left arm's segments (upper arm, forearm, hand and fingers) as one implicit
+    /// object in the pose given by the skinning transforms `t`.
+    fn arm_object(&self, body: &Body, t: &[(DQuat, DVec3)]) -> Option<ImplicitObject> {
+        let object = body.objects.get(self.left_arm_object?)?;
+        let mut arm = ImplicitObject::new("left arm", body.threshold).ok()?;
+        for &s in &object.segments {
+            let seg = body.segments.get(s)?;
+            if matches!(seg.bone, Bone::LeftUpperArm) || arm_bone(seg.bone) {
+                let (r, d) = t.get(seg.bone.index()).copied().unwrap_or((DQuat::IDENTITY, DVec3::ZERO));
+                arm.push(Arc::new(Rigid::new(seg.primitive.clone() as Arc<dyn Primitive>, r, d)));
+            }
+        }
+        Some(arm)
+    }
+}
+
+/// Whether the bone from `b`'s parent joint to `b`'s joint is part of the left arm below the
+/// shoulder: the upper arm (ending at the elbow), the forearm, the hand's and fingers' bones.
+fn arm_bone(b: Bone) -> bool {
+    let name = b.name();
+    matches!(b, Bone::LeftLowerArm | Bone::LeftHand)
+        || (name.starts_with("left") && ["Thumb", "Index", "Middle", "Ring", "Little"].iter().any(|f| name.contains(f)))
+}
+
+/// Distance from `p` to the segment `[a, b]`.
+fn distance_to_segment(p: DVec3, a: DVec3, b: DVec3) -> f64 {
+    let ab = b - a;
+    let t = if ab.length_squared() > 0.0 { ((p - a).dot(ab) / ab.length_squared()).clamp(0.0, 1.0) } else { 0.0 };
+    p.distance(a + ab * t)
 }
 
 /// The hybrid's surface in one pose.

@@ -135,3 +135,25 @@ fn the_implicit_elbow_is_the_implicit_surface_zipped_into_the_skin() {
         assert!(h.mesh.positions.iter().any(|p| p.distance(right_hand) < 1e-12), "{deg}°: the far side is kept");
     }
 }
+
+#[test]
+fn open_seams_are_counted_not_hidden() {
+    let (body, skin, hybrid) = setup();
+    // The arm hanging by the torso, and lifted away from it.
+    for (abduction, flexion) in [(10.0, 90.0), (10.0, 30.0), (60.0, 120.0), (90.0, 45.0)] {
+        let mut pose = Pose::rest(Vec3::ZERO);
+        pose.set_motion(Bone::LeftUpperArm, Motion::Abduction, abduction).expect("range");
+        pose.set_motion(Bone::LeftLowerArm, Motion::Flexion, flexion).expect("range");
+        let h = hybrid.mesh(&body, &skin, &pose, CELL);
+        let s = check(&h.mesh);
+        assert_eq!(
+            h.unmatched_loops == 0,
+            s.boundary_edges == 0,
+            "abduction {abduction}°, flexion {flexion}°: {} open seams reported, {s:?}",
+            h.unmatched_loops
+        );
+        if h.unmatched_loops == 0 {
+            assert!(s.is_watertight(), "no seam reported open, yet {s:?}");
+        }
+    }
+}

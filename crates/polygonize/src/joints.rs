@@ -268,7 +268,8 @@ pub struct Polygonized {
     /// Seams that could not be matched (should be empty).
     pub unmatched_loops: usize,
     /// Attempts made: a failed one (a seam left open) is retried with the region boundaries
-    /// moved out by a fraction of a cell, up to four in all.
+    /// moved out by a fraction of a cell, up to four in all, while retrying can help; the
+    /// result is the attempt with the fewest open seams.
     pub attempts: usize,
     /// Wall time spent sampling the field on the region grids (all attempts).
     pub field_time: Duration,
@@ -290,17 +291,26 @@ pub fn polygonize_regions_posed(body: &Body, layout: &Layout, posed: &PosedBody,
     let start = Instant::now();
     let (mut field_time, mut total, mut attempts) = (Duration::ZERO, Duration::ZERO, 0);
     // A region boundary that happens to graze the surface can leave a seam that does not
-    // close; moving every boundary out by a fraction of a cell removes the coincidence.
-    let mut last = Polygonized::default();
+    // close; moving every boundary out by a fraction of a cell removes the coincidence. Such
+    // failures are one or two seams; many open seams that a retry does not reduce mean a pose
+    // beyond what the regions were sized for, and further retries would only repeat the work.
+    let mut best: Option<Polygonized> = None;
     for extra in [0.0, 0.37, 0.71, 1.13] {
-        last = attempt(body, layout, posed, cell, extra * cell);
+        let last = attempt(body, layout, posed, cell, extra * cell);
         attempts += 1;
         field_time += last.field_time;
         total = start.elapsed();
-        if watertight(&last) {
+        let closed = watertight(&last);
+        let before = best.as_ref().map_or(usize::MAX, |b| b.unmatched_loops);
+        let hopeless = last.unmatched_loops > GRAZING_SEAMS && last.unmatched_loops >= before;
+        if best.as_ref().is_none_or(|b| last.unmatched_loops <= b.unmatched_loops) {
+            best = Some(last);
+        }
+        if closed || hopeless {
             break;
         }
     }
+    let mut last = best.unwrap_or_default();
     last.attempts = attempts;
     last.field_time = field_time;
     last.extract_time = total.saturating_sub(field_time);
@@ -459,6 +469,10 @@ fn attempt(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64, extra: f6
     }
     result
 }
+
+/// Most open seams a grazing region boundary is expected to leave (see
+/// [`polygonize_regions_posed`]).
+const GRAZING_SEAMS: usize = 2;
 
 /// Most triangles a grazing sliver may have.
 const SLIVER_TRIANGLES: usize = 400;

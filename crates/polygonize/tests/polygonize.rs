@@ -92,6 +92,42 @@ mod regions {
     use vistel_polygonize::{Layout, polygonize_regions};
 
     #[test]
+    fn beyond_the_blend_range_the_polygonizer_gives_up_early_and_says_so() {
+        // Seated, elbows at 70° and knees at 85°: beyond the 45° the regions are sized for.
+        let body = Body::procedural(BodyParams::default()).expect("builds");
+        let cell = 0.02;
+        let layout = Layout::new(&body, cell);
+        let mut pose = Pose::rest(glam::Vec3::ZERO);
+        for (b, m, d) in [
+            (Bone::LeftUpperLeg, Motion::Flexion, 88.0),
+            (Bone::RightUpperLeg, Motion::Flexion, 88.0),
+            (Bone::LeftLowerLeg, Motion::Flexion, 85.0),
+            (Bone::RightLowerLeg, Motion::Flexion, 85.0),
+            (Bone::LeftUpperArm, Motion::Abduction, 12.0),
+            (Bone::LeftUpperArm, Motion::Flexion, 30.0),
+            (Bone::LeftLowerArm, Motion::Flexion, 70.0),
+        ] {
+            pose.set_motion(b, m, d).expect("range");
+        }
+        let r = polygonize_regions(&body, &layout, &pose, cell);
+        let closed = vistel_polygonize::joints::watertight(&r);
+        assert!((1..=4).contains(&r.attempts));
+        // Either the seams close, or the open ones are counted and the retries stop once they
+        // stop helping (not all four attempts on a pose no retry can fix).
+        if !closed {
+            let open_meshes = r.meshes.iter().filter(|m| !check(&m.mesh).is_watertight()).count();
+            assert!(r.unmatched_loops > 0 || open_meshes > 0);
+            assert!(
+                r.attempts < 4 || r.unmatched_loops <= 2,
+                "{} attempts, {} open seams",
+                r.attempts,
+                r.unmatched_loops
+            );
+        }
+        assert!(r.field_time > std::time::Duration::ZERO && r.extract_time > r.field_time);
+    }
+
+    #[test]
     fn region_polygonization_is_closed_and_manifold_within_the_blend_range() {
         let body = Body::procedural(BodyParams::default()).expect("builds");
         let t = Instant::now();

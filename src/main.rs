@@ -6,6 +6,7 @@
 
 mod avatar_cmd;
 mod bench;
+mod config;
 mod demo;
 mod join;
 mod loadtest;
@@ -55,6 +56,9 @@ enum Command {
     /// and naive whole-body polygonization on the same frames — per stage, with ratios, as
     /// JSON and a plot.
     Bench(bench::BenchArgs),
+    /// Show or change the settings remembered between runs (your name, the server, room and
+    /// fingerprint, motion source, stereo settings), kept in the user's config directory.
+    Config(config::ConfigArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -73,6 +77,7 @@ fn main() -> std::process::ExitCode {
         Command::Mesh(args) => mesh_cmd::run(&args),
         Command::SkinReport(args) => skin_report::run(&args),
         Command::Bench(args) => bench::run(&args),
+        Command::Config(args) => config::run(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

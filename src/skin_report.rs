@@ -342,8 +342,8 @@ fn measure(mesh: &TriangleMesh, joint: DVec3, radius: f64) -> Measure {
     // The surface nearest to a point inside the ball lies within twice the radius.
     let around: Vec<usize> = (0..mesh.triangles.len())
         .filter(|&i| {
-            let t = mesh.triangles[i].map(|v| mesh.positions.get(v as usize).copied().unwrap_or_default());
-            t.iter().any(|p| p.distance(joint) <= 2.0 * radius)
+            let [a, b, c] = mesh.triangles[i].map(|v| mesh.positions.get(v as usize).copied().unwrap_or_default());
+            closest_on_triangle(joint, a, b, c).distance(joint) <= 2.0 * radius
         })
         .collect();
     let penetration_depth = penetration_depth(mesh, &around, &overlapping);

@@ -402,3 +402,61 @@ fn bench_times_the_model_and_its_baselines_on_the_same_frames() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn settings_persist_in_the_config_file_and_bad_ones_are_explained() {
+    let dir = std::env::temp_dir().join(format!("vistel-config-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let file = dir.join("settings").join("config.toml");
+    let run = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_vistel")).args(args).env("VISTEL_CONFIG", &file).output().expect("runs")
+    };
+    let text = |o: &std::process::Output| {
+        format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+    };
+    let out = run(&["config", "path"]);
+    assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), file.to_str().expect("utf-8"));
+    for (k, v) in [("room", "standup"), ("ipd", "0.065"), ("server", "127.0.0.1:1"), ("stereo", "anaglyph")] {
+        let out = run(&["config", "set", k, v]);
+        assert!(out.status.success(), "{k}: {}", text(&out));
+    }
+    let shown = text(&run(&["config", "show"]));
+    assert!(shown.contains("room = \"standup\"") && shown.contains("ipd = 0.065"), "{shown}");
+    assert!(std::fs::read_to_string(&file).expect("written").contains("stereo = \"anaglyph\""));
+    for (args, says) in [
+        (&["config", "set", "ipd", "wide"][..], "not a number"),
+        (&["config", "set", "hz", "500"][..], "outside"),
+        (&["config", "set", "colour", "red"][..], "the settings are: name, server"),
+        (&["config", "set", "stereo", "holo"][..], "holo"),
+    ] {
+        let out = run(args);
+        assert!(!out.status.success(), "{args:?}");
+        assert!(text(&out).contains(says), "{args:?}: {}", text(&out));
+    }
+    assert!(run(&["config", "unset", "room"]).status.success());
+    assert!(!text(&run(&["config", "show"])).contains("room"));
+    // `join` takes what its flags leave out from the settings: here the room is missing.
+    let out = run(&["join", "--token", "t", "--fingerprint", "00", "--seconds", "1"]);
+    assert!(!out.status.success());
+    assert!(text(&out).contains("no room given") && text(&out).contains("vistel config set room"), "{}", text(&out));
+    // A broken file is named, with what to do; nothing panics.
+    std::fs::write(&file, "room = [\n").expect("writes");
+    for args in [&["config", "show"][..], &["join", "--token", "t"][..]] {
+        let out = run(args);
+        assert!(!out.status.success(), "{args:?}");
+        let t = text(&out);
+        assert!(t.contains("is not valid") && t.contains(file.to_str().expect("utf-8")), "{args:?}: {t}");
+        assert!(!t.contains("panicked"), "{t}");
+    }
+    std::fs::write(&file, "ipd = 3.0\n").expect("writes");
+    assert!(text(&run(&["config", "show"])).contains("outside"));
+    // Without VISTEL_CONFIG the file lives in the user's config directory.
+    let out = Command::new(env!("CARGO_BIN_EXE_vistel"))
+        .args(["config", "path"])
+        .env_remove("VISTEL_CONFIG")
+        .env("XDG_CONFIG_HOME", &dir)
+        .output()
+        .expect("runs");
+    assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), dir.join("vistel/config.toml").to_str().expect("utf-8"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -60,12 +60,13 @@ fn empty_and_degenerate_inputs_give_empty_meshes() {
 fn the_posed_avatar_stays_watertight_across_joint_sweeps() {
     let body = Body::procedural(BodyParams::default()).expect("builds");
     let mut checked = 0;
+    let steps = |to: f32, step: f32| (0..=(to / step) as usize).map(move |k| (k as f32 * step).min(to));
     for (bone, motion, angles) in [
-        (Bone::LeftLowerArm, Motion::Flexion, &[0.0, 75.0, 150.0][..]),
-        (Bone::LeftLowerLeg, Motion::Flexion, &[0.0, 140.0][..]),
-        (Bone::LeftUpperArm, Motion::Abduction, &[0.0, 170.0][..]),
+        (Bone::LeftLowerArm, Motion::Flexion, steps(150.0, 25.0).collect::<Vec<_>>()),
+        (Bone::LeftLowerLeg, Motion::Flexion, steps(140.0, 20.0).collect()),
+        (Bone::LeftUpperArm, Motion::Abduction, steps(170.0, 34.0).collect()),
     ] {
-        for &a in angles {
+        for &a in &angles {
             let mut pose = Pose::rest(glam::Vec3::ZERO);
             pose.set_motion(bone, motion, a).expect("in range");
             let posed = PosedBody::new(&body, &pose).expect("poses");
@@ -82,7 +83,33 @@ fn the_posed_avatar_stays_watertight_across_joint_sweeps() {
             }
         }
     }
-    assert_eq!(checked, 7 * 3);
+    // Elbow 0–150° by 25°, knee 0–140° by 20°, shoulder 0–170° by 34°; three objects each
+    // (body, two eyes).
+    assert_eq!(checked, (7 + 8 + 6) * 3);
+}
+
+#[test]
+fn the_posed_avatar_stays_watertight_over_the_cmu_clip() {
+    const CMU: &str = "/usr/share/assimp/models/BVH/01_01.bvh";
+    let clip = vistel_avatar::BvhClip::load(std::path::Path::new(CMU))
+        .unwrap_or_else(|e| panic!("{e}: install assimp-testmodels (scripts/ensure-deps.sh)"));
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let rt = vistel_avatar::Retarget::cmu(&clip, &body.params.bone_directions(), body.params.offsets()[0].y)
+        .expect("retargets");
+    let mut frames = 0;
+    for frame in (0..clip.frame_count()).step_by(50) {
+        let pose = rt.pose(&clip, frame).expect("pose");
+        let posed = PosedBody::new(&body, &pose).expect("poses");
+        for m in polygonize_body(&posed, 0.03) {
+            let s = check(&m.mesh);
+            assert!(s.is_watertight(), "{} at frame {frame}: {s:?}", m.name);
+            if m.name == "body" {
+                assert!(s.volume > 0.04, "frame {frame}: body volume {}", s.volume);
+            }
+        }
+        frames += 1;
+    }
+    assert!(frames > 40, "{frames} frames of the clip checked");
 }
 
 mod regions {

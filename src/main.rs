@@ -45,12 +45,14 @@ enum Command {
     /// Inspect avatars.
     Avatar(avatar_cmd::AvatarArgs),
     /// Join a meeting: connect to a room server with a token, send your pose (procedural
-    /// gestures or a BVH clip), see the others. Headless for now.
+    /// gestures or a BVH clip), see the others. Headless for now; flags left out come from
+    /// the settings (`vistel config`).
     Join(join::JoinArgs),
     /// Polygonize a posed avatar and write it as OBJ or GLB, with mesh statistics.
     Mesh(mesh_cmd::MeshArgs),
-    /// Compare the implicit skin with linear-blend and dual-quaternion skinning of the same
-    /// body over a sweep of joint angles: volume, area near the joint, closedness.
+    /// Compare the implicit skin with linear-blend and dual-quaternion skinning and the
+    /// paper's hybrid model, on the same body, over a sweep of joint angles or the frames of
+    /// a clip: volume, self-overlap, penetration depth, area, creases, closedness.
     SkinReport(skin_report::SkinReportArgs),
     /// Time a headless meeting frame by frame — the implicit model, linear-blend skinning
     /// and naive whole-body polygonization on the same frames — per stage, with ratios, as

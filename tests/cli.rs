@@ -460,3 +460,67 @@ fn settings_persist_in_the_config_file_and_bad_ones_are_explained() {
     assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), dir.join("vistel/config.toml").to_str().expect("utf-8"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn every_command_and_flag_is_documented_in_help() {
+    let help = |args: &[&str]| String::from_utf8(vistel(args).stdout).expect("utf-8");
+    let commands: Vec<String> = help(&["-h"])
+        .lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next().map(str::to_string))
+        .filter(|c| c != "help")
+        .collect();
+    assert!(commands.len() >= 11, "{commands:?}");
+    let mut pages = vec![vec![]];
+    for c in &commands {
+        pages.push(vec![c.clone()]);
+        // Nested commands (avatar, config) list their own.
+        let text = help(&[c.as_str(), "-h"]);
+        if text.contains("Commands:") {
+            for l in
+                text.lines().skip_while(|l| !l.starts_with("Commands:")).skip(1).take_while(|l| l.starts_with("  "))
+            {
+                if let Some(sub) = l.split_whitespace().next().filter(|s| *s != "help") {
+                    pages.push(vec![c.clone(), sub.to_string()]);
+                }
+            }
+        }
+    }
+    let mut checked = 0;
+    for page in &pages {
+        let mut args: Vec<&str> = page.iter().map(String::as_str).collect();
+        args.push("-h");
+        let text = help(&args);
+        assert!(text.contains("Usage:"), "{args:?}: {text}");
+        let lines: Vec<&str> = text.lines().collect();
+        let mut section = "";
+        for (i, line) in lines.iter().enumerate() {
+            if !line.starts_with(' ') {
+                section = line;
+                continue;
+            }
+            let indent = line.len() - line.trim_start().len();
+            let t = line.trim_start();
+            let is_entry = match section {
+                "Options:" => t.starts_with('-'),
+                "Arguments:" => t.starts_with('[') || t.starts_with('<'),
+                "Commands:" => indent == 2,
+                _ => false,
+            };
+            if !is_entry {
+                continue;
+            }
+            // `  --flag <VALUE>  what it does`, or the description on the next, deeper line.
+            let inline = t.split_once("  ").is_some_and(|(_, d)| !d.trim().is_empty());
+            let below = lines.get(i + 1).is_some_and(|n| {
+                let ni = n.len() - n.trim_start().len();
+                ni > indent && !n.trim().is_empty() && !n.trim_start().starts_with('-')
+            });
+            assert!(inline || below, "`vistel {}`: `{t}` has no description", page.join(" "));
+            checked += 1;
+        }
+    }
+    assert!(checked > 100, "{checked} options and commands checked");
+}

@@ -7,7 +7,7 @@ use std::net::{SocketAddr, ToSocketAddrs};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use vistel_avatar::{Body, BodyParams, BvhClip, Gestures, Pose, Retarget};
-use vistel_net::{QuantPose, Session, SessionState, decode, encode_full};
+use vistel_net::{QuantPose, Session, SessionState, encode_full};
 
 /// Options of `vistel join`. Server, room, fingerprint, name, motion and rate left out are
 /// taken from the settings (`vistel config set …`).
@@ -147,7 +147,7 @@ pub fn run(args: &JoinArgs) -> Result<()> {
                 let with_pose: Vec<String> = now
                     .iter()
                     .map(|(i, n)| {
-                        let moving = view.poses.get(i).and_then(|b| decode(b, None).ok()).is_some();
+                        let moving = view.poses.contains_key(i);
                         format!("{n}{}", if moving { "" } else { " (no pose yet)" })
                     })
                     .collect();

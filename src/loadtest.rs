@@ -10,7 +10,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 use vistel_humanoid::BONE_COUNT;
 use vistel_net::token::{Grant, issue};
-use vistel_net::{Client, QuantPose, RoomServer, ServerConfig, decode, encode_full};
+use vistel_net::{Client, QuantPose, RoomServer, ServerConfig, encode_full};
 
 /// Options of `vistel loadtest`.
 #[derive(Debug, Args)]
@@ -129,11 +129,12 @@ async fn run_async(args: &LoadtestArgs) -> Result<()> {
         let (h, d, rb) = (hist.clone(), delivered.clone(), recv_bytes.clone());
         tasks.push(tokio::spawn(async move {
             while let Ok(Some(a)) = tokio::time::timeout_at(end.into(), feed.recv()).await {
-                if let Ok(p) = decode(&a.packet, None) {
+                {
+                    let p = &a.pose;
                     let now_ms = a.at.duration_since(start).as_secs_f64() * 1e3;
                     h.add(now_ms - p.timestamp_ms as f64 / 10.0);
                     d.fetch_add(1, Ordering::Relaxed);
-                    rb.fetch_add(a.packet.len() as u64, Ordering::Relaxed);
+                    rb.fetch_add(a.wire_bytes as u64, Ordering::Relaxed);
                 }
             }
         }));
@@ -181,7 +182,7 @@ async fn run_async(args: &LoadtestArgs) -> Result<()> {
         "bytes_per_second_per_client": { "up": sent_bytes.load(Ordering::Relaxed) as f64 / secs / n, "down": recv_bytes.load(Ordering::Relaxed) as f64 / secs / n },
         "process_cpu_seconds": cpu,
         "cpu_note": if server.is_some() { "in-process server: the CPU time covers the server and all simulated clients" } else { "clients only" },
-        "server_stats": stats.map(|s| serde_json::json!({ "poses": s.poses, "sent_datagrams": s.sent, "deferred_by_cap": s.deferred, "malformed": s.malformed, "rate_limited": s.rate_limited, "refused": s.refused })),
+        "server_stats": stats.map(|s| serde_json::json!({ "poses": s.poses, "sent_datagrams": s.sent, "deferred_by_cap": s.deferred, "malformed": s.malformed, "rate_limited": s.rate_limited, "refused": s.refused, "relayed_delta": s.relayed_delta, "relayed_full": s.relayed_full, "relayed_bytes": s.relayed_bytes, "acks": s.acks })),
     });
     std::fs::write(&args.json, serde_json::to_string_pretty(&report)?)
         .with_context(|| format!("writing {}", args.json.display()))?;

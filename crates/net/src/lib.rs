@@ -11,6 +11,7 @@ pub mod codec;
 pub mod error;
 pub mod jitter;
 pub mod osc;
+pub mod relay;
 pub mod token;
 pub mod transport;
 pub mod vmc;

@@ -5,11 +5,14 @@
 //!
 //! Fan-out: every tick the server sends each member the latest pose packet of every other
 //! member that changed since the last tick, packed several to a datagram
-//! (`[sender id u16][length u16][packet]…`). Identity is bound to the connection: the server
-//! stamps the sender id itself, so no client can move another participant's avatar.
+//! (`[sender id u16][length u16][packet]…`), each packet a delta against the pose that
+//! receiver last acknowledged from that sender where that is shorter (`relay`). Identity is
+//! bound to the connection: the server stamps the sender id itself, so no client can move
+//! another participant's avatar.
 
-use crate::codec::{MAX_PACKET, decode};
+use crate::codec::{MAX_PACKET, PosePacket, QuantPose, decode, encode_delta, encode_full};
 use crate::jitter::{JitterBuffer, JitterConfig, PoseSample, SampleKind};
+use crate::relay::{Baselines, decode_acks, decode_relayed, encode_acks, is_ack, is_anchor};
 use crate::token::{self, TokenError};
 use quinn::crypto::rustls::{QuicClientConfig, QuicServerConfig};
 use rustls::pki_types::{CertificateDer, PrivatePkcs8KeyDer, ServerName, UnixTime};
@@ -80,6 +83,9 @@ pub enum NetError {
 }
 
 const MAX_CONTROL: usize = 16 * 1024;
+
+/// Shortest time between two ack datagrams from a client.
+const ACK_INTERVAL: Duration = Duration::from_millis(8);
 
 /// Expression id of the speaking (mouth-open) weight: speakers are relayed first when a
 /// receiver's bandwidth is short.
@@ -175,6 +181,14 @@ pub struct ServerStats {
     pub sent: u64,
     /// Poses held back a tick by a receiver's bandwidth cap.
     pub deferred: u64,
+    /// Poses relayed as deltas against a receiver's acknowledged baseline.
+    pub relayed_delta: u64,
+    /// Poses relayed as full packets.
+    pub relayed_full: u64,
+    /// Pose bytes relayed (packets, without the per-pose id and length).
+    pub relayed_bytes: u64,
+    /// Ack datagrams accepted.
+    pub acks: u64,
 }
 
 struct Member {
@@ -186,6 +200,12 @@ struct Member {
     latest: Option<(u64, Vec<u8>, glam::Vec3, f32)>,
     /// Version of each sender's packet this member last received.
     seen: BTreeMap<u16, u64>,
+    /// This member's recent poses as a sender (baselines for deltas), latest last.
+    history: Baselines,
+    /// Latest (sequence, sender time) this member sent.
+    last_sent: Option<(u16, u32)>,
+    /// Per sender: the latest sequence this member acknowledged decoding.
+    acked: BTreeMap<u16, u16>,
     /// Bytes this member may still receive (token bucket refilled each tick).
     budget: f64,
 }
@@ -375,6 +395,9 @@ async fn serve(conn: quinn::Connection, rooms: Arc<Mutex<Rooms>>, config: Arc<Se
                 control: control.clone(),
                 latest: None,
                 seen: BTreeMap::new(),
+                history: Baselines::default(),
+                last_sent: None,
+                acked: BTreeMap::new(),
                 budget: config.max_bytes_per_second_per_receiver as f64 * config.tick.as_secs_f64(),
             },
         );
@@ -383,6 +406,8 @@ async fn serve(conn: quinn::Connection, rooms: Arc<Mutex<Rooms>>, config: Arc<Se
     // Datagrams until the connection goes (closed, timed out or reset).
     // Packets and bytes received in the current one-second window.
     let mut window = (Instant::now(), 0u32, 0usize);
+    // Acks are counted apart from poses (a receiver in a full room acks often).
+    let mut ack_window = (Instant::now(), 0u32);
     let mut one = [0u8; 1];
     // The client closes its control stream (or the connection goes) when it leaves.
     let closed = recv.read(&mut one);
@@ -392,6 +417,25 @@ async fn serve(conn: quinn::Connection, rooms: Arc<Mutex<Rooms>>, config: Arc<Se
             d = conn.read_datagram() => {
                 let Ok(bytes) = d else { break };
                 let mut g = rooms.lock().await;
+                if is_ack(&bytes) {
+                    if ack_window.0.elapsed() >= Duration::from_secs(1) {
+                        ack_window = (Instant::now(), 0);
+                    }
+                    ack_window.1 += 1;
+                    if ack_window.1 > config.max_packets_per_second {
+                        g.stats.rate_limited += 1;
+                        continue;
+                    }
+                    let Some(acks) = decode_acks(&bytes) else {
+                        g.stats.malformed += 1;
+                        continue;
+                    };
+                    g.stats.acks += 1;
+                    if let Some(me) = g.rooms.get_mut(&room).and_then(|r| r.get_mut(&id)) {
+                        me.acked.extend(acks.into_iter().filter(|(sender, _)| *sender != id));
+                    }
+                    continue;
+                }
                 if window.0.elapsed() >= Duration::from_secs(1) {
                     window = (Instant::now(), 0, 0);
                 }
@@ -401,18 +445,22 @@ async fn serve(conn: quinn::Connection, rooms: Arc<Mutex<Rooms>>, config: Arc<Se
                     g.stats.rate_limited += 1;
                     continue;
                 }
-                let (root, speaking) = match (bytes.len() <= MAX_PACKET).then(|| decode(&bytes, None)) {
-                    Some(Ok(p)) => (p.pose.root_position(), p.pose.expression_weights().iter().find(|(k, _)| *k == SPEAKING).map_or(0.0, |e| e.1)),
+                let packet = match (bytes.len() <= MAX_PACKET).then(|| decode(&bytes, None)) {
+                    Some(Ok(p)) => p,
                     _ => {
                         g.stats.malformed += 1;
                         continue;
                     }
                 };
+                let root = packet.pose.root_position();
+                let speaking = packet.pose.expression_weights().iter().find(|(k, _)| *k == SPEAKING).map_or(0.0, |e| e.1);
                 g.stats.poses += 1;
                 g.version += 1;
                 let v = g.version;
                 if let Some(m) = g.rooms.get_mut(&room).and_then(|r| r.get_mut(&id)) {
                     m.latest = Some((v, bytes.to_vec(), root, speaking));
+                    m.history.insert(packet.sequence, packet.timestamp_ms, Arc::new(packet.pose));
+                    m.last_sent = Some((packet.sequence, packet.timestamp_ms));
                 }
             }
             _ = &mut closed => break,
@@ -428,32 +476,69 @@ async fn serve(conn: quinn::Connection, rooms: Arc<Mutex<Rooms>>, config: Arc<Se
     broadcast(&g, &room, id, &Control::Left { id }).await;
 }
 
+/// A sender's latest pose as the fan-out sees it.
+struct Latest {
+    sender: u16,
+    version: u64,
+    full: Vec<u8>,
+    root: glam::Vec3,
+    speaking: f32,
+    /// Sequence and sender time of the pose, and the pose.
+    coded: Option<(u16, u32, Arc<QuantPose>)>,
+}
+
 async fn fan_out(rooms: &Arc<Mutex<Rooms>>, config: &ServerConfig) {
     let mut g = rooms.lock().await;
     let (mut sent, mut deferred) = (0, 0);
+    let (mut n_delta, mut n_full, mut bytes_out) = (0, 0, 0);
     let per_tick = config.max_bytes_per_second_per_receiver as f64 * config.tick.as_secs_f64();
     for members in g.rooms.values_mut() {
-        let latest: Vec<(u16, u64, Vec<u8>, glam::Vec3, f32)> = members
+        let latest: Vec<Latest> = members
             .iter()
-            .filter_map(|(id, m)| m.latest.as_ref().map(|(v, b, r, sp)| (*id, *v, b.clone(), *r, *sp)))
+            .filter_map(|(id, m)| {
+                let (v, b, r, sp) = m.latest.as_ref()?;
+                let coded = m.last_sent.and_then(|(q, t)| m.history.get(q).map(|p| (q, t, p.clone())));
+                Some(Latest { sender: *id, version: *v, full: b.clone(), root: *r, speaking: *sp, coded })
+            })
             .collect();
+        // The baselines receivers acknowledged, and each delta made once per tick however
+        // many receivers share its baseline.
+        let mut baselines: BTreeMap<(u16, u16), Arc<QuantPose>> = BTreeMap::new();
+        for m in members.values() {
+            for (&sender, &seq) in &m.acked {
+                if let Some(p) = members.get(&sender).and_then(|s| s.history.get(seq)) {
+                    baselines.insert((sender, seq), p.clone());
+                }
+            }
+        }
+        let mut deltas: BTreeMap<(u16, u16), Vec<u8>> = BTreeMap::new();
         for (id, m) in members.iter_mut() {
             // Refill the bucket (at most one second's worth banked).
             m.budget = (m.budget + per_tick).min(per_tick / config.tick.as_secs_f64().max(1e-6));
-            let mut order: Vec<&(u16, u64, Vec<u8>, glam::Vec3, f32)> =
-                latest.iter().filter(|(sender, v, ..)| sender != id && m.seen.get(sender) != Some(v)).collect();
+            let mut order: Vec<&Latest> =
+                latest.iter().filter(|l| l.sender != *id && m.seen.get(&l.sender) != Some(&l.version)).collect();
             // Only when the cap binds: speaking and nearer participants first (a speaker
             // counts as four times nearer; a receiver that has not sent a pose yet stands at
             // the origin).
-            if order.iter().map(|o| o.2.len() as f64).sum::<f64>() > m.budget {
-                let me = latest.iter().find(|l| l.0 == *id).map_or(glam::Vec3::ZERO, |l| l.3);
-                let key =
-                    |o: &(u16, u64, Vec<u8>, glam::Vec3, f32)| (me - o.3).length() / (1.0 + 3.0 * o.4.clamp(0.0, 1.0));
+            if order.iter().map(|o| o.full.len() as f64).sum::<f64>() > m.budget {
+                let me = latest.iter().find(|l| l.sender == *id).map_or(glam::Vec3::ZERO, |l| l.root);
+                let key = |o: &Latest| (me - o.root).length() / (1.0 + 3.0 * o.speaking.clamp(0.0, 1.0));
                 order.sort_by(|a, b| key(a).total_cmp(&key(b)));
             }
             let limit = m.conn.max_datagram_size().unwrap_or(1200).min(1200);
             let mut datagram = Vec::new();
-            for (sender, v, bytes, ..) in order {
+            for l in order {
+                // A delta against what this receiver acknowledged, when held and shorter.
+                let delta = match (&l.coded, m.acked.get(&l.sender)) {
+                    (Some((seq, ts, pose)), Some(&base)) if base != *seq => baselines.get(&(l.sender, base)).map(|b| {
+                        deltas.entry((l.sender, base)).or_insert_with(|| encode_delta(*seq, *ts, base, b, pose)).clone()
+                    }),
+                    _ => None,
+                };
+                let bytes = match delta {
+                    Some(d) if d.len() < l.full.len() => d,
+                    _ => l.full.clone(),
+                };
                 if m.budget < bytes.len() as f64 {
                     deferred += 1;
                     continue;
@@ -463,10 +548,16 @@ async fn fan_out(rooms: &Arc<Mutex<Rooms>>, config: &ServerConfig) {
                     sent += 1;
                 }
                 m.budget -= bytes.len() as f64;
-                datagram.extend(sender.to_be_bytes());
+                if bytes.len() < l.full.len() {
+                    n_delta += 1;
+                } else {
+                    n_full += 1;
+                }
+                bytes_out += bytes.len() as u64;
+                datagram.extend(l.sender.to_be_bytes());
                 datagram.extend((bytes.len() as u16).to_be_bytes());
                 datagram.extend(bytes);
-                m.seen.insert(*sender, *v);
+                m.seen.insert(l.sender, l.version);
             }
             if !datagram.is_empty() {
                 let _ = m.conn.send_datagram(datagram.into());
@@ -476,6 +567,9 @@ async fn fan_out(rooms: &Arc<Mutex<Rooms>>, config: &ServerConfig) {
     }
     g.stats.sent += sent;
     g.stats.deferred += deferred;
+    g.stats.relayed_delta += n_delta;
+    g.stats.relayed_full += n_full;
+    g.stats.relayed_bytes += bytes_out;
 }
 
 /// Pins one server certificate by fingerprint.
@@ -526,10 +620,12 @@ impl rustls::client::danger::ServerCertVerifier for Pinned {
 pub struct RoomView {
     /// Other participants: id → name.
     pub participants: BTreeMap<u16, String>,
-    /// Latest pose packet of each (raw, to decode with the codec).
-    pub poses: BTreeMap<u16, Vec<u8>>,
+    /// Latest pose of each, decoded (deltas from the server against their baselines).
+    pub poses: BTreeMap<u16, PosePacket>,
     /// Datagrams that could not be unpacked.
     pub malformed: u64,
+    /// Deltas that arrived against a baseline this client no longer held (dropped).
+    pub missing_baseline: u64,
 }
 
 /// A connected participant.
@@ -557,10 +653,19 @@ type Feed = Arc<std::sync::Mutex<Option<tokio::sync::mpsc::UnboundedSender<Arriv
 pub struct Arrival {
     /// Sender's participant id (stamped by the server).
     pub sender: u16,
-    /// The packet.
-    pub packet: Vec<u8>,
+    /// The pose, decoded (a delta against its baseline).
+    pub pose: PosePacket,
+    /// Bytes it took on the wire (fewer than a full packet when it came as a delta).
+    pub wire_bytes: usize,
     /// When it arrived.
     pub at: Instant,
+}
+
+impl Arrival {
+    /// The pose as a self-contained packet (what a full update of it would be).
+    pub fn packet(&self) -> Vec<u8> {
+        encode_full(self.pose.sequence, self.pose.timestamp_ms, &self.pose.pose)
+    }
 }
 
 impl Client {
@@ -628,6 +733,11 @@ impl Client {
         let playback_on = Arc::new(std::sync::atomic::AtomicBool::new(false));
         let on = playback_on.clone();
         tokio::spawn(async move {
+            // Each sender's recent poses (baselines of the server's deltas), and the
+            // acknowledgements not yet sent.
+            let mut baselines: BTreeMap<u16, Baselines> = BTreeMap::new();
+            let mut pending: BTreeMap<u16, u16> = BTreeMap::new();
+            let mut flushed = Instant::now();
             while let Ok(d) = c.read_datagram().await {
                 let at = Instant::now();
                 let mut g = v.lock().await;
@@ -639,32 +749,54 @@ impl Client {
                         g.malformed += 1;
                         break;
                     }
-                    if g.participants.contains_key(&sender) {
-                        let packet = d[i + 4..i + 4 + n].to_vec();
-                        if let Ok(guard) = f.lock()
-                            && let Some(tx) = guard.as_ref()
-                        {
-                            let _ = tx.send(Arrival { sender, packet: packet.clone(), at });
-                        }
-                        if on.load(std::sync::atomic::Ordering::Relaxed)
-                            && let Ok(p) = decode(&packet, None)
-                            && let Ok(mut buffers) = pb.lock()
-                        {
-                            let pose = PoseSample {
-                                root_position: p.pose.root_position(),
-                                root_rotation: p.pose.root_rotation.to_quat(),
-                                rotations: p.pose.rotations(),
-                            };
-                            let arrival = at.duration_since(epoch).as_secs_f64();
-                            buffers.entry(sender).or_insert_with(|| JitterBuffer::new(JitterConfig::default())).push(
-                                p.timestamp_ms as f64 / 1e3,
-                                arrival,
-                                pose,
-                            );
-                        }
-                        g.poses.insert(sender, packet);
-                    }
                     i += 4 + n;
+                    if !g.participants.contains_key(&sender) {
+                        continue;
+                    }
+                    let wire = &d[i - n..i];
+                    let p = match decode_relayed(wire, baselines.entry(sender).or_default()) {
+                        Ok(p) => p,
+                        Err(crate::error::DecodeError::MissingBaseline { .. }) => {
+                            g.missing_baseline += 1;
+                            continue;
+                        }
+                        Err(_) => {
+                            g.malformed += 1;
+                            continue;
+                        }
+                    };
+                    // Anchors only (see `relay::is_anchor`), so that receivers share baselines.
+                    if is_anchor(p.sequence) {
+                        pending.insert(sender, p.sequence);
+                    }
+                    if let Ok(guard) = f.lock()
+                        && let Some(tx) = guard.as_ref()
+                    {
+                        let _ = tx.send(Arrival { sender, pose: p.clone(), wire_bytes: n, at });
+                    }
+                    if on.load(std::sync::atomic::Ordering::Relaxed)
+                        && let Ok(mut buffers) = pb.lock()
+                    {
+                        let pose = PoseSample {
+                            root_position: p.pose.root_position(),
+                            root_rotation: p.pose.root_rotation.to_quat(),
+                            rotations: p.pose.rotations(),
+                        };
+                        let arrival = at.duration_since(epoch).as_secs_f64();
+                        buffers.entry(sender).or_insert_with(|| JitterBuffer::new(JitterConfig::default())).push(
+                            p.timestamp_ms as f64 / 1e3,
+                            arrival,
+                            pose,
+                        );
+                    }
+                    g.poses.insert(sender, p);
+                }
+                drop(g);
+                // Acknowledge what was decoded, at most every few milliseconds.
+                if !pending.is_empty() && flushed.elapsed() >= ACK_INTERVAL {
+                    let acks: Vec<(u16, u16)> = std::mem::take(&mut pending).into_iter().collect();
+                    let _ = c.send_datagram(encode_acks(&acks).into());
+                    flushed = Instant::now();
                 }
             }
         });

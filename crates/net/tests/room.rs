@@ -75,9 +75,9 @@ async fn a_loopback_meeting() {
             c.view().await.poses.len()
         );
         let v = c.view().await;
-        for (id, bytes) in &v.poses {
+        for (id, p) in &v.poses {
             let sender = clients.iter().position(|o| o.id == *id).expect("a known participant");
-            assert_eq!(decode(bytes, None).expect("valid").pose, pose(sender as f32));
+            assert_eq!(p.pose, pose(sender as f32));
         }
     }
     // Smooth playback through the per-participant jitter buffers.
@@ -136,7 +136,8 @@ async fn every_bad_token_is_refused() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_bandwidth_cap_serves_the_nearest_first() {
     let mut config = ServerConfig::new(SECRET.to_vec());
-    config.max_bytes_per_second_per_receiver = 4_000;
+    // Small enough to bind although the relay sends deltas (a few bytes for a still pose).
+    config.max_bytes_per_second_per_receiver = 1_000;
     let server = RoomServer::bind("127.0.0.1:0".parse().expect("addr"), config).expect("binds");
     let (addr, fp) = (server.local_addr().expect("addr"), server.fingerprint().to_string());
     let receiver = Client::join(addr, &fp, "cap", &token("cap", "listener", future())).await.expect("joins");
@@ -161,7 +162,7 @@ async fn a_bandwidth_cap_serves_the_nearest_first() {
     let (mut per_sender, mut bytes) = (std::collections::BTreeMap::new(), 0usize);
     while let Ok(a) = feed.try_recv() {
         *per_sender.entry(a.sender).or_insert(0usize) += 1;
-        bytes += a.packet.len();
+        bytes += a.wire_bytes;
     }
     let count = |c: &Client| per_sender.get(&c.id).copied().unwrap_or(0);
     let counts: Vec<usize> = senders.iter().map(count).collect();
@@ -171,7 +172,7 @@ async fn a_bandwidth_cap_serves_the_nearest_first() {
         server.stats().await.deferred
     );
     assert!(counts[0] > counts[3], "the nearest is served more often: {counts:?}");
-    assert!(bytes as f64 / secs < 4_000.0 * 1.3, "the cap holds: {} B/s", bytes as f64 / secs);
+    assert!(bytes as f64 / secs < 1_000.0 * 1.3, "the cap holds: {} B/s on the wire", bytes as f64 / secs);
     assert!(server.stats().await.deferred > 0);
     server.close();
 }
@@ -254,7 +255,7 @@ async fn a_flooding_client_is_limited_and_the_others_do_not_notice() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn under_a_cap_the_speaker_goes_first() {
     let mut config = ServerConfig::new(SECRET.to_vec());
-    config.max_bytes_per_second_per_receiver = 2_500;
+    config.max_bytes_per_second_per_receiver = 600;
     let server = RoomServer::bind("127.0.0.1:0".parse().expect("addr"), config).expect("binds");
     let (addr, fp) = (server.local_addr().expect("addr"), server.fingerprint().to_string());
     let listener = Client::join(addr, &fp, "s", &token("s", "listener", future())).await.expect("joins");
@@ -322,4 +323,66 @@ async fn a_session_rejoins_when_the_server_comes_back() {
     session.leave().await;
     again.close();
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_relay_sends_deltas_against_acknowledged_baselines_and_they_decode_exactly() {
+    let server =
+        RoomServer::bind("127.0.0.1:0".parse().expect("addr"), ServerConfig::new(SECRET.to_vec())).expect("binds");
+    let (addr, fp) = (server.local_addr().expect("addr"), server.fingerprint().to_string());
+    let mut clients = Vec::new();
+    for n in ["Ada", "Grace", "Alan"] {
+        clients.push(Client::join(addr, &fp, "delta", &token("delta", n, future())).await.expect("joins"));
+    }
+    for c in &clients {
+        assert!(wait_for(async || c.view().await.participants.len() == 2).await);
+    }
+    let mut feeds: Vec<_> = clients.iter().map(|c| c.subscribe()).collect();
+    // A slowly moving pose per sender and step, as a tracker would send.
+    let moving = |k: usize, step: u16| {
+        let t = step as f32 * 0.02;
+        let mut rots = [Quat::IDENTITY; BONE_COUNT];
+        for (j, r) in rots.iter_mut().enumerate().skip(1).take(20) {
+            *r = Quat::from_rotation_x(0.3 * (t + j as f32 + k as f32).sin());
+        }
+        QuantPose::new(Vec3::new(k as f32, 0.9, 0.01 * t), Quat::from_rotation_y(0.1 * t), &rots, &[])
+    };
+    let full_len = encode_full(0, 0, &moving(0, 0)).len();
+    for step in 0..80u16 {
+        for (k, c) in clients.iter().enumerate() {
+            c.send_pose(&encode_full(step, step as u32 * 10, &moving(k, step))).expect("sends");
+        }
+        tokio::time::sleep(Duration::from_millis(12)).await;
+    }
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let (mut arrivals, mut wire, mut handed) = (0usize, 0usize, 0usize);
+    for (r, feed) in feeds.iter_mut().enumerate() {
+        while let Ok(a) = feed.try_recv() {
+            let sender = clients.iter().position(|c| c.id == a.sender).expect("a known sender");
+            assert_ne!(sender, r, "nobody receives their own pose");
+            // Handed out self-contained, and exactly the pose sent with that sequence.
+            // Decoded exactly to the pose sent with that sequence; as a full packet it
+            // decodes on its own.
+            let p = &a.pose;
+            assert_eq!(p.pose, moving(sender, p.sequence), "pose {} of {sender}", p.sequence);
+            assert_eq!(decode(&a.packet(), None).expect("a full packet").pose, p.pose);
+            assert!(a.wire_bytes <= a.packet().len());
+            arrivals += 1;
+            wire += a.wire_bytes;
+            handed += a.packet().len();
+        }
+    }
+    let stats = server.stats().await;
+    eprintln!(
+        "{arrivals} poses relayed: {:.1} bytes on the wire per pose vs {full_len} full ({:.0}%); {stats:?}",
+        wire as f64 / arrivals as f64,
+        100.0 * wire as f64 / handed as f64
+    );
+    assert!(arrivals > 6 * 60, "most poses arrive: {arrivals}");
+    assert!(stats.acks > 0 && stats.relayed_delta > 4 * stats.relayed_full, "{stats:?}");
+    assert!((wire as f64) < 0.7 * handed as f64, "deltas save bytes: {wire} on the wire for {handed}");
+    for c in &clients {
+        assert_eq!(c.view().await.missing_baseline, 0, "every delta found its baseline");
+    }
+    server.close();
 }

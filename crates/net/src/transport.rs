@@ -42,6 +42,34 @@ pub enum Control {
         name: String,
         /// Everyone already in the room.
         participants: Vec<(u16, String)>,
+        /// The avatar descriptions they have published.
+        #[serde(default)]
+        avatars: Vec<(u16, String)>,
+    },
+    /// Client → server: say something to the room.
+    Say {
+        /// The message (at most [`MAX_CHAT`] bytes).
+        text: String,
+    },
+    /// Server → clients: someone said something (the server stamps who).
+    Chat {
+        /// Who said it.
+        from: u16,
+        /// What they said.
+        text: String,
+    },
+    /// Client → server: publish your avatar description (a preset name or a body file's
+    /// text, at most [`MAX_AVATAR`] bytes).
+    SetAvatar {
+        /// The description.
+        description: String,
+    },
+    /// Server → clients: a participant's avatar description.
+    Avatar {
+        /// Whose.
+        id: u16,
+        /// The description.
+        description: String,
     },
     /// Server → client: refused, and why.
     Refused {
@@ -83,6 +111,13 @@ pub enum NetError {
 }
 
 const MAX_CONTROL: usize = 16 * 1024;
+
+/// Longest chat message, bytes.
+pub const MAX_CHAT: usize = 2000;
+/// Longest avatar description, bytes.
+pub const MAX_AVATAR: usize = 8 * 1024;
+/// Chat messages a client keeps in its view.
+const CHAT_HISTORY: usize = 100;
 
 /// Shortest time between two ack datagrams from a client.
 const ACK_INTERVAL: Duration = Duration::from_millis(8);
@@ -189,6 +224,10 @@ pub struct ServerStats {
     pub relayed_bytes: u64,
     /// Ack datagrams accepted.
     pub acks: u64,
+    /// Chat messages relayed.
+    pub chats: u64,
+    /// Control messages refused (too long, empty, or not for a client to send).
+    pub bad_control: u64,
 }
 
 struct Member {
@@ -206,6 +245,8 @@ struct Member {
     last_sent: Option<(u16, u32)>,
     /// Per sender: the latest sequence this member acknowledged decoding.
     acked: BTreeMap<u16, u16>,
+    /// The avatar description this member published.
+    avatar: Option<String>,
     /// Bytes this member may still receive (token bucket refilled each tick).
     budget: f64,
 }
@@ -382,7 +423,12 @@ async fn serve(conn: quinn::Connection, rooms: Arc<Mutex<Rooms>>, config: Arc<Se
         let id = g.next_id;
         let participants: Vec<(u16, String)> =
             g.rooms.get(&room).map(|m| m.iter().map(|(i, m)| (*i, m.name.clone())).collect()).unwrap_or_default();
-        let welcome = Control::Welcome { id, name: grant.name.clone(), participants };
+        let avatars: Vec<(u16, String)> = g
+            .rooms
+            .get(&room)
+            .map(|m| m.iter().filter_map(|(i, m)| m.avatar.clone().map(|a| (*i, a))).collect())
+            .unwrap_or_default();
+        let welcome = Control::Welcome { id, name: grant.name.clone(), participants, avatars };
         if write_control(&mut *control.lock().await, &welcome).await.is_err() {
             return;
         }
@@ -398,6 +444,7 @@ async fn serve(conn: quinn::Connection, rooms: Arc<Mutex<Rooms>>, config: Arc<Se
                 history: Baselines::default(),
                 last_sent: None,
                 acked: BTreeMap::new(),
+                avatar: None,
                 budget: config.max_bytes_per_second_per_receiver as f64 * config.tick.as_secs_f64(),
             },
         );
@@ -408,10 +455,18 @@ async fn serve(conn: quinn::Connection, rooms: Arc<Mutex<Rooms>>, config: Arc<Se
     let mut window = (Instant::now(), 0u32, 0usize);
     // Acks are counted apart from poses (a receiver in a full room acks often).
     let mut ack_window = (Instant::now(), 0u32);
-    let mut one = [0u8; 1];
-    // The client closes its control stream (or the connection goes) when it leaves.
-    let closed = recv.read(&mut one);
-    tokio::pin!(closed);
+    // Control messages from the client, until it closes its stream (or the connection goes)
+    // when it leaves.
+    let (control_tx, mut control_rx) = tokio::sync::mpsc::channel::<Result<Control, NetError>>(16);
+    tokio::spawn(async move {
+        loop {
+            let msg = read_control(&mut recv).await;
+            let end = msg.is_err();
+            if control_tx.send(msg).await.is_err() || end {
+                break;
+            }
+        }
+    });
     loop {
         tokio::select! {
             d = conn.read_datagram() => {
@@ -463,7 +518,32 @@ async fn serve(conn: quinn::Connection, rooms: Arc<Mutex<Rooms>>, config: Arc<Se
                     m.last_sent = Some((packet.sequence, packet.timestamp_ms));
                 }
             }
-            _ = &mut closed => break,
+            msg = control_rx.recv() => {
+                let Some(Ok(msg)) = msg else { break };
+                let mut g = rooms.lock().await;
+                let reply = match msg {
+                    Control::Say { text } if !text.trim().is_empty() && text.len() <= MAX_CHAT => {
+                        g.stats.chats += 1;
+                        Some(Control::Chat { from: id, text })
+                    }
+                    Control::SetAvatar { description } if description.len() <= MAX_AVATAR => {
+                        if let Some(me) = g.rooms.get_mut(&room).and_then(|r| r.get_mut(&id)) {
+                            me.avatar = Some(description.clone());
+                        }
+                        Some(Control::Avatar { id, description })
+                    }
+                    _ => {
+                        g.stats.bad_control += 1;
+                        None
+                    }
+                };
+                if let Some(reply) = reply {
+                    // Chat goes to everyone, the sender included (it confirms); avatars to
+                    // the others.
+                    let except = if matches!(reply, Control::Chat { .. }) { 0 } else { id };
+                    broadcast(&g, &room, except, &reply).await;
+                }
+            }
         }
     }
     let mut g = rooms.lock().await;
@@ -626,6 +706,10 @@ pub struct RoomView {
     pub malformed: u64,
     /// Deltas that arrived against a baseline this client no longer held (dropped).
     pub missing_baseline: u64,
+    /// The last chat messages: (who, what), oldest first; our own come back too.
+    pub chat: Vec<(u16, String)>,
+    /// Avatar descriptions the others published.
+    pub avatars: BTreeMap<u16, String>,
 }
 
 /// A connected participant.
@@ -636,6 +720,7 @@ pub struct Client {
     pub name: String,
     conn: quinn::Connection,
     _endpoint: quinn::Endpoint,
+    control: Arc<Mutex<quinn::SendStream>>,
     view: Arc<Mutex<RoomView>>,
     feed: Feed,
     playback: Playback,
@@ -697,27 +782,42 @@ impl Client {
         let (mut send, mut recv) = conn.open_bi().await.map_err(|e| NetError::Connection(e.to_string()))?;
         write_control(&mut send, &Control::Join { room: room.into(), token: token.into() }).await?;
         let (id, name, participants) = match read_control(&mut recv).await? {
-            Control::Welcome { id, name, participants } => (id, name, participants),
+            Control::Welcome { id, name, participants, avatars } => (id, name, (participants, avatars)),
             Control::Refused { reason } => return Err(NetError::Refused(reason)),
             other => return Err(NetError::Control(format!("unexpected {other:?}"))),
         };
-        let view =
-            Arc::new(Mutex::new(RoomView { participants: participants.into_iter().collect(), ..Default::default() }));
+        let (participants, avatars) = participants;
+        let view = Arc::new(Mutex::new(RoomView {
+            participants: participants.into_iter().collect(),
+            avatars: avatars.into_iter().collect(),
+            ..Default::default()
+        }));
+        let send = Arc::new(Mutex::new(send));
         let v = view.clone();
         let playback: Playback = Arc::default();
         let epoch = Instant::now();
         let pbl = playback.clone();
+        let keep = send.clone();
         tokio::spawn(async move {
-            let _keep = send; // closing it tells the server we left
+            let _keep = keep; // closing it tells the server we left
             while let Ok(msg) = read_control(&mut recv).await {
                 let mut g = v.lock().await;
                 match msg {
                     Control::Joined { id, name } => {
                         g.participants.insert(id, name);
                     }
+                    Control::Chat { from, text } => {
+                        g.chat.push((from, text));
+                        let excess = g.chat.len().saturating_sub(CHAT_HISTORY);
+                        g.chat.drain(..excess);
+                    }
+                    Control::Avatar { id, description } => {
+                        g.avatars.insert(id, description);
+                    }
                     Control::Left { id } => {
                         g.participants.remove(&id);
                         g.poses.remove(&id);
+                        g.avatars.remove(&id);
                         if let Ok(mut b) = pbl.lock() {
                             b.remove(&id);
                         }
@@ -800,12 +900,34 @@ impl Client {
                 }
             }
         });
-        Ok(Client { id, name, conn, _endpoint: endpoint, view, feed, playback, playback_on, epoch })
+        Ok(Client { id, name, conn, _endpoint: endpoint, control: send, view, feed, playback, playback_on, epoch })
     }
 
     /// Sends one pose packet (from the codec) as a datagram.
     pub fn send_pose(&self, packet: &[u8]) -> Result<(), NetError> {
         self.conn.send_datagram(packet.to_vec().into()).map_err(|e| NetError::Connection(e.to_string()))
+    }
+
+    /// Says `text` to the room (reliable; at most [`MAX_CHAT`] bytes, not empty).
+    pub async fn say(&self, text: &str) -> Result<(), NetError> {
+        if text.trim().is_empty() || text.len() > MAX_CHAT {
+            return Err(NetError::Control(format!("a chat message must have 1 to {MAX_CHAT} bytes")));
+        }
+        write_control(&mut *self.control.lock().await, &Control::Say { text: text.into() }).await
+    }
+
+    /// Publishes our avatar description to the room (at most [`MAX_AVATAR`] bytes); late
+    /// joiners get it in their welcome.
+    pub async fn set_avatar(&self, description: &str) -> Result<(), NetError> {
+        if description.len() > MAX_AVATAR {
+            return Err(NetError::Control(format!("an avatar description has at most {MAX_AVATAR} bytes")));
+        }
+        write_control(&mut *self.control.lock().await, &Control::SetAvatar { description: description.into() }).await
+    }
+
+    /// Sends a raw control message (for tests of the server's defences).
+    pub async fn send_control(&self, msg: &Control) -> Result<(), NetError> {
+        write_control(&mut *self.control.lock().await, msg).await
     }
 
     /// Sends raw bytes as a datagram (for tests of the server's defences).

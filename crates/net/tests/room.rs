@@ -386,3 +386,44 @@ async fn the_relay_sends_deltas_against_acknowledged_baselines_and_they_decode_e
     }
     server.close();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn chat_and_avatar_descriptions_travel_on_the_control_stream() {
+    use vistel_net::Control;
+    let server =
+        RoomServer::bind("127.0.0.1:0".parse().expect("addr"), ServerConfig::new(SECRET.to_vec())).expect("binds");
+    let (addr, fp) = (server.local_addr().expect("addr"), server.fingerprint().to_string());
+    let ada = Client::join(addr, &fp, "chat", &token("chat", "Ada", future())).await.expect("joins");
+    let bob = Client::join(addr, &fp, "chat", &token("chat", "Bob", future())).await.expect("joins");
+    assert!(wait_for(async || ada.view().await.participants.len() == 1).await);
+    ada.set_avatar("procedural height=1.62").await.expect("publishes");
+    assert!(
+        wait_for(async || bob.view().await.avatars.get(&ada.id).map(String::as_str) == Some("procedural height=1.62"))
+            .await
+    );
+    ada.say("hello, room").await.expect("says");
+    bob.say("hi Ada").await.expect("says");
+    for c in [&ada, &bob] {
+        assert!(wait_for(async || c.view().await.chat.len() == 2).await, "{} got {:?}", c.name, c.view().await.chat);
+        let chat = c.view().await.chat;
+        // The server stamps who spoke.
+        assert!(
+            chat.contains(&(ada.id, "hello, room".into())) && chat.contains(&(bob.id, "hi Ada".into())),
+            "{chat:?}"
+        );
+    }
+    // A late joiner gets the avatars at once, in its welcome.
+    let cy = Client::join(addr, &fp, "chat", &token("chat", "Cy", future())).await.expect("joins");
+    assert_eq!(cy.view().await.avatars.get(&ada.id).map(String::as_str), Some("procedural height=1.62"));
+    // Bad control messages are refused and counted; the connection stays.
+    assert!(bob.say("").await.is_err() && bob.say(&"x".repeat(5000)).await.is_err(), "checked before sending");
+    bob.send_control(&Control::Say { text: "y".repeat(3000) }).await.expect("sends");
+    bob.send_control(&Control::Chat { from: ada.id, text: "I am Ada".into() }).await.expect("sends");
+    bob.send_control(&Control::SetAvatar { description: "z".repeat(9000) }).await.expect("sends");
+    assert!(wait_for(async || server.stats().await.bad_control >= 3).await, "{:?}", server.stats().await);
+    bob.say("still here").await.expect("says");
+    assert!(wait_for(async || ada.view().await.chat.iter().any(|m| m == &(bob.id, "still here".to_string()))).await);
+    assert!(!ada.view().await.chat.iter().any(|(_, t)| t == "I am Ada"), "no one speaks for another");
+    assert_eq!(server.stats().await.chats, 3);
+    server.close();
+}

@@ -1,6 +1,6 @@
 //! The whole streaming chain over a bad network: a sender streams the CMU clip at 60 Hz
 //! through the QUIC room server to a receiver, both behind a UDP proxy that drops 10% of the
-//! packets each way and delays each by 20–70 ms (so they also reorder). The receiver's
+//! packets each way, duplicates 2%, and delays each copy by 20–70 ms (so they also reorder). The receiver's
 //! decoded poses — relayed as deltas against acknowledged baselines, with acks lost too —
 //! are played back through a jitter buffer and compared with the clip.
 
@@ -18,6 +18,7 @@ use vistel_net::{Client, JitterBuffer, JitterConfig, PoseSample, QuantPose, Room
 const CMU: &str = "/usr/share/assimp/models/BVH/01_01.bvh";
 const SECRET: &[u8] = b"lossy-network-test-secret-0123456";
 const LOSS: f64 = 0.10;
+const DUPLICATES: f64 = 0.02;
 
 struct Rng(u64);
 impl Rng {
@@ -29,19 +30,25 @@ impl Rng {
     }
 }
 
-/// Drops or delays one datagram, then sends it with `send`.
-fn impair(rng: &Mutex<Rng>, data: Vec<u8>, send: impl FnOnce(Vec<u8>) + Send + 'static) {
-    let (drop, delay) = {
+/// Drops, duplicates or delays one datagram, then sends it (each copy) with `send`.
+fn impair(rng: &Mutex<Rng>, data: Vec<u8>, send: impl Fn(Vec<u8>) + Send + Sync + 'static) {
+    let (drop, copies, delays) = {
         let mut r = rng.lock().expect("rng");
-        (r.next() < LOSS, 0.020 + 0.050 * r.next())
+        let drop = r.next() < LOSS;
+        let copies = if r.next() < DUPLICATES { 2 } else { 1 };
+        (drop, copies, [0.020 + 0.050 * r.next(), 0.020 + 0.050 * r.next()])
     };
     if drop {
         return;
     }
-    tokio::spawn(async move {
-        tokio::time::sleep(Duration::from_secs_f64(delay)).await;
-        send(data);
-    });
+    let send = Arc::new(send);
+    for &delay in &delays[..copies] {
+        let (data, send) = (data.clone(), send.clone());
+        tokio::spawn(async move {
+            tokio::time::sleep(Duration::from_secs_f64(delay)).await;
+            send(data);
+        });
+    }
 }
 
 /// A UDP proxy in front of `server` that impairs traffic both ways; returns its address.
@@ -64,6 +71,7 @@ async fn lossy_proxy(server: SocketAddr) -> SocketAddr {
                         while let Ok(n) = down.recv(&mut buf).await {
                             let f = f.clone();
                             impair(&r, buf[..n].to_vec(), move |d| {
+                                let f = f.clone();
                                 tokio::spawn(async move {
                                     let _ = f.send_to(&d, client).await;
                                 });
@@ -75,6 +83,7 @@ async fn lossy_proxy(server: SocketAddr) -> SocketAddr {
                 }
             };
             impair(&rng, buf[..n].to_vec(), move |d| {
+                let up = up.clone();
                 tokio::spawn(async move {
                     let _ = up.send(&d).await;
                 });

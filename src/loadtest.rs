@@ -39,6 +39,10 @@ pub struct LoadtestArgs {
     /// Per-receiver bandwidth cap of the in-process server, kB/s (default: the server's 625).
     #[arg(long)]
     pub receiver_cap_kbytes: Option<u32>,
+    /// Fan-out tick of the in-process server, milliseconds (default: the server's 8): a
+    /// pose waits up to one tick to be relayed.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    pub tick_ms: Option<u32>,
     /// Where to write the JSON report.
     #[arg(long)]
     pub json: PathBuf,
@@ -98,6 +102,9 @@ async fn run_async(args: &LoadtestArgs) -> Result<()> {
             config.capacity = args.clients as usize;
             if let Some(k) = args.receiver_cap_kbytes {
                 config.max_bytes_per_second_per_receiver = k.saturating_mul(1000);
+            }
+            if let Some(t) = args.tick_ms {
+                config.tick = Duration::from_millis(t as u64);
             }
             let s = RoomServer::bind("127.0.0.1:0".parse()?, config)?;
             (s.local_addr()?, s.fingerprint().to_string(), secret, Some(s))

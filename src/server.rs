@@ -25,6 +25,10 @@ pub struct ServerArgs {
     /// Private key (PEM) of `--cert`.
     #[arg(long, requires = "cert")]
     pub key: Option<PathBuf>,
+    /// Fan-out tick, milliseconds: a pose waits up to one tick to be relayed; shorter ticks
+    /// cost more datagrams and CPU.
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    pub tick_ms: u32,
     /// Stop after this many seconds (for scripts and tests); runs until Ctrl-C otherwise.
     #[arg(long)]
     pub seconds: Option<u64>,
@@ -37,6 +41,7 @@ pub fn run(args: &ServerArgs) -> Result<()> {
     rt.block_on(async {
         let mut config = ServerConfig::new(secret);
         config.capacity = args.capacity as usize;
+        config.tick = std::time::Duration::from_millis(args.tick_ms as u64);
         config.certificate = args.cert.clone().zip(args.key.clone());
         let server = RoomServer::bind(args.bind, config).with_context(|| format!("listening on {}", args.bind))?;
         let addr = server.local_addr()?;

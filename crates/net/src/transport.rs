@@ -184,14 +184,15 @@ pub struct ServerConfig {
 }
 
 impl ServerConfig {
-    /// Defaults: 16 per room, fan-out every 4 ms (a pose waits at most that long before it
-    /// is relayed), 5 s timeout, 240 packets and 64 kB per second from each client, 5 Mbit/s
+    /// Defaults: 16 per room, fan-out every 8 ms (a pose waits at most that long before it
+    /// is relayed; measured with `vistel loadtest --tick-ms`, 8 ms delivers more and sooner
+    /// than 16 ms at the same CPU on a 2-core machine), 5 s timeout, 240 packets and 64 kB per second from each client, 5 Mbit/s
     /// to each receiver.
     pub fn new(secret: Vec<u8>) -> Self {
         ServerConfig {
             secret,
             capacity: 16,
-            tick: Duration::from_millis(16),
+            tick: Duration::from_millis(8),
             idle_timeout: Duration::from_secs(5),
             max_packets_per_second: 240,
             max_bytes_per_second_per_sender: 64_000,

@@ -20,6 +20,7 @@ pub struct ShaderFile {
 /// Every shader file, in `shaders/` order. A test checks this list against the directory.
 pub const SHADERS: &[ShaderFile] = &[
     ShaderFile { name: "compose.wgsl", source: include_str!("../../../shaders/compose.wgsl") },
+    ShaderFile { name: "extract.wgsl", source: include_str!("../../../shaders/extract.wgsl") },
     ShaderFile { name: "lit.wgsl", source: include_str!("../../../shaders/lit.wgsl") },
     ShaderFile { name: "radial_map.wgsl", source: include_str!("../../../shaders/radial_map.wgsl") },
     ShaderFile { name: "skin.wgsl", source: include_str!("../../../shaders/skin.wgsl") },

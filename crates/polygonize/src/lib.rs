@@ -17,7 +17,7 @@ pub use check::{MeshStats, check};
 pub use hybrid::{Hybrid, HybridMesh, vertex_normals};
 pub use joints::{Layout, Polygonized, polygonize_regions, polygonize_regions_posed};
 pub use skin::{SkinnedMesh, bone_transforms};
-pub use tetra::{Grid, TriangleMesh, extract, sample, sample_where};
+pub use tetra::{Grid, TriangleMesh, extract, extract_linear, sample, sample_where};
 
 use glam::{DVec3, DVec4};
 use rayon::prelude::*;

@@ -170,6 +170,42 @@ pub fn extract(grid: &Grid, values: &[f64], field: &(dyn Fn(DVec3) -> f64 + Sync
     TriangleMesh { positions, triangles }
 }
 
+/// CPU reference of the GPU extraction (`shaders/extract.wgsl`): the triangles [`extract`]
+/// makes, as a soup in cell order, each vertex linearly interpolated along its edge from the
+/// `f32` samples (no refinement; endpoints taken lower grid index first, as on the GPU).
+/// A sample counts as inside where it is positive; NaN samples skip their cells.
+pub fn extract_linear(grid: &Grid, values: &[f32]) -> Vec<[DVec3; 3]> {
+    let [nx, ny, nz] = grid.points;
+    if values.len() != grid.point_count() || nx < 2 || ny < 2 || nz < 2 {
+        return Vec::new();
+    }
+    let lerp = |(a, b): (usize, usize)| {
+        let (a, b) = if a < b { (a, b) } else { (b, a) };
+        let (pa, pb) = (grid.position_of(a).as_vec3(), grid.position_of(b).as_vec3());
+        let (va, vb) = (values[a], values[b]);
+        (pa + (pb - pa) * (va / (va - vb))).as_dvec3()
+    };
+    let mut out = Vec::new();
+    let mut tris = Vec::new();
+    for k in 0..nz - 1 {
+        for j in 0..ny - 1 {
+            for i in 0..nx - 1 {
+                let idx: [usize; 8] = CORNER.map(|c| grid.index(i + c[0], j + c[1], k + c[2]));
+                if idx.iter().any(|&p| values[p].is_nan()) {
+                    continue;
+                }
+                let inside = idx.map(|p| values[p] > 0.0);
+                for t in TETS {
+                    tris.clear();
+                    tetra(&t.map(|c| idx[c]), &t.map(|c| inside[c]), grid, &mut tris);
+                    out.extend(tris.iter().map(|tri| tri.map(lerp)));
+                }
+            }
+        }
+    }
+    out
+}
+
 /// Emits the triangles of one tetrahedron as (inside point, outside point) edge keys,
 /// oriented with normals pointing outside.
 fn tetra(v: &[usize; 4], inside: &[bool; 4], grid: &Grid, out: &mut Vec<[(usize, usize); 3]>) {

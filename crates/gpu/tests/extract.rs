@@ -1,0 +1,184 @@
+//! GPU marching tetrahedra (`shaders/extract.wgsl`) against its CPU reference
+//! (`vistel_polygonize::extract_linear`) on lavapipe: the same triangles, closed once welded,
+//! the overflow path, masked samples, bad input; and against the exact CPU polygonizer on a
+//! posed avatar's elbow.
+
+use glam::{DVec3, Vec3};
+use std::collections::HashMap;
+use vistel_gpu::extract::{ExtractStage, SampledGrid};
+use vistel_gpu::{AdapterPreference, GpuContext};
+use vistel_polygonize::{Grid, TriangleMesh, check, extract, extract_linear, sample, sample_where};
+
+fn context() -> GpuContext {
+    GpuContext::headless(AdapterPreference::Cpu).unwrap_or_else(|e| panic!("GPU tests need an adapter: {e}"))
+}
+
+/// Samples as the GPU takes them: f32, the sign kept for values too small for f32.
+fn to_f32(values: &[f64]) -> Vec<f32> {
+    values
+        .iter()
+        .map(|&v| {
+            if v.is_nan() {
+                f32::NAN
+            } else if v > 0.0 {
+                (v as f32).max(f32::MIN_POSITIVE)
+            } else {
+                (v as f32).min(-f32::MIN_POSITIVE)
+            }
+        })
+        .collect()
+}
+
+fn sampled(grid: &Grid, values: &[f32]) -> SampledGrid {
+    SampledGrid {
+        origin: grid.origin.as_vec3().to_array(),
+        cell: grid.cell as f32,
+        points: grid.points.map(|n| n as u32),
+        values: values.to_vec(),
+    }
+}
+
+/// Every GPU triangle of grid `g` matches one CPU triangle (same vertex order) within `tol`.
+fn assert_same(gpu: &[([[f32; 3]; 3], u32)], g: u32, cpu: &[[DVec3; 3]], tol: f32) {
+    let gpu: Vec<[Vec3; 3]> = gpu.iter().filter(|t| t.1 == g).map(|t| t.0.map(Vec3::from)).collect();
+    assert_eq!(gpu.len(), cpu.len(), "grid {g}: triangle counts differ");
+    let key = |c: Vec3| (c / 1e-3).floor().as_ivec3();
+    let mut buckets: HashMap<glam::IVec3, Vec<usize>> = HashMap::new();
+    for (i, t) in cpu.iter().enumerate() {
+        let c = (t[0] + t[1] + t[2]).as_vec3() / 3.0;
+        buckets.entry(key(c)).or_default().push(i);
+    }
+    let mut used = vec![false; cpu.len()];
+    for t in &gpu {
+        let k = key((t[0] + t[1] + t[2]) / 3.0);
+        let found = (-1..=1)
+            .flat_map(|x| (-1..=1).flat_map(move |y| (-1..=1).map(move |z| glam::IVec3::new(x, y, z))))
+            .filter_map(|d| buckets.get(&(k + d)))
+            .flatten()
+            .copied()
+            .find(|&i| !used[i] && (0..3).all(|v| t[v].distance(cpu[i][v].as_vec3()) < tol));
+        let i = found.unwrap_or_else(|| panic!("grid {g}: GPU triangle {t:?} has no CPU twin"));
+        used[i] = true;
+    }
+}
+
+/// The soup welded by exact vertex bits (shared edges give identical points).
+fn weld(soup: &[([[f32; 3]; 3], u32)]) -> TriangleMesh {
+    let mut ids: HashMap<[u32; 3], u32> = HashMap::new();
+    let mut mesh = TriangleMesh::default();
+    for (t, _) in soup {
+        let tri = t.map(|p| {
+            *ids.entry(p.map(f32::to_bits)).or_insert_with(|| {
+                mesh.positions.push(Vec3::from(p).as_dvec3());
+                mesh.positions.len() as u32 - 1
+            })
+        });
+        mesh.triangles.push(tri);
+    }
+    mesh
+}
+
+fn ball(centre: DVec3, r: f64) -> impl Fn(DVec3) -> f64 + Sync {
+    move |p: DVec3| r * r - (p - centre).length_squared()
+}
+
+#[test]
+fn gpu_extraction_matches_the_cpu_reference_on_several_grids_at_once() {
+    let ctx = context();
+    let stage = ExtractStage::new(&ctx).expect("pipelines");
+    let a = ball(DVec3::new(0.1, 0.2, 0.3), 0.31);
+    let b = |p: DVec3| ball(DVec3::new(2.0, 0.0, 0.0), 0.2)(p).max(ball(DVec3::new(2.25, 0.1, 0.0), 0.15)(p));
+    let ga = Grid::covering(DVec3::splat(-0.3), DVec3::splat(0.7), 0.037);
+    let gb = Grid::covering(DVec3::new(1.7, -0.3, -0.3), DVec3::new(2.5, 0.3, 0.3), 0.021);
+    let (va, vb) = (to_f32(&sample(&ga, &a)), to_f32(&sample(&gb, &b)));
+    // Start far too small: the overflow flag makes the stage grow the output and retry.
+    let out = stage.run(&ctx, &[sampled(&ga, &va), sampled(&gb, &vb)], 16).expect("extracts");
+    assert!(out.attempts >= 2, "{} attempts", out.attempts);
+    assert_same(&out.triangles, 0, &extract_linear(&ga, &va), 1e-5);
+    assert_same(&out.triangles, 1, &extract_linear(&gb, &vb), 1e-5);
+    assert_eq!(out.draw_args, [3 * out.triangles.len() as u32, 1, 0, 0], "indirect draw arguments");
+    // Welded, each grid's surface is closed and consistently oriented (outward: positive volume).
+    for g in 0..2 {
+        let part: Vec<_> = out.triangles.iter().filter(|t| t.1 == g).cloned().collect();
+        let s = check(&weld(&part));
+        assert!(s.is_watertight() && s.volume > 0.0, "grid {g}: {s:?}");
+    }
+    // Enough room from the start: one dispatch.
+    let again = stage.run(&ctx, &[sampled(&ga, &va)], 100_000).expect("extracts");
+    assert_eq!(again.attempts, 1);
+}
+
+#[test]
+fn masked_samples_skip_their_cells_as_on_the_cpu() {
+    let ctx = context();
+    let stage = ExtractStage::new(&ctx).expect("pipelines");
+    let f = ball(DVec3::ZERO, 0.4);
+    let g = Grid::covering(DVec3::splat(-0.5), DVec3::splat(0.5), 0.04);
+    let near = |p: DVec3| (p - DVec3::new(0.4, 0.0, 0.0)).length() < 0.2;
+    let v = to_f32(&sample_where(&g, &f, &near));
+    assert!(v.iter().any(|x| x.is_nan()));
+    let out = stage.run(&ctx, &[sampled(&g, &v)], 1024).expect("extracts");
+    let cpu = extract_linear(&g, &v);
+    assert!(!cpu.is_empty());
+    assert_same(&out.triangles, 0, &cpu, 1e-5);
+}
+
+#[test]
+fn an_avatar_elbow_matches_the_exact_polygonizer() {
+    use vistel_avatar::{Body, BodyParams, Pose, PosedBody};
+    use vistel_humanoid::{Bone, Motion};
+    let ctx = context();
+    let stage = ExtractStage::new(&ctx).expect("pipelines");
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let mut pose = Pose::rest(Vec3::ZERO);
+    pose.set_motion(Bone::LeftLowerArm, Motion::Flexion, 90.0).expect("range");
+    let posed = PosedBody::new(&body, &pose).expect("poses");
+    let (r, d) = posed.skinning(Bone::LeftLowerArm.index()).expect("bone");
+    let rest = body.skeleton.forward_kinematics(Vec3::ZERO, glam::Quat::IDENTITY, &Pose::rest(Vec3::ZERO).rotations);
+    let elbow = r * Vec3::from(rest[Bone::LeftLowerArm.index()].translation).as_dvec3() + d;
+    let field = |p: DVec3| posed.field(0, p).value;
+    let cell = 0.015;
+    let g = Grid::covering(elbow - DVec3::splat(0.1), elbow + DVec3::splat(0.1), cell);
+    let values = sample(&g, &field);
+    let exact = extract(&g, &values, &field);
+    let out = stage.run(&ctx, &[sampled(&g, &to_f32(&values))], 4096).expect("extracts");
+    // Same cells, same edges: the same triangles, the GPU's vertices interpolated where the
+    // CPU's are refined onto the exact surface. Linear interpolation of this field along a
+    // cell diagonal can miss by most of a cell (refining on the GPU needs the field there, the
+    // radial cube maps of `shaders/radial_map.wgsl`); measured: 3.8 mm on average, 12.6 mm at
+    // most, at 15 mm cells.
+    assert_eq!(out.triangles.len(), exact.triangles.len());
+    assert!(out.triangles.len() > 200, "{} triangles", out.triangles.len());
+    let near = |p: Vec3| exact.positions.iter().map(|q| q.as_vec3().distance(p)).fold(f32::INFINITY, f32::min);
+    let gaps: Vec<f32> = out.triangles.iter().flat_map(|t| t.0).map(|p| near(Vec3::from(p))).collect();
+    let worst = gaps.iter().copied().fold(0.0f32, f32::max);
+    let mean = gaps.iter().sum::<f32>() / gaps.len() as f32;
+    eprintln!(
+        "GPU vertices vs exact CPU vertices: mean {:.2} mm, max {:.2} mm (cell {cell} m)",
+        mean * 1e3,
+        worst * 1e3
+    );
+    assert!(worst < cell as f32, "a GPU vertex is {worst} m from the exact surface's vertices");
+    assert!(mean < 0.4 * cell as f32, "GPU vertices are {mean} m from the exact ones on average");
+    // Open only where the surface leaves the box; the CPU's mesh is open in the same places.
+    let (gs, cs) = (check(&weld(&out.triangles)), check(&exact));
+    assert_eq!(gs.boundary_edges, cs.boundary_edges, "{gs:?} vs {cs:?}");
+    assert_eq!((gs.non_manifold_edges, gs.misoriented_edges), (0, 0), "{gs:?}");
+}
+
+#[test]
+fn bad_grids_are_refused_and_empty_input_is_empty() {
+    let ctx = context();
+    let stage = ExtractStage::new(&ctx).expect("pipelines");
+    let ok = SampledGrid { origin: [0.0; 3], cell: 0.1, points: [2, 2, 2], values: vec![-1.0; 8] };
+    assert!(stage.run(&ctx, &[], 10).expect("nothing to do").triangles.is_empty());
+    assert!(stage.run(&ctx, std::slice::from_ref(&ok), 10).expect("all outside").triangles.is_empty());
+    for bad in [
+        SampledGrid { values: vec![1.0; 7], ..ok.clone() },
+        SampledGrid { points: [1, 2, 2], values: vec![1.0; 4], ..ok.clone() },
+        SampledGrid { cell: 0.0, ..ok.clone() },
+        SampledGrid { origin: [f32::NAN, 0.0, 0.0], ..ok.clone() },
+    ] {
+        assert!(stage.run(&ctx, &[ok.clone(), bad.clone()], 10).is_err(), "{bad:?}");
+    }
+}

@@ -1,0 +1,187 @@
+// Marching tetrahedra on the GPU: every cell of every grid in one dispatch, triangles
+// appended to one buffer with an atomic counter (an overflow flag tells the host to grow the
+// buffer and retry), then indirect draw arguments. CPU reference:
+// vistel_polygonize::extract_linear — crates/gpu/tests/extract.rs compares the two on
+// lavapipe. The cell split, case handling and orientation are those of
+// crates/polygonize/src/tetra.rs, so the result is closed wherever the CPU's is.
+
+// Rust twin: vistel_gpu::extract::GridDesc (48 bytes).
+struct GridDesc {
+    // Origin (xyz) and cell size (w).
+    origin_cell: vec4<f32>,
+    // Grid points along x, y, z; offset of the first sample in `values`.
+    points: vec4<u32>,
+    // First cell of this grid in the dispatch (x); yzw unused.
+    first_cell: vec4<u32>,
+}
+
+// Rust twin: vistel_gpu::extract::ExtractParams (16 bytes).
+struct ExtractParams {
+    grids: u32,
+    cells: u32,
+    // Triangles `triangles` can hold.
+    capacity: u32,
+    _pad: u32,
+}
+
+@group(0) @binding(0) var<storage, read> grids: array<GridDesc>;
+@group(0) @binding(1) var<storage, read> values: array<f32>;
+// Three vertices per triangle: xyz and the grid index in w.
+@group(0) @binding(2) var<storage, read_write> triangles: array<vec4<f32>>;
+// [0]: triangles made (may exceed the capacity), [1]: 1 when some did not fit.
+@group(0) @binding(3) var<storage, read_write> counter: array<atomic<u32>, 2>;
+@group(0) @binding(4) var<uniform> params: ExtractParams;
+// Indirect draw arguments: vertex count, instance count, first vertex, first instance.
+@group(0) @binding(5) var<storage, read_write> draw: array<u32, 4>;
+
+const CORNER = array<vec3<u32>, 8>(
+    vec3<u32>(0u, 0u, 0u), vec3<u32>(1u, 0u, 0u), vec3<u32>(0u, 1u, 0u), vec3<u32>(1u, 1u, 0u),
+    vec3<u32>(0u, 0u, 1u), vec3<u32>(1u, 0u, 1u), vec3<u32>(0u, 1u, 1u), vec3<u32>(1u, 1u, 1u),
+);
+// The six Kuhn tetrahedra (paths from corner 0 to corner 7).
+const TETS = array<vec4<u32>, 6>(
+    vec4<u32>(0u, 1u, 3u, 7u), vec4<u32>(0u, 1u, 5u, 7u), vec4<u32>(0u, 2u, 3u, 7u),
+    vec4<u32>(0u, 2u, 6u, 7u), vec4<u32>(0u, 4u, 5u, 7u), vec4<u32>(0u, 4u, 6u, 7u),
+);
+
+var<private> g_index: u32;
+var<private> g_desc: GridDesc;
+
+fn point_index(c: vec3<u32>) -> u32 {
+    let p = g_desc.points;
+    return p.w + (c.z * p.y + c.y) * p.x + c.x;
+}
+
+fn position(c: vec3<u32>) -> vec3<f32> {
+    return g_desc.origin_cell.xyz + vec3<f32>(c) * g_desc.origin_cell.w;
+}
+
+// The surface point on the edge between grid points a and b (lower index first, so that
+// the cells sharing the edge compute the same point).
+fn edge_point(a: vec3<u32>, b: vec3<u32>) -> vec3<f32> {
+    var lo = a;
+    var hi = b;
+    if (point_index(b) < point_index(a)) {
+        lo = b;
+        hi = a;
+    }
+    let pa = position(lo);
+    let pb = position(hi);
+    let va = values[point_index(lo)];
+    let vb = values[point_index(hi)];
+    return pa + (pb - pa) * (va / (va - vb));
+}
+
+fn mid(a: vec3<u32>, b: vec3<u32>) -> vec3<f32> {
+    return 0.5 * (position(a) + position(b));
+}
+
+// Appends triangle (e0, e1, e2) (edges as corner pairs, inside first), oriented so that
+// its normal points away from `inner`, as the CPU does (decided on the edge midpoints).
+fn emit(e0: array<vec3<u32>, 2>, e1: array<vec3<u32>, 2>, e2: array<vec3<u32>, 2>, inner: vec3<f32>) {
+    let a = mid(e0[0], e0[1]);
+    let b = mid(e1[0], e1[1]);
+    let c = mid(e2[0], e2[1]);
+    let flip = dot(cross(b - a, c - a), a - inner) < 0.0;
+    let slot = atomicAdd(&counter[0], 1u);
+    if (slot >= params.capacity) {
+        atomicMax(&counter[1], 1u);
+        return;
+    }
+    let w = f32(g_index);
+    triangles[3u * slot] = vec4<f32>(edge_point(e0[0], e0[1]), w);
+    if (flip) {
+        triangles[3u * slot + 1u] = vec4<f32>(edge_point(e2[0], e2[1]), w);
+        triangles[3u * slot + 2u] = vec4<f32>(edge_point(e1[0], e1[1]), w);
+    } else {
+        triangles[3u * slot + 1u] = vec4<f32>(edge_point(e1[0], e1[1]), w);
+        triangles[3u * slot + 2u] = vec4<f32>(edge_point(e2[0], e2[1]), w);
+    }
+}
+
+fn tetra(v: array<vec3<u32>, 4>, inside: array<bool, 4>) {
+    var ins: array<u32, 4>;
+    var outs: array<u32, 4>;
+    var ni = 0u;
+    var no = 0u;
+    for (var q = 0u; q < 4u; q++) {
+        if (inside[q]) {
+            ins[ni] = q;
+            ni++;
+        } else {
+            outs[no] = q;
+            no++;
+        }
+    }
+    if (ni == 1u) {
+        let i = v[ins[0]];
+        emit(array(i, v[outs[0]]), array(i, v[outs[1]]), array(i, v[outs[2]]), position(i));
+    } else if (ni == 3u) {
+        let o = v[outs[0]];
+        let inner = (position(v[ins[0]]) + position(v[ins[1]]) + position(v[ins[2]])) / 3.0;
+        emit(array(v[ins[0]], o), array(v[ins[1]], o), array(v[ins[2]], o), inner);
+    } else if (ni == 2u) {
+        let i0 = v[ins[0]];
+        let i1 = v[ins[1]];
+        let o0 = v[outs[0]];
+        let o1 = v[outs[1]];
+        let inner = 0.5 * (position(i0) + position(i1));
+        emit(array(i0, o0), array(i0, o1), array(i1, o1), inner);
+        emit(array(i0, o0), array(i1, o1), array(i1, o0), inner);
+    }
+}
+
+@compute @workgroup_size(64)
+fn extract(@builtin(global_invocation_id) id: vec3<u32>) {
+    let cell = id.x + id.y * 65535u * 64u;
+    if (cell >= params.cells) {
+        return;
+    }
+    var g = 0u;
+    while (g + 1u < params.grids && cell >= grids[g + 1u].first_cell.x) {
+        g++;
+    }
+    g_index = g;
+    g_desc = grids[g];
+    let p = g_desc.points;
+    let local = cell - g_desc.first_cell.x;
+    let cx = p.x - 1u;
+    let cy = p.y - 1u;
+    let base = vec3<u32>(local % cx, (local / cx) % cy, local / (cx * cy));
+    var corner: array<vec3<u32>, 8>;
+    var inside: array<bool, 8>;
+    var any_in = false;
+    var any_out = false;
+    for (var c = 0u; c < 8u; c++) {
+        corner[c] = base + CORNER[c];
+        let value = values[point_index(corner[c])];
+        // NaN: a sample left out (see `sample_where`): skip the cell. (Tested on the bits:
+        // compilers may fold `value != value` away.)
+        if ((bitcast<u32>(value) & 0x7fffffffu) > 0x7f800000u) {
+            return;
+        }
+        inside[c] = value > 0.0;
+        any_in = any_in || inside[c];
+        any_out = any_out || !inside[c];
+    }
+    if (!(any_in && any_out)) {
+        return;
+    }
+    for (var t = 0u; t < 6u; t++) {
+        let k = TETS[t];
+        tetra(
+            array(corner[k.x], corner[k.y], corner[k.z], corner[k.w]),
+            array(inside[k.x], inside[k.y], inside[k.z], inside[k.w]),
+        );
+    }
+}
+
+// One invocation: the indirect draw arguments for the triangles that fit.
+@compute @workgroup_size(1)
+fn finish() {
+    let made = min(atomicLoad(&counter[0]), params.capacity);
+    draw[0] = 3u * made;
+    draw[1] = 1u;
+    draw[2] = 0u;
+    draw[3] = 0u;
+}

@@ -3,6 +3,9 @@
 //! gestures, then forward kinematics and the posed field objects), the skin by linear-blend
 //! and dual-quaternion skinning (the baselines), by the paper's region polygonization
 //! (field sampling and extraction together) and by the naive one-grid polygonization.
+//! Then surface extraction alone on a sampled grid around the elbow: the exact CPU
+//! extraction (vertices refined on the field), its linear CPU reference, and the GPU stage
+//! (`shaders/extract.wgsl`, on whatever adapter `GpuContext::headless` finds — lavapipe here).
 //! Rendering and composition are timed by `benches/render.rs`; the whole frame by
 //! `vistel bench`.
 //!
@@ -12,7 +15,10 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 use vistel::meeting::{PARTICIPANT_CELL, seated_pose, with_upper_body};
 use vistel_avatar::{Body, BodyParams, BvhClip, Gestures, Pose, PosedBody, Retarget};
-use vistel_polygonize::{Layout, SkinnedMesh, bone_transforms, polygonize_one_grid, polygonize_regions_posed};
+use vistel_polygonize::{
+    Grid, Layout, SkinnedMesh, bone_transforms, extract, extract_linear, polygonize_one_grid, polygonize_regions_posed,
+    sample,
+};
 
 const CMU: &str = "/usr/share/assimp/models/BVH/01_01.bvh";
 
@@ -47,6 +53,48 @@ fn bench(c: &mut Criterion) {
     g.bench_function("polygonize_one_grid_2cm", |b| {
         b.iter(|| black_box(polygonize_one_grid(&posed, PARTICIPANT_CELL)))
     });
+    g.finish();
+    extraction(c, &body, &posed);
+}
+
+/// Extraction alone, on the field sampled once in a 24 cm box around the left elbow at 1 cm.
+fn extraction(c: &mut Criterion, body: &Body, posed: &PosedBody) {
+    use vistel_humanoid::Bone;
+    let (r, d) = posed.skinning(Bone::LeftLowerArm.index()).expect("bone");
+    let rest = body.skeleton.forward_kinematics(
+        glam::Vec3::ZERO,
+        glam::Quat::IDENTITY,
+        &Pose::rest(glam::Vec3::ZERO).rotations,
+    );
+    let elbow = r * glam::Vec3::from(rest[Bone::LeftLowerArm.index()].translation).as_dvec3() + d;
+    let grid = Grid::covering(elbow - glam::DVec3::splat(0.12), elbow + glam::DVec3::splat(0.12), 0.01);
+    let field = |p: glam::DVec3| posed.field(0, p).value;
+    let values = sample(&grid, &field);
+    // As the GPU takes them: f32, the sign kept for values too small for f32.
+    let values32: Vec<f32> = values
+        .iter()
+        .map(|&v| if v > 0.0 { (v as f32).max(f32::MIN_POSITIVE) } else { (v as f32).min(-f32::MIN_POSITIVE) })
+        .collect();
+    let mut g = c.benchmark_group("extract_elbow_1cm");
+    g.sample_size(10);
+    g.bench_function("cpu_exact_refined", |b| b.iter(|| black_box(extract(&grid, &values, &field))));
+    g.bench_function("cpu_linear_reference", |b| b.iter(|| black_box(extract_linear(&grid, &values32))));
+    match vistel_gpu::GpuContext::headless(vistel_gpu::AdapterPreference::HighPerformance) {
+        Ok(ctx) => {
+            eprintln!("GPU extraction on {}", ctx.describe());
+            let stage = vistel_gpu::extract::ExtractStage::new(&ctx).expect("pipelines");
+            let input = [vistel_gpu::extract::SampledGrid {
+                origin: grid.origin.as_vec3().to_array(),
+                cell: grid.cell as f32,
+                points: grid.points.map(|n| n as u32),
+                values: values32.clone(),
+            }];
+            g.bench_function("gpu_with_upload_and_readback", |b| {
+                b.iter(|| black_box(stage.run(&ctx, &input, 1 << 16).expect("extracts")))
+            });
+        }
+        Err(e) => eprintln!("no GPU adapter, GPU extraction not measured: {e}"),
+    }
     g.finish();
 }
 

@@ -132,7 +132,7 @@ impl ExtractStage {
         let grid_buf = init("extract grids", bytemuck::cast_slice(&descs), wgpu::BufferUsages::STORAGE);
         let value_buf = init("extract values", bytemuck::cast_slice(&values), wgpu::BufferUsages::STORAGE);
         // The most triangles a buffer may hold on this device (three 16-byte vertices each).
-        let most = (limit / 48).min(u32::MAX as u64) as u32;
+        let most = (limit / 48).clamp(1, u32::MAX as u64) as u32;
         let mut capacity = capacity.clamp(1, most);
         for attempt in 1.. {
             let (made, overflow, tris, draw) =

@@ -487,8 +487,13 @@ async fn serve(conn: quinn::Connection, rooms: Arc<Mutex<Rooms>>, config: Arc<Se
                         continue;
                     };
                     g.stats.acks += 1;
-                    if let Some(me) = g.rooms.get_mut(&room).and_then(|r| r.get_mut(&id)) {
-                        me.acked.extend(acks.into_iter().filter(|(sender, _)| *sender != id));
+                    // Only about current members (so a client cannot grow the server's state).
+                    if let Some(members) = g.rooms.get_mut(&room) {
+                        let known: Vec<(u16, u16)> =
+                            acks.into_iter().filter(|(sender, _)| *sender != id && members.contains_key(sender)).collect();
+                        if let Some(me) = members.get_mut(&id) {
+                            me.acked.extend(known);
+                        }
                     }
                     continue;
                 }
@@ -550,6 +555,10 @@ async fn serve(conn: quinn::Connection, rooms: Arc<Mutex<Rooms>>, config: Arc<Se
     let mut g = rooms.lock().await;
     if let Some(r) = g.rooms.get_mut(&room) {
         r.remove(&id);
+        for m in r.values_mut() {
+            m.acked.remove(&id);
+            m.seen.remove(&id);
+        }
         if r.is_empty() {
             g.rooms.remove(&room);
         }

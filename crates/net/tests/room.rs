@@ -384,6 +384,11 @@ async fn the_relay_sends_deltas_against_acknowledged_baselines_and_they_decode_e
     for c in &clients {
         assert_eq!(c.view().await.missing_baseline, 0, "every delta found its baseline");
     }
+    // A malformed ack (its count does not match its length) is dropped and counted; acks
+    // about strangers are ignored.
+    clients[0].send_raw(&[0x41, 0x4B, 1, 5, 0, 0]).expect("sends");
+    clients[0].send_raw(&vistel_net::relay::encode_acks(&[(999, 8), (1000, 16)])).expect("sends");
+    assert!(wait_for(async || server.stats().await.malformed >= 1).await, "{:?}", server.stats().await);
     server.close();
 }
 

@@ -88,6 +88,7 @@ fn extraction(c: &mut Criterion, body: &Body, posed: &PosedBody) {
                 cell: grid.cell as f32,
                 points: grid.points.map(|n| n as u32),
                 values: values32.clone(),
+                color: [1.0; 4],
             }];
             g.bench_function("gpu_with_upload_and_readback", |b| {
                 b.iter(|| black_box(stage.run(&ctx, &input, 1 << 16).expect("extracts")))

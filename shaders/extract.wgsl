@@ -5,7 +5,7 @@
 // lavapipe. The cell split, case handling and orientation are those of
 // crates/polygonize/src/tetra.rs, so the result is closed wherever the CPU's is.
 
-// Rust twin: vistel_gpu::extract::GridDesc (48 bytes).
+// Rust twin: vistel_gpu::extract::GridDesc (64 bytes).
 struct GridDesc {
     // Origin (xyz) and cell size (w).
     origin_cell: vec4<f32>,
@@ -13,6 +13,8 @@ struct GridDesc {
     points: vec4<u32>,
     // First cell of this grid in the dispatch (x); yzw unused.
     first_cell: vec4<u32>,
+    // Linear RGBA colour of the surface.
+    color: vec4<f32>,
 }
 
 // Rust twin: vistel_gpu::extract::ExtractParams (16 bytes).
@@ -26,8 +28,9 @@ struct ExtractParams {
 
 @group(0) @binding(0) var<storage, read> grids: array<GridDesc>;
 @group(0) @binding(1) var<storage, read> values: array<f32>;
-// Three vertices per triangle: xyz and the grid index in w.
-@group(0) @binding(2) var<storage, read_write> triangles: array<vec4<f32>>;
+// Three render vertices per triangle, 12 floats each in the layout of vistel_scene::Vertex
+// (position, normal, uv, colour): drawable as it is. uv.x holds the grid index.
+@group(0) @binding(2) var<storage, read_write> triangles: array<f32>;
 // [0]: triangles made (may exceed the capacity), [1]: 1 when some did not fit.
 @group(0) @binding(3) var<storage, read_write> counter: array<atomic<u32>, 2>;
 @group(0) @binding(4) var<uniform> params: ExtractParams;
@@ -72,6 +75,70 @@ fn edge_point(a: vec3<u32>, b: vec3<u32>) -> vec3<f32> {
     return pa + (pb - pa) * (va / (va - vb));
 }
 
+// The sampled field's gradient at grid point c (central differences, one-sided at the
+// border); zero where a neighbour is not sampled.
+fn gradient(c: vec3<u32>) -> vec3<f32> {
+    var g = vec3<f32>(0.0);
+    let n = g_desc.points.xyz;
+    for (var axis = 0u; axis < 3u; axis++) {
+        var lo = c;
+        var hi = c;
+        if (c[axis] > 0u) {
+            lo[axis] = c[axis] - 1u;
+        }
+        if (c[axis] + 1u < n[axis]) {
+            hi[axis] = c[axis] + 1u;
+        }
+        let a = values[point_index(lo)];
+        let b = values[point_index(hi)];
+        if (is_nan(a) || is_nan(b)) {
+            return vec3<f32>(0.0);
+        }
+        g[axis] = (b - a) / (f32(hi[axis] - lo[axis]) * g_desc.origin_cell.w);
+    }
+    return g;
+}
+
+fn is_nan(v: f32) -> bool {
+    // Tested on the bits: compilers may fold `v != v` away.
+    return (bitcast<u32>(v) & 0x7fffffffu) > 0x7f800000u;
+}
+
+// The outward normal at the surface point of edge (a, b): the sampled gradient interpolated
+// along the edge (the field is positive inside, so outward is down the gradient); the face
+// normal `face` where the gradient is unknown.
+fn edge_normal(a: vec3<u32>, b: vec3<u32>, face: vec3<f32>) -> vec3<f32> {
+    var lo = a;
+    var hi = b;
+    if (point_index(b) < point_index(a)) {
+        lo = b;
+        hi = a;
+    }
+    let va = values[point_index(lo)];
+    let vb = values[point_index(hi)];
+    let g = mix(gradient(lo), gradient(hi), va / (va - vb));
+    if (dot(g, g) < 1e-20) {
+        return face;
+    }
+    return -normalize(g);
+}
+
+fn write_vertex(at: u32, p: vec3<f32>, n: vec3<f32>) {
+    let base = 12u * at;
+    triangles[base] = p.x;
+    triangles[base + 1u] = p.y;
+    triangles[base + 2u] = p.z;
+    triangles[base + 3u] = n.x;
+    triangles[base + 4u] = n.y;
+    triangles[base + 5u] = n.z;
+    triangles[base + 6u] = f32(g_index);
+    triangles[base + 7u] = 0.0;
+    triangles[base + 8u] = g_desc.color.x;
+    triangles[base + 9u] = g_desc.color.y;
+    triangles[base + 10u] = g_desc.color.z;
+    triangles[base + 11u] = g_desc.color.w;
+}
+
 fn mid(a: vec3<u32>, b: vec3<u32>) -> vec3<f32> {
     return 0.5 * (position(a) + position(b));
 }
@@ -88,14 +155,18 @@ fn emit(e0: array<vec3<u32>, 2>, e1: array<vec3<u32>, 2>, e2: array<vec3<u32>, 2
         atomicMax(&counter[1], 1u);
         return;
     }
-    let w = f32(g_index);
-    triangles[3u * slot] = vec4<f32>(edge_point(e0[0], e0[1]), w);
+    var edges = array(e0, e1, e2);
     if (flip) {
-        triangles[3u * slot + 1u] = vec4<f32>(edge_point(e2[0], e2[1]), w);
-        triangles[3u * slot + 2u] = vec4<f32>(edge_point(e1[0], e1[1]), w);
-    } else {
-        triangles[3u * slot + 1u] = vec4<f32>(edge_point(e1[0], e1[1]), w);
-        triangles[3u * slot + 2u] = vec4<f32>(edge_point(e2[0], e2[1]), w);
+        edges = array(e0, e2, e1);
+    }
+    var p: array<vec3<f32>, 3>;
+    for (var q = 0u; q < 3u; q++) {
+        p[q] = edge_point(edges[q][0], edges[q][1]);
+    }
+    var face = cross(p[1] - p[0], p[2] - p[0]);
+    face = select(vec3<f32>(0.0, 1.0, 0.0), normalize(face), dot(face, face) > 1e-30);
+    for (var q = 0u; q < 3u; q++) {
+        write_vertex(3u * slot + q, p[q], edge_normal(edges[q][0], edges[q][1], face));
     }
 }
 
@@ -155,9 +226,8 @@ fn extract(@builtin(global_invocation_id) id: vec3<u32>) {
     for (var c = 0u; c < 8u; c++) {
         corner[c] = base + CORNER[c];
         let value = values[point_index(corner[c])];
-        // NaN: a sample left out (see `sample_where`): skip the cell. (Tested on the bits:
-        // compilers may fold `value != value` away.)
-        if ((bitcast<u32>(value) & 0x7fffffffu) > 0x7f800000u) {
+        // NaN: a sample left out (see `sample_where`): skip the cell.
+        if (is_nan(value)) {
             return;
         }
         inside[c] = value > 0.0;

@@ -18,8 +18,10 @@ pub struct GridDesc {
     pub points: [u32; 4],
     /// First cell of the grid in the dispatch (x); the rest unused.
     pub first_cell: [u32; 4],
+    /// Linear RGBA colour of the surface.
+    pub color: [f32; 4],
 }
-const _: () = assert!(std::mem::size_of::<GridDesc>() == 48);
+const _: () = assert!(std::mem::size_of::<GridDesc>() == 64);
 
 /// WGSL twin: `ExtractParams`.
 #[repr(C)]
@@ -48,18 +50,38 @@ pub struct SampledGrid {
     pub points: [u32; 3],
     /// The samples.
     pub values: Vec<f32>,
+    /// Linear RGBA colour given to the surface's vertices.
+    pub color: [f32; 4],
 }
 
-/// What one extraction made.
+/// What one extraction made, read back.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Extracted {
     /// Triangles: three vertices each, and the index of the grid it came from.
     pub triangles: Vec<([[f32; 3]; 3], u32)>,
+    /// The render vertices, three per triangle in the same order (normals from the sampled
+    /// field's gradient, the grid's colour, the grid index in `uv[0]`).
+    pub vertices: Vec<vistel_scene::Vertex>,
     /// Dispatches made (more than one when the first output was too small).
     pub attempts: u32,
     /// The indirect draw arguments the GPU wrote: vertex count, instances, first vertex,
     /// first instance.
     pub draw_args: [u32; 4],
+}
+
+/// What one extraction made, left on the GPU: a vertex buffer in the layout of
+/// `vistel_scene::Vertex` (three per triangle) and the indirect draw arguments for it
+/// (`SceneRenderer::set_gpu_mesh` draws them without a trip through the CPU).
+#[derive(Debug, Clone)]
+pub struct GpuSurface {
+    /// Render vertices (VERTEX | STORAGE | COPY_SRC).
+    pub vertices: wgpu::Buffer,
+    /// Indirect draw arguments (INDIRECT | COPY_SRC): vertex count, 1, 0, 0.
+    pub draw: wgpu::Buffer,
+    /// Triangles made.
+    pub triangles: u32,
+    /// Dispatches made (more than one when the first output was too small).
+    pub attempts: u32,
 }
 
 /// The extraction pipelines.
@@ -87,8 +109,30 @@ impl ExtractStage {
     }
 
     /// Extracts the surfaces of all `grids` in one dispatch, starting with room for
-    /// `capacity` triangles and growing (doubling past what the GPU counted) until all fit.
+    /// `capacity` triangles and growing (doubling past what the GPU counted) until all fit,
+    /// and reads the triangles back.
     pub fn run(&self, ctx: &GpuContext, grids: &[SampledGrid], capacity: u32) -> Result<Extracted> {
+        let Some(s) = self.run_on_gpu(ctx, grids, capacity)? else {
+            return Ok(Extracted { draw_args: [0, 1, 0, 0], attempts: 0, ..Default::default() });
+        };
+        let bytes = ctx.read_buffer(&copy_back(ctx, &s.vertices))?;
+        let vertices: Vec<vistel_scene::Vertex> = bytemuck::cast_slice::<u8, vistel_scene::Vertex>(&bytes)
+            .iter()
+            .take(3 * s.triangles as usize)
+            .copied()
+            .collect();
+        let triangles = vertices
+            .chunks_exact(3)
+            .map(|v| ([v[0].position, v[1].position, v[2].position], v[0].uv[0] as u32))
+            .collect();
+        let draw = ctx.read_buffer(&copy_back(ctx, &s.draw))?;
+        let draw_args = bytemuck::cast_slice::<u8, u32>(&draw).try_into().unwrap_or([0; 4]);
+        Ok(Extracted { triangles, vertices, attempts: s.attempts, draw_args })
+    }
+
+    /// [`ExtractStage::run`] without reading the triangles back: they stay on the GPU, ready
+    /// to draw. `None` when the grids have no cells.
+    pub fn run_on_gpu(&self, ctx: &GpuContext, grids: &[SampledGrid], capacity: u32) -> Result<Option<GpuSurface>> {
         let mut descs = Vec::with_capacity(grids.len());
         let mut values: Vec<f32> = Vec::new();
         let mut cells: u64 = 0;
@@ -113,13 +157,14 @@ impl ExtractStage {
                 origin_cell: [grid.origin[0], grid.origin[1], grid.origin[2], grid.cell],
                 points: [nx, ny, nz, offset],
                 first_cell: [first, 0, 0, 0],
+                color: grid.color,
             });
             values.extend_from_slice(&grid.values);
             cells += (nx as u64 - 1) * (ny as u64 - 1) * (nz as u64 - 1);
         }
         let cells = u32::try_from(cells).map_err(|_| GpuError::InvalidInput("too many cells".into()))?;
         if cells == 0 {
-            return Ok(Extracted { draw_args: [0, 1, 0, 0], attempts: 0, ..Default::default() });
+            return Ok(None);
         }
         let limit = ctx.device.limits().max_storage_buffer_binding_size;
         if std::mem::size_of_val(values.as_slice()) as u64 > limit {
@@ -131,20 +176,14 @@ impl ExtractStage {
         };
         let grid_buf = init("extract grids", bytemuck::cast_slice(&descs), wgpu::BufferUsages::STORAGE);
         let value_buf = init("extract values", bytemuck::cast_slice(&values), wgpu::BufferUsages::STORAGE);
-        // The most triangles a buffer may hold on this device (three 16-byte vertices each).
-        let most = (limit / 48).clamp(1, u32::MAX as u64) as u32;
+        // The most triangles a buffer may hold on this device.
+        let most = (limit / TRIANGLE_BYTES).clamp(1, u32::MAX as u64) as u32;
         let mut capacity = capacity.clamp(1, most);
         for attempt in 1.. {
-            let (made, overflow, tris, draw) =
+            let (made, overflow, vertices, draw) =
                 self.dispatch(ctx, &grid_buf, &value_buf, descs.len() as u32, cells, capacity)?;
             if !overflow {
-                let triangles = bytemuck::cast_slice::<u8, [f32; 4]>(&tris)
-                    .chunks_exact(3)
-                    .take(made as usize)
-                    .map(|v| ([v[0], v[1], v[2]].map(|p| [p[0], p[1], p[2]]), v[0][3] as u32))
-                    .collect();
-                let draw_args = bytemuck::cast_slice::<u8, u32>(&draw).try_into().unwrap_or([0; 4]);
-                return Ok(Extracted { triangles, attempts: attempt, draw_args });
+                return Ok(Some(GpuSurface { vertices, draw, triangles: made, attempts: attempt }));
             }
             if capacity >= most {
                 return Err(GpuError::InvalidInput(format!("{made} triangles exceed the device's storage limit")));
@@ -154,7 +193,7 @@ impl ExtractStage {
         unreachable!("the loop returns")
     }
 
-    /// One attempt: (triangles counted, overflowed, triangle bytes, draw argument bytes).
+    /// One attempt: (triangles counted, overflowed, vertex buffer, draw argument buffer).
     fn dispatch(
         &self,
         ctx: &GpuContext,
@@ -163,17 +202,20 @@ impl ExtractStage {
         grids: u32,
         cells: u32,
         capacity: u32,
-    ) -> Result<(u32, bool, Vec<u8>, Vec<u8>)> {
+    ) -> Result<(u32, bool, wgpu::Buffer, wgpu::Buffer)> {
         let d = &ctx.device;
         let storage = |label, size: u64| {
             d.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
                 size,
-                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::INDIRECT,
+                usage: wgpu::BufferUsages::STORAGE
+                    | wgpu::BufferUsages::COPY_SRC
+                    | wgpu::BufferUsages::INDIRECT
+                    | wgpu::BufferUsages::VERTEX,
                 mapped_at_creation: false,
             })
         };
-        let tri_buf = storage("extract triangles", capacity as u64 * 48);
+        let tri_buf = storage("extract triangles", capacity as u64 * TRIANGLE_BYTES);
         let counter = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("extract counter"),
             contents: bytemuck::cast_slice(&[0u32; 2]),
@@ -206,8 +248,7 @@ impl ExtractStage {
                 mapped_at_creation: false,
             })
         };
-        let (read_counter, read_tris, read_draw) =
-            (read("counter back", 8), read("triangles back", tri_buf.size()), read("draw back", 16));
+        let read_counter = read("counter back", 8);
         let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("extract") });
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes: None });
@@ -221,13 +262,29 @@ impl ExtractStage {
             pass.dispatch_workgroups(1, 1, 1);
         }
         enc.copy_buffer_to_buffer(&counter, 0, &read_counter, 0, 8);
-        enc.copy_buffer_to_buffer(&tri_buf, 0, &read_tris, 0, tri_buf.size());
-        enc.copy_buffer_to_buffer(&draw, 0, &read_draw, 0, 16);
         ctx.queue.submit([enc.finish()]);
+        // Only the counter comes back (to know whether everything fitted).
         let c = ctx.read_buffer(&read_counter)?;
         let c: &[u32] = bytemuck::cast_slice(&c);
         let (made, overflow) = (c.first().copied().unwrap_or(0), c.get(1).copied().unwrap_or(0) != 0);
-        let tris = if overflow { Vec::new() } else { ctx.read_buffer(&read_tris)? };
-        Ok((made, overflow, tris, ctx.read_buffer(&read_draw)?))
+        Ok((made, overflow, tri_buf, draw))
     }
+}
+
+/// Bytes per triangle in the output: three render vertices of 48 bytes.
+const TRIANGLE_BYTES: u64 = 3 * 48;
+const _: () = assert!(std::mem::size_of::<vistel_scene::Vertex>() == 48);
+
+/// A mappable copy of `buffer` (copied on the queue).
+fn copy_back(ctx: &GpuContext, buffer: &wgpu::Buffer) -> wgpu::Buffer {
+    let back = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("extract read-back"),
+        size: buffer.size(),
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("copy back") });
+    enc.copy_buffer_to_buffer(buffer, 0, &back, 0, buffer.size());
+    ctx.queue.submit([enc.finish()]);
+    back
 }

@@ -169,6 +169,8 @@ struct GpuMesh {
     vertices: wgpu::Buffer,
     indices: wgpu::Buffer,
     count: u32,
+    /// Drawn non-indexed by these indirect arguments instead (GPU-made geometry).
+    indirect: Option<wgpu::Buffer>,
 }
 
 impl GpuMesh {
@@ -187,6 +189,7 @@ impl GpuMesh {
                 usage: wgpu::BufferUsages::INDEX | usage,
             }),
             count: m.indices.len() as u32,
+            indirect: None,
         }
     }
 }
@@ -596,7 +599,27 @@ impl SceneRenderer {
             ctx.queue.write_buffer(&slot.vertices, 0, vertex_bytes);
             ctx.queue.write_buffer(&slot.indices, 0, index_bytes);
             slot.count = mesh.indices.len() as u32;
+            slot.indirect = None;
         }
+        Ok(())
+    }
+
+    /// Makes mesh `index` of the scene the GPU-made geometry in `vertices` (render vertices,
+    /// three per triangle, as `extract::GpuSurface` holds them), drawn non-indexed by the
+    /// indirect arguments in `draw` — the geometry never visits the CPU.
+    pub fn set_gpu_mesh(&mut self, index: usize, vertices: &wgpu::Buffer, draw: &wgpu::Buffer) -> Result<()> {
+        let count = self.meshes.len();
+        let Some(slot) = self.meshes.get_mut(index) else {
+            return Err(GpuError::InvalidInput(format!("mesh {index} does not exist (the scene has {count})")));
+        };
+        if !vertices.usage().contains(wgpu::BufferUsages::VERTEX)
+            || !draw.usage().contains(wgpu::BufferUsages::INDIRECT)
+        {
+            return Err(GpuError::InvalidInput("GPU mesh buffers need VERTEX and INDIRECT usage".into()));
+        }
+        slot.vertices = vertices.clone();
+        slot.indirect = Some(draw.clone());
+        slot.count = 0;
         Ok(())
     }
 
@@ -654,7 +677,7 @@ impl SceneRenderer {
                 continue;
             }
             let m = &self.meshes[mesh];
-            if m.count == 0 {
+            if m.count == 0 && m.indirect.is_none() {
                 continue;
             }
             pass.set_bind_group(1, &self.object_group, &[offset]);
@@ -662,8 +685,13 @@ impl SceneRenderer {
                 pass.set_bind_group(2, &self.materials[material], &[]);
             }
             pass.set_vertex_buffer(0, m.vertices.slice(..));
-            pass.set_index_buffer(m.indices.slice(..), wgpu::IndexFormat::Uint32);
-            pass.draw_indexed(0..m.count, 0, 0..1);
+            match &m.indirect {
+                Some(args) => pass.draw_indirect(args, 0),
+                None => {
+                    pass.set_index_buffer(m.indices.slice(..), wgpu::IndexFormat::Uint32);
+                    pass.draw_indexed(0..m.count, 0, 0..1);
+                }
+            }
         }
     }
 

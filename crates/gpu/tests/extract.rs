@@ -35,6 +35,7 @@ fn sampled(grid: &Grid, values: &[f32]) -> SampledGrid {
         cell: grid.cell as f32,
         points: grid.points.map(|n| n as u32),
         values: values.to_vec(),
+        color: [0.8, 0.6, 0.5, 1.0],
     }
 }
 
@@ -170,7 +171,7 @@ fn an_avatar_elbow_matches_the_exact_polygonizer() {
 fn bad_grids_are_refused_and_empty_input_is_empty() {
     let ctx = context();
     let stage = ExtractStage::new(&ctx).expect("pipelines");
-    let ok = SampledGrid { origin: [0.0; 3], cell: 0.1, points: [2, 2, 2], values: vec![-1.0; 8] };
+    let ok = SampledGrid { origin: [0.0; 3], cell: 0.1, points: [2, 2, 2], values: vec![-1.0; 8], color: [1.0; 4] };
     assert!(stage.run(&ctx, &[], 10).expect("nothing to do").triangles.is_empty());
     assert!(stage.run(&ctx, std::slice::from_ref(&ok), 10).expect("all outside").triangles.is_empty());
     for bad in [
@@ -181,4 +182,75 @@ fn bad_grids_are_refused_and_empty_input_is_empty() {
     ] {
         assert!(stage.run(&ctx, &[ok.clone(), bad.clone()], 10).is_err(), "{bad:?}");
     }
+}
+
+#[test]
+fn gpu_normals_follow_the_field_gradient() {
+    // For r² − |p − c|² the gradient is linear, so differences and interpolation are exact:
+    // every normal must point straight out of the ball.
+    let ctx = context();
+    let stage = ExtractStage::new(&ctx).expect("pipelines");
+    let c = DVec3::new(0.05, -0.02, 0.01);
+    let g = Grid::covering(DVec3::splat(-0.4), DVec3::splat(0.4), 0.045);
+    let out = stage.run(&ctx, &[sampled(&g, &to_f32(&sample(&g, &ball(c, 0.3))))], 1 << 14).expect("extracts");
+    assert_eq!(out.vertices.len(), 3 * out.triangles.len());
+    let worst = out
+        .vertices
+        .iter()
+        .map(|v| {
+            let radial = (Vec3::from(v.position) - c.as_vec3()).normalize();
+            Vec3::from(v.normal).angle_between(radial).to_degrees()
+        })
+        .fold(0.0f32, f32::max);
+    assert!(worst < 0.5, "a normal is {worst}° off the radial direction");
+    assert!(out.vertices.iter().all(|v| v.color == [0.8, 0.6, 0.5, 1.0] && v.uv == [0.0, 0.0]));
+}
+
+#[test]
+fn gpu_made_geometry_is_drawn_indirectly_without_a_trip_through_the_cpu() {
+    use vistel_gpu::{SceneRenderer, StereoMode};
+    use vistel_scene::{CameraPose, Material, Mesh, StereoProjection, StereoRig, meeting_room};
+    let ctx = context();
+    let stage = ExtractStage::new(&ctx).expect("pipelines");
+    let c = DVec3::new(0.0, 1.0, 0.0);
+    let g = Grid::covering(c - DVec3::splat(0.25), c + DVec3::splat(0.25), 0.03);
+    let grids = [sampled(&g, &to_f32(&sample(&g, &ball(c, 0.2))))];
+    let on_gpu = stage.run_on_gpu(&ctx, &grids, 1 << 14).expect("extracts").expect("cells");
+    let read = stage.run(&ctx, &grids, 1 << 14).expect("extracts");
+    // The same scene twice: once drawing the GPU buffers indirectly, once the read-back copy.
+    let scene_with = |mesh: Mesh| {
+        let mut scene = meeting_room(1);
+        let m = scene.add_material(Material::matte("ball", Vec3::ONE));
+        let id = scene.add_mesh(mesh);
+        scene.place(id, m, glam::Mat4::IDENTITY);
+        (scene, id)
+    };
+    let cpu_mesh = Mesh { vertices: read.vertices.clone(), indices: (0..read.vertices.len() as u32).collect() };
+    let (placeholder, id) = scene_with(Mesh::default());
+    let (reference, _) = scene_with(cpu_mesh);
+    let rig = StereoRig {
+        pose: CameraPose::look_at(Vec3::new(0.0, 1.2, 1.2), Vec3::new(0.0, 1.0, 0.0)),
+        ipd: 0.0,
+        projection: StereoProjection::Parallel { fov_y: 40f32.to_radians() },
+        near: 0.05,
+        far: 20.0,
+    };
+    let mut direct = SceneRenderer::new(&ctx, &placeholder).expect("uploads");
+    let empty = direct.render(&ctx, &rig, StereoMode::Mono, 96, 72).expect("renders").0.remove(0);
+    direct.set_gpu_mesh(id, &on_gpu.vertices, &on_gpu.draw).expect("takes the GPU mesh");
+    let drawn = direct.render(&ctx, &rig, StereoMode::Mono, 96, 72).expect("renders").0.remove(0);
+    let mut copy = SceneRenderer::new(&ctx, &reference).expect("uploads");
+    let expected = copy.render(&ctx, &rig, StereoMode::Mono, 96, 72).expect("renders").0.remove(0);
+    assert_ne!(empty.rgba, expected.rgba, "the ball must show");
+    let differing = drawn.rgba.chunks(4).zip(expected.rgba.chunks(4)).filter(|(a, b)| a != b).count();
+    assert!(differing < 20, "{differing} pixels differ between the indirect draw and the uploaded copy");
+    // Buffers without the needed usage are refused.
+    let plain = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+        label: None,
+        size: 64,
+        usage: wgpu::BufferUsages::STORAGE,
+        mapped_at_creation: false,
+    });
+    assert!(direct.set_gpu_mesh(id, &plain, &on_gpu.draw).is_err());
+    assert!(direct.set_gpu_mesh(99, &on_gpu.vertices, &on_gpu.draw).is_err());
 }

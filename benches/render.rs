@@ -9,7 +9,6 @@
 use std::time::Instant;
 use vistel_avatar::{Body, BodyParams};
 use vistel_gpu::{AdapterPreference, FrameTimings, GpuContext, SceneRenderer, StereoMode};
-use vistel_scene::{CameraPose, PhysicalScreen, StereoProjection, StereoRig};
 
 fn percentile(v: &mut [f64], p: f64) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -22,13 +21,7 @@ fn main() {
     println!("adapter: {}", ctx.describe());
     let body = Body::procedural(BodyParams::default()).expect("builds");
     let (w, h) = (640, 360);
-    let rig = StereoRig {
-        pose: CameraPose::look_at(glam::Vec3::new(0.0, 1.45, 2.4), glam::Vec3::new(0.0, 0.72, -0.4)),
-        ipd: 0.063,
-        projection: StereoProjection::OffAxis(PhysicalScreen::with_aspect(1.55, w as f32 / h as f32, 1.3)),
-        near: 0.05,
-        far: 40.0,
-    };
+    let rig = vistel::meeting::overview_rig(w, h);
     let counts: Vec<usize> = std::env::var("VISTEL_PARTICIPANTS")
         .ok()
         .map(|s| s.split(',').filter_map(|v| v.trim().parse().ok()).collect())

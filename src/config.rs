@@ -94,8 +94,7 @@ impl Settings {
     /// Checks every value as [`Settings::set`] would (a hand-edited file may hold anything).
     fn validate(&self, path: &Path) -> Result<()> {
         let mut copy = Settings::default();
-        let text = toml::to_string(self)?;
-        let table: toml::Table = toml::from_str(&text)?;
+        let table = toml::Table::try_from(self)?;
         for (k, v) in &table {
             let v = match v {
                 toml::Value::String(s) => s.clone(),

@@ -136,13 +136,10 @@ async fn run_async(args: &LoadtestArgs) -> Result<()> {
         let (h, d, rb) = (hist.clone(), delivered.clone(), recv_bytes.clone());
         tasks.push(tokio::spawn(async move {
             while let Ok(Some(a)) = tokio::time::timeout_at(end.into(), feed.recv()).await {
-                {
-                    let p = &a.pose;
-                    let now_ms = a.at.duration_since(start).as_secs_f64() * 1e3;
-                    h.add(now_ms - p.timestamp_ms as f64 / 10.0);
-                    d.fetch_add(1, Ordering::Relaxed);
-                    rb.fetch_add(a.wire_bytes as u64, Ordering::Relaxed);
-                }
+                let now_ms = a.at.duration_since(start).as_secs_f64() * 1e3;
+                h.add(now_ms - a.pose.timestamp_ms as f64 / 10.0);
+                d.fetch_add(1, Ordering::Relaxed);
+                rb.fetch_add(a.wire_bytes as u64, Ordering::Relaxed);
             }
         }));
         let (c, s, sb) = (c.clone(), sent.clone(), sent_bytes.clone());

@@ -91,6 +91,17 @@ fn main() -> std::process::ExitCode {
     }
 }
 
+/// Checks that `path` can be written (creating it, leaving any content) before work starts.
+pub(crate) fn writable(path: &std::path::Path) -> anyhow::Result<()> {
+    use anyhow::Context;
+    std::fs::OpenOptions::new()
+        .append(true)
+        .create(true)
+        .open(path)
+        .map(|_| ())
+        .with_context(|| format!("{} cannot be written", path.display()))
+}
+
 /// Parses `WxH` (both at least 1).
 pub(crate) fn parse_size(s: &str) -> Result<(u32, u32), String> {
     let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("`{s}` is not WxH (e.g. 640x360)"))?;

@@ -12,6 +12,25 @@ use vistel_humanoid::{Bone, Motion};
 use vistel_polygonize::{ShadedMesh, polygonize_body};
 use vistel_scene::{Material, Mesh, Scene, Seat, Vertex, add_name_card, meeting_room};
 
+/// The overview camera: standing behind the first seat, looking at the table.
+pub fn overview_camera() -> vistel_scene::CameraPose {
+    vistel_scene::CameraPose::look_at(Vec3::new(0.0, 1.45, 2.4), Vec3::new(0.0, 0.72, -0.4))
+}
+
+/// The default stereo rig for eye images of `w × h`: the overview camera, 63 mm between the
+/// eyes, off-axis through a 70-inch screen (VISTEL's) viewed from 1.3 m.
+pub fn overview_rig(w: u32, h: u32) -> vistel_scene::StereoRig {
+    use vistel_scene::{PhysicalScreen, StereoProjection};
+    let screen = PhysicalScreen::with_aspect(PhysicalScreen::VISTEL_70_INCH.width, w as f32 / h.max(1) as f32, 1.3);
+    vistel_scene::StereoRig {
+        pose: overview_camera(),
+        ipd: 0.063,
+        projection: StereoProjection::OffAxis(screen),
+        near: 0.05,
+        far: 40.0,
+    }
+}
+
 /// Default display names of the seats.
 pub const NAMES: [&str; 16] = [
     "Ada", "Grace", "Alan", "Edsger", "Barbara", "Donald", "Frances", "Ken", "Margaret", "Dennis", "Radia", "John",
@@ -57,11 +76,15 @@ pub fn render_mesh(m: &ShadedMesh) -> Mesh {
     render_vertices(&m.mesh.positions, &m.normals, &m.colors, &m.mesh.triangles)
 }
 
-/// All objects of a polygonized participant as one render mesh.
+/// All objects of a polygonized participant as one render mesh (per frame: no transform,
+/// the vertices are converted once).
 pub fn participant_mesh(objects: &[ShadedMesh]) -> Mesh {
     let mut out = Mesh::default();
     for m in objects {
-        out.append(&render_mesh(m), glam::Mat4::IDENTITY);
+        let part = render_mesh(m);
+        let base = out.vertices.len() as u32;
+        out.vertices.extend(part.vertices);
+        out.indices.extend(part.indices.iter().map(|i| i + base));
     }
     out
 }

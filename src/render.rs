@@ -2,10 +2,9 @@
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
-use glam::Vec3;
 use std::path::{Path, PathBuf};
 use vistel_gpu::{AdapterPreference, GpuContext, Image, SceneRenderer, StereoMode};
-use vistel_scene::{CameraPose, PhysicalScreen, StereoProjection, StereoRig, meeting_room};
+use vistel_scene::{PhysicalScreen, StereoProjection, StereoRig, meeting_room};
 
 /// Projection of the two eyes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -90,26 +89,9 @@ pub struct RenderArgs {
     pub out: PathBuf,
 }
 
-fn parse_mode(s: &str) -> Result<StereoMode, String> {
+/// Parses a stereo layout name (for clap).
+pub(crate) fn parse_mode(s: &str) -> Result<StereoMode, String> {
     s.parse()
-}
-
-/// The default overview camera: standing behind the first seat, looking at the table.
-pub fn default_camera() -> CameraPose {
-    CameraPose::look_at(Vec3::new(0.0, 1.45, 2.4), Vec3::new(0.0, 0.72, -0.4))
-}
-
-/// The stereo rig `vistel render` uses by default for eye images of `w × h`: the overview
-/// camera, 63 mm between the eyes, off-axis through a 70-inch screen viewed from 1.3 m.
-pub fn default_rig(w: u32, h: u32) -> StereoRig {
-    let screen = PhysicalScreen::with_aspect(PhysicalScreen::VISTEL_70_INCH.width, w as f32 / h.max(1) as f32, 1.3);
-    StereoRig {
-        pose: default_camera(),
-        ipd: 0.063,
-        projection: StereoProjection::OffAxis(screen),
-        near: 0.05,
-        far: 40.0,
-    }
 }
 
 /// Builds the stereo rig from the options, checking them.
@@ -140,7 +122,7 @@ pub fn rig(args: &RenderArgs) -> Result<StereoRig> {
             StereoProjection::Parallel { fov_y: args.fov.to_radians() }
         }
     };
-    Ok(StereoRig { pose: default_camera(), ipd: args.ipd, projection, near: 0.05, far: 40.0 })
+    Ok(StereoRig { pose: vistel::meeting::overview_camera(), ipd: args.ipd, projection, near: 0.05, far: 40.0 })
 }
 
 /// Writes an image as PNG.

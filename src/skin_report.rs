@@ -6,7 +6,7 @@
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use glam::{DQuat, DVec3, Quat, Vec3};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use vistel::meeting::{add_participant, skinned_mesh};
 use vistel_avatar::{Body, BvhClip, Pose, PosedBody, Retarget};
 use vistel_gpu::{AdapterPreference, GpuContext, Image, SceneRenderer, StereoMode};
@@ -149,16 +149,6 @@ fn parse_angles(s: &str) -> Result<Vec<f32>> {
         bail!("--angles `{s}` names {n} angles; at most 1000");
     }
     Ok((0..n).map(|i| from + step * i as f32).collect())
-}
-
-/// Checks that `path` can be written (creating it, leaving any content) before work starts.
-fn writable(path: &Path) -> Result<()> {
-    std::fs::OpenOptions::new()
-        .append(true)
-        .create(true)
-        .open(path)
-        .map(|_| ())
-        .with_context(|| format!("{} cannot be written", path.display()))
 }
 
 /// One method's numbers at one pose.
@@ -395,15 +385,15 @@ pub fn run(args: &SkinReportArgs) -> Result<()> {
     if !(args.radius.is_finite() && args.radius > 0.0) {
         bail!("--radius {}: must be positive", args.radius);
     }
-    writable(&args.json)?;
+    crate::writable(&args.json)?;
     if let Some(p) = &args.markdown {
-        writable(p)?;
+        crate::writable(p)?;
     }
     let gpu = match &args.thumbnails {
         Some(dir) => {
             std::fs::create_dir_all(dir)
                 .with_context(|| format!("--thumbnails {} cannot be created", dir.display()))?;
-            writable(&dir.join(".vistel-write-test"))?;
+            crate::writable(&dir.join(".vistel-write-test"))?;
             let _ = std::fs::remove_file(dir.join(".vistel-write-test"));
             Some(GpuContext::headless(AdapterPreference::Cpu)?)
         }

@@ -11,7 +11,7 @@ use vistel::meeting::{add_participant, meeting};
 use vistel_avatar::{Body, BodyParams, Pose, PosedBody};
 use vistel_gpu::{AdapterPreference, GpuContext, Image, SceneRenderer, StereoMode};
 use vistel_humanoid::{Bone, Motion};
-use vistel_scene::{CameraPose, Lighting, Material, PhysicalScreen, Scene, StereoProjection, StereoRig};
+use vistel_scene::{CameraPose, Lighting, Material, Scene, StereoProjection, StereoRig};
 
 fn context() -> GpuContext {
     GpuContext::headless(AdapterPreference::Cpu).unwrap_or_else(|e| panic!("GPU tests need an adapter: {e}"))
@@ -35,13 +35,7 @@ fn four_participants_in_the_room() {
     let ctx = context();
     let mut r = SceneRenderer::new(&ctx, &scene).expect("uploads");
     let (w, h) = (256, 144);
-    let rig = StereoRig {
-        pose: CameraPose::look_at(Vec3::new(0.0, 1.45, 2.4), Vec3::new(0.0, 0.72, -0.4)),
-        ipd: 0.063,
-        projection: StereoProjection::OffAxis(PhysicalScreen::with_aspect(1.55, w as f32 / h as f32, 1.3)),
-        near: 0.05,
-        far: 40.0,
-    };
+    let rig = vistel::meeting::overview_rig(w, h);
     let (img, _) = r.render(&ctx, &rig, StereoMode::Mono, w, h).expect("renders");
     check_reference("meeting-four", &img[0]);
 }
@@ -83,13 +77,7 @@ fn the_kenney_room_from_shared_gltf_pieces() {
     let ctx = context();
     let mut r = SceneRenderer::new(&ctx, &scene).expect("uploads");
     let (w, h) = (256, 144);
-    let rig = StereoRig {
-        pose: CameraPose::look_at(Vec3::new(0.0, 1.45, 2.4), Vec3::new(0.0, 0.72, -0.4)),
-        ipd: 0.063,
-        projection: StereoProjection::OffAxis(PhysicalScreen::with_aspect(1.55, w as f32 / h as f32, 1.3)),
-        near: 0.05,
-        far: 40.0,
-    };
+    let rig = vistel::meeting::overview_rig(w, h);
     let (img, _) = r.render(&ctx, &rig, StereoMode::Mono, w, h).expect("renders");
     check_reference("kenney-room", &img[0]);
 }

@@ -43,7 +43,7 @@ pub struct BenchArgs {
     #[arg(long, value_delimiter = ',', default_value = "1,4,16")]
     pub participants: Vec<usize>,
     /// Output layout: mono, sbs, sbs-half, top-bottom, anaglyph, interleaved, separate.
-    #[arg(long, default_value = "sbs", value_parser = parse_mode)]
+    #[arg(long, default_value = "sbs", value_parser = crate::render::parse_mode)]
     pub stereo: StereoMode,
     /// Size of one eye's image, WxH.
     #[arg(long, default_value = "640x360", value_parser = crate::parse_size)]
@@ -77,10 +77,6 @@ pub struct BenchArgs {
     pub plot: Option<PathBuf>,
 }
 
-fn parse_mode(s: &str) -> Result<StereoMode, String> {
-    s.parse()
-}
-
 fn parse_adapter(s: &str) -> Result<AdapterPreference, String> {
     match s {
         "cpu" => Ok(AdapterPreference::Cpu),
@@ -107,16 +103,10 @@ fn check(args: &BenchArgs) -> Result<()> {
     if !(args.step.is_finite() && args.step >= 0.0 && args.step <= 10.0) {
         bail!("--step {}: use 0 to 10 seconds", args.step);
     }
-    writable(&args.json)?;
+    crate::writable(&args.json)?;
     if let Some(p) = &args.plot {
-        writable(p)?;
+        crate::writable(p)?;
     }
-    Ok(())
-}
-
-/// Fails unless `path` can be created (it is created empty, and filled at the end).
-fn writable(path: &Path) -> Result<()> {
-    std::fs::File::create(path).with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())
 }
 
@@ -229,7 +219,7 @@ impl Harness<'_> {
             upload += ms(s);
         }
         for (name, v) in [("pose", pose), ("field", field), ("surface", surface), ("upload", upload)] {
-            run.stages[STAGES.iter().position(|s| *s == name).unwrap_or(0)].push(v);
+            run.push_stage(name, v);
         }
         run.triangles.push(triangles);
         run.cells.push(cells);
@@ -267,7 +257,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let clip = load_clip(&args.motion, &body)?;
     let ctx = GpuContext::headless(args.adapter)?;
     let (w, h) = args.size;
-    let rig: StereoRig = crate::render::default_rig(w, h);
+    let rig: StereoRig = meeting::overview_rig(w, h);
     let layout_start = Instant::now();
     let layout = Layout::new(&body, args.cell);
     let skin = SkinnedMesh::new(&body, args.cell);
@@ -311,7 +301,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
                 for (name, v) in
                     [("render", timings.render_ms), ("compose", timings.compose_ms), ("readback", timings.readback_ms)]
                 {
-                    run.stages[STAGES.iter().position(|s| *s == name).unwrap_or(0)].push(v);
+                    run.push_stage(name, v);
                 }
                 if f >= args.warmup {
                     merge(&mut methods[mi], run);

@@ -48,6 +48,11 @@ pub fn round(v: f64) -> Value {
 /// The stages of a frame, in order.
 pub const STAGES: [&str; 7] = ["pose", "field", "surface", "upload", "render", "compose", "readback"];
 
+/// Index of stage `name` in [`STAGES`] (names are the constants above; 0 otherwise).
+fn stage_index(name: &str) -> usize {
+    STAGES.iter().position(|s| *s == name).unwrap_or(0)
+}
+
 /// Per-frame timings of one method.
 #[derive(Debug, Clone, Default)]
 pub struct MethodRun {
@@ -68,8 +73,12 @@ pub struct MethodRun {
 impl MethodRun {
     /// The series of stage `name`.
     pub fn stage(&self, name: &str) -> &Series {
-        let i = STAGES.iter().position(|s| *s == name).unwrap_or(0);
-        &self.stages[i]
+        &self.stages[stage_index(name)]
+    }
+
+    /// Adds a sample to stage `name`.
+    pub fn push_stage(&mut self, name: &str, v: f64) {
+        self.stages[stage_index(name)].push(v);
     }
 
     /// Field evaluation plus surface, per frame: the polygonization (or skinning) cost.

@@ -240,15 +240,6 @@ impl ExtractStage {
             d.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("extract"), layout: &layout, entries: &e })
         };
         let (bind_extract, bind_finish) = (bind(&self.extract), bind(&self.finish));
-        let read = |label, size| {
-            d.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size,
-                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            })
-        };
-        let read_counter = read("counter back", 8);
         let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("extract") });
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes: None });
@@ -261,10 +252,9 @@ impl ExtractStage {
             pass.set_bind_group(0, &bind_finish, &[]);
             pass.dispatch_workgroups(1, 1, 1);
         }
-        enc.copy_buffer_to_buffer(&counter, 0, &read_counter, 0, 8);
         ctx.queue.submit([enc.finish()]);
         // Only the counter comes back (to know whether everything fitted).
-        let c = ctx.read_buffer(&read_counter)?;
+        let c = ctx.read_buffer(&copy_back(ctx, &counter))?;
         let c: &[u32] = bytemuck::cast_slice(&c);
         let (made, overflow) = (c.first().copied().unwrap_or(0), c.get(1).copied().unwrap_or(0) != 0);
         Ok((made, overflow, tri_buf, draw))

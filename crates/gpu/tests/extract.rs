@@ -217,7 +217,8 @@ fn gpu_made_geometry_is_drawn_indirectly_without_a_trip_through_the_cpu() {
     let grids = [sampled(&g, &to_f32(&sample(&g, &ball(c, 0.2))))];
     let on_gpu = stage.run_on_gpu(&ctx, &grids, 1 << 14).expect("extracts").expect("cells");
     let read = stage.run(&ctx, &grids, 1 << 14).expect("extracts");
-    // The same scene twice: once drawing the GPU buffers indirectly, once the read-back copy.
+    // The same scene twice: an empty mesh slot that then takes the GPU buffers (drawn
+    // indirectly), and the read-back copy uploaded as an ordinary mesh.
     let scene_with = |mesh: Mesh| {
         let mut scene = meeting_room(1);
         let m = scene.add_material(Material::matte("ball", Vec3::ONE));
@@ -226,7 +227,7 @@ fn gpu_made_geometry_is_drawn_indirectly_without_a_trip_through_the_cpu() {
         (scene, id)
     };
     let cpu_mesh = Mesh { vertices: read.vertices.clone(), indices: (0..read.vertices.len() as u32).collect() };
-    let (placeholder, id) = scene_with(Mesh::default());
+    let (slot_scene, id) = scene_with(Mesh::default());
     let (reference, _) = scene_with(cpu_mesh);
     let rig = StereoRig {
         pose: CameraPose::look_at(Vec3::new(0.0, 1.2, 1.2), Vec3::new(0.0, 1.0, 0.0)),
@@ -235,7 +236,7 @@ fn gpu_made_geometry_is_drawn_indirectly_without_a_trip_through_the_cpu() {
         near: 0.05,
         far: 20.0,
     };
-    let mut direct = SceneRenderer::new(&ctx, &placeholder).expect("uploads");
+    let mut direct = SceneRenderer::new(&ctx, &slot_scene).expect("uploads");
     let empty = direct.render(&ctx, &rig, StereoMode::Mono, 96, 72).expect("renders").0.remove(0);
     direct.set_gpu_mesh(id, &on_gpu.vertices, &on_gpu.draw).expect("takes the GPU mesh");
     let drawn = direct.render(&ctx, &rig, StereoMode::Mono, 96, 72).expect("renders").0.remove(0);

@@ -102,6 +102,12 @@ impl Baselines {
         self.entries.iter().find(|e| e.0 == seq).map(|e| &e.2)
     }
 
+    /// The most recently inserted or used pose: (sequence, sender time, pose). On the server,
+    /// which only inserts, the sender's latest.
+    pub fn last(&self) -> Option<(u16, u32, &Arc<QuantPose>)> {
+        self.entries.back().map(|(q, t, p)| (*q, *t, p))
+    }
+
     /// How many poses are held.
     pub fn len(&self) -> usize {
         self.entries.len()

@@ -242,8 +242,6 @@ struct Member {
     seen: BTreeMap<u16, u64>,
     /// This member's recent poses as a sender (baselines for deltas), latest last.
     history: Baselines,
-    /// Latest (sequence, sender time) this member sent.
-    last_sent: Option<(u16, u32)>,
     /// Per sender: the latest sequence this member acknowledged decoding.
     acked: BTreeMap<u16, u16>,
     /// The avatar description this member published.
@@ -443,7 +441,6 @@ async fn serve(conn: quinn::Connection, rooms: Arc<Mutex<Rooms>>, config: Arc<Se
                 latest: None,
                 seen: BTreeMap::new(),
                 history: Baselines::default(),
-                last_sent: None,
                 acked: BTreeMap::new(),
                 avatar: None,
                 budget: config.max_bytes_per_second_per_receiver as f64 * config.tick.as_secs_f64(),
@@ -521,7 +518,6 @@ async fn serve(conn: quinn::Connection, rooms: Arc<Mutex<Rooms>>, config: Arc<Se
                 if let Some(m) = g.rooms.get_mut(&room).and_then(|r| r.get_mut(&id)) {
                     m.latest = Some((v, bytes.to_vec(), root, speaking));
                     m.history.insert(packet.sequence, packet.timestamp_ms, Arc::new(packet.pose));
-                    m.last_sent = Some((packet.sequence, packet.timestamp_ms));
                 }
             }
             msg = control_rx.recv() => {
@@ -587,7 +583,7 @@ async fn fan_out(rooms: &Arc<Mutex<Rooms>>, config: &ServerConfig) {
             .iter()
             .filter_map(|(id, m)| {
                 let (v, b, r, sp) = m.latest.as_ref()?;
-                let coded = m.last_sent.and_then(|(q, t)| m.history.get(q).map(|p| (q, t, p.clone())));
+                let coded = m.history.last().map(|(q, t, p)| (q, t, p.clone()));
                 Some(Latest { sender: *id, version: *v, full: b.clone(), root: *r, speaking: *sp, coded })
             })
             .collect();

@@ -9,15 +9,8 @@ use vistel_net::{JitterBuffer, JitterConfig, PoseSample, QuantPose, SampleKind, 
 
 const CMU: &str = "/usr/share/assimp/models/BVH/01_01.bvh";
 
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
+mod common;
+use common::Rng;
 
 #[test]
 fn playback_under_loss_and_jitter_tracks_the_clip() {

@@ -20,15 +20,8 @@ const SECRET: &[u8] = b"lossy-network-test-secret-0123456";
 const LOSS: f64 = 0.10;
 const DUPLICATES: f64 = 0.02;
 
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
+mod common;
+use common::Rng;
 
 /// Drops, duplicates or delays one datagram, then sends it (each copy) with `send`.
 fn impair(rng: &Mutex<Rng>, data: Vec<u8>, send: impl Fn(Vec<u8>) + Send + Sync + 'static) {

@@ -139,7 +139,11 @@ impl Hybrid {
 
     /// Positions and normals of `skin` (made from `body`, as was `self`) in `pose`.
     pub fn deform(&self, body: &Body, skin: &SkinnedMesh, pose: &Pose) -> (Vec<DVec3>, Vec<DVec3>) {
-        let t = bone_transforms(body, pose);
+        self.deform_by(skin, &bone_transforms(body, pose))
+    }
+
+    /// [`Hybrid::deform`] by the bones' skinning transforms `t`.
+    fn deform_by(&self, skin: &SkinnedMesh, t: &[(DQuat, DVec3)]) -> (Vec<DVec3>, Vec<DVec3>) {
         let id = (DQuat::IDENTITY, DVec3::ZERO);
         let positions: Vec<DVec3> = (0..skin.positions.len())
             .map(|i| {
@@ -162,10 +166,10 @@ impl Hybrid {
                     }
                 }
                 if spine > 0.0 {
-                    out += self.ffd(p, &t) * spine;
+                    out += self.ffd(p, t) * spine;
                 }
                 if arm > 0.0 {
-                    out += self.jld(p, &t) * arm;
+                    out += self.jld(p, t) * arm;
                 }
                 out
             })
@@ -178,9 +182,9 @@ impl Hybrid {
     /// elbow, the polygonized implicit surface (grid of `cell`) inside it, zippered along the
     /// ball's boundary like the retained faces of [`crate::polygonize_regions`].
     pub fn mesh(&self, body: &Body, skin: &SkinnedMesh, pose: &Pose, cell: f64) -> HybridMesh {
-        let (positions, normals) = self.deform(body, skin, pose);
-        let deformed = TriangleMesh { positions, triangles: skin.triangles.clone() };
         let t = bone_transforms(body, pose);
+        let (positions, normals) = self.deform_by(skin, &t);
+        let deformed = TriangleMesh { positions, triangles: skin.triangles.clone() };
         let (r, d) = t.get(Bone::LeftLowerArm.index()).copied().unwrap_or((DQuat::IDENTITY, DVec3::ZERO));
         let elbow = r * self.joints.get(Bone::LeftLowerArm.index()).copied().unwrap_or_default() + d;
         // The region: the ball, on the arm's side of the skeleton (nearer to the arm's bones

@@ -90,14 +90,14 @@ pub fn polygonize_one_grid(body: &PosedBody, cell: f64) -> OneGrid {
     let set = body.objects();
     let objects = set.objects();
     let bounds = objects.iter().fold(Aabb::EMPTY, |b, o| b.union(o.bounds()));
-    // The winning object at `p` and its value (−1 outside every object's bounds).
+    // The winning object at `p` and its field there (none outside every object's bounds).
     let best = |p: DVec3| {
         (0..objects.len())
             .filter(|&i| objects[i].bounds().contains(p))
-            .map(|i| (i, body.field(i, p).value))
-            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|i| (i, body.field(i, p)))
+            .max_by(|a, b| a.1.value.total_cmp(&b.1.value))
     };
-    let field = |p: DVec3| best(p).map_or(-1.0, |(_, v)| v);
+    let field = |p: DVec3| best(p).map_or(-1.0, |(_, f)| f.value);
     let start = std::time::Instant::now();
     if bounds.is_empty() {
         return OneGrid::default();
@@ -110,8 +110,8 @@ pub fn polygonize_one_grid(body: &PosedBody, cell: f64) -> OneGrid {
         .positions
         .par_iter()
         .map(|&p| match best(p) {
-            Some((i, _)) => {
-                let g = body.field(i, p).gradient;
+            Some((i, f)) => {
+                let g = f.gradient;
                 let n = if g.length_squared() > 0.0 { -g.normalize() } else { DVec3::Y };
                 (n, body.attributes(i, p).color)
             }

@@ -131,19 +131,10 @@ pub fn extract(grid: &Grid, values: &[f64], field: &(dyn Fn(DVec3) -> f64 + Sync
         .into_par_iter()
         .map(|k| {
             let mut tris = Vec::new();
+            let state = |p: usize| (!values[p].is_nan()).then(|| values[p] > 0.0);
             for j in 0..ny - 1 {
                 for i in 0..nx - 1 {
-                    let idx: [usize; 8] = CORNER.map(|c| grid.index(i + c[0], j + c[1], k + c[2]));
-                    if idx.iter().any(|&p| values[p].is_nan()) {
-                        continue;
-                    }
-                    let inside = idx.map(|p| values[p] > 0.0);
-                    if inside.iter().all(|&b| b) || inside.iter().all(|&b| !b) {
-                        continue;
-                    }
-                    for t in TETS {
-                        tetra(&t.map(|c| idx[c]), &t.map(|c| inside[c]), grid, &mut tris);
-                    }
+                    cell_triangles(grid, [i, j, k], &state, &mut tris);
                 }
             }
             tris
@@ -185,25 +176,38 @@ pub fn extract_linear(grid: &Grid, values: &[f32]) -> Vec<[DVec3; 3]> {
         let (va, vb) = (values[a], values[b]);
         (pa + (pb - pa) * (va / (va - vb))).as_dvec3()
     };
-    let mut out = Vec::new();
+    let state = |p: usize| (!values[p].is_nan()).then(|| values[p] > 0.0);
     let mut tris = Vec::new();
     for k in 0..nz - 1 {
         for j in 0..ny - 1 {
             for i in 0..nx - 1 {
-                let idx: [usize; 8] = CORNER.map(|c| grid.index(i + c[0], j + c[1], k + c[2]));
-                if idx.iter().any(|&p| values[p].is_nan()) {
-                    continue;
-                }
-                let inside = idx.map(|p| values[p] > 0.0);
-                for t in TETS {
-                    tris.clear();
-                    tetra(&t.map(|c| idx[c]), &t.map(|c| inside[c]), grid, &mut tris);
-                    out.extend(tris.iter().map(|tri| tri.map(lerp)));
-                }
+                cell_triangles(grid, [i, j, k], &state, &mut tris);
             }
         }
     }
-    out
+    tris.into_iter().map(|tri| tri.map(lerp)).collect()
+}
+
+/// Appends the triangles of cell `(i, j, k)` as edge keys. `state(p)` says whether grid point
+/// `p` is inside, or `None` when it was not sampled (the cell is skipped).
+fn cell_triangles(
+    grid: &Grid,
+    [i, j, k]: [usize; 3],
+    state: &impl Fn(usize) -> Option<bool>,
+    out: &mut Vec<[(usize, usize); 3]>,
+) {
+    let idx: [usize; 8] = CORNER.map(|c| grid.index(i + c[0], j + c[1], k + c[2]));
+    let mut inside = [false; 8];
+    for (q, &p) in idx.iter().enumerate() {
+        let Some(s) = state(p) else { return };
+        inside[q] = s;
+    }
+    if inside.iter().all(|&b| b) || inside.iter().all(|&b| !b) {
+        return;
+    }
+    for t in TETS {
+        tetra(&t.map(|c| idx[c]), &t.map(|c| inside[c]), grid, out);
+    }
 }
 
 /// Emits the triangles of one tetrahedron as (inside point, outside point) edge keys,

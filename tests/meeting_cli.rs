@@ -29,21 +29,26 @@ fn two_bots_meet_through_a_server() {
         let out = vistel().args(["token", "--secret-file", s, "--room", room, "--name", name]).output().expect("token");
         String::from_utf8(out.stdout).expect("utf-8").trim().to_string()
     };
+    // `vistel join` into the standup room with `tok`, for `seconds`.
+    let join = |tok: &str, seconds: &str| {
+        let mut c = vistel();
+        c.args([
+            "join",
+            &addr,
+            "--room",
+            "standup",
+            "--token",
+            tok,
+            "--fingerprint",
+            &fp,
+            "--headless",
+            "--seconds",
+            seconds,
+        ]);
+        c
+    };
     let bot = |name: &str, tok: String| {
-        vistel()
-            .args([
-                "join",
-                &addr,
-                "--room",
-                "standup",
-                "--token",
-                &tok,
-                "--fingerprint",
-                &fp,
-                "--headless",
-                "--seconds",
-                "3",
-            ])
+        join(&tok, "3")
             .arg("--name")
             .arg(name)
             .stdout(Stdio::piped())
@@ -65,21 +70,7 @@ fn two_bots_meet_through_a_server() {
     assert!(ta.contains("Grace") && tb.contains("Ada"), "they see each other:\n{ta}\n{tb}");
     assert!(ta.contains("saw poses from 1 participant") || tb.contains("saw poses from 1 participant"), "{ta}\n{tb}");
     // Refused: a token for another room.
-    let refused = vistel()
-        .args([
-            "join",
-            &addr,
-            "--room",
-            "standup",
-            "--token",
-            &token("Eve", "retro"),
-            "--fingerprint",
-            &fp,
-            "--seconds",
-            "1",
-        ])
-        .output()
-        .expect("runs");
+    let refused = join(&token("Eve", "retro"), "1").output().expect("runs");
     let err = String::from_utf8_lossy(&refused.stderr);
     assert!(!refused.status.success(), "a wrong-room token must fail");
     assert!(err.contains("refused") && err.contains("retro"), "{err}");

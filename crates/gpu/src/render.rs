@@ -128,6 +128,17 @@ impl StereoMode {
             _ => (w, h),
         }
     }
+
+    /// Eye image size for an output of `ow × oh` (the inverse of
+    /// [`StereoMode::output_size`], at least 1 × 1).
+    pub fn eye_size(self, ow: u32, oh: u32) -> (u32, u32) {
+        let (w, h) = match self {
+            StereoMode::SideBySide => (ow / 2, oh),
+            StereoMode::TopBottom => (ow, oh / 2),
+            _ => (ow, oh),
+        };
+        (w.max(1), h.max(1))
+    }
 }
 
 impl FromStr for StereoMode {
@@ -207,6 +218,10 @@ pub struct SceneRenderer {
     lit: wgpu::RenderPipeline,
     shadow: wgpu::RenderPipeline,
     compose: wgpu::RenderPipeline,
+    /// Compose pipelines for other target formats (window surfaces), made when first asked.
+    compose_for: Vec<(wgpu::TextureFormat, wgpu::RenderPipeline)>,
+    compose_module: wgpu::ShaderModule,
+    compose_pl: wgpu::PipelineLayout,
     compose_layout: wgpu::BindGroupLayout,
     view_layout: wgpu::BindGroupLayout,
     shadow_view_layout: wgpu::BindGroupLayout,
@@ -221,6 +236,36 @@ pub struct SceneRenderer {
     scene_lighting: vistel_scene::Lighting,
     targets: Option<EyeTargets>,
     clear: wgpu::Color,
+}
+
+/// The full-screen pass composing the eye images into a target of `format`.
+fn compose_pipeline(
+    d: &wgpu::Device,
+    module: &wgpu::ShaderModule,
+    layout: &wgpu::PipelineLayout,
+    format: wgpu::TextureFormat,
+) -> wgpu::RenderPipeline {
+    d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some("compose"),
+        layout: Some(layout),
+        vertex: wgpu::VertexState {
+            module,
+            entry_point: Some("vs_fullscreen"),
+            compilation_options: Default::default(),
+            buffers: &[],
+        },
+        fragment: Some(wgpu::FragmentState {
+            module,
+            entry_point: Some("fs_compose"),
+            compilation_options: Default::default(),
+            targets: &[Some(format.into())],
+        }),
+        primitive: Default::default(),
+        depth_stencil: None,
+        multisample: Default::default(),
+        multiview_mask: None,
+        cache: None,
+    })
 }
 
 /// A filterable 2D float texture visible to fragment shaders.
@@ -406,27 +451,7 @@ impl SceneRenderer {
             bind_group_layouts: &[Some(&compose_layout)],
             immediate_size: 0,
         });
-        let compose = d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("compose"),
-            layout: Some(&compose_pl),
-            vertex: wgpu::VertexState {
-                module: &compose_module,
-                entry_point: Some("vs_fullscreen"),
-                compilation_options: Default::default(),
-                buffers: &[],
-            },
-            fragment: Some(wgpu::FragmentState {
-                module: &compose_module,
-                entry_point: Some("fs_compose"),
-                compilation_options: Default::default(),
-                targets: &[Some(COLOR_FORMAT.into())],
-            }),
-            primitive: Default::default(),
-            depth_stencil: None,
-            multisample: Default::default(),
-            multiview_mask: None,
-            cache: None,
-        });
+        let compose = compose_pipeline(d, &compose_module, &compose_pl, COLOR_FORMAT);
 
         // Geometry.
         let meshes = scene.meshes.iter().map(|m| GpuMesh::upload(d, m)).collect();
@@ -556,6 +581,9 @@ impl SceneRenderer {
             lit,
             shadow,
             compose,
+            compose_for: Vec::new(),
+            compose_module,
+            compose_pl,
             compose_layout,
             view_layout,
             shadow_view_layout,
@@ -705,6 +733,49 @@ impl SceneRenderer {
         w: u32,
         h: u32,
     ) -> Result<(Vec<Image>, FrameTimings)> {
+        let mut timings = self.render_eyes(ctx, rig, mode, w, h)?;
+        let (ow, oh) = mode.output_size(w, h);
+        let d = &ctx.device;
+        let t = self.targets.as_ref().expect("render_eyes made the targets");
+        let start = Instant::now();
+        let images = if mode == StereoMode::Separate {
+            timings.compose_ms = 0.0;
+            let images = vec![read_texture(ctx, &t.resolved[0], w, h)?, read_texture(ctx, &t.resolved[1], w, h)?];
+            timings.readback_ms = start.elapsed().as_secs_f64() * 1e3;
+            images
+        } else {
+            let out = d.create_texture(&wgpu::TextureDescriptor {
+                label: Some("output"),
+                size: wgpu::Extent3d { width: ow, height: oh, depth_or_array_layers: 1 },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: COLOR_FORMAT,
+                usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+                view_formats: &[],
+            });
+            self.compose_into(ctx, mode, &out.create_view(&Default::default()), COLOR_FORMAT, ow, oh)?;
+            ctx.wait()?;
+            timings.compose_ms = start.elapsed().as_secs_f64() * 1e3;
+            let r = Instant::now();
+            let img = read_texture(ctx, &out, ow, oh)?;
+            timings.readback_ms = r.elapsed().as_secs_f64() * 1e3;
+            vec![img]
+        };
+        Ok((images, timings))
+    }
+
+    /// Renders the shadow map and each eye the mode needs at `w × h` into the renderer's
+    /// eye targets, and waits for the GPU; [`SceneRenderer::compose_into`] then draws them
+    /// into any target (a window's surface). Timings: `render_ms` (and `gpu_render_ms`).
+    pub fn render_eyes(
+        &mut self,
+        ctx: &GpuContext,
+        rig: &StereoRig,
+        mode: StereoMode,
+        w: u32,
+        h: u32,
+    ) -> Result<FrameTimings> {
         let max = ctx.device.limits().max_texture_dimension_2d;
         let (ow, oh) = mode.output_size(w, h);
         if w == 0 || h == 0 || ow > max || oh > max {
@@ -843,44 +914,29 @@ impl SceneRenderer {
             }
         }
 
-        let start = Instant::now();
-        let images = if mode == StereoMode::Separate {
-            timings.compose_ms = 0.0;
-            vec![read_texture(ctx, &t.resolved[0], w, h)?, read_texture(ctx, &t.resolved[1], w, h)?]
-        } else {
-            let out = d.create_texture(&wgpu::TextureDescriptor {
-                label: Some("output"),
-                size: wgpu::Extent3d { width: ow, height: oh, depth_or_array_layers: 1 },
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format: COLOR_FORMAT,
-                usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-                view_formats: &[],
-            });
-            self.compose_into(ctx, mode, &out.create_view(&Default::default()), ow, oh)?;
-            ctx.wait()?;
-            timings.compose_ms = start.elapsed().as_secs_f64() * 1e3;
-            let r = Instant::now();
-            let img = read_texture(ctx, &out, ow, oh)?;
-            timings.readback_ms = r.elapsed().as_secs_f64() * 1e3;
-            vec![img]
-        };
-        if mode == StereoMode::Separate {
-            timings.readback_ms = start.elapsed().as_secs_f64() * 1e3;
-        }
-        Ok((images, timings))
+        Ok(timings)
     }
 
-    /// Composes the last rendered eyes into `target` (e.g. a window's surface texture).
+    /// Composes the last rendered eyes into `target` of `format` (e.g. a window's surface
+    /// texture; an sRGB format keeps the colours the images have). `Separate` shows the
+    /// left eye.
     pub fn compose_into(
-        &self,
+        &mut self,
         ctx: &GpuContext,
         mode: StereoMode,
         target: &wgpu::TextureView,
+        format: wgpu::TextureFormat,
         ow: u32,
         oh: u32,
     ) -> Result<()> {
+        if format != COLOR_FORMAT && !self.compose_for.iter().any(|(f, _)| *f == format) {
+            let p = compose_pipeline(&ctx.device, &self.compose_module, &self.compose_pl, format);
+            self.compose_for.push((format, p));
+        }
+        let pipeline = match self.compose_for.iter().find(|(f, _)| *f == format) {
+            Some((_, p)) => p,
+            None => &self.compose,
+        };
         let t = self.targets.as_ref().ok_or_else(|| GpuError::InvalidInput("compose before render".into()))?;
         let d = &ctx.device;
         let params = ComposeUniform { mode: mode.shader_mode(), out_width: ow, out_height: oh, pad: 0 };
@@ -918,7 +974,7 @@ impl SceneRenderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            pass.set_pipeline(&self.compose);
+            pass.set_pipeline(pipeline);
             pass.set_bind_group(0, &group, &[]);
             pass.draw(0..3, 0..1);
         }

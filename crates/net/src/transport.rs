@@ -88,6 +88,12 @@ pub enum Control {
         /// Their id.
         id: u16,
     },
+    /// Server → clients, about once a second: each member's round-trip time to the server
+    /// (milliseconds), so that everyone can show everyone's ping.
+    Pings {
+        /// (id, round-trip time in ms).
+        pings: Vec<(u16, u32)>,
+    },
 }
 
 /// Errors of the transport.
@@ -327,6 +333,20 @@ impl RoomServer {
                         serve(conn, r, c).await;
                     }
                 });
+            }
+        });
+        let r = rooms.clone();
+        tokio::spawn(async move {
+            let mut interval = tokio::time::interval(PING_INTERVAL);
+            loop {
+                interval.tick().await;
+                let g = r.lock().await;
+                for (room, members) in &g.rooms {
+                    let pings =
+                        members.iter().map(|(id, m)| (*id, m.conn.rtt().as_millis().min(u32::MAX as u128) as u32));
+                    let msg = Control::Pings { pings: pings.collect() };
+                    broadcast(&g, room, 0, &msg).await;
+                }
             }
         });
         let (r, c) = (rooms.clone(), config.clone());
@@ -701,6 +721,57 @@ impl rustls::client::danger::ServerCertVerifier for Pinned {
     }
 }
 
+/// How often the server tells everyone everyone's round-trip time.
+pub const PING_INTERVAL: Duration = Duration::from_secs(1);
+
+/// What this client receives from one other participant.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LinkStats {
+    /// Pose packets received.
+    pub received: u64,
+    /// Sequence numbers skipped between received packets (lost somewhere on the way, or
+    /// dropped by the server's bandwidth cap).
+    pub lost: u64,
+    /// Bytes of pose data received.
+    pub bytes: u64,
+    /// Highest sequence number seen.
+    last_sequence: Option<u16>,
+    /// Bytes received in the current one-second window, and when it began (seconds since
+    /// the client started).
+    window: (f64, u64),
+    /// Bytes per second over the last complete window.
+    pub bytes_per_second: f64,
+}
+
+impl LinkStats {
+    /// Records a packet of sequence `seq` and `bytes` wire bytes arriving at `t` seconds.
+    pub fn record(&mut self, seq: u16, bytes: usize, t: f64) {
+        self.received += 1;
+        self.bytes += bytes as u64;
+        match self.last_sequence {
+            // A newer packet (wrapping): the sequences between were lost.
+            Some(last) if seq.wrapping_sub(last) != 0 && seq.wrapping_sub(last) < 0x8000 => {
+                self.lost += (seq.wrapping_sub(last) - 1) as u64;
+                self.last_sequence = Some(seq);
+            }
+            // A late or duplicated packet: it fills no gap we counted, keep the newest.
+            Some(_) => {}
+            None => self.last_sequence = Some(seq),
+        }
+        if t - self.window.0 >= 1.0 {
+            self.bytes_per_second = self.window.1 as f64 / (t - self.window.0);
+            self.window = (t, 0);
+        }
+        self.window.1 += bytes as u64;
+    }
+
+    /// The fraction of packets lost, 0 to 1.
+    pub fn loss(&self) -> f64 {
+        let total = self.received + self.lost;
+        if total == 0 { 0.0 } else { self.lost as f64 / total as f64 }
+    }
+}
+
 /// What a client knows about the room.
 #[derive(Debug, Clone, Default)]
 pub struct RoomView {
@@ -716,6 +787,11 @@ pub struct RoomView {
     pub chat: Vec<(u16, String)>,
     /// Avatar descriptions the others published.
     pub avatars: BTreeMap<u16, String>,
+    /// What we receive from each of the others.
+    pub links: BTreeMap<u16, LinkStats>,
+    /// Everyone's round-trip time to the server (ms), ours included, as the server last
+    /// reported it.
+    pub pings: BTreeMap<u16, u32>,
 }
 
 /// A connected participant.
@@ -820,10 +896,14 @@ impl Client {
                     Control::Avatar { id, description } => {
                         g.avatars.insert(id, description);
                     }
+                    Control::Pings { pings } => {
+                        g.pings = pings.into_iter().collect();
+                    }
                     Control::Left { id } => {
                         g.participants.remove(&id);
                         g.poses.remove(&id);
                         g.avatars.remove(&id);
+                        g.links.remove(&id);
                         if let Ok(mut b) = pbl.lock() {
                             b.remove(&id);
                         }
@@ -895,6 +975,8 @@ impl Client {
                             pose,
                         );
                     }
+                    let t = at.duration_since(epoch).as_secs_f64();
+                    g.links.entry(sender).or_default().record(p.sequence, n, t);
                     g.poses.insert(sender, p);
                 }
                 drop(g);
@@ -973,6 +1055,11 @@ impl Client {
         let t = now.saturating_duration_since(self.epoch).as_secs_f64();
         let Ok(mut buffers) = self.playback.lock() else { return BTreeMap::new() };
         buffers.iter_mut().filter_map(|(id, b)| b.sample(t).map(|s| (*id, s))).collect()
+    }
+
+    /// The current round-trip time to the server.
+    pub fn rtt(&self) -> Duration {
+        self.conn.rtt()
     }
 
     /// Leaves the room.
@@ -1074,5 +1161,24 @@ impl Session {
         if let Some(c) = self.current.lock().await.take() {
             c.leave();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::LinkStats;
+
+    #[test]
+    fn link_stats_count_gaps_across_the_wrap_and_ignore_late_packets() {
+        let mut l = LinkStats::default();
+        for (k, seq) in [65534u16, 65535, 2, 1, 2, 3].into_iter().enumerate() {
+            l.record(seq, 10, k as f64 * 0.5);
+        }
+        // 65535 → 2 skips 0 and 1; the late 1 and the duplicate 2 fill no new gap.
+        assert_eq!((l.received, l.lost, l.bytes), (6, 2, 60));
+        assert!((l.loss() - 0.25).abs() < 1e-12);
+        // Windows of one second: 20 bytes in [0, 1), then 20 in [1, 2).
+        assert!((l.bytes_per_second - 20.0).abs() < 1e-9, "{}", l.bytes_per_second);
+        assert_eq!(LinkStats::default().loss(), 0.0);
     }
 }

@@ -80,6 +80,24 @@ async fn a_loopback_meeting() {
             assert_eq!(p.pose, pose(sender as f32));
         }
     }
+    // Link statistics per sender: every received packet counted, none lost on loopback
+    // (8 sequences sent, so at most 7 could be skipped), and everyone's ping from the server.
+    for c in &clients {
+        let v = c.view().await;
+        for (id, link) in &v.links {
+            assert!(link.received >= 1 && link.bytes > 0, "{} from {id}: {link:?}", c.name);
+            assert!(link.received + link.lost <= 8 && link.loss() <= 1.0, "{link:?}");
+        }
+        assert_eq!(v.links.len(), 2, "{} has links for both others", c.name);
+        assert!(
+            wait_for(async || c.view().await.pings.len() == 3).await,
+            "{} hears everyone's ping: {:?}",
+            c.name,
+            c.view().await.pings
+        );
+        assert!(c.view().await.pings.values().all(|&ms| ms < 1000), "loopback pings are short");
+        assert!(c.rtt() < Duration::from_secs(1));
+    }
     // Smooth playback through the per-participant jitter buffers.
     let played = clients[0].sample(Instant::now());
     assert_eq!(played.len(), 2, "poses of both others play back");

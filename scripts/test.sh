@@ -5,7 +5,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 # mesa-vulkan-drivers: lavapipe, the software Vulkan adapter the GPU tests run on.
 # assimp-testmodels: the CMU motion-capture clips (/usr/share/assimp/models/BVH/).
-scripts/ensure-deps.sh mesa-vulkan-drivers assimp-testmodels
+# xvfb, x11-apps (xwd) and the X libraries winit loads: the real window's test.
+scripts/ensure-deps.sh mesa-vulkan-drivers assimp-testmodels xvfb x11-apps \
+  libx11-6 libx11-xcb1 libxcursor1 libxi6 libxrandr2 libxkbcommon-x11-0
 export PATH="$HOME/.cargo/bin:$PATH"
 # python-osc (PyPI): a real VMC peer for the VMC receiver's test.
 if ! python3 -c 'import pythonosc' 2>/dev/null; then

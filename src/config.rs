@@ -20,7 +20,7 @@ pub struct Settings {
     pub room: Option<String>,
     /// The server's certificate fingerprint (as `vistel server` prints it).
     pub fingerprint: Option<String>,
-    /// Where your pose comes from: `gestures` or a BVH file.
+    /// Where your pose comes from: `gestures`, `vmc[:port]` or a BVH file.
     pub motion: Option<String>,
     /// Poses sent per second (1–120).
     pub hz: Option<u32>,
@@ -59,7 +59,10 @@ impl Settings {
             "server" => self.server = text()?,
             "room" => self.room = text()?,
             "fingerprint" => self.fingerprint = text()?,
-            "motion" => self.motion = text()?,
+            "motion" => {
+                value.trim().parse::<vistel::live::MotionSpec>().map_err(|e| anyhow::anyhow!("motion: {e}"))?;
+                self.motion = text()?;
+            }
             "hz" => self.hz = Some(number("hz", 1.0, 120.0)?.round() as u32),
             "stereo" => {
                 value.parse::<vistel_gpu::StereoMode>().map_err(|e| anyhow::anyhow!("stereo: {e}"))?;
@@ -187,6 +190,24 @@ pub fn run(args: &ConfigArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The stereo settings remembered (defaults where none are), for the window.
+pub fn stereo_settings(s: &Settings) -> vistel::ui::StereoSettings {
+    let mut out = vistel::ui::StereoSettings::default();
+    if let Some(m) = s.stereo.as_deref().and_then(|m| m.parse().ok()) {
+        out.mode = m;
+    }
+    if let Some(ipd) = s.ipd {
+        out.ipd_mm = ipd * 1e3;
+    }
+    if let Some(w) = s.screen_width {
+        out.screen_width_m = w;
+    }
+    if let Some(d) = s.viewer_distance {
+        out.viewer_distance_m = d;
+    }
+    out
 }
 
 #[cfg(test)]

@@ -1,122 +1,208 @@
-//! `vistel raytrace`: an exact ray trace of the posed avatar or of a blended arm (paper §4).
+//! `vistel demo`: a meeting that needs nothing but the program — an in-process room server
+//! on loopback, three bots that talk, nod, wave and (every other one) play the CMU clip's
+//! upper body, and you; in a window, or headless writing the frames as PNG.
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use glam::{DQuat, DVec3, DVec4};
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::time::Instant;
-use vistel_avatar::{Body, BodyParams, Pose, PosedBody};
-use vistel_field::{Attributes, BlendCentre, Density, ImplicitObject, ModifiedPolyblob, PointOffset, TriMesh, shapes};
-use vistel_humanoid::{Bone, Motion};
-use vistel_raytrace::Traceable;
+use std::time::{Duration, Instant};
+use vistel::live::{DemoOptions, LiveMeeting, MotionSpec};
+use vistel::mesher::{Mesher, Skinning};
+use vistel::stage::Stage;
+use vistel::ui::{CameraMode, UiState};
+use vistel_avatar::{Body, BodyParams};
+use vistel_gpu::{AdapterPreference, GpuContext, StereoMode};
 
-/// What the demo shows.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Subject {
-    /// The procedural avatar, posed (its elbow flexed by `--flex`).
-    Avatar,
-    /// A single blended arm (upper arm, forearm and an elbow bone).
-    Arm,
-}
-
-/// Options of `vistel raytrace`.
+/// Options of `vistel demo`.
 #[derive(Debug, Args)]
 pub struct DemoArgs {
-    /// Output PNG file.
-    #[arg(long, default_value = "vistel-raytrace.png")]
+    /// Bots in the room besides you (0–15).
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u8).range(0..=15))]
+    pub bots: u8,
+    /// Your display name.
+    #[arg(long, default_value = "You")]
+    pub name: String,
+    /// Where your pose comes from: `gestures`, `vmc[:port]` (VSeeFace or any VMC sender),
+    /// or a BVH file (default: the `motion` setting, else gestures).
+    #[arg(long)]
+    pub motion: Option<String>,
+    /// The bots' motion clip (every other bot plays its upper body).
+    #[arg(long, default_value = "/usr/share/assimp/models/BVH/01_01.bvh")]
+    pub bot_clip: PathBuf,
+    /// Stereo layout (switch at run time with the keys 1–7): mono, sbs, sbs-half,
+    /// top-bottom, anaglyph, interleaved, separate (default: the `stereo` setting, else
+    /// anaglyph).
+    #[arg(long, value_parser = crate::render::parse_mode)]
+    pub stereo: Option<StereoMode>,
+    /// Window size; with --headless, each eye's image size (as `vistel render`).
+    #[arg(long, value_parser = crate::parse_size)]
+    pub size: Option<(u32, u32)>,
+    /// How skins are made: `implicit` (the paper's model) or `lbs` (linear-blend skinning).
+    #[arg(long, default_value = "implicit", value_parser = parse_skinning)]
+    pub skinning: Skinning,
+    /// Grid cell of the implicit skins, metres.
+    #[arg(long, default_value_t = vistel::meeting::PARTICIPANT_CELL)]
+    pub cell: f64,
+    /// Camera: `orbit` (around the table) or `seat` (from your eyes).
+    #[arg(long, default_value = "orbit", value_parser = ["orbit", "seat"])]
+    pub camera: String,
+    /// Leave after this many seconds (default: stay until the window closes).
+    #[arg(long)]
+    pub seconds: Option<f64>,
+    /// No window: write `--frames` frames as PNG into `--out`.
+    #[arg(long)]
+    pub headless: bool,
+    /// Frames to write (with --headless).
+    #[arg(long, default_value_t = 10)]
+    pub frames: usize,
+    /// Frames per second of meeting time between written frames (with --headless).
+    #[arg(long, default_value_t = 5.0)]
+    pub fps: f64,
+    /// Folder for the frames (with --headless): frame-0000.png, … (-left/-right with
+    /// `separate`).
+    #[arg(long, default_value = "vistel-demo")]
     pub out: PathBuf,
-    /// Image size as WxH.
-    #[arg(long, default_value = "480x360", value_parser = crate::parse_size)]
-    pub size: (u32, u32),
-    /// Elbow flexion in degrees (0 = straight arm, at most 150).
-    #[arg(long, default_value_t = 100.0)]
-    pub flex: f64,
-    /// What to ray-trace.
-    #[arg(long, value_enum, default_value_t = Subject::Avatar)]
-    pub subject: Subject,
 }
 
-const THRESHOLD: f64 = 0.5;
-
-/// A limb of `length` and radius `r` from `from` along `dir`, coloured `color`, as a modified
-/// polyblob with centres at a quarter and three quarters of its length.
-fn limb(name: &str, from: DVec3, dir: DVec3, length: f64, r: f64, color: DVec4) -> Result<ModifiedPolyblob> {
-    let base = shapes::limb(name, length, r, 4)?;
-    let rot = DQuat::from_rotation_arc(DVec3::Y, dir.normalize());
-    let pos: Vec<DVec3> = base.positions().iter().map(|&p| from + rot * p).collect();
-    let attrs: Vec<Attributes> = base.attributes().iter().map(|a| Attributes { color, ..*a }).collect();
-    let w = TriMesh::with_attributes(name, pos, base.triangles().to_vec(), attrs)?;
-    let centres =
-        [0.25, 0.75].map(|k| BlendCentre { position: from + dir.normalize() * (k * length), density: Density::Wyvill });
-    Ok(ModifiedPolyblob::new(w, &centres, THRESHOLD, 0.2 * length)?)
-}
-
-/// The arm: upper arm (sleeve blue) and forearm (skin) blending at the elbow, with the
-/// olecranon as a bone primitive near the skin.
-pub fn arm(flex_degrees: f64) -> Result<ImplicitObject> {
-    if !(0.0..=150.0).contains(&flex_degrees) {
-        bail!("--flex {flex_degrees} is outside the elbow's range 0..=150 degrees");
+/// Parses a skinning method name.
+pub(crate) fn parse_skinning(s: &str) -> Result<Skinning, String> {
+    match s {
+        "implicit" => Ok(Skinning::Implicit),
+        "lbs" => Ok(Skinning::LinearBlend),
+        _ => Err(format!("`{s}`: use implicit or lbs")),
     }
-    let elbow = DVec3::ZERO;
-    let upper_dir = DVec3::X;
-    let flex = flex_degrees.to_radians();
-    let fore_dir = DVec3::new(flex.cos(), flex.sin(), 0.0);
-    let upper = limb("upper arm", elbow - upper_dir * 0.30, upper_dir, 0.30, 0.055, DVec4::new(0.18, 0.30, 0.62, 1.0))?;
-    let fore = limb("forearm", elbow, fore_dir, 0.27, 0.045, DVec4::new(0.87, 0.64, 0.52, 1.0))?;
-    let bone_at = elbow - (upper_dir + fore_dir).normalize_or(DVec3::NEG_Y) * 0.035;
-    let bone =
-        PointOffset::new(bone_at, 0.06, Density::Wyvill, Attributes::with_color(DVec4::new(0.9, 0.7, 0.6, 1.0)))?;
-    Ok(ImplicitObject::new("arm", THRESHOLD)?.with(Arc::new(upper)).with(Arc::new(fore)).with(Arc::new(bone)))
 }
 
-/// A camera in front (+Z, slightly right and above) that frames `b` in a 35° view.
-fn framing(b: vistel_field::Aabb, width: u32, height: u32) -> vistel_scene::EyeView {
-    let fov = 35f32.to_radians();
-    let aspect = width as f32 / height as f32;
-    let tan_half = (0.5 * fov).tan() as f64;
-    let size = b.size();
-    let fit = (0.5 * size.y).max(0.5 * size.x / aspect as f64) / tan_half + 0.5 * size.z;
-    let target = b.center();
-    let eye = target + DVec3::new(0.15, 0.12, 1.0).normalize() * fit * 1.1;
-    let rig = vistel_scene::StereoRig {
-        pose: vistel_scene::CameraPose::look_at(eye.as_vec3(), target.as_vec3()),
-        ipd: 0.0,
-        projection: vistel_scene::StereoProjection::Parallel { fov_y: fov },
-        near: 0.05,
-        far: 100.0,
-    };
-    rig.eye(vistel_scene::Eye::Centre, aspect)
-}
-
-/// `vistel raytrace`.
-pub fn run(args: &DemoArgs) -> Result<()> {
-    let (w, h) = args.size;
-    let start = Instant::now();
-    let subject: Box<dyn Traceable> = match args.subject {
-        Subject::Arm => Box::new(arm(args.flex)?),
-        Subject::Avatar => {
-            let body = Body::procedural(BodyParams::default())?;
-            let mut pose = Pose::rest(glam::Vec3::ZERO);
-            pose.set_motion(Bone::LeftLowerArm, Motion::Flexion, args.flex as f32)?;
-            pose.set_motion(Bone::RightUpperArm, Motion::Abduction, 20.0)?;
-            pose.set_motion(Bone::LeftUpperArm, Motion::Abduction, 60.0)?;
-            Box::new(PosedBody::new(&body, &pose)?)
+fn check(args: &DemoArgs) -> Result<()> {
+    if !(args.cell.is_finite() && (0.004..=0.1).contains(&args.cell)) {
+        bail!("--cell {} is outside 0.004..=0.1 m", args.cell);
+    }
+    if args.headless {
+        if args.frames == 0 {
+            bail!("--frames must be at least 1");
         }
+        if !(args.fps.is_finite() && args.fps > 0.0 && args.fps <= 120.0) {
+            bail!("--fps {} must be in (0, 120]", args.fps);
+        }
+    }
+    if args.seconds.is_some_and(|s| !(s.is_finite() && s > 0.0)) {
+        bail!("--seconds must be a positive number");
+    }
+    Ok(())
+}
+
+/// `vistel demo`.
+pub fn run(args: &DemoArgs) -> Result<()> {
+    check(args)?;
+    let settings = crate::config::load()?;
+    let motion: MotionSpec = args
+        .motion
+        .clone()
+        .or(settings.motion.clone())
+        .unwrap_or_else(|| "gestures".into())
+        .parse()
+        .map_err(anyhow::Error::msg)?;
+    let opts = DemoOptions {
+        bots: args.bots as usize,
+        name: args.name.clone(),
+        motion,
+        bot_clip: Some(args.bot_clip.clone()),
+        hz: settings.hz.unwrap_or(30),
     };
-    let build = start.elapsed();
-    let eye = framing(subject.bounds(), w, h);
-    let sky = glam::Vec3::new(0.80, 0.84, 0.90);
-    let px = vistel_raytrace::trace(subject.as_ref(), &eye, w, h, &vistel_scene::Lighting::default(), 0.6, sky).rgba;
-    let traced = start.elapsed() - build;
-    image::save_buffer(&args.out, &px, w, h, image::ColorType::Rgba8)
-        .with_context(|| format!("writing {}", args.out.display()))?;
-    tracing::info!(
-        "wrote {} ({w}x{h}): built in {:.1} ms, exact ray trace in {:.2} s on {} threads",
+    let mut stereo = crate::config::stereo_settings(&settings);
+    if let Some(m) = args.stereo {
+        stereo.mode = m;
+    }
+    if args.headless {
+        return headless(args, &opts, stereo);
+    }
+    let ui = UiState {
+        stereo,
+        skinning: args.skinning,
+        camera: if args.camera == "seat" { CameraMode::Seat } else { CameraMode::ORBIT },
+        ..Default::default()
+    };
+    crate::window::run(crate::window::WindowOptions {
+        start: crate::window::Start::Demo(opts),
+        ui,
+        size: args.size.unwrap_or((1280, 720)),
+        cell: args.cell,
+        seconds: args.seconds,
+        adapter: AdapterPreference::HighPerformance,
+    })
+}
+
+/// The demo without a window: frames through the same network path, written as PNG.
+fn headless(args: &DemoArgs, opts: &DemoOptions, stereo: vistel::ui::StereoSettings) -> Result<()> {
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let (w, h) = args.size.unwrap_or((640, 360));
+    let body = Arc::new(Body::procedural(BodyParams::default())?);
+    let ctx = GpuContext::headless(AdapterPreference::Cpu)?;
+    let mesher = Mesher::new(body.clone(), args.cell)?;
+    let mut live = LiveMeeting::demo(opts, &body)?;
+    // Wait (at most 10 s) until every bot's pose has arrived, so the first frame shows all.
+    let want = opts.bots + 1;
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let mut snap = live.step(Instant::now());
+    while Instant::now() < deadline
+        && !(snap.participants.len() == want && snap.participants.iter().all(|p| p.pose.is_some()))
+    {
+        std::thread::sleep(Duration::from_millis(30));
+        snap = live.step(Instant::now());
+    }
+    if snap.participants.len() < want {
+        tracing::warn!("only {} of {want} participants arrived in 10 s", snap.participants.len());
+    }
+    let mut stage = Stage::new(&ctx, &snap.names())?;
+    let start = Instant::now();
+    let seat_view = args.camera == "seat";
+    let mut written = Vec::new();
+    let mut frame_ms = Vec::new();
+    for f in 0..args.frames {
+        let due = start + Duration::from_secs_f64(f as f64 / args.fps);
+        if let Some(wait) = due.checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
+        }
+        let t = Instant::now();
+        let snap = live.step(Instant::now());
+        stage.follow(&ctx, &snap)?;
+        let poses = stage.poses(&body, &snap)?;
+        let meshes = mesher.meshes(&poses, args.skinning, f as u64)?;
+        stage.apply(&ctx, &meshes, seat_view)?;
+        let camera = if seat_view {
+            poses
+                .first()
+                .map(|p| vistel::meeting::seat_camera(&body, p))
+                .unwrap_or_else(vistel::meeting::overview_camera)
+        } else {
+            let CameraMode::Orbit { yaw, pitch, distance } = CameraMode::ORBIT else { unreachable!() };
+            vistel::meeting::orbit_camera(yaw + 0.05 * f as f32, pitch, distance)
+        };
+        let rig = stereo.rig(camera, w, h);
+        let (images, _) = stage.renderer.render(&ctx, &rig, stereo.mode, w, h)?;
+        let base = args.out.join(format!("frame-{f:04}"));
+        let paths = crate::render::save_images(&images, &base.with_extension("png"))?;
+        frame_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        tracing::info!(
+            "frame {f}: {} participants, {} triangles, open seams {}, {:.0} ms",
+            snap.participants.len(),
+            meshes.triangles,
+            meshes.open_seams,
+            frame_ms.last().copied().unwrap_or(0.0)
+        );
+        written.extend(paths);
+    }
+    let names = stage.names().join(", ");
+    live.leave();
+    frame_ms.sort_by(f64::total_cmp);
+    println!(
+        "wrote {} image(s) to {} — {} participants ({names}), frame p50 {:.0} ms on {}",
+        written.len(),
         args.out.display(),
-        build.as_secs_f64() * 1e3,
-        traced.as_secs_f64(),
-        rayon::current_num_threads()
+        stage.names().len(),
+        frame_ms[frame_ms.len() / 2],
+        ctx.describe()
     );
     Ok(())
 }

@@ -1,13 +1,14 @@
-//! `vistel join`: take part in a meeting. Today headless (bots, scripts): it joins, sends
-//! its pose, logs who it sees, and exits non-zero with a clear message when refused.
+//! `vistel join`: take part in a meeting — in the meeting window, or headless (bots,
+//! scripts): join, send your pose, log who you see, exit non-zero with a clear message when
+//! refused, ride out server restarts.
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::Args;
-use std::net::{SocketAddr, ToSocketAddrs};
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
-use vistel_avatar::{Body, BodyParams, BvhClip, Gestures, Pose, Retarget};
-use vistel_net::{QuantPose, Session, SessionState, encode_full};
+use vistel::live::{Connection, JoinRequest, LiveMeeting, MotionSpec};
+use vistel::ui::{JoinForm, UiState};
+use vistel_avatar::{Body, BodyParams};
+use vistel_gpu::AdapterPreference;
 
 /// Options of `vistel join`. Server, room, fingerprint, name, motion and rate left out are
 /// taken from the settings (`vistel config set …`).
@@ -21,150 +22,142 @@ pub struct JoinArgs {
     /// Your display name (the server uses the one in the token; this must match it).
     #[arg(long)]
     pub name: Option<String>,
-    /// Room token from the host (`vistel token`).
+    /// Room token from the host (`vistel token`). Without it the window opens its join
+    /// dialog.
     #[arg(long)]
-    pub token: String,
+    pub token: Option<String>,
     /// The server's certificate fingerprint, as `vistel server` prints it (default: the
     /// `fingerprint` setting).
     #[arg(long)]
     pub fingerprint: Option<String>,
-    /// Where your pose comes from: `gestures` (procedural), or a BVH file (default: the
-    /// `motion` setting, else gestures).
+    /// Where your pose comes from: `gestures` (procedural), `vmc[:port]` (VSeeFace or any
+    /// VMC sender, default port 39539), or a BVH file (default: the `motion` setting, else
+    /// gestures).
     #[arg(long)]
     pub motion: Option<String>,
     /// Poses sent per second (default: the `hz` setting, else 30).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=120))]
     pub hz: Option<u32>,
-    /// Run without a window (the only mode so far).
-    #[arg(long, default_value_t = true)]
+    /// Run without a window: log the participants on stdout.
+    #[arg(long)]
     pub headless: bool,
-    /// Leave after this many seconds (default: stay until Ctrl-C).
+    /// Leave after this many seconds (default: stay until Ctrl-C or the window closes).
     #[arg(long)]
     pub seconds: Option<f64>,
-}
-
-enum Source {
-    Gestures(Gestures, Box<Pose>),
-    Clip(Box<BvhClip>, Box<Retarget>),
+    /// Window size.
+    #[arg(long, default_value = "1280x720", value_parser = crate::parse_size)]
+    pub size: (u32, u32),
+    /// Stereo layout in the window (switch at run time with the keys 1–7; default: the
+    /// `stereo` setting, else anaglyph).
+    #[arg(long, value_parser = crate::render::parse_mode)]
+    pub stereo: Option<vistel_gpu::StereoMode>,
 }
 
 /// The join request with the settings filling what the flags left out.
-struct Request {
-    server: String,
-    room: String,
-    fingerprint: String,
-    name: Option<String>,
-    motion: String,
-    hz: u32,
-}
-
-fn request(args: &JoinArgs) -> Result<Request> {
-    let s = crate::config::load()?;
+fn request(args: &JoinArgs, s: &crate::config::Settings, token: &str) -> Result<JoinRequest> {
     let need = |flag: Option<&String>, saved: Option<String>, what: &str, how: &str| -> Result<String> {
         flag.cloned()
             .or(saved)
             .with_context(|| format!("no {what} given: pass {how}, or remember one with `vistel config set {what} …`"))
     };
-    Ok(Request {
-        server: need(args.server.as_ref(), s.server, "server", "it as `vistel join HOST:PORT`")?,
-        room: need(args.room.as_ref(), s.room, "room", "--room")?,
-        fingerprint: need(args.fingerprint.as_ref(), s.fingerprint, "fingerprint", "--fingerprint")?,
-        name: args.name.clone().or(s.name),
-        motion: args.motion.clone().or(s.motion).unwrap_or_else(|| "gestures".into()),
+    let motion: MotionSpec = args
+        .motion
+        .clone()
+        .or(s.motion.clone())
+        .unwrap_or_else(|| "gestures".into())
+        .parse()
+        .map_err(anyhow::Error::msg)?;
+    Ok(JoinRequest {
+        server: need(args.server.as_ref(), s.server.clone(), "server", "it as `vistel join HOST:PORT`")?,
+        room: need(args.room.as_ref(), s.room.clone(), "room", "--room")?,
+        fingerprint: need(args.fingerprint.as_ref(), s.fingerprint.clone(), "fingerprint", "--fingerprint")?,
+        token: token.to_string(),
+        motion,
         hz: args.hz.or(s.hz).unwrap_or(30),
     })
 }
 
 /// `vistel join`.
 pub fn run(args: &JoinArgs) -> Result<()> {
-    if !args.headless {
-        bail!("the meeting window is not built yet: use --headless");
+    let settings = crate::config::load()?;
+    if args.seconds.is_some_and(|s| !(s.is_finite() && s > 0.0)) {
+        anyhow::bail!("--seconds must be a positive number");
     }
-    let req = request(args)?;
-    let addr: SocketAddr = req
-        .server
-        .to_socket_addrs()
-        .with_context(|| format!("cannot resolve the server address `{}` (expected host:port)", req.server))?
-        .next()
-        .with_context(|| format!("`{}` resolves to no address", req.server))?;
-    let body = Body::procedural(BodyParams::default())?;
-    let source = if req.motion == "gestures" {
-        Source::Gestures(Gestures::new(std::process::id()), Box::default())
-    } else {
-        let clip = BvhClip::load(&PathBuf::from(&req.motion))?;
-        let rt = Retarget::cmu(&clip, &body.params.bone_directions(), body.params.offsets()[0].y)?;
-        Source::Clip(Box::new(clip), Box::new(rt))
-    };
-    let rt = tokio::runtime::Runtime::new().context("starting the async runtime")?;
-    rt.block_on(async {
-        let session = Session::join(addr, &req.fingerprint, &req.room, &args.token)
-            .await
-            .with_context(|| format!("joining room `{}` at {addr}", req.room))?;
-        let Some(first) = session.client().await else { bail!("lost the connection right after joining") };
-        if let Some(n) = &req.name
-            && n != &first.name
-        {
-            tracing::warn!("the token names you `{}`, not `{n}`; others see `{}`", first.name, first.name);
+    if !args.headless {
+        let mut ui = UiState { stereo: crate::config::stereo_settings(&settings), ..Default::default() };
+        if let Some(m) = args.stereo {
+            ui.stereo.mode = m;
         }
-        println!("joined `{}` as `{}` (id {})", req.room, first.name, first.id);
-        let mut was_connected = true;
-        let start = Instant::now();
-        let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / req.hz as f64));
-        let mut seen: Vec<(u16, String)> = Vec::new();
-        let mut seq = 0u16;
-        loop {
-            tick.tick().await;
-            let t = start.elapsed().as_secs_f32();
-            if args.seconds.is_some_and(|s| t as f64 >= s) {
-                break;
-            }
-            let pose = match &source {
-                Source::Gestures(g, base) => g.apply(base, t),
-                Source::Clip(clip, rt) => rt.pose_at_time(clip, t)?,
-            };
-            let q = QuantPose::new(pose.root_position, pose.root_rotation, &pose.rotations, &[]);
-            seq = seq.wrapping_add(1);
-            // While the server is away, keep trying (the session rejoins by itself).
-            let Some(client) = session.client().await else {
+        let start = match &args.token {
+            Some(t) => crate::window::Start::Join(request(args, &settings, t)?),
+            None => crate::window::Start::Dialog(JoinForm {
+                server: args.server.clone().or(settings.server.clone()).unwrap_or_default(),
+                room: args.room.clone().or(settings.room.clone()).unwrap_or_default(),
+                name: args.name.clone().or(settings.name.clone()).unwrap_or_default(),
+                fingerprint: args.fingerprint.clone().or(settings.fingerprint.clone()).unwrap_or_default(),
+                motion: args.motion.clone().or(settings.motion.clone()).unwrap_or_else(|| "gestures".into()),
+                ..Default::default()
+            }),
+        };
+        return crate::window::run(crate::window::WindowOptions {
+            start,
+            ui,
+            size: args.size,
+            cell: vistel::meeting::PARTICIPANT_CELL,
+            seconds: args.seconds,
+            adapter: AdapterPreference::HighPerformance,
+        });
+    }
+    let token = args.token.as_deref().context("--headless needs --token (from the host's `vistel token`)")?;
+    let req = request(args, &settings, token)?;
+    let body = Body::procedural(BodyParams::default())?;
+    let mut live = LiveMeeting::join(&req, &body)?;
+    let first = live.step(Instant::now());
+    if let Connection::Connected { id, name, .. } = &first.connection {
+        if let Some(n) = args.name.as_ref().or(settings.name.as_ref())
+            && n != name
+        {
+            tracing::warn!("the token names you `{name}`, not `{n}`; others see `{name}`");
+        }
+        println!("joined `{}` as `{name}` (id {id})", req.room);
+    }
+    let start = Instant::now();
+    let mut was_connected = true;
+    let mut seen: Vec<(u16, String, bool)> = Vec::new();
+    let mut posed = 0;
+    while args.seconds.is_none_or(|s| start.elapsed().as_secs_f64() < s) {
+        std::thread::sleep(Duration::from_secs_f64(1.0 / req.hz as f64));
+        let snap = live.step(Instant::now());
+        match &snap.connection {
+            Connection::Reconnecting { attempt, error } => {
                 if was_connected {
                     println!("the server went away; reconnecting…");
                     was_connected = false;
                 }
-                if let SessionState::Reconnecting { attempt, last_error } = session.state().await {
-                    tracing::debug!("reconnect attempt {attempt}: {last_error}");
-                }
+                tracing::debug!("reconnect attempt {attempt}: {error}");
                 continue;
-            };
-            if !was_connected {
-                println!("reconnected as id {}", client.id);
-                was_connected = true;
-                seen.clear();
             }
-            let _ = client.send_pose(&encode_full(seq, (t * 1e3) as u32, &q));
-            let view = client.view().await;
-            let now: Vec<(u16, String)> = view.participants.iter().map(|(i, n)| (*i, n.clone())).collect();
-            if now != seen {
-                let with_pose: Vec<String> = now
-                    .iter()
-                    .map(|(i, n)| {
-                        let moving = view.poses.contains_key(i);
-                        format!("{n}{}", if moving { "" } else { " (no pose yet)" })
-                    })
-                    .collect();
-                println!(
-                    "participants: {}",
-                    if with_pose.is_empty() { "nobody else".to_string() } else { with_pose.join(", ") }
-                );
-                seen = now;
+            Connection::Connected { id, .. } => {
+                if !was_connected {
+                    println!("reconnected as id {id}");
+                    was_connected = true;
+                    seen.clear();
+                }
             }
         }
-        let seen_poses = match session.client().await {
-            Some(c) => c.view().await.poses.len(),
-            None => 0,
-        };
-        println!("leaving; saw poses from {seen_poses} participant(s)");
-        session.leave().await;
-        tokio::time::sleep(Duration::from_millis(100)).await;
-        Ok(())
-    })
+        let others: Vec<(u16, String, bool)> =
+            snap.participants.iter().filter(|p| !p.me).map(|p| (p.id, p.name.clone(), p.pose.is_some())).collect();
+        posed = others.iter().filter(|o| o.2).count();
+        // Log membership changes (and a first pose arriving), not every frame.
+        let names = |v: &[(u16, String, bool)]| v.iter().map(|(i, n, _)| (*i, n.clone())).collect::<Vec<_>>();
+        if names(&others) != names(&seen) || others.iter().zip(&seen).any(|(a, b)| a.2 && !b.2) {
+            let list: Vec<String> =
+                others.iter().map(|(_, n, p)| format!("{n}{}", if *p { "" } else { " (no pose yet)" })).collect();
+            println!("participants: {}", if list.is_empty() { "nobody else".to_string() } else { list.join(", ") });
+            seen = others;
+        }
+    }
+    println!("leaving; saw poses from {posed} participant(s)");
+    live.leave();
+    Ok(())
 }

@@ -1,8 +1,8 @@
 //! `vistel` — the command-line entry point.
 //!
-//! Today: `render` (the meeting room with seated participants, headless, mono or any stereo
-//! layout) and `raytrace` (the exact implicit surface, paper §4). The interactive meeting
-//! (`demo` with a window, `join`, `server`, …) arrives with its issues.
+//! `demo` and `join` open the meeting window (or run headless); `server` and `token` host
+//! meetings; `render`, `raytrace`, `mesh`, `avatar`, `skin-report` and `bench` work on the
+//! model headless.
 
 mod avatar_cmd;
 mod bench;
@@ -11,10 +11,12 @@ mod demo;
 mod join;
 mod loadtest;
 mod mesh_cmd;
+mod raytrace;
 mod render;
 mod server;
 mod skin_report;
 mod token;
+mod window;
 
 use clap::{Parser, Subcommand};
 
@@ -28,9 +30,13 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// A meeting that needs nothing but the program: an in-process server, three bots that
+    /// talk, nod, wave and play the CMU clip, and you — in a window (stereo switchable with
+    /// the keys 1–7), or headless writing the frames as PNG.
+    Demo(demo::DemoArgs),
     /// Ray-trace the exact implicit surface (paper §4) of the posed avatar, or of a single
     /// blended arm, and write it as a PNG.
-    Raytrace(demo::DemoArgs),
+    Raytrace(raytrace::RaytraceArgs),
     /// Render the meeting room headless to a PNG, in mono or any stereo layout.
     Render(render::RenderArgs),
     /// Make a room token (HMAC-SHA256 over room, display name and expiry) for someone to
@@ -45,8 +51,8 @@ enum Command {
     /// Inspect avatars.
     Avatar(avatar_cmd::AvatarArgs),
     /// Join a meeting: connect to a room server with a token, send your pose (procedural
-    /// gestures or a BVH clip), see the others. Headless for now; flags left out come from
-    /// the settings (`vistel config`).
+    /// gestures, a VMC tracker or a BVH clip), see everyone in the meeting window (or log
+    /// them with --headless). Flags left out come from the settings (`vistel config`).
     Join(join::JoinArgs),
     /// Polygonize a posed avatar and write it as OBJ or GLB, with mesh statistics.
     Mesh(mesh_cmd::MeshArgs),
@@ -69,7 +75,8 @@ fn main() -> std::process::ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let result = match Cli::parse().command {
-        Command::Raytrace(args) => demo::run(&args),
+        Command::Demo(args) => demo::run(&args),
+        Command::Raytrace(args) => raytrace::run(&args),
         Command::Render(args) => render::run(&args),
         Command::Token(args) => token::run(&args),
         Command::Server(args) => server::run(&args),

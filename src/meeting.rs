@@ -225,3 +225,54 @@ pub fn populate(
     tracing::info!("{n} participants {how} on the CPU in {:.2} s ({triangles} triangles)", t.elapsed().as_secs_f64());
     Ok(())
 }
+
+/// The meeting room seating `names` (in order), each seat with its name card and an empty
+/// mesh slot for the participant's skin, filled per frame with
+/// `SceneRenderer::set_mesh(slots[k], …)`.
+pub struct RoomScene {
+    /// The scene.
+    pub scene: Scene,
+    /// Scene mesh index of each seat's participant.
+    pub slots: Vec<usize>,
+    /// Who sits where.
+    pub names: Vec<String>,
+}
+
+/// Builds a [`RoomScene`] for `names` (at least one seat, at most 16).
+pub fn room_scene(names: &[String]) -> RoomScene {
+    let n = names.len().clamp(1, 16);
+    let mut scene = meeting_room(n);
+    let material = scene.add_material(Material { roughness: 0.7, ..Material::matte("avatar", Vec3::ONE) });
+    let mut slots = Vec::new();
+    for (k, seat) in scene.seats.clone().iter().enumerate() {
+        let id = scene.add_mesh(Mesh::default());
+        scene.place(id, material, glam::Mat4::IDENTITY);
+        slots.push(id);
+        let name = names.get(k).map(String::as_str).unwrap_or(NAMES[k % NAMES.len()]);
+        add_name_card(&mut scene, seat, name);
+    }
+    RoomScene { scene, slots, names: names.iter().take(n).cloned().collect() }
+}
+
+/// Height of the table top's centre, where the cameras look.
+const TABLE_TARGET: Vec3 = Vec3::new(0.0, 0.8, 0.0);
+
+/// The view from the eyes of someone seated in `pose`: between the eyes, looking at the
+/// table's centre.
+pub fn seat_camera(body: &Body, pose: &Pose) -> vistel_scene::CameraPose {
+    let joints = body.skeleton.forward_kinematics(pose.root_position, pose.root_rotation, &pose.rotations);
+    let head = joints[Bone::Head.index()];
+    let facing = (pose.root_rotation * Vec3::Z).normalize_or(Vec3::Z);
+    let eye = Vec3::from(head.translation) + Vec3::Y * 0.09 + facing * 0.1;
+    let target = Vec3::new(TABLE_TARGET.x, eye.y - 0.25, TABLE_TARGET.z);
+    vistel_scene::CameraPose::look_at(eye, target)
+}
+
+/// An orbit camera around the table: `yaw` and `pitch` in radians (yaw 0 looks along −Z
+/// from the +Z side, like [`overview_camera`]), `distance` in metres.
+pub fn orbit_camera(yaw: f32, pitch: f32, distance: f32) -> vistel_scene::CameraPose {
+    let pitch = pitch.clamp(-0.2, 1.45);
+    let d = distance.clamp(0.5, 8.0);
+    let offset = Vec3::new(yaw.sin() * pitch.cos(), pitch.sin(), yaw.cos() * pitch.cos()) * d;
+    vistel_scene::CameraPose::look_at(TABLE_TARGET + offset, TABLE_TARGET)
+}

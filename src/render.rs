@@ -137,6 +137,17 @@ pub fn eye_path(out: &Path, eye: &str) -> PathBuf {
     out.with_file_name(format!("{stem}-{eye}.png"))
 }
 
+/// Writes a frame's image(s): one to `out`, or two (separate eyes) beside it as
+/// `<stem>-left.png` and `<stem>-right.png`; returns the paths written.
+pub fn save_images(images: &[Image], out: &Path) -> Result<Vec<PathBuf>> {
+    let paths: Vec<PathBuf> =
+        if images.len() == 2 { vec![eye_path(out, "left"), eye_path(out, "right")] } else { vec![out.to_path_buf()] };
+    for (img, p) in images.iter().zip(&paths) {
+        save(img, p)?;
+    }
+    Ok(paths)
+}
+
 /// `vistel render`.
 pub fn run(args: &RenderArgs) -> Result<()> {
     let rig = rig(args)?;
@@ -191,14 +202,7 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     };
     let mut renderer = SceneRenderer::new(&ctx, &scene)?;
     let (images, t) = renderer.render(&ctx, &rig, args.stereo, w, h)?;
-    let paths: Vec<PathBuf> = if images.len() == 2 {
-        vec![eye_path(&args.out, "left"), eye_path(&args.out, "right")]
-    } else {
-        vec![args.out.clone()]
-    };
-    for (img, p) in images.iter().zip(&paths) {
-        save(img, p)?;
-    }
+    let paths = save_images(&images, &args.out)?;
     tracing::info!(
         "wrote {} on {}: render {:.1} ms, compose {:.1} ms, read-back {:.1} ms",
         paths.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "),

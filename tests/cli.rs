@@ -524,3 +524,61 @@ fn every_command_and_flag_is_documented_in_help() {
     }
     assert!(checked > 100, "{checked} options and commands checked");
 }
+
+#[test]
+fn the_demo_runs_headless_through_the_network_and_writes_its_frames() {
+    let dir = std::env::temp_dir().join(format!("vistel-demo-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = Command::new(env!("CARGO_BIN_EXE_vistel"))
+        .args(["demo", "--headless", "--frames", "2", "--fps", "10", "--skinning", "lbs", "--size", "192x108"])
+        .args(["--stereo", "separate", "--out", dir.to_str().expect("utf-8")])
+        .env("VISTEL_CONFIG", dir.with_extension("toml"))
+        .output()
+        .expect("runs");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    // Everyone arrived through the in-process server: you and three bots.
+    assert!(stdout.contains("4 participants (You, Grace, Alan, Edsger)"), "{stdout}");
+    for f in ["frame-0000-left.png", "frame-0000-right.png", "frame-0001-left.png", "frame-0001-right.png"] {
+        let img = image::open(dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}")).to_rgb8();
+        assert_eq!(img.dimensions(), (192, 108), "{f}");
+    }
+    // The two eyes differ (stereo), and the frames differ (the bots move, the camera orbits).
+    let px = |f: &str| image::open(dir.join(f)).expect("reads").to_rgb8().into_raw();
+    assert_ne!(px("frame-0000-left.png"), px("frame-0000-right.png"));
+    assert_ne!(px("frame-0000-left.png"), px("frame-0001-left.png"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn window_commands_without_a_display_say_what_to_do() {
+    let run = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_vistel"))
+            .args(args)
+            .env_remove("DISPLAY")
+            .env_remove("WAYLAND_DISPLAY")
+            .env("VISTEL_CONFIG", std::env::temp_dir().join("vistel-no-display.toml"))
+            .output()
+            .expect("runs")
+    };
+    for args in [&["demo", "--seconds", "1"][..], &["join", "127.0.0.1:9", "--room", "r", "--fingerprint", "f"]] {
+        let out = run(args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} must fail without a display");
+        assert!(err.contains("--headless") && !err.contains("panicked"), "{args:?}: {err}");
+    }
+    // Bad demo flags are refused before anything starts.
+    for (args, says) in [
+        (&["demo", "--headless", "--frames", "0"][..], "--frames"),
+        (&["demo", "--headless", "--fps", "0"], "--fps"),
+        (&["demo", "--bots", "16"], "16"),
+        (&["demo", "--cell", "2"], "--cell"),
+        (&["demo", "--skinning", "magic"], "implicit or lbs"),
+        (&["demo", "--motion", "vmc:x"], "VMC port"),
+        (&["join", "--headless", "127.0.0.1:9", "--room", "r", "--fingerprint", "f"], "--token"),
+    ] {
+        let out = run(args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains(says) && !err.contains("panicked"), "{args:?}: {err}");
+    }
+}

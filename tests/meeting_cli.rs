@@ -76,7 +76,7 @@ fn two_bots_meet_through_a_server() {
     assert!(err.contains("refused") && err.contains("retro"), "{err}");
     // A wrong address fails quickly with a message.
     let bad = vistel()
-        .args(["join", "no-such-host.invalid:1", "--room", "r", "--token", "t", "--fingerprint", "00"])
+        .args(["join", "no-such-host.invalid:1", "--headless", "--room", "r", "--token", "t", "--fingerprint", "00"])
         .output()
         .expect("runs");
     assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("cannot resolve"));

@@ -26,7 +26,7 @@ use vistel::meeting::{self, PARTICIPANT_CELL};
 use vistel_avatar::{Body, BodyParams, BvhClip, Gestures, Pose, PosedBody, Retarget};
 use vistel_gpu::{AdapterPreference, GpuContext, SceneRenderer, StereoMode};
 use vistel_polygonize::{Layout, SkinnedMesh, bone_transforms, polygonize_one_grid, polygonize_regions_posed};
-use vistel_scene::{Material, Mesh, Scene, StereoRig, add_name_card, meeting_room};
+use vistel_scene::{Mesh, Scene, StereoRig};
 
 pub use stats::{MethodRun, STAGES};
 
@@ -277,16 +277,9 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let mut runs = Vec::new();
     for &n in &args.participants {
         bar.set_prefix(format!("{n:>2} participant(s)"));
-        let mut scene = meeting_room(n);
-        let material = scene.add_material(Material { roughness: 0.7, ..Material::matte("avatar", glam::Vec3::ONE) });
+        let names: Vec<String> = (0..n).map(|k| meeting::NAMES[k % meeting::NAMES.len()].to_string()).collect();
+        let meeting::RoomScene { scene, slots, .. } = meeting::room_scene(&names);
         let bots = Bots::new(&body, &scene, clip.as_ref())?;
-        let mut slots = Vec::new();
-        for (k, seat) in scene.seats.clone().iter().enumerate() {
-            let id = scene.add_mesh(Mesh::default());
-            scene.place(id, material, glam::Mat4::IDENTITY);
-            slots.push(id);
-            add_name_card(&mut scene, seat, meeting::NAMES[k % meeting::NAMES.len()]);
-        }
         let mut renderer = SceneRenderer::new(&ctx, &scene)?;
         let harness = Harness { body: &body, layout: &layout, skin: &skin, bots, cell: args.cell, slots };
         let mut methods = vec![MethodRun::default(); METHODS.len()];

@@ -35,6 +35,10 @@ pub struct Gestures {
     seed: f32,
     /// When a wave started (seconds), if one is playing.
     wave_start: Option<f32>,
+    /// When a requested nod (yes) started.
+    nod_start: Option<f32>,
+    /// When a requested head shake (no) started.
+    shake_start: Option<f32>,
     /// Whether the participant is talking (more hand and head motion).
     pub talking: bool,
 }
@@ -42,15 +46,34 @@ pub struct Gestures {
 /// How long a wave lasts, seconds.
 pub const WAVE_SECONDS: f32 = 2.5;
 
+/// How long a requested nod or head shake lasts, seconds (three swings).
+pub const NOD_SECONDS: f32 = 1.5;
+
 impl Gestures {
     /// A generator; `seed` varies the motion between participants.
     pub fn new(seed: u32) -> Self {
-        Gestures { seed: (seed % 1000) as f32 * 0.618, wave_start: None, talking: true }
+        Gestures {
+            seed: (seed % 1000) as f32 * 0.618,
+            wave_start: None,
+            nod_start: None,
+            shake_start: None,
+            talking: true,
+        }
     }
 
     /// Starts a wave at time `t`.
     pub fn wave(&mut self, t: f32) {
         self.wave_start = Some(t);
+    }
+
+    /// Starts a nod ("yes": the head dips three times) at time `t`.
+    pub fn nod(&mut self, t: f32) {
+        self.nod_start = Some(t);
+    }
+
+    /// Starts a head shake ("no": the head turns left and right three times) at time `t`.
+    pub fn shake(&mut self, t: f32) {
+        self.shake_start = Some(t);
     }
 
     /// Whether a wave is playing at `t`.
@@ -72,6 +95,20 @@ impl Gestures {
         add(&mut p, Bone::Head, Motion::Twist, 14.0 * liveliness * wobble(t * 0.5, s));
         let nod = (t * 2.1 + s).sin().max(0.0).powi(4);
         add(&mut p, Bone::Neck, Motion::Flexion, 6.0 * liveliness * nod + 2.0 * wobble(t, s + 3.0));
+        // Requested nods and shakes: three swings under a sine envelope.
+        for (start, bone, motion, amplitude) in
+            [(self.nod_start, Bone::Neck, Motion::Flexion, 14.0), (self.shake_start, Bone::Head, Motion::Twist, 28.0)]
+        {
+            if let Some(start) = start {
+                let u = (t - start) / NOD_SECONDS;
+                if (0.0..1.0).contains(&u) {
+                    let env = (u * std::f32::consts::PI).sin();
+                    let swing = (u * 3.0 * std::f32::consts::TAU).sin();
+                    let swing = if motion == Motion::Flexion { swing.abs() } else { swing };
+                    add(&mut p, bone, motion, amplitude * env * swing);
+                }
+            }
+        }
         // Talking hands: the forearms lift and fall a little, the wrists turn.
         if self.talking {
             for (bone, phase) in [(Bone::LeftLowerArm, 0.0), (Bone::RightLowerArm, 1.9)] {
@@ -107,6 +144,28 @@ mod tests {
     use super::*;
     use crate::proportions::BodyParams;
     use glam::Vec3;
+
+    #[test]
+    fn a_nod_dips_the_head_and_a_shake_turns_it_then_both_end() {
+        let base = Pose::rest(Vec3::ZERO);
+        let quiet = Gestures::new(5);
+        let (mut nod, mut shake) = (quiet, quiet);
+        nod.nod(1.0);
+        shake.shake(1.0);
+        let neck = Bone::Neck.index();
+        let head = Bone::Head.index();
+        // At a swing's peak near the middle: the nod has bent the neck, the shake turned the head.
+        let t = 1.0 + NOD_SECONDS * 5.0 / 12.0;
+        let angle = |a: Quat, b: Quat| a.angle_between(b).to_degrees();
+        let q = quiet.apply(&base, t);
+        assert!(angle(nod.apply(&base, t).rotations[neck], q.rotations[neck]) > 4.0);
+        assert!(angle(shake.apply(&base, t).rotations[head], q.rotations[head]) > 8.0);
+        // Before and after, exactly the quiet motion.
+        for t in [0.5, 1.0 + NOD_SECONDS + 0.01] {
+            assert_eq!(nod.apply(&base, t), quiet.apply(&base, t));
+            assert_eq!(shake.apply(&base, t), quiet.apply(&base, t));
+        }
+    }
 
     #[test]
     fn gestures_are_smooth_deterministic_and_the_wave_lifts_the_hand() {

@@ -65,7 +65,41 @@ impl GpuContext {
         desc.backends = backends;
         desc.flags = wgpu::InstanceFlags::default().with_env();
         let instance = wgpu::Instance::new(desc);
+        Self::on_adapter(&instance, pref, backends, None)
+    }
+
+    /// A context that can present to a window: the instance knows the window's display,
+    /// the surface is made for `window`, and only adapters that can present to it are
+    /// considered (then ranked as in [`GpuContext::headless`]). `window` is anything wgpu
+    /// makes a surface from that also names its display, e.g. an `Arc<winit::window::Window>`.
+    pub fn for_window<W>(pref: AdapterPreference, window: W) -> Result<(Self, wgpu::Surface<'static>)>
+    where
+        W: wgpu::rwh::HasDisplayHandle + wgpu::rwh::HasWindowHandle + std::fmt::Debug + Send + Sync + Clone + 'static,
+    {
+        let backends = wgpu::Backends::all().with_env();
+        let mut desc = wgpu::InstanceDescriptor::new_with_display_handle(Box::new(window.clone()));
+        desc.backends = backends;
+        desc.flags = wgpu::InstanceFlags::default().with_env();
+        let instance = wgpu::Instance::new(desc);
+        let surface = instance
+            .create_surface(wgpu::SurfaceTarget::Window(Box::new(window)))
+            .map_err(|e| GpuError::Surface(e.to_string()))?;
+        let ctx = Self::on_adapter(&instance, pref, backends, Some(&surface))?;
+        Ok((ctx, surface))
+    }
+
+    /// Picks an adapter of `instance` (that can present to `surface`, if given) and opens
+    /// the device.
+    fn on_adapter(
+        instance: &wgpu::Instance,
+        pref: AdapterPreference,
+        backends: wgpu::Backends,
+        surface: Option<&wgpu::Surface<'_>>,
+    ) -> Result<Self> {
         let mut adapters = pollster::block_on(instance.enumerate_adapters(backends));
+        if let Some(s) = surface {
+            adapters.retain(|a| a.is_surface_supported(s));
+        }
         if adapters.is_empty() {
             return Err(GpuError::NoAdapter { backends: format!("{backends:?}") });
         }

@@ -21,6 +21,13 @@ pub enum GpuError {
         /// Adapters that exist.
         available: String,
     },
+    /// wgpu could not make a surface for the window (no display server, or a display the
+    /// drivers cannot present to).
+    #[error(
+        "cannot draw into the window: {0}. Is a display running (DISPLAY or WAYLAND_DISPLAY set)? \
+         Without one, use the headless mode (--headless)"
+    )]
+    Surface(String),
     /// The adapter refused to create a device.
     #[error("adapter `{adapter}` could not create a device: {source}")]
     RequestDevice {

@@ -624,8 +624,11 @@ impl SceneRenderer {
         if vertex_bytes.len() as u64 > slot.vertices.size() || index_bytes.len() as u64 > slot.indices.size() {
             *slot = GpuMesh::upload(&ctx.device, mesh);
         } else {
-            ctx.queue.write_buffer(&slot.vertices, 0, vertex_bytes);
-            ctx.queue.write_buffer(&slot.indices, 0, index_bytes);
+            // An empty mesh (a hidden participant) only sets the count.
+            if !index_bytes.is_empty() {
+                ctx.queue.write_buffer(&slot.vertices, 0, vertex_bytes);
+                ctx.queue.write_buffer(&slot.indices, 0, index_bytes);
+            }
             slot.count = mesh.indices.len() as u32;
             slot.indirect = None;
         }

@@ -1,0 +1,73 @@
+//! The room on the GPU for a live meeting: the scene rebuilt when someone joins or leaves,
+//! and the participants' skins replaced whenever a batch of meshes is ready. Shared by the
+//! window and `vistel demo --headless`.
+
+use crate::live::{Snapshot, seated_poses};
+use crate::meeting::{RoomScene, room_scene};
+use crate::mesher::MeshFrame;
+use anyhow::Result;
+use vistel_avatar::{Body, Pose};
+use vistel_gpu::{GpuContext, SceneRenderer};
+use vistel_scene::{Mesh, Seat};
+
+/// The room and its renderer.
+pub struct Stage {
+    room: RoomScene,
+    /// The renderer of the room.
+    pub renderer: SceneRenderer,
+    /// Whether each seat has had a skin yet.
+    filled: Vec<bool>,
+}
+
+impl Stage {
+    /// A room seating `names`.
+    pub fn new(ctx: &GpuContext, names: &[String]) -> Result<Stage> {
+        let room = room_scene(names);
+        let renderer = SceneRenderer::new(ctx, &room.scene)?;
+        let filled = vec![false; room.slots.len()];
+        Ok(Stage { room, renderer, filled })
+    }
+
+    /// Who sits where.
+    pub fn names(&self) -> &[String] {
+        &self.room.names
+    }
+
+    /// The seats, in order.
+    pub fn seats(&self) -> &[Seat] {
+        &self.room.scene.seats
+    }
+
+    /// Rebuilds the room when the people in `snapshot` differ from those seated; returns
+    /// whether it did.
+    pub fn follow(&mut self, ctx: &GpuContext, snapshot: &Snapshot) -> Result<bool> {
+        let names = snapshot.names();
+        if names.is_empty() || names == self.room.names {
+            return Ok(false);
+        }
+        *self = Stage::new(ctx, &names)?;
+        Ok(true)
+    }
+
+    /// Everyone's pose on their seat.
+    pub fn poses(&self, body: &Body, snapshot: &Snapshot) -> Result<Vec<Pose>> {
+        seated_poses(body, snapshot, self.seats())
+    }
+
+    /// Puts `frame`'s meshes on the seats (seat 0, ourselves, left empty when `hide_first`:
+    /// the seat camera looks out of that head).
+    pub fn apply(&mut self, ctx: &GpuContext, frame: &MeshFrame, hide_first: bool) -> Result<()> {
+        let empty = Mesh::default();
+        for (k, (slot, mesh)) in self.room.slots.iter().zip(&frame.meshes).enumerate() {
+            let m = if k == 0 && hide_first { &empty } else { mesh };
+            self.renderer.set_mesh(ctx, *slot, m)?;
+            self.filled[k] = true;
+        }
+        Ok(())
+    }
+
+    /// Whether every seat has had a skin.
+    pub fn complete(&self) -> bool {
+        self.filled.iter().all(|&f| f)
+    }
+}

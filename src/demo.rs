@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use vistel::live::{DemoOptions, LiveMeeting, MotionSpec};
-use vistel::mesher::{Mesher, Skinning};
+use vistel::mesher::{Avatars, Mesher, Skinning, mesh_all};
 use vistel::stage::Stage;
 use vistel::ui::{CameraMode, UiState};
 use vistel_avatar::{Body, BodyParams};
@@ -27,6 +27,10 @@ pub struct DemoArgs {
     /// or a BVH file (default: the `motion` setting, else gestures).
     #[arg(long)]
     pub motion: Option<String>,
+    /// Your avatar: `procedural`, or a body description file (TOML, like
+    /// assets/body/procedural.toml); others see it too.
+    #[arg(long, default_value = vistel::mesher::DEFAULT_AVATAR)]
+    pub avatar: String,
     /// The bots' motion clip (every other bot plays its upper body).
     #[arg(long, default_value = "/usr/share/assimp/models/BVH/01_01.bvh")]
     pub bot_clip: PathBuf,
@@ -103,7 +107,9 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         .unwrap_or_else(|| "gestures".into())
         .parse()
         .map_err(anyhow::Error::msg)?;
+    let (avatar, _) = vistel::mesher::load_avatar(&args.avatar)?;
     let opts = DemoOptions {
+        avatar,
         bots: args.bots as usize,
         name: args.name.clone(),
         motion,
@@ -139,7 +145,7 @@ fn headless(args: &DemoArgs, opts: &DemoOptions, stereo: vistel::ui::StereoSetti
     let (w, h) = args.size.unwrap_or((640, 360));
     let body = Arc::new(Body::procedural(BodyParams::default())?);
     let ctx = GpuContext::headless(AdapterPreference::Cpu)?;
-    let mesher = Mesher::new(body.clone(), args.cell)?;
+    let mut avatars = Avatars::new(Arc::new(Mesher::new(body.clone(), args.cell)?), args.cell);
     let mut live = LiveMeeting::demo(opts, &body)?;
     // Wait (at most 10 s) until every bot's pose has arrived, so the first frame shows all.
     let want = opts.bots + 1;
@@ -167,16 +173,23 @@ fn headless(args: &DemoArgs, opts: &DemoOptions, stereo: vistel::ui::StereoSetti
         let t = Instant::now();
         let snap = live.step(Instant::now());
         stage.follow(&ctx, &snap)?;
-        let poses = stage.poses(&body, &snap)?;
-        let meshes = mesher.meshes(&poses, args.skinning, f as u64)?;
+        let sitters = stage.sitters(&mut avatars, &snap)?;
+        for w in avatars.take_warnings() {
+            tracing::warn!("{w}");
+        }
+        let meshes = mesh_all(&sitters, args.skinning, f as u64)?;
         stage.apply(&ctx, &meshes, seat_view)?;
         let camera = if seat_view {
-            poses
-                .first()
-                .map(|p| vistel::meeting::seat_camera(&body, p))
+            let first = sitters.first();
+            first
+                .map(|(m, p)| vistel::meeting::seat_camera(m.body(), p))
                 .unwrap_or_else(vistel::meeting::overview_camera)
         } else {
-            let CameraMode::Orbit { yaw, pitch, distance } = CameraMode::ORBIT else { unreachable!() };
+            // The orbit camera's start, turning a little each frame.
+            let (yaw, pitch, distance) = match CameraMode::ORBIT {
+                CameraMode::Orbit { yaw, pitch, distance } => (yaw, pitch, distance),
+                CameraMode::Seat => (0.0, 0.27, 2.6),
+            };
             vistel::meeting::orbit_camera(yaw + 0.05 * f as f32, pitch, distance)
         };
         let rig = stereo.rig(camera, w, h);

@@ -169,6 +169,8 @@ pub struct JoinRequest {
     pub motion: MotionSpec,
     /// Poses sent per second.
     pub hz: u32,
+    /// Our avatar description (the preset `procedural`, or a body file's text).
+    pub avatar: String,
 }
 
 /// Resolves `host:port`.
@@ -218,6 +220,8 @@ pub struct Participant {
     pub link: LinkStats,
     /// Their round-trip time to the server, as the server reported it.
     pub ping_ms: Option<u32>,
+    /// Their avatar description, once published (`None`: the default body).
+    pub avatar: Option<String>,
 }
 
 /// The room at one moment: ourselves first, then the others by id.
@@ -252,6 +256,8 @@ pub struct LiveMeeting {
     next_send: Instant,
     interval: Duration,
     last_pose: Pose,
+    /// Our avatar description, and the client id it was last published to.
+    avatar: (String, Option<u16>),
     /// Room name.
     pub room: String,
     /// Server address.
@@ -271,6 +277,8 @@ pub struct DemoOptions {
     pub bot_clip: Option<PathBuf>,
     /// Poses sent per second by everyone.
     pub hz: u32,
+    /// Our avatar description (the bots use the preset).
+    pub avatar: String,
 }
 
 impl Default for DemoOptions {
@@ -281,6 +289,7 @@ impl Default for DemoOptions {
             motion: MotionSpec::Gestures,
             bot_clip: Some(PathBuf::from("/usr/share/assimp/models/BVH/01_01.bvh")),
             hz: 30,
+            avatar: crate::mesher::DEFAULT_AVATAR.into(),
         }
     }
 }
@@ -311,7 +320,9 @@ impl LiveMeeting {
         let session = rt
             .block_on(Session::join(address, &req.fingerprint, &req.room, &req.token))
             .with_context(|| format!("joining room `{}` at {address}", req.room))?;
-        Ok(Self::assemble(rt, session, None, Vec::new(), motion, req.hz, req.room.clone(), address, body))
+        let mut m = Self::assemble(rt, session, None, Vec::new(), motion, req.hz, req.room.clone(), address, body);
+        m.avatar.0 = req.avatar.clone();
+        Ok(m)
     }
 
     /// The demo: an in-process server on loopback, `opts.bots` bots that talk, nod, wave and
@@ -377,7 +388,9 @@ impl LiveMeeting {
         let motion = LocalMotion::new(&opts.motion, body, 0)?;
         let session =
             rt.block_on(Session::join(address, &fp, &room, &token(&opts.name)?)).context("joining the demo room")?;
-        Ok(Self::assemble(rt, session, Some(server), bots, motion, opts.hz, room, address, body))
+        let mut m = Self::assemble(rt, session, Some(server), bots, motion, opts.hz, room, address, body);
+        m.avatar.0 = opts.avatar.clone();
+        Ok(m)
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -407,6 +420,7 @@ impl LiveMeeting {
             next_send: now,
             interval: Duration::from_secs_f64(1.0 / hz.clamp(1, 120) as f64),
             last_pose: sender_base(body).unwrap_or_default(),
+            avatar: (crate::mesher::DEFAULT_AVATAR.into(), None),
             room,
             address,
         }
@@ -453,6 +467,7 @@ impl LiveMeeting {
             self.next_send = (self.next_send + self.interval).max(now);
         }
         let (seq, pose) = (self.seq, self.last_pose);
+        let avatar = &mut self.avatar;
         self.rt.block_on(async {
             let client = session.client().await;
             let Some(client) = client else {
@@ -468,6 +483,7 @@ impl LiveMeeting {
                     playback: None,
                     link: LinkStats::default(),
                     ping_ms: None,
+                    avatar: Some(avatar.0.clone()),
                 };
                 return Snapshot {
                     connection: Connection::Reconnecting { attempt, error },
@@ -476,8 +492,14 @@ impl LiveMeeting {
                     time: t,
                 };
             };
-            // A reconnected client starts with playback off.
+            // A reconnected client starts with playback off, and without our avatar.
             client.play_back(true);
+            if avatar.1 != Some(client.id) {
+                match client.set_avatar(&avatar.0).await {
+                    Ok(()) => avatar.1 = Some(client.id),
+                    Err(e) => tracing::warn!("publishing our avatar failed: {e}"),
+                }
+            }
             if due {
                 let _ = client.send_pose(&packet(seq, t, &pose));
             }
@@ -491,6 +513,7 @@ impl LiveMeeting {
                 playback: None,
                 link: LinkStats::default(),
                 ping_ms: view.pings.get(&client.id).copied(),
+                avatar: Some(avatar.0.clone()),
             }];
             for (id, name) in &view.participants {
                 let (pose, playback) = match played.get(id) {
@@ -508,6 +531,7 @@ impl LiveMeeting {
                     playback,
                     link: view.links.get(id).copied().unwrap_or_default(),
                     ping_ms: view.pings.get(id).copied(),
+                    avatar: view.avatars.get(id).cloned(),
                 });
             }
             let name_of = |id: u16| {
@@ -575,16 +599,4 @@ pub fn on_seat(body: &Body, seat: &vistel_scene::Seat, k: usize, remote: Option<
         Some(r) => meeting::with_upper_body(&seated, r),
         None => seated,
     })
-}
-
-/// Everyone of `snapshot` on the seats of `seats`, in order (extra participants beyond the
-/// seats are left out).
-pub fn seated_poses(body: &Body, snapshot: &Snapshot, seats: &[vistel_scene::Seat]) -> Result<Vec<Pose>> {
-    snapshot
-        .participants
-        .iter()
-        .zip(seats)
-        .enumerate()
-        .map(|(k, (p, seat))| on_seat(body, seat, k, p.pose.as_ref()))
-        .collect()
 }

@@ -2,7 +2,8 @@
 //! regions) or the linear-blend-skinning baseline, on the calling thread or on a worker
 //! thread that always takes the newest poses (a window keeps drawing while it works).
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
+use std::collections::HashMap;
 use std::sync::mpsc;
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Instant;
@@ -45,6 +46,38 @@ pub struct MeshFrame {
     pub open_seams: usize,
 }
 
+/// The avatar preset every client has.
+pub const DEFAULT_AVATAR: &str = "procedural";
+
+/// The body an avatar description names: the preset `procedural`, or a body description
+/// (the TOML of `assets/body/procedural.toml`'s form) as text.
+pub fn body_from_description(description: &str) -> Result<Body> {
+    let params = vistel_avatar::BodyParams::default();
+    if description.trim() == DEFAULT_AVATAR {
+        return Ok(Body::procedural(params)?);
+    }
+    Ok(Body::from_toml("avatar description", description, params)?)
+}
+
+/// Reads an `--avatar` flag: the preset name, or a body file, checked by building the body;
+/// returns the description to publish (the preset name or the file's text) and the body.
+pub fn load_avatar(flag: &str) -> Result<(String, Body)> {
+    if flag == DEFAULT_AVATAR {
+        return Ok((flag.to_string(), body_from_description(flag)?));
+    }
+    let text = std::fs::read_to_string(flag)
+        .with_context(|| format!("reading the avatar {flag} (use `{DEFAULT_AVATAR}`, or a body TOML file)"))?;
+    if text.len() > vistel_net::MAX_AVATAR {
+        bail!(
+            "the avatar {flag} has {} bytes; a published description has at most {}",
+            text.len(),
+            vistel_net::MAX_AVATAR
+        );
+    }
+    let body = body_from_description(&text).with_context(|| format!("the avatar {flag} is not a usable body"))?;
+    Ok((text, body))
+}
+
 /// Makes skins for one body.
 pub struct Mesher {
     body: Arc<Body>,
@@ -64,41 +97,107 @@ impl Mesher {
         Ok(Mesher { body, layout, skin, cell })
     }
 
-    /// The skins of `poses` as render meshes.
+    /// The body.
+    pub fn body(&self) -> &Body {
+        &self.body
+    }
+
+    /// The skins of `poses` (all of this body) as render meshes.
     pub fn meshes(&self, poses: &[Pose], skinning: Skinning, generation: u64) -> Result<MeshFrame> {
         let start = Instant::now();
         let mut out = MeshFrame { generation, ..Default::default() };
         for pose in poses {
-            let mesh = match skinning {
-                Skinning::LinearBlend => {
-                    let (p, n) = self.skin.skin(&bone_transforms(&self.body, pose));
-                    crate::meeting::render_vertices(&p, &n, &self.skin.colors, &self.skin.triangles)
-                }
-                Skinning::Implicit => {
-                    let posed = PosedBody::new(&self.body, pose)?;
-                    let r = polygonize_regions_posed(&self.body, &self.layout, &posed, self.cell);
-                    out.open_seams += r.unmatched_loops;
-                    crate::meeting::participant_mesh(&r.meshes)
-                }
-            };
+            let mesh = self.mesh(pose, skinning, &mut out.open_seams)?;
             out.triangles += mesh.triangle_count();
             out.meshes.push(mesh);
         }
         out.ms = start.elapsed().as_secs_f64() * 1e3;
         Ok(out)
     }
+
+    /// One skin; open seams are added to `open_seams`.
+    fn mesh(&self, pose: &Pose, skinning: Skinning, open_seams: &mut usize) -> Result<Mesh> {
+        Ok(match skinning {
+            Skinning::LinearBlend => {
+                let (p, n) = self.skin.skin(&bone_transforms(&self.body, pose));
+                crate::meeting::render_vertices(&p, &n, &self.skin.colors, &self.skin.triangles)
+            }
+            Skinning::Implicit => {
+                let posed = PosedBody::new(&self.body, pose)?;
+                let r = polygonize_regions_posed(&self.body, &self.layout, &posed, self.cell);
+                *open_seams += r.unmatched_loops;
+                crate::meeting::participant_mesh(&r.meshes)
+            }
+        })
+    }
+}
+
+/// A participant to skin: whose body, in which pose.
+pub type Sitter = (Arc<Mesher>, Pose);
+
+/// The skins of several participants, each with its own body.
+pub fn mesh_all(sitters: &[Sitter], skinning: Skinning, generation: u64) -> Result<MeshFrame> {
+    let start = Instant::now();
+    let mut out = MeshFrame { generation, ..Default::default() };
+    for (mesher, pose) in sitters {
+        let mesh = mesher.mesh(pose, skinning, &mut out.open_seams)?;
+        out.triangles += mesh.triangle_count();
+        out.meshes.push(mesh);
+    }
+    out.ms = start.elapsed().as_secs_f64() * 1e3;
+    Ok(out)
+}
+
+/// Every avatar of a meeting: a [`Mesher`] per avatar description, made when first seen.
+/// A description that does not make a usable body (corrupt, hostile, too big) falls back to
+/// the default avatar, with one warning.
+pub struct Avatars {
+    cell: f64,
+    default: Arc<Mesher>,
+    made: HashMap<String, Arc<Mesher>>,
+    warnings: Vec<String>,
+}
+
+impl Avatars {
+    /// With the default avatar's mesher.
+    pub fn new(default: Arc<Mesher>, cell: f64) -> Self {
+        Avatars { cell, default, made: HashMap::new(), warnings: Vec::new() }
+    }
+
+    /// The mesher for `description` (`None`: not published yet → the default).
+    pub fn get(&mut self, who: &str, description: Option<&str>) -> Arc<Mesher> {
+        let Some(d) = description.filter(|d| d.trim() != DEFAULT_AVATAR) else { return self.default.clone() };
+        if let Some(m) = self.made.get(d) {
+            return m.clone();
+        }
+        let made = body_from_description(d).and_then(|b| Mesher::new(Arc::new(b), self.cell));
+        let m = match made {
+            Ok(m) => Arc::new(m),
+            Err(e) => {
+                self.warnings.push(format!("{who}'s avatar is unusable ({e:#}); showing the default body"));
+                self.default.clone()
+            }
+        };
+        self.made.insert(d.to_string(), m.clone());
+        m
+    }
+
+    /// Warnings since the last call.
+    pub fn take_warnings(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.warnings)
+    }
 }
 
 struct Job {
     generation: u64,
-    poses: Vec<Pose>,
+    sitters: Vec<Sitter>,
     skinning: Skinning,
 }
 
 /// Pending job (newest wins) and whether to stop.
 type Slot = Arc<(Mutex<(Option<Job>, bool)>, Condvar)>;
 
-/// A [`Mesher`] on its own thread. [`MeshWorker::submit`] replaces any job not yet started,
+/// [`mesh_all`] on its own thread. [`MeshWorker::submit`] replaces any job not yet started,
 /// so a slow polygonization never queues up stale frames.
 pub struct MeshWorker {
     slot: Slot,
@@ -108,7 +207,7 @@ pub struct MeshWorker {
 
 impl MeshWorker {
     /// Starts the worker thread.
-    pub fn new(mesher: Mesher) -> Result<Self> {
+    pub fn new() -> Result<Self> {
         let slot: Slot = Arc::new((Mutex::new((None, false)), Condvar::new()));
         let (tx, done) = mpsc::channel();
         let s = slot.clone();
@@ -130,7 +229,7 @@ impl MeshWorker {
                         };
                     }
                 };
-                let r = mesher.meshes(&job.poses, job.skinning, job.generation).map_err(|e| format!("{e:#}"));
+                let r = mesh_all(&job.sitters, job.skinning, job.generation).map_err(|e| format!("{e:#}"));
                 if tx.send(r).is_err() {
                     return;
                 }
@@ -139,11 +238,11 @@ impl MeshWorker {
         Ok(MeshWorker { slot, done, thread: Some(thread) })
     }
 
-    /// Asks for the skins of `poses` (replacing a job not yet started).
-    pub fn submit(&self, poses: Vec<Pose>, skinning: Skinning, generation: u64) {
+    /// Asks for the skins of `sitters` (replacing a job not yet started).
+    pub fn submit(&self, sitters: Vec<Sitter>, skinning: Skinning, generation: u64) {
         let (lock, cv) = &*self.slot;
         if let Ok(mut g) = lock.lock() {
-            g.0 = Some(Job { generation, poses, skinning });
+            g.0 = Some(Job { generation, sitters, skinning });
             cv.notify_one();
         }
     }
@@ -164,5 +263,57 @@ impl Drop for MeshWorker {
         if let Some(t) = self.thread.take() {
             let _ = t.join();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn default_mesher() -> Arc<Mesher> {
+        let body = Arc::new(body_from_description(DEFAULT_AVATAR).expect("the preset builds"));
+        Arc::new(Mesher::new(body, 0.03).expect("mesher"))
+    }
+
+    #[test]
+    fn unusable_avatar_descriptions_fall_back_to_the_default_with_one_warning() {
+        let default = default_mesher();
+        let mut avatars = Avatars::new(default.clone(), 0.03);
+        assert!(Arc::ptr_eq(&avatars.get("Ada", None), &default));
+        assert!(Arc::ptr_eq(&avatars.get("Ada", Some("procedural")), &default));
+        for bad in ["[not toml", "segments = 3", "\u{0}\u{1}binary"] {
+            assert!(Arc::ptr_eq(&avatars.get("Eve", Some(bad)), &default), "{bad:?}");
+            // Asked again: the same fallback, no second warning.
+            assert!(Arc::ptr_eq(&avatars.get("Eve", Some(bad)), &default));
+        }
+        let w = avatars.take_warnings();
+        assert_eq!(w.len(), 3, "{w:?}");
+        assert!(w.iter().all(|w| w.starts_with("Eve's avatar is unusable")), "{w:?}");
+        assert!(avatars.take_warnings().is_empty());
+        // A real body file builds its own mesher.
+        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/body/procedural.toml"))
+            .expect("the body file");
+        let m = avatars.get("Grace", Some(&text));
+        assert!(!Arc::ptr_eq(&m, &default));
+        assert!(avatars.take_warnings().is_empty());
+    }
+
+    #[test]
+    fn avatar_flags_are_checked_before_joining() {
+        let e = load_avatar("/no/such/body.toml").err().expect("missing file refused");
+        assert!(format!("{e:#}").contains("reading the avatar"), "{e:#}");
+        let dir = std::env::temp_dir().join(format!("vistel-avatar-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let big = dir.join("big.toml");
+        std::fs::write(&big, "#".repeat(vistel_net::MAX_AVATAR + 1)).expect("writes");
+        let e = load_avatar(big.to_str().expect("utf-8")).err().expect("too big refused");
+        assert!(format!("{e:#}").contains("at most"), "{e:#}");
+        let corrupt = dir.join("corrupt.toml");
+        std::fs::write(&corrupt, "[[segment]]\nname = 3\n").expect("writes");
+        let e = load_avatar(corrupt.to_str().expect("utf-8")).err().expect("corrupt refused");
+        assert!(format!("{e:#}").contains("not a usable body"), "{e:#}");
+        let (d, _) = load_avatar(DEFAULT_AVATAR).expect("the preset");
+        assert_eq!(d, DEFAULT_AVATAR);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

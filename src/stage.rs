@@ -2,11 +2,10 @@
 //! and the participants' skins replaced whenever a batch of meshes is ready. Shared by the
 //! window and `vistel demo --headless`.
 
-use crate::live::{Snapshot, seated_poses};
+use crate::live::{Snapshot, on_seat};
 use crate::meeting::{RoomScene, room_scene};
-use crate::mesher::MeshFrame;
+use crate::mesher::{Avatars, MeshFrame, Sitter};
 use anyhow::Result;
-use vistel_avatar::{Body, Pose};
 use vistel_gpu::{GpuContext, SceneRenderer};
 use vistel_scene::{Mesh, Seat};
 
@@ -49,9 +48,16 @@ impl Stage {
         Ok(true)
     }
 
-    /// Everyone's pose on their seat.
-    pub fn poses(&self, body: &Body, snapshot: &Snapshot) -> Result<Vec<Pose>> {
-        seated_poses(body, snapshot, self.seats())
+    /// Everyone on their seat: their avatar's mesher and their pose (participants beyond
+    /// the seats are left out).
+    pub fn sitters(&self, avatars: &mut Avatars, snapshot: &Snapshot) -> Result<Vec<Sitter>> {
+        let mut out = Vec::new();
+        for (k, (p, seat)) in snapshot.participants.iter().zip(self.seats()).enumerate() {
+            let mesher = avatars.get(&p.name, p.avatar.as_deref());
+            let pose = on_seat(mesher.body(), seat, k, p.pose.as_ref())?;
+            out.push((mesher, pose));
+        }
+        Ok(out)
     }
 
     /// Puts `frame`'s meshes on the seats (seat 0, ourselves, left empty when `hide_first`:

@@ -43,6 +43,8 @@ pub struct JoinForm {
     pub fingerprint: String,
     /// `gestures`, `vmc[:port]` or a BVH file.
     pub motion: String,
+    /// `procedural`, or a body file (empty: procedural).
+    pub avatar: String,
     /// Why the last attempt failed, shown under the form.
     pub error: Option<String>,
     /// A join is under way.
@@ -61,6 +63,9 @@ impl JoinForm {
         }
         let motion_text = if self.motion.trim().is_empty() { "gestures" } else { self.motion.trim() };
         let motion: MotionSpec = motion_text.parse()?;
+        let avatar_flag =
+            if self.avatar.trim().is_empty() { crate::mesher::DEFAULT_AVATAR } else { self.avatar.trim() };
+        let (avatar, _) = crate::mesher::load_avatar(avatar_flag).map_err(|e| format!("{e:#}"))?;
         Ok(JoinRequest {
             server,
             room: need(&self.room, "the room")?,
@@ -68,6 +73,7 @@ impl JoinForm {
             token: need(&self.token, "the token")?,
             motion,
             hz: 30,
+            avatar,
         })
     }
 }
@@ -361,6 +367,7 @@ pub fn join_dialog(ui: &mut egui::Ui, form: &mut JoinForm, actions: &mut Vec<Act
     field(ui, "Token", &mut form.token, "from the host", true);
     field(ui, "Fingerprint", &mut form.fingerprint, "the server prints it", false);
     field(ui, "Motion", &mut form.motion, "gestures | vmc[:port] | clip.bvh", false);
+    field(ui, "Avatar", &mut form.avatar, "procedural | body.toml", false);
     ui.horizontal(|ui| {
         let join = ui.add_enabled(!form.joining, egui::Button::new("Join"));
         if form.joining {

@@ -8,7 +8,7 @@ use std::sync::Arc;
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 use vistel::live::{DemoOptions, JoinRequest, LiveMeeting};
-use vistel::mesher::{MeshWorker, Mesher};
+use vistel::mesher::{Avatars, MeshWorker, Mesher, Sitter};
 use vistel::stage::Stage;
 use vistel::ui::{self, Action, CameraMode, FrameSample, UiState};
 use vistel_avatar::Body;
@@ -63,7 +63,10 @@ struct App {
     meeting: Option<LiveMeeting>,
     joining: Option<mpsc::Receiver<Result<LiveMeeting>>>,
     stage: Option<Stage>,
+    avatars: Avatars,
     worker: MeshWorker,
+    /// Our avatar and pose on our seat, for the seat camera.
+    me: Option<Sitter>,
     /// Generation of the job in flight and the names it was made for.
     in_flight: Option<(u64, Vec<String>)>,
     generation: u64,
@@ -79,7 +82,8 @@ struct App {
 /// Opens the window and runs until it is closed (or `seconds` pass).
 pub fn run(opts: WindowOptions) -> Result<()> {
     let body = Arc::new(Body::procedural(vistel_avatar::BodyParams::default())?);
-    let worker = MeshWorker::new(Mesher::new(body.clone(), opts.cell)?)?;
+    let avatars = Avatars::new(Arc::new(Mesher::new(body.clone(), opts.cell)?), opts.cell);
+    let worker = MeshWorker::new()?;
     let event_loop = EventLoop::new().context(
         "cannot open a window: no display (set DISPLAY or WAYLAND_DISPLAY, or run under Xvfb); \
          without a display use --headless",
@@ -96,7 +100,9 @@ pub fn run(opts: WindowOptions) -> Result<()> {
         meeting: None,
         joining: None,
         stage: None,
+        avatars,
         worker,
+        me: None,
         in_flight: None,
         generation: 0,
         last_mesh_ms: 0.0,
@@ -108,6 +114,9 @@ pub fn run(opts: WindowOptions) -> Result<()> {
         error: None,
     };
     event_loop.run_app(&mut app).context("the window's event loop failed")?;
+    if let Some(summary) = summary(&app.ui.perf) {
+        println!("{summary}");
+    }
     if let Some(m) = app.meeting.take() {
         m.leave();
     }
@@ -115,6 +124,25 @@ pub fn run(opts: WindowOptions) -> Result<()> {
         Some(e) => Err(e),
         None => Ok(()),
     }
+}
+
+/// One line about the last frames' timings (medians per stage), for the log at exit.
+fn summary(perf: &ui::PerfHistory) -> Option<String> {
+    let median = |f: fn(&FrameSample) -> f64| {
+        let mut v: Vec<f64> = perf.frames.iter().map(f).collect();
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied()
+    };
+    Some(format!(
+        "last {} frames, medians: frame {:.1} ms, render {:.1} ms, compose and controls {:.1} ms, upload {:.1} ms; \
+         skins {:.0} ms per batch (worker thread)",
+        perf.frames.len(),
+        median(|f| f.frame)?,
+        median(|f| f.render)?,
+        median(|f| f.compose)?,
+        median(|f| f.upload)?,
+        median(|f| f.mesh)?,
+    ))
 }
 
 impl App {
@@ -204,6 +232,7 @@ impl App {
                     self.ui.snapshot = None;
                     self.stage = None;
                     self.in_flight = None;
+                    self.me = None;
                 }
                 Action::Wave | Action::Nod | Action::Shake => {
                     if let Some(m) = &mut self.meeting {
@@ -272,8 +301,13 @@ impl App {
         }
         if self.in_flight.is_none() {
             self.generation += 1;
-            let poses = stage.poses(&self.body, &snap)?;
-            self.worker.submit(poses, self.ui.skinning, self.generation);
+            let sitters = stage.sitters(&mut self.avatars, &snap)?;
+            for w in self.avatars.take_warnings() {
+                tracing::warn!("{w}");
+                self.ui.notify(w);
+            }
+            self.me = sitters.first().cloned();
+            self.worker.submit(sitters, self.ui.skinning, self.generation);
             self.in_flight = Some((self.generation, stage.names().to_vec()));
         }
         self.ui.snapshot = Some(snap);
@@ -283,18 +317,10 @@ impl App {
     fn camera(&self) -> vistel_scene::CameraPose {
         match self.ui.camera {
             CameraMode::Orbit { yaw, pitch, distance } => vistel::meeting::orbit_camera(yaw, pitch, distance),
-            CameraMode::Seat => {
-                let pose = self
-                    .stage
-                    .as_ref()
-                    .zip(self.ui.snapshot.as_ref())
-                    .and_then(|(s, snap)| s.poses(&self.body, snap).ok())
-                    .and_then(|p| p.into_iter().next());
-                match pose {
-                    Some(p) => vistel::meeting::seat_camera(&self.body, &p),
-                    None => vistel::meeting::overview_camera(),
-                }
-            }
+            CameraMode::Seat => match &self.me {
+                Some((m, pose)) => vistel::meeting::seat_camera(m.body(), pose),
+                None => vistel::meeting::overview_camera(),
+            },
         }
     }
 

@@ -82,6 +82,7 @@ fn participant(id: u16, name: &str, me: bool) -> Participant {
         playback: Some(SampleKind::Interpolated),
         link: LinkStats::default(),
         ping_ms: Some(12),
+        avatar: None,
     }
 }
 

@@ -95,7 +95,7 @@ fn the_window_joins_a_loopback_meeting_and_draws_the_room_and_participants() {
     let expires = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).expect("clock").as_secs() + 3600;
     let token =
         |name: &str| issue(SECRET, &Grant { room: "window".into(), name: name.into(), expires }).expect("token");
-    // A bot already in the room.
+    // A bot already in the room, publishing an avatar description that is no body at all.
     let body = Body::procedural(BodyParams::default()).expect("body");
     let request = JoinRequest {
         server: addr.clone(),
@@ -104,6 +104,7 @@ fn the_window_joins_a_loopback_meeting_and_draws_the_room_and_participants() {
         token: token("Bot"),
         motion: MotionSpec::Gestures,
         hz: 30,
+        avatar: "[this is not\n a body".into(),
     };
     let mut bot = LiveMeeting::join(&request, &body).expect("the bot joins");
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
@@ -221,8 +222,19 @@ fn the_window_joins_a_loopback_meeting_and_draws_the_room_and_participants() {
     );
     assert!(ok, "median {median}, same {same_f:.3}, different {differ_f:.3}; images in {}", dir.display());
 
+    // The server goes away: the window keeps running (reconnecting).
+    server.close();
+    std::thread::sleep(Duration::from_secs(2));
+    assert!(app.0.try_wait().expect("waits").is_none(), "the window must survive the server going away");
+    let _ = app.0.kill();
+    let _ = app.0.wait();
+    let mut err = String::new();
+    if let Some(mut e) = app.0.stderr.take() {
+        let _ = std::io::Read::read_to_string(&mut e, &mut err);
+    }
+    assert!(err.contains("Bot's avatar is unusable"), "the corrupt avatar is reported: {err}");
+    assert!(!err.contains("panicked"), "{err}");
     drop(app);
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let _ = bot_thread.join();
-    server.close();
 }

@@ -21,7 +21,7 @@ pub use error::{DecodeError, DecodeResult};
 pub use jitter::{ClockOffset, JitterBuffer, JitterConfig, PoseSample, SampleKind};
 pub use token::{Grant, TokenError};
 pub use transport::{
-    Arrival, Client, Control, LinkStats, NetError, PING_INTERVAL, RoomServer, RoomView, ServerConfig, ServerStats,
-    Session, SessionState,
+    Arrival, Client, Control, LinkStats, MAX_AVATAR, NetError, PING_INTERVAL, RoomServer, RoomView, ServerConfig,
+    ServerStats, Session, SessionState,
 };
 pub use vmc::{VmcReceiver, VmcState};

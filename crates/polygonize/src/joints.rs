@@ -24,7 +24,7 @@
 //! there may not match (reported in [`Polygonized::unmatched_loops`]).
 
 use crate::clip::{Side, clip, zip};
-use crate::tetra::{Grid, TriangleMesh, extract, sample_where};
+use crate::tetra::{Grid, TriangleMesh, extract_with_gradient, sample_where};
 use crate::{ShadedMesh, check};
 use glam::{DVec3, DVec4, Quat};
 use rayon::prelude::*;
@@ -406,7 +406,11 @@ fn attempt(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64, extra: f6
             let near = |p: DVec3| region.iter().any(|&(c, r)| (p - c).length() < r + reach);
             let values = sample_where(&grid, &field, &near);
             result.field_time += sampling.elapsed();
-            let mt = extract(&grid, &values, &field);
+            let with_gradient = |p: DVec3| {
+                let f = posed.field(oi, p);
+                (f.value, f.gradient)
+            };
+            let mt = extract_with_gradient(&grid, &values, &with_gradient);
             if mt.triangles.is_empty() && !has_loops {
                 continue;
             }

@@ -17,7 +17,7 @@ pub use check::{MeshStats, check};
 pub use hybrid::{Hybrid, HybridMesh, vertex_normals};
 pub use joints::{Layout, Polygonized, polygonize_regions, polygonize_regions_posed};
 pub use skin::{SkinnedMesh, bone_transforms};
-pub use tetra::{Grid, TriangleMesh, extract, extract_linear, sample, sample_where};
+pub use tetra::{Grid, TriangleMesh, extract, extract_linear, extract_with_gradient, sample, sample_where};
 
 use glam::{DVec3, DVec4};
 use rayon::prelude::*;
@@ -57,7 +57,17 @@ pub fn polygonize_body(body: &PosedBody, cell: f64) -> Vec<ShadedMesh> {
         .map(|i| {
             let obj = &set.objects()[i];
             let field = |p: DVec3| body.field(i, p).value;
-            let (mesh, grid) = polygonize(&field, obj.bounds(), cell);
+            let with_gradient = |p: DVec3| {
+                let f = body.field(i, p);
+                (f.value, f.gradient)
+            };
+            let (mesh, grid) = if obj.bounds().is_empty() {
+                (TriangleMesh::default(), Grid { origin: DVec3::ZERO, cell, points: [0, 0, 0] })
+            } else {
+                let grid = Grid::covering(obj.bounds().min, obj.bounds().max, cell);
+                let values = sample(&grid, &field);
+                (extract_with_gradient(&grid, &values, &with_gradient), grid)
+            };
             let (normals, colors): (Vec<DVec3>, Vec<DVec4>) = mesh
                 .positions
                 .par_iter()
@@ -105,7 +115,8 @@ pub fn polygonize_one_grid(body: &PosedBody, cell: f64) -> OneGrid {
     let grid = Grid::covering(bounds.min, bounds.max, cell);
     let values = sample(&grid, &field);
     let field_time = start.elapsed();
-    let mesh = extract(&grid, &values, &field);
+    let with_gradient = |p: DVec3| best(p).map_or((-1.0, DVec3::ZERO), |(_, f)| (f.value, f.gradient));
+    let mesh = extract_with_gradient(&grid, &values, &with_gradient);
     let (normals, colors): (Vec<DVec3>, Vec<DVec4>) = mesh
         .positions
         .par_iter()

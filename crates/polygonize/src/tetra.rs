@@ -122,9 +122,35 @@ pub fn sample_where(
 /// Extracts the surface `field = 0` from samples `values` of `grid`, refining vertices on
 /// the exact `field`.
 pub fn extract(grid: &Grid, values: &[f64], field: &(dyn Fn(DVec3) -> f64 + Sync)) -> TriangleMesh {
+    let Some((edges, triangles)) = edges_and_triangles(grid, values) else { return TriangleMesh::default() };
+    let positions = edges
+        .par_iter()
+        .map(|&(a, b)| refine(grid.position_of(a), values[a], grid.position_of(b), values[b], field))
+        .collect();
+    TriangleMesh { positions, triangles }
+}
+
+/// As [`extract`], for a field that also gives its gradient: vertices are refined by Newton
+/// steps along their edge (kept inside the sign-change bracket, bisecting where a step would
+/// leave it), which needs two or three evaluations where the secant needs six or more.
+pub fn extract_with_gradient(
+    grid: &Grid,
+    values: &[f64],
+    field: &(dyn Fn(DVec3) -> (f64, DVec3) + Sync),
+) -> TriangleMesh {
+    let Some((edges, triangles)) = edges_and_triangles(grid, values) else { return TriangleMesh::default() };
+    let positions = edges
+        .par_iter()
+        .map(|&(a, b)| refine_newton(grid.position_of(a), values[a], grid.position_of(b), values[b], field))
+        .collect();
+    TriangleMesh { positions, triangles }
+}
+
+/// The crossed edges (grid point pairs, inside first) and the triangles over them.
+fn edges_and_triangles(grid: &Grid, values: &[f64]) -> Option<(Vec<(usize, usize)>, Vec<[u32; 3]>)> {
     let [nx, ny, nz] = grid.points;
     if values.len() != grid.point_count() || nx < 2 || ny < 2 || nz < 2 {
-        return TriangleMesh::default();
+        return None;
     }
     // Per z-slab of cells: triangles as edge keys, merged afterwards.
     let slabs: Vec<Vec<[(usize, usize); 3]>> = (0..nz - 1)
@@ -154,11 +180,7 @@ pub fn extract(grid: &Grid, values: &[f64], field: &(dyn Fn(DVec3) -> f64 + Sync
             triangles.push(ids);
         }
     }
-    let positions = edges
-        .par_iter()
-        .map(|&(a, b)| refine(grid.position_of(a), values[a], grid.position_of(b), values[b], field))
-        .collect();
-    TriangleMesh { positions, triangles }
+    Some((edges, triangles))
 }
 
 /// CPU reference of the GPU extraction (`shaders/extract.wgsl`): the triangles [`extract`]
@@ -245,6 +267,36 @@ fn tetra(v: &[usize; 4], inside: &[bool; 4], grid: &Grid, out: &mut Vec<[(usize,
     }
 }
 
+/// The zero of `field` on segment `[a, b]` (`fa > 0 ≥ fb`) by safeguarded Newton: start at
+/// the linear interpolation, step `t -= f / (∇f·(b−a))` while the step stays inside the
+/// bracket (else bisect), until the step is under a nanometre or `|f| < 1e-12`.
+fn refine_newton(a: DVec3, fa: f64, b: DVec3, fb: f64, field: &(dyn Fn(DVec3) -> (f64, DVec3) + Sync)) -> DVec3 {
+    let d = b - a;
+    let len = d.length().max(1e-300);
+    let (mut lo, mut hi) = (0.0f64, 1.0f64);
+    let mut t = (fa / (fa - fb)).clamp(1e-6, 1.0 - 1e-6);
+    for _ in 0..40 {
+        let (f, g) = field(a + d * t);
+        if f.abs() < 1e-12 {
+            break;
+        }
+        if f > 0.0 {
+            lo = t;
+        } else {
+            hi = t;
+        }
+        let slope = g.dot(d);
+        let newton = if slope != 0.0 { t - f / slope } else { f64::NAN };
+        let next = if newton > lo && newton < hi { newton } else { 0.5 * (lo + hi) };
+        let step = (next - t).abs() * len;
+        t = next;
+        if step < 1e-9 || (hi - lo) * len < 1e-12 {
+            break;
+        }
+    }
+    a + d * t.clamp(1e-6, 1.0 - 1e-6)
+}
+
 /// The zero of `field` on segment `[a, b]` (`fa > 0 ≥ fb`), by bracketed secant (Illinois).
 fn refine(a: DVec3, fa: f64, b: DVec3, fb: f64, field: &(dyn Fn(DVec3) -> f64 + Sync)) -> DVec3 {
     let (mut lo, mut hi) = (0.0f64, 1.0f64);
@@ -278,4 +330,38 @@ fn refine(a: DVec3, fa: f64, b: DVec3, fb: f64, field: &(dyn Fn(DVec3) -> f64 + 
         }
     }
     a + (b - a) * (0.5 * (lo + hi)).clamp(1e-6, 1.0 - 1e-6)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    #[test]
+    fn newton_refinement_lands_where_the_secant_does_with_fewer_evaluations() {
+        // An ellipsoid: inside positive, gradient exact.
+        let r = DVec3::new(0.31, 0.22, 0.17);
+        let value = |p: DVec3| 1.0 - (p / r).length_squared();
+        let gradient = |p: DVec3| -2.0 * p / (r * r);
+        let grid = Grid::covering(-r * 1.2, r * 1.2, 0.02);
+        let values = sample(&grid, &value);
+        let (plain, newton) = (AtomicUsize::new(0), AtomicUsize::new(0));
+        let a = extract(&grid, &values, &|p| {
+            plain.fetch_add(1, Ordering::Relaxed);
+            value(p)
+        });
+        let b = extract_with_gradient(&grid, &values, &|p| {
+            newton.fetch_add(1, Ordering::Relaxed);
+            (value(p), gradient(p))
+        });
+        assert_eq!(a.triangles, b.triangles);
+        assert!(!a.positions.is_empty());
+        for (p, q) in a.positions.iter().zip(&b.positions) {
+            assert!(p.distance(*q) < 1e-8, "{p} vs {q}");
+            assert!(value(*q).abs() < 1e-9, "off the surface by {}", value(*q));
+        }
+        let (n_plain, n_newton) = (plain.into_inner(), newton.into_inner());
+        let per_vertex = n_newton as f64 / b.positions.len() as f64;
+        assert!(per_vertex <= 4.0 && n_newton < n_plain, "{per_vertex} per vertex; {n_newton} vs {n_plain}");
+    }
 }

@@ -146,8 +146,11 @@ pub fn extract_with_gradient(
     TriangleMesh { positions, triangles }
 }
 
-/// The crossed edges (grid point pairs, inside first) and the triangles over them.
-fn edges_and_triangles(grid: &Grid, values: &[f64]) -> Option<(Vec<(usize, usize)>, Vec<[u32; 3]>)> {
+/// Crossed edges (grid point pairs, inside first) and the triangles over them.
+type EdgeMesh = (Vec<(usize, usize)>, Vec<[u32; 3]>);
+
+/// The crossed edges and the triangles over them.
+fn edges_and_triangles(grid: &Grid, values: &[f64]) -> Option<EdgeMesh> {
     let [nx, ny, nz] = grid.points;
     if values.len() != grid.point_count() || nx < 2 || ny < 2 || nz < 2 {
         return None;

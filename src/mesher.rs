@@ -300,17 +300,17 @@ mod tests {
 
     #[test]
     fn avatar_flags_are_checked_before_joining() {
-        let e = load_avatar("/no/such/body.toml").err().expect("missing file refused");
+        let e = load_avatar("/no/such/body.toml").expect_err("missing file refused");
         assert!(format!("{e:#}").contains("reading the avatar"), "{e:#}");
         let dir = std::env::temp_dir().join(format!("vistel-avatar-{}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("dir");
         let big = dir.join("big.toml");
         std::fs::write(&big, "#".repeat(vistel_net::MAX_AVATAR + 1)).expect("writes");
-        let e = load_avatar(big.to_str().expect("utf-8")).err().expect("too big refused");
+        let e = load_avatar(big.to_str().expect("utf-8")).expect_err("too big refused");
         assert!(format!("{e:#}").contains("at most"), "{e:#}");
         let corrupt = dir.join("corrupt.toml");
         std::fs::write(&corrupt, "[[segment]]\nname = 3\n").expect("writes");
-        let e = load_avatar(corrupt.to_str().expect("utf-8")).err().expect("corrupt refused");
+        let e = load_avatar(corrupt.to_str().expect("utf-8")).expect_err("corrupt refused");
         assert!(format!("{e:#}").contains("not a usable body"), "{e:#}");
         let (d, _) = load_avatar(DEFAULT_AVATAR).expect("the preset");
         assert_eq!(d, DEFAULT_AVATAR);

@@ -111,10 +111,15 @@ impl LocalMotion {
                 self.gestures.apply(&meeting::with_upper_body(&self.base, &clip_pose), t)
             }
             // The tracker is the truth: no procedural motion on top.
+            // Bones the tracker has not sent keep the seated pose.
             Source::Vmc(rx) => {
                 let s = rx.state();
                 let mut tracked = self.base;
-                tracked.rotations = s.rotations;
+                for (k, q) in s.rotations.iter().enumerate() {
+                    if s.sent[k] {
+                        tracked.rotations[k] = *q;
+                    }
+                }
                 meeting::with_upper_body(&self.base, &tracked)
             }
         })
@@ -133,6 +138,14 @@ impl LocalMotion {
     /// Starts a head shake at `t`.
     pub fn shake(&mut self, t: f32) {
         self.gestures.shake(t);
+    }
+
+    /// The UDP port a VMC source listens on.
+    pub fn vmc_port(&self) -> Option<u16> {
+        match &self.source {
+            Source::Vmc(rx) => Some(rx.port()),
+            _ => None,
+        }
     }
 
     /// One line for the window: what drives us, and for VMC what the sender has done.

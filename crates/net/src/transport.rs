@@ -721,6 +721,9 @@ impl rustls::client::danger::ServerCertVerifier for Pinned {
     }
 }
 
+/// How long a client waits for the server to answer a connection attempt.
+pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(5);
+
 /// How often the server tells everyone everyone's round-trip time.
 pub const PING_INTERVAL: Duration = Duration::from_secs(1);
 
@@ -856,10 +859,15 @@ impl Client {
         transport.keep_alive_interval(Some(Duration::from_millis(400)));
         client_config.transport_config(Arc::new(transport));
         endpoint.set_default_client_config(client_config);
-        let conn = endpoint
-            .connect(server, "vistel")
-            .map_err(|e| NetError::Connection(e.to_string()))?
+        let connecting = endpoint.connect(server, "vistel").map_err(|e| NetError::Connection(e.to_string()))?;
+        let conn = tokio::time::timeout(CONNECT_TIMEOUT, connecting)
             .await
+            .map_err(|_| {
+                NetError::Connection(format!(
+                    "no answer from {server} within {} s: is the server running there, and its UDP port open?",
+                    CONNECT_TIMEOUT.as_secs()
+                ))
+            })?
             .map_err(|e| NetError::Connection(e.to_string()))?;
         let (mut send, mut recv) = conn.open_bi().await.map_err(|e| NetError::Connection(e.to_string()))?;
         write_control(&mut send, &Control::Join { room: room.into(), token: token.into() }).await?;

@@ -33,6 +33,8 @@ pub struct VmcState {
     pub root_rotation: Quat,
     /// Local rotations per canonical bone.
     pub rotations: [Quat; BONE_COUNT],
+    /// Which bones the sender has sent (the others keep their rest rotation).
+    pub sent: [bool; BONE_COUNT],
     /// Blend-shape values applied by the last `/VMC/Ext/Blend/Apply`.
     pub blend: BTreeMap<String, f32>,
     /// Values received since the last apply.
@@ -55,6 +57,7 @@ impl Default for VmcState {
             root_position: Vec3::ZERO,
             root_rotation: Quat::IDENTITY,
             rotations: [Quat::IDENTITY; BONE_COUNT],
+            sent: [false; BONE_COUNT],
             blend: BTreeMap::new(),
             pending_blend: BTreeMap::new(),
             ok: None,
@@ -91,6 +94,7 @@ impl VmcState {
                 (Some(OscArg::Str(name)), Some(f)) => match Bone::from_unity_name(name) {
                     Some(b) => {
                         self.rotations[b.index()] = rotation_from_unity(f[3], f[4], f[5], f[6]);
+                        self.sent[b.index()] = true;
                         true
                     }
                     None => false,

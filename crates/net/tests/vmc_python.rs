@@ -65,6 +65,8 @@ fn python_osc_drives_the_receiver() {
     assert!(elbow.angle_between(Quat::IDENTITY) > 1.0);
     assert!((s.blend.get("A").copied().unwrap_or(0.0) - 0.7).abs() < 1e-6);
     assert_eq!(s.rotations[Bone::Hips.index()], Quat::IDENTITY, "the integer-typed message was dropped");
+    let sent: Vec<Bone> = vistel_humanoid::ALL.into_iter().filter(|b| s.sent[b.index()]).collect();
+    assert_eq!(sent, vec![Bone::Head, Bone::LeftLowerArm], "only the bones sent are marked");
 }
 
 #[test]

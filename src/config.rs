@@ -22,6 +22,8 @@ pub struct Settings {
     pub fingerprint: Option<String>,
     /// Where your pose comes from: `gestures`, `vmc[:port]` or a BVH file.
     pub motion: Option<String>,
+    /// Your avatar: `procedural`, or a body description file.
+    pub avatar: Option<String>,
     /// Poses sent per second (1–120).
     pub hz: Option<u32>,
     /// Stereo layout of the view (mono, sbs, sbs-half, top-bottom, anaglyph, interleaved).
@@ -32,11 +34,25 @@ pub struct Settings {
     pub screen_width: Option<f32>,
     /// Viewer distance from the screen, metres.
     pub viewer_distance: Option<f32>,
+    /// Off-axis eye frusta through the physical screen (`true`), or parallel axes.
+    pub off_axis: Option<bool>,
 }
 
 /// The keys `vistel config set` accepts, in file order.
-pub const KEYS: [&str; 10] =
-    ["name", "server", "room", "fingerprint", "motion", "hz", "stereo", "ipd", "screen_width", "viewer_distance"];
+pub const KEYS: [&str; 12] = [
+    "name",
+    "server",
+    "room",
+    "fingerprint",
+    "motion",
+    "avatar",
+    "hz",
+    "stereo",
+    "ipd",
+    "screen_width",
+    "viewer_distance",
+    "off_axis",
+];
 
 impl Settings {
     /// Sets `key` from its text form, checking the value.
@@ -63,6 +79,7 @@ impl Settings {
                 value.trim().parse::<vistel::live::MotionSpec>().map_err(|e| anyhow::anyhow!("motion: {e}"))?;
                 self.motion = text()?;
             }
+            "avatar" => self.avatar = text()?,
             "hz" => self.hz = Some(number("hz", 1.0, 120.0)?.round() as u32),
             "stereo" => {
                 value.parse::<vistel_gpu::StereoMode>().map_err(|e| anyhow::anyhow!("stereo: {e}"))?;
@@ -71,6 +88,13 @@ impl Settings {
             "ipd" => self.ipd = Some(number("ipd", 0.0, 0.2)?),
             "screen_width" => self.screen_width = Some(number("screen_width", 0.01, 20.0)?),
             "viewer_distance" => self.viewer_distance = Some(number("viewer_distance", 0.05, 50.0)?),
+            "off_axis" => {
+                self.off_axis = Some(match value.trim() {
+                    "true" | "yes" | "on" => true,
+                    "false" | "no" | "off" => false,
+                    other => bail!("off_axis: `{other}` is not true or false"),
+                })
+            }
             _ => bail!("unknown setting `{key}`; the settings are: {}", KEYS.join(", ")),
         }
         Ok(())
@@ -84,11 +108,13 @@ impl Settings {
             "room" => self.room = None,
             "fingerprint" => self.fingerprint = None,
             "motion" => self.motion = None,
+            "avatar" => self.avatar = None,
             "hz" => self.hz = None,
             "stereo" => self.stereo = None,
             "ipd" => self.ipd = None,
             "screen_width" => self.screen_width = None,
             "viewer_distance" => self.viewer_distance = None,
+            "off_axis" => self.off_axis = None,
             _ => bail!("unknown setting `{key}`; the settings are: {}", KEYS.join(", ")),
         }
         Ok(())
@@ -158,8 +184,8 @@ enum Action {
     Show,
     /// Print where the settings file is.
     Path,
-    /// Remember a setting: name, server, room, fingerprint, motion, hz, stereo, ipd,
-    /// screen_width, viewer_distance.
+    /// Remember a setting: name, server, room, fingerprint, motion, avatar, hz, stereo, ipd,
+    /// screen_width, viewer_distance, off_axis.
     Set {
         /// The setting.
         key: String,
@@ -207,7 +233,52 @@ pub fn stereo_settings(s: &Settings) -> vistel::ui::StereoSettings {
     if let Some(d) = s.viewer_distance {
         out.viewer_distance_m = d;
     }
+    if let Some(o) = s.off_axis {
+        out.off_axis = o;
+    }
     out
+}
+
+/// The avatar to use: the flag if given, else the `avatar` setting, else the preset.
+pub fn avatar(flag: Option<&str>, s: &Settings) -> String {
+    flag.map(str::to_string).or(s.avatar.clone()).unwrap_or_else(|| vistel::mesher::DEFAULT_AVATAR.into())
+}
+
+/// `s` with what a join from the window's dialog used (never the token: it is a secret
+/// and expires).
+pub fn with_join(mut s: Settings, form: &vistel::ui::JoinForm) -> Settings {
+    let keep = |v: &str| Some(v.trim().to_string()).filter(|v| !v.is_empty());
+    s.server = keep(&form.server).or(s.server);
+    s.room = keep(&form.room).or(s.room);
+    s.name = keep(&form.name).or(s.name);
+    s.fingerprint = keep(&form.fingerprint).or(s.fingerprint);
+    s.motion = keep(&form.motion).or(s.motion);
+    s.avatar = keep(&form.avatar).or(s.avatar);
+    s
+}
+
+/// `s` with the window's stereo settings.
+pub fn with_stereo(mut s: Settings, st: &vistel::ui::StereoSettings) -> Settings {
+    s.stereo = Some(st.mode.name().to_string());
+    s.ipd = Some(st.ipd_mm / 1e3);
+    s.screen_width = Some(st.screen_width_m);
+    s.viewer_distance = Some(st.viewer_distance_m);
+    s.off_axis = Some(st.off_axis);
+    s
+}
+
+/// Loads, changes and saves the settings; a failure is logged, not fatal (the meeting
+/// goes on without remembering).
+pub fn remember(change: impl FnOnce(Settings) -> Settings) {
+    let result = load().and_then(|s| {
+        let s = change(s);
+        s.validate(&path()?)?;
+        save(&s)
+    });
+    match result {
+        Ok(p) => tracing::info!("settings saved in {}", p.display()),
+        Err(e) => eprintln!("warning: the settings were not saved: {e:#}"),
+    }
 }
 
 #[cfg(test)]
@@ -230,11 +301,13 @@ mod tests {
             ("hz", "0", "outside"),
             ("stereo", "holo", "stereo"),
             ("room", "  ", "give a value"),
+            ("off_axis", "maybe", "not true or false"),
             ("colour", "red", "unknown setting"),
         ] {
             let e = s.set(k, v).expect_err(k).to_string();
             assert!(e.contains(says), "{k}={v}: {e}");
         }
+        s.set("avatar", "procedural").expect("avatar");
         s.unset("room").expect("unset");
         assert_eq!(s.room, None);
         assert!(s.unset("colour").is_err());
@@ -246,5 +319,42 @@ mod tests {
         let e = format!("{:#}", bad.validate(Path::new("/home/x/config.toml")).expect_err("out of range"));
         assert!(e.contains("/home/x/config.toml") && e.contains("ipd"), "{e}");
         assert!(toml::from_str::<Settings>("colour = 'red'").is_err(), "unknown keys are refused");
+    }
+
+    #[test]
+    fn the_window_remembers_its_join_and_stereo_settings_but_not_the_token() {
+        let form = vistel::ui::JoinForm {
+            server: " example.org:4433 ".into(),
+            room: "standup".into(),
+            name: "Ada".into(),
+            token: "secret".into(),
+            fingerprint: "ab:cd".into(),
+            motion: "vmc:39540".into(),
+            avatar: String::new(),
+            ..Default::default()
+        };
+        let before = Settings { avatar: Some("me.toml".into()), hz: Some(60), ..Default::default() };
+        let s = with_join(before, &form);
+        assert_eq!(s.server.as_deref(), Some("example.org:4433"));
+        assert_eq!((s.room.as_deref(), s.name.as_deref()), (Some("standup"), Some("Ada")));
+        assert_eq!(s.motion.as_deref(), Some("vmc:39540"));
+        assert_eq!(s.avatar.as_deref(), Some("me.toml"), "an empty field keeps what was remembered");
+        assert_eq!(s.hz, Some(60));
+        assert!(!toml::to_string(&s).expect("serializes").contains("secret"));
+        let st = vistel::ui::StereoSettings {
+            mode: vistel_gpu::StereoMode::Anaglyph,
+            ipd_mm: 58.0,
+            off_axis: false,
+            ..Default::default()
+        };
+        let s = with_stereo(s, &st);
+        assert!(s.validate(Path::new("x")).is_ok());
+        let back = stereo_settings(&s);
+        assert_eq!(back.mode, st.mode);
+        assert!((back.ipd_mm - 58.0).abs() < 1e-3);
+        assert!(!back.off_axis);
+        assert_eq!(avatar(None, &s), "me.toml");
+        assert_eq!(avatar(Some("procedural"), &s), "procedural");
+        assert_eq!(avatar(None, &Settings::default()), vistel::mesher::DEFAULT_AVATAR);
     }
 }

@@ -29,8 +29,9 @@ pub struct DemoArgs {
     pub motion: Option<String>,
     /// Your avatar: `procedural`, or a body description file (TOML, like
     /// assets/body/procedural.toml); others see it too.
-    #[arg(long, default_value = vistel::mesher::DEFAULT_AVATAR)]
-    pub avatar: String,
+    /// (default: the `avatar` setting, else `procedural`)
+    #[arg(long)]
+    pub avatar: Option<String>,
     /// The bots' motion clip (every other bot plays its upper body).
     #[arg(long, default_value = "/usr/share/assimp/models/BVH/01_01.bvh")]
     pub bot_clip: PathBuf,
@@ -107,7 +108,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         .unwrap_or_else(|| "gestures".into())
         .parse()
         .map_err(anyhow::Error::msg)?;
-    let (avatar, _) = vistel::mesher::load_avatar(&args.avatar)?;
+    let (avatar, _) = vistel::mesher::load_avatar(&crate::config::avatar(args.avatar.as_deref(), &settings))?;
     let opts = DemoOptions {
         avatar,
         bots: args.bots as usize,

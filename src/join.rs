@@ -36,8 +36,9 @@ pub struct JoinArgs {
     #[arg(long)]
     pub motion: Option<String>,
     /// Your avatar: `procedural`, or a body description file (TOML); others see it too.
-    #[arg(long, default_value = vistel::mesher::DEFAULT_AVATAR)]
-    pub avatar: String,
+    /// (default: the `avatar` setting, else `procedural`)
+    #[arg(long)]
+    pub avatar: Option<String>,
     /// Poses sent per second (default: the `hz` setting, else 30).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=120))]
     pub hz: Option<u32>,
@@ -76,7 +77,7 @@ fn request(args: &JoinArgs, s: &crate::config::Settings, token: &str) -> Result<
         fingerprint: need(args.fingerprint.as_ref(), s.fingerprint.clone(), "fingerprint", "--fingerprint")?,
         token: token.to_string(),
         motion,
-        avatar: vistel::mesher::load_avatar(&args.avatar)?.0,
+        avatar: vistel::mesher::load_avatar(&crate::config::avatar(args.avatar.as_deref(), s))?.0,
         hz: args.hz.or(s.hz).unwrap_or(30),
     })
 }
@@ -100,7 +101,7 @@ pub fn run(args: &JoinArgs) -> Result<()> {
                 name: args.name.clone().or(settings.name.clone()).unwrap_or_default(),
                 fingerprint: args.fingerprint.clone().or(settings.fingerprint.clone()).unwrap_or_default(),
                 motion: args.motion.clone().or(settings.motion.clone()).unwrap_or_else(|| "gestures".into()),
-                avatar: args.avatar.clone(),
+                avatar: crate::config::avatar(args.avatar.as_deref(), &settings),
                 ..Default::default()
             }),
         };

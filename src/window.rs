@@ -77,6 +77,9 @@ struct App {
     started: Instant,
     announced: bool,
     error: Option<anyhow::Error>,
+    /// The join dialog's fields of the join under way, remembered in the settings once it
+    /// succeeds.
+    joined_from_dialog: Option<ui::JoinForm>,
 }
 
 /// Opens the window and runs until it is closed (or `seconds` pass).
@@ -112,10 +115,16 @@ pub fn run(opts: WindowOptions) -> Result<()> {
         started: Instant::now(),
         announced: false,
         error: None,
+        joined_from_dialog: None,
     };
+    let initial_stereo = app.ui.stereo;
     event_loop.run_app(&mut app).context("the window's event loop failed")?;
     if let Some(summary) = summary(&app.ui.perf) {
         println!("{summary}");
+    }
+    // Stereo settings changed in the window are kept for the next run.
+    if app.ui.stereo != initial_stereo {
+        crate::config::remember(|s| crate::config::with_stereo(s, &app.ui.stereo));
     }
     if let Some(m) = app.meeting.take() {
         m.leave();
@@ -223,7 +232,10 @@ impl App {
     fn act(&mut self) {
         for a in std::mem::take(&mut self.ui.actions) {
             match a {
-                Action::Join(r) => self.begin_join(r),
+                Action::Join(r) => {
+                    self.joined_from_dialog = Some(self.ui.join.clone());
+                    self.begin_join(r)
+                }
                 Action::Leave => {
                     if let Some(m) = self.meeting.take() {
                         m.leave();
@@ -262,8 +274,14 @@ impl App {
             && let Ok(r) = rx.try_recv()
         {
             self.joining = None;
+            let form = self.joined_from_dialog.take();
             match r {
-                Ok(m) => self.enter(m),
+                Ok(m) => {
+                    if let Some(form) = form {
+                        crate::config::remember(|s| crate::config::with_join(s, &form));
+                    }
+                    self.enter(m)
+                }
                 Err(e) => {
                     self.ui.join.joining = false;
                     self.ui.join.error = Some(format!("{e:#}"));

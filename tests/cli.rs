@@ -433,6 +433,12 @@ fn settings_persist_in_the_config_file_and_bad_ones_are_explained() {
         assert!(!out.status.success(), "{args:?}");
         assert!(text(&out).contains(says), "{args:?}: {}", text(&out));
     }
+    // A remembered avatar is used when --avatar is not given (here one that does not exist).
+    assert!(run(&["config", "set", "avatar", "/nonexistent/me.toml"]).status.success());
+    let out = run(&["demo", "--headless", "--frames", "1", "--out", dir.join("frames").to_str().expect("utf-8")]);
+    assert!(!out.status.success());
+    assert!(text(&out).contains("reading the avatar /nonexistent/me.toml"), "{}", text(&out));
+    assert!(run(&["config", "unset", "avatar"]).status.success());
     assert!(run(&["config", "unset", "room"]).status.success());
     assert!(!text(&run(&["config", "show"])).contains("room"));
     // `join` takes what its flags leave out from the settings: here the room is missing.

@@ -18,10 +18,13 @@
 //! the sub-cell sliver is dropped or its hole capped. This zippering stands in for the
 //! paper's Fig. 5 (DDA edge fragmentation and bevelling).
 //!
-//! **Limit.** Regions are sized for motions within [`BLEND_RANGE_DEGREES`] of the rest pose.
-//! Beyond it (an elbow flexed past ~60°, a knee folded), limbs press on each other outside
-//! the regions; that is contact between body parts, not yet modelled here, and the seams
-//! there may not match (reported in [`Polygonized::unmatched_loops`]).
+//! **Deep bends.** The load-time balls are sized for motions within [`BLEND_RANGE_DEGREES`]
+//! of the rest pose. A meeting is held seated (hips and knees near 90°, elbows bent), beyond
+//! that range, so each frame [`posed_regions`] measures, at every joint, how far the two
+//! segments change each other in the pose itself and grows a ball to hold it. What is still
+//! not modelled is contact between body parts that press on each other (the calf against the
+//! thigh at full flexion): they blend instead, and any seam that does not match is reported
+//! in [`Polygonized::unmatched_loops`].
 
 use crate::clip::{Side, clip, zip};
 use crate::tetra::{Grid, TriangleMesh, extract_with_gradient, sample_where};
@@ -30,7 +33,7 @@ use glam::{DVec3, DVec4, Quat};
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
 use vistel_avatar::{Body, Pose, PosedBody};
-use vistel_field::{Aabb, Primitive};
+use vistel_field::{Aabb, ModifiedPolyblob, Primitive};
 use vistel_humanoid::{Bone, Motion};
 
 /// An interaction ball, in the rest pose.
@@ -303,7 +306,7 @@ pub fn polygonize_regions_posed(body: &Body, layout: &Layout, posed: &PosedBody,
         let closed = watertight(&last);
         let before = best.as_ref().map_or(usize::MAX, |b| b.unmatched_loops);
         let hopeless = last.unmatched_loops > GRAZING_SEAMS && last.unmatched_loops >= before;
-        if best.as_ref().is_none_or(|b| last.unmatched_loops <= b.unmatched_loops) {
+        if best.as_ref().is_none_or(|b| defects(&last) < defects(b)) {
             best = Some(last);
         }
         if closed || hopeless {
@@ -323,17 +326,7 @@ fn attempt(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64, extra: f6
         (r * p + t, r)
     };
     let mut result = Polygonized::default();
-    // Regions in the pose.
-    let posed_regions: Vec<Vec<(DVec3, f64)>> = layout
-        .regions
-        .iter()
-        .map(|region| {
-            region
-                .iter()
-                .map(|&b| (skin(layout.balls[b].bone, layout.balls[b].centre).0, layout.balls[b].radius + extra))
-                .collect()
-        })
-        .collect();
+    let posed_regions = posed_regions(body, layout, posed, cell, extra);
     let in_region = |ri: usize, p: DVec3| posed_regions[ri].iter().any(|&(c, r)| (p - c).length() < r);
     let region_of = |p: DVec3| (0..posed_regions.len()).find(|&ri| in_region(ri, p));
     for (oi, obj) in body.objects.iter().enumerate() {
@@ -474,6 +467,90 @@ fn attempt(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64, extra: f6
     result
 }
 
+/// The regions in `posed`, as balls (centre, radius) grouped by overlap: the layout's balls
+/// moved with their bones (grown by `extra`), and, at each joint bent beyond what its ball was
+/// sized for (a seated hip or knee, an elbow past [`BLEND_RANGE_DEGREES`]), a ball holding
+/// every point where the two segments change each other in this very pose — measured as at
+/// load time, on the posed `W`s — so the kept faces outside stay exactly on the surface.
+pub fn posed_regions(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64, extra: f64) -> Vec<Vec<(DVec3, f64)>> {
+    let transform = |bone: Bone| posed.skinning(bone.index()).unwrap_or((glam::DQuat::IDENTITY, DVec3::ZERO));
+    let mut balls: Vec<(DVec3, f64)> = layout
+        .balls
+        .iter()
+        .map(|b| {
+            let (r, t) = transform(b.bone);
+            (r * b.centre + t, b.radius + extra)
+        })
+        .collect();
+    let rest = body.skeleton.forward_kinematics(glam::Vec3::ZERO, Quat::IDENTITY, &[]);
+    let grown: Vec<(DVec3, f64)> = body
+        .joints
+        .par_iter()
+        .filter_map(|j| {
+            let (Some(parent), Some(child)) = (body.segments.get(j.parent), body.segments.get(j.child)) else {
+                return None;
+            };
+            let centre = DVec3::from(glam::Vec3::from(rest.get(j.bone.index())?.translation));
+            let (rc, tc) = transform(j.bone);
+            let centre = rc * centre + tc;
+            let (p_rot, p_t) = transform(parent.bone);
+            let (c_rot, c_t) = transform(child.bone);
+            // `a`'s W in the pose against `b`'s field (in `b`'s rest frame).
+            let reach = |a: &ModifiedPolyblob,
+                         (ar, at): (glam::DQuat, DVec3),
+                         b: &ModifiedPolyblob,
+                         (br, bt): (glam::DQuat, DVec3)| {
+                let (bounds, inv) = (b.bounds(), br.inverse());
+                a.shape()
+                    .positions()
+                    .iter()
+                    .map(|&w| ar * w + at)
+                    .filter(|&x| {
+                        let y = inv * (x - bt);
+                        bounds.contains(y) && b.value(y) > 0.0
+                    })
+                    .map(|x| (x - centre).length())
+                    .fold(0.0, f64::max)
+            };
+            let radius = reach(child.primitive.as_ref(), (c_rot, c_t), parent.primitive.as_ref(), (p_rot, p_t))
+                .max(reach(parent.primitive.as_ref(), (p_rot, p_t), child.primitive.as_ref(), (c_rot, c_t)))
+                + 1.5 * cell
+                + extra;
+            let covered = balls.iter().any(|&(c, r)| (centre - c).length() + radius <= r);
+            (!covered).then_some((centre, radius))
+        })
+        .collect();
+    balls.extend(grown);
+    // Group overlapping balls (connected components).
+    let mut group: Vec<usize> = (0..balls.len()).collect();
+    fn root(g: &mut [usize], mut i: usize) -> usize {
+        while g[i] != i {
+            g[i] = g[g[i]];
+            i = g[i];
+        }
+        i
+    }
+    for i in 0..balls.len() {
+        for k in 0..i {
+            if (balls[i].0 - balls[k].0).length() < balls[i].1 + balls[k].1 {
+                let (a, b) = (root(&mut group, i), root(&mut group, k));
+                group[a] = b;
+            }
+        }
+    }
+    let mut out: Vec<Vec<(DVec3, f64)>> = Vec::new();
+    let mut id = vec![usize::MAX; balls.len()];
+    for (i, &ball) in balls.iter().enumerate() {
+        let r = root(&mut group, i);
+        if id[r] == usize::MAX {
+            id[r] = out.len();
+            out.push(Vec::new());
+        }
+        out[id[r]].push(ball);
+    }
+    out
+}
+
 /// Most open seams a grazing region boundary is expected to leave (see
 /// [`polygonize_regions_posed`]).
 const GRAZING_SEAMS: usize = 2;
@@ -537,6 +614,19 @@ fn drop_slivers(mesh: &mut TriangleMesh, loops: &[Vec<u32>]) -> usize {
     });
     mesh.triangles.extend(caps);
     failures
+}
+
+/// How far from closed a result is: open seams first, then open and non-manifold edges.
+fn defects(p: &Polygonized) -> (usize, usize) {
+    let edges = p
+        .meshes
+        .iter()
+        .map(|m| {
+            let s = check(&m.mesh);
+            s.boundary_edges + s.non_manifold_edges + s.misoriented_edges
+        })
+        .sum();
+    (p.unmatched_loops, edges)
 }
 
 /// Convenience: polygonize and check every object; returns the worst stats.

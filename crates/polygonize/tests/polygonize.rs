@@ -118,40 +118,118 @@ mod regions {
     use vistel_polygonize::joints::BLEND_RANGE_DEGREES;
     use vistel_polygonize::{Layout, polygonize_regions};
 
-    #[test]
-    fn beyond_the_blend_range_the_polygonizer_gives_up_early_and_says_so() {
-        // Seated, elbows at 70° and knees at 85°: beyond the 45° the regions are sized for.
-        let body = Body::procedural(BodyParams::default()).expect("builds");
-        let cell = 0.02;
-        let layout = Layout::new(&body, cell);
+    /// The seated meeting pose with the elbows at `elbow`° and the knees at `knee`°.
+    fn seated(elbow: f32, knee: f32) -> Pose {
         let mut pose = Pose::rest(glam::Vec3::ZERO);
         for (b, m, d) in [
             (Bone::LeftUpperLeg, Motion::Flexion, 88.0),
             (Bone::RightUpperLeg, Motion::Flexion, 88.0),
-            (Bone::LeftLowerLeg, Motion::Flexion, 85.0),
-            (Bone::RightLowerLeg, Motion::Flexion, 85.0),
+            (Bone::LeftLowerLeg, Motion::Flexion, knee),
+            (Bone::RightLowerLeg, Motion::Flexion, knee),
             (Bone::LeftUpperArm, Motion::Abduction, 12.0),
+            (Bone::RightUpperArm, Motion::Abduction, 12.0),
             (Bone::LeftUpperArm, Motion::Flexion, 30.0),
-            (Bone::LeftLowerArm, Motion::Flexion, 70.0),
+            (Bone::RightUpperArm, Motion::Flexion, 20.0),
+            (Bone::LeftLowerArm, Motion::Flexion, elbow),
+            (Bone::RightLowerArm, Motion::Flexion, elbow),
+            (Bone::Head, Motion::Twist, 15.0),
         ] {
             pose.set_motion(b, m, d).expect("range");
         }
-        let r = polygonize_regions(&body, &layout, &pose, cell);
-        let closed = vistel_polygonize::joints::watertight(&r);
-        assert!((1..=4).contains(&r.attempts));
-        // Either the seams close, or the open ones are counted and the retries stop once they
-        // stop helping (not all four attempts on a pose no retry can fix).
-        if !closed {
-            let open_meshes = r.meshes.iter().filter(|m| !check(&m.mesh).is_watertight()).count();
-            assert!(r.unmatched_loops > 0 || open_meshes > 0);
-            assert!(
-                r.attempts < 4 || r.unmatched_loops <= 2,
-                "{} attempts, {} open seams",
+        pose
+    }
+
+    #[test]
+    fn seated_poses_beyond_the_blend_range_close_their_seams_in_one_attempt() {
+        // Seated: hips at 88°, knees and elbows bent well past the 45° the load-time regions
+        // are sized for; the regions grow to the pose, so the seams close at the first try.
+        let body = Body::procedural(BodyParams::default()).expect("builds");
+        let cell = 0.02;
+        let layout = Layout::new(&body, cell);
+        for (elbow, knee) in [(70.0, 85.0), (100.0, 85.0), (130.0, 110.0), (150.0, 140.0)] {
+            let t = Instant::now();
+            let r = polygonize_regions(&body, &layout, &seated(elbow, knee), cell);
+            eprintln!(
+                "seated, elbows {elbow}°, knees {knee}°: {} attempts, {} open seams, {} cells, {:.0} ms",
                 r.attempts,
-                r.unmatched_loops
+                r.unmatched_loops,
+                r.cells,
+                t.elapsed().as_secs_f64() * 1e3
             );
+            assert_eq!((r.attempts, r.unmatched_loops), (1, 0), "elbows {elbow}°, knees {knee}°");
+            for m in &r.meshes {
+                let s = check(&m.mesh);
+                assert!(
+                    s.boundary_edges == 0 && s.non_manifold_edges == 0 && s.misoriented_edges == 0 && s.volume > 0.0,
+                    "{} (elbows {elbow}°, knees {knee}°): {s:?}",
+                    m.name
+                );
+            }
+            assert!(r.field_time > std::time::Duration::ZERO && r.extract_time > r.field_time);
         }
-        assert!(r.field_time > std::time::Duration::ZERO && r.extract_time > r.field_time);
+    }
+
+    /// Every mesh of `r` is closed (no open edge, every seam matched) and consistently
+    /// oriented; returns its non-manifold edges.
+    fn assert_closed(r: &vistel_polygonize::Polygonized, what: &str) -> usize {
+        assert_eq!(r.unmatched_loops, 0, "{what}: open seams");
+        let mut non_manifold = 0;
+        for m in &r.meshes {
+            let s = check(&m.mesh);
+            assert!(s.boundary_edges == 0 && s.misoriented_edges == 0, "{} at {what}: {s:?}", m.name);
+            if m.name == "body" {
+                assert!(s.volume > 0.04, "{what}: body volume {}", s.volume);
+            }
+            non_manifold += s.non_manifold_edges;
+        }
+        non_manifold
+    }
+
+    #[test]
+    fn the_paper_polygonization_stays_closed_across_the_full_joint_sweeps_and_the_clip() {
+        // The sweeps (elbow 0–150°, knee 0–140°, shoulder abduction 0–170°) and every
+        // 50th frame of the CMU clip, through retained faces, regions and zippers.
+        let body = Body::procedural(BodyParams::default()).expect("builds");
+        let cell = 0.02;
+        let layout = Layout::new(&body, cell);
+        let steps = |to: f32, step: f32| (0..=(to / step) as usize).map(move |k| (k as f32 * step).min(to));
+        let mut poses = 0;
+        for (bone, motion, angles) in [
+            (Bone::LeftLowerArm, Motion::Flexion, steps(150.0, 25.0).collect::<Vec<_>>()),
+            (Bone::LeftLowerLeg, Motion::Flexion, steps(140.0, 20.0).collect()),
+            (Bone::LeftUpperArm, Motion::Abduction, steps(170.0, 34.0).collect()),
+        ] {
+            for a in angles {
+                let mut pose = Pose::rest(glam::Vec3::ZERO);
+                pose.set_motion(bone, motion, a).expect("in range");
+                let what = format!("{} {a}°", bone.name());
+                assert_eq!(assert_closed(&polygonize_regions(&body, &layout, &pose, cell), &what), 0, "{what}");
+                poses += 1;
+            }
+        }
+        const CMU: &str = "/usr/share/assimp/models/BVH/01_01.bvh";
+        let clip = vistel_avatar::BvhClip::load(std::path::Path::new(CMU))
+            .unwrap_or_else(|e| panic!("{e}: install assimp-testmodels (scripts/ensure-deps.sh)"));
+        let rt = vistel_avatar::Retarget::cmu(&clip, &body.params.bone_directions(), body.params.offsets()[0].y)
+            .expect("retargets");
+        // Known: one frame of the clip (1750, the right arm hanging against the torso) has
+        // two or three edges (the count varies with the
+        // order of parallel sums) shared by four triangles, closed but not manifold; bound them
+        // so the number cannot grow unnoticed.
+        let mut non_manifold = Vec::new();
+        for frame in (0..clip.frame_count()).step_by(50) {
+            let pose = rt.pose(&clip, frame).expect("pose");
+            let n = assert_closed(&polygonize_regions(&body, &layout, &pose, cell), &format!("clip frame {frame}"));
+            if n > 0 {
+                non_manifold.push((frame, n));
+            }
+            poses += 1;
+        }
+        assert!(poses > 60, "{poses} poses checked");
+        assert!(
+            non_manifold.len() <= 1 && non_manifold.iter().map(|f| f.1).sum::<usize>() <= 4,
+            "non-manifold edges (frame, edges): {non_manifold:?}"
+        );
     }
 
     #[test]

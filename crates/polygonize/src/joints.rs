@@ -21,10 +21,11 @@
 //! **Deep bends.** The load-time balls are sized for motions within [`BLEND_RANGE_DEGREES`]
 //! of the rest pose. A meeting is held seated (hips and knees near 90°, elbows bent), beyond
 //! that range, so each frame [`posed_regions`] measures, at every joint, how far the two
-//! segments change each other in the pose itself and grows a ball to hold it. What is still
-//! not modelled is contact between body parts that press on each other (the calf against the
-//! thigh at full flexion): they blend instead, and any seam that does not match is reported
-//! in [`Polygonized::unmatched_loops`].
+//! segments change each other in the pose itself and grows a ball to hold it; limbs of one
+//! object that touch away from a joint (a hand on a thigh) get a ball around where they
+//! touch. What is still not modelled is contact between body parts that press on each other
+//! (the calf against the thigh at full flexion): they blend instead, and any seam that does
+//! not match is reported in [`Polygonized::unmatched_loops`].
 
 use crate::clip::{Side, clip, zip};
 use crate::tetra::{Grid, TriangleMesh, extract_with_gradient, sample_where};
@@ -468,10 +469,11 @@ fn attempt(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64, extra: f6
 }
 
 /// The regions in `posed`, as balls (centre, radius) grouped by overlap: the layout's balls
-/// moved with their bones (grown by `extra`), and, at each joint bent beyond what its ball was
+/// moved with their bones (grown by `extra`); at each joint bent beyond what its ball was
 /// sized for (a seated hip or knee, an elbow past [`BLEND_RANGE_DEGREES`]), a ball holding
 /// every point where the two segments change each other in this very pose — measured as at
-/// load time, on the posed `W`s — so the kept faces outside stay exactly on the surface.
+/// load time, on the posed `W`s — so the kept faces outside stay exactly on the surface; and
+/// the same for any two segments of one object that touch in the pose away from a joint.
 pub fn posed_regions(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64, extra: f64) -> Vec<Vec<(DVec3, f64)>> {
     let transform = |bone: Bone| posed.skinning(bone.index()).unwrap_or((glam::DQuat::IDENTITY, DVec3::ZERO));
     let mut balls: Vec<(DVec3, f64)> = layout
@@ -483,39 +485,57 @@ pub fn posed_regions(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64,
         })
         .collect();
     let rest = body.skeleton.forward_kinematics(glam::Vec3::ZERO, Quat::IDENTITY, &[]);
-    let grown: Vec<(DVec3, f64)> = body
-        .joints
+    // Every pair of segments of one object whose supports meet in the pose: the two ends of a
+    // joint, and limbs that touch elsewhere (a hand resting on a thigh, a forearm across the
+    // chest), which blend there too.
+    let mut pairs: Vec<(usize, usize, Option<Bone>)> = Vec::new();
+    let world_bounds: Vec<Aabb> = body
+        .segments
+        .iter()
+        .map(|seg| {
+            let (r, t) = transform(seg.bone);
+            let b = seg.primitive.bounds();
+            (0..8).fold(Aabb::EMPTY, |acc, k| {
+                let corner = DVec3::new(
+                    if k & 1 == 0 { b.min.x } else { b.max.x },
+                    if k & 2 == 0 { b.min.y } else { b.max.y },
+                    if k & 4 == 0 { b.min.z } else { b.max.z },
+                );
+                let p = r * corner + t;
+                acc.union(Aabb::new(p, p))
+            })
+        })
+        .collect();
+    for obj in &body.objects {
+        for (k, &a) in obj.segments.iter().enumerate() {
+            for &b in &obj.segments[k + 1..] {
+                let joint = body.joints.iter().find(|j| (j.parent, j.child) == (a, b) || (j.parent, j.child) == (b, a));
+                if joint.is_some() || !world_bounds[a].intersection(world_bounds[b]).is_empty() {
+                    pairs.push((a, b, joint.map(|j| j.bone)));
+                }
+            }
+        }
+    }
+    let grown: Vec<(DVec3, f64)> = pairs
         .par_iter()
-        .filter_map(|j| {
-            let (Some(parent), Some(child)) = (body.segments.get(j.parent), body.segments.get(j.child)) else {
+        .filter_map(|&(a, b, joint)| {
+            let (sa, sb) = (&body.segments[a], &body.segments[b]);
+            let (ta, tb) = (transform(sa.bone), transform(sb.bone));
+            let mut points = touching(&sa.primitive, ta, &sb.primitive, tb);
+            points.extend(touching(&sb.primitive, tb, &sa.primitive, ta));
+            if points.is_empty() {
                 return None;
+            }
+            // A joint's ball stays centred on the joint (it rotates about it); elsewhere the
+            // ball is centred on what touches.
+            let centre = match joint {
+                Some(bone) => {
+                    let (rc, tc) = transform(bone);
+                    rc * DVec3::from(glam::Vec3::from(rest.get(bone.index())?.translation)) + tc
+                }
+                None => points.iter().sum::<DVec3>() / points.len() as f64,
             };
-            let centre = DVec3::from(glam::Vec3::from(rest.get(j.bone.index())?.translation));
-            let (rc, tc) = transform(j.bone);
-            let centre = rc * centre + tc;
-            let (p_rot, p_t) = transform(parent.bone);
-            let (c_rot, c_t) = transform(child.bone);
-            // `a`'s W in the pose against `b`'s field (in `b`'s rest frame).
-            let reach = |a: &ModifiedPolyblob,
-                         (ar, at): (glam::DQuat, DVec3),
-                         b: &ModifiedPolyblob,
-                         (br, bt): (glam::DQuat, DVec3)| {
-                let (bounds, inv) = (b.bounds(), br.inverse());
-                a.shape()
-                    .positions()
-                    .iter()
-                    .map(|&w| ar * w + at)
-                    .filter(|&x| {
-                        let y = inv * (x - bt);
-                        bounds.contains(y) && b.value(y) > 0.0
-                    })
-                    .map(|x| (x - centre).length())
-                    .fold(0.0, f64::max)
-            };
-            let radius = reach(child.primitive.as_ref(), (c_rot, c_t), parent.primitive.as_ref(), (p_rot, p_t))
-                .max(reach(parent.primitive.as_ref(), (p_rot, p_t), child.primitive.as_ref(), (c_rot, c_t)))
-                + 1.5 * cell
-                + extra;
+            let radius = points.iter().map(|x| (*x - centre).length()).fold(0.0, f64::max) + 1.5 * cell + extra;
             let covered = balls.iter().any(|&(c, r)| (centre - c).length() + radius <= r);
             (!covered).then_some((centre, radius))
         })
@@ -549,6 +569,26 @@ pub fn posed_regions(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64,
         out[id[r]].push(ball);
     }
     out
+}
+
+/// Points of `p`'s `W` carried by `(pr, pt)` into the pose that lie inside `q`'s support
+/// (`q` carried by `(qr, qt)`; tested in its rest frame).
+fn touching(
+    p: &ModifiedPolyblob,
+    (pr, pt): (glam::DQuat, DVec3),
+    q: &ModifiedPolyblob,
+    (qr, qt): (glam::DQuat, DVec3),
+) -> Vec<DVec3> {
+    let (bounds, inv) = (q.bounds(), qr.inverse());
+    p.shape()
+        .positions()
+        .iter()
+        .map(|&w| pr * w + pt)
+        .filter(|&x| {
+            let y = inv * (x - qt);
+            bounds.contains(y) && q.value(y) > 0.0
+        })
+        .collect()
 }
 
 /// Most open seams a grazing region boundary is expected to leave (see

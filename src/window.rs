@@ -49,8 +49,10 @@ struct Gfx {
     ctx: GpuContext,
     surface: wgpu::Surface<'static>,
     config: wgpu::SurfaceConfiguration,
-    /// The format the frame is drawn in (the sRGB view of the surface's format).
+    /// The format the room is drawn in (the sRGB view of the surface's format).
     view_format: wgpu::TextureFormat,
+    /// The format egui draws in (the non-sRGB view: egui blends in gamma space).
+    ui_format: wgpu::TextureFormat,
     egui: egui::Context,
     egui_state: egui_winit::State,
     egui_renderer: egui_wgpu::Renderer,
@@ -171,6 +173,7 @@ impl App {
             .or_else(|| caps.formats.first().copied())
             .context("the window's surface offers no texture format")?;
         let view_format = format.add_srgb_suffix();
+        let ui_format = format.remove_srgb_suffix();
         let size = window.inner_size();
         let config = wgpu::SurfaceConfiguration {
             usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
@@ -181,7 +184,7 @@ impl App {
             present_mode: wgpu::PresentMode::AutoVsync,
             desired_maximum_frame_latency: 2,
             alpha_mode: caps.alpha_modes.first().copied().unwrap_or(wgpu::CompositeAlphaMode::Auto),
-            view_formats: if view_format != format { vec![view_format] } else { vec![] },
+            view_formats: [view_format, ui_format].into_iter().filter(|&f| f != format).collect(),
         };
         surface.configure(&ctx.device, &config);
         let egui = egui::Context::default();
@@ -194,10 +197,10 @@ impl App {
             None,
             Some(max_side),
         );
-        let egui_renderer = egui_wgpu::Renderer::new(&ctx.device, view_format, egui_wgpu::RendererOptions::default());
+        let egui_renderer = egui_wgpu::Renderer::new(&ctx.device, ui_format, egui_wgpu::RendererOptions::default());
         self.ui.adapter = ctx.describe();
         tracing::info!("window {}x{} on {}", config.width, config.height, ctx.describe());
-        self.gfx = Some(Gfx { window, ctx, surface, config, view_format, egui, egui_state, egui_renderer });
+        self.gfx = Some(Gfx { window, ctx, surface, config, view_format, ui_format, egui, egui_state, egui_renderer });
         match &self.opts.start {
             Start::Demo(d) => {
                 let m = LiveMeeting::demo(d, &self.body)?;
@@ -363,6 +366,9 @@ impl App {
         let view = frame
             .texture
             .create_view(&wgpu::TextureViewDescriptor { format: Some(gfx.view_format), ..Default::default() });
+        let ui_view = frame
+            .texture
+            .create_view(&wgpu::TextureViewDescriptor { format: Some(gfx.ui_format), ..Default::default() });
         let composed = match &mut self.stage {
             Some(stage) => {
                 let rig = self.ui.stereo.rig(camera, ew, eh);
@@ -398,7 +404,7 @@ impl App {
             let pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("egui"),
                 color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &view,
+                    view: &ui_view,
                     depth_slice: None,
                     resolve_target: None,
                     ops: wgpu::Operations { load, store: wgpu::StoreOp::Store },

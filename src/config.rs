@@ -102,21 +102,12 @@ impl Settings {
 
     /// Clears `key`.
     pub fn unset(&mut self, key: &str) -> Result<()> {
-        match key {
-            "name" => self.name = None,
-            "server" => self.server = None,
-            "room" => self.room = None,
-            "fingerprint" => self.fingerprint = None,
-            "motion" => self.motion = None,
-            "avatar" => self.avatar = None,
-            "hz" => self.hz = None,
-            "stereo" => self.stereo = None,
-            "ipd" => self.ipd = None,
-            "screen_width" => self.screen_width = None,
-            "viewer_distance" => self.viewer_distance = None,
-            "off_axis" => self.off_axis = None,
-            _ => bail!("unknown setting `{key}`; the settings are: {}", KEYS.join(", ")),
+        if !KEYS.contains(&key) {
+            bail!("unknown setting `{key}`; the settings are: {}", KEYS.join(", "));
         }
+        let mut table = toml::Table::try_from(&*self)?;
+        table.remove(key);
+        *self = table.try_into()?;
         Ok(())
     }
 
@@ -237,6 +228,11 @@ pub fn stereo_settings(s: &Settings) -> vistel::ui::StereoSettings {
         out.off_axis = o;
     }
     out
+}
+
+/// Where our pose comes from: the flag if given, else the `motion` setting, else gestures.
+pub fn motion(flag: Option<&str>, s: &Settings) -> Result<vistel::live::MotionSpec> {
+    flag.or(s.motion.as_deref()).unwrap_or("gestures").parse().map_err(anyhow::Error::msg)
 }
 
 /// The avatar to use: the flag if given, else the `avatar` setting, else the preset.

@@ -7,7 +7,7 @@ use clap::Args;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-use vistel::live::{DemoOptions, LiveMeeting, MotionSpec};
+use vistel::live::{DemoOptions, LiveMeeting};
 use vistel::mesher::{Avatars, Mesher, Skinning, mesh_all};
 use vistel::stage::Stage;
 use vistel::ui::{CameraMode, UiState};
@@ -101,13 +101,7 @@ fn check(args: &DemoArgs) -> Result<()> {
 pub fn run(args: &DemoArgs) -> Result<()> {
     check(args)?;
     let settings = crate::config::load()?;
-    let motion: MotionSpec = args
-        .motion
-        .clone()
-        .or(settings.motion.clone())
-        .unwrap_or_else(|| "gestures".into())
-        .parse()
-        .map_err(anyhow::Error::msg)?;
+    let motion = crate::config::motion(args.motion.as_deref(), &settings)?;
     let (avatar, _) = vistel::mesher::load_avatar(&crate::config::avatar(args.avatar.as_deref(), &settings))?;
     let opts = DemoOptions {
         avatar,
@@ -180,19 +174,9 @@ fn headless(args: &DemoArgs, opts: &DemoOptions, stereo: vistel::ui::StereoSetti
         }
         let meshes = mesh_all(&sitters, args.skinning, f as u64)?;
         stage.apply(&ctx, &meshes, seat_view)?;
-        let camera = if seat_view {
-            let first = sitters.first();
-            first
-                .map(|(m, p)| vistel::meeting::seat_camera(m.body(), p))
-                .unwrap_or_else(vistel::meeting::overview_camera)
-        } else {
-            // The orbit camera's start, turning a little each frame.
-            let (yaw, pitch, distance) = match CameraMode::ORBIT {
-                CameraMode::Orbit { yaw, pitch, distance } => (yaw, pitch, distance),
-                CameraMode::Seat => (0.0, 0.27, 2.6),
-            };
-            vistel::meeting::orbit_camera(yaw + 0.05 * f as f32, pitch, distance)
-        };
+        // The orbit camera's start turns a little each frame.
+        let mode = if seat_view { CameraMode::Seat } else { CameraMode::ORBIT.turned(0.05 * f as f32) };
+        let camera = mode.pose(sitters.first());
         let rig = stereo.rig(camera, w, h);
         let (images, _) = stage.renderer.render(&ctx, &rig, stereo.mode, w, h)?;
         let base = args.out.join(format!("frame-{f:04}"));

@@ -5,7 +5,7 @@
 use anyhow::{Context, Result};
 use clap::Args;
 use std::time::{Duration, Instant};
-use vistel::live::{Connection, JoinRequest, LiveMeeting, MotionSpec};
+use vistel::live::{Connection, JoinRequest, LiveMeeting};
 use vistel::ui::{JoinForm, UiState};
 use vistel_avatar::{Body, BodyParams};
 use vistel_gpu::AdapterPreference;
@@ -64,13 +64,7 @@ fn request(args: &JoinArgs, s: &crate::config::Settings, token: &str) -> Result<
             .or(saved)
             .with_context(|| format!("no {what} given: pass {how}, or remember one with `vistel config set {what} …`"))
     };
-    let motion: MotionSpec = args
-        .motion
-        .clone()
-        .or(s.motion.clone())
-        .unwrap_or_else(|| "gestures".into())
-        .parse()
-        .map_err(anyhow::Error::msg)?;
+    let motion = crate::config::motion(args.motion.as_deref(), s)?;
     Ok(JoinRequest {
         server: need(args.server.as_ref(), s.server.clone(), "server", "it as `vistel join HOST:PORT`")?,
         room: need(args.room.as_ref(), s.room.clone(), "room", "--room")?,

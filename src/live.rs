@@ -333,7 +333,7 @@ impl LiveMeeting {
         let session = rt
             .block_on(Session::join(address, &req.fingerprint, &req.room, &req.token))
             .with_context(|| format!("joining room `{}` at {address}", req.room))?;
-        let mut m = Self::assemble(rt, session, None, Vec::new(), motion, req.hz, req.room.clone(), address, body);
+        let mut m = Self::assemble(rt, session, None, Vec::new(), motion, req.hz, req.room.clone(), address);
         m.avatar.0 = req.avatar.clone();
         Ok(m)
     }
@@ -401,7 +401,7 @@ impl LiveMeeting {
         let motion = LocalMotion::new(&opts.motion, body, 0)?;
         let session =
             rt.block_on(Session::join(address, &fp, &room, &token(&opts.name)?)).context("joining the demo room")?;
-        let mut m = Self::assemble(rt, session, Some(server), bots, motion, opts.hz, room, address, body);
+        let mut m = Self::assemble(rt, session, Some(server), bots, motion, opts.hz, room, address);
         m.avatar.0 = opts.avatar.clone();
         Ok(m)
     }
@@ -416,7 +416,6 @@ impl LiveMeeting {
         hz: u32,
         room: String,
         address: SocketAddr,
-        body: &Body,
     ) -> LiveMeeting {
         if let Some(c) = rt.block_on(session.client()) {
             c.play_back(true);
@@ -427,12 +426,12 @@ impl LiveMeeting {
             session: Some(session),
             server,
             bots,
-            motion,
             start: now,
             seq: 0,
             next_send: now,
             interval: Duration::from_secs_f64(1.0 / hz.clamp(1, 120) as f64),
-            last_pose: sender_base(body).unwrap_or_default(),
+            last_pose: motion.base,
+            motion,
             avatar: (crate::mesher::DEFAULT_AVATAR.into(), None),
             room,
             address,
@@ -481,6 +480,16 @@ impl LiveMeeting {
         }
         let (seq, pose) = (self.seq, self.last_pose);
         let avatar = &mut self.avatar;
+        let me = |id: u16, name: String, ping_ms: Option<u32>, avatar: &str| Participant {
+            id,
+            name,
+            me: true,
+            pose: Some(pose),
+            playback: None,
+            link: LinkStats::default(),
+            ping_ms,
+            avatar: Some(avatar.to_string()),
+        };
         self.rt.block_on(async {
             let client = session.client().await;
             let Some(client) = client else {
@@ -488,19 +497,9 @@ impl LiveMeeting {
                     SessionState::Reconnecting { attempt, last_error } => (attempt, last_error),
                     SessionState::Connected => (0, "reconnecting".into()),
                 };
-                let me = Participant {
-                    id: 0,
-                    name: "you".into(),
-                    me: true,
-                    pose: Some(pose),
-                    playback: None,
-                    link: LinkStats::default(),
-                    ping_ms: None,
-                    avatar: Some(avatar.0.clone()),
-                };
                 return Snapshot {
                     connection: Connection::Reconnecting { attempt, error },
-                    participants: vec![me],
+                    participants: vec![me(0, "you".into(), None, &avatar.0)],
                     chat: Vec::new(),
                     time: t,
                 };
@@ -518,16 +517,8 @@ impl LiveMeeting {
             }
             let view = client.view().await;
             let played = client.sample(now);
-            let mut participants = vec![Participant {
-                id: client.id,
-                name: client.name.clone(),
-                me: true,
-                pose: Some(pose),
-                playback: None,
-                link: LinkStats::default(),
-                ping_ms: view.pings.get(&client.id).copied(),
-                avatar: Some(avatar.0.clone()),
-            }];
+            let mut participants =
+                vec![me(client.id, client.name.clone(), view.pings.get(&client.id).copied(), &avatar.0)];
             for (id, name) in &view.participants {
                 let (pose, playback) = match played.get(id) {
                     Some((s, kind)) => (Some(Pose { rotations: s.rotations, ..Default::default() }), Some(*kind)),

@@ -102,19 +102,6 @@ impl Mesher {
         &self.body
     }
 
-    /// The skins of `poses` (all of this body) as render meshes.
-    pub fn meshes(&self, poses: &[Pose], skinning: Skinning, generation: u64) -> Result<MeshFrame> {
-        let start = Instant::now();
-        let mut out = MeshFrame { generation, ..Default::default() };
-        for pose in poses {
-            let mesh = self.mesh(pose, skinning, &mut out.open_seams)?;
-            out.triangles += mesh.triangle_count();
-            out.meshes.push(mesh);
-        }
-        out.ms = start.elapsed().as_secs_f64() * 1e3;
-        Ok(out)
-    }
-
     /// One skin; open seams are added to `open_seams`.
     fn mesh(&self, pose: &Pose, skinning: Skinning, open_seams: &mut usize) -> Result<Mesh> {
         Ok(match skinning {

@@ -142,6 +142,24 @@ pub enum CameraMode {
 impl CameraMode {
     /// The orbit camera's starting place: behind the first seat, like the overview.
     pub const ORBIT: CameraMode = CameraMode::Orbit { yaw: 0.0, pitch: 0.27, distance: 2.6 };
+
+    /// The same mode turned by `yaw` radians about the table (the seat view does not turn).
+    pub fn turned(self, by: f32) -> CameraMode {
+        match self {
+            CameraMode::Orbit { yaw, pitch, distance } => CameraMode::Orbit { yaw: yaw + by, pitch, distance },
+            CameraMode::Seat => CameraMode::Seat,
+        }
+    }
+
+    /// Where the camera is: orbiting, or in the eyes of `me` (our avatar on our seat; the
+    /// overview until we have one).
+    pub fn pose(self, me: Option<&crate::mesher::Sitter>) -> vistel_scene::CameraPose {
+        match (self, me) {
+            (CameraMode::Orbit { yaw, pitch, distance }, _) => crate::meeting::orbit_camera(yaw, pitch, distance),
+            (CameraMode::Seat, Some((m, pose))) => crate::meeting::seat_camera(m.body(), pose),
+            (CameraMode::Seat, None) => crate::meeting::overview_camera(),
+        }
+    }
 }
 
 /// Per-stage times of one frame, milliseconds.
@@ -180,12 +198,14 @@ impl PerfHistory {
 
     /// Median frame time (ms).
     pub fn median_frame(&self) -> Option<f64> {
-        let mut v: Vec<f64> = self.frames.iter().map(|f| f.frame).collect();
-        if v.is_empty() {
-            return None;
-        }
+        self.median(|f| f.frame)
+    }
+
+    /// Median of one stage's time (ms) over the frames kept.
+    pub fn median(&self, stage: fn(&FrameSample) -> f64) -> Option<f64> {
+        let mut v: Vec<f64> = self.frames.iter().map(stage).collect();
         v.sort_by(f64::total_cmp);
-        Some(v[v.len() / 2])
+        v.get(v.len() / 2).copied()
     }
 }
 

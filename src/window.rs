@@ -139,11 +139,7 @@ pub fn run(opts: WindowOptions) -> Result<()> {
 
 /// One line about the last frames' timings (medians per stage), for the log at exit.
 fn summary(perf: &ui::PerfHistory) -> Option<String> {
-    let median = |f: fn(&FrameSample) -> f64| {
-        let mut v: Vec<f64> = perf.frames.iter().map(f).collect();
-        v.sort_by(f64::total_cmp);
-        v.get(v.len() / 2).copied()
-    };
+    let median = |f: fn(&FrameSample) -> f64| perf.median(f);
     Some(format!(
         "last {} frames, medians: frame {:.1} ms, render {:.1} ms, compose and controls {:.1} ms, upload {:.1} ms; \
          skins {:.0} ms per batch (worker thread)",
@@ -335,21 +331,11 @@ impl App {
         Ok(upload)
     }
 
-    fn camera(&self) -> vistel_scene::CameraPose {
-        match self.ui.camera {
-            CameraMode::Orbit { yaw, pitch, distance } => vistel::meeting::orbit_camera(yaw, pitch, distance),
-            CameraMode::Seat => match &self.me {
-                Some((m, pose)) => vistel::meeting::seat_camera(m.body(), pose),
-                None => vistel::meeting::overview_camera(),
-            },
-        }
-    }
-
     fn frame(&mut self) -> Result<()> {
         let start = Instant::now();
         self.act();
         let upload = self.advance()?;
-        let camera = self.camera();
+        let camera = self.ui.camera.pose(self.me.as_ref());
         let Some(gfx) = &mut self.gfx else { return Ok(()) };
         let (w, h) = (gfx.config.width, gfx.config.height);
         let mode = self.ui.stereo.mode;

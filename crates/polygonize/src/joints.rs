@@ -20,7 +20,7 @@
 //!
 //! **Deep bends.** The load-time balls are sized for motions within [`BLEND_RANGE_DEGREES`]
 //! of the rest pose. A meeting is held seated (hips and knees near 90°, elbows bent), beyond
-//! that range, so each frame [`posed_regions`] measures, at every joint, how far the two
+//! that range, so each frame [`posed_balls`] measures, at every joint, how far the two
 //! segments change each other in the pose itself and grows a ball to hold it; limbs of one
 //! object that touch away from a joint (a hand on a thigh) get a ball around where they
 //! touch. What is still not modelled is contact between body parts that press on each other
@@ -200,34 +200,7 @@ impl Layout {
             balls[big] = Ball { centre, radius: r.max(b.radius), bone: b.bone, segments };
             balls.remove(small);
         }
-        // Regions: connected components of overlapping balls.
-        let mut region_of: Vec<usize> = (0..balls.len()).collect();
-        fn root(r: &mut [usize], i: usize) -> usize {
-            let mut i = i;
-            while r[i] != i {
-                r[i] = r[r[i]];
-                i = r[i];
-            }
-            i
-        }
-        for i in 0..balls.len() {
-            for k in 0..i {
-                if (balls[i].centre - balls[k].centre).length() < balls[i].radius + balls[k].radius {
-                    let (a, b) = (root(&mut region_of, i), root(&mut region_of, k));
-                    region_of[a] = b;
-                }
-            }
-        }
-        let mut regions: Vec<Vec<usize>> = Vec::new();
-        let mut id = vec![usize::MAX; balls.len()];
-        for i in 0..balls.len() {
-            let r = root(&mut region_of, i);
-            if id[r] == usize::MAX {
-                id[r] = regions.len();
-                regions.push(Vec::new());
-            }
-            regions[id[r]].push(i);
-        }
+        let regions = group_overlapping(&balls.iter().map(|b| (b.centre, b.radius)).collect::<Vec<_>>());
         // Per-vertex shading data of every segment's W, and how much of W lies outside all
         // regions in the rest pose (the per-frame cut happens in the pose).
         let mut retained = Vec::new();
@@ -298,36 +271,46 @@ pub fn polygonize_regions_posed(body: &Body, layout: &Layout, posed: &PosedBody,
     // close; moving every boundary out by a fraction of a cell removes the coincidence. Such
     // failures are one or two seams; many open seams that a retry does not reduce mean a pose
     // beyond what the regions were sized for, and further retries would only repeat the work.
-    let mut best: Option<Polygonized> = None;
+    // The balls depend on the pose only; each attempt grows them a little.
+    let balls = posed_balls(body, layout, posed, cell);
+    let mut best: Option<(Polygonized, Defects)> = None;
     for extra in [0.0, 0.37, 0.71, 1.13] {
-        let last = attempt(body, layout, posed, cell, extra * cell);
+        let last = attempt(body, layout, posed, &balls, cell, extra * cell);
         attempts += 1;
         field_time += last.field_time;
         total = start.elapsed();
-        let closed = watertight(&last);
-        let before = best.as_ref().map_or(usize::MAX, |b| b.unmatched_loops);
+        let found = defects(&last);
+        let before = best.as_ref().map_or(usize::MAX, |b| b.0.unmatched_loops);
         let hopeless = last.unmatched_loops > GRAZING_SEAMS && last.unmatched_loops >= before;
-        if best.as_ref().is_none_or(|b| defects(&last) < defects(b)) {
-            best = Some(last);
+        let closed = found.closed;
+        if best.as_ref().is_none_or(|b| found.rank() < b.1.rank()) {
+            best = Some((last, found));
         }
         if closed || hopeless {
             break;
         }
     }
-    let mut last = best.unwrap_or_default();
+    let mut last = best.map(|b| b.0).unwrap_or_default();
     last.attempts = attempts;
     last.field_time = field_time;
     last.extract_time = total.saturating_sub(field_time);
     last
 }
 
-fn attempt(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64, extra: f64) -> Polygonized {
+fn attempt(
+    body: &Body,
+    layout: &Layout,
+    posed: &PosedBody,
+    balls: &[(DVec3, f64)],
+    cell: f64,
+    extra: f64,
+) -> Polygonized {
     let skin = |bone: Bone, p: DVec3| {
         let (r, t) = posed.skinning(bone.index()).unwrap_or((glam::DQuat::IDENTITY, DVec3::ZERO));
         (r * p + t, r)
     };
     let mut result = Polygonized::default();
-    let posed_regions = posed_regions(body, layout, posed, cell, extra);
+    let posed_regions = regions_of(balls, extra);
     let in_region = |ri: usize, p: DVec3| posed_regions[ri].iter().any(|&(c, r)| (p - c).length() < r);
     let region_of = |p: DVec3| (0..posed_regions.len()).find(|&ri| in_region(ri, p));
     for (oi, obj) in body.objects.iter().enumerate() {
@@ -468,20 +451,20 @@ fn attempt(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64, extra: f6
     result
 }
 
-/// The regions in `posed`, as balls (centre, radius) grouped by overlap: the layout's balls
-/// moved with their bones (grown by `extra`); at each joint bent beyond what its ball was
+/// The region balls (centre, radius) in `posed`, each attempt grows and groups them: the
+/// layout's balls moved with their bones; at each joint bent beyond what its ball was
 /// sized for (a seated hip or knee, an elbow past [`BLEND_RANGE_DEGREES`]), a ball holding
 /// every point where the two segments change each other in this very pose — measured as at
 /// load time, on the posed `W`s — so the kept faces outside stay exactly on the surface; and
 /// the same for any two segments of one object that touch in the pose away from a joint.
-pub fn posed_regions(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64, extra: f64) -> Vec<Vec<(DVec3, f64)>> {
+pub fn posed_balls(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64) -> Vec<(DVec3, f64)> {
     let transform = |bone: Bone| posed.skinning(bone.index()).unwrap_or((glam::DQuat::IDENTITY, DVec3::ZERO));
     let mut balls: Vec<(DVec3, f64)> = layout
         .balls
         .iter()
         .map(|b| {
             let (r, t) = transform(b.bone);
-            (r * b.centre + t, b.radius + extra)
+            (r * b.centre + t, b.radius)
         })
         .collect();
     let rest = body.skeleton.forward_kinematics(glam::Vec3::ZERO, Quat::IDENTITY, &[]);
@@ -535,13 +518,17 @@ pub fn posed_regions(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64,
                 }
                 None => points.iter().sum::<DVec3>() / points.len() as f64,
             };
-            let radius = points.iter().map(|x| (*x - centre).length()).fold(0.0, f64::max) + 1.5 * cell + extra;
+            let radius = points.iter().map(|x| (*x - centre).length()).fold(0.0, f64::max) + 1.5 * cell;
             let covered = balls.iter().any(|&(c, r)| (centre - c).length() + radius <= r);
             (!covered).then_some((centre, radius))
         })
         .collect();
     balls.extend(grown);
-    // Group overlapping balls (connected components).
+    balls
+}
+
+/// Groups of overlapping balls (connected components), as indices into `balls`.
+fn group_overlapping(balls: &[(DVec3, f64)]) -> Vec<Vec<usize>> {
     let mut group: Vec<usize> = (0..balls.len()).collect();
     fn root(g: &mut [usize], mut i: usize) -> usize {
         while g[i] != i {
@@ -558,17 +545,23 @@ pub fn posed_regions(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64,
             }
         }
     }
-    let mut out: Vec<Vec<(DVec3, f64)>> = Vec::new();
+    let mut out: Vec<Vec<usize>> = Vec::new();
     let mut id = vec![usize::MAX; balls.len()];
-    for (i, &ball) in balls.iter().enumerate() {
+    for i in 0..balls.len() {
         let r = root(&mut group, i);
         if id[r] == usize::MAX {
             id[r] = out.len();
             out.push(Vec::new());
         }
-        out[id[r]].push(ball);
+        out[id[r]].push(i);
     }
     out
+}
+
+/// The regions of one attempt: `balls` grown by `extra`, grouped by overlap.
+fn regions_of(balls: &[(DVec3, f64)], extra: f64) -> Vec<Vec<(DVec3, f64)>> {
+    let grown: Vec<(DVec3, f64)> = balls.iter().map(|&(c, r)| (c, r + extra)).collect();
+    group_overlapping(&grown).into_iter().map(|g| g.into_iter().map(|i| grown[i]).collect()).collect()
 }
 
 /// Points of `p`'s `W` carried by `(pr, pt)` into the pose that lie inside `q`'s support
@@ -656,17 +649,31 @@ fn drop_slivers(mesh: &mut TriangleMesh, loops: &[Vec<u32>]) -> usize {
     failures
 }
 
-/// How far from closed a result is: open seams first, then open and non-manifold edges.
-fn defects(p: &Polygonized) -> (usize, usize) {
-    let edges = p
-        .meshes
-        .iter()
-        .map(|m| {
-            let s = check(&m.mesh);
-            s.boundary_edges + s.non_manifold_edges + s.misoriented_edges
-        })
-        .sum();
-    (p.unmatched_loops, edges)
+/// How far from closed a result is.
+struct Defects {
+    /// Open seams.
+    seams: usize,
+    /// Open, non-manifold and misoriented edges over all meshes.
+    edges: usize,
+    /// What [`watertight`] says.
+    closed: bool,
+}
+
+impl Defects {
+    /// Open seams first, then bad edges.
+    fn rank(&self) -> (usize, usize) {
+        (self.seams, self.edges)
+    }
+}
+
+/// Checks every mesh of `p` once.
+fn defects(p: &Polygonized) -> Defects {
+    let stats: Vec<_> = p.meshes.iter().map(|m| check(&m.mesh)).collect();
+    Defects {
+        seams: p.unmatched_loops,
+        edges: stats.iter().map(|s| s.boundary_edges + s.non_manifold_edges + s.misoriented_edges).sum(),
+        closed: p.unmatched_loops == 0 && stats.iter().all(|s| s.is_watertight()),
+    }
 }
 
 /// Convenience: polygonize and check every object; returns the worst stats.

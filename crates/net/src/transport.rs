@@ -968,6 +968,7 @@ impl Client {
                     {
                         let _ = tx.send(Arrival { sender, pose: p.clone(), wire_bytes: n, at });
                     }
+                    let arrival = at.duration_since(epoch).as_secs_f64();
                     if on.load(std::sync::atomic::Ordering::Relaxed)
                         && let Ok(mut buffers) = pb.lock()
                     {
@@ -976,15 +977,13 @@ impl Client {
                             root_rotation: p.pose.root_rotation.to_quat(),
                             rotations: p.pose.rotations(),
                         };
-                        let arrival = at.duration_since(epoch).as_secs_f64();
                         buffers.entry(sender).or_insert_with(|| JitterBuffer::new(JitterConfig::default())).push(
                             p.timestamp_ms as f64 / 1e3,
                             arrival,
                             pose,
                         );
                     }
-                    let t = at.duration_since(epoch).as_secs_f64();
-                    g.links.entry(sender).or_default().record(p.sequence, n, t);
+                    g.links.entry(sender).or_default().record(p.sequence, n, arrival);
                     g.poses.insert(sender, p);
                 }
                 drop(g);

@@ -6,6 +6,8 @@
 //! Then surface extraction alone on a sampled grid around the elbow: the exact CPU
 //! extraction (vertices refined on the field), its linear CPU reference, and the GPU stage
 //! (`shaders/extract.wgsl`, on whatever adapter `GpuContext::headless` finds — lavapipe here).
+//! The paper's polygonization is timed with the field exact and looked up in the baked
+//! joint grids (what the app does); baking itself is the group `avatar_bake`.
 //! Rendering and composition are timed by `benches/render.rs`; the whole frame by
 //! `vistel bench`.
 //!
@@ -14,7 +16,7 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 use vistel::meeting::{PARTICIPANT_CELL, seated_pose, with_upper_body};
-use vistel_avatar::{Body, BodyParams, BvhClip, Gestures, Pose, PosedBody, Retarget};
+use vistel_avatar::{BakedBody, Body, BodyParams, BvhClip, Gestures, GridSettings, Pose, PosedBody, Retarget};
 use vistel_polygonize::{
     Grid, Layout, SkinnedMesh, bone_transforms, extract, extract_linear, polygonize_one_grid, polygonize_regions_posed,
     sample,
@@ -38,7 +40,23 @@ fn bench(c: &mut Criterion) {
     let layout = Layout::new(&body, PARTICIPANT_CELL);
     let skin = SkinnedMesh::new(&body, PARTICIPANT_CELL);
     let posed = PosedBody::new(&body, &pose).expect("poses");
+    let grids = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
+    let baked = PosedBody::with_grids(&body, &grids, &pose).expect("poses");
     let transforms = bone_transforms(&body, &pose);
+
+    let mut g = c.benchmark_group("avatar_bake");
+    g.sample_size(10);
+    g.bench_function("bake_procedural_1cm", |b| {
+        b.iter(|| black_box(BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes")))
+    });
+    g.finish();
+    eprintln!(
+        "baked grids: {} boxes, {} bytes ({:.2} MiB) at {} m",
+        grids.boxes.len(),
+        grids.bytes(),
+        grids.bytes() as f64 / (1 << 20) as f64,
+        grids.settings.cell
+    );
 
     let mut g = c.benchmark_group("participant_stage");
     g.sample_size(10);
@@ -49,6 +67,9 @@ fn bench(c: &mut Criterion) {
     g.bench_function("skin_dual_quaternion", |b| b.iter(|| black_box(skin.skin_dual_quaternion(&transforms))));
     g.bench_function("polygonize_regions_2cm", |b| {
         b.iter(|| black_box(polygonize_regions_posed(&body, &layout, &posed, PARTICIPANT_CELL)))
+    });
+    g.bench_function("polygonize_regions_2cm_baked", |b| {
+        b.iter(|| black_box(polygonize_regions_posed(&body, &layout, &baked, PARTICIPANT_CELL)))
     });
     g.bench_function("polygonize_one_grid_2cm", |b| {
         b.iter(|| black_box(polygonize_one_grid(&posed, PARTICIPANT_CELL)))

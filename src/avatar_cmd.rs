@@ -4,7 +4,7 @@ use anyhow::{Result, bail};
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
 use std::time::Instant;
-use vistel_avatar::{Body, BodyParams};
+use vistel_avatar::{BakedBody, Body, BodyParams, BoxRole, GridSettings, SurfaceError};
 use vistel_field::Primitive;
 use vistel_polygonize::Layout;
 
@@ -28,6 +28,17 @@ enum AvatarCommand {
         /// Grid cell the regions are sized for, metres.
         #[arg(long, default_value_t = vistel::meeting::PARTICIPANT_CELL)]
         cell: f64,
+        /// Cell of the baked field grids in the joint boxes, metres.
+        #[arg(long, default_value_t = vistel_avatar::bake::DEFAULT_GRID_CELL)]
+        grid_cell: f64,
+        /// Most memory the baked grids may take, MiB.
+        #[arg(long, default_value_t = (vistel_avatar::bake::DEFAULT_GRID_BUDGET >> 20) as f64)]
+        grid_budget_mib: f64,
+        /// Also bake at each of these grid cells (metres, comma-separated) and report memory,
+        /// bake time and surface error against the exact field for each: how the default
+        /// grid cell was chosen.
+        #[arg(long, value_delimiter = ',')]
+        grid_sweep: Vec<f64>,
     },
 }
 
@@ -41,11 +52,38 @@ pub fn load_body(avatar: &str) -> Result<Body> {
     Ok(Body::from_toml(avatar, &text, BodyParams::default())?)
 }
 
+fn volume(s: glam::DVec3) -> f64 {
+    s.x.max(0.0) * s.y.max(0.0) * s.z.max(0.0)
+}
+
+/// A progress bar on a terminal (hidden otherwise).
+fn progress_bar() -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("baking field grids [{bar:30}] {pos}/{len} boxes")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    bar
+}
+
 /// Runs `vistel avatar …`.
 pub fn run(args: &AvatarArgs) -> Result<()> {
-    let AvatarCommand::Inspect { avatar, json, cell } = &args.command;
+    let AvatarCommand::Inspect { avatar, json, cell, grid_cell, grid_budget_mib, grid_sweep } = &args.command;
     if !(cell.is_finite() && *cell > 0.001 && *cell < 0.2) {
         bail!("--cell {cell} must be between 0.001 and 0.2 m");
+    }
+    if !(grid_budget_mib.is_finite() && *grid_budget_mib > 0.0 && *grid_budget_mib <= 4096.0) {
+        bail!("--grid-budget-mib {grid_budget_mib} must be between 0 and 4096");
+    }
+    let settings = GridSettings { cell: *grid_cell, budget: (grid_budget_mib * (1 << 20) as f64) as usize };
+    for &c in grid_sweep.iter().chain([grid_cell]) {
+        if !(c.is_finite() && (0.001..=0.1).contains(&c)) {
+            bail!("grid cell {c} must be between 0.001 and 0.1 m");
+        }
+    }
+    if let Some(p) = json {
+        crate::writable(p)?;
     }
     let t = Instant::now();
     let body = load_body(avatar)?;
@@ -53,6 +91,37 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
     let t = Instant::now();
     let layout = Layout::new(&body, *cell);
     let layout_ms = t.elapsed().as_secs_f64() * 1e3;
+    let bar = progress_bar();
+    let baked = BakedBody::bake(&body, &settings, &|done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    })?;
+    bar.finish_and_clear();
+    let error = baked.surface_error(&body);
+    let sweep = grid_sweep
+        .iter()
+        .map(|&c| {
+            let s = GridSettings { cell: c, budget: usize::MAX };
+            let b = BakedBody::bake(&body, &s, &|_, _| {})?;
+            Ok((c, b.boxes.len(), b.bytes(), b.bake_time.as_secs_f64() * 1e3, b.surface_error(&body)))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let mm = |e: &SurfaceError| serde_json::json!({ "vertices": e.vertices, "mean_mm": e.mean * 1e3, "p99_mm": e.p99 * 1e3, "max_mm": e.max * 1e3 });
+    let role = |r: &BoxRole| match *r {
+        BoxRole::JointParent(b) => format!("{} (parent side)", b.name()),
+        BoxRole::JointChild(b) => format!("{} (child side)", b.name()),
+        BoxRole::Contact(s) => format!("contact with {}", body.segments.get(s).map_or("?", |x| x.name.as_str())),
+    };
+    let support: f64 = body.segments.iter().map(|s| volume(s.primitive.bounds().size())).sum();
+    let boxed: f64 = baked.boxes.iter().map(|b| volume(b.bounds.size())).sum();
+    let mut warnings = Vec::new();
+    if boxed > 0.8 * support {
+        warnings.push(format!(
+            "the joint boxes, swept over each joint's whole range of motion, hold {:.0}% of the segments' supports: \
+             nearly all of the body is baked",
+            100.0 * boxed / support
+        ));
+    }
     let segments: Vec<_> = body
         .segments
         .iter()
@@ -94,8 +163,20 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
         "retained_fraction": layout.retained_fraction(),
         "build_ms": build_ms,
         "layout_ms": layout_ms,
-        "grid_memory_bytes": 0,
-        "notes": ["field grids are not baked yet: regions are evaluated from the exact field each frame"],
+        "grid_cell_m": settings.cell,
+        "grid_budget_bytes": settings.budget,
+        "grid_memory_bytes": baked.bytes(),
+        "bake_ms": baked.bake_time.as_secs_f64() * 1e3,
+        "boxes": baked.boxes.iter().map(|b| serde_json::json!({
+            "segment": body.segments[b.segment].name, "for": b.roles.iter().map(role).collect::<Vec<_>>(),
+            "min_m": b.bounds.min.to_array(), "max_m": b.bounds.max.to_array(), "cell_m": b.cell,
+            "nodes": b.dims, "bytes": b.bytes(),
+        })).collect::<Vec<_>>(),
+        "surface_error": mm(&error),
+        "grid_sweep": sweep.iter().map(|(c, n, bytes, ms, e)| serde_json::json!({
+            "cell_m": c, "boxes": n, "bytes": bytes, "bake_ms": ms, "surface_error": mm(e),
+        })).collect::<Vec<_>>(),
+        "warnings": warnings,
     });
     match json {
         Some(p) => std::fs::write(p, serde_json::to_string_pretty(&report)?)
@@ -146,6 +227,50 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
                 println!("region {k}: {}", desc.join(", "));
             }
             println!("retained whole: {:.1}% of the skin's triangles", 100.0 * layout.retained_fraction());
+            println!(
+                "field grids: {} boxes at a {} m cell, {:.2} MiB (budget {:.0} MiB), baked in {:.0} ms; \
+                 surface vs exact: mean {:.2} mm, p99 {:.2} mm, max {:.2} mm",
+                baked.boxes.len(),
+                settings.cell,
+                baked.bytes() as f64 / (1 << 20) as f64,
+                settings.budget as f64 / (1 << 20) as f64,
+                baked.bake_time.as_secs_f64() * 1e3,
+                error.mean * 1e3,
+                error.p99 * 1e3,
+                error.max * 1e3
+            );
+            println!("{:<12} {:>8} {:>10} {:>6}  box for", "segment", "cell mm", "nodes", "KiB");
+            for b in &baked.boxes {
+                println!(
+                    "{:<12} {:>8.1} {:>10} {:>6.0}  {}",
+                    body.segments[b.segment].name,
+                    b.cell * 1e3,
+                    format!("{}×{}×{}", b.dims[0], b.dims[1], b.dims[2]),
+                    b.bytes() as f64 / 1024.0,
+                    b.roles.iter().map(role).collect::<Vec<_>>().join(", ")
+                );
+            }
+            if !sweep.is_empty() {
+                println!(
+                    "{:>8} {:>6} {:>9} {:>8} {:>9} {:>8} {:>8}",
+                    "cell mm", "boxes", "MiB", "bake ms", "mean mm", "p99 mm", "max mm"
+                );
+                for (c, n, bytes, ms, e) in &sweep {
+                    println!(
+                        "{:>8.1} {:>6} {:>9.2} {:>8.0} {:>9.3} {:>8.3} {:>8.3}",
+                        c * 1e3,
+                        n,
+                        *bytes as f64 / (1 << 20) as f64,
+                        ms,
+                        e.mean * 1e3,
+                        e.p99 * 1e3,
+                        e.max * 1e3
+                    );
+                }
+            }
+            for w in &warnings {
+                println!("warning: {w}");
+            }
         }
     }
     Ok(())

@@ -7,7 +7,7 @@ use std::collections::HashMap;
 use std::sync::mpsc;
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Instant;
-use vistel_avatar::{Body, Pose, PosedBody};
+use vistel_avatar::{BakedBody, Body, GridSettings, Pose, PosedBody};
 use vistel_polygonize::{Layout, SkinnedMesh, bone_transforms, polygonize_regions_posed};
 use vistel_scene::Mesh;
 
@@ -82,6 +82,7 @@ pub fn load_avatar(flag: &str) -> Result<(String, Body)> {
 pub struct Mesher {
     body: Arc<Body>,
     layout: Layout,
+    grids: BakedBody,
     skin: SkinnedMesh,
     cell: f64,
 }
@@ -93,8 +94,9 @@ impl Mesher {
             bail!("grid cell {cell} m is outside 0.004..=0.1");
         }
         let layout = Layout::new(&body, cell);
+        let grids = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {})?;
         let skin = SkinnedMesh::new(&body, cell);
-        Ok(Mesher { body, layout, skin, cell })
+        Ok(Mesher { body, layout, grids, skin, cell })
     }
 
     /// The body.
@@ -110,7 +112,7 @@ impl Mesher {
                 crate::meeting::render_vertices(&p, &n, &self.skin.colors, &self.skin.triangles)
             }
             Skinning::Implicit => {
-                let posed = PosedBody::new(&self.body, pose)?;
+                let posed = PosedBody::with_grids(&self.body, &self.grids, pose)?;
                 let r = polygonize_regions_posed(&self.body, &self.layout, &posed, self.cell);
                 *open_seams += r.unmatched_loops;
                 crate::meeting::participant_mesh(&r.meshes)

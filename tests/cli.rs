@@ -125,10 +125,30 @@ fn avatar_inspect_describes_the_procedural_body() {
     assert_eq!(v["segments"].as_array().map(Vec::len), Some(19));
     assert_eq!(v["contacts"].as_array().map(Vec::len), Some(2));
     assert!(v["retained_fraction"].as_f64().is_some_and(|f| f > 0.0 && f < 1.0));
-    let table = vistel(&["avatar", "inspect", "procedural"]);
-    assert!(String::from_utf8_lossy(&table.stdout).contains("hand.L"));
+    // The baked joint grids: within the 8 MiB budget, a box at every joint side, measured.
+    let bytes = v["grid_memory_bytes"].as_u64().unwrap_or(0);
+    assert!(bytes > 0 && bytes <= 8 << 20, "{bytes} bytes of grids");
+    let boxes = v["boxes"].as_array().expect("boxes");
+    assert!(boxes.iter().any(|b| b["for"].to_string().contains("leftLowerArm (child side)")), "{boxes:?}");
+    assert_eq!(boxes.iter().map(|b| b["bytes"].as_u64().unwrap_or(0)).sum::<u64>(), bytes);
+    assert!(v["bake_ms"].as_f64().is_some_and(|ms| ms > 0.0));
+    assert!(v["surface_error"]["mean_mm"].as_f64().is_some_and(|mm| mm > 0.0 && mm < 1.0));
+    let table = vistel(&["avatar", "inspect", "procedural", "--grid-sweep", "0.02,0.01"]);
+    let text = String::from_utf8_lossy(&table.stdout);
+    assert!(text.contains("hand.L") && text.contains("field grids:") && text.contains("bake ms"), "{text}");
     let bad = vistel(&["avatar", "inspect", "/nonexistent.toml"]);
     assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("reading"));
+    // Grids over the budget and unusable cells are refused with what to do.
+    for (args, says) in [
+        (&["--grid-budget-mib", "0.5"][..], "coarser cell"),
+        (&["--grid-cell", "0"][..], "grid cell"),
+        (&["--grid-sweep", "0.01,nan"][..], "grid cell"),
+        (&["--grid-budget-mib=-1"][..], "--grid-budget-mib"),
+    ] {
+        let out = vistel(&[&["avatar", "inspect", "procedural"][..], args].concat());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains(says), "{args:?}: {err}");
+    }
     let _ = std::fs::remove_file(&json);
 }
 

@@ -23,7 +23,7 @@ use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use vistel::meeting::{self, PARTICIPANT_CELL};
-use vistel_avatar::{Body, BodyParams, BvhClip, Gestures, Pose, PosedBody, Retarget};
+use vistel_avatar::{BakedBody, Body, BodyParams, BvhClip, Gestures, GridSettings, Pose, PosedBody, Retarget};
 use vistel_gpu::{AdapterPreference, GpuContext, SceneRenderer, StereoMode};
 use vistel_polygonize::{Layout, SkinnedMesh, bone_transforms, polygonize_one_grid, polygonize_regions_posed};
 use vistel_scene::{Mesh, Scene, StereoRig};
@@ -153,6 +153,7 @@ impl<'a> Bots<'a> {
 struct Harness<'a> {
     body: &'a Body,
     layout: &'a Layout,
+    grids: &'a BakedBody,
     skin: &'a SkinnedMesh,
     bots: Bots<'a>,
     cell: f64,
@@ -193,7 +194,13 @@ impl Harness<'_> {
                     m
                 }
                 _ => {
-                    let posed = PosedBody::new(self.body, &p)?;
+                    // The paper's polygonization reads the baked joint grids; the naive
+                    // baseline has no boxes, so it evaluates the field itself.
+                    let posed = if method == "naive" {
+                        PosedBody::new(self.body, &p)?
+                    } else {
+                        PosedBody::with_grids(self.body, self.grids, &p)?
+                    };
                     pose += ms(start);
                     let (objects, f, e) = if method == "naive" {
                         let g = polygonize_one_grid(&posed, self.cell);
@@ -261,6 +268,13 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let layout_start = Instant::now();
     let layout = Layout::new(&body, args.cell);
     let skin = SkinnedMesh::new(&body, args.cell);
+    let grids = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {})?;
+    tracing::info!(
+        "field grids baked in {:.0} ms: {} boxes, {:.2} MiB",
+        grids.bake_time.as_secs_f64() * 1e3,
+        grids.boxes.len(),
+        grids.bytes() as f64 / (1 << 20) as f64
+    );
     tracing::info!(
         "avatar prepared in {:.2} s: {:.1}% of the skin retained, LBS mesh {} triangles",
         layout_start.elapsed().as_secs_f64(),
@@ -281,7 +295,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         let meeting::RoomScene { scene, slots, .. } = meeting::room_scene(&names);
         let bots = Bots::new(&body, &scene, clip.as_ref())?;
         let mut renderer = SceneRenderer::new(&ctx, &scene)?;
-        let harness = Harness { body: &body, layout: &layout, skin: &skin, bots, cell: args.cell, slots };
+        let harness =
+            Harness { body: &body, layout: &layout, grids: &grids, skin: &skin, bots, cell: args.cell, slots };
         let mut methods = vec![MethodRun::default(); METHODS.len()];
         for f in 0..args.warmup + args.frames {
             let t = f as f32 * args.step;
@@ -306,7 +321,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         runs.push(CountRun { participants: n, methods });
     }
     bar.finish_and_clear();
-    let report = report(args, &ctx, clip.is_some(), &layout, &runs);
+    let report = report(args, &ctx, clip.is_some(), (&layout, &grids), &runs);
     let text = serde_json::to_string_pretty(&report)?;
     std::fs::write(&args.json, text + "\n").with_context(|| format!("writing {}", args.json.display()))?;
     tracing::info!("wrote {}", args.json.display());
@@ -349,7 +364,13 @@ fn summarize(n: usize, methods: &[MethodRun]) {
 }
 
 /// The JSON report.
-fn report(args: &BenchArgs, ctx: &GpuContext, clip: bool, layout: &Layout, runs: &[CountRun]) -> Value {
+fn report(
+    args: &BenchArgs,
+    ctx: &GpuContext,
+    clip: bool,
+    (layout, grids): (&Layout, &BakedBody),
+    runs: &[CountRun],
+) -> Value {
     let runs: Vec<Value> = runs
         .iter()
         .map(|r| {
@@ -381,6 +402,17 @@ fn report(args: &BenchArgs, ctx: &GpuContext, clip: bool, layout: &Layout, runs:
         "cell_m": args.cell,
         "motion": if clip { args.motion.as_str() } else { "gestures" },
         "retained_fraction": stats::round(layout.retained_fraction()),
+        "field_grids": {
+            "cell_m": grids.settings.cell,
+            "boxes": grids.boxes.len(),
+            "bytes": grids.bytes(),
+            "bake_ms": stats::round(grids.bake_time.as_secs_f64() * 1e3),
+            // Field lookups outside every box (evaluated exactly), per avatar and frame.
+            "exact_fallbacks_per_avatar_frame": stats::round(
+                grids.fallbacks() as f64
+                    / args.participants.iter().map(|&n| n * (args.warmup + args.frames)).sum::<usize>().max(1) as f64
+            ),
+        },
         "stages": STAGES,
         "methods": METHODS,
         "runs": runs,

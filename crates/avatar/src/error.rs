@@ -76,6 +76,21 @@ pub enum AvatarError {
         #[source]
         source: vistel_field::FieldError,
     },
+    /// A grid cell outside what baking accepts.
+    #[error("grid cell {0} m must be between 0.001 and 0.1 m")]
+    GridCell(f64),
+    /// The baked grids would take more memory than allowed.
+    #[error(
+        "the field grids at a {cell} m cell would take {bytes} bytes, over the budget of {budget} bytes (use a coarser cell or a bigger budget)"
+    )]
+    GridBudget {
+        /// Bytes the grids need.
+        bytes: usize,
+        /// The budget.
+        budget: usize,
+        /// The cell asked for.
+        cell: f64,
+    },
 }
 
 /// Result alias of the avatar crate.

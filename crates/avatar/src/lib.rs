@@ -4,6 +4,7 @@
 //! forward kinematics, motion sources (BVH now; glTF clips and procedural gestures next), and
 //! the bodies built from the field core's primitives.
 
+pub mod bake;
 pub mod body;
 pub mod bvh;
 pub mod error;
@@ -12,6 +13,7 @@ pub mod posed;
 pub mod proportions;
 pub mod skeleton;
 
+pub use bake::{BakedBody, BakedSegment, BoxRole, FieldGrid, GridSettings, GridTexel, PlannedBox, SurfaceError};
 pub use body::{BlendJoint, Body, BodyObject, Segment};
 pub use bvh::{BvhClip, Retarget};
 pub use error::{AvatarError, Result};

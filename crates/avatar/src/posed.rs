@@ -2,6 +2,7 @@
 //! its implicit object, with contact between objects. The reference that GPU output and the
 //! polygonizer are compared with.
 
+use crate::bake::BakedBody;
 use crate::body::Body;
 use crate::error::{AvatarError, Result};
 use crate::skeleton::Pose;
@@ -25,6 +26,24 @@ impl PosedBody {
     /// Poses `body`. A pose with NaN or non-unit rotations is sanitised first (see
     /// [`PosedBody::fixed_values`]).
     pub fn new(body: &Body, pose: &Pose) -> Result<Self> {
+        Self::build(body, pose, body.segments.iter().map(|s| s.primitive.clone() as Arc<dyn Primitive>).collect())
+    }
+
+    /// Poses `body` with its field looked up in `grids` (baked from the same body) where
+    /// they cover a point, exact elsewhere. A `grids` baked from another body (a different
+    /// segment count) is refused.
+    pub fn with_grids(body: &Body, grids: &BakedBody, pose: &Pose) -> Result<Self> {
+        if grids.segments.len() != body.segments.len() {
+            return Err(AvatarError::Skeleton(format!(
+                "field grids of {} segments given for a body of {}",
+                grids.segments.len(),
+                body.segments.len()
+            )));
+        }
+        Self::build(body, pose, grids.segments.iter().map(|s| s.clone() as Arc<dyn Primitive>).collect())
+    }
+
+    fn build(body: &Body, pose: &Pose, segments: Vec<Arc<dyn Primitive>>) -> Result<Self> {
         let mut pose = *pose;
         let fixed = pose.sanitize();
         let pose = body.fold_pose(&pose);
@@ -44,7 +63,7 @@ impl PosedBody {
             for &s in &o.segments {
                 let seg = &body.segments[s];
                 let (rot, t) = skinning[seg.bone.index()];
-                obj.push(Arc::new(Rigid::new(seg.primitive.clone() as Arc<dyn Primitive>, rot, t)));
+                obj.push(Arc::new(Rigid::new(segments[s].clone(), rot, t)));
             }
             set.add(obj);
         }
@@ -79,6 +98,12 @@ impl PosedBody {
     /// Attributes of object `object` at `p` (field-weighted over its segments).
     pub fn attributes(&self, object: usize, p: DVec3) -> Attributes {
         self.set.objects().get(object).map(|o| o.attributes(p)).unwrap_or_default()
+    }
+
+    /// The colour of [`PosedBody::attributes`] alone (looked up in baked grids when posed
+    /// with them).
+    pub fn color(&self, object: usize, p: DVec3) -> glam::DVec4 {
+        self.set.objects().get(object).map(|o| o.color(p)).unwrap_or_default()
     }
 
     /// The nearest hit of a ray on any object's (undeformed) surface, with its object index;

@@ -144,6 +144,11 @@ impl ModifiedPolyblob {
         self.centres.len()
     }
 
+    /// The density of centre `i`.
+    pub fn density(&self, i: usize) -> Option<Density> {
+        self.centres.get(i).map(|c| c.density)
+    }
+
     /// The scale `1 / fᵢ⁻¹(T)` taking `W` to `Vᵢ` about centre `i`.
     pub fn volume_scale(&self, i: usize) -> Option<f64> {
         self.centres.get(i).map(|c| 1.0 / c.g_star)

@@ -98,6 +98,27 @@ impl ImplicitObject {
         Attributes::weighted_mix(live.iter().filter(|(v, _)| *v > 0.0).map(|(v, q)| (*v, q.attributes(p))), fallback)
     }
 
+    /// The colour of [`ImplicitObject::attributes`], mixed the same way from the primitives'
+    /// [`Primitive::color`]s.
+    pub fn color(&self, p: DVec3) -> glam::DVec4 {
+        let mut first = None;
+        let (mut sum, mut acc) = (0.0, glam::DVec4::ZERO);
+        for q in self.primitives.iter().filter(|q| q.bounds().contains(p)) {
+            let v = q.value(p);
+            let c = q.color(p);
+            first.get_or_insert(c);
+            if v > 0.0 {
+                sum += v;
+                acc += c * v;
+            }
+        }
+        if sum > 0.0 {
+            acc / sum
+        } else {
+            first.or_else(|| self.primitives.first().map(|q| q.color(p))).unwrap_or_default()
+        }
+    }
+
     /// First intersection of the ray `o + t d`, `t ∈ [tmin, tmax]`, with the surface `F = 0`.
     /// Exact (piecewise polynomial, paper §4) when every primitive the ray meets offers
     /// [`Primitive::ray_pieces`]; otherwise sampled at 1/512 of the object's size and refined

@@ -56,6 +56,12 @@ pub trait Primitive: Send + Sync + std::fmt::Debug {
     /// Surface attributes associated with `p`.
     fn attributes(&self, p: DVec3) -> Attributes;
 
+    /// The colour of [`Primitive::attributes`] alone (a primitive with precomputed colours
+    /// answers it without the rest).
+    fn color(&self, p: DVec3) -> glam::DVec4 {
+        self.attributes(p).color
+    }
+
     /// The value along the ray `o + t d` on `[t0, t1]` as exact polynomial (or rational)
     /// pieces covering the interval in order, when the primitive admits it.
     fn ray_pieces(&self, _o: DVec3, _d: DVec3, _t0: f64, _t1: f64) -> Option<Vec<Piece>> {

@@ -71,6 +71,10 @@ impl Primitive for Rigid {
         self.inner.attributes(self.to_local(p))
     }
 
+    fn color(&self, p: DVec3) -> glam::DVec4 {
+        self.inner.color(self.to_local(p))
+    }
+
     fn ray_pieces(&self, o: DVec3, d: DVec3, t0: f64, t1: f64) -> Option<Vec<Piece>> {
         self.inner.ray_pieces(self.to_local(o), self.rotation.inverse() * d, t0, t1)
     }

@@ -400,7 +400,7 @@ fn attempt(
                 .par_iter()
                 .map(|&p| {
                     let g = posed.field(oi, p).gradient;
-                    (if g.length_squared() > 0.0 { -g.normalize() } else { DVec3::Y }, posed.attributes(oi, p).color)
+                    (if g.length_squared() > 0.0 { -g.normalize() } else { DVec3::Y }, posed.color(oi, p))
                 })
                 .collect();
             out.mesh.positions.extend_from_slice(&piece.mesh.positions);
@@ -504,6 +504,8 @@ pub fn posed_balls(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64) -
         .filter_map(|&(a, b, joint)| {
             let (sa, sb) = (&body.segments[a], &body.segments[b]);
             let (ta, tb) = (transform(sa.bone), transform(sb.bone));
+            // The exact supports decide what touches: a baked value near the edge of a
+            // support (where f is near 0) can flip the sign and move the ball.
             let mut points = touching(&sa.primitive, ta, &sb.primitive, tb);
             points.extend(touching(&sb.primitive, tb, &sa.primitive, ta));
             if points.is_empty() {

@@ -272,12 +272,14 @@ fn tetra(v: &[usize; 4], inside: &[bool; 4], grid: &Grid, out: &mut Vec<[(usize,
 
 /// The zero of `field` on segment `[a, b]` (`fa > 0 ≥ fb`) by safeguarded Newton: start at
 /// the linear interpolation, step `t -= f / (∇f·(b−a))` while the step stays inside the
-/// bracket (else bisect), until the step is under a nanometre or `|f| < 1e-12`.
+/// bracket (else bisect), until the step is under 0.1 µm or `|f| < 1e-12`; after the first
+/// step the slope is the secant through the last two values (see the loop).
 fn refine_newton(a: DVec3, fa: f64, b: DVec3, fb: f64, field: &(dyn Fn(DVec3) -> (f64, DVec3) + Sync)) -> DVec3 {
     let d = b - a;
     let len = d.length().max(1e-300);
     let (mut lo, mut hi) = (0.0f64, 1.0f64);
     let mut t = (fa / (fa - fb)).clamp(1e-6, 1.0 - 1e-6);
+    let mut prev: Option<(f64, f64)> = None;
     for _ in 0..40 {
         let (f, g) = field(a + d * t);
         if f.abs() < 1e-12 {
@@ -288,12 +290,19 @@ fn refine_newton(a: DVec3, fa: f64, b: DVec3, fb: f64, field: &(dyn Fn(DVec3) ->
         } else {
             hi = t;
         }
-        let slope = g.dot(d);
+        // The first step follows the gradient; later ones the secant through the last two
+        // values, which converges as fast on exact fields and stays fast on baked ones,
+        // whose interpolated gradient is not the derivative of the interpolated value.
+        let slope = match prev {
+            Some((tp, fp)) if tp != t && f != fp => (f - fp) / (t - tp),
+            _ => g.dot(d),
+        };
+        prev = Some((t, f));
         let newton = if slope != 0.0 { t - f / slope } else { f64::NAN };
         let next = if newton > lo && newton < hi { newton } else { 0.5 * (lo + hi) };
         let step = (next - t).abs() * len;
         t = next;
-        if step < 1e-9 || (hi - lo) * len < 1e-12 {
+        if step < 1e-7 || (hi - lo) * len < 1e-12 {
             break;
         }
     }

@@ -115,8 +115,9 @@ fn the_posed_avatar_stays_watertight_over_the_cmu_clip() {
 mod regions {
     use super::*;
     use std::time::Instant;
+    use vistel_avatar::{BakedBody, GridSettings};
     use vistel_polygonize::joints::BLEND_RANGE_DEGREES;
-    use vistel_polygonize::{Layout, polygonize_regions};
+    use vistel_polygonize::{Layout, polygonize_regions, polygonize_regions_posed};
 
     /// The seated meeting pose with the elbows at `elbow`° and the knees at `knee`°.
     fn seated(elbow: f32, knee: f32) -> Pose {
@@ -146,11 +147,16 @@ mod regions {
         let body = Body::procedural(BodyParams::default()).expect("builds");
         let cell = 0.02;
         let layout = Layout::new(&body, cell);
-        for (elbow, knee) in [(70.0, 85.0), (100.0, 85.0), (130.0, 110.0), (150.0, 140.0)] {
+        let grids = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
+        for ((elbow, knee), field) in [(70.0, 85.0), (100.0, 85.0), (130.0, 110.0), (150.0, 140.0)]
+            .into_iter()
+            .flat_map(|a| [(a, None), (a, Some(&grids))])
+        {
             let t = Instant::now();
-            let r = polygonize_regions(&body, &layout, &seated(elbow, knee), cell);
+            let r = polygonize_regions_posed(&body, &layout, &posed(&body, field, &seated(elbow, knee)), cell);
             eprintln!(
-                "seated, elbows {elbow}°, knees {knee}°: {} attempts, {} open seams, {} cells, {:.0} ms",
+                "seated ({}), elbows {elbow}°, knees {knee}°: {} attempts, {} open seams, {} cells, {:.0} ms",
+                if field.is_some() { "baked" } else { "exact" },
                 r.attempts,
                 r.unmatched_loops,
                 r.cells,
@@ -185,51 +191,66 @@ mod regions {
         non_manifold
     }
 
+    /// `body` in `pose`, its field exact (`grids` none) or looked up in baked grids.
+    fn posed(body: &Body, grids: Option<&BakedBody>, pose: &Pose) -> PosedBody {
+        match grids {
+            Some(g) => PosedBody::with_grids(body, g, pose).expect("poses"),
+            None => PosedBody::new(body, pose).expect("poses"),
+        }
+    }
+
     #[test]
     fn the_paper_polygonization_stays_closed_across_the_full_joint_sweeps_and_the_clip() {
         // The sweeps (elbow 0–150°, knee 0–140°, shoulder abduction 0–170°) and every
-        // 50th frame of the CMU clip, through retained faces, regions and zippers.
+        // 50th frame of the CMU clip, through retained faces, regions and zippers; with the
+        // exact field and with the baked joint grids the app uses.
         let body = Body::procedural(BodyParams::default()).expect("builds");
         let cell = 0.02;
         let layout = Layout::new(&body, cell);
-        let steps = |to: f32, step: f32| (0..=(to / step) as usize).map(move |k| (k as f32 * step).min(to));
-        let mut poses = 0;
-        for (bone, motion, angles) in [
-            (Bone::LeftLowerArm, Motion::Flexion, steps(150.0, 25.0).collect::<Vec<_>>()),
-            (Bone::LeftLowerLeg, Motion::Flexion, steps(140.0, 20.0).collect()),
-            (Bone::LeftUpperArm, Motion::Abduction, steps(170.0, 34.0).collect()),
-        ] {
-            for a in angles {
-                let mut pose = Pose::rest(glam::Vec3::ZERO);
-                pose.set_motion(bone, motion, a).expect("in range");
-                let what = format!("{} {a}°", bone.name());
-                assert_eq!(assert_closed(&polygonize_regions(&body, &layout, &pose, cell), &what), 0, "{what}");
-                poses += 1;
-            }
-        }
+        let grids = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
         const CMU: &str = "/usr/share/assimp/models/BVH/01_01.bvh";
         let clip = vistel_avatar::BvhClip::load(std::path::Path::new(CMU))
             .unwrap_or_else(|e| panic!("{e}: install assimp-testmodels (scripts/ensure-deps.sh)"));
         let rt = vistel_avatar::Retarget::cmu(&clip, &body.params.bone_directions(), body.params.offsets()[0].y)
             .expect("retargets");
-        // Known: one frame of the clip (1750, the right arm hanging against the torso) has
-        // two or three edges (the count varies with the
-        // order of parallel sums) shared by four triangles, closed but not manifold; bound them
-        // so the number cannot grow unnoticed.
-        let mut non_manifold = Vec::new();
-        for frame in (0..clip.frame_count()).step_by(50) {
-            let pose = rt.pose(&clip, frame).expect("pose");
-            let n = assert_closed(&polygonize_regions(&body, &layout, &pose, cell), &format!("clip frame {frame}"));
-            if n > 0 {
-                non_manifold.push((frame, n));
+        let steps = |to: f32, step: f32| (0..=(to / step) as usize).map(move |k| (k as f32 * step).min(to));
+        for field in [None, Some(&grids)] {
+            let kind = if field.is_some() { "baked" } else { "exact" };
+            let mut poses = 0;
+            for (bone, motion, angles) in [
+                (Bone::LeftLowerArm, Motion::Flexion, steps(150.0, 25.0).collect::<Vec<_>>()),
+                (Bone::LeftLowerLeg, Motion::Flexion, steps(140.0, 20.0).collect()),
+                (Bone::LeftUpperArm, Motion::Abduction, steps(170.0, 34.0).collect()),
+            ] {
+                for a in angles {
+                    let mut pose = Pose::rest(glam::Vec3::ZERO);
+                    pose.set_motion(bone, motion, a).expect("in range");
+                    let what = format!("{kind} {} {a}°", bone.name());
+                    let r = polygonize_regions_posed(&body, &layout, &posed(&body, field, &pose), cell);
+                    assert_eq!(assert_closed(&r, &what), 0, "{what}");
+                    poses += 1;
+                }
             }
-            poses += 1;
+            // Known: one frame of the clip (1750, the right arm hanging against the torso) has
+            // two or three edges (the count varies with the order of parallel sums) shared by
+            // four triangles, closed but not manifold; bound them so the number cannot grow
+            // unnoticed.
+            let mut non_manifold = Vec::new();
+            for frame in (0..clip.frame_count()).step_by(50) {
+                let pose = rt.pose(&clip, frame).expect("pose");
+                let r = polygonize_regions_posed(&body, &layout, &posed(&body, field, &pose), cell);
+                let n = assert_closed(&r, &format!("{kind} clip frame {frame}"));
+                if n > 0 {
+                    non_manifold.push((frame, n));
+                }
+                poses += 1;
+            }
+            assert!(poses > 60, "{poses} poses checked");
+            assert!(
+                non_manifold.len() <= 1 && non_manifold.iter().map(|f| f.1).sum::<usize>() <= 4,
+                "{kind}: non-manifold edges (frame, edges): {non_manifold:?}"
+            );
         }
-        assert!(poses > 60, "{poses} poses checked");
-        assert!(
-            non_manifold.len() <= 1 && non_manifold.iter().map(|f| f.1).sum::<usize>() <= 4,
-            "non-manifold edges (frame, edges): {non_manifold:?}"
-        );
     }
 
     #[test]

@@ -54,6 +54,19 @@ pub struct SampledGrid {
     pub color: [f32; 4],
 }
 
+/// Where a grid lies and how its surface is coloured, its values held elsewhere (on the GPU).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GridShape {
+    /// Position of point (0, 0, 0).
+    pub origin: [f32; 3],
+    /// Cell size.
+    pub cell: f32,
+    /// Points along x, y, z (each at least 2).
+    pub points: [u32; 3],
+    /// Linear RGBA colour given to the surface's vertices.
+    pub color: [f32; 4],
+}
+
 /// What one extraction made, read back.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Extracted {
@@ -112,7 +125,13 @@ impl ExtractStage {
     /// `capacity` triangles and growing (doubling past what the GPU counted) until all fit,
     /// and reads the triangles back.
     pub fn run(&self, ctx: &GpuContext, grids: &[SampledGrid], capacity: u32) -> Result<Extracted> {
-        let Some(s) = self.run_on_gpu(ctx, grids, capacity)? else {
+        let surface = self.run_on_gpu(ctx, grids, capacity)?;
+        self.read_back(ctx, surface)
+    }
+
+    /// The triangles and draw arguments of a surface left on the GPU, read back.
+    pub fn read_back(&self, ctx: &GpuContext, surface: Option<GpuSurface>) -> Result<Extracted> {
+        let Some(s) = surface else {
             return Ok(Extracted { draw_args: [0, 1, 0, 0], attempts: 0, ..Default::default() });
         };
         let bytes = ctx.read_buffer(&copy_back(ctx, &s.vertices))?;
@@ -133,25 +152,57 @@ impl ExtractStage {
     /// [`ExtractStage::run`] without reading the triangles back: they stay on the GPU, ready
     /// to draw. `None` when the grids have no cells.
     pub fn run_on_gpu(&self, ctx: &GpuContext, grids: &[SampledGrid], capacity: u32) -> Result<Option<GpuSurface>> {
-        let mut descs = Vec::with_capacity(grids.len());
-        let mut values: Vec<f32> = Vec::new();
-        let mut cells: u64 = 0;
         for (g, grid) in grids.iter().enumerate() {
-            let [nx, ny, nz] = grid.points;
-            let count = nx as u64 * ny as u64 * nz as u64;
-            if nx < 2 || ny < 2 || nz < 2 || grid.values.len() as u64 != count {
+            let count: u64 = grid.points.iter().map(|&n| n as u64).product();
+            if grid.values.len() as u64 != count {
                 return Err(GpuError::InvalidInput(format!(
                     "grid {g}: {}×{}×{} points need as many values (got {})",
-                    nx,
-                    ny,
-                    nz,
+                    grid.points[0],
+                    grid.points[1],
+                    grid.points[2],
                     grid.values.len()
                 )));
+            }
+        }
+        let shapes: Vec<GridShape> = grids
+            .iter()
+            .map(|g| GridShape { origin: g.origin, cell: g.cell, points: g.points, color: g.color })
+            .collect();
+        let values: Vec<f32> = grids.iter().flat_map(|g| g.values.iter().copied()).collect();
+        let limit = ctx.device.limits().max_storage_buffer_binding_size;
+        if std::mem::size_of_val(values.as_slice()) as u64 > limit {
+            return Err(GpuError::InvalidInput(format!("{} samples exceed the device's storage limit", values.len())));
+        }
+        let value_buf = ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("extract values"),
+            contents: bytemuck::cast_slice(if values.is_empty() { &[0.0f32][..] } else { &values }),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        self.run_with_values(ctx, &shapes, &value_buf, capacity)
+    }
+
+    /// Extracts grids whose values are already on the GPU (`values`: the grids' samples one
+    /// after another, x fastest — as `FieldStage::evaluate_on_gpu` leaves them), so a frame's
+    /// field evaluation and extraction never pass through the CPU. `None` when the grids have
+    /// no cells.
+    pub fn run_with_values(
+        &self,
+        ctx: &GpuContext,
+        grids: &[GridShape],
+        values: &wgpu::Buffer,
+        capacity: u32,
+    ) -> Result<Option<GpuSurface>> {
+        let mut descs = Vec::with_capacity(grids.len());
+        let (mut samples, mut cells): (u64, u64) = (0, 0);
+        for (g, grid) in grids.iter().enumerate() {
+            let [nx, ny, nz] = grid.points;
+            if nx < 2 || ny < 2 || nz < 2 {
+                return Err(GpuError::InvalidInput(format!("grid {g}: {nx}×{ny}×{nz} points (at least 2 per axis)")));
             }
             if !(grid.cell.is_finite() && grid.cell > 0.0) || grid.origin.iter().any(|v| !v.is_finite()) {
                 return Err(GpuError::InvalidInput(format!("grid {g}: origin and cell must be finite, cell positive")));
             }
-            let offset = u32::try_from(values.len()).map_err(|_| GpuError::InvalidInput("too many samples".into()))?;
+            let offset = u32::try_from(samples).map_err(|_| GpuError::InvalidInput("too many samples".into()))?;
             let first = u32::try_from(cells).map_err(|_| GpuError::InvalidInput("too many cells".into()))?;
             descs.push(GridDesc {
                 origin_cell: [grid.origin[0], grid.origin[1], grid.origin[2], grid.cell],
@@ -159,29 +210,32 @@ impl ExtractStage {
                 first_cell: [first, 0, 0, 0],
                 color: grid.color,
             });
-            values.extend_from_slice(&grid.values);
+            samples += nx as u64 * ny as u64 * nz as u64;
             cells += (nx as u64 - 1) * (ny as u64 - 1) * (nz as u64 - 1);
+        }
+        if 4 * samples > values.size() {
+            return Err(GpuError::InvalidInput(format!(
+                "{samples} samples need {} bytes of values; the buffer has {}",
+                4 * samples,
+                values.size()
+            )));
         }
         let cells = u32::try_from(cells).map_err(|_| GpuError::InvalidInput("too many cells".into()))?;
         if cells == 0 {
             return Ok(None);
         }
         let limit = ctx.device.limits().max_storage_buffer_binding_size;
-        if std::mem::size_of_val(values.as_slice()) as u64 > limit {
-            return Err(GpuError::InvalidInput(format!("{} samples exceed the device's storage limit", values.len())));
-        }
-        let d = &ctx.device;
-        let init = |label, contents: &[u8], usage| {
-            d.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
-        };
-        let grid_buf = init("extract grids", bytemuck::cast_slice(&descs), wgpu::BufferUsages::STORAGE);
-        let value_buf = init("extract values", bytemuck::cast_slice(&values), wgpu::BufferUsages::STORAGE);
+        let grid_buf = ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("extract grids"),
+            contents: bytemuck::cast_slice(&descs),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
         // The most triangles a buffer may hold on this device.
         let most = (limit / TRIANGLE_BYTES).clamp(1, u32::MAX as u64) as u32;
         let mut capacity = capacity.clamp(1, most);
         for attempt in 1.. {
             let (made, overflow, vertices, draw) =
-                self.dispatch(ctx, &grid_buf, &value_buf, descs.len() as u32, cells, capacity)?;
+                self.dispatch(ctx, &grid_buf, values, descs.len() as u32, cells, capacity)?;
             if !overflow {
                 return Ok(Some(GpuSurface { vertices, draw, triangles: made, attempts: attempt }));
             }
@@ -266,7 +320,7 @@ const TRIANGLE_BYTES: u64 = 3 * 48;
 const _: () = assert!(std::mem::size_of::<vistel_scene::Vertex>() == 48);
 
 /// A mappable copy of `buffer` (copied on the queue).
-fn copy_back(ctx: &GpuContext, buffer: &wgpu::Buffer) -> wgpu::Buffer {
+pub(crate) fn copy_back(ctx: &GpuContext, buffer: &wgpu::Buffer) -> wgpu::Buffer {
     let back = ctx.device.create_buffer(&wgpu::BufferDescriptor {
         label: Some("extract read-back"),
         size: buffer.size(),

@@ -9,6 +9,7 @@ pub mod compose_cpu;
 pub mod device;
 pub mod error;
 pub mod extract;
+pub mod field_grid;
 pub mod radial;
 pub mod reference;
 pub mod render;

@@ -21,6 +21,7 @@ pub struct ShaderFile {
 pub const SHADERS: &[ShaderFile] = &[
     ShaderFile { name: "compose.wgsl", source: include_str!("../../../shaders/compose.wgsl") },
     ShaderFile { name: "extract.wgsl", source: include_str!("../../../shaders/extract.wgsl") },
+    ShaderFile { name: "field_grid.wgsl", source: include_str!("../../../shaders/field_grid.wgsl") },
     ShaderFile { name: "lit.wgsl", source: include_str!("../../../shaders/lit.wgsl") },
     ShaderFile { name: "radial_map.wgsl", source: include_str!("../../../shaders/radial_map.wgsl") },
     ShaderFile { name: "skin.wgsl", source: include_str!("../../../shaders/skin.wgsl") },

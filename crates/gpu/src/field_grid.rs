@@ -1,0 +1,378 @@
+//! GPU field evaluation from the baked joint grids (`shaders/field_grid.wgsl`): every point of
+//! every sampling grid of a frame — all regions of all participants — in one dispatch, each
+//! segment looked up in its own rest frame. The grids are uploaded once per set of avatars
+//! ([`ResidentGrids`]); a frame uploads only the segments' placements and the sampling grids.
+//! CPU reference: [`evaluate_cpu`], the same sum through `vistel_avatar`'s f64 lookups.
+
+use crate::device::GpuContext;
+use crate::error::{GpuError, Result};
+use bytemuck::{Pod, Zeroable};
+use glam::{DQuat, DVec3};
+use vistel_avatar::BakedBody;
+use vistel_field::{Density, Primitive};
+use wgpu::util::DeviceExt;
+
+/// One baked box grid. WGSL twin: `BakedGridDesc` in `shaders/field_grid.wgsl`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct BakedGridDesc {
+    /// Rest-frame origin (xyz) and node spacing (w).
+    pub origin_cell: [f32; 4],
+    /// Nodes along x, y, z; first texel.
+    pub dims_offset: [u32; 4],
+    /// Density polynomial in `u = g²`, ascending (kind 0).
+    pub density: [f32; 4],
+    /// Density kind (x: 0 polynomial in u, 1 `(1 − g)²`).
+    pub kind: [u32; 4],
+}
+const _: () = assert!(std::mem::size_of::<BakedGridDesc>() == 64);
+
+/// A segment placed in the pose. WGSL twin: `SegmentInstance`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct SegmentInstance {
+    /// World-to-rest rotation (quaternion xyzw).
+    pub to_rest: [f32; 4],
+    /// The pose's translation (xyz).
+    pub translation: [f32; 4],
+    /// Rest-frame support box minimum (xyz).
+    pub support_min: [f32; 4],
+    /// Rest-frame support box maximum (xyz).
+    pub support_max: [f32; 4],
+    /// First grid and grid count.
+    pub grids: [u32; 4],
+}
+const _: () = assert!(std::mem::size_of::<SegmentInstance>() == 80);
+
+/// One sampling grid of a frame. WGSL twin: `SampleJob`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct SampleJob {
+    /// World origin (xyz) and spacing (w).
+    pub origin_cell: [f32; 4],
+    /// Points along x, y, z; first output value.
+    pub points: [u32; 4],
+    /// First instance, instance count, first point in the dispatch.
+    pub instances: [u32; 4],
+    /// Threshold `T` (x).
+    pub threshold: [f32; 4],
+}
+const _: () = assert!(std::mem::size_of::<SampleJob>() == 64);
+
+/// WGSL twin: `FieldParams`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct FieldParams {
+    /// Jobs.
+    pub jobs: u32,
+    /// Points over all jobs.
+    pub points: u32,
+    /// Padding.
+    pub pad: [u32; 2],
+}
+const _: () = assert!(std::mem::size_of::<FieldParams>() == 16);
+
+/// A sampling grid to evaluate: where, how fine, and which segments (of which uploaded
+/// avatar) in which placement make up the object sampled there.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FieldJob {
+    /// World position of point (0, 0, 0).
+    pub origin: DVec3,
+    /// Spacing.
+    pub cell: f64,
+    /// Points along x, y, z (each at least 2).
+    pub points: [u32; 3],
+    /// The object's threshold `T`.
+    pub threshold: f64,
+    /// Index of the avatar in the [`ResidentGrids`] it is evaluated against.
+    pub avatar: usize,
+    /// The object's segments: (segment index, rotation, translation) with rest point `r` at
+    /// `rotation · r + translation` in the pose.
+    pub segments: Vec<(usize, DQuat, DVec3)>,
+}
+
+impl FieldJob {
+    /// Points of the grid.
+    pub fn point_count(&self) -> usize {
+        self.points.iter().map(|&n| n as usize).product()
+    }
+
+    /// World position of point `(i, j, k)`.
+    pub fn position(&self, i: u32, j: u32, k: u32) -> DVec3 {
+        self.origin + DVec3::new(i as f64, j as f64, k as f64) * self.cell
+    }
+}
+
+/// The baked grids of several avatars, on the GPU.
+#[derive(Debug)]
+pub struct ResidentGrids {
+    texels: wgpu::Buffer,
+    grids: wgpu::Buffer,
+    /// Per avatar, per segment: (first grid, grid count, support box).
+    segments: Vec<Vec<(u32, u32, vistel_field::Aabb)>>,
+    bytes: u64,
+}
+
+impl ResidentGrids {
+    /// Uploads the grids of `avatars` (their order gives [`FieldJob::avatar`]).
+    pub fn new(ctx: &GpuContext, avatars: &[&BakedBody]) -> Result<Self> {
+        let (mut texels, mut descs, mut segments) = (Vec::new(), Vec::new(), Vec::new());
+        for baked in avatars {
+            let mut per = Vec::new();
+            for seg in &baked.segments {
+                let first = descs.len() as u32;
+                let density = seg.exact().density(0).unwrap_or(Density::Wyvill);
+                let (coeffs, kind) = match density.poly_in_u() {
+                    Some(p) => {
+                        let c = p.coeffs();
+                        ([0, 1, 2, 3].map(|k| c.get(k).copied().unwrap_or(0.0) as f32), 0)
+                    }
+                    None => ([0.0; 4], 1),
+                };
+                for g in seg.grids() {
+                    let offset = u32::try_from(texels.len())
+                        .map_err(|_| GpuError::InvalidInput("too many grid texels".into()))?;
+                    let [nx, ny, nz] = g.dims().map(|n| n as u32);
+                    let o = g.origin().as_vec3();
+                    descs.push(BakedGridDesc {
+                        origin_cell: [o.x, o.y, o.z, g.cell() as f32],
+                        dims_offset: [nx, ny, nz, offset],
+                        density: coeffs,
+                        kind: [kind, 0, 0, 0],
+                    });
+                    texels.extend_from_slice(g.texels());
+                }
+                per.push((first, descs.len() as u32 - first, seg.bounds()));
+            }
+            segments.push(per);
+        }
+        if descs.is_empty() {
+            // Keep the bindings valid.
+            descs.push(BakedGridDesc::zeroed());
+            texels.push(vistel_avatar::GridTexel::zeroed());
+        }
+        let limit = ctx.device.limits().max_storage_buffer_binding_size;
+        let bytes = std::mem::size_of_val(texels.as_slice()) as u64;
+        if bytes > limit {
+            return Err(GpuError::InvalidInput(format!(
+                "{bytes} bytes of field grids exceed the device's storage binding limit of {limit}"
+            )));
+        }
+        let init = |label, contents: &[u8]| {
+            ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(label),
+                contents,
+                usage: wgpu::BufferUsages::STORAGE,
+            })
+        };
+        Ok(ResidentGrids {
+            texels: init("field grid texels", bytemuck::cast_slice(&texels)),
+            grids: init("field grid descs", bytemuck::cast_slice(&descs)),
+            segments,
+            bytes,
+        })
+    }
+
+    /// Bytes of grid texels on the GPU.
+    pub fn bytes(&self) -> u64 {
+        self.bytes
+    }
+
+    /// The placed segments and jobs of `jobs`, checked against what was uploaded.
+    fn layout(&self, jobs: &[FieldJob]) -> Result<(Vec<SegmentInstance>, Vec<SampleJob>, u32)> {
+        let (mut instances, mut out) = (Vec::new(), Vec::with_capacity(jobs.len()));
+        let mut points: u64 = 0;
+        for (k, job) in jobs.iter().enumerate() {
+            let bad = |what: String| GpuError::InvalidInput(format!("field job {k}: {what}"));
+            let avatar = self.segments.get(job.avatar).ok_or_else(|| bad(format!("no avatar {}", job.avatar)))?;
+            if job.points.iter().any(|&n| n < 2) {
+                return Err(bad(format!("{:?} points (at least 2 per axis)", job.points)));
+            }
+            if !(job.cell.is_finite() && job.cell > 0.0 && job.origin.is_finite() && job.threshold.is_finite()) {
+                return Err(bad("origin, cell and threshold must be finite, the cell positive".into()));
+            }
+            let first = instances.len() as u32;
+            for &(s, rot, t) in &job.segments {
+                let &(g0, gn, support) = avatar.get(s).ok_or_else(|| bad(format!("no segment {s}")))?;
+                if !(rot.is_finite() && rot.length_squared() > 1e-12 && t.is_finite()) {
+                    return Err(bad(format!("segment {s}: rotation and translation must be finite")));
+                }
+                let q = rot.normalize().inverse().as_quat();
+                instances.push(SegmentInstance {
+                    to_rest: q.to_array(),
+                    translation: [t.x as f32, t.y as f32, t.z as f32, 0.0],
+                    support_min: [support.min.x as f32, support.min.y as f32, support.min.z as f32, 0.0],
+                    support_max: [support.max.x as f32, support.max.y as f32, support.max.z as f32, 0.0],
+                    grids: [g0, gn, 0, 0],
+                });
+            }
+            let first_point = u32::try_from(points).map_err(|_| bad("too many points".into()))?;
+            out.push(SampleJob {
+                origin_cell: [job.origin.x as f32, job.origin.y as f32, job.origin.z as f32, job.cell as f32],
+                points: [job.points[0], job.points[1], job.points[2], first_point],
+                instances: [first, instances.len() as u32 - first, first_point, 0],
+                threshold: [job.threshold as f32, 0.0, 0.0, 0.0],
+            });
+            points += job.point_count() as u64;
+        }
+        let points = u32::try_from(points).map_err(|_| GpuError::InvalidInput("too many points".into()))?;
+        Ok((instances, out, points))
+    }
+}
+
+/// Values of a frame's sampling grids, read back.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FieldValues {
+    /// One value per point of every job, jobs in order, x fastest within a job.
+    pub values: Vec<f32>,
+    /// Lookups inside a segment's support but outside its grids (read as outside it).
+    pub misses: u32,
+}
+
+/// Values of a frame's sampling grids, left on the GPU.
+#[derive(Debug)]
+pub struct GpuFieldValues {
+    /// The values (STORAGE | COPY_SRC), in the order of [`FieldValues::values`].
+    pub values: wgpu::Buffer,
+    /// The miss counter (one u32).
+    pub misses: wgpu::Buffer,
+    /// Points evaluated.
+    pub points: u32,
+}
+
+/// The field evaluation pipeline.
+#[derive(Debug)]
+pub struct FieldStage {
+    pipeline: wgpu::ComputePipeline,
+}
+
+/// Most points per dispatch row (65,535 workgroups of 64).
+const ROW: u32 = 65_535 * 64;
+
+impl FieldStage {
+    /// Builds the pipeline from `shaders/field_grid.wgsl`.
+    pub fn new(ctx: &GpuContext) -> Result<Self> {
+        let module = crate::shader::module(&ctx.device, "field_grid.wgsl")?;
+        let pipeline = ctx.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("field_grid.evaluate"),
+            layout: None,
+            module: &module,
+            entry_point: Some("evaluate"),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+        Ok(FieldStage { pipeline })
+    }
+
+    /// Evaluates every job on the GPU and reads the values back.
+    pub fn evaluate(&self, ctx: &GpuContext, grids: &ResidentGrids, jobs: &[FieldJob]) -> Result<FieldValues> {
+        let Some(v) = self.evaluate_on_gpu(ctx, grids, jobs)? else { return Ok(FieldValues::default()) };
+        let values: Vec<f32> =
+            bytemuck::cast_slice::<u8, f32>(&ctx.read_buffer(&crate::extract::copy_back(ctx, &v.values))?)
+                .iter()
+                .take(v.points as usize)
+                .copied()
+                .collect();
+        let misses = bytemuck::cast_slice::<u8, u32>(&ctx.read_buffer(&crate::extract::copy_back(ctx, &v.misses))?)
+            .first()
+            .copied()
+            .unwrap_or(0);
+        Ok(FieldValues { values, misses })
+    }
+
+    /// [`FieldStage::evaluate`] leaving the values on the GPU; `None` for no points.
+    pub fn evaluate_on_gpu(
+        &self,
+        ctx: &GpuContext,
+        grids: &ResidentGrids,
+        jobs: &[FieldJob],
+    ) -> Result<Option<GpuFieldValues>> {
+        let (mut instances, sample_jobs, points) = grids.layout(jobs)?;
+        if points == 0 {
+            return Ok(None);
+        }
+        if points > ROW * 1024 {
+            return Err(GpuError::InvalidInput(format!("{points} points exceed one dispatch")));
+        }
+        let limit = ctx.device.limits().max_storage_buffer_binding_size;
+        if 4 * points as u64 > limit {
+            return Err(GpuError::InvalidInput(format!("{points} values exceed the device's storage limit")));
+        }
+        if instances.is_empty() {
+            instances.push(SegmentInstance::zeroed());
+        }
+        let d = &ctx.device;
+        let init = |label, contents: &[u8], usage| {
+            d.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
+        };
+        let inst_buf = init("field instances", bytemuck::cast_slice(&instances), wgpu::BufferUsages::STORAGE);
+        let job_buf = init("field jobs", bytemuck::cast_slice(&sample_jobs), wgpu::BufferUsages::STORAGE);
+        let params = FieldParams { jobs: sample_jobs.len() as u32, points, pad: [0; 2] };
+        let param_buf = init("field params", bytemuck::bytes_of(&params), wgpu::BufferUsages::UNIFORM);
+        let values = d.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("field values"),
+            size: 4 * points as u64,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        let misses = init(
+            "field misses",
+            bytemuck::cast_slice(&[0u32]),
+            wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+        );
+        let layout = self.pipeline.get_bind_group_layout(0);
+        let buffers = [&grids.texels, &grids.grids, &inst_buf, &job_buf, &values, &misses, &param_buf];
+        let entries: Vec<wgpu::BindGroupEntry> = buffers
+            .iter()
+            .enumerate()
+            .map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() })
+            .collect();
+        let bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("field"),
+            layout: &layout,
+            entries: &entries,
+        });
+        let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("field") });
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes: None });
+            pass.set_pipeline(&self.pipeline);
+            pass.set_bind_group(0, &bind, &[]);
+            let groups = points.div_ceil(64);
+            let (x, y) = if groups <= 65_535 { (groups, 1) } else { (65_535, groups.div_ceil(65_535)) };
+            pass.dispatch_workgroups(x, y, 1);
+        }
+        ctx.queue.submit([enc.finish()]);
+        Ok(Some(GpuFieldValues { values, misses, points }))
+    }
+}
+
+/// CPU reference of [`FieldStage::evaluate`]: the same sum, through the avatar crate's f64
+/// grid lookups (`FieldGrid::value`), with the same miss rule.
+pub fn evaluate_cpu(avatars: &[&BakedBody], jobs: &[FieldJob]) -> FieldValues {
+    let mut out = FieldValues::default();
+    for job in jobs {
+        let Some(baked) = avatars.get(job.avatar) else { continue };
+        let [nx, ny, nz] = job.points;
+        for k in 0..nz {
+            for j in 0..ny {
+                for i in 0..nx {
+                    let p = job.position(i, j, k);
+                    let mut f = -job.threshold;
+                    for &(s, rot, t) in &job.segments {
+                        let Some(seg) = baked.segments.get(s) else { continue };
+                        let r = rot.normalize().inverse() * (p - t);
+                        if !seg.bounds().contains(r) {
+                            continue;
+                        }
+                        match seg.grids().iter().find_map(|g| g.value(r)) {
+                            Some(v) => f += v,
+                            None => out.misses += 1,
+                        }
+                    }
+                    out.values.push(f as f32);
+                }
+            }
+        }
+    }
+    out
+}

@@ -1,0 +1,208 @@
+//! GPU field evaluation from the baked joint grids (`shaders/field_grid.wgsl`) against its CPU
+//! reference and against the posed avatar's own baked field, on lavapipe; then the values
+//! extracted on the GPU without a read-back, against the CPU extraction of the same values.
+
+use glam::{DVec3, Vec3};
+use vistel_avatar::{BakedBody, Body, BodyParams, GridSettings, Pose, PosedBody};
+use vistel_gpu::extract::{ExtractStage, GridShape, SampledGrid};
+use vistel_gpu::field_grid::{FieldJob, FieldStage, ResidentGrids, evaluate_cpu};
+use vistel_gpu::{AdapterPreference, GpuContext};
+use vistel_humanoid::{Bone, Motion};
+use vistel_polygonize::{Grid, extract_linear};
+
+fn context() -> GpuContext {
+    GpuContext::headless(AdapterPreference::Cpu).unwrap_or_else(|e| panic!("GPU tests need an adapter: {e}"))
+}
+
+fn pose() -> Pose {
+    let mut p = Pose::rest(Vec3::new(0.1, 0.9, -0.2));
+    p.root_rotation = glam::Quat::from_rotation_y(0.7);
+    for (b, m, d) in [
+        (Bone::LeftLowerArm, Motion::Flexion, 110.0),
+        (Bone::RightUpperArm, Motion::Abduction, 40.0),
+        (Bone::LeftUpperLeg, Motion::Flexion, 85.0),
+        (Bone::LeftLowerLeg, Motion::Flexion, 90.0),
+        (Bone::Head, Motion::Twist, 30.0),
+    ] {
+        p.set_motion(b, m, d).expect("in range");
+    }
+    p
+}
+
+/// One job per blend joint: a `size` box at `cell` around the posed joint, over the whole
+/// object the joint belongs to.
+fn joint_jobs(body: &Body, posed: &PosedBody, avatar: usize, size: f64, cell: f64) -> Vec<FieldJob> {
+    let rest = body.skeleton.forward_kinematics(Vec3::ZERO, glam::Quat::IDENTITY, &[]);
+    let n = (size / cell).round() as u32 + 1;
+    body.joints
+        .iter()
+        .map(|j| {
+            let (r, t) = posed.skinning(j.bone.index()).expect("bone");
+            let centre = r * DVec3::from(Vec3::from(rest[j.bone.index()].translation)) + t;
+            let object = body.segments[j.parent].object;
+            let segments = body.objects[object]
+                .segments
+                .iter()
+                .map(|&s| {
+                    let (r, t) = posed.skinning(body.segments[s].bone.index()).expect("bone");
+                    (s, r, t)
+                })
+                .collect();
+            FieldJob {
+                origin: centre - DVec3::splat(size / 2.0),
+                cell,
+                points: [n, n, n],
+                threshold: body.threshold,
+                avatar,
+                segments,
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn the_gpu_field_matches_its_cpu_reference_and_the_posed_baked_avatar() {
+    let ctx = context();
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
+    let grids = ResidentGrids::new(&ctx, &[&baked]).expect("uploads");
+    assert_eq!(grids.bytes() as usize, baked.bytes());
+    let pose = pose();
+    let posed = PosedBody::with_grids(&body, &baked, &pose).expect("poses");
+    let jobs = joint_jobs(&body, &posed, 0, 0.2, 0.01);
+    let stage = FieldStage::new(&ctx).expect("pipeline");
+    let gpu = stage.evaluate(&ctx, &grids, &jobs).expect("evaluates");
+    let cpu = evaluate_cpu(&[&baked], &jobs);
+    assert_eq!(gpu.values.len(), jobs.iter().map(FieldJob::point_count).sum::<usize>());
+    assert_eq!(gpu.values.len(), cpu.values.len());
+    assert_eq!(gpu.misses, cpu.misses, "misses");
+    let worst = gpu.values.iter().zip(&cpu.values).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    let inside = gpu.values.iter().filter(|v| **v > 0.0).count();
+    eprintln!("{} points, {inside} inside, {} misses; GPU vs CPU: max {worst:e}", gpu.values.len(), gpu.misses);
+    assert!(worst < 2e-4, "GPU and CPU differ by {worst}");
+    assert!(inside > 1000 && inside < gpu.values.len(), "{inside} points inside");
+    // The reference is the avatar's own baked field (objects without contact deformation);
+    // a miss — a point of a segment's support outside its boxes — is evaluated exactly there
+    // and read as outside the segment here, so only those points may differ.
+    baked.reset_fallbacks();
+    let mut k = 0;
+    let (mut worst_posed, mut differing) = (0.0f64, 0);
+    for job in &jobs {
+        let object = body.segments[job.segments[0].0].object;
+        let [nx, ny, nz] = job.points;
+        for z in 0..nz {
+            for y in 0..ny {
+                for x in 0..nx {
+                    let d =
+                        (posed.objects().undeformed(object, job.position(x, y, z)).value - cpu.values[k] as f64).abs();
+                    if d > 1e-5 {
+                        differing += 1;
+                    } else {
+                        worst_posed = worst_posed.max(d);
+                    }
+                    k += 1;
+                }
+            }
+        }
+    }
+    assert_eq!(baked.fallbacks(), cpu.misses as usize, "the avatar fell back where the reference missed");
+    assert!(differing <= cpu.misses, "{differing} points differ from PosedBody's baked field, {} misses", cpu.misses);
+}
+
+#[test]
+fn gpu_values_are_extracted_on_the_gpu_like_the_cpu_extracts_them() {
+    let ctx = context();
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
+    let grids = ResidentGrids::new(&ctx, &[&baked]).expect("uploads");
+    let posed = PosedBody::with_grids(&body, &baked, &pose()).expect("poses");
+    let jobs = joint_jobs(&body, &posed, 0, 0.24, 0.012);
+    let field = FieldStage::new(&ctx).expect("pipeline");
+    let extract = ExtractStage::new(&ctx).expect("pipeline");
+    let on_gpu = field.evaluate_on_gpu(&ctx, &grids, &jobs).expect("evaluates").expect("points");
+    let shapes: Vec<GridShape> = jobs
+        .iter()
+        .map(|j| GridShape {
+            origin: j.origin.as_vec3().to_array(),
+            cell: j.cell as f32,
+            points: j.points,
+            color: [0.8, 0.6, 0.5, 1.0],
+        })
+        .collect();
+    let surface = extract.run_with_values(&ctx, &shapes, &on_gpu.values, 1024).expect("extracts");
+    let got = extract.read_back(&ctx, surface).expect("reads back");
+    // CPU: the reference values, extracted by the CPU reference.
+    let cpu = evaluate_cpu(&[&baked], &jobs);
+    let mut offset = 0;
+    let mut expected = 0;
+    for (g, job) in jobs.iter().enumerate() {
+        let n = job.point_count();
+        let grid = Grid { origin: job.origin, cell: job.cell, points: job.points.map(|p| p as usize) };
+        let tris = extract_linear(&grid, &cpu.values[offset..offset + n]);
+        let on_grid = got.triangles.iter().filter(|t| t.1 == g as u32).count();
+        // f32 rounding may flip a sample lying on the surface; allow a handful of triangles.
+        assert!(on_grid.abs_diff(tris.len()) <= 4, "job {g}: GPU {on_grid} triangles, CPU {}", tris.len());
+        expected += tris.len();
+        offset += n;
+    }
+    assert!(expected > 1000, "{expected} triangles");
+    assert_eq!(got.draw_args[0] as usize, 3 * got.triangles.len());
+    // The same values through the CPU-side upload path give the same surface.
+    let sampled: Vec<SampledGrid> = jobs
+        .iter()
+        .scan(0, |off, j| {
+            let n = j.point_count();
+            let s = SampledGrid {
+                origin: j.origin.as_vec3().to_array(),
+                cell: j.cell as f32,
+                points: j.points,
+                values: cpu.values[*off..*off + n].to_vec(),
+                color: [0.8, 0.6, 0.5, 1.0],
+            };
+            *off += n;
+            Some(s)
+        })
+        .collect();
+    let uploaded = extract.run(&ctx, &sampled, 1024).expect("extracts");
+    assert!(uploaded.triangles.len().abs_diff(got.triangles.len()) <= 4 * jobs.len());
+}
+
+#[test]
+fn bad_jobs_are_refused_and_empty_frames_are_empty() {
+    let ctx = context();
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
+    let grids = ResidentGrids::new(&ctx, &[&baked]).expect("uploads");
+    let stage = FieldStage::new(&ctx).expect("pipeline");
+    assert_eq!(stage.evaluate(&ctx, &grids, &[]).expect("nothing to do").values.len(), 0);
+    let good = FieldJob {
+        origin: DVec3::ZERO,
+        cell: 0.01,
+        points: [4, 4, 4],
+        threshold: body.threshold,
+        avatar: 0,
+        segments: vec![(0, glam::DQuat::IDENTITY, DVec3::ZERO)],
+    };
+    assert_eq!(stage.evaluate(&ctx, &grids, std::slice::from_ref(&good)).expect("evaluates").values.len(), 64);
+    let cases: Vec<(FieldJob, &str)> = vec![
+        (FieldJob { avatar: 3, ..good.clone() }, "avatar"),
+        (FieldJob { segments: vec![(999, glam::DQuat::IDENTITY, DVec3::ZERO)], ..good.clone() }, "segment"),
+        (FieldJob { points: [1, 4, 4], ..good.clone() }, "points"),
+        (FieldJob { cell: f64::NAN, ..good.clone() }, "finite"),
+        (FieldJob { origin: DVec3::splat(f64::INFINITY), ..good.clone() }, "finite"),
+        (
+            FieldJob { segments: vec![(0, glam::DQuat::from_xyzw(0.0, 0.0, 0.0, 0.0), DVec3::ZERO)], ..good.clone() },
+            "rotation",
+        ),
+        (FieldJob { points: [100_000, 100_000, 100], ..good.clone() }, "points"),
+    ];
+    for (job, says) in cases {
+        let e = stage.evaluate(&ctx, &grids, &[job]).expect_err("refused");
+        assert!(e.to_string().contains(says), "{e}");
+    }
+    // A value buffer too small for the grids is refused by the extraction.
+    let extract = ExtractStage::new(&ctx).expect("pipeline");
+    let values = stage.evaluate_on_gpu(&ctx, &grids, &[good]).expect("evaluates").expect("points");
+    let shape = GridShape { origin: [0.0; 3], cell: 0.01, points: [5, 5, 5], color: [1.0; 4] };
+    assert!(extract.run_with_values(&ctx, &[shape], &values.values, 16).is_err());
+}

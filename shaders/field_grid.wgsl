@@ -1,0 +1,147 @@
+// Per-frame field evaluation from the baked joint grids (paper §6): for every point of every
+// sampling grid of the frame (a region of one participant's object), in one dispatch, the
+// object's field F = Σ f − T over the segments placed in the pose, each looked up in its own
+// rest frame in the grids baked once per avatar (crates/avatar/src/bake.rs). CPU reference:
+// vistel_gpu::field_grid::evaluate_cpu (and the avatar's PosedBody::with_grids) —
+// crates/gpu/tests/field_grid.rs compares them on lavapipe. The values feed
+// shaders/extract.wgsl without leaving the GPU.
+
+// Rust twin: vistel_gpu::field_grid::BakedGridDesc (64 bytes). One baked box grid.
+struct BakedGridDesc {
+    // Rest-frame position of node (0, 0, 0) (xyz) and the node spacing (w).
+    origin_cell: vec4<f32>,
+    // Nodes along x, y, z; first texel in `texels`.
+    dims_offset: vec4<u32>,
+    // The density as a polynomial in u = g², ascending (kind 0).
+    density: vec4<f32>,
+    // x: density kind (0: even polynomial above, 1: (1 − g)²); yzw unused.
+    kind: vec4<u32>,
+}
+
+// Rust twin: vistel_gpu::field_grid::SegmentInstance (80 bytes). A segment in the pose.
+struct SegmentInstance {
+    // The rotation taking world directions to the segment's rest frame (quaternion xyzw).
+    to_rest: vec4<f32>,
+    // The pose's translation t (rest point r sits at R r + t); w unused.
+    translation: vec4<f32>,
+    // The segment's support box in its rest frame (xyz; w unused): zero outside.
+    support_min: vec4<f32>,
+    support_max: vec4<f32>,
+    // x: first grid in `grids`, y: grid count; zw unused.
+    grids: vec4<u32>,
+}
+
+// Rust twin: vistel_gpu::field_grid::SampleJob (64 bytes). One sampling grid of the frame.
+struct SampleJob {
+    // World position of point (0, 0, 0) (xyz), spacing (w).
+    origin_cell: vec4<f32>,
+    // Points along x, y, z; first output value.
+    points: vec4<u32>,
+    // x: first instance, y: instance count, z: the job's first point in the dispatch.
+    instances: vec4<u32>,
+    // x: the object's threshold T.
+    threshold: vec4<f32>,
+}
+
+// Rust twin: vistel_gpu::field_grid::FieldParams (16 bytes).
+struct FieldParams {
+    jobs: u32,
+    points: u32,
+    _pad: vec2<u32>,
+}
+
+@group(0) @binding(0) var<storage, read> texels: array<vec4<u32>>;
+@group(0) @binding(1) var<storage, read> grids: array<BakedGridDesc>;
+@group(0) @binding(2) var<storage, read> instances: array<SegmentInstance>;
+@group(0) @binding(3) var<storage, read> jobs: array<SampleJob>;
+@group(0) @binding(4) var<storage, read_write> values: array<f32>;
+// Lookups of a point inside a segment's support but outside all its grids (the CPU
+// evaluates those exactly; here they count as outside the segment).
+@group(0) @binding(5) var<storage, read_write> misses: array<atomic<u32>, 1>;
+@group(0) @binding(6) var<uniform> params: FieldParams;
+
+fn rotate(q: vec4<f32>, v: vec3<f32>) -> vec3<f32> {
+    let t = 2.0 * cross(q.xyz, v);
+    return v + q.w * t + cross(q.xyz, t);
+}
+
+fn density(desc: BakedGridDesc, g_in: f32) -> f32 {
+    let g = clamp(g_in, 0.0, 1.0);
+    if (desc.kind.x == 1u) {
+        return (1.0 - g) * (1.0 - g);
+    }
+    let c = desc.density;
+    let u = g * g;
+    return clamp(((c.w * u + c.z) * u + c.y) * u + c.x, 0.0, 1.0);
+}
+
+// The baked value of grid `gi` at rest-frame point `r`, or a negative number outside it.
+fn lookup(gi: u32, r: vec3<f32>) -> f32 {
+    let desc = grids[gi];
+    let n = desc.dims_offset.xyz;
+    let u = (r - desc.origin_cell.xyz) / desc.origin_cell.w;
+    let top = vec3<f32>(n - vec3<u32>(1u));
+    if (any(u < vec3<f32>(0.0)) || any(u > top)) {
+        return -1.0;
+    }
+    let cell = min(vec3<u32>(u), n - vec3<u32>(2u));
+    let t = u - vec3<f32>(cell);
+    var g = 0.0;
+    for (var c = 0u; c < 8u; c = c + 1u) {
+        let d = vec3<u32>(c & 1u, (c >> 1u) & 1u, (c >> 2u) & 1u);
+        let w3 = select(vec3<f32>(1.0) - t, t, d == vec3<u32>(1u));
+        let w = w3.x * w3.y * w3.z;
+        let k = cell + d;
+        let texel = texels[desc.dims_offset.w + (k.z * n.y + k.y) * n.x + k.x];
+        g = g + w * bitcast<f32>(texel.x);
+    }
+    return density(desc, g);
+}
+
+// The job holding dispatch point `i` (jobs are in point order).
+fn job_of(i: u32) -> u32 {
+    var lo = 0u;
+    var hi = params.jobs;
+    while (hi - lo > 1u) {
+        let mid = (lo + hi) / 2u;
+        if (jobs[mid].instances.z <= i) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    return lo;
+}
+
+@compute @workgroup_size(64)
+fn evaluate(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = id.x + id.y * groups.x * 64u;
+    if (i >= params.points) {
+        return;
+    }
+    let job = jobs[job_of(i)];
+    let local = i - job.instances.z;
+    let n = job.points.xyz;
+    let c = vec3<u32>(local % n.x, (local / n.x) % n.y, local / (n.x * n.y));
+    let p = job.origin_cell.xyz + vec3<f32>(c) * job.origin_cell.w;
+    var f = -job.threshold.x;
+    for (var s = 0u; s < job.instances.y; s = s + 1u) {
+        let inst = instances[job.instances.x + s];
+        let r = rotate(inst.to_rest, p - inst.translation.xyz);
+        if (any(r < inst.support_min.xyz) || any(r > inst.support_max.xyz)) {
+            continue;
+        }
+        var found = false;
+        for (var k = 0u; k < inst.grids.y && !found; k = k + 1u) {
+            let v = lookup(inst.grids.x + k, r);
+            if (v >= 0.0) {
+                f = f + v;
+                found = true;
+            }
+        }
+        if (!found) {
+            atomicAdd(&misses[0], 1u);
+        }
+    }
+    values[job.points.w + local] = f;
+}

@@ -6,8 +6,9 @@
 //! Then surface extraction alone on a sampled grid around the elbow: the exact CPU
 //! extraction (vertices refined on the field), its linear CPU reference, and the GPU stage
 //! (`shaders/extract.wgsl`, on whatever adapter `GpuContext::headless` finds — lavapipe here).
-//! The paper's polygonization is timed with the field exact and looked up in the baked
-//! joint grids (what the app does); baking itself is the group `avatar_bake`.
+//! The paper's polygonization is timed with the field exact, looked up in the baked joint
+//! grids (what the app does), and with the region grids on the GPU; baking itself is the
+//! group `avatar_bake`.
 //! Rendering and composition are timed by `benches/render.rs`; the whole frame by
 //! `vistel bench`.
 //!
@@ -75,7 +76,37 @@ fn bench(c: &mut Criterion) {
         b.iter(|| black_box(polygonize_one_grid(&posed, PARTICIPANT_CELL)))
     });
     g.finish();
+    gpu_regions(c, &body, &layout, &grids, &baked);
     extraction(c, &body, &posed);
+}
+
+/// The paper's polygonization with the region grids evaluated and extracted on the GPU
+/// (whatever adapter is found: lavapipe here), cutting and zippering on the CPU.
+fn gpu_regions(c: &mut Criterion, body: &Body, layout: &Layout, grids: &BakedBody, baked: &PosedBody) {
+    let ctx = match vistel_gpu::GpuContext::headless(vistel_gpu::AdapterPreference::HighPerformance) {
+        Ok(ctx) => ctx,
+        Err(e) => return eprintln!("no GPU adapter, GPU polygonization not measured: {e}"),
+    };
+    eprintln!("GPU polygonization on {}", ctx.describe());
+    let resident = vistel_gpu::field_grid::ResidentGrids::new(&ctx, &[grids]).expect("uploads");
+    let surfaces = vistel_gpu::polygonize::GpuSurfaces::new(&ctx, body, &resident, 0).expect("pipelines");
+    let mut g = c.benchmark_group("participant_stage");
+    g.sample_size(10);
+    g.bench_function("polygonize_regions_2cm_gpu", |b| {
+        b.iter(|| {
+            black_box(vistel_polygonize::polygonize_regions_with(body, layout, baked, PARTICIPANT_CELL, &surfaces))
+        })
+    });
+    g.finish();
+    let s = surfaces.stats();
+    eprintln!(
+        "GPU: {} batches, {:.1} ms GPU time per batch, {} points and {} triangles per batch, {} misses",
+        s.batches,
+        s.gpu_time.as_secs_f64() * 1e3 / s.batches.max(1) as f64,
+        s.points / s.batches.max(1) as u64,
+        s.triangles / s.batches.max(1) as u64,
+        s.misses
+    );
 }
 
 /// Extraction alone, on the field sampled once in a 24 cm box around the left elbow at 1 cm.

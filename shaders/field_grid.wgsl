@@ -39,8 +39,11 @@ struct SampleJob {
     points: vec4<u32>,
     // x: first instance, y: instance count, z: the job's first point in the dispatch.
     instances: vec4<u32>,
-    // x: the object's threshold T.
+    // x: the object's threshold T; y: 1 for the ratio form g* − f⁻¹(Σf) (see `evaluate`),
+    // 0 for F itself; z: the ratio form's density kind (as BakedGridDesc.kind.x); w: g* = f⁻¹(T).
     threshold: vec4<f32>,
+    // The ratio form's density as a polynomial in u = g² (kind 0).
+    density: vec4<f32>,
 }
 
 // Rust twin: vistel_gpu::field_grid::FieldParams (16 bytes).
@@ -65,14 +68,36 @@ fn rotate(q: vec4<f32>, v: vec3<f32>) -> vec3<f32> {
     return v + q.w * t + cross(q.xyz, t);
 }
 
-fn density(desc: BakedGridDesc, g_in: f32) -> f32 {
+fn density_of(c: vec4<f32>, kind: u32, g_in: f32) -> f32 {
     let g = clamp(g_in, 0.0, 1.0);
-    if (desc.kind.x == 1u) {
+    if (kind == 1u) {
         return (1.0 - g) * (1.0 - g);
     }
-    let c = desc.density;
     let u = g * g;
     return clamp(((c.w * u + c.z) * u + c.y) * u + c.x, 0.0, 1.0);
+}
+
+fn density(desc: BakedGridDesc, g: f32) -> f32 {
+    return density_of(desc.density, desc.kind.x, g);
+}
+
+// The g in [0, 1] with f(g) = t (f decreases from 1 at g = 0 to 0 at g = 1), by bisection.
+fn density_inverse(c: vec4<f32>, kind: u32, t_in: f32) -> f32 {
+    let t = clamp(t_in, 0.0, 1.0);
+    if (kind == 1u) {
+        return 1.0 - sqrt(t);
+    }
+    var lo = 0.0;
+    var hi = 1.0;
+    for (var k = 0u; k < 24u; k = k + 1u) {
+        let mid = 0.5 * (lo + hi);
+        if (density_of(c, kind, mid) > t) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    return 0.5 * (lo + hi);
 }
 
 // The baked value of grid `gi` at rest-frame point `r`, or a negative number outside it.
@@ -124,7 +149,7 @@ fn evaluate(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroup
     let n = job.points.xyz;
     let c = vec3<u32>(local % n.x, (local / n.x) % n.y, local / (n.x * n.y));
     let p = job.origin_cell.xyz + vec3<f32>(c) * job.origin_cell.w;
-    var f = -job.threshold.x;
+    var f = 0.0;
     for (var s = 0u; s < job.instances.y; s = s + 1u) {
         let inst = instances[job.instances.x + s];
         let r = rotate(inst.to_rest, p - inst.translation.xyz);
@@ -143,5 +168,13 @@ fn evaluate(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroup
             atomicAdd(&misses[0], 1u);
         }
     }
-    values[job.points.w + local] = f;
+    // F = Σf − T has the same zero set as g* − f⁻¹(Σf), g* = f⁻¹(T); the latter is close to
+    // linear along cell edges (a polyblob's g is linear inside each face's cone), so the
+    // extraction's linear vertex placement lands near the surface without refinement.
+    if (job.threshold.y == 1.0) {
+        let kind = u32(job.threshold.z);
+        values[job.points.w + local] = job.threshold.w - density_inverse(job.density, kind, f);
+    } else {
+        values[job.points.w + local] = f - job.threshold.x;
+    }
 }

@@ -5,8 +5,10 @@ use clap::{Args, ValueEnum};
 use glam::Vec3;
 use std::path::PathBuf;
 use std::time::Instant;
-use vistel_avatar::{BvhClip, Pose, PosedBody, Retarget, parse_flex};
-use vistel_polygonize::{Layout, ShadedMesh, check, polygonize_body, polygonize_regions};
+use vistel_avatar::{BakedBody, BvhClip, GridSettings, Pose, PosedBody, Retarget, parse_flex};
+use vistel_gpu::field_grid::ResidentGrids;
+use vistel_gpu::polygonize::GpuSurfaces;
+use vistel_polygonize::{Layout, ShadedMesh, check, polygonize_body, polygonize_regions, polygonize_regions_with};
 
 /// How the surface is polygonized.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -38,10 +40,15 @@ pub struct MeshArgs {
     /// Where to write the statistics (JSON).
     #[arg(long)]
     pub stats_json: Option<PathBuf>,
-    /// Polygonize on the CPU (the reference path; the GPU polygonizer is not built yet, so
-    /// this flag is required for now).
+    /// Polygonize on the CPU: the reference path (field evaluated exactly, vertices refined
+    /// onto it). Without it the joint regions' grids are evaluated from the baked field
+    /// grids and extracted on the GPU (cutting and zippering stay on the CPU).
     #[arg(long)]
     pub cpu: bool,
+    /// GPU adapter for the GPU path: `gpu` (a discrete GPU if any), `low-power` or `cpu`
+    /// (lavapipe). `VISTEL_ADAPTER=<name>` picks one by name.
+    #[arg(long, default_value = "gpu", value_parser = crate::bench::parse_adapter)]
+    pub adapter: vistel_gpu::AdapterPreference,
     /// Polygonization method.
     #[arg(long, value_enum, default_value_t = Method::Regions)]
     pub method: Method,
@@ -140,9 +147,6 @@ fn bytemuck_f32(v: &[f32]) -> &[u8] {
 
 /// `vistel mesh`.
 pub fn run(args: &MeshArgs) -> Result<()> {
-    if !args.cpu {
-        bail!("the GPU polygonizer is not built yet: add --cpu to use the CPU reference polygonizer");
-    }
     if !(args.cell.is_finite() && args.cell >= 0.002 && args.cell <= 0.1) {
         bail!("--cell {} must be between 0.002 and 0.1 m", args.cell);
     }
@@ -165,11 +169,45 @@ pub fn run(args: &MeshArgs) -> Result<()> {
         let (b, m, d) = parse_flex(f)?;
         pose.set_motion(b, m, d)?;
     }
+    if let Some(p) = &args.stats_json {
+        crate::writable(p)?;
+    }
+    crate::writable(&args.out)?;
+    let gpu = args.method == Method::Regions && !args.cpu;
+    let ctx = if gpu {
+        Some(
+            vistel_gpu::GpuContext::headless(args.adapter)
+                .map_err(|e| anyhow::anyhow!("{e} (or add --cpu to polygonize on the CPU)"))?,
+        )
+    } else {
+        None
+    };
     let t = Instant::now();
+    let mut gpu_stats = serde_json::Value::Null;
     let (meshes, retained, generated, cells) = match args.method {
         Method::Regions => {
             let layout = Layout::new(&body, args.cell);
-            let p = polygonize_regions(&body, &layout, &pose, args.cell);
+            let p = match &ctx {
+                Some(ctx) => {
+                    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {})?;
+                    let grids = ResidentGrids::new(ctx, &[&baked])?;
+                    let surfaces = GpuSurfaces::new(ctx, &body, &grids, 0)?;
+                    let posed = PosedBody::with_grids(&body, &baked, &pose)?;
+                    let p = polygonize_regions_with(&body, &layout, &posed, args.cell, &surfaces);
+                    let s = surfaces.stats();
+                    if let Some(e) = &s.last_error {
+                        tracing::warn!("the GPU failed ({e}); its regions were made on the CPU");
+                    }
+                    gpu_stats = serde_json::json!({
+                        "adapter": ctx.describe(), "batches": s.batches, "grid_points": s.points,
+                        "triangles_extracted": s.triangles, "grid_misses": s.misses,
+                        "gpu_ms": s.gpu_time.as_secs_f64() * 1e3, "cpu_fallbacks": s.cpu_fallbacks,
+                        "field_grid_bytes": grids.bytes(), "bake_ms": baked.bake_time.as_secs_f64() * 1e3,
+                    });
+                    p
+                }
+                None => polygonize_regions(&body, &layout, &pose, args.cell),
+            };
             if p.unmatched_loops > 0 {
                 tracing::warn!(
                     "{} seams could not be matched (a pose beyond the blend range?): the mesh has holes there",
@@ -201,12 +239,18 @@ pub fn run(args: &MeshArgs) -> Result<()> {
         })
         .collect();
     let stats = serde_json::json!({
-        "method": format!("{:?}", args.method).to_lowercase(), "cell_m": args.cell, "milliseconds": ms, "cells": cells,
+        "method": format!("{:?}", args.method).to_lowercase(), "path": if gpu { "gpu" } else { "cpu" }, "gpu": gpu_stats,
+        "cell_m": args.cell, "milliseconds": ms, "cells": cells,
         "triangles": retained + generated, "retained_triangles": retained, "generated_triangles": generated, "objects": per_object,
     });
     if let Some(p) = &args.stats_json {
         std::fs::write(p, serde_json::to_string_pretty(&stats)?).with_context(|| format!("writing {}", p.display()))?;
     }
-    println!("wrote {} ({} triangles in {ms:.0} ms)", args.out.display(), retained + generated);
+    println!(
+        "wrote {} ({} triangles in {ms:.0} ms, {})",
+        args.out.display(),
+        retained + generated,
+        if gpu { "regions on the GPU" } else { "on the CPU" }
+    );
     Ok(())
 }

@@ -191,8 +191,33 @@ fn mesh_export_is_readable_by_a_gltf_importer_and_watertight() {
             .success()
     );
     assert!(std::fs::read_to_string(&obj).expect("obj").lines().any(|l| l.starts_with("f ")));
-    let no_gpu = vistel(&["mesh", "--out", "x.glb"]);
-    assert!(String::from_utf8_lossy(&no_gpu.stderr).contains("--cpu"));
+    // The default path: region grids evaluated from the baked field and extracted on the
+    // GPU (lavapipe here), still closed.
+    let gpu_stats = dir.join("gpu.json");
+    let out = vistel(&[
+        "mesh",
+        "--adapter",
+        "cpu",
+        "--cell",
+        "0.02",
+        "--flex",
+        "leftElbow=100",
+        "--out",
+        dir.join("gpu.obj").to_str().expect("utf-8"),
+        "--stats-json",
+        gpu_stats.to_str().expect("utf-8"),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&gpu_stats).expect("stats")).expect("JSON");
+    assert_eq!(s["path"], "gpu", "{s}");
+    assert_eq!(s["gpu"]["cpu_fallbacks"], 0, "{s}");
+    assert!(s["gpu"]["grid_points"].as_u64().unwrap_or(0) > 10_000, "{s}");
+    for o in s["objects"].as_array().expect("objects") {
+        assert_eq!(o["watertight"], true, "{o}");
+    }
+    let bad_adapter = vistel(&["mesh", "--adapter", "quantum", "--out", "x.glb"]);
+    assert!(String::from_utf8_lossy(&bad_adapter.stderr).contains("not an adapter choice"));
     let bad_ext = vistel(&["mesh", "--cpu", "--out", "x.stl"]);
     assert!(String::from_utf8_lossy(&bad_ext.stderr).contains(".obj or .glb"));
     let _ = std::fs::remove_dir_all(&dir);

@@ -77,7 +77,8 @@ pub struct BenchArgs {
     pub plot: Option<PathBuf>,
 }
 
-fn parse_adapter(s: &str) -> Result<AdapterPreference, String> {
+/// `--adapter` values: `cpu`, `gpu` (or `high-performance`), `low-power`.
+pub(crate) fn parse_adapter(s: &str) -> Result<AdapterPreference, String> {
     match s {
         "cpu" => Ok(AdapterPreference::Cpu),
         "gpu" | "high-performance" => Ok(AdapterPreference::HighPerformance),

@@ -54,10 +54,35 @@ pub struct SampleJob {
     pub points: [u32; 4],
     /// First instance, instance count, first point in the dispatch.
     pub instances: [u32; 4],
-    /// Threshold `T` (x).
+    /// Threshold `T` (x), 1 for the ratio form (y), its density kind (z), `g* = f⁻¹(T)` (w).
     pub threshold: [f32; 4],
+    /// The ratio form's density polynomial in `u = g²`.
+    pub density: [f32; 4],
 }
-const _: () = assert!(std::mem::size_of::<SampleJob>() == 64);
+const _: () = assert!(std::mem::size_of::<SampleJob>() == 80);
+
+/// What a job's values are.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum FieldForm {
+    /// The object's field `F = Σ f − T`.
+    #[default]
+    Field,
+    /// `g* − f⁻¹(Σ f)` with `g* = f⁻¹(T)` and `f` the object's density: the same zero set and
+    /// sign as `F`, but nearly linear across a cell (a polyblob's distance ratio is linear
+    /// inside each face's cone), so linear vertex placement lands near the true surface.
+    Ratio,
+}
+
+/// The u-polynomial coefficients and kind of `d` as the shaders take them.
+fn density_form(d: Density) -> ([f32; 4], u32) {
+    match d.poly_in_u() {
+        Some(p) => {
+            let c = p.coeffs();
+            ([0, 1, 2, 3].map(|k| c.get(k).copied().unwrap_or(0.0) as f32), 0)
+        }
+        None => ([0.0; 4], 1),
+    }
+}
 
 /// WGSL twin: `FieldParams`.
 #[repr(C)]
@@ -89,6 +114,10 @@ pub struct FieldJob {
     /// The object's segments: (segment index, rotation, translation) with rest point `r` at
     /// `rotation · r + translation` in the pose.
     pub segments: Vec<(usize, DQuat, DVec3)>,
+    /// What the values are.
+    pub form: FieldForm,
+    /// The object's density, for [`FieldForm::Ratio`].
+    pub density: Density,
 }
 
 impl FieldJob {
@@ -121,14 +150,7 @@ impl ResidentGrids {
             let mut per = Vec::new();
             for seg in &baked.segments {
                 let first = descs.len() as u32;
-                let density = seg.exact().density(0).unwrap_or(Density::Wyvill);
-                let (coeffs, kind) = match density.poly_in_u() {
-                    Some(p) => {
-                        let c = p.coeffs();
-                        ([0, 1, 2, 3].map(|k| c.get(k).copied().unwrap_or(0.0) as f32), 0)
-                    }
-                    None => ([0.0; 4], 1),
-                };
+                let (coeffs, kind) = density_form(seg.exact().density(0).unwrap_or(Density::Wyvill));
                 for g in seg.grids() {
                     let offset = u32::try_from(texels.len())
                         .map_err(|_| GpuError::InvalidInput("too many grid texels".into()))?;
@@ -207,11 +229,14 @@ impl ResidentGrids {
                 });
             }
             let first_point = u32::try_from(points).map_err(|_| bad("too many points".into()))?;
+            let (coeffs, kind) = density_form(job.density);
+            let ratio = if job.form == FieldForm::Ratio { 1.0 } else { 0.0 };
             out.push(SampleJob {
                 origin_cell: [job.origin.x as f32, job.origin.y as f32, job.origin.z as f32, job.cell as f32],
                 points: [job.points[0], job.points[1], job.points[2], first_point],
                 instances: [first, instances.len() as u32 - first, first_point, 0],
-                threshold: [job.threshold as f32, 0.0, 0.0, 0.0],
+                threshold: [job.threshold as f32, ratio, kind as f32, job.density.inverse(job.threshold) as f32],
+                density: coeffs,
             });
             points += job.point_count() as u64;
         }
@@ -357,7 +382,7 @@ pub fn evaluate_cpu(avatars: &[&BakedBody], jobs: &[FieldJob]) -> FieldValues {
             for j in 0..ny {
                 for i in 0..nx {
                     let p = job.position(i, j, k);
-                    let mut f = -job.threshold;
+                    let mut f = 0.0;
                     for &(s, rot, t) in &job.segments {
                         let Some(seg) = baked.segments.get(s) else { continue };
                         let r = rot.normalize().inverse() * (p - t);
@@ -369,7 +394,12 @@ pub fn evaluate_cpu(avatars: &[&BakedBody], jobs: &[FieldJob]) -> FieldValues {
                             None => out.misses += 1,
                         }
                     }
-                    out.values.push(f as f32);
+                    out.values.push(match job.form {
+                        FieldForm::Field => (f - job.threshold) as f32,
+                        FieldForm::Ratio => {
+                            (job.density.inverse(job.threshold) - job.density.inverse(f.clamp(0.0, 1.0))) as f32
+                        }
+                    });
                 }
             }
         }

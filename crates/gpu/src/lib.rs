@@ -10,6 +10,7 @@ pub mod device;
 pub mod error;
 pub mod extract;
 pub mod field_grid;
+pub mod polygonize;
 pub mod radial;
 pub mod reference;
 pub mod render;

@@ -5,7 +5,7 @@
 use glam::{DVec3, Vec3};
 use vistel_avatar::{BakedBody, Body, BodyParams, GridSettings, Pose, PosedBody};
 use vistel_gpu::extract::{ExtractStage, GridShape, SampledGrid};
-use vistel_gpu::field_grid::{FieldJob, FieldStage, ResidentGrids, evaluate_cpu};
+use vistel_gpu::field_grid::{FieldForm, FieldJob, FieldStage, ResidentGrids, evaluate_cpu};
 use vistel_gpu::{AdapterPreference, GpuContext};
 use vistel_humanoid::{Bone, Motion};
 use vistel_polygonize::{Grid, extract_linear};
@@ -55,6 +55,8 @@ fn joint_jobs(body: &Body, posed: &PosedBody, avatar: usize, size: f64, cell: f6
                 threshold: body.threshold,
                 avatar,
                 segments,
+                form: FieldForm::Field,
+                density: body.segments[j.parent].primitive.density(0).expect("density"),
             }
         })
         .collect()
@@ -182,6 +184,8 @@ fn bad_jobs_are_refused_and_empty_frames_are_empty() {
         threshold: body.threshold,
         avatar: 0,
         segments: vec![(0, glam::DQuat::IDENTITY, DVec3::ZERO)],
+        form: FieldForm::Field,
+        density: vistel_field::Density::Wyvill,
     };
     assert_eq!(stage.evaluate(&ctx, &grids, std::slice::from_ref(&good)).expect("evaluates").values.len(), 64);
     let cases: Vec<(FieldJob, &str)> = vec![

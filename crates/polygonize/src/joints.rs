@@ -265,6 +265,18 @@ pub fn polygonize_regions(body: &Body, layout: &Layout, pose: &Pose, cell: f64) 
 /// [`polygonize_regions`] for a body already posed (`posed` made from `body`), so callers
 /// can time posing apart from polygonization.
 pub fn polygonize_regions_posed(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64) -> Polygonized {
+    polygonize_regions_with(body, layout, posed, cell, &CpuSurfaces)
+}
+
+/// [`polygonize_regions_posed`] with the region surfaces made by `surfaces` (the CPU
+/// reference, or the GPU).
+pub fn polygonize_regions_with(
+    body: &Body,
+    layout: &Layout,
+    posed: &PosedBody,
+    cell: f64,
+    surfaces: &dyn RegionSurfaces,
+) -> Polygonized {
     let start = Instant::now();
     let (mut field_time, mut total, mut attempts) = (Duration::ZERO, Duration::ZERO, 0);
     // A region boundary that happens to graze the surface can leave a seam that does not
@@ -275,7 +287,7 @@ pub fn polygonize_regions_posed(body: &Body, layout: &Layout, posed: &PosedBody,
     let balls = posed_balls(body, layout, posed, cell);
     let mut best: Option<(Polygonized, Defects)> = None;
     for extra in [0.0, 0.37, 0.71, 1.13] {
-        let last = attempt(body, layout, posed, &balls, cell, extra * cell);
+        let last = attempt(body, layout, posed, &balls, (cell, extra * cell), surfaces);
         attempts += 1;
         field_time += last.field_time;
         total = start.elapsed();
@@ -297,13 +309,72 @@ pub fn polygonize_regions_posed(body: &Body, layout: &Layout, posed: &PosedBody,
     last
 }
 
+/// One grid of a frame's regions: an object sampled over (part of) one region.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RegionGrid {
+    /// The object sampled.
+    pub object: usize,
+    /// The grid.
+    pub grid: Grid,
+    /// The region's balls (centre, radius): only cells that can meet them matter.
+    pub region: Vec<(DVec3, f64)>,
+}
+
+impl RegionGrid {
+    /// True when `p` is within a cell diagonal of the region (its cells can meet it).
+    pub fn near(&self, p: DVec3) -> bool {
+        let reach = self.grid.cell * 1.75;
+        self.region.iter().any(|&(c, r)| (p - c).length() < r + reach)
+    }
+}
+
+/// The surfaces of a frame's region grids, and the time spent sampling the field.
+#[derive(Debug, Clone, Default)]
+pub struct Surfaces {
+    /// One mesh per grid, in order: closed inside the grid, consistently oriented.
+    pub meshes: Vec<TriangleMesh>,
+    /// Wall time of the field sampling (included in the total).
+    pub field_time: Duration,
+}
+
+/// What samples the field on the region grids and extracts their surfaces: the CPU here
+/// ([`CpuSurfaces`]), or the GPU (`vistel_gpu::polygonize::GpuSurfaces`), all grids of a
+/// frame at once.
+pub trait RegionSurfaces: Sync {
+    /// The surface `F = 0` of `posed`'s object in each grid.
+    fn surfaces(&self, posed: &PosedBody, grids: &[RegionGrid]) -> Surfaces;
+}
+
+/// The CPU reference: the posed field (with contact) sampled near each region, marching
+/// tetrahedra, every vertex refined onto the field by Newton steps.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct CpuSurfaces;
+
+impl RegionSurfaces for CpuSurfaces {
+    fn surfaces(&self, posed: &PosedBody, grids: &[RegionGrid]) -> Surfaces {
+        let mut out = Surfaces::default();
+        for g in grids {
+            let field = |p: DVec3| posed.field(g.object, p).value;
+            let sampling = Instant::now();
+            let values = sample_where(&g.grid, &field, &|p| g.near(p));
+            out.field_time += sampling.elapsed();
+            let with_gradient = |p: DVec3| {
+                let f = posed.field(g.object, p);
+                (f.value, f.gradient)
+            };
+            out.meshes.push(extract_with_gradient(&g.grid, &values, &with_gradient));
+        }
+        out
+    }
+}
+
 fn attempt(
     body: &Body,
     layout: &Layout,
     posed: &PosedBody,
     balls: &[(DVec3, f64)],
-    cell: f64,
-    extra: f64,
+    (cell, extra): (f64, f64),
+    surfaces: &dyn RegionSurfaces,
 ) -> Polygonized {
     let skin = |bone: Bone, p: DVec3| {
         let (r, t) = posed.skinning(bone.index()).unwrap_or((glam::DQuat::IDENTITY, DVec3::ZERO));
@@ -313,11 +384,13 @@ fn attempt(
     let posed_regions = regions_of(balls, extra);
     let in_region = |ri: usize, p: DVec3| posed_regions[ri].iter().any(|&(c, r)| (p - c).length() < r);
     let region_of = |p: DVec3| (0..posed_regions.len()).find(|&ri| in_region(ri, p));
+    // Pass 1, per object: the retained faces (each segment's W moved with its bone, then cut
+    // by the regions) and their loops; and the grids of the regions its surface may enter.
+    let mut objects = Vec::with_capacity(body.objects.len());
+    let mut grids: Vec<(usize, RegionGrid)> = Vec::new();
     for (oi, obj) in body.objects.iter().enumerate() {
         let mut out = ShadedMesh { name: obj.name.clone(), ..Default::default() };
-        // Retained faces: each segment's W moved with its bone, then cut by the regions.
         let mut loops: Vec<(usize, Vec<u32>)> = Vec::new();
-        let mut unmatched: Vec<Vec<u32>> = Vec::new();
         for &si in &obj.segments {
             let seg = &body.segments[si];
             let r = &layout.retained[si];
@@ -363,36 +436,36 @@ fn attempt(
                 loops.push((reg, lp.iter().map(|v| v + base).collect()));
             }
         }
-        // Each region that this object's surface enters: polygonize, clip, zip.
         for (ri, region) in posed_regions.iter().enumerate() {
-            let has_loops = loops.iter().any(|(reg, _)| *reg == ri);
             let bounds = region
                 .iter()
                 .fold(Aabb::EMPTY, |bx, &(c, r)| bx.union(Aabb::new(c - DVec3::splat(r), c + DVec3::splat(r))));
             // Only where this object can have surface.
             let bounds = bounds.intersection(posed.objects().objects()[oi].bounds());
-            if bounds.is_empty() {
-                continue;
+            if !bounds.is_empty() {
+                let grid = Grid::covering(bounds.min, bounds.max, cell);
+                grids.push((ri, RegionGrid { object: oi, grid, region: region.clone() }));
             }
-            let inside = |p: DVec3| in_region(ri, p);
-            let field = |p: DVec3| posed.field(oi, p).value;
-            let grid = Grid::covering(bounds.min, bounds.max, cell);
-            let sampling = Instant::now();
-            // Only points whose cells can meet the region (within a cell diagonal of it).
-            let reach = cell * 1.75;
-            let near = |p: DVec3| region.iter().any(|&(c, r)| (p - c).length() < r + reach);
-            let values = sample_where(&grid, &field, &near);
-            result.field_time += sampling.elapsed();
-            let with_gradient = |p: DVec3| {
-                let f = posed.field(oi, p);
-                (f.value, f.gradient)
-            };
-            let mt = extract_with_gradient(&grid, &values, &with_gradient);
+        }
+        objects.push((out, loops));
+    }
+    // All grids of the frame at once.
+    let jobs: Vec<RegionGrid> = grids.iter().map(|(_, g)| g.clone()).collect();
+    let made = surfaces.surfaces(posed, &jobs);
+    result.field_time += made.field_time;
+    // Pass 2, per object: each region's surface cut to the region, shaded, zippered to the
+    // retained loops that lie on that region's boundary.
+    for (oi, (mut out, loops)) in objects.into_iter().enumerate() {
+        let mut unmatched: Vec<Vec<u32>> = Vec::new();
+        for ((ri, job), mt) in grids.iter().zip(&made.meshes).filter(|((_, g), _)| g.object == oi) {
+            let ri = *ri;
+            let has_loops = loops.iter().any(|(reg, _)| *reg == ri);
             if mt.triangles.is_empty() && !has_loops {
                 continue;
             }
-            result.cells += grid.cell_count();
-            let piece = clip(&mt, &inside, true);
+            result.cells += job.grid.cell_count();
+            let inside = |p: DVec3| in_region(ri, p);
+            let piece = clip(mt, &inside, true);
             let base = out.mesh.positions.len() as u32;
             let shading: Vec<(DVec3, DVec4)> = piece
                 .mesh

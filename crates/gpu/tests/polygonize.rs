@@ -1,0 +1,88 @@
+//! The paper's polygonization with the region grids evaluated and extracted on the GPU
+//! (lavapipe), against the CPU reference for the same poses: closed, the same surface within
+//! what linear vertex placement allows, the same retained faces.
+
+use glam::Vec3;
+use vistel_avatar::{BakedBody, Body, BodyParams, GridSettings, Pose, PosedBody};
+use vistel_gpu::field_grid::ResidentGrids;
+use vistel_gpu::polygonize::GpuSurfaces;
+use vistel_gpu::{AdapterPreference, GpuContext};
+use vistel_humanoid::{Bone, Motion};
+use vistel_polygonize::{Layout, check, polygonize_regions_posed, polygonize_regions_with};
+
+fn context() -> GpuContext {
+    GpuContext::headless(AdapterPreference::Cpu).unwrap_or_else(|e| panic!("GPU tests need an adapter: {e}"))
+}
+
+fn posed(moves: &[(Bone, Motion, f32)]) -> Pose {
+    let mut p = Pose::rest(Vec3::ZERO);
+    for &(b, m, d) in moves {
+        p.set_motion(b, m, d).expect("in range");
+    }
+    p
+}
+
+#[test]
+fn gpu_region_surfaces_close_like_the_cpu_ones() {
+    let ctx = context();
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
+    let grids = ResidentGrids::new(&ctx, &[&baked]).expect("uploads");
+    let gpu = GpuSurfaces::new(&ctx, &body, &grids, 0).expect("pipelines");
+    let cell = 0.02;
+    let layout = Layout::new(&body, cell);
+    let seated = [
+        (Bone::LeftUpperLeg, Motion::Flexion, 88.0),
+        (Bone::RightUpperLeg, Motion::Flexion, 88.0),
+        (Bone::LeftLowerLeg, Motion::Flexion, 85.0),
+        (Bone::RightLowerLeg, Motion::Flexion, 85.0),
+        (Bone::LeftLowerArm, Motion::Flexion, 100.0),
+        (Bone::RightLowerArm, Motion::Flexion, 70.0),
+        (Bone::Head, Motion::Twist, 15.0),
+    ];
+    for (what, pose) in [
+        ("rest", posed(&[])),
+        ("elbow 120°", posed(&[(Bone::LeftLowerArm, Motion::Flexion, 120.0)])),
+        ("shoulder 140°", posed(&[(Bone::LeftUpperArm, Motion::Abduction, 140.0)])),
+        ("seated", posed(&seated)),
+    ] {
+        let p = PosedBody::with_grids(&body, &baked, &pose).expect("poses");
+        let on_gpu = polygonize_regions_with(&body, &layout, &p, cell, &gpu);
+        let on_cpu = polygonize_regions_posed(&body, &layout, &p, cell);
+        assert_eq!(on_gpu.unmatched_loops, 0, "{what}: open seams on the GPU path");
+        for m in &on_gpu.meshes {
+            let s = check(&m.mesh);
+            assert!(s.boundary_edges == 0 && s.misoriented_edges == 0, "{what}, {}: {s:?}", m.name);
+        }
+        // Same regions, same retained faces; generated triangles and volume close: linear
+        // vertex placement on 2 cm cells sits a little outside the refined surface (about
+        // +2.5% volume here; +0.4% at 1 cm).
+        let tris = |r: &vistel_polygonize::Polygonized| r.generated_triangles as f64;
+        let vol = |r: &vistel_polygonize::Polygonized| r.meshes.iter().map(|m| check(&m.mesh).volume).sum::<f64>();
+        assert!((tris(&on_gpu) / tris(&on_cpu) - 1.0).abs() < 0.05, "{what}: {} vs {}", tris(&on_gpu), tris(&on_cpu));
+        assert!(
+            (vol(&on_gpu) / vol(&on_cpu) - 1.0).abs() < 0.035,
+            "{what}: volume {} vs {}",
+            vol(&on_gpu),
+            vol(&on_cpu)
+        );
+        // A seam that grazes a region boundary may need a retry (regions a little bigger) on
+        // one path and not the other; with the same attempts the retained faces are the same.
+        if on_gpu.attempts == on_cpu.attempts {
+            assert_eq!(on_gpu.retained_triangles, on_cpu.retained_triangles, "{what}");
+        }
+        eprintln!(
+            "{what}: GPU {} + {} triangles ({} attempts), CPU {} + {} ({}); volume {:.5} vs {:.5} m³",
+            on_gpu.retained_triangles,
+            on_gpu.generated_triangles,
+            on_gpu.attempts,
+            on_cpu.retained_triangles,
+            on_cpu.generated_triangles,
+            on_cpu.attempts,
+            vol(&on_gpu),
+            vol(&on_cpu)
+        );
+    }
+    let s = gpu.stats();
+    assert!(s.batches >= 4 && s.cpu_fallbacks == 0 && s.points > 0 && s.triangles > 0, "{s:?}");
+}

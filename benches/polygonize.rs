@@ -1,50 +1,131 @@
-//! Per-frame polygonization of the default avatar at 1 cm cells: the paper's way (retained
-//! faces + interaction regions, `polygonize_regions`) against the naive baseline (marching
-//! tetrahedra over each object's whole box, `polygonize_body`), same pose, same cell size.
+//! Per-frame polygonization of a meeting's avatars (1, 4 and 16, seated, each with its own
+//! gestures) at the meeting's 2 cm cells, three ways in the same run:
+//!
+//! - `gpu`: the paper's polygonization with every avatar's region grids evaluated from the
+//!   baked joint grids and extracted on the GPU in one batch per attempt
+//!   (`polygonize_regions_batch` + `GpuSurfaces`; lavapipe here), cutting and zippering on
+//!   the CPU;
+//! - `cpu`: the same on the CPU (baked field, Newton-refined vertices), avatars in parallel;
+//! - `naive`: each whole body on one grid at the same cell size (`polygonize_one_grid`,
+//!   exact field), avatars in parallel.
+//!
+//! After the timings it prints, per avatar count and method, the cells evaluated, the
+//! triangles produced and (GPU) the bytes moved per frame.
 //!
 //! Run: `cargo bench --bench polygonize`.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use glam::Vec3;
+use rayon::prelude::*;
 use std::hint::black_box;
-use vistel_avatar::{Body, BodyParams, Pose, PosedBody};
-use vistel_humanoid::{Bone, Motion};
-use vistel_polygonize::{Layout, polygonize_body, polygonize_regions};
-
-const CELL: f64 = 0.01;
-
-fn pose() -> Pose {
-    let mut p = Pose::rest(Vec3::ZERO);
-    p.set_motion(Bone::LeftLowerArm, Motion::Flexion, 30.0).expect("range");
-    p.set_motion(Bone::RightUpperArm, Motion::Abduction, 60.0).expect("range");
-    p
-}
+use vistel::meeting::{PARTICIPANT_CELL, seated_pose};
+use vistel_avatar::{BakedBody, Body, BodyParams, Gestures, GridSettings, PosedBody};
+use vistel_gpu::field_grid::ResidentGrids;
+use vistel_gpu::polygonize::GpuSurfaces;
+use vistel_polygonize::{
+    BatchItem, CpuSurfaces, Layout, Polygonized, polygonize_one_grid, polygonize_regions_batch,
+    polygonize_regions_posed,
+};
 
 fn bench(c: &mut Criterion) {
     let body = Body::procedural(BodyParams::default()).expect("builds");
-    let layout = Layout::new(&body, CELL);
-    let pose = pose();
-    let mut g = c.benchmark_group("polygonize_avatar_1cm");
-    g.sample_size(10);
-    g.bench_function("regions_retained_faces", |b| {
-        b.iter(|| black_box(polygonize_regions(&body, &layout, &pose, CELL)))
-    });
-    g.bench_function("naive_whole_boxes", |b| {
-        b.iter(|| {
-            let posed = PosedBody::new(&body, &pose).expect("poses");
-            black_box(polygonize_body(&posed, CELL))
-        })
-    });
-    g.finish();
-    let r = polygonize_regions(&body, &layout, &pose, CELL);
-    let posed = PosedBody::new(&body, &pose).expect("poses");
-    let naive = polygonize_body(&posed, CELL);
-    let naive_cells: usize = naive.iter().map(|m| m.cells).sum();
-    let naive_tris: usize = naive.iter().map(|m| m.mesh.triangles.len()).sum();
-    eprintln!(
-        "regions: {} cells, {} retained + {} generated triangles; naive: {naive_cells} cells, {naive_tris} triangles",
-        r.cells, r.retained_triangles, r.generated_triangles
-    );
+    let layout = Layout::new(&body, PARTICIPANT_CELL);
+    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
+    let ctx = vistel_gpu::GpuContext::headless(vistel_gpu::AdapterPreference::HighPerformance).ok();
+    let resident = ctx.as_ref().map(|ctx| ResidentGrids::new(ctx, &[&baked]).expect("uploads"));
+    let gpu = match (&ctx, &resident) {
+        (Some(ctx), Some(r)) => Some(GpuSurfaces::new(ctx, &[&body], r).expect("pipelines")),
+        _ => None,
+    };
+    match &ctx {
+        Some(ctx) => eprintln!("GPU path on {}", ctx.describe()),
+        None => eprintln!("no GPU adapter: the GPU path is not measured"),
+    }
+    let mut report = Vec::new();
+    for n in [1usize, 4, 16] {
+        let room = vistel_scene::meeting_room(n);
+        let posed: Vec<(PosedBody, PosedBody)> = room
+            .seats
+            .iter()
+            .take(n)
+            .enumerate()
+            .map(|(k, seat)| {
+                let seated = seated_pose(&body, seat, k, &[]).expect("seated");
+                let pose = Gestures::new(k as u32 + 1).apply(&seated, 1.0 + 0.37 * k as f32);
+                (
+                    PosedBody::with_grids(&body, &baked, &pose).expect("poses"),
+                    PosedBody::new(&body, &pose).expect("poses"),
+                )
+            })
+            .collect();
+        let items: Vec<BatchItem> =
+            posed.iter().map(|(p, _)| BatchItem { body: &body, layout: &layout, posed: p, avatar: 0 }).collect();
+        let mut g = c.benchmark_group(format!("polygonize_meeting_{n}"));
+        g.sample_size(10);
+        if let Some(gpu) = &gpu {
+            g.bench_function("gpu", |b| b.iter(|| black_box(polygonize_regions_batch(&items, PARTICIPANT_CELL, gpu))));
+        }
+        g.bench_function("cpu", |b| {
+            b.iter(|| {
+                black_box(
+                    posed
+                        .par_iter()
+                        .map(|(p, _)| polygonize_regions_posed(&body, &layout, p, PARTICIPANT_CELL))
+                        .collect::<Vec<_>>(),
+                )
+            })
+        });
+        g.bench_function("naive", |b| {
+            b.iter(|| {
+                black_box(posed.par_iter().map(|(_, p)| polygonize_one_grid(p, PARTICIPANT_CELL)).collect::<Vec<_>>())
+            })
+        });
+        g.finish();
+        // What one frame does, per method.
+        let sum = |r: &[Polygonized]| {
+            (
+                r.iter().map(|p| p.cells).sum::<usize>(),
+                r.iter().map(|p| p.retained_triangles + p.generated_triangles).sum::<usize>(),
+                r.iter().map(|p| p.unmatched_loops).sum::<usize>(),
+            )
+        };
+        let cpu: Vec<Polygonized> =
+            items.iter().map(|it| polygonize_regions_batch(&[*it], PARTICIPANT_CELL, &CpuSurfaces).remove(0)).collect();
+        report.push(format!(
+            "{n:>2} avatars, cpu: cells {}, triangles {}, open seams {}",
+            sum(&cpu).0,
+            sum(&cpu).1,
+            sum(&cpu).2
+        ));
+        if let Some(gpu) = &gpu {
+            let before = gpu.stats();
+            let r = polygonize_regions_batch(&items, PARTICIPANT_CELL, gpu);
+            let after = gpu.stats();
+            let batches = (after.batches - before.batches).max(1) as u64;
+            report.push(format!(
+                "{n:>2} avatars, gpu: cells {}, triangles {}, open seams {}; per frame {} GPU batches, {} grid points, \
+                 {} triangles extracted, {} bytes up, {} bytes down, {} texel bytes resident, {:.1} ms GPU",
+                sum(&r).0,
+                sum(&r).1,
+                sum(&r).2,
+                batches,
+                after.points - before.points,
+                after.triangles - before.triangles,
+                after.bytes_up - before.bytes_up,
+                after.bytes_down - before.bytes_down,
+                resident.as_ref().map_or(0, |r| r.bytes()),
+                (after.gpu_time - before.gpu_time).as_secs_f64() * 1e3
+            ));
+        }
+        let naive: Vec<_> = posed.iter().map(|(_, p)| polygonize_one_grid(p, PARTICIPANT_CELL)).collect();
+        report.push(format!(
+            "{n:>2} avatars, naive: cells {}, triangles {}",
+            naive.iter().map(|m| m.mesh.cells).sum::<usize>(),
+            naive.iter().map(|m| m.mesh.mesh.triangles.len()).sum::<usize>()
+        ));
+    }
+    for line in report {
+        eprintln!("{line}");
+    }
 }
 
 criterion_group!(benches, bench);

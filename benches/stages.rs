@@ -89,7 +89,7 @@ fn gpu_regions(c: &mut Criterion, body: &Body, layout: &Layout, grids: &BakedBod
     };
     eprintln!("GPU polygonization on {}", ctx.describe());
     let resident = vistel_gpu::field_grid::ResidentGrids::new(&ctx, &[grids]).expect("uploads");
-    let surfaces = vistel_gpu::polygonize::GpuSurfaces::new(&ctx, body, &resident, 0).expect("pipelines");
+    let surfaces = vistel_gpu::polygonize::GpuSurfaces::new(&ctx, &[body], &resident).expect("pipelines");
     let mut g = c.benchmark_group("participant_stage");
     g.sample_size(10);
     g.bench_function("polygonize_regions_2cm_gpu", |b| {

@@ -191,7 +191,7 @@ pub fn run(args: &MeshArgs) -> Result<()> {
                 Some(ctx) => {
                     let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {})?;
                     let grids = ResidentGrids::new(ctx, &[&baked])?;
-                    let surfaces = GpuSurfaces::new(ctx, &body, &grids, 0)?;
+                    let surfaces = GpuSurfaces::new(ctx, &[&body], &grids)?;
                     let posed = PosedBody::with_grids(&body, &baked, &pose)?;
                     let p = polygonize_regions_with(&body, &layout, &posed, args.cell, &surfaces);
                     let s = surfaces.stats();

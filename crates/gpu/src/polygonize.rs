@@ -31,38 +31,39 @@ pub struct GpuRunStats {
     pub misses: u64,
     /// Wall time of the GPU work including upload and read-back.
     pub gpu_time: Duration,
+    /// Bytes uploaded per batch, summed: placements, jobs, grid descriptions, parameters.
+    pub bytes_up: u64,
+    /// Bytes read back, summed: triangles (three render vertices each) and counters.
+    pub bytes_down: u64,
     /// Batches the GPU refused (an error), made on the CPU instead, with the last error.
     pub cpu_fallbacks: usize,
     /// The last error, if any.
     pub last_error: Option<String>,
 }
 
-/// The region surfaces of one avatar made on the GPU.
+/// The region surfaces of the avatars of a [`ResidentGrids`] made on the GPU, a whole batch
+/// of bodies in one field dispatch and one extraction dispatch.
 #[derive(Debug)]
 pub struct GpuSurfaces<'a> {
     ctx: &'a GpuContext,
-    body: &'a Body,
+    /// Per avatar (as uploaded): the body and its density.
+    bodies: Vec<(&'a Body, vistel_field::Density)>,
     grids: &'a ResidentGrids,
-    avatar: usize,
-    density: vistel_field::Density,
     field: FieldStage,
     extract: ExtractStage,
     stats: Mutex<GpuRunStats>,
 }
 
 impl<'a> GpuSurfaces<'a> {
-    /// Surfaces of `body`, whose baked grids are avatar `avatar` of `grids`.
-    pub fn new(ctx: &'a GpuContext, body: &'a Body, grids: &'a ResidentGrids, avatar: usize) -> crate::Result<Self> {
+    /// Surfaces of `bodies`, whose baked grids were uploaded as `grids` in the same order
+    /// (the avatar index of a batch item is its index here).
+    pub fn new(ctx: &'a GpuContext, bodies: &[&'a Body], grids: &'a ResidentGrids) -> crate::Result<Self> {
+        let density =
+            |b: &Body| b.segments.first().and_then(|s| s.primitive.density(0)).unwrap_or(vistel_field::Density::Wyvill);
         Ok(GpuSurfaces {
             ctx,
-            body,
+            bodies: bodies.iter().map(|&b| (b, density(b))).collect(),
             grids,
-            avatar,
-            density: body
-                .segments
-                .first()
-                .and_then(|s| s.primitive.density(0))
-                .unwrap_or(vistel_field::Density::Wyvill),
             field: FieldStage::new(ctx)?,
             extract: ExtractStage::new(ctx)?,
             stats: Mutex::new(GpuRunStats::default()),
@@ -74,39 +75,48 @@ impl<'a> GpuSurfaces<'a> {
         self.stats.lock().map(|s| s.clone()).unwrap_or_default()
     }
 
-    fn on_gpu(&self, posed: &PosedBody, grids: &[RegionGrid]) -> crate::Result<(Vec<TriangleMesh>, u64, u64, u32)> {
-        let jobs: Vec<FieldJob> = grids
-            .iter()
-            .map(|g| {
-                let segments = self
-                    .body
+    /// The batch's surfaces (per item, per grid), grid points, triangles and misses.
+    #[allow(clippy::type_complexity)]
+    fn on_gpu(
+        &self,
+        batch: &[(usize, &PosedBody, &[RegionGrid])],
+    ) -> crate::Result<(Vec<Vec<TriangleMesh>>, u64, u64, u32, u64)> {
+        let mut jobs: Vec<FieldJob> = Vec::new();
+        for &(avatar, posed, grids) in batch {
+            let &(body, density) = self
+                .bodies
+                .get(avatar)
+                .ok_or_else(|| crate::GpuError::InvalidInput(format!("no avatar {avatar} on the GPU")))?;
+            for g in grids {
+                let segments = body
                     .objects
                     .get(g.object)
                     .map(|o| {
                         o.segments
                             .iter()
                             .filter_map(|&s| {
-                                let (r, t) = posed.skinning(self.body.segments.get(s)?.bone.index())?;
+                                let (r, t) = posed.skinning(body.segments.get(s)?.bone.index())?;
                                 Some((s, r, t))
                             })
                             .collect()
                     })
                     .unwrap_or_default();
-                FieldJob {
+                jobs.push(FieldJob {
                     origin: g.grid.origin,
                     cell: g.grid.cell,
                     points: g.grid.points.map(|n| n.min(u32::MAX as usize) as u32),
-                    threshold: self.body.threshold,
-                    avatar: self.avatar,
+                    threshold: body.threshold,
+                    avatar,
                     segments,
                     form: FieldForm::Ratio,
-                    density: self.density,
-                }
-            })
-            .collect();
+                    density,
+                });
+            }
+        }
         let points: u64 = jobs.iter().map(|j| j.point_count() as u64).sum();
+        let empty = || batch.iter().map(|(_, _, g)| vec![TriangleMesh::default(); g.len()]).collect();
         let Some(values) = self.field.evaluate_on_gpu(self.ctx, self.grids, &jobs)? else {
-            return Ok((vec![TriangleMesh::default(); grids.len()], 0, 0, 0));
+            return Ok((empty(), 0, 0, 0, 0));
         };
         let shapes: Vec<GridShape> = jobs
             .iter()
@@ -132,8 +142,8 @@ impl<'a> GpuSurfaces<'a> {
         // welded meshes (and so the cutting and zippering after) are the same every time.
         let mut soup = got.triangles;
         soup.sort_unstable_by_key(|(t, g)| (*g, t.map(|p| p.map(f32::to_bits))));
-        let mut meshes = vec![TriangleMesh::default(); grids.len()];
-        let mut index: Vec<HashMap<[u32; 3], u32>> = vec![HashMap::new(); grids.len()];
+        let mut meshes = vec![TriangleMesh::default(); jobs.len()];
+        let mut index: Vec<HashMap<[u32; 3], u32>> = vec![HashMap::new(); jobs.len()];
         for (tri, g) in &soup {
             let (Some(mesh), Some(map)) = (meshes.get_mut(*g as usize), index.get_mut(*g as usize)) else { continue };
             let t = tri.map(|p| {
@@ -146,31 +156,43 @@ impl<'a> GpuSurfaces<'a> {
                 mesh.triangles.push(t);
             }
         }
-        Ok((meshes, points, soup.len() as u64, misses))
+        // Back to the items.
+        let mut meshes = meshes.into_iter();
+        let out = batch.iter().map(|(_, _, g)| meshes.by_ref().take(g.len()).collect()).collect();
+        let instances: u64 = jobs.iter().map(|j| j.segments.len() as u64).sum();
+        let up = 80 * (instances + jobs.len() as u64) + 64 * jobs.len() as u64 + 32;
+        Ok((out, points, soup.len() as u64, misses, up))
     }
 }
 
 impl RegionSurfaces for GpuSurfaces<'_> {
     fn surfaces(&self, posed: &PosedBody, grids: &[RegionGrid]) -> Surfaces {
+        self.surfaces_batch(&[(0, posed, grids)]).pop().unwrap_or_default()
+    }
+
+    fn surfaces_batch(&self, batch: &[(usize, &PosedBody, &[RegionGrid])]) -> Vec<Surfaces> {
         let start = Instant::now();
-        match self.on_gpu(posed, grids) {
-            Ok((meshes, points, triangles, misses)) => {
+        match self.on_gpu(batch) {
+            Ok((meshes, points, triangles, misses, up)) => {
                 if let Ok(mut s) = self.stats.lock() {
+                    s.bytes_up += up;
+                    // Three 48-byte vertices per triangle, the counters and draw arguments.
+                    s.bytes_down += 144 * triangles + 28;
                     s.batches += 1;
                     s.points += points;
                     s.triangles += triangles;
                     s.misses += misses as u64;
                     s.gpu_time += start.elapsed();
                 }
-                Surfaces { meshes, field_time: Duration::ZERO }
+                meshes.into_iter().map(|meshes| Surfaces { meshes, field_time: Duration::ZERO }).collect()
             }
             Err(e) => {
-                tracing::warn!("GPU polygonization failed ({e}); this frame's regions are made on the CPU");
+                tracing::warn!("GPU polygonization failed ({e}); this batch's regions are made on the CPU");
                 if let Ok(mut s) = self.stats.lock() {
                     s.cpu_fallbacks += 1;
                     s.last_error = Some(e.to_string());
                 }
-                CpuSurfaces.surfaces(posed, grids)
+                batch.iter().map(|(_, posed, grids)| CpuSurfaces.surfaces(posed, grids)).collect()
             }
         }
     }

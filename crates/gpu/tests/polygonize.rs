@@ -8,7 +8,9 @@ use vistel_gpu::field_grid::ResidentGrids;
 use vistel_gpu::polygonize::GpuSurfaces;
 use vistel_gpu::{AdapterPreference, GpuContext};
 use vistel_humanoid::{Bone, Motion};
-use vistel_polygonize::{Layout, check, polygonize_regions_posed, polygonize_regions_with};
+use vistel_polygonize::{
+    BatchItem, Layout, check, polygonize_regions_batch, polygonize_regions_posed, polygonize_regions_with,
+};
 
 fn context() -> GpuContext {
     GpuContext::headless(AdapterPreference::Cpu).unwrap_or_else(|e| panic!("GPU tests need an adapter: {e}"))
@@ -28,7 +30,7 @@ fn gpu_region_surfaces_close_like_the_cpu_ones() {
     let body = Body::procedural(BodyParams::default()).expect("builds");
     let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
     let grids = ResidentGrids::new(&ctx, &[&baked]).expect("uploads");
-    let gpu = GpuSurfaces::new(&ctx, &body, &grids, 0).expect("pipelines");
+    let gpu = GpuSurfaces::new(&ctx, &[&body], &grids).expect("pipelines");
     let cell = 0.02;
     let layout = Layout::new(&body, cell);
     let seated = [
@@ -85,4 +87,44 @@ fn gpu_region_surfaces_close_like_the_cpu_ones() {
     }
     let s = gpu.stats();
     assert!(s.batches >= 4 && s.cpu_fallbacks == 0 && s.points > 0 && s.triangles > 0, "{s:?}");
+}
+
+#[test]
+fn a_meeting_is_polygonized_in_one_gpu_batch_per_attempt() {
+    let ctx = context();
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
+    let grids = ResidentGrids::new(&ctx, &[&baked]).expect("uploads");
+    let gpu = GpuSurfaces::new(&ctx, &[&body], &grids).expect("pipelines");
+    let cell = 0.02;
+    let layout = Layout::new(&body, cell);
+    let poses: Vec<PosedBody> = [30.0, 75.0, 120.0]
+        .iter()
+        .map(|&a| {
+            let p = posed(&[(Bone::LeftLowerArm, Motion::Flexion, a), (Bone::RightUpperLeg, Motion::Flexion, a * 0.7)]);
+            PosedBody::with_grids(&body, &baked, &p).expect("poses")
+        })
+        .collect();
+    let items: Vec<BatchItem> =
+        poses.iter().map(|p| BatchItem { body: &body, layout: &layout, posed: p, avatar: 0 }).collect();
+    let before = gpu.stats().batches;
+    let together = polygonize_regions_batch(&items, cell, &gpu);
+    let most_attempts = together.iter().map(|r| r.attempts).max().unwrap_or(0);
+    assert_eq!(gpu.stats().batches - before, most_attempts, "one GPU batch per attempt for the whole meeting");
+    for (r, p) in together.iter().zip(&poses) {
+        let alone = polygonize_regions_with(&body, &layout, p, cell, &gpu);
+        assert_eq!(r.unmatched_loops, 0);
+        assert_eq!(
+            (r.retained_triangles, r.generated_triangles, r.attempts),
+            (alone.retained_triangles, alone.generated_triangles, alone.attempts)
+        );
+    }
+    // An item naming an avatar the GPU does not hold: that batch is made on the CPU instead,
+    // counted, never a panic.
+    let stray = [BatchItem { avatar: 7, ..items[0] }];
+    let r = polygonize_regions_batch(&stray, cell, &gpu);
+    assert_eq!(r.len(), 1);
+    let s = gpu.stats();
+    assert!(s.cpu_fallbacks >= 1 && s.last_error.as_deref().is_some_and(|e| e.contains("avatar 7")), "{s:?}");
+    assert!(s.bytes_up > 0 && s.bytes_down > 144 * 1000, "{s:?}");
 }

@@ -3,7 +3,7 @@
 
 use crate::tetra::TriangleMesh;
 use glam::DVec3;
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 
 /// A mesh cut by a solid: the kept part and its new boundary loops (vertex indices, ordered
 /// with the kept surface on the left, i.e. following the kept triangles' winding).
@@ -44,7 +44,9 @@ pub fn clip(mesh: &TriangleMesh, inside: &dyn Fn(DVec3) -> bool, keep_inside: bo
     let mut out = Clipped::default();
     let mut vmap: HashMap<u32, u32> = HashMap::new();
     let mut emap: HashMap<(u32, u32), u32> = HashMap::new();
-    let mut boundary: HashMap<u32, u32> = HashMap::new();
+    // Ordered, so the loops start at the same vertex every run (a hash map's order varies
+    // from run to run, and so would the zippers built from the loops).
+    let mut boundary: BTreeMap<u32, u32> = BTreeMap::new();
     let mut vertex = |out: &mut Clipped, v: u32| -> u32 {
         *vmap.entry(v).or_insert_with(|| {
             out.mesh.positions.push(mesh.positions[v as usize]);
@@ -96,7 +98,7 @@ pub fn clip(mesh: &TriangleMesh, inside: &dyn Fn(DVec3) -> bool, keep_inside: bo
         }
     }
     // Chain the chords into loops.
-    while let Some(&start) = boundary.keys().next() {
+    while let Some((&start, _)) = boundary.first_key_value() {
         let mut lp = vec![start];
         let mut cur = start;
         while let Some(next) = boundary.remove(&cur) {
@@ -121,13 +123,16 @@ pub fn zip(a: &[u32], pa: &dyn Fn(u32) -> DVec3, b: &[u32], pb: &dyn Fn(u32) -> 
     if na == 0 || nb == 0 {
         return Vec::new();
     }
-    // Run b the same way as a, starting at the point nearest a[0].
+    // Run b the same way as a; start both at the closest pair of vertices, so the strip
+    // begins where the seam is narrowest (and does not depend on where a loop happens to
+    // begin).
     let rb: Vec<u32> = b.iter().rev().copied().collect();
-    let start = (0..nb)
-        .min_by(|&i, &j| (pb(rb[i]) - pa(a[0])).length().total_cmp(&(pb(rb[j]) - pa(a[0])).length()))
-        .unwrap_or(0);
+    let (a0, start) = (0..na)
+        .flat_map(|i| (0..nb).map(move |j| (i, j)))
+        .min_by(|&(i, j), &(k, l)| (pb(rb[j]) - pa(a[i])).length().total_cmp(&(pb(rb[l]) - pa(a[k])).length()))
+        .unwrap_or((0, 0));
     let bv = |j: usize| rb[(start + j) % nb];
-    let av = |i: usize| a[i % na];
+    let av = |i: usize| a[(a0 + i) % na];
     let (mut i, mut j) = (0, 0);
     let mut tris = Vec::with_capacity(na + nb);
     while i < na || j < nb {
@@ -156,4 +161,45 @@ pub enum Side {
     A(u32),
     /// A vertex of the second loop's mesh.
     B(u32),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two rings of `n` and `m` points around the y axis, a little apart.
+    fn rings(n: usize, m: usize) -> (Vec<DVec3>, Vec<DVec3>) {
+        let ring = |k: usize, y: f64, r: f64, phase: f64| {
+            (0..k)
+                .map(|i| {
+                    let a = phase + std::f64::consts::TAU * i as f64 / k as f64;
+                    DVec3::new(r * a.cos(), y, r * a.sin())
+                })
+                .collect::<Vec<_>>()
+        };
+        (ring(n, 0.0, 1.0, 0.0), ring(m, 0.05, 1.02, 0.3))
+    }
+
+    #[test]
+    fn a_zipper_does_not_depend_on_where_its_loops_begin() {
+        let (pa, pb) = rings(13, 9);
+        let a: Vec<u32> = (0..13).collect();
+        // b runs the other way along the seam.
+        let b: Vec<u32> = (0..9).rev().collect();
+        let key = |tris: Vec<[Side; 3]>| {
+            let mut t: Vec<_> = tris.into_iter().map(|t| format!("{t:?}")).collect();
+            t.sort();
+            t
+        };
+        let at = |v: &[DVec3], i: u32| v[i as usize];
+        let first = key(zip(&a, &|i| at(&pa, i), &b, &|i| at(&pb, i)));
+        assert_eq!(first.len(), 13 + 9, "one triangle per loop edge");
+        for shift in 1..13 {
+            let mut rotated = a.clone();
+            rotated.rotate_left(shift);
+            let mut rb = b.clone();
+            rb.rotate_left(shift % 9);
+            assert_eq!(key(zip(&rotated, &|i| at(&pa, i), &rb, &|i| at(&pb, i))), first, "shift {shift}");
+        }
+    }
 }

@@ -277,36 +277,103 @@ pub fn polygonize_regions_with(
     cell: f64,
     surfaces: &dyn RegionSurfaces,
 ) -> Polygonized {
-    let start = Instant::now();
-    let (mut field_time, mut total, mut attempts) = (Duration::ZERO, Duration::ZERO, 0);
-    // A region boundary that happens to graze the surface can leave a seam that does not
-    // close; moving every boundary out by a fraction of a cell removes the coincidence. Such
-    // failures are one or two seams; many open seams that a retry does not reduce mean a pose
-    // beyond what the regions were sized for, and further retries would only repeat the work.
+    let item = BatchItem { body, layout, posed, avatar: 0 };
+    polygonize_regions_batch(&[item], cell, surfaces).pop().unwrap_or_default()
+}
+
+/// One body of a batch polygonized together.
+#[derive(Debug, Clone, Copy)]
+pub struct BatchItem<'a> {
+    /// The body.
+    pub body: &'a Body,
+    /// Its layout (made for the same body and cell).
+    pub layout: &'a Layout,
+    /// The body in its pose.
+    pub posed: &'a PosedBody,
+    /// Which avatar of the surface maker it is (its index in the GPU's resident grids).
+    pub avatar: usize,
+}
+
+/// Region attempts: a region boundary that happens to graze the surface can leave a seam
+/// that does not close; moving every boundary out by a fraction of a cell removes the
+/// coincidence (in cells).
+const ATTEMPT_GROWTH: [f64; 4] = [0.0, 0.37, 0.71, 1.13];
+
+/// Several bodies polygonized the paper's way with their region grids made together — each
+/// attempt's grids of every body still open in one call of `surfaces` (one pair of GPU
+/// dispatches for a whole meeting). Results in the order of `items`.
+pub fn polygonize_regions_batch(items: &[BatchItem], cell: f64, surfaces: &dyn RegionSurfaces) -> Vec<Polygonized> {
+    struct State {
+        balls: Vec<(DVec3, f64)>,
+        best: Option<(Polygonized, Defects)>,
+        attempts: usize,
+        field_time: Duration,
+        total: Duration,
+        open: bool,
+    }
     // The balls depend on the pose only; each attempt grows them a little.
-    let balls = posed_balls(body, layout, posed, cell);
-    let mut best: Option<(Polygonized, Defects)> = None;
-    for extra in [0.0, 0.37, 0.71, 1.13] {
-        let last = attempt(body, layout, posed, &balls, (cell, extra * cell), surfaces);
-        attempts += 1;
-        field_time += last.field_time;
-        total = start.elapsed();
-        let found = defects(&last);
-        let before = best.as_ref().map_or(usize::MAX, |b| b.0.unmatched_loops);
-        let hopeless = last.unmatched_loops > GRAZING_SEAMS && last.unmatched_loops >= before;
-        let closed = found.closed;
-        if best.as_ref().is_none_or(|b| found.rank() < b.1.rank()) {
-            best = Some((last, found));
-        }
-        if closed || hopeless {
+    let mut states: Vec<State> = items
+        .iter()
+        .map(|it| {
+            let start = Instant::now();
+            let balls = posed_balls(it.body, it.layout, it.posed, cell);
+            State { balls, best: None, attempts: 0, field_time: Duration::ZERO, total: start.elapsed(), open: true }
+        })
+        .collect();
+    for extra in ATTEMPT_GROWTH {
+        let active: Vec<usize> = (0..items.len()).filter(|&i| states[i].open).collect();
+        if active.is_empty() {
             break;
         }
+        let prepared: Vec<Prepared> = active
+            .iter()
+            .map(|&i| {
+                let start = Instant::now();
+                let p = prepare(&items[i], &states[i].balls, (cell, extra * cell));
+                states[i].total += start.elapsed();
+                p
+            })
+            .collect();
+        let batch: Vec<(usize, &PosedBody, &[RegionGrid])> =
+            active.iter().zip(&prepared).map(|(&i, p)| (items[i].avatar, items[i].posed, &p.grids[..])).collect();
+        let start = Instant::now();
+        let made = surfaces.surfaces_batch(&batch);
+        // The batch's time, shared by grid points.
+        let elapsed = start.elapsed();
+        let points: Vec<usize> = prepared.iter().map(|p| p.grids.iter().map(|g| g.grid.point_count()).sum()).collect();
+        let all = points.iter().sum::<usize>().max(1);
+        for (((&i, prep), made), pts) in active.iter().zip(prepared).zip(made).zip(points) {
+            let st = &mut states[i];
+            let share = elapsed.mul_f64(pts as f64 / all as f64);
+            let start = Instant::now();
+            let mut last = finish(&items[i], prep, made.meshes);
+            st.total += share + start.elapsed();
+            st.field_time += made.field_time.min(share);
+            st.attempts += 1;
+            last.field_time = made.field_time;
+            // Such failures are one or two seams; many open seams that a retry does not
+            // reduce mean a pose beyond what the regions were sized for, and further retries
+            // would only repeat the work.
+            let found = defects(&last);
+            let before = st.best.as_ref().map_or(usize::MAX, |b| b.0.unmatched_loops);
+            let hopeless = last.unmatched_loops > GRAZING_SEAMS && last.unmatched_loops >= before;
+            let closed = found.closed;
+            if st.best.as_ref().is_none_or(|b| found.rank() < b.1.rank()) {
+                st.best = Some((last, found));
+            }
+            st.open = !(closed || hopeless);
+        }
     }
-    let mut last = best.map(|b| b.0).unwrap_or_default();
-    last.attempts = attempts;
-    last.field_time = field_time;
-    last.extract_time = total.saturating_sub(field_time);
-    last
+    states
+        .into_iter()
+        .map(|st| {
+            let mut last = st.best.map(|b| b.0).unwrap_or_default();
+            last.attempts = st.attempts;
+            last.field_time = st.field_time;
+            last.extract_time = st.total.saturating_sub(st.field_time);
+            last
+        })
+        .collect()
 }
 
 /// One grid of a frame's regions: an object sampled over (part of) one region.
@@ -343,6 +410,12 @@ pub struct Surfaces {
 pub trait RegionSurfaces: Sync {
     /// The surface `F = 0` of `posed`'s object in each grid.
     fn surfaces(&self, posed: &PosedBody, grids: &[RegionGrid]) -> Surfaces;
+
+    /// The surfaces of several bodies' grids — (avatar index, posed body, grids) each —
+    /// made together (one after another unless the maker batches them).
+    fn surfaces_batch(&self, batch: &[(usize, &PosedBody, &[RegionGrid])]) -> Vec<Surfaces> {
+        batch.iter().map(|(_, posed, grids)| self.surfaces(posed, grids)).collect()
+    }
 }
 
 /// The CPU reference: the posed field (with contact) sampled near each region, marching
@@ -368,24 +441,34 @@ impl RegionSurfaces for CpuSurfaces {
     }
 }
 
-fn attempt(
-    body: &Body,
-    layout: &Layout,
-    posed: &PosedBody,
-    balls: &[(DVec3, f64)],
-    (cell, extra): (f64, f64),
-    surfaces: &dyn RegionSurfaces,
-) -> Polygonized {
+/// Retained loops: the region each lies on, and its vertices.
+type Loops = Vec<(usize, Vec<u32>)>;
+
+/// An attempt before its region surfaces are made: the retained faces and their loops per
+/// object, and the region grids to polygonize.
+struct Prepared {
+    regions: Vec<Vec<(DVec3, f64)>>,
+    /// Per object: its retained faces so far, and its loops (region index, vertices).
+    objects: Vec<(ShadedMesh, Loops)>,
+    /// The region of each grid.
+    region_of_grid: Vec<usize>,
+    grids: Vec<RegionGrid>,
+    retained_triangles: usize,
+}
+
+/// Pass 1 of an attempt, per object: the retained faces (each segment's W moved with its
+/// bone, then cut by the regions) and their loops; and the grids of the regions its surface
+/// may enter.
+fn prepare(item: &BatchItem, balls: &[(DVec3, f64)], (cell, extra): (f64, f64)) -> Prepared {
+    let BatchItem { body, layout, posed, .. } = *item;
     let skin = |bone: Bone, p: DVec3| {
         let (r, t) = posed.skinning(bone.index()).unwrap_or((glam::DQuat::IDENTITY, DVec3::ZERO));
         (r * p + t, r)
     };
-    let mut result = Polygonized::default();
+    let mut retained_triangles = 0;
     let posed_regions = regions_of(balls, extra);
     let in_region = |ri: usize, p: DVec3| posed_regions[ri].iter().any(|&(c, r)| (p - c).length() < r);
     let region_of = |p: DVec3| (0..posed_regions.len()).find(|&ri| in_region(ri, p));
-    // Pass 1, per object: the retained faces (each segment's W moved with its bone, then cut
-    // by the regions) and their loops; and the grids of the regions its surface may enter.
     let mut objects = Vec::with_capacity(body.objects.len());
     let mut grids: Vec<(usize, RegionGrid)> = Vec::new();
     for (oi, obj) in body.objects.iter().enumerate() {
@@ -418,7 +501,7 @@ fn attempt(
                 out.colors.push(c);
             }
             out.mesh.triangles.extend(kept.mesh.triangles.iter().map(|t| t.map(|v| v + base)));
-            result.retained_triangles += kept.mesh.triangles.len();
+            retained_triangles += kept.mesh.triangles.len();
             for lp in &kept.loops {
                 let c = lp.iter().map(|&v| kept.mesh.positions[v as usize]).sum::<DVec3>() / lp.len() as f64;
                 // A loop lies on a region's boundary: find the region nearest to it.
@@ -449,16 +532,23 @@ fn attempt(
         }
         objects.push((out, loops));
     }
-    // All grids of the frame at once.
-    let jobs: Vec<RegionGrid> = grids.iter().map(|(_, g)| g.clone()).collect();
-    let made = surfaces.surfaces(posed, &jobs);
-    result.field_time += made.field_time;
+    let (region_of_grid, grids) = grids.into_iter().unzip();
+    Prepared { regions: posed_regions, objects, region_of_grid, grids, retained_triangles }
+}
+
+/// Pass 2 of an attempt, per object: each region's surface (`meshes`, one per grid of
+/// `prep`) cut to the region, shaded, zippered to the retained loops that lie on that
+/// region's boundary.
+fn finish(item: &BatchItem, prep: Prepared, meshes: Vec<TriangleMesh>) -> Polygonized {
+    let posed = item.posed;
+    let Prepared { regions: posed_regions, objects, region_of_grid, grids, retained_triangles } = prep;
+    let in_region = |ri: usize, p: DVec3| posed_regions[ri].iter().any(|&(c, r)| (p - c).length() < r);
+    let mut result = Polygonized { retained_triangles, ..Default::default() };
     // Pass 2, per object: each region's surface cut to the region, shaded, zippered to the
     // retained loops that lie on that region's boundary.
     for (oi, (mut out, loops)) in objects.into_iter().enumerate() {
         let mut unmatched: Vec<Vec<u32>> = Vec::new();
-        for ((ri, job), mt) in grids.iter().zip(&made.meshes).filter(|((_, g), _)| g.object == oi) {
-            let ri = *ri;
+        for ((&ri, job), mt) in region_of_grid.iter().zip(&grids).zip(&meshes).filter(|((_, g), _)| g.object == oi) {
             let has_loops = loops.iter().any(|(reg, _)| *reg == ri);
             if mt.triangles.is_empty() && !has_loops {
                 continue;

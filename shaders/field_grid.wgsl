@@ -44,6 +44,9 @@ struct SampleJob {
     threshold: vec4<f32>,
     // The ratio form's density as a polynomial in u = g² (kind 0).
     density: vec4<f32>,
+    // x: first ball in `balls`, y: ball count (0: every point is evaluated; otherwise only
+    // points within 1.75 cells of a ball, the rest are NaN, "not sampled").
+    mask: vec4<u32>,
 }
 
 // Rust twin: vistel_gpu::field_grid::FieldParams (16 bytes).
@@ -62,6 +65,8 @@ struct FieldParams {
 // evaluates those exactly; here they count as outside the segment).
 @group(0) @binding(5) var<storage, read_write> misses: array<atomic<u32>, 1>;
 @group(0) @binding(6) var<uniform> params: FieldParams;
+// Mask balls: centre (xyz), radius (w).
+@group(0) @binding(7) var<storage, read> balls: array<vec4<f32>>;
 
 fn rotate(q: vec4<f32>, v: vec3<f32>) -> vec3<f32> {
     let t = 2.0 * cross(q.xyz, v);
@@ -149,6 +154,18 @@ fn evaluate(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroup
     let n = job.points.xyz;
     let c = vec3<u32>(local % n.x, (local / n.x) % n.y, local / (n.x * n.y));
     let p = job.origin_cell.xyz + vec3<f32>(c) * job.origin_cell.w;
+    if (job.mask.y > 0u) {
+        let reach = 1.75 * job.origin_cell.w;
+        var near = false;
+        for (var b = 0u; b < job.mask.y && !near; b = b + 1u) {
+            let ball = balls[job.mask.x + b];
+            near = length(p - ball.xyz) < ball.w + reach;
+        }
+        if (!near) {
+            values[job.points.w + local] = bitcast<f32>(0x7fc00000u);
+            return;
+        }
+    }
     var f = 0.0;
     for (var s = 0u; s < job.instances.y; s = s + 1u) {
         let inst = instances[job.instances.x + s];

@@ -58,8 +58,10 @@ pub struct SampleJob {
     pub threshold: [f32; 4],
     /// The ratio form's density polynomial in `u = g²`.
     pub density: [f32; 4],
+    /// First mask ball and ball count (0: no mask).
+    pub mask: [u32; 4],
 }
-const _: () = assert!(std::mem::size_of::<SampleJob>() == 80);
+const _: () = assert!(std::mem::size_of::<SampleJob>() == 96);
 
 /// What a job's values are.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -118,6 +120,18 @@ pub struct FieldJob {
     pub form: FieldForm,
     /// The object's density, for [`FieldForm::Ratio`].
     pub density: Density,
+    /// Balls (centre, radius): when any are given, only points within 1.75 cells of one are
+    /// evaluated (the cells that can meet them), the others are NaN — "not sampled" to the
+    /// extraction. Empty: every point.
+    pub near: Vec<(DVec3, f64)>,
+}
+
+impl FieldJob {
+    /// Whether point `p` is evaluated (see [`FieldJob::near`]).
+    pub fn samples(&self, p: DVec3) -> bool {
+        let reach = 1.75 * self.cell;
+        self.near.is_empty() || self.near.iter().any(|&(c, r)| (p - c).length() < r + reach)
+    }
 }
 
 impl FieldJob {
@@ -200,9 +214,10 @@ impl ResidentGrids {
         self.bytes
     }
 
-    /// The placed segments and jobs of `jobs`, checked against what was uploaded.
-    fn layout(&self, jobs: &[FieldJob]) -> Result<(Vec<SegmentInstance>, Vec<SampleJob>, u32)> {
-        let (mut instances, mut out) = (Vec::new(), Vec::with_capacity(jobs.len()));
+    /// The placed segments, jobs and mask balls of `jobs`, checked against what was uploaded.
+    #[allow(clippy::type_complexity)]
+    fn layout(&self, jobs: &[FieldJob]) -> Result<(Vec<SegmentInstance>, Vec<SampleJob>, Vec<[f32; 4]>, u32)> {
+        let (mut instances, mut out, mut balls) = (Vec::new(), Vec::with_capacity(jobs.len()), Vec::new());
         let mut points: u64 = 0;
         for (k, job) in jobs.iter().enumerate() {
             let bad = |what: String| GpuError::InvalidInput(format!("field job {k}: {what}"));
@@ -229,6 +244,11 @@ impl ResidentGrids {
                 });
             }
             let first_point = u32::try_from(points).map_err(|_| bad("too many points".into()))?;
+            if job.near.iter().any(|(c, r)| !(c.is_finite() && r.is_finite())) {
+                return Err(bad("mask balls must be finite".into()));
+            }
+            let first_ball = balls.len() as u32;
+            balls.extend(job.near.iter().map(|(c, r)| [c.x as f32, c.y as f32, c.z as f32, *r as f32]));
             let (coeffs, kind) = density_form(job.density);
             let ratio = if job.form == FieldForm::Ratio { 1.0 } else { 0.0 };
             out.push(SampleJob {
@@ -237,11 +257,12 @@ impl ResidentGrids {
                 instances: [first, instances.len() as u32 - first, first_point, 0],
                 threshold: [job.threshold as f32, ratio, kind as f32, job.density.inverse(job.threshold) as f32],
                 density: coeffs,
+                mask: [first_ball, job.near.len() as u32, 0, 0],
             });
             points += job.point_count() as u64;
         }
         let points = u32::try_from(points).map_err(|_| GpuError::InvalidInput("too many points".into()))?;
-        Ok((instances, out, points))
+        Ok((instances, out, balls, points))
     }
 }
 
@@ -312,7 +333,7 @@ impl FieldStage {
         grids: &ResidentGrids,
         jobs: &[FieldJob],
     ) -> Result<Option<GpuFieldValues>> {
-        let (mut instances, sample_jobs, points) = grids.layout(jobs)?;
+        let (mut instances, sample_jobs, mut balls, points) = grids.layout(jobs)?;
         if points == 0 {
             return Ok(None);
         }
@@ -326,12 +347,16 @@ impl FieldStage {
         if instances.is_empty() {
             instances.push(SegmentInstance::zeroed());
         }
+        if balls.is_empty() {
+            balls.push([0.0; 4]);
+        }
         let d = &ctx.device;
         let init = |label, contents: &[u8], usage| {
             d.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
         };
         let inst_buf = init("field instances", bytemuck::cast_slice(&instances), wgpu::BufferUsages::STORAGE);
         let job_buf = init("field jobs", bytemuck::cast_slice(&sample_jobs), wgpu::BufferUsages::STORAGE);
+        let ball_buf = init("field mask balls", bytemuck::cast_slice(&balls), wgpu::BufferUsages::STORAGE);
         let params = FieldParams { jobs: sample_jobs.len() as u32, points, pad: [0; 2] };
         let param_buf = init("field params", bytemuck::bytes_of(&params), wgpu::BufferUsages::UNIFORM);
         let values = d.create_buffer(&wgpu::BufferDescriptor {
@@ -346,7 +371,7 @@ impl FieldStage {
             wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
         );
         let layout = self.pipeline.get_bind_group_layout(0);
-        let buffers = [&grids.texels, &grids.grids, &inst_buf, &job_buf, &values, &misses, &param_buf];
+        let buffers = [&grids.texels, &grids.grids, &inst_buf, &job_buf, &values, &misses, &param_buf, &ball_buf];
         let entries: Vec<wgpu::BindGroupEntry> = buffers
             .iter()
             .enumerate()
@@ -382,6 +407,10 @@ pub fn evaluate_cpu(avatars: &[&BakedBody], jobs: &[FieldJob]) -> FieldValues {
             for j in 0..ny {
                 for i in 0..nx {
                     let p = job.position(i, j, k);
+                    if !job.samples(p) {
+                        out.values.push(f32::NAN);
+                        continue;
+                    }
                     let mut f = 0.0;
                     for &(s, rot, t) in &job.segments {
                         let Some(seg) = baked.segments.get(s) else { continue };

@@ -110,6 +110,7 @@ impl<'a> GpuSurfaces<'a> {
                     segments,
                     form: FieldForm::Ratio,
                     density,
+                    near: g.region.clone(),
                 });
             }
         }

@@ -57,6 +57,7 @@ fn joint_jobs(body: &Body, posed: &PosedBody, avatar: usize, size: f64, cell: f6
                 segments,
                 form: FieldForm::Field,
                 density: body.segments[j.parent].primitive.density(0).expect("density"),
+                near: Vec::new(),
             }
         })
         .collect()
@@ -109,6 +110,46 @@ fn the_gpu_field_matches_its_cpu_reference_and_the_posed_baked_avatar() {
     }
     assert_eq!(baked.fallbacks(), cpu.misses as usize, "the avatar fell back where the reference missed");
     assert!(differing <= cpu.misses, "{differing} points differ from PosedBody's baked field, {} misses", cpu.misses);
+}
+
+#[test]
+fn a_masked_job_evaluates_only_the_points_near_its_balls() {
+    let ctx = context();
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
+    let grids = ResidentGrids::new(&ctx, &[&baked]).expect("uploads");
+    let posed = PosedBody::with_grids(&body, &baked, &pose()).expect("poses");
+    let mut jobs = joint_jobs(&body, &posed, 0, 0.2, 0.01);
+    for j in &mut jobs {
+        let centre = j.origin + DVec3::splat(0.1);
+        j.near = vec![(centre, 0.03), (centre + DVec3::X * 0.05, 0.02)];
+        j.form = FieldForm::Ratio;
+    }
+    let stage = FieldStage::new(&ctx).expect("pipeline");
+    let gpu = stage.evaluate(&ctx, &grids, &jobs).expect("evaluates");
+    let cpu = evaluate_cpu(&[&baked], &jobs);
+    let skipped = gpu.values.iter().filter(|v| v.is_nan()).count();
+    assert!(skipped > gpu.values.len() / 2 && skipped < gpu.values.len(), "{skipped} of {} skipped", gpu.values.len());
+    let (mut worst, mut worst_near) = (0.0f32, 0.0f32);
+    for (k, (a, b)) in gpu.values.iter().zip(&cpu.values).enumerate() {
+        assert_eq!(a.is_nan(), b.is_nan(), "point {k}: GPU {a}, CPU {b}");
+        if !a.is_nan() {
+            worst = worst.max((a - b).abs());
+            if b.abs() < 0.2 {
+                worst_near = worst_near.max((a - b).abs());
+            }
+        }
+    }
+    // The ratio form: g* − f⁻¹(Σf), bisected in f32 on the GPU, exact on the CPU. Deep
+    // inside (Σf near 1, g near 0) f⁻¹ is ill-conditioned in f32; near the surface, where
+    // the extraction places vertices, the two agree closely.
+    // (5e-4 of a distance ratio is 25 µm on a 5 cm limb.)
+    assert!(worst_near < 5e-4 && worst < 2e-3, "ratio forms differ by {worst_near} near the surface, {worst} anywhere");
+    // The same sign as the field itself wherever both are defined.
+    let plain: Vec<FieldJob> = jobs.iter().map(|j| FieldJob { form: FieldForm::Field, ..j.clone() }).collect();
+    let f = evaluate_cpu(&[&baked], &plain);
+    let disagree = f.values.iter().zip(&cpu.values).filter(|(a, b)| !a.is_nan() && (**a > 0.0) != (**b > 0.0)).count();
+    assert_eq!(disagree, 0, "the ratio form changes the inside");
 }
 
 #[test]
@@ -186,6 +227,7 @@ fn bad_jobs_are_refused_and_empty_frames_are_empty() {
         segments: vec![(0, glam::DQuat::IDENTITY, DVec3::ZERO)],
         form: FieldForm::Field,
         density: vistel_field::Density::Wyvill,
+        near: Vec::new(),
     };
     assert_eq!(stage.evaluate(&ctx, &grids, std::slice::from_ref(&good)).expect("evaluates").values.len(), 64);
     let cases: Vec<(FieldJob, &str)> = vec![
@@ -199,6 +241,7 @@ fn bad_jobs_are_refused_and_empty_frames_are_empty() {
             "rotation",
         ),
         (FieldJob { points: [100_000, 100_000, 100], ..good.clone() }, "points"),
+        (FieldJob { near: vec![(DVec3::splat(f64::NAN), 0.1)], ..good.clone() }, "finite"),
     ];
     for (job, says) in cases {
         let e = stage.evaluate(&ctx, &grids, &[job]).expect_err("refused");

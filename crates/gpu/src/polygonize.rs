@@ -16,7 +16,7 @@ use std::collections::HashMap;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 use vistel_avatar::{Body, PosedBody};
-use vistel_polygonize::{CpuSurfaces, RegionGrid, RegionSurfaces, Surfaces, TriangleMesh};
+use vistel_polygonize::{CpuSurfaces, RegionGrid, RegionSurfaces, Surfaces, TriangleMesh, extract_linear};
 
 /// What the GPU did over the frames it polygonized.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -75,12 +75,8 @@ impl<'a> GpuSurfaces<'a> {
         self.stats.lock().map(|s| s.clone()).unwrap_or_default()
     }
 
-    /// The batch's surfaces (per item, per grid), grid points, triangles and misses.
-    #[allow(clippy::type_complexity)]
-    fn on_gpu(
-        &self,
-        batch: &[(usize, &PosedBody, &[RegionGrid])],
-    ) -> crate::Result<(Vec<Vec<TriangleMesh>>, u64, u64, u32, u64)> {
+    /// The field jobs of a batch: one per region grid, items in order.
+    fn jobs(&self, batch: &[(usize, &PosedBody, &[RegionGrid])]) -> crate::Result<Vec<FieldJob>> {
         let mut jobs: Vec<FieldJob> = Vec::new();
         for &(avatar, posed, grids) in batch {
             let &(body, density) = self
@@ -114,6 +110,38 @@ impl<'a> GpuSurfaces<'a> {
                 });
             }
         }
+        Ok(jobs)
+    }
+
+    /// The CPU reference of [`GpuSurfaces::surfaces_batch`]: the same field jobs evaluated by
+    /// `field_grid::evaluate_cpu` against `baked` (the avatars in upload order), extracted by
+    /// `extract_linear`, welded the same way. Per item, per grid.
+    pub fn reference(
+        &self,
+        baked: &[&vistel_avatar::BakedBody],
+        batch: &[(usize, &PosedBody, &[RegionGrid])],
+    ) -> crate::Result<Vec<Vec<TriangleMesh>>> {
+        let jobs = self.jobs(batch)?;
+        let mut meshes = Vec::with_capacity(jobs.len());
+        for job in &jobs {
+            let values = crate::field_grid::evaluate_cpu(baked, std::slice::from_ref(job)).values;
+            let grid =
+                vistel_polygonize::Grid { origin: job.origin, cell: job.cell, points: job.points.map(|n| n as usize) };
+            let soup: Vec<([[f32; 3]; 3], u32)> =
+                extract_linear(&grid, &values).into_iter().map(|t| (t.map(|p| p.as_vec3().to_array()), 0)).collect();
+            meshes.push(weld(soup, 1).pop().unwrap_or_default());
+        }
+        let mut meshes = meshes.into_iter();
+        Ok(batch.iter().map(|(_, _, g)| meshes.by_ref().take(g.len()).collect()).collect())
+    }
+
+    /// The batch's surfaces (per item, per grid), grid points, triangles and misses.
+    #[allow(clippy::type_complexity)]
+    fn on_gpu(
+        &self,
+        batch: &[(usize, &PosedBody, &[RegionGrid])],
+    ) -> crate::Result<(Vec<Vec<TriangleMesh>>, u64, u64, u32, u64)> {
+        let jobs = self.jobs(batch)?;
         let points: u64 = jobs.iter().map(|j| j.point_count() as u64).sum();
         let empty = || batch.iter().map(|(_, _, g)| vec![TriangleMesh::default(); g.len()]).collect();
         let Some(values) = self.field.evaluate_on_gpu(self.ctx, self.grids, &jobs)? else {
@@ -137,32 +165,14 @@ impl<'a> GpuSurfaces<'a> {
         .first()
         .copied()
         .unwrap_or(0);
-        // Weld each grid's triangle soup: a vertex on an edge is computed from the same two
-        // samples by every cell that shares the edge, so equal positions are bit-equal.
-        // The atomic append leaves the triangles in a different order each run; sorted, the
-        // welded meshes (and so the cutting and zippering after) are the same every time.
-        let mut soup = got.triangles;
-        soup.sort_unstable_by_key(|(t, g)| (*g, t.map(|p| p.map(f32::to_bits))));
-        let mut meshes = vec![TriangleMesh::default(); jobs.len()];
-        let mut index: Vec<HashMap<[u32; 3], u32>> = vec![HashMap::new(); jobs.len()];
-        for (tri, g) in &soup {
-            let (Some(mesh), Some(map)) = (meshes.get_mut(*g as usize), index.get_mut(*g as usize)) else { continue };
-            let t = tri.map(|p| {
-                *map.entry(p.map(f32::to_bits)).or_insert_with(|| {
-                    mesh.positions.push(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64));
-                    mesh.positions.len() as u32 - 1
-                })
-            });
-            if t[0] != t[1] && t[1] != t[2] && t[0] != t[2] {
-                mesh.triangles.push(t);
-            }
-        }
+        let extracted = got.triangles.len() as u64;
+        let meshes = weld(got.triangles, jobs.len());
         // Back to the items.
         let mut meshes = meshes.into_iter();
         let out = batch.iter().map(|(_, _, g)| meshes.by_ref().take(g.len()).collect()).collect();
         let instances: u64 = jobs.iter().map(|j| j.segments.len() as u64).sum();
         let up = 80 * (instances + jobs.len() as u64) + 64 * jobs.len() as u64 + 32;
-        Ok((out, points, soup.len() as u64, misses, up))
+        Ok((out, points, extracted, misses, up))
     }
 }
 
@@ -197,4 +207,28 @@ impl RegionSurfaces for GpuSurfaces<'_> {
             }
         }
     }
+}
+
+/// Welds a triangle soup (triangle, grid index) into one mesh per grid: a vertex on an edge
+/// is computed from the same two samples by every cell that shares the edge, so equal
+/// positions are bit-equal. The soup is sorted first — an atomic append leaves it in a
+/// different order each run — so the meshes (and the cutting and zippering after them) are
+/// the same every time. Triangles that weld to a point or a line are dropped.
+fn weld(mut soup: Vec<([[f32; 3]; 3], u32)>, grids: usize) -> Vec<TriangleMesh> {
+    soup.sort_unstable_by_key(|(t, g)| (*g, t.map(|p| p.map(f32::to_bits))));
+    let mut meshes = vec![TriangleMesh::default(); grids];
+    let mut index: Vec<HashMap<[u32; 3], u32>> = vec![HashMap::new(); grids];
+    for (tri, g) in &soup {
+        let (Some(mesh), Some(map)) = (meshes.get_mut(*g as usize), index.get_mut(*g as usize)) else { continue };
+        let t = tri.map(|p| {
+            *map.entry(p.map(f32::to_bits)).or_insert_with(|| {
+                mesh.positions.push(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64));
+                mesh.positions.len() as u32 - 1
+            })
+        });
+        if t[0] != t[1] && t[1] != t[2] && t[0] != t[2] {
+            mesh.triangles.push(t);
+        }
+    }
+    meshes
 }

@@ -9,7 +9,8 @@ use vistel_gpu::polygonize::GpuSurfaces;
 use vistel_gpu::{AdapterPreference, GpuContext};
 use vistel_humanoid::{Bone, Motion};
 use vistel_polygonize::{
-    BatchItem, Layout, check, polygonize_regions_batch, polygonize_regions_posed, polygonize_regions_with,
+    BatchItem, Layout, RegionSurfaces, check, polygonize_regions_batch, polygonize_regions_posed,
+    polygonize_regions_with, region_grids,
 };
 
 fn context() -> GpuContext {
@@ -127,4 +128,66 @@ fn a_meeting_is_polygonized_in_one_gpu_batch_per_attempt() {
     let s = gpu.stats();
     assert!(s.cpu_fallbacks >= 1 && s.last_error.as_deref().is_some_and(|e| e.contains("avatar 7")), "{s:?}");
     assert!(s.bytes_up > 0 && s.bytes_down > 144 * 1000, "{s:?}");
+}
+
+#[test]
+fn gpu_region_surfaces_match_their_cpu_reference_grid_by_grid() {
+    // The GPU's field jobs and extraction against the same jobs on the CPU
+    // (`field_grid::evaluate_cpu`, `extract_linear`, the same welding): for every region grid
+    // of two seated participants, the same triangles within f32 rounding, closed alike.
+    let ctx = context();
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
+    let grids = ResidentGrids::new(&ctx, &[&baked]).expect("uploads");
+    let gpu = GpuSurfaces::new(&ctx, &[&body], &grids).expect("pipelines");
+    let cell = 0.02;
+    let layout = Layout::new(&body, cell);
+    let poses: Vec<PosedBody> = [
+        posed(&[(Bone::LeftUpperLeg, Motion::Flexion, 88.0), (Bone::LeftLowerArm, Motion::Flexion, 95.0)]),
+        posed(&[(Bone::RightUpperArm, Motion::Abduction, 120.0), (Bone::Head, Motion::Twist, 25.0)]),
+    ]
+    .iter()
+    .map(|p| PosedBody::with_grids(&body, &baked, p).expect("poses"))
+    .collect();
+    let region: Vec<Vec<vistel_polygonize::RegionGrid>> = poses
+        .iter()
+        .map(|p| region_grids(&BatchItem { body: &body, layout: &layout, posed: p, avatar: 0 }, cell))
+        .collect();
+    let batch: Vec<(usize, &PosedBody, &[vistel_polygonize::RegionGrid])> =
+        poses.iter().zip(&region).map(|(p, g)| (0, p, &g[..])).collect();
+    let on_gpu = gpu.surfaces_batch(&batch);
+    let reference = gpu.reference(&[&baked], &batch).expect("reference");
+    let (mut grids_checked, mut triangles, mut stray) = (0, 0, 0usize);
+    for (item_gpu, item_ref) in on_gpu.iter().zip(&reference) {
+        assert_eq!(item_gpu.meshes.len(), item_ref.len());
+        for (a, b) in item_gpu.meshes.iter().zip(item_ref) {
+            // f32 rounding may flip a sample lying on the surface: a handful of triangles.
+            assert!(
+                a.triangles.len().abs_diff(b.triangles.len()) <= 4,
+                "{} vs {}",
+                a.triangles.len(),
+                b.triangles.len()
+            );
+            let (sa, sb) = (check(a), check(b));
+            assert_eq!(sa.misoriented_edges, 0);
+            assert!(sa.boundary_edges.abs_diff(sb.boundary_edges) <= 8, "{sa:?} vs {sb:?}");
+            // Every GPU vertex has a reference vertex within f32 rounding.
+            let mut keys: Vec<[i64; 3]> =
+                b.positions.iter().map(|p| (*p * 1e4).round().as_i64vec3().to_array()).collect();
+            keys.sort_unstable();
+            for p in &a.positions {
+                let k = (*p * 1e4).round().as_i64vec3();
+                let near = (-1..=1).any(|dx| {
+                    (-1..=1).any(|dy| {
+                        (-1..=1).any(|dz| keys.binary_search(&(k + glam::I64Vec3::new(dx, dy, dz)).to_array()).is_ok())
+                    })
+                });
+                stray += usize::from(!near);
+            }
+            triangles += a.triangles.len();
+            grids_checked += 1;
+        }
+    }
+    assert!(grids_checked > 10 && triangles > 20_000, "{grids_checked} grids, {triangles} triangles");
+    assert_eq!(stray, 0, "GPU vertices without a reference vertex within 0.1 mm");
 }

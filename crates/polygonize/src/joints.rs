@@ -373,6 +373,13 @@ pub fn polygonize_regions_batch(items: &[BatchItem], cell: f64, surfaces: &dyn R
         .collect()
 }
 
+/// The region grids of `item`'s first attempt — what a [`RegionSurfaces`] is asked to make
+/// (for comparing surface makers on the same grids).
+pub fn region_grids(item: &BatchItem, cell: f64) -> Vec<RegionGrid> {
+    let balls = posed_balls(item.body, item.layout, item.posed, cell);
+    prepare(item, &balls, (cell, 0.0)).grids
+}
+
 /// One grid of a frame's regions: an object sampled over (part of) one region.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RegionGrid {

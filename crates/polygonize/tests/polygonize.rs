@@ -231,10 +231,9 @@ mod regions {
                     poses += 1;
                 }
             }
-            // Known: one frame of the clip (1750, the right arm hanging against the torso) has
-            // two or three edges (the count varies with the order of parallel sums) shared by
-            // four triangles, closed but not manifold; bound them so the number cannot grow
-            // unnoticed.
+            // Every frame closed and manifold (frame 1750, the right arm hanging against the
+            // torso, once had a few edges shared by four triangles, from a zipper that started
+            // wherever its loop began).
             let mut non_manifold = Vec::new();
             for frame in (0..clip.frame_count()).step_by(50) {
                 let pose = rt.pose(&clip, frame).expect("pose");
@@ -246,10 +245,7 @@ mod regions {
                 poses += 1;
             }
             assert!(poses > 60, "{poses} poses checked");
-            assert!(
-                non_manifold.len() <= 1 && non_manifold.iter().map(|f| f.1).sum::<usize>() <= 4,
-                "{kind}: non-manifold edges (frame, edges): {non_manifold:?}"
-            );
+            assert!(non_manifold.is_empty(), "{kind}: non-manifold edges (frame, edges): {non_manifold:?}");
         }
     }
 

@@ -55,6 +55,9 @@ pub struct MeshArgs {
     /// Grid cell, metres.
     #[arg(long, default_value_t = 0.01)]
     pub cell: f64,
+    /// Cell of the field grids baked in the joint boxes for the GPU path, metres.
+    #[arg(long, default_value_t = vistel_avatar::bake::DEFAULT_GRID_CELL)]
+    pub grid_cell: f64,
 }
 
 fn write_obj(meshes: &[ShadedMesh]) -> String {
@@ -189,7 +192,8 @@ pub fn run(args: &MeshArgs) -> Result<()> {
             let layout = Layout::new(&body, args.cell);
             let p = match &ctx {
                 Some(ctx) => {
-                    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {})?;
+                    let settings = GridSettings { cell: args.grid_cell, ..Default::default() };
+                    let baked = BakedBody::bake(&body, &settings, &|_, _| {})?;
                     let grids = ResidentGrids::new(ctx, &[&baked])?;
                     let surfaces = GpuSurfaces::new(ctx, &[&body], &grids)?;
                     let posed = PosedBody::with_grids(&body, &baked, &pose)?;
@@ -202,7 +206,7 @@ pub fn run(args: &MeshArgs) -> Result<()> {
                         "adapter": ctx.describe(), "batches": s.batches, "grid_points": s.points,
                         "triangles_extracted": s.triangles, "grid_misses": s.misses,
                         "gpu_ms": s.gpu_time.as_secs_f64() * 1e3, "cpu_fallbacks": s.cpu_fallbacks,
-                        "field_grid_bytes": grids.bytes(), "bake_ms": baked.bake_time.as_secs_f64() * 1e3,
+                        "field_grid_bytes": grids.bytes(), "grid_cell_m": args.grid_cell, "bake_ms": baked.bake_time.as_secs_f64() * 1e3,
                     });
                     p
                 }

@@ -216,6 +216,9 @@ fn mesh_export_is_readable_by_a_gltf_importer_and_watertight() {
     for o in s["objects"].as_array().expect("objects") {
         assert_eq!(o["watertight"], true, "{o}");
     }
+    let bad_grid =
+        vistel(&["mesh", "--adapter", "cpu", "--grid-cell", "0", "--out", dir.join("g.glb").to_str().expect("utf-8")]);
+    assert!(!bad_grid.status.success() && String::from_utf8_lossy(&bad_grid.stderr).contains("grid cell"));
     let bad_adapter = vistel(&["mesh", "--adapter", "quantum", "--out", "x.glb"]);
     assert!(String::from_utf8_lossy(&bad_adapter.stderr).contains("not an adapter choice"));
     let bad_ext = vistel(&["mesh", "--cpu", "--out", "x.stl"]);
@@ -432,6 +435,7 @@ fn bench_times_the_model_and_its_baselines_on_the_same_frames() {
         (&["bench", "--participants", "4,17", "--json", json_s][..], "--participants 17"),
         (&["bench", "--participants", "x", "--json", json_s][..], "invalid"),
         (&["bench", "--cell", "0", "--json", json_s][..], "--cell"),
+        (&["bench", "--grid-cell", "0.5", "--json", json_s][..], "--grid-cell"),
         (&["bench", "--json", nowhere][..], nowhere),
         (&["bench", "--json", json_s, "--plot", "/nonexistent/plot.png"][..], "/nonexistent/plot.png"),
         (&["bench", "--json", json_s, "--motion", "/nonexistent.bvh"][..], "/nonexistent.bvh"),

@@ -58,6 +58,10 @@ pub struct BenchArgs {
     /// baseline.
     #[arg(long, default_value_t = PARTICIPANT_CELL)]
     pub cell: f64,
+    /// Cell of the field grids baked in the joint boxes (metres), which the model's
+    /// polygonization reads.
+    #[arg(long, default_value_t = vistel_avatar::bake::DEFAULT_GRID_CELL)]
+    pub grid_cell: f64,
     /// Seconds of meeting time between frames (the bots move this much per frame).
     #[arg(long, default_value_t = 1.0 / 30.0)]
     pub step: f32,
@@ -100,6 +104,9 @@ fn check(args: &BenchArgs) -> Result<()> {
     }
     if !(args.cell.is_finite() && (0.005..=0.1).contains(&args.cell)) {
         bail!("--cell {}: use 0.005 to 0.1 m", args.cell);
+    }
+    if !(args.grid_cell.is_finite() && (0.001..=0.1).contains(&args.grid_cell)) {
+        bail!("--grid-cell {}: use 0.001 to 0.1 m", args.grid_cell);
     }
     if !(args.step.is_finite() && args.step >= 0.0 && args.step <= 10.0) {
         bail!("--step {}: use 0 to 10 seconds", args.step);
@@ -269,7 +276,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let layout_start = Instant::now();
     let layout = Layout::new(&body, args.cell);
     let skin = SkinnedMesh::new(&body, args.cell);
-    let grids = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {})?;
+    let grids = BakedBody::bake(&body, &GridSettings { cell: args.grid_cell, ..Default::default() }, &|_, _| {})?;
     tracing::info!(
         "field grids baked in {:.0} ms: {} boxes, {:.2} MiB",
         grids.bake_time.as_secs_f64() * 1e3,

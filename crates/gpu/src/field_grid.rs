@@ -127,6 +127,16 @@ pub struct FieldJob {
 }
 
 impl FieldJob {
+    /// The grid as the extraction takes it, its surface coloured `color`.
+    pub fn shape(&self, color: [f32; 4]) -> crate::extract::GridShape {
+        crate::extract::GridShape {
+            origin: self.origin.as_vec3().to_array(),
+            cell: self.cell as f32,
+            points: self.points,
+            color,
+        }
+    }
+
     /// Whether point `p` is evaluated (see [`FieldJob::near`]).
     pub fn samples(&self, p: DVec3) -> bool {
         let reach = 1.75 * self.cell;

@@ -147,15 +147,7 @@ impl<'a> GpuSurfaces<'a> {
         let Some(values) = self.field.evaluate_on_gpu(self.ctx, self.grids, &jobs)? else {
             return Ok((empty(), 0, 0, 0, 0));
         };
-        let shapes: Vec<GridShape> = jobs
-            .iter()
-            .map(|j| GridShape {
-                origin: j.origin.as_vec3().to_array(),
-                cell: j.cell as f32,
-                points: j.points,
-                color: [1.0; 4],
-            })
-            .collect();
+        let shapes: Vec<GridShape> = jobs.iter().map(|j| j.shape([1.0; 4])).collect();
         let capacity = (points / 8).clamp(1024, 4 << 20) as u32;
         let surface = self.extract.run_with_values(self.ctx, &shapes, &values.values, capacity)?;
         let got = self.extract.read_back(self.ctx, surface)?;

@@ -14,6 +14,15 @@ fn context() -> GpuContext {
     GpuContext::headless(AdapterPreference::Cpu).unwrap_or_else(|e| panic!("GPU tests need an adapter: {e}"))
 }
 
+/// A lavapipe context and the default avatar, baked and uploaded.
+fn setup() -> (GpuContext, Body, BakedBody, ResidentGrids) {
+    let ctx = context();
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
+    let grids = ResidentGrids::new(&ctx, &[&baked]).expect("uploads");
+    (ctx, body, baked, grids)
+}
+
 fn pose() -> Pose {
     let mut p = Pose::rest(Vec3::new(0.1, 0.9, -0.2));
     p.root_rotation = glam::Quat::from_rotation_y(0.7);
@@ -65,10 +74,7 @@ fn joint_jobs(body: &Body, posed: &PosedBody, avatar: usize, size: f64, cell: f6
 
 #[test]
 fn the_gpu_field_matches_its_cpu_reference_and_the_posed_baked_avatar() {
-    let ctx = context();
-    let body = Body::procedural(BodyParams::default()).expect("builds");
-    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
-    let grids = ResidentGrids::new(&ctx, &[&baked]).expect("uploads");
+    let (ctx, body, baked, grids) = setup();
     assert_eq!(grids.bytes() as usize, baked.bytes());
     let pose = pose();
     let posed = PosedBody::with_grids(&body, &baked, &pose).expect("poses");
@@ -114,10 +120,7 @@ fn the_gpu_field_matches_its_cpu_reference_and_the_posed_baked_avatar() {
 
 #[test]
 fn a_masked_job_evaluates_only_the_points_near_its_balls() {
-    let ctx = context();
-    let body = Body::procedural(BodyParams::default()).expect("builds");
-    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
-    let grids = ResidentGrids::new(&ctx, &[&baked]).expect("uploads");
+    let (ctx, body, baked, grids) = setup();
     let posed = PosedBody::with_grids(&body, &baked, &pose()).expect("poses");
     let mut jobs = joint_jobs(&body, &posed, 0, 0.2, 0.01);
     for j in &mut jobs {
@@ -154,24 +157,13 @@ fn a_masked_job_evaluates_only_the_points_near_its_balls() {
 
 #[test]
 fn gpu_values_are_extracted_on_the_gpu_like_the_cpu_extracts_them() {
-    let ctx = context();
-    let body = Body::procedural(BodyParams::default()).expect("builds");
-    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
-    let grids = ResidentGrids::new(&ctx, &[&baked]).expect("uploads");
+    let (ctx, body, baked, grids) = setup();
     let posed = PosedBody::with_grids(&body, &baked, &pose()).expect("poses");
     let jobs = joint_jobs(&body, &posed, 0, 0.24, 0.012);
     let field = FieldStage::new(&ctx).expect("pipeline");
     let extract = ExtractStage::new(&ctx).expect("pipeline");
     let on_gpu = field.evaluate_on_gpu(&ctx, &grids, &jobs).expect("evaluates").expect("points");
-    let shapes: Vec<GridShape> = jobs
-        .iter()
-        .map(|j| GridShape {
-            origin: j.origin.as_vec3().to_array(),
-            cell: j.cell as f32,
-            points: j.points,
-            color: [0.8, 0.6, 0.5, 1.0],
-        })
-        .collect();
+    let shapes: Vec<GridShape> = jobs.iter().map(|j| j.shape([0.8, 0.6, 0.5, 1.0])).collect();
     let surface = extract.run_with_values(&ctx, &shapes, &on_gpu.values, 1024).expect("extracts");
     let got = extract.read_back(&ctx, surface).expect("reads back");
     // CPU: the reference values, extracted by the CPU reference.
@@ -212,10 +204,7 @@ fn gpu_values_are_extracted_on_the_gpu_like_the_cpu_extracts_them() {
 
 #[test]
 fn bad_jobs_are_refused_and_empty_frames_are_empty() {
-    let ctx = context();
-    let body = Body::procedural(BodyParams::default()).expect("builds");
-    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
-    let grids = ResidentGrids::new(&ctx, &[&baked]).expect("uploads");
+    let (ctx, body, _, grids) = setup();
     let stage = FieldStage::new(&ctx).expect("pipeline");
     assert_eq!(stage.evaluate(&ctx, &grids, &[]).expect("nothing to do").values.len(), 0);
     let good = FieldJob {

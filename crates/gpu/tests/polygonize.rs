@@ -17,6 +17,32 @@ fn context() -> GpuContext {
     GpuContext::headless(AdapterPreference::Cpu).unwrap_or_else(|e| panic!("GPU tests need an adapter: {e}"))
 }
 
+/// The default avatar baked and uploaded, its layout at the meeting's 2 cm.
+struct Fixture {
+    ctx: GpuContext,
+    body: Body,
+    baked: BakedBody,
+    grids: ResidentGrids,
+    layout: Layout,
+    cell: f64,
+}
+
+impl Fixture {
+    fn new() -> Self {
+        let ctx = context();
+        let body = Body::procedural(BodyParams::default()).expect("builds");
+        let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
+        let grids = ResidentGrids::new(&ctx, &[&baked]).expect("uploads");
+        let cell = 0.02;
+        let layout = Layout::new(&body, cell);
+        Fixture { ctx, body, baked, grids, layout, cell }
+    }
+
+    fn gpu(&self) -> GpuSurfaces<'_> {
+        GpuSurfaces::new(&self.ctx, &[&self.body], &self.grids).expect("pipelines")
+    }
+}
+
 fn posed(moves: &[(Bone, Motion, f32)]) -> Pose {
     let mut p = Pose::rest(Vec3::ZERO);
     for &(b, m, d) in moves {
@@ -27,13 +53,9 @@ fn posed(moves: &[(Bone, Motion, f32)]) -> Pose {
 
 #[test]
 fn gpu_region_surfaces_close_like_the_cpu_ones() {
-    let ctx = context();
-    let body = Body::procedural(BodyParams::default()).expect("builds");
-    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
-    let grids = ResidentGrids::new(&ctx, &[&baked]).expect("uploads");
-    let gpu = GpuSurfaces::new(&ctx, &[&body], &grids).expect("pipelines");
-    let cell = 0.02;
-    let layout = Layout::new(&body, cell);
+    let f = Fixture::new();
+    let (body, baked, layout, cell) = (&f.body, &f.baked, &f.layout, f.cell);
+    let gpu = f.gpu();
     let seated = [
         (Bone::LeftUpperLeg, Motion::Flexion, 88.0),
         (Bone::RightUpperLeg, Motion::Flexion, 88.0),
@@ -49,9 +71,9 @@ fn gpu_region_surfaces_close_like_the_cpu_ones() {
         ("shoulder 140°", posed(&[(Bone::LeftUpperArm, Motion::Abduction, 140.0)])),
         ("seated", posed(&seated)),
     ] {
-        let p = PosedBody::with_grids(&body, &baked, &pose).expect("poses");
-        let on_gpu = polygonize_regions_with(&body, &layout, &p, cell, &gpu);
-        let on_cpu = polygonize_regions_posed(&body, &layout, &p, cell);
+        let p = PosedBody::with_grids(body, baked, &pose).expect("poses");
+        let on_gpu = polygonize_regions_with(body, layout, &p, cell, &gpu);
+        let on_cpu = polygonize_regions_posed(body, layout, &p, cell);
         assert_eq!(on_gpu.unmatched_loops, 0, "{what}: open seams on the GPU path");
         for m in &on_gpu.meshes {
             let s = check(&m.mesh);
@@ -92,28 +114,23 @@ fn gpu_region_surfaces_close_like_the_cpu_ones() {
 
 #[test]
 fn a_meeting_is_polygonized_in_one_gpu_batch_per_attempt() {
-    let ctx = context();
-    let body = Body::procedural(BodyParams::default()).expect("builds");
-    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
-    let grids = ResidentGrids::new(&ctx, &[&baked]).expect("uploads");
-    let gpu = GpuSurfaces::new(&ctx, &[&body], &grids).expect("pipelines");
-    let cell = 0.02;
-    let layout = Layout::new(&body, cell);
+    let f = Fixture::new();
+    let (body, baked, layout, cell) = (&f.body, &f.baked, &f.layout, f.cell);
+    let gpu = f.gpu();
     let poses: Vec<PosedBody> = [30.0, 75.0, 120.0]
         .iter()
         .map(|&a| {
             let p = posed(&[(Bone::LeftLowerArm, Motion::Flexion, a), (Bone::RightUpperLeg, Motion::Flexion, a * 0.7)]);
-            PosedBody::with_grids(&body, &baked, &p).expect("poses")
+            PosedBody::with_grids(body, baked, &p).expect("poses")
         })
         .collect();
-    let items: Vec<BatchItem> =
-        poses.iter().map(|p| BatchItem { body: &body, layout: &layout, posed: p, avatar: 0 }).collect();
+    let items: Vec<BatchItem> = poses.iter().map(|p| BatchItem { body, layout, posed: p, avatar: 0 }).collect();
     let before = gpu.stats().batches;
     let together = polygonize_regions_batch(&items, cell, &gpu);
     let most_attempts = together.iter().map(|r| r.attempts).max().unwrap_or(0);
     assert_eq!(gpu.stats().batches - before, most_attempts, "one GPU batch per attempt for the whole meeting");
     for (r, p) in together.iter().zip(&poses) {
-        let alone = polygonize_regions_with(&body, &layout, p, cell, &gpu);
+        let alone = polygonize_regions_with(body, layout, p, cell, &gpu);
         assert_eq!(r.unmatched_loops, 0);
         assert_eq!(
             (r.retained_triangles, r.generated_triangles, r.attempts),
@@ -135,28 +152,22 @@ fn gpu_region_surfaces_match_their_cpu_reference_grid_by_grid() {
     // The GPU's field jobs and extraction against the same jobs on the CPU
     // (`field_grid::evaluate_cpu`, `extract_linear`, the same welding): for every region grid
     // of two seated participants, the same triangles within f32 rounding, closed alike.
-    let ctx = context();
-    let body = Body::procedural(BodyParams::default()).expect("builds");
-    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
-    let grids = ResidentGrids::new(&ctx, &[&baked]).expect("uploads");
-    let gpu = GpuSurfaces::new(&ctx, &[&body], &grids).expect("pipelines");
-    let cell = 0.02;
-    let layout = Layout::new(&body, cell);
+    let f = Fixture::new();
+    let (body, baked, layout, cell) = (&f.body, &f.baked, &f.layout, f.cell);
+    let gpu = f.gpu();
     let poses: Vec<PosedBody> = [
         posed(&[(Bone::LeftUpperLeg, Motion::Flexion, 88.0), (Bone::LeftLowerArm, Motion::Flexion, 95.0)]),
         posed(&[(Bone::RightUpperArm, Motion::Abduction, 120.0), (Bone::Head, Motion::Twist, 25.0)]),
     ]
     .iter()
-    .map(|p| PosedBody::with_grids(&body, &baked, p).expect("poses"))
+    .map(|p| PosedBody::with_grids(body, baked, p).expect("poses"))
     .collect();
-    let region: Vec<Vec<vistel_polygonize::RegionGrid>> = poses
-        .iter()
-        .map(|p| region_grids(&BatchItem { body: &body, layout: &layout, posed: p, avatar: 0 }, cell))
-        .collect();
+    let region: Vec<Vec<vistel_polygonize::RegionGrid>> =
+        poses.iter().map(|p| region_grids(&BatchItem { body, layout, posed: p, avatar: 0 }, cell)).collect();
     let batch: Vec<(usize, &PosedBody, &[vistel_polygonize::RegionGrid])> =
         poses.iter().zip(&region).map(|(p, g)| (0, p, &g[..])).collect();
     let on_gpu = gpu.surfaces_batch(&batch);
-    let reference = gpu.reference(&[&baked], &batch).expect("reference");
+    let reference = gpu.reference(&[baked], &batch).expect("reference");
     let (mut grids_checked, mut triangles, mut stray) = (0, 0, 0usize);
     for (item_gpu, item_ref) in on_gpu.iter().zip(&reference) {
         assert_eq!(item_gpu.meshes.len(), item_ref.len());

@@ -134,12 +134,17 @@ impl ExtractStage {
         let Some(s) = surface else {
             return Ok(Extracted { draw_args: [0, 1, 0, 0], attempts: 0, ..Default::default() });
         };
-        let bytes = ctx.read_buffer(&copy_back(ctx, &s.vertices))?;
-        let vertices: Vec<vistel_scene::Vertex> = bytemuck::cast_slice::<u8, vistel_scene::Vertex>(&bytes)
-            .iter()
-            .take(3 * s.triangles as usize)
-            .copied()
-            .collect();
+        // Only the triangles made come back, not the whole (grown) output buffer.
+        let vertices: Vec<vistel_scene::Vertex> = if s.triangles == 0 {
+            Vec::new()
+        } else {
+            let bytes = ctx.read_buffer(&copy_back_prefix(ctx, &s.vertices, s.triangles as u64 * TRIANGLE_BYTES))?;
+            let whole = bytes.len() - bytes.len() % std::mem::size_of::<vistel_scene::Vertex>();
+            bytemuck::pod_collect_to_vec::<u8, vistel_scene::Vertex>(&bytes[..whole])
+                .into_iter()
+                .take(3 * s.triangles as usize)
+                .collect()
+        };
         let triangles = vertices
             .chunks_exact(3)
             .map(|v| ([v[0].position, v[1].position, v[2].position], v[0].uv[0] as u32))
@@ -321,14 +326,21 @@ const _: () = assert!(std::mem::size_of::<vistel_scene::Vertex>() == 48);
 
 /// A mappable copy of `buffer` (copied on the queue).
 pub(crate) fn copy_back(ctx: &GpuContext, buffer: &wgpu::Buffer) -> wgpu::Buffer {
+    copy_back_prefix(ctx, buffer, buffer.size())
+}
+
+/// A mappable copy of the first `bytes` of `buffer` (rounded up to the copy alignment, at
+/// most the whole buffer): what was written of an output sized for more.
+pub(crate) fn copy_back_prefix(ctx: &GpuContext, buffer: &wgpu::Buffer, bytes: u64) -> wgpu::Buffer {
+    let size = bytes.next_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT).clamp(wgpu::COPY_BUFFER_ALIGNMENT, buffer.size());
     let back = ctx.device.create_buffer(&wgpu::BufferDescriptor {
         label: Some("extract read-back"),
-        size: buffer.size(),
+        size,
         usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
         mapped_at_creation: false,
     });
     let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("copy back") });
-    enc.copy_buffer_to_buffer(buffer, 0, &back, 0, buffer.size());
+    enc.copy_buffer_to_buffer(buffer, 0, &back, 0, size);
     ctx.queue.submit([enc.finish()]);
     back
 }

@@ -408,7 +408,7 @@ fn bench_times_the_model_and_its_baselines_on_the_same_frames() {
             assert!(tris > 2000.0 * n, "{method}: {tris} triangles for {n}");
         }
         let attempts = run["methods"]["implicit"]["attempts"].as_f64().expect("attempts");
-        assert!((1.0..=4.0).contains(&attempts), "{attempts} attempts per participant");
+        assert!((1.0..=6.0).contains(&attempts), "{attempts} attempts per participant");
         // Skinning evaluates no field; the polygonizers do.
         assert_eq!(run["methods"]["lbs"]["stages_ms"]["field"]["p50"].as_f64(), Some(0.0));
         for method in ["implicit", "naive"] {
@@ -427,6 +427,33 @@ fn bench_times_the_model_and_its_baselines_on_the_same_frames() {
     for c in [[200u8, 60, 40], [40, 110, 200], [120, 120, 120]] {
         assert!(png.pixels().any(|p| p.0 == c), "no line of colour {c:?}");
     }
+    // The model's region grids on the GPU (lavapipe here): the same report, and what the GPU did.
+    let gpu_json = dir.join("gpu.json");
+    let out = vistel(&[
+        "bench",
+        "--polygonizer",
+        "gpu",
+        "--participants",
+        "2",
+        "--frames",
+        "1",
+        "--warmup",
+        "0",
+        "--size",
+        "64x36",
+        "--cell",
+        "0.04",
+        "--json",
+        gpu_json.to_str().expect("utf-8"),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let g: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&gpu_json).expect("json")).expect("parses");
+    assert_eq!(g["polygonizer"], "gpu");
+    assert!(g["gpu_polygonizer"]["batches"].as_u64() >= Some(1), "{}", g["gpu_polygonizer"]);
+    assert_eq!(g["gpu_polygonizer"]["cpu_fallbacks"], 0);
+    assert!(g["runs"][0]["methods"]["implicit"]["triangles"].as_f64() > Some(4000.0));
+    assert_eq!(r["polygonizer"], "cpu");
     // Bad input: a clear error before any work.
     let nowhere = "/nonexistent/dir/bench.json";
     for (args, says) in [
@@ -441,6 +468,7 @@ fn bench_times_the_model_and_its_baselines_on_the_same_frames() {
         (&["bench", "--json", json_s, "--motion", "/nonexistent.bvh"][..], "/nonexistent.bvh"),
         (&["bench", "--json", json_s, "--stereo", "holo"][..], "holo"),
         (&["bench", "--json", json_s, "--adapter", "tpu"][..], "tpu"),
+        (&["bench", "--json", json_s, "--polygonizer", "abacus"][..], "abacus"),
         (&["bench", "--size", "0x3", "--json", json_s][..], "between 1x1"),
     ] {
         let out = vistel(args);

@@ -24,8 +24,13 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 use vistel::meeting::{self, PARTICIPANT_CELL};
 use vistel_avatar::{BakedBody, Body, BodyParams, BvhClip, Gestures, GridSettings, Pose, PosedBody, Retarget};
+use vistel_gpu::field_grid::ResidentGrids;
+use vistel_gpu::polygonize::GpuSurfaces;
 use vistel_gpu::{AdapterPreference, GpuContext, SceneRenderer, StereoMode};
-use vistel_polygonize::{Layout, SkinnedMesh, bone_transforms, polygonize_one_grid, polygonize_regions_posed};
+use vistel_polygonize::{
+    BatchItem, Layout, Polygonized, SkinnedMesh, bone_transforms, polygonize_one_grid, polygonize_regions_batch,
+    polygonize_regions_posed,
+};
 use vistel_scene::{Mesh, Scene, StereoRig};
 
 pub use stats::{MethodRun, STAGES};
@@ -35,6 +40,16 @@ pub const CMU_CLIP: &str = "/usr/share/assimp/models/BVH/01_01.bvh";
 
 /// The methods compared, in the order they run each frame.
 pub const METHODS: [&str; 3] = ["implicit", "lbs", "naive"];
+
+/// Where the model's region grids are evaluated and extracted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Polygonizer {
+    /// On the CPU (baked field, vertices refined onto it), participant after participant.
+    Cpu,
+    /// On the GPU adapter the bench renders with: all participants' region grids in one batch
+    /// per attempt (vertices placed linearly); cutting and zippering on the CPU.
+    Gpu,
+}
 
 /// Options of `vistel bench`.
 #[derive(Debug, Args)]
@@ -58,6 +73,9 @@ pub struct BenchArgs {
     /// baseline.
     #[arg(long, default_value_t = PARTICIPANT_CELL)]
     pub cell: f64,
+    /// Where the model's region grids are made: `cpu`, or `gpu` (the rendering adapter).
+    #[arg(long, value_enum, default_value_t = Polygonizer::Cpu)]
+    pub polygonizer: Polygonizer,
     /// Cell of the field grids baked in the joint boxes (metres), which the model's
     /// polygonization reads.
     #[arg(long, default_value_t = vistel_avatar::bake::DEFAULT_GRID_CELL)]
@@ -162,6 +180,8 @@ struct Harness<'a> {
     body: &'a Body,
     layout: &'a Layout,
     grids: &'a BakedBody,
+    /// The model's region surfaces on the GPU (`--polygonizer gpu`).
+    gpu: Option<&'a GpuSurfaces<'a>>,
     skin: &'a SkinnedMesh,
     bots: Bots<'a>,
     cell: f64,
@@ -186,6 +206,25 @@ impl Harness<'_> {
         run: &mut MethodRun,
     ) -> Result<()> {
         let [mut pose, mut field, mut surface, mut upload, mut triangles, mut cells] = [0.0; 6];
+        // On the GPU, the whole meeting's region grids go in one batch per attempt.
+        let batched: Option<Vec<Polygonized>> = match self.gpu {
+            Some(gpu) if method == "implicit" => {
+                let start = Instant::now();
+                let poses = (0..self.slots.len()).map(|k| self.bots.pose(k, t)).collect::<Result<Vec<_>>>()?;
+                let posed = poses
+                    .iter()
+                    .map(|p| PosedBody::with_grids(self.body, self.grids, p))
+                    .collect::<std::result::Result<Vec<_>, _>>()?;
+                pose += ms(start);
+                let items: Vec<BatchItem> = posed
+                    .iter()
+                    .map(|p| BatchItem { body: self.body, layout: self.layout, posed: p, avatar: 0 })
+                    .collect();
+                Some(polygonize_regions_batch(&items, self.cell, gpu))
+            }
+            _ => None,
+        };
+        let mut batched = batched.map(Vec::into_iter);
         for (k, &slot) in self.slots.iter().enumerate() {
             let start = Instant::now();
             let p = self.bots.pose(k, t)?;
@@ -198,6 +237,18 @@ impl Harness<'_> {
                     surface += ms(s);
                     let s = Instant::now();
                     let m = meeting::render_vertices(&positions, &normals, &self.skin.colors, &self.skin.triangles);
+                    upload += ms(s);
+                    m
+                }
+                _ if batched.is_some() => {
+                    let r = batched.as_mut().and_then(Iterator::next).unwrap_or_default();
+                    run.unmatched_seams += r.unmatched_loops;
+                    run.attempts.push(r.attempts as f64);
+                    field += r.field_time.as_secs_f64() * 1e3;
+                    surface += r.extract_time.as_secs_f64() * 1e3;
+                    cells += r.meshes.iter().map(|m| m.cells).max().unwrap_or(0) as f64;
+                    let s = Instant::now();
+                    let m = meeting::participant_mesh(&r.meshes);
                     upload += ms(s);
                     m
                 }
@@ -277,6 +328,11 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let layout = Layout::new(&body, args.cell);
     let skin = SkinnedMesh::new(&body, args.cell);
     let grids = BakedBody::bake(&body, &GridSettings { cell: args.grid_cell, ..Default::default() }, &|_, _| {})?;
+    let resident = match args.polygonizer {
+        Polygonizer::Gpu => Some(ResidentGrids::new(&ctx, &[&grids])?),
+        Polygonizer::Cpu => None,
+    };
+    let gpu = resident.as_ref().map(|r| GpuSurfaces::new(&ctx, &[&body], r)).transpose()?;
     tracing::info!(
         "field grids baked in {:.0} ms: {} boxes, {:.2} MiB",
         grids.bake_time.as_secs_f64() * 1e3,
@@ -303,8 +359,16 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         let meeting::RoomScene { scene, slots, .. } = meeting::room_scene(&names);
         let bots = Bots::new(&body, &scene, clip.as_ref())?;
         let mut renderer = SceneRenderer::new(&ctx, &scene)?;
-        let harness =
-            Harness { body: &body, layout: &layout, grids: &grids, skin: &skin, bots, cell: args.cell, slots };
+        let harness = Harness {
+            body: &body,
+            layout: &layout,
+            grids: &grids,
+            gpu: gpu.as_ref(),
+            skin: &skin,
+            bots,
+            cell: args.cell,
+            slots,
+        };
         let mut methods = vec![MethodRun::default(); METHODS.len()];
         for f in 0..args.warmup + args.frames {
             let t = f as f32 * args.step;
@@ -329,7 +393,15 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         runs.push(CountRun { participants: n, methods });
     }
     bar.finish_and_clear();
-    let report = report(args, &ctx, clip.is_some(), (&layout, &grids), &runs);
+    let mut report = report(args, &ctx, clip.is_some(), (&layout, &grids), &runs);
+    if let Some(g) = &gpu {
+        let s = g.stats();
+        report["gpu_polygonizer"] = json!({
+            "batches": s.batches, "grid_points": s.points, "triangles_extracted": s.triangles,
+            "grid_misses": s.misses, "gpu_ms": stats::round(s.gpu_time.as_secs_f64() * 1e3),
+            "bytes_up": s.bytes_up, "bytes_down": s.bytes_down, "cpu_fallbacks": s.cpu_fallbacks,
+        });
+    }
     let text = serde_json::to_string_pretty(&report)?;
     std::fs::write(&args.json, text + "\n").with_context(|| format!("writing {}", args.json.display()))?;
     tracing::info!("wrote {}", args.json.display());
@@ -408,6 +480,7 @@ fn report(
         "warmup": args.warmup,
         "step_s": args.step,
         "cell_m": args.cell,
+        "polygonizer": format!("{:?}", args.polygonizer).to_lowercase(),
         "motion": if clip { args.motion.as_str() } else { "gestures" },
         "retained_fraction": stats::round(layout.retained_fraction()),
         "field_grids": {

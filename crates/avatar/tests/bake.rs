@@ -247,3 +247,22 @@ fn texels_keep_gradient_and_colour() {
     assert_eq!(t.linear_color(), DVec4::ONE);
     assert_eq!(bytemuck::bytes_of(&t).len(), 16);
 }
+
+#[test]
+fn a_broken_pose_through_the_grids_is_repaired_not_a_panic() {
+    let body = body();
+    let baked = bake(&body);
+    let mut pose = Pose::rest(Vec3::new(f32::NAN, 1.0, 0.0));
+    pose.rotations[3] = glam::Quat::from_xyzw(f32::NAN, 0.0, 0.0, 1.0);
+    pose.rotations[7] = glam::Quat::from_xyzw(0.0, 0.0, 0.0, 0.0);
+    pose.root_rotation = glam::Quat::from_xyzw(f32::INFINITY, 0.0, 0.0, 1.0);
+    let posed = PosedBody::with_grids(&body, &baked, &pose).expect("repaired");
+    assert!(posed.fixed_values() >= 3, "{} values repaired", posed.fixed_values());
+    for i in 0..200 {
+        let p = DVec3::new(halton(i, 2), halton(i, 3) * 1.8, halton(i, 5)) - DVec3::new(0.5, 0.0, 0.5);
+        for o in 0..body.objects.len() {
+            let f = posed.field(o, p);
+            assert!(f.value.is_finite() && f.gradient.is_finite(), "object {o} at {p}: {f:?}");
+        }
+    }
+}

@@ -22,8 +22,7 @@ use vistel_avatar::{BakedBody, Body, BodyParams, Gestures, GridSettings, PosedBo
 use vistel_gpu::field_grid::ResidentGrids;
 use vistel_gpu::polygonize::GpuSurfaces;
 use vistel_polygonize::{
-    BatchItem, CpuSurfaces, Layout, Polygonized, polygonize_one_grid, polygonize_regions_batch,
-    polygonize_regions_posed,
+    BatchItem, Layout, Polygonized, polygonize_one_grid, polygonize_regions_batch, polygonize_regions_posed,
 };
 
 fn bench(c: &mut Criterion) {
@@ -89,7 +88,7 @@ fn bench(c: &mut Criterion) {
             )
         };
         let cpu: Vec<Polygonized> =
-            items.iter().map(|it| polygonize_regions_batch(&[*it], PARTICIPANT_CELL, &CpuSurfaces).remove(0)).collect();
+            posed.iter().map(|(p, _)| polygonize_regions_posed(&body, &layout, p, PARTICIPANT_CELL)).collect();
         report.push(format!(
             "{n:>2} avatars, cpu: cells {}, triangles {}, open seams {}",
             sum(&cpu).0,

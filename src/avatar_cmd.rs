@@ -52,10 +52,6 @@ pub fn load_body(avatar: &str) -> Result<Body> {
     Ok(Body::from_toml(avatar, &text, BodyParams::default())?)
 }
 
-fn volume(s: glam::DVec3) -> f64 {
-    s.x.max(0.0) * s.y.max(0.0) * s.z.max(0.0)
-}
-
 /// A progress bar on a terminal (hidden otherwise).
 fn progress_bar() -> indicatif::ProgressBar {
     let bar = indicatif::ProgressBar::new(0);
@@ -112,8 +108,8 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
         BoxRole::JointChild(b) => format!("{} (child side)", b.name()),
         BoxRole::Contact(s) => format!("contact with {}", body.segments.get(s).map_or("?", |x| x.name.as_str())),
     };
-    let support: f64 = body.segments.iter().map(|s| volume(s.primitive.bounds().size())).sum();
-    let boxed: f64 = baked.boxes.iter().map(|b| volume(b.bounds.size())).sum();
+    let support: f64 = body.segments.iter().map(|s| s.primitive.bounds().volume()).sum();
+    let boxed: f64 = baked.boxes.iter().map(|b| b.bounds.volume()).sum();
     let mut warnings = Vec::new();
     if boxed > 0.8 * support {
         warnings.push(format!(

@@ -202,12 +202,11 @@ pub fn run(args: &MeshArgs) -> Result<()> {
                     if let Some(e) = &s.last_error {
                         tracing::warn!("the GPU failed ({e}); its regions were made on the CPU");
                     }
-                    gpu_stats = serde_json::json!({
-                        "adapter": ctx.describe(), "batches": s.batches, "grid_points": s.points,
-                        "triangles_extracted": s.triangles, "grid_misses": s.misses,
-                        "gpu_ms": s.gpu_time.as_secs_f64() * 1e3, "cpu_fallbacks": s.cpu_fallbacks,
-                        "field_grid_bytes": grids.bytes(), "grid_cell_m": args.grid_cell, "bake_ms": baked.bake_time.as_secs_f64() * 1e3,
-                    });
+                    gpu_stats = crate::bench::gpu_run_json(&s);
+                    gpu_stats["adapter"] = ctx.describe().into();
+                    gpu_stats["field_grid_bytes"] = grids.bytes().into();
+                    gpu_stats["grid_cell_m"] = args.grid_cell.into();
+                    gpu_stats["bake_ms"] = (baked.bake_time.as_secs_f64() * 1e3).into();
                     p
                 }
                 None => polygonize_regions(&body, &layout, &pose, args.cell),

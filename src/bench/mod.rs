@@ -227,10 +227,9 @@ impl Harness<'_> {
         let mut batched = batched.map(Vec::into_iter);
         for (k, &slot) in self.slots.iter().enumerate() {
             let start = Instant::now();
-            let p = self.bots.pose(k, t)?;
             let mesh: Mesh = match method {
                 "lbs" => {
-                    let transforms = bone_transforms(self.body, &p);
+                    let transforms = bone_transforms(self.body, &self.bots.pose(k, t)?);
                     pose += ms(start);
                     let s = Instant::now();
                     let (positions, normals) = self.skin.skin(&transforms);
@@ -240,35 +239,35 @@ impl Harness<'_> {
                     upload += ms(s);
                     m
                 }
-                _ if batched.is_some() => {
-                    let r = batched.as_mut().and_then(Iterator::next).unwrap_or_default();
-                    run.unmatched_seams += r.unmatched_loops;
-                    run.attempts.push(r.attempts as f64);
-                    field += r.field_time.as_secs_f64() * 1e3;
-                    surface += r.extract_time.as_secs_f64() * 1e3;
-                    cells += r.meshes.iter().map(|m| m.cells).max().unwrap_or(0) as f64;
-                    let s = Instant::now();
-                    let m = meeting::participant_mesh(&r.meshes);
-                    upload += ms(s);
-                    m
-                }
                 _ => {
-                    // The paper's polygonization reads the baked joint grids; the naive
-                    // baseline has no boxes, so it evaluates the field itself.
-                    let posed = if method == "naive" {
-                        PosedBody::new(self.body, &p)?
-                    } else {
-                        PosedBody::with_grids(self.body, self.grids, &p)?
-                    };
-                    pose += ms(start);
-                    let (objects, f, e) = if method == "naive" {
-                        let g = polygonize_one_grid(&posed, self.cell);
-                        (vec![g.mesh], g.field_time, g.extract_time)
-                    } else {
-                        let r = polygonize_regions_posed(self.body, self.layout, &posed, self.cell);
-                        run.unmatched_seams += r.unmatched_loops;
-                        run.attempts.push(r.attempts as f64);
-                        (r.meshes, r.field_time, r.extract_time)
+                    let (objects, f, e) = match batched.as_mut() {
+                        // Posed and polygonized above, the whole meeting at once.
+                        Some(results) => {
+                            let r = results.next().unwrap_or_default();
+                            run.unmatched_seams += r.unmatched_loops;
+                            run.attempts.push(r.attempts as f64);
+                            (r.meshes, r.field_time, r.extract_time)
+                        }
+                        None => {
+                            // The paper's polygonization reads the baked joint grids; the
+                            // naive baseline has no boxes, so it evaluates the field itself.
+                            let p = self.bots.pose(k, t)?;
+                            let posed = if method == "naive" {
+                                PosedBody::new(self.body, &p)?
+                            } else {
+                                PosedBody::with_grids(self.body, self.grids, &p)?
+                            };
+                            pose += ms(start);
+                            if method == "naive" {
+                                let g = polygonize_one_grid(&posed, self.cell);
+                                (vec![g.mesh], g.field_time, g.extract_time)
+                            } else {
+                                let r = polygonize_regions_posed(self.body, self.layout, &posed, self.cell);
+                                run.unmatched_seams += r.unmatched_loops;
+                                run.attempts.push(r.attempts as f64);
+                                (r.meshes, r.field_time, r.extract_time)
+                            }
+                        }
                     };
                     field += f.as_secs_f64() * 1e3;
                     surface += e.as_secs_f64() * 1e3;
@@ -395,12 +394,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     bar.finish_and_clear();
     let mut report = report(args, &ctx, clip.is_some(), (&layout, &grids), &runs);
     if let Some(g) = &gpu {
-        let s = g.stats();
-        report["gpu_polygonizer"] = json!({
-            "batches": s.batches, "grid_points": s.points, "triangles_extracted": s.triangles,
-            "grid_misses": s.misses, "gpu_ms": stats::round(s.gpu_time.as_secs_f64() * 1e3),
-            "bytes_up": s.bytes_up, "bytes_down": s.bytes_down, "cpu_fallbacks": s.cpu_fallbacks,
-        });
+        report["gpu_polygonizer"] = gpu_run_json(&g.stats());
     }
     let text = serde_json::to_string_pretty(&report)?;
     std::fs::write(&args.json, text + "\n").with_context(|| format!("writing {}", args.json.display()))?;
@@ -410,6 +404,15 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         tracing::info!("wrote {}", p.display());
     }
     Ok(())
+}
+
+/// What the GPU polygonizer did, for a JSON report (`vistel bench`, `vistel mesh`).
+pub(crate) fn gpu_run_json(s: &vistel_gpu::polygonize::GpuRunStats) -> Value {
+    json!({
+        "batches": s.batches, "grid_points": s.points, "triangles_extracted": s.triangles,
+        "grid_misses": s.misses, "gpu_ms": stats::round(s.gpu_time.as_secs_f64() * 1e3),
+        "bytes_up": s.bytes_up, "bytes_down": s.bytes_down, "cpu_fallbacks": s.cpu_fallbacks,
+    })
 }
 
 /// Appends one frame's samples to the totals.

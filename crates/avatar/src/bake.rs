@@ -362,11 +362,6 @@ impl PlannedBox {
     }
 }
 
-fn volume(b: Aabb) -> f64 {
-    let s = b.size().max(DVec3::ZERO);
-    s.x * s.y * s.z
-}
-
 /// Merges boxes of one segment while the merged box is no bigger than the two apart.
 fn merge_overlapping(boxes: &mut Vec<PlannedBox>) {
     loop {
@@ -374,8 +369,8 @@ fn merge_overlapping(boxes: &mut Vec<PlannedBox>) {
             (i + 1..boxes.len())
                 .find(|&k| {
                     boxes[i].segment == boxes[k].segment
-                        && volume(boxes[i].bounds.union(boxes[k].bounds))
-                            <= volume(boxes[i].bounds) + volume(boxes[k].bounds)
+                        && boxes[i].bounds.union(boxes[k].bounds).volume()
+                            <= boxes[i].bounds.volume() + boxes[k].bounds.volume()
                 })
                 .map(|k| (i, k))
         });
@@ -566,15 +561,7 @@ pub fn range_rotations(bone: Bone) -> Vec<DQuat> {
 /// The box holding `b` rotated about `centre` by each of `rotations`, plus the bulge of the
 /// arcs between samples.
 fn swept(b: Aabb, centre: DVec3, rotations: impl Iterator<Item = DQuat>) -> Aabb {
-    let corners: Vec<DVec3> = (0..8)
-        .map(|k| {
-            DVec3::new(
-                if k & 1 == 0 { b.min.x } else { b.max.x },
-                if k & 2 == 0 { b.min.y } else { b.max.y },
-                if k & 4 == 0 { b.min.z } else { b.max.z },
-            )
-        })
-        .collect();
+    let corners = b.corners();
     let reach = corners.iter().map(|c| (*c - centre).length()).fold(0.0, f64::max);
     // Between two samples θ apart a point strays at most r(1 − cos(θ/2)) from their chord;
     // the widest range (shoulder flexion) is 240°.

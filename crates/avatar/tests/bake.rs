@@ -56,22 +56,8 @@ fn every_joint_and_contact_has_its_boxes_and_the_default_fits_the_budget() {
     assert_eq!(planned, baked.bytes());
     assert!(baked.bytes() <= vistel_avatar::bake::DEFAULT_GRID_BUDGET, "{} bytes", baked.bytes());
     // The boxes hold far less than the whole body's supports would.
-    let whole: f64 = body
-        .segments
-        .iter()
-        .map(|s| {
-            let z = s.primitive.bounds().size();
-            z.x * z.y * z.z
-        })
-        .sum();
-    let boxed: f64 = baked
-        .boxes
-        .iter()
-        .map(|b| {
-            let z = b.bounds.size();
-            z.x * z.y * z.z
-        })
-        .sum();
+    let whole: f64 = body.segments.iter().map(|s| s.primitive.bounds().volume()).sum();
+    let boxed: f64 = baked.boxes.iter().map(|b| b.bounds.volume()).sum();
     eprintln!(
         "{} boxes, {} bytes, {:.0} ms; boxed volume {:.1}% of the supports'",
         baked.boxes.len(),

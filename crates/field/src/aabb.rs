@@ -70,6 +70,32 @@ impl Aabb {
         if self.is_empty() { 0.0 } else { self.size().length() }
     }
 
+    /// Volume (0 for an empty box).
+    pub fn volume(&self) -> f64 {
+        let s = self.size().max(DVec3::ZERO);
+        s.x * s.y * s.z
+    }
+
+    /// The eight corners, x varying fastest, then y, then z.
+    pub fn corners(&self) -> [DVec3; 8] {
+        std::array::from_fn(|k| {
+            DVec3::new(
+                if k & 1 == 0 { self.min.x } else { self.max.x },
+                if k & 2 == 0 { self.min.y } else { self.max.y },
+                if k & 4 == 0 { self.min.z } else { self.max.z },
+            )
+        })
+    }
+
+    /// The box holding this one carried by `x ↦ rotation · x + translation` (empty stays
+    /// empty).
+    pub fn transformed(&self, rotation: glam::DQuat, translation: DVec3) -> Self {
+        if self.is_empty() {
+            return *self;
+        }
+        Aabb::from_points(self.corners().map(|c| rotation * c + translation))
+    }
+
     /// The box scaled by `k` about `c`.
     pub fn scaled_about(self, c: DVec3, k: f64) -> Self {
         Aabb::new(c + (self.min - c) * k, c + (self.max - c) * k)

@@ -26,19 +26,7 @@ impl Rigid {
             DQuat::IDENTITY
         };
         let translation = if translation.is_finite() { translation } else { DVec3::ZERO };
-        let b = inner.bounds();
-        let bounds = if b.is_empty() {
-            b
-        } else {
-            Aabb::from_points((0..8).map(|k| {
-                let c = DVec3::new(
-                    if k & 1 == 0 { b.min.x } else { b.max.x },
-                    if k & 2 == 0 { b.min.y } else { b.max.y },
-                    if k & 4 == 0 { b.min.z } else { b.max.z },
-                );
-                rotation * c + translation
-            }))
-        };
+        let bounds = inner.bounds().transformed(rotation, translation);
         Rigid { inner, rotation, translation, bounds }
     }
 

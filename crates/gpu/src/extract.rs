@@ -54,6 +54,13 @@ pub struct SampledGrid {
     pub color: [f32; 4],
 }
 
+impl SampledGrid {
+    /// Where the grid lies and how it is coloured, without its values.
+    pub fn shape(&self) -> GridShape {
+        GridShape { origin: self.origin, cell: self.cell, points: self.points, color: self.color }
+    }
+}
+
 /// Where a grid lies and how its surface is coloured, its values held elsewhere (on the GPU).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GridShape {
@@ -169,10 +176,7 @@ impl ExtractStage {
                 )));
             }
         }
-        let shapes: Vec<GridShape> = grids
-            .iter()
-            .map(|g| GridShape { origin: g.origin, cell: g.cell, points: g.points, color: g.color })
-            .collect();
+        let shapes: Vec<GridShape> = grids.iter().map(SampledGrid::shape).collect();
         let values: Vec<f32> = grids.iter().flat_map(|g| g.values.iter().copied()).collect();
         let limit = ctx.device.limits().max_storage_buffer_binding_size;
         if std::mem::size_of_val(values.as_slice()) as u64 > limit {

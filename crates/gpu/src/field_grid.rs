@@ -296,6 +296,14 @@ pub struct GpuFieldValues {
     pub points: u32,
 }
 
+impl GpuFieldValues {
+    /// The miss counter, read back.
+    pub fn read_misses(&self, ctx: &GpuContext) -> Result<u32> {
+        let bytes = ctx.read_buffer(&crate::extract::copy_back(ctx, &self.misses))?;
+        Ok(bytemuck::pod_collect_to_vec::<u8, u32>(&bytes).first().copied().unwrap_or(0))
+    }
+}
+
 /// The field evaluation pipeline.
 #[derive(Debug)]
 pub struct FieldStage {
@@ -329,10 +337,7 @@ impl FieldStage {
                 .take(v.points as usize)
                 .copied()
                 .collect();
-        let misses = bytemuck::cast_slice::<u8, u32>(&ctx.read_buffer(&crate::extract::copy_back(ctx, &v.misses))?)
-            .first()
-            .copied()
-            .unwrap_or(0);
+        let misses = v.read_misses(ctx)?;
         Ok(FieldValues { values, misses })
     }
 

@@ -131,41 +131,47 @@ impl<'a> GpuSurfaces<'a> {
                 extract_linear(&grid, &values).into_iter().map(|t| (t.map(|p| p.as_vec3().to_array()), 0)).collect();
             meshes.push(weld(soup, 1).pop().unwrap_or_default());
         }
-        let mut meshes = meshes.into_iter();
-        Ok(batch.iter().map(|(_, _, g)| meshes.by_ref().take(g.len()).collect()).collect())
+        Ok(per_item(batch, meshes))
     }
 
-    /// The batch's surfaces (per item, per grid), grid points, triangles and misses.
-    #[allow(clippy::type_complexity)]
+    /// The batch's surfaces (per item, per grid) and what making them took (all but the
+    /// time).
     fn on_gpu(
         &self,
         batch: &[(usize, &PosedBody, &[RegionGrid])],
-    ) -> crate::Result<(Vec<Vec<TriangleMesh>>, u64, u64, u32, u64)> {
+    ) -> crate::Result<(Vec<Vec<TriangleMesh>>, GpuRunStats)> {
         let jobs = self.jobs(batch)?;
         let points: u64 = jobs.iter().map(|j| j.point_count() as u64).sum();
-        let empty = || batch.iter().map(|(_, _, g)| vec![TriangleMesh::default(); g.len()]).collect();
         let Some(values) = self.field.evaluate_on_gpu(self.ctx, self.grids, &jobs)? else {
-            return Ok((empty(), 0, 0, 0, 0));
+            return Ok((per_item(batch, Vec::new()), GpuRunStats { batches: 1, ..Default::default() }));
         };
         let shapes: Vec<GridShape> = jobs.iter().map(|j| j.shape([1.0; 4])).collect();
         let capacity = (points / 8).clamp(1024, 4 << 20) as u32;
         let surface = self.extract.run_with_values(self.ctx, &shapes, &values.values, capacity)?;
         let got = self.extract.read_back(self.ctx, surface)?;
-        let misses = bytemuck::cast_slice::<u8, u32>(
-            &self.ctx.read_buffer(&crate::extract::copy_back(self.ctx, &values.misses))?,
-        )
-        .first()
-        .copied()
-        .unwrap_or(0);
         let extracted = got.triangles.len() as u64;
         let meshes = weld(got.triangles, jobs.len());
-        // Back to the items.
-        let mut meshes = meshes.into_iter();
-        let out = batch.iter().map(|(_, _, g)| meshes.by_ref().take(g.len()).collect()).collect();
         let instances: u64 = jobs.iter().map(|j| j.segments.len() as u64).sum();
-        let up = 80 * (instances + jobs.len() as u64) + 64 * jobs.len() as u64 + 32;
-        Ok((out, points, extracted, misses, up))
+        let stats = GpuRunStats {
+            batches: 1,
+            points,
+            triangles: extracted,
+            misses: values.read_misses(self.ctx)? as u64,
+            // Placements and jobs (80 bytes each), grid descriptions (64), parameters.
+            bytes_up: 80 * (instances + jobs.len() as u64) + 64 * jobs.len() as u64 + 32,
+            // Three 48-byte vertices per triangle, the counters and draw arguments.
+            bytes_down: 144 * extracted + 28,
+            ..Default::default()
+        };
+        Ok((per_item(batch, meshes), stats))
     }
+}
+
+/// `meshes`, one per grid of the whole batch in order, handed back per item (missing ones
+/// empty).
+fn per_item(batch: &[(usize, &PosedBody, &[RegionGrid])], meshes: Vec<TriangleMesh>) -> Vec<Vec<TriangleMesh>> {
+    let mut meshes = meshes.into_iter();
+    batch.iter().map(|(_, _, g)| (0..g.len()).map(|_| meshes.next().unwrap_or_default()).collect()).collect()
 }
 
 impl RegionSurfaces for GpuSurfaces<'_> {
@@ -176,15 +182,14 @@ impl RegionSurfaces for GpuSurfaces<'_> {
     fn surfaces_batch(&self, batch: &[(usize, &PosedBody, &[RegionGrid])]) -> Vec<Surfaces> {
         let start = Instant::now();
         match self.on_gpu(batch) {
-            Ok((meshes, points, triangles, misses, up)) => {
+            Ok((meshes, made)) => {
                 if let Ok(mut s) = self.stats.lock() {
-                    s.bytes_up += up;
-                    // Three 48-byte vertices per triangle, the counters and draw arguments.
-                    s.bytes_down += 144 * triangles + 28;
-                    s.batches += 1;
-                    s.points += points;
-                    s.triangles += triangles;
-                    s.misses += misses as u64;
+                    s.batches += made.batches;
+                    s.points += made.points;
+                    s.triangles += made.triangles;
+                    s.misses += made.misses;
+                    s.bytes_up += made.bytes_up;
+                    s.bytes_down += made.bytes_down;
                     s.gpu_time += start.elapsed();
                 }
                 meshes.into_iter().map(|meshes| Surfaces { meshes, field_time: Duration::ZERO }).collect()

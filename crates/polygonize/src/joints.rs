@@ -348,11 +348,10 @@ pub fn polygonize_regions_batch(items: &[BatchItem], cell: f64, surfaces: &dyn R
             let st = &mut states[i];
             let share = elapsed.mul_f64(pts as f64 / all as f64);
             let start = Instant::now();
-            let mut last = finish(&items[i], prep, made.meshes);
+            let last = finish(&items[i], prep, made.meshes);
             st.total += share + start.elapsed();
             st.field_time += made.field_time.min(share);
             st.attempts += 1;
-            last.field_time = made.field_time;
             let found = defects(&last);
             let closed = found.closed;
             if st.best.as_ref().is_none_or(|b| found.rank() < b.1.rank()) {
@@ -548,8 +547,6 @@ fn finish(item: &BatchItem, prep: Prepared, meshes: Vec<TriangleMesh>) -> Polygo
     let Prepared { regions: posed_regions, objects, region_of_grid, grids, retained_triangles } = prep;
     let in_region = |ri: usize, p: DVec3| posed_regions[ri].iter().any(|&(c, r)| (p - c).length() < r);
     let mut result = Polygonized { retained_triangles, ..Default::default() };
-    // Pass 2, per object: each region's surface cut to the region, shaded, zippered to the
-    // retained loops that lie on that region's boundary.
     for (oi, (mut out, loops)) in objects.into_iter().enumerate() {
         let mut unmatched: Vec<Vec<u32>> = Vec::new();
         for ((&ri, job), mt) in region_of_grid.iter().zip(&grids).zip(&meshes).filter(|((_, g), _)| g.object == oi) {
@@ -644,16 +641,7 @@ pub fn posed_balls(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64) -
         .iter()
         .map(|seg| {
             let (r, t) = transform(seg.bone);
-            let b = seg.primitive.bounds();
-            (0..8).fold(Aabb::EMPTY, |acc, k| {
-                let corner = DVec3::new(
-                    if k & 1 == 0 { b.min.x } else { b.max.x },
-                    if k & 2 == 0 { b.min.y } else { b.max.y },
-                    if k & 4 == 0 { b.min.z } else { b.max.z },
-                );
-                let p = r * corner + t;
-                acc.union(Aabb::new(p, p))
-            })
+            seg.primitive.bounds().transformed(r, t)
         })
         .collect();
     for obj in &body.objects {

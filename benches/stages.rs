@@ -7,8 +7,8 @@
 //! extraction (vertices refined on the field), its linear CPU reference, and the GPU stage
 //! (`shaders/extract.wgsl`, on whatever adapter `GpuContext::headless` finds — lavapipe here).
 //! The paper's polygonization is timed with the field exact, looked up in the baked joint
-//! grids (what the app does), and with the region grids on the GPU; baking itself is the
-//! group `avatar_bake`.
+//! grids (what the app does), and with the region grids on the GPU; baking itself (the
+//! procedural body and CesiumMan from `../shared/assets`) is the group `avatar_bake`.
 //! Rendering and composition are timed by `benches/render.rs`; the whole frame by
 //! `vistel bench`.
 //!
@@ -50,14 +50,24 @@ fn bench(c: &mut Criterion) {
     g.bench_function("bake_procedural_1cm", |b| {
         b.iter(|| black_box(BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes")))
     });
+    let cesium = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/assets/avatars/CesiumMan.gltf");
+    let cesium = Body::from_gltf(&cesium)
+        .unwrap_or_else(|e| panic!("{e}: the shared assets (../shared/assets) must sit beside the repository"))
+        .body;
+    g.bench_function("bake_cesium_man_1cm", |b| {
+        b.iter(|| black_box(BakedBody::bake(&cesium, &GridSettings::default(), &|_, _| {}).expect("bakes")))
+    });
     g.finish();
-    eprintln!(
-        "baked grids: {} boxes, {} bytes ({:.2} MiB) at {} m",
-        grids.boxes.len(),
-        grids.bytes(),
-        grids.bytes() as f64 / (1 << 20) as f64,
-        grids.settings.cell
-    );
+    let cesium_grids = BakedBody::bake(&cesium, &GridSettings::default(), &|_, _| {}).expect("bakes");
+    for (name, g) in [("procedural", &grids), ("CesiumMan", &cesium_grids)] {
+        eprintln!(
+            "baked grids of {name}: {} boxes, {} bytes ({:.2} MiB) at {} m",
+            g.boxes.len(),
+            g.bytes(),
+            g.bytes() as f64 / (1 << 20) as f64,
+            g.settings.cell
+        );
+    }
 
     let mut g = c.benchmark_group("participant_stage");
     g.sample_size(10);

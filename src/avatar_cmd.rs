@@ -4,7 +4,7 @@ use anyhow::{Result, bail};
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
 use std::time::Instant;
-use vistel_avatar::{BakedBody, Body, BodyParams, BoxRole, GridSettings, SurfaceError};
+use vistel_avatar::{BakedBody, Body, BodyParams, BoxRole, GridSettings, ImportReport, Repair, SurfaceError};
 use vistel_field::Primitive;
 use vistel_polygonize::Layout;
 
@@ -20,7 +20,8 @@ enum AvatarCommand {
     /// Describe an avatar: segments, blend groups, contacts, interaction regions, retained
     /// faces and build times. `procedural` is the built-in human.
     Inspect {
-        /// `procedural`, or a body description file (TOML, like assets/body/procedural.toml).
+        /// `procedural`, a body description file (TOML, like assets/body/procedural.toml), or
+        /// a skinned glTF figure (.gltf/.glb).
         avatar: String,
         /// Write the description as JSON here instead of printing a table.
         #[arg(long)]
@@ -42,14 +43,84 @@ enum AvatarCommand {
     },
 }
 
-/// The avatar named by an `--avatar` flag: `procedural`, or a body description file (TOML).
+/// The avatar named by an `--avatar` flag: `procedural`, a body description file (TOML), or
+/// a skinned glTF figure (`.gltf`/`.glb`, e.g. CesiumMan), imported by
+/// [`Body::from_gltf`].
 pub fn load_body(avatar: &str) -> Result<Body> {
+    Ok(load_body_reported(avatar)?.0)
+}
+
+/// Whether an `--avatar` flag names a glTF file.
+fn is_gltf(avatar: &str) -> bool {
+    let lower = avatar.to_ascii_lowercase();
+    lower.ends_with(".gltf") || lower.ends_with(".glb")
+}
+
+/// [`load_body`], with the import report of a glTF figure.
+pub fn load_body_reported(avatar: &str) -> Result<(Body, Option<ImportReport>)> {
     if avatar == "procedural" {
-        return Ok(Body::procedural(BodyParams::default())?);
+        return Ok((Body::procedural(BodyParams::default())?, None));
     }
-    let text = std::fs::read_to_string(avatar)
-        .map_err(|e| anyhow::anyhow!("reading {avatar}: {e} (use `procedural`, or a body TOML file)"))?;
-    Ok(Body::from_toml(avatar, &text, BodyParams::default())?)
+    if is_gltf(avatar) {
+        let imported = Body::from_gltf(std::path::Path::new(avatar))?;
+        return Ok((imported.body, Some(imported.report)));
+    }
+    let text = std::fs::read_to_string(avatar).map_err(|e| {
+        anyhow::anyhow!("reading {avatar}: {e} (use `procedural`, a body TOML file, or a skinned .gltf/.glb)")
+    })?;
+    Ok((Body::from_toml(avatar, &text, BodyParams::default())?, None))
+}
+
+/// A motion file for `--motion`: a BVH clip (retargeted onto the canonical skeleton) or a
+/// glTF file's first animation (its skin imported to learn how its joints map), played as
+/// canonical poses on any body.
+pub enum MotionFile {
+    /// A BVH clip and its retargeting.
+    Bvh(Box<(vistel_avatar::BvhClip, vistel_avatar::Retarget)>),
+    /// A glTF animation.
+    Gltf(Box<vistel_avatar::GltfClip>),
+}
+
+impl MotionFile {
+    /// Loads `path` to drive `body`.
+    pub fn load(path: &std::path::Path, body: &Body) -> Result<MotionFile> {
+        if is_gltf(&path.to_string_lossy()) {
+            let figure = Body::from_gltf(path)?;
+            return Ok(MotionFile::Gltf(Box::new(vistel_avatar::GltfClip::load(
+                path,
+                &figure.rig,
+                body.skeleton.joints()[0].offset,
+                0,
+            )?)));
+        }
+        let clip = vistel_avatar::BvhClip::load(path)?;
+        let rt = vistel_avatar::Retarget::cmu(&clip, &body.params.bone_directions(), body.params.offsets()[0].y)?;
+        Ok(MotionFile::Bvh(Box::new((clip, rt))))
+    }
+
+    /// Frames in the clip (a glTF clip's frames are its keyframes).
+    pub fn frame_count(&self) -> usize {
+        match self {
+            MotionFile::Bvh(b) => b.0.frame_count(),
+            MotionFile::Gltf(clip) => clip.frame_count(),
+        }
+    }
+
+    /// The pose at frame `frame` (a glTF clip's frames are its keyframes).
+    pub fn pose(&self, frame: usize) -> Result<vistel_avatar::Pose> {
+        Ok(match self {
+            MotionFile::Bvh(b) => b.1.pose(&b.0, frame)?,
+            MotionFile::Gltf(clip) => clip.pose(frame)?,
+        })
+    }
+
+    /// The pose at `t` seconds.
+    pub fn pose_at_time(&self, t: f32) -> Result<vistel_avatar::Pose> {
+        Ok(match self {
+            MotionFile::Bvh(b) => b.1.pose_at_time(&b.0, t)?,
+            MotionFile::Gltf(clip) => clip.pose_at_time(t),
+        })
+    }
 }
 
 /// A progress bar on a terminal (hidden otherwise).
@@ -82,7 +153,7 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
         crate::writable(p)?;
     }
     let t = Instant::now();
-    let body = load_body(avatar)?;
+    let (body, import) = load_body_reported(avatar)?;
     let build_ms = t.elapsed().as_secs_f64() * 1e3;
     let t = Instant::now();
     let layout = Layout::new(&body, *cell);
@@ -173,6 +244,7 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
             "cell_m": c, "boxes": n, "bytes": bytes, "bake_ms": ms, "surface_error": mm(e),
         })).collect::<Vec<_>>(),
         "warnings": warnings,
+        "import": import.as_ref().map(import_json),
     });
     match json {
         Some(p) => std::fs::write(p, serde_json::to_string_pretty(&report)?)
@@ -264,10 +336,60 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
                     );
                 }
             }
+            if let Some(r) = &import {
+                print_import(r);
+            }
             for w in &warnings {
                 println!("warning: {w}");
             }
         }
     }
     Ok(())
+}
+
+fn repair_name(r: Repair) -> &'static str {
+    match r {
+        Repair::None => "none (star-shaped from its bone)",
+        Repair::CentreMoved => "centre moved off the bone",
+        Repair::Remeshed => "rebuilt radially (concavities filled)",
+    }
+}
+
+fn import_json(r: &ImportReport) -> serde_json::Value {
+    serde_json::json!({
+        "source": r.source,
+        "mapped_by": r.mapped_by,
+        "mapping": r.mapping.iter().map(|(j, b)| serde_json::json!({ "joint": j, "bone": b.map(|b| b.name()) })).collect::<Vec<_>>(),
+        "parts": r.parts.iter().map(|p| serde_json::json!({
+            "bone": p.bone.name(), "skin_triangles": p.skin_triangles, "cap_triangles": p.cap_triangles,
+            "centres": p.centres, "repair": repair_name(p.repair),
+        })).collect::<Vec<_>>(),
+        "islands_moved_triangles": r.islands_moved,
+        "height_m": r.height,
+        "notes": r.notes,
+    })
+}
+
+fn print_import(r: &ImportReport) {
+    println!("imported from {} ({:.2} m tall), joints matched by {}:", r.source, r.height, r.mapped_by);
+    let shown: Vec<String> =
+        r.mapping.iter().map(|(j, b)| format!("{j}→{}", b.map_or("(folded)", |b| b.name()))).collect();
+    println!("  {}", shown.join(", "));
+    println!("{:<16} {:>9} {:>5} {:>8}  star-shape repair", "part", "skin tris", "caps", "centres");
+    for p in &r.parts {
+        println!(
+            "{:<16} {:>9} {:>5} {:>8}  {}",
+            p.bone.name(),
+            p.skin_triangles,
+            p.cap_triangles,
+            p.centres,
+            repair_name(p.repair)
+        );
+    }
+    if r.islands_moved > 0 {
+        println!("{} stray skin triangles joined a neighbouring part", r.islands_moved);
+    }
+    for n in &r.notes {
+        println!("note: {n}");
+    }
 }

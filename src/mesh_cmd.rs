@@ -5,7 +5,7 @@ use clap::{Args, ValueEnum};
 use glam::Vec3;
 use std::path::PathBuf;
 use std::time::Instant;
-use vistel_avatar::{BakedBody, BvhClip, GridSettings, Pose, PosedBody, Retarget, parse_flex};
+use vistel_avatar::{BakedBody, GridSettings, Pose, PosedBody, parse_flex};
 use vistel_gpu::field_grid::ResidentGrids;
 use vistel_gpu::polygonize::GpuSurfaces;
 use vistel_polygonize::{Layout, ShadedMesh, check, polygonize_body, polygonize_regions, polygonize_regions_with};
@@ -22,10 +22,10 @@ pub enum Method {
 /// Options of `vistel mesh`.
 #[derive(Debug, Args)]
 pub struct MeshArgs {
-    /// `procedural`, or a body description file (TOML).
+    /// `procedural`, a body description file (TOML), or a skinned glTF figure (.gltf/.glb).
     #[arg(long, default_value = "procedural")]
     pub avatar: String,
-    /// A BVH clip to pose the avatar with.
+    /// A motion to pose the avatar with: a BVH clip, or a glTF file's animation.
     #[arg(long)]
     pub motion: Option<PathBuf>,
     /// Frame of `--motion`.
@@ -160,9 +160,7 @@ pub fn run(args: &MeshArgs) -> Result<()> {
     let body = crate::avatar_cmd::load_body(&args.avatar)?;
     let mut pose = match &args.motion {
         Some(p) => {
-            let clip = BvhClip::load(p)?;
-            let rt = Retarget::cmu(&clip, &body.params.bone_directions(), body.params.offsets()[0].y)?;
-            let mut pose = rt.pose(&clip, args.frame)?;
+            let mut pose = crate::avatar_cmd::MotionFile::load(p, &body)?.pose(args.frame)?;
             pose.root_position = Vec3::ZERO; // at the origin, upright where the clip is
             pose
         }

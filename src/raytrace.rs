@@ -6,7 +6,7 @@ use glam::{DQuat, DVec3, DVec4};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
-use vistel_avatar::{Body, BodyParams, Pose, PosedBody};
+use vistel_avatar::{Pose, PosedBody};
 use vistel_field::{Attributes, BlendCentre, Density, ImplicitObject, ModifiedPolyblob, PointOffset, TriMesh, shapes};
 use vistel_humanoid::{Bone, Motion};
 use vistel_raytrace::Traceable;
@@ -14,7 +14,7 @@ use vistel_raytrace::Traceable;
 /// What the demo shows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Subject {
-    /// The procedural avatar, posed (its elbow flexed by `--flex`).
+    /// The avatar of `--avatar`, posed (its left elbow flexed by `--flex`).
     Avatar,
     /// A single blended arm (upper arm, forearm and an elbow bone).
     Arm,
@@ -35,6 +35,10 @@ pub struct RaytraceArgs {
     /// What to ray-trace.
     #[arg(long, value_enum, default_value_t = Subject::Avatar)]
     pub subject: Subject,
+    /// The avatar of `--subject avatar`: `procedural`, a body TOML file, or a skinned glTF
+    /// figure (.gltf/.glb).
+    #[arg(long, default_value = "procedural")]
+    pub avatar: String,
 }
 
 const THRESHOLD: f64 = 0.5;
@@ -96,7 +100,7 @@ pub fn run(args: &RaytraceArgs) -> Result<()> {
     let subject: Box<dyn Traceable> = match args.subject {
         Subject::Arm => Box::new(arm(args.flex)?),
         Subject::Avatar => {
-            let body = Body::procedural(BodyParams::default())?;
+            let body = crate::avatar_cmd::load_body(&args.avatar)?;
             let mut pose = Pose::rest(glam::Vec3::ZERO);
             pose.set_motion(Bone::LeftLowerArm, Motion::Flexion, args.flex as f32)?;
             pose.set_motion(Bone::RightUpperArm, Motion::Abduction, 20.0)?;

@@ -29,6 +29,10 @@ pub enum Skinning {
 /// Options of `vistel render`.
 #[derive(Debug, Args)]
 pub struct RenderArgs {
+    /// The participants' avatar: `procedural` (the built-in human), a body description file
+    /// (TOML), or a skinned glTF figure (.gltf/.glb, e.g. CesiumMan).
+    #[arg(long, default_value = "procedural")]
+    pub avatar: String,
     /// Number of participants around the table (0–16).
     #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(0..=16))]
     pub participants: u32,
@@ -46,8 +50,8 @@ pub struct RenderArgs {
     /// Seats (0-based, comma-separated) that wave at `--time`.
     #[arg(long, value_delimiter = ',', requires = "time")]
     pub wave: Vec<usize>,
-    /// A BVH motion clip whose upper body the first participant takes (e.g. the CMU clips in
-    /// /usr/share/assimp/models/BVH/).
+    /// A motion clip whose upper body the first participant takes: BVH (e.g. the CMU clips in
+    /// /usr/share/assimp/models/BVH/) or a glTF file's animation (e.g. CesiumMan's walk).
     #[arg(long)]
     pub motion: Option<PathBuf>,
     /// Frame of `--motion` to show (instead of `--time`).
@@ -165,16 +169,14 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     let scene = if args.participants == 0 {
         base.unwrap_or_else(|| meeting_room(1))
     } else {
-        let body = vistel_avatar::Body::procedural(vistel_avatar::BodyParams::default())?;
+        let body = crate::avatar_cmd::load_body(&args.avatar)?;
         let first_upper_body = match &args.motion {
             Some(path) => {
-                let clip = vistel_avatar::BvhClip::load(path)?;
-                let rt =
-                    vistel_avatar::Retarget::cmu(&clip, &body.params.bone_directions(), body.params.offsets()[0].y)?;
+                let motion = crate::avatar_cmd::MotionFile::load(path, &body)?;
                 Some(match (args.frame, args.time) {
-                    (Some(f), _) => rt.pose(&clip, f)?,
-                    (None, Some(t)) => rt.pose_at_time(&clip, t)?,
-                    (None, None) => rt.pose(&clip, 0)?,
+                    (Some(f), _) => motion.pose(f)?,
+                    (None, Some(t)) => motion.pose_at_time(t)?,
+                    (None, None) => motion.pose(0)?,
                 })
             }
             None => None,

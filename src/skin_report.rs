@@ -8,7 +8,7 @@ use clap::Args;
 use glam::{DQuat, DVec3, Quat, Vec3};
 use std::path::PathBuf;
 use vistel::meeting::{add_participant, skinned_mesh};
-use vistel_avatar::{Body, BvhClip, Pose, PosedBody, Retarget};
+use vistel_avatar::{Body, Pose, PosedBody};
 use vistel_gpu::{AdapterPreference, GpuContext, Image, SceneRenderer, StereoMode};
 use vistel_humanoid::{Bone, Motion};
 use vistel_polygonize::{Hybrid, SkinnedMesh, TriangleMesh, bone_transforms, check, polygonize_body};
@@ -39,8 +39,8 @@ pub struct SkinReportArgs {
     /// Where to write the report as a Markdown table.
     #[arg(long)]
     pub markdown: Option<PathBuf>,
-    /// A BVH clip (CMU skeleton) to measure instead of the angle sweeps: every `--every`-th
-    /// frame, near each of `--joints`.
+    /// A motion clip to measure instead of the angle sweeps — BVH (CMU skeleton) or a glTF
+    /// file's animation: every `--every`-th frame, near each of `--joints`.
     #[arg(long, conflicts_with = "angles")]
     pub motion: Option<PathBuf>,
     /// With `--motion`: measure every N-th frame.
@@ -400,12 +400,13 @@ pub fn run(args: &SkinReportArgs) -> Result<()> {
         None => None,
     };
 
+    let body = crate::avatar_cmd::load_body(&args.avatar)?;
     let clip = match &args.motion {
         Some(p) => {
             if args.every == 0 {
                 bail!("--every 0: sample at least every frame (1)");
             }
-            let clip = BvhClip::load(p)?;
+            let clip = crate::avatar_cmd::MotionFile::load(p, &body)?;
             if clip.frame_count() == 0 {
                 bail!("--motion {}: the clip has no frames", p.display());
             }
@@ -413,13 +414,11 @@ pub fn run(args: &SkinReportArgs) -> Result<()> {
         }
         None => None,
     };
-    let body = crate::avatar_cmd::load_body(&args.avatar)?;
     let mut cases = Vec::new();
     match &clip {
         Some((clip, every)) => {
-            let rt = Retarget::cmu(clip, &body.params.bone_directions(), body.params.offsets()[0].y)?;
             for frame in (0..clip.frame_count()).step_by(*every) {
-                let mut pose = rt.pose(clip, frame)?;
+                let mut pose = clip.pose(frame)?;
                 pose.root_position = Vec3::ZERO;
                 pose.root_rotation = Quat::IDENTITY;
                 cases.push(Case {

@@ -106,6 +106,10 @@ pub struct BlendJoint {
     pub child: usize,
     /// The joint's bone (the child side rotates about this joint).
     pub bone: Bone,
+    /// The joint's region reaches at least this far from the joint centre (metres; 0: as
+    /// far as the two fields change each other). An imported body's parts are closed by caps
+    /// across their cuts; the caps are not skin, so its joints reach over them.
+    pub reach: f64,
 }
 
 /// The layered figure: skeleton plus muscle-and-skin segments.
@@ -292,7 +296,7 @@ impl Body {
             if segments[p].object != segments[c].object {
                 return Err(bad(format!("{source}: joint {:?} joins segments of different objects", j.segments)));
             }
-            joints.push(BlendJoint { parent: p, child: c, bone });
+            joints.push(BlendJoint { parent: p, child: c, bone, reach: 0.0 });
         }
         let find_obj = |n: &str| {
             objects

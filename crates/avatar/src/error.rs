@@ -76,6 +76,14 @@ pub enum AvatarError {
         #[source]
         source: vistel_field::FieldError,
     },
+    /// An imported body (glTF) is unusable.
+    #[error("importing {source_name}: {message}")]
+    Import {
+        /// File name.
+        source_name: String,
+        /// What was wrong.
+        message: String,
+    },
     /// A grid cell outside what baking accepts.
     #[error("grid cell {0} m must be between 0.001 and 0.1 m")]
     GridCell(f64),

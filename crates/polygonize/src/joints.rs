@@ -157,7 +157,8 @@ impl Layout {
                 child.shape().positions(),
                 &motion_samples(j.bone),
             );
-            balls.push(Ball { centre, radius: radius + 1.5 * cell, bone: j.bone, segments: vec![j.parent, j.child] });
+            let radius = (radius + 1.5 * cell).max(j.reach);
+            balls.push(Ball { centre, radius, bone: j.bone, segments: vec![j.parent, j.child] });
         }
         for &(a, b) in &body.contacts {
             let size = |o: usize| {
@@ -177,11 +178,13 @@ impl Layout {
             }));
             balls.push(Ball { centre, radius, bone: body.segments[first].bone, segments });
         }
-        // A small ball overlapping a bigger one (an eye next to the head joint) leaves thin
-        // slivers of kept skin between them whose seams cannot be matched: grow the bigger
-        // ball to enclose the small one and drop it.
+        // A small contact ball overlapping a bigger one (an eye next to the head joint) leaves
+        // thin slivers of kept skin between them whose seams cannot be matched: grow the
+        // bigger ball to enclose the small one and drop it. (Joint balls are left alone:
+        // merging them cascades along a body whose joint balls are all of a size.)
+        let joint_balls = body.joints.len();
         loop {
-            let pair = (0..balls.len()).find_map(|i| {
+            let pair = (joint_balls..balls.len()).find_map(|i| {
                 (0..balls.len())
                     .find(|&k| {
                         k != i
@@ -200,7 +203,8 @@ impl Layout {
             balls[big] = Ball { centre, radius: r.max(b.radius), bone: b.bone, segments };
             balls.remove(small);
         }
-        let regions = group_overlapping(&balls.iter().map(|b| (b.centre, b.radius)).collect::<Vec<_>>());
+        let regions =
+            group_overlapping(&balls.iter().map(|b| (b.centre, b.radius)).collect::<Vec<_>>(), REGION_GAP_CELLS * cell);
         // Per-vertex shading data of every segment's W, and how much of W lies outside all
         // regions in the rest pose (the per-frame cut happens in the pose).
         let mut retained = Vec::new();
@@ -299,6 +303,9 @@ pub struct BatchItem<'a> {
 /// out by a fraction of a cell removes the coincidence. Where an arm rests against the torso
 /// the seams can need two or three cells; the later steps are for them (over a 16-person
 /// meeting's clip and gestures, 4% of the frames need a third attempt, 1% a fifth).
+/// Balls closer than this many cells share a region (see `group_overlapping`).
+const REGION_GAP_CELLS: f64 = 2.0;
+
 const ATTEMPT_GROWTH: [f64; 6] = [0.0, 0.37, 0.71, 1.13, 1.9, 3.1];
 
 /// Several bodies polygonized the paper's way with their region grids made together — each
@@ -469,7 +476,7 @@ fn prepare(item: &BatchItem, balls: &[(DVec3, f64)], (cell, extra): (f64, f64)) 
         (r * p + t, r)
     };
     let mut retained_triangles = 0;
-    let posed_regions = regions_of(balls, extra);
+    let posed_regions = regions_of(balls, extra, REGION_GAP_CELLS * cell);
     let in_region = |ri: usize, p: DVec3| posed_regions[ri].iter().any(|&(c, r)| (p - c).length() < r);
     let region_of = |p: DVec3| (0..posed_regions.len()).find(|&ri| in_region(ri, p));
     let mut objects = Vec::with_capacity(body.objects.len());
@@ -684,8 +691,10 @@ pub fn posed_balls(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64) -
     balls
 }
 
-/// Groups of overlapping balls (connected components), as indices into `balls`.
-fn group_overlapping(balls: &[(DVec3, f64)]) -> Vec<Vec<usize>> {
+/// Groups of balls that overlap or come within `gap` of each other (connected components),
+/// as indices into `balls`. Kept skin narrower than the gap between two balls would be a
+/// sliver whose seam loops run along both balls' boundaries, so such balls share a region.
+fn group_overlapping(balls: &[(DVec3, f64)], gap: f64) -> Vec<Vec<usize>> {
     let mut group: Vec<usize> = (0..balls.len()).collect();
     fn root(g: &mut [usize], mut i: usize) -> usize {
         while g[i] != i {
@@ -696,7 +705,7 @@ fn group_overlapping(balls: &[(DVec3, f64)]) -> Vec<Vec<usize>> {
     }
     for i in 0..balls.len() {
         for k in 0..i {
-            if (balls[i].0 - balls[k].0).length() < balls[i].1 + balls[k].1 {
+            if (balls[i].0 - balls[k].0).length() < balls[i].1 + balls[k].1 + gap {
                 let (a, b) = (root(&mut group, i), root(&mut group, k));
                 group[a] = b;
             }
@@ -716,9 +725,9 @@ fn group_overlapping(balls: &[(DVec3, f64)]) -> Vec<Vec<usize>> {
 }
 
 /// The regions of one attempt: `balls` grown by `extra`, grouped by overlap.
-fn regions_of(balls: &[(DVec3, f64)], extra: f64) -> Vec<Vec<(DVec3, f64)>> {
+fn regions_of(balls: &[(DVec3, f64)], extra: f64, gap: f64) -> Vec<Vec<(DVec3, f64)>> {
     let grown: Vec<(DVec3, f64)> = balls.iter().map(|&(c, r)| (c, r + extra)).collect();
-    group_overlapping(&grown).into_iter().map(|g| g.into_iter().map(|i| grown[i]).collect()).collect()
+    group_overlapping(&grown, gap).into_iter().map(|g| g.into_iter().map(|i| grown[i]).collect()).collect()
 }
 
 /// Points of `p`'s `W` carried by `(pr, pt)` into the pose that lie inside `q`'s support

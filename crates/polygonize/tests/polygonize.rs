@@ -201,13 +201,24 @@ mod regions {
 
     #[test]
     fn the_paper_polygonization_stays_closed_across_the_full_joint_sweeps_and_the_clip() {
-        // The sweeps (elbow 0–150°, knee 0–140°, shoulder abduction 0–170°) and every
-        // 50th frame of the CMU clip, through retained faces, regions and zippers; with the
-        // exact field and with the baked joint grids the app uses.
-        let body = Body::procedural(BodyParams::default()).expect("builds");
+        sweep_and_clip(&Body::procedural(BodyParams::default()).expect("builds"), "procedural");
+    }
+
+    #[test]
+    fn cesium_man_stays_closed_across_the_full_joint_sweeps_and_the_clip() {
+        let path =
+            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/assets/avatars/CesiumMan.gltf");
+        assert!(path.exists(), "{} is missing: the shared assets must sit beside the repository", path.display());
+        sweep_and_clip(&Body::from_gltf(&path).expect("CesiumMan imports").body, "CesiumMan");
+    }
+
+    /// The sweeps (elbow 0–150°, knee 0–140°, shoulder abduction 0–170°) and every
+    /// 50th frame of the CMU clip, through retained faces, regions and zippers; with the exact
+    /// field and with the baked joint grids the app uses.
+    fn sweep_and_clip(body: &Body, name: &str) {
         let cell = 0.02;
-        let layout = Layout::new(&body, cell);
-        let grids = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
+        let layout = Layout::new(body, cell);
+        let grids = BakedBody::bake(body, &GridSettings::default(), &|_, _| {}).expect("bakes");
         const CMU: &str = "/usr/share/assimp/models/BVH/01_01.bvh";
         let clip = vistel_avatar::BvhClip::load(std::path::Path::new(CMU))
             .unwrap_or_else(|e| panic!("{e}: install assimp-testmodels (scripts/ensure-deps.sh)"));
@@ -225,8 +236,8 @@ mod regions {
                 for a in angles {
                     let mut pose = Pose::rest(glam::Vec3::ZERO);
                     pose.set_motion(bone, motion, a).expect("in range");
-                    let what = format!("{kind} {} {a}°", bone.name());
-                    let r = polygonize_regions_posed(&body, &layout, &posed(&body, field, &pose), cell);
+                    let what = format!("{name} {kind} {} {a}°", bone.name());
+                    let r = polygonize_regions_posed(body, &layout, &posed(body, field, &pose), cell);
                     assert_eq!(assert_closed(&r, &what), 0, "{what}");
                     poses += 1;
                 }
@@ -237,15 +248,15 @@ mod regions {
             let mut non_manifold = Vec::new();
             for frame in (0..clip.frame_count()).step_by(50) {
                 let pose = rt.pose(&clip, frame).expect("pose");
-                let r = polygonize_regions_posed(&body, &layout, &posed(&body, field, &pose), cell);
-                let n = assert_closed(&r, &format!("{kind} clip frame {frame}"));
+                let r = polygonize_regions_posed(body, &layout, &posed(body, field, &pose), cell);
+                let n = assert_closed(&r, &format!("{name} {kind} clip frame {frame}"));
                 if n > 0 {
                     non_manifold.push((frame, n));
                 }
                 poses += 1;
             }
             assert!(poses > 60, "{poses} poses checked");
-            assert!(non_manifold.is_empty(), "{kind}: non-manifold edges (frame, edges): {non_manifold:?}");
+            assert!(non_manifold.is_empty(), "{name} {kind}: non-manifold edges (frame, edges): {non_manifold:?}");
         }
     }
 

@@ -137,16 +137,63 @@ fn sample(img: &gltf::image::Data, uv: DVec2) -> Option<DVec4> {
     Some(top.lerp(bottom, ty))
 }
 
+/// How a mesh's vertices are weighted.
+#[derive(Clone, Copy)]
+enum Influence<'a> {
+    /// From JOINTS_0/WEIGHTS_0, skin joint indices mapped through the new order.
+    Skin(&'a [usize]),
+    /// Wholly to one joint (a rigid part).
+    Rigid(u16),
+}
+
+/// Parents (nearest joint ancestor) of `joint_nodes` and an order with parents first;
+/// refuses joints that form more than one tree.
+fn order_joints(
+    source: &str,
+    joint_nodes: &[usize],
+    node_parents: &[Option<usize>],
+    what: &str,
+) -> Result<(Vec<usize>, Vec<Option<usize>>)> {
+    let index_of: HashMap<usize, usize> = joint_nodes.iter().enumerate().map(|(i, &n)| (n, i)).collect();
+    if index_of.len() != joint_nodes.len() {
+        return Err(err(source, format!("{what} list a node twice")));
+    }
+    let joint_parent = |n: usize| {
+        let mut at = node_parents[n];
+        while let Some(p) = at {
+            if let Some(&j) = index_of.get(&p) {
+                return Some(j);
+            }
+            at = node_parents[p];
+        }
+        None
+    };
+    let parents: Vec<Option<usize>> = joint_nodes.iter().map(|&n| joint_parent(n)).collect();
+    let roots: Vec<usize> = (0..joint_nodes.len()).filter(|&j| parents[j].is_none()).collect();
+    if roots.len() != 1 {
+        return Err(err(source, format!("{what} form {} trees; one skeleton is needed", roots.len())));
+    }
+    let mut order: Vec<usize> = Vec::with_capacity(joint_nodes.len());
+    let mut stack = vec![roots[0]];
+    while let Some(j) = stack.pop() {
+        order.push(j);
+        stack.extend((0..joint_nodes.len()).rev().filter(|&c| parents[c] == Some(j)));
+    }
+    Ok((order, parents))
+}
+
 impl SkinnedFigure {
-    /// Loads the first skinned mesh of a glTF file (`.gltf` with embedded or side-car
-    /// buffers, or `.glb`).
+    /// Loads a figure from a glTF file (`.gltf` with embedded or side-car buffers, or
+    /// `.glb`); see [`SkinnedFigure::from_document`].
     pub fn load(path: &Path) -> Result<SkinnedFigure> {
         let source = path.display().to_string();
         let (doc, buffers, images) = gltf::import(path).map_err(|e| err(&source, e.to_string()))?;
         Self::from_document(&source, &doc, &buffers, &images)
     }
 
-    /// Builds the figure from an imported document.
+    /// Builds the figure from an imported document: its first skinned mesh, or else a body
+    /// of rigid meshes attached to joint nodes (each mesh moves with the nearest node above
+    /// it that is a joint: a node without a mesh, or one with children).
     pub fn from_document(
         source: &str,
         doc: &gltf::Document,
@@ -156,101 +203,186 @@ impl SkinnedFigure {
         let node_parents = node_parents(source, doc)?;
         let local: Vec<DMat4> = doc.nodes().map(|n| mat(n.transform().matrix())).collect();
         let node_globals = globals(&node_parents, &local);
-        let node = doc
-            .nodes()
-            .find(|n| n.mesh().is_some() && n.skin().is_some())
-            .ok_or_else(|| err(source, "no skinned mesh (a node with both a mesh and a skin)"))?;
-        let (mesh, skin) = (node.mesh().expect("checked"), node.skin().expect("checked"));
         let get = |b: gltf::Buffer| buffers.get(b.index()).map(|d| &d.0[..]);
-        let joint_nodes: Vec<usize> = skin.joints().map(|j| j.index()).collect();
-        if joint_nodes.is_empty() {
-            return Err(err(source, "the skin has no joints"));
-        }
-        let ibms: Vec<DMat4> = match skin.reader(get).read_inverse_bind_matrices() {
-            Some(it) => it.map(mat).collect(),
-            None => vec![DMat4::IDENTITY; joint_nodes.len()],
+        let mut figure = SkinnedFigure {
+            source: source.to_string(),
+            joints: Vec::new(),
+            positions: Vec::new(),
+            uvs: Vec::new(),
+            colors: Vec::new(),
+            weights: Vec::new(),
+            triangles: Vec::new(),
+            notes: Vec::new(),
+            node_parents: node_parents.clone(),
+            node_globals: node_globals.clone(),
+            mesh_to_world: DMat4::IDENTITY,
         };
-        if ibms.len() != joint_nodes.len() {
-            return Err(err(source, format!("{} inverse bind matrices for {} joints", ibms.len(), joint_nodes.len())));
-        }
-        // Joint parents within the skin: the nearest ancestor node that is a joint.
-        let index_of: HashMap<usize, usize> = joint_nodes.iter().enumerate().map(|(i, &n)| (n, i)).collect();
-        if index_of.len() != joint_nodes.len() {
-            return Err(err(source, "the skin lists a joint twice"));
-        }
-        let joint_parent = |n: usize| {
-            let mut at = node_parents[n];
-            while let Some(p) = at {
-                if let Some(&j) = index_of.get(&p) {
-                    return Some(j);
-                }
-                at = node_parents[p];
+        let mut groups = Vec::new();
+        if let Some(node) = doc.nodes().find(|n| n.mesh().is_some() && n.skin().is_some()) {
+            let (mesh, skin) = (node.mesh().expect("checked"), node.skin().expect("checked"));
+            let joint_nodes: Vec<usize> = skin.joints().map(|j| j.index()).collect();
+            if joint_nodes.is_empty() {
+                return Err(err(source, "the skin has no joints"));
             }
-            None
-        };
-        let parents: Vec<Option<usize>> = joint_nodes.iter().map(|&n| joint_parent(n)).collect();
-        let roots: Vec<usize> = (0..joint_nodes.len()).filter(|&j| parents[j].is_none()).collect();
-        if roots.len() != 1 {
-            return Err(err(source, format!("the skin's joints form {} trees; one skeleton is needed", roots.len())));
+            let ibms: Vec<DMat4> = match skin.reader(get).read_inverse_bind_matrices() {
+                Some(it) => it.map(mat).collect(),
+                None => vec![DMat4::IDENTITY; joint_nodes.len()],
+            };
+            if ibms.len() != joint_nodes.len() {
+                return Err(err(
+                    source,
+                    format!("{} inverse bind matrices for {} joints", ibms.len(), joint_nodes.len()),
+                ));
+            }
+            if ibms.iter().any(|m| !m.is_finite() || m.determinant().abs() < 1e-12) {
+                return Err(err(source, "an inverse bind matrix is singular or not finite"));
+            }
+            let (order, parents) = order_joints(source, &joint_nodes, &node_parents, "the skin's joints")?;
+            let root = order[0];
+            // Bind pose: the root's current placement fixes C; every joint's bind transform
+            // is C · IBM⁻¹, every bind vertex C · v.
+            let mesh_to_world = node_globals[joint_nodes[root]] * ibms[root];
+            if !mesh_to_world.is_finite() {
+                return Err(err(source, "the skeleton's root transform is not finite"));
+            }
+            figure.mesh_to_world = mesh_to_world;
+            let new_index =
+                figure.set_joints(doc, &joint_nodes, &order, &parents, |j| mesh_to_world * ibms[j].inverse());
+            figure.read_mesh(
+                source,
+                &mesh,
+                buffers,
+                images,
+                mesh_to_world,
+                Influence::Skin(&new_index),
+                &mut groups,
+                0,
+            )?;
+        } else {
+            // Rigid parts: joints are the nodes above any mesh (and meshes with children).
+            let has_mesh: Vec<bool> = doc.nodes().map(|n| n.mesh().is_some()).collect();
+            let mut is_joint = vec![false; has_mesh.len()];
+            for (n, &m) in has_mesh.iter().enumerate() {
+                if m {
+                    let mut at = node_parents[n];
+                    while let Some(p) = at {
+                        is_joint[p] = true;
+                        at = node_parents[p];
+                    }
+                }
+            }
+            for n in doc.nodes() {
+                if n.mesh().is_some() && (n.children().len() > 0 || node_parents[n.index()].is_none()) {
+                    is_joint[n.index()] = true;
+                }
+            }
+            let joint_nodes: Vec<usize> = (0..is_joint.len()).filter(|&n| is_joint[n]).collect();
+            if !has_mesh.contains(&true) || joint_nodes.is_empty() {
+                return Err(err(
+                    source,
+                    "no skinned mesh, and no meshes attached to joint nodes (a body of rigid parts)",
+                ));
+            }
+            let (order, parents) = order_joints(source, &joint_nodes, &node_parents, "the joint nodes")?;
+            let new_index = figure.set_joints(doc, &joint_nodes, &order, &parents, |j| node_globals[joint_nodes[j]]);
+            let joint_of_node: HashMap<usize, usize> =
+                joint_nodes.iter().enumerate().map(|(i, &n)| (n, new_index[i])).collect();
+            for node in doc.nodes() {
+                let Some(mesh) = node.mesh() else { continue };
+                let joint = if is_joint[node.index()] {
+                    joint_of_node[&node.index()]
+                } else {
+                    let parent = node_parents[node.index()].expect("a mesh without children has a parent");
+                    joint_of_node[&parent]
+                };
+                let group = node.index() as u32 + 1;
+                let transform = node_globals[node.index()];
+                figure.read_mesh(
+                    source,
+                    &mesh,
+                    buffers,
+                    images,
+                    transform,
+                    Influence::Rigid(joint as u16),
+                    &mut groups,
+                    group,
+                )?;
+            }
+            figure.notes.push(format!("a body of rigid parts on {} joint nodes", joint_nodes.len()));
         }
-        let root = roots[0];
-        if ibms.iter().any(|m| !m.is_finite() || m.determinant().abs() < 1e-12) {
-            return Err(err(source, "an inverse bind matrix is singular or not finite"));
+        if figure.triangles.is_empty() {
+            return Err(err(source, "the figure has no triangles"));
         }
-        // Bind pose: the root's current placement fixes C; every joint's bind transform is
-        // C · IBM⁻¹, every bind vertex C · v.
-        let mesh_to_world = node_globals[joint_nodes[root]] * ibms[root];
-        if !mesh_to_world.is_finite() {
-            return Err(err(source, "the skeleton's root transform is not finite"));
-        }
-        // Order joints parents-first.
-        let mut order: Vec<usize> = Vec::with_capacity(joint_nodes.len());
-        let mut stack = vec![root];
-        while let Some(j) = stack.pop() {
-            order.push(j);
-            stack.extend((0..joint_nodes.len()).rev().filter(|&c| parents[c] == Some(j)));
-        }
+        figure.weld(&groups);
+        Ok(figure)
+    }
+
+    /// Stores the joints in `order` (parents first); returns each joint's new index.
+    fn set_joints(
+        &mut self,
+        doc: &gltf::Document,
+        joint_nodes: &[usize],
+        order: &[usize],
+        parents: &[Option<usize>],
+        bind: impl Fn(usize) -> DMat4,
+    ) -> Vec<usize> {
         let mut new_index = vec![usize::MAX; joint_nodes.len()];
         for (k, &j) in order.iter().enumerate() {
             new_index[j] = k;
         }
-        let joints: Vec<SkinJoint> = order
+        self.joints = order
             .iter()
             .map(|&j| SkinJoint {
                 name: doc.nodes().nth(joint_nodes[j]).and_then(|n| n.name().map(str::to_string)).unwrap_or_default(),
                 node: joint_nodes[j],
                 parent: parents[j].map(|p| new_index[p]),
-                bind: mesh_to_world * ibms[j].inverse(),
+                bind: bind(j),
             })
             .collect();
+        new_index
+    }
 
-        let mut notes = Vec::new();
-        let mut positions = Vec::new();
-        let mut uvs = Vec::new();
-        let mut colors = Vec::new();
-        let mut weights = Vec::new();
-        let mut triangles: Vec<[u32; 3]> = Vec::new();
+    /// Appends a mesh's triangle primitives, positions carried by `transform`, weighted by
+    /// `influence`; `group` keeps rigid parts apart when welding.
+    #[allow(clippy::too_many_arguments)]
+    fn read_mesh(
+        &mut self,
+        source: &str,
+        mesh: &gltf::Mesh<'_>,
+        buffers: &[gltf::buffer::Data],
+        images: &[gltf::image::Data],
+        transform: DMat4,
+        influence: Influence,
+        groups: &mut Vec<u32>,
+        group: u32,
+    ) -> Result<()> {
+        let joint_count = self.joints.len();
         for prim in mesh.primitives() {
             if prim.mode() != gltf::mesh::Mode::Triangles {
-                notes.push(format!("skipped a primitive drawn as {:?}", prim.mode()));
+                self.notes.push(format!("skipped a primitive drawn as {:?}", prim.mode()));
                 continue;
             }
-            let reader = prim.reader(get);
+            let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
             let pos: Vec<[f32; 3]> =
                 reader.read_positions().ok_or_else(|| err(source, "a primitive has no POSITION"))?.collect();
             let n = pos.len();
             let uv: Vec<[f32; 2]> =
                 reader.read_tex_coords(0).map(|t| t.into_f32().collect()).unwrap_or_else(|| vec![[0.0; 2]; n]);
-            let js: Vec<[u16; 4]> = reader
-                .read_joints(0)
-                .ok_or_else(|| err(source, "a skinned primitive has no JOINTS_0"))?
-                .into_u16()
-                .collect();
-            let ws: Vec<[f32; 4]> = reader
-                .read_weights(0)
-                .ok_or_else(|| err(source, "a skinned primitive has no WEIGHTS_0"))?
-                .into_f32()
-                .collect();
+            let (js, ws): (Vec<[u16; 4]>, Vec<[f32; 4]>) = match influence {
+                Influence::Skin(_) => (
+                    reader
+                        .read_joints(0)
+                        .ok_or_else(|| err(source, "a skinned primitive has no JOINTS_0"))?
+                        .into_u16()
+                        .collect(),
+                    reader
+                        .read_weights(0)
+                        .ok_or_else(|| err(source, "a skinned primitive has no WEIGHTS_0"))?
+                        .into_f32()
+                        .collect(),
+                ),
+                Influence::Rigid(_) => (vec![[0; 4]; n], vec![[1.0, 0.0, 0.0, 0.0]; n]),
+            };
             if uv.len() != n || js.len() != n || ws.len() != n {
                 return Err(err(source, "a primitive's attributes have different counts"));
             }
@@ -258,11 +390,11 @@ impl SkinnedFigure {
             let factor = DVec4::from_array(pbr.base_color_factor().map(f64::from));
             let image = pbr.base_color_texture().and_then(|t| images.get(t.texture().source().index()));
             if pbr.base_color_texture().is_some() && image.is_none() {
-                notes.push("the base-colour texture's image is missing; using the base colour".into());
+                self.notes.push("the base-colour texture's image is missing; using the base colour".into());
             }
-            let base = positions.len() as u32;
+            let base = self.positions.len() as u32;
             for i in 0..n {
-                let p = mesh_to_world.transform_point3(DVec3::from_array(pos[i].map(f64::from)));
+                let p = transform.transform_point3(DVec3::from_array(pos[i].map(f64::from)));
                 if !p.is_finite() {
                     return Err(err(source, format!("vertex {i} has a non-finite position")));
                 }
@@ -272,7 +404,8 @@ impl SkinnedFigure {
                 }
                 let tex = image.and_then(|img| sample(img, t));
                 if image.is_some() && tex.is_none() && i == 0 {
-                    notes.push("the base-colour texture's pixel format is not 8-bit; using the base colour".into());
+                    self.notes
+                        .push("the base-colour texture's pixel format is not 8-bit; using the base colour".into());
                 }
                 // Normalise the weights first; indices must name joints of the skin.
                 let mut w = [(0u16, 0f32); 4];
@@ -282,17 +415,21 @@ impl SkinnedFigure {
                     if !wk.is_finite() || wk < 0.0 {
                         return Err(err(source, format!("vertex {i} has a bad skin weight {wk}")));
                     }
-                    if wk > 0.0 && js[i][k] as usize >= joint_nodes.len() {
-                        return Err(err(
-                            source,
-                            format!(
-                                "vertex {i} is weighted to joint {} of a {}-joint skin",
-                                js[i][k],
-                                joint_nodes.len()
-                            ),
-                        ));
-                    }
-                    let j = if wk > 0.0 { new_index[js[i][k] as usize] as u16 } else { 0 };
+                    let j = match influence {
+                        Influence::Rigid(j) => j,
+                        Influence::Skin(new_index) => {
+                            if wk > 0.0 && js[i][k] as usize >= joint_count {
+                                return Err(err(
+                                    source,
+                                    format!(
+                                        "vertex {i} is weighted to joint {} of a {joint_count}-joint skin",
+                                        js[i][k]
+                                    ),
+                                ));
+                            }
+                            if wk > 0.0 { new_index[js[i][k] as usize] as u16 } else { 0 }
+                        }
+                    };
                     w[k] = (j, wk);
                     sum += wk;
                 }
@@ -300,10 +437,11 @@ impl SkinnedFigure {
                     return Err(err(source, format!("vertex {i} has no skin weight")));
                 }
                 w.iter_mut().for_each(|x| x.1 /= sum);
-                positions.push(p);
-                uvs.push(t);
-                colors.push(factor * tex.unwrap_or(DVec4::ONE));
-                weights.push(w);
+                self.positions.push(p);
+                self.uvs.push(t);
+                self.colors.push(factor * tex.unwrap_or(DVec4::ONE));
+                self.weights.push(w);
+                groups.push(group);
             }
             let idx: Vec<u32> = match reader.read_indices() {
                 Some(i) => i.into_u32().collect(),
@@ -315,38 +453,24 @@ impl SkinnedFigure {
             if let Some(bad) = idx.iter().find(|&&i| i as usize >= n) {
                 return Err(err(source, format!("index {bad} is past the primitive's {n} vertices")));
             }
-            triangles.extend(idx.chunks_exact(3).map(|t| [t[0] + base, t[1] + base, t[2] + base]));
+            self.triangles.extend(idx.chunks_exact(3).map(|t| [t[0] + base, t[1] + base, t[2] + base]));
         }
-        if triangles.is_empty() {
-            return Err(err(source, "the skinned mesh has no triangles"));
-        }
-        let mut figure = SkinnedFigure {
-            source: source.to_string(),
-            joints,
-            positions,
-            uvs,
-            colors,
-            weights,
-            triangles,
-            notes,
-            node_parents,
-            node_globals,
-            mesh_to_world,
-        };
-        figure.weld();
-        Ok(figure)
+        Ok(())
     }
 
     /// Merges vertices at the same position (UV seams split them in the file) and drops
     /// triangles that collapse; the weld keeps the first copy's UV and weights and averages the colours.
-    fn weld(&mut self) {
+    fn weld(&mut self, groups: &[u32]) {
         let scale = self.positions.iter().fold(0.0f64, |m, p| m.max(p.abs().max_element())).max(1e-9);
-        let q = |p: DVec3| (p / (scale * 1e-7)).round().as_i64vec3().to_array();
-        let mut first: HashMap<[i64; 3], u32> = HashMap::new();
+        let q = |p: DVec3, g: u32| {
+            let v = (p / (scale * 1e-7)).round().as_i64vec3();
+            [v.x, v.y, v.z, i64::from(g)]
+        };
+        let mut first: HashMap<[i64; 4], u32> = HashMap::new();
         let mut remap = vec![0u32; self.positions.len()];
         let mut keep = Vec::new();
         for (i, &p) in self.positions.iter().enumerate() {
-            let k = *first.entry(q(p)).or_insert_with(|| {
+            let k = *first.entry(q(p, groups.get(i).copied().unwrap_or(0))).or_insert_with(|| {
                 keep.push(i);
                 (keep.len() - 1) as u32
             });

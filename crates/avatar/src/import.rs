@@ -1,7 +1,8 @@
 //! Imported bodies: a skinned glTF figure split by dominant joint weight into one rigid part
-//! per bone, each cut capped and made star-shaped, the limbs straightened into the canonical
-//! T-pose, and the parts blended at the joints like the procedural body (paper §3: digitised
-//! parts fitted to a skeleton).
+//! per bone (or a body of rigid meshes on joint nodes, taken part by part), each cut capped
+//! and made star-shaped, the limbs straightened into the canonical T-pose, and the parts
+//! blended at the joints like the procedural body (paper §3: digitised parts fitted to a
+//! skeleton).
 
 use crate::body::{BlendJoint, Body, BodyObject, Segment};
 use crate::error::{AvatarError, Result};
@@ -162,7 +163,7 @@ fn map_joints(fig: &SkinnedFigure) -> Result<(Vec<Option<Bone>>, &'static str, D
     if unique && required.iter().all(|b| by_name.contains(&Some(*b))) {
         let at = |b: Bone| pos[by_name.iter().position(|m| *m == Some(b)).expect("required")];
         let left = at(Bone::LeftUpperLeg) - at(Bone::RightUpperLeg);
-        let forward = DVec3::new(left.z, 0.0, -left.x).normalize_or(DVec3::Z); // left × up
+        let forward = DVec3::new(-left.z, 0.0, left.x).normalize_or(DVec3::Z); // left × up
         return Ok((by_name, "joint names", forward));
     }
     let mut children = vec![Vec::new(); n];
@@ -271,7 +272,8 @@ fn arc(from: DVec3, to: DVec3) -> DQuat {
 }
 
 impl Body {
-    /// Imports a skinned glTF figure (e.g. CesiumMan); see [`ImportedBody`].
+    /// Imports a glTF figure: a skinned mesh (e.g. CesiumMan), or a body of rigid meshes
+    /// attached to joint nodes; see [`ImportedBody`].
     pub fn from_gltf(path: &Path) -> Result<ImportedBody> {
         import(SkinnedFigure::load(path)?)
     }

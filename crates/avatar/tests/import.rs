@@ -135,9 +135,16 @@ fn unusable_gltf_files_get_typed_errors() {
     // Missing file.
     let e = import_error(Path::new("/no/such/figure.gltf"));
     assert!(matches!(e, AvatarError::Import { .. }), "{e}");
-    // No skin at all.
+    // No skin, and rigid parts that are no humanoid: a chair.
     let chair = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/assets/room/chair.glb");
     let e = import_error(&chair);
+    eprintln!("chair: {e}");
+    assert!(matches!(e, AvatarError::MissingJoints(_) | AvatarError::Import { .. }), "{e}");
+    // No mesh at all.
+    let p = broken("no-mesh", |d| {
+        d["nodes"][1] = serde_json::json!({});
+    });
+    let e = import_error(&p);
     assert!(e.to_string().contains("no skinned mesh"), "{e}");
     // A cycle in the node hierarchy (the head's node parents the root).
     let p = broken("cycle", |d| d["nodes"][20]["children"] = serde_json::json!([2]));
@@ -209,6 +216,13 @@ fn joint_names_are_used_when_they_cover_the_body() {
     let tb = bones(&by_shape.report);
     let differ: Vec<_> = nb.iter().zip(&tb).filter(|(a, b)| a != b).collect();
     assert!(differ.iter().all(|(a, _)| **a == Some(Bone::UpperChest) || **a == Some(Bone::Chest)), "{differ:?}");
+    // Both face +Z with the same limbs in the same places.
+    let at =
+        |b: &Body, bone: Bone| b.skeleton.forward_kinematics(Vec3::ZERO, Quat::IDENTITY, &[])[bone.index()].translation;
+    for bone in [Bone::LeftHand, Bone::RightHand, Bone::LeftToes, Bone::Head] {
+        let (a, b) = (at(&named.body, bone), at(&by_shape.body, bone));
+        assert!((a - b).length() < 1e-4, "{}: {a:?} vs {b:?}", bone.name());
+    }
 }
 
 #[test]
@@ -273,4 +287,90 @@ fn cesium_man_walks_its_own_clip() {
     // bones cannot stretch), so the chains drift by a few millimetres (3.99 mm measured).
     eprintln!("joints off the clip by up to {worst} m");
     assert!(worst < 0.005, "joints off the clip by up to {worst} m");
+}
+
+/// The procedural body written as a glTF of rigid parts: a node per canonical bone (VRM
+/// names, rest offsets) and each segment's `W` as a mesh on its bone's node, in the bone's
+/// frame; buffers in a side-car `.bin`.
+fn rigid_parts_gltf(body: &Body, name: &str) -> PathBuf {
+    let rest = body.skeleton.forward_kinematics(Vec3::ZERO, Quat::IDENTITY, &[]);
+    let mut bin: Vec<u8> = Vec::new();
+    let (mut views, mut accessors, mut meshes) = (Vec::new(), Vec::new(), Vec::new());
+    let mut nodes: Vec<Value> = vistel_humanoid::ALL
+        .iter()
+        .map(|b| {
+            let o = body.skeleton.joints()[b.index()].offset;
+            serde_json::json!({ "name": b.name(), "translation": [o.x, o.y, o.z], "children": [] })
+        })
+        .collect();
+    for b in vistel_humanoid::ALL {
+        if let Some(p) = b.parent() {
+            nodes[p.index()]["children"].as_array_mut().expect("array").push(Value::from(b.index()));
+        }
+    }
+    for s in &body.segments {
+        let w = s.primitive.shape();
+        let at = DVec3::from(Vec3::from(rest[s.bone.index()].translation));
+        let start = bin.len();
+        let (mut lo, mut hi) = ([f32::MAX; 3], [f32::MIN; 3]);
+        for p in w.positions() {
+            let q = (*p - at).as_vec3().to_array();
+            for k in 0..3 {
+                lo[k] = lo[k].min(q[k]);
+                hi[k] = hi[k].max(q[k]);
+            }
+            bin.extend(q.iter().flat_map(|x| x.to_le_bytes()));
+        }
+        views.push(serde_json::json!({ "buffer": 0, "byteOffset": start, "byteLength": bin.len() - start }));
+        accessors.push(serde_json::json!({ "bufferView": views.len() - 1, "componentType": 5126, "count": w.positions().len(), "type": "VEC3", "min": lo, "max": hi }));
+        let start = bin.len();
+        bin.extend(w.triangles().iter().flatten().flat_map(|i| i.to_le_bytes()));
+        views.push(serde_json::json!({ "buffer": 0, "byteOffset": start, "byteLength": bin.len() - start }));
+        accessors.push(serde_json::json!({ "bufferView": views.len() - 1, "componentType": 5125, "count": w.triangles().len() * 3, "type": "SCALAR" }));
+        meshes.push(serde_json::json!({ "name": s.name, "primitives": [{ "attributes": { "POSITION": accessors.len() - 2 }, "indices": accessors.len() - 1 }] }));
+        nodes.push(serde_json::json!({ "name": format!("{} mesh", s.name), "mesh": meshes.len() - 1 }));
+        let me = nodes.len() - 1;
+        nodes[s.bone.index()]["children"].as_array_mut().expect("array").push(Value::from(me));
+    }
+    let dir = std::env::temp_dir().join(format!("vistel-import-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    std::fs::write(dir.join(format!("{name}.bin")), &bin).expect("writes");
+    let doc = serde_json::json!({
+        "asset": { "version": "2.0" }, "scene": 0, "scenes": [{ "nodes": [0] }], "nodes": nodes,
+        "meshes": meshes, "accessors": accessors, "bufferViews": views,
+        "buffers": [{ "uri": format!("{name}.bin"), "byteLength": bin.len() }],
+    });
+    let path = dir.join(format!("{name}.gltf"));
+    std::fs::write(&path, serde_json::to_string(&doc).expect("JSON")).expect("writes");
+    path
+}
+
+#[test]
+fn a_body_of_rigid_parts_on_joint_nodes_imports_as_its_parts() {
+    let procedural = Body::procedural(vistel_avatar::BodyParams::default()).expect("builds");
+    let path = rigid_parts_gltf(&procedural, "rigid");
+    let imported = Body::from_gltf(&path).expect("the rigid-part body imports");
+    let (body, r) = (&imported.body, &imported.report);
+    assert_eq!(r.mapped_by, "joint names");
+    assert!(r.notes.iter().any(|n| n.contains("rigid parts")), "{:?}", r.notes);
+    // One part per segment, on the same bone, the same closed shape: nothing to cap (the parts
+    // are closed), the volume unchanged by the 2 cm refinement, and in the same place (the
+    // imported figure stands on the floor, the procedural one a little above or below it).
+    assert_eq!(body.segments.len(), procedural.segments.len());
+    let floor = |b: &Body| b.segments.iter().map(|s| s.primitive.shape().bounds().min.y).fold(f64::MAX, f64::min);
+    let lift = floor(&procedural) - floor(body);
+    for p in &procedural.segments {
+        let s = body.segments.iter().find(|s| s.bone == p.bone).unwrap_or_else(|| panic!("a part for {}", p.name));
+        let part = r.parts.iter().find(|x| x.bone == p.bone).expect("reported");
+        assert_eq!(part.cap_triangles, 0, "{} is closed", p.name);
+        assert_ne!(part.repair, Repair::Remeshed, "{} is convex", p.name);
+        let (a, b) = (p.primitive.shape(), s.primitive.shape());
+        assert!((a.volume() - b.volume()).abs() < 1e-6 * a.volume(), "{}: {} vs {}", p.name, a.volume(), b.volume());
+        let (ba, bb) = (a.bounds(), b.bounds());
+        assert!((ba.min - bb.min - DVec3::Y * lift).abs().max_element() < 1e-5, "{}: {ba:?} vs {bb:?}", p.name);
+    }
+    // Joints: the procedural body's blend joints are among the imported ones.
+    for j in &procedural.joints {
+        assert!(body.joints.iter().any(|k| k.bone == j.bone), "{} joint", j.bone.name());
+    }
 }

@@ -23,7 +23,7 @@ use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use vistel::meeting::{self, PARTICIPANT_CELL};
-use vistel_avatar::{BakedBody, Body, BodyParams, BvhClip, Gestures, GridSettings, Pose, PosedBody, Retarget};
+use vistel_avatar::{BakedBody, Body, BvhClip, Gestures, GridSettings, Pose, PosedBody, Retarget};
 use vistel_gpu::field_grid::ResidentGrids;
 use vistel_gpu::polygonize::GpuSurfaces;
 use vistel_gpu::{AdapterPreference, GpuContext, SceneRenderer, StereoMode};
@@ -63,6 +63,9 @@ pub struct BenchArgs {
     /// Size of one eye's image, WxH.
     #[arg(long, default_value = "640x360", value_parser = crate::parse_size)]
     pub size: (u32, u32),
+    /// Every participant's avatar: `procedural`, a body file (TOML), or a glTF figure.
+    #[arg(long, default_value = "procedural")]
+    pub avatar: String,
     /// Frames measured per participant count (each frame runs every method).
     #[arg(long, default_value_t = 30)]
     pub frames: usize,
@@ -318,7 +321,7 @@ fn load_clip(motion: &str, body: &Body) -> Result<Option<(BvhClip, Retarget)>> {
 /// `vistel bench`.
 pub fn run(args: &BenchArgs) -> Result<()> {
     check(args)?;
-    let body = Body::procedural(BodyParams::default())?;
+    let body = crate::avatar_cmd::load_body(&args.avatar)?;
     let clip = load_clip(&args.motion, &body)?;
     let ctx = GpuContext::headless(args.adapter)?;
     let (w, h) = args.size;
@@ -475,6 +478,7 @@ fn report(
     json!({
         "command": std::env::args().collect::<Vec<_>>().join(" "),
         "adapter": ctx.describe(),
+        "avatar": args.avatar,
         "cpus": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
         "os": std::env::consts::OS,
         "stereo": args.stereo.name(),

@@ -29,8 +29,19 @@ struct Fixture {
 
 impl Fixture {
     fn new() -> Self {
+        Self::with_body(Body::procedural(BodyParams::default()).expect("builds"))
+    }
+
+    /// CesiumMan, imported from the shared assets.
+    fn cesium_man() -> Self {
+        let path =
+            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/assets/avatars/CesiumMan.gltf");
+        assert!(path.exists(), "{} is missing: the shared assets must sit beside the repository", path.display());
+        Self::with_body(Body::from_gltf(&path).expect("CesiumMan imports").body)
+    }
+
+    fn with_body(body: Body) -> Self {
         let ctx = context();
-        let body = Body::procedural(BodyParams::default()).expect("builds");
         let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
         let grids = ResidentGrids::new(&ctx, &[&baked]).expect("uploads");
         let cell = 0.02;
@@ -53,7 +64,17 @@ fn posed(moves: &[(Bone, Motion, f32)]) -> Pose {
 
 #[test]
 fn gpu_region_surfaces_close_like_the_cpu_ones() {
-    let f = Fixture::new();
+    compare_with_cpu(&Fixture::new(), "procedural");
+}
+
+#[test]
+fn gpu_region_surfaces_close_like_the_cpu_ones_for_cesium_man() {
+    compare_with_cpu(&Fixture::cesium_man(), "CesiumMan");
+}
+
+/// The GPU path against the CPU reference for the same poses and grids: closed, the same
+/// retained faces, generated triangles and volume within a few percent.
+fn compare_with_cpu(f: &Fixture, name: &str) {
     let (body, baked, layout, cell) = (&f.body, &f.baked, &f.layout, f.cell);
     let gpu = f.gpu();
     let seated = [
@@ -71,6 +92,7 @@ fn gpu_region_surfaces_close_like_the_cpu_ones() {
         ("shoulder 140°", posed(&[(Bone::LeftUpperArm, Motion::Abduction, 140.0)])),
         ("seated", posed(&seated)),
     ] {
+        let what = format!("{name} {what}");
         let p = PosedBody::with_grids(body, baked, &pose).expect("poses");
         let on_gpu = polygonize_regions_with(body, layout, &p, cell, &gpu);
         let on_cpu = polygonize_regions_posed(body, layout, &p, cell);

@@ -1,15 +1,16 @@
 //! The meeting scene: the room, and a participant seated on each chair.
 //!
-//! Participants are the procedural avatar in a seated pose, polygonized on the CPU with the
-//! reference polygonizer (until the GPU polygonizer lands), each object a closed mesh.
+//! Participants are an avatar in a seated pose, polygonized on the CPU the paper's way
+//! (retained faces, joint regions from the baked grids, zippered seams), as the live
+//! meeting's mesher does; `add_participant` is the whole-object reference polygonization.
 
 use anyhow::{Context, Result};
 use glam::{DVec3, DVec4, Quat, Vec3};
 use std::time::Instant;
 use vistel_avatar::gestures::WAVE_SECONDS;
-use vistel_avatar::{Body, Gestures, Pose, PosedBody};
+use vistel_avatar::{BakedBody, Body, Gestures, GridSettings, Pose, PosedBody};
 use vistel_humanoid::{Bone, Motion};
-use vistel_polygonize::{ShadedMesh, polygonize_body};
+use vistel_polygonize::{Layout, ShadedMesh, polygonize_body, polygonize_regions_posed};
 use vistel_scene::{Material, Mesh, Scene, Seat, Vertex, add_name_card, meeting_room};
 
 /// The overview camera: standing behind the first seat, looking at the table.
@@ -105,7 +106,8 @@ pub fn render_vertices(positions: &[DVec3], normals: &[DVec3], colors: &[DVec4],
     Mesh { vertices, indices: triangles.iter().flatten().copied().collect() }
 }
 
-/// Polygonizes a posed body and places its objects in `scene`.
+/// Polygonizes a posed body whole (each object on one grid over its bounds: the reference,
+/// used for close-ups) and places its objects in `scene`.
 pub fn add_participant(scene: &mut Scene, posed: &PosedBody, material: usize) -> usize {
     let meshes = polygonize_body(posed, PARTICIPANT_CELL);
     let mut triangles = 0;
@@ -187,6 +189,16 @@ pub fn populate(
     let skin = scene.add_material(Material { roughness: 0.7, ..Material::matte("avatar", Vec3::ONE) });
     let t = Instant::now();
     let mut triangles = 0;
+    let mut open_seams = 0;
+    // The paper's polygonization, as the live meeting makes it: each segment's own faces
+    // moved with its bone, the joint regions polygonized from the field baked once into the
+    // joint boxes, and the two zippered together.
+    let implicit = match &live.lbs {
+        Some(_) => None,
+        None => {
+            Some((Layout::new(body, PARTICIPANT_CELL), BakedBody::bake(body, &GridSettings::default(), &|_, _| {})?))
+        }
+    };
     for (k, seat) in scene.seats.clone().iter().enumerate() {
         let extra = if k == 0 { flex } else { &[] };
         let mut pose = seated_pose(body, seat, k, extra).with_context(|| format!("posing participant {k}"))?;
@@ -210,8 +222,15 @@ pub fn populate(
                 scene.place(id, skin, glam::Mat4::IDENTITY);
             }
             None => {
-                let posed = PosedBody::new(body, &pose)?;
-                triangles += add_participant(scene, &posed, skin);
+                let (layout, grids) = implicit.as_ref().expect("made without lbs");
+                let posed = PosedBody::with_grids(body, grids, &pose)?;
+                let made = polygonize_regions_posed(body, layout, &posed, PARTICIPANT_CELL);
+                open_seams += made.unmatched_loops;
+                for m in &made.meshes {
+                    triangles += m.mesh.triangles.len();
+                    let mesh = scene.add_mesh(render_mesh(m));
+                    scene.place(mesh, skin, glam::Mat4::IDENTITY);
+                }
             }
         }
         let name = names.get(k).map(String::as_str).unwrap_or(NAMES[k % NAMES.len()]);
@@ -223,6 +242,9 @@ pub fn populate(
         (None, _) => "polygonized",
     };
     tracing::info!("{n} participants {how} on the CPU in {:.2} s ({triangles} triangles)", t.elapsed().as_secs_f64());
+    if open_seams > 0 {
+        tracing::warn!("{open_seams} region seams did not close: the skins have holes there");
+    }
     Ok(())
 }
 

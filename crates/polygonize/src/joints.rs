@@ -303,6 +303,10 @@ pub struct BatchItem<'a> {
 /// out by a fraction of a cell removes the coincidence. Where an arm rests against the torso
 /// the seams can need two or three cells; the later steps are for them (over a 16-person
 /// meeting's clip and gestures, 4% of the frames need a third attempt, 1% a fifth).
+/// Farthest a retained loop's vertex may be from the region loop it is zipped to, in cells
+/// (the two run a fraction of a cell apart where they belong together).
+const SEAM_REACH_CELLS: f64 = 2.0;
+
 /// Balls closer than this many cells share a region (see `group_overlapping`).
 const REGION_GAP_CELLS: f64 = 2.0;
 
@@ -600,6 +604,23 @@ fn finish(item: &BatchItem, prep: Prepared, meshes: Vec<TriangleMesh>) -> Polygo
                     unmatched.push(lp.clone());
                     continue;
                 };
+                // The nearest loop must lie along this one (both run on the same region
+                // boundary over the same surface): zipping loops apart would bridge empty
+                // space with a strip that is closed but wrong.
+                let gap = pts
+                    .iter()
+                    .map(|p| {
+                        piece_loops[best]
+                            .1
+                            .iter()
+                            .map(|&v| (out.mesh.positions[v as usize] - *p).length())
+                            .fold(f64::INFINITY, f64::min)
+                    })
+                    .fold(0.0, f64::max);
+                if gap > SEAM_REACH_CELLS * job.grid.cell {
+                    unmatched.push(lp.clone());
+                    continue;
+                }
                 let (_, other) = piece_loops.swap_remove(best);
                 let pos = |v: u32| out.mesh.positions[v as usize];
                 let strip = zip(lp, &pos, &other, &pos);

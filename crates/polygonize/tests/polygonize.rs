@@ -191,6 +191,25 @@ mod regions {
         non_manifold
     }
 
+    /// No part of the skin hangs in the air: of every 7th triangle, those whose centroid lies
+    /// outside every segment's support make up under 2% of the sampled area. (A strip zipped
+    /// between loops that do not belong together once made 13% of CesiumMan's; flat 2 cm
+    /// triangles across a crease between two parts make a few tenths of a percent.)
+    fn assert_on_the_body(r: &vistel_polygonize::Polygonized, exact: &PosedBody, what: &str) {
+        for (oi, m) in r.meshes.iter().enumerate() {
+            let (mut all, mut far) = (0.0, 0.0);
+            for t in m.mesh.triangles.iter().step_by(7) {
+                let [a, b, c] = t.map(|v| m.mesh.positions[v as usize]);
+                let area = 0.5 * (b - a).cross(c - a).length();
+                all += area;
+                if exact.field(oi, (a + b + c) / 3.0).gradient.length_squared() == 0.0 {
+                    far += area;
+                }
+            }
+            assert!(far <= 0.02 * all, "{what}, {}: {far:.4} of {all:.4} m² sampled lies off the body", m.name);
+        }
+    }
+
     /// `body` in `pose`, its field exact (`grids` none) or looked up in baked grids.
     fn posed(body: &Body, grids: Option<&BakedBody>, pose: &Pose) -> PosedBody {
         match grids {
@@ -239,6 +258,7 @@ mod regions {
                     let what = format!("{name} {kind} {} {a}°", bone.name());
                     let r = polygonize_regions_posed(body, &layout, &posed(body, field, &pose), cell);
                     assert_eq!(assert_closed(&r, &what), 0, "{what}");
+                    assert_on_the_body(&r, &posed(body, None, &pose), &what);
                     poses += 1;
                 }
             }
@@ -249,7 +269,9 @@ mod regions {
             for frame in (0..clip.frame_count()).step_by(50) {
                 let pose = rt.pose(&clip, frame).expect("pose");
                 let r = polygonize_regions_posed(body, &layout, &posed(body, field, &pose), cell);
-                let n = assert_closed(&r, &format!("{name} {kind} clip frame {frame}"));
+                let what = format!("{name} {kind} clip frame {frame}");
+                let n = assert_closed(&r, &what);
+                assert_on_the_body(&r, &posed(body, None, &pose), &what);
                 if n > 0 {
                     non_manifold.push((frame, n));
                 }

@@ -129,6 +129,25 @@ pub struct Body {
     pub joints: Vec<BlendJoint>,
     /// Object pairs in contact.
     pub contacts: Vec<(usize, usize)>,
+    /// The skin an imported figure came with, in the rest pose, with its own weights (the
+    /// skinning baselines use it; `None` for the procedural body, whose weights are made
+    /// from its segments).
+    pub skin: Option<Arc<BodySkin>>,
+}
+
+/// A skinned mesh of the body in its rest pose, weighted to canonical bones.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct BodySkin {
+    /// Rest-pose positions.
+    pub positions: Vec<DVec3>,
+    /// Linear RGBA colour per vertex.
+    pub colors: Vec<DVec4>,
+    /// Triangles.
+    pub triangles: Vec<[u32; 3]>,
+    /// Up to four canonical bone indices per vertex.
+    pub joints: Vec<[u16; 4]>,
+    /// Their weights (sum 1).
+    pub weights: Vec<[f32; 4]>,
 }
 
 fn bad(what: impl Into<String>) -> AvatarError {
@@ -309,7 +328,7 @@ impl Body {
             .iter()
             .map(|c| Ok((find_obj(&c.objects[0])?, find_obj(&c.objects[1])?)))
             .collect::<Result<Vec<_>>>()?;
-        Ok(Body { params, skeleton, threshold: spec.threshold, segments, objects, joints, contacts })
+        Ok(Body { params, skeleton, threshold: spec.threshold, segments, objects, joints, contacts, skin: None })
     }
 
     /// The pose this body actually takes: bones that carry no segment but sit between

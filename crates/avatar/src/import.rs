@@ -569,7 +569,47 @@ pub fn import(fig: SkinnedFigure) -> Result<ImportedBody> {
         }
     }
     let frame = DMat4::from_translation(shift) * turn;
-    let body = Body { params, skeleton, threshold: THRESHOLD, segments, objects, joints, contacts: Vec::new() };
+    // The file's own skin in the T-pose (each vertex carried by its weights' blend of the
+    // bones' straightening: linear-blend skinning from the bind pose), for the baselines.
+    let skin = {
+        let n = fig.positions.len();
+        let mut positions = Vec::with_capacity(n);
+        let mut joints_of = Vec::with_capacity(n);
+        let mut weights_of = Vec::with_capacity(n);
+        for (v, w) in bone_weights.iter().enumerate() {
+            let mut p = DVec3::ZERO;
+            let (mut js, mut ws) = ([0u16; 4], [0f32; 4]);
+            let total: f64 = w.iter().filter(|s| s.0 != usize::MAX).map(|s| s.1).sum();
+            for (k, &(b, x)) in w.iter().enumerate() {
+                if b == usize::MAX || total <= 0.0 {
+                    continue;
+                }
+                p += to_rest(ALL[b], turned[v]) * (x / total);
+                js[k] = b as u16;
+                ws[k] = (x / total) as f32;
+            }
+            positions.push(p + shift);
+            joints_of.push(js);
+            weights_of.push(ws);
+        }
+        crate::body::BodySkin {
+            positions,
+            colors: fig.colors.clone(),
+            triangles: fig.triangles.clone(),
+            joints: joints_of,
+            weights: weights_of,
+        }
+    };
+    let body = Body {
+        params,
+        skeleton,
+        threshold: THRESHOLD,
+        segments,
+        objects,
+        joints,
+        contacts: Vec::new(),
+        skin: Some(Arc::new(skin)),
+    };
     Ok(ImportedBody {
         body,
         report: ImportReport { source, mapped_by, mapping, parts: reports, islands_moved, height, notes: fig.notes },

@@ -374,3 +374,22 @@ fn a_body_of_rigid_parts_on_joint_nodes_imports_as_its_parts() {
         assert!(body.joints.iter().any(|k| k.bone == j.bone), "{} joint", j.bone.name());
     }
 }
+
+#[test]
+fn cesium_man_keeps_its_skin_and_weights_for_the_skinning_baselines() {
+    let imported = Body::from_gltf(&cesium_man()).expect("imports");
+    let skin = imported.body.skin.as_ref().expect("an imported figure keeps its skin");
+    assert_eq!(skin.positions.len(), 2338, "the welded skin");
+    assert_eq!(skin.triangles.len(), 4672);
+    assert!(skin.weights.iter().all(|w| (w.iter().sum::<f32>() - 1.0).abs() < 1e-4));
+    // In the T-pose, like the parts: the skin's bounds within 3 cm of the parts'.
+    let parts =
+        imported.body.segments.iter().fold(vistel_field::Aabb::EMPTY, |b, s| b.union(s.primitive.shape().bounds()));
+    let own = vistel_field::Aabb::from_points(skin.positions.iter().copied());
+    assert!(
+        (own.min - parts.min).abs().max_element() < 0.03 && (own.max - parts.max).abs().max_element() < 0.03,
+        "{own:?} vs {parts:?}"
+    );
+    // The procedural body has none: its weights are made from its segments.
+    assert!(Body::procedural(vistel_avatar::BodyParams::default()).expect("builds").skin.is_none());
+}

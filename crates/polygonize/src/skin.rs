@@ -26,8 +26,20 @@ pub struct SkinnedMesh {
 }
 
 impl SkinnedMesh {
-    /// Polygonizes `body` in the rest pose at `cell` and derives the skin weights.
+    /// The body's own skin when it came with one (an imported figure: its mesh and weights);
+    /// else `body` polygonized in the rest pose at `cell`, with weights derived from the
+    /// segments' fields.
     pub fn new(body: &Body, cell: f64) -> SkinnedMesh {
+        if let Some(skin) = &body.skin {
+            return SkinnedMesh {
+                normals: crate::hybrid::vertex_normals(&skin.positions, &skin.triangles),
+                positions: skin.positions.clone(),
+                colors: skin.colors.clone(),
+                triangles: skin.triangles.clone(),
+                joints: skin.joints.clone(),
+                weights: skin.weights.clone(),
+            };
+        }
         let Ok(rest) = PosedBody::new(body, &Pose::rest(Vec3::ZERO)) else { return SkinnedMesh::default() };
         let meshes: Vec<ShadedMesh> = polygonize_body(&rest, cell);
         let mut out = SkinnedMesh::default();

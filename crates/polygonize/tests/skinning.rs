@@ -45,3 +45,29 @@ fn dual_quaternions_are_rigid_for_one_bone_and_keep_volume_better_than_linear_bl
     );
     assert!((dqs - rest_volume).abs() < (lbs - rest_volume).abs(), "DQS keeps the volume better than LBS");
 }
+
+#[test]
+fn an_imported_figure_is_skinned_with_its_own_mesh_and_weights() {
+    let path =
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/assets/avatars/CesiumMan.gltf");
+    assert!(path.exists(), "{} is missing: the shared assets must sit beside the repository", path.display());
+    let body = Body::from_gltf(&path).expect("CesiumMan imports").body;
+    let own = body.skin.as_ref().expect("its skin");
+    let skin = SkinnedMesh::new(&body, 0.02);
+    assert_eq!(skin.positions, own.positions);
+    assert_eq!(skin.weights, own.weights);
+    // Closed, so the baselines' volumes mean something; the rest pose reproduces it.
+    let s = check(&TriangleMesh { positions: skin.positions.clone(), triangles: skin.triangles.clone() });
+    assert!(s.boundary_edges == 0 && s.volume > 0.04, "{s:?}");
+    let rest = bone_transforms(&body, &Pose::rest(Vec3::ZERO));
+    let (p, _) = skin.skin(&rest);
+    assert!(p.iter().zip(&skin.positions).all(|(a, b)| (*a - *b).length() < 1e-5));
+    // Its elbow at 150°: linear blending loses volume, dual quaternions keep it better.
+    let mut pose = Pose::rest(Vec3::ZERO);
+    pose.set_motion(Bone::LeftLowerArm, Motion::Flexion, 150.0).expect("in range");
+    let t = bone_transforms(&body, &pose);
+    let (l, _) = skin.skin(&t);
+    let (d, _) = skin.skin_dual_quaternion(&t);
+    let (vl, vd) = (volume(l, &skin), volume(d, &skin));
+    assert!(vl < s.volume && (vd - s.volume).abs() < (vl - s.volume).abs(), "rest {} lbs {vl} dqs {vd}", s.volume);
+}

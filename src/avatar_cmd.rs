@@ -228,6 +228,7 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
         "regions": regions,
         "triangles": layout.total_triangles,
         "retained_fraction": layout.retained_fraction(),
+        "retained_area_fraction": layout.retained_area_fraction(),
         "build_ms": build_ms,
         "layout_ms": layout_ms,
         "grid_cell_m": settings.cell,
@@ -294,7 +295,11 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
                     .collect();
                 println!("region {k}: {}", desc.join(", "));
             }
-            println!("retained whole: {:.1}% of the skin's triangles", 100.0 * layout.retained_fraction());
+            println!(
+                "retained whole: {:.1}% of the skin's triangles, {:.1}% of its area",
+                100.0 * layout.retained_fraction(),
+                100.0 * layout.retained_area_fraction()
+            );
             println!(
                 "field grids: {} boxes at a {} m cell, {:.2} MiB (budget {:.0} MiB), baked in {:.0} ms; \
                  surface vs exact: mean {:.2} mm, p99 {:.2} mm, max {:.2} mm",

@@ -490,6 +490,7 @@ fn report(
         "polygonizer": format!("{:?}", args.polygonizer).to_lowercase(),
         "motion": if clip { args.motion.as_str() } else { "gestures" },
         "retained_fraction": stats::round(layout.retained_fraction()),
+        "retained_area_fraction": stats::round(layout.retained_area_fraction()),
         "field_grids": {
             "cell_m": grids.settings.cell,
             "boxes": grids.boxes.len(),

@@ -61,6 +61,10 @@ pub struct Retained {
     pub colors: Vec<DVec4>,
     /// Triangles of `W` outside every region in the rest pose.
     pub kept_whole: usize,
+    /// Their area, m².
+    pub kept_area: f64,
+    /// The area of all of `W`, m².
+    pub area: f64,
 }
 
 /// Everything computed once per body: balls, regions, retained faces.
@@ -213,8 +217,11 @@ impl Layout {
             let w = s.primitive.shape();
             total += w.triangles().len();
             let inside = |p: DVec3| balls.iter().any(|b| (p - b.centre).length() < b.radius);
-            let kept_whole =
-                w.triangles().iter().filter(|t| t.iter().all(|&v| !inside(w.positions()[v as usize]))).count();
+            let outside = |t: &[u32; 3]| t.iter().all(|&v| !inside(w.positions()[v as usize]));
+            let kept_whole = w.triangles().iter().filter(|t| outside(t)).count();
+            let tri_area = |t: usize| w.face_normal(t).length() * 0.5;
+            let kept_area = (0..w.triangles().len()).filter(|&t| outside(&w.triangles()[t])).map(tri_area).sum();
+            let area = (0..w.triangles().len()).map(tri_area).sum();
             let normals = w
                 .positions()
                 .iter()
@@ -224,7 +231,7 @@ impl Layout {
                 })
                 .collect();
             let colors = w.positions().iter().map(|&p| s.primitive.attributes(p).color).collect();
-            retained.push(Retained { segment: si, normals, colors, kept_whole });
+            retained.push(Retained { segment: si, normals, colors, kept_whole, kept_area, area });
         }
         Layout { balls, regions, retained, total_triangles: total }
     }
@@ -232,6 +239,12 @@ impl Layout {
     /// Fraction of the skin's original triangles kept whole.
     pub fn retained_fraction(&self) -> f64 {
         self.retained.iter().map(|r| r.kept_whole).sum::<usize>() as f64 / self.total_triangles.max(1) as f64
+    }
+
+    /// Fraction of the skin's area (all segments' `W`) kept whole in the rest pose.
+    pub fn retained_area_fraction(&self) -> f64 {
+        let area: f64 = self.retained.iter().map(|r| r.area).sum();
+        if area > 0.0 { self.retained.iter().map(|r| r.kept_area).sum::<f64>() / area } else { 0.0 }
     }
 }
 

@@ -22,7 +22,7 @@ pub struct Settings {
     pub fingerprint: Option<String>,
     /// Where your pose comes from: `gestures`, `vmc[:port]` or a BVH file.
     pub motion: Option<String>,
-    /// Your avatar: `procedural`, or a body description file.
+    /// Your avatar: `procedural`, a body description file, or a glTF figure.
     pub avatar: Option<String>,
     /// Poses sent per second (1–120).
     pub hz: Option<u32>,

@@ -27,8 +27,9 @@ pub struct DemoArgs {
     /// or a BVH file (default: the `motion` setting, else gestures).
     #[arg(long)]
     pub motion: Option<String>,
-    /// Your avatar: `procedural`, or a body description file (TOML, like
-    /// assets/body/procedural.toml); others see it too.
+    /// Your avatar: `procedural`, a body description file (TOML, like
+    /// assets/body/procedural.toml), or a glTF figure; others see it too (a glTF figure
+    /// when they have the same file in an avatar directory).
     /// (default: the `avatar` setting, else `procedural`)
     #[arg(long)]
     pub avatar: Option<String>,

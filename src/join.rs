@@ -35,7 +35,9 @@ pub struct JoinArgs {
     /// gestures).
     #[arg(long)]
     pub motion: Option<String>,
-    /// Your avatar: `procedural`, or a body description file (TOML); others see it too.
+    /// Your avatar: `procedural`, a body description file (TOML), or a glTF figure; others
+    /// see it too (a glTF figure when they have the same file in `VISTEL_AVATAR_DIR` or
+    /// `<config dir>/vistel/avatars`).
     /// (default: the `avatar` setting, else `procedural`)
     #[arg(long)]
     pub avatar: Option<String>,

@@ -182,7 +182,8 @@ pub struct JoinRequest {
     pub motion: MotionSpec,
     /// Poses sent per second.
     pub hz: u32,
-    /// Our avatar description (the preset `procedural`, or a body file's text).
+    /// Our avatar description (the preset `procedural`, a body file's text, or
+    /// `gltf <sha256> <file name>`).
     pub avatar: String,
 }
 

@@ -49,24 +49,116 @@ pub struct MeshFrame {
 /// The avatar preset every client has.
 pub const DEFAULT_AVATAR: &str = "procedural";
 
-/// The body an avatar description names: the preset `procedural`, or a body description
-/// (the TOML of `assets/body/procedural.toml`'s form) as text.
+/// The body an avatar description names: the preset `procedural`, a body description (the
+/// TOML of `assets/body/procedural.toml`'s form) as text, or a glTF figure by content,
+/// `gltf <sha256> <file name>`, found among the files this process loaded and the avatar
+/// directories ([`avatar_dirs`]).
 pub fn body_from_description(description: &str) -> Result<Body> {
     let params = vistel_avatar::BodyParams::default();
     if description.trim() == DEFAULT_AVATAR {
         return Ok(Body::procedural(params)?);
     }
+    if let Some(rest) = description.trim().strip_prefix("gltf ") {
+        let (hash, name) = rest.split_once(' ').unwrap_or((rest, ""));
+        let path = find_gltf(hash, name)?;
+        return Ok(Body::from_gltf(&path)?.body);
+    }
     Ok(Body::from_toml("avatar description", description, params)?)
 }
 
-/// Reads an `--avatar` flag: the preset name, or a body file, checked by building the body;
-/// returns the description to publish (the preset name or the file's text) and the body.
+/// Largest glTF avatar file read, bytes.
+const MAX_GLTF_AVATAR: u64 = 64 << 20;
+
+/// glTF avatars this process has read, by the SHA-256 of their file.
+static KNOWN_GLTF: std::sync::Mutex<Vec<(String, std::path::PathBuf)>> = std::sync::Mutex::new(Vec::new());
+
+/// Where glTF avatars published by others are looked for: `VISTEL_AVATAR_DIR` (a
+/// colon-separated list) and `<config dir>/vistel/avatars`.
+pub fn avatar_dirs() -> Vec<std::path::PathBuf> {
+    let mut dirs: Vec<std::path::PathBuf> =
+        std::env::var_os("VISTEL_AVATAR_DIR").map(|v| std::env::split_paths(&v).collect()).unwrap_or_default();
+    if let Some(c) = dirs::config_dir() {
+        dirs.push(c.join("vistel").join("avatars"));
+    }
+    dirs
+}
+
+/// The SHA-256 of a file, hex.
+fn file_hash(path: &std::path::Path) -> Result<String> {
+    use sha2::Digest;
+    let size = std::fs::metadata(path).with_context(|| format!("reading {}", path.display()))?.len();
+    if size > MAX_GLTF_AVATAR {
+        bail!("{} has {size} bytes; a glTF avatar may have at most {MAX_GLTF_AVATAR}", path.display());
+    }
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    Ok(sha2::Sha256::digest(&bytes).iter().map(|b| format!("{b:02x}")).collect())
+}
+
+/// The glTF file with content `hash`: one this process read, or one in the avatar
+/// directories (by `name` first, then any `.gltf`/`.glb` there).
+fn find_gltf(hash: &str, name: &str) -> Result<std::path::PathBuf> {
+    find_gltf_in(hash, name, &avatar_dirs())
+}
+
+/// [`find_gltf`] over the directories `dirs`.
+fn find_gltf_in(hash: &str, name: &str, dirs: &[std::path::PathBuf]) -> Result<std::path::PathBuf> {
+    if hash.len() != 64 || !hash.bytes().all(|b| b.is_ascii_hexdigit()) {
+        bail!("a glTF avatar description needs a SHA-256 (64 hex digits), got `{hash}`");
+    }
+    let known = KNOWN_GLTF.lock().map(|k| k.iter().find(|(h, _)| h == hash).map(|(_, p)| p.clone())).ok().flatten();
+    if let Some(p) = known {
+        return Ok(p);
+    }
+    let safe_name = std::path::Path::new(name).file_name().map(std::path::PathBuf::from);
+    for dir in dirs {
+        let mut candidates: Vec<std::path::PathBuf> = safe_name.iter().map(|n| dir.join(n)).collect();
+        if let Ok(entries) = std::fs::read_dir(dir) {
+            let mut others: Vec<std::path::PathBuf> = entries
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| {
+                    p.extension()
+                        .and_then(|e| e.to_str())
+                        .is_some_and(|e| e.eq_ignore_ascii_case("gltf") || e.eq_ignore_ascii_case("glb"))
+                })
+                .collect();
+            others.sort();
+            candidates.extend(others);
+        }
+        for c in candidates {
+            if c.is_file() && file_hash(&c).is_ok_and(|h| h == hash) {
+                if let Ok(mut k) = KNOWN_GLTF.lock() {
+                    k.push((hash.to_string(), c.clone()));
+                }
+                return Ok(c);
+            }
+        }
+    }
+    let shown: Vec<String> = dirs.iter().map(|d| d.display().to_string()).collect();
+    bail!("the glTF avatar `{name}` (sha256 {hash}) is not here: put the same file in one of {}", shown.join(", "))
+}
+
+/// Reads an `--avatar` flag: the preset name, a body file, or a glTF figure, checked by
+/// building the body; returns the description to publish (the preset name, the body file's
+/// text, or `gltf <sha256> <file name>` — the others need the same file in an avatar
+/// directory) and the body.
 pub fn load_avatar(flag: &str) -> Result<(String, Body)> {
     if flag == DEFAULT_AVATAR {
         return Ok((flag.to_string(), body_from_description(flag)?));
     }
-    let text = std::fs::read_to_string(flag)
-        .with_context(|| format!("reading the avatar {flag} (use `{DEFAULT_AVATAR}`, or a body TOML file)"))?;
+    let lower = flag.to_ascii_lowercase();
+    if lower.ends_with(".gltf") || lower.ends_with(".glb") {
+        let path = std::path::Path::new(flag);
+        let hash = file_hash(path).with_context(|| format!("reading the avatar {flag}"))?;
+        let body = Body::from_gltf(path).with_context(|| format!("the avatar {flag} is not a usable body"))?.body;
+        if let Ok(mut k) = KNOWN_GLTF.lock() {
+            k.push((hash.clone(), path.to_path_buf()));
+        }
+        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("avatar.gltf").replace(char::is_whitespace, "_");
+        return Ok((format!("gltf {hash} {name}"), body));
+    }
+    let text = std::fs::read_to_string(flag).with_context(|| {
+        format!("reading the avatar {flag} (use `{DEFAULT_AVATAR}`, a body TOML file, or a .gltf/.glb figure)")
+    })?;
     if text.len() > vistel_net::MAX_AVATAR {
         bail!(
             "the avatar {flag} has {} bytes; a published description has at most {}",
@@ -303,6 +395,52 @@ mod tests {
         assert!(format!("{e:#}").contains("not a usable body"), "{e:#}");
         let (d, _) = load_avatar(DEFAULT_AVATAR).expect("the preset");
         assert_eq!(d, DEFAULT_AVATAR);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn gltf_avatars_are_published_by_content_and_found_by_others() {
+        let cesium = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/assets/avatars/CesiumMan.gltf");
+        assert!(
+            std::path::Path::new(cesium).exists(),
+            "{cesium} is missing: the shared assets must sit beside the repository"
+        );
+        let (d, body) = load_avatar(cesium).expect("CesiumMan");
+        // A short description: the file's SHA-256 and its name.
+        let parts: Vec<&str> = d.split(' ').collect();
+        assert_eq!(parts.len(), 3, "{d}");
+        assert_eq!((parts[0], parts[1].len(), parts[2]), ("gltf", 64, "CesiumMan.gltf"));
+        assert!(d.len() <= vistel_net::MAX_AVATAR);
+        assert_eq!(body.segments.len(), 19);
+        // This process loaded it, so the description resolves here.
+        assert_eq!(body_from_description(&d).expect("resolves").segments.len(), 19);
+        // Another file's hash is not found, and says where it was looked for.
+        let other = format!("gltf {} CesiumMan.gltf", "0".repeat(64));
+        let e = body_from_description(&other).expect_err("unknown content");
+        assert!(format!("{e:#}").contains("is not here"), "{e:#}");
+        let e = body_from_description("gltf nothex CesiumMan.gltf").expect_err("bad hash");
+        assert!(format!("{e:#}").contains("64 hex digits"), "{e:#}");
+        // A participant whose glTF avatar is missing here is shown with the default body.
+        let default = Arc::new(
+            Mesher::new(Arc::new(body_from_description(DEFAULT_AVATAR).expect("preset")), 0.02).expect("mesher"),
+        );
+        let mut avatars = Avatars::new(default.clone(), 0.02);
+        let m = avatars.get("Heidi", Some(&other));
+        assert!(Arc::ptr_eq(&m, &default));
+        assert!(avatars.take_warnings().iter().any(|w| w.contains("Heidi")));
+        // Someone else's copy in an avatar directory is found by its content, whatever its
+        // name; a name with a path in it reads nothing outside the directory.
+        let dir = std::env::temp_dir().join(format!("vistel-avatars-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let mut text = std::fs::read_to_string(cesium).expect("reads");
+        text.push('\n'); // other bytes, the same figure
+        let copy = dir.join("cesium-copy.gltf");
+        std::fs::write(&copy, &text).expect("writes");
+        let hash = file_hash(&copy).expect("hashes");
+        assert_ne!(hash, parts[1]);
+        let found =
+            find_gltf_in(&hash, "../../etc/CesiumMan.gltf", std::slice::from_ref(&dir)).expect("found by content");
+        assert_eq!(found, copy);
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

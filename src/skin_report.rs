@@ -17,7 +17,7 @@ use vistel_scene::{CameraPose, Lighting, Material, Scene, StereoProjection, Ster
 /// Options of `vistel skin-report`.
 #[derive(Debug, Args)]
 pub struct SkinReportArgs {
-    /// `procedural`, or a body description file (TOML).
+    /// `procedural`, a body description file (TOML), or a glTF figure (.gltf/.glb).
     #[arg(long, default_value = "procedural")]
     pub avatar: String,
     /// Joints to flex (canonical bone names; each is swept in flexion).

@@ -43,7 +43,7 @@ pub struct JoinForm {
     pub fingerprint: String,
     /// `gestures`, `vmc[:port]` or a BVH file.
     pub motion: String,
-    /// `procedural`, or a body file (empty: procedural).
+    /// `procedural`, a body file or a glTF figure (empty: procedural).
     pub avatar: String,
     /// Why the last attempt failed, shown under the form.
     pub error: Option<String>,

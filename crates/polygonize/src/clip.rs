@@ -119,6 +119,17 @@ pub fn clip(mesh: &TriangleMesh, inside: &dyn Fn(DVec3) -> bool, keep_inside: bo
 /// surface on the left, so it runs the other way along the seam), consistently oriented
 /// with both. `pa` and `pb` give the loops' vertex positions.
 pub fn zip(a: &[u32], pa: &dyn Fn(u32) -> DVec3, b: &[u32], pb: &dyn Fn(u32) -> DVec3) -> Vec<[Side; 3]> {
+    zip_with_limit(a, pa, b, pb, MAX_ZIP_CELLS)
+}
+
+/// [`zip`], searching for the shortest strip only when the lattice has at most `max_cells`.
+fn zip_with_limit(
+    a: &[u32],
+    pa: &dyn Fn(u32) -> DVec3,
+    b: &[u32],
+    pb: &dyn Fn(u32) -> DVec3,
+    max_cells: usize,
+) -> Vec<[Side; 3]> {
     let (na, nb) = (a.len(), b.len());
     if na == 0 || nb == 0 {
         return Vec::new();
@@ -133,16 +144,59 @@ pub fn zip(a: &[u32], pa: &dyn Fn(u32) -> DVec3, b: &[u32], pb: &dyn Fn(u32) -> 
         .unwrap_or((0, 0));
     let bv = |j: usize| rb[(start + j) % nb];
     let av = |i: usize| a[(a0 + i) % na];
+    // The strip is a monotone path through the (i, j) lattice from (0, 0) to (na, nb); each
+    // step adds one triangle and one diagonal. The path with the shortest diagonals in all
+    // (dynamic programming, after Fuchs, Kedem and Uselton) cannot run around one whole loop
+    // against a single vertex of the other, as a step-by-step greedy choice can where the
+    // loops' vertices are spaced unevenly (which shares an edge among four triangles).
+    let cells = (na + 1) * (nb + 1);
+    let mut steps: Vec<bool> = Vec::with_capacity(na + nb); // true: advance along a
+    if cells <= max_cells {
+        let idx = |i: usize, j: usize| i * (nb + 1) + j;
+        let mut cost = vec![f64::INFINITY; cells];
+        let mut from_a = vec![false; cells];
+        cost[0] = 0.0;
+        for i in 0..=na {
+            for j in 0..=nb {
+                if i == 0 && j == 0 {
+                    continue;
+                }
+                let d = (pa(av(i)) - pb(bv(j))).length();
+                let via_a = if i > 0 { cost[idx(i - 1, j)] + d } else { f64::INFINITY };
+                let via_b = if j > 0 { cost[idx(i, j - 1)] + d } else { f64::INFINITY };
+                let k = idx(i, j);
+                if via_a <= via_b {
+                    cost[k] = via_a;
+                    from_a[k] = true;
+                } else {
+                    cost[k] = via_b;
+                }
+            }
+        }
+        let (mut i, mut j) = (na, nb);
+        while i > 0 || j > 0 {
+            let along_a = from_a[idx(i, j)];
+            steps.push(along_a);
+            if along_a { i -= 1 } else { j -= 1 }
+        }
+        steps.reverse();
+    } else {
+        let (mut i, mut j) = (0, 0);
+        while i < na || j < nb {
+            let adv_a = if i >= na {
+                false
+            } else if j >= nb {
+                true
+            } else {
+                (pa(av(i + 1)) - pb(bv(j))).length() <= (pb(bv(j + 1)) - pa(av(i))).length()
+            };
+            steps.push(adv_a);
+            if adv_a { i += 1 } else { j += 1 }
+        }
+    }
     let (mut i, mut j) = (0, 0);
     let mut tris = Vec::with_capacity(na + nb);
-    while i < na || j < nb {
-        let adv_a = if i >= na {
-            false
-        } else if j >= nb {
-            true
-        } else {
-            (pa(av(i + 1)) - pb(bv(j))).length() <= (pb(bv(j + 1)) - pa(av(i))).length()
-        };
+    for adv_a in steps {
         if adv_a {
             tris.push([Side::A(av(i + 1)), Side::A(av(i)), Side::B(bv(j))]);
             i += 1;
@@ -153,6 +207,10 @@ pub fn zip(a: &[u32], pa: &dyn Fn(u32) -> DVec3, b: &[u32], pb: &dyn Fn(u32) -> 
     }
     tris
 }
+
+/// Largest lattice the zipper searches for the shortest strip (loops of about 2000 × 2000
+/// vertices); beyond it, the strip is built step by step.
+const MAX_ZIP_CELLS: usize = 4_000_000;
 
 /// A zipper vertex: from loop `a` or loop `b`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -166,6 +224,7 @@ pub enum Side {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::collections::HashMap;
 
     /// Two rings of `n` and `m` points around the y axis, a little apart.
     fn rings(n: usize, m: usize) -> (Vec<DVec3>, Vec<DVec3>) {
@@ -178,6 +237,80 @@ mod tests {
                 .collect::<Vec<_>>()
         };
         (ring(n, 0.0, 1.0, 0.0), ring(m, 0.05, 1.02, 0.3))
+    }
+
+    /// Every edge of a zipped seam — the strip's and both loops' (each also used once by its
+    /// own surface) — is shared by exactly two triangles.
+    fn seam_is_manifold(a: &[u32], b: &[u32], tris: &[[Side; 3]]) -> bool {
+        let key = |s: Side| match s {
+            Side::A(v) => (0u8, v),
+            Side::B(v) => (1u8, v),
+        };
+        let mut uses: HashMap<((u8, u32), (u8, u32)), usize> = HashMap::new();
+        let mut add = |x: (u8, u32), y: (u8, u32)| *uses.entry((x.min(y), x.max(y))).or_default() += 1;
+        for t in tris {
+            for k in 0..3 {
+                add(key(t[k]), key(t[(k + 1) % 3]));
+            }
+        }
+        for (l, side) in [(a, 0u8), (b, 1u8)] {
+            for k in 0..l.len() {
+                add((side, l[k]), (side, l[(k + 1) % l.len()]));
+            }
+        }
+        uses.values().all(|&n| n == 2)
+    }
+
+    #[test]
+    fn a_zipper_takes_the_shortest_strip_and_stays_manifold() {
+        // A finely sampled ring against one whose points bunch on one side (as a cut loop of
+        // large triangles does against a marching-cubes loop). (The seated CesiumMan's shin
+        // once got a greedy strip that shared an edge among four triangles; the shortest
+        // strip closed it in one attempt.)
+        for (n, m, bunch) in [(91, 62, 0.9), (60, 7, 0.97), (40, 12, 0.8), (120, 30, 0.95)] {
+            let pa: Vec<DVec3> = (0..n)
+                .map(|i| {
+                    let t = std::f64::consts::TAU * i as f64 / n as f64;
+                    DVec3::new(t.cos(), 0.0, t.sin())
+                })
+                .collect();
+            let pb: Vec<DVec3> = (0..m)
+                .map(|j| {
+                    // Most points in a short arc, the rest spread over the remainder.
+                    let u = j as f64 / m as f64;
+                    let t = if u < bunch { 0.6 * u / bunch } else { 0.6 + (u - bunch) / (1.0 - bunch) * 5.68 };
+                    DVec3::new(1.03 * t.cos(), 0.02, 1.03 * t.sin())
+                })
+                .collect();
+            let a: Vec<u32> = (0..n as u32).collect();
+            let b: Vec<u32> = (0..m as u32).rev().collect();
+            let tris = zip(&a, &|i| pa[i as usize], &b, &|i| pb[i as usize]);
+            assert_eq!(tris.len(), n + m);
+            assert!(
+                seam_is_manifold(&a, &b, &tris),
+                "{n} × {m} points: an edge is not shared by exactly two triangles"
+            );
+            // The shortest strip: its A–B edges are no longer in all than a greedy walk's from
+            // the same start (here computed by MAX_ZIP_CELLS' fallback, forced).
+            let length = |tris: &[[Side; 3]]| -> f64 {
+                let p = |s: Side| match s {
+                    Side::A(v) => pa[v as usize],
+                    Side::B(v) => pb[v as usize],
+                };
+                tris.iter()
+                    .flat_map(|t| (0..3).map(move |k| (t[k], t[(k + 1) % 3])))
+                    .filter(|(x, y)| matches!((x, y), (Side::A(_), Side::B(_)) | (Side::B(_), Side::A(_))))
+                    .map(|(x, y)| (p(x) - p(y)).length())
+                    .sum()
+            };
+            let greedy = zip_with_limit(&a, &|i| pa[i as usize], &b, &|i| pb[i as usize], 0);
+            assert!(
+                length(&tris) <= length(&greedy) + 1e-9,
+                "{n} × {m}: {} > greedy {}",
+                length(&tris),
+                length(&greedy)
+            );
+        }
     }
 
     #[test]

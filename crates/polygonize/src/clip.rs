@@ -246,7 +246,8 @@ mod tests {
             Side::A(v) => (0u8, v),
             Side::B(v) => (1u8, v),
         };
-        let mut uses: HashMap<((u8, u32), (u8, u32)), usize> = HashMap::new();
+        type End = (u8, u32);
+        let mut uses: HashMap<(End, End), usize> = HashMap::new();
         let mut add = |x: (u8, u32), y: (u8, u32)| *uses.entry((x.min(y), x.max(y))).or_default() += 1;
         for t in tris {
             for k in 0..3 {

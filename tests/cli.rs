@@ -117,6 +117,47 @@ fn loadtest_reports_delivery_latency_and_bandwidth() {
 }
 
 #[test]
+fn avatar_inspect_reports_an_imported_figure_and_mesh_plays_its_walk() {
+    let cesium = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/assets/avatars/CesiumMan.gltf");
+    assert!(
+        std::path::Path::new(cesium).exists(),
+        "{cesium} is missing: the shared assets must sit beside the repository"
+    );
+    let dir = std::env::temp_dir().join(format!("vistel-cesium-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let json = dir.join("inspect.json");
+    let out = vistel(&["avatar", "inspect", cesium, "--json", json.to_str().expect("utf-8")]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).expect("written")).expect("JSON");
+    assert_eq!(v["import"]["mapped_by"], "topology");
+    assert_eq!(v["import"]["parts"].as_array().map(Vec::len), Some(19));
+    assert!(v["retained_area_fraction"].as_f64().is_some_and(|f| f > 0.0 && f < 1.0));
+    assert!(v["grid_memory_bytes"].as_u64().is_some_and(|b| b > 0 && b <= 8 << 20));
+    // Its own walk, polygonized on the CPU at a keyframe: closed.
+    let (mesh, stats) = (dir.join("walk.obj"), dir.join("walk.json"));
+    let out = vistel(&[
+        "mesh",
+        "--cpu",
+        "--avatar",
+        cesium,
+        "--motion",
+        cesium,
+        "--frame",
+        "20",
+        "--out",
+        mesh.to_str().expect("utf-8"),
+        "--stats-json",
+        stats.to_str().expect("utf-8"),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).expect("written")).expect("JSON");
+    assert_eq!(s["objects"][0]["watertight"], true, "{s}");
+    let bad = vistel(&["mesh", "--cpu", "--motion", cesium, "--frame", "9999", "--out", mesh.to_str().expect("utf-8")]);
+    assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("outside the clip"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn avatar_inspect_describes_the_procedural_body() {
     let json = std::env::temp_dir().join(format!("vistel-inspect-{}.json", std::process::id()));
     let out = vistel(&["avatar", "inspect", "procedural", "--json", json.to_str().expect("utf-8")]);

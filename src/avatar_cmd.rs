@@ -50,18 +50,12 @@ pub fn load_body(avatar: &str) -> Result<Body> {
     Ok(load_body_reported(avatar)?.0)
 }
 
-/// Whether an `--avatar` flag names a glTF file.
-fn is_gltf(avatar: &str) -> bool {
-    let lower = avatar.to_ascii_lowercase();
-    lower.ends_with(".gltf") || lower.ends_with(".glb")
-}
-
 /// [`load_body`], with the import report of a glTF figure.
 pub fn load_body_reported(avatar: &str) -> Result<(Body, Option<ImportReport>)> {
     if avatar == "procedural" {
         return Ok((Body::procedural(BodyParams::default())?, None));
     }
-    if is_gltf(avatar) {
+    if vistel_avatar::gltf_skin::is_gltf_path(std::path::Path::new(avatar)) {
         let imported = Body::from_gltf(std::path::Path::new(avatar))?;
         return Ok((imported.body, Some(imported.report)));
     }
@@ -84,14 +78,9 @@ pub enum MotionFile {
 impl MotionFile {
     /// Loads `path` to drive `body`.
     pub fn load(path: &std::path::Path, body: &Body) -> Result<MotionFile> {
-        if is_gltf(&path.to_string_lossy()) {
-            let figure = Body::from_gltf(path)?;
-            return Ok(MotionFile::Gltf(Box::new(vistel_avatar::GltfClip::load(
-                path,
-                &figure.rig,
-                body.skeleton.joints()[0].offset,
-                0,
-            )?)));
+        if vistel_avatar::gltf_skin::is_gltf_path(path) {
+            let clip = Body::from_gltf(path)?.clip(0)?.with_hips_offset(body.skeleton.joints()[0].offset);
+            return Ok(MotionFile::Gltf(Box::new(clip)));
         }
         let clip = vistel_avatar::BvhClip::load(path)?;
         let rt = vistel_avatar::Retarget::cmu(&clip, &body.params.bone_directions(), body.params.offsets()[0].y)?;

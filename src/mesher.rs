@@ -115,11 +115,7 @@ fn find_gltf_in(hash: &str, name: &str, dirs: &[std::path::PathBuf]) -> Result<s
         if let Ok(entries) = std::fs::read_dir(dir) {
             let mut others: Vec<std::path::PathBuf> = entries
                 .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|p| {
-                    p.extension()
-                        .and_then(|e| e.to_str())
-                        .is_some_and(|e| e.eq_ignore_ascii_case("gltf") || e.eq_ignore_ascii_case("glb"))
-                })
+                .filter(|p| vistel_avatar::gltf_skin::is_gltf_path(p))
                 .collect();
             others.sort();
             candidates.extend(others);
@@ -145,12 +141,13 @@ pub fn load_avatar(flag: &str) -> Result<(String, Body)> {
     if flag == DEFAULT_AVATAR {
         return Ok((flag.to_string(), body_from_description(flag)?));
     }
-    let lower = flag.to_ascii_lowercase();
-    if lower.ends_with(".gltf") || lower.ends_with(".glb") {
-        let path = std::path::Path::new(flag);
+    let path = std::path::Path::new(flag);
+    if vistel_avatar::gltf_skin::is_gltf_path(path) {
         let hash = file_hash(path).with_context(|| format!("reading the avatar {flag}"))?;
         let body = Body::from_gltf(path).with_context(|| format!("the avatar {flag} is not a usable body"))?.body;
-        if let Ok(mut k) = KNOWN_GLTF.lock() {
+        if let Ok(mut k) = KNOWN_GLTF.lock()
+            && !k.iter().any(|(h, _)| *h == hash)
+        {
             k.push((hash.clone(), path.to_path_buf()));
         }
         let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("avatar.gltf").replace(char::is_whitespace, "_");

@@ -7,7 +7,6 @@ use crate::gltf_skin::{globals, node_parents};
 use crate::import::GltfRig;
 use crate::skeleton::Pose;
 use glam::{DMat3, DMat4, DQuat, DVec3, Quat, Vec3};
-use std::path::Path;
 use vistel_humanoid::{ALL, BONE_COUNT};
 
 /// What a channel animates.
@@ -72,11 +71,18 @@ impl Channel {
 }
 
 impl GltfClip {
-    /// Loads animation `index` of the glTF file the body `rig` was imported from.
-    pub fn load(path: &Path, rig: &GltfRig, hips_offset: Vec3, index: usize) -> Result<GltfClip> {
-        let source = path.display().to_string();
-        let (doc, buffers, _) = gltf::import(path).map_err(|e| err(&source, e.to_string()))?;
-        let parents = node_parents(&source, &doc)?;
+    /// Animation `index` of an imported document whose figure gave `rig`, for a body whose
+    /// hips joint sits `hips_offset` above its origin.
+    pub(crate) fn from_document(
+        source: &str,
+        doc: &gltf::Document,
+        buffers: &[gltf::buffer::Data],
+        rig: &GltfRig,
+        hips_offset: Vec3,
+        index: usize,
+    ) -> Result<GltfClip> {
+        let source = source.to_string();
+        let parents = node_parents(&source, doc)?;
         let anim = doc
             .animations()
             .nth(index)
@@ -139,6 +145,13 @@ impl GltfClip {
             duration,
             keys,
         })
+    }
+
+    /// The same clip for a body whose hips joint sits `offset` above its origin (a canonical
+    /// pose fits any body; only the root placement depends on it).
+    pub fn with_hips_offset(mut self, offset: Vec3) -> GltfClip {
+        self.hips_offset = offset;
+        self
     }
 
     /// Length in seconds.

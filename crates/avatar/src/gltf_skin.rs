@@ -40,12 +40,13 @@ pub struct SkinnedFigure {
     pub triangles: Vec<[u32; 3]>,
     /// What was noticed on the way (for the import report).
     pub notes: Vec<String>,
-    /// glTF node parent of every node (to evaluate animations).
-    pub node_parents: Vec<Option<usize>>,
-    /// Scene-graph world transform of every node in the file's default pose.
-    pub node_globals: Vec<DMat4>,
-    /// `C`: the transform of bind-pose mesh coordinates into glTF world space.
-    pub mesh_to_world: DMat4,
+}
+
+/// Whether `path` names a glTF file (`.gltf` or `.glb`, any case).
+pub fn is_gltf_path(path: &Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("gltf") || e.eq_ignore_ascii_case("glb"))
 }
 
 fn err(source: &str, message: impl Into<String>) -> AvatarError {
@@ -183,14 +184,6 @@ fn order_joints(
 }
 
 impl SkinnedFigure {
-    /// Loads a figure from a glTF file (`.gltf` with embedded or side-car buffers, or
-    /// `.glb`); see [`SkinnedFigure::from_document`].
-    pub fn load(path: &Path) -> Result<SkinnedFigure> {
-        let source = path.display().to_string();
-        let (doc, buffers, images) = gltf::import(path).map_err(|e| err(&source, e.to_string()))?;
-        Self::from_document(&source, &doc, &buffers, &images)
-    }
-
     /// Builds the figure from an imported document: its first skinned mesh, or else a body
     /// of rigid meshes attached to joint nodes (each mesh moves with the nearest node above
     /// it that is a joint: a node without a mesh, or one with children).
@@ -213,9 +206,6 @@ impl SkinnedFigure {
             weights: Vec::new(),
             triangles: Vec::new(),
             notes: Vec::new(),
-            node_parents: node_parents.clone(),
-            node_globals: node_globals.clone(),
-            mesh_to_world: DMat4::IDENTITY,
         };
         let mut groups = Vec::new();
         if let Some(node) = doc.nodes().find(|n| n.mesh().is_some() && n.skin().is_some()) {
@@ -245,7 +235,6 @@ impl SkinnedFigure {
             if !mesh_to_world.is_finite() {
                 return Err(err(source, "the skeleton's root transform is not finite"));
             }
-            figure.mesh_to_world = mesh_to_world;
             let new_index =
                 figure.set_joints(doc, &joint_nodes, &order, &parents, |j| mesh_to_world * ibms[j].inverse());
             figure.read_mesh(

@@ -96,13 +96,16 @@ pub struct ImportedBody {
     pub report: ImportReport,
     /// Bind pose ↔ canonical pose.
     pub rig: GltfRig,
+    /// The file's animations, as canonical poses of this body (or why one is unusable).
+    animations: Vec<Result<crate::GltfClip>>,
 }
 
 impl ImportedBody {
-    /// Animation `index` of the glTF file at `path` (the file this body came from), as
-    /// canonical poses of this body.
-    pub fn clip(&self, path: &Path, index: usize) -> Result<crate::GltfClip> {
-        crate::GltfClip::load(path, &self.rig, self.body.skeleton.joints()[0].offset, index)
+    /// The file's animation `index`, as canonical poses of this body.
+    pub fn clip(&self, index: usize) -> Result<crate::GltfClip> {
+        self.animations.get(index).cloned().unwrap_or_else(|| {
+            Err(err(&self.report.source, format!("no animation {index} (the file has {})", self.animations.len())))
+        })
     }
 }
 
@@ -275,7 +278,14 @@ impl Body {
     /// Imports a glTF figure: a skinned mesh (e.g. CesiumMan), or a body of rigid meshes
     /// attached to joint nodes; see [`ImportedBody`].
     pub fn from_gltf(path: &Path) -> Result<ImportedBody> {
-        import(SkinnedFigure::load(path)?)
+        let source = path.display().to_string();
+        let (doc, buffers, images) = gltf::import(path).map_err(|e| err(&source, e.to_string()))?;
+        let mut imported = import(SkinnedFigure::from_document(&source, &doc, &buffers, &images)?)?;
+        let hips = imported.body.skeleton.joints()[0].offset;
+        imported.animations = (0..doc.animations().len())
+            .map(|i| crate::GltfClip::from_document(&source, &doc, &buffers, &imported.rig, hips, i))
+            .collect();
+        Ok(imported)
     }
 }
 
@@ -614,5 +624,6 @@ pub fn import(fig: SkinnedFigure) -> Result<ImportedBody> {
         body,
         report: ImportReport { source, mapped_by, mapping, parts: reports, islands_moved, height, notes: fig.notes },
         rig: GltfRig { nodes, bind, straighten, frame },
+        animations: Vec::new(),
     })
 }

@@ -231,7 +231,7 @@ fn cesium_man_walks_its_own_clip() {
     // the glTF scene graph (its keyframe values composed here from the raw channels) puts it.
     let path = cesium_man();
     let imported = Body::from_gltf(&path).expect("imports");
-    let clip = imported.clip(&path, 0).expect("the walk loads");
+    let clip = imported.clip(0).expect("the walk loads");
     assert!(clip.frame_count() > 40 && clip.duration() > 1.0, "{} keys over {} s", clip.frame_count(), clip.duration());
     let (doc, buffers, _) = gltf::import(&path).expect("reads");
     let get = |b: gltf::Buffer| buffers.get(b.index()).map(|d| &d.0[..]);

@@ -18,7 +18,7 @@ struct BakedGridDesc {
     kind: vec4<u32>,
 }
 
-// Rust twin: vistel_gpu::field_grid::SegmentInstance (80 bytes). A segment in the pose.
+// Rust twin: vistel_gpu::field_grid::SegmentInstance (112 bytes). A segment in the pose.
 struct SegmentInstance {
     // The rotation taking world directions to the segment's rest frame (quaternion xyzw).
     to_rest: vec4<f32>,
@@ -29,6 +29,11 @@ struct SegmentInstance {
     support_max: vec4<f32>,
     // x: first grid in `grids`, y: grid count; zw unused.
     grids: vec4<u32>,
+    // A contracted muscle's scaling in the rest frame: unit axis (xyz), 1 / its scale along
+    // the axis (w); (1, 0, 0, 1) for the other segments.
+    scale_axis: vec4<f32>,
+    // The scaling's centre (xyz), 1 / its scale across the axis (w).
+    scale_centre: vec4<f32>,
 }
 
 // Rust twin: vistel_gpu::field_grid::SampleJob (64 bytes). One sampling grid of the frame.
@@ -45,7 +50,8 @@ struct SampleJob {
     // The ratio form's density as a polynomial in u = g² (kind 0).
     density: vec4<f32>,
     // x: first ball in `balls`, y: ball count (0: every point is evaluated; otherwise only
-    // points within 1.75 cells of a ball, the rest are NaN, "not sampled").
+    // points within 1.75 cells of a ball, the rest are NaN, "not sampled"); z: first crease
+    // in `balls` (three vec4 each, see `crease_term`), w: crease count.
     mask: vec4<u32>,
 }
 
@@ -65,7 +71,7 @@ struct FieldParams {
 // evaluates those exactly; here they count as outside the segment).
 @group(0) @binding(5) var<storage, read_write> misses: array<atomic<u32>, 1>;
 @group(0) @binding(6) var<uniform> params: FieldParams;
-// Mask balls: centre (xyz), radius (w).
+// Mask balls: centre (xyz), radius (w); then the creases of the jobs.
 @group(0) @binding(7) var<storage, read> balls: array<vec4<f32>>;
 
 fn rotate(q: vec4<f32>, v: vec3<f32>) -> vec3<f32> {
@@ -128,6 +134,44 @@ fn lookup(gi: u32, r: vec3<f32>) -> f32 {
     return density(desc, g);
 }
 
+// A placed segment's density at world point `p`: 0 outside its support, −1 inside it but
+// outside all its grids (a miss).
+fn instance_value(inst: SegmentInstance, p: vec3<f32>) -> f32 {
+    let r_placed = rotate(inst.to_rest, p - inst.translation.xyz);
+    // Undo a muscle's contraction (vistel_field::AxialScale::unscale).
+    let v = r_placed - inst.scale_centre.xyz;
+    let along = inst.scale_axis.xyz * dot(v, inst.scale_axis.xyz);
+    let r = inst.scale_centre.xyz + along * inst.scale_axis.w + (v - along) * inst.scale_centre.w;
+    if (any(r < inst.support_min.xyz) || any(r > inst.support_max.xyz)) {
+        return 0.0;
+    }
+    for (var k = 0u; k < inst.grids.y; k = k + 1u) {
+        let g = lookup(inst.grids.x + k, r);
+        if (g >= 0.0) {
+            return g;
+        }
+    }
+    return -1.0;
+}
+
+// A wrinkle by directional blending (vistel_field::Crease): (1 − β) min(fa, fb), which the
+// caller subtracts. Three vec4 at `at` in `balls`: the plane's point (xyz) and half-width
+// (w); its unit normal towards the crease side (xyz); the job-local instances of the two
+// segments (x, y, as floats).
+fn crease_term(job: SampleJob, at: u32, p: vec3<f32>) -> f32 {
+    let plane = balls[at];
+    let normal = balls[at + 1u].xyz;
+    let pair = balls[at + 2u];
+    let s = clamp((dot(normal, p - plane.xyz) + plane.w) / (2.0 * plane.w), 0.0, 1.0);
+    let beta = 1.0 - s * s * (3.0 - 2.0 * s);
+    if (beta >= 1.0) {
+        return 0.0;
+    }
+    let fa = max(instance_value(instances[job.instances.x + u32(pair.x)], p), 0.0);
+    let fb = max(instance_value(instances[job.instances.x + u32(pair.y)], p), 0.0);
+    return (1.0 - beta) * min(fa, fb);
+}
+
 // The job holding dispatch point `i` (jobs are in point order).
 fn job_of(i: u32) -> u32 {
     var lo = 0u;
@@ -168,22 +212,15 @@ fn evaluate(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroup
     }
     var f = 0.0;
     for (var s = 0u; s < job.instances.y; s = s + 1u) {
-        let inst = instances[job.instances.x + s];
-        let r = rotate(inst.to_rest, p - inst.translation.xyz);
-        if (any(r < inst.support_min.xyz) || any(r > inst.support_max.xyz)) {
-            continue;
-        }
-        var found = false;
-        for (var k = 0u; k < inst.grids.y && !found; k = k + 1u) {
-            let v = lookup(inst.grids.x + k, r);
-            if (v >= 0.0) {
-                f = f + v;
-                found = true;
-            }
-        }
-        if (!found) {
+        let v = instance_value(instances[job.instances.x + s], p);
+        if (v < 0.0) {
             atomicAdd(&misses[0], 1u);
+        } else {
+            f = f + v;
         }
+    }
+    for (var k = 0u; k < job.mask.w; k = k + 1u) {
+        f = f - crease_term(job, job.mask.z + 3u * k, p);
     }
     // F = Σf − T has the same zero set as g* − f⁻¹(Σf), g* = f⁻¹(T); the latter is close to
     // linear along cell edges (a polyblob's g is linear inside each face's cone), so the

@@ -167,6 +167,7 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
         BoxRole::JointParent(b) => format!("{} (parent side)", b.name()),
         BoxRole::JointChild(b) => format!("{} (child side)", b.name()),
         BoxRole::Contact(s) => format!("contact with {}", body.segments.get(s).map_or("?", |x| x.name.as_str())),
+        BoxRole::Layer(s) => format!("under-skin {}", body.segments.get(s).map_or("?", |x| x.name.as_str())),
     };
     let support: f64 = body.segments.iter().map(|s| s.primitive.bounds().volume()).sum();
     let boxed: f64 = baked.boxes.iter().map(|b| b.bounds.volume()).sum();
@@ -189,6 +190,12 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
                 "triangles": s.primitive.shape().triangles().len(), "centres": s.primitive.centre_count(),
                 "size_m": [b.size().x, b.size().y, b.size().z], "support_bounds_m": { "min": s.primitive.bounds().min.to_array(), "max": s.primitive.bounds().max.to_array() },
                 "retained_whole": r.kept_whole,
+                "layer": s.layer.map(|l| serde_json::json!({
+                    "kind": l.kind.name(), "under": body.segments[l.under].name,
+                    "actuation": l.actuation.map(|a| serde_json::json!({
+                        "joint": a.joint.name(), "motion": format!("{:?}", a.motion).to_lowercase(), "contraction": a.contraction,
+                    })),
+                })),
             })
         })
         .collect();
@@ -214,6 +221,7 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
         "objects": body.objects.iter().map(|o| serde_json::json!({ "name": o.name, "segments": o.segments.iter().map(|&s| body.segments[s].name.clone()).collect::<Vec<_>>() })).collect::<Vec<_>>(),
         "blend_joints": body.joints.iter().map(|j| serde_json::json!({ "bone": j.bone.name(), "parent": body.segments[j.parent].name, "child": body.segments[j.child].name })).collect::<Vec<_>>(),
         "contacts": body.contacts.iter().map(|&(a, b)| [body.objects[a].name.clone(), body.objects[b].name.clone()]).collect::<Vec<_>>(),
+        "wrinkles": body.wrinkles.iter().map(|w| serde_json::json!({ "joint": body.joints[w.joint].bone.name(), "side": w.side.to_array(), "width_m": w.width })).collect::<Vec<_>>(),
         "regions": regions,
         "triangles": layout.total_triangles,
         "retained_fraction": layout.retained_fraction(),
@@ -247,18 +255,38 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
                 body.threshold
             );
             println!(
-                "{:<12} {:<22} {:<6} {:>9} {:>8} {:>9}",
+                "{:<16} {:<22} {:<6} {:>9} {:>8} {:>9}  under the skin",
                 "segment", "bone", "object", "triangles", "centres", "retained"
             );
             for (s, r) in body.segments.iter().zip(&layout.retained) {
+                let layer = s.layer.map_or(String::new(), |l| {
+                    let act = l.actuation.map_or(String::new(), |a| {
+                        format!(", contracts to {:.0}% with {} {:?}", a.contraction * 100.0, a.joint.name(), a.motion)
+                    });
+                    format!("{} under {}{act}", l.kind.name(), body.segments[l.under].name)
+                });
                 println!(
-                    "{:<12} {:<22} {:<6} {:>9} {:>8} {:>9}",
+                    "{:<16} {:<22} {:<6} {:>9} {:>8} {:>9}  {layer}",
                     s.name,
                     s.bone.name(),
                     body.objects[s.object].name,
                     s.primitive.shape().triangles().len(),
                     s.primitive.centre_count(),
                     r.kept_whole
+                );
+            }
+            if !body.wrinkles.is_empty() {
+                println!(
+                    "wrinkles: {}",
+                    body.wrinkles
+                        .iter()
+                        .map(|w| format!(
+                            "{} (crease towards {:?})",
+                            body.joints[w.joint].bone.name(),
+                            w.side.to_array()
+                        ))
+                        .collect::<Vec<_>>()
+                        .join(", ")
                 );
             }
             println!(

@@ -163,7 +163,12 @@ fn avatar_inspect_describes_the_procedural_body() {
     let out = vistel(&["avatar", "inspect", "procedural", "--json", json.to_str().expect("utf-8")]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).expect("written")).expect("JSON");
-    assert_eq!(v["segments"].as_array().map(Vec::len), Some(19));
+    let segments = v["segments"].as_array().expect("segments");
+    assert_eq!(segments.iter().filter(|s| s["layer"].is_null()).count(), 19, "skin segments");
+    let biceps = segments.iter().find(|s| s["name"] == "biceps.L").expect("the biceps is listed");
+    assert_eq!(biceps["layer"]["kind"], "muscle");
+    assert_eq!(biceps["layer"]["actuation"]["joint"], "leftLowerArm");
+    assert_eq!(v["wrinkles"].as_array().map(Vec::len), Some(2), "both inner elbows wrinkle");
     assert_eq!(v["contacts"].as_array().map(Vec::len), Some(2));
     assert!(v["retained_fraction"].as_f64().is_some_and(|f| f > 0.0 && f < 1.0));
     // The baked joint grids: within the 8 MiB budget, a box at every joint side, measured.

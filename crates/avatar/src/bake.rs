@@ -11,8 +11,9 @@
 //!   child's box is the same seen from the child (the parent's box swept by the inverse
 //!   rotations). Each is attached to its own segment's bone, so after the joint rotates the
 //!   child's grid is simply sampled in the child's frame. Contact pairs get a box on each side
-//!   where the two objects' support boxes meet (an eye in its socket).
-//!   Overlapping boxes of one segment are merged while the merged box is no bigger than the
+//!   where the two objects' support boxes meet (an eye in its socket). A primitive under the
+//!   skin (a muscle, a bone, a vein) gets a box over its support, and each skin segment it
+//!   blends with a box over the region where it changes that skin. Overlapping boxes of one segment are merged while the merged box is no bigger than the
 //!   two apart. Swept over whole ranges of motion, the boxes hold nearly every segment's
 //!   support (99% for the procedural body, which `vistel avatar inspect` warns about): the
 //!   paper's boxes were for a modest range; a meeting bends hips and knees to 90°.
@@ -145,6 +146,9 @@ pub enum BoxRole {
     JointChild(Bone),
     /// A segment's side of a contact with the segment given.
     Contact(usize),
+    /// Where the layer segment given (a muscle, bone, dummy joint or vein) changes the skin:
+    /// on the layer itself, and on each skin segment it blends with.
+    Layer(usize),
 }
 
 /// A regular grid of [`GridTexel`]s over an axis-aligned box of a segment's rest frame.
@@ -441,6 +445,26 @@ impl BakedBody {
                     }
                     push(s, BoxRole::Contact(t), tb.expanded(4.0 * margin));
                     push(t, BoxRole::Contact(s), sb.expanded(4.0 * margin));
+                }
+            }
+        }
+        // Layers: their whole support (a muscle's unscaled one: a contracted muscle is looked
+        // up at the unscaled point), and the skin around them as far as the polygonizer's
+        // region for the layer reaches (its ball plus the ball's margin of 1.5 cells).
+        for (l, seg) in body.segments.iter().enumerate() {
+            let Some(layer) = seg.layer else { continue };
+            push(l, BoxRole::Layer(l), seg.primitive.bounds().expanded(margin));
+            let contracted = layer.actuation.map_or(seg.primitive.bounds(), |a| {
+                vistel_field::Stretched::new(seg.primitive.clone(), a.scaling(1.0)).bounds()
+            });
+            for (centre, radius) in body.layer_reach(l) {
+                let ball = Aabb::new(centre - DVec3::splat(radius), centre + DVec3::splat(radius));
+                // The ball's box, within reach of the layer (the ball may poke past it).
+                let region = ball.expanded(1.5 * cell + margin).intersection(contracted.expanded(2.0 * cell + margin));
+                for &s in &body.objects[seg.object].segments {
+                    if body.segments[s].layer.is_none() {
+                        push(s, BoxRole::Layer(l), region);
+                    }
                 }
             }
         }

@@ -3,6 +3,7 @@
 //! procedural human of `assets/body/procedural.toml`.
 
 use crate::error::{AvatarError, Result};
+use crate::layers::{Actuation, Layer, LayerKind};
 use crate::proportions::BodyParams;
 use crate::skeleton::Pose;
 use crate::skeleton::Skeleton;
@@ -10,8 +11,8 @@ use glam::{DVec3, DVec4, Quat, Vec3};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::sync::Arc;
-use vistel_field::{Attributes, BlendCentre, Density, ModifiedPolyblob, TriMesh, shapes};
-use vistel_humanoid::{ALL, BONE_COUNT, Bone};
+use vistel_field::{Attributes, BlendCentre, Density, ModifiedPolyblob, Primitive, TriMesh, shapes};
+use vistel_humanoid::{ALL, BONE_COUNT, Bone, Motion};
 
 /// The built-in description of the procedural human.
 pub const PROCEDURAL_TOML: &str = include_str!("../../../assets/body/procedural.toml");
@@ -28,6 +29,59 @@ struct FileSpec {
     joint: Vec<JointSpec>,
     #[serde(default)]
     contact: Vec<ContactSpec>,
+    #[serde(default)]
+    layer: Vec<LayerSpec>,
+    #[serde(default)]
+    wrinkle: Vec<WrinkleSpec>,
+}
+
+/// A wrinkle by directional blending at a joint (see [`Wrinkle`]).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct WrinkleSpec {
+    /// The joint's bone (a `[[joint]]` of the file).
+    joint: String,
+    /// Direction of the crease side in the rest pose.
+    side: [f64; 3],
+    /// Half-width of the band between blend and crease, metres.
+    width: f64,
+}
+
+/// A primitive under the skin (see [`crate::layers`]).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LayerSpec {
+    name: String,
+    kind: String,
+    bone: String,
+    /// The skin segment it lies under and blends with.
+    under: String,
+    #[serde(default)]
+    colour: Option<String>,
+    shape: LayerShapeSpec,
+    #[serde(default)]
+    actuation: Option<ActuationSpec>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+enum LayerShapeSpec {
+    /// A tapered capsule between the points at fractions `along` of the line from joint
+    /// `from` to joint `to`, moved by `offset`.
+    Capsule { from: String, to: String, along: [f64; 2], offset: [f64; 3], radius: [f64; 2] },
+    /// An ellipsoid at joint `at` plus `offset`.
+    Ellipsoid { at: String, offset: [f64; 3], radii: [f64; 3] },
+    /// A tube of `radius` along the polyline of `points` (offsets from joint `at`), one
+    /// capsule per span.
+    Curve { at: String, points: Vec<[f64; 3]>, radius: f64 },
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ActuationSpec {
+    joint: String,
+    motion: String,
+    contraction: f64,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -86,6 +140,9 @@ pub struct Segment {
     pub object: usize,
     /// The primitive, in avatar coordinates of the rest pose.
     pub primitive: Arc<ModifiedPolyblob>,
+    /// `Some` for a primitive under the skin (muscle, bone, dummy joint, vein), which keeps no
+    /// faces of its own.
+    pub layer: Option<Layer>,
 }
 
 /// A blend group.
@@ -129,10 +186,24 @@ pub struct Body {
     pub joints: Vec<BlendJoint>,
     /// Object pairs in contact.
     pub contacts: Vec<(usize, usize)>,
+    /// Joints that wrinkle on one side (directional blending).
+    pub wrinkles: Vec<Wrinkle>,
     /// The skin an imported figure came with, in the rest pose, with its own weights (the
     /// skinning baselines use it; `None` for the procedural body, whose weights are made
     /// from its segments).
     pub skin: Option<Arc<BodySkin>>,
+}
+
+/// A wrinkle (paper §3.1, Fig. 11): at blend joint `joint`, the two segments blend on one
+/// side and meet by union — a crease — on the side `side` points to (the inner elbow).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Wrinkle {
+    /// Index into [`Body::joints`].
+    pub joint: usize,
+    /// Unit direction of the crease side, in the rest pose, turning with the parent segment.
+    pub side: DVec3,
+    /// Half-width of the band between blend and crease, metres.
+    pub width: f64,
 }
 
 /// A skinned mesh of the body in its rest pose, weighted to canonical bones.
@@ -180,6 +251,71 @@ fn mirror_segment(s: &SegmentSpec) -> Option<SegmentSpec> {
     Some(SegmentSpec { name, bone: mirror_bone_name(&s.bone), colour: s.colour.clone(), shape, centres })
 }
 
+fn mirror_layer(l: &LayerSpec) -> Option<LayerSpec> {
+    let name = mirror_name(&l.name)?;
+    let flip = |v: [f64; 3]| [-v[0], v[1], v[2]];
+    let shape = match &l.shape {
+        LayerShapeSpec::Capsule { from, to, along, offset, radius } => LayerShapeSpec::Capsule {
+            from: mirror_bone_name(from),
+            to: mirror_bone_name(to),
+            along: *along,
+            offset: flip(*offset),
+            radius: *radius,
+        },
+        LayerShapeSpec::Ellipsoid { at, offset, radii } => {
+            LayerShapeSpec::Ellipsoid { at: mirror_bone_name(at), offset: flip(*offset), radii: *radii }
+        }
+        LayerShapeSpec::Curve { at, points, radius } => LayerShapeSpec::Curve {
+            at: mirror_bone_name(at),
+            points: points.iter().copied().map(flip).collect(),
+            radius: *radius,
+        },
+    };
+    let actuation = l.actuation.clone().map(|a| ActuationSpec { joint: mirror_bone_name(&a.joint), ..a });
+    Some(LayerSpec {
+        name,
+        kind: l.kind.clone(),
+        bone: mirror_bone_name(&l.bone),
+        under: mirror_name(&l.under).unwrap_or_else(|| l.under.clone()),
+        colour: l.colour.clone(),
+        shape,
+        actuation,
+    })
+}
+
+fn field_error(segment: &str) -> impl Fn(vistel_field::FieldError) -> AvatarError + '_ {
+    move |source| AvatarError::Field { segment: segment.to_string(), source }
+}
+
+/// A closed tapered capsule around `[a, b]`, as a radial mesh from its middle.
+fn capsule_mesh(name: &str, a: DVec3, b: DVec3, ra: f64, rb: f64) -> Result<TriMesh> {
+    let c = 0.5 * (a + b);
+    shapes::radial_mesh(name, c, 3, |w| capsule_radius(c, w, a, b, ra, rb)).map_err(field_error(name))
+}
+
+/// A closed ellipsoid of semi-axes `r` around `c`.
+fn ellipsoid_mesh(name: &str, c: DVec3, r: DVec3) -> Result<TriMesh> {
+    shapes::radial_mesh(name, c, 3, |w| 1.0 / (w / r).length()).map_err(field_error(name))
+}
+
+/// A segment's modified polyblob: `mesh` coloured by `attr` (its UVs kept), blending through
+/// `centres` with a blend width of `blend_width` times its size.
+fn polyblob(
+    name: &str,
+    mesh: &TriMesh,
+    centres: &[DVec3],
+    attr: Attributes,
+    threshold: f64,
+    blend_width: f64,
+) -> Result<ModifiedPolyblob> {
+    let attrs: Vec<Attributes> = mesh.attributes().iter().map(|m| Attributes { uv: m.uv, ..attr }).collect();
+    let mesh = TriMesh::with_attributes(name, mesh.positions().to_vec(), mesh.triangles().to_vec(), attrs)
+        .map_err(field_error(name))?;
+    let length = mesh.bounds().size().max_element();
+    let blend = centres.iter().map(|&position| BlendCentre { position, density: Density::Wyvill }).collect::<Vec<_>>();
+    ModifiedPolyblob::new(mesh, &blend, threshold, blend_width * length).map_err(field_error(name))
+}
+
 /// Radius of a tapered capsule around `[a, b]` in direction `w` from `c` (bisection on its
 /// inside test; the shape is convex, so the answer is unique).
 fn capsule_radius(c: DVec3, w: DVec3, a: DVec3, b: DVec3, ra: f64, rb: f64) -> f64 {
@@ -194,6 +330,121 @@ fn capsule_radius(c: DVec3, w: DVec3, a: DVec3, b: DVec3, ra: f64, rb: f64) -> f
         if inside(c + w * m) { lo = m } else { hi = m }
     }
     lo
+}
+
+/// One segment of a layer: name, shape, blend centres, and a capsule's ends (a muscle's axis).
+type LayerPart = (String, TriMesh, Vec<DVec3>, Option<(DVec3, DVec3)>);
+
+/// What building a layer needs from the body being built.
+struct LayerContext<'a> {
+    source: &'a str,
+    spec: &'a FileSpec,
+    joint_pos: &'a dyn Fn(&str) -> Result<DVec3>,
+    scale: f64,
+    girth: f64,
+}
+
+impl LayerContext<'_> {
+    /// The segments of layer `l` (one, or one per span of a curve), lying under segment
+    /// `under` of `segments`.
+    fn build(&self, l: &LayerSpec, under: usize, segments: &[Segment]) -> Result<Vec<Segment>> {
+        let source = self.source;
+        let fail = |what: String| bad(format!("{source}: layer `{}`: {what}", l.name));
+        let kind = LayerKind::parse(&l.kind)
+            .ok_or_else(|| fail(format!("unknown kind `{}` (dummy, bone, muscle or vein)", l.kind)))?;
+        let bone = Bone::from_name(&l.bone).ok_or_else(|| fail(format!("unknown bone `{}`", l.bone)))?;
+        let colour = match &l.colour {
+            Some(c) => {
+                let c = self.spec.colours.get(c).ok_or_else(|| fail(format!("unknown colour `{c}`")))?;
+                DVec4::new(c[0], c[1], c[2], 1.0)
+            }
+            // The skin's own colour at its middle.
+            None => segments[under].primitive.attributes(segments[under].primitive.bounds().center()).color,
+        };
+        let attr = Attributes { color: colour, ..Default::default() };
+        let numbers: Vec<f64> = match &l.shape {
+            LayerShapeSpec::Capsule { along, offset, radius, .. } => [&along[..], &offset[..], &radius[..]].concat(),
+            LayerShapeSpec::Ellipsoid { offset, radii, .. } => [&offset[..], &radii[..]].concat(),
+            LayerShapeSpec::Curve { points, radius, .. } => points.iter().flatten().copied().chain([*radius]).collect(),
+        };
+        if numbers.iter().any(|x| !x.is_finite()) {
+            return Err(fail("every number of its shape must be finite".into()));
+        }
+        let (s, g) = (self.scale, self.scale * self.girth);
+        let mut parts: Vec<LayerPart> = Vec::new();
+        match &l.shape {
+            LayerShapeSpec::Capsule { from, to, along, offset, radius } => {
+                let (p0, p1) = ((self.joint_pos)(from)?, (self.joint_pos)(to)?);
+                let off = DVec3::from_array(*offset) * s;
+                let (a, b) = (p0 + (p1 - p0) * along[0] + off, p0 + (p1 - p0) * along[1] + off);
+                if (b - a).length() < 1e-4 || radius.iter().any(|r| !(r.is_finite() && *r > 0.0)) {
+                    return Err(fail("a capsule needs two distinct ends and positive radii".into()));
+                }
+                let mesh = capsule_mesh(&l.name, a, b, radius[0] * g, radius[1] * g)?;
+                parts.push((l.name.clone(), mesh, vec![a.lerp(b, 0.25), a.lerp(b, 0.75)], Some((a, b))));
+            }
+            LayerShapeSpec::Ellipsoid { at, offset, radii } => {
+                let c = (self.joint_pos)(at)? + DVec3::from_array(*offset) * s;
+                if radii.iter().any(|r| !(r.is_finite() && *r > 0.0)) {
+                    return Err(fail("an ellipsoid needs positive radii".into()));
+                }
+                parts.push((l.name.clone(), ellipsoid_mesh(&l.name, c, DVec3::from_array(*radii) * g)?, vec![c], None));
+            }
+            LayerShapeSpec::Curve { at, points, radius } => {
+                let base = (self.joint_pos)(at)?;
+                let pts: Vec<DVec3> = points.iter().map(|p| base + DVec3::from_array(*p) * s).collect();
+                if pts.len() < 2 || !(radius.is_finite() && *radius > 0.0) {
+                    return Err(fail("a curve needs two points or more and a positive radius".into()));
+                }
+                for (k, w) in pts.windows(2).enumerate() {
+                    if (w[1] - w[0]).length() < 1e-4 {
+                        return Err(fail(format!("points {k} and {} coincide", k + 1)));
+                    }
+                    let name = format!("{}#{k}", l.name);
+                    let mesh = capsule_mesh(&name, w[0], w[1], radius * g, radius * g)?;
+                    parts.push((name, mesh, vec![w[0].lerp(w[1], 0.25), w[0].lerp(w[1], 0.75)], None));
+                }
+            }
+        }
+        let actuation = match (&l.actuation, kind) {
+            (Some(a), LayerKind::Muscle) => {
+                let joint =
+                    Bone::from_name(&a.joint).ok_or_else(|| fail(format!("actuation: unknown bone `{}`", a.joint)))?;
+                let motion = Motion::parse(&a.motion)
+                    .filter(|m| joint.axis(*m).is_some())
+                    .ok_or_else(|| fail(format!("actuation: `{}` has no motion `{}`", a.joint, a.motion)))?;
+                if !(a.contraction.is_finite() && a.contraction > 0.2 && a.contraction <= 1.0) {
+                    return Err(fail(format!("actuation: contraction {} must lie in (0.2, 1]", a.contraction)));
+                }
+                let Some((_, _, _, Some((p, q)))) = parts.first() else {
+                    return Err(fail("a muscle must be a capsule (its axis runs from end to end)".into()));
+                };
+                Some(Actuation {
+                    joint,
+                    motion,
+                    contraction: a.contraction,
+                    centre: 0.5 * (*p + *q),
+                    axis: (*q - *p).normalize(),
+                })
+            }
+            (None, LayerKind::Muscle) => return Err(fail("a muscle needs an actuation".into())),
+            (Some(_), _) => return Err(fail("only a muscle takes an actuation".into())),
+            (None, _) => None,
+        };
+        parts
+            .into_iter()
+            .map(|(name, mesh, centres, _)| {
+                let primitive = polyblob(&name, &mesh, &centres, attr, self.spec.threshold, self.spec.blend_width)?;
+                Ok(Segment {
+                    name,
+                    bone,
+                    object: usize::MAX,
+                    primitive: Arc::new(primitive),
+                    layer: Some(Layer { kind, under, actuation }),
+                })
+            })
+            .collect()
+    }
 }
 
 impl Body {
@@ -233,7 +484,6 @@ impl Body {
                 .get(&s.colour)
                 .ok_or_else(|| bad(format!("{source}: segment `{}`: unknown colour `{}`", s.name, s.colour)))?;
             let attr = Attributes { color: DVec4::new(colour[0], colour[1], colour[2], 1.0), ..Default::default() };
-            let field_err = |e| AvatarError::Field { segment: s.name.clone(), source: e };
             let (mesh, centres): (TriMesh, Vec<DVec3>) = match &s.shape {
                 ShapeSpec::Limb { from, to, radius, extend } => {
                     let (p0, p1) = (joint_pos(from)?, joint_pos(to)?);
@@ -243,9 +493,7 @@ impl Body {
                     }
                     let (a, b) = (p0 - axis * extend[0] * scale, p1 + axis * extend[1] * scale);
                     let (ra, rb) = (radius[0] * scale * girth, radius[1] * scale * girth);
-                    let c = 0.5 * (a + b);
-                    let mesh = shapes::radial_mesh(&s.name, c, 3, |w| capsule_radius(c, w, a, b, ra, rb))
-                        .map_err(field_err)?;
+                    let mesh = capsule_mesh(&s.name, a, b, ra, rb)?;
                     let fr = match &s.centres {
                         Some(CentresSpec::Along(v)) => v.clone(),
                         None => vec![0.5],
@@ -258,7 +506,7 @@ impl Body {
                 ShapeSpec::Ellipsoid { at, offset, radii } => {
                     let c = joint_pos(at)? + DVec3::from_array(*offset) * scale;
                     let r = DVec3::from_array(*radii) * scale * girth;
-                    let mesh = shapes::radial_mesh(&s.name, c, 3, |w| 1.0 / (w / r).length()).map_err(field_err)?;
+                    let mesh = ellipsoid_mesh(&s.name, c, r)?;
                     let centres = match &s.centres {
                         Some(CentresSpec::Offsets(v)) => v.iter().map(|o| c + DVec3::from_array(*o) * scale).collect(),
                         None => vec![c],
@@ -269,18 +517,14 @@ impl Body {
                     (mesh, centres)
                 }
             };
-            let attrs = vec![attr; mesh.positions().len()];
-            let uv_attrs: Vec<Attributes> =
-                mesh.attributes().iter().zip(attrs).map(|(m, a)| Attributes { uv: m.uv, ..a }).collect();
-            let mesh =
-                TriMesh::with_attributes(&s.name, mesh.positions().to_vec(), mesh.triangles().to_vec(), uv_attrs)
-                    .map_err(field_err)?;
-            let length = mesh.bounds().size().max_element();
-            let blend =
-                centres.iter().map(|&position| BlendCentre { position, density: Density::Wyvill }).collect::<Vec<_>>();
-            let primitive =
-                ModifiedPolyblob::new(mesh, &blend, spec.threshold, spec.blend_width * length).map_err(field_err)?;
-            segments.push(Segment { name: s.name.clone(), bone, object: usize::MAX, primitive: Arc::new(primitive) });
+            let primitive = polyblob(&s.name, &mesh, &centres, attr, spec.threshold, spec.blend_width)?;
+            segments.push(Segment {
+                name: s.name.clone(),
+                bone,
+                object: usize::MAX,
+                primitive: Arc::new(primitive),
+                layer: None,
+            });
         }
         let names: Vec<String> = segments.iter().map(|s| s.name.clone()).collect();
         let find =
@@ -328,7 +572,53 @@ impl Body {
             .iter()
             .map(|c| Ok((find_obj(&c.objects[0])?, find_obj(&c.objects[1])?)))
             .collect::<Result<Vec<_>>>()?;
-        Ok(Body { params, skeleton, threshold: spec.threshold, segments, objects, joints, contacts, skin: None })
+        let mut layer_specs = spec.layer.clone();
+        layer_specs.extend(spec.layer.iter().filter_map(mirror_layer));
+        let ctx = LayerContext { source, spec: &spec, joint_pos: &joint_pos, scale, girth };
+        for l in &layer_specs {
+            let under = find(&l.under)?;
+            for seg in ctx.build(l, under, &segments)? {
+                if segments.iter().any(|s| s.name == seg.name) {
+                    return Err(bad(format!("{source}: layer `{}` is defined twice", seg.name)));
+                }
+                objects[segments[under].object].segments.push(segments.len());
+                segments.push(Segment { object: segments[under].object, ..seg });
+            }
+        }
+        let mut wrinkle_specs = spec.wrinkle.clone();
+        wrinkle_specs.extend(spec.wrinkle.iter().filter_map(|w| {
+            let mirrored = mirror_bone_name(&w.joint);
+            (mirrored != w.joint).then(|| WrinkleSpec {
+                joint: mirrored,
+                side: [-w.side[0], w.side[1], w.side[2]],
+                ..*w
+            })
+        }));
+        let mut wrinkles = Vec::new();
+        for w in &wrinkle_specs {
+            let fail = |what: &str| bad(format!("{source}: wrinkle at `{}`: {what}", w.joint));
+            let bone = Bone::from_name(&w.joint).ok_or_else(|| fail("unknown bone"))?;
+            let joint = joints.iter().position(|j| j.bone == bone).ok_or_else(|| fail("no such [[joint]]"))?;
+            let side = DVec3::from_array(w.side);
+            if !(side.is_finite() && side.length() > 1e-6) {
+                return Err(fail("side must be a finite, non-zero direction"));
+            }
+            if !(w.width.is_finite() && w.width > 0.0 && w.width < 0.5) {
+                return Err(fail("width must lie in (0, 0.5) metres"));
+            }
+            wrinkles.push(Wrinkle { joint, side: side.normalize(), width: w.width * scale });
+        }
+        Ok(Body {
+            params,
+            skeleton,
+            threshold: spec.threshold,
+            segments,
+            objects,
+            joints,
+            contacts,
+            wrinkles,
+            skin: None,
+        })
     }
 
     /// The pose this body actually takes: bones that carry no segment but sit between
@@ -364,8 +654,8 @@ impl Body {
         out
     }
 
-    /// Total surface triangles of all segments.
+    /// Total surface triangles of all skin segments (layers have no faces of their own).
     pub fn triangle_count(&self) -> usize {
-        self.segments.iter().map(|s| s.primitive.shape().triangles().len()).sum()
+        self.skin_segments().map(|s| self.segments[s].primitive.shape().triangles().len()).sum()
     }
 }

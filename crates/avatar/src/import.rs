@@ -530,7 +530,13 @@ pub fn import(fig: SkinnedFigure) -> Result<ImportedBody> {
         let cap_triangles = if repair == Repair::Remeshed { 0 } else { caps };
         let primitive = ModifiedPolyblob::new(mesh, &blend, THRESHOLD, BLEND_WIDTH * length).map_err(field_err)?;
         reports.push(PartReport { bone: b, skin_triangles, cap_triangles, centres: blend.len(), repair });
-        segments.push(Segment { name: name.to_string(), bone: b, object: 0, primitive: Arc::new(primitive) });
+        segments.push(Segment {
+            name: name.to_string(),
+            bone: b,
+            object: 0,
+            primitive: Arc::new(primitive),
+            layer: None,
+        });
     }
     if segments.len() < 2 {
         return Err(err(&source, "the skin gives fewer than two parts"));
@@ -618,6 +624,7 @@ pub fn import(fig: SkinnedFigure) -> Result<ImportedBody> {
         objects,
         joints,
         contacts: Vec::new(),
+        wrinkles: Vec::new(),
         skin: Some(Arc::new(skin)),
     };
     Ok(ImportedBody {

@@ -1,5 +1,6 @@
-//! CPU evaluation of a posed avatar: every segment moved rigidly with its bone, grouped into
-//! its implicit object, with contact between objects. The reference that GPU output and the
+//! CPU evaluation of a posed avatar: every segment moved rigidly with its bone (a muscle
+//! contracted first by its joint's angle), grouped into its implicit object, wrinkled where
+//! the body file asks (directional blending at the inner elbow), with contact between objects. The reference that GPU output and the
 //! polygonizer are compared with.
 
 use crate::bake::BakedBody;
@@ -8,7 +9,10 @@ use crate::error::{AvatarError, Result};
 use crate::skeleton::Pose;
 use glam::{DQuat, DVec3, Quat, Vec3};
 use std::sync::Arc;
-use vistel_field::{Attributes, ContactLaw, FieldSample, ImplicitObject, ObjectSet, Primitive, Rigid, SurfaceHit};
+use vistel_field::{
+    Attributes, AxialScale, ContactLaw, Crease, CreasePlane, FieldSample, ImplicitObject, ObjectSet, Primitive, Rigid,
+    Stretched, SurfaceHit,
+};
 use vistel_humanoid::BONE_COUNT;
 
 /// Propagation width of the contact law between body objects (field units).
@@ -19,6 +23,10 @@ const CONTACT_WIDTH: f64 = 0.05;
 pub struct PosedBody {
     set: ObjectSet,
     skinning: [(DQuat, DVec3); BONE_COUNT],
+    /// Per segment: its contraction in the pose (identity but for muscles).
+    scalings: Vec<AxialScale>,
+    /// Wrinkles: (object, parent segment, child segment, crease plane in the pose).
+    creases: Vec<(usize, usize, usize, CreasePlane)>,
     fixed: usize,
 }
 
@@ -56,14 +64,42 @@ impl PosedBody {
             let pos = DVec3::from(Vec3::from(p.translation));
             skinning[k] = (rot, pos - rot * rest_pos);
         }
+        let scalings: Vec<AxialScale> = (0..body.segments.len()).map(|s| body.segment_scaling(s, &pose)).collect();
+        let placed: Vec<Arc<dyn Primitive>> = body
+            .segments
+            .iter()
+            .enumerate()
+            .map(|(s, seg)| {
+                let (rot, t) = skinning[seg.bone.index()];
+                let prim = if scalings[s].is_identity() {
+                    segments[s].clone()
+                } else {
+                    Arc::new(Stretched::new(segments[s].clone(), scalings[s]))
+                };
+                Arc::new(Rigid::new(prim, rot, t)) as Arc<dyn Primitive>
+            })
+            .collect();
+        // Wrinkles: the crease plane through the posed joint centre, turned with the parent.
+        let rest_joints = body.skeleton.forward_kinematics(Vec3::ZERO, Quat::IDENTITY, &[]);
+        let mut creases = Vec::new();
+        for w in &body.wrinkles {
+            let Some(j) = body.joints.get(w.joint) else { continue };
+            let (rp, _) = skinning[body.segments[j.parent].bone.index()];
+            let (rj, tj) = skinning[j.bone.index()];
+            let rest_centre = DVec3::from(Vec3::from(rest_joints[j.bone.index()].translation));
+            let field_err = |source| AvatarError::Field { segment: body.segments[j.parent].name.clone(), source };
+            let plane = CreasePlane::new(rj * rest_centre + tj, rp * w.side, w.width).map_err(field_err)?;
+            creases.push((body.segments[j.parent].object, j.parent, j.child, plane));
+        }
         let mut set = ObjectSet::new();
-        for o in &body.objects {
+        for (oi, o) in body.objects.iter().enumerate() {
             let mut obj = ImplicitObject::new(o.name.clone(), body.threshold)
                 .map_err(|source| AvatarError::Field { segment: o.name.clone(), source })?;
             for &s in &o.segments {
-                let seg = &body.segments[s];
-                let (rot, t) = skinning[seg.bone.index()];
-                obj.push(Arc::new(Rigid::new(segments[s].clone(), rot, t)));
+                obj.push(placed[s].clone());
+            }
+            for &(_, a, b, plane) in creases.iter().filter(|c| c.0 == oi) {
+                obj.push(Arc::new(Crease::new(placed[a].clone(), placed[b].clone(), plane)));
             }
             set.add(obj);
         }
@@ -72,7 +108,7 @@ impl PosedBody {
         for &(a, b) in &body.contacts {
             set.add_contact(a, b, law).map_err(field_err)?;
         }
-        Ok(PosedBody { set, skinning, fixed })
+        Ok(PosedBody { set, skinning, scalings, creases, fixed })
     }
 
     /// How many pose values had to be repaired (NaN, zero or non-unit quaternions).
@@ -88,6 +124,18 @@ impl PosedBody {
     /// The rigid transform `x ↦ R x + t` that carries bone `index`'s rest geometry into the pose.
     pub fn skinning(&self, index: usize) -> Option<(DQuat, DVec3)> {
         self.skinning.get(index).copied()
+    }
+
+    /// How segment `s` is scaled in its rest frame before its bone's transform (a contracted
+    /// muscle; the identity for every other segment).
+    pub fn scaling(&self, s: usize) -> AxialScale {
+        self.scalings.get(s).copied().unwrap_or(AxialScale::IDENTITY)
+    }
+
+    /// The wrinkles of object `object` in the pose: (segment, segment, crease plane), each a
+    /// directional blend of the two segments (`vistel_field::Crease`).
+    pub fn creases(&self, object: usize) -> Vec<(usize, usize, CreasePlane)> {
+        self.creases.iter().filter(|c| c.0 == object).map(|&(_, a, b, p)| (a, b, p)).collect()
     }
 
     /// The contact-deformed field of object `object` at `p`.

@@ -75,10 +75,16 @@ fn baked_lookups_match_the_exact_field_inside_every_box() {
     for b in &baked.boxes {
         let exact = &body.segments[b.segment].primitive;
         let grid = &baked.segments[b.segment];
+        let layer = body.segments[b.segment].layer.is_some();
         for i in 1..200 {
             let u = DVec3::new(halton(i, 2), halton(i, 3), halton(i, 5));
             let p = b.bounds.min + u * b.bounds.size();
             let (e, g) = (exact.sample(p), grid.sample(p));
+            if layer {
+                // Its surface is checked in metres by the surface-error test: a few
+                // millimetres across, its field is too steep for value errors to mean much.
+                continue;
+            }
             errors.push((e.value - g.value).abs());
             if e.gradient.length() > 2.0 {
                 steep += 1;
@@ -129,6 +135,16 @@ fn a_child_grid_follows_its_bone_when_the_joint_turns() {
     pose.set_motion(Bone::LeftUpperLeg, Motion::Flexion, 90.0).expect("in range");
     let exact = PosedBody::new(&body, &pose).expect("poses");
     let looked_up = PosedBody::with_grids(&body, &baked, &pose).expect("poses");
+    let layer_boxes: Vec<vistel_field::Aabb> = body
+        .segments
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| s.layer.is_some())
+        .map(|(i, s)| {
+            let (r, t) = exact.skinning(s.bone.index()).expect("bone");
+            vistel_field::Stretched::new(s.primitive.clone(), exact.scaling(i)).bounds().transformed(r, t)
+        })
+        .collect();
     for bone in [Bone::LeftLowerArm, Bone::LeftUpperLeg] {
         let (r, t) = exact.skinning(bone.index()).expect("bone");
         let rest = body.skeleton.forward_kinematics(Vec3::ZERO, glam::Quat::IDENTITY, &[]);
@@ -137,6 +153,11 @@ fn a_child_grid_follows_its_bone_when_the_joint_turns() {
         for i in 1..400 {
             let u = DVec3::new(halton(i, 2), halton(i, 3), halton(i, 5)) * 2.0 - DVec3::ONE;
             let p = centre + u * 0.08;
+            // Away from the primitives under the skin (steep, millimetres across: their
+            // surfaces are checked in metres by the surface-error test), in field units.
+            if layer_boxes.iter().any(|b| b.contains(p)) {
+                continue;
+            }
             for o in 0..body.objects.len() {
                 errors.push((exact.field(o, p).value - looked_up.field(o, p).value).abs());
             }
@@ -146,6 +167,7 @@ fn a_child_grid_follows_its_bone_when_the_joint_turns() {
         let mean = errors.iter().sum::<f64>() / n as f64;
         let (p99, max) = (errors[n * 99 / 100], errors[n - 1]);
         eprintln!("{}: field error around the bent joint: mean {mean:.5}, p99 {p99:.4}, max {max:.4}", bone.name());
+        assert!(n > 300, "{n} points away from the layers");
         assert!(mean < 6e-3 && p99 < 0.07 && max < 0.15, "{}: mean {mean} p99 {p99} max {max}", bone.name());
     }
     assert_eq!(baked.fallbacks(), 0, "the bent joints stayed inside their boxes");

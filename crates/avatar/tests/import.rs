@@ -308,7 +308,8 @@ fn rigid_parts_gltf(body: &Body, name: &str) -> PathBuf {
             nodes[p.index()]["children"].as_array_mut().expect("array").push(Value::from(b.index()));
         }
     }
-    for s in &body.segments {
+    // The skin's parts (the primitives under the skin are not parts of a rigid-part figure).
+    for s in body.segments.iter().filter(|s| s.layer.is_none()) {
         let w = s.primitive.shape();
         let at = DVec3::from(Vec3::from(rest[s.bone.index()].translation));
         let start = bin.len();
@@ -356,10 +357,10 @@ fn a_body_of_rigid_parts_on_joint_nodes_imports_as_its_parts() {
     // One part per segment, on the same bone, the same closed shape: nothing to cap (the parts
     // are closed), the volume unchanged by the 2 cm refinement, and in the same place (the
     // imported figure stands on the floor, the procedural one a little above or below it).
-    assert_eq!(body.segments.len(), procedural.segments.len());
+    assert_eq!(body.segments.len(), procedural.skin_segments().count());
     let floor = |b: &Body| b.segments.iter().map(|s| s.primitive.shape().bounds().min.y).fold(f64::MAX, f64::min);
     let lift = floor(&procedural) - floor(body);
-    for p in &procedural.segments {
+    for p in procedural.segments.iter().filter(|s| s.layer.is_none()) {
         let s = body.segments.iter().find(|s| s.bone == p.bone).unwrap_or_else(|| panic!("a part for {}", p.name));
         let part = r.parts.iter().find(|x| x.bone == p.bone).expect("reported");
         assert_eq!(part.cap_triangles, 0, "{} is closed", p.name);

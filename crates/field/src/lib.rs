@@ -2,9 +2,10 @@
 //!
 //! The primitives of Singh, Ohya and Kishino (1994): polyblobs (closed meshes used as
 //! implicit primitives), modified polyblobs (a wanted isolated shape `W` with several blend
-//! centres), analytic offset surfaces and superellipsoids, implicit objects that blend, and
-//! contact between objects that do not (Gascuel 1993). Along a ray every polyblob field is
-//! piecewise polynomial, which gives the exact ray intersection of the paper's §4. A radial
+//! centres), analytic offset surfaces and superellipsoids, implicit objects that blend,
+//! muscles that contract ([`Stretched`]), and contact between objects that do not (Gascuel
+//! 1993). Along a ray every polyblob field is piecewise polynomial, which gives the exact ray
+//! intersection of the paper's §4. A radial
 //! cube-map form ([`RadialCubeMap`]) lets a GPU evaluate the same fields without a BVH.
 //!
 //! Conventions: `f64` throughout (`glam::DVec3`), metres, inside where `F > 0`.
@@ -22,6 +23,7 @@ pub mod aabb;
 pub mod analytic;
 pub mod attributes;
 pub mod contact;
+pub mod crease;
 pub mod cubemap;
 pub mod density;
 pub mod directional;
@@ -35,11 +37,13 @@ pub mod primitive;
 pub mod radial;
 pub mod rigid;
 pub mod shapes;
+pub mod stretch;
 
 pub use aabb::Aabb;
 pub use analytic::{CurveOffset, PointOffset, SegmentOffset, Superellipsoid};
 pub use attributes::Attributes;
 pub use contact::{ContactLaw, ContactPair, ObjectSet};
+pub use crease::{Crease, CreasePlane};
 pub use cubemap::{RadialCubeMap, RadialTexel};
 pub use density::{Density, Shape};
 pub use directional::DirectionalBlend;
@@ -52,3 +56,4 @@ pub use polyblob::{Polyblob, PolyblobSample};
 pub use primitive::{FieldSample, Piece, Primitive};
 pub use radial::{RadialHit, RadialMesh};
 pub use rigid::Rigid;
+pub use stretch::{AxialScale, Stretched};

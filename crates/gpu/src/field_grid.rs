@@ -9,7 +9,7 @@ use crate::error::{GpuError, Result};
 use bytemuck::{Pod, Zeroable};
 use glam::{DQuat, DVec3};
 use vistel_avatar::BakedBody;
-use vistel_field::{Density, Primitive};
+use vistel_field::{AxialScale, CreasePlane, Density, Primitive};
 use wgpu::util::DeviceExt;
 
 /// One baked box grid. WGSL twin: `BakedGridDesc` in `shaders/field_grid.wgsl`.
@@ -41,8 +41,13 @@ pub struct SegmentInstance {
     pub support_max: [f32; 4],
     /// First grid and grid count.
     pub grids: [u32; 4],
+    /// A contracted muscle's scaling in the rest frame: its unit axis (xyz) and the inverse
+    /// of its scale along it (w); `[1, 0, 0, 1]` for every other segment.
+    pub scale_axis: [f32; 4],
+    /// The scaling's centre (xyz) and the inverse of its scale across the axis (w).
+    pub scale_centre: [f32; 4],
 }
-const _: () = assert!(std::mem::size_of::<SegmentInstance>() == 80);
+const _: () = assert!(std::mem::size_of::<SegmentInstance>() == 112);
 
 /// One sampling grid of a frame. WGSL twin: `SampleJob`.
 #[repr(C)]
@@ -116,6 +121,12 @@ pub struct FieldJob {
     /// The object's segments: (segment index, rotation, translation) with rest point `r` at
     /// `rotation · r + translation` in the pose.
     pub segments: Vec<(usize, DQuat, DVec3)>,
+    /// Segments scaled in their rest frame before their placement (contracted muscles,
+    /// `PosedBody::scaling`): (segment index, scaling). The others are not scaled.
+    pub stretches: Vec<(usize, AxialScale)>,
+    /// Wrinkles by directional blending between two of the object's segments (segment
+    /// indices, both in `segments`) across a plane (`PosedBody::creases`).
+    pub creases: Vec<(usize, usize, CreasePlane)>,
     /// What the values are.
     pub form: FieldForm,
     /// The object's density, for [`FieldForm::Ratio`].
@@ -127,6 +138,11 @@ pub struct FieldJob {
 }
 
 impl FieldJob {
+    /// Segment `s`'s scaling in this job (the identity unless listed in `stretches`).
+    pub fn stretch(&self, s: usize) -> AxialScale {
+        self.stretches.iter().find(|(k, _)| *k == s).map_or(AxialScale::IDENTITY, |(_, a)| *a)
+    }
+
     /// The grid as the extraction takes it, its surface coloured `color`.
     pub fn shape(&self, color: [f32; 4]) -> crate::extract::GridShape {
         crate::extract::GridShape {
@@ -245,7 +261,14 @@ impl ResidentGrids {
                     return Err(bad(format!("segment {s}: rotation and translation must be finite")));
                 }
                 let q = rot.normalize().inverse().as_quat();
+                let sc = job.stretch(s);
+                if !(sc.centre.is_finite() && sc.axis.is_finite() && sc.axial > 0.0 && sc.radial > 0.0) {
+                    return Err(bad(format!("segment {s}: its scaling must be finite and positive")));
+                }
+                let (c, a) = (sc.centre.as_vec3(), sc.axis.as_vec3());
                 instances.push(SegmentInstance {
+                    scale_axis: [a.x, a.y, a.z, (1.0 / sc.axial) as f32],
+                    scale_centre: [c.x, c.y, c.z, (1.0 / sc.radial) as f32],
                     to_rest: q.to_array(),
                     translation: [t.x as f32, t.y as f32, t.z as f32, 0.0],
                     support_min: [support.min.x as f32, support.min.y as f32, support.min.z as f32, 0.0],
@@ -259,6 +282,23 @@ impl ResidentGrids {
             }
             let first_ball = balls.len() as u32;
             balls.extend(job.near.iter().map(|(c, r)| [c.x as f32, c.y as f32, c.z as f32, *r as f32]));
+            let first_crease = balls.len() as u32;
+            for &(a, b, plane) in &job.creases {
+                let local = |s: usize| {
+                    job.segments
+                        .iter()
+                        .position(|x| x.0 == s)
+                        .ok_or_else(|| bad(format!("crease segment {s} is not among the job's segments")))
+                };
+                let (la, lb) = (local(a)?, local(b)?);
+                let (c, n) = (plane.centre.as_vec3(), plane.normal.as_vec3());
+                if !(c.is_finite() && n.is_finite() && plane.width.is_finite() && plane.width > 0.0) {
+                    return Err(bad("crease planes must be finite, their widths positive".into()));
+                }
+                balls.push([c.x, c.y, c.z, plane.width as f32]);
+                balls.push([n.x, n.y, n.z, 0.0]);
+                balls.push([la as f32, lb as f32, 0.0, 0.0]);
+            }
             let (coeffs, kind) = density_form(job.density);
             let ratio = if job.form == FieldForm::Ratio { 1.0 } else { 0.0 };
             out.push(SampleJob {
@@ -267,7 +307,7 @@ impl ResidentGrids {
                 instances: [first, instances.len() as u32 - first, first_point, 0],
                 threshold: [job.threshold as f32, ratio, kind as f32, job.density.inverse(job.threshold) as f32],
                 density: coeffs,
-                mask: [first_ball, job.near.len() as u32, 0, 0],
+                mask: [first_ball, job.near.len() as u32, first_crease, job.creases.len() as u32],
             });
             points += job.point_count() as u64;
         }
@@ -426,17 +466,31 @@ pub fn evaluate_cpu(avatars: &[&BakedBody], jobs: &[FieldJob]) -> FieldValues {
                         out.values.push(f32::NAN);
                         continue;
                     }
+                    let value = |s: usize, rot: DQuat, t: DVec3| -> Option<f64> {
+                        let seg = baked.segments.get(s)?;
+                        let r = job.stretch(s).unscale(rot.normalize().inverse() * (p - t));
+                        if !seg.bounds().contains(r) {
+                            return Some(0.0);
+                        }
+                        seg.grids().iter().find_map(|g| g.value(r))
+                    };
                     let mut f = 0.0;
                     for &(s, rot, t) in &job.segments {
-                        let Some(seg) = baked.segments.get(s) else { continue };
-                        let r = rot.normalize().inverse() * (p - t);
-                        if !seg.bounds().contains(r) {
+                        if baked.segments.get(s).is_none() {
                             continue;
                         }
-                        match seg.grids().iter().find_map(|g| g.value(r)) {
+                        match value(s, rot, t) {
                             Some(v) => f += v,
                             None => out.misses += 1,
                         }
+                    }
+                    for &(a, b, plane) in &job.creases {
+                        let placed = |s: usize| job.segments.iter().find(|x| x.0 == s).copied();
+                        let (Some(pa), Some(pb)) = (placed(a), placed(b)) else { continue };
+                        let (beta, _) = plane.beta(p);
+                        let fa = value(pa.0, pa.1, pa.2).unwrap_or(0.0);
+                        let fb = value(pb.0, pb.1, pb.2).unwrap_or(0.0);
+                        f -= (1.0 - beta) * fa.min(fb);
                     }
                     out.values.push(match job.form {
                         FieldForm::Field => (f - job.threshold) as f32,

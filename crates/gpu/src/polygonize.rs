@@ -97,7 +97,16 @@ impl<'a> GpuSurfaces<'a> {
                             .collect()
                     })
                     .unwrap_or_default();
+                let stretches = body
+                    .objects
+                    .get(g.object)
+                    .map(|o| {
+                        o.segments.iter().map(|&s| (s, posed.scaling(s))).filter(|(_, sc)| !sc.is_identity()).collect()
+                    })
+                    .unwrap_or_default();
                 jobs.push(FieldJob {
+                    stretches,
+                    creases: posed.creases(g.object),
                     origin: g.grid.origin,
                     cell: g.grid.cell,
                     points: g.grid.points.map(|n| n.min(u32::MAX as usize) as u32),

@@ -146,8 +146,9 @@ fn an_avatar_elbow_matches_the_exact_polygonizer() {
     // Same cells, same edges: the same triangles, the GPU's vertices interpolated where the
     // CPU's are refined onto the exact surface. Linear interpolation of this field along a
     // cell diagonal can miss by most of a cell (refining on the GPU needs the field there, the
-    // radial cube maps of `shaders/radial_map.wgsl`); measured: 3.8 mm on average, 12.6 mm at
-    // most, at 15 mm cells.
+    // radial cube maps of `shaders/radial_map.wgsl`); measured: 3.9 mm on average, 15.4 mm at
+    // most, at 15 mm cells (12.6 mm before the elbow's small primitives under the skin and its
+    // crease, whose fields are steeper and kinked).
     assert_eq!(out.triangles.len(), exact.triangles.len());
     assert!(out.triangles.len() > 200, "{} triangles", out.triangles.len());
     let near = |p: Vec3| exact.positions.iter().map(|q| q.as_vec3().distance(p)).fold(f32::INFINITY, f32::min);
@@ -159,7 +160,7 @@ fn an_avatar_elbow_matches_the_exact_polygonizer() {
         mean * 1e3,
         worst * 1e3
     );
-    assert!(worst < cell as f32, "a GPU vertex is {worst} m from the exact surface's vertices");
+    assert!(worst < 1.25 * cell as f32, "a GPU vertex is {worst} m from the exact surface's vertices");
     assert!(mean < 0.4 * cell as f32, "GPU vertices are {mean} m from the exact ones on average");
     // Open only where the surface leaves the box; the CPU's mesh is open in the same places.
     let (gs, cs) = (check(&weld(&out.triangles)), check(&exact));

@@ -57,7 +57,15 @@ fn joint_jobs(body: &Body, posed: &PosedBody, avatar: usize, size: f64, cell: f6
                     (s, r, t)
                 })
                 .collect();
+            let stretches = body.objects[object]
+                .segments
+                .iter()
+                .map(|&s| (s, posed.scaling(s)))
+                .filter(|(_, sc)| !sc.is_identity())
+                .collect();
             FieldJob {
+                stretches,
+                creases: posed.creases(object),
                 origin: centre - DVec3::splat(size / 2.0),
                 cell,
                 points: [n, n, n],
@@ -217,6 +225,8 @@ fn bad_jobs_are_refused_and_empty_frames_are_empty() {
         form: FieldForm::Field,
         density: vistel_field::Density::Wyvill,
         near: Vec::new(),
+        stretches: Vec::new(),
+        creases: Vec::new(),
     };
     assert_eq!(stage.evaluate(&ctx, &grids, std::slice::from_ref(&good)).expect("evaluates").values.len(), 64);
     let cases: Vec<(FieldJob, &str)> = vec![
@@ -231,6 +241,23 @@ fn bad_jobs_are_refused_and_empty_frames_are_empty() {
         ),
         (FieldJob { points: [100_000, 100_000, 100], ..good.clone() }, "points"),
         (FieldJob { near: vec![(DVec3::splat(f64::NAN), 0.1)], ..good.clone() }, "finite"),
+        (
+            FieldJob {
+                stretches: vec![(
+                    0,
+                    vistel_field::AxialScale { centre: DVec3::NAN, ..vistel_field::AxialScale::IDENTITY },
+                )],
+                ..good.clone()
+            },
+            "scaling",
+        ),
+        (
+            FieldJob {
+                creases: vec![(5, 0, vistel_field::CreasePlane::new(DVec3::ZERO, DVec3::Z, 0.02).expect("plane"))],
+                ..good.clone()
+            },
+            "crease segment",
+        ),
     ];
     for (job, says) in cases {
         let e = stage.evaluate(&ctx, &grids, &[job]).expect_err("refused");

@@ -4,7 +4,8 @@
 //!
 //! **Regions.** Each blending joint gets a ball around its centre, big enough to hold every
 //! point where the two segments' supports overlap over the joint's range of motion (sampled
-//! at load time); each contact pair gets a ball around its smaller object. A joint rotates
+//! at load time); each contact pair gets a ball around its smaller object, and each primitive
+//! under the skin (a muscle, a bone, a vein) a ball over the skin it changes. A joint rotates
 //! about its centre, so the ball moves rigidly with both segments (bones without segments
 //! between them are folded, see `Body::fold_pose`). Overlapping balls merge into one region;
 //! a small ball touching a bigger one is absorbed into it.
@@ -182,6 +183,24 @@ impl Layout {
             }));
             balls.push(Ball { centre, radius, bone: body.segments[first].bone, segments });
         }
+        // Primitives under the skin (muscles, bones, veins): a ball over the skin each changes.
+        for (l, seg) in body.segments.iter().enumerate() {
+            for (centre, radius) in body.layer_reach(l) {
+                let radius = radius + 1.5 * cell;
+                let mut segments = vec![l];
+                segments.extend(body.objects[seg.object].segments.iter().copied().filter(|&s| {
+                    s != l
+                        && body.segments[s].layer.is_none()
+                        && body.segments[s]
+                            .primitive
+                            .shape()
+                            .positions()
+                            .iter()
+                            .any(|p| (*p - centre).length() < radius)
+                }));
+                balls.push(Ball { centre, radius, bone: seg.bone, segments });
+            }
+        }
         // A small contact ball overlapping a bigger one (an eye next to the head joint) leaves
         // thin slivers of kept skin between them whose seams cannot be matched: grow the
         // bigger ball to enclose the small one and drop it. (Joint balls are left alone:
@@ -214,6 +233,19 @@ impl Layout {
         let mut retained = Vec::new();
         let mut total = 0;
         for (si, s) in body.segments.iter().enumerate() {
+            if s.layer.is_some() {
+                // Under the skin: no faces of its own.
+                let none = Retained {
+                    segment: si,
+                    normals: Vec::new(),
+                    colors: Vec::new(),
+                    kept_whole: 0,
+                    kept_area: 0.0,
+                    area: 0.0,
+                };
+                retained.push(none);
+                continue;
+            }
             let w = s.primitive.shape();
             total += w.triangles().len();
             let inside = |p: DVec3| balls.iter().any(|b| (p - b.centre).length() < b.radius);
@@ -503,6 +535,9 @@ fn prepare(item: &BatchItem, balls: &[(DVec3, f64)], (cell, extra): (f64, f64)) 
         let mut loops: Vec<(usize, Vec<u32>)> = Vec::new();
         for &si in &obj.segments {
             let seg = &body.segments[si];
+            if seg.layer.is_some() {
+                continue;
+            }
             let r = &layout.retained[si];
             let w = seg.primitive.shape();
             let moved = TriangleMesh {
@@ -686,8 +721,10 @@ pub fn posed_balls(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64) -
         })
         .collect();
     for obj in &body.objects {
-        for (k, &a) in obj.segments.iter().enumerate() {
-            for &b in &obj.segments[k + 1..] {
+        // (Layers under the skin have balls of their own, made at load time.)
+        let skin: Vec<usize> = obj.segments.iter().copied().filter(|&s| body.segments[s].layer.is_none()).collect();
+        for (k, &a) in skin.iter().enumerate() {
+            for &b in &skin[k + 1..] {
                 let joint = body.joints.iter().find(|j| (j.parent, j.child) == (a, b) || (j.parent, j.child) == (b, a));
                 if joint.is_some() || !world_bounds[a].intersection(world_bounds[b]).is_empty() {
                     pairs.push((a, b, joint.map(|j| j.bone)));

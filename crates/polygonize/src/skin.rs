@@ -47,16 +47,20 @@ impl SkinnedMesh {
             let base = out.positions.len() as u32;
             let segs: Vec<usize> = body.objects.get(oi).map(|o| o.segments.clone()).unwrap_or_default();
             for &p in &m.mesh.positions {
-                // Each segment's field value, grown a little beyond its support so every
-                // vertex gets a weight, goes to its bone.
+                // Each segment's field value goes to its bone; a skin segment's is grown a
+                // little beyond its support so every vertex gets a weight (once per skin
+                // segment: the primitives under the skin add none of that).
                 let mut w: Vec<(u16, f64)> = segs
                     .iter()
                     .map(|&s| {
-                        let prim = &body.segments[s].primitive;
-                        (
-                            body.segments[s].bone.index() as u16,
-                            prim.value(p) + 1e-6 / (1.0 + (p - prim.bounds().center()).length_squared()),
-                        )
+                        let seg = &body.segments[s];
+                        let prim = &seg.primitive;
+                        let grown = if seg.layer.is_none() {
+                            1e-6 / (1.0 + (p - prim.bounds().center()).length_squared())
+                        } else {
+                            0.0
+                        };
+                        (seg.bone.index() as u16, prim.value(p) + grown)
                     })
                     .collect();
                 // Merge segments sharing a bone, strongest first.

@@ -71,30 +71,53 @@ pub fn decode_acks(bytes: &[u8]) -> Option<Vec<(u16, u16)>> {
     )
 }
 
-/// Recent poses of one sender by sequence, least recently used first.
+/// Recent poses of one sender by sequence, with least-recently-used eviction: each entry
+/// carries the tick of its last insert or use, so a lookup marks it used without moving
+/// anything (this runs for every relayed pose a receiver decodes).
 #[derive(Debug, Clone, Default)]
 pub struct Baselines {
-    entries: VecDeque<(u16, u32, Arc<QuantPose>)>,
+    /// (sequence, sender time, pose, last used).
+    entries: Vec<(u16, u32, Arc<QuantPose>, u64)>,
+    clock: u64,
+    /// Index of the most recently inserted or used entry.
+    newest: usize,
 }
 
 impl Baselines {
+    fn tick(&mut self) -> u64 {
+        self.clock += 1;
+        self.clock
+    }
+
     /// Keeps `pose` (sequence `seq`, sender time `ts`) as the most recent, dropping the least
     /// recently used beyond [`HISTORY`].
     pub fn insert(&mut self, seq: u16, ts: u32, pose: Arc<QuantPose>) {
-        self.entries.retain(|e| e.0 != seq);
-        self.entries.push_back((seq, ts, pose));
-        while self.entries.len() > HISTORY {
-            self.entries.pop_front();
-        }
+        let now = self.tick();
+        let entry = (seq, ts, pose, now);
+        self.newest = match self.entries.iter().position(|e| e.0 == seq) {
+            Some(i) => {
+                self.entries[i] = entry;
+                i
+            }
+            None if self.entries.len() < HISTORY => {
+                self.entries.push(entry);
+                self.entries.len() - 1
+            }
+            None => {
+                let i = (0..self.entries.len()).min_by_key(|&i| self.entries[i].3).unwrap_or(0);
+                self.entries[i] = entry;
+                i
+            }
+        };
     }
 
     /// The pose of sequence `seq`, marked as used (kept longest).
     pub fn take(&mut self, seq: u16) -> Option<Arc<QuantPose>> {
+        let now = self.tick();
         let i = self.entries.iter().position(|e| e.0 == seq)?;
-        let e = self.entries.remove(i)?;
-        let pose = e.2.clone();
-        self.entries.push_back(e);
-        Some(pose)
+        self.entries[i].3 = now;
+        self.newest = i;
+        Some(self.entries[i].2.clone())
     }
 
     /// The pose of sequence `seq`, if held.
@@ -105,7 +128,7 @@ impl Baselines {
     /// The most recently inserted or used pose: (sequence, sender time, pose). On the server,
     /// which only inserts, the sender's latest.
     pub fn last(&self) -> Option<(u16, u32, &Arc<QuantPose>)> {
-        self.entries.back().map(|(q, t, p)| (*q, *t, p))
+        self.entries.get(self.newest).map(|(q, t, p, _)| (*q, *t, p))
     }
 
     /// How many poses are held.

@@ -154,22 +154,22 @@ fn instance_value(inst: SegmentInstance, p: vec3<f32>) -> f32 {
     return -1.0;
 }
 
-// A wrinkle by directional blending (vistel_field::Crease): (1 − β) min(fa, fb), which the
+// A wrinkle by directional blending (vistel_field::Crease): depth (1 − β) min(fa, fb), which the
 // caller subtracts. Three vec4 at `at` in `balls`: the plane's point (xyz) and half-width
 // (w); its unit normal towards the crease side (xyz); the job-local instances of the two
-// segments (x, y, as floats).
+// segments (x, y, as floats) and the crease's depth (z).
 fn crease_term(job: SampleJob, at: u32, p: vec3<f32>) -> f32 {
     let plane = balls[at];
     let normal = balls[at + 1u].xyz;
     let pair = balls[at + 2u];
     let s = clamp((dot(normal, p - plane.xyz) + plane.w) / (2.0 * plane.w), 0.0, 1.0);
-    let beta = 1.0 - s * s * (3.0 - 2.0 * s);
-    if (beta >= 1.0) {
+    let weight = pair.z * s * s * (3.0 - 2.0 * s);
+    if (weight <= 0.0) {
         return 0.0;
     }
     let fa = max(instance_value(instances[job.instances.x + u32(pair.x)], p), 0.0);
     let fb = max(instance_value(instances[job.instances.x + u32(pair.y)], p), 0.0);
-    return (1.0 - beta) * min(fa, fb);
+    return weight * min(fa, fb);
 }
 
 // The job holding dispatch point `i` (jobs are in point order).

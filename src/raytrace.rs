@@ -39,6 +39,17 @@ pub struct RaytraceArgs {
     /// figure (.gltf/.glb).
     #[arg(long, default_value = "procedural")]
     pub avatar: String,
+    /// Frame a close-up of one joint of the posed avatar instead of the whole subject: a bone
+    /// name (`leftLowerArm` is the left elbow, `leftUpperArm` the left shoulder).
+    #[arg(long, value_parser = parse_bone)]
+    pub focus: Option<Bone>,
+    /// Width of the close-up's view at the joint, metres.
+    #[arg(long, default_value_t = 0.4, requires = "focus")]
+    pub focus_size: f64,
+}
+
+fn parse_bone(s: &str) -> std::result::Result<Bone, String> {
+    Bone::from_name(s).ok_or_else(|| format!("unknown bone `{s}` (VRM humanoid names, e.g. leftLowerArm)"))
 }
 
 const THRESHOLD: f64 = 0.5;
@@ -97,6 +108,13 @@ fn framing(b: vistel_field::Aabb, width: u32, height: u32) -> vistel_scene::EyeV
 pub fn run(args: &RaytraceArgs) -> Result<()> {
     let (w, h) = args.size;
     let start = Instant::now();
+    if !(args.focus_size.is_finite() && args.focus_size > 0.01 && args.focus_size < 10.0) {
+        bail!("--focus-size {} must lie between 0.01 and 10 metres", args.focus_size);
+    }
+    if args.focus.is_some() && args.subject == Subject::Arm {
+        bail!("--focus frames a joint of the avatar (`--subject avatar`)");
+    }
+    let mut focus = None;
     let subject: Box<dyn Traceable> = match args.subject {
         Subject::Arm => Box::new(arm(args.flex)?),
         Subject::Avatar => {
@@ -105,11 +123,19 @@ pub fn run(args: &RaytraceArgs) -> Result<()> {
             pose.set_motion(Bone::LeftLowerArm, Motion::Flexion, args.flex as f32)?;
             pose.set_motion(Bone::RightUpperArm, Motion::Abduction, 20.0)?;
             pose.set_motion(Bone::LeftUpperArm, Motion::Abduction, 60.0)?;
-            Box::new(PosedBody::new(&body, &pose)?)
+            let posed = PosedBody::new(&body, &pose)?;
+            if let Some(bone) = args.focus {
+                let rest = body.skeleton.forward_kinematics(glam::Vec3::ZERO, glam::Quat::IDENTITY, &[]);
+                let (r, t) = posed.skinning(bone.index()).context("no such bone")?;
+                let at = r * DVec3::from(glam::Vec3::from(rest[bone.index()].translation)) + t;
+                let half = DVec3::splat(0.5 * args.focus_size);
+                focus = Some(vistel_field::Aabb::new(at - half, at + half));
+            }
+            Box::new(posed)
         }
     };
     let build = start.elapsed();
-    let eye = framing(subject.bounds(), w, h);
+    let eye = framing(focus.unwrap_or_else(|| subject.bounds()), w, h);
     let sky = glam::Vec3::new(0.80, 0.84, 0.90);
     let px = vistel_raytrace::trace(subject.as_ref(), &eye, w, h, &vistel_scene::Lighting::default(), 0.6, sky).rgba;
     let traced = start.elapsed() - build;

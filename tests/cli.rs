@@ -51,6 +51,9 @@ fn bad_flags_get_clear_errors() {
         (&["render", "--out", "x.png", "--flex", "tail=3"][..], "unknown joint"),
         (&["raytrace", "--flex", "200", "--out", "x.png"][..], "outside the joint's range"),
         (&["raytrace", "--subject", "arm", "--flex", "200", "--out", "x.png"][..], "outside the elbow's range"),
+        (&["raytrace", "--focus", "leftWing", "--out", "x.png"][..], "unknown bone `leftWing`"),
+        (&["raytrace", "--subject", "arm", "--focus", "leftLowerArm", "--out", "x.png"][..], "--subject avatar"),
+        (&["raytrace", "--focus", "leftLowerArm", "--focus-size", "0", "--out", "x.png"][..], "--focus-size"),
         (&["token", "--room", "r"][..], "--secret-file"),
         (&["render", "--out", "x.png", "--participants", "2", "--time", "3", "--wave", "5"][..], "only 2 seats"),
         (&["render", "--out", "x.png", "--motion", "/nonexistent.bvh"][..], "cannot read"),
@@ -65,6 +68,29 @@ fn bad_flags_get_clear_errors() {
         assert!(err.contains(says), "{args:?}: {err}");
         assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
     }
+}
+
+#[test]
+fn raytrace_frames_a_close_up_of_a_joint() {
+    // The left elbow at the middle of a 20 cm view: the centre is skin or sleeve, the corners
+    // (well away from the arm, abducted 60° and bent) partly sky; the whole body's view puts
+    // the elbow elsewhere.
+    let dir = std::env::temp_dir().join(format!("vistel-rt-focus-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let out = dir.join("elbow.png");
+    let run = vistel(&[
+        "raytrace", "--flex", "90", "--focus", "leftLowerArm", "--focus-size", "0.2", "--size", "48x36", "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let img = image::open(&out).expect("a PNG").to_rgba8();
+    let sky = image::Rgba([0u8, 0, 0, 0]);
+    let centre = *img.get_pixel(24, 18);
+    let is_sky = |p: &image::Rgba<u8>| p[2] > p[0] && p[2] >= 200 && p[0] >= 170;
+    assert!(!is_sky(&centre) && centre != sky, "the elbow fills the centre: {centre:?}");
+    let sky_pixels = img.pixels().filter(|p| is_sky(p)).count();
+    assert!(sky_pixels > 0 && sky_pixels < img.pixels().len(), "{sky_pixels} sky pixels");
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

@@ -293,6 +293,16 @@ fn capsule_mesh(name: &str, a: DVec3, b: DVec3, ra: f64, rb: f64) -> Result<TriM
     shapes::radial_mesh(name, c, 3, |w| capsule_radius(c, w, a, b, ra, rb)).map_err(field_error(name))
 }
 
+/// A closed tapered capsule for a small primitive under the skin: thin and long, so its
+/// directions are spread along its axis (a plain radial mesh would leave its sides a few
+/// long slivers).
+fn layer_capsule_mesh(name: &str, a: DVec3, b: DVec3, ra: f64, rb: f64) -> Result<TriMesh> {
+    let c = 0.5 * (a + b);
+    let aspect = ((b - a).length() + ra + rb) / (ra + rb);
+    shapes::radial_mesh_along(name, c, b - a, aspect, 3, |w| capsule_radius(c, w, a, b, ra, rb))
+        .map_err(field_error(name))
+}
+
 /// A closed ellipsoid of semi-axes `r` around `c`.
 fn ellipsoid_mesh(name: &str, c: DVec3, r: DVec3) -> Result<TriMesh> {
     shapes::radial_mesh(name, c, 3, |w| 1.0 / (w / r).length()).map_err(field_error(name))
@@ -380,7 +390,7 @@ impl LayerContext<'_> {
                 if (b - a).length() < 1e-4 || radius.iter().any(|r| !(r.is_finite() && *r > 0.0)) {
                     return Err(fail("a capsule needs two distinct ends and positive radii".into()));
                 }
-                let mesh = capsule_mesh(&l.name, a, b, radius[0] * g, radius[1] * g)?;
+                let mesh = layer_capsule_mesh(&l.name, a, b, radius[0] * g, radius[1] * g)?;
                 parts.push((l.name.clone(), mesh, vec![a.lerp(b, 0.25), a.lerp(b, 0.75)], Some((a, b))));
             }
             LayerShapeSpec::Ellipsoid { at, offset, radii } => {
@@ -401,7 +411,7 @@ impl LayerContext<'_> {
                         return Err(fail(format!("points {k} and {} coincide", k + 1)));
                     }
                     let name = format!("{}#{k}", l.name);
-                    let mesh = capsule_mesh(&name, w[0], w[1], radius * g, radius * g)?;
+                    let mesh = layer_capsule_mesh(&name, w[0], w[1], radius * g, radius * g)?;
                     parts.push((name, mesh, vec![w[0].lerp(w[1], 0.25), w[0].lerp(w[1], 0.75)], None));
                 }
             }

@@ -6,6 +6,7 @@
 use crate::bake::BakedBody;
 use crate::body::Body;
 use crate::error::{AvatarError, Result};
+use crate::layers::Actuation;
 use crate::skeleton::Pose;
 use glam::{DQuat, DVec3, Quat, Vec3};
 use std::sync::Arc;
@@ -14,6 +15,7 @@ use vistel_field::{
     Stretched, SurfaceHit,
 };
 use vistel_humanoid::BONE_COUNT;
+use vistel_humanoid::Motion;
 
 /// Propagation width of the contact law between body objects (field units).
 const CONTACT_WIDTH: f64 = 0.05;
@@ -88,7 +90,16 @@ impl PosedBody {
             let (rj, tj) = skinning[j.bone.index()];
             let rest_centre = DVec3::from(Vec3::from(rest_joints[j.bone.index()].translation));
             let field_err = |source| AvatarError::Field { segment: body.segments[j.parent].name.clone(), source };
-            let plane = CreasePlane::new(rj * rest_centre + tj, rp * w.side, w.width).map_err(field_err)?;
+            // The wrinkle deepens with the joint's flexion through its range.
+            let depth = Actuation {
+                joint: j.bone,
+                motion: Motion::Flexion,
+                contraction: 1.0,
+                centre: DVec3::ZERO,
+                axis: DVec3::X,
+            }
+            .activation(&pose);
+            let plane = CreasePlane::new(rj * rest_centre + tj, rp * w.side, w.width, depth).map_err(field_err)?;
             creases.push((body.segments[j.parent].object, j.parent, j.child, plane));
         }
         let mut set = ObjectSet::new();

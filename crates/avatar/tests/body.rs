@@ -17,7 +17,9 @@ fn procedural_body_builds_quickly_and_deterministically() {
         took.as_secs_f64() * 1e3
     );
     assert_eq!(body.skin_segments().count(), 19);
-    assert_eq!(body.segments.len(), 19 + 18, "nine layers under the skin a side");
+    // Under the skin, a side: two dummies, three bones (the clavicle in four spans), the
+    // biceps, three vein spans.
+    assert_eq!(body.segments.len(), 19 + 2 * 12, "twelve layer segments under the skin a side");
     assert_eq!(body.objects.len(), 3);
     assert_eq!(body.joints.len(), 16);
     assert_eq!(body.contacts.len(), 2);

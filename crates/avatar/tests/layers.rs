@@ -203,7 +203,7 @@ fn the_inner_elbow_creases_and_the_outer_side_still_blends() {
     let default = Body::procedural(BodyParams::default()).expect("builds");
     assert_eq!((body.wrinkles.len(), unwrinkled.wrinkles.len(), default.wrinkles.len()), (2, 0, 2));
     let elbow = joint(&body, Bone::LeftLowerArm);
-    for deg in [60.0f32, 130.0] {
+    for deg in [0.0f32, 60.0, 130.0] {
         let pose = flexed(Bone::LeftLowerArm, deg);
         let (a, b) = (PosedBody::new(&body, &pose).expect("poses"), PosedBody::new(&unwrinkled, &pose).expect("poses"));
         let (r, t) = a.skinning(Bone::LeftUpperArm.index()).expect("bone");
@@ -233,6 +233,11 @@ fn the_inner_elbow_creases_and_the_outer_side_still_blends() {
         eprintln!("elbow {deg}°: the crease takes {:.3} cm³ of blend from the inner elbow", removed * 1e6);
         assert_eq!(added, 0, "a crease only takes away");
         assert_eq!(outer_changed, 0, "the outer side blends as before");
-        assert!(removed > 0.05e-6, "the inner elbow creases: {removed} m³");
+        if deg == 0.0 {
+            // The wrinkle deepens with the elbow's flexion: a straight arm blends as before.
+            assert_eq!(removed, 0.0, "a straight elbow does not crease");
+        } else {
+            assert!(removed > 0.05e-6, "the inner elbow creases: {removed} m³");
+        }
     }
 }

@@ -7,7 +7,8 @@
 //! blend `β (fₐ + f_b − T) + (1 − β) (max(fₐ, f_b) − T)` (as [`crate::DirectionalBlend`]),
 //! since `fₐ + f_b − min = max`. Here `β` comes from the side of a plane through the joint:
 //! with `s = clamp((n·(P − c) + w) / 2w, 0, 1)`, `β = 1 − (3s² − 2s³)`: 1 (blend) on the outer
-//! side, 0 (crease) on the side `n` points to, smooth across a band of half-width `w`.
+//! side, 0 (crease) on the side `n` points to, smooth across a band of half-width `w`; a depth
+//! `d ∈ [0, 1]` scales the term (`−d (1 − β) min`), so a wrinkle can deepen as its joint bends.
 //! Its value is ≤ 0 and non-zero only where both primitives are, so it has no colour of its
 //! own, and it has no polynomial form along rays (an object holding it is ray-traced by
 //! sampling where the ray meets its box).
@@ -20,7 +21,8 @@ use glam::DVec3;
 use std::sync::Arc;
 
 /// Where and how a crease forms: the plane through `centre` facing `normal` (the crease
-/// side), blending over a band of half-width `width`.
+/// side), blending over a band of half-width `width`, to `depth` ∈ [0, 1] (0: no crease, the
+/// plain blend; 1: the union on the crease side) — a wrinkle deepens as its joint bends.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CreasePlane {
     /// A point of the plane (the joint centre).
@@ -29,11 +31,14 @@ pub struct CreasePlane {
     pub normal: DVec3,
     /// Half-width of the transition band, metres.
     pub width: f64,
+    /// How deep the crease is, 0 to 1.
+    pub depth: f64,
 }
 
 impl CreasePlane {
-    /// Checks the plane: finite, a non-zero normal (normalised), a positive width.
-    pub fn new(centre: DVec3, normal: DVec3, width: f64) -> Result<Self> {
+    /// Checks the plane: finite, a non-zero normal (normalised), a positive width, a depth in
+    /// [0, 1].
+    pub fn new(centre: DVec3, normal: DVec3, width: f64, depth: f64) -> Result<Self> {
         if !(centre.is_finite() && normal.is_finite() && normal.length_squared() > 1e-18) {
             return Err(FieldError::InvalidParameter {
                 name: "crease plane",
@@ -48,10 +53,17 @@ impl CreasePlane {
                 reason: "must be finite and positive",
             });
         }
-        Ok(CreasePlane { centre, normal: normal.normalize(), width })
+        if !(0.0..=1.0).contains(&depth) {
+            return Err(FieldError::InvalidParameter {
+                name: "crease depth",
+                value: depth,
+                reason: "must lie in [0, 1]",
+            });
+        }
+        Ok(CreasePlane { centre, normal: normal.normalize(), width, depth })
     }
 
-    /// The blend factor `β(P)` and its gradient.
+    /// The blend factor `β(P)` and its gradient, before the depth (see [`CreasePlane::weight`]).
     pub fn beta(&self, p: DVec3) -> (f64, DVec3) {
         let s = (self.normal.dot(p - self.centre) + self.width) / (2.0 * self.width);
         if s <= 0.0 {
@@ -63,6 +75,12 @@ impl CreasePlane {
         let beta = 1.0 - s * s * (3.0 - 2.0 * s);
         let dbeta_ds = -6.0 * s * (1.0 - s);
         (beta, self.normal * (dbeta_ds / (2.0 * self.width)))
+    }
+
+    /// The crease's weight `depth · (1 − β(P))` and its gradient: the term is `−weight · min`.
+    pub fn weight(&self, p: DVec3) -> (f64, DVec3) {
+        let (beta, dbeta) = self.beta(p);
+        (self.depth * (1.0 - beta), -dbeta * self.depth)
     }
 }
 
@@ -93,24 +111,24 @@ impl Primitive for Crease {
         if !self.bounds.contains(p) {
             return FieldSample::default();
         }
-        let (beta, dbeta) = self.plane.beta(p);
-        if beta >= 1.0 {
+        let (w, dw) = self.plane.weight(p);
+        if w <= 0.0 {
             return FieldSample::default();
         }
         let (sa, sb) = (self.a.sample(p), self.b.sample(p));
         let m = if sa.value <= sb.value { sa } else { sb };
-        FieldSample { value: -(1.0 - beta) * m.value, gradient: dbeta * m.value - m.gradient * (1.0 - beta) }
+        FieldSample { value: -w * m.value, gradient: -dw * m.value - m.gradient * w }
     }
 
     fn value(&self, p: DVec3) -> f64 {
         if !self.bounds.contains(p) {
             return 0.0;
         }
-        let (beta, _) = self.plane.beta(p);
-        if beta >= 1.0 {
+        let (w, _) = self.plane.weight(p);
+        if w <= 0.0 {
             return 0.0;
         }
-        -(1.0 - beta) * self.a.value(p).min(self.b.value(p))
+        -w * self.a.value(p).min(self.b.value(p))
     }
 
     fn bounds(&self) -> Aabb {
@@ -135,7 +153,7 @@ mod tests {
     #[test]
     fn the_crease_side_is_a_union_the_other_a_blend() {
         let (a, b) = (ball(DVec3::new(-0.7, 0.0, 0.0)), ball(DVec3::new(0.7, 0.0, 0.0)));
-        let plane = CreasePlane::new(DVec3::ZERO, DVec3::Y, 0.1).unwrap();
+        let plane = CreasePlane::new(DVec3::ZERO, DVec3::Y, 0.1, 1.0).unwrap();
         let t = 0.3;
         let obj = ImplicitObject::new("pair", t).unwrap().with(a.clone()).with(b.clone()).with(Arc::new(Crease::new(
             a.clone(),
@@ -172,8 +190,12 @@ mod tests {
 
     #[test]
     fn bad_planes_are_refused() {
-        assert!(CreasePlane::new(DVec3::ZERO, DVec3::ZERO, 0.1).is_err());
-        assert!(CreasePlane::new(DVec3::NAN, DVec3::Y, 0.1).is_err());
-        assert!(CreasePlane::new(DVec3::ZERO, DVec3::Y, 0.0).is_err());
+        assert!(CreasePlane::new(DVec3::ZERO, DVec3::ZERO, 0.1, 1.0).is_err());
+        assert!(CreasePlane::new(DVec3::NAN, DVec3::Y, 0.1, 1.0).is_err());
+        assert!(CreasePlane::new(DVec3::ZERO, DVec3::Y, 0.0, 1.0).is_err());
+        assert!(CreasePlane::new(DVec3::ZERO, DVec3::Y, 0.1, 1.5).is_err());
+        // No depth, no crease.
+        let flat = CreasePlane::new(DVec3::ZERO, DVec3::Y, 0.1, 0.0).unwrap();
+        assert_eq!(flat.weight(DVec3::new(0.0, 0.5, 0.0)).0, 0.0);
     }
 }

@@ -85,6 +85,33 @@ pub fn radial_mesh(name: &str, centre: DVec3, subdivisions: u32, radius: impl Fn
     TriMesh::with_attributes(name, positions, tris, attributes)
 }
 
+/// [`radial_mesh`] for a shape elongated along the unit `axis` by `aspect` (length over
+/// width): the icosphere's directions are stretched along the axis before they are
+/// normalised, so the vertices spread evenly over the long sides instead of crowding the
+/// ends. The mesh stays closed and star-shaped from `centre` (each direction once).
+pub fn radial_mesh_along(
+    name: &str,
+    centre: DVec3,
+    axis: DVec3,
+    aspect: f64,
+    subdivisions: u32,
+    radius: impl Fn(DVec3) -> f64,
+) -> Result<TriMesh> {
+    let axis = axis.normalize_or(DVec3::Y);
+    let aspect = if aspect.is_finite() { aspect.max(1.0) } else { 1.0 };
+    let (units, tris) = icosphere_topology(subdivisions);
+    let dirs: Vec<DVec3> = units.iter().map(|&u| (u + axis * (aspect - 1.0) * u.dot(axis)).normalize_or(u)).collect();
+    let positions = dirs.iter().map(|&d| centre + d * radius(d)).collect();
+    let attributes = units
+        .iter()
+        .map(|d| Attributes {
+            uv: DVec2::new(0.5 + d.z.atan2(d.x) / std::f64::consts::TAU, 0.5 - d.y.asin() / std::f64::consts::PI),
+            ..Default::default()
+        })
+        .collect();
+    TriMesh::with_attributes(name, positions, tris, attributes)
+}
+
 /// An ellipsoid with semi-axes `radii` around `centre`.
 pub fn ellipsoid(name: &str, centre: DVec3, radii: DVec3, subdivisions: u32) -> Result<TriMesh> {
     radial_mesh(name, centre, subdivisions, |d| 1.0 / (d / radii).length())

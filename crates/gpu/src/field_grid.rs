@@ -292,12 +292,13 @@ impl ResidentGrids {
                 };
                 let (la, lb) = (local(a)?, local(b)?);
                 let (c, n) = (plane.centre.as_vec3(), plane.normal.as_vec3());
-                if !(c.is_finite() && n.is_finite() && plane.width.is_finite() && plane.width > 0.0) {
-                    return Err(bad("crease planes must be finite, their widths positive".into()));
+                let depth_ok = (0.0..=1.0).contains(&plane.depth);
+                if !(c.is_finite() && n.is_finite() && plane.width.is_finite() && plane.width > 0.0 && depth_ok) {
+                    return Err(bad("crease planes must be finite, their widths positive, depths in [0, 1]".into()));
                 }
                 balls.push([c.x, c.y, c.z, plane.width as f32]);
                 balls.push([n.x, n.y, n.z, 0.0]);
-                balls.push([la as f32, lb as f32, 0.0, 0.0]);
+                balls.push([la as f32, lb as f32, plane.depth as f32, 0.0]);
             }
             let (coeffs, kind) = density_form(job.density);
             let ratio = if job.form == FieldForm::Ratio { 1.0 } else { 0.0 };
@@ -487,10 +488,10 @@ pub fn evaluate_cpu(avatars: &[&BakedBody], jobs: &[FieldJob]) -> FieldValues {
                     for &(a, b, plane) in &job.creases {
                         let placed = |s: usize| job.segments.iter().find(|x| x.0 == s).copied();
                         let (Some(pa), Some(pb)) = (placed(a), placed(b)) else { continue };
-                        let (beta, _) = plane.beta(p);
+                        let (weight, _) = plane.weight(p);
                         let fa = value(pa.0, pa.1, pa.2).unwrap_or(0.0);
                         let fb = value(pb.0, pb.1, pb.2).unwrap_or(0.0);
-                        f -= (1.0 - beta) * fa.min(fb);
+                        f -= weight * fa.min(fb);
                     }
                     out.values.push(match job.form {
                         FieldForm::Field => (f - job.threshold) as f32,

@@ -253,7 +253,7 @@ fn bad_jobs_are_refused_and_empty_frames_are_empty() {
         ),
         (
             FieldJob {
-                creases: vec![(5, 0, vistel_field::CreasePlane::new(DVec3::ZERO, DVec3::Z, 0.02).expect("plane"))],
+                creases: vec![(5, 0, vistel_field::CreasePlane::new(DVec3::ZERO, DVec3::Z, 0.02, 1.0).expect("plane"))],
                 ..good.clone()
             },
             "crease segment",

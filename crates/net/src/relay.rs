@@ -15,7 +15,6 @@
 
 use crate::codec::{PosePacket, QuantPose, decode};
 use crate::error::DecodeError;
-use std::collections::VecDeque;
 use std::sync::Arc;
 
 /// First two bytes of an ack datagram (pose packets start with `codec::MAGIC`, 0x5650).

@@ -79,7 +79,16 @@ fn raytrace_frames_a_close_up_of_a_joint() {
     std::fs::create_dir_all(&dir).expect("temp dir");
     let out = dir.join("elbow.png");
     let run = vistel(&[
-        "raytrace", "--flex", "90", "--focus", "leftLowerArm", "--focus-size", "0.2", "--size", "48x36", "--out",
+        "raytrace",
+        "--flex",
+        "90",
+        "--focus",
+        "leftLowerArm",
+        "--focus-size",
+        "0.2",
+        "--size",
+        "48x36",
+        "--out",
         out.to_str().expect("utf-8"),
     ]);
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));

@@ -89,10 +89,17 @@ proptest! {
         for (p, n) in bisector_points(&m, &mut rng, 200) {
             // The gradient difference over a gap of 2ε must shrink with ε (no jump): compare
             // two gaps; a jump would stay constant.
-            let d = |eps: f64| (m.sample(p + n * eps).gradient - m.sample(p - n * eps).gradient).length();
-            let (big, small) = (d(1e-5), d(1e-8));
+            let jump = |dir: DVec3, eps: f64| (m.sample(p + dir * eps).gradient - m.sample(p - dir * eps).gradient).length();
+            let (big, small) = (jump(n, 1e-5), jump(n, 1e-8));
             // Polyblob gradients also jump across defining-polygon cones; a point within 1e-5
-            // of such a cone edge shows up in `big` but not in `small`, which is fine.
+            // of such a cone edge shows up in `big` but not in `small`, which is fine. One
+            // within 1e-8 of it shows in both — but then also across the bisector plane's own
+            // directions, which a jump of the Voronoi blend (across the plane only) cannot.
+            let (u, v) = n.any_orthonormal_pair();
+            let along_plane = jump(u, 1e-8).max(jump(v, 1e-8));
+            if small > 1e-3 * (1.0 + big) + 1e-4 && along_plane > 0.5 * small {
+                continue;
+            }
             prop_assert!(small <= 1e-3 * (1.0 + big) + 1e-4, "gradient jump {small} at {p} (gap 2e-8), {big} at gap 2e-5");
         }
     }

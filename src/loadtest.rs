@@ -82,13 +82,48 @@ fn cpu_seconds() -> f64 {
     (ticks(11) + ticks(12)) / 100.0
 }
 
-/// `vistel loadtest`.
-pub fn run(args: &LoadtestArgs) -> Result<()> {
-    let rt = tokio::runtime::Runtime::new().context("starting the async runtime")?;
-    rt.block_on(run_async(args))
+/// Threads of the in-process server's own runtime are named this (so its CPU time can be
+/// told from the simulated clients').
+const SERVER_THREAD: &str = "vistel-server";
+
+/// CPU time (user + system, seconds) of this process's threads named `name` (Linux; 0
+/// elsewhere).
+fn thread_cpu_seconds(name: &str) -> f64 {
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else { return 0.0 };
+    let mut total = 0.0;
+    for t in tasks.flatten() {
+        let comm = std::fs::read_to_string(t.path().join("comm")).unwrap_or_default();
+        if !comm.trim_end().starts_with(name) {
+            continue;
+        }
+        let Ok(stat) = std::fs::read_to_string(t.path().join("stat")) else { continue };
+        let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r) else { continue };
+        let f: Vec<&str> = rest.split_whitespace().collect();
+        let ticks = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+        total += (ticks(11) + ticks(12)) / 100.0;
+    }
+    total
 }
 
-async fn run_async(args: &LoadtestArgs) -> Result<()> {
+/// `vistel loadtest`. An in-process server runs on a runtime of its own (one worker thread
+/// per core, named [`SERVER_THREAD`]), so that its CPU time is measured apart from the
+/// simulated clients' — which still share the machine's cores with it.
+pub fn run(args: &LoadtestArgs) -> Result<()> {
+    let rt = tokio::runtime::Runtime::new().context("starting the async runtime")?;
+    let server_rt = match args.server {
+        Some(_) => None,
+        None => Some(
+            tokio::runtime::Builder::new_multi_thread()
+                .thread_name(SERVER_THREAD)
+                .enable_all()
+                .build()
+                .context("starting the server's runtime")?,
+        ),
+    };
+    rt.block_on(run_async(args, server_rt.as_ref().map(|r| r.handle().clone())))
+}
+
+async fn run_async(args: &LoadtestArgs, server_rt: Option<tokio::runtime::Handle>) -> Result<()> {
     let (addr, fingerprint, secret, server) = match args.server {
         Some(addr) => {
             let (Some(fp), Some(path)) = (&args.fingerprint, &args.secret_file) else {
@@ -106,7 +141,14 @@ async fn run_async(args: &LoadtestArgs) -> Result<()> {
             if let Some(t) = args.tick_ms {
                 config.tick = Duration::from_millis(t as u64);
             }
-            let s = RoomServer::bind("127.0.0.1:0".parse()?, config)?;
+            // Bound inside the server's runtime: its endpoint and tasks run there.
+            let s = match &server_rt {
+                Some(h) => {
+                    let _inside = h.enter();
+                    RoomServer::bind("127.0.0.1:0".parse()?, config)?
+                }
+                None => RoomServer::bind("127.0.0.1:0".parse()?, config)?,
+            };
             (s.local_addr()?, s.fingerprint().to_string(), secret, Some(s))
         }
     };
@@ -122,6 +164,7 @@ async fn run_async(args: &LoadtestArgs) -> Result<()> {
     tokio::time::sleep(Duration::from_millis(300)).await;
     let start = Instant::now();
     let cpu0 = cpu_seconds();
+    let server_cpu0 = thread_cpu_seconds(SERVER_THREAD);
     let hist = Arc::new(Histogram::new());
     let (sent, sent_bytes, delivered, recv_bytes) = (
         Arc::new(AtomicU64::new(0)),
@@ -168,6 +211,7 @@ async fn run_async(args: &LoadtestArgs) -> Result<()> {
     }
     let secs = start.elapsed().as_secs_f64();
     let cpu = cpu_seconds() - cpu0;
+    let server_cpu = server.as_ref().map(|_| thread_cpu_seconds(SERVER_THREAD) - server_cpu0);
     let n = args.clients as f64;
     let expected = sent.load(Ordering::Relaxed) as f64 * (n - 1.0);
     let stats = match &server {
@@ -185,7 +229,8 @@ async fn run_async(args: &LoadtestArgs) -> Result<()> {
         "relay_latency_ms": { "p50": hist.percentile(0.5), "p99": hist.percentile(0.99), "max_bucket": hist.percentile(1.0) },
         "bytes_per_second_per_client": { "up": sent_bytes.load(Ordering::Relaxed) as f64 / secs / n, "down": recv_bytes.load(Ordering::Relaxed) as f64 / secs / n },
         "process_cpu_seconds": cpu,
-        "cpu_note": if server.is_some() { "in-process server: the CPU time covers the server and all simulated clients" } else { "clients only" },
+        "server_cpu_seconds": server_cpu,
+        "cpu_note": if server.is_some() { "in-process server: process_cpu_seconds covers the server and all simulated clients, server_cpu_seconds the server's own runtime threads" } else { "clients only (the server runs elsewhere)" },
         "server_stats": stats.map(|s| serde_json::json!({ "poses": s.poses, "sent_datagrams": s.sent, "deferred_by_cap": s.deferred, "malformed": s.malformed, "rate_limited": s.rate_limited, "refused": s.refused, "relayed_delta": s.relayed_delta, "relayed_full": s.relayed_full, "relayed_bytes": s.relayed_bytes, "acks": s.acks })),
     });
     std::fs::write(&args.json, serde_json::to_string_pretty(&report)?)

@@ -73,13 +73,18 @@ impl Histogram {
     }
 }
 
-/// CPU time of this process (user + system), seconds (Linux; 0 elsewhere).
-fn cpu_seconds() -> f64 {
-    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else { return 0.0 };
+/// User + system CPU seconds in a `/proc/…/stat` line (utime and stime, at 100 ticks a
+/// second); 0 when it cannot be read.
+fn stat_cpu_seconds(stat: &str) -> f64 {
     let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r) else { return 0.0 };
     let f: Vec<&str> = rest.split_whitespace().collect();
     let ticks = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
     (ticks(11) + ticks(12)) / 100.0
+}
+
+/// CPU time of this process (user + system), seconds (Linux; 0 elsewhere).
+fn cpu_seconds() -> f64 {
+    std::fs::read_to_string("/proc/self/stat").map_or(0.0, |s| stat_cpu_seconds(&s))
 }
 
 /// Threads of the in-process server's own runtime are named this (so its CPU time can be
@@ -96,11 +101,7 @@ fn thread_cpu_seconds(name: &str) -> f64 {
         if !comm.trim_end().starts_with(name) {
             continue;
         }
-        let Ok(stat) = std::fs::read_to_string(t.path().join("stat")) else { continue };
-        let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r) else { continue };
-        let f: Vec<&str> = rest.split_whitespace().collect();
-        let ticks = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
-        total += (ticks(11) + ticks(12)) / 100.0;
+        total += std::fs::read_to_string(t.path().join("stat")).map_or(0.0, |s| stat_cpu_seconds(&s));
     }
     total
 }
@@ -142,13 +143,9 @@ async fn run_async(args: &LoadtestArgs, server_rt: Option<tokio::runtime::Handle
                 config.tick = Duration::from_millis(t as u64);
             }
             // Bound inside the server's runtime: its endpoint and tasks run there.
-            let s = match &server_rt {
-                Some(h) => {
-                    let _inside = h.enter();
-                    RoomServer::bind("127.0.0.1:0".parse()?, config)?
-                }
-                None => RoomServer::bind("127.0.0.1:0".parse()?, config)?,
-            };
+            let inside = server_rt.as_ref().map(|h| h.enter());
+            let s = RoomServer::bind("127.0.0.1:0".parse()?, config)?;
+            drop(inside);
             (s.local_addr()?, s.fingerprint().to_string(), secret, Some(s))
         }
     };

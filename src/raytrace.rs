@@ -125,9 +125,7 @@ pub fn run(args: &RaytraceArgs) -> Result<()> {
             pose.set_motion(Bone::LeftUpperArm, Motion::Abduction, 60.0)?;
             let posed = PosedBody::new(&body, &pose)?;
             if let Some(bone) = args.focus {
-                let rest = body.skeleton.forward_kinematics(glam::Vec3::ZERO, glam::Quat::IDENTITY, &[]);
-                let (r, t) = posed.skinning(bone.index()).context("no such bone")?;
-                let at = r * DVec3::from(glam::Vec3::from(rest[bone.index()].translation)) + t;
+                let at = posed.joint_centre(bone);
                 let half = DVec3::splat(0.5 * args.focus_size);
                 focus = Some(vistel_field::Aabb::new(at - half, at + half));
             }

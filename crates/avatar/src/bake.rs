@@ -13,8 +13,8 @@
 //!   child's grid is simply sampled in the child's frame. Contact pairs get a box on each side
 //!   where the two objects' support boxes meet (an eye in its socket). A primitive under the
 //!   skin (a muscle, a bone, a vein) gets a box over its support, and each skin segment it
-//!   blends with a box over the region where it changes that skin. Overlapping boxes of one segment are merged while the merged box is no bigger than the
-//!   two apart. Swept over whole ranges of motion, the boxes hold nearly every segment's
+//!   blends with a box over the region where it changes that skin. Overlapping boxes of one
+//!   segment are merged while the merged box is no bigger than the two apart. Swept over whole ranges of motion, the boxes hold nearly every segment's
 //!   support (99% for the procedural body, which `vistel avatar inspect` warns about): the
 //!   paper's boxes were for a modest range; a meeting bends hips and knees to 90°.
 //! - **Grids.** Each box holds, at every node of a regular grid ([`GridTexel`], 16 bytes, the

@@ -233,9 +233,14 @@ fn mirror_bone_name(n: &str) -> String {
     Bone::from_name(n).map_or_else(|| n.to_string(), |b| b.mirror().name().to_string())
 }
 
+/// An offset mirrored across the YZ plane (left ↔ right).
+fn flip_x(v: [f64; 3]) -> [f64; 3] {
+    [-v[0], v[1], v[2]]
+}
+
 fn mirror_segment(s: &SegmentSpec) -> Option<SegmentSpec> {
     let name = mirror_name(&s.name)?;
-    let flip = |v: [f64; 3]| [-v[0], v[1], v[2]];
+    let flip = flip_x;
     let shape = match &s.shape {
         ShapeSpec::Limb { from, to, radius, extend } => {
             ShapeSpec::Limb { from: mirror_bone_name(from), to: mirror_bone_name(to), radius: *radius, extend: *extend }
@@ -253,7 +258,7 @@ fn mirror_segment(s: &SegmentSpec) -> Option<SegmentSpec> {
 
 fn mirror_layer(l: &LayerSpec) -> Option<LayerSpec> {
     let name = mirror_name(&l.name)?;
-    let flip = |v: [f64; 3]| [-v[0], v[1], v[2]];
+    let flip = flip_x;
     let shape = match &l.shape {
         LayerShapeSpec::Capsule { from, to, along, offset, radius } => LayerShapeSpec::Capsule {
             from: mirror_bone_name(from),
@@ -598,11 +603,7 @@ impl Body {
         let mut wrinkle_specs = spec.wrinkle.clone();
         wrinkle_specs.extend(spec.wrinkle.iter().filter_map(|w| {
             let mirrored = mirror_bone_name(&w.joint);
-            (mirrored != w.joint).then(|| WrinkleSpec {
-                joint: mirrored,
-                side: [-w.side[0], w.side[1], w.side[2]],
-                ..*w
-            })
+            (mirrored != w.joint).then(|| WrinkleSpec { joint: mirrored, side: flip_x(w.side), ..*w })
         }));
         let mut wrinkles = Vec::new();
         for w in &wrinkle_specs {

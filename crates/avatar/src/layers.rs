@@ -66,28 +66,34 @@ pub struct Actuation {
     pub axis: DVec3,
 }
 
+/// How far through `motion`'s range (0 to 1, from `max(0, min)` to `max`) `joint` is in
+/// `pose` (the body's folded pose): the angle of the joint's local rotation about the
+/// motion's axis (its twist in a swing-twist decomposition). 0 for a joint without the motion.
+pub fn motion_fraction(pose: &Pose, joint: Bone, motion: Motion) -> f64 {
+    let (Some(axis), Some((lo, hi))) = (joint.axis(motion), joint.range(motion)) else {
+        return 0.0;
+    };
+    let q = pose.rotation(joint);
+    let q = if q.is_finite() && q.length_squared() > 1e-12 { q.normalize() } else { glam::Quat::IDENTITY };
+    let along = glam::Vec3::new(q.x, q.y, q.z).dot(axis);
+    let mut angle = 2.0 * along.atan2(q.w).to_degrees();
+    if angle > 180.0 {
+        angle -= 360.0;
+    } else if angle < -180.0 {
+        angle += 360.0;
+    }
+    let start = lo.max(0.0);
+    if hi <= start {
+        return 0.0;
+    }
+    f64::from(((angle - start) / (hi - start)).clamp(0.0, 1.0))
+}
+
 impl Actuation {
-    /// How far through its range (0 to 1) the joint is in `pose` (the body's folded pose):
-    /// the angle of the joint's local rotation about the motion's axis.
+    /// How far through its range (0 to 1) the joint is in `pose` (the body's folded pose),
+    /// see [`motion_fraction`].
     pub fn activation(&self, pose: &Pose) -> f64 {
-        let (Some(axis), Some((lo, hi))) = (self.joint.axis(self.motion), self.joint.range(self.motion)) else {
-            return 0.0;
-        };
-        let q = pose.rotation(self.joint);
-        let q = if q.is_finite() && q.length_squared() > 1e-12 { q.normalize() } else { glam::Quat::IDENTITY };
-        // The twist of q about the axis (swing-twist decomposition).
-        let along = glam::Vec3::new(q.x, q.y, q.z).dot(axis);
-        let mut angle = 2.0 * along.atan2(q.w).to_degrees();
-        if angle > 180.0 {
-            angle -= 360.0;
-        } else if angle < -180.0 {
-            angle += 360.0;
-        }
-        let start = lo.max(0.0);
-        if hi <= start {
-            return 0.0;
-        }
-        f64::from(((angle - start) / (hi - start)).clamp(0.0, 1.0))
+        motion_fraction(pose, self.joint, self.motion)
     }
 
     /// The muscle's scaling (rest coordinates of its bone) at `activation` ∈ [0, 1].

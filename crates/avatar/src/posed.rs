@@ -1,12 +1,12 @@
 //! CPU evaluation of a posed avatar: every segment moved rigidly with its bone (a muscle
 //! contracted first by its joint's angle), grouped into its implicit object, wrinkled where
-//! the body file asks (directional blending at the inner elbow), with contact between objects. The reference that GPU output and the
-//! polygonizer are compared with.
+//! the body file asks (directional blending at the inner elbow), with contact between
+//! objects. The reference that GPU output and the polygonizer are compared with.
 
 use crate::bake::BakedBody;
 use crate::body::Body;
 use crate::error::{AvatarError, Result};
-use crate::layers::Actuation;
+use crate::layers::motion_fraction;
 use crate::skeleton::Pose;
 use glam::{DQuat, DVec3, Quat, Vec3};
 use std::sync::Arc;
@@ -14,8 +14,7 @@ use vistel_field::{
     Attributes, AxialScale, ContactLaw, Crease, CreasePlane, FieldSample, ImplicitObject, ObjectSet, Primitive, Rigid,
     Stretched, SurfaceHit,
 };
-use vistel_humanoid::BONE_COUNT;
-use vistel_humanoid::Motion;
+use vistel_humanoid::{BONE_COUNT, Bone, Motion};
 
 /// Propagation width of the contact law between body objects (field units).
 const CONTACT_WIDTH: f64 = 0.05;
@@ -25,6 +24,8 @@ const CONTACT_WIDTH: f64 = 0.05;
 pub struct PosedBody {
     set: ObjectSet,
     skinning: [(DQuat, DVec3); BONE_COUNT],
+    /// Every joint's centre in the pose.
+    joints: [DVec3; BONE_COUNT],
     /// Per segment: its contraction in the pose (identity but for muscles).
     scalings: Vec<AxialScale>,
     /// Wrinkles: (object, parent segment, child segment, crease plane in the pose).
@@ -60,11 +61,13 @@ impl PosedBody {
         let rest = body.skeleton.forward_kinematics(Vec3::ZERO, Quat::IDENTITY, &[]);
         let posed = body.skeleton.forward_kinematics(pose.root_position, pose.root_rotation, &pose.rotations);
         let mut skinning = [(DQuat::IDENTITY, DVec3::ZERO); BONE_COUNT];
+        let mut joints = [DVec3::ZERO; BONE_COUNT];
         for (k, (r, p)) in rest.iter().zip(&posed).enumerate().take(BONE_COUNT) {
             let rot = Quat::from_mat3a(&p.matrix3).normalize().as_dquat();
             let rest_pos = DVec3::from(Vec3::from(r.translation));
             let pos = DVec3::from(Vec3::from(p.translation));
             skinning[k] = (rot, pos - rot * rest_pos);
+            joints[k] = pos;
         }
         let scalings: Vec<AxialScale> = (0..body.segments.len()).map(|s| body.segment_scaling(s, &pose)).collect();
         let placed: Vec<Arc<dyn Primitive>> = body
@@ -81,25 +84,15 @@ impl PosedBody {
                 Arc::new(Rigid::new(prim, rot, t)) as Arc<dyn Primitive>
             })
             .collect();
-        // Wrinkles: the crease plane through the posed joint centre, turned with the parent.
-        let rest_joints = body.skeleton.forward_kinematics(Vec3::ZERO, Quat::IDENTITY, &[]);
+        // Wrinkles: the crease plane through the posed joint centre, turned with the parent,
+        // deepening with the joint's flexion through its range.
         let mut creases = Vec::new();
         for w in &body.wrinkles {
             let Some(j) = body.joints.get(w.joint) else { continue };
             let (rp, _) = skinning[body.segments[j.parent].bone.index()];
-            let (rj, tj) = skinning[j.bone.index()];
-            let rest_centre = DVec3::from(Vec3::from(rest_joints[j.bone.index()].translation));
+            let depth = motion_fraction(&pose, j.bone, Motion::Flexion);
             let field_err = |source| AvatarError::Field { segment: body.segments[j.parent].name.clone(), source };
-            // The wrinkle deepens with the joint's flexion through its range.
-            let depth = Actuation {
-                joint: j.bone,
-                motion: Motion::Flexion,
-                contraction: 1.0,
-                centre: DVec3::ZERO,
-                axis: DVec3::X,
-            }
-            .activation(&pose);
-            let plane = CreasePlane::new(rj * rest_centre + tj, rp * w.side, w.width, depth).map_err(field_err)?;
+            let plane = CreasePlane::new(joints[j.bone.index()], rp * w.side, w.width, depth).map_err(field_err)?;
             creases.push((body.segments[j.parent].object, j.parent, j.child, plane));
         }
         let mut set = ObjectSet::new();
@@ -119,7 +112,7 @@ impl PosedBody {
         for &(a, b) in &body.contacts {
             set.add_contact(a, b, law).map_err(field_err)?;
         }
-        Ok(PosedBody { set, skinning, scalings, creases, fixed })
+        Ok(PosedBody { set, skinning, joints, scalings, creases, fixed })
     }
 
     /// How many pose values had to be repaired (NaN, zero or non-unit quaternions).
@@ -137,10 +130,20 @@ impl PosedBody {
         self.skinning.get(index).copied()
     }
 
+    /// The centre of `bone`'s joint in the pose.
+    pub fn joint_centre(&self, bone: Bone) -> DVec3 {
+        self.joints[bone.index()]
+    }
+
     /// How segment `s` is scaled in its rest frame before its bone's transform (a contracted
     /// muscle; the identity for every other segment).
     pub fn scaling(&self, s: usize) -> AxialScale {
         self.scalings.get(s).copied().unwrap_or(AxialScale::IDENTITY)
+    }
+
+    /// The segments scaled in the pose (contracted muscles): (segment index, scaling).
+    pub fn stretches(&self) -> Vec<(usize, AxialScale)> {
+        self.scalings.iter().enumerate().filter(|(_, sc)| !sc.is_identity()).map(|(s, sc)| (s, *sc)).collect()
     }
 
     /// The wrinkles of object `object` in the pose: (segment, segment, crease plane), each a

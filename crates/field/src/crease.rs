@@ -99,11 +99,6 @@ impl Crease {
         let bounds = a.bounds().intersection(b.bounds());
         Crease { a, b, plane, bounds }
     }
-
-    /// The plane.
-    pub fn plane(&self) -> CreasePlane {
-        self.plane
-    }
 }
 
 impl Primitive for Crease {

@@ -74,8 +74,21 @@ pub fn icosphere_topology(subdivisions: u32) -> (Vec<DVec3>, Vec<[u32; 3]>) {
 /// `centre + radius(ω) · ω`. UVs are spherical coordinates of `ω`.
 pub fn radial_mesh(name: &str, centre: DVec3, subdivisions: u32, radius: impl Fn(DVec3) -> f64) -> Result<TriMesh> {
     let (dirs, tris) = icosphere_topology(subdivisions);
+    placed_along(name, centre, &dirs, &dirs, tris, radius)
+}
+
+/// Each direction `dirs[i]` placed at `centre + radius(dirs[i]) · dirs[i]`, with the UVs of
+/// the icosphere direction `units[i]` it came from.
+fn placed_along(
+    name: &str,
+    centre: DVec3,
+    units: &[DVec3],
+    dirs: &[DVec3],
+    tris: Vec<[u32; 3]>,
+    radius: impl Fn(DVec3) -> f64,
+) -> Result<TriMesh> {
     let positions = dirs.iter().map(|&d| centre + d * radius(d)).collect();
-    let attributes = dirs
+    let attributes = units
         .iter()
         .map(|d| Attributes {
             uv: DVec2::new(0.5 + d.z.atan2(d.x) / std::f64::consts::TAU, 0.5 - d.y.asin() / std::f64::consts::PI),
@@ -101,15 +114,7 @@ pub fn radial_mesh_along(
     let aspect = if aspect.is_finite() { aspect.max(1.0) } else { 1.0 };
     let (units, tris) = icosphere_topology(subdivisions);
     let dirs: Vec<DVec3> = units.iter().map(|&u| (u + axis * (aspect - 1.0) * u.dot(axis)).normalize_or(u)).collect();
-    let positions = dirs.iter().map(|&d| centre + d * radius(d)).collect();
-    let attributes = units
-        .iter()
-        .map(|d| Attributes {
-            uv: DVec2::new(0.5 + d.z.atan2(d.x) / std::f64::consts::TAU, 0.5 - d.y.asin() / std::f64::consts::PI),
-            ..Default::default()
-        })
-        .collect();
-    TriMesh::with_attributes(name, positions, tris, attributes)
+    placed_along(name, centre, &units, &dirs, tris, radius)
 }
 
 /// An ellipsoid with semi-axes `radii` around `centre`.

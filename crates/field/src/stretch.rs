@@ -101,11 +101,6 @@ impl Stretched {
         };
         Stretched { inner, scale, bounds }
     }
-
-    /// The scaling.
-    pub fn scaling(&self) -> AxialScale {
-        self.scale
-    }
 }
 
 impl Primitive for Stretched {

@@ -122,7 +122,8 @@ pub struct FieldJob {
     /// `rotation · r + translation` in the pose.
     pub segments: Vec<(usize, DQuat, DVec3)>,
     /// Segments scaled in their rest frame before their placement (contracted muscles,
-    /// `PosedBody::scaling`): (segment index, scaling). The others are not scaled.
+    /// `PosedBody::stretches`): (segment index, scaling). Segments not listed are not scaled;
+    /// listed ones outside `segments` are ignored.
     pub stretches: Vec<(usize, AxialScale)>,
     /// Wrinkles by directional blending between two of the object's segments (segment
     /// indices, both in `segments`) across a plane (`PosedBody::creases`).

@@ -97,15 +97,8 @@ impl<'a> GpuSurfaces<'a> {
                             .collect()
                     })
                     .unwrap_or_default();
-                let stretches = body
-                    .objects
-                    .get(g.object)
-                    .map(|o| {
-                        o.segments.iter().map(|&s| (s, posed.scaling(s))).filter(|(_, sc)| !sc.is_identity()).collect()
-                    })
-                    .unwrap_or_default();
                 jobs.push(FieldJob {
-                    stretches,
+                    stretches: posed.stretches(),
                     creases: posed.creases(g.object),
                     origin: g.grid.origin,
                     cell: g.grid.cell,

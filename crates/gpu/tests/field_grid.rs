@@ -57,14 +57,8 @@ fn joint_jobs(body: &Body, posed: &PosedBody, avatar: usize, size: f64, cell: f6
                     (s, r, t)
                 })
                 .collect();
-            let stretches = body.objects[object]
-                .segments
-                .iter()
-                .map(|&s| (s, posed.scaling(s)))
-                .filter(|(_, sc)| !sc.is_identity())
-                .collect();
             FieldJob {
-                stretches,
+                stretches: posed.stretches(),
                 creases: posed.creases(object),
                 origin: centre - DVec3::splat(size / 2.0),
                 cell,

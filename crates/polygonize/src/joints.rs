@@ -52,7 +52,7 @@ pub struct Ball {
 }
 
 /// Shading data of a segment's retained faces (its `W`, rest coordinates).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct Retained {
     /// Segment index.
     pub segment: usize,
@@ -235,15 +235,7 @@ impl Layout {
         for (si, s) in body.segments.iter().enumerate() {
             if s.layer.is_some() {
                 // Under the skin: no faces of its own.
-                let none = Retained {
-                    segment: si,
-                    normals: Vec::new(),
-                    colors: Vec::new(),
-                    kept_whole: 0,
-                    kept_area: 0.0,
-                    area: 0.0,
-                };
-                retained.push(none);
+                retained.push(Retained { segment: si, ..Default::default() });
                 continue;
             }
             let w = s.primitive.shape();
@@ -707,7 +699,6 @@ pub fn posed_balls(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64) -
             (r * b.centre + t, b.radius)
         })
         .collect();
-    let rest = body.skeleton.forward_kinematics(glam::Vec3::ZERO, Quat::IDENTITY, &[]);
     // Every pair of segments of one object whose supports meet in the pose: the two ends of a
     // joint, and limbs that touch elsewhere (a hand resting on a thigh, a forearm across the
     // chest), which blend there too.
@@ -747,10 +738,7 @@ pub fn posed_balls(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64) -
             // A joint's ball stays centred on the joint (it rotates about it); elsewhere the
             // ball is centred on what touches.
             let centre = match joint {
-                Some(bone) => {
-                    let (rc, tc) = transform(bone);
-                    rc * DVec3::from(glam::Vec3::from(rest.get(bone.index())?.translation)) + tc
-                }
+                Some(bone) => posed.joint_centre(bone),
                 None => points.iter().sum::<DVec3>() / points.len() as f64,
             };
             let radius = points.iter().map(|x| (*x - centre).length()).fold(0.0, f64::max) + 1.5 * cell;

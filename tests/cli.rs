@@ -148,10 +148,11 @@ fn loadtest_reports_delivery_latency_and_bandwidth() {
     assert!(report["delivered_fraction"].as_f64().unwrap_or(0.0) > 0.8, "{report}");
     assert!(report["relay_latency_ms"]["p99"].as_f64().is_some_and(|v| v > 0.0 && v < 1000.0), "{report}");
     assert!(report["bytes_per_second_per_client"]["down"].as_f64().unwrap_or(0.0) > 0.0);
-    // The in-process server's CPU time, apart from the clients' (Linux /proc).
+    // The in-process server's CPU time, apart from the clients' (Linux /proc; counted in
+    // 10 ms ticks, so a load this light may read 0).
     let (server, all) = (report["server_cpu_seconds"].as_f64(), report["process_cpu_seconds"].as_f64());
     assert!(
-        server.zip(all).is_some_and(|(s, a)| s > 0.0 && s <= a + 0.02),
+        server.zip(all).is_some_and(|(s, a)| s >= 0.0 && s <= a + 0.02),
         "server {server:?} of {all:?} CPU seconds: {report}"
     );
     let _ = std::fs::remove_file(&json);

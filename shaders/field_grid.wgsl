@@ -49,9 +49,10 @@ struct SampleJob {
     threshold: vec4<f32>,
     // The ratio form's density as a polynomial in u = g² (kind 0).
     density: vec4<f32>,
-    // x: first ball in `balls`, y: ball count (0: every point is evaluated; otherwise only
-    // points within 1.75 cells of a ball, the rest are NaN, "not sampled"); z: first crease
-    // in `balls` (three vec4 each, see `crease_term`), w: crease count.
+    // x: first mask zone in `balls` (three vec4 each, see `zone_distance`), y: zone count
+    // (0: every point is evaluated; otherwise only points within 1.75 cells of a zone, the
+    // rest are NaN, "not sampled"); z: first crease in `balls` (three vec4 each, see
+    // `crease_term`), w: crease count.
     mask: vec4<u32>,
 }
 
@@ -71,12 +72,26 @@ struct FieldParams {
 // evaluates those exactly; here they count as outside the segment).
 @group(0) @binding(5) var<storage, read_write> misses: array<atomic<u32>, 1>;
 @group(0) @binding(6) var<uniform> params: FieldParams;
-// Mask balls: centre (xyz), radius (w); then the creases of the jobs.
+// Mask zones of the jobs (see `zone_distance`), then their creases.
 @group(0) @binding(7) var<storage, read> balls: array<vec4<f32>>;
 
 fn rotate(q: vec4<f32>, v: vec3<f32>) -> vec3<f32> {
     let t = 2.0 * cross(q.xyz, v);
     return v + q.w * t + cross(q.xyz, t);
+}
+
+// Signed distance from `p` to the mask zone at `at` (vistel_polygonize::Zone::distance):
+// three vec4 — a ball: centre (xyz), radius (w ≥ 0), unused, unused; a box with rounded
+// edges: centre (xyz), w = −1; the rotation world → box (a unit quaternion); half extents
+// (xyz) and the edges' radius (w).
+fn zone_distance(at: u32, p: vec3<f32>) -> f32 {
+    let a = balls[at];
+    if (a.w >= 0.0) {
+        return length(p - a.xyz) - a.w;
+    }
+    let h = balls[at + 2u];
+    let d = abs(rotate(balls[at + 1u], p - a.xyz)) - (h.xyz - vec3<f32>(h.w));
+    return length(max(d, vec3<f32>(0.0))) + min(max(d.x, max(d.y, d.z)), 0.0) - h.w;
 }
 
 fn density_of(c: vec4<f32>, kind: u32, g_in: f32) -> f32 {
@@ -202,8 +217,7 @@ fn evaluate(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroup
         let reach = 1.75 * job.origin_cell.w;
         var near = false;
         for (var b = 0u; b < job.mask.y && !near; b = b + 1u) {
-            let ball = balls[job.mask.x + b];
-            near = length(p - ball.xyz) < ball.w + reach;
+            near = zone_distance(job.mask.x + 3u * b, p) < reach;
         }
         if (!near) {
             values[job.points.w + local] = bitcast<f32>(0x7fc00000u);

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 use vistel_avatar::{BakedBody, Body, BodyParams, BoxRole, GridSettings, ImportReport, Repair, SurfaceError};
 use vistel_field::Primitive;
-use vistel_polygonize::Layout;
+use vistel_polygonize::{Layout, Zone};
 
 /// `vistel avatar …`.
 #[derive(Debug, Args)]
@@ -203,15 +203,23 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
         .regions
         .iter()
         .map(|r| {
-            let balls: Vec<_> = r
+            let pieces: Vec<_> = r
                 .iter()
                 .map(|&b| {
-                    let x = &layout.balls[b];
-                    serde_json::json!({ "bone": x.bone.name(), "centre_m": x.centre.to_array(), "radius_m": x.radius })
+                    let x = &layout.pieces[b];
+                    let shape = match x.zone {
+                        Zone::Ball { centre, radius } => {
+                            serde_json::json!({ "ball": { "centre_m": centre.to_array(), "radius_m": radius } })
+                        }
+                        Zone::Box { centre, rotation, half, round } => serde_json::json!({ "box": {
+                            "centre_m": centre.to_array(), "rotation_xyzw": rotation.to_array(), "size_m": (2.0 * half).to_array(), "edge_radius_m": round,
+                        } }),
+                    };
+                    serde_json::json!({ "bone": x.bone.name(), "joint": x.joint.map(|j| j.name()), "zone": shape })
                 })
                 .collect();
-            let cells: f64 = r.iter().map(|&b| (2.0 * layout.balls[b].radius / cell).powi(3)).sum();
-            serde_json::json!({ "balls": balls, "grid_cells_upper_bound": cells.round() })
+            let cells: f64 = r.iter().map(|&b| layout.pieces[b].zone.bounds().volume() / cell.powi(3)).sum();
+            serde_json::json!({ "pieces": pieces, "grid_cells_upper_bound": cells.round() })
         })
         .collect();
     let report = serde_json::json!({
@@ -308,7 +316,16 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
             for (k, r) in layout.regions.iter().enumerate() {
                 let desc: Vec<String> = r
                     .iter()
-                    .map(|&b| format!("{} r={:.3} m", layout.balls[b].bone.name(), layout.balls[b].radius))
+                    .map(|&b| {
+                        let x = &layout.pieces[b];
+                        let what = x.joint.map_or_else(|| x.bone.name().to_string(), |j| format!("{} joint", j.name()));
+                        match x.zone {
+                            Zone::Ball { radius, .. } => format!("{what} ball r={radius:.3} m"),
+                            Zone::Box { half, .. } => {
+                                format!("{what} box {:.3}×{:.3}×{:.3} m", 2.0 * half.x, 2.0 * half.y, 2.0 * half.z)
+                            }
+                        }
+                    })
                     .collect();
                 println!("region {k}: {}", desc.join(", "));
             }

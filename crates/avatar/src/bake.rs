@@ -450,17 +450,16 @@ impl BakedBody {
         }
         // Layers: their whole support (a muscle's unscaled one: a contracted muscle is looked
         // up at the unscaled point), and the skin around them as far as the polygonizer's
-        // region for the layer reaches (its ball plus the ball's margin of 1.5 cells).
+        // region for the layer reaches (its boxes plus their margin of 1.5 cells).
         for (l, seg) in body.segments.iter().enumerate() {
             let Some(layer) = seg.layer else { continue };
             push(l, BoxRole::Layer(l), seg.primitive.bounds().expanded(margin));
             let contracted = layer.actuation.map_or(seg.primitive.bounds(), |a| {
                 vistel_field::Stretched::new(seg.primitive.clone(), a.scaling(1.0)).bounds()
             });
-            for (centre, radius) in body.layer_reach(l) {
-                let ball = Aabb::new(centre - DVec3::splat(radius), centre + DVec3::splat(radius));
-                // The ball's box, within reach of the layer (the ball may poke past it).
-                let region = ball.expanded(1.5 * cell + margin).intersection(contracted.expanded(2.0 * cell + margin));
+            for reach in body.layer_reach(l) {
+                // Within reach of the layer.
+                let region = reach.expanded(1.5 * cell + margin).intersection(contracted.expanded(2.0 * cell + margin));
                 for &s in &body.objects[seg.object].segments {
                     if body.segments[s].layer.is_none() {
                         push(s, BoxRole::Layer(l), region);

@@ -163,10 +163,10 @@ pub struct BlendJoint {
     pub child: usize,
     /// The joint's bone (the child side rotates about this joint).
     pub bone: Bone,
-    /// The joint's region reaches at least this far from the joint centre (metres; 0: as
-    /// far as the two fields change each other). An imported body's parts are closed by caps
-    /// across their cuts; the caps are not skin, so its joints reach over them.
-    pub reach: f64,
+    /// What the joint's region must hold besides where the two fields change each other
+    /// (rest coordinates; empty: nothing more). An imported body's parts are closed by caps
+    /// across their cuts; the caps are not skin, so its joints' regions hold them.
+    pub cover: vistel_field::Aabb,
 }
 
 /// The layered figure: skeleton plus muscle-and-skin segments.
@@ -574,7 +574,7 @@ impl Body {
             if segments[p].object != segments[c].object {
                 return Err(bad(format!("{source}: joint {:?} joins segments of different objects", j.segments)));
             }
-            joints.push(BlendJoint { parent: p, child: c, bone, reach: 0.0 });
+            joints.push(BlendJoint { parent: p, child: c, bone, cover: vistel_field::Aabb::EMPTY });
         }
         let find_obj = |n: &str| {
             objects

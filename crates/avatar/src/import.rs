@@ -13,7 +13,7 @@ use crate::skeleton::canonical;
 use glam::{DMat3, DMat4, DQuat, DVec3, Vec3};
 use std::path::Path;
 use std::sync::Arc;
-use vistel_field::{Attributes, BlendCentre, Density, ModifiedPolyblob};
+use vistel_field::{Aabb, Attributes, BlendCentre, Density, ModifiedPolyblob};
 use vistel_humanoid::{ALL, BONE_COUNT, Bone, Side};
 
 /// Threshold `T` of imported bodies (as the procedural body's data file).
@@ -22,7 +22,7 @@ const THRESHOLD: f64 = 0.03;
 const BLEND_WIDTH: f64 = 0.25;
 /// Longest edge of a part's faces, metres (the procedural body's are about as long).
 const MAX_EDGE: f64 = 0.02;
-/// How far a joint's region reaches past the farthest point of its cuts, metres.
+/// How far a joint's region reaches past its cuts, metres.
 const CUT_MARGIN: f64 = 0.01;
 /// Icosphere subdivisions of a part rebuilt radially (642 vertices).
 const REPAIR_SUBDIVISIONS: u32 = 3;
@@ -547,14 +547,14 @@ pub fn import(fig: SkinnedFigure) -> Result<ImportedBody> {
         let mut p = s.bone.parent();
         while let Some(q) = p {
             if let Some(pi) = seg_of(q) {
-                joints.push(BlendJoint { parent: pi, child: k, bone: s.bone, reach: 0.0 });
+                joints.push(BlendJoint { parent: pi, child: k, bone: s.bone, cover: Aabb::EMPTY });
                 break;
             }
             p = q.parent();
         }
     }
-    // Each cut loop belongs to the nearest joint of its part; the joint's region reaches over
-    // the loop (plus a centimetre), so no cap is ever kept as skin.
+    // Each cut loop belongs to the nearest joint of its part; the joint's region holds the
+    // loop (plus a centimetre), so no cap is ever kept as skin.
     let centre = |j: &BlendJoint| rest_pos[j.bone.index()] + shift;
     for (si, loops) in cuts.iter().enumerate() {
         for lp in loops {
@@ -563,9 +563,7 @@ pub fn import(fig: SkinnedFigure) -> Result<ImportedBody> {
             if let Some(j) =
                 own.min_by(|&a, &b| (centre(&joints[a]) - mid).length().total_cmp(&(centre(&joints[b]) - mid).length()))
             {
-                let c = centre(&joints[j]);
-                let far = lp.iter().map(|p| (*p - c).length()).fold(0.0, f64::max);
-                joints[j].reach = joints[j].reach.max(far + CUT_MARGIN);
+                joints[j].cover = joints[j].cover.union(Aabb::from_points(lp.iter().copied()).expanded(CUT_MARGIN));
             }
         }
     }

@@ -10,7 +10,7 @@
 use crate::body::Body;
 use crate::skeleton::Pose;
 use glam::DVec3;
-use vistel_field::{AxialScale, Primitive};
+use vistel_field::{Aabb, AxialScale, Primitive};
 use vistel_humanoid::{Bone, Motion};
 
 /// What a layer primitive stands for.
@@ -140,13 +140,13 @@ impl Body {
         }
     }
 
-    /// Where layer segment `layer` changes the skin, rest coordinates: balls (centre, radius)
-    /// around every point of the skin of its object that its field reaches, and every point
-    /// of its own shape that pokes out of that skin — at rest and, for a muscle, fully
-    /// contracted. A long layer (a muscle) gets a chain of balls, each at most
-    /// [`REACH_CHUNK`] long, which hug it far more closely than one ball would. Empty for a
-    /// skin segment, or a layer that reaches no skin.
-    pub fn layer_reach(&self, layer: usize) -> Vec<(DVec3, f64)> {
+    /// Where layer segment `layer` changes the skin, rest coordinates: boxes holding every
+    /// point of the skin of its object that its field reaches, and every point of its own
+    /// shape that pokes out of that skin — at rest and, for a muscle, fully contracted. A long
+    /// layer (a muscle, a vein) gets a chain of boxes, each at most [`REACH_CHUNK`] long,
+    /// which hug it far more closely than one box would. Empty for a skin segment, or a layer
+    /// that reaches no skin.
+    pub fn layer_reach(&self, layer: usize) -> Vec<Aabb> {
         let Some(seg) = self.segments.get(layer) else { return Vec::new() };
         let Some(l) = seg.layer else { return Vec::new() };
         let object = &self.objects[seg.object];
@@ -190,16 +190,9 @@ impl Body {
             let k = (((p - lo).dot(axis) / length.max(1e-12)) * chunks as f64) as usize;
             groups[k.min(chunks - 1)].push(p);
         }
-        groups
-            .into_iter()
-            .filter(|g| !g.is_empty())
-            .map(|g| {
-                let centre = g.iter().sum::<DVec3>() / g.len() as f64;
-                (centre, g.iter().map(|p| (*p - centre).length()).fold(0.0, f64::max))
-            })
-            .collect()
+        groups.into_iter().filter(|g| !g.is_empty()).map(Aabb::from_points).collect()
     }
 }
 
-/// Longest stretch of a layer one ball of its reach covers, metres.
+/// Longest stretch of a layer one box of its reach covers, metres.
 pub const REACH_CHUNK: f64 = 0.05;

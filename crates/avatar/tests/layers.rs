@@ -62,17 +62,20 @@ fn every_kind_of_layer_is_there_mirrored_and_reaches_the_skin() {
         assert!(under.layer.is_none() && under.object == s.object, "{} lies under skin of its object", s.name);
         let reach = body.layer_reach(i);
         assert!(!reach.is_empty(), "{} changes no skin", s.name);
-        for &(centre, radius) in &reach {
-            assert!(radius > 0.003 && radius < 0.06 && centre.is_finite(), "{}: reach {radius}", s.name);
+        for b in &reach {
+            let size = b.size().max_element();
+            assert!(size > 0.003 && size < 0.1 && b.center().is_finite(), "{}: reach {b:?}", s.name);
         }
         let twin = s.name.replace(".L", ".R");
         if twin != s.name {
             let other = body.segments.iter().position(|t| t.name == twin).expect("mirrored");
             let mirrored = body.layer_reach(other);
             assert_eq!(mirrored.len(), reach.len(), "{twin} mirrors {}", s.name);
-            for (c, r) in &reach {
-                let twin_ball = DVec3::new(-c.x, c.y, c.z);
-                let found = mirrored.iter().any(|(c2, r2)| (*c2 - twin_ball).length() < 1e-6 && (r2 - r).abs() < 1e-6);
+            for b in &reach {
+                let flip = |p: DVec3| DVec3::new(-p.x, p.y, p.z);
+                let twin_box = vistel_field::Aabb::new(flip(b.min), flip(b.max));
+                let found =
+                    mirrored.iter().any(|m| (m.min - twin_box.min).length() + (m.max - twin_box.max).length() < 1e-6);
                 assert!(found, "{twin} mirrors {}", s.name);
             }
         }

@@ -10,6 +10,7 @@ use bytemuck::{Pod, Zeroable};
 use glam::{DQuat, DVec3};
 use vistel_avatar::BakedBody;
 use vistel_field::{AxialScale, CreasePlane, Density, Primitive};
+use vistel_polygonize::Zone;
 use wgpu::util::DeviceExt;
 
 /// One baked box grid. WGSL twin: `BakedGridDesc` in `shaders/field_grid.wgsl`.
@@ -132,10 +133,10 @@ pub struct FieldJob {
     pub form: FieldForm,
     /// The object's density, for [`FieldForm::Ratio`].
     pub density: Density,
-    /// Balls (centre, radius): when any are given, only points within 1.75 cells of one are
+    /// Region pieces: when any are given, only points within 1.75 cells of one are
     /// evaluated (the cells that can meet them), the others are NaN — "not sampled" to the
     /// extraction. Empty: every point.
-    pub near: Vec<(DVec3, f64)>,
+    pub near: Vec<Zone>,
 }
 
 impl FieldJob {
@@ -157,7 +158,7 @@ impl FieldJob {
     /// Whether point `p` is evaluated (see [`FieldJob::near`]).
     pub fn samples(&self, p: DVec3) -> bool {
         let reach = 1.75 * self.cell;
-        self.near.is_empty() || self.near.iter().any(|&(c, r)| (p - c).length() < r + reach)
+        self.near.is_empty() || self.near.iter().any(|z| z.distance(p) < reach)
     }
 }
 
@@ -278,11 +279,25 @@ impl ResidentGrids {
                 });
             }
             let first_point = u32::try_from(points).map_err(|_| bad("too many points".into()))?;
-            if job.near.iter().any(|(c, r)| !(c.is_finite() && r.is_finite())) {
-                return Err(bad("mask balls must be finite".into()));
+            if job.near.iter().any(|z| !z.is_finite() || matches!(z, Zone::Ball { radius, .. } if *radius < 0.0)) {
+                return Err(bad("mask zones must be finite, their radii not negative".into()));
             }
             let first_ball = balls.len() as u32;
-            balls.extend(job.near.iter().map(|(c, r)| [c.x as f32, c.y as f32, c.z as f32, *r as f32]));
+            for z in &job.near {
+                match *z {
+                    Zone::Ball { centre: c, radius } => {
+                        balls.extend([[c.x as f32, c.y as f32, c.z as f32, radius as f32], [0.0; 4], [0.0; 4]])
+                    }
+                    Zone::Box { centre: c, rotation, half: h, round } => {
+                        let q = rotation.normalize().inverse();
+                        balls.extend([
+                            [c.x as f32, c.y as f32, c.z as f32, -1.0],
+                            [q.x as f32, q.y as f32, q.z as f32, q.w as f32],
+                            [h.x as f32, h.y as f32, h.z as f32, round as f32],
+                        ])
+                    }
+                }
+            }
             let first_crease = balls.len() as u32;
             for &(a, b, plane) in &job.creases {
                 let local = |s: usize| {

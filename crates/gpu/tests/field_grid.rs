@@ -8,7 +8,7 @@ use vistel_gpu::extract::{ExtractStage, GridShape, SampledGrid};
 use vistel_gpu::field_grid::{FieldForm, FieldJob, FieldStage, ResidentGrids, evaluate_cpu};
 use vistel_gpu::{AdapterPreference, GpuContext};
 use vistel_humanoid::{Bone, Motion};
-use vistel_polygonize::{Grid, extract_linear};
+use vistel_polygonize::{Grid, Zone, extract_linear};
 
 fn context() -> GpuContext {
     GpuContext::headless(AdapterPreference::Cpu).unwrap_or_else(|e| panic!("GPU tests need an adapter: {e}"))
@@ -121,13 +121,20 @@ fn the_gpu_field_matches_its_cpu_reference_and_the_posed_baked_avatar() {
 }
 
 #[test]
-fn a_masked_job_evaluates_only_the_points_near_its_balls() {
+fn a_masked_job_evaluates_only_the_points_near_its_zones() {
     let (ctx, body, baked, grids) = setup();
     let posed = PosedBody::with_grids(&body, &baked, &pose()).expect("poses");
     let mut jobs = joint_jobs(&body, &posed, 0, 0.2, 0.01);
     for j in &mut jobs {
         let centre = j.origin + DVec3::splat(0.1);
-        j.near = vec![(centre, 0.03), (centre + DVec3::X * 0.05, 0.02)];
+        // A ball, and a turned box (the GPU and the CPU must skip the same points of both).
+        let turned = Zone::Box {
+            centre: centre + DVec3::new(-0.04, 0.03, 0.0),
+            rotation: glam::DQuat::from_euler(glam::EulerRot::XYZ, 0.4, -0.3, 0.7),
+            half: DVec3::new(0.03, 0.012, 0.02),
+            round: 0.005,
+        };
+        j.near = vec![Zone::ball(centre, 0.03), turned, Zone::ball(centre + DVec3::X * 0.05, 0.02)];
         j.form = FieldForm::Ratio;
     }
     let stage = FieldStage::new(&ctx).expect("pipeline");
@@ -234,7 +241,7 @@ fn bad_jobs_are_refused_and_empty_frames_are_empty() {
             "rotation",
         ),
         (FieldJob { points: [100_000, 100_000, 100], ..good.clone() }, "points"),
-        (FieldJob { near: vec![(DVec3::splat(f64::NAN), 0.1)], ..good.clone() }, "finite"),
+        (FieldJob { near: vec![Zone::ball(DVec3::splat(f64::NAN), 0.1)], ..good.clone() }, "finite"),
         (
             FieldJob {
                 stretches: vec![(

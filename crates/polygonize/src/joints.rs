@@ -2,13 +2,15 @@
 //! surface is its shape `W` — those faces are kept as they are — and only the regions where
 //! primitives interact are polygonized, then joined to the kept faces without cracks.
 //!
-//! **Regions.** Each blending joint gets a ball around its centre, big enough to hold every
-//! point where the two segments' supports overlap over the joint's range of motion (sampled
-//! at load time); each contact pair gets a ball around its smaller object, and each primitive
-//! under the skin (a muscle, a bone, a vein) a ball over the skin it changes. A joint rotates
-//! about its centre, so the ball moves rigidly with both segments (bones without segments
-//! between them are folded, see `Body::fold_pose`). Overlapping balls merge into one region;
-//! a small ball touching a bigger one is absorbed into it.
+//! **Regions** are made of pieces ([`Zone`]s). Each blending joint gets an intersection box
+//! attached to its parent bone (paper §4), holding every point where the two segments'
+//! shapes are changed by each other over the joint's range of motion (sampled at load time);
+//! each contact pair gets a ball around its smaller object, and each primitive under the skin
+//! (a muscle, a bone, a vein) a chain of boxes over the skin it changes. Boxes, not balls: a
+//! joint between wide segments (the torso's) changes a thin slab across the body, which a
+//! ball would have to hold with the whole torso. Pieces move rigidly with their bones (bones
+//! without segments between them are folded, see `Body::fold_pose`). Pieces that overlap or
+//! nearly do make one region; a small contact ball touching a bigger piece is absorbed.
 //!
 //! **Per frame.** Each segment's `W` moves with its bone and is cut by the posed regions
 //! (kept outside: the retained faces). Each region is polygonized on a small grid (marching
@@ -19,34 +21,36 @@
 //! the sub-cell sliver is dropped or its hole capped. This zippering stands in for the
 //! paper's Fig. 5 (DDA edge fragmentation and bevelling).
 //!
-//! **Deep bends.** The load-time balls are sized for motions within [`BLEND_RANGE_DEGREES`]
+//! **Deep bends.** The load-time boxes are sized for motions within [`BLEND_RANGE_DEGREES`]
 //! of the rest pose. A meeting is held seated (hips and knees near 90°, elbows bent), beyond
-//! that range, so each frame [`posed_balls`] measures, at every joint, how far the two
-//! segments change each other in the pose itself and grows a ball to hold it; limbs of one
-//! object that touch away from a joint (a hand on a thigh) get a ball around where they
+//! that range, so each frame [`posed_zones`] measures, at every joint, where the two
+//! segments change each other in the pose itself and adds a box to hold it; limbs of one
+//! object that touch away from a joint (a hand on a thigh) get a box around where they
 //! touch. What is still not modelled is contact between body parts that press on each other
 //! (the calf against the thigh at full flexion): they blend instead, and any seam that does
 //! not match is reported in [`Polygonized::unmatched_loops`].
 
 use crate::clip::{Side, clip, zip};
 use crate::tetra::{Grid, TriangleMesh, extract_with_gradient, sample_where};
+use crate::zone::Zone;
 use crate::{ShadedMesh, check};
-use glam::{DVec3, DVec4, Quat};
+use glam::{DQuat, DVec3, DVec4, Quat};
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
 use vistel_avatar::{Body, Pose, PosedBody};
 use vistel_field::{Aabb, ModifiedPolyblob, Primitive};
 use vistel_humanoid::{Bone, Motion};
 
-/// An interaction ball, in the rest pose.
+/// A piece of a region in the rest pose: a joint's box, a ball around a small object in
+/// contact, a box over the skin a primitive under it changes.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Ball {
-    /// Centre (a joint centre, or a small object's centre), rest coordinates.
-    pub centre: DVec3,
-    /// Radius.
-    pub radius: f64,
-    /// The bone whose motion carries the centre.
+pub struct Piece {
+    /// Where it is, rest coordinates.
+    pub zone: Zone,
+    /// The bone whose motion carries it (a joint's box: the parent segment's bone).
     pub bone: Bone,
+    /// The joint it is for, if any.
+    pub joint: Option<Bone>,
     /// Segments it clips.
     pub segments: Vec<usize>,
 }
@@ -68,12 +72,12 @@ pub struct Retained {
     pub area: f64,
 }
 
-/// Everything computed once per body: balls, regions, retained faces.
+/// Everything computed once per body: region pieces, regions, retained faces.
 #[derive(Debug, Clone)]
 pub struct Layout {
-    /// Interaction balls.
-    pub balls: Vec<Ball>,
-    /// Regions: indices of overlapping balls.
+    /// Region pieces.
+    pub pieces: Vec<Piece>,
+    /// Regions: indices of pieces that overlap or nearly do.
     pub regions: Vec<Vec<usize>>,
     /// Retained faces per segment.
     pub retained: Vec<Retained>,
@@ -115,46 +119,74 @@ fn motion_samples(bone: Bone) -> Vec<Quat> {
     out
 }
 
-/// How far from the joint centre the two segments' surfaces are changed by each other over
-/// the joint's motion: points of the child's `W` (moved) where the parent's field is
+/// Where the two segments' surfaces are changed by each other over the joint's motion, in
+/// the parent's (rest) frame: points of the child's `W` (moved) where the parent's field is
 /// non-zero, and points of the parent's `W` where the moved child's field is non-zero.
-fn interaction_radius(
+fn interaction_points(
     centre: DVec3,
     parent: &dyn Primitive,
     parent_w: &[DVec3],
     child: &dyn Primitive,
     child_w: &[DVec3],
     rotations: &[Quat],
-) -> f64 {
-    let mut radius: f64 = 0.0;
+) -> Vec<DVec3> {
+    let mut points = Vec::new();
     for q in rotations {
         let q = q.as_dquat();
         for &w in child_w {
             let x = centre + q * (w - centre);
             if parent.value(x) > 0.0 {
-                radius = radius.max((x - centre).length());
+                points.push(x);
             }
         }
         for &y in parent_w {
             if child.value(centre + q.inverse() * (y - centre)) > 0.0 {
-                radius = radius.max((y - centre).length());
+                points.push(y);
             }
         }
     }
-    radius
+    points
+}
+
+/// Margin of a region piece around what it must hold, in cells.
+const MARGIN_CELLS: f64 = 1.5;
+/// Radius of a box's rounded edges, in cells (at most the margin, so the corners of what it
+/// holds stay inside).
+const ROUND_CELLS: f64 = 1.0;
+
+/// The corners of `b`, none when it is empty.
+fn cover_corners(b: Aabb) -> Vec<DVec3> {
+    if b.is_empty() { Vec::new() } else { b.corners().to_vec() }
+}
+
+/// How region boxes are turned against the frame they are made in: a little, about an
+/// axis along no symmetry of the body. A box face parallel to the grid's planes (a body at
+/// rest is posed along the world's axes, and so is the grid) cuts the extracted surface
+/// along lines where its vertices line up: zero-area triangles.
+fn box_tilt() -> DQuat {
+    DQuat::from_axis_angle(DVec3::new(0.36, 0.8, 0.48).normalize(), 0.12)
+}
+
+/// The region box holding `points` (in the frame it moves with) with the margin, turned by
+/// [`box_tilt`].
+fn region_box(points: impl IntoIterator<Item = DVec3>, cell: f64) -> Zone {
+    let tilt = box_tilt();
+    let inv = tilt.inverse();
+    let local = Aabb::from_points(points.into_iter().map(|p| inv * p)).expanded(MARGIN_CELLS * cell);
+    Zone::aabb(local, ROUND_CELLS * cell).moved(tilt, DVec3::ZERO)
 }
 
 impl Layout {
-    /// Computes the balls, regions and retained faces of `body`; `cell` is the grid cell the
-    /// regions will be polygonized with (the balls get 1.5 cells of margin).
+    /// Computes the region pieces, regions and retained faces of `body`; `cell` is the grid
+    /// cell the regions will be polygonized with (the pieces get 1.5 cells of margin).
     pub fn new(body: &Body, cell: f64) -> Layout {
         let rest = body.skeleton.forward_kinematics(glam::Vec3::ZERO, Quat::IDENTITY, &[]);
         let joint_pos = |b: Bone| DVec3::from(glam::Vec3::from(rest[b.index()].translation));
-        let mut balls = Vec::new();
+        let mut zones = Vec::new();
         for j in &body.joints {
             let centre = joint_pos(j.bone);
             let (parent, child) = (&body.segments[j.parent].primitive, &body.segments[j.child].primitive);
-            let radius = interaction_radius(
+            let points = interaction_points(
                 centre,
                 parent.as_ref(),
                 parent.shape().positions(),
@@ -162,8 +194,13 @@ impl Layout {
                 child.shape().positions(),
                 &motion_samples(j.bone),
             );
-            let radius = (radius + 1.5 * cell).max(j.reach);
-            balls.push(Ball { centre, radius, bone: j.bone, segments: vec![j.parent, j.child] });
+            zones.push(Piece {
+                // In the parent's rest frame, holding the joint centre and what it must cover.
+                zone: region_box(points.into_iter().chain([centre]).chain(cover_corners(j.cover)), cell),
+                bone: body.segments[j.parent].bone,
+                joint: Some(j.bone),
+                segments: vec![j.parent, j.child],
+            });
         }
         for &(a, b) in &body.contacts {
             let size = |o: usize| {
@@ -175,59 +212,56 @@ impl Layout {
                 .iter()
                 .fold(Aabb::EMPTY, |bx, &s| bx.union(body.segments[s].primitive.bounds()));
             let centre = bounds.center();
-            let radius = 0.5 * bounds.diagonal() + 1.5 * cell;
+            let radius = 0.5 * bounds.diagonal() + MARGIN_CELLS * cell;
             let Some(&first) = body.objects[small].segments.first() else { continue };
             let mut segments = body.objects[small].segments.clone();
             segments.extend(body.objects[big].segments.iter().copied().filter(|&s| {
                 body.segments[s].primitive.shape().positions().iter().any(|p| (*p - centre).length() < radius)
             }));
-            balls.push(Ball { centre, radius, bone: body.segments[first].bone, segments });
+            zones.push(Piece {
+                zone: Zone::ball(centre, radius),
+                bone: body.segments[first].bone,
+                joint: None,
+                segments,
+            });
         }
-        // Primitives under the skin (muscles, bones, veins): a ball over the skin each changes.
-        for (l, seg) in body.segments.iter().enumerate() {
-            for (centre, radius) in body.layer_reach(l) {
-                let radius = radius + 1.5 * cell;
-                let mut segments = vec![l];
-                segments.extend(body.objects[seg.object].segments.iter().copied().filter(|&s| {
-                    s != l
-                        && body.segments[s].layer.is_none()
-                        && body.segments[s]
-                            .primitive
-                            .shape()
-                            .positions()
-                            .iter()
-                            .any(|p| (*p - centre).length() < radius)
-                }));
-                balls.push(Ball { centre, radius, bone: seg.bone, segments });
-            }
-        }
-        // A small contact ball overlapping a bigger one (an eye next to the head joint) leaves
-        // thin slivers of kept skin between them whose seams cannot be matched: grow the
-        // bigger ball to enclose the small one and drop it. (Joint balls are left alone:
-        // merging them cascades along a body whose joint balls are all of a size.)
-        let joint_balls = body.joints.len();
+        // A small contact ball overlapping a bigger piece (an eye next to the head joint)
+        // leaves thin slivers of kept skin between them whose seams cannot be matched: grow
+        // the bigger piece to enclose the small one and drop it. (Joint boxes are left alone:
+        // merging them cascades along a body whose joint pieces are all of a size; so are the
+        // boxes over what lies under the skin, which hug the skin they change.)
+        let joint_pieces = body.joints.len();
         loop {
-            let pair = (joint_balls..balls.len()).find_map(|i| {
-                (0..balls.len())
+            let pair = (joint_pieces..zones.len()).find_map(|i| {
+                (0..zones.len())
                     .find(|&k| {
                         k != i
-                            && balls[i].radius < 0.5 * balls[k].radius
-                            && (balls[i].centre - balls[k].centre).length() < balls[i].radius + balls[k].radius
+                            && zones[i].zone.bounding_radius() < 0.5 * zones[k].zone.bounding_radius()
+                            && zones[i].zone.near(&zones[k].zone, 0.0)
                     })
                     .map(|k| (i, k))
             });
             let Some((small, big)) = pair else { break };
-            let (a, b) = (balls[small].clone(), balls[big].clone());
-            let d = (a.centre - b.centre).length();
-            let r = 0.5 * (d + a.radius + b.radius);
-            let centre = if d > 1e-12 { b.centre + (a.centre - b.centre) / d * (r - b.radius) } else { b.centre };
+            let (a, b) = (zones[small].clone(), zones[big].clone());
             let mut segments = b.segments.clone();
             segments.extend(a.segments.iter().filter(|s| !b.segments.contains(s)));
-            balls[big] = Ball { centre, radius: r.max(b.radius), bone: b.bone, segments };
-            balls.remove(small);
+            zones[big] = Piece { zone: b.zone.enclosing(&a.zone), segments, ..b };
+            zones.remove(small);
         }
-        let regions =
-            group_overlapping(&balls.iter().map(|b| (b.centre, b.radius)).collect::<Vec<_>>(), REGION_GAP_CELLS * cell);
+        // Primitives under the skin (muscles, bones, veins): boxes over the skin each changes.
+        for (l, seg) in body.segments.iter().enumerate() {
+            for reach in body.layer_reach(l) {
+                let zone = region_box(reach.corners(), cell);
+                let mut segments = vec![l];
+                segments.extend(body.objects[seg.object].segments.iter().copied().filter(|&s| {
+                    s != l
+                        && body.segments[s].layer.is_none()
+                        && body.segments[s].primitive.shape().positions().iter().any(|&p| zone.contains(p))
+                }));
+                zones.push(Piece { zone, bone: seg.bone, joint: None, segments });
+            }
+        }
+        let regions = group_overlapping(&zones.iter().map(|b| b.zone).collect::<Vec<_>>(), REGION_GAP_CELLS * cell);
         // Per-vertex shading data of every segment's W, and how much of W lies outside all
         // regions in the rest pose (the per-frame cut happens in the pose).
         let mut retained = Vec::new();
@@ -240,7 +274,7 @@ impl Layout {
             }
             let w = s.primitive.shape();
             total += w.triangles().len();
-            let inside = |p: DVec3| balls.iter().any(|b| (p - b.centre).length() < b.radius);
+            let inside = |p: DVec3| zones.iter().any(|b| b.zone.contains(p));
             let outside = |t: &[u32; 3]| t.iter().all(|&v| !inside(w.positions()[v as usize]));
             let kept_whole = w.triangles().iter().filter(|t| outside(t)).count();
             let tri_area = |t: usize| w.face_normal(t).length() * 0.5;
@@ -257,7 +291,7 @@ impl Layout {
             let colors = w.positions().iter().map(|&p| s.primitive.attributes(p).color).collect();
             retained.push(Retained { segment: si, normals, colors, kept_whole, kept_area, area });
         }
-        Layout { balls, regions, retained, total_triangles: total }
+        Layout { pieces: zones, regions, retained, total_triangles: total }
     }
 
     /// Fraction of the skin's original triangles kept whole.
@@ -354,20 +388,20 @@ const ATTEMPT_GROWTH: [f64; 6] = [0.0, 0.37, 0.71, 1.13, 1.9, 3.1];
 /// dispatches for a whole meeting). Results in the order of `items`.
 pub fn polygonize_regions_batch(items: &[BatchItem], cell: f64, surfaces: &dyn RegionSurfaces) -> Vec<Polygonized> {
     struct State {
-        balls: Vec<(DVec3, f64)>,
+        zones: Vec<Zone>,
         best: Option<(Polygonized, Defects)>,
         attempts: usize,
         field_time: Duration,
         total: Duration,
         open: bool,
     }
-    // The balls depend on the pose only; each attempt grows them a little.
+    // The zones depend on the pose only; each attempt grows them a little.
     let mut states: Vec<State> = items
         .iter()
         .map(|it| {
             let start = Instant::now();
-            let balls = posed_balls(it.body, it.layout, it.posed, cell);
-            State { balls, best: None, attempts: 0, field_time: Duration::ZERO, total: start.elapsed(), open: true }
+            let zones = posed_zones(it.body, it.layout, it.posed, cell);
+            State { zones, best: None, attempts: 0, field_time: Duration::ZERO, total: start.elapsed(), open: true }
         })
         .collect();
     for extra in ATTEMPT_GROWTH {
@@ -379,7 +413,7 @@ pub fn polygonize_regions_batch(items: &[BatchItem], cell: f64, surfaces: &dyn R
             .iter()
             .map(|&i| {
                 let start = Instant::now();
-                let p = prepare(&items[i], &states[i].balls, (cell, extra * cell));
+                let p = prepare(&items[i], &states[i].zones, (cell, extra * cell));
                 states[i].total += start.elapsed();
                 p
             })
@@ -423,8 +457,8 @@ pub fn polygonize_regions_batch(items: &[BatchItem], cell: f64, surfaces: &dyn R
 /// The region grids of `item`'s first attempt — what a [`RegionSurfaces`] is asked to make
 /// (for comparing surface makers on the same grids).
 pub fn region_grids(item: &BatchItem, cell: f64) -> Vec<RegionGrid> {
-    let balls = posed_balls(item.body, item.layout, item.posed, cell);
-    prepare(item, &balls, (cell, 0.0)).grids
+    let zones = posed_zones(item.body, item.layout, item.posed, cell);
+    prepare(item, &zones, (cell, 0.0)).grids
 }
 
 /// One grid of a frame's regions: an object sampled over (part of) one region.
@@ -434,15 +468,15 @@ pub struct RegionGrid {
     pub object: usize,
     /// The grid.
     pub grid: Grid,
-    /// The region's balls (centre, radius): only cells that can meet them matter.
-    pub region: Vec<(DVec3, f64)>,
+    /// The region's pieces: only cells that can meet them matter.
+    pub region: Vec<Zone>,
 }
 
 impl RegionGrid {
     /// True when `p` is within a cell diagonal of the region (its cells can meet it).
     pub fn near(&self, p: DVec3) -> bool {
         let reach = self.grid.cell * 1.75;
-        self.region.iter().any(|&(c, r)| (p - c).length() < r + reach)
+        self.region.iter().any(|z| z.distance(p) < reach)
     }
 }
 
@@ -498,7 +532,7 @@ type Loops = Vec<(usize, Vec<u32>)>;
 /// An attempt before its region surfaces are made: the retained faces and their loops per
 /// object, and the region grids to polygonize.
 struct Prepared {
-    regions: Vec<Vec<(DVec3, f64)>>,
+    regions: Vec<Vec<Zone>>,
     /// Per object: its retained faces so far, and its loops (region index, vertices).
     objects: Vec<(ShadedMesh, Loops)>,
     /// The region of each grid.
@@ -510,15 +544,15 @@ struct Prepared {
 /// Pass 1 of an attempt, per object: the retained faces (each segment's W moved with its
 /// bone, then cut by the regions) and their loops; and the grids of the regions its surface
 /// may enter.
-fn prepare(item: &BatchItem, balls: &[(DVec3, f64)], (cell, extra): (f64, f64)) -> Prepared {
+fn prepare(item: &BatchItem, zones: &[Zone], (cell, extra): (f64, f64)) -> Prepared {
     let BatchItem { body, layout, posed, .. } = *item;
     let skin = |bone: Bone, p: DVec3| {
         let (r, t) = posed.skinning(bone.index()).unwrap_or((glam::DQuat::IDENTITY, DVec3::ZERO));
         (r * p + t, r)
     };
     let mut retained_triangles = 0;
-    let posed_regions = regions_of(balls, extra, REGION_GAP_CELLS * cell);
-    let in_region = |ri: usize, p: DVec3| posed_regions[ri].iter().any(|&(c, r)| (p - c).length() < r);
+    let posed_regions = regions_of(zones, extra, REGION_GAP_CELLS * cell);
+    let in_region = |ri: usize, p: DVec3| posed_regions[ri].iter().any(|z| z.contains(p));
     let region_of = |p: DVec3| (0..posed_regions.len()).find(|&ri| in_region(ri, p));
     let mut objects = Vec::with_capacity(body.objects.len());
     let mut grids: Vec<(usize, RegionGrid)> = Vec::new();
@@ -557,30 +591,27 @@ fn prepare(item: &BatchItem, balls: &[(DVec3, f64)], (cell, extra): (f64, f64)) 
             out.mesh.triangles.extend(kept.mesh.triangles.iter().map(|t| t.map(|v| v + base)));
             retained_triangles += kept.mesh.triangles.len();
             for lp in &kept.loops {
-                let c = lp.iter().map(|&v| kept.mesh.positions[v as usize]).sum::<DVec3>() / lp.len() as f64;
-                // A loop lies on a region's boundary: find the region nearest to it.
-                let reg = (0..posed_regions.len())
-                    .min_by(|&x, &y| {
-                        let d = |ri: usize| {
-                            posed_regions[ri]
-                                .iter()
-                                .map(|&(cc, rr)| ((c - cc).length() - rr).abs())
-                                .fold(f64::INFINITY, f64::min)
-                        };
-                        d(x).total_cmp(&d(y))
-                    })
-                    .unwrap_or(0);
+                // A loop lies on a region's boundary: find the region nearest to its vertices.
+                let off = |ri: usize| {
+                    lp.iter()
+                        .map(|&v| {
+                            let p = kept.mesh.positions[v as usize];
+                            posed_regions[ri].iter().map(|z| z.distance(p).abs()).fold(f64::INFINITY, f64::min)
+                        })
+                        .sum::<f64>()
+                };
+                let reg = (0..posed_regions.len()).min_by(|&x, &y| off(x).total_cmp(&off(y))).unwrap_or(0);
                 loops.push((reg, lp.iter().map(|v| v + base).collect()));
             }
         }
         for (ri, region) in posed_regions.iter().enumerate() {
-            let bounds = region
-                .iter()
-                .fold(Aabb::EMPTY, |bx, &(c, r)| bx.union(Aabb::new(c - DVec3::splat(r), c + DVec3::splat(r))));
+            let bounds = region.iter().fold(Aabb::EMPTY, |bx, z| bx.union(z.bounds()));
             // Only where this object can have surface.
             let bounds = bounds.intersection(posed.objects().objects()[oi].bounds());
             if !bounds.is_empty() {
-                let grid = Grid::covering(bounds.min, bounds.max, cell);
+                // Half a cell off the bounds: a box's face on a grid plane would put the
+                // extracted vertices exactly on the cut (zero-area triangles).
+                let grid = Grid::covering(bounds.min - DVec3::splat(0.5 * cell), bounds.max, cell);
                 grids.push((ri, RegionGrid { object: oi, grid, region: region.clone() }));
             }
         }
@@ -596,7 +627,7 @@ fn prepare(item: &BatchItem, balls: &[(DVec3, f64)], (cell, extra): (f64, f64)) 
 fn finish(item: &BatchItem, prep: Prepared, meshes: Vec<TriangleMesh>) -> Polygonized {
     let posed = item.posed;
     let Prepared { regions: posed_regions, objects, region_of_grid, grids, retained_triangles } = prep;
-    let in_region = |ri: usize, p: DVec3| posed_regions[ri].iter().any(|&(c, r)| (p - c).length() < r);
+    let in_region = |ri: usize, p: DVec3| posed_regions[ri].iter().any(|z| z.contains(p));
     let mut result = Polygonized { retained_triangles, ..Default::default() };
     for (oi, (mut out, loops)) in objects.into_iter().enumerate() {
         let mut unmatched: Vec<Vec<u32>> = Vec::new();
@@ -683,20 +714,20 @@ fn finish(item: &BatchItem, prep: Prepared, meshes: Vec<TriangleMesh>) -> Polygo
     result
 }
 
-/// The region balls (centre, radius) in `posed`, each attempt grows and groups them: the
-/// layout's balls moved with their bones; at each joint bent beyond what its ball was
-/// sized for (a seated hip or knee, an elbow past [`BLEND_RANGE_DEGREES`]), a ball holding
+/// The region pieces in `posed`, which each attempt grows and groups: the layout's pieces
+/// moved with their bones; at each joint bent beyond what its box was sized for (a seated
+/// hip or knee, an elbow past [`BLEND_RANGE_DEGREES`]), a box in the parent's frame holding
 /// every point where the two segments change each other in this very pose — measured as at
 /// load time, on the posed `W`s — so the kept faces outside stay exactly on the surface; and
-/// the same for any two segments of one object that touch in the pose away from a joint.
-pub fn posed_balls(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64) -> Vec<(DVec3, f64)> {
+/// a box around where any two segments of one object touch in the pose away from a joint.
+pub fn posed_zones(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64) -> Vec<Zone> {
     let transform = |bone: Bone| posed.skinning(bone.index()).unwrap_or((glam::DQuat::IDENTITY, DVec3::ZERO));
-    let mut balls: Vec<(DVec3, f64)> = layout
-        .balls
+    let mut zones: Vec<Zone> = layout
+        .pieces
         .iter()
         .map(|b| {
             let (r, t) = transform(b.bone);
-            (r * b.centre + t, b.radius)
+            b.zone.moved(r, t)
         })
         .collect();
     // Every pair of segments of one object whose supports meet in the pose: the two ends of a
@@ -712,7 +743,7 @@ pub fn posed_balls(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64) -
         })
         .collect();
     for obj in &body.objects {
-        // (Layers under the skin have balls of their own, made at load time.)
+        // (Layers under the skin have zones of their own, made at load time.)
         let skin: Vec<usize> = obj.segments.iter().copied().filter(|&s| body.segments[s].layer.is_none()).collect();
         for (k, &a) in skin.iter().enumerate() {
             for &b in &skin[k + 1..] {
@@ -723,38 +754,41 @@ pub fn posed_balls(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64) -
             }
         }
     }
-    let grown: Vec<(DVec3, f64)> = pairs
+    let grown: Vec<Zone> = pairs
         .par_iter()
         .filter_map(|&(a, b, joint)| {
             let (sa, sb) = (&body.segments[a], &body.segments[b]);
             let (ta, tb) = (transform(sa.bone), transform(sb.bone));
             // The exact supports decide what touches: a baked value near the edge of a
-            // support (where f is near 0) can flip the sign and move the ball.
+            // support (where f is near 0) can flip the sign and move the box.
             let mut points = touching(&sa.primitive, ta, &sb.primitive, tb);
             points.extend(touching(&sb.primitive, tb, &sa.primitive, ta));
             if points.is_empty() {
                 return None;
             }
-            // A joint's ball stays centred on the joint (it rotates about it); elsewhere the
-            // ball is centred on what touches.
-            let centre = match joint {
-                Some(bone) => posed.joint_centre(bone),
-                None => points.iter().sum::<DVec3>() / points.len() as f64,
+            // A joint's box turns with the parent (the joint turns about its centre, fixed
+            // in the parent); elsewhere the box is the world's.
+            let zone = match joint {
+                Some(_) => {
+                    let (r, t) = if body.joints.iter().any(|j| (j.parent, j.child) == (a, b)) { ta } else { tb };
+                    let inv = r.inverse();
+                    region_box(points.iter().map(|&x| inv * (x - t)), cell).moved(r, t)
+                }
+                None => region_box(points, cell),
             };
-            let radius = points.iter().map(|x| (*x - centre).length()).fold(0.0, f64::max) + 1.5 * cell;
-            let covered = balls.iter().any(|&(c, r)| (centre - c).length() + radius <= r);
-            (!covered).then_some((centre, radius))
+            let covered = zones.iter().any(|z| z.holds(&zone));
+            (!covered).then_some(zone)
         })
         .collect();
-    balls.extend(grown);
-    balls
+    zones.extend(grown);
+    zones
 }
 
-/// Groups of balls that overlap or come within `gap` of each other (connected components),
-/// as indices into `balls`. Kept skin narrower than the gap between two balls would be a
-/// sliver whose seam loops run along both balls' boundaries, so such balls share a region.
-fn group_overlapping(balls: &[(DVec3, f64)], gap: f64) -> Vec<Vec<usize>> {
-    let mut group: Vec<usize> = (0..balls.len()).collect();
+/// Groups of pieces that overlap or come within `gap` of each other (connected components),
+/// as indices into `zones`. Kept skin narrower than the gap between two pieces would be a
+/// sliver whose seam loops run along both pieces' boundaries, so such pieces share a region.
+fn group_overlapping(zones: &[Zone], gap: f64) -> Vec<Vec<usize>> {
+    let mut group: Vec<usize> = (0..zones.len()).collect();
     fn root(g: &mut [usize], mut i: usize) -> usize {
         while g[i] != i {
             g[i] = g[g[i]];
@@ -762,17 +796,17 @@ fn group_overlapping(balls: &[(DVec3, f64)], gap: f64) -> Vec<Vec<usize>> {
         }
         i
     }
-    for i in 0..balls.len() {
+    for i in 0..zones.len() {
         for k in 0..i {
-            if (balls[i].0 - balls[k].0).length() < balls[i].1 + balls[k].1 + gap {
+            if zones[i].near(&zones[k], gap) {
                 let (a, b) = (root(&mut group, i), root(&mut group, k));
                 group[a] = b;
             }
         }
     }
     let mut out: Vec<Vec<usize>> = Vec::new();
-    let mut id = vec![usize::MAX; balls.len()];
-    for i in 0..balls.len() {
+    let mut id = vec![usize::MAX; zones.len()];
+    for i in 0..zones.len() {
         let r = root(&mut group, i);
         if id[r] == usize::MAX {
             id[r] = out.len();
@@ -783,9 +817,9 @@ fn group_overlapping(balls: &[(DVec3, f64)], gap: f64) -> Vec<Vec<usize>> {
     out
 }
 
-/// The regions of one attempt: `balls` grown by `extra`, grouped by overlap.
-fn regions_of(balls: &[(DVec3, f64)], extra: f64, gap: f64) -> Vec<Vec<(DVec3, f64)>> {
-    let grown: Vec<(DVec3, f64)> = balls.iter().map(|&(c, r)| (c, r + extra)).collect();
+/// The regions of one attempt: `zones` grown by `extra`, grouped by overlap.
+fn regions_of(zones: &[Zone], extra: f64, gap: f64) -> Vec<Vec<Zone>> {
+    let grown: Vec<Zone> = zones.iter().map(|z| z.grown(extra)).collect();
     group_overlapping(&grown, gap).into_iter().map(|g| g.into_iter().map(|i| grown[i]).collect()).collect()
 }
 

@@ -12,15 +12,17 @@ pub mod hybrid;
 pub mod joints;
 pub mod skin;
 pub mod tetra;
+pub mod zone;
 
 pub use check::{MeshStats, check};
 pub use hybrid::{Hybrid, HybridMesh, vertex_normals};
 pub use joints::{
     BatchItem, CpuSurfaces, Layout, Polygonized, RegionGrid, RegionSurfaces, Surfaces, polygonize_regions,
-    polygonize_regions_batch, polygonize_regions_posed, polygonize_regions_with, region_grids,
+    polygonize_regions_batch, polygonize_regions_posed, polygonize_regions_with, posed_zones, region_grids,
 };
 pub use skin::{SkinnedMesh, bone_transforms};
 pub use tetra::{Grid, TriangleMesh, extract, extract_linear, extract_with_gradient, sample, sample_where};
+pub use zone::Zone;
 
 use glam::{DVec3, DVec4};
 use rayon::prelude::*;

@@ -290,7 +290,7 @@ mod regions {
         eprintln!(
             "layout in {:.0} ms: {} balls, {} regions, {:.1}% of {} triangles retained whole",
             t.elapsed().as_secs_f64() * 1e3,
-            layout.balls.len(),
+            layout.pieces.len(),
             layout.regions.len(),
             100.0 * layout.retained_fraction(),
             layout.total_triangles,

@@ -1,0 +1,331 @@
+//! The pieces regions are made of: balls, and boxes that turn with a bone (the paper's
+//! intersection boxes, §4). A joint between two wide segments — the torso's — changes the
+//! skin in a thin slab across the body; a ball holding that slab holds the whole torso,
+//! a box holds the slab.
+
+use glam::{DQuat, DVec3};
+use vistel_field::Aabb;
+
+/// One piece of a region.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Zone {
+    /// Everything within `radius` of `centre`.
+    Ball {
+        /// Centre.
+        centre: DVec3,
+        /// Radius.
+        radius: f64,
+    },
+    /// A box with rounded edges: the points `centre + rotation * l` within `round` of the
+    /// box `|l.x| ≤ half.x − round`, `|l.y| ≤ half.y − round`, `|l.z| ≤ half.z − round`.
+    /// (Rounded, because a sharp edge crossing the surface gathers the cut vertices of many
+    /// triangles onto one line: zero-area triangles.)
+    Box {
+        /// Centre.
+        centre: DVec3,
+        /// Local axes to world (unit).
+        rotation: DQuat,
+        /// Half extents along the local axes.
+        half: DVec3,
+        /// Radius of its edges and corners (at most the smallest half extent).
+        round: f64,
+    },
+}
+
+impl Zone {
+    /// A ball.
+    pub fn ball(centre: DVec3, radius: f64) -> Zone {
+        Zone::Ball { centre, radius }
+    }
+
+    /// The box `bounds` (axis-aligned), turned by nothing, its edges rounded by `round`
+    /// (clamped to the smallest half extent).
+    pub fn aabb(bounds: Aabb, round: f64) -> Zone {
+        let half = 0.5 * bounds.size();
+        Zone::Box {
+            centre: bounds.center(),
+            rotation: DQuat::IDENTITY,
+            half,
+            round: round.clamp(0.0, half.min_element()),
+        }
+    }
+
+    /// Signed distance from `p` to the zone's boundary (negative inside; exact outside, the
+    /// distance to the nearest face inside).
+    pub fn distance(&self, p: DVec3) -> f64 {
+        match *self {
+            Zone::Ball { centre, radius } => (p - centre).length() - radius,
+            Zone::Box { centre, rotation, half, round } => {
+                let q = (rotation.inverse() * (p - centre)).abs() - (half - DVec3::splat(round));
+                q.max(DVec3::ZERO).length() + q.max_element().min(0.0) - round
+            }
+        }
+    }
+
+    /// Whether `p` lies inside.
+    pub fn contains(&self, p: DVec3) -> bool {
+        match *self {
+            Zone::Ball { centre, radius } => (p - centre).length_squared() < radius * radius,
+            Zone::Box { centre, rotation, half, round } => {
+                let l = (rotation.inverse() * (p - centre)).abs();
+                l.x < half.x && l.y < half.y && l.z < half.z && (round <= 0.0 || self.distance(p) < 0.0)
+            }
+        }
+    }
+
+    /// The zone with its boundary moved out by `d`.
+    pub fn grown(&self, d: f64) -> Zone {
+        match *self {
+            Zone::Ball { centre, radius } => Zone::Ball { centre, radius: radius + d },
+            Zone::Box { centre, rotation, half, round } => {
+                Zone::Box { centre, rotation, half: half + DVec3::splat(d), round: (round + d).max(0.0) }
+            }
+        }
+    }
+
+    /// The zone carried by the rigid motion `p ↦ r p + t`.
+    pub fn moved(&self, r: DQuat, t: DVec3) -> Zone {
+        match *self {
+            Zone::Ball { centre, radius } => Zone::Ball { centre: r * centre + t, radius },
+            Zone::Box { centre, rotation, half, round } => {
+                Zone::Box { centre: r * centre + t, rotation: (r * rotation).normalize(), half, round }
+            }
+        }
+    }
+
+    /// Its centre.
+    pub fn centre(&self) -> DVec3 {
+        match *self {
+            Zone::Ball { centre, .. } | Zone::Box { centre, .. } => centre,
+        }
+    }
+
+    /// Radius of the smallest ball about [`Zone::centre`] holding it.
+    pub fn bounding_radius(&self) -> f64 {
+        match *self {
+            Zone::Ball { radius, .. } => radius,
+            Zone::Box { half, .. } => half.length(),
+        }
+    }
+
+    /// Its axis-aligned bounds.
+    pub fn bounds(&self) -> Aabb {
+        match *self {
+            Zone::Ball { centre, radius } => Aabb::new(centre - DVec3::splat(radius), centre + DVec3::splat(radius)),
+            Zone::Box { centre, rotation, half, .. } => {
+                let m = glam::DMat3::from_quat(rotation);
+                let extent = m.x_axis.abs() * half.x + m.y_axis.abs() * half.y + m.z_axis.abs() * half.z;
+                Aabb::new(centre - extent, centre + extent)
+            }
+        }
+    }
+
+    /// Whether every number in it is finite.
+    pub fn is_finite(&self) -> bool {
+        match *self {
+            Zone::Ball { centre, radius } => centre.is_finite() && radius.is_finite(),
+            Zone::Box { centre, rotation, half, round } => {
+                centre.is_finite() && rotation.is_finite() && half.is_finite() && round.is_finite()
+            }
+        }
+    }
+
+    /// Box form: centre, rotation, half extents (a ball is its bounding cube; a rounded box
+    /// its sharp one).
+    fn as_box(&self) -> (DVec3, DQuat, DVec3) {
+        match *self {
+            Zone::Ball { centre, radius } => (centre, DQuat::IDENTITY, DVec3::splat(radius)),
+            Zone::Box { centre, rotation, half, .. } => (centre, rotation, half),
+        }
+    }
+
+    /// Whether the two come within `gap` of each other. Never false when they do; may be
+    /// true for a box and a ball or two boxes that come a little further apart (boxes grown
+    /// by `gap` are tested, a superset of the points within `gap`).
+    pub fn near(&self, other: &Zone, gap: f64) -> bool {
+        match (*self, *other) {
+            (Zone::Ball { centre: a, radius: ra }, Zone::Ball { centre: b, radius: rb }) => {
+                (a - b).length() < ra + rb + gap
+            }
+            (Zone::Ball { centre, radius }, b @ Zone::Box { .. })
+            | (b @ Zone::Box { .. }, Zone::Ball { centre, radius }) => b.distance(centre) < radius + gap,
+            (a, b) => {
+                let (ca, ra, ha) = a.as_box();
+                let (cb, rb, hb) = b.as_box();
+                boxes_overlap((ca, ra, ha + DVec3::splat(gap)), (cb, rb, hb))
+            }
+        }
+    }
+
+    /// Whether `other` lies wholly inside.
+    pub fn holds(&self, other: &Zone) -> bool {
+        match *other {
+            Zone::Ball { centre, radius } => self.distance(centre) <= -radius,
+            Zone::Box { .. } => {
+                let (c, r, h) = other.as_box();
+                box_corners(c, r, h).iter().all(|&p| self.distance(p) <= 0.0)
+            }
+        }
+    }
+
+    /// A zone of this one's kind and orientation that holds both this and `other` (the
+    /// smallest such, but for a box's rounding).
+    pub fn enclosing(&self, other: &Zone) -> Zone {
+        match *self {
+            Zone::Ball { centre, radius } => {
+                let (oc, or) = (other.centre(), other.bounding_radius());
+                let d = (oc - centre).length();
+                if d + or <= radius {
+                    return *self;
+                }
+                if d + radius <= or {
+                    return Zone::Ball { centre: oc, radius: or };
+                }
+                let r = 0.5 * (d + or + radius);
+                let c = if d > 1e-12 { centre + (oc - centre) / d * (r - radius) } else { centre };
+                Zone::Ball { centre: c, radius: r }
+            }
+            Zone::Box { centre, rotation, half, round } => {
+                let inv = rotation.inverse();
+                let local = |p: DVec3| inv * (p - centre);
+                let theirs = match *other {
+                    Zone::Ball { centre: c, radius } => {
+                        let l = local(c);
+                        Aabb::new(l - DVec3::splat(radius), l + DVec3::splat(radius))
+                    }
+                    Zone::Box { .. } => {
+                        let (c, r, h) = other.as_box();
+                        Aabb::from_points(box_corners(c, r, h).map(local))
+                    }
+                };
+                // Grown by the rounding, so that the rounded edges still hold the corners.
+                let both = theirs.expanded(round).union(Aabb::new(-half, half));
+                Zone::Box { centre: centre + rotation * both.center(), rotation, half: 0.5 * both.size(), round }
+            }
+        }
+    }
+}
+
+/// The eight corners of a box.
+fn box_corners(c: DVec3, r: DQuat, h: DVec3) -> [DVec3; 8] {
+    Aabb::new(-h, h).corners().map(|l| c + r * l)
+}
+
+/// Separating-axis test of two oriented boxes (centre, rotation, half extents).
+fn boxes_overlap((ca, ra, ha): (DVec3, DQuat, DVec3), (cb, rb, hb): (DVec3, DQuat, DVec3)) -> bool {
+    let (ma, mb) = (glam::DMat3::from_quat(ra), glam::DMat3::from_quat(rb));
+    let a = [ma.x_axis, ma.y_axis, ma.z_axis];
+    let b = [mb.x_axis, mb.y_axis, mb.z_axis];
+    let d = cb - ca;
+    let separated = |axis: DVec3| {
+        let len = axis.length();
+        if len < 1e-9 {
+            return false;
+        }
+        let axis = axis / len;
+        let pa = ha.x * a[0].dot(axis).abs() + ha.y * a[1].dot(axis).abs() + ha.z * a[2].dot(axis).abs();
+        let pb = hb.x * b[0].dot(axis).abs() + hb.y * b[1].dot(axis).abs() + hb.z * b[2].dot(axis).abs();
+        d.dot(axis).abs() > pa + pb
+    };
+    let mut axes: Vec<DVec3> = a.iter().chain(&b).copied().collect();
+    for x in a {
+        for y in b {
+            axes.push(x.cross(y));
+        }
+    }
+    !axes.into_iter().any(separated)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn turned() -> Zone {
+        Zone::Box {
+            centre: DVec3::new(1.0, 0.0, 0.0),
+            rotation: DQuat::from_rotation_z(0.5),
+            half: DVec3::new(0.3, 0.1, 0.2),
+            round: 0.0,
+        }
+    }
+
+    #[test]
+    fn distance_and_contains_agree() {
+        let rounded = match turned() {
+            Zone::Box { centre, rotation, half, .. } => Zone::Box { centre, rotation, half, round: 0.05 },
+            z => z,
+        };
+        let zones = [turned(), rounded, Zone::ball(DVec3::ONE, 0.4)];
+        for z in zones {
+            for i in 0..2000 {
+                let t = i as f64 * 0.618;
+                let p = z.centre() + DVec3::new(t.sin(), (1.3 * t).cos(), (0.7 * t).sin()) * (0.6 * (t * 0.1).fract());
+                assert_eq!(z.contains(p), z.distance(p) < 0.0, "{p}");
+                assert!(z.bounds().expanded(1e-12).contains(p) || !z.contains(p));
+            }
+        }
+    }
+
+    #[test]
+    fn box_distance_is_exact_outside() {
+        let z = turned();
+        let r = DQuat::from_rotation_z(0.5);
+        // Straight out from the +x face, and out past a corner.
+        let p = DVec3::new(1.0, 0.0, 0.0) + r * DVec3::new(0.5, 0.0, 0.0);
+        assert!((z.distance(p) - 0.2).abs() < 1e-12);
+        let q = DVec3::new(1.0, 0.0, 0.0) + r * DVec3::new(0.6, 0.5, 0.2);
+        assert!((z.distance(q) - (0.3f64.powi(2) + 0.4f64.powi(2)).sqrt()).abs() < 1e-12);
+        assert!((z.distance(DVec3::new(1.0, 0.0, 0.0)) + 0.1).abs() < 1e-12);
+    }
+
+    #[test]
+    fn near_is_never_false_for_touching_zones() {
+        let a = turned();
+        for i in 0..400 {
+            let t = i as f64 * 0.37;
+            let dir = DVec3::new(t.cos() * (0.5 * t).sin(), (0.5 * t).cos(), t.sin() * (0.5 * t).sin());
+            // A point on `a`'s boundary along `dir`, and zones that touch it from outside.
+            let mut s = 0.0;
+            while a.contains(a.centre() + dir * s) {
+                s += 1e-3;
+            }
+            let p = a.centre() + dir * s;
+            let ball = Zone::ball(p + dir * 0.05, 0.05);
+            assert!(a.near(&ball, 0.001) && ball.near(&a, 0.001));
+            let boxed = Zone::Box {
+                centre: p + dir * 0.05,
+                rotation: DQuat::from_rotation_x(t),
+                half: DVec3::splat(0.05),
+                round: 0.01,
+            };
+            assert!(a.near(&boxed, 0.001), "{i}");
+        }
+        let far = Zone::ball(DVec3::new(3.0, 0.0, 0.0), 0.1);
+        assert!(!a.near(&far, 0.1) && !far.near(&Zone::ball(DVec3::ZERO, 0.1), 0.1));
+    }
+
+    #[test]
+    fn enclosing_holds_both() {
+        let a = turned();
+        for b in
+            [Zone::ball(DVec3::new(1.5, 0.3, 0.0), 0.1), Zone::aabb(Aabb::new(DVec3::ZERO, DVec3::splat(0.2)), 0.0)]
+        {
+            for z in [a.enclosing(&b), b.enclosing(&a)] {
+                assert!(z.grown(1e-9).holds(&a) && z.grown(1e-9).holds(&b));
+            }
+        }
+        let inside = Zone::ball(DVec3::new(1.0, 0.0, 0.0), 0.05);
+        assert_eq!(a.enclosing(&inside), a);
+    }
+
+    #[test]
+    fn moved_boxes_keep_their_shape() {
+        let z = turned();
+        let (r, t) = (DQuat::from_rotation_y(1.1), DVec3::new(0.2, -0.4, 0.9));
+        let m = z.moved(r, t);
+        for l in [DVec3::new(0.29, 0.09, 0.19), DVec3::new(0.31, 0.0, 0.0)] {
+            let p = z.centre() + DQuat::from_rotation_z(0.5) * l;
+            assert_eq!(z.contains(p), m.contains(r * p + t));
+        }
+    }
+}

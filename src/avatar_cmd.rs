@@ -147,6 +147,11 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
     let t = Instant::now();
     let layout = Layout::new(&body, *cell);
     let layout_ms = t.elapsed().as_secs_f64() * 1e3;
+    // The share of the body's surface (rest pose, polygonized at `cell`) that is retained
+    // faces: the segments' shapes hidden inside their neighbours are not surface.
+    let rest =
+        vistel_polygonize::polygonize_regions(&body, &layout, &vistel_avatar::Pose::rest(glam::Vec3::ZERO), *cell);
+    let surface_retained = rest.retained_area_fraction();
     let bar = progress_bar();
     let baked = BakedBody::bake(&body, &settings, &|done, total| {
         bar.set_length(total as u64);
@@ -234,6 +239,8 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
         "triangles": layout.total_triangles,
         "retained_fraction": layout.retained_fraction(),
         "retained_area_fraction": layout.retained_area_fraction(),
+        "surface_retained_area_fraction": surface_retained,
+        "layers_below_the_grid": layout.coarse_layers.iter().map(|&(l, lift)| serde_json::json!({ "segment": body.segments[l].name, "lift_m": lift })).collect::<Vec<_>>(),
         "build_ms": build_ms,
         "layout_ms": layout_ms,
         "grid_cell_m": settings.cell,
@@ -329,10 +336,24 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
                     .collect();
                 println!("region {k}: {}", desc.join(", "));
             }
+            if !layout.coarse_layers.is_empty() {
+                let list: Vec<String> = layout
+                    .coarse_layers
+                    .iter()
+                    .map(|&(l, lift)| format!("{} ({:.1} mm)", body.segments[l].name, lift * 1e3))
+                    .collect();
+                println!(
+                    "layers that lift the skin by less than {} of a {cell} m cell, left to the exact field and finer cells: {}",
+                    vistel_polygonize::joints::LAYER_DETAIL_CELLS,
+                    list.join(", ")
+                );
+            }
             println!(
-                "retained whole: {:.1}% of the skin's triangles, {:.1}% of its area",
+                "retained whole: {:.1}% of the segments' triangles, {:.1}% of their area; \
+                 {:.1}% of the body's surface at rest is retained faces",
                 100.0 * layout.retained_fraction(),
-                100.0 * layout.retained_area_fraction()
+                100.0 * layout.retained_area_fraction(),
+                100.0 * surface_retained
             );
             println!(
                 "field grids: {} boxes at a {} m cell, {:.2} MiB (budget {:.0} MiB), baked in {:.0} ms; \

@@ -140,6 +140,48 @@ impl Body {
         }
     }
 
+    /// How far layer segment `layer` lifts the skin, metres: along lines out of the skin
+    /// through the points of the layer's shape, the largest distance between where the skin
+    /// alone and the skin blended with the layer reach the threshold — at rest and, for a
+    /// muscle, fully contracted. 0 for a skin segment or a layer away from all skin.
+    pub fn layer_lift(&self, layer: usize) -> f64 {
+        let Some(seg) = self.segments.get(layer) else { return 0.0 };
+        let Some(l) = seg.layer else { return 0.0 };
+        let skins: Vec<usize> =
+            self.objects[seg.object].segments.iter().copied().filter(|&s| self.segments[s].layer.is_none()).collect();
+        let skin_field = |p: DVec3| skins.iter().map(|&s| self.segments[s].primitive.value(p)).sum::<f64>();
+        let skin_gradient =
+            |p: DVec3| skins.iter().map(|&s| self.segments[s].primitive.sample(p).gradient).sum::<DVec3>();
+        let scalings = match l.actuation {
+            Some(a) => vec![a.scaling(0.0), a.scaling(1.0)],
+            None => vec![AxialScale::IDENTITY],
+        };
+        // Where `f` falls to the threshold along `o + t d`, t in [−5, 5] cm (the fields fall
+        // outwards; none found: the nearer end).
+        let crossing = |f: &dyn Fn(DVec3) -> f64, o: DVec3, d: DVec3| {
+            let (mut lo, mut hi) = (-0.05, 0.05);
+            for _ in 0..32 {
+                let m = 0.5 * (lo + hi);
+                if f(o + d * m) >= self.threshold { lo = m } else { hi = m }
+            }
+            0.5 * (lo + hi)
+        };
+        let mut lift: f64 = 0.0;
+        for sc in scalings {
+            let prim = vistel_field::Stretched::new(seg.primitive.clone(), sc);
+            let blended = |p: DVec3| skin_field(p) + prim.value(p);
+            for q in surface_points(self, layer, sc) {
+                let g = skin_gradient(q);
+                if g.length_squared() == 0.0 {
+                    continue;
+                }
+                let d = -g.normalize();
+                lift = lift.max(crossing(&blended, q, d) - crossing(&skin_field, q, d));
+            }
+        }
+        lift
+    }
+
     /// Where layer segment `layer` changes the skin, rest coordinates: boxes holding every
     /// point of the skin of its object that its field reaches, and every point of its own
     /// shape that pokes out of that skin — at rest and, for a muscle, fully contracted. A long

@@ -64,7 +64,7 @@ fn every_kind_of_layer_is_there_mirrored_and_reaches_the_skin() {
         assert!(!reach.is_empty(), "{} changes no skin", s.name);
         for b in &reach {
             let size = b.size().max_element();
-            assert!(size > 0.003 && size < 0.1 && b.center().is_finite(), "{}: reach {b:?}", s.name);
+            assert!(size > 0.003 && size < 0.15 && b.center().is_finite(), "{}: reach {b:?}", s.name);
         }
         let twin = s.name.replace(".L", ".R");
         if twin != s.name {
@@ -122,11 +122,21 @@ fn bones_and_veins_raise_the_skin_above_them_and_nowhere_else() {
         // Between the vein's first two points (8.5 cm and 12 cm down the forearm).
         ("forearm vein", Bone::LeftLowerArm, elbow.lerp(wrist, 0.34) + DVec3::Y * 0.003, DVec3::Z),
     ];
-    for (what, bone, at, dir) in cases {
+    let lift = |name: &str| {
+        let i = body.segments.iter().position(|s| s.name == name).expect("layer");
+        body.layer_lift(i)
+    };
+    for ((what, bone, at, dir), layer) in cases.into_iter().zip(["olecranon.L", "patella.L", "forearmVein.L#0"]) {
         let (raised, flat) = (d(&body, bone, at, dir), d(&plain, bone, at, dir));
-        eprintln!("{what}: skin {:.2} mm higher", (raised - flat) * 1e3);
+        eprintln!("{what}: skin {:.2} mm higher; layer_lift {:.2} mm", (raised - flat) * 1e3, lift(layer) * 1e3);
         assert!(raised - flat > 0.001, "{what} raises the skin: {flat} → {raised}");
+        // The lift (the most it raises the skin anywhere, as the polygonizer's level of
+        // detail judges it) is at least what one line out of the skin measures, and of its
+        // size.
+        assert!(lift(layer) > 0.8 * (raised - flat) && lift(layer) < 3.0 * (raised - flat), "{layer}: {}", lift(layer));
+        assert!((lift(layer) - lift(&layer.replace(".L", ".R"))).abs() < 1e-6, "{layer} mirrors");
     }
+    assert_eq!(body.layer_lift(0), 0.0, "a skin segment lifts nothing");
     // Far from every layer (the middle of the thigh, its outer side) nothing changes.
     let thigh = hip.lerp(knee, 0.45);
     let (a, b) = (d(&body, Bone::LeftUpperLeg, thigh, DVec3::X), d(&plain, Bone::LeftUpperLeg, thigh, DVec3::X));

@@ -158,7 +158,7 @@ impl FieldJob {
     /// Whether point `p` is evaluated (see [`FieldJob::near`]).
     pub fn samples(&self, p: DVec3) -> bool {
         let reach = 1.75 * self.cell;
-        self.near.is_empty() || self.near.iter().any(|z| z.distance(p) < reach)
+        self.near.is_empty() || self.near.iter().any(|z| z.within(p, reach))
     }
 }
 

@@ -106,7 +106,17 @@ fn compare_with_cpu(f: &Fixture, name: &str) {
         // +2.5% volume here; +0.4% at 1 cm).
         let tris = |r: &vistel_polygonize::Polygonized| r.generated_triangles as f64;
         let vol = |r: &vistel_polygonize::Polygonized| r.meshes.iter().map(|m| check(&m.mesh).volume).sum::<f64>();
-        assert!((tris(&on_gpu) / tris(&on_cpu) - 1.0).abs() < 0.05, "{what}: {} vs {}", tris(&on_gpu), tris(&on_cpu));
+        // (When one path needed another attempt than the other, its regions were grown a
+        // little further: then within 10%.)
+        let within = if on_gpu.attempts == on_cpu.attempts { 0.05 } else { 0.10 };
+        assert!(
+            (tris(&on_gpu) / tris(&on_cpu) - 1.0).abs() < within,
+            "{what}: {} vs {} ({} vs {} attempts)",
+            tris(&on_gpu),
+            tris(&on_cpu),
+            on_gpu.attempts,
+            on_cpu.attempts
+        );
         assert!(
             (vol(&on_gpu) / vol(&on_cpu) - 1.0).abs() < 0.035,
             "{what}: volume {} vs {}",

@@ -31,15 +31,68 @@ pub enum Origin {
 fn cut(a: DVec3, b: DVec3, inside: &dyn Fn(DVec3) -> bool) -> f64 {
     let ia = inside(a);
     let (mut lo, mut hi) = (0.0, 1.0);
-    for _ in 0..48 {
+    // 2⁻³² of an edge: far below anything a cell resolves.
+    for _ in 0..32 {
         let m = 0.5 * (lo + hi);
         if inside(a.lerp(b, m)) == ia { lo = m } else { hi = m }
     }
     0.5 * (lo + hi)
 }
 
+/// The point where the signed `distance` (negative inside) changes sign along `[a, b]`, as a
+/// parameter from `a`: regula falsi with the Illinois modification, bracketing all along.
+fn cut_signed(a: DVec3, b: DVec3, distance: &dyn Fn(DVec3) -> f64) -> f64 {
+    let (mut lo, mut hi) = (0.0, 1.0);
+    let (mut flo, mut fhi) = (distance(a), distance(b));
+    let inside_lo = flo < 0.0;
+    let mut side = 0;
+    for _ in 0..40 {
+        let m =
+            if (fhi - flo).abs() > 0.0 { (lo - flo * (hi - lo) / (fhi - flo)).clamp(lo, hi) } else { 0.5 * (lo + hi) };
+        let fm = distance(a.lerp(b, m));
+        if (fm < 0.0) == inside_lo {
+            (lo, flo) = (m, fm);
+            if side == -1 {
+                fhi *= 0.5;
+            }
+            side = -1;
+        } else {
+            (hi, fhi) = (m, fm);
+            if side == 1 {
+                flo *= 0.5;
+            }
+            side = 1;
+        }
+        // (Regula falsi may keep one end of the bracket for good: the last point is the
+        // answer, not the middle of the bracket.)
+        if fm.abs() < 1e-12 {
+            return m;
+        }
+        if hi - lo < 1e-9 {
+            break;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
 /// Keeps the part of `mesh` where `inside(p) == keep_inside`.
 pub fn clip(mesh: &TriangleMesh, inside: &dyn Fn(DVec3) -> bool, keep_inside: bool) -> Clipped {
+    clip_with(mesh, inside, &|a, b| cut(a, b, inside), keep_inside)
+}
+
+/// [`clip`] by a signed distance (negative inside; exact or not, but continuous), whose
+/// sign change along an edge is found in a few steps instead of bisected.
+pub fn clip_signed(mesh: &TriangleMesh, distance: &dyn Fn(DVec3) -> f64, keep_inside: bool) -> Clipped {
+    clip_with(mesh, &|p| distance(p) < 0.0, &|a, b| cut_signed(a, b, distance), keep_inside)
+}
+
+/// [`clip`] with the cut along an edge found by `cut`.
+fn clip_with(
+    mesh: &TriangleMesh,
+    inside: &dyn Fn(DVec3) -> bool,
+    cut: &dyn Fn(DVec3, DVec3) -> f64,
+    keep_inside: bool,
+) -> Clipped {
     let keep: Vec<bool> = mesh.positions.iter().map(|&p| inside(p) == keep_inside).collect();
     let mut out = Clipped::default();
     let mut vmap: HashMap<u32, u32> = HashMap::new();
@@ -58,7 +111,9 @@ pub fn clip(mesh: &TriangleMesh, inside: &dyn Fn(DVec3) -> bool, keep_inside: bo
         let key = (a.min(b), a.max(b));
         *emap.entry(key).or_insert_with(|| {
             let (p, q) = (mesh.positions[key.0 as usize], mesh.positions[key.1 as usize]);
-            let t = cut(p, q, inside);
+            // Never on an end: a cut at a vertex makes a zero-area triangle (20 nm of a 2 cm
+            // edge off the boundary is nothing).
+            let t = cut(p, q).clamp(1e-6, 1.0 - 1e-6);
             out.mesh.positions.push(p.lerp(q, t));
             out.origin.push(Origin::Cut(key.0, key.1, t));
             (out.mesh.positions.len() - 1) as u32

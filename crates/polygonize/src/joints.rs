@@ -30,7 +30,7 @@
 //! (the calf against the thigh at full flexion): they blend instead, and any seam that does
 //! not match is reported in [`Polygonized::unmatched_loops`].
 
-use crate::clip::{Side, clip, zip};
+use crate::clip::{Side, clip_signed, zip};
 use crate::tetra::{Grid, TriangleMesh, extract_with_gradient, sample_where};
 use crate::zone::Zone;
 use crate::{ShadedMesh, check};
@@ -83,7 +83,14 @@ pub struct Layout {
     pub retained: Vec<Retained>,
     /// Original triangles over all segments.
     pub total_triangles: usize,
+    /// Layers under the skin that lift it by less than [`LAYER_DETAIL_CELLS`] of a cell, so
+    /// get no region: (segment, lift in metres).
+    pub coarse_layers: Vec<(usize, f64)>,
 }
+
+/// A layer under the skin gets a region only where it lifts the skin by at least this many
+/// cells (below, the grid cannot show it).
+pub const LAYER_DETAIL_CELLS: f64 = 0.25;
 
 /// How far from the rest pose (degrees, per axis) the blend regions are sized for. Beyond
 /// it — a deeply flexed elbow or knee, an arm swung against the chest — limbs fold onto
@@ -149,7 +156,7 @@ fn interaction_points(
 }
 
 /// Margin of a region piece around what it must hold, in cells.
-const MARGIN_CELLS: f64 = 1.5;
+const MARGIN_CELLS: f64 = 1.0;
 /// Radius of a box's rounded edges, in cells (at most the margin, so the corners of what it
 /// holds stay inside).
 const ROUND_CELLS: f64 = 1.0;
@@ -248,10 +255,20 @@ impl Layout {
             zones[big] = Piece { zone: b.zone.enclosing(&a.zone), segments, ..b };
             zones.remove(small);
         }
-        // Primitives under the skin (muscles, bones, veins): boxes over the skin each changes.
+        // Primitives under the skin (muscles, bones, veins): boxes over the skin each changes —
+        // when it changes it by enough for the grid to show (a 3 mm vein is no detail of a
+        // 2 cm grid: there the skin stays as it is, the layer seen by the ray tracer and at
+        // finer cells).
+        let mut coarse_layers = Vec::new();
         for (l, seg) in body.segments.iter().enumerate() {
-            for reach in body.layer_reach(l) {
-                let zone = region_box(reach.corners(), cell);
+            if seg.layer.is_some() {
+                let lift = body.layer_lift(l);
+                if lift < LAYER_DETAIL_CELLS * cell {
+                    coarse_layers.push((l, lift));
+                    continue;
+                }
+            }
+            for zone in merged_chain(body.layer_reach(l).iter().map(|r| region_box(r.corners(), cell)).collect()) {
                 let mut segments = vec![l];
                 segments.extend(body.objects[seg.object].segments.iter().copied().filter(|&s| {
                     s != l
@@ -291,7 +308,7 @@ impl Layout {
             let colors = w.positions().iter().map(|&p| s.primitive.attributes(p).color).collect();
             retained.push(Retained { segment: si, normals, colors, kept_whole, kept_area, area });
         }
-        Layout { pieces: zones, regions, retained, total_triangles: total }
+        Layout { pieces: zones, regions, retained, total_triangles: total, coarse_layers }
     }
 
     /// Fraction of the skin's original triangles kept whole.
@@ -313,6 +330,9 @@ pub struct Polygonized {
     pub meshes: Vec<ShadedMesh>,
     /// Retained triangles placed (whole or clipped).
     pub retained_triangles: usize,
+    /// Their area, m² (with [`Polygonized::area`], the share of the body's surface that is
+    /// retained faces: the skin's `W`s hidden inside other segments are not surface).
+    pub retained_area: f64,
     /// Triangles made by the region polygonizer and the zippers.
     pub generated_triangles: usize,
     /// Grid cells evaluated in the regions.
@@ -476,7 +496,7 @@ impl RegionGrid {
     /// True when `p` is within a cell diagonal of the region (its cells can meet it).
     pub fn near(&self, p: DVec3) -> bool {
         let reach = self.grid.cell * 1.75;
-        self.region.iter().any(|z| z.distance(p) < reach)
+        self.region.iter().any(|z| z.within(p, reach))
     }
 }
 
@@ -539,6 +559,7 @@ struct Prepared {
     region_of_grid: Vec<usize>,
     grids: Vec<RegionGrid>,
     retained_triangles: usize,
+    retained_area: f64,
 }
 
 /// Pass 1 of an attempt, per object: the retained faces (each segment's W moved with its
@@ -550,10 +571,9 @@ fn prepare(item: &BatchItem, zones: &[Zone], (cell, extra): (f64, f64)) -> Prepa
         let (r, t) = posed.skinning(bone.index()).unwrap_or((glam::DQuat::IDENTITY, DVec3::ZERO));
         (r * p + t, r)
     };
-    let mut retained_triangles = 0;
+    let (mut retained_triangles, mut retained_area) = (0, 0.0);
     let posed_regions = regions_of(zones, extra, REGION_GAP_CELLS * cell);
-    let in_region = |ri: usize, p: DVec3| posed_regions[ri].iter().any(|z| z.contains(p));
-    let region_of = |p: DVec3| (0..posed_regions.len()).find(|&ri| in_region(ri, p));
+    let all_zones: Vec<(Zone, Aabb)> = posed_regions.iter().flatten().map(|z| (*z, z.bounds())).collect();
     let mut objects = Vec::with_capacity(body.objects.len());
     let mut grids: Vec<(usize, RegionGrid)> = Vec::new();
     for (oi, obj) in body.objects.iter().enumerate() {
@@ -571,7 +591,11 @@ fn prepare(item: &BatchItem, zones: &[Zone], (cell, extra): (f64, f64)) -> Prepa
                 triangles: w.triangles().to_vec(),
             };
             let (_, rot) = skin(seg.bone, DVec3::ZERO);
-            let kept = clip(&moved, &|p| region_of(p).is_some(), false);
+            // Only the pieces that can reach this segment cut it.
+            let reach = Aabb::from_points(moved.positions.iter().copied()).expanded(1e-6);
+            let near: Vec<Zone> =
+                all_zones.iter().filter(|(_, b)| !b.intersection(reach).is_empty()).map(|(z, _)| *z).collect();
+            let kept = clip_signed(&moved, &|p| union_distance(&near, p), false);
             let base = out.mesh.positions.len() as u32;
             for (&p, o) in kept.mesh.positions.iter().zip(&kept.origin) {
                 out.mesh.positions.push(p);
@@ -590,6 +614,7 @@ fn prepare(item: &BatchItem, zones: &[Zone], (cell, extra): (f64, f64)) -> Prepa
             }
             out.mesh.triangles.extend(kept.mesh.triangles.iter().map(|t| t.map(|v| v + base)));
             retained_triangles += kept.mesh.triangles.len();
+            retained_area += kept.mesh.area();
             for lp in &kept.loops {
                 // A loop lies on a region's boundary: find the region nearest to its vertices.
                 let off = |ri: usize| {
@@ -618,7 +643,7 @@ fn prepare(item: &BatchItem, zones: &[Zone], (cell, extra): (f64, f64)) -> Prepa
         objects.push((out, loops));
     }
     let (region_of_grid, grids) = grids.into_iter().unzip();
-    Prepared { regions: posed_regions, objects, region_of_grid, grids, retained_triangles }
+    Prepared { regions: posed_regions, objects, region_of_grid, grids, retained_triangles, retained_area }
 }
 
 /// Pass 2 of an attempt, per object: each region's surface (`meshes`, one per grid of
@@ -626,9 +651,8 @@ fn prepare(item: &BatchItem, zones: &[Zone], (cell, extra): (f64, f64)) -> Prepa
 /// region's boundary.
 fn finish(item: &BatchItem, prep: Prepared, meshes: Vec<TriangleMesh>) -> Polygonized {
     let posed = item.posed;
-    let Prepared { regions: posed_regions, objects, region_of_grid, grids, retained_triangles } = prep;
-    let in_region = |ri: usize, p: DVec3| posed_regions[ri].iter().any(|z| z.contains(p));
-    let mut result = Polygonized { retained_triangles, ..Default::default() };
+    let Prepared { regions: posed_regions, objects, region_of_grid, grids, retained_triangles, retained_area } = prep;
+    let mut result = Polygonized { retained_triangles, retained_area, ..Default::default() };
     for (oi, (mut out, loops)) in objects.into_iter().enumerate() {
         let mut unmatched: Vec<Vec<u32>> = Vec::new();
         for ((&ri, job), mt) in region_of_grid.iter().zip(&grids).zip(&meshes).filter(|((_, g), _)| g.object == oi) {
@@ -637,8 +661,7 @@ fn finish(item: &BatchItem, prep: Prepared, meshes: Vec<TriangleMesh>) -> Polygo
                 continue;
             }
             result.cells += job.grid.cell_count();
-            let inside = |p: DVec3| in_region(ri, p);
-            let piece = clip(mt, &inside, true);
+            let piece = clip_signed(mt, &|p| union_distance(&posed_regions[ri], p), true);
             let base = out.mesh.positions.len() as u32;
             let shading: Vec<(DVec3, DVec4)> = piece
                 .mesh
@@ -784,6 +807,32 @@ pub fn posed_zones(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64) -
     zones
 }
 
+/// A layer's chain of boxes with neighbours merged wherever one box holding both is hardly
+/// bigger than the two (a muscle along a limb is one box, not four): fewer pieces to test
+/// every vertex against, for little more skin polygonized.
+fn merged_chain(mut boxes: Vec<Zone>) -> Vec<Zone> {
+    let volume = |z: &Zone| match *z {
+        Zone::Box { half, .. } => 8.0 * half.x * half.y * half.z,
+        Zone::Ball { radius, .. } => 4.19 * radius.powi(3),
+    };
+    let mut i = 0;
+    while i + 1 < boxes.len() {
+        let both = boxes[i].enclosing(&boxes[i + 1]);
+        if volume(&both) <= 1.25 * (volume(&boxes[i]) + volume(&boxes[i + 1])) {
+            boxes[i] = both;
+            boxes.remove(i + 1);
+        } else {
+            i += 1;
+        }
+    }
+    boxes
+}
+
+/// Signed distance to the union of `zones` (negative inside; the minimum of theirs).
+fn union_distance(zones: &[Zone], p: DVec3) -> f64 {
+    zones.iter().map(|z| z.distance(p)).fold(f64::INFINITY, f64::min)
+}
+
 /// Groups of pieces that overlap or come within `gap` of each other (connected components),
 /// as indices into `zones`. Kept skin narrower than the gap between two pieces would be a
 /// sliver whose seam loops run along both pieces' boundaries, so such pieces share a region.
@@ -818,9 +867,101 @@ fn group_overlapping(zones: &[Zone], gap: f64) -> Vec<Vec<usize>> {
 }
 
 /// The regions of one attempt: `zones` grown by `extra`, grouped by overlap.
+/// Pieces of one region that come within the gap of each other without overlapping grow
+/// until they do: the skin between them would be a narrow band kept between two cuts, whose
+/// loops cannot be told apart from the region's.
 fn regions_of(zones: &[Zone], extra: f64, gap: f64) -> Vec<Vec<Zone>> {
-    let grown: Vec<Zone> = zones.iter().map(|z| z.grown(extra)).collect();
-    group_overlapping(&grown, gap).into_iter().map(|g| g.into_iter().map(|i| grown[i]).collect()).collect()
+    let mut grown: Vec<Zone> = zones.iter().map(|z| z.grown(extra)).collect();
+    let groups = group_overlapping(&grown, gap);
+    for g in &groups {
+        for step in 0..4 {
+            let apart: Vec<usize> = g
+                .iter()
+                .copied()
+                .filter(|&i| {
+                    g.iter().any(|&k| k != i && grown[i].near(&grown[k], gap) && !grown[i].near(&grown[k], 0.0))
+                })
+                .collect();
+            if apart.is_empty() {
+                break;
+            }
+            let by = if step == 0 { 0.5 * gap } else { 0.25 * gap };
+            for i in apart {
+                grown[i] = grown[i].grown(by);
+            }
+        }
+    }
+    for g in &groups {
+        align_faces(&mut grown, g, gap);
+    }
+    groups.into_iter().map(|g| g.into_iter().map(|i| grown[i]).collect()).collect()
+}
+
+/// Overlapping boxes of one region that turn alike and have faces on the same side within
+/// `step` of each other: the nearer face moves out to the farther. The region's boundary
+/// would otherwise step by less than the grid resolves there, and the grid's surface, cut
+/// along the step, would not follow the kept skin's loop.
+fn align_faces(zones: &mut [Zone], group: &[usize], step: f64) {
+    for _ in 0..3 {
+        let mut moved = false;
+        for (x, &i) in group.iter().enumerate() {
+            for &k in &group[x + 1..] {
+                let (
+                    Zone::Box { centre: ci, rotation: ri, half: hi, round },
+                    Zone::Box { centre: ck, rotation: rk, half: hk, .. },
+                ) = (zones[i], zones[k])
+                else {
+                    continue;
+                };
+                if ri.dot(rk).abs() < 1.0 - 1e-9 || !zones[i].near(&zones[k], 0.0) {
+                    continue;
+                }
+                // Both in i's frame.
+                let inv = ri.inverse();
+                let (li, lk) = (DVec3::ZERO, inv * (ck - ci));
+                let (mut lo_i, mut hi_i, mut lo_k, mut hi_k) = (li - hi, li + hi, lk - hk, lk + hk);
+                let mut changed = false;
+                for a in 0..3 {
+                    let d = hi_k[a] - hi_i[a];
+                    if d.abs() > 1e-9 && d.abs() < step {
+                        if d > 0.0 {
+                            hi_i[a] = hi_k[a]
+                        } else {
+                            hi_k[a] = hi_i[a]
+                        }
+                        changed = true;
+                    }
+                    let d = lo_k[a] - lo_i[a];
+                    if d.abs() > 1e-9 && d.abs() < step {
+                        if d < 0.0 {
+                            lo_i[a] = lo_k[a]
+                        } else {
+                            lo_k[a] = lo_i[a]
+                        }
+                        changed = true;
+                    }
+                }
+                if changed {
+                    let rebuilt = |lo: DVec3, hi: DVec3, r: f64| Zone::Box {
+                        centre: ci + ri * (0.5 * (lo + hi)),
+                        rotation: ri,
+                        half: 0.5 * (hi - lo),
+                        round: r,
+                    };
+                    let round_k = match zones[k] {
+                        Zone::Box { round, .. } => round,
+                        Zone::Ball { .. } => 0.0,
+                    };
+                    zones[i] = rebuilt(lo_i, hi_i, round);
+                    zones[k] = rebuilt(lo_k, hi_k, round_k);
+                    moved = true;
+                }
+            }
+        }
+        if !moved {
+            break;
+        }
+    }
 }
 
 /// Points of `p`'s `W` carried by `(pr, pt)` into the pose that lie inside `q`'s support
@@ -928,6 +1069,19 @@ fn defects(p: &Polygonized) -> Defects {
         seams: p.unmatched_loops,
         edges: stats.iter().map(|s| s.boundary_edges + s.non_manifold_edges + s.misoriented_edges).sum(),
         closed: p.unmatched_loops == 0 && stats.iter().all(|s| s.is_watertight()),
+    }
+}
+
+impl Polygonized {
+    /// The surface area of all its meshes, m².
+    pub fn area(&self) -> f64 {
+        self.meshes.iter().map(|m| m.mesh.area()).sum()
+    }
+
+    /// The share of the surface's area that is retained faces.
+    pub fn retained_area_fraction(&self) -> f64 {
+        let area = self.area();
+        if area > 0.0 { self.retained_area / area } else { 0.0 }
     }
 }
 

@@ -75,6 +75,14 @@ pub struct TriangleMesh {
     pub triangles: Vec<[u32; 3]>,
 }
 
+impl TriangleMesh {
+    /// Total area of its triangles.
+    pub fn area(&self) -> f64 {
+        let p = |v: u32| self.positions.get(v as usize).copied().unwrap_or_default();
+        self.triangles.iter().map(|t| 0.5 * (p(t[1]) - p(t[0])).cross(p(t[2]) - p(t[0])).length()).sum()
+    }
+}
+
 /// Corner offsets of a cube, bit 0 = x, bit 1 = y, bit 2 = z.
 const CORNER: [[usize; 3]; 8] =
     [[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [0, 0, 1], [1, 0, 1], [0, 1, 1], [1, 1, 1]];

@@ -62,11 +62,22 @@ impl Zone {
         }
     }
 
+    /// Whether `p` lies within `reach` of the zone (`distance(p) < reach`, with the bounding
+    /// ball tested first: most points tested are far from most zones).
+    pub fn within(&self, p: DVec3, reach: f64) -> bool {
+        let r = self.bounding_radius() + reach;
+        (p - self.centre()).length_squared() < r * r && self.distance(p) < reach
+    }
+
     /// Whether `p` lies inside.
     pub fn contains(&self, p: DVec3) -> bool {
         match *self {
             Zone::Ball { centre, radius } => (p - centre).length_squared() < radius * radius,
             Zone::Box { centre, rotation, half, round } => {
+                // Most points tested are far from most zones: the bounding ball first.
+                if (p - centre).length_squared() >= half.length_squared() {
+                    return false;
+                }
                 let l = (rotation.inverse() * (p - centre)).abs();
                 l.x < half.x && l.y < half.y && l.z < half.z && (round <= 0.0 || self.distance(p) < 0.0)
             }
@@ -157,11 +168,24 @@ impl Zone {
         }
     }
 
-    /// Whether `other` lies wholly inside.
+    /// Whether `other` lies wholly inside (never true when it does not; may be false for a
+    /// turned box that does).
     pub fn holds(&self, other: &Zone) -> bool {
-        match *other {
-            Zone::Ball { centre, radius } => self.distance(centre) <= -radius,
-            Zone::Box { .. } => {
+        match (*self, *other) {
+            (_, Zone::Ball { centre, radius }) => self.distance(centre) <= -radius,
+            (Zone::Box { centre, rotation, half, round }, Zone::Box { rotation: r, round: theirs, .. })
+                if r.dot(rotation).abs() > 1.0 - 1e-12 =>
+            {
+                // Turned alike: its sharp box, grown by how much less round it is, inside
+                // this sharp box (see `enclosing`).
+                let (c, r, h) = other.as_box();
+                let inv = rotation.inverse();
+                let grow = (round - theirs).max(0.0);
+                box_corners(c, r, h + DVec3::splat(grow))
+                    .iter()
+                    .all(|&p| ((inv * (p - centre)).abs() - half).max_element() <= 1e-12)
+            }
+            _ => {
                 let (c, r, h) = other.as_box();
                 box_corners(c, r, h).iter().all(|&p| self.distance(p) <= 0.0)
             }
@@ -188,18 +212,22 @@ impl Zone {
             Zone::Box { centre, rotation, half, round } => {
                 let inv = rotation.inverse();
                 let local = |p: DVec3| inv * (p - centre);
+                // A rounded box holds another one (or a ball: a box rounded all the way) when
+                // its sharp box holds the other's grown by how much rounder it is — when both
+                // turn alike; otherwise by its whole rounding.
                 let theirs = match *other {
                     Zone::Ball { centre: c, radius } => {
                         let l = local(c);
                         Aabb::new(l - DVec3::splat(radius), l + DVec3::splat(radius))
+                            .expanded((round - radius).max(0.0))
                     }
-                    Zone::Box { .. } => {
-                        let (c, r, h) = other.as_box();
-                        Aabb::from_points(box_corners(c, r, h).map(local))
+                    Zone::Box { rotation: r, round: theirs, .. } => {
+                        let (c, r, h) = (other.centre(), r, other.as_box().2);
+                        let grow = if r.dot(rotation).abs() > 1.0 - 1e-12 { (round - theirs).max(0.0) } else { round };
+                        Aabb::from_points(box_corners(c, r, h).map(local)).expanded(grow)
                     }
                 };
-                // Grown by the rounding, so that the rounded edges still hold the corners.
-                let both = theirs.expanded(round).union(Aabb::new(-half, half));
+                let both = theirs.union(Aabb::new(-half, half));
                 Zone::Box { centre: centre + rotation * both.center(), rotation, half: 0.5 * both.size(), round }
             }
         }
@@ -316,6 +344,37 @@ mod tests {
         }
         let inside = Zone::ball(DVec3::new(1.0, 0.0, 0.0), 0.05);
         assert_eq!(a.enclosing(&inside), a);
+    }
+
+    #[test]
+    fn enclosing_rounded_boxes_holds_every_point_of_both() {
+        let tilt = DQuat::from_rotation_y(0.3);
+        let rounded = |c: DVec3, h: DVec3, round: f64| Zone::Box { centre: c, rotation: tilt, half: h, round };
+        let a = rounded(DVec3::ZERO, DVec3::new(0.1, 0.05, 0.08), 0.02);
+        for b in [
+            rounded(DVec3::new(0.12, 0.03, 0.0), DVec3::new(0.06, 0.06, 0.06), 0.01),
+            rounded(DVec3::new(0.12, 0.03, 0.0), DVec3::new(0.06, 0.06, 0.06), 0.04),
+            Zone::Box {
+                centre: DVec3::new(0.0, 0.1, 0.0),
+                rotation: DQuat::from_rotation_z(0.7),
+                half: DVec3::splat(0.04),
+                round: 0.0,
+            },
+            Zone::ball(DVec3::new(-0.1, 0.0, 0.05), 0.005),
+        ] {
+            let z = a.enclosing(&b);
+            assert!(z.holds(&a), "{z:?} holds {a:?}");
+            for i in 0..20000 {
+                let t = i as f64 * 0.7548776662;
+                let p = DVec3::new((t * 1.1).sin(), (t * 0.9).cos(), (t * 1.7).sin()) * 0.25;
+                if a.contains(p) || b.contains(p) {
+                    assert!(z.distance(p) < 1e-12, "{p} escapes {z:?}");
+                }
+                if z.holds(&b) && b.contains(p) {
+                    assert!(z.contains(p), "{z:?} claims to hold {b:?}");
+                }
+            }
+        }
     }
 
     #[test]

@@ -10,6 +10,7 @@
 use crate::body::Body;
 use crate::skeleton::Pose;
 use glam::DVec3;
+use rayon::prelude::*;
 use vistel_field::{Aabb, AxialScale, Primitive};
 use vistel_humanoid::{Bone, Motion};
 
@@ -147,8 +148,17 @@ impl Body {
     pub fn layer_lift(&self, layer: usize) -> f64 {
         let Some(seg) = self.segments.get(layer) else { return 0.0 };
         let Some(l) = seg.layer else { return 0.0 };
-        let skins: Vec<usize> =
-            self.objects[seg.object].segments.iter().copied().filter(|&s| self.segments[s].layer.is_none()).collect();
+        // Only the skin near the layer (within the 5 cm searched along each line) counts.
+        let near = seg.primitive.bounds().expanded(0.06);
+        let skins: Vec<usize> = self.objects[seg.object]
+            .segments
+            .iter()
+            .copied()
+            .filter(|&s| {
+                let skin = &self.segments[s];
+                skin.layer.is_none() && !skin.primitive.bounds().intersection(near).is_empty()
+            })
+            .collect();
         let skin_field = |p: DVec3| skins.iter().map(|&s| self.segments[s].primitive.value(p)).sum::<f64>();
         let skin_gradient =
             |p: DVec3| skins.iter().map(|&s| self.segments[s].primitive.sample(p).gradient).sum::<DVec3>();
@@ -160,7 +170,8 @@ impl Body {
         // outwards; none found: the nearer end).
         let crossing = |f: &dyn Fn(DVec3) -> f64, o: DVec3, d: DVec3| {
             let (mut lo, mut hi) = (-0.05, 0.05);
-            for _ in 0..32 {
+            // (2⁻¹⁶ of 10 cm: 1.5 µm.)
+            for _ in 0..16 {
                 let m = 0.5 * (lo + hi);
                 if f(o + d * m) >= self.threshold { lo = m } else { hi = m }
             }
@@ -170,14 +181,21 @@ impl Body {
         for sc in scalings {
             let prim = vistel_field::Stretched::new(seg.primitive.clone(), sc);
             let blended = |p: DVec3| skin_field(p) + prim.value(p);
-            for q in surface_points(self, layer, sc) {
-                let g = skin_gradient(q);
-                if g.length_squared() == 0.0 {
-                    continue;
-                }
-                let d = -g.normalize();
-                lift = lift.max(crossing(&blended, q, d) - crossing(&skin_field, q, d));
-            }
+            // The shape's vertices (its face centres add nothing a bisection on 5 cm lines
+            // would see), in parallel.
+            let points = seg.primitive.shape().positions().iter().map(|&x| sc.scale(x)).collect::<Vec<_>>();
+            let most = points
+                .par_iter()
+                .map(|&q| {
+                    let g = skin_gradient(q);
+                    if g.length_squared() == 0.0 {
+                        return 0.0;
+                    }
+                    let d = -g.normalize();
+                    crossing(&blended, q, d) - crossing(&skin_field, q, d)
+                })
+                .reduce(|| 0.0, f64::max);
+            lift = lift.max(most);
         }
         lift
     }

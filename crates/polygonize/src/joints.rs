@@ -155,8 +155,13 @@ fn interaction_points(
     points
 }
 
-/// Margin of a region piece around what it must hold, in cells.
-const MARGIN_CELLS: f64 = 1.0;
+/// Margin of a region piece around what it must hold, in cells. The points it must hold are
+/// the vertices of `W` where the other segment's field reaches; between them, and where the
+/// blend swells the skin, the change reaches a little further. Measured on the meeting's
+/// bots (`vistel bench`, 4 participants): with 1 cell a quarter more frames needed a second
+/// attempt, 1.5 no better, 2 cells 1.05 attempts per participant, 2.5 none; 2 keeps 20.8%
+/// of the rest-pose surface retained, 2.5 only 16% (see `docs/results.md`).
+const MARGIN_CELLS: f64 = 2.0;
 /// Radius of a box's rounded edges, in cells (at most the margin, so the corners of what it
 /// holds stay inside).
 const ROUND_CELLS: f64 = 1.0;

@@ -115,6 +115,16 @@ pub struct Layer {
     pub actuation: Option<Actuation>,
 }
 
+impl Layer {
+    /// The shapes a layer takes: at rest and, for a muscle, fully contracted.
+    fn extreme_scalings(&self) -> Vec<AxialScale> {
+        match self.actuation {
+            Some(a) => vec![a.scaling(0.0), a.scaling(1.0)],
+            None => vec![AxialScale::IDENTITY],
+        }
+    }
+}
+
 /// Sample points of `prim`'s wanted shape (vertices and face centroids).
 fn surface_points(body: &Body, segment: usize, scale: AxialScale) -> Vec<DVec3> {
     let w = body.segments[segment].primitive.shape();
@@ -130,6 +140,11 @@ impl Body {
     /// The skin segments (those that are not [`Layer`]s).
     pub fn skin_segments(&self) -> impl Iterator<Item = usize> + '_ {
         self.segments.iter().enumerate().filter(|(_, s)| s.layer.is_none()).map(|(i, _)| i)
+    }
+
+    /// The blended field of the skin segments `skins` at `p` (rest coordinates).
+    fn skin_value(&self, skins: &[usize], p: DVec3) -> f64 {
+        skins.iter().map(|&s| self.segments[s].primitive.value(p)).sum()
     }
 
     /// The scaling of segment `s` in `pose` (the body's folded pose): a contracting muscle's,
@@ -159,13 +174,9 @@ impl Body {
                 skin.layer.is_none() && !skin.primitive.bounds().intersection(near).is_empty()
             })
             .collect();
-        let skin_field = |p: DVec3| skins.iter().map(|&s| self.segments[s].primitive.value(p)).sum::<f64>();
+        let skin_field = |p: DVec3| self.skin_value(&skins, p);
         let skin_gradient =
             |p: DVec3| skins.iter().map(|&s| self.segments[s].primitive.sample(p).gradient).sum::<DVec3>();
-        let scalings = match l.actuation {
-            Some(a) => vec![a.scaling(0.0), a.scaling(1.0)],
-            None => vec![AxialScale::IDENTITY],
-        };
         // Where `f` falls to the threshold along `o + t d`, t in [−5, 5] cm (the fields fall
         // outwards; none found: the nearer end).
         let crossing = |f: &dyn Fn(DVec3) -> f64, o: DVec3, d: DVec3| {
@@ -178,7 +189,7 @@ impl Body {
             0.5 * (lo + hi)
         };
         let mut lift: f64 = 0.0;
-        for sc in scalings {
+        for sc in l.extreme_scalings() {
             let prim = vistel_field::Stretched::new(seg.primitive.clone(), sc);
             let blended = |p: DVec3| skin_field(p) + prim.value(p);
             // The shape's vertices (its face centres add nothing a bisection on 5 cm lines
@@ -211,13 +222,9 @@ impl Body {
         let Some(l) = seg.layer else { return Vec::new() };
         let object = &self.objects[seg.object];
         let skins: Vec<usize> = object.segments.iter().copied().filter(|&s| self.segments[s].layer.is_none()).collect();
-        let scalings = match l.actuation {
-            Some(a) => vec![a.scaling(0.0), a.scaling(1.0)],
-            None => vec![AxialScale::IDENTITY],
-        };
         let mut points = Vec::new();
-        for sc in &scalings {
-            let prim = vistel_field::Stretched::new(seg.primitive.clone(), *sc);
+        for sc in l.extreme_scalings() {
+            let prim = vistel_field::Stretched::new(seg.primitive.clone(), sc);
             let reach = prim.bounds();
             for &s in &skins {
                 if self.segments[s].primitive.bounds().intersection(reach).is_empty() {
@@ -226,16 +233,16 @@ impl Body {
                 points
                     .extend(surface_points(self, s, AxialScale::IDENTITY).into_iter().filter(|&p| prim.value(p) > 0.0));
             }
-            let skin_field = |p: DVec3| skins.iter().map(|&s| self.segments[s].primitive.value(p)).sum::<f64>();
-            points.extend(surface_points(self, layer, *sc).into_iter().filter(|&p| skin_field(p) < self.threshold));
+            points.extend(
+                surface_points(self, layer, sc).into_iter().filter(|&p| self.skin_value(&skins, p) < self.threshold),
+            );
         }
         if points.is_empty() {
             return Vec::new();
         }
         // Chunks along the points' longest extent.
-        let (lo, hi) =
-            points.iter().fold((DVec3::splat(f64::MAX), DVec3::splat(f64::MIN)), |(a, b), p| (a.min(*p), b.max(*p)));
-        let size = hi - lo;
+        let bounds = Aabb::from_points(points.iter().copied());
+        let (lo, size) = (bounds.min, bounds.size());
         let axis = if size.x >= size.y && size.x >= size.z {
             DVec3::X
         } else if size.y >= size.z {

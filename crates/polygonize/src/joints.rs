@@ -190,11 +190,11 @@ fn region_box(points: impl IntoIterator<Item = DVec3>, cell: f64) -> Zone {
 
 impl Layout {
     /// Computes the region pieces, regions and retained faces of `body`; `cell` is the grid
-    /// cell the regions will be polygonized with (the pieces get 1.5 cells of margin).
+    /// cell the regions will be polygonized with (the pieces get [`MARGIN_CELLS`] of margin).
     pub fn new(body: &Body, cell: f64) -> Layout {
         let rest = body.skeleton.forward_kinematics(glam::Vec3::ZERO, Quat::IDENTITY, &[]);
         let joint_pos = |b: Bone| DVec3::from(glam::Vec3::from(rest[b.index()].translation));
-        let mut zones = Vec::new();
+        let mut pieces = Vec::new();
         for j in &body.joints {
             let centre = joint_pos(j.bone);
             let (parent, child) = (&body.segments[j.parent].primitive, &body.segments[j.child].primitive);
@@ -206,7 +206,7 @@ impl Layout {
                 child.shape().positions(),
                 &motion_samples(j.bone),
             );
-            zones.push(Piece {
+            pieces.push(Piece {
                 // In the parent's rest frame, holding the joint centre and what it must cover.
                 zone: region_box(points.into_iter().chain([centre]).chain(cover_corners(j.cover)), cell),
                 bone: body.segments[j.parent].bone,
@@ -230,7 +230,7 @@ impl Layout {
             segments.extend(body.objects[big].segments.iter().copied().filter(|&s| {
                 body.segments[s].primitive.shape().positions().iter().any(|p| (*p - centre).length() < radius)
             }));
-            zones.push(Piece {
+            pieces.push(Piece {
                 zone: Zone::ball(centre, radius),
                 bone: body.segments[first].bone,
                 joint: None,
@@ -242,23 +242,23 @@ impl Layout {
         // the bigger piece to enclose the small one and drop it. (Joint boxes are left alone:
         // merging them cascades along a body whose joint pieces are all of a size; so are the
         // boxes over what lies under the skin, which hug the skin they change.)
-        let joint_pieces = body.joints.len();
+        let joint_count = body.joints.len();
         loop {
-            let pair = (joint_pieces..zones.len()).find_map(|i| {
-                (0..zones.len())
+            let pair = (joint_count..pieces.len()).find_map(|i| {
+                (0..pieces.len())
                     .find(|&k| {
                         k != i
-                            && zones[i].zone.bounding_radius() < 0.5 * zones[k].zone.bounding_radius()
-                            && zones[i].zone.near(&zones[k].zone, 0.0)
+                            && pieces[i].zone.bounding_radius() < 0.5 * pieces[k].zone.bounding_radius()
+                            && pieces[i].zone.near(&pieces[k].zone, 0.0)
                     })
                     .map(|k| (i, k))
             });
             let Some((small, big)) = pair else { break };
-            let (a, b) = (zones[small].clone(), zones[big].clone());
+            let (a, b) = (pieces[small].clone(), pieces[big].clone());
             let mut segments = b.segments.clone();
             segments.extend(a.segments.iter().filter(|s| !b.segments.contains(s)));
-            zones[big] = Piece { zone: b.zone.enclosing(&a.zone), segments, ..b };
-            zones.remove(small);
+            pieces[big] = Piece { zone: b.zone.enclosing(&a.zone), segments, ..b };
+            pieces.remove(small);
         }
         // Primitives under the skin (muscles, bones, veins): boxes over the skin each changes —
         // when it changes it by enough for the grid to show (a 3 mm vein is no detail of a
@@ -280,10 +280,10 @@ impl Layout {
                         && body.segments[s].layer.is_none()
                         && body.segments[s].primitive.shape().positions().iter().any(|&p| zone.contains(p))
                 }));
-                zones.push(Piece { zone, bone: seg.bone, joint: None, segments });
+                pieces.push(Piece { zone, bone: seg.bone, joint: None, segments });
             }
         }
-        let regions = group_overlapping(&zones.iter().map(|b| b.zone).collect::<Vec<_>>(), REGION_GAP_CELLS * cell);
+        let regions = group_overlapping(&pieces.iter().map(|b| b.zone).collect::<Vec<_>>(), REGION_GAP_CELLS * cell);
         // Per-vertex shading data of every segment's W, and how much of W lies outside all
         // regions in the rest pose (the per-frame cut happens in the pose).
         let mut retained = Vec::new();
@@ -296,7 +296,7 @@ impl Layout {
             }
             let w = s.primitive.shape();
             total += w.triangles().len();
-            let inside = |p: DVec3| zones.iter().any(|b| b.zone.contains(p));
+            let inside = |p: DVec3| pieces.iter().any(|b| b.zone.contains(p));
             let outside = |t: &[u32; 3]| t.iter().all(|&v| !inside(w.positions()[v as usize]));
             let kept_whole = w.triangles().iter().filter(|t| outside(t)).count();
             let tri_area = |t: usize| w.face_normal(t).length() * 0.5;
@@ -313,7 +313,7 @@ impl Layout {
             let colors = w.positions().iter().map(|&p| s.primitive.attributes(p).color).collect();
             retained.push(Retained { segment: si, normals, colors, kept_whole, kept_area, area });
         }
-        Layout { pieces: zones, regions, retained, total_triangles: total, coarse_layers }
+        Layout { pieces, regions, retained, total_triangles: total, coarse_layers }
     }
 
     /// Fraction of the skin's original triangles kept whole.
@@ -621,15 +621,10 @@ fn prepare(item: &BatchItem, zones: &[Zone], (cell, extra): (f64, f64)) -> Prepa
             retained_triangles += kept.mesh.triangles.len();
             retained_area += kept.mesh.area();
             for lp in &kept.loops {
-                // A loop lies on a region's boundary: find the region nearest to its vertices.
-                let off = |ri: usize| {
-                    lp.iter()
-                        .map(|&v| {
-                            let p = kept.mesh.positions[v as usize];
-                            posed_regions[ri].iter().map(|z| z.distance(p).abs()).fold(f64::INFINITY, f64::min)
-                        })
-                        .sum::<f64>()
-                };
+                // A loop runs along one region's boundary: the region whose boundary passes
+                // through its first vertex (every other one is off it).
+                let p = lp.first().map_or(DVec3::ZERO, |&v| kept.mesh.positions[v as usize]);
+                let off = |ri: usize| union_distance(&posed_regions[ri], p).abs();
                 let reg = (0..posed_regions.len()).min_by(|&x, &y| off(x).total_cmp(&off(y))).unwrap_or(0);
                 loops.push((reg, lp.iter().map(|v| v + base).collect()));
             }
@@ -760,8 +755,9 @@ pub fn posed_zones(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64) -
         .collect();
     // Every pair of segments of one object whose supports meet in the pose: the two ends of a
     // joint, and limbs that touch elsewhere (a hand resting on a thigh, a forearm across the
-    // chest), which blend there too.
-    let mut pairs: Vec<(usize, usize, Option<Bone>)> = Vec::new();
+    // chest), which blend there too: (a, b, the parent's segment when they are a joint's
+    // two ends).
+    let mut pairs: Vec<(usize, usize, Option<usize>)> = Vec::new();
     let world_bounds: Vec<Aabb> = body
         .segments
         .iter()
@@ -777,14 +773,14 @@ pub fn posed_zones(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64) -
             for &b in &skin[k + 1..] {
                 let joint = body.joints.iter().find(|j| (j.parent, j.child) == (a, b) || (j.parent, j.child) == (b, a));
                 if joint.is_some() || !world_bounds[a].intersection(world_bounds[b]).is_empty() {
-                    pairs.push((a, b, joint.map(|j| j.bone)));
+                    pairs.push((a, b, joint.map(|j| j.parent)));
                 }
             }
         }
     }
     let grown: Vec<Zone> = pairs
         .par_iter()
-        .filter_map(|&(a, b, joint)| {
+        .filter_map(|&(a, b, parent)| {
             let (sa, sb) = (&body.segments[a], &body.segments[b]);
             let (ta, tb) = (transform(sa.bone), transform(sb.bone));
             // The exact supports decide what touches: a baked value near the edge of a
@@ -796,9 +792,9 @@ pub fn posed_zones(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64) -
             }
             // A joint's box turns with the parent (the joint turns about its centre, fixed
             // in the parent); elsewhere the box is the world's.
-            let zone = match joint {
-                Some(_) => {
-                    let (r, t) = if body.joints.iter().any(|j| (j.parent, j.child) == (a, b)) { ta } else { tb };
+            let zone = match parent {
+                Some(parent) => {
+                    let (r, t) = if parent == a { ta } else { tb };
                     let inv = r.inverse();
                     region_box(points.iter().map(|&x| inv * (x - t)), cell).moved(r, t)
                 }
@@ -816,14 +812,10 @@ pub fn posed_zones(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64) -
 /// bigger than the two (a muscle along a limb is one box, not four): fewer pieces to test
 /// every vertex against, for little more skin polygonized.
 fn merged_chain(mut boxes: Vec<Zone>) -> Vec<Zone> {
-    let volume = |z: &Zone| match *z {
-        Zone::Box { half, .. } => 8.0 * half.x * half.y * half.z,
-        Zone::Ball { radius, .. } => 4.19 * radius.powi(3),
-    };
     let mut i = 0;
     while i + 1 < boxes.len() {
         let both = boxes[i].enclosing(&boxes[i + 1]);
-        if volume(&both) <= 1.25 * (volume(&boxes[i]) + volume(&boxes[i + 1])) {
+        if both.volume() <= 1.25 * (boxes[i].volume() + boxes[i + 1].volume()) {
             boxes[i] = both;
             boxes.remove(i + 1);
         } else {
@@ -911,54 +903,8 @@ fn align_faces(zones: &mut [Zone], group: &[usize], step: f64) {
         let mut moved = false;
         for (x, &i) in group.iter().enumerate() {
             for &k in &group[x + 1..] {
-                let (
-                    Zone::Box { centre: ci, rotation: ri, half: hi, round },
-                    Zone::Box { centre: ck, rotation: rk, half: hk, .. },
-                ) = (zones[i], zones[k])
-                else {
-                    continue;
-                };
-                if ri.dot(rk).abs() < 1.0 - 1e-9 || !zones[i].near(&zones[k], 0.0) {
-                    continue;
-                }
-                // Both in i's frame.
-                let inv = ri.inverse();
-                let (li, lk) = (DVec3::ZERO, inv * (ck - ci));
-                let (mut lo_i, mut hi_i, mut lo_k, mut hi_k) = (li - hi, li + hi, lk - hk, lk + hk);
-                let mut changed = false;
-                for a in 0..3 {
-                    let d = hi_k[a] - hi_i[a];
-                    if d.abs() > 1e-9 && d.abs() < step {
-                        if d > 0.0 {
-                            hi_i[a] = hi_k[a]
-                        } else {
-                            hi_k[a] = hi_i[a]
-                        }
-                        changed = true;
-                    }
-                    let d = lo_k[a] - lo_i[a];
-                    if d.abs() > 1e-9 && d.abs() < step {
-                        if d < 0.0 {
-                            lo_i[a] = lo_k[a]
-                        } else {
-                            lo_k[a] = lo_i[a]
-                        }
-                        changed = true;
-                    }
-                }
-                if changed {
-                    let rebuilt = |lo: DVec3, hi: DVec3, r: f64| Zone::Box {
-                        centre: ci + ri * (0.5 * (lo + hi)),
-                        rotation: ri,
-                        half: 0.5 * (hi - lo),
-                        round: r,
-                    };
-                    let round_k = match zones[k] {
-                        Zone::Box { round, .. } => round,
-                        Zone::Ball { .. } => 0.0,
-                    };
-                    zones[i] = rebuilt(lo_i, hi_i, round);
-                    zones[k] = rebuilt(lo_k, hi_k, round_k);
+                if let Some((a, b)) = aligned_pair(zones[i], zones[k], step) {
+                    (zones[i], zones[k]) = (a, b);
                     moved = true;
                 }
             }
@@ -967,6 +913,49 @@ fn align_faces(zones: &mut [Zone], group: &[usize], step: f64) {
             break;
         }
     }
+}
+
+/// [`align_faces`] for one pair: both boxes with their near faces aligned, in `a`'s frame;
+/// `None` when nothing moves (not two overlapping boxes turned alike, or no such faces).
+fn aligned_pair(a: Zone, b: Zone, step: f64) -> Option<(Zone, Zone)> {
+    let (Zone::Box { centre, rotation, half, round: round_a }, Zone::Box { rotation: rb, round: round_b, .. }) = (a, b)
+    else {
+        return None;
+    };
+    // (Alike within 10⁻⁴ rad: over a body's size a face turned that little is parallel.)
+    if rotation.dot(rb).abs() < 1.0 - 1e-9 || !a.near(&b, 0.0) {
+        return None;
+    }
+    let (mut ea, mut eb) = (Aabb::new(-half, half), b.extent_in(centre, rotation));
+    let mut changed = false;
+    for k in 0..3 {
+        // The nearer face moves out to the farther, on each side.
+        let d = eb.max[k] - ea.max[k];
+        if d.abs() > 1e-9 && d.abs() < step {
+            if d > 0.0 {
+                ea.max[k] = eb.max[k]
+            } else {
+                eb.max[k] = ea.max[k]
+            }
+            changed = true;
+        }
+        let d = eb.min[k] - ea.min[k];
+        if d.abs() > 1e-9 && d.abs() < step {
+            if d < 0.0 {
+                ea.min[k] = eb.min[k]
+            } else {
+                eb.min[k] = ea.min[k]
+            }
+            changed = true;
+        }
+    }
+    let rebuilt = |e: Aabb, round: f64| Zone::Box {
+        centre: centre + rotation * e.center(),
+        rotation,
+        half: 0.5 * e.size(),
+        round,
+    };
+    changed.then(|| (rebuilt(ea, round_a), rebuilt(eb, round_b)))
 }
 
 /// Points of `p`'s `W` carried by `(pr, pt)` into the pose that lie inside `q`'s support

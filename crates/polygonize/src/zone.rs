@@ -73,13 +73,9 @@ impl Zone {
     pub fn contains(&self, p: DVec3) -> bool {
         match *self {
             Zone::Ball { centre, radius } => (p - centre).length_squared() < radius * radius,
-            Zone::Box { centre, rotation, half, round } => {
-                // Most points tested are far from most zones: the bounding ball first.
-                if (p - centre).length_squared() >= half.length_squared() {
-                    return false;
-                }
-                let l = (rotation.inverse() * (p - centre)).abs();
-                l.x < half.x && l.y < half.y && l.z < half.z && (round <= 0.0 || self.distance(p) < 0.0)
+            // Most points tested are far from most zones: the bounding ball first.
+            Zone::Box { centre, half, .. } => {
+                (p - centre).length_squared() < half.length_squared() && self.distance(p) < 0.0
             }
         }
     }
@@ -131,6 +127,14 @@ impl Zone {
         }
     }
 
+    /// Its volume (a box's counted sharp).
+    pub fn volume(&self) -> f64 {
+        match *self {
+            Zone::Ball { radius, .. } => 4.0 / 3.0 * std::f64::consts::PI * radius.powi(3),
+            Zone::Box { half, .. } => 8.0 * half.x * half.y * half.z,
+        }
+    }
+
     /// Whether every number in it is finite.
     pub fn is_finite(&self) -> bool {
         match *self {
@@ -138,6 +142,33 @@ impl Zone {
             Zone::Box { centre, rotation, half, round } => {
                 centre.is_finite() && rotation.is_finite() && half.is_finite() && round.is_finite()
             }
+        }
+    }
+
+    /// The bounds, in the frame of a box at `centre` turned by `rotation`, of this zone's
+    /// sharp box (a ball: its cube, which turns with any frame).
+    pub fn extent_in(&self, centre: DVec3, rotation: DQuat) -> Aabb {
+        let inv = rotation.inverse();
+        match *self {
+            Zone::Ball { centre: c, radius } => {
+                let l = inv * (c - centre);
+                Aabb::new(l - DVec3::splat(radius), l + DVec3::splat(radius))
+            }
+            Zone::Box { centre: c, rotation: r, half, .. } => {
+                Aabb::from_points(box_corners(c, r, half).map(|p| inv * (p - centre)))
+            }
+        }
+    }
+
+    /// How much rounder (as a box, in [`Zone::extent_in`]) this zone is than one rounded by
+    /// `round` and turned by `rotation` that is to hold it: the rounded box holds it when
+    /// its sharp box holds this one's grown by that much (a ball is a box rounded all the
+    /// way; a box turned otherwise needs the whole rounding).
+    fn rounding_gap(&self, rotation: DQuat, round: f64) -> f64 {
+        match *self {
+            Zone::Ball { radius, .. } => (round - radius).max(0.0),
+            Zone::Box { rotation: r, round: theirs, .. } if turned_alike(r, rotation) => (round - theirs).max(0.0),
+            Zone::Box { .. } => round,
         }
     }
 
@@ -173,17 +204,13 @@ impl Zone {
     pub fn holds(&self, other: &Zone) -> bool {
         match (*self, *other) {
             (_, Zone::Ball { centre, radius }) => self.distance(centre) <= -radius,
-            (Zone::Box { centre, rotation, half, round }, Zone::Box { rotation: r, round: theirs, .. })
-                if r.dot(rotation).abs() > 1.0 - 1e-12 =>
+            (Zone::Box { centre, rotation, half, round }, Zone::Box { rotation: r, .. })
+                if turned_alike(r, rotation) =>
             {
                 // Turned alike: its sharp box, grown by how much less round it is, inside
-                // this sharp box (see `enclosing`).
-                let (c, r, h) = other.as_box();
-                let inv = rotation.inverse();
-                let grow = (round - theirs).max(0.0);
-                box_corners(c, r, h + DVec3::splat(grow))
-                    .iter()
-                    .all(|&p| ((inv * (p - centre)).abs() - half).max_element() <= 1e-12)
+                // this sharp box.
+                let theirs = other.extent_in(centre, rotation).expanded(other.rounding_gap(rotation, round));
+                (theirs.min.abs().max(theirs.max.abs()) - half).max_element() <= 1e-12
             }
             _ => {
                 let (c, r, h) = other.as_box();
@@ -210,28 +237,17 @@ impl Zone {
                 Zone::Ball { centre: c, radius: r }
             }
             Zone::Box { centre, rotation, half, round } => {
-                let inv = rotation.inverse();
-                let local = |p: DVec3| inv * (p - centre);
-                // A rounded box holds another one (or a ball: a box rounded all the way) when
-                // its sharp box holds the other's grown by how much rounder it is — when both
-                // turn alike; otherwise by its whole rounding.
-                let theirs = match *other {
-                    Zone::Ball { centre: c, radius } => {
-                        let l = local(c);
-                        Aabb::new(l - DVec3::splat(radius), l + DVec3::splat(radius))
-                            .expanded((round - radius).max(0.0))
-                    }
-                    Zone::Box { rotation: r, round: theirs, .. } => {
-                        let (c, r, h) = (other.centre(), r, other.as_box().2);
-                        let grow = if r.dot(rotation).abs() > 1.0 - 1e-12 { (round - theirs).max(0.0) } else { round };
-                        Aabb::from_points(box_corners(c, r, h).map(local)).expanded(grow)
-                    }
-                };
+                let theirs = other.extent_in(centre, rotation).expanded(other.rounding_gap(rotation, round));
                 let both = theirs.union(Aabb::new(-half, half));
                 Zone::Box { centre: centre + rotation * both.center(), rotation, half: 0.5 * both.size(), round }
             }
         }
     }
+}
+
+/// Whether two rotations turn a box alike (either sign of the quaternion).
+pub fn turned_alike(a: DQuat, b: DQuat) -> bool {
+    a.dot(b).abs() > 1.0 - 1e-12
 }
 
 /// The eight corners of a box.

@@ -183,9 +183,14 @@ async fn run_async(args: &LoadtestArgs, server_rt: Option<tokio::runtime::Handle
             }
         }));
         let (c, s, sb) = (c.clone(), sent.clone(), sent_bytes.clone());
-        let hz = args.hz;
+        let (hz, n) = (args.hz, args.clients);
         tasks.push(tokio::spawn(async move {
-            let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / hz as f64));
+            // Participants' clocks are not in step: each sends at its own phase of the
+            // period, spread evenly (a room of senders all firing at once would measure
+            // the burst, not the relay).
+            let period = Duration::from_secs_f64(1.0 / hz as f64);
+            let phase = period.mul_f64(k as f64 / n as f64);
+            let mut tick = tokio::time::interval_at((Instant::now() + phase).into(), period);
             let mut seq = 0u16;
             while Instant::now() < end {
                 tick.tick().await;

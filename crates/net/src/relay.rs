@@ -27,6 +27,9 @@ pub const MAX_ACKS: usize = 255;
 pub const HISTORY: usize = 64;
 /// Receivers acknowledge only sequences that are multiples of this (the anchors).
 pub const ANCHOR_EVERY: u16 = 8;
+/// Anchors of one sender a receiver keeps: twice as many as the server's [`HISTORY`] spans,
+/// so every anchor the server can still code a delta against is held.
+pub const RECEIVER_ANCHORS: usize = 2 * HISTORY / ANCHOR_EVERY as usize;
 
 /// Whether sequence `seq` is an anchor (receivers acknowledge only these).
 pub fn is_anchor(seq: u16) -> bool {
@@ -72,78 +75,128 @@ pub fn decode_acks(bytes: &[u8]) -> Option<Vec<(u16, u16)>> {
 
 /// Recent poses of one sender by sequence, with least-recently-used eviction: each entry
 /// carries the tick of its last insert or use, so a lookup marks it used without moving
-/// anything (this runs for every relayed pose a receiver decodes).
-#[derive(Debug, Clone, Default)]
+/// anything (this runs for every relayed pose a receiver decodes). The sequences are kept
+/// apart from the poses so that the search runs over one short array.
+///
+/// The server keeps every pose of a sender ([`Baselines::default`], [`HISTORY`] of them);
+/// a receiver only the anchors ([`Baselines::anchors`]): those are all it acknowledges, so
+/// all the server codes deltas against. (A receiver in a 100-person room decodes 6,000
+/// poses a second; keeping each as a baseline was most of its work.)
+#[derive(Debug, Clone)]
 pub struct Baselines {
-    /// (sequence, sender time, pose, last used).
-    entries: Vec<(u16, u32, Arc<QuantPose>, u64)>,
+    /// Most entries held.
+    capacity: usize,
+    /// Whether only anchors are kept.
+    anchors_only: bool,
+    /// Sequence of each entry.
+    seqs: Vec<u16>,
+    /// Tick of each entry's last insert or use.
+    used: Vec<u64>,
+    /// (sender time, pose) of each entry.
+    poses: Vec<(u32, Arc<QuantPose>)>,
     clock: u64,
     /// Index of the most recently inserted or used entry.
     newest: usize,
 }
 
+impl Default for Baselines {
+    fn default() -> Self {
+        Baselines {
+            capacity: HISTORY,
+            anchors_only: false,
+            seqs: Vec::new(),
+            used: Vec::new(),
+            poses: Vec::new(),
+            clock: 0,
+            newest: 0,
+        }
+    }
+}
+
 impl Baselines {
+    /// A receiver's baselines of one sender: the last [`RECEIVER_ANCHORS`] anchors it
+    /// decoded (the ones used kept longest); other poses are not kept.
+    pub fn anchors() -> Self {
+        Baselines { capacity: RECEIVER_ANCHORS, anchors_only: true, ..Default::default() }
+    }
+
+    /// Whether a pose of sequence `seq` would be kept by [`Baselines::keep`].
+    pub fn wants(&self, seq: u16) -> bool {
+        !self.anchors_only || is_anchor(seq)
+    }
+
+    /// [`Baselines::insert`] when the pose is one these baselines keep (see
+    /// [`Baselines::wants`]); the pose is made only then.
+    pub fn keep(&mut self, seq: u16, ts: u32, pose: impl FnOnce() -> QuantPose) {
+        if self.wants(seq) {
+            self.insert(seq, ts, Arc::new(pose()));
+        }
+    }
+
     fn tick(&mut self) -> u64 {
         self.clock += 1;
         self.clock
     }
 
+    fn find(&self, seq: u16) -> Option<usize> {
+        self.seqs.iter().position(|&s| s == seq)
+    }
+
     /// Keeps `pose` (sequence `seq`, sender time `ts`) as the most recent, dropping the least
-    /// recently used beyond [`HISTORY`].
+    /// recently used beyond the capacity ([`HISTORY`], or [`RECEIVER_ANCHORS`]).
     pub fn insert(&mut self, seq: u16, ts: u32, pose: Arc<QuantPose>) {
         let now = self.tick();
-        let entry = (seq, ts, pose, now);
-        self.newest = match self.entries.iter().position(|e| e.0 == seq) {
-            Some(i) => {
-                self.entries[i] = entry;
-                i
+        let i = match self.find(seq) {
+            Some(i) => i,
+            None if self.seqs.len() < self.capacity.max(1) => {
+                self.seqs.push(seq);
+                self.used.push(now);
+                self.poses.push((ts, pose.clone()));
+                self.seqs.len() - 1
             }
-            None if self.entries.len() < HISTORY => {
-                self.entries.push(entry);
-                self.entries.len() - 1
-            }
-            None => {
-                let i = (0..self.entries.len()).min_by_key(|&i| self.entries[i].3).unwrap_or(0);
-                self.entries[i] = entry;
-                i
-            }
+            None => (0..self.used.len()).min_by_key(|&i| self.used[i]).unwrap_or(0),
         };
+        self.seqs[i] = seq;
+        self.used[i] = now;
+        self.poses[i] = (ts, pose);
+        self.newest = i;
     }
 
     /// The pose of sequence `seq`, marked as used (kept longest).
     pub fn take(&mut self, seq: u16) -> Option<Arc<QuantPose>> {
         let now = self.tick();
-        let i = self.entries.iter().position(|e| e.0 == seq)?;
-        self.entries[i].3 = now;
+        let i = self.find(seq)?;
+        self.used[i] = now;
         self.newest = i;
-        Some(self.entries[i].2.clone())
+        Some(self.poses[i].1.clone())
     }
 
     /// The pose of sequence `seq`, if held.
     pub fn get(&self, seq: u16) -> Option<&Arc<QuantPose>> {
-        self.entries.iter().find(|e| e.0 == seq).map(|e| &e.2)
+        self.find(seq).map(|i| &self.poses[i].1)
     }
 
     /// The most recently inserted or used pose: (sequence, sender time, pose). On the server,
     /// which only inserts, the sender's latest.
     pub fn last(&self) -> Option<(u16, u32, &Arc<QuantPose>)> {
-        self.entries.get(self.newest).map(|(q, t, p, _)| (*q, *t, p))
+        let (t, p) = self.poses.get(self.newest)?;
+        Some((self.seqs[self.newest], *t, p))
     }
 
     /// How many poses are held.
     pub fn len(&self) -> usize {
-        self.entries.len()
+        self.seqs.len()
     }
 
     /// Whether none is held.
     pub fn is_empty(&self) -> bool {
-        self.entries.is_empty()
+        self.seqs.is_empty()
     }
 }
 
 /// Decodes a relayed packet, full or delta, with the receiver's `baselines` of its sender,
-/// and keeps the result as a baseline. A delta against a pose not held is
-/// [`DecodeError::MissingBaseline`].
+/// and keeps the result as a baseline where they keep it (see [`Baselines::anchors`]). A
+/// delta against a pose not held is [`DecodeError::MissingBaseline`].
 pub fn decode_relayed(packet: &[u8], baselines: &mut Baselines) -> Result<PosePacket, DecodeError> {
     let p = match decode(packet, None) {
         Err(DecodeError::MissingBaseline { wanted, .. }) => {
@@ -154,7 +207,7 @@ pub fn decode_relayed(packet: &[u8], baselines: &mut Baselines) -> Result<PosePa
         }
         other => other?,
     };
-    baselines.insert(p.sequence, p.timestamp_ms, Arc::new(p.pose.clone()));
+    baselines.keep(p.sequence, p.timestamp_ms, || p.pose.clone());
     Ok(p)
 }
 
@@ -204,5 +257,30 @@ mod tests {
         // A delta against a pose not held is refused, not guessed.
         let orphan = encode_delta(900, 0, 2, &pose(2.0), &pose(3.0));
         assert!(matches!(decode_relayed(&orphan, &mut b), Err(DecodeError::MissingBaseline { wanted: 2, .. })));
+    }
+
+    #[test]
+    fn a_receiver_keeps_only_anchors_and_the_one_in_use_stays() {
+        let mut b = Baselines::anchors();
+        let a = ANCHOR_EVERY;
+        decode_relayed(&encode_full(a, 10, &pose(1.0)), &mut b).expect("full");
+        // Many poses against anchor `a` (the receiver's acks lost): each decodes, the
+        // non-anchors are not kept, the anchors are, up to RECEIVER_ANCHORS, and `a` stays
+        // because it is used each time.
+        let last = a + (RECEIVER_ANCHORS as u16 + 4) * a;
+        for s in a + 1..=last {
+            let pkt = encode_delta(s, 10 * s as u32, a, &pose(1.0), &pose(s as f32));
+            let p = decode_relayed(&pkt, &mut b).expect("delta");
+            assert_eq!((p.sequence, p.baseline, &p.pose), (s, Some(a), &pose(s as f32)));
+            assert!(b.get(s).is_some() == is_anchor(s), "{s}");
+        }
+        assert_eq!(b.len(), RECEIVER_ANCHORS);
+        assert!(b.get(a).is_some() && b.get(last).is_some() && b.get(2 * a).is_none());
+        // A delta against an anchor this receiver held decodes; against a non-anchor it is
+        // refused (the server never codes one: receivers acknowledge anchors only).
+        let pkt = encode_delta(last + 1, 0, last, &pose(last as f32), &pose(0.5));
+        assert_eq!(decode_relayed(&pkt, &mut b).expect("delta").pose, pose(0.5));
+        let pkt = encode_delta(last + 2, 0, last + 1, &pose(0.5), &pose(0.7));
+        assert!(matches!(decode_relayed(&pkt, &mut b), Err(DecodeError::MissingBaseline { .. })));
     }
 }

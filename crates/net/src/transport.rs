@@ -243,9 +243,13 @@ struct Member {
     control: Arc<Mutex<quinn::SendStream>>,
     /// Latest pose: version, packet, root position and speaking weight (decoded once on
     /// arrival).
-    latest: Option<(u64, Vec<u8>, glam::Vec3, f32)>,
+    latest: Option<(u64, bytes::Bytes, glam::Vec3, f32)>,
     /// Version of each sender's packet this member last received.
     seen: BTreeMap<u16, u64>,
+    /// Whether the next fan-out must look at every sender's latest pose for this member,
+    /// not only the poses that arrived since the last tick: a new member (full state at
+    /// once), or one whose bandwidth cap held poses back.
+    catch_up: bool,
     /// This member's recent poses as a sender (baselines for deltas), latest last.
     history: Baselines,
     /// Per sender: the latest sequence this member acknowledged decoding.
@@ -263,6 +267,8 @@ struct Rooms {
     rooms: BTreeMap<String, BTreeMap<u16, Member>>,
     next_id: u16,
     version: u64,
+    /// `version` at the last fan-out: poses newer than it are the ones to relay.
+    fanned: u64,
     stats: ServerStats,
 }
 
@@ -460,6 +466,7 @@ async fn serve(conn: quinn::Connection, rooms: Arc<Mutex<Rooms>>, config: Arc<Se
                 control: control.clone(),
                 latest: None,
                 seen: BTreeMap::new(),
+                catch_up: true,
                 history: Baselines::default(),
                 acked: BTreeMap::new(),
                 avatar: None,
@@ -536,7 +543,7 @@ async fn serve(conn: quinn::Connection, rooms: Arc<Mutex<Rooms>>, config: Arc<Se
                 g.version += 1;
                 let v = g.version;
                 if let Some(m) = g.rooms.get_mut(&room).and_then(|r| r.get_mut(&id)) {
-                    m.latest = Some((v, bytes.to_vec(), root, speaking));
+                    m.latest = Some((v, bytes, root, speaking));
                     m.history.insert(packet.sequence, packet.timestamp_ms, Arc::new(packet.pose));
                 }
             }
@@ -586,18 +593,25 @@ async fn serve(conn: quinn::Connection, rooms: Arc<Mutex<Rooms>>, config: Arc<Se
 struct Latest {
     sender: u16,
     version: u64,
-    full: Vec<u8>,
+    full: bytes::Bytes,
     root: glam::Vec3,
     speaking: f32,
     /// Sequence and sender time of the pose, and the pose.
     coded: Option<(u16, u32, Arc<QuantPose>)>,
 }
 
+/// One fan-out tick: each member gets the poses that arrived since the last tick (all the
+/// latest poses when it is catching up), each as a delta against the pose it acknowledged
+/// where that is shorter, packed into datagrams of at most 1,200 bytes. Each delta is coded
+/// once per tick however many receivers share its baseline; the packets are shared, not
+/// copied. The work is proportional to the poses relayed, not to the room's size squared.
 async fn fan_out(rooms: &Arc<Mutex<Rooms>>, config: &ServerConfig) {
     let mut g = rooms.lock().await;
+    let g = &mut *g;
     let (mut sent, mut deferred) = (0, 0);
     let (mut n_delta, mut n_full, mut bytes_out) = (0, 0, 0);
     let per_tick = config.max_bytes_per_second_per_receiver as f64 * config.tick.as_secs_f64();
+    let fanned = std::mem::replace(&mut g.fanned, g.version);
     for members in g.rooms.values_mut() {
         let latest: Vec<Latest> = members
             .iter()
@@ -607,54 +621,62 @@ async fn fan_out(rooms: &Arc<Mutex<Rooms>>, config: &ServerConfig) {
                 Some(Latest { sender: *id, version: *v, full: b.clone(), root: *r, speaking: *sp, coded })
             })
             .collect();
-        // The baselines receivers acknowledged, and each delta made once per tick however
-        // many receivers share its baseline.
-        let mut baselines: BTreeMap<(u16, u16), Arc<QuantPose>> = BTreeMap::new();
-        for m in members.values() {
-            for (&sender, &seq) in &m.acked {
-                if let Some(p) = members.get(&sender).and_then(|s| s.history.get(seq)) {
-                    baselines.insert((sender, seq), p.clone());
+        let fresh: Vec<usize> = (0..latest.len()).filter(|&i| latest[i].version > fanned).collect();
+        let all: Vec<usize> = (0..latest.len()).collect();
+        let due = |id: u16, m: &Member| -> Vec<usize> {
+            let from = if m.catch_up { &all } else { &fresh };
+            from.iter()
+                .copied()
+                .filter(|&i| latest[i].sender != id && m.seen.get(&latest[i].sender) != Some(&latest[i].version))
+                .collect()
+        };
+        // The deltas this tick needs, each coded once: (sender, acknowledged baseline).
+        let mut deltas: std::collections::HashMap<(u16, u16), Option<bytes::Bytes>> = std::collections::HashMap::new();
+        for (&id, m) in members.iter() {
+            for i in due(id, m) {
+                let l = &latest[i];
+                let (Some((seq, ts, pose)), Some(&base)) = (&l.coded, m.acked.get(&l.sender)) else { continue };
+                if base == *seq {
+                    continue;
                 }
+                deltas.entry((l.sender, base)).or_insert_with(|| {
+                    let b = members.get(&l.sender)?.history.get(base)?;
+                    let d = encode_delta(*seq, *ts, base, b, pose);
+                    (d.len() < l.full.len()).then(|| d.into())
+                });
             }
         }
-        let mut deltas: BTreeMap<(u16, u16), Vec<u8>> = BTreeMap::new();
-        for (id, m) in members.iter_mut() {
+        for (&id, m) in members.iter_mut() {
             // Refill the bucket (at most one second's worth banked).
             m.budget = (m.budget + per_tick).min(per_tick / config.tick.as_secs_f64().max(1e-6));
-            let mut order: Vec<&Latest> =
-                latest.iter().filter(|l| l.sender != *id && m.seen.get(&l.sender) != Some(&l.version)).collect();
+            let mut order = due(id, m);
+            m.catch_up = false;
             // Only when the cap binds: speaking and nearer participants first (a speaker
             // counts as four times nearer; a receiver that has not sent a pose yet stands at
             // the origin).
-            if order.iter().map(|o| o.full.len() as f64).sum::<f64>() > m.budget {
-                let me = latest.iter().find(|l| l.sender == *id).map_or(glam::Vec3::ZERO, |l| l.root);
-                let key = |o: &Latest| (me - o.root).length() / (1.0 + 3.0 * o.speaking.clamp(0.0, 1.0));
-                order.sort_by(|a, b| key(a).total_cmp(&key(b)));
+            if order.iter().map(|&i| latest[i].full.len() as f64).sum::<f64>() > m.budget {
+                let me = latest.iter().find(|l| l.sender == id).map_or(glam::Vec3::ZERO, |l| l.root);
+                let key = |i: usize| (me - latest[i].root).length() / (1.0 + 3.0 * latest[i].speaking.clamp(0.0, 1.0));
+                order.sort_by(|&a, &b| key(a).total_cmp(&key(b)));
             }
             let limit = m.conn.max_datagram_size().unwrap_or(1200).min(1200);
-            let mut datagram = Vec::new();
-            for l in order {
-                // A delta against what this receiver acknowledged, when held and shorter.
-                let delta = match (&l.coded, m.acked.get(&l.sender)) {
-                    (Some((seq, ts, pose)), Some(&base)) if base != *seq => baselines.get(&(l.sender, base)).map(|b| {
-                        deltas.entry((l.sender, base)).or_insert_with(|| encode_delta(*seq, *ts, base, b, pose)).clone()
-                    }),
-                    _ => None,
-                };
-                let bytes = match delta {
-                    Some(d) if d.len() < l.full.len() => d,
-                    _ => l.full.clone(),
-                };
+            let mut datagram = Vec::with_capacity(limit);
+            for i in order {
+                let l = &latest[i];
+                let delta = m.acked.get(&l.sender).and_then(|&base| deltas.get(&(l.sender, base))).cloned().flatten();
+                let bytes = delta.as_ref().unwrap_or(&l.full);
                 if m.budget < bytes.len() as f64 {
                     deferred += 1;
+                    m.catch_up = true;
                     continue;
                 }
                 if datagram.len() + 4 + bytes.len() > limit && !datagram.is_empty() {
-                    let _ = m.conn.send_datagram(std::mem::take(&mut datagram).into());
+                    let full = std::mem::replace(&mut datagram, Vec::with_capacity(limit));
+                    let _ = m.conn.send_datagram(full.into());
                     sent += 1;
                 }
                 m.budget -= bytes.len() as f64;
-                if bytes.len() < l.full.len() {
+                if delta.is_some() {
                     n_delta += 1;
                 } else {
                     n_full += 1;
@@ -662,7 +684,7 @@ async fn fan_out(rooms: &Arc<Mutex<Rooms>>, config: &ServerConfig) {
                 bytes_out += bytes.len() as u64;
                 datagram.extend(l.sender.to_be_bytes());
                 datagram.extend((bytes.len() as u16).to_be_bytes());
-                datagram.extend(bytes);
+                datagram.extend_from_slice(bytes);
                 m.seen.insert(l.sender, l.version);
             }
             if !datagram.is_empty() {
@@ -948,7 +970,7 @@ impl Client {
                         continue;
                     }
                     let wire = &d[i - n..i];
-                    let p = match decode_relayed(wire, baselines.entry(sender).or_default()) {
+                    let p = match decode_relayed(wire, baselines.entry(sender).or_insert_with(Baselines::anchors)) {
                         Ok(p) => p,
                         Err(crate::error::DecodeError::MissingBaseline { .. }) => {
                             g.missing_baseline += 1;

@@ -150,11 +150,17 @@ async fn run_async(args: &LoadtestArgs, server_rt: Option<tokio::runtime::Handle
         }
     };
     let expires = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH)?.as_secs() + 3600;
+    // The simulated participants share one client endpoint: one socket and one receive loop
+    // for all (each still has its own QUIC connection, TLS session and decoder), so that the
+    // machine's cores go to the relay's work rather than to a hundred sockets' wake-ups.
+    let endpoint = vistel_net::client_endpoint(addr)?;
     let mut clients = Vec::new();
     for k in 0..args.clients {
         let t = issue(&secret, &Grant { room: args.room.clone(), name: format!("bot-{k}"), expires })?;
         clients.push(Arc::new(
-            Client::join(addr, &fingerprint, &args.room, &t).await.with_context(|| format!("client {k} joining"))?,
+            Client::join_via(&endpoint, addr, &fingerprint, &args.room, &t)
+                .await
+                .with_context(|| format!("client {k} joining"))?,
         ));
     }
     // Let everyone see everyone.

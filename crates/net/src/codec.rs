@@ -291,7 +291,9 @@ pub fn decode(bytes: &[u8], baseline: Option<(u16, &QuantPose)>) -> DecodeResult
     let kind = r.read(2)?;
     let sequence = r.read(16)? as u16;
     let timestamp_ms = r.read(32)?;
-    let (pose, base_seq) = match kind {
+    // The pose's parts are read into place and put together once at the end (a pose is
+    // about 600 bytes and every client decodes thousands a second).
+    let (root, root_rotation, joints, base_seq) = match kind {
         0 => {
             let mut root = [0i32; 3];
             for v in &mut root {
@@ -308,7 +310,7 @@ pub fn decode(bytes: &[u8], baseline: Option<(u16, &QuantPose)>) -> DecodeResult
             for i in (0..BONE_COUNT).filter(|&i| present[i]) {
                 joints[i] = Some(QuantQuat::read(&mut r)?);
             }
-            (QuantPose { root, root_rotation, joints, expressions: Vec::new() }, None)
+            (root, root_rotation, joints, None)
         }
         1 => {
             let wanted = r.read(16)? as u16;
@@ -335,7 +337,7 @@ pub fn decode(bytes: &[u8], baseline: Option<(u16, &QuantPose)>) -> DecodeResult
             for i in (0..BONE_COUNT).filter(|&i| changed[i]) {
                 joints[i] = read_rot_delta(&mut r, base.joints[i])?;
             }
-            (QuantPose { root, root_rotation, joints, expressions: Vec::new() }, Some(wanted))
+            (root, root_rotation, joints, Some(wanted))
         }
         _ => return Err(DecodeError::Malformed { what: "unknown packet kind", at_bit: r.position() }),
     };
@@ -348,5 +350,10 @@ pub fn decode(bytes: &[u8], baseline: Option<(u16, &QuantPose)>) -> DecodeResult
     if used < bytes.len() {
         return Err(DecodeError::Trailing(bytes.len() - used));
     }
-    Ok(PosePacket { sequence, timestamp_ms, baseline: base_seq, pose: QuantPose { expressions, ..pose } })
+    Ok(PosePacket {
+        sequence,
+        timestamp_ms,
+        baseline: base_seq,
+        pose: QuantPose { root, root_rotation, joints, expressions },
+    })
 }

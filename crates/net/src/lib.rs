@@ -22,6 +22,6 @@ pub use jitter::{ClockOffset, JitterBuffer, JitterConfig, PoseSample, SampleKind
 pub use token::{Grant, TokenError};
 pub use transport::{
     Arrival, Client, Control, LinkStats, MAX_AVATAR, NetError, PING_INTERVAL, RoomServer, RoomView, ServerConfig,
-    ServerStats, Session, SessionState,
+    ServerStats, Session, SessionState, client_endpoint,
 };
 pub use vmc::{VmcReceiver, VmcState};

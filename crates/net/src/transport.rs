@@ -132,14 +132,21 @@ const ACK_INTERVAL: Duration = Duration::from_millis(8);
 /// receiver's bandwidth is short.
 pub const SPEAKING: u8 = 0;
 
-async fn write_control(send: &mut quinn::SendStream, msg: &Control) -> Result<(), NetError> {
+/// A control message as it goes on the stream: u16 length, then the JSON.
+fn control_frame(msg: &Control) -> Result<Vec<u8>, NetError> {
     let body = serde_json::to_vec(msg).map_err(|e| NetError::Control(e.to_string()))?;
     if body.len() > MAX_CONTROL {
         return Err(NetError::Control("message too large".into()));
     }
-    send.write_all(&(body.len() as u16).to_be_bytes()).await.map_err(|e| NetError::Control(e.to_string()))?;
-    send.write_all(&body).await.map_err(|e| NetError::Control(e.to_string()))?;
-    Ok(())
+    let mut frame = Vec::with_capacity(2 + body.len());
+    frame.extend((body.len() as u16).to_be_bytes());
+    frame.extend(body);
+    Ok(frame)
+}
+
+async fn write_control(send: &mut quinn::SendStream, msg: &Control) -> Result<(), NetError> {
+    let frame = control_frame(msg)?;
+    send.write_all(&frame).await.map_err(|e| NetError::Control(e.to_string()))
 }
 
 async fn read_control(recv: &mut quinn::RecvStream) -> Result<Control, NetError> {
@@ -326,8 +333,9 @@ impl RoomServer {
             config.idle_timeout.try_into().map_err(|_| NetError::Tls("idle timeout too long".into()))?,
         ));
         transport.datagram_receive_buffer_size(Some(1 << 20));
+        transport.ack_frequency_config(Some(sparse_acks()));
         sc.transport_config(Arc::new(transport));
-        let endpoint = quinn::Endpoint::server(sc, addr)?;
+        let endpoint = endpoint_on(addr, Some(sc))?;
         let rooms = Arc::new(Mutex::new(Rooms::default()));
         let config = Arc::new(config);
         let (ep, r, c) = (endpoint.clone(), rooms.clone(), config.clone());
@@ -346,12 +354,28 @@ impl RoomServer {
             let mut interval = tokio::time::interval(PING_INTERVAL);
             loop {
                 interval.tick().await;
-                let g = r.lock().await;
-                for (room, members) in &g.rooms {
-                    let pings =
-                        members.iter().map(|(id, m)| (*id, m.conn.rtt().as_millis().min(u32::MAX as u128) as u32));
-                    let msg = Control::Pings { pings: pings.collect() };
-                    broadcast(&g, room, 0, &msg).await;
+                // Gathered under the rooms' lock, written after it is released: a hundred
+                // stream writes must not hold up the poses (they did, by ~10 ms a second).
+                let sends: Vec<(Vec<Arc<Mutex<quinn::SendStream>>>, Control)> = {
+                    let g = r.lock().await;
+                    g.rooms
+                        .values()
+                        .map(|members| {
+                            let pings = members
+                                .iter()
+                                .map(|(id, m)| (*id, m.conn.rtt().as_millis().min(u32::MAX as u128) as u32));
+                            (
+                                members.values().map(|m| m.control.clone()).collect(),
+                                Control::Pings { pings: pings.collect() },
+                            )
+                        })
+                        .collect()
+                };
+                for (streams, msg) in sends {
+                    let Ok(frame) = control_frame(&msg) else { continue };
+                    for s in streams {
+                        let _ = s.lock().await.write_all(&frame).await;
+                    }
                 }
             }
         });
@@ -802,8 +826,9 @@ impl LinkStats {
 pub struct RoomView {
     /// Other participants: id → name.
     pub participants: BTreeMap<u16, String>,
-    /// Latest pose of each, decoded (deltas from the server against their baselines).
-    pub poses: BTreeMap<u16, PosePacket>,
+    /// Latest pose of each, decoded (deltas from the server against their baselines);
+    /// shared with the [`Arrival`]s of [`Client::subscribe`].
+    pub poses: BTreeMap<u16, Arc<PosePacket>>,
     /// Datagrams that could not be unpacked.
     pub malformed: u64,
     /// Deltas that arrived against a baseline this client no longer held (dropped).
@@ -817,6 +842,48 @@ pub struct RoomView {
     /// Everyone's round-trip time to the server (ms), ours included, as the server last
     /// reported it.
     pub pings: BTreeMap<u16, u32>,
+}
+
+/// Socket buffers asked for (the kernel caps them at `net.core.rmem_max` / `wmem_max`): a
+/// server relaying a full room, or one endpoint carrying many simulated participants,
+/// receives tens of thousands of datagrams a second, and the default ~200 kB buffer
+/// overflows (lost poses) whenever its task is a millisecond late.
+const SOCKET_BUFFER: usize = 4 << 20;
+
+/// A QUIC endpoint bound to `addr` with large socket buffers; a server when `server` is
+/// given.
+fn endpoint_on(addr: SocketAddr, server: Option<quinn::ServerConfig>) -> Result<quinn::Endpoint, NetError> {
+    use socket2::{Domain, Protocol, Socket, Type};
+    let socket = Socket::new(Domain::for_address(addr), Type::DGRAM, Some(Protocol::UDP))?;
+    if addr.is_ipv6() {
+        // Dual-stack where the platform allows it, as `quinn::Endpoint::client` does.
+        let _ = socket.set_only_v6(false);
+    }
+    // Best effort: a smaller buffer still works.
+    let _ = socket.set_recv_buffer_size(SOCKET_BUFFER);
+    let _ = socket.set_send_buffer_size(SOCKET_BUFFER);
+    socket.bind(&addr.into())?;
+    let runtime = quinn::default_runtime().ok_or_else(|| NetError::Connection("no async runtime".into()))?;
+    Ok(quinn::Endpoint::new(quinn::EndpointConfig::default(), server, socket.into(), runtime)?)
+}
+
+/// How often a peer is asked to acknowledge QUIC packets: poses travel as datagrams, which
+/// are never retransmitted, so acknowledgements serve only congestion control and loss
+/// detection; by default a peer acknowledges every other packet, and in a full room those
+/// acknowledgements were a third of all packets on the wire. One acknowledgement per 16
+/// packets, or within 25 ms (the QUIC acknowledgement-frequency extension; a peer without
+/// it keeps its default).
+fn sparse_acks() -> quinn::AckFrequencyConfig {
+    let mut c = quinn::AckFrequencyConfig::default();
+    c.ack_eliciting_threshold(quinn::VarInt::from_u32(16)).max_ack_delay(Some(Duration::from_millis(25)));
+    c
+}
+
+/// A client-side QUIC endpoint on an ephemeral port of the address family of `server`.
+pub fn client_endpoint(server: SocketAddr) -> Result<quinn::Endpoint, NetError> {
+    let bind: SocketAddr = if server.is_ipv6() { "[::]:0".parse() } else { "0.0.0.0:0".parse() }
+        .map_err(|_| NetError::Connection("bind address".into()))?;
+    endpoint_on(bind, None)
 }
 
 /// A connected participant.
@@ -845,8 +912,8 @@ type Feed = Arc<std::sync::Mutex<Option<tokio::sync::mpsc::UnboundedSender<Arriv
 pub struct Arrival {
     /// Sender's participant id (stamped by the server).
     pub sender: u16,
-    /// The pose, decoded (a delta against its baseline).
-    pub pose: PosePacket,
+    /// The pose, decoded (a delta against its baseline); the same one the room view holds.
+    pub pose: Arc<PosePacket>,
     /// Bytes it took on the wire (fewer than a full packet when it came as a delta).
     pub wire_bytes: usize,
     /// When it arrived.
@@ -863,6 +930,20 @@ impl Arrival {
 impl Client {
     /// Connects to `server` (pinning `fingerprint`) and joins `room` with `token`.
     pub async fn join(server: SocketAddr, fingerprint: &str, room: &str, token: &str) -> Result<Client, NetError> {
+        let endpoint = client_endpoint(server)?;
+        Client::join_via(&endpoint, server, fingerprint, room, token).await
+    }
+
+    /// [`Client::join`] over an endpoint of the caller's (see [`client_endpoint`]), which
+    /// several clients may share: one socket and one receive loop for all of them (what a
+    /// load generator simulating many participants on one machine wants).
+    pub async fn join_via(
+        endpoint: &quinn::Endpoint,
+        server: SocketAddr,
+        fingerprint: &str,
+        room: &str,
+        token: &str,
+    ) -> Result<Client, NetError> {
         let provider = ring_provider();
         let mut tls = rustls::ClientConfig::builder_with_provider(provider.clone())
             .with_protocol_versions(&[&rustls::version::TLS13])
@@ -872,16 +953,15 @@ impl Client {
             .with_no_client_auth();
         tls.alpn_protocols = vec![b"vistel/1".to_vec()];
         let qtls = QuicClientConfig::try_from(tls).map_err(|e| NetError::Tls(e.to_string()))?;
-        let bind: SocketAddr = if server.is_ipv6() { "[::]:0".parse() } else { "0.0.0.0:0".parse() }
-            .map_err(|_| NetError::Connection("bind address".into()))?;
-        let mut endpoint = quinn::Endpoint::client(bind)?;
         let mut client_config = quinn::ClientConfig::new(Arc::new(qtls));
         // Keep the connection alive while we only listen: the server drops silent clients.
         let mut transport = quinn::TransportConfig::default();
         transport.keep_alive_interval(Some(Duration::from_millis(400)));
+        transport.ack_frequency_config(Some(sparse_acks()));
         client_config.transport_config(Arc::new(transport));
-        endpoint.set_default_client_config(client_config);
-        let connecting = endpoint.connect(server, "vistel").map_err(|e| NetError::Connection(e.to_string()))?;
+        let endpoint = endpoint.clone();
+        let connecting =
+            endpoint.connect_with(client_config, server, "vistel").map_err(|e| NetError::Connection(e.to_string()))?;
         let conn = tokio::time::timeout(CONNECT_TIMEOUT, connecting)
             .await
             .map_err(|_| {
@@ -981,6 +1061,7 @@ impl Client {
                             continue;
                         }
                     };
+                    let p = Arc::new(p);
                     // Anchors only (see `relay::is_anchor`), so that receivers share baselines.
                     if is_anchor(p.sequence) {
                         pending.insert(sender, p.sequence);

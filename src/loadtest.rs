@@ -10,7 +10,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 use vistel_humanoid::BONE_COUNT;
 use vistel_net::token::{Grant, issue};
-use vistel_net::{Client, QuantPose, RoomServer, ServerConfig, encode_full};
+use vistel_net::{Client, Probe, QuantPose, RoomServer, ServerConfig, encode_full};
 
 /// Options of `vistel loadtest`.
 #[derive(Debug, Args)]
@@ -39,13 +39,45 @@ pub struct LoadtestArgs {
     /// Per-receiver bandwidth cap of the in-process server, kB/s (default: the server's 625).
     #[arg(long)]
     pub receiver_cap_kbytes: Option<u32>,
-    /// Fan-out tick of the in-process server, milliseconds (default: the server's 8): a
+    /// Fan-out tick of the in-process server, milliseconds (default: the server's 2): a
     /// pose waits up to one tick to be relayed.
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1000))]
     pub tick_ms: Option<u32>,
+    /// How many of the participants are full clients that decode every pose (the rest are
+    /// probes that read only headers; see the report's `client_note`).
+    #[arg(long, default_value_t = 2)]
+    pub full_clients: u32,
     /// Where to write the JSON report.
     #[arg(long)]
     pub json: PathBuf,
+}
+
+/// How long after the end of sending the participants still listen (poses in flight).
+const DRAIN: Duration = Duration::from_millis(250);
+
+/// A simulated participant.
+#[derive(Clone)]
+enum Bot {
+    /// Decodes every pose (the app's client).
+    Full(Arc<Client>),
+    /// Reads headers only (see `vistel_net::Probe`).
+    Probe(Arc<Probe>),
+}
+
+impl Bot {
+    fn send_pose(&self, packet: &[u8]) -> bool {
+        match self {
+            Bot::Full(c) => c.send_pose(packet).is_ok(),
+            Bot::Probe(p) => p.send_pose(packet).is_ok(),
+        }
+    }
+
+    fn leave(&self) {
+        match self {
+            Bot::Full(c) => c.leave(),
+            Bot::Probe(p) => p.leave(),
+        }
+    }
 }
 
 /// Latency histogram in 0.1 ms buckets up to 2 s.
@@ -151,23 +183,32 @@ async fn run_async(args: &LoadtestArgs, server_rt: Option<tokio::runtime::Handle
     };
     let expires = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH)?.as_secs() + 3600;
     // The simulated participants share one client endpoint: one socket and one receive loop
-    // for all (each still has its own QUIC connection, TLS session and decoder), so that the
-    // machine's cores go to the relay's work rather than to a hundred sockets' wake-ups.
+    // for all (each still has its own QUIC connection and TLS session). Most are probes —
+    // they speak the whole protocol (join, poses, acknowledged anchors, so the server makes
+    // the same deltas) but read only each pose's header — and `--full-clients` of them are
+    // full clients that decode every pose into their room view, which checks the deltas end
+    // to end.
     let endpoint = vistel_net::client_endpoint(addr)?;
-    let mut clients = Vec::new();
+    let full = args.full_clients.min(args.clients);
+    let mut bots = Vec::new();
     for k in 0..args.clients {
         let t = issue(&secret, &Grant { room: args.room.clone(), name: format!("bot-{k}"), expires })?;
-        clients.push(Arc::new(
-            Client::join_via(&endpoint, addr, &fingerprint, &args.room, &t)
-                .await
-                .with_context(|| format!("client {k} joining"))?,
-        ));
+        let joined = if k < full {
+            Client::join_via(&endpoint, addr, &fingerprint, &args.room, &t).await.map(|c| Bot::Full(Arc::new(c)))
+        } else {
+            Probe::join_via(&endpoint, addr, &fingerprint, &args.room, &t).await.map(|p| Bot::Probe(Arc::new(p)))
+        };
+        bots.push(joined.with_context(|| format!("participant {k} joining"))?);
     }
     // Let everyone see everyone.
     tokio::time::sleep(Duration::from_millis(300)).await;
     let start = Instant::now();
     let cpu0 = cpu_seconds();
     let server_cpu0 = thread_cpu_seconds(SERVER_THREAD);
+    let stats0 = match &server {
+        Some(s) => Some(s.stats().await),
+        None => None,
+    };
     let hist = Arc::new(Histogram::new());
     let (sent, sent_bytes, delivered, recv_bytes) = (
         Arc::new(AtomicU64::new(0)),
@@ -176,19 +217,36 @@ async fn run_async(args: &LoadtestArgs, server_rt: Option<tokio::runtime::Handle
         Arc::new(AtomicU64::new(0)),
     );
     let end = start + Duration::from_secs(args.seconds as u64);
+    // Poses sent just before the end are still listened for.
+    let listen_until = end + DRAIN;
     let mut tasks = Vec::new();
-    for (k, c) in clients.iter().enumerate() {
-        let mut feed = c.subscribe();
+    for (k, bot) in bots.iter().enumerate() {
         let (h, d, rb) = (hist.clone(), delivered.clone(), recv_bytes.clone());
-        tasks.push(tokio::spawn(async move {
-            while let Ok(Some(a)) = tokio::time::timeout_at(end.into(), feed.recv()).await {
-                let now_ms = a.at.duration_since(start).as_secs_f64() * 1e3;
-                h.add(now_ms - a.pose.timestamp_ms as f64 / 10.0);
-                d.fetch_add(1, Ordering::Relaxed);
-                rb.fetch_add(a.wire_bytes as u64, Ordering::Relaxed);
+        let record = move |at: Instant, timestamp: u32, bytes: usize| {
+            let now_ms = at.duration_since(start).as_secs_f64() * 1e3;
+            h.add(now_ms - timestamp as f64 / 10.0);
+            d.fetch_add(1, Ordering::Relaxed);
+            rb.fetch_add(bytes as u64, Ordering::Relaxed);
+        };
+        match bot {
+            Bot::Full(c) => {
+                let mut feed = c.subscribe();
+                tasks.push(tokio::spawn(async move {
+                    while let Ok(Some(a)) = tokio::time::timeout_at(listen_until.into(), feed.recv()).await {
+                        record(a.at, a.pose.timestamp_ms, a.wire_bytes);
+                    }
+                }));
             }
-        }));
-        let (c, s, sb) = (c.clone(), sent.clone(), sent_bytes.clone());
+            Bot::Probe(p) => {
+                let mut feed = p.subscribe();
+                tasks.push(tokio::spawn(async move {
+                    while let Ok(Some(a)) = tokio::time::timeout_at(listen_until.into(), feed.recv()).await {
+                        record(a.at, a.header.timestamp_ms, a.wire_bytes);
+                    }
+                }));
+            }
+        }
+        let (bot, s, sb) = (bot.clone(), sent.clone(), sent_bytes.clone());
         let (hz, n) = (args.hz, args.clients);
         tasks.push(tokio::spawn(async move {
             // Participants' clocks are not in step: each sends at its own phase of the
@@ -198,8 +256,11 @@ async fn run_async(args: &LoadtestArgs, server_rt: Option<tokio::runtime::Handle
             let phase = period.mul_f64(k as f64 / n as f64);
             let mut tick = tokio::time::interval_at((Instant::now() + phase).into(), period);
             let mut seq = 0u16;
-            while Instant::now() < end {
+            loop {
                 tick.tick().await;
+                if Instant::now() >= end {
+                    break;
+                }
                 let t = start.elapsed().as_secs_f32();
                 let mut rots = [Quat::IDENTITY; BONE_COUNT];
                 rots[5] = Quat::from_rotation_y((t * 2.0 + k as f32).sin() * 0.5);
@@ -207,7 +268,7 @@ async fn run_async(args: &LoadtestArgs, server_rt: Option<tokio::runtime::Handle
                 // Timestamps in 0.1 ms so the latency resolution is fine on loopback.
                 let pkt = encode_full(seq, (start.elapsed().as_secs_f64() * 1e4) as u32, &q);
                 seq = seq.wrapping_add(1);
-                if c.send_pose(&pkt).is_ok() {
+                if bot.send_pose(&pkt) {
                     s.fetch_add(1, Ordering::Relaxed);
                     sb.fetch_add(pkt.len() as u64, Ordering::Relaxed);
                 }
@@ -222,12 +283,27 @@ async fn run_async(args: &LoadtestArgs, server_rt: Option<tokio::runtime::Handle
     let server_cpu = server.as_ref().map(|_| thread_cpu_seconds(SERVER_THREAD) - server_cpu0);
     let n = args.clients as f64;
     let expected = sent.load(Ordering::Relaxed) as f64 * (n - 1.0);
-    let stats = match &server {
-        Some(s) => Some(s.stats().await),
-        None => None,
+    let stats = match (&server, stats0) {
+        (Some(s), Some(before)) => Some(s.stats().await.since(&before)),
+        _ => None,
     };
+    // Decoding trouble the participants met: full clients' malformed packets and deltas
+    // without their baseline (both must be 0), probes' unreadable headers.
+    let mut decode_errors = 0;
+    for bot in &bots {
+        decode_errors += match bot {
+            Bot::Full(c) => {
+                let v = c.view().await;
+                v.malformed + v.missing_baseline
+            }
+            Bot::Probe(p) => p.malformed(),
+        };
+    }
     let report = serde_json::json!({
         "clients": args.clients,
+        "full_clients": full,
+        "client_note": "full clients decode every pose into their room view; the others are probes, which speak the whole protocol but read only each pose's header (the relay's work is the same)",
+        "decode_errors": decode_errors,
         "hz": args.hz,
         "seconds": secs,
         "sent": sent.load(Ordering::Relaxed),
@@ -239,13 +315,13 @@ async fn run_async(args: &LoadtestArgs, server_rt: Option<tokio::runtime::Handle
         "process_cpu_seconds": cpu,
         "server_cpu_seconds": server_cpu,
         "cpu_note": if server.is_some() { "in-process server: process_cpu_seconds covers the server and all simulated clients, server_cpu_seconds the server's own runtime threads" } else { "clients only (the server runs elsewhere)" },
-        "server_stats": stats.map(|s| serde_json::json!({ "poses": s.poses, "sent_datagrams": s.sent, "deferred_by_cap": s.deferred, "malformed": s.malformed, "rate_limited": s.rate_limited, "refused": s.refused, "relayed_delta": s.relayed_delta, "relayed_full": s.relayed_full, "relayed_bytes": s.relayed_bytes, "acks": s.acks })),
+        "server_stats": stats.map(|s| serde_json::json!({ "poses": s.poses, "sent_datagrams": s.sent, "deferred_by_cap": s.deferred, "malformed": s.malformed, "rate_limited": s.rate_limited, "refused": s.refused, "relayed_delta": s.relayed_delta, "relayed_full": s.relayed_full, "relayed_bytes": s.relayed_bytes, "acks": s.acks, "superseded": s.superseded })),
     });
     std::fs::write(&args.json, serde_json::to_string_pretty(&report)?)
         .with_context(|| format!("writing {}", args.json.display()))?;
     println!("{}", serde_json::to_string_pretty(&report)?);
-    for c in &clients {
-        c.leave();
+    for bot in &bots {
+        bot.leave();
     }
     if let Some(s) = server {
         s.close();

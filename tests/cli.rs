@@ -144,6 +144,8 @@ fn loadtest_reports_delivery_latency_and_bandwidth() {
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).expect("report written")).expect("JSON");
     assert_eq!(report["clients"], 4);
+    assert_eq!(report["full_clients"], 2, "{report}");
+    assert_eq!(report["decode_errors"], 0, "every delta decoded: {report}");
     assert!(report["sent"].as_u64().unwrap_or(0) >= 100, "{report}");
     assert!(report["delivered_fraction"].as_f64().unwrap_or(0.0) > 0.8, "{report}");
     assert!(report["relay_latency_ms"]["p99"].as_f64().is_some_and(|v| v > 0.0 && v < 1000.0), "{report}");

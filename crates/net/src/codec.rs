@@ -181,6 +181,41 @@ pub struct PosePacket {
     pub pose: QuantPose,
 }
 
+/// The fixed start of every pose packet, readable without the pose (or a baseline).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Header {
+    /// Whether the packet is a delta (against a baseline) rather than self-contained.
+    pub delta: bool,
+    /// Sender's sequence number (wrapping).
+    pub sequence: u16,
+    /// Sender's clock, milliseconds (wrapping).
+    pub timestamp_ms: u32,
+}
+
+/// Reads a packet's [`Header`] only (74 bits): magic, version and kind checked, the pose not
+/// decoded. What a participant that needs arrival times but not poses reads (the load
+/// test's simulated participants).
+pub fn peek_header(bytes: &[u8]) -> DecodeResult<Header> {
+    if bytes.len() > MAX_PACKET {
+        return Err(DecodeError::TooLarge(bytes.len()));
+    }
+    let mut r = BitReader::new(bytes);
+    let magic = r.read(16)? as u16;
+    if magic != MAGIC {
+        return Err(DecodeError::BadMagic(magic));
+    }
+    let version = r.read(8)? as u8;
+    if version != VERSION {
+        return Err(DecodeError::Version(version));
+    }
+    let delta = match r.read(2)? {
+        0 => false,
+        1 => true,
+        _ => return Err(DecodeError::Malformed { what: "unknown packet kind", at_bit: r.position() }),
+    };
+    Ok(Header { delta, sequence: r.read(16)? as u16, timestamp_ms: r.read(32)? })
+}
+
 fn header(w: &mut BitWriter, delta: bool, seq: u16, ts: u32) {
     w.write(MAGIC as u32, 16);
     w.write(VERSION as u32, 8);

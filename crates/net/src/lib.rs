@@ -11,14 +11,19 @@ pub mod codec;
 pub mod error;
 pub mod jitter;
 pub mod osc;
+pub mod probe;
 pub mod relay;
 pub mod token;
 pub mod transport;
 pub mod vmc;
 
-pub use codec::{MAGIC, MAX_PACKET, PosePacket, QuantPose, QuantQuat, VERSION, decode, encode_delta, encode_full};
+pub use codec::{
+    Header, MAGIC, MAX_PACKET, PosePacket, QuantPose, QuantQuat, VERSION, decode, encode_delta, encode_full,
+    peek_header,
+};
 pub use error::{DecodeError, DecodeResult};
 pub use jitter::{ClockOffset, JitterBuffer, JitterConfig, PoseSample, SampleKind};
+pub use probe::{Heard, Probe};
 pub use token::{Grant, TokenError};
 pub use transport::{
     Arrival, Client, Control, LinkStats, MAX_AVATAR, NetError, PING_INTERVAL, RoomServer, RoomView, ServerConfig,

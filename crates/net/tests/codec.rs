@@ -6,7 +6,7 @@ use proptest::prelude::*;
 use std::path::Path;
 use vistel_avatar::{BodyParams, BvhClip, Retarget};
 use vistel_humanoid::BONE_COUNT;
-use vistel_net::{DecodeError, QuantPose, decode, encode_delta, encode_full};
+use vistel_net::{DecodeError, QuantPose, decode, encode_delta, encode_full, peek_header};
 
 const CMU: &str = "/usr/share/assimp/models/BVH/01_01.bvh";
 
@@ -122,6 +122,31 @@ fn bad_packets_are_refused_with_a_reason() {
     assert_eq!(back.pose.expression_weights(), vec![(1, 0.0), (2, 1.0)]);
 }
 
+#[test]
+fn headers_peek_what_the_decoder_reads_and_refuse_the_same_way() {
+    let q = QuantPose::new(Vec3::new(0.1, 0.9, -0.2), Quat::from_rotation_y(0.4), &[Quat::IDENTITY; BONE_COUNT], &[]);
+    let full = encode_full(65535, 4_000_000_000, &q);
+    let delta = encode_delta(9, 123, 8, &q, &q);
+    let h = peek_header(&full).expect("full");
+    let p = decode(&full, None).expect("full");
+    assert_eq!((h.delta, h.sequence, h.timestamp_ms), (false, p.sequence, p.timestamp_ms));
+    // A delta's header reads without its baseline.
+    assert_eq!(peek_header(&delta).expect("delta"), vistel_net::Header { delta: true, sequence: 9, timestamp_ms: 123 });
+    for cut in [0, 1, 3, 9] {
+        assert!(matches!(peek_header(&full[..cut]), Err(DecodeError::Truncated { .. })), "cut at {cut}");
+    }
+    let mut bad = full.clone();
+    bad[0] ^= 0xff;
+    assert!(matches!(peek_header(&bad), Err(DecodeError::BadMagic(_))));
+    let mut v2 = full.clone();
+    v2[2] = 2;
+    assert!(matches!(peek_header(&v2), Err(DecodeError::Version(2))));
+    let mut kind = full.clone();
+    kind[3] |= 0x80;
+    assert!(matches!(peek_header(&kind), Err(DecodeError::Malformed { .. })));
+    assert!(matches!(peek_header(&vec![0u8; 5000]), Err(DecodeError::TooLarge(5000))));
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 2000, failure_persistence: None, ..ProptestConfig::default() })]
 
@@ -137,6 +162,8 @@ proptest! {
             pkt[i] ^= 1 << bit;
         }
         let _ = decode(&pkt, Some((0, &q)));
+        let _ = peek_header(&bytes);
+        let _ = peek_header(&pkt);
     }
 
     /// Every unit quaternion survives quantization within 0.1° (12 bits per component: each

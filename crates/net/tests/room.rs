@@ -450,3 +450,38 @@ async fn chat_and_avatar_descriptions_travel_on_the_control_stream() {
     assert_eq!(server.stats().await.chats, 3);
     server.close();
 }
+
+/// A load-test probe hears every relayed pose's header as a full client decodes it, and its
+/// acknowledged anchors make the server relay deltas to it as to any participant.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_probe_hears_the_headers_and_gets_deltas() {
+    let server =
+        RoomServer::bind("127.0.0.1:0".parse().expect("addr"), ServerConfig::new(SECRET.to_vec())).expect("binds");
+    let addr = server.local_addr().expect("addr");
+    let fp = server.fingerprint().to_string();
+    let endpoint = vistel_net::client_endpoint(addr).expect("endpoint");
+    let sender = Client::join_via(&endpoint, addr, &fp, "r", &token("r", "speaker", future())).await.expect("joins");
+    let probe =
+        vistel_net::Probe::join_via(&endpoint, addr, &fp, "r", &token("r", "probe", future())).await.expect("joins");
+    let mut heard = probe.subscribe();
+    assert!(wait_for(async || sender.view().await.participants.len() == 1).await);
+    let mut sent = Vec::new();
+    for s in 0..48u16 {
+        let pkt = encode_full(s, 1000 + 7 * s as u32, &pose(s as f32 * 0.01));
+        sender.send_pose(&pkt).expect("sends");
+        sent.push((s, 1000 + 7 * s as u32));
+        tokio::time::sleep(Duration::from_millis(12)).await;
+    }
+    let mut got = Vec::new();
+    while let Ok(Some(h)) = tokio::time::timeout(Duration::from_millis(500), heard.recv()).await {
+        assert_eq!(h.sender, sender.id);
+        got.push((h.header.sequence, h.header.timestamp_ms));
+    }
+    // Every pose reaches it on loopback (the tick is shorter than the send interval).
+    assert_eq!(got, sent);
+    assert_eq!(probe.malformed(), 0);
+    let stats = server.stats().await;
+    assert!(stats.relayed_delta > 0, "the probe's anchors were acknowledged: {stats:?}");
+    probe.leave();
+    sender.leave();
+}

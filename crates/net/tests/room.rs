@@ -485,3 +485,26 @@ async fn a_probe_hears_the_headers_and_gets_deltas() {
     probe.leave();
     sender.leave();
 }
+
+/// A late joiner gets everyone's latest pose at once, even from a participant who has gone
+/// quiet (the fan-out otherwise relays only what arrived since its last tick).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_late_joiner_gets_the_latest_poses_at_once() {
+    let server =
+        RoomServer::bind("127.0.0.1:0".parse().expect("addr"), ServerConfig::new(SECRET.to_vec())).expect("binds");
+    let addr = server.local_addr().expect("addr");
+    let fp = server.fingerprint().to_string();
+    let early = Client::join(addr, &fp, "r", &token("r", "early", future())).await.expect("joins");
+    let still = pose(0.7);
+    early.send_pose(&encode_full(41, 5, &still)).expect("sends");
+    // Long after that pose was relayed (to nobody), someone joins.
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let late = Client::join(addr, &fp, "r", &token("r", "late", future())).await.expect("joins");
+    let joined = Instant::now();
+    assert!(wait_for(async || late.view().await.poses.contains_key(&early.id)).await, "no pose for the late joiner");
+    assert!(joined.elapsed() < Duration::from_secs(1), "took {:?}", joined.elapsed());
+    let got = late.view().await.poses[&early.id].clone();
+    assert_eq!((got.sequence, &got.pose), (41, &still));
+    early.leave();
+    late.leave();
+}

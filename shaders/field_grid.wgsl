@@ -69,8 +69,10 @@ struct FieldParams {
 @group(0) @binding(3) var<storage, read> jobs: array<SampleJob>;
 @group(0) @binding(4) var<storage, read_write> values: array<f32>;
 // Lookups of a point inside a segment's support but outside all its grids (the CPU
-// evaluates those exactly; here they count as outside the segment).
-@group(0) @binding(5) var<storage, read_write> misses: array<atomic<u32>, 1>;
+// evaluates those exactly; here they count as outside the segment): [0] counts the lookups,
+// [1] the points with at least one, and [2..] lists those points' value indices (as many as
+// fit), so that the caller can evaluate them exactly and patch their values.
+@group(0) @binding(5) var<storage, read_write> misses: array<atomic<u32>>;
 @group(0) @binding(6) var<uniform> params: FieldParams;
 // Mask zones of the jobs (see `zone_distance`), then their creases.
 @group(0) @binding(7) var<storage, read> balls: array<vec4<f32>>;
@@ -225,12 +227,20 @@ fn evaluate(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroup
         }
     }
     var f = 0.0;
+    var missed = false;
     for (var s = 0u; s < job.instances.y; s = s + 1u) {
         let v = instance_value(instances[job.instances.x + s], p);
         if (v < 0.0) {
             atomicAdd(&misses[0], 1u);
+            missed = true;
         } else {
             f = f + v;
+        }
+    }
+    if (missed) {
+        let slot = atomicAdd(&misses[1], 1u);
+        if (slot + 2u < arrayLength(&misses)) {
+            atomicStore(&misses[slot + 2u], job.points.w + local);
         }
     }
     for (var k = 0u; k < job.mask.w; k = k + 1u) {

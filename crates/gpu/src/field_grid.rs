@@ -340,24 +340,67 @@ pub struct FieldValues {
     pub values: Vec<f32>,
     /// Lookups inside a segment's support but outside its grids (read as outside it).
     pub misses: u32,
+    /// Indices into `values` of the points with such a lookup, sorted (on the GPU, at most
+    /// [`MISSED_POINTS`] of them).
+    pub missed_points: Vec<u32>,
 }
 
 /// Values of a frame's sampling grids, left on the GPU.
 #[derive(Debug)]
 pub struct GpuFieldValues {
-    /// The values (STORAGE | COPY_SRC), in the order of [`FieldValues::values`].
+    /// The values (STORAGE | COPY_SRC | COPY_DST), in the order of [`FieldValues::values`].
     pub values: wgpu::Buffer,
-    /// The miss counter (one u32).
+    /// The miss counters and list (see `shaders/field_grid.wgsl`): lookups, points, then up
+    /// to [`MISSED_POINTS`] value indices of the points.
     pub misses: wgpu::Buffer,
     /// Points evaluated.
     pub points: u32,
 }
 
+/// Most missed points a field evaluation lists (beyond them only the counts are kept).
+pub const MISSED_POINTS: usize = 1 << 16;
+
+/// The points of a field evaluation that had a lookup outside every baked box.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Missed {
+    /// Lookups outside every box (as [`FieldValues::misses`] counts them).
+    pub lookups: u32,
+    /// Value indices of the points with such a lookup, sorted; complete unless
+    /// [`Missed::overflow`].
+    pub points: Vec<u32>,
+    /// More points missed than [`MISSED_POINTS`]: `points` is partial.
+    pub overflow: bool,
+}
+
 impl GpuFieldValues {
     /// The miss counter, read back.
     pub fn read_misses(&self, ctx: &GpuContext) -> Result<u32> {
-        let bytes = ctx.read_buffer(&crate::extract::copy_back(ctx, &self.misses))?;
+        let bytes = ctx.read_buffer(&crate::extract::copy_back_prefix(ctx, &self.misses, 8))?;
         Ok(bytemuck::pod_collect_to_vec::<u8, u32>(&bytes).first().copied().unwrap_or(0))
+    }
+
+    /// The missed points, read back (the counts first, then only as much of the list as was
+    /// written).
+    pub fn read_missed(&self, ctx: &GpuContext) -> Result<Missed> {
+        let head = bytemuck::pod_collect_to_vec::<u8, u32>(&ctx.read_buffer(&crate::extract::copy_back_prefix(
+            ctx,
+            &self.misses,
+            8,
+        ))?);
+        let (lookups, count) = (head.first().copied().unwrap_or(0), head.get(1).copied().unwrap_or(0) as usize);
+        let listed = count.min(MISSED_POINTS);
+        let mut points =
+            if listed == 0 {
+                Vec::new()
+            } else {
+                let all = bytemuck::pod_collect_to_vec::<u8, u32>(
+                    &ctx.read_buffer(&crate::extract::copy_back_prefix(ctx, &self.misses, 4 * (2 + listed) as u64))?,
+                );
+                all.get(2..2 + listed).map(<[u32]>::to_vec).unwrap_or_default()
+            };
+        points.sort_unstable();
+        points.dedup();
+        Ok(Missed { lookups, points, overflow: count > MISSED_POINTS })
     }
 }
 
@@ -394,8 +437,8 @@ impl FieldStage {
                 .take(v.points as usize)
                 .copied()
                 .collect();
-        let misses = v.read_misses(ctx)?;
-        Ok(FieldValues { values, misses })
+        let missed = v.read_missed(ctx)?;
+        Ok(FieldValues { values, misses: missed.lookups, missed_points: missed.points })
     }
 
     /// [`FieldStage::evaluate`] leaving the values on the GPU; `None` for no points.
@@ -434,14 +477,17 @@ impl FieldStage {
         let values = d.create_buffer(&wgpu::BufferDescriptor {
             label: Some("field values"),
             size: 4 * points as u64,
+            // COPY_DST: missed points are patched from the CPU (`GpuSurfaces`).
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        // Zeroed on creation (WebGPU buffers start zeroed).
+        let misses = d.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("field misses"),
+            size: 4 * (2 + MISSED_POINTS as u64),
             usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
             mapped_at_creation: false,
         });
-        let misses = init(
-            "field misses",
-            bytemuck::cast_slice(&[0u32]),
-            wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
-        );
         let layout = self.pipeline.get_bind_group_layout(0);
         let buffers = [&grids.texels, &grids.grids, &inst_buf, &job_buf, &values, &misses, &param_buf, &ball_buf];
         let entries: Vec<wgpu::BindGroupEntry> = buffers
@@ -492,14 +538,21 @@ pub fn evaluate_cpu(avatars: &[&BakedBody], jobs: &[FieldJob]) -> FieldValues {
                         seg.grids().iter().find_map(|g| g.value(r))
                     };
                     let mut f = 0.0;
+                    let mut missed = false;
                     for &(s, rot, t) in &job.segments {
                         if baked.segments.get(s).is_none() {
                             continue;
                         }
                         match value(s, rot, t) {
                             Some(v) => f += v,
-                            None => out.misses += 1,
+                            None => {
+                                out.misses += 1;
+                                missed = true;
+                            }
                         }
+                    }
+                    if missed {
+                        out.missed_points.push(out.values.len() as u32);
                     }
                     for &(a, b, plane) in &job.creases {
                         let placed = |s: usize| job.segments.iter().find(|x| x.0 == s).copied();

@@ -12,6 +12,7 @@ use crate::device::GpuContext;
 use crate::extract::{ExtractStage, GridShape};
 use crate::field_grid::{FieldForm, FieldJob, FieldStage, ResidentGrids};
 use glam::DVec3;
+use rayon::prelude::*;
 use std::collections::HashMap;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
@@ -27,8 +28,11 @@ pub struct GpuRunStats {
     pub points: u64,
     /// Triangles extracted (before cutting to the regions).
     pub triangles: u64,
-    /// Field lookups that fell outside every baked box (read as outside the segment).
+    /// Field lookups that fell outside every baked box.
     pub misses: u64,
+    /// Grid points with such a lookup, evaluated again on the CPU (exactly, as the CPU path
+    /// does) and their values patched on the GPU before extraction.
+    pub patched: u64,
     /// Wall time of the GPU work including upload and read-back.
     pub gpu_time: Duration,
     /// Bytes uploaded per batch, summed: placements, jobs, grid descriptions, parameters.
@@ -116,17 +120,27 @@ impl<'a> GpuSurfaces<'a> {
     }
 
     /// The CPU reference of [`GpuSurfaces::surfaces_batch`]: the same field jobs evaluated by
-    /// `field_grid::evaluate_cpu` against `baked` (the avatars in upload order), extracted by
-    /// `extract_linear`, welded the same way. Per item, per grid.
+    /// `field_grid::evaluate_cpu` against `baked` (the avatars in upload order), the missed
+    /// points patched the same way, extracted by `extract_linear`, welded the same way. Per
+    /// item, per grid.
     pub fn reference(
         &self,
         baked: &[&vistel_avatar::BakedBody],
         batch: &[(usize, &PosedBody, &[RegionGrid])],
     ) -> crate::Result<Vec<Vec<TriangleMesh>>> {
         let jobs = self.jobs(batch)?;
+        let sources: Vec<(&PosedBody, usize)> =
+            batch.iter().flat_map(|&(_, posed, grids)| grids.iter().map(move |g| (posed, g.object))).collect();
         let mut meshes = Vec::with_capacity(jobs.len());
-        for job in &jobs {
-            let values = crate::field_grid::evaluate_cpu(baked, std::slice::from_ref(job)).values;
+        for (job, &(posed, object)) in jobs.iter().zip(&sources) {
+            let field = crate::field_grid::evaluate_cpu(baked, std::slice::from_ref(job));
+            let mut values = field.values;
+            // The missed points as the GPU path patches them.
+            for &i in &field.missed_points {
+                if let Some(v) = values.get_mut(i as usize) {
+                    *v = exact_value(job, posed, object, i as u64);
+                }
+            }
             let grid =
                 vistel_polygonize::Grid { origin: job.origin, cell: job.cell, points: job.points.map(|n| n as usize) };
             let soup: Vec<([[f32; 3]; 3], u32)> =
@@ -134,6 +148,65 @@ impl<'a> GpuSurfaces<'a> {
             meshes.push(weld(soup, 1).pop().unwrap_or_default());
         }
         Ok(per_item(batch, meshes))
+    }
+
+    /// Evaluates the `missed` points of `jobs` (value indices into `values`) with the CPU
+    /// path's field — the baked grids where they hold the point, the exact segment
+    /// elsewhere, contact included — and writes them into `values` before extraction: a
+    /// lookup outside every baked box (a hand resting on a thigh, a bent neck) otherwise reads
+    /// as outside the segment, which leaves a dent the retained faces do not follow and a
+    /// seam that does not close. Returns how many points were patched.
+    fn patch_missed(
+        &self,
+        batch: &[(usize, &PosedBody, &[RegionGrid])],
+        jobs: &[FieldJob],
+        values: &wgpu::Buffer,
+        missed: &crate::field_grid::Missed,
+    ) -> crate::Result<usize> {
+        if missed.points.is_empty() {
+            return Ok(0);
+        }
+        if missed.overflow {
+            return Err(crate::GpuError::InvalidInput(format!(
+                "{} or more grid points fell outside the baked boxes",
+                crate::field_grid::MISSED_POINTS
+            )));
+        }
+        // Where each job's values start, and which body and object it samples.
+        let sources: Vec<(&PosedBody, usize)> =
+            batch.iter().flat_map(|&(_, posed, grids)| grids.iter().map(move |g| (posed, g.object))).collect();
+        let mut starts = Vec::with_capacity(jobs.len());
+        let mut at = 0u64;
+        for j in jobs {
+            starts.push(at);
+            at += j.point_count() as u64;
+        }
+        let patches: Vec<(u32, f32)> = missed
+            .points
+            .par_iter()
+            .filter_map(|&idx| {
+                let ji = starts.partition_point(|&s| s <= idx as u64).checked_sub(1)?;
+                let (job, &(posed, object)) = (jobs.get(ji)?, sources.get(ji)?);
+                Some((idx, exact_value(job, posed, object, idx as u64 - starts[ji])))
+            })
+            .collect();
+        // Runs of consecutive points go up in one write each.
+        let mut run: Vec<f32> = Vec::new();
+        let mut first = 0u32;
+        for (n, &(idx, v)) in patches.iter().enumerate() {
+            if !run.is_empty() && idx != first + run.len() as u32 {
+                self.ctx.queue.write_buffer(values, 4 * first as u64, bytemuck::cast_slice(&run));
+                run.clear();
+            }
+            if run.is_empty() {
+                first = idx;
+            }
+            run.push(v);
+            if n + 1 == patches.len() {
+                self.ctx.queue.write_buffer(values, 4 * first as u64, bytemuck::cast_slice(&run));
+            }
+        }
+        Ok(patches.len())
     }
 
     /// The batch's surfaces (per item, per grid) and what making them took (all but the
@@ -147,6 +220,8 @@ impl<'a> GpuSurfaces<'a> {
         let Some(values) = self.field.evaluate_on_gpu(self.ctx, self.grids, &jobs)? else {
             return Ok((per_item(batch, Vec::new()), GpuRunStats { batches: 1, ..Default::default() }));
         };
+        let missed = values.read_missed(self.ctx)?;
+        let patched = self.patch_missed(batch, &jobs, &values.values, &missed)?;
         let shapes: Vec<GridShape> = jobs.iter().map(|j| j.shape([1.0; 4])).collect();
         let capacity = (points / 8).clamp(1024, 4 << 20) as u32;
         let surface = self.extract.run_with_values(self.ctx, &shapes, &values.values, capacity)?;
@@ -158,15 +233,32 @@ impl<'a> GpuSurfaces<'a> {
             batches: 1,
             points,
             triangles: extracted,
-            misses: values.read_misses(self.ctx)? as u64,
+            misses: missed.lookups as u64,
+            patched: patched as u64,
             // Placements and jobs (80 bytes each), grid descriptions (64), parameters.
-            bytes_up: 80 * (instances + jobs.len() as u64) + 64 * jobs.len() as u64 + 32,
-            // Three 48-byte vertices per triangle, the counters and draw arguments.
-            bytes_down: 144 * extracted + 28,
+            bytes_up: 80 * (instances + jobs.len() as u64) + 64 * jobs.len() as u64 + 32 + 4 * patched as u64,
+            // Three 48-byte vertices per triangle, the counters and draw arguments, the
+            // missed points' indices; up, their patched values.
+            bytes_down: 144 * extracted + 28 + 8 + 4 * patched as u64,
             ..Default::default()
         };
         Ok((per_item(batch, meshes), stats))
     }
+}
+
+/// The value of point `local` (in the job's point order) of `job` with the CPU path's field
+/// of `posed`'s object `object` (baked grids where they hold the point, the exact segments
+/// elsewhere, contact included), in the job's form.
+fn exact_value(job: &FieldJob, posed: &PosedBody, object: usize, local: u64) -> f32 {
+    let [nx, ny, _] = job.points.map(|n| u64::from(n.max(1)));
+    let (i, j, k) = (local % nx, (local / nx) % ny, local / (nx * ny));
+    let p = job.position(i as u32, j as u32, k as u32);
+    let f = posed.field(object, p).value + job.threshold;
+    let v = match job.form {
+        FieldForm::Field => f - job.threshold,
+        FieldForm::Ratio => job.density.inverse(job.threshold) - job.density.inverse(f.clamp(0.0, 1.0)),
+    };
+    v as f32
 }
 
 /// `meshes`, one per grid of the whole batch in order, handed back per item (missing ones
@@ -190,6 +282,7 @@ impl RegionSurfaces for GpuSurfaces<'_> {
                     s.points += made.points;
                     s.triangles += made.triangles;
                     s.misses += made.misses;
+                    s.patched += made.patched;
                     s.bytes_up += made.bytes_up;
                     s.bytes_down += made.bytes_down;
                     s.gpu_time += start.elapsed();

@@ -87,6 +87,7 @@ fn the_gpu_field_matches_its_cpu_reference_and_the_posed_baked_avatar() {
     assert_eq!(gpu.values.len(), jobs.iter().map(FieldJob::point_count).sum::<usize>());
     assert_eq!(gpu.values.len(), cpu.values.len());
     assert_eq!(gpu.misses, cpu.misses, "misses");
+    assert_eq!(gpu.missed_points, cpu.missed_points, "the points that missed, listed alike");
     let worst = gpu.values.iter().zip(&cpu.values).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
     let inside = gpu.values.iter().filter(|v| **v > 0.0).count();
     eprintln!("{} points, {inside} inside, {} misses; GPU vs CPU: max {worst:e}", gpu.values.len(), gpu.misses);

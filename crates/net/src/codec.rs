@@ -196,10 +196,14 @@ pub struct Header {
 /// decoded. What a participant that needs arrival times but not poses reads (the load
 /// test's simulated participants).
 pub fn peek_header(bytes: &[u8]) -> DecodeResult<Header> {
-    if bytes.len() > MAX_PACKET {
-        return Err(DecodeError::TooLarge(bytes.len()));
+    read_header(&mut BitReader::new(bytes), bytes.len())
+}
+
+/// Reads the [`Header`] of a packet of `len` bytes from the start of `r`.
+fn read_header(r: &mut BitReader<'_>, len: usize) -> DecodeResult<Header> {
+    if len > MAX_PACKET {
+        return Err(DecodeError::TooLarge(len));
     }
-    let mut r = BitReader::new(bytes);
     let magic = r.read(16)? as u16;
     if magic != MAGIC {
         return Err(DecodeError::BadMagic(magic));
@@ -311,25 +315,12 @@ fn read_rot_delta(r: &mut BitReader<'_>, base: Option<QuantQuat>) -> DecodeResul
 
 /// Decodes a packet; a delta needs the receiver's baseline `(sequence, pose)`.
 pub fn decode(bytes: &[u8], baseline: Option<(u16, &QuantPose)>) -> DecodeResult<PosePacket> {
-    if bytes.len() > MAX_PACKET {
-        return Err(DecodeError::TooLarge(bytes.len()));
-    }
     let mut r = BitReader::new(bytes);
-    let magic = r.read(16)? as u16;
-    if magic != MAGIC {
-        return Err(DecodeError::BadMagic(magic));
-    }
-    let version = r.read(8)? as u8;
-    if version != VERSION {
-        return Err(DecodeError::Version(version));
-    }
-    let kind = r.read(2)?;
-    let sequence = r.read(16)? as u16;
-    let timestamp_ms = r.read(32)?;
+    let Header { delta, sequence, timestamp_ms } = read_header(&mut r, bytes.len())?;
     // The pose's parts are read into place and put together once at the end (a pose is
     // about 600 bytes and every client decodes thousands a second).
-    let (root, root_rotation, joints, base_seq) = match kind {
-        0 => {
+    let (root, root_rotation, joints, base_seq) = match delta {
+        false => {
             let mut root = [0i32; 3];
             for v in &mut root {
                 let raw = r.read(POSITION_BITS)?;
@@ -347,7 +338,7 @@ pub fn decode(bytes: &[u8], baseline: Option<(u16, &QuantPose)>) -> DecodeResult
             }
             (root, root_rotation, joints, None)
         }
-        1 => {
+        true => {
             let wanted = r.read(16)? as u16;
             let base = match baseline {
                 Some((s, b)) if s == wanted => b,
@@ -374,7 +365,6 @@ pub fn decode(bytes: &[u8], baseline: Option<(u16, &QuantPose)>) -> DecodeResult
             }
             (root, root_rotation, joints, Some(wanted))
         }
-        _ => return Err(DecodeError::Malformed { what: "unknown packet kind", at_bit: r.position() }),
     };
     let n = r.read(6)? as usize;
     let mut expressions = Vec::with_capacity(n);

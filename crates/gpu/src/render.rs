@@ -215,8 +215,11 @@ struct EyeTargets {
 
 /// Renders one [`Scene`]. Build it once (uploads everything), then render frames.
 pub struct SceneRenderer {
-    lit: wgpu::RenderPipeline,
-    shadow: wgpu::RenderPipeline,
+    /// The lit pipeline culling back faces, and one drawing both sides (double-sided
+    /// materials).
+    lit: [wgpu::RenderPipeline; 2],
+    /// The shadow pipelines, likewise.
+    shadow: [wgpu::RenderPipeline; 2],
     compose: wgpu::RenderPipeline,
     /// Compose pipelines for other target formats (window surfaces), made when first asked.
     compose_for: Vec<(wgpu::TextureFormat, wgpu::RenderPipeline)>,
@@ -228,6 +231,8 @@ pub struct SceneRenderer {
     meshes: Vec<GpuMesh>,
     object_group: wgpu::BindGroup,
     materials: Vec<wgpu::BindGroup>,
+    /// Per material: drawn from both sides.
+    double_sided: Vec<bool>,
     draws: Vec<(usize, usize, u32, bool)>,
     shadow_map: wgpu::Texture,
     shadow_sampler: wgpu::Sampler,
@@ -383,60 +388,68 @@ impl SceneRenderer {
             bind_group_layouts: &[Some(&view_layout), Some(&object_layout), Some(&material_layout)],
             immediate_size: 0,
         });
-        let lit = d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("lit"),
-            layout: Some(&lit_layout),
-            vertex: wgpu::VertexState {
-                module: &lit_module,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[Some(vertex_layout.clone())],
-            },
-            fragment: Some(wgpu::FragmentState {
-                module: &lit_module,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &[Some(COLOR_FORMAT.into())],
-            }),
-            primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::Less),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: wgpu::MultisampleState { count: SAMPLES, ..Default::default() },
-            multiview_mask: None,
-            cache: None,
-        });
+        // Back faces are culled (closed meshes, one-sided walls), except for double-sided
+        // materials: on lavapipe that halves the triangles rasterized for the avatars.
+        let lit_culled = |cull: Option<wgpu::Face>| {
+            d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("lit"),
+                layout: Some(&lit_layout),
+                vertex: wgpu::VertexState {
+                    module: &lit_module,
+                    entry_point: Some("vs_main"),
+                    compilation_options: Default::default(),
+                    buffers: &[Some(vertex_layout.clone())],
+                },
+                fragment: Some(wgpu::FragmentState {
+                    module: &lit_module,
+                    entry_point: Some("fs_main"),
+                    compilation_options: Default::default(),
+                    targets: &[Some(COLOR_FORMAT.into())],
+                }),
+                primitive: wgpu::PrimitiveState { cull_mode: cull, ..Default::default() },
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH_FORMAT,
+                    depth_write_enabled: Some(true),
+                    depth_compare: Some(wgpu::CompareFunction::Less),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: wgpu::MultisampleState { count: SAMPLES, ..Default::default() },
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let lit = [lit_culled(Some(wgpu::Face::Back)), lit_culled(None)];
         let shadow_layout = d.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("shadow"),
             bind_group_layouts: &[Some(&shadow_view_layout), Some(&object_layout)],
             immediate_size: 0,
         });
-        let shadow = d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("shadow"),
-            layout: Some(&shadow_layout),
-            vertex: wgpu::VertexState {
-                module: &lit_module,
-                entry_point: Some("vs_shadow"),
-                compilation_options: Default::default(),
-                buffers: &[Some(vertex_layout.clone())],
-            },
-            fragment: None,
-            primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::Less),
-                stencil: Default::default(),
-                bias: wgpu::DepthBiasState { constant: 2, slope_scale: 2.0, clamp: 0.0 },
-            }),
-            multisample: Default::default(),
-            multiview_mask: None,
-            cache: None,
-        });
+        let shadow_culled = |cull: Option<wgpu::Face>| {
+            d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("shadow"),
+                layout: Some(&shadow_layout),
+                vertex: wgpu::VertexState {
+                    module: &lit_module,
+                    entry_point: Some("vs_shadow"),
+                    compilation_options: Default::default(),
+                    buffers: &[Some(vertex_layout.clone())],
+                },
+                fragment: None,
+                primitive: wgpu::PrimitiveState { cull_mode: cull, ..Default::default() },
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH_FORMAT,
+                    depth_write_enabled: Some(true),
+                    depth_compare: Some(wgpu::CompareFunction::Less),
+                    stencil: Default::default(),
+                    bias: wgpu::DepthBiasState { constant: 2, slope_scale: 2.0, clamp: 0.0 },
+                }),
+                multisample: Default::default(),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let shadow = [shadow_culled(Some(wgpu::Face::Back)), shadow_culled(None)];
         let compose_layout = d.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("compose"),
             entries: &[
@@ -577,7 +590,9 @@ impl SceneRenderer {
         let radius = 0.5 * (hi - lo).length().max(1e-3);
         let light = CameraPose::look_at(centre + scene.lighting.key_direction * radius * 2.0, centre);
         let light_view_proj = orthographic(-radius, radius, -radius, radius, 0.01, radius * 4.0) * light.view_matrix();
+        let double_sided = scene.materials.iter().map(|m| m.double_sided).collect();
         Ok(SceneRenderer {
+            double_sided,
             lit,
             shadow,
             compose,
@@ -702,7 +717,10 @@ impl SceneRenderer {
         }
     }
 
-    fn draw_all(&self, pass: &mut wgpu::RenderPass<'_>, with_materials: bool) {
+    /// Draws every placement (in the shadow pass only the shadow casters), switching between
+    /// `pipelines[0]` (back faces culled) and `pipelines[1]` (double-sided materials).
+    fn draw_all(&self, pass: &mut wgpu::RenderPass<'_>, pipelines: &[wgpu::RenderPipeline; 2], with_materials: bool) {
+        let mut bound = None;
         for &(mesh, material, offset, casts) in &self.draws {
             if !with_materials && !casts {
                 continue;
@@ -710,6 +728,11 @@ impl SceneRenderer {
             let m = &self.meshes[mesh];
             if m.count == 0 && m.indirect.is_none() {
                 continue;
+            }
+            let sides = usize::from(self.double_sided.get(material).copied().unwrap_or(false));
+            if bound != Some(sides) {
+                pass.set_pipeline(&pipelines[sides]);
+                bound = Some(sides);
             }
             pass.set_bind_group(1, &self.object_group, &[offset]);
             if with_materials {
@@ -834,9 +857,9 @@ impl SceneRenderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            pass.set_pipeline(&self.shadow);
+            pass.set_pipeline(&self.shadow[0]);
             pass.set_bind_group(0, &group, &[]);
-            self.draw_all(&mut pass, false);
+            self.draw_all(&mut pass, &self.shadow, false);
         }
         let view_groups: Vec<wgpu::BindGroup> = view_buffers
             .iter()
@@ -884,9 +907,9 @@ impl SceneRenderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            pass.set_pipeline(&self.lit);
+            pass.set_pipeline(&self.lit[0]);
             pass.set_bind_group(0, group, &[]);
-            self.draw_all(&mut pass, true);
+            self.draw_all(&mut pass, &self.lit, true);
         }
         let stamps = queries.as_ref().map(|q| {
             let resolve = d.create_buffer(&wgpu::BufferDescriptor {

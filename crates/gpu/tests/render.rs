@@ -231,3 +231,36 @@ fn replacing_a_mesh_renders_like_a_scene_built_with_it() {
     assert!(r.set_mesh(&ctx, prop, &broken).is_err(), "not whole triangles");
     assert!(r.set_mesh(&ctx, small.meshes.len(), &small.meshes[prop]).is_err(), "no such mesh");
 }
+
+/// Back faces are culled, except for double-sided materials: a quad turned away from the
+/// camera disappears unless its material is double-sided; turned towards it, it shows
+/// either way.
+#[test]
+fn back_faces_are_culled_unless_the_material_is_double_sided() {
+    use vistel_scene::{Material, MeshBuilder};
+    let ctx = context();
+    let room = meeting_room(2);
+    let plain = render(&ctx, &mut SceneRenderer::new(&ctx, &room).expect("uploads"), StereoMode::Mono);
+    let with_quad = |towards_camera: bool, double_sided: bool| {
+        let mut scene = meeting_room(2);
+        let (l, r) = (Vec3::new(-0.3, 1.0, 0.8), Vec3::new(0.3, 1.0, 0.8));
+        let up = Vec3::Y * 0.4;
+        let mut b = MeshBuilder::new();
+        // Counter-clockwise seen from +Z (the camera's side) when turned towards it.
+        if towards_camera {
+            b.quad(l, r, r + up, l + up, glam::Vec4::ONE, glam::Vec2::ONE);
+        } else {
+            b.quad(r, l, l + up, r + up, glam::Vec4::ONE, glam::Vec2::ONE);
+        }
+        let mesh = scene.add_mesh(b.finish());
+        let material =
+            scene.add_material(Material { double_sided, ..Material::matte("quad", Vec3::new(0.9, 0.1, 0.1)) });
+        scene.place(mesh, material, glam::Mat4::IDENTITY);
+        render(&ctx, &mut SceneRenderer::new(&ctx, &scene).expect("uploads"), StereoMode::Mono)
+    };
+    let differs = |a: &[Image]| a[0].rgba != plain[0].rgba;
+    assert!(!differs(&with_quad(false, false)), "a one-sided quad seen from behind is culled");
+    assert!(differs(&with_quad(false, true)), "a double-sided one is drawn from behind");
+    assert!(differs(&with_quad(true, false)), "a one-sided quad seen from the front is drawn");
+    assert!(differs(&with_quad(true, true)));
+}

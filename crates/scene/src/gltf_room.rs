@@ -85,8 +85,21 @@ fn one() -> f32 {
     1.0
 }
 
-/// Loads one glTF/GLB piece as meshes with their base colours (node transforms applied).
-pub fn load_piece(path: &Path) -> Result<Vec<(Mesh, [f32; 4])>, RoomError> {
+/// One mesh of a glTF piece: the triangles (node transforms applied, wound
+/// counter-clockwise seen from the front), the material's base colour and whether it is
+/// double-sided.
+#[derive(Debug, Clone)]
+pub struct Piece {
+    /// The triangles.
+    pub mesh: Mesh,
+    /// Linear RGBA base colour factor.
+    pub color: [f32; 4],
+    /// The material's `doubleSided` (drawn without back-face culling).
+    pub double_sided: bool,
+}
+
+/// Loads one glTF/GLB piece as meshes with their materials' colours and sidedness.
+pub fn load_piece(path: &Path) -> Result<Vec<Piece>, RoomError> {
     let err = |message: String| RoomError::Gltf { path: path.to_path_buf(), message };
     let (doc, buffers, _) = gltf::import(path).map_err(|e| err(e.to_string()))?;
     let scene = doc.default_scene().or_else(|| doc.scenes().next()).ok_or_else(|| err("no scene".into()))?;
@@ -138,7 +151,16 @@ pub fn load_piece(path: &Path) -> Result<Vec<(Mesh, [f32; 4])>, RoomError> {
                         color: [1.0; 4],
                     })
                     .collect();
-                out.push((Mesh { vertices, indices }, color));
+                // A mirroring transform turns the winding (glTF: a negative determinant means
+                // clockwise front faces); turn it back so back-face culling sees the front.
+                let mut indices = indices;
+                if m.determinant() < 0.0 {
+                    for t in indices.chunks_exact_mut(3) {
+                        t.swap(1, 2);
+                    }
+                }
+                let double_sided = prim.material().double_sided();
+                out.push(Piece { mesh: Mesh { vertices, indices }, color, double_sided });
             }
         }
         stack.extend(node.children().map(|c| (c, m)));
@@ -173,13 +195,14 @@ pub fn load_room(layout: &Path) -> Result<Scene, RoomError> {
             let parts = load_piece(&dir.join(&p.file))?;
             let ids = parts
                 .into_iter()
-                .map(|(mesh, c)| {
+                .map(|piece| {
                     let m = scene.add_material(Material {
-                        base_color: glam::Vec4::from_array(c),
+                        base_color: glam::Vec4::from_array(piece.color),
                         roughness: 0.8,
+                        double_sided: piece.double_sided,
                         ..Material::matte(&p.file, Vec3::ONE)
                     });
-                    (scene.add_mesh(mesh), m)
+                    (scene.add_mesh(piece.mesh), m)
                 })
                 .collect();
             cache.insert(p.file.clone(), ids);

@@ -79,6 +79,7 @@ pub fn add_name_card(scene: &mut Scene, seat: &Seat, name: &str) {
         texture: Some(tex),
         roughness: 0.8,
         emissive: Vec3::splat(0.05),
+        double_sided: false,
     });
     // Model space: the card's ridge along X at height CARD.y, faces leaning ±Z.
     let (hw, h) = (CARD.x * 0.5, CARD.y);

@@ -122,6 +122,7 @@ pub fn meeting_room(participants: usize) -> Scene {
             texture: Some(t),
             roughness: rough,
             emissive: Vec3::ZERO,
+            double_sided: false,
         })
     };
     let floor_m = textured(&mut s, "floor", floor_t, 0.55);
@@ -135,6 +136,7 @@ pub fn meeting_room(participants: usize) -> Scene {
         texture: None,
         roughness: 1.0,
         emissive: Vec3::new(0.75, 0.86, 1.0) * 1.1,
+        double_sided: false,
     });
     let shade_m = s.add_material(Material {
         name: "lamp shade".into(),
@@ -142,6 +144,7 @@ pub fn meeting_room(participants: usize) -> Scene {
         texture: None,
         roughness: 1.0,
         emissive: Vec3::new(1.0, 0.85, 0.6) * 0.9,
+        double_sided: false,
     });
 
     // Floor and ceiling.

@@ -56,6 +56,10 @@ pub struct Material {
     pub roughness: f32,
     /// Emitted linear radiance (lamp shades, the window).
     pub emissive: Vec3,
+    /// Drawn from both sides (glTF's `doubleSided`). Otherwise back faces are culled: the
+    /// project's own meshes are closed, or one-sided surfaces seen from their front (the
+    /// walls from inside).
+    pub double_sided: bool,
 }
 
 impl Material {
@@ -67,6 +71,7 @@ impl Material {
             texture: None,
             roughness: 0.9,
             emissive: Vec3::ZERO,
+            double_sided: false,
         }
     }
 }

@@ -388,18 +388,30 @@ impl SceneRenderer {
             bind_group_layouts: &[Some(&view_layout), Some(&object_layout), Some(&material_layout)],
             immediate_size: 0,
         });
+        // Both pipelines (and their unculled twins) read the scene's vertices and test depth.
+        let vertex_buffers = [Some(vertex_layout.clone())];
+        let vertex = |entry: &'static str| wgpu::VertexState {
+            module: &lit_module,
+            entry_point: Some(entry),
+            compilation_options: Default::default(),
+            buffers: &vertex_buffers,
+        };
+        let depth = |bias: wgpu::DepthBiasState| {
+            Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::Less),
+                stencil: Default::default(),
+                bias,
+            })
+        };
         // Back faces are culled (closed meshes, one-sided walls), except for double-sided
         // materials: on lavapipe that halves the triangles rasterized for the avatars.
         let lit_culled = |cull: Option<wgpu::Face>| {
             d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some("lit"),
                 layout: Some(&lit_layout),
-                vertex: wgpu::VertexState {
-                    module: &lit_module,
-                    entry_point: Some("vs_main"),
-                    compilation_options: Default::default(),
-                    buffers: &[Some(vertex_layout.clone())],
-                },
+                vertex: vertex("vs_main"),
                 fragment: Some(wgpu::FragmentState {
                     module: &lit_module,
                     entry_point: Some("fs_main"),
@@ -407,13 +419,7 @@ impl SceneRenderer {
                     targets: &[Some(COLOR_FORMAT.into())],
                 }),
                 primitive: wgpu::PrimitiveState { cull_mode: cull, ..Default::default() },
-                depth_stencil: Some(wgpu::DepthStencilState {
-                    format: DEPTH_FORMAT,
-                    depth_write_enabled: Some(true),
-                    depth_compare: Some(wgpu::CompareFunction::Less),
-                    stencil: Default::default(),
-                    bias: Default::default(),
-                }),
+                depth_stencil: depth(Default::default()),
                 multisample: wgpu::MultisampleState { count: SAMPLES, ..Default::default() },
                 multiview_mask: None,
                 cache: None,
@@ -429,21 +435,10 @@ impl SceneRenderer {
             d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some("shadow"),
                 layout: Some(&shadow_layout),
-                vertex: wgpu::VertexState {
-                    module: &lit_module,
-                    entry_point: Some("vs_shadow"),
-                    compilation_options: Default::default(),
-                    buffers: &[Some(vertex_layout.clone())],
-                },
+                vertex: vertex("vs_shadow"),
                 fragment: None,
                 primitive: wgpu::PrimitiveState { cull_mode: cull, ..Default::default() },
-                depth_stencil: Some(wgpu::DepthStencilState {
-                    format: DEPTH_FORMAT,
-                    depth_write_enabled: Some(true),
-                    depth_compare: Some(wgpu::CompareFunction::Less),
-                    stencil: Default::default(),
-                    bias: wgpu::DepthBiasState { constant: 2, slope_scale: 2.0, clamp: 0.0 },
-                }),
+                depth_stencil: depth(wgpu::DepthBiasState { constant: 2, slope_scale: 2.0, clamp: 0.0 }),
                 multisample: Default::default(),
                 multiview_mask: None,
                 cache: None,

@@ -26,8 +26,9 @@ pub struct ServerArgs {
     #[arg(long, requires = "cert")]
     pub key: Option<PathBuf>,
     /// Fan-out tick, milliseconds: a pose waits up to one tick to be relayed; shorter ticks
-    /// cost more datagrams and CPU.
-    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    /// cost more datagrams and CPU (2 ms: relay p99 about 4 ms for 100 participants at 60 Hz
+    /// on 2 cores; `docs/protocol.md`).
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=1000))]
     pub tick_ms: u32,
     /// Stop after this many seconds (for scripts and tests); runs until Ctrl-C otherwise.
     #[arg(long)]

@@ -155,6 +155,15 @@ impl FieldJob {
         }
     }
 
+    /// What the job stores for a summed density `f` at a point, in its form.
+    pub fn stored_value(&self, f: f64) -> f32 {
+        let v = match self.form {
+            FieldForm::Field => f - self.threshold,
+            FieldForm::Ratio => self.density.inverse(self.threshold) - self.density.inverse(f.clamp(0.0, 1.0)),
+        };
+        v as f32
+    }
+
     /// Whether point `p` is evaluated (see [`FieldJob::near`]).
     pub fn samples(&self, p: DVec3) -> bool {
         let reach = 1.75 * self.cell;
@@ -373,12 +382,6 @@ pub struct Missed {
 }
 
 impl GpuFieldValues {
-    /// The miss counter, read back.
-    pub fn read_misses(&self, ctx: &GpuContext) -> Result<u32> {
-        let bytes = ctx.read_buffer(&crate::extract::copy_back_prefix(ctx, &self.misses, 8))?;
-        Ok(bytemuck::pod_collect_to_vec::<u8, u32>(&bytes).first().copied().unwrap_or(0))
-    }
-
     /// The missed points, read back (the counts first, then only as much of the list as was
     /// written).
     pub fn read_missed(&self, ctx: &GpuContext) -> Result<Missed> {
@@ -562,12 +565,7 @@ pub fn evaluate_cpu(avatars: &[&BakedBody], jobs: &[FieldJob]) -> FieldValues {
                         let fb = value(pb.0, pb.1, pb.2).unwrap_or(0.0);
                         f -= weight * fa.min(fb);
                     }
-                    out.values.push(match job.form {
-                        FieldForm::Field => (f - job.threshold) as f32,
-                        FieldForm::Ratio => {
-                            (job.density.inverse(job.threshold) - job.density.inverse(f.clamp(0.0, 1.0))) as f32
-                        }
-                    });
+                    out.values.push(job.stored_value(f));
                 }
             }
         }

@@ -129,8 +129,7 @@ impl<'a> GpuSurfaces<'a> {
         batch: &[(usize, &PosedBody, &[RegionGrid])],
     ) -> crate::Result<Vec<Vec<TriangleMesh>>> {
         let jobs = self.jobs(batch)?;
-        let sources: Vec<(&PosedBody, usize)> =
-            batch.iter().flat_map(|&(_, posed, grids)| grids.iter().map(move |g| (posed, g.object))).collect();
+        let sources = job_sources(batch);
         let mut meshes = Vec::with_capacity(jobs.len());
         for (job, &(posed, object)) in jobs.iter().zip(&sources) {
             let field = crate::field_grid::evaluate_cpu(baked, std::slice::from_ref(job));
@@ -173,8 +172,7 @@ impl<'a> GpuSurfaces<'a> {
             )));
         }
         // Where each job's values start, and which body and object it samples.
-        let sources: Vec<(&PosedBody, usize)> =
-            batch.iter().flat_map(|&(_, posed, grids)| grids.iter().map(move |g| (posed, g.object))).collect();
+        let sources = job_sources(batch);
         let mut starts = Vec::with_capacity(jobs.len());
         let mut at = 0u64;
         for j in jobs {
@@ -191,20 +189,9 @@ impl<'a> GpuSurfaces<'a> {
             })
             .collect();
         // Runs of consecutive points go up in one write each.
-        let mut run: Vec<f32> = Vec::new();
-        let mut first = 0u32;
-        for (n, &(idx, v)) in patches.iter().enumerate() {
-            if !run.is_empty() && idx != first + run.len() as u32 {
-                self.ctx.queue.write_buffer(values, 4 * first as u64, bytemuck::cast_slice(&run));
-                run.clear();
-            }
-            if run.is_empty() {
-                first = idx;
-            }
-            run.push(v);
-            if n + 1 == patches.len() {
-                self.ctx.queue.write_buffer(values, 4 * first as u64, bytemuck::cast_slice(&run));
-            }
+        for run in patches.chunk_by(|a, b| b.0 == a.0 + 1) {
+            let run_values: Vec<f32> = run.iter().map(|&(_, v)| v).collect();
+            self.ctx.queue.write_buffer(values, 4 * u64::from(run[0].0), bytemuck::cast_slice(&run_values));
         }
         Ok(patches.len())
     }
@@ -253,12 +240,14 @@ fn exact_value(job: &FieldJob, posed: &PosedBody, object: usize, local: u64) -> 
     let [nx, ny, _] = job.points.map(|n| u64::from(n.max(1)));
     let (i, j, k) = (local % nx, (local / nx) % ny, local / (nx * ny));
     let p = job.position(i as u32, j as u32, k as u32);
-    let f = posed.field(object, p).value + job.threshold;
-    let v = match job.form {
-        FieldForm::Field => f - job.threshold,
-        FieldForm::Ratio => job.density.inverse(job.threshold) - job.density.inverse(f.clamp(0.0, 1.0)),
-    };
-    v as f32
+    // The object's field is Σf − T.
+    job.stored_value(posed.field(object, p).value + job.threshold)
+}
+
+/// The body and object each job of `batch` samples, in job order (one job per region grid,
+/// as [`GpuSurfaces::jobs`] makes them).
+fn job_sources<'b>(batch: &[(usize, &'b PosedBody, &[RegionGrid])]) -> Vec<(&'b PosedBody, usize)> {
+    batch.iter().flat_map(|&(_, posed, grids)| grids.iter().map(move |g| (posed, g.object))).collect()
 }
 
 /// `meshes`, one per grid of the whole batch in order, handed back per item (missing ones

@@ -7,9 +7,8 @@
 //! each decode on their own machine.
 
 use crate::codec::{Header, peek_header};
-use crate::relay::{encode_acks, is_anchor};
+use crate::relay::AckQueue;
 use crate::transport::{ACK_INTERVAL, NetError, handshake, read_control, relayed_packets};
-use std::collections::BTreeMap;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Instant;
@@ -61,8 +60,7 @@ impl Probe {
         let malformed = Arc::new(std::sync::atomic::AtomicU64::new(0));
         let (c, f, bad) = (conn.clone(), feed.clone(), malformed.clone());
         tokio::spawn(async move {
-            let mut pending: BTreeMap<u16, u16> = BTreeMap::new();
-            let mut flushed = Instant::now();
+            let mut acks = AckQueue::new(ACK_INTERVAL);
             while let Ok(d) = c.read_datagram().await {
                 let at = Instant::now();
                 let tx = f.lock().ok().and_then(|g| g.clone());
@@ -75,17 +73,13 @@ impl Probe {
                         bad.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                         continue;
                     };
-                    if is_anchor(header.sequence) {
-                        pending.insert(sender, header.sequence);
-                    }
+                    acks.heard(sender, header.sequence);
                     if let Some(tx) = &tx {
                         let _ = tx.send(Heard { sender, header, wire_bytes: wire.len(), at });
                     }
                 }
-                if !pending.is_empty() && flushed.elapsed() >= ACK_INTERVAL {
-                    let acks: Vec<(u16, u16)> = std::mem::take(&mut pending).into_iter().collect();
-                    let _ = c.send_datagram(encode_acks(&acks).into());
-                    flushed = Instant::now();
+                if let Some(datagram) = acks.due() {
+                    let _ = c.send_datagram(datagram.into());
                 }
             }
         });

@@ -73,6 +73,40 @@ pub fn decode_acks(bytes: &[u8]) -> Option<Vec<(u16, u16)>> {
     )
 }
 
+/// A receiver's acknowledgements not yet sent: the latest anchor decoded from each sender,
+/// sent as one ack datagram at most every `interval`.
+#[derive(Debug)]
+pub struct AckQueue {
+    pending: std::collections::BTreeMap<u16, u16>,
+    flushed: std::time::Instant,
+    interval: std::time::Duration,
+}
+
+impl AckQueue {
+    /// An empty queue flushing at most every `interval`.
+    pub fn new(interval: std::time::Duration) -> Self {
+        AckQueue { pending: Default::default(), flushed: std::time::Instant::now(), interval }
+    }
+
+    /// Notes that `seq` from `sender` was decoded; only anchors are acknowledged (see
+    /// [`is_anchor`]), so that receivers share baselines.
+    pub fn heard(&mut self, sender: u16, seq: u16) {
+        if is_anchor(seq) {
+            self.pending.insert(sender, seq);
+        }
+    }
+
+    /// The ack datagram to send now, if anything is pending and the interval has passed.
+    pub fn due(&mut self) -> Option<Vec<u8>> {
+        if self.pending.is_empty() || self.flushed.elapsed() < self.interval {
+            return None;
+        }
+        self.flushed = std::time::Instant::now();
+        let acks: Vec<(u16, u16)> = std::mem::take(&mut self.pending).into_iter().collect();
+        Some(encode_acks(&acks))
+    }
+}
+
 /// Recent poses of one sender by sequence, with least-recently-used eviction: each entry
 /// carries the tick of its last insert or use, so a lookup marks it used without moving
 /// anything (this runs for every relayed pose a receiver decodes). The sequences are kept

@@ -12,7 +12,7 @@
 
 use crate::codec::{MAX_PACKET, PosePacket, QuantPose, decode, encode_delta, encode_full};
 use crate::jitter::{JitterBuffer, JitterConfig, PoseSample, SampleKind};
-use crate::relay::{Baselines, decode_acks, decode_relayed, encode_acks, is_ack, is_anchor};
+use crate::relay::{AckQueue, Baselines, decode_acks, decode_relayed, is_ack};
 use crate::token::{self, TokenError};
 use quinn::crypto::rustls::{QuicClientConfig, QuicServerConfig};
 use rustls::pki_types::{CertificateDer, PrivatePkcs8KeyDer, ServerName, UnixTime};
@@ -591,16 +591,11 @@ async fn serve(conn: quinn::Connection, rooms: Arc<Mutex<Rooms>>, config: Arc<Se
                 g.stats.poses += 1;
                 g.version += 1;
                 let (v, fanned) = (g.version, g.fanned);
-                let replaced = g
-                    .rooms
-                    .get(&room)
-                    .and_then(|r| r.get(&id))
-                    .and_then(|m| m.latest.as_ref())
-                    .is_some_and(|l| l.0 > fanned);
-                g.stats.superseded += u64::from(replaced);
                 if let Some(m) = g.rooms.get_mut(&room).and_then(|r| r.get_mut(&id)) {
-                    m.latest = Some((v, bytes, root, speaking));
+                    // The previous pose was never relayed when no fan-out came since it.
+                    let replaced = m.latest.replace((v, bytes, root, speaking)).is_some_and(|l| l.0 > fanned);
                     m.history.insert(packet.sequence, packet.timestamp_ms, Arc::new(packet.pose));
+                    g.stats.superseded += u64::from(replaced);
                 }
             }
             msg = control_rx.recv() => {
@@ -686,10 +681,12 @@ async fn fan_out(rooms: &Arc<Mutex<Rooms>>, config: &ServerConfig) {
                 .filter(|&i| latest[i].sender != id && m.seen.get(&latest[i].sender) != Some(&latest[i].version))
                 .collect()
         };
-        // The deltas this tick needs, each coded once: (sender, acknowledged baseline).
+        // What each member is due this tick (in member order), and the deltas that needs,
+        // each coded once: (sender, acknowledged baseline).
+        let dues: Vec<Vec<usize>> = members.iter().map(|(&id, m)| due(id, m)).collect();
         let mut deltas: std::collections::HashMap<(u16, u16), Option<bytes::Bytes>> = std::collections::HashMap::new();
-        for (&id, m) in members.iter() {
-            for i in due(id, m) {
+        for (m, due) in members.values().zip(&dues) {
+            for &i in due {
                 let l = &latest[i];
                 let (Some((seq, ts, pose)), Some(&base)) = (&l.coded, m.acked.get(&l.sender)) else { continue };
                 if base == *seq {
@@ -702,10 +699,9 @@ async fn fan_out(rooms: &Arc<Mutex<Rooms>>, config: &ServerConfig) {
                 });
             }
         }
-        for (&id, m) in members.iter_mut() {
+        for ((&id, m), mut order) in members.iter_mut().zip(dues) {
             // Refill the bucket (at most one second's worth banked).
             m.budget = (m.budget + per_tick).min(per_tick / config.tick.as_secs_f64().max(1e-6));
-            let mut order = due(id, m);
             m.catch_up = false;
             // Only when the cap binds: speaking and nearer participants first (a speaker
             // counts as four times nearer; a receiver that has not sent a pose yet stands at
@@ -1107,8 +1103,7 @@ impl Client {
             // Each sender's recent poses (baselines of the server's deltas), and the
             // acknowledgements not yet sent.
             let mut baselines: BTreeMap<u16, Baselines> = BTreeMap::new();
-            let mut pending: BTreeMap<u16, u16> = BTreeMap::new();
-            let mut flushed = Instant::now();
+            let mut acks = AckQueue::new(ACK_INTERVAL);
             while let Ok(d) = c.read_datagram().await {
                 let at = Instant::now();
                 let mut g = v.lock().await;
@@ -1133,10 +1128,7 @@ impl Client {
                         }
                     };
                     let p = Arc::new(p);
-                    // Anchors only (see `relay::is_anchor`), so that receivers share baselines.
-                    if is_anchor(p.sequence) {
-                        pending.insert(sender, p.sequence);
-                    }
+                    acks.heard(sender, p.sequence);
                     if let Ok(guard) = f.lock()
                         && let Some(tx) = guard.as_ref()
                     {
@@ -1162,10 +1154,8 @@ impl Client {
                 }
                 drop(g);
                 // Acknowledge what was decoded, at most every few milliseconds.
-                if !pending.is_empty() && flushed.elapsed() >= ACK_INTERVAL {
-                    let acks: Vec<(u16, u16)> = std::mem::take(&mut pending).into_iter().collect();
-                    let _ = c.send_datagram(encode_acks(&acks).into());
-                    flushed = Instant::now();
+                if let Some(datagram) = acks.due() {
+                    let _ = c.send_datagram(datagram.into());
                 }
             }
         });

@@ -132,7 +132,8 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
     if !(grid_budget_mib.is_finite() && *grid_budget_mib > 0.0 && *grid_budget_mib <= 4096.0) {
         bail!("--grid-budget-mib {grid_budget_mib} must be between 0 and 4096");
     }
-    let settings = GridSettings { cell: *grid_cell, budget: (grid_budget_mib * (1 << 20) as f64) as usize };
+    let settings =
+        GridSettings { cell: *grid_cell, budget: (grid_budget_mib * (1 << 20) as f64) as usize, ..Default::default() };
     for &c in grid_sweep.iter().chain([grid_cell]) {
         if !(c.is_finite() && (0.001..=0.1).contains(&c)) {
             bail!("grid cell {c} must be between 0.001 and 0.1 m");
@@ -162,7 +163,7 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
     let sweep = grid_sweep
         .iter()
         .map(|&c| {
-            let s = GridSettings { cell: c, budget: usize::MAX };
+            let s = GridSettings { cell: c, budget: usize::MAX, ..Default::default() };
             let b = BakedBody::bake(&body, &s, &|_, _| {})?;
             Ok((c, b.boxes.len(), b.bytes(), b.bake_time.as_secs_f64() * 1e3, b.surface_error(&body)))
         })
@@ -173,6 +174,7 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
         BoxRole::JointChild(b) => format!("{} (child side)", b.name()),
         BoxRole::Contact(s) => format!("contact with {}", body.segments.get(s).map_or("?", |x| x.name.as_str())),
         BoxRole::Layer(s) => format!("under-skin {}", body.segments.get(s).map_or("?", |x| x.name.as_str())),
+        BoxRole::Whole => "the rest of the segment".to_string(),
     };
     let support: f64 = body.segments.iter().map(|s| s.primitive.bounds().volume()).sum();
     let boxed: f64 = baked.boxes.iter().map(|b| b.bounds.volume()).sum();

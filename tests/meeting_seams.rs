@@ -33,10 +33,12 @@ fn arms_resting_against_the_torso_leave_no_seam_open() {
     }
 }
 
-/// The GPU path on seated poses closes every seam at the first attempt. Seated, some grid
-/// points fall outside the baked boxes (a bent neck, hands in the lap); the GPU used to read
-/// them as outside the segment, and the dents left seams open for three or four more
-/// attempts. They are now evaluated again on the CPU and patched before extraction.
+/// The GPU path on seated poses closes every seam at the first attempt. With segments baked
+/// only where they meet others, seated, some grid points fall outside the baked boxes (a
+/// bent neck, hands in the lap); the GPU used to read them as outside the segment, and the
+/// dents left seams open for three or four more attempts. They are now evaluated again on
+/// the CPU and patched before extraction. (By default those segments are baked whole, and
+/// nothing is missed.)
 #[test]
 fn the_gpu_path_closes_seated_skins_at_the_first_attempt() {
     use vistel_gpu::field_grid::ResidentGrids;
@@ -45,22 +47,24 @@ fn the_gpu_path_closes_seated_skins_at_the_first_attempt() {
     use vistel_polygonize::{BatchItem, polygonize_regions_batch};
     let body = Body::procedural(BodyParams::default()).expect("builds");
     let layout = Layout::new(&body, PARTICIPANT_CELL);
-    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
+    let partial = GridSettings { whole_share: 2.0, ..Default::default() };
+    let baked = BakedBody::bake(&body, &partial, &|_, _| {}).expect("bakes");
     let ctx = vistel_gpu::GpuContext::headless(vistel_gpu::AdapterPreference::Cpu)
         .unwrap_or_else(|e| panic!("{e}: install mesa-vulkan-drivers (scripts/ensure-deps.sh)"));
     let resident = ResidentGrids::new(&ctx, &[&baked]).expect("uploads");
     let gpu = GpuSurfaces::new(&ctx, &[&body], &resident).expect("pipelines");
     let room = vistel_scene::meeting_room(4);
-    let posed: Vec<PosedBody> = room
+    let poses: Vec<_> = room
         .seats
         .iter()
         .enumerate()
         .map(|(k, seat)| {
             let seated = seated_pose(&body, seat, k, &[]).expect("seated");
-            let pose = Gestures::new(k as u32 + 1).apply(&seated, 1.0 + 0.37 * k as f32);
-            PosedBody::with_grids(&body, &baked, &pose).expect("poses")
+            Gestures::new(k as u32 + 1).apply(&seated, 1.0 + 0.37 * k as f32)
         })
         .collect();
+    let posed: Vec<PosedBody> =
+        poses.iter().map(|pose| PosedBody::with_grids(&body, &baked, pose).expect("poses")).collect();
     let items: Vec<BatchItem> =
         posed.iter().map(|p| BatchItem { body: &body, layout: &layout, posed: p, avatar: 0 }).collect();
     let results = polygonize_regions_batch(&items, PARTICIPANT_CELL, &gpu);
@@ -71,5 +75,19 @@ fn the_gpu_path_closes_seated_skins_at_the_first_attempt() {
     for (k, r) in results.iter().enumerate() {
         assert_eq!(r.attempts, 1, "seat {k}");
         assert!(watertight(r), "seat {k}: {} open seams", r.unmatched_loops);
+    }
+    // Baked by default, the same poses miss nothing and close alike.
+    let whole = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
+    let resident = ResidentGrids::new(&ctx, &[&whole]).expect("uploads");
+    let gpu = GpuSurfaces::new(&ctx, &[&body], &resident).expect("pipelines");
+    let posed: Vec<PosedBody> =
+        poses.iter().map(|pose| PosedBody::with_grids(&body, &whole, pose).expect("poses")).collect();
+    let items: Vec<BatchItem> =
+        posed.iter().map(|p| BatchItem { body: &body, layout: &layout, posed: p, avatar: 0 }).collect();
+    let results = polygonize_regions_batch(&items, PARTICIPANT_CELL, &gpu);
+    let stats = gpu.stats();
+    assert!(stats.misses == 0 && stats.patched == 0 && stats.batches == 1, "{stats:?}");
+    for (k, r) in results.iter().enumerate() {
+        assert!(r.attempts == 1 && watertight(r), "seat {k}, baked whole: {} attempts", r.attempts);
     }
 }

@@ -62,11 +62,14 @@ pub struct GridSettings {
     pub cell: f64,
     /// Most bytes all grids of one avatar may take.
     pub budget: usize,
+    /// A skin segment whose joint, contact and layer boxes span at least this share of its
+    /// support box is baked whole ([`BAKE_WHOLE_SHARE`]; above 1, never).
+    pub whole_share: f64,
 }
 
 impl Default for GridSettings {
     fn default() -> Self {
-        GridSettings { cell: DEFAULT_GRID_CELL, budget: DEFAULT_GRID_BUDGET }
+        GridSettings { cell: DEFAULT_GRID_CELL, budget: DEFAULT_GRID_BUDGET, whole_share: BAKE_WHOLE_SHARE }
     }
 }
 
@@ -149,6 +152,9 @@ pub enum BoxRole {
     /// Where the layer segment given (a muscle, bone, dummy joint or vein) changes the skin:
     /// on the layer itself, and on each skin segment it blends with.
     Layer(usize),
+    /// The rest of a skin segment whose other boxes held most of its support (see
+    /// [`BAKE_WHOLE_SHARE`]).
+    Whole,
 }
 
 /// A regular grid of [`GridTexel`]s over an axis-aligned box of a segment's rest frame.
@@ -270,6 +276,32 @@ impl FieldGrid {
     pub fn color(&self, p: DVec3) -> Option<glam::DVec4> {
         Some(self.corners(p)?.iter().map(|&(n, w)| w * self.texels[n].linear_color()).sum())
     }
+
+    /// [`FieldGrid::sample`] and, where the value is positive or when `always`,
+    /// [`FieldGrid::color`], from one set of corners.
+    pub fn sample_and_color(&self, p: DVec3, always: bool) -> Option<(FieldSample, Option<glam::DVec4>)> {
+        let corners = self.corners(p)?;
+        let (mut g, mut gradient) = (0.0, DVec3::ZERO);
+        for &(n, w) in &corners {
+            let texel = &self.texels[n];
+            g += w * f64::from(texel.value);
+            gradient += w * texel.gradient();
+        }
+        let value = self.density.value(g);
+        let color =
+            (always || value > 0.0).then(|| corners.iter().map(|&(n, w)| w * self.texels[n].linear_color()).sum());
+        Some((FieldSample { value, gradient }, color))
+    }
+
+    /// [`FieldGrid::value`] and, where it is positive or when `always`, [`FieldGrid::color`],
+    /// from one set of corners.
+    pub fn value_and_color(&self, p: DVec3, always: bool) -> Option<(f64, Option<glam::DVec4>)> {
+        let corners = self.corners(p)?;
+        let g: f64 = corners.iter().map(|&(n, w)| w * f64::from(self.texels[n].value)).sum();
+        let v = self.density.value(g);
+        let color = (always || v > 0.0).then(|| corners.iter().map(|&(n, w)| w * self.texels[n].linear_color()).sum());
+        Some((v, color))
+    }
 }
 
 /// A segment's primitive with its baked boxes: looks the field up where a box covers the
@@ -327,6 +359,28 @@ impl Primitive for BakedSegment {
         self.grids.iter().find_map(|g| g.color(p)).unwrap_or_else(|| self.exact.color(p))
     }
 
+    fn value_and_color(&self, p: DVec3, always: bool) -> (f64, Option<glam::DVec4>) {
+        if !self.exact.bounds().contains(p) {
+            return (0.0, always.then(|| self.color(p)));
+        }
+        self.grids.iter().find_map(|g| g.value_and_color(p, always)).unwrap_or_else(|| {
+            self.fallbacks.fetch_add(1, Ordering::Relaxed);
+            let v = self.exact.value(p);
+            (v, (always || v > 0.0).then(|| self.exact.color(p)))
+        })
+    }
+
+    fn sample_and_color(&self, p: DVec3, always: bool) -> (FieldSample, Option<glam::DVec4>) {
+        if !self.exact.bounds().contains(p) {
+            return (FieldSample::default(), always.then(|| self.color(p)));
+        }
+        self.grids.iter().find_map(|g| g.sample_and_color(p, always)).unwrap_or_else(|| {
+            self.fallbacks.fetch_add(1, Ordering::Relaxed);
+            let s = self.exact.sample(p);
+            (s, (always || s.value > 0.0).then(|| self.exact.color(p)))
+        })
+    }
+
     fn bounds(&self) -> Aabb {
         self.exact.bounds()
     }
@@ -355,6 +409,12 @@ pub struct PlannedBox {
     /// Grid nodes per axis.
     pub dims: [usize; 3],
 }
+
+/// A skin segment whose planned boxes span at least this share of its support box is baked
+/// whole (see [`BakedBody::plan`]): on the default body that is every skin segment, for 2%
+/// more memory, and no region grid point of a seated meeting falls outside the grids (the
+/// head's and hands' boxes held only their joints' side; 1,500 exact evaluations a frame).
+pub const BAKE_WHOLE_SHARE: f64 = 0.5;
 
 /// Fewest grid nodes across a primitive's smallest support extent.
 pub const MIN_NODES_ACROSS: f64 = 8.0;
@@ -410,7 +470,7 @@ impl BakedBody {
         let margin = 2.0 * cell;
         let rest = body.skeleton.forward_kinematics(glam::Vec3::ZERO, glam::Quat::IDENTITY, &[]);
         let mut boxes = Vec::new();
-        let mut push = |segment: usize, role: BoxRole, b: Aabb| {
+        let push = |boxes: &mut Vec<PlannedBox>, segment: usize, role: BoxRole, b: Aabb| {
             let support = body.segments[segment].primitive.bounds();
             let b = b.intersection(support);
             if !b.is_empty() {
@@ -431,8 +491,8 @@ impl BakedBody {
             let (pb, cb) = (body.segments[j.parent].primitive.bounds(), body.segments[j.child].primitive.bounds());
             let child_swept = swept(cb, centre, qs.iter().copied());
             let parent_swept = swept(pb, centre, qs.iter().map(|q| q.inverse()));
-            push(j.parent, BoxRole::JointParent(j.bone), child_swept.expanded(margin));
-            push(j.child, BoxRole::JointChild(j.bone), parent_swept.expanded(margin));
+            push(&mut boxes, j.parent, BoxRole::JointParent(j.bone), child_swept.expanded(margin));
+            push(&mut boxes, j.child, BoxRole::JointChild(j.bone), parent_swept.expanded(margin));
         }
         // Contacts: where the two objects' segments' support boxes meet (with room for the
         // small motions of eyes in their sockets).
@@ -443,8 +503,8 @@ impl BakedBody {
                     if sb.intersection(tb.expanded(margin)).is_empty() {
                         continue;
                     }
-                    push(s, BoxRole::Contact(t), tb.expanded(4.0 * margin));
-                    push(t, BoxRole::Contact(s), sb.expanded(4.0 * margin));
+                    push(&mut boxes, s, BoxRole::Contact(t), tb.expanded(4.0 * margin));
+                    push(&mut boxes, t, BoxRole::Contact(s), sb.expanded(4.0 * margin));
                 }
             }
         }
@@ -453,7 +513,7 @@ impl BakedBody {
         // region for the layer reaches (its boxes plus their margin of 1.5 cells).
         for (l, seg) in body.segments.iter().enumerate() {
             let Some(layer) = seg.layer else { continue };
-            push(l, BoxRole::Layer(l), seg.primitive.bounds().expanded(margin));
+            push(&mut boxes, l, BoxRole::Layer(l), seg.primitive.bounds().expanded(margin));
             let contracted = layer.actuation.map_or(seg.primitive.bounds(), |a| {
                 vistel_field::Stretched::new(seg.primitive.clone(), a.scaling(1.0)).bounds()
             });
@@ -462,10 +522,28 @@ impl BakedBody {
                 let region = reach.expanded(1.5 * cell + margin).intersection(contracted.expanded(2.0 * cell + margin));
                 for &s in &body.objects[seg.object].segments {
                     if body.segments[s].layer.is_none() {
-                        push(s, BoxRole::Layer(l), region);
+                        push(&mut boxes, s, BoxRole::Layer(l), region);
                     }
                 }
             }
+        }
+        // A skin segment whose boxes already hold most of its support is baked whole: the
+        // regions around it (a head, a hand) sample all of it, and every lookup outside its
+        // boxes is an exact evaluation.
+        let whole: Vec<usize> = (0..body.segments.len())
+            .filter(|&s| {
+                let seg = &body.segments[s];
+                let held = boxes.iter().filter(|b| b.segment == s).fold(Aabb::EMPTY, |u, b| u.union(b.bounds));
+                // (Boxes are cut to the support: `held` lies inside it.)
+                let support = seg.primitive.bounds().volume();
+                seg.layer.is_none()
+                    && !held.is_empty()
+                    && held.volume() >= settings.whole_share * support
+                    && held.volume() < (1.0 - 1e-9) * support
+            })
+            .collect();
+        for s in whole {
+            push(&mut boxes, s, BoxRole::Whole, body.segments[s].primitive.bounds());
         }
         merge_overlapping(&mut boxes);
         let bytes: usize = boxes.iter().map(PlannedBox::bytes).sum();

@@ -157,6 +157,16 @@ impl PosedBody {
         self.set.deformed(object, p)
     }
 
+    /// [`PosedBody::field`] and [`PosedBody::color`] at once (cheaper than both).
+    pub fn shade(&self, object: usize, p: DVec3) -> (FieldSample, glam::DVec4) {
+        self.set.deformed_and_color(object, p)
+    }
+
+    /// The value of [`PosedBody::field`] alone.
+    pub fn field_value(&self, object: usize, p: DVec3) -> f64 {
+        self.set.deformed_value(object, p)
+    }
+
     /// Attributes of object `object` at `p` (field-weighted over its segments).
     pub fn attributes(&self, object: usize, p: DVec3) -> Attributes {
         self.set.objects().get(object).map(|o| o.attributes(p)).unwrap_or_default()

@@ -176,7 +176,9 @@ fn a_child_grid_follows_its_bone_when_the_joint_turns() {
 #[test]
 fn points_outside_every_box_are_evaluated_exactly_and_counted() {
     let body = body();
-    let baked = bake(&body);
+    // Segments baked only where they meet others (by default most are baked whole).
+    let settings = GridSettings { whole_share: 2.0, ..Default::default() };
+    let baked = BakedBody::bake(&body, &settings, &|_, _| {}).expect("bakes");
     // A vertex of some W that no box of its segment holds.
     let (si, p) = body
         .segments
@@ -200,6 +202,25 @@ fn points_outside_every_box_are_evaluated_exactly_and_counted() {
     assert_eq!(baked.fallbacks(), 1);
     baked.reset_fallbacks();
     assert_eq!(baked.fallbacks(), 0);
+    // By default every skin segment of this body is baked whole: no vertex of any `W` lies
+    // outside its grids.
+    let whole = bake(&body);
+    for (si, s) in body.segments.iter().enumerate().filter(|(_, s)| s.layer.is_none()) {
+        let outside = s
+            .primitive
+            .shape()
+            .positions()
+            .iter()
+            .filter(|&&w| whole.segments[si].grids().iter().all(|g| g.sample(w).is_none()))
+            .count();
+        assert_eq!(outside, 0, "{}: {outside} vertices outside its grids", s.name);
+    }
+    assert!(
+        whole.bytes() > baked.bytes() && whole.bytes() < baked.bytes() * 21 / 20,
+        "{} vs {}",
+        whole.bytes(),
+        baked.bytes()
+    );
 }
 
 #[test]
@@ -272,5 +293,57 @@ fn a_broken_pose_through_the_grids_is_repaired_not_a_panic() {
             let f = posed.field(o, p);
             assert!(f.value.is_finite() && f.gradient.is_finite(), "object {o} at {p}: {f:?}");
         }
+    }
+}
+
+/// The cheaper paths a frame takes — the field's value alone, a colour mixed from one
+/// lookup per primitive, the field and colour of a vertex together — agree with the full sample and with each primitive's own value
+/// and colour, exactly and through the grids, around bent joints and out past the skin.
+#[test]
+fn value_alone_and_mixed_colours_agree_with_the_full_lookups() {
+    let body = body();
+    let baked = bake(&body);
+    let mut pose = Pose::rest(Vec3::new(0.0, 1.0, 0.0));
+    pose.set_motion(Bone::LeftLowerArm, Motion::Flexion, 110.0).expect("in range");
+    pose.set_motion(Bone::RightUpperLeg, Motion::Flexion, 80.0).expect("in range");
+    for posed in [PosedBody::new(&body, &pose), PosedBody::with_grids(&body, &baked, &pose)] {
+        let posed = posed.expect("poses");
+        let set = posed.objects();
+        let mut mixed = 0;
+        let centres = [Bone::LeftLowerArm, Bone::RightUpperLeg, Bone::Spine].map(|b| posed.joint_centre(b));
+        for i in 1..3000 {
+            let u = DVec3::new(halton(i, 2), halton(i, 3), halton(i, 5)) * 2.0 - DVec3::ONE;
+            let p = centres[i % 3] + u * 0.15;
+            for (o, obj) in set.objects().iter().enumerate() {
+                let full = posed.field(o, p).value;
+                assert!((posed.field_value(o, p) - full).abs() < 1e-12, "{p}: {} vs {full}", posed.field_value(o, p));
+                // The colour as the value-weighted mean of the primitives' own, the first
+                // primitive's where none is positive.
+                let near: Vec<_> = obj.primitives().iter().filter(|q| q.bounds().contains(p)).collect();
+                let weighted: Vec<(f64, DVec4)> =
+                    near.iter().map(|q| (q.value(p), q.color(p))).filter(|(v, _)| *v > 0.0).collect();
+                let sum: f64 = weighted.iter().map(|(v, _)| v).sum();
+                let expected = if sum > 0.0 {
+                    mixed += 1;
+                    weighted.iter().map(|(v, c)| *c * *v).sum::<DVec4>() / sum
+                } else {
+                    near.first().map_or(obj.color(p), |q| q.color(p))
+                };
+                assert!((obj.color(p) - expected).abs().max_element() < 1e-9, "{p}: {} vs {expected}", obj.color(p));
+                let (shaded, color) = posed.shade(o, p);
+                let sample = posed.field(o, p);
+                assert!(
+                    (shaded.value - sample.value).abs() < 1e-12 && (shaded.gradient - sample.gradient).length() < 1e-9
+                );
+                assert!((color - expected).abs().max_element() < 1e-9, "{p}: shaded {color} vs {expected}");
+                for q in &near {
+                    let (v, c) = q.value_and_color(p, true);
+                    assert!(
+                        (v - q.value(p)).abs() < 1e-12 && (c.expect("asked") - q.color(p)).abs().max_element() < 1e-9
+                    );
+                }
+            }
+        }
+        assert!(mixed > 300, "{mixed} points where colours mix");
     }
 }

@@ -166,6 +166,43 @@ impl ObjectSet {
         s
     }
 
+    /// [`ObjectSet::deformed`] with object `i`'s colour ([`ImplicitObject::color`]).
+    pub fn deformed_and_color(&self, i: usize, p: DVec3) -> (FieldSample, glam::DVec4) {
+        let Some(obj) = self.objects.get(i) else { return (FieldSample::default(), glam::DVec4::ZERO) };
+        let (mut s, color) = obj.sample_and_color(p);
+        for c in &self.contacts {
+            let other = if c.a == i {
+                c.b
+            } else if c.b == i {
+                c.a
+            } else {
+                continue;
+            };
+            let o = self.objects[other].sample(p);
+            let (g, dg) = c.law.term(o.value);
+            s.value += g;
+            s.gradient += o.gradient * dg;
+        }
+        (s, color)
+    }
+
+    /// The value of [`ObjectSet::deformed`] alone.
+    pub fn deformed_value(&self, i: usize, p: DVec3) -> f64 {
+        let Some(obj) = self.objects.get(i) else { return 0.0 };
+        let mut v = obj.value(p);
+        for c in &self.contacts {
+            let other = if c.a == i {
+                c.b
+            } else if c.b == i {
+                c.a
+            } else {
+                continue;
+            };
+            v += c.law.term(self.objects[other].value(p)).0;
+        }
+        v
+    }
+
     /// Contact pressure at `p` for a pair: the deformation size `min(Fₐ, F_b)` where both
     /// objects overlap, 0 elsewhere.
     pub fn contact_pressure(&self, pair: usize, p: DVec3) -> Result<f64> {

@@ -133,6 +133,10 @@ impl Primitive for Crease {
     fn attributes(&self, p: DVec3) -> Attributes {
         self.a.attributes(p)
     }
+
+    fn color(&self, p: DVec3) -> glam::DVec4 {
+        self.a.color(p)
+    }
 }
 
 #[cfg(test)]

@@ -29,6 +29,9 @@ pub struct ImplicitObject {
     name: String,
     threshold: f64,
     primitives: Vec<Arc<dyn Primitive>>,
+    /// Each primitive's bounds, tested before it is asked anything (most points lie outside
+    /// most primitives of a body).
+    prim_bounds: Vec<Aabb>,
     bounds: Aabb,
 }
 
@@ -36,12 +39,20 @@ impl ImplicitObject {
     /// An empty object with threshold `T ∈ (0, 1)`.
     pub fn new(name: impl Into<String>, threshold: f64) -> Result<Self> {
         check_threshold(threshold)?;
-        Ok(ImplicitObject { name: name.into(), threshold, primitives: Vec::new(), bounds: Aabb::EMPTY })
+        Ok(ImplicitObject {
+            name: name.into(),
+            threshold,
+            primitives: Vec::new(),
+            prim_bounds: Vec::new(),
+            bounds: Aabb::EMPTY,
+        })
     }
 
     /// Adds a primitive to the blend group.
     pub fn push(&mut self, p: Arc<dyn Primitive>) {
-        self.bounds = self.bounds.union(p.bounds());
+        let b = p.bounds();
+        self.bounds = self.bounds.union(b);
+        self.prim_bounds.push(b);
         self.primitives.push(p);
     }
 
@@ -74,7 +85,7 @@ impl ImplicitObject {
     /// `F(P)` and its gradient.
     pub fn sample(&self, p: DVec3) -> FieldSample {
         let mut s = FieldSample { value: -self.threshold, gradient: DVec3::ZERO };
-        for prim in self.primitives.iter().filter(|q| q.bounds().contains(p)) {
+        for prim in self.near(p) {
             let q = prim.sample(p);
             s.value += q.value;
             s.gradient += q.gradient;
@@ -82,14 +93,20 @@ impl ImplicitObject {
         s
     }
 
+    /// The primitives whose bounds hold `p`.
+    fn near(&self, p: DVec3) -> impl Iterator<Item = &Arc<dyn Primitive>> {
+        let n = if self.bounds.contains(p) { self.primitives.len() } else { 0 };
+        self.primitives[..n].iter().zip(&self.prim_bounds[..n]).filter(move |(_, b)| b.contains(p)).map(|(q, _)| q)
+    }
+
     /// `F(P)` only.
     pub fn value(&self, p: DVec3) -> f64 {
-        self.primitives.iter().filter(|q| q.bounds().contains(p)).map(|q| q.value(p)).sum::<f64>() - self.threshold
+        self.near(p).map(|q| q.value(p)).sum::<f64>() - self.threshold
     }
 
     /// Attributes at `P`: the contributing primitives' attributes weighted by their values.
     pub fn attributes(&self, p: DVec3) -> Attributes {
-        let live: Vec<_> = self.primitives.iter().filter(|q| q.bounds().contains(p)).map(|q| (q.value(p), q)).collect();
+        let live: Vec<_> = self.near(p).map(|q| (q.value(p), q)).collect();
         let fallback = live
             .first()
             .map(|(_, q)| q.attributes(p))
@@ -103,11 +120,14 @@ impl ImplicitObject {
     pub fn color(&self, p: DVec3) -> glam::DVec4 {
         let mut first = None;
         let (mut sum, mut acc) = (0.0, glam::DVec4::ZERO);
-        for q in self.primitives.iter().filter(|q| q.bounds().contains(p)) {
-            let v = q.value(p);
-            let c = q.color(p);
-            first.get_or_insert(c);
-            if v > 0.0 {
+        for q in self.near(p) {
+            // The first primitive's colour is the fallback where none is positive; the
+            // others' are needed only where they weigh in.
+            let (v, c) = q.value_and_color(p, first.is_none());
+            if first.is_none() {
+                first = c;
+            }
+            if let (true, Some(c)) = (v > 0.0, c) {
                 sum += v;
                 acc += c * v;
             }
@@ -117,6 +137,32 @@ impl ImplicitObject {
         } else {
             first.or_else(|| self.primitives.first().map(|q| q.color(p))).unwrap_or_default()
         }
+    }
+
+    /// [`ImplicitObject::sample`] and [`ImplicitObject::color`] together, each primitive
+    /// asked once.
+    pub fn sample_and_color(&self, p: DVec3) -> (FieldSample, glam::DVec4) {
+        let mut s = FieldSample { value: -self.threshold, gradient: DVec3::ZERO };
+        let mut first = None;
+        let (mut sum, mut acc) = (0.0, glam::DVec4::ZERO);
+        for q in self.near(p) {
+            let (f, c) = q.sample_and_color(p, first.is_none());
+            s.value += f.value;
+            s.gradient += f.gradient;
+            if first.is_none() {
+                first = c;
+            }
+            if let (true, Some(c)) = (f.value > 0.0, c) {
+                sum += f.value;
+                acc += c * f.value;
+            }
+        }
+        let color = if sum > 0.0 {
+            acc / sum
+        } else {
+            first.or_else(|| self.primitives.first().map(|q| q.color(p))).unwrap_or_default()
+        };
+        (s, color)
     }
 
     /// First intersection of the ray `o + t d`, `t ∈ [tmin, tmax]`, with the surface `F = 0`.

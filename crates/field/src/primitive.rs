@@ -62,6 +62,20 @@ pub trait Primitive: Send + Sync + std::fmt::Debug {
         self.attributes(p).color
     }
 
+    /// The value at `p` and, where it is positive or when `always`, the colour: what mixing
+    /// an object's colour asks of each primitive (one lookup where both are precomputed).
+    fn value_and_color(&self, p: DVec3, always: bool) -> (f64, Option<glam::DVec4>) {
+        let v = self.value(p);
+        (v, (always || v > 0.0).then(|| self.color(p)))
+    }
+
+    /// [`Primitive::sample`] and, where the value is positive or when `always`, the colour
+    /// (what shading a vertex asks of each primitive).
+    fn sample_and_color(&self, p: DVec3, always: bool) -> (FieldSample, Option<glam::DVec4>) {
+        let s = self.sample(p);
+        (s, (always || s.value > 0.0).then(|| self.color(p)))
+    }
+
     /// The value along the ray `o + t d` on `[t0, t1]` as exact polynomial (or rational)
     /// pieces covering the interval in order, when the primitive admits it.
     fn ray_pieces(&self, _o: DVec3, _d: DVec3, _t0: f64, _t1: f64) -> Option<Vec<Piece>> {

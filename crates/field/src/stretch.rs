@@ -132,6 +132,21 @@ impl Primitive for Stretched {
         self.inner.color(self.scale.unscale(p))
     }
 
+    fn value_and_color(&self, p: DVec3, always: bool) -> (f64, Option<glam::DVec4>) {
+        if !self.bounds.contains(p) {
+            return (0.0, always.then(|| self.color(p)));
+        }
+        self.inner.value_and_color(self.scale.unscale(p), always)
+    }
+
+    fn sample_and_color(&self, p: DVec3, always: bool) -> (FieldSample, Option<glam::DVec4>) {
+        if !self.bounds.contains(p) {
+            return (FieldSample::default(), always.then(|| self.color(p)));
+        }
+        let (s, c) = self.inner.sample_and_color(self.scale.unscale(p), always);
+        (FieldSample { value: s.value, gradient: self.scale.unscale_vector(s.gradient) }, c)
+    }
+
     fn ray_pieces(&self, o: DVec3, d: DVec3, t0: f64, t1: f64) -> Option<Vec<Piece>> {
         self.inner.ray_pieces(self.scale.unscale(o), self.scale.unscale_vector(d), t0, t1)
     }

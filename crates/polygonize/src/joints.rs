@@ -31,7 +31,7 @@
 //! not match is reported in [`Polygonized::unmatched_loops`].
 
 use crate::clip::{Side, clip_signed, zip};
-use crate::tetra::{Grid, TriangleMesh, extract_with_gradient, sample_where};
+use crate::tetra::{Grid, TriangleMesh, extract_refined, sample_where};
 use crate::zone::Zone;
 use crate::{ShadedMesh, check};
 use glam::{DQuat, DVec3, DVec4, Quat};
@@ -537,7 +537,7 @@ impl RegionSurfaces for CpuSurfaces {
     fn surfaces(&self, posed: &PosedBody, grids: &[RegionGrid]) -> Surfaces {
         let mut out = Surfaces::default();
         for g in grids {
-            let field = |p: DVec3| posed.field(g.object, p).value;
+            let field = |p: DVec3| posed.field_value(g.object, p);
             let sampling = Instant::now();
             let values = sample_where(&g.grid, &field, &|p| g.near(p));
             out.field_time += sampling.elapsed();
@@ -545,7 +545,7 @@ impl RegionSurfaces for CpuSurfaces {
                 let f = posed.field(g.object, p);
                 (f.value, f.gradient)
             };
-            out.meshes.push(extract_with_gradient(&g.grid, &values, &with_gradient));
+            out.meshes.push(extract_refined(&g.grid, &values, &with_gradient, &field));
         }
         out
     }
@@ -668,8 +668,9 @@ fn finish(item: &BatchItem, prep: Prepared, meshes: Vec<TriangleMesh>) -> Polygo
                 .positions
                 .par_iter()
                 .map(|&p| {
-                    let g = posed.field(oi, p).gradient;
-                    (if g.length_squared() > 0.0 { -g.normalize() } else { DVec3::Y }, posed.color(oi, p))
+                    let (f, color) = posed.shade(oi, p);
+                    let g = f.gradient;
+                    (if g.length_squared() > 0.0 { -g.normalize() } else { DVec3::Y }, color)
                 })
                 .collect();
             out.mesh.positions.extend_from_slice(&piece.mesh.positions);

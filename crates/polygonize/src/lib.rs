@@ -21,7 +21,9 @@ pub use joints::{
     polygonize_regions_batch, polygonize_regions_posed, polygonize_regions_with, posed_zones, region_grids,
 };
 pub use skin::{SkinnedMesh, bone_transforms};
-pub use tetra::{Grid, TriangleMesh, extract, extract_linear, extract_with_gradient, sample, sample_where};
+pub use tetra::{
+    Grid, TriangleMesh, extract, extract_linear, extract_refined, extract_with_gradient, sample, sample_where,
+};
 pub use zone::Zone;
 
 use glam::{DVec3, DVec4};
@@ -61,7 +63,7 @@ pub fn polygonize_body(body: &PosedBody, cell: f64) -> Vec<ShadedMesh> {
     (0..set.objects().len())
         .map(|i| {
             let obj = &set.objects()[i];
-            let field = |p: DVec3| body.field(i, p).value;
+            let field = |p: DVec3| body.field_value(i, p);
             let with_gradient = |p: DVec3| {
                 let f = body.field(i, p);
                 (f.value, f.gradient)
@@ -71,15 +73,15 @@ pub fn polygonize_body(body: &PosedBody, cell: f64) -> Vec<ShadedMesh> {
             } else {
                 let grid = Grid::covering(obj.bounds().min, obj.bounds().max, cell);
                 let values = sample(&grid, &field);
-                (extract_with_gradient(&grid, &values, &with_gradient), grid)
+                (extract_refined(&grid, &values, &with_gradient, &field), grid)
             };
             let (normals, colors): (Vec<DVec3>, Vec<DVec4>) = mesh
                 .positions
                 .par_iter()
                 .map(|&p| {
-                    let g = body.field(i, p).gradient;
-                    let n = if g.length_squared() > 0.0 { -g.normalize() } else { DVec3::Y };
-                    (n, body.attributes(i, p).color)
+                    let (f, color) = body.shade(i, p);
+                    let g = f.gradient;
+                    (if g.length_squared() > 0.0 { -g.normalize() } else { DVec3::Y }, color)
                 })
                 .unzip();
             ShadedMesh { name: obj.name().to_string(), mesh, normals, colors, cells: grid.cell_count() }
@@ -105,14 +107,15 @@ pub fn polygonize_one_grid(body: &PosedBody, cell: f64) -> OneGrid {
     let set = body.objects();
     let objects = set.objects();
     let bounds = objects.iter().fold(Aabb::EMPTY, |b, o| b.union(o.bounds()));
-    // The winning object at `p` and its field there (none outside every object's bounds).
-    let best = |p: DVec3| {
+    // The winning object at `p` (the largest field; none outside every object's bounds)
+    // and its field there.
+    let winner = |p: DVec3| {
         (0..objects.len())
             .filter(|&i| objects[i].bounds().contains(p))
-            .map(|i| (i, body.field(i, p)))
-            .max_by(|a, b| a.1.value.total_cmp(&b.1.value))
+            .map(|i| (i, body.field_value(i, p)))
+            .max_by(|a, b| a.1.total_cmp(&b.1))
     };
-    let field = |p: DVec3| best(p).map_or(-1.0, |(_, f)| f.value);
+    let field = |p: DVec3| winner(p).map_or(-1.0, |(_, v)| v);
     let start = std::time::Instant::now();
     if bounds.is_empty() {
         return OneGrid::default();
@@ -120,16 +123,21 @@ pub fn polygonize_one_grid(body: &PosedBody, cell: f64) -> OneGrid {
     let grid = Grid::covering(bounds.min, bounds.max, cell);
     let values = sample(&grid, &field);
     let field_time = start.elapsed();
-    let with_gradient = |p: DVec3| best(p).map_or((-1.0, DVec3::ZERO), |(_, f)| (f.value, f.gradient));
-    let mesh = extract_with_gradient(&grid, &values, &with_gradient);
+    let with_gradient = |p: DVec3| {
+        winner(p).map_or((-1.0, DVec3::ZERO), |(i, _)| {
+            let f = body.field(i, p);
+            (f.value, f.gradient)
+        })
+    };
+    let mesh = extract_refined(&grid, &values, &with_gradient, &field);
     let (normals, colors): (Vec<DVec3>, Vec<DVec4>) = mesh
         .positions
         .par_iter()
-        .map(|&p| match best(p) {
-            Some((i, f)) => {
+        .map(|&p| match winner(p) {
+            Some((i, _)) => {
+                let (f, color) = body.shade(i, p);
                 let g = f.gradient;
-                let n = if g.length_squared() > 0.0 { -g.normalize() } else { DVec3::Y };
-                (n, body.attributes(i, p).color)
+                (if g.length_squared() > 0.0 { -g.normalize() } else { DVec3::Y }, color)
             }
             None => (DVec3::Y, DVec4::ONE),
         })

@@ -138,18 +138,30 @@ pub fn extract(grid: &Grid, values: &[f64], field: &(dyn Fn(DVec3) -> f64 + Sync
     TriangleMesh { positions, triangles }
 }
 
-/// As [`extract`], for a field that also gives its gradient: vertices are refined by Newton
-/// steps along their edge (kept inside the sign-change bracket, bisecting where a step would
-/// leave it), which needs two or three evaluations where the secant needs six or more.
+/// As [`extract`], for a field that also gives its gradient: vertices are refined by a
+/// Newton step along their edge, then secant steps (kept inside the sign-change bracket,
+/// bisecting where a step would leave it), which needs two or three evaluations where the
+/// secant alone needs six or more.
 pub fn extract_with_gradient(
     grid: &Grid,
     values: &[f64],
     field: &(dyn Fn(DVec3) -> (f64, DVec3) + Sync),
 ) -> TriangleMesh {
+    extract_refined(grid, values, field, &|p| field(p).0)
+}
+
+/// [`extract_with_gradient`] with the field's value alone as `value` (the steps after the
+/// first need no gradient; a value-only evaluation is cheaper).
+pub fn extract_refined(
+    grid: &Grid,
+    values: &[f64],
+    field: &(dyn Fn(DVec3) -> (f64, DVec3) + Sync),
+    value: &(dyn Fn(DVec3) -> f64 + Sync),
+) -> TriangleMesh {
     let Some((edges, triangles)) = edges_and_triangles(grid, values) else { return TriangleMesh::default() };
     let positions = edges
         .par_iter()
-        .map(|&(a, b)| refine_newton(grid.position_of(a), values[a], grid.position_of(b), values[b], field))
+        .map(|&(a, b)| refine_newton(grid.position_of(a), values[a], grid.position_of(b), values[b], field, value))
         .collect();
     TriangleMesh { positions, triangles }
 }
@@ -282,14 +294,22 @@ fn tetra(v: &[usize; 4], inside: &[bool; 4], grid: &Grid, out: &mut Vec<[(usize,
 /// the linear interpolation, step `t -= f / (∇f·(b−a))` while the step stays inside the
 /// bracket (else bisect), until the step is under 0.1 µm or `|f| < 1e-12`; after the first
 /// step the slope is the secant through the last two values (see the loop).
-fn refine_newton(a: DVec3, fa: f64, b: DVec3, fb: f64, field: &(dyn Fn(DVec3) -> (f64, DVec3) + Sync)) -> DVec3 {
+fn refine_newton(
+    a: DVec3,
+    fa: f64,
+    b: DVec3,
+    fb: f64,
+    field: &(dyn Fn(DVec3) -> (f64, DVec3) + Sync),
+    value: &(dyn Fn(DVec3) -> f64 + Sync),
+) -> DVec3 {
     let d = b - a;
     let len = d.length().max(1e-300);
     let (mut lo, mut hi) = (0.0f64, 1.0f64);
     let mut t = (fa / (fa - fb)).clamp(1e-6, 1.0 - 1e-6);
     let mut prev: Option<(f64, f64)> = None;
     for _ in 0..40 {
-        let (f, g) = field(a + d * t);
+        // The gradient only for the first step (see below).
+        let (f, g) = if prev.is_none() { field(a + d * t) } else { (value(a + d * t), DVec3::ZERO) };
         if f.abs() < 1e-12 {
             break;
         }

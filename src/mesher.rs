@@ -214,11 +214,20 @@ impl Mesher {
 pub type Sitter = (Arc<Mesher>, Pose);
 
 /// The skins of several participants, each with its own body.
+/// (Side by side: each skin is parallel inside too, but not throughout.)
 pub fn mesh_all(sitters: &[Sitter], skinning: Skinning, generation: u64) -> Result<MeshFrame> {
+    use rayon::prelude::*;
     let start = Instant::now();
     let mut out = MeshFrame { generation, ..Default::default() };
-    for (mesher, pose) in sitters {
-        let mesh = mesher.mesh(pose, skinning, &mut out.open_seams)?;
+    let made: Vec<(Mesh, usize)> = sitters
+        .par_iter()
+        .map(|(mesher, pose)| {
+            let mut open = 0;
+            mesher.mesh(pose, skinning, &mut open).map(|m| (m, open))
+        })
+        .collect::<Result<_>>()?;
+    for (mesh, open) in made {
+        out.open_seams += open;
         out.triangles += mesh.triangle_count();
         out.meshes.push(mesh);
     }

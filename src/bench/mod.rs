@@ -5,13 +5,14 @@
 //! body on even seats, procedural gestures on all), the participants' skins are made, the
 //! meshes uploaded and the room rendered and composed in the stereo layout, then read back:
 //! - `implicit` — the paper's model: retained faces plus the polygonized interaction regions
-//!   ([`polygonize_regions_posed`]);
+//!   ([`polygonize_regions_batch`], the meeting's bodies together);
 //! - `lbs` — linear-blend skinning of the rest-pose mesh of the same body (the baseline the
 //!   frame-cost target is measured against);
 //! - `naive` — the whole body polygonized on one grid at the same cell size each frame (the
 //!   baseline of the "box polygonization ≥ 20× faster" target).
 //!
-//! Participants are processed one after another; each polygonization is parallel inside.
+//! Every method makes the participants' skins side by side (rayon); each skin is parallel
+//! inside too. The field and surface columns split the skins' wall time.
 
 mod plot;
 mod stats;
@@ -19,8 +20,10 @@ mod stats;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 use std::time::Instant;
 use vistel::meeting::{self, PARTICIPANT_CELL};
 use vistel_avatar::{BakedBody, Body, BvhClip, Gestures, GridSettings, Pose, PosedBody, Retarget};
@@ -28,8 +31,8 @@ use vistel_gpu::field_grid::ResidentGrids;
 use vistel_gpu::polygonize::GpuSurfaces;
 use vistel_gpu::{AdapterPreference, GpuContext, SceneRenderer, StereoMode};
 use vistel_polygonize::{
-    BatchItem, Layout, Polygonized, SkinnedMesh, bone_transforms, polygonize_one_grid, polygonize_regions_batch,
-    polygonize_regions_posed,
+    BatchItem, CpuSurfaces, Layout, ShadedMesh, SkinnedMesh, bone_transforms, polygonize_one_grid,
+    polygonize_regions_batch,
 };
 use vistel_scene::{Mesh, Scene, StereoRig};
 
@@ -44,7 +47,7 @@ pub const METHODS: [&str; 3] = ["implicit", "lbs", "naive"];
 /// Where the model's region grids are evaluated and extracted.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Polygonizer {
-    /// On the CPU (baked field, vertices refined onto it), participant after participant.
+    /// On the CPU (baked field, vertices refined onto it), the participants side by side.
     Cpu,
     /// On the GPU adapter the bench renders with: all participants' region grids in one batch
     /// per attempt (vertices placed linearly); cutting and zippering on the CPU.
@@ -209,81 +212,90 @@ impl Harness<'_> {
         run: &mut MethodRun,
     ) -> Result<()> {
         let [mut pose, mut field, mut surface, mut upload, mut triangles, mut cells] = [0.0; 6];
-        // On the GPU, the whole meeting's region grids go in one batch per attempt.
-        let batched: Option<Vec<Polygonized>> = match self.gpu {
-            Some(gpu) if method == "implicit" => {
-                let start = Instant::now();
-                let poses = (0..self.slots.len()).map(|k| self.bots.pose(k, t)).collect::<Result<Vec<_>>>()?;
-                let posed = poses
+        let start = Instant::now();
+        let poses = (0..self.slots.len()).map(|k| self.bots.pose(k, t)).collect::<Result<Vec<_>>>()?;
+        // Every method makes the participants' skins side by side (each skin is parallel
+        // inside too, but not throughout).
+        let meshes: Vec<Mesh> = match method {
+            "lbs" => {
+                let transforms: Vec<_> = poses.iter().map(|p| bone_transforms(self.body, p)).collect();
+                pose += ms(start);
+                let s = Instant::now();
+                let skinned: Vec<_> = transforms.par_iter().map(|tr| self.skin.skin(tr)).collect();
+                surface += ms(s);
+                let s = Instant::now();
+                let m = skinned
                     .iter()
-                    .map(|p| PosedBody::with_grids(self.body, self.grids, p))
+                    .map(|(p, n)| meeting::render_vertices(p, n, &self.skin.colors, &self.skin.triangles))
+                    .collect();
+                upload += ms(s);
+                m
+            }
+            _ => {
+                // The paper's polygonization reads the baked joint grids; the naive baseline
+                // has no boxes, so it evaluates the field itself.
+                let naive = method == "naive";
+                let posed = poses
+                    .par_iter()
+                    .map(|p| {
+                        if naive {
+                            PosedBody::new(self.body, p)
+                        } else {
+                            PosedBody::with_grids(self.body, self.grids, p)
+                        }
+                    })
                     .collect::<std::result::Result<Vec<_>, _>>()?;
                 pose += ms(start);
-                let items: Vec<BatchItem> = posed
-                    .iter()
-                    .map(|p| BatchItem { body: self.body, layout: self.layout, posed: p, avatar: 0 })
-                    .collect();
-                Some(polygonize_regions_batch(&items, self.cell, gpu))
-            }
-            _ => None,
-        };
-        let mut batched = batched.map(Vec::into_iter);
-        for (k, &slot) in self.slots.iter().enumerate() {
-            let start = Instant::now();
-            let mesh: Mesh = match method {
-                "lbs" => {
-                    let transforms = bone_transforms(self.body, &self.bots.pose(k, t)?);
-                    pose += ms(start);
-                    let s = Instant::now();
-                    let (positions, normals) = self.skin.skin(&transforms);
-                    surface += ms(s);
-                    let s = Instant::now();
-                    let m = meeting::render_vertices(&positions, &normals, &self.skin.colors, &self.skin.triangles);
-                    upload += ms(s);
-                    m
-                }
-                _ => {
-                    let (objects, f, e) = match batched.as_mut() {
-                        // Posed and polygonized above, the whole meeting at once.
-                        Some(results) => {
-                            let r = results.next().unwrap_or_default();
-                            run.unmatched_seams += r.unmatched_loops;
-                            run.attempts.push(r.attempts as f64);
-                            (r.meshes, r.field_time, r.extract_time)
-                        }
-                        None => {
-                            // The paper's polygonization reads the baked joint grids; the
-                            // naive baseline has no boxes, so it evaluates the field itself.
-                            let p = self.bots.pose(k, t)?;
-                            let posed = if method == "naive" {
-                                PosedBody::new(self.body, &p)?
-                            } else {
-                                PosedBody::with_grids(self.body, self.grids, &p)?
-                            };
-                            pose += ms(start);
-                            if method == "naive" {
-                                let g = polygonize_one_grid(&posed, self.cell);
-                                (vec![g.mesh], g.field_time, g.extract_time)
-                            } else {
-                                let r = polygonize_regions_posed(self.body, self.layout, &posed, self.cell);
-                                run.unmatched_seams += r.unmatched_loops;
-                                run.attempts.push(r.attempts as f64);
-                                (r.meshes, r.field_time, r.extract_time)
-                            }
-                        }
+                let s = Instant::now();
+                let skins: Vec<(Vec<ShadedMesh>, Duration, Duration)> = if naive {
+                    posed
+                        .par_iter()
+                        .map(|p| {
+                            let g = polygonize_one_grid(p, self.cell);
+                            (vec![g.mesh], g.field_time, g.extract_time)
+                        })
+                        .collect()
+                } else {
+                    let items: Vec<BatchItem> = posed
+                        .iter()
+                        .map(|p| BatchItem { body: self.body, layout: self.layout, posed: p, avatar: 0 })
+                        .collect();
+                    // On the GPU, the whole meeting's region grids go in one batch per attempt.
+                    let results = match self.gpu {
+                        Some(gpu) => polygonize_regions_batch(&items, self.cell, gpu),
+                        None => polygonize_regions_batch(&items, self.cell, &CpuSurfaces),
                     };
-                    field += f.as_secs_f64() * 1e3;
-                    surface += e.as_secs_f64() * 1e3;
-                    cells += objects.iter().map(|m| m.cells).max().unwrap_or(0) as f64;
-                    let s = Instant::now();
-                    let m = meeting::participant_mesh(&objects);
-                    upload += ms(s);
-                    m
-                }
-            };
+                    for r in &results {
+                        run.unmatched_seams += r.unmatched_loops;
+                        run.attempts.push(r.attempts as f64);
+                    }
+                    results.into_iter().map(|r| (r.meshes, r.field_time, r.extract_time)).collect()
+                };
+                // The wall time of the skins, split between field and surface as the
+                // participants' own timers split theirs (which overlap).
+                let wall = ms(s);
+                let (f, all) = skins.iter().fold((0.0, 0.0), |(f, all), (_, fi, ei)| {
+                    (f + fi.as_secs_f64(), all + fi.as_secs_f64() + ei.as_secs_f64())
+                });
+                let share = if all > 0.0 { f / all } else { 0.0 };
+                field += wall * share;
+                surface += wall * (1.0 - share);
+                let s = Instant::now();
+                let m = skins
+                    .iter()
+                    .map(|(objects, _, _)| {
+                        cells += objects.iter().map(|m| m.cells).max().unwrap_or(0) as f64;
+                        meeting::participant_mesh(objects)
+                    })
+                    .collect();
+                upload += ms(s);
+                m
+            }
+        };
+        for (&slot, mesh) in self.slots.iter().zip(&meshes) {
             let s = Instant::now();
             triangles += mesh.triangle_count() as f64;
-            renderer.set_mesh(ctx, slot, &mesh)?;
+            renderer.set_mesh(ctx, slot, mesh)?;
             upload += ms(s);
         }
         for (name, v) in [("pose", pose), ("field", field), ("surface", surface), ("upload", upload)] {

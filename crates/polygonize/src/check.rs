@@ -1,7 +1,8 @@
 //! Mesh quality measures: closed, manifold, oriented, non-degenerate, volume.
 
 use crate::tetra::TriangleMesh;
-use std::collections::HashMap;
+// Integer keys from our own meshes: a fast non-cryptographic hash is safe.
+use rustc_hash::FxHashMap as HashMap;
 
 /// What [`check`] finds.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -36,7 +37,8 @@ impl MeshStats {
 
 /// Measures `mesh`.
 pub fn check(mesh: &TriangleMesh) -> MeshStats {
-    let mut edges: HashMap<(u32, u32), (u32, u32)> = HashMap::with_capacity(mesh.triangles.len() * 2);
+    let mut edges: HashMap<(u32, u32), (u32, u32)> =
+        HashMap::with_capacity_and_hasher(mesh.triangles.len() * 2, Default::default());
     let mut stats = MeshStats { vertices: mesh.positions.len(), triangles: mesh.triangles.len(), ..Default::default() };
     for t in &mesh.triangles {
         let [a, b, c] = t.map(|v| mesh.positions.get(v as usize).copied().unwrap_or_default());
@@ -66,7 +68,7 @@ pub fn check(mesh: &TriangleMesh) -> MeshStats {
 
 /// Edges used by more than two triangles, with their use counts (for diagnostics).
 pub fn non_manifold_edges(mesh: &TriangleMesh) -> Vec<((u32, u32), usize)> {
-    let mut edges: HashMap<(u32, u32), usize> = HashMap::new();
+    let mut edges: HashMap<(u32, u32), usize> = HashMap::default();
     for t in &mesh.triangles {
         for k in 0..3 {
             let (p, q) = (t[k], t[(k + 1) % 3]);

@@ -3,7 +3,8 @@
 
 use crate::tetra::TriangleMesh;
 use glam::DVec3;
-use std::collections::{BTreeMap, HashMap};
+use rustc_hash::FxHashMap as HashMap;
+use std::collections::BTreeMap;
 
 /// A mesh cut by a solid: the kept part and its new boundary loops (vertex indices, ordered
 /// with the kept surface on the left, i.e. following the kept triangles' winding).
@@ -95,8 +96,8 @@ fn clip_with(
 ) -> Clipped {
     let keep: Vec<bool> = mesh.positions.iter().map(|&p| inside(p) == keep_inside).collect();
     let mut out = Clipped::default();
-    let mut vmap: HashMap<u32, u32> = HashMap::new();
-    let mut emap: HashMap<(u32, u32), u32> = HashMap::new();
+    let mut vmap: HashMap<u32, u32> = HashMap::default();
+    let mut emap: HashMap<(u32, u32), u32> = HashMap::default();
     // Ordered, so the loops start at the same vertex every run (a hash map's order varies
     // from run to run, and so would the zippers built from the loops).
     let mut boundary: BTreeMap<u32, u32> = BTreeMap::new();
@@ -279,7 +280,6 @@ pub enum Side {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::collections::HashMap;
 
     /// Two rings of `n` and `m` points around the y axis, a little apart.
     fn rings(n: usize, m: usize) -> (Vec<DVec3>, Vec<DVec3>) {
@@ -302,7 +302,7 @@ mod tests {
             Side::B(v) => (1u8, v),
         };
         type End = (u8, u32);
-        let mut uses: HashMap<(End, End), usize> = HashMap::new();
+        let mut uses: HashMap<(End, End), usize> = HashMap::default();
         let mut add = |x: (u8, u32), y: (u8, u32)| *uses.entry((x.min(y), x.max(y))).or_default() += 1;
         for t in tris {
             for k in 0..3 {

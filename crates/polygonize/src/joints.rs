@@ -422,7 +422,7 @@ pub fn polygonize_regions_batch(items: &[BatchItem], cell: f64, surfaces: &dyn R
     }
     // The zones depend on the pose only; each attempt grows them a little.
     let mut states: Vec<State> = items
-        .iter()
+        .par_iter()
         .map(|it| {
             let start = Instant::now();
             let zones = posed_zones(it.body, it.layout, it.posed, cell);
@@ -434,12 +434,20 @@ pub fn polygonize_regions_batch(items: &[BatchItem], cell: f64, surfaces: &dyn R
         if active.is_empty() {
             break;
         }
+        // Bodies are prepared and finished side by side (each is parallel inside too, but
+        // not throughout: cutting and zipping one body leaves cores idle).
         let prepared: Vec<Prepared> = active
-            .iter()
+            .par_iter()
             .map(|&i| {
                 let start = Instant::now();
                 let p = prepare(&items[i], &states[i].zones, (cell, extra * cell));
-                states[i].total += start.elapsed();
+                (p, start.elapsed())
+            })
+            .collect::<Vec<_>>()
+            .into_iter()
+            .zip(&active)
+            .map(|((p, took), &i)| {
+                states[i].total += took;
                 p
             })
             .collect();
@@ -451,15 +459,24 @@ pub fn polygonize_regions_batch(items: &[BatchItem], cell: f64, surfaces: &dyn R
         let elapsed = start.elapsed();
         let points: Vec<usize> = prepared.iter().map(|p| p.grids.iter().map(|g| g.grid.point_count()).sum()).collect();
         let all = points.iter().sum::<usize>().max(1);
-        for (((&i, prep), made), pts) in active.iter().zip(prepared).zip(made).zip(points) {
+        let field_times: Vec<Duration> = made.iter().map(|m| m.field_time).collect();
+        let finished: Vec<(Polygonized, Defects, Duration)> = active
+            .par_iter()
+            .zip(prepared)
+            .zip(made)
+            .map(|((&i, prep), made)| {
+                let start = Instant::now();
+                let last = finish(&items[i], prep, made.meshes);
+                let found = defects(&last);
+                (last, found, start.elapsed())
+            })
+            .collect();
+        for (((&i, (last, found, took)), pts), field) in active.iter().zip(finished).zip(points).zip(field_times) {
             let st = &mut states[i];
             let share = elapsed.mul_f64(pts as f64 / all as f64);
-            let start = Instant::now();
-            let last = finish(&items[i], prep, made.meshes);
-            st.total += share + start.elapsed();
-            st.field_time += made.field_time.min(share);
+            st.total += share + took;
+            st.field_time += field.min(share);
             st.attempts += 1;
-            let found = defects(&last);
             let closed = found.closed;
             if st.best.as_ref().is_none_or(|b| found.rank() < b.1.rank()) {
                 st.best = Some((last, found));
@@ -534,6 +551,11 @@ pub trait RegionSurfaces: Sync {
 pub struct CpuSurfaces;
 
 impl RegionSurfaces for CpuSurfaces {
+    /// Bodies side by side (each also parallel inside).
+    fn surfaces_batch(&self, batch: &[(usize, &PosedBody, &[RegionGrid])]) -> Vec<Surfaces> {
+        batch.par_iter().map(|(_, posed, grids)| self.surfaces(posed, grids)).collect()
+    }
+
     fn surfaces(&self, posed: &PosedBody, grids: &[RegionGrid]) -> Surfaces {
         let mut out = Surfaces::default();
         for g in grids {
@@ -828,7 +850,14 @@ fn merged_chain(mut boxes: Vec<Zone>) -> Vec<Zone> {
 
 /// Signed distance to the union of `zones` (negative inside; the minimum of theirs).
 fn union_distance(zones: &[Zone], p: DVec3) -> f64 {
-    zones.iter().map(|z| z.distance(p)).fold(f64::INFINITY, f64::min)
+    let mut best = f64::INFINITY;
+    for z in zones {
+        // A zone lies within its bounding ball: nearer than `best` only if the ball is.
+        if (p - z.centre()).length() - z.bounding_radius() < best {
+            best = best.min(z.distance(p));
+        }
+    }
+    best
 }
 
 /// Groups of pieces that overlap or come within `gap` of each other (connected components),

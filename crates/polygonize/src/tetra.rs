@@ -17,7 +17,8 @@
 
 use glam::DVec3;
 use rayon::prelude::*;
-use std::collections::HashMap;
+// Integer keys from our own meshes: a fast non-cryptographic hash is safe.
+use rustc_hash::FxHashMap as HashMap;
 
 /// A regular grid of sample points.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -189,7 +190,7 @@ fn edges_and_triangles(grid: &Grid, values: &[f64]) -> Option<EdgeMesh> {
             tris
         })
         .collect();
-    let mut map: HashMap<(usize, usize), u32> = HashMap::new();
+    let mut map: HashMap<(usize, usize), u32> = HashMap::default();
     let mut edges: Vec<(usize, usize)> = Vec::new();
     let mut triangles = Vec::new();
     for tri in slabs.into_iter().flatten() {
@@ -294,6 +295,11 @@ fn tetra(v: &[usize; 4], inside: &[bool; 4], grid: &Grid, out: &mut Vec<[(usize,
 /// the linear interpolation, step `t -= f / (∇f·(b−a))` while the step stays inside the
 /// bracket (else bisect), until the step is under 0.1 µm or `|f| < 1e-12`; after the first
 /// step the slope is the secant through the last two values (see the loop).
+/// A refined vertex stops moving when its last step was shorter than this (metres). (At
+/// 10 µm a seated body's vertex took 4.4 evaluations of the baked field instead of 5.3, but
+/// no faster polygonization could be measured.)
+const REFINE_STEP: f64 = 1e-7;
+
 fn refine_newton(
     a: DVec3,
     fa: f64,
@@ -330,7 +336,7 @@ fn refine_newton(
         let next = if newton > lo && newton < hi { newton } else { 0.5 * (lo + hi) };
         let step = (next - t).abs() * len;
         t = next;
-        if step < 1e-7 || (hi - lo) * len < 1e-12 {
+        if step < REFINE_STEP || (hi - lo) * len < 1e-12 {
             break;
         }
     }

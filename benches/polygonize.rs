@@ -5,7 +5,8 @@
 //!   baked joint grids and extracted on the GPU in one batch per attempt
 //!   (`polygonize_regions_batch` + `GpuSurfaces`; lavapipe here), cutting and zippering on
 //!   the CPU;
-//! - `cpu`: the same on the CPU (baked field, Newton-refined vertices), avatars in parallel;
+//! - `cpu`: the same on the CPU (baked field, Newton-refined vertices; `CpuSurfaces`), avatars
+//!   side by side;
 //! - `naive`: each whole body on one grid at the same cell size (`polygonize_one_grid`,
 //!   exact field), avatars in parallel.
 //!
@@ -21,9 +22,7 @@ use vistel::meeting::{PARTICIPANT_CELL, seated_pose};
 use vistel_avatar::{BakedBody, Body, BodyParams, Gestures, GridSettings, PosedBody};
 use vistel_gpu::field_grid::ResidentGrids;
 use vistel_gpu::polygonize::GpuSurfaces;
-use vistel_polygonize::{
-    BatchItem, Layout, Polygonized, polygonize_one_grid, polygonize_regions_batch, polygonize_regions_posed,
-};
+use vistel_polygonize::{BatchItem, CpuSurfaces, Layout, Polygonized, polygonize_one_grid, polygonize_regions_batch};
 
 fn bench(c: &mut Criterion) {
     let body = Body::procedural(BodyParams::default()).expect("builds");
@@ -64,14 +63,7 @@ fn bench(c: &mut Criterion) {
             g.bench_function("gpu", |b| b.iter(|| black_box(polygonize_regions_batch(&items, PARTICIPANT_CELL, gpu))));
         }
         g.bench_function("cpu", |b| {
-            b.iter(|| {
-                black_box(
-                    posed
-                        .par_iter()
-                        .map(|(p, _)| polygonize_regions_posed(&body, &layout, p, PARTICIPANT_CELL))
-                        .collect::<Vec<_>>(),
-                )
-            })
+            b.iter(|| black_box(polygonize_regions_batch(&items, PARTICIPANT_CELL, &CpuSurfaces)))
         });
         g.bench_function("naive", |b| {
             b.iter(|| {
@@ -87,8 +79,7 @@ fn bench(c: &mut Criterion) {
                 r.iter().map(|p| p.unmatched_loops).sum::<usize>(),
             )
         };
-        let cpu: Vec<Polygonized> =
-            posed.iter().map(|(p, _)| polygonize_regions_posed(&body, &layout, p, PARTICIPANT_CELL)).collect();
+        let cpu: Vec<Polygonized> = polygonize_regions_batch(&items, PARTICIPANT_CELL, &CpuSurfaces);
         report.push(format!(
             "{n:>2} avatars, cpu: cells {}, triangles {}, open seams {}",
             sum(&cpu).0,

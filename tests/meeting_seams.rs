@@ -91,3 +91,37 @@ fn the_gpu_path_closes_seated_skins_at_the_first_attempt() {
         assert!(r.attempts == 1 && watertight(r), "seat {k}, baked whole: {} attempts", r.attempts);
     }
 }
+
+/// A 16-person meeting's seated, gesturing skins (the polygonize benchmark's poses) all close
+/// at the first attempt on the CPU path. Three did not: a region boundary grazing a fold left
+/// a 2 cm hole of 20 cut vertices (capped now: it spans under 1.5 cells), and the zipper ran
+/// a five-vertex loop all against one vertex of its partner (an edge with four triangles).
+#[test]
+fn a_sixteen_person_meeting_closes_at_the_first_attempt() {
+    use vistel_polygonize::joints::watertight;
+    use vistel_polygonize::{BatchItem, CpuSurfaces, polygonize_regions_batch};
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let layout = Layout::new(&body, PARTICIPANT_CELL);
+    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
+    let room = vistel_scene::meeting_room(16);
+    let posed: Vec<PosedBody> = room
+        .seats
+        .iter()
+        .enumerate()
+        .map(|(k, seat)| {
+            let seated = seated_pose(&body, seat, k, &[]).expect("seated");
+            let pose = Gestures::new(k as u32 + 1).apply(&seated, 1.0 + 0.37 * k as f32);
+            PosedBody::with_grids(&body, &baked, &pose).expect("poses")
+        })
+        .collect();
+    let items: Vec<BatchItem> =
+        posed.iter().map(|p| BatchItem { body: &body, layout: &layout, posed: p, avatar: 0 }).collect();
+    for (k, r) in polygonize_regions_batch(&items, PARTICIPANT_CELL, &CpuSurfaces).iter().enumerate() {
+        assert!(
+            r.attempts == 1 && watertight(r),
+            "seat {k}: {} attempts, {} open seams",
+            r.attempts,
+            r.unmatched_loops
+        );
+    }
+}

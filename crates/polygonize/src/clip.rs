@@ -212,21 +212,46 @@ fn zip_with_limit(
         let mut cost = vec![f64::INFINITY; cells];
         let mut from_a = vec![false; cells];
         cost[0] = 0.0;
-        for i in 0..=na {
-            for j in 0..=nb {
-                if i == 0 && j == 0 {
-                    continue;
+        // A path that takes all its steps along one loop at a single vertex of the other (a
+        // whole loop fanned around one vertex) passes twice through the same pair of
+        // vertices, whose edge then has four triangles. Possible where two small loops lie
+        // offset from each other (the diagonals' sum can still be least); forbidden by
+        // keeping the path's ends on their own halves of the lattice's borders: along
+        // i = 0 it may go up to the middle of `b`, along i = na only from past it (and alike
+        // for j), so no one vertex of one loop can see all the other's steps.
+        let (mid_a, mid_b) = ((na.max(1) - 1) / 2, (nb.max(1) - 1) / 2);
+        let allowed = |i: usize, j: usize| {
+            na < 2
+                || nb < 2
+                || ((i != 0 || j <= mid_b)
+                    && (i != na || j > mid_b)
+                    && (j != 0 || i <= mid_a)
+                    && (j != nb || i > mid_a))
+        };
+        // (Tiny loops may leave no such path: then any path.)
+        for constrained in [true, false] {
+            for i in 0..=na {
+                for j in 0..=nb {
+                    let k = idx(i, j);
+                    if i == 0 && j == 0 {
+                        continue;
+                    }
+                    (cost[k], from_a[k]) = (f64::INFINITY, false);
+                    if constrained && !allowed(i, j) {
+                        continue;
+                    }
+                    let d = (pa(av(i)) - pb(bv(j))).length();
+                    let via_a = if i > 0 { cost[idx(i - 1, j)] + d } else { f64::INFINITY };
+                    let via_b = if j > 0 { cost[idx(i, j - 1)] + d } else { f64::INFINITY };
+                    if via_a <= via_b {
+                        (cost[k], from_a[k]) = (via_a, true);
+                    } else {
+                        cost[k] = via_b;
+                    }
                 }
-                let d = (pa(av(i)) - pb(bv(j))).length();
-                let via_a = if i > 0 { cost[idx(i - 1, j)] + d } else { f64::INFINITY };
-                let via_b = if j > 0 { cost[idx(i, j - 1)] + d } else { f64::INFINITY };
-                let k = idx(i, j);
-                if via_a <= via_b {
-                    cost[k] = via_a;
-                    from_a[k] = true;
-                } else {
-                    cost[k] = via_b;
-                }
+            }
+            if cost[idx(na, nb)].is_finite() {
+                break;
             }
         }
         let (mut i, mut j) = (na, nb);
@@ -315,6 +340,43 @@ mod tests {
             }
         }
         uses.values().all(|&n| n == 2)
+    }
+
+    #[test]
+    fn a_zipper_never_fans_a_whole_loop_around_one_vertex() {
+        // A seated participant's cut loop where a region boundary grazed a fold (four of its
+        // five vertices within 0.1 mm) against the region mesh's loop: the shortest strip ran
+        // all of the small loop's steps against one vertex of the other, and one of its edges
+        // got four triangles.
+        let pa = [
+            DVec3::new(-0.6806957552983595, 0.6308409301579708, 0.08044429811997272),
+            DVec3::new(-0.6806552159530197, 0.6307944483130735, 0.0805590922744423),
+            DVec3::new(-0.675929554555162, 0.6255309596151452, 0.07876800721382306),
+            DVec3::new(-0.6807590570756015, 0.6307645748828721, 0.08036016321593181),
+            DVec3::new(-0.6807098038087284, 0.6308352553626095, 0.08041842835457365),
+        ];
+        let pb = [
+            DVec3::new(-0.6819876533017565, 0.6258762402349181, 0.07761575002949807),
+            DVec3::new(-0.6814189072564923, 0.6258021986531472, 0.07729808625276471),
+            DVec3::new(-0.681283702263314, 0.6268822573276778, 0.0817380689540534),
+            DVec3::new(-0.6813423109290561, 0.6269588536551141, 0.0815661075505203),
+            DVec3::new(-0.6814189072564923, 0.6270566979447003, 0.08134281275320684),
+            DVec3::new(-0.6832113719708293, 0.6268822573276778, 0.07769106255429999),
+            DVec3::new(-0.6823858370359097, 0.6259153275482604, 0.07770771664853801),
+        ];
+        let (a, b): (Vec<u32>, Vec<u32>) = ((0..5).collect(), (0..7).collect());
+        let tris = zip(&a, &|i| pa[i as usize], &b, &|i| pb[i as usize]);
+        assert_eq!(tris.len(), 12);
+        assert!(seam_is_manifold(&a, &b, &tris), "an edge is not shared by exactly two triangles");
+        // And loops too small for the constraint still zip.
+        for (n, m) in [(2, 2), (2, 5), (1, 4)] {
+            let ring = |k: usize, r: f64| -> Vec<DVec3> {
+                (0..k).map(|i| DVec3::new(r * (i as f64).cos(), 0.0, r * (i as f64).sin())).collect()
+            };
+            let (qa, qb) = (ring(n, 1.0), ring(m, 1.1));
+            let (a, b): (Vec<u32>, Vec<u32>) = ((0..n as u32).collect(), (0..m as u32).collect());
+            assert_eq!(zip(&a, &|i| qa[i as usize], &b, &|i| qb[i as usize]).len(), n + m);
+        }
     }
 
     #[test]

@@ -753,7 +753,8 @@ fn finish(item: &BatchItem, prep: Prepared, meshes: Vec<TriangleMesh>) -> Polygo
         // A loop left without a partner bounds a sliver where the region's boundary grazes
         // the surface (a tiny dome of one side poking across it): drop the sliver. A large
         // component without a partner is a real failure and is counted.
-        result.unmatched_loops += drop_slivers(&mut out.mesh, &unmatched);
+        let cell = grids.iter().find(|g| g.object == oi).map_or(0.0, |g| g.grid.cell);
+        result.unmatched_loops += drop_slivers(&mut out.mesh, &unmatched, SMALL_HOLE_CELLS * cell);
         out.cells = result.cells;
         result.meshes.push(out);
     }
@@ -1010,12 +1011,16 @@ fn touching(
 
 /// Most triangles a grazing sliver may have.
 const SLIVER_TRIANGLES: usize = 400;
-/// Most vertices of a grazing hole that is capped.
+/// Most vertices of a grazing hole that is capped whatever its size.
 const SMALL_HOLE: usize = 12;
+/// A hole with more vertices is capped when it spans less than this many cells (its bounding
+/// box's diagonal): a boundary grazing the surface along a fold cuts many short edges there.
+const SMALL_HOLE_CELLS: f64 = 1.5;
 
 /// Removes the connected components that contain the loops in `loops` when they are small,
-/// caps small holes in large ones; returns how many loops could be neither.
-fn drop_slivers(mesh: &mut TriangleMesh, loops: &[Vec<u32>]) -> usize {
+/// caps small holes in large ones (few vertices, or spanning less than `small` metres);
+/// returns how many loops could be neither.
+fn drop_slivers(mesh: &mut TriangleMesh, loops: &[Vec<u32>], small: f64) -> usize {
     if loops.is_empty() {
         return 0;
     }
@@ -1048,7 +1053,11 @@ fn drop_slivers(mesh: &mut TriangleMesh, loops: &[Vec<u32>]) -> usize {
                 stack.extend(by_vertex[v as usize].iter().copied().filter(|n| !seen.contains(n)));
             }
         }
-        if seen.len() > SLIVER_TRIANGLES && lp.len() <= SMALL_HOLE {
+        let span = || {
+            let pts = lp.iter().map(|&v| mesh.positions[v as usize]);
+            Aabb::from_points(pts).diagonal()
+        };
+        if seen.len() > SLIVER_TRIANGLES && (lp.len() <= SMALL_HOLE || span() < small) {
             // A sub-cell hole where the boundary grazes the surface: cap it (opposite winding
             // to the kept surface around it).
             for i in 1..lp.len() - 1 {

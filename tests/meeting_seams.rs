@@ -8,6 +8,20 @@ use vistel_polygonize::{Layout, check, polygonize_regions_posed};
 
 const CMU: &str = "/usr/share/assimp/models/BVH/01_01.bvh";
 
+/// An `n`-person meeting's seated poses, each seat with its own gestures (the polygonize
+/// benchmark's poses).
+fn meeting_poses(body: &Body, n: usize) -> Vec<vistel_avatar::Pose> {
+    let room = vistel_scene::meeting_room(n);
+    room.seats
+        .iter()
+        .enumerate()
+        .map(|(k, seat)| {
+            let seated = seated_pose(body, seat, k, &[]).expect("seated");
+            Gestures::new(k as u32 + 1).apply(&seated, 1.0 + 0.37 * k as f32)
+        })
+        .collect()
+}
+
 #[test]
 fn arms_resting_against_the_torso_leave_no_seam_open() {
     let body = Body::procedural(BodyParams::default()).expect("builds");
@@ -53,16 +67,7 @@ fn the_gpu_path_closes_seated_skins_at_the_first_attempt() {
         .unwrap_or_else(|e| panic!("{e}: install mesa-vulkan-drivers (scripts/ensure-deps.sh)"));
     let resident = ResidentGrids::new(&ctx, &[&baked]).expect("uploads");
     let gpu = GpuSurfaces::new(&ctx, &[&body], &resident).expect("pipelines");
-    let room = vistel_scene::meeting_room(4);
-    let poses: Vec<_> = room
-        .seats
-        .iter()
-        .enumerate()
-        .map(|(k, seat)| {
-            let seated = seated_pose(&body, seat, k, &[]).expect("seated");
-            Gestures::new(k as u32 + 1).apply(&seated, 1.0 + 0.37 * k as f32)
-        })
-        .collect();
+    let poses = meeting_poses(&body, 4);
     let posed: Vec<PosedBody> =
         poses.iter().map(|pose| PosedBody::with_grids(&body, &baked, pose).expect("poses")).collect();
     let items: Vec<BatchItem> =
@@ -103,16 +108,9 @@ fn a_sixteen_person_meeting_closes_at_the_first_attempt() {
     let body = Body::procedural(BodyParams::default()).expect("builds");
     let layout = Layout::new(&body, PARTICIPANT_CELL);
     let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
-    let room = vistel_scene::meeting_room(16);
-    let posed: Vec<PosedBody> = room
-        .seats
+    let posed: Vec<PosedBody> = meeting_poses(&body, 16)
         .iter()
-        .enumerate()
-        .map(|(k, seat)| {
-            let seated = seated_pose(&body, seat, k, &[]).expect("seated");
-            let pose = Gestures::new(k as u32 + 1).apply(&seated, 1.0 + 0.37 * k as f32);
-            PosedBody::with_grids(&body, &baked, &pose).expect("poses")
-        })
+        .map(|pose| PosedBody::with_grids(&body, &baked, pose).expect("poses"))
         .collect();
     let items: Vec<BatchItem> =
         posed.iter().map(|p| BatchItem { body: &body, layout: &layout, posed: p, avatar: 0 }).collect();

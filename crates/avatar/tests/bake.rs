@@ -297,8 +297,9 @@ fn a_broken_pose_through_the_grids_is_repaired_not_a_panic() {
 }
 
 /// The cheaper paths a frame takes — the field's value alone, a colour mixed from one
-/// lookup per primitive, the field and colour of a vertex together — agree with the full sample and with each primitive's own value
-/// and colour, exactly and through the grids, around bent joints and out past the skin.
+/// lookup per primitive, the field and colour of a vertex together — agree with the full
+/// sample and with each primitive's own value and colour, exactly and through the grids,
+/// around bent joints and out past the skin.
 #[test]
 fn value_alone_and_mixed_colours_agree_with_the_full_lookups() {
     let body = body();

@@ -150,19 +150,7 @@ impl ObjectSet {
     /// The deformed field of object `i`: `Fᵢ + Σⱼ G(Fⱼ)` over its contact partners.
     pub fn deformed(&self, i: usize, p: DVec3) -> FieldSample {
         let mut s = self.undeformed(i, p);
-        for c in &self.contacts {
-            let other = if c.a == i {
-                c.b
-            } else if c.b == i {
-                c.a
-            } else {
-                continue;
-            };
-            let o = self.objects[other].sample(p);
-            let (g, dg) = c.law.term(o.value);
-            s.value += g;
-            s.gradient += o.gradient * dg;
-        }
+        self.add_contacts(i, p, &mut s);
         s
     }
 
@@ -170,37 +158,33 @@ impl ObjectSet {
     pub fn deformed_and_color(&self, i: usize, p: DVec3) -> (FieldSample, glam::DVec4) {
         let Some(obj) = self.objects.get(i) else { return (FieldSample::default(), glam::DVec4::ZERO) };
         let (mut s, color) = obj.sample_and_color(p);
-        for c in &self.contacts {
-            let other = if c.a == i {
-                c.b
-            } else if c.b == i {
-                c.a
-            } else {
-                continue;
-            };
-            let o = self.objects[other].sample(p);
-            let (g, dg) = c.law.term(o.value);
-            s.value += g;
-            s.gradient += o.gradient * dg;
-        }
+        self.add_contacts(i, p, &mut s);
         (s, color)
     }
 
     /// The value of [`ObjectSet::deformed`] alone.
     pub fn deformed_value(&self, i: usize, p: DVec3) -> f64 {
         let Some(obj) = self.objects.get(i) else { return 0.0 };
-        let mut v = obj.value(p);
-        for c in &self.contacts {
-            let other = if c.a == i {
-                c.b
-            } else if c.b == i {
-                c.a
-            } else {
-                continue;
-            };
-            v += c.law.term(self.objects[other].value(p)).0;
+        obj.value(p) + self.partners(i).map(|(law, other)| law.term(self.objects[other].value(p)).0).sum::<f64>()
+    }
+
+    /// Adds the contact terms `G(Fⱼ)` of object `i`'s partners at `p` to `s`.
+    fn add_contacts(&self, i: usize, p: DVec3, s: &mut FieldSample) {
+        for (law, other) in self.partners(i) {
+            let o = self.objects[other].sample(p);
+            let (g, dg) = law.term(o.value);
+            s.value += g;
+            s.gradient += o.gradient * dg;
         }
-        v
+    }
+
+    /// Object `i`'s contact partners, with each pair's law.
+    fn partners(&self, i: usize) -> impl Iterator<Item = (&ContactLaw, usize)> {
+        self.contacts.iter().filter_map(move |c| match (c.a == i, c.b == i) {
+            (true, _) => Some((&c.law, c.b)),
+            (_, true) => Some((&c.law, c.a)),
+            _ => None,
+        })
     }
 
     /// Contact pressure at `p` for a pair: the deformation size `min(Fₐ, F_b)` where both

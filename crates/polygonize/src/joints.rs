@@ -31,7 +31,7 @@
 //! not match is reported in [`Polygonized::unmatched_loops`].
 
 use crate::clip::{Side, clip_signed, zip};
-use crate::tetra::{Grid, TriangleMesh, extract_refined, sample_where};
+use crate::tetra::{Grid, TriangleMesh, extract_refined, ratio_form, sample_where};
 use crate::zone::Zone;
 use crate::{ShadedMesh, check};
 use glam::{DQuat, DVec3, DVec4, Quat};
@@ -567,7 +567,11 @@ impl RegionSurfaces for CpuSurfaces {
                 let f = posed.field(g.object, p);
                 (f.value, f.gradient)
             };
-            out.meshes.push(extract_refined(&g.grid, &values, &with_gradient, &field));
+            let threshold = posed.objects().objects().get(g.object).map_or(0.5, |o| o.threshold());
+            // (Every segment we build has Wyvill's density; another's would only make the
+            // first guesses a little worse.)
+            let straighten = ratio_form(vistel_field::Density::Wyvill, threshold);
+            out.meshes.push(extract_refined(&g.grid, &values, &with_gradient, &field, &straighten));
         }
         out
     }

@@ -22,7 +22,8 @@ pub use joints::{
 };
 pub use skin::{SkinnedMesh, bone_transforms};
 pub use tetra::{
-    Grid, TriangleMesh, extract, extract_linear, extract_refined, extract_with_gradient, sample, sample_where,
+    Grid, TriangleMesh, extract, extract_linear, extract_refined, extract_with_gradient, ratio_form, sample,
+    sample_where,
 };
 pub use zone::Zone;
 
@@ -73,7 +74,8 @@ pub fn polygonize_body(body: &PosedBody, cell: f64) -> Vec<ShadedMesh> {
             } else {
                 let grid = Grid::covering(obj.bounds().min, obj.bounds().max, cell);
                 let values = sample(&grid, &field);
-                (extract_refined(&grid, &values, &with_gradient, &field), grid)
+                let straighten = ratio_form(vistel_field::Density::Wyvill, obj.threshold());
+                (extract_refined(&grid, &values, &with_gradient, &field, &straighten), grid)
             };
             let (normals, colors): (Vec<DVec3>, Vec<DVec4>) = mesh
                 .positions
@@ -129,7 +131,9 @@ pub fn polygonize_one_grid(body: &PosedBody, cell: f64) -> OneGrid {
             (f.value, f.gradient)
         })
     };
-    let mesh = extract_refined(&grid, &values, &with_gradient, &field);
+    // (The objects of a body share their threshold; the first's straightens the samples.)
+    let straighten = ratio_form(vistel_field::Density::Wyvill, objects.first().map_or(0.5, |o| o.threshold()));
+    let mesh = extract_refined(&grid, &values, &with_gradient, &field, &straighten);
     let (normals, colors): (Vec<DVec3>, Vec<DVec4>) = mesh
         .positions
         .par_iter()

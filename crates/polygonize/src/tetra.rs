@@ -148,23 +148,56 @@ pub fn extract_with_gradient(
     values: &[f64],
     field: &(dyn Fn(DVec3) -> (f64, DVec3) + Sync),
 ) -> TriangleMesh {
-    extract_refined(grid, values, field, &|p| field(p).0)
+    extract_refined(grid, values, field, &|p| field(p).0, &|v| v)
 }
 
 /// [`extract_with_gradient`] with the field's value alone as `value` (the steps after the
-/// first need no gradient; a value-only evaluation is cheaper).
+/// first need no gradient; a value-only evaluation is cheaper), and the first guess on each
+/// edge made on `straighten`ed samples: a map that keeps their signs and makes the field
+/// closer to linear along an edge (see [`ratio_form`]; the identity otherwise).
 pub fn extract_refined(
     grid: &Grid,
     values: &[f64],
     field: &(dyn Fn(DVec3) -> (f64, DVec3) + Sync),
     value: &(dyn Fn(DVec3) -> f64 + Sync),
+    straighten: &(dyn Fn(f64) -> f64 + Sync),
 ) -> TriangleMesh {
     let Some((edges, triangles)) = edges_and_triangles(grid, values) else { return TriangleMesh::default() };
     let positions = edges
         .par_iter()
-        .map(|&(a, b)| refine_newton(grid.position_of(a), values[a], grid.position_of(b), values[b], field, value))
+        .map(|&(a, b)| {
+            let (pa, pb) = (grid.position_of(a), grid.position_of(b));
+            refine_newton((pa, straighten(values[a])), (pb, straighten(values[b])), field, value)
+        })
         .collect();
     TriangleMesh { positions, triangles }
+}
+
+/// The samples of an object's field `F = Σ f − T` (densities `density`) as the distance
+/// ratio they stand for, `g* − f⁻¹(F + T)` with `g* = f⁻¹(T)`: the same signs, and close to
+/// linear along a cell's edge (a polyblob's ratio is linear inside each face's cone), where
+/// `F` itself bends sharply near the support's edge — a better first guess for
+/// [`extract_refined`].
+pub fn ratio_form(density: vistel_field::Density, threshold: f64) -> impl Fn(f64) -> f64 + Sync {
+    // f⁻¹ tabulated and read linearly — a first guess needs no more, and the exact inverse
+    // (a Newton solve per sample) cost what it saved — over √f below f = ½ and √(1 − f)
+    // above: f⁻¹ is steep like a square root at both ends (the support's edge, the centre).
+    const STEPS: usize = 128;
+    let tab = |t: &dyn Fn(f64) -> f64| -> Vec<f64> {
+        (0..=STEPS).map(|k| density.inverse(t(k as f64 / STEPS as f64))).collect()
+    };
+    let (low, high) = (tab(&|x| 0.5 * x * x), tab(&|y| 1.0 - 0.5 * y * y));
+    let read = |table: &[f64], x: f64| {
+        let x = x.clamp(0.0, 1.0) * STEPS as f64;
+        let k = (x as usize).min(STEPS - 1);
+        table[k] + (table[k + 1] - table[k]) * (x - k as f64)
+    };
+    let inverse = move |t: f64| {
+        let t = t.clamp(0.0, 1.0);
+        if t <= 0.5 { read(&low, (2.0 * t).sqrt()) } else { read(&high, (2.0 * (1.0 - t)).sqrt()) }
+    };
+    let surface = inverse(threshold);
+    move |v: f64| if v.is_nan() { v } else { surface - inverse(v + threshold) }
 }
 
 /// Crossed edges (grid point pairs, inside first) and the triangles over them.
@@ -301,17 +334,16 @@ fn tetra(v: &[usize; 4], inside: &[bool; 4], grid: &Grid, out: &mut Vec<[(usize,
 const REFINE_STEP: f64 = 1e-7;
 
 fn refine_newton(
-    a: DVec3,
-    fa: f64,
-    b: DVec3,
-    fb: f64,
+    (a, ra): (DVec3, f64),
+    (b, rb): (DVec3, f64),
     field: &(dyn Fn(DVec3) -> (f64, DVec3) + Sync),
     value: &(dyn Fn(DVec3) -> f64 + Sync),
 ) -> DVec3 {
     let d = b - a;
     let len = d.length().max(1e-300);
     let (mut lo, mut hi) = (0.0f64, 1.0f64);
-    let mut t = (fa / (fa - fb)).clamp(1e-6, 1.0 - 1e-6);
+    // The first guess from the straightened samples at the ends (inside first: `ra > 0 ≥ rb`).
+    let mut t = (ra / (ra - rb)).clamp(1e-6, 1.0 - 1e-6);
     let mut prev: Option<(f64, f64)> = None;
     for _ in 0..40 {
         // The gradient only for the first step (see below).
@@ -382,6 +414,24 @@ fn refine(a: DVec3, fa: f64, b: DVec3, fb: f64, field: &(dyn Fn(DVec3) -> f64 + 
 mod tests {
     use super::*;
     use std::sync::atomic::{AtomicUsize, Ordering};
+
+    #[test]
+    fn the_ratio_form_keeps_signs_and_order_and_follows_the_exact_inverse() {
+        for (density, t) in [(vistel_field::Density::Wyvill, 0.03), (vistel_field::Density::Quartic, 0.4)] {
+            let r = ratio_form(density, t);
+            let surface = density.inverse(t);
+            let mut last = f64::NEG_INFINITY;
+            for k in 0..=2000 {
+                let v = -t + (1.0 + 0.2) * k as f64 / 2000.0;
+                let x = r(v);
+                assert!(x >= last, "not monotone at {v}");
+                assert!(v.abs() < 1e-12 || x.signum() == v.signum(), "{v}: {x}");
+                assert!((x - (surface - density.inverse(v + t))).abs() < 2e-3, "{v}: {x}");
+                last = x;
+            }
+            assert!(r(f64::NAN).is_nan() && r(0.0).abs() < 1e-12);
+        }
+    }
 
     #[test]
     fn newton_refinement_lands_where_the_secant_does_with_fewer_evaluations() {

@@ -65,15 +65,18 @@ fn the_gpu_path_closes_seated_skins_at_the_first_attempt() {
     let baked = BakedBody::bake(&body, &partial, &|_, _| {}).expect("bakes");
     let ctx = vistel_gpu::GpuContext::headless(vistel_gpu::AdapterPreference::Cpu)
         .unwrap_or_else(|e| panic!("{e}: install mesa-vulkan-drivers (scripts/ensure-deps.sh)"));
-    let resident = ResidentGrids::new(&ctx, &[&baked]).expect("uploads");
-    let gpu = GpuSurfaces::new(&ctx, &[&body], &resident).expect("pipelines");
     let poses = meeting_poses(&body, 4);
-    let posed: Vec<PosedBody> =
-        poses.iter().map(|pose| PosedBody::with_grids(&body, &baked, pose).expect("poses")).collect();
-    let items: Vec<BatchItem> =
-        posed.iter().map(|p| BatchItem { body: &body, layout: &layout, posed: p, avatar: 0 }).collect();
-    let results = polygonize_regions_batch(&items, PARTICIPANT_CELL, &gpu);
-    let stats = gpu.stats();
+    // The four polygonized on the GPU from `grids`, and what the GPU path did.
+    let polygonize = |grids: &BakedBody| {
+        let resident = ResidentGrids::new(&ctx, &[grids]).expect("uploads");
+        let gpu = GpuSurfaces::new(&ctx, &[&body], &resident).expect("pipelines");
+        let posed: Vec<PosedBody> =
+            poses.iter().map(|pose| PosedBody::with_grids(&body, grids, pose).expect("poses")).collect();
+        let items: Vec<BatchItem> =
+            posed.iter().map(|p| BatchItem { body: &body, layout: &layout, posed: p, avatar: 0 }).collect();
+        (polygonize_regions_batch(&items, PARTICIPANT_CELL, &gpu), gpu.stats())
+    };
+    let (results, stats) = polygonize(&baked);
     assert_eq!(stats.cpu_fallbacks, 0, "{stats:?}");
     assert_eq!(stats.batches, 1, "one batch for all four: {stats:?}");
     assert!(stats.patched > 0, "these poses reach outside the baked boxes: {stats:?}");
@@ -83,14 +86,7 @@ fn the_gpu_path_closes_seated_skins_at_the_first_attempt() {
     }
     // Baked by default, the same poses miss nothing and close alike.
     let whole = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
-    let resident = ResidentGrids::new(&ctx, &[&whole]).expect("uploads");
-    let gpu = GpuSurfaces::new(&ctx, &[&body], &resident).expect("pipelines");
-    let posed: Vec<PosedBody> =
-        poses.iter().map(|pose| PosedBody::with_grids(&body, &whole, pose).expect("poses")).collect();
-    let items: Vec<BatchItem> =
-        posed.iter().map(|p| BatchItem { body: &body, layout: &layout, posed: p, avatar: 0 }).collect();
-    let results = polygonize_regions_batch(&items, PARTICIPANT_CELL, &gpu);
-    let stats = gpu.stats();
+    let (results, stats) = polygonize(&whole);
     assert!(stats.misses == 0 && stats.patched == 0 && stats.batches == 1, "{stats:?}");
     for (k, r) in results.iter().enumerate() {
         assert!(r.attempts == 1 && watertight(r), "seat {k}, baked whole: {} attempts", r.attempts);

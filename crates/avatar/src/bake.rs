@@ -257,50 +257,54 @@ impl FieldGrid {
     /// The density of the trilinear distance ratio, and the trilinear gradient, at `p`
     /// (rest frame); `None` outside the grid.
     pub fn sample(&self, p: DVec3) -> Option<FieldSample> {
-        let (mut g, mut gradient) = (0.0, DVec3::ZERO);
-        for (n, w) in self.corners(p)? {
-            let texel = &self.texels[n];
-            g += w * f64::from(texel.value);
-            gradient += w * texel.gradient();
-        }
-        Some(FieldSample { value: self.density.value(g), gradient })
+        Some(self.sample_at(&self.corners(p)?))
     }
 
     /// The value of [`FieldGrid::sample`] alone.
     pub fn value(&self, p: DVec3) -> Option<f64> {
-        let g: f64 = self.corners(p)?.iter().map(|&(n, w)| w * f64::from(self.texels[n].value)).sum();
-        Some(self.density.value(g))
+        Some(self.value_at(&self.corners(p)?))
     }
 
     /// Trilinear linear RGBA colour at `p`; `None` outside the grid.
     pub fn color(&self, p: DVec3) -> Option<glam::DVec4> {
-        Some(self.corners(p)?.iter().map(|&(n, w)| w * self.texels[n].linear_color()).sum())
+        Some(self.color_at(&self.corners(p)?))
     }
 
     /// [`FieldGrid::sample`] and, where the value is positive or when `always`,
     /// [`FieldGrid::color`], from one set of corners.
     pub fn sample_and_color(&self, p: DVec3, always: bool) -> Option<(FieldSample, Option<glam::DVec4>)> {
         let corners = self.corners(p)?;
-        let (mut g, mut gradient) = (0.0, DVec3::ZERO);
-        for &(n, w) in &corners {
-            let texel = &self.texels[n];
-            g += w * f64::from(texel.value);
-            gradient += w * texel.gradient();
-        }
-        let value = self.density.value(g);
-        let color =
-            (always || value > 0.0).then(|| corners.iter().map(|&(n, w)| w * self.texels[n].linear_color()).sum());
-        Some((FieldSample { value, gradient }, color))
+        let s = self.sample_at(&corners);
+        Some((s, (always || s.value > 0.0).then(|| self.color_at(&corners))))
     }
 
     /// [`FieldGrid::value`] and, where it is positive or when `always`, [`FieldGrid::color`],
     /// from one set of corners.
     pub fn value_and_color(&self, p: DVec3, always: bool) -> Option<(f64, Option<glam::DVec4>)> {
         let corners = self.corners(p)?;
-        let g: f64 = corners.iter().map(|&(n, w)| w * f64::from(self.texels[n].value)).sum();
-        let v = self.density.value(g);
-        let color = (always || v > 0.0).then(|| corners.iter().map(|&(n, w)| w * self.texels[n].linear_color()).sum());
-        Some((v, color))
+        let v = self.value_at(&corners);
+        Some((v, (always || v > 0.0).then(|| self.color_at(&corners))))
+    }
+
+    /// The field and gradient mixed over `corners` (from [`FieldGrid::corners`]).
+    fn sample_at(&self, corners: &[(usize, f64); 8]) -> FieldSample {
+        let (mut g, mut gradient) = (0.0, DVec3::ZERO);
+        for &(n, w) in corners {
+            let texel = &self.texels[n];
+            g += w * f64::from(texel.value);
+            gradient += w * texel.gradient();
+        }
+        FieldSample { value: self.density.value(g), gradient }
+    }
+
+    /// The field alone mixed over `corners`.
+    fn value_at(&self, corners: &[(usize, f64); 8]) -> f64 {
+        self.density.value(corners.iter().map(|&(n, w)| w * f64::from(self.texels[n].value)).sum())
+    }
+
+    /// The colour mixed over `corners`.
+    fn color_at(&self, corners: &[(usize, f64); 8]) -> glam::DVec4 {
+        corners.iter().map(|&(n, w)| w * self.texels[n].linear_color()).sum()
     }
 }
 

@@ -35,6 +35,39 @@ pub struct ImplicitObject {
     bounds: Aabb,
 }
 
+/// An object's colour mixed from its primitives', met in order: weighted by their positive
+/// values; where none is positive, the first one's (whose colour is asked for whatever its
+/// value: [`ColorMix::wants_first`]).
+#[derive(Default)]
+struct ColorMix {
+    first: Option<glam::DVec4>,
+    sum: f64,
+    acc: glam::DVec4,
+}
+
+impl ColorMix {
+    /// Whether the next primitive is the first (its colour is wanted whatever its value).
+    fn wants_first(&self) -> bool {
+        self.first.is_none()
+    }
+
+    /// A primitive's value and colour (none where it was not wanted).
+    fn add(&mut self, v: f64, c: Option<glam::DVec4>) {
+        if self.first.is_none() {
+            self.first = c;
+        }
+        if let (true, Some(c)) = (v > 0.0, c) {
+            self.sum += v;
+            self.acc += c * v;
+        }
+    }
+
+    /// The mixed colour; `none` where no primitive was met.
+    fn finish(self, none: impl FnOnce() -> glam::DVec4) -> glam::DVec4 {
+        if self.sum > 0.0 { self.acc / self.sum } else { self.first.unwrap_or_else(none) }
+    }
+}
+
 impl ImplicitObject {
     /// An empty object with threshold `T ∈ (0, 1)`.
     pub fn new(name: impl Into<String>, threshold: f64) -> Result<Self> {
@@ -118,51 +151,26 @@ impl ImplicitObject {
     /// The colour of [`ImplicitObject::attributes`], mixed the same way from the primitives'
     /// [`Primitive::color`]s.
     pub fn color(&self, p: DVec3) -> glam::DVec4 {
-        let mut first = None;
-        let (mut sum, mut acc) = (0.0, glam::DVec4::ZERO);
+        let mut mix = ColorMix::default();
         for q in self.near(p) {
-            // The first primitive's colour is the fallback where none is positive; the
-            // others' are needed only where they weigh in.
-            let (v, c) = q.value_and_color(p, first.is_none());
-            if first.is_none() {
-                first = c;
-            }
-            if let (true, Some(c)) = (v > 0.0, c) {
-                sum += v;
-                acc += c * v;
-            }
+            let (v, c) = q.value_and_color(p, mix.wants_first());
+            mix.add(v, c);
         }
-        if sum > 0.0 {
-            acc / sum
-        } else {
-            first.or_else(|| self.primitives.first().map(|q| q.color(p))).unwrap_or_default()
-        }
+        mix.finish(|| self.primitives.first().map(|q| q.color(p)).unwrap_or_default())
     }
 
     /// [`ImplicitObject::sample`] and [`ImplicitObject::color`] together, each primitive
     /// asked once.
     pub fn sample_and_color(&self, p: DVec3) -> (FieldSample, glam::DVec4) {
         let mut s = FieldSample { value: -self.threshold, gradient: DVec3::ZERO };
-        let mut first = None;
-        let (mut sum, mut acc) = (0.0, glam::DVec4::ZERO);
+        let mut mix = ColorMix::default();
         for q in self.near(p) {
-            let (f, c) = q.sample_and_color(p, first.is_none());
+            let (f, c) = q.sample_and_color(p, mix.wants_first());
             s.value += f.value;
             s.gradient += f.gradient;
-            if first.is_none() {
-                first = c;
-            }
-            if let (true, Some(c)) = (f.value > 0.0, c) {
-                sum += f.value;
-                acc += c * f.value;
-            }
+            mix.add(f.value, c);
         }
-        let color = if sum > 0.0 {
-            acc / sum
-        } else {
-            first.or_else(|| self.primitives.first().map(|q| q.color(p))).unwrap_or_default()
-        };
-        (s, color)
+        (s, mix.finish(|| self.primitives.first().map(|q| q.color(p)).unwrap_or_default()))
     }
 
     /// First intersection of the ray `o + t d`, `t ∈ [tmin, tmax]`, with the surface `F = 0`.

@@ -242,7 +242,7 @@ impl Hybrid {
         for &p in &piece.mesh.positions {
             let g = arm.sample(p).gradient;
             out.mesh.positions.push(p);
-            out.normals.push(if g.length_squared() > 0.0 { -g.normalize() } else { DVec3::Y });
+            out.normals.push(crate::outward_normal(g));
             out.colors.push(arm.attributes(p).color);
         }
         out.mesh.triangles.extend(piece.mesh.triangles.iter().map(|t| t.map(|v| v + base)));

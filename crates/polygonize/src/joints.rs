@@ -302,14 +302,8 @@ impl Layout {
             let tri_area = |t: usize| w.face_normal(t).length() * 0.5;
             let kept_area = (0..w.triangles().len()).filter(|&t| outside(&w.triangles()[t])).map(tri_area).sum();
             let area = (0..w.triangles().len()).map(tri_area).sum();
-            let normals = w
-                .positions()
-                .iter()
-                .map(|&p| {
-                    let g = s.primitive.sample(p).gradient;
-                    if g.length_squared() > 0.0 { -g.normalize() } else { DVec3::Y }
-                })
-                .collect();
+            let normals =
+                w.positions().iter().map(|&p| crate::outward_normal(s.primitive.sample(p).gradient)).collect();
             let colors = w.positions().iter().map(|&p| s.primitive.attributes(p).color).collect();
             retained.push(Retained { segment: si, normals, colors, kept_whole, kept_area, area });
         }
@@ -558,7 +552,20 @@ impl RegionSurfaces for CpuSurfaces {
 
     fn surfaces(&self, posed: &PosedBody, grids: &[RegionGrid]) -> Surfaces {
         let mut out = Surfaces::default();
+        // Each object's straightened samples for the first guesses (every segment we build
+        // has Wyvill's density; another's would only make those guesses a little worse).
+        let straighten: Vec<_> = posed
+            .objects()
+            .objects()
+            .iter()
+            .map(|o| ratio_form(vistel_field::Density::Wyvill, o.threshold()))
+            .collect();
         for g in grids {
+            let Some(straighten) = straighten.get(g.object) else {
+                // (No such object: an empty surface keeps the meshes one per grid.)
+                out.meshes.push(TriangleMesh::default());
+                continue;
+            };
             let field = |p: DVec3| posed.field_value(g.object, p);
             let sampling = Instant::now();
             let values = sample_where(&g.grid, &field, &|p| g.near(p));
@@ -567,11 +574,7 @@ impl RegionSurfaces for CpuSurfaces {
                 let f = posed.field(g.object, p);
                 (f.value, f.gradient)
             };
-            let threshold = posed.objects().objects().get(g.object).map_or(0.5, |o| o.threshold());
-            // (Every segment we build has Wyvill's density; another's would only make the
-            // first guesses a little worse.)
-            let straighten = ratio_form(vistel_field::Density::Wyvill, threshold);
-            out.meshes.push(extract_refined(&g.grid, &values, &with_gradient, &field, &straighten));
+            out.meshes.push(extract_refined(&g.grid, &values, &with_gradient, &field, straighten));
         }
         out
     }
@@ -589,6 +592,8 @@ struct Prepared {
     /// The region of each grid.
     region_of_grid: Vec<usize>,
     grids: Vec<RegionGrid>,
+    /// The grids' cell.
+    cell: f64,
     retained_triangles: usize,
     retained_area: f64,
 }
@@ -669,7 +674,7 @@ fn prepare(item: &BatchItem, zones: &[Zone], (cell, extra): (f64, f64)) -> Prepa
         objects.push((out, loops));
     }
     let (region_of_grid, grids) = grids.into_iter().unzip();
-    Prepared { regions: posed_regions, objects, region_of_grid, grids, retained_triangles, retained_area }
+    Prepared { regions: posed_regions, objects, region_of_grid, grids, cell, retained_triangles, retained_area }
 }
 
 /// Pass 2 of an attempt, per object: each region's surface (`meshes`, one per grid of
@@ -677,7 +682,8 @@ fn prepare(item: &BatchItem, zones: &[Zone], (cell, extra): (f64, f64)) -> Prepa
 /// region's boundary.
 fn finish(item: &BatchItem, prep: Prepared, meshes: Vec<TriangleMesh>) -> Polygonized {
     let posed = item.posed;
-    let Prepared { regions: posed_regions, objects, region_of_grid, grids, retained_triangles, retained_area } = prep;
+    let Prepared { regions: posed_regions, objects, region_of_grid, grids, cell, retained_triangles, retained_area } =
+        prep;
     let mut result = Polygonized { retained_triangles, retained_area, ..Default::default() };
     for (oi, (mut out, loops)) in objects.into_iter().enumerate() {
         let mut unmatched: Vec<Vec<u32>> = Vec::new();
@@ -689,16 +695,8 @@ fn finish(item: &BatchItem, prep: Prepared, meshes: Vec<TriangleMesh>) -> Polygo
             result.cells += job.grid.cell_count();
             let piece = clip_signed(mt, &|p| union_distance(&posed_regions[ri], p), true);
             let base = out.mesh.positions.len() as u32;
-            let shading: Vec<(DVec3, DVec4)> = piece
-                .mesh
-                .positions
-                .par_iter()
-                .map(|&p| {
-                    let (f, color) = posed.shade(oi, p);
-                    let g = f.gradient;
-                    (if g.length_squared() > 0.0 { -g.normalize() } else { DVec3::Y }, color)
-                })
-                .collect();
+            let shading: Vec<(DVec3, DVec4)> =
+                piece.mesh.positions.par_iter().map(|&p| crate::shade(posed, oi, p)).collect();
             out.mesh.positions.extend_from_slice(&piece.mesh.positions);
             for (n, c) in shading {
                 out.normals.push(n);
@@ -757,7 +755,6 @@ fn finish(item: &BatchItem, prep: Prepared, meshes: Vec<TriangleMesh>) -> Polygo
         // A loop left without a partner bounds a sliver where the region's boundary grazes
         // the surface (a tiny dome of one side poking across it): drop the sliver. A large
         // component without a partner is a real failure and is counted.
-        let cell = grids.iter().find(|g| g.object == oi).map_or(0.0, |g| g.grid.cell);
         result.unmatched_loops += drop_slivers(&mut out.mesh, &unmatched, SMALL_HOLE_CELLS * cell);
         out.cells = result.cells;
         result.meshes.push(out);

@@ -32,6 +32,19 @@ use rayon::prelude::*;
 use vistel_avatar::PosedBody;
 use vistel_field::Aabb;
 
+/// The outward unit normal of a field with gradient `g` (inside positive): `−g/|g|`, or `+y`
+/// where the gradient vanishes.
+pub(crate) fn outward_normal(g: DVec3) -> DVec3 {
+    if g.length_squared() > 0.0 { -g.normalize() } else { DVec3::Y }
+}
+
+/// A surface vertex's shading from object `object` of `body`: outward normal and colour, in
+/// one lookup per primitive ([`PosedBody::shade`]).
+pub(crate) fn shade(body: &PosedBody, object: usize, p: DVec3) -> (DVec3, DVec4) {
+    let (f, color) = body.shade(object, p);
+    (outward_normal(f.gradient), color)
+}
+
 /// A polygonized object with per-vertex shading data.
 #[derive(Debug, Clone, Default)]
 pub struct ShadedMesh {
@@ -77,15 +90,8 @@ pub fn polygonize_body(body: &PosedBody, cell: f64) -> Vec<ShadedMesh> {
                 let straighten = ratio_form(vistel_field::Density::Wyvill, obj.threshold());
                 (extract_refined(&grid, &values, &with_gradient, &field, &straighten), grid)
             };
-            let (normals, colors): (Vec<DVec3>, Vec<DVec4>) = mesh
-                .positions
-                .par_iter()
-                .map(|&p| {
-                    let (f, color) = body.shade(i, p);
-                    let g = f.gradient;
-                    (if g.length_squared() > 0.0 { -g.normalize() } else { DVec3::Y }, color)
-                })
-                .unzip();
+            let (normals, colors): (Vec<DVec3>, Vec<DVec4>) =
+                mesh.positions.par_iter().map(|&p| shade(body, i, p)).unzip();
             ShadedMesh { name: obj.name().to_string(), mesh, normals, colors, cells: grid.cell_count() }
         })
         .collect()
@@ -138,11 +144,7 @@ pub fn polygonize_one_grid(body: &PosedBody, cell: f64) -> OneGrid {
         .positions
         .par_iter()
         .map(|&p| match winner(p) {
-            Some((i, _)) => {
-                let (f, color) = body.shade(i, p);
-                let g = f.gradient;
-                (if g.length_squared() > 0.0 { -g.normalize() } else { DVec3::Y }, color)
-            }
+            Some((i, _)) => shade(body, i, p),
             None => (DVec3::Y, DVec4::ONE),
         })
         .unzip();

@@ -324,15 +324,16 @@ fn tetra(v: &[usize; 4], inside: &[bool; 4], grid: &Grid, out: &mut Vec<[(usize,
     }
 }
 
-/// The zero of `field` on segment `[a, b]` (`fa > 0 ≥ fb`) by safeguarded Newton: start at
-/// the linear interpolation, step `t -= f / (∇f·(b−a))` while the step stays inside the
-/// bracket (else bisect), until the step is under 0.1 µm or `|f| < 1e-12`; after the first
-/// step the slope is the secant through the last two values (see the loop).
 /// A refined vertex stops moving when its last step was shorter than this (metres). (At
 /// 10 µm a seated body's vertex took 4.4 evaluations of the baked field instead of 5.3, but
 /// no faster polygonization could be measured.)
 const REFINE_STEP: f64 = 1e-7;
 
+/// The zero of the field on segment `[a, b]` (straightened samples `ra > 0 ≥ rb` at its
+/// ends) by safeguarded Newton: start at their linear interpolation, step
+/// `t -= f / (∇f·(b−a))` while the step stays inside the bracket (else bisect), until the
+/// step is under [`REFINE_STEP`] or `|f| < 1e-12`; after the first step the slope is the
+/// secant through the last two values (see the loop).
 fn refine_newton(
     (a, ra): (DVec3, f64),
     (b, rb): (DVec3, f64),

@@ -33,14 +33,25 @@ fn main() {
             vistel::meeting::meeting(&body, n, &[], &[]).expect("meeting")
         };
         let mut r = SceneRenderer::new(&ctx, &scene).expect("uploads");
+        // The participants' skins, replaced every frame as in a live meeting (so their
+        // shadows are drawn every frame; the room's shadow map is drawn once).
+        let skins: Vec<usize> =
+            scene.instances.iter().filter(|i| scene.materials[i.material].name == "avatar").map(|i| i.mesh).collect();
+        let replace = |r: &mut SceneRenderer| {
+            for &m in &skins {
+                r.set_mesh(&ctx, m, &scene.meshes[m]).expect("replaces");
+            }
+        };
         // Warm-up.
         for _ in 0..3 {
+            replace(&mut r);
             r.render(&ctx, &rig, StereoMode::SideBySide, w, h).expect("renders");
         }
         let mut t: Vec<FrameTimings> = Vec::new();
         let mut total = Vec::new();
         for _ in 0..frames {
             let start = Instant::now();
+            replace(&mut r);
             let (_, timings) = r.render(&ctx, &rig, StereoMode::SideBySide, w, h).expect("renders");
             total.push(start.elapsed().as_secs_f64() * 1e3);
             t.push(timings);

@@ -82,13 +82,12 @@ fn shadow_factor(world: vec3<f32>, n: vec3<f32>) -> f32 {
     return lit * 0.25;
 }
 
-@fragment
-fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f32> {
+// The lit colour of a fragment whose surface colour (texture × material × vertex) is `albedo`.
+fn shade(in: VertexOut, front: bool, albedo: vec3<f32>) -> vec4<f32> {
     var n = normalize(in.normal);
     if !front {
         n = -n;
     }
-    let albedo = textureSample(albedo_tex, albedo_sampler, in.uv).rgb * object.base_color.rgb * in.color.rgb;
     let v = normalize(view.eye.xyz - in.world);
     let l = view.key_dir.xyz;
     let shadow = shadow_factor(in.world, n);
@@ -103,4 +102,19 @@ fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) ve
         + view.key_color.rgb * spec
         + object.emissive_roughness.rgb;
     return vec4<f32>(color, 1.0);
+}
+
+// Textured materials.
+@fragment
+fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f32> {
+    let albedo = textureSample(albedo_tex, albedo_sampler, in.uv).rgb * object.base_color.rgb * in.color.rgb;
+    return shade(in, front, albedo);
+}
+
+// Materials without a texture (the participants' skins, coloured per vertex): the same
+// colour as `fs_main` with a white texture, without the texture lookup — on a software
+// rasterizer a filtered lookup is a large share of a fragment's cost.
+@fragment
+fn fs_untextured(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f32> {
+    return shade(in, front, object.base_color.rgb * in.color.rgb);
 }

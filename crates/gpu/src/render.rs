@@ -182,6 +182,16 @@ struct GpuMesh {
     count: u32,
     /// Drawn non-indexed by these indirect arguments instead (GPU-made geometry).
     indirect: Option<wgpu::Buffer>,
+    /// The vertices' bounds in model space (none for GPU-made geometry, whose vertices the
+    /// CPU never sees): orders the draws front to back.
+    bounds: Option<(Vec3, Vec3)>,
+}
+
+/// The bounds of a mesh's vertices (none when it has none).
+fn mesh_bounds(m: &Mesh) -> Option<(Vec3, Vec3)> {
+    let mut it = m.vertices.iter().map(|v| Vec3::from_array(v.position));
+    let first = it.next()?;
+    Some(it.fold((first, first), |(lo, hi), p| (lo.min(p), hi.max(p))))
 }
 
 impl GpuMesh {
@@ -201,6 +211,7 @@ impl GpuMesh {
             }),
             count: m.indices.len() as u32,
             indirect: None,
+            bounds: mesh_bounds(m),
         }
     }
 }
@@ -215,9 +226,9 @@ struct EyeTargets {
 
 /// Renders one [`Scene`]. Build it once (uploads everything), then render frames.
 pub struct SceneRenderer {
-    /// The lit pipeline culling back faces, and one drawing both sides (double-sided
-    /// materials).
-    lit: [wgpu::RenderPipeline; 2],
+    /// The lit pipelines: `lit[0]` for textured materials, `lit[1]` for untextured ones;
+    /// each culling back faces (`[0]`) or drawing both sides (`[1]`, double-sided materials).
+    lit: [[wgpu::RenderPipeline; 2]; 2],
     /// The shadow pipelines, likewise.
     shadow: [wgpu::RenderPipeline; 2],
     compose: wgpu::RenderPipeline,
@@ -233,8 +244,20 @@ pub struct SceneRenderer {
     materials: Vec<wgpu::BindGroup>,
     /// Per material: drawn from both sides.
     double_sided: Vec<bool>,
+    /// Per material: has a texture of its own (else it is drawn without the lookup).
+    textured: Vec<bool>,
     draws: Vec<(usize, usize, u32, bool)>,
+    /// Each draw's model → world transform.
+    transforms: Vec<Mat4>,
     shadow_map: wgpu::Texture,
+    /// The shadow map of the meshes never replaced (the room), drawn once and copied into
+    /// `shadow_map` each frame before the replaced ones (the participants) are drawn into it.
+    static_shadow: wgpu::Texture,
+    /// Whether `static_shadow` holds the current static casters.
+    static_ready: bool,
+    /// Per mesh: replaced since the renderer was made ([`SceneRenderer::set_mesh`],
+    /// [`SceneRenderer::set_gpu_mesh`]), so its shadow is drawn every frame.
+    dynamic: Vec<bool>,
     shadow_sampler: wgpu::Sampler,
     eye_sampler: wgpu::Sampler,
     light_view_proj: Mat4,
@@ -407,14 +430,14 @@ impl SceneRenderer {
         };
         // Back faces are culled (closed meshes, one-sided walls), except for double-sided
         // materials: on lavapipe that halves the triangles rasterized for the avatars.
-        let lit_culled = |cull: Option<wgpu::Face>| {
+        let lit_culled = |fragment: &'static str, cull: Option<wgpu::Face>| {
             d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some("lit"),
                 layout: Some(&lit_layout),
                 vertex: vertex("vs_main"),
                 fragment: Some(wgpu::FragmentState {
                     module: &lit_module,
-                    entry_point: Some("fs_main"),
+                    entry_point: Some(fragment),
                     compilation_options: Default::default(),
                     targets: &[Some(COLOR_FORMAT.into())],
                 }),
@@ -425,7 +448,7 @@ impl SceneRenderer {
                 cache: None,
             })
         };
-        let lit = [lit_culled(Some(wgpu::Face::Back)), lit_culled(None)];
+        let lit = ["fs_main", "fs_untextured"].map(|f| [lit_culled(f, Some(wgpu::Face::Back)), lit_culled(f, None)]);
         let shadow_layout = d.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("shadow"),
             bind_group_layouts: &[Some(&shadow_view_layout), Some(&object_layout)],
@@ -478,6 +501,7 @@ impl SceneRenderer {
             object_bytes[off..off + 160].copy_from_slice(bytemuck::bytes_of(&u));
             draws.push((inst.mesh, inst.material, (k as u64 * OBJECT_STRIDE) as u32, inst.casts_shadow));
         }
+        let transforms = scene.instances.iter().map(|i| i.transform).collect();
         let objects = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("objects"),
             contents: &object_bytes,
@@ -563,16 +587,21 @@ impl SceneRenderer {
             })
             .collect();
         // Shadow map fitted around the scene.
-        let shadow_map = d.create_texture(&wgpu::TextureDescriptor {
-            label: Some("shadow map"),
-            size: wgpu::Extent3d { width: SHADOW_SIZE, height: SHADOW_SIZE, depth_or_array_layers: 1 },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: DEPTH_FORMAT,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
-            view_formats: &[],
-        });
+        let shadow_texture = |label: &'static str, usage: wgpu::TextureUsages| {
+            d.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size: wgpu::Extent3d { width: SHADOW_SIZE, height: SHADOW_SIZE, depth_or_array_layers: 1 },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: DEPTH_FORMAT,
+                usage: wgpu::TextureUsages::RENDER_ATTACHMENT | usage,
+                view_formats: &[],
+            })
+        };
+        let shadow_map =
+            shadow_texture("shadow map", wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST);
+        let static_shadow = shadow_texture("static shadow map", wgpu::TextureUsages::COPY_SRC);
         let shadow_sampler = d.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("shadow"),
             mag_filter: wgpu::FilterMode::Linear,
@@ -586,8 +615,10 @@ impl SceneRenderer {
         let light = CameraPose::look_at(centre + scene.lighting.key_direction * radius * 2.0, centre);
         let light_view_proj = orthographic(-radius, radius, -radius, radius, 0.01, radius * 4.0) * light.view_matrix();
         let double_sided = scene.materials.iter().map(|m| m.double_sided).collect();
+        let textured = scene.materials.iter().map(|m| m.texture.is_some_and(|i| i < views.len())).collect();
         Ok(SceneRenderer {
             double_sided,
+            textured,
             lit,
             shadow,
             compose,
@@ -601,7 +632,11 @@ impl SceneRenderer {
             object_group,
             materials,
             draws,
+            transforms,
             shadow_map,
+            static_shadow,
+            static_ready: false,
+            dynamic: vec![false; scene.meshes.len()],
             shadow_sampler,
             eye_sampler,
             light_view_proj,
@@ -616,9 +651,9 @@ impl SceneRenderer {
     /// makes bigger ones; the transfer happens with the next [`SceneRenderer::render`].
     pub fn set_mesh(&mut self, ctx: &GpuContext, index: usize, mesh: &Mesh) -> Result<()> {
         let count = self.meshes.len();
-        let Some(slot) = self.meshes.get_mut(index) else {
+        if index >= count {
             return Err(GpuError::InvalidInput(format!("mesh {index} does not exist (the scene has {count})")));
-        };
+        }
         let n = mesh.vertices.len();
         if let Some(bad) = mesh.indices.iter().find(|&&i| i as usize >= n) {
             return Err(GpuError::InvalidInput(format!("mesh {index}: index {bad} refers past its {n} vertices")));
@@ -629,6 +664,8 @@ impl SceneRenderer {
                 mesh.indices.len()
             )));
         }
+        self.mark_dynamic(index);
+        let slot = &mut self.meshes[index];
         let vertex_bytes: &[u8] = bytemuck::cast_slice(&mesh.vertices);
         let index_bytes: &[u8] = bytemuck::cast_slice(&mesh.indices);
         if vertex_bytes.len() as u64 > slot.vertices.size() || index_bytes.len() as u64 > slot.indices.size() {
@@ -641,6 +678,7 @@ impl SceneRenderer {
             }
             slot.count = mesh.indices.len() as u32;
             slot.indirect = None;
+            slot.bounds = mesh_bounds(mesh);
         }
         Ok(())
     }
@@ -650,18 +688,32 @@ impl SceneRenderer {
     /// indirect arguments in `draw` — the geometry never visits the CPU.
     pub fn set_gpu_mesh(&mut self, index: usize, vertices: &wgpu::Buffer, draw: &wgpu::Buffer) -> Result<()> {
         let count = self.meshes.len();
-        let Some(slot) = self.meshes.get_mut(index) else {
+        if index >= count {
             return Err(GpuError::InvalidInput(format!("mesh {index} does not exist (the scene has {count})")));
-        };
+        }
         if !vertices.usage().contains(wgpu::BufferUsages::VERTEX)
             || !draw.usage().contains(wgpu::BufferUsages::INDIRECT)
         {
             return Err(GpuError::InvalidInput("GPU mesh buffers need VERTEX and INDIRECT usage".into()));
         }
+        self.mark_dynamic(index);
+        let slot = &mut self.meshes[index];
         slot.vertices = vertices.clone();
         slot.indirect = Some(draw.clone());
         slot.count = 0;
+        slot.bounds = None;
         Ok(())
+    }
+
+    /// Notes that mesh `index` changes from frame to frame: the static shadow map is drawn
+    /// again without it, and its shadow each frame.
+    fn mark_dynamic(&mut self, index: usize) {
+        if let Some(d) = self.dynamic.get_mut(index)
+            && !*d
+        {
+            *d = true;
+            self.static_ready = false;
+        }
     }
 
     /// Sets the background colour (linear RGB) behind everything drawn.
@@ -712,12 +764,13 @@ impl SceneRenderer {
         }
     }
 
-    /// Draws every placement (in the shadow pass only the shadow casters), switching between
-    /// `pipelines[0]` (back faces culled) and `pipelines[1]` (double-sided materials).
-    fn draw_all(&self, pass: &mut wgpu::RenderPass<'_>, pipelines: &[wgpu::RenderPipeline; 2], with_materials: bool) {
+    /// Draws the placements in `order` (in the shadow pass, `lit` none, only the shadow
+    /// casters), with the pipeline each one's material needs: back faces culled or not
+    /// (double-sided materials), textured or not (`lit`'s two kinds).
+    fn draw_all(&self, pass: &mut wgpu::RenderPass<'_>, lit: Option<&[[wgpu::RenderPipeline; 2]; 2]>, order: &[usize]) {
         let mut bound = None;
-        for &(mesh, material, offset, casts) in &self.draws {
-            if !with_materials && !casts {
+        for &(mesh, material, offset, casts) in order.iter().map(|&k| &self.draws[k]) {
+            if lit.is_none() && !casts {
                 continue;
             }
             let m = &self.meshes[mesh];
@@ -725,12 +778,16 @@ impl SceneRenderer {
                 continue;
             }
             let sides = usize::from(self.double_sided.get(material).copied().unwrap_or(false));
-            if bound != Some(sides) {
-                pass.set_pipeline(&pipelines[sides]);
-                bound = Some(sides);
+            let plain = usize::from(!self.textured.get(material).copied().unwrap_or(false));
+            if bound != Some((sides, plain)) {
+                pass.set_pipeline(match lit {
+                    Some(lit) => &lit[plain][sides],
+                    None => &self.shadow[sides],
+                });
+                bound = Some((sides, plain));
             }
             pass.set_bind_group(1, &self.object_group, &[offset]);
-            if with_materials {
+            if lit.is_some() {
                 pass.set_bind_group(2, &self.materials[material], &[]);
             }
             pass.set_vertex_buffer(0, m.vertices.slice(..));
@@ -742,6 +799,75 @@ impl SceneRenderer {
                 }
             }
         }
+    }
+
+    /// The draws front to back as seen from `eye`, by the distance to their bounds' centres
+    /// (GPU-made geometry, whose bounds the CPU does not know, first: it is the participants).
+    /// A software rasterizer tests depth before it shades, so what is drawn behind something
+    /// already drawn costs little.
+    fn front_to_back(&self, eye: Vec3) -> Vec<usize> {
+        let key = |k: usize| -> f32 {
+            let (mesh, ..) = self.draws[k];
+            match self.meshes[mesh].bounds {
+                Some((lo, hi)) => self.transforms[k].transform_point3((lo + hi) * 0.5).distance(eye),
+                None => 0.0,
+            }
+        };
+        let mut order: Vec<(f32, usize)> = (0..self.draws.len()).map(|k| (key(k), k)).collect();
+        order.sort_by(|a, b| a.0.total_cmp(&b.0));
+        order.into_iter().map(|(_, k)| k).collect()
+    }
+
+    /// Records the key light's shadow map: the static casters' map (drawn again only when a
+    /// mesh became dynamic) copied in, then the dynamic casters drawn over it. `queries`
+    /// gets the frame's first timestamp.
+    fn shadow_pass(
+        &mut self,
+        d: &wgpu::Device,
+        enc: &mut wgpu::CommandEncoder,
+        view: &wgpu::Buffer,
+        queries: Option<&wgpu::QuerySet>,
+    ) {
+        let group = d.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("shadow view"),
+            layout: &self.shadow_view_layout,
+            entries: &[wgpu::BindGroupEntry { binding: 0, resource: view.as_entire_binding() }],
+        });
+        let (statics, dynamics): (Vec<usize>, Vec<usize>) =
+            (0..self.draws.len()).partition(|&k| !self.dynamic.get(self.draws[k].0).copied().unwrap_or(false));
+        let mut stamp = queries.map(|q| wgpu::RenderPassTimestampWrites {
+            query_set: q,
+            beginning_of_pass_write_index: Some(0),
+            end_of_pass_write_index: None,
+        });
+        let mut pass =
+            |target: &wgpu::Texture, load: wgpu::LoadOp<f32>, order: &[usize], enc: &mut wgpu::CommandEncoder| {
+                let view = target.create_view(&Default::default());
+                let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                    label: Some("shadow"),
+                    color_attachments: &[],
+                    depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                        view: &view,
+                        depth_ops: Some(wgpu::Operations { load, store: wgpu::StoreOp::Store }),
+                        stencil_ops: None,
+                    }),
+                    timestamp_writes: stamp.take(),
+                    occlusion_query_set: None,
+                    multiview_mask: None,
+                });
+                pass.set_bind_group(0, &group, &[]);
+                self.draw_all(&mut pass, None, order);
+            };
+        if !self.static_ready {
+            pass(&self.static_shadow, wgpu::LoadOp::Clear(1.0), &statics, enc);
+        }
+        enc.copy_texture_to_texture(
+            self.static_shadow.as_image_copy(),
+            self.shadow_map.as_image_copy(),
+            self.static_shadow.size(),
+        );
+        pass(&self.shadow_map, wgpu::LoadOp::Load, &dynamics, enc);
+        self.static_ready = true;
     }
 
     /// Renders a frame: the shadow map, each eye the mode needs at `w × h`, and the composed
@@ -830,32 +956,7 @@ impl SceneRenderer {
             })
         });
         let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
-        {
-            let group = d.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("shadow view"),
-                layout: &self.shadow_view_layout,
-                entries: &[wgpu::BindGroupEntry { binding: 0, resource: view_buffers[0].as_entire_binding() }],
-            });
-            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("shadow"),
-                color_attachments: &[],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &shadow_view,
-                    depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Store }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: queries.as_ref().map(|q| wgpu::RenderPassTimestampWrites {
-                    query_set: q,
-                    beginning_of_pass_write_index: Some(0),
-                    end_of_pass_write_index: None,
-                }),
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(&self.shadow[0]);
-            pass.set_bind_group(0, &group, &[]);
-            self.draw_all(&mut pass, &self.shadow, false);
-        }
+        self.shadow_pass(d, &mut enc, &view_buffers[0], queries.as_ref());
         let view_groups: Vec<wgpu::BindGroup> = view_buffers
             .iter()
             .map(|b| {
@@ -902,9 +1003,8 @@ impl SceneRenderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            pass.set_pipeline(&self.lit[0]);
             pass.set_bind_group(0, group, &[]);
-            self.draw_all(&mut pass, &self.lit, true);
+            self.draw_all(&mut pass, Some(&self.lit), &self.front_to_back(views[k].position));
         }
         let stamps = queries.as_ref().map(|q| {
             let resolve = d.create_buffer(&wgpu::BufferDescriptor {

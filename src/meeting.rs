@@ -10,7 +10,7 @@ use std::time::Instant;
 use vistel_avatar::gestures::WAVE_SECONDS;
 use vistel_avatar::{BakedBody, Body, Gestures, GridSettings, Pose, PosedBody};
 use vistel_humanoid::{Bone, Motion};
-use vistel_polygonize::{Layout, ShadedMesh, polygonize_body, polygonize_regions_posed};
+use vistel_polygonize::{Layout, ShadedMesh, polygonize_body, polygonize_regions_posed, simplify};
 use vistel_scene::{Material, Mesh, Scene, Seat, Vertex, add_name_card, meeting_room};
 
 /// The overview camera: standing behind the first seat, looking at the table.
@@ -226,7 +226,7 @@ pub fn populate(
                 let posed = PosedBody::with_grids(body, grids, &pose)?;
                 let made = polygonize_regions_posed(body, layout, &posed, PARTICIPANT_CELL);
                 open_seams += made.unmatched_loops;
-                for m in &made.meshes {
+                for m in &simplify::for_display(&made.meshes, PARTICIPANT_CELL, simplify::DEFAULT_SHARE) {
                     triangles += m.mesh.triangles.len();
                     let mesh = scene.add_mesh(render_mesh(m));
                     scene.place(mesh, skin, glam::Mat4::IDENTITY);

@@ -8,7 +8,7 @@ use std::sync::mpsc;
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Instant;
 use vistel_avatar::{BakedBody, Body, GridSettings, Pose, PosedBody};
-use vistel_polygonize::{Layout, SkinnedMesh, bone_transforms, polygonize_regions_posed};
+use vistel_polygonize::{Layout, SkinnedMesh, bone_transforms, polygonize_regions_posed, simplify};
 use vistel_scene::Mesh;
 
 /// How participants' skins are made.
@@ -204,7 +204,7 @@ impl Mesher {
                 let posed = PosedBody::with_grids(&self.body, &self.grids, pose)?;
                 let r = polygonize_regions_posed(&self.body, &self.layout, &posed, self.cell);
                 *open_seams += r.unmatched_loops;
-                crate::meeting::participant_mesh(&r.meshes)
+                crate::meeting::participant_mesh(&simplify::for_display(&r.meshes, self.cell, simplify::DEFAULT_SHARE))
             }
         })
     }

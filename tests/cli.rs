@@ -488,7 +488,7 @@ fn bench_times_the_model_and_its_baselines_on_the_same_frames() {
             assert!(0.0 < q("p50") && q("p50") <= q("p95") && q("p95") <= q("p99"), "{method}: {f}");
             assert_eq!(m["frames_ms"].as_array().map(Vec::len), Some(2), "{method}: two measured frames");
             // The stages add up to no more than the frame.
-            let stages: f64 = ["pose", "field", "surface", "upload", "render", "compose", "readback"]
+            let stages: f64 = ["pose", "field", "surface", "simplify", "upload", "render", "compose", "readback"]
                 .iter()
                 .map(|s| m["stages_ms"][s]["mean"].as_f64().unwrap_or_else(|| panic!("{method} {s}")))
                 .sum();

@@ -3,7 +3,7 @@
 //!
 //! Every frame, for each method in turn, the bots' poses are computed (the CMU clip's upper
 //! body on even seats, procedural gestures on all), the participants' skins are made, the
-//! meshes uploaded and the room rendered and composed in the stereo layout, then read back:
+//! skins' short edges collapsed for drawing, the meshes uploaded and the room rendered and composed in the stereo layout, then read back:
 //! - `implicit` — the paper's model: retained faces plus the polygonized interaction regions
 //!   ([`polygonize_regions_batch`], the meeting's bodies together);
 //! - `lbs` — linear-blend skinning of the rest-pose mesh of the same body (the baseline the
@@ -32,7 +32,7 @@ use vistel_gpu::polygonize::GpuSurfaces;
 use vistel_gpu::{AdapterPreference, GpuContext, SceneRenderer, StereoMode};
 use vistel_polygonize::{
     BatchItem, CpuSurfaces, Layout, ShadedMesh, SkinnedMesh, bone_transforms, polygonize_one_grid,
-    polygonize_regions_batch,
+    polygonize_regions_batch, simplify,
 };
 use vistel_scene::{Mesh, Scene, StereoRig};
 
@@ -79,6 +79,11 @@ pub struct BenchArgs {
     /// baseline.
     #[arg(long, default_value_t = PARTICIPANT_CELL)]
     pub cell: f64,
+    /// Edges of the polygonized skins (the model's and the naive baseline's) shorter than this
+    /// share of the cell are collapsed before drawing (`simplify::for_display`; the
+    /// `simplify` stage); 0 draws them as polygonized.
+    #[arg(long, default_value_t = simplify::DEFAULT_SHARE)]
+    pub collapse: f64,
     /// Where the model's region grids are made: `cpu`, or `gpu` (the rendering adapter).
     #[arg(long, value_enum, default_value_t = Polygonizer::Cpu)]
     pub polygonizer: Polygonizer,
@@ -128,6 +133,9 @@ fn check(args: &BenchArgs) -> Result<()> {
     }
     if !(args.cell.is_finite() && (0.005..=0.1).contains(&args.cell)) {
         bail!("--cell {}: use 0.005 to 0.1 m", args.cell);
+    }
+    if !(args.collapse.is_finite() && (0.0..=1.0).contains(&args.collapse)) {
+        bail!("--collapse {}: use 0 (off) to 1 (edges shorter than the cell)", args.collapse);
     }
     if !(args.grid_cell.is_finite() && (0.001..=0.1).contains(&args.grid_cell)) {
         bail!("--grid-cell {}: use 0.001 to 0.1 m", args.grid_cell);
@@ -191,6 +199,8 @@ struct Harness<'a> {
     skin: &'a SkinnedMesh,
     bots: Bots<'a>,
     cell: f64,
+    /// `--collapse`.
+    collapse: f64,
     /// Scene mesh index of each participant's skin.
     slots: Vec<usize>,
 }
@@ -211,7 +221,7 @@ impl Harness<'_> {
         renderer: &mut SceneRenderer,
         run: &mut MethodRun,
     ) -> Result<()> {
-        let [mut pose, mut field, mut surface, mut upload, mut triangles, mut cells] = [0.0; 6];
+        let [mut pose, mut field, mut surface, mut simplified, mut upload, mut triangles, mut cells] = [0.0; 7];
         let start = Instant::now();
         let poses = (0..self.slots.len()).map(|k| self.bots.pose(k, t)).collect::<Result<Vec<_>>>()?;
         // Every method makes the participants' skins side by side (each skin is parallel
@@ -280,12 +290,24 @@ impl Harness<'_> {
                 let share = if all > 0.0 { f / all } else { 0.0 };
                 field += wall * share;
                 surface += wall * (1.0 - share);
+                // Short edges collapsed for drawing, the participants side by side.
+                let s = Instant::now();
+                let shown: Vec<Vec<ShadedMesh>> = if self.collapse > 0.0 {
+                    skins
+                        .par_iter()
+                        .map(|(objects, _, _)| simplify::for_display(objects, self.cell, self.collapse))
+                        .collect()
+                } else {
+                    skins.iter().map(|(objects, _, _)| objects.clone()).collect()
+                };
+                simplified += if self.collapse > 0.0 { ms(s) } else { 0.0 };
                 let s = Instant::now();
                 let m = skins
                     .iter()
-                    .map(|(objects, _, _)| {
+                    .zip(&shown)
+                    .map(|((objects, _, _), shown)| {
                         cells += objects.iter().map(|m| m.cells).max().unwrap_or(0) as f64;
-                        meeting::participant_mesh(objects)
+                        meeting::participant_mesh(shown)
                     })
                     .collect();
                 upload += ms(s);
@@ -298,7 +320,9 @@ impl Harness<'_> {
             renderer.set_mesh(ctx, slot, mesh)?;
             upload += ms(s);
         }
-        for (name, v) in [("pose", pose), ("field", field), ("surface", surface), ("upload", upload)] {
+        for (name, v) in
+            [("pose", pose), ("field", field), ("surface", surface), ("simplify", simplified), ("upload", upload)]
+        {
             run.push_stage(name, v);
         }
         run.triangles.push(triangles);
@@ -340,7 +364,11 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let rig: StereoRig = meeting::overview_rig(w, h);
     let layout_start = Instant::now();
     let layout = Layout::new(&body, args.cell);
+    // The skinning baseline draws the same simplification of its rest mesh, made once (its
+    // triangles never change); an imported figure's own mesh is drawn as it is.
     let skin = SkinnedMesh::new(&body, args.cell);
+    let skin =
+        if args.collapse > 0.0 && body.skin.is_none() { skin.simplified(args.cell, args.collapse) } else { skin };
     let grids = BakedBody::bake(&body, &GridSettings { cell: args.grid_cell, ..Default::default() }, &|_, _| {})?;
     let resident = match args.polygonizer {
         Polygonizer::Gpu => Some(ResidentGrids::new(&ctx, &[&grids])?),
@@ -381,6 +409,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             skin: &skin,
             bots,
             cell: args.cell,
+            collapse: args.collapse,
             slots,
         };
         let mut methods = vec![MethodRun::default(); METHODS.len()];
@@ -499,6 +528,7 @@ fn report(
         "warmup": args.warmup,
         "step_s": args.step,
         "cell_m": args.cell,
+        "collapse_share": args.collapse,
         "polygonizer": format!("{:?}", args.polygonizer).to_lowercase(),
         "motion": if clip { args.motion.as_str() } else { "gestures" },
         "retained_fraction": stats::round(layout.retained_fraction()),

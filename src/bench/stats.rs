@@ -46,7 +46,7 @@ pub fn round(v: f64) -> Value {
 }
 
 /// The stages of a frame, in order.
-pub const STAGES: [&str; 7] = ["pose", "field", "surface", "upload", "render", "compose", "readback"];
+pub const STAGES: [&str; 8] = ["pose", "field", "surface", "simplify", "upload", "render", "compose", "readback"];
 
 /// Index of stage `name` in [`STAGES`] (names are the constants above; 0 otherwise).
 fn stage_index(name: &str) -> usize {

@@ -10,6 +10,7 @@ pub mod check;
 pub mod clip;
 pub mod hybrid;
 pub mod joints;
+pub mod simplify;
 pub mod skin;
 pub mod tetra;
 pub mod zone;

@@ -26,6 +26,29 @@ pub struct SkinnedMesh {
 }
 
 impl SkinnedMesh {
+    /// The same skin with its edges shorter than `share` of `cell` collapsed (for drawing:
+    /// see [`crate::simplify`]); the vertices kept keep their weights.
+    pub fn simplified(&self, cell: f64, share: f64) -> SkinnedMesh {
+        let n = self.positions.len();
+        if [self.normals.len(), self.colors.len(), self.joints.len(), self.weights.len()].iter().any(|&l| l != n) {
+            return self.clone();
+        }
+        let c = crate::simplify::collapse(
+            &self.positions,
+            &self.triangles,
+            share * cell,
+            crate::simplify::TOLERANCE * cell,
+        );
+        SkinnedMesh {
+            positions: c.pick(&self.positions),
+            normals: c.pick(&self.normals),
+            colors: c.pick(&self.colors),
+            joints: c.pick(&self.joints),
+            weights: c.pick(&self.weights),
+            triangles: c.triangles,
+        }
+    }
+
     /// The body's own skin when it came with one (an imported figure: its mesh and weights);
     /// else `body` polygonized in the rest pose at `cell`, with weights derived from the
     /// segments' fields.

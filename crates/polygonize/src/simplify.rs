@@ -1,0 +1,372 @@
+//! Short-edge collapse: fewer triangles to draw for the same surface.
+//!
+//! Marching tetrahedra (see [`crate::tetra`]) cuts a grid edge wherever the surface crosses
+//! it, so a surface passing near a grid point leaves slivers and tiny triangles: at a 2 cm
+//! cell a quarter of a seated body's edges are shorter than 5 mm and half its triangles cover
+//! less than a tenth of a cell. A software rasterizer pays per triangle, visible or not.
+//!
+//! Each edge shorter than a limit collapses onto one of its two endpoints, shortest first.
+//! The survivor keeps its position, normal and colour, so every remaining vertex is one the
+//! polygonizer placed on the surface; only the triangles between them are new. A collapse
+//! is made only where it keeps the mesh a closed, oriented 2-manifold: both endpoints have a
+//! single closed fan of triangles, the two share exactly the two neighbours opposite their
+//! edge (the link condition), and no triangle moved by it turns by more than
+//! [`MAX_TURN_COS`] or loses its area. Vertices with an open or pinched fan (a seam that did
+//! not close) are left alone, so an open mesh stays as open as it was.
+
+use crate::ShadedMesh;
+use crate::tetra::TriangleMesh;
+use glam::DVec3;
+
+/// A triangle a collapse moves may turn by at most this much (the cosine of 60°).
+pub const MAX_TURN_COS: f64 = 0.5;
+
+/// The share of the polygonization cell below which an edge is collapsed by default (1 cm at
+/// a 2 cm cell): removes about three fifths of a seated body's triangles, its volume changes
+/// by a quarter of a percent (`crates/polygonize/tests/simplify.rs`).
+pub const DEFAULT_SHARE: f64 = 0.5;
+
+/// Passes over the short edges (the second reaches the edges the first one's collapses made;
+/// a third finds little).
+const PASSES: usize = 2;
+
+/// Length classes the candidate edges are sorted into.
+const BUCKETS: usize = 16;
+
+/// What [`collapse_short_edges`] did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Simplified {
+    /// Triangles before.
+    pub triangles_before: usize,
+    /// Triangles after.
+    pub triangles_after: usize,
+    /// Edges collapsed.
+    pub collapses: usize,
+}
+
+/// Vertex → triangles, as offsets into one list.
+struct Fans {
+    start: Vec<u32>,
+    tris: Vec<u32>,
+}
+
+impl Fans {
+    fn new(vertices: usize, tris: &[[u32; 3]], alive: &[bool]) -> Fans {
+        let mut count = vec![0u32; vertices + 1];
+        for (t, _) in tris.iter().zip(alive).filter(|(_, a)| **a) {
+            for &v in t {
+                count[v as usize + 1] += 1;
+            }
+        }
+        for i in 0..vertices {
+            count[i + 1] += count[i];
+        }
+        let mut fill = count.clone();
+        let mut list = vec![0u32; count[vertices] as usize];
+        for (k, (t, _)) in tris.iter().zip(alive).enumerate().filter(|(_, (_, a))| **a) {
+            for &v in t {
+                list[fill[v as usize] as usize] = k as u32;
+                fill[v as usize] += 1;
+            }
+        }
+        Fans { start: count, tris: list }
+    }
+
+    fn of(&self, v: u32) -> &[u32] {
+        &self.tris[self.start[v as usize] as usize..self.start[v as usize + 1] as usize]
+    }
+}
+
+/// The vertices after and before `v` in triangle `t` (counter-clockwise).
+fn around(t: &[u32; 3], v: u32) -> Option<(u32, u32)> {
+    let k = t.iter().position(|&x| x == v)?;
+    Some((t[(k + 1) % 3], t[(k + 2) % 3]))
+}
+
+/// `v`'s neighbours in `pairs` (per triangle of `fan`: the vertices after and before `v`),
+/// and whether they form one closed fan (each neighbour met once as the next and once as the
+/// previous vertex, all in one cycle: `v` is an interior vertex of a 2-manifold). `known`
+/// skips the walk for a vertex already found closed.
+fn closed_fan(v: u32, fan: &[u32], tris: &[[u32; 3]], pairs: &mut Vec<(u32, u32)>, known: bool) -> bool {
+    pairs.clear();
+    pairs.extend(fan.iter().filter_map(|&t| around(&tris[t as usize], v)));
+    if known {
+        return true;
+    }
+    if fan.len() < 3 || pairs.len() != fan.len() {
+        return false;
+    }
+    // Walk next → the triangle whose previous vertex it is; a single cycle visits them all.
+    let mut at = pairs[0].0;
+    for step in 1..=pairs.len() {
+        let mut hits = pairs.iter().filter(|p| p.1 == at);
+        let (Some(p), None) = (hits.next(), hits.next()) else { return false };
+        at = p.0;
+        if at == pairs[0].0 {
+            return step == pairs.len();
+        }
+    }
+    false
+}
+
+/// The distance from `x` to triangle `t` (Ericson, *Real-Time Collision Detection* §5.1.5).
+fn point_triangle_distance(x: DVec3, [a, b, c]: [DVec3; 3]) -> f64 {
+    let (ab, ac, ax) = (b - a, c - a, x - a);
+    let (d1, d2) = (ab.dot(ax), ac.dot(ax));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return x.distance(a);
+    }
+    let bx = x - b;
+    let (d3, d4) = (ab.dot(bx), ac.dot(bx));
+    if d3 >= 0.0 && d4 <= d3 {
+        return x.distance(b);
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        return x.distance(a + ab * (d1 / (d1 - d3)));
+    }
+    let cx = x - c;
+    let (d5, d6) = (ab.dot(cx), ac.dot(cx));
+    if d6 >= 0.0 && d5 <= d6 {
+        return x.distance(c);
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        return x.distance(a + ac * (d2 / (d2 - d6)));
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && d4 - d3 >= 0.0 && d5 - d6 >= 0.0 {
+        return x.distance(b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6))));
+    }
+    let denom = 1.0 / (va + vb + vc);
+    x.distance(a + ab * (vb * denom) + ac * (vc * denom))
+}
+
+/// Whether moving `from` onto `to` keeps every triangle of `from`'s fan that does not hold
+/// `to` facing within [`MAX_TURN_COS`] of where it faced, with area, and passes within
+/// `tolerance` of where `from` was (a point of the surface the mesh no longer holds).
+fn collapse_allowed(from: u32, to: u32, fan: &[u32], tris: &[[u32; 3]], p: &[DVec3], tolerance: f64) -> bool {
+    let x = p[from as usize];
+    let mut nearest = f64::INFINITY;
+    let moved_ok = fan.iter().map(|&t| tris[t as usize]).filter(|t| !t.contains(&to)).all(|t| {
+        let q = t.map(|v| p[v as usize]);
+        let old = (q[1] - q[0]).cross(q[2] - q[0]);
+        let moved = t.map(|v| if v == from { p[to as usize] } else { p[v as usize] });
+        let new = (moved[1] - moved[0]).cross(moved[2] - moved[0]);
+        let scale = (moved[1] - moved[0]).length_squared().max((moved[2] - moved[0]).length_squared());
+        let (len, old_len) = (new.length(), old.length());
+        // The distance to the triangle is at least that to its plane: most triangles are
+        // ruled out (or the vertex is already near enough) without the full test.
+        if nearest > tolerance && len > 0.0 && (x - moved[0]).dot(new).abs() <= tolerance * len {
+            nearest = nearest.min(point_triangle_distance(x, moved));
+        }
+        len > 1e-9 * scale && new.dot(old) > MAX_TURN_COS * len * old_len
+    });
+    moved_ok && nearest <= tolerance
+}
+
+/// The result of a collapse on indexed triangles: the triangles left, in the new vertex
+/// numbering, and the old index of each new vertex (the vertices still used, in order of
+/// first use).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Collapsed {
+    /// Triangles, in the new numbering.
+    pub triangles: Vec<[u32; 3]>,
+    /// Per new vertex, its index before.
+    pub kept: Vec<u32>,
+    /// What was done.
+    pub stats: Simplified,
+}
+
+impl Collapsed {
+    /// `values` (one per old vertex) for the vertices kept.
+    pub fn pick<T: Copy>(&self, values: &[T]) -> Vec<T> {
+        self.kept.iter().map(|&v| values[v as usize]).collect()
+    }
+}
+
+/// Collapses `m`'s edges shorter than `max_edge` (see the module notes) where the surface
+/// after passes within `tolerance` of the vertex it removes; returns the mesh (unused
+/// vertices dropped) and what was done. A mesh whose attributes do not match its vertices is
+/// returned as it is.
+pub fn collapse_short_edges(m: &ShadedMesh, max_edge: f64, tolerance: f64) -> (ShadedMesh, Simplified) {
+    let p = &m.mesh.positions;
+    if m.normals.len() != p.len() || m.colors.len() != p.len() {
+        let n = m.mesh.triangles.len();
+        return (m.clone(), Simplified { triangles_before: n, triangles_after: n, collapses: 0 });
+    }
+    let c = collapse(p, &m.mesh.triangles, max_edge, tolerance);
+    let out = ShadedMesh {
+        name: m.name.clone(),
+        mesh: TriangleMesh { positions: c.pick(p), triangles: c.triangles.clone() },
+        normals: c.pick(&m.normals),
+        colors: c.pick(&m.colors),
+        cells: m.cells,
+    };
+    (out, c.stats)
+}
+
+/// The collapse itself on `positions` and `triangles` (see the module notes): what is left,
+/// and which vertices. Triangles indexing past `positions`, or a limit that is not positive,
+/// leave the mesh as it is.
+pub fn collapse(p: &[DVec3], triangles: &[[u32; 3]], max_edge: f64, tolerance: f64) -> Collapsed {
+    let mut tris = triangles.to_vec();
+    let before = tris.len();
+    let valid = tris.iter().all(|t| t.iter().all(|&v| (v as usize) < p.len()));
+    if !valid || max_edge.is_nan() || max_edge <= 0.0 || tolerance.is_nan() || tolerance < 0.0 {
+        return Collapsed {
+            triangles: tris,
+            kept: (0..p.len() as u32).collect(),
+            stats: Simplified { triangles_before: before, triangles_after: before, collapses: 0 },
+        };
+    }
+    let mut alive = vec![true; tris.len()];
+    let mut dead = vec![false; p.len()];
+    let mut collapses = 0;
+    // A pass walks the short edges shortest first. A collapse leaves its ring's fan lists
+    // valid (their triangles are read afresh; o1 and o2 lost one, which the `alive` filter
+    // skips) except the survivor's, which gets a list of its own; the edges it makes with its
+    // new neighbours wait for the next pass.
+    for _ in 0..PASSES {
+        let fans = Fans::new(p.len(), &tris, &alive);
+        // Shortest first, to a sixteenth of the limit (a bucket sort: a full sort of the
+        // candidates would cost as much as the collapses).
+        let mut buckets: Vec<Vec<(u32, u32)>> = vec![Vec::new(); BUCKETS];
+        let (max2, per_bucket) = (max_edge * max_edge, BUCKETS as f64 / max_edge);
+        for (t, _) in tris.iter().zip(&alive).filter(|(_, a)| **a) {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                if a > b {
+                    continue;
+                }
+                let d2 = p[a as usize].distance_squared(p[b as usize]);
+                if d2 < max2 {
+                    buckets[((d2.sqrt() * per_bucket) as usize).min(BUCKETS - 1)].push((a, b));
+                }
+            }
+        }
+        let edges: Vec<(u32, u32)> = buckets.concat();
+        // Per vertex, this pass: 0 not looked at, 1 a closed fan, 2 not (a valid collapse
+        // keeps every fan around it closed).
+        let mut fan_state = vec![0u8; p.len()];
+        // Survivors' fans, rewritten: `own[v]` indexes `lists`.
+        let mut own = vec![u32::MAX; p.len()];
+        let mut lists: Vec<Vec<u32>> = Vec::new();
+        let mut made = 0;
+        // Scratch lists, reused: an edge's test allocates nothing.
+        let (mut pa, mut pb) = (Vec::new(), Vec::new());
+        let (mut fa, mut fb) = (Vec::new(), Vec::new());
+        for &(a, b) in &edges {
+            if dead[a as usize] || dead[b as usize] || fan_state[a as usize] == 2 || fan_state[b as usize] == 2 {
+                continue;
+            }
+            // Also skips an edge a collapse removed (its endpoints no longer share a triangle).
+            let fan_of = |v: u32, out: &mut Vec<u32>| {
+                let listed = match own[v as usize] {
+                    u32::MAX => fans.of(v),
+                    k => &lists[k as usize][..],
+                };
+                out.clear();
+                out.extend(listed.iter().copied().filter(|&t| alive[t as usize]));
+            };
+            fan_of(a, &mut fa);
+            fan_of(b, &mut fb);
+            let mut closed = |v: u32, fan: &[u32], pairs: &mut Vec<(u32, u32)>| {
+                let ok = closed_fan(v, fan, &tris, pairs, fan_state[v as usize] == 1);
+                fan_state[v as usize] = if ok { 1 } else { 2 };
+                ok
+            };
+            if !closed(a, &fa, &mut pa) || !closed(b, &fb, &mut pb) {
+                continue;
+            }
+            // The edge's two opposite vertices: before b in a's fan, and after it.
+            let o1 = pa.iter().find(|q| q.0 == b).map(|q| q.1);
+            let o2 = pa.iter().find(|q| q.1 == b).map(|q| q.0);
+            let (Some(o1), Some(o2)) = (o1, o2) else { continue };
+            // Link condition: a and b share no neighbour but o1 and o2 (their rings are the
+            // fans' next vertices, each once), and the survivor keeps three neighbours or
+            // more (no closed tetrahedron flattens).
+            let common = pa.iter().filter(|x| pb.iter().any(|y| y.0 == x.0)).count();
+            if common != 2 || o1 == o2 || pa.len() + pb.len() < 7 {
+                continue;
+            }
+            // Which endpoint survives: the first collapse allowed.
+            let (from, to) = if collapse_allowed(b, a, &fb, &tris, p, tolerance) {
+                (b, a)
+            } else if collapse_allowed(a, b, &fa, &tris, p, tolerance) {
+                (a, b)
+            } else {
+                continue;
+            };
+            let moved = if from == b { &fb } else { &fa };
+            for &t in moved {
+                let t = t as usize;
+                if tris[t].contains(&to) {
+                    alive[t] = false;
+                } else {
+                    for v in tris[t].iter_mut().filter(|v| **v == from) {
+                        *v = to;
+                    }
+                }
+            }
+            // The survivor's fan: both lists' live triangles (disjoint but for the two
+            // removed).
+            let merged: Vec<u32> = fa.iter().chain(&fb).copied().filter(|&t| alive[t as usize]).collect();
+            match own[to as usize] {
+                u32::MAX => {
+                    own[to as usize] = lists.len() as u32;
+                    lists.push(merged);
+                }
+                k => lists[k as usize] = merged,
+            }
+            dead[from as usize] = true;
+            made += 1;
+        }
+        collapses += made;
+        if made * 50 < edges.len().max(1) {
+            break;
+        }
+    }
+    // Keep the live triangles and the vertices they use, in their order.
+    let mut remap = vec![u32::MAX; p.len()];
+    let mut kept = Vec::new();
+    let triangles: Vec<[u32; 3]> = tris
+        .iter()
+        .zip(&alive)
+        .filter(|(_, a)| **a)
+        .map(|(t, _)| {
+            t.map(|v| {
+                if remap[v as usize] == u32::MAX {
+                    remap[v as usize] = kept.len() as u32;
+                    kept.push(v);
+                }
+                remap[v as usize]
+            })
+        })
+        .collect();
+    let stats = Simplified { triangles_before: before, triangles_after: triangles.len(), collapses };
+    Collapsed { triangles, kept, stats }
+}
+
+/// The objects of a polygonized participant made ready to draw: each one of at least
+/// [`MIN_TRIANGLES`] triangles has its edges shorter than `share` of `cell` collapsed (small
+/// objects, the eyes at a 2 cm cell, keep their few triangles). See [`collapse_short_edges`].
+pub fn for_display(objects: &[ShadedMesh], cell: f64, share: f64) -> Vec<ShadedMesh> {
+    objects
+        .iter()
+        .map(|m| {
+            if m.mesh.triangles.len() >= MIN_TRIANGLES {
+                collapse_short_edges(m, share * cell, TOLERANCE * cell).0
+            } else {
+                m.clone()
+            }
+        })
+        .collect()
+}
+
+/// How far from a removed vertex the surface may pass after its collapse, as a share of the
+/// cell (0.5 mm at a 2 cm cell).
+pub const TOLERANCE: f64 = 0.025;
+
+/// Objects with fewer triangles are drawn as polygonized (see [`for_display`]).
+pub const MIN_TRIANGLES: usize = 500;

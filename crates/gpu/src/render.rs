@@ -520,16 +520,21 @@ impl SceneRenderer {
             }],
         });
         // Textures and materials.
-        let linear = d.create_sampler(&wgpu::SamplerDescriptor {
-            label: Some("linear repeat"),
-            address_mode_u: wgpu::AddressMode::Repeat,
-            address_mode_v: wgpu::AddressMode::Repeat,
-            mag_filter: wgpu::FilterMode::Linear,
-            min_filter: wgpu::FilterMode::Linear,
-            mipmap_filter: wgpu::MipmapFilterMode::Linear,
-            anisotropy_clamp: 4,
-            ..Default::default()
-        });
+        // Trilinear, and for the materials that ask for it (`Material::anisotropic`) 4×
+        // anisotropic.
+        let repeat = |anisotropy_clamp: u16| {
+            d.create_sampler(&wgpu::SamplerDescriptor {
+                label: Some("linear repeat"),
+                address_mode_u: wgpu::AddressMode::Repeat,
+                address_mode_v: wgpu::AddressMode::Repeat,
+                mag_filter: wgpu::FilterMode::Linear,
+                min_filter: wgpu::FilterMode::Linear,
+                mipmap_filter: wgpu::MipmapFilterMode::Linear,
+                anisotropy_clamp,
+                ..Default::default()
+            })
+        };
+        let (trilinear, anisotropic) = (repeat(1), repeat(4));
         // Eye images are sampled at texel centres (or halfway between two, for sbs-half):
         // plain bilinear, clamped, no anisotropy.
         let eye_sampler = d.create_sampler(&wgpu::SamplerDescriptor {
@@ -581,7 +586,14 @@ impl SceneRenderer {
                     layout: &material_layout,
                     entries: &[
                         wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(view) },
-                        wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::Sampler(&linear) },
+                        wgpu::BindGroupEntry {
+                            binding: 1,
+                            resource: wgpu::BindingResource::Sampler(if m.anisotropic {
+                                &anisotropic
+                            } else {
+                                &trilinear
+                            }),
+                        },
                     ],
                 })
             })

@@ -80,6 +80,8 @@ pub fn add_name_card(scene: &mut Scene, seat: &Seat, name: &str) {
         roughness: 0.8,
         emissive: Vec3::splat(0.05),
         double_sided: false,
+        // Small text, seen slanted: filtered anisotropically to stay readable.
+        anisotropic: true,
     });
     // Model space: the card's ridge along X at height CARD.y, faces leaning ±Z.
     let (hw, h) = (CARD.x * 0.5, CARD.y);

@@ -115,7 +115,9 @@ pub fn meeting_room(participants: usize) -> Scene {
     let [floor_t, table_t, wall_t, fabric_t] = textures(&mut s);
     let (hx, hz, h) = (ROOM.x * 0.5, ROOM.z * 0.5, ROOM.y);
 
-    let textured = |s: &mut Scene, name: &str, t: usize, rough: f32| {
+    // The floor's planks are seen at grazing angles: the only texture filtered
+    // anisotropically.
+    let textured = |s: &mut Scene, name: &str, t: usize, rough: f32, anisotropic: bool| {
         s.add_material(Material {
             name: name.into(),
             base_color: Vec4::ONE,
@@ -123,12 +125,13 @@ pub fn meeting_room(participants: usize) -> Scene {
             roughness: rough,
             emissive: Vec3::ZERO,
             double_sided: false,
+            anisotropic,
         })
     };
-    let floor_m = textured(&mut s, "floor", floor_t, 0.55);
-    let wall_m = textured(&mut s, "wall", wall_t, 0.95);
-    let table_m = textured(&mut s, "table", table_t, 0.35);
-    let fabric_m = textured(&mut s, "fabric", fabric_t, 0.95);
+    let floor_m = textured(&mut s, "floor", floor_t, 0.55, true);
+    let wall_m = textured(&mut s, "wall", wall_t, 0.95, false);
+    let table_m = textured(&mut s, "table", table_t, 0.35, false);
+    let fabric_m = textured(&mut s, "fabric", fabric_t, 0.95, false);
     let plain_m = s.add_material(Material::matte("painted", Vec3::ONE));
     let sky_m = s.add_material(Material {
         name: "window sky".into(),
@@ -137,6 +140,7 @@ pub fn meeting_room(participants: usize) -> Scene {
         roughness: 1.0,
         emissive: Vec3::new(0.75, 0.86, 1.0) * 1.1,
         double_sided: false,
+        anisotropic: false,
     });
     let shade_m = s.add_material(Material {
         name: "lamp shade".into(),
@@ -145,6 +149,7 @@ pub fn meeting_room(participants: usize) -> Scene {
         roughness: 1.0,
         emissive: Vec3::new(1.0, 0.85, 0.6) * 0.9,
         double_sided: false,
+        anisotropic: false,
     });
 
     // Floor and ceiling.

@@ -60,6 +60,10 @@ pub struct Material {
     /// project's own meshes are closed, or one-sided surfaces seen from their front (the
     /// walls from inside).
     pub double_sided: bool,
+    /// Its texture filtered anisotropically (a floor, seen at grazing angles). On a software
+    /// rasterizer that filtering is a large share of a pixel's cost, so only the materials
+    /// that need it ask for it.
+    pub anisotropic: bool,
 }
 
 impl Material {
@@ -72,6 +76,7 @@ impl Material {
             roughness: 0.9,
             emissive: Vec3::ZERO,
             double_sided: false,
+            anisotropic: false,
         }
     }
 }

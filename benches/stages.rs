@@ -2,7 +2,8 @@
 //! pose at the meeting's 2 cm cells: posing (joint rotations from the CMU clip and the
 //! gestures, then forward kinematics and the posed field objects), the skin by linear-blend
 //! and dual-quaternion skinning (the baselines), by the paper's region polygonization
-//! (field sampling and extraction together) and by the naive one-grid polygonization.
+//! (field sampling and extraction together) and by the naive one-grid polygonization, and
+//! the short-edge collapse that makes the polygonized skin ready to draw.
 //! Then surface extraction alone on a sampled grid around the elbow: the exact CPU
 //! extraction (vertices refined on the field), its linear CPU reference, and the GPU stage
 //! (`shaders/extract.wgsl`, on whatever adapter `GpuContext::headless` finds — lavapipe here).
@@ -20,7 +21,7 @@ use vistel::meeting::{PARTICIPANT_CELL, seated_pose, with_upper_body};
 use vistel_avatar::{BakedBody, Body, BodyParams, BvhClip, Gestures, GridSettings, Pose, PosedBody, Retarget};
 use vistel_polygonize::{
     Grid, Layout, SkinnedMesh, bone_transforms, extract, extract_linear, polygonize_one_grid, polygonize_regions_posed,
-    sample,
+    sample, simplify,
 };
 
 const CMU: &str = "/usr/share/assimp/models/BVH/01_01.bvh";
@@ -84,6 +85,11 @@ fn bench(c: &mut Criterion) {
     });
     g.bench_function("polygonize_one_grid_2cm", |b| {
         b.iter(|| black_box(polygonize_one_grid(&posed, PARTICIPANT_CELL)))
+    });
+    // Short edges collapsed for drawing, on the baked polygonization's meshes.
+    let made = polygonize_regions_posed(&body, &layout, &baked, PARTICIPANT_CELL);
+    g.bench_function("simplify_for_display", |b| {
+        b.iter(|| black_box(simplify::for_display(&made.meshes, PARTICIPANT_CELL, simplify::DEFAULT_SHARE)))
     });
     g.finish();
     gpu_regions(c, &body, &layout, &grids, &baked);

@@ -210,7 +210,7 @@ pub fn collapse_short_edges(m: &ShadedMesh, max_edge: f64, tolerance: f64) -> (S
 /// and which vertices. Triangles indexing past `positions`, or a limit that is not positive,
 /// leave the mesh as it is.
 pub fn collapse(p: &[DVec3], triangles: &[[u32; 3]], max_edge: f64, tolerance: f64) -> Collapsed {
-    let mut tris = triangles.to_vec();
+    let tris = triangles.to_vec();
     let before = tris.len();
     let valid = tris.iter().all(|t| t.iter().all(|&v| (v as usize) < p.len()));
     if !valid || max_edge.is_nan() || max_edge <= 0.0 || tolerance.is_nan() || tolerance < 0.0 {
@@ -220,6 +220,65 @@ pub fn collapse(p: &[DVec3], triangles: &[[u32; 3]], max_edge: f64, tolerance: f
             stats: Simplified { triangles_before: before, triangles_after: before, collapses: 0 },
         };
     }
+    let (live, collapses) = if tris.len() >= 2 * SPLIT_TRIANGLES {
+        split_and_collapse(p, tris, max_edge, tolerance)
+    } else {
+        collapse_part(p, tris, max_edge, tolerance)
+    };
+    // Keep the live triangles and the vertices they use, in their order.
+    let mut remap = vec![u32::MAX; p.len()];
+    let mut kept = Vec::new();
+    let triangles: Vec<[u32; 3]> = live
+        .iter()
+        .map(|t| {
+            t.map(|v| {
+                if remap[v as usize] == u32::MAX {
+                    remap[v as usize] = kept.len() as u32;
+                    kept.push(v);
+                }
+                remap[v as usize]
+            })
+        })
+        .collect();
+    let stats = Simplified { triangles_before: before, triangles_after: triangles.len(), collapses };
+    Collapsed { triangles, kept, stats }
+}
+
+/// Meshes of at least twice this many triangles are collapsed in two halves side by side.
+const SPLIT_TRIANGLES: usize = 4000;
+
+/// Collapses the two halves of a mesh on either side of the median vertex along its longest
+/// extent side by side (a participant's skin is one large object, and one core would idle).
+/// The triangles crossing the middle are kept as they are: their vertices' fans are open in
+/// either half, so no collapse touches them, and the halves join up unchanged.
+fn split_and_collapse(p: &[DVec3], tris: Vec<[u32; 3]>, max_edge: f64, tolerance: f64) -> (Vec<[u32; 3]>, usize) {
+    let (lo, hi) = tris
+        .iter()
+        .flatten()
+        .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &v| (lo.min(p[v as usize]), hi.max(p[v as usize])));
+    let axis = (hi - lo).max_position();
+    let mut along: Vec<f64> = tris.iter().flatten().map(|&v| p[v as usize][axis]).collect();
+    let mid = along.len() / 2;
+    let middle = *along.select_nth_unstable_by(mid, f64::total_cmp).1;
+    let side = |t: &[u32; 3]| t.map(|v| p[v as usize][axis] < middle);
+    let (mut low, mut high, mut across) = (Vec::new(), Vec::new(), Vec::new());
+    for t in tris {
+        match side(&t) {
+            [true, true, true] => low.push(t),
+            [false, false, false] => high.push(t),
+            _ => across.push(t),
+        }
+    }
+    let ((mut a, ca), (b, cb)) =
+        rayon::join(|| collapse_part(p, low, max_edge, tolerance), || collapse_part(p, high, max_edge, tolerance));
+    a.extend(b);
+    a.extend(across);
+    (a, ca + cb)
+}
+
+/// The collapses on one set of triangles (all of them, or one half): the triangles left, in
+/// the old numbering, and how many collapses were made.
+fn collapse_part(p: &[DVec3], mut tris: Vec<[u32; 3]>, max_edge: f64, tolerance: f64) -> (Vec<[u32; 3]>, usize) {
     let mut alive = vec![true; tris.len()];
     let mut dead = vec![false; p.len()];
     let mut collapses = 0;
@@ -327,25 +386,8 @@ pub fn collapse(p: &[DVec3], triangles: &[[u32; 3]], max_edge: f64, tolerance: f
             break;
         }
     }
-    // Keep the live triangles and the vertices they use, in their order.
-    let mut remap = vec![u32::MAX; p.len()];
-    let mut kept = Vec::new();
-    let triangles: Vec<[u32; 3]> = tris
-        .iter()
-        .zip(&alive)
-        .filter(|(_, a)| **a)
-        .map(|(t, _)| {
-            t.map(|v| {
-                if remap[v as usize] == u32::MAX {
-                    remap[v as usize] = kept.len() as u32;
-                    kept.push(v);
-                }
-                remap[v as usize]
-            })
-        })
-        .collect();
-    let stats = Simplified { triangles_before: before, triangles_after: triangles.len(), collapses };
-    Collapsed { triangles, kept, stats }
+    let live = tris.iter().zip(&alive).filter(|(_, a)| **a).map(|(t, _)| *t).collect();
+    (live, collapses)
 }
 
 /// The objects of a polygonized participant made ready to draw: each one of at least

@@ -10,7 +10,7 @@ use std::time::Instant;
 use vistel_avatar::gestures::WAVE_SECONDS;
 use vistel_avatar::{BakedBody, Body, Gestures, GridSettings, Pose, PosedBody};
 use vistel_humanoid::{Bone, Motion};
-use vistel_polygonize::{Layout, ShadedMesh, polygonize_body, polygonize_regions_posed, simplify};
+use vistel_polygonize::{CollapsedSurfaces, Layout, ShadedMesh, polygonize_body, polygonize_regions_with, simplify};
 use vistel_scene::{Material, Mesh, Scene, Seat, Vertex, add_name_card, meeting_room};
 
 /// The overview camera: standing behind the first seat, looking at the table.
@@ -70,6 +70,16 @@ pub fn seated_pose(body: &Body, seat: &Seat, k: usize, flex: &[(Bone, Motion, f3
         pose.set_motion(bone, motion, deg)?;
     }
     Ok(pose)
+}
+
+/// A posed body polygonized the paper's way and made ready to draw, as the meeting draws
+/// it: each region's short edges collapsed before its vertices are refined
+/// ([`CollapsedSurfaces`]), then the zippered skin's ([`simplify::for_display`]); and how
+/// many seams stayed open.
+pub fn skin_for_display(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64) -> (Vec<ShadedMesh>, usize) {
+    let surfaces = CollapsedSurfaces { share: simplify::DEFAULT_SHARE };
+    let made = polygonize_regions_with(body, layout, posed, cell, &surfaces);
+    (simplify::for_display(&made.meshes, cell, simplify::DEFAULT_SHARE), made.unmatched_loops)
 }
 
 /// Converts a polygonized object into a render mesh.
@@ -224,9 +234,9 @@ pub fn populate(
             None => {
                 let (layout, grids) = implicit.as_ref().expect("made without lbs");
                 let posed = PosedBody::with_grids(body, grids, &pose)?;
-                let made = polygonize_regions_posed(body, layout, &posed, PARTICIPANT_CELL);
-                open_seams += made.unmatched_loops;
-                for m in &simplify::for_display(&made.meshes, PARTICIPANT_CELL, simplify::DEFAULT_SHARE) {
+                let (shown, open) = skin_for_display(body, layout, &posed, PARTICIPANT_CELL);
+                open_seams += open;
+                for m in &shown {
                     triangles += m.mesh.triangles.len();
                     let mesh = scene.add_mesh(render_mesh(m));
                     scene.place(mesh, skin, glam::Mat4::IDENTITY);

@@ -8,7 +8,7 @@ use std::sync::mpsc;
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Instant;
 use vistel_avatar::{BakedBody, Body, GridSettings, Pose, PosedBody};
-use vistel_polygonize::{Layout, SkinnedMesh, bone_transforms, polygonize_regions_posed, simplify};
+use vistel_polygonize::{Layout, SkinnedMesh, bone_transforms};
 use vistel_scene::Mesh;
 
 /// How participants' skins are made.
@@ -202,9 +202,9 @@ impl Mesher {
             }
             Skinning::Implicit => {
                 let posed = PosedBody::with_grids(&self.body, &self.grids, pose)?;
-                let r = polygonize_regions_posed(&self.body, &self.layout, &posed, self.cell);
-                *open_seams += r.unmatched_loops;
-                crate::meeting::participant_mesh(&simplify::for_display(&r.meshes, self.cell, simplify::DEFAULT_SHARE))
+                let (shown, open) = crate::meeting::skin_for_display(&self.body, &self.layout, &posed, self.cell);
+                *open_seams += open;
+                crate::meeting::participant_mesh(&shown)
             }
         })
     }

@@ -119,3 +119,63 @@ fn a_sixteen_person_meeting_closes_at_the_first_attempt() {
         );
     }
 }
+
+/// The skins as the meeting draws them — each region's short edges collapsed before its
+/// vertices are refined (`CollapsedSurfaces`), then the zippered skin's (`for_display`) —
+/// close like the reference's: the 16-person meeting's poses and the clip's resting arms,
+/// with fewer than half the triangles, the same volume to half a percent and the vertices
+/// about as near the surface.
+#[test]
+fn the_skins_as_drawn_close_alike() {
+    use vistel_polygonize::joints::watertight;
+    use vistel_polygonize::{BatchItem, CollapsedSurfaces, CpuSurfaces, polygonize_regions_batch, simplify};
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let layout = Layout::new(&body, PARTICIPANT_CELL);
+    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
+    let posed: Vec<PosedBody> = meeting_poses(&body, 16)
+        .iter()
+        .map(|pose| PosedBody::with_grids(&body, &baked, pose).expect("poses"))
+        .collect();
+    let items: Vec<BatchItem> =
+        posed.iter().map(|p| BatchItem { body: &body, layout: &layout, posed: p, avatar: 0 }).collect();
+    let reference = polygonize_regions_batch(&items, PARTICIPANT_CELL, &CpuSurfaces);
+    let drawn =
+        polygonize_regions_batch(&items, PARTICIPANT_CELL, &CollapsedSurfaces { share: simplify::DEFAULT_SHARE });
+    let attempts: usize = drawn.iter().map(|r| r.attempts).sum();
+    assert!(attempts <= 17, "{attempts} attempts for 16 skins");
+    for (k, (r, d)) in reference.iter().zip(&drawn).enumerate() {
+        assert!(watertight(d), "seat {k}: {} attempts, {} open seams", d.attempts, d.unmatched_loops);
+        let shown = simplify::for_display(&d.meshes, PARTICIPANT_CELL, simplify::DEFAULT_SHARE);
+        let (before, after) = (check(&r.meshes[0].mesh), check(&shown[0].mesh));
+        assert!(after.is_watertight(), "seat {k}: {after:?}");
+        assert!(after.triangles * 2 < before.triangles, "seat {k}: {} of {}", after.triangles, before.triangles);
+        assert!(
+            (after.volume / before.volume - 1.0).abs() < 0.005,
+            "seat {k}: volume {} → {}",
+            before.volume,
+            after.volume
+        );
+        // The vertices lie on the surface as the reference's do (the region vertices refined
+        // onto it; cut and retained vertices within a fraction of a millimetre).
+        let off = |meshes: &[vistel_polygonize::ShadedMesh]| -> (f64, f64) {
+            let mut d: Vec<f64> = meshes
+                .iter()
+                .flat_map(|m| {
+                    let obj = posed[k].objects().objects().iter().position(|o| o.name() == m.name).unwrap_or(0);
+                    m.mesh.positions.iter().map(move |p| (obj, *p))
+                })
+                .map(|(obj, p)| {
+                    let f = posed[k].field(obj, p);
+                    f.value.abs() / f.gradient.length().max(1e-9)
+                })
+                .collect();
+            d.sort_by(f64::total_cmp);
+            (d[(d.len() - 1) * 99 / 100], d.last().copied().unwrap_or(0.0))
+        };
+        let ((p0, w0), (p1, w1)) = (off(&r.meshes), off(&shown));
+        // (The reference: p99 about 0.6 mm, the worst 4–6 mm — cut vertices on chords at
+        // the seams; drawn: p99 about 0.9 mm, the worst alike.)
+        assert!(p1 <= p0 + 5e-4, "seat {k}: p99 {:.2} mm off the surface, the reference's {:.2}", p1 * 1e3, p0 * 1e3);
+        assert!(w1 <= w0 + 2e-3, "seat {k}: a vertex {:.2} mm off, the reference's worst {:.2}", w1 * 1e3, w0 * 1e3);
+    }
+}

@@ -31,8 +31,8 @@ use vistel_gpu::field_grid::ResidentGrids;
 use vistel_gpu::polygonize::GpuSurfaces;
 use vistel_gpu::{AdapterPreference, GpuContext, SceneRenderer, StereoMode};
 use vistel_polygonize::{
-    BatchItem, CpuSurfaces, Layout, ShadedMesh, SkinnedMesh, bone_transforms, polygonize_one_grid,
-    polygonize_regions_batch, simplify,
+    BatchItem, CollapsedSurfaces, CpuSurfaces, Layout, ShadedMesh, SkinnedMesh, bone_transforms,
+    polygonize_one_grid_with, polygonize_regions_batch, simplify,
 };
 use vistel_scene::{Mesh, Scene, StereoRig};
 
@@ -257,11 +257,14 @@ impl Harness<'_> {
                     .collect::<std::result::Result<Vec<_>, _>>()?;
                 pose += ms(start);
                 let s = Instant::now();
+                // With `--collapse`, the regions' (and the naive grid's) short edges collapse
+                // before refinement (the GPU's surfaces are collapsed afterwards only).
+                let collapse = (self.collapse > 0.0).then_some(self.collapse);
                 let skins: Vec<(Vec<ShadedMesh>, Duration, Duration)> = if naive {
                     posed
                         .par_iter()
                         .map(|p| {
-                            let g = polygonize_one_grid(p, self.cell);
+                            let g = polygonize_one_grid_with(p, self.cell, collapse);
                             (vec![g.mesh], g.field_time, g.extract_time)
                         })
                         .collect()
@@ -271,9 +274,12 @@ impl Harness<'_> {
                         .map(|p| BatchItem { body: self.body, layout: self.layout, posed: p, avatar: 0 })
                         .collect();
                     // On the GPU, the whole meeting's region grids go in one batch per attempt.
-                    let results = match self.gpu {
-                        Some(gpu) => polygonize_regions_batch(&items, self.cell, gpu),
-                        None => polygonize_regions_batch(&items, self.cell, &CpuSurfaces),
+                    let results = match (self.gpu, collapse) {
+                        (Some(gpu), _) => polygonize_regions_batch(&items, self.cell, gpu),
+                        (None, Some(share)) => {
+                            polygonize_regions_batch(&items, self.cell, &CollapsedSurfaces { share })
+                        }
+                        (None, None) => polygonize_regions_batch(&items, self.cell, &CpuSurfaces),
                     };
                     for r in &results {
                         run.unmatched_seams += r.unmatched_loops;

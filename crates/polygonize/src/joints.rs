@@ -551,6 +551,35 @@ impl RegionSurfaces for CpuSurfaces {
     }
 
     fn surfaces(&self, posed: &PosedBody, grids: &[RegionGrid]) -> Surfaces {
+        cpu_surfaces(posed, grids, None)
+    }
+}
+
+/// [`CpuSurfaces`] made ready to draw: each region's mesh has its edges shorter than `share`
+/// of the cell collapsed before its vertices are refined ([`crate::extract_refined_collapsed`];
+/// removed vertices cost no refinement and no shading). The meeting draws these; the
+/// reference and the GPU comparison use [`CpuSurfaces`].
+#[derive(Debug, Clone, Copy)]
+pub struct CollapsedSurfaces {
+    /// Edges shorter than this share of the cell collapse ([`crate::simplify::DEFAULT_SHARE`]).
+    pub share: f64,
+}
+
+impl RegionSurfaces for CollapsedSurfaces {
+    /// Bodies side by side (each also parallel inside).
+    fn surfaces_batch(&self, batch: &[(usize, &PosedBody, &[RegionGrid])]) -> Vec<Surfaces> {
+        batch.par_iter().map(|(_, posed, grids)| self.surfaces(posed, grids)).collect()
+    }
+
+    fn surfaces(&self, posed: &PosedBody, grids: &[RegionGrid]) -> Surfaces {
+        cpu_surfaces(posed, grids, Some(self.share))
+    }
+}
+
+/// The CPU surfaces of `grids`, their short edges collapsed first when `collapse` gives a
+/// share of the cell.
+fn cpu_surfaces(posed: &PosedBody, grids: &[RegionGrid], collapse: Option<f64>) -> Surfaces {
+    {
         let mut out = Surfaces::default();
         // Each object's straightened samples for the first guesses (every segment we build
         // has Wyvill's density; another's would only make those guesses a little worse).
@@ -574,7 +603,17 @@ impl RegionSurfaces for CpuSurfaces {
                 let f = posed.field(g.object, p);
                 (f.value, f.gradient)
             };
-            out.meshes.push(extract_refined(&g.grid, &values, &with_gradient, &field, straighten));
+            out.meshes.push(match collapse {
+                Some(share) => crate::tetra::extract_refined_collapsed(
+                    &g.grid,
+                    &values,
+                    (&with_gradient, &field),
+                    straighten,
+                    share * g.grid.cell,
+                    crate::simplify::TOLERANCE * g.grid.cell,
+                ),
+                None => extract_refined(&g.grid, &values, &with_gradient, &field, straighten),
+            });
         }
         out
     }

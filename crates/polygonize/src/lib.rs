@@ -18,13 +18,14 @@ pub mod zone;
 pub use check::{MeshStats, check};
 pub use hybrid::{Hybrid, HybridMesh, vertex_normals};
 pub use joints::{
-    BatchItem, CpuSurfaces, Layout, Polygonized, RegionGrid, RegionSurfaces, Surfaces, polygonize_regions,
-    polygonize_regions_batch, polygonize_regions_posed, polygonize_regions_with, posed_zones, region_grids,
+    BatchItem, CollapsedSurfaces, CpuSurfaces, Layout, Polygonized, RegionGrid, RegionSurfaces, Surfaces,
+    polygonize_regions, polygonize_regions_batch, polygonize_regions_posed, polygonize_regions_with, posed_zones,
+    region_grids,
 };
 pub use skin::{SkinnedMesh, bone_transforms};
 pub use tetra::{
-    Grid, TriangleMesh, extract, extract_linear, extract_refined, extract_with_gradient, ratio_form, sample,
-    sample_where,
+    Grid, TriangleMesh, extract, extract_linear, extract_refined, extract_refined_collapsed, extract_with_gradient,
+    ratio_form, sample, sample_where,
 };
 pub use zone::Zone;
 
@@ -113,6 +114,13 @@ pub struct OneGrid {
 
 /// Polygonizes all of `body` on one grid of `cell` (see [`OneGrid`]).
 pub fn polygonize_one_grid(body: &PosedBody, cell: f64) -> OneGrid {
+    polygonize_one_grid_with(body, cell, None)
+}
+
+/// [`polygonize_one_grid`], its short edges collapsed before refinement when `collapse`
+/// gives a share of the cell ([`extract_refined_collapsed`], as [`CollapsedSurfaces`] does
+/// for the model's regions).
+pub fn polygonize_one_grid_with(body: &PosedBody, cell: f64, collapse: Option<f64>) -> OneGrid {
     let set = body.objects();
     let objects = set.objects();
     let bounds = objects.iter().fold(Aabb::EMPTY, |b, o| b.union(o.bounds()));
@@ -140,7 +148,17 @@ pub fn polygonize_one_grid(body: &PosedBody, cell: f64) -> OneGrid {
     };
     // (The objects of a body share their threshold; the first's straightens the samples.)
     let straighten = ratio_form(vistel_field::Density::Wyvill, objects.first().map_or(0.5, |o| o.threshold()));
-    let mesh = extract_refined(&grid, &values, &with_gradient, &field, &straighten);
+    let mesh = match collapse {
+        Some(share) => extract_refined_collapsed(
+            &grid,
+            &values,
+            (&with_gradient, &field),
+            &straighten,
+            share * cell,
+            simplify::TOLERANCE * cell,
+        ),
+        None => extract_refined(&grid, &values, &with_gradient, &field, &straighten),
+    };
     let (normals, colors): (Vec<DVec3>, Vec<DVec4>) = mesh
         .positions
         .par_iter()

@@ -173,6 +173,49 @@ pub fn extract_refined(
     TriangleMesh { positions, triangles }
 }
 
+/// A field's value and gradient at a point.
+pub type FieldAndGradient<'a> = dyn Fn(DVec3) -> (f64, DVec3) + Sync + 'a;
+/// A field's value at a point.
+pub type FieldValue<'a> = dyn Fn(DVec3) -> f64 + Sync + 'a;
+
+/// [`extract_refined`] with the mesh's short edges collapsed before its vertices are refined:
+/// the edges shorter than `max_edge` between the first guesses collapse as
+/// [`crate::simplify::collapse`] does (`tolerance` measured on those guesses), and only the
+/// vertices left are refined onto the field, each along its own grid edge — the mesh a
+/// collapse of [`extract_refined`]'s would give, for about two fifths of its refinements.
+/// Marching tetrahedra's slivers cost the refinement and the shading of every vertex, and a
+/// software rasterizer every triangle.
+pub fn extract_refined_collapsed(
+    grid: &Grid,
+    values: &[f64],
+    (field, value): (&FieldAndGradient<'_>, &FieldValue<'_>),
+    straighten: &(dyn Fn(f64) -> f64 + Sync),
+    max_edge: f64,
+    tolerance: f64,
+) -> TriangleMesh {
+    let Some((edges, triangles)) = edges_and_triangles(grid, values) else { return TriangleMesh::default() };
+    let ends = |(a, b): (usize, usize)| {
+        ((grid.position_of(a), straighten(values[a])), (grid.position_of(b), straighten(values[b])))
+    };
+    let guesses: Vec<DVec3> = edges
+        .iter()
+        .map(|&e| {
+            let ((pa, ra), (pb, rb)) = ends(e);
+            pa + (pb - pa) * (ra / (ra - rb)).clamp(1e-6, 1.0 - 1e-6)
+        })
+        .collect();
+    let c = crate::simplify::collapse(&guesses, &triangles, max_edge, tolerance);
+    let positions = c
+        .kept
+        .par_iter()
+        .map(|&v| {
+            let (a, b) = ends(edges[v as usize]);
+            refine_newton(a, b, field, value)
+        })
+        .collect();
+    TriangleMesh { positions, triangles: c.triangles }
+}
+
 /// The samples of an object's field `F = Σ f − T` (densities `density`) as the distance
 /// ratio they stand for, `g* − f⁻¹(F + T)` with `g* = f⁻¹(T)`: the same signs, and close to
 /// linear along a cell's edge (a polyblob's ratio is linear inside each face's cone), where

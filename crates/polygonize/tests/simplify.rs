@@ -192,3 +192,32 @@ fn bad_input_comes_back_untouched() {
     let empty = collapse(&[], &[], 0.01, 0.001);
     assert!(empty.triangles.is_empty() && empty.kept.is_empty());
 }
+
+#[test]
+fn collapsing_before_refinement_keeps_a_ball_closed_on_its_surface() {
+    use vistel_polygonize::{Grid, extract_refined, extract_refined_collapsed, ratio_form, sample};
+    let o = ImplicitObject::new("ball", 0.5)
+        .expect("T")
+        .with(Arc::new(PointOffset::new(DVec3::ZERO, 0.3, Density::Wyvill, Default::default()).expect("valid")));
+    let b = o.bounds();
+    let grid = Grid::covering(b.min, b.max, 0.03);
+    let value = |p: DVec3| o.value(p);
+    let values = sample(&grid, &value);
+    let field = |p: DVec3| {
+        let s = o.sample(p);
+        (s.value, s.gradient)
+    };
+    let straighten = ratio_form(Density::Wyvill, 0.5);
+    let full = extract_refined(&grid, &values, &field, &value, &straighten);
+    let lean = extract_refined_collapsed(&grid, &values, (&field, &value), &straighten, 0.015, TOLERANCE * 0.03);
+    let (a, b) = (check(&full), check(&lean));
+    assert!(b.is_watertight(), "{b:?}");
+    assert!(b.triangles * 4 < a.triangles * 3, "{} of {} triangles", b.triangles, a.triangles);
+    assert!((b.volume / a.volume - 1.0).abs() < 0.01, "volume {} → {}", a.volume, b.volume);
+    for p in &lean.positions {
+        assert!(o.value(*p).abs() < 1e-6, "a vertex off the surface by {}", o.value(*p));
+    }
+    // Each vertex is one the full extraction refined (the same edge, the same steps).
+    let placed: HashSet<[u64; 3]> = full.positions.iter().map(|p| key(*p)).collect();
+    assert!(lean.positions.iter().all(|p| placed.contains(&key(*p))));
+}

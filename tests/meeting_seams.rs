@@ -22,6 +22,18 @@ fn meeting_poses(body: &Body, n: usize) -> Vec<vistel_avatar::Pose> {
         .collect()
 }
 
+/// The body, its layout and the 16-person meeting's poses on the default baked grids.
+fn sixteen_seated() -> (Body, Layout, Vec<PosedBody>) {
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let layout = Layout::new(&body, PARTICIPANT_CELL);
+    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
+    let posed = meeting_poses(&body, 16)
+        .iter()
+        .map(|pose| PosedBody::with_grids(&body, &baked, pose).expect("poses"))
+        .collect();
+    (body, layout, posed)
+}
+
 #[test]
 fn arms_resting_against_the_torso_leave_no_seam_open() {
     let body = Body::procedural(BodyParams::default()).expect("builds");
@@ -101,13 +113,7 @@ fn the_gpu_path_closes_seated_skins_at_the_first_attempt() {
 fn a_sixteen_person_meeting_closes_at_the_first_attempt() {
     use vistel_polygonize::joints::watertight;
     use vistel_polygonize::{BatchItem, CpuSurfaces, polygonize_regions_batch};
-    let body = Body::procedural(BodyParams::default()).expect("builds");
-    let layout = Layout::new(&body, PARTICIPANT_CELL);
-    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
-    let posed: Vec<PosedBody> = meeting_poses(&body, 16)
-        .iter()
-        .map(|pose| PosedBody::with_grids(&body, &baked, pose).expect("poses"))
-        .collect();
+    let (body, layout, posed) = sixteen_seated();
     let items: Vec<BatchItem> =
         posed.iter().map(|p| BatchItem { body: &body, layout: &layout, posed: p, avatar: 0 }).collect();
     for (k, r) in polygonize_regions_batch(&items, PARTICIPANT_CELL, &CpuSurfaces).iter().enumerate() {
@@ -122,20 +128,13 @@ fn a_sixteen_person_meeting_closes_at_the_first_attempt() {
 
 /// The skins as the meeting draws them — each region's short edges collapsed before its
 /// vertices are refined (`CollapsedSurfaces`), then the zippered skin's (`for_display`) —
-/// close like the reference's: the 16-person meeting's poses and the clip's resting arms,
-/// with fewer than half the triangles, the same volume to half a percent and the vertices
+/// close like the reference's on the 16-person meeting's poses, with fewer than half the triangles, the same volume to half a percent and the vertices
 /// about as near the surface.
 #[test]
 fn the_skins_as_drawn_close_alike() {
     use vistel_polygonize::joints::watertight;
     use vistel_polygonize::{BatchItem, CollapsedSurfaces, CpuSurfaces, polygonize_regions_batch, simplify};
-    let body = Body::procedural(BodyParams::default()).expect("builds");
-    let layout = Layout::new(&body, PARTICIPANT_CELL);
-    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
-    let posed: Vec<PosedBody> = meeting_poses(&body, 16)
-        .iter()
-        .map(|pose| PosedBody::with_grids(&body, &baked, pose).expect("poses"))
-        .collect();
+    let (body, layout, posed) = sixteen_seated();
     let items: Vec<BatchItem> =
         posed.iter().map(|p| BatchItem { body: &body, layout: &layout, posed: p, avatar: 0 }).collect();
     let reference = polygonize_regions_batch(&items, PARTICIPANT_CELL, &CpuSurfaces);

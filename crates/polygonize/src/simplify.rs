@@ -13,6 +13,12 @@
 //! edge (the link condition), and no triangle moved by it turns by more than
 //! [`MAX_TURN_COS`] or loses its area. Vertices with an open or pinched fan (a seam that did
 //! not close) are left alone, so an open mesh stays as open as it was.
+//!
+//! Used twice for the meeting's skins: on each region grid's mesh before its vertices are
+//! refined ([`crate::extract_refined_collapsed`], through [`crate::CollapsedSurfaces`]: a
+//! removed vertex costs no refinement and no shading), then on the zippered skin
+//! ([`for_display`]: the slivers the region cuts and the zipper make). A large mesh is
+//! collapsed in two halves side by side.
 
 use crate::ShadedMesh;
 use crate::tetra::TriangleMesh;

@@ -314,9 +314,10 @@ fn collapse_part(p: &[DVec3], mut tris: Vec<[u32; 3]>, max_edge: f64, tolerance:
         // Per vertex, this pass: 0 not looked at, 1 a closed fan, 2 not (a valid collapse
         // keeps every fan around it closed).
         let mut fan_state = vec![0u8; p.len()];
-        // Survivors' fans, rewritten: `own[v]` indexes `lists`.
+        // Survivors' fans, rewritten: `own[v]` is where `v`'s list starts in `lists` (its
+        // length first), appended to as collapses go (one arena: no allocation per collapse).
         let mut own = vec![u32::MAX; p.len()];
-        let mut lists: Vec<Vec<u32>> = Vec::new();
+        let mut lists: Vec<u32> = Vec::new();
         let mut made = 0;
         // Scratch lists, reused: an edge's test allocates nothing.
         let (mut pa, mut pb) = (Vec::new(), Vec::new());
@@ -329,7 +330,7 @@ fn collapse_part(p: &[DVec3], mut tris: Vec<[u32; 3]>, max_edge: f64, tolerance:
             let fan_of = |v: u32, out: &mut Vec<u32>| {
                 let listed = match own[v as usize] {
                     u32::MAX => fans.of(v),
-                    k => &lists[k as usize][..],
+                    k => &lists[k as usize + 1..][..lists[k as usize] as usize],
                 };
                 out.clear();
                 out.extend(listed.iter().copied().filter(|&t| alive[t as usize]));
@@ -376,14 +377,11 @@ fn collapse_part(p: &[DVec3], mut tris: Vec<[u32; 3]>, max_edge: f64, tolerance:
             }
             // The survivor's fan: both lists' live triangles (disjoint but for the two
             // removed).
-            let merged: Vec<u32> = fa.iter().chain(&fb).copied().filter(|&t| alive[t as usize]).collect();
-            match own[to as usize] {
-                u32::MAX => {
-                    own[to as usize] = lists.len() as u32;
-                    lists.push(merged);
-                }
-                k => lists[k as usize] = merged,
-            }
+            let start = lists.len();
+            lists.push(0);
+            lists.extend(fa.iter().chain(&fb).copied().filter(|&t| alive[t as usize]));
+            lists[start] = (lists.len() - start - 1) as u32;
+            own[to as usize] = start as u32;
             dead[from as usize] = true;
             made += 1;
         }

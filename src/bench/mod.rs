@@ -296,24 +296,20 @@ impl Harness<'_> {
                 let share = if all > 0.0 { f / all } else { 0.0 };
                 field += wall * share;
                 surface += wall * (1.0 - share);
-                // Short edges collapsed for drawing, the participants side by side.
+                // Short edges collapsed for drawing, the participants side by side (none:
+                // the skins are drawn as made).
                 let s = Instant::now();
-                let shown: Vec<Vec<ShadedMesh>> = if self.collapse > 0.0 {
-                    skins
-                        .par_iter()
-                        .map(|(objects, _, _)| simplify::for_display(objects, self.cell, self.collapse))
-                        .collect()
-                } else {
-                    skins.iter().map(|(objects, _, _)| objects.clone()).collect()
-                };
-                simplified += if self.collapse > 0.0 { ms(s) } else { 0.0 };
+                let collapsed: Option<Vec<Vec<ShadedMesh>>> = collapse.map(|share| {
+                    skins.par_iter().map(|(objects, _, _)| simplify::for_display(objects, self.cell, share)).collect()
+                });
+                simplified += if collapsed.is_some() { ms(s) } else { 0.0 };
                 let s = Instant::now();
                 let m = skins
                     .iter()
-                    .zip(&shown)
-                    .map(|((objects, _, _), shown)| {
+                    .enumerate()
+                    .map(|(k, (objects, _, _))| {
                         cells += objects.iter().map(|m| m.cells).max().unwrap_or(0) as f64;
-                        meeting::participant_mesh(shown)
+                        meeting::participant_mesh(collapsed.as_ref().map_or(objects, |c| &c[k]))
                     })
                     .collect();
                 upload += ms(s);

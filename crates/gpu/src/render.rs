@@ -790,7 +790,8 @@ impl SceneRenderer {
                 continue;
             }
             let sides = usize::from(self.double_sided.get(material).copied().unwrap_or(false));
-            let plain = usize::from(!self.textured.get(material).copied().unwrap_or(false));
+            // (The shadow pipelines do not sample textures: only the sides matter there.)
+            let plain = usize::from(lit.is_some() && !self.textured.get(material).copied().unwrap_or(false));
             if bound != Some((sides, plain)) {
                 pass.set_pipeline(match lit {
                     Some(lit) => &lit[plain][sides],
@@ -989,6 +990,9 @@ impl SceneRenderer {
         self.targets(ctx, w, h);
         let t = self.targets.as_ref().expect("targets exist");
         let msaa_view = t.msaa.create_view(&Default::default());
+        // One order for both eyes, from between them (they are centimetres apart).
+        let centre = views.iter().map(|v| v.position).sum::<Vec3>() / views.len().max(1) as f32;
+        let order = self.front_to_back(centre);
         let depth_view = t.depth.create_view(&Default::default());
         for (k, group) in view_groups.iter().enumerate() {
             let resolve = t.resolved[k].create_view(&Default::default());
@@ -1016,7 +1020,7 @@ impl SceneRenderer {
                 multiview_mask: None,
             });
             pass.set_bind_group(0, group, &[]);
-            self.draw_all(&mut pass, Some(&self.lit), &self.front_to_back(views[k].position));
+            self.draw_all(&mut pass, Some(&self.lit), &order);
         }
         let stamps = queries.as_ref().map(|q| {
             let resolve = d.create_buffer(&wgpu::BufferDescriptor {

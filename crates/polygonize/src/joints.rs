@@ -533,9 +533,10 @@ pub trait RegionSurfaces: Sync {
     fn surfaces(&self, posed: &PosedBody, grids: &[RegionGrid]) -> Surfaces;
 
     /// The surfaces of several bodies' grids — (avatar index, posed body, grids) each —
-    /// made together (one after another unless the maker batches them).
+    /// made together: side by side unless the maker batches them itself (each body is
+    /// parallel inside too).
     fn surfaces_batch(&self, batch: &[(usize, &PosedBody, &[RegionGrid])]) -> Vec<Surfaces> {
-        batch.iter().map(|(_, posed, grids)| self.surfaces(posed, grids)).collect()
+        batch.par_iter().map(|(_, posed, grids)| self.surfaces(posed, grids)).collect()
     }
 }
 
@@ -545,11 +546,6 @@ pub trait RegionSurfaces: Sync {
 pub struct CpuSurfaces;
 
 impl RegionSurfaces for CpuSurfaces {
-    /// Bodies side by side (each also parallel inside).
-    fn surfaces_batch(&self, batch: &[(usize, &PosedBody, &[RegionGrid])]) -> Vec<Surfaces> {
-        batch.par_iter().map(|(_, posed, grids)| self.surfaces(posed, grids)).collect()
-    }
-
     fn surfaces(&self, posed: &PosedBody, grids: &[RegionGrid]) -> Surfaces {
         cpu_surfaces(posed, grids, None)
     }
@@ -566,11 +562,6 @@ pub struct CollapsedSurfaces {
 }
 
 impl RegionSurfaces for CollapsedSurfaces {
-    /// Bodies side by side (each also parallel inside).
-    fn surfaces_batch(&self, batch: &[(usize, &PosedBody, &[RegionGrid])]) -> Vec<Surfaces> {
-        batch.par_iter().map(|(_, posed, grids)| self.surfaces(posed, grids)).collect()
-    }
-
     fn surfaces(&self, posed: &PosedBody, grids: &[RegionGrid]) -> Surfaces {
         cpu_surfaces(posed, grids, Some(self.share))
     }
@@ -579,44 +570,38 @@ impl RegionSurfaces for CollapsedSurfaces {
 /// The CPU surfaces of `grids`, their short edges collapsed first when `collapse` gives a
 /// share of the cell.
 fn cpu_surfaces(posed: &PosedBody, grids: &[RegionGrid], collapse: Option<f64>) -> Surfaces {
-    {
-        let mut out = Surfaces::default();
-        // Each object's straightened samples for the first guesses (every segment we build
-        // has Wyvill's density; another's would only make those guesses a little worse).
-        let straighten: Vec<_> = posed
-            .objects()
-            .objects()
-            .iter()
-            .map(|o| ratio_form(vistel_field::Density::Wyvill, o.threshold()))
-            .collect();
-        for g in grids {
-            let Some(straighten) = straighten.get(g.object) else {
-                // (No such object: an empty surface keeps the meshes one per grid.)
-                out.meshes.push(TriangleMesh::default());
-                continue;
-            };
-            let field = |p: DVec3| posed.field_value(g.object, p);
-            let sampling = Instant::now();
-            let values = sample_where(&g.grid, &field, &|p| g.near(p));
-            out.field_time += sampling.elapsed();
-            let with_gradient = |p: DVec3| {
-                let f = posed.field(g.object, p);
-                (f.value, f.gradient)
-            };
-            out.meshes.push(match collapse {
-                Some(share) => crate::tetra::extract_refined_collapsed(
-                    &g.grid,
-                    &values,
-                    (&with_gradient, &field),
-                    straighten,
-                    share * g.grid.cell,
-                    crate::simplify::TOLERANCE * g.grid.cell,
-                ),
-                None => extract_refined(&g.grid, &values, &with_gradient, &field, straighten),
-            });
-        }
-        out
+    let mut out = Surfaces::default();
+    // Each object's straightened samples for the first guesses (every segment we build
+    // has Wyvill's density; another's would only make those guesses a little worse).
+    let straighten: Vec<_> =
+        posed.objects().objects().iter().map(|o| ratio_form(vistel_field::Density::Wyvill, o.threshold())).collect();
+    for g in grids {
+        let Some(straighten) = straighten.get(g.object) else {
+            // (No such object: an empty surface keeps the meshes one per grid.)
+            out.meshes.push(TriangleMesh::default());
+            continue;
+        };
+        let field = |p: DVec3| posed.field_value(g.object, p);
+        let sampling = Instant::now();
+        let values = sample_where(&g.grid, &field, &|p| g.near(p));
+        out.field_time += sampling.elapsed();
+        let with_gradient = |p: DVec3| {
+            let f = posed.field(g.object, p);
+            (f.value, f.gradient)
+        };
+        out.meshes.push(match collapse {
+            Some(share) => crate::tetra::extract_refined_collapsed(
+                &g.grid,
+                &values,
+                (&with_gradient, &field),
+                straighten,
+                share * g.grid.cell,
+                crate::simplify::TOLERANCE * g.grid.cell,
+            ),
+            None => extract_refined(&g.grid, &values, &with_gradient, &field, straighten),
+        });
     }
+    out
 }
 
 /// Retained loops: the region each lies on, and its vertices.

@@ -201,7 +201,7 @@ pub fn extract_refined_collapsed(
         .iter()
         .map(|&e| {
             let ((pa, ra), (pb, rb)) = ends(e);
-            pa + (pb - pa) * (ra / (ra - rb)).clamp(1e-6, 1.0 - 1e-6)
+            pa + (pb - pa) * first_guess(ra, rb)
         })
         .collect();
     let c = crate::simplify::collapse(&guesses, &triangles, max_edge, tolerance);
@@ -372,6 +372,12 @@ fn tetra(v: &[usize; 4], inside: &[bool; 4], grid: &Grid, out: &mut Vec<[(usize,
 /// no faster polygonization could be measured.)
 const REFINE_STEP: f64 = 1e-7;
 
+/// Where along an edge the first guess lies, from its ends' (straightened) samples, inside
+/// first (`ra > 0 ≥ rb`): the linear zero, kept 1e-6 of the edge off its ends.
+fn first_guess(ra: f64, rb: f64) -> f64 {
+    (ra / (ra - rb)).clamp(1e-6, 1.0 - 1e-6)
+}
+
 /// The zero of the field on segment `[a, b]` (straightened samples `ra > 0 ≥ rb` at its
 /// ends) by safeguarded Newton: start at their linear interpolation, step
 /// `t -= f / (∇f·(b−a))` while the step stays inside the bracket (else bisect), until the
@@ -387,7 +393,7 @@ fn refine_newton(
     let len = d.length().max(1e-300);
     let (mut lo, mut hi) = (0.0f64, 1.0f64);
     // The first guess from the straightened samples at the ends (inside first: `ra > 0 ≥ rb`).
-    let mut t = (ra / (ra - rb)).clamp(1e-6, 1.0 - 1e-6);
+    let mut t = first_guess(ra, rb);
     let mut prev: Option<(f64, f64)> = None;
     for _ in 0..40 {
         // The gradient only for the first step (see below).

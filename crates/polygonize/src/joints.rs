@@ -31,7 +31,7 @@
 //! not match is reported in [`Polygonized::unmatched_loops`].
 
 use crate::clip::{Side, clip_signed, zip};
-use crate::tetra::{Grid, TriangleMesh, extract_refined, ratio_form, sample_where};
+use crate::tetra::{Grid, TriangleMesh, extract_refined, ratio_form, sample_masked};
 use crate::zone::Zone;
 use crate::{ShadedMesh, check};
 use glam::{DQuat, DVec3, DVec4, Quat};
@@ -514,6 +514,56 @@ impl RegionGrid {
         let reach = self.grid.cell * 1.75;
         self.region.iter().any(|z| z.within(p, reach))
     }
+
+    /// [`RegionGrid::near`] at every grid point, in the grid's point order. Each piece tests
+    /// only the points in its bounds (grown by the reach), so a point far from every piece
+    /// costs nothing: the same answers as asking `near` point by point, for a fraction of
+    /// the work in a region of many pieces.
+    pub fn near_mask(&self) -> Vec<bool> {
+        let g = &self.grid;
+        let reach = g.cell * 1.75;
+        let [nx, ny, nz] = g.points;
+        // Per piece, the index range its grown bounds cover (one point of slack each way:
+        // the test below decides).
+        let ranges: Vec<(&Zone, [std::ops::RangeInclusive<usize>; 3])> = self
+            .region
+            .iter()
+            .filter_map(|z| {
+                let b = z.bounds();
+                let axis = |lo: f64, hi: f64, o: f64, n: usize| {
+                    let first = ((lo - reach - o) / g.cell).floor() - 1.0;
+                    let last = ((hi + reach - o) / g.cell).ceil() + 1.0;
+                    (last >= 0.0 && first <= (n - 1) as f64 && first.is_finite() && last.is_finite())
+                        .then(|| first.max(0.0) as usize..=(last as usize).min(n - 1))
+                };
+                Some((
+                    z,
+                    [
+                        axis(b.min.x, b.max.x, g.origin.x, nx)?,
+                        axis(b.min.y, b.max.y, g.origin.y, ny)?,
+                        axis(b.min.z, b.max.z, g.origin.z, nz)?,
+                    ],
+                ))
+            })
+            .collect();
+        let mut mask = vec![false; g.point_count()];
+        mask.par_chunks_mut((nx * ny).max(1)).enumerate().for_each(|(k, slab)| {
+            for (z, [ri, rj, rk]) in &ranges {
+                if !rk.contains(&k) {
+                    continue;
+                }
+                for j in rj.clone() {
+                    for i in ri.clone() {
+                        let m = &mut slab[j * nx + i];
+                        if !*m {
+                            *m = z.within(g.position(i, j, k), reach);
+                        }
+                    }
+                }
+            }
+        });
+        mask
+    }
 }
 
 /// The surfaces of a frame's region grids, and the time spent sampling the field.
@@ -583,7 +633,7 @@ fn cpu_surfaces(posed: &PosedBody, grids: &[RegionGrid], collapse: Option<f64>) 
         };
         let field = |p: DVec3| posed.field_value(g.object, p);
         let sampling = Instant::now();
-        let values = sample_where(&g.grid, &field, &|p| g.near(p));
+        let values = sample_masked(&g.grid, &field, &g.near_mask());
         out.field_time += sampling.elapsed();
         let with_gradient = |p: DVec3| {
             let f = posed.field(g.object, p);

@@ -25,7 +25,7 @@ pub use joints::{
 pub use skin::{SkinnedMesh, bone_transforms};
 pub use tetra::{
     Grid, TriangleMesh, extract, extract_linear, extract_refined, extract_refined_collapsed, extract_with_gradient,
-    ratio_form, sample, sample_where,
+    ratio_form, sample, sample_masked, sample_where,
 };
 pub use zone::Zone;
 

@@ -103,19 +103,36 @@ pub fn sample_where(
     field: &(dyn Fn(DVec3) -> f64 + Sync),
     wanted: &(dyn Fn(DVec3) -> bool + Sync),
 ) -> Vec<f64> {
+    sample_slabs(grid, field, &|p, _| wanted(p))
+}
+
+/// [`sample_where`] with the wanted points given as a mask in the grid's point order (one
+/// per point); a mask of the wrong length wants every point.
+pub fn sample_masked(grid: &Grid, field: &(dyn Fn(DVec3) -> f64 + Sync), mask: &[bool]) -> Vec<f64> {
+    let all = mask.len() != grid.point_count();
+    sample_slabs(grid, field, &|_, idx| all || mask[idx])
+}
+
+/// The sampling loop: `wanted` gets each point and its index.
+fn sample_slabs(
+    grid: &Grid,
+    field: &(dyn Fn(DVec3) -> f64 + Sync),
+    wanted: &(dyn Fn(DVec3, usize) -> bool + Sync),
+) -> Vec<f64> {
     let plane = grid.points[0] * grid.points[1];
     let mut values = vec![0.0; grid.point_count()];
-    values.par_chunks_mut(plane).enumerate().for_each(|(k, slab)| {
+    values.par_chunks_mut(plane.max(1)).enumerate().for_each(|(k, slab)| {
         for j in 0..grid.points[1] {
             for i in 0..grid.points[0] {
+                let at = j * grid.points[0] + i;
                 let p = grid.position(i, j, k);
-                if !wanted(p) {
-                    slab[j * grid.points[0] + i] = f64::NAN;
+                if !wanted(p, k * plane + at) {
+                    slab[at] = f64::NAN;
                     continue;
                 }
                 let v = field(p);
                 // NaN counts as outside; exact zeros are nudged outside.
-                slab[j * grid.points[0] + i] = if v > 0.0 {
+                slab[at] = if v > 0.0 {
                     v
                 } else if v.is_nan() {
                     -1.0

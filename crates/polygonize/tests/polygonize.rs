@@ -141,6 +141,37 @@ mod regions {
     }
 
     #[test]
+    fn the_region_masks_want_the_points_near_their_regions_and_no_others() {
+        // `near_mask` tests each piece only over its bounds; it must answer as `near` does
+        // point by point, for the many pieces of a seated body's merged region.
+        let body = Body::procedural(BodyParams::default()).expect("builds");
+        let cell = 0.02;
+        let layout = Layout::new(&body, cell);
+        let posed = PosedBody::new(&body, &seated(100.0, 85.0)).expect("poses");
+        let item = vistel_polygonize::BatchItem { body: &body, layout: &layout, posed: &posed, avatar: 0 };
+        let grids = vistel_polygonize::region_grids(&item, cell);
+        let pieces = grids.iter().map(|g| g.region.len()).max().unwrap_or(0);
+        assert!(pieces > 10, "the seated body's largest region has {pieces} pieces");
+        let mut wanted = 0;
+        for g in &grids {
+            let mask = g.near_mask();
+            assert_eq!(mask.len(), g.grid.point_count());
+            let [nx, ny, nz] = g.grid.points;
+            for k in 0..nz {
+                for j in 0..ny {
+                    for i in 0..nx {
+                        let p = g.grid.position(i, j, k);
+                        assert_eq!(mask[(k * ny + j) * nx + i], g.near(p), "grid of object {} at {p}", g.object);
+                    }
+                }
+            }
+            wanted += mask.iter().filter(|&&m| m).count();
+        }
+        let all: usize = grids.iter().map(|g| g.grid.point_count()).sum();
+        assert!(wanted > 0 && wanted < all, "{wanted} of {all} points wanted");
+    }
+
+    #[test]
     fn seated_poses_beyond_the_blend_range_close_their_seams_at_once() {
         // Seated: hips at 88°, knees and elbows bent well past the 45° the load-time regions
         // are sized for; the regions grow to the pose, so the seams close at the first try —

@@ -365,7 +365,14 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let (w, h) = args.size;
     let rig: StereoRig = meeting::overview_rig(w, h);
     let layout_start = Instant::now();
+    // The retained faces drawn from W collapsed at the bench's share (made once, as the
+    // baseline's rest mesh below).
     let layout = Layout::new(&body, args.cell);
+    let layout = if args.collapse > 0.0 && args.collapse != layout.display_share {
+        layout.with_display_share(&body, args.collapse)
+    } else {
+        layout
+    };
     // The skinning baseline draws the same simplification of its rest mesh, made once (its
     // triangles never change); an imported figure's own mesh is drawn as it is.
     let skin = SkinnedMesh::new(&body, args.cell);

@@ -70,6 +70,32 @@ pub struct Retained {
     pub kept_area: f64,
     /// The area of all of `W`, m².
     pub area: f64,
+    /// `W` with its short edges collapsed for drawing (see [`Layout::display_share`]); `None`
+    /// for a segment under the skin.
+    pub display: Option<DisplayShape>,
+}
+
+/// A segment's `W` with its edges shorter than [`Layout::display_share`] of the cell
+/// collapsed once ([`crate::simplify::collapse`]): the retained faces of a skin made to be
+/// drawn ([`CollapsedSurfaces`]) come from it, so the frame neither cuts nor collapses the
+/// short edges a finely tessellated `W` (a hand, a forearm) has at every pose.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct DisplayShape {
+    /// Rest positions of the vertices kept (each one of `W`'s).
+    pub positions: Vec<DVec3>,
+    /// Triangles over them.
+    pub triangles: Vec<[u32; 3]>,
+    /// Per vertex kept, its index in `W` (for its normal and colour).
+    pub of_w: Vec<u32>,
+}
+
+impl DisplayShape {
+    /// `w` (positions and triangles) collapsed with edges under `max_edge`, the surface kept
+    /// within `tolerance`.
+    fn of(positions: &[DVec3], triangles: &[[u32; 3]], max_edge: f64, tolerance: f64) -> DisplayShape {
+        let c = crate::simplify::collapse(positions, triangles, max_edge, tolerance);
+        DisplayShape { positions: c.pick(positions), triangles: c.triangles, of_w: c.kept }
+    }
 }
 
 /// Everything computed once per body: region pieces, regions, retained faces.
@@ -86,6 +112,13 @@ pub struct Layout {
     /// Layers under the skin that lift it by less than [`LAYER_DETAIL_CELLS`] of a cell, so
     /// get no region: (segment, lift in metres).
     pub coarse_layers: Vec<(usize, f64)>,
+    /// The cell the layout was made for.
+    pub cell: f64,
+    /// The share of the cell under which the retained faces' [`Retained::display`] shapes
+    /// had their edges collapsed ([`crate::simplify::DEFAULT_SHARE`] unless
+    /// [`Layout::with_display_share`] says otherwise); a [`CollapsedSurfaces`] of the same
+    /// share draws them.
+    pub display_share: f64,
 }
 
 /// A layer under the skin gets a region only where it lifts the skin by at least this many
@@ -305,9 +338,30 @@ impl Layout {
             let normals =
                 w.positions().iter().map(|&p| crate::outward_normal(s.primitive.sample(p).gradient)).collect();
             let colors = w.positions().iter().map(|&p| s.primitive.attributes(p).color).collect();
-            retained.push(Retained { segment: si, normals, colors, kept_whole, kept_area, area });
+            retained.push(Retained { segment: si, normals, colors, kept_whole, kept_area, area, display: None });
         }
-        Layout { pieces, regions, retained, total_triangles: total, coarse_layers }
+        Layout { pieces, regions, retained, total_triangles: total, coarse_layers, cell, display_share: 0.0 }
+            .with_display_share(body, crate::simplify::DEFAULT_SHARE)
+    }
+
+    /// The layout with its retained faces' display shapes collapsed at `share` of the cell
+    /// (see [`Retained::display`]); a share that is not positive leaves `W` as it is.
+    pub fn with_display_share(mut self, body: &Body, share: f64) -> Layout {
+        let (max_edge, tolerance) = (share * self.cell, crate::simplify::TOLERANCE * self.cell);
+        let shapes: Vec<Option<DisplayShape>> = self
+            .retained
+            .par_iter()
+            .map(|r| {
+                let s = body.segments.get(r.segment).filter(|s| s.layer.is_none())?;
+                let w = s.primitive.shape();
+                Some(DisplayShape::of(w.positions(), w.triangles(), max_edge, tolerance))
+            })
+            .collect();
+        for (r, d) in self.retained.iter_mut().zip(shapes) {
+            r.display = d;
+        }
+        self.display_share = share;
+        self
     }
 
     /// Fraction of the skin's original triangles kept whole.
@@ -434,7 +488,7 @@ pub fn polygonize_regions_batch(items: &[BatchItem], cell: f64, surfaces: &dyn R
             .par_iter()
             .map(|&i| {
                 let start = Instant::now();
-                let p = prepare(&items[i], &states[i].zones, (cell, extra * cell));
+                let p = prepare(&items[i], &states[i].zones, (cell, extra * cell), surfaces.display_share());
                 (p, start.elapsed())
             })
             .collect::<Vec<_>>()
@@ -494,7 +548,7 @@ pub fn polygonize_regions_batch(items: &[BatchItem], cell: f64, surfaces: &dyn R
 /// (for comparing surface makers on the same grids).
 pub fn region_grids(item: &BatchItem, cell: f64) -> Vec<RegionGrid> {
     let zones = posed_zones(item.body, item.layout, item.posed, cell);
-    prepare(item, &zones, (cell, 0.0)).grids
+    prepare(item, &zones, (cell, 0.0), None).grids
 }
 
 /// One grid of a frame's regions: an object sampled over (part of) one region.
@@ -582,6 +636,14 @@ pub trait RegionSurfaces: Sync {
     /// The surface `F = 0` of `posed`'s object in each grid.
     fn surfaces(&self, posed: &PosedBody, grids: &[RegionGrid]) -> Surfaces;
 
+    /// `Some(share)` when the surfaces are made to be drawn with edges under `share` of the
+    /// cell collapsed: the retained faces then come from the layout's collapsed
+    /// [`Retained::display`] shapes where it was made with that share. `None` (the
+    /// default): every retained face of `W`.
+    fn display_share(&self) -> Option<f64> {
+        None
+    }
+
     /// The surfaces of several bodies' grids — (avatar index, posed body, grids) each —
     /// made together: side by side unless the maker batches them itself (each body is
     /// parallel inside too).
@@ -614,6 +676,10 @@ pub struct CollapsedSurfaces {
 impl RegionSurfaces for CollapsedSurfaces {
     fn surfaces(&self, posed: &PosedBody, grids: &[RegionGrid]) -> Surfaces {
         cpu_surfaces(posed, grids, Some(self.share))
+    }
+
+    fn display_share(&self) -> Option<f64> {
+        Some(self.share)
     }
 }
 
@@ -675,8 +741,10 @@ struct Prepared {
 /// Pass 1 of an attempt, per object: the retained faces (each segment's W moved with its
 /// bone, then cut by the regions) and their loops; and the grids of the regions its surface
 /// may enter.
-fn prepare(item: &BatchItem, zones: &[Zone], (cell, extra): (f64, f64)) -> Prepared {
+fn prepare(item: &BatchItem, zones: &[Zone], (cell, extra): (f64, f64), display: Option<f64>) -> Prepared {
     let BatchItem { body, layout, posed, .. } = *item;
+    // The collapsed retained faces, when the surfaces are drawn at the share they were made for.
+    let display = display.is_some_and(|share| (share - layout.display_share).abs() < 1e-12);
     let skin = |bone: Bone, p: DVec3| {
         let (r, t) = posed.skinning(bone.index()).unwrap_or((glam::DQuat::IDENTITY, DVec3::ZERO));
         (r * p + t, r)
@@ -696,9 +764,15 @@ fn prepare(item: &BatchItem, zones: &[Zone], (cell, extra): (f64, f64)) -> Prepa
             }
             let r = &layout.retained[si];
             let w = seg.primitive.shape();
+            let (rest, triangles, of_w) = match r.display.as_ref().filter(|_| display) {
+                Some(d) => (&d.positions[..], &d.triangles[..], Some(&d.of_w[..])),
+                None => (w.positions(), w.triangles(), None),
+            };
+            // A vertex's index in W, for its normal and colour.
+            let in_w = |v: u32| of_w.map_or(v, |m| m[v as usize]) as usize;
             let moved = TriangleMesh {
-                positions: w.positions().iter().map(|&p| skin(seg.bone, p).0).collect(),
-                triangles: w.triangles().to_vec(),
+                positions: rest.iter().map(|&p| skin(seg.bone, p).0).collect(),
+                triangles: triangles.to_vec(),
             };
             let (_, rot) = skin(seg.bone, DVec3::ZERO);
             // Only the pieces that can reach this segment cut it.
@@ -710,9 +784,9 @@ fn prepare(item: &BatchItem, zones: &[Zone], (cell, extra): (f64, f64)) -> Prepa
             for (&p, o) in kept.mesh.positions.iter().zip(&kept.origin) {
                 out.mesh.positions.push(p);
                 let (n, c) = match *o {
-                    crate::clip::Origin::Vertex(v) => (rot * r.normals[v as usize], r.colors[v as usize]),
+                    crate::clip::Origin::Vertex(v) => (rot * r.normals[in_w(v)], r.colors[in_w(v)]),
                     crate::clip::Origin::Cut(a, b, t) => {
-                        let (a, b) = (a as usize, b as usize);
+                        let (a, b) = (in_w(a), in_w(b));
                         (
                             (rot * r.normals[a].lerp(r.normals[b], t)).normalize_or(DVec3::Y),
                             r.colors[a].lerp(r.colors[b], t),

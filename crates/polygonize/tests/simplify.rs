@@ -221,3 +221,52 @@ fn collapsing_before_refinement_keeps_a_ball_closed_on_its_surface() {
     let placed: HashSet<[u64; 3]> = full.positions.iter().map(|p| key(*p)).collect();
     assert!(lean.positions.iter().all(|p| placed.contains(&key(*p))));
 }
+
+#[test]
+fn the_retained_faces_drawn_come_from_each_segments_collapsed_shape() {
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let layout = Layout::new(&body, CELL);
+    assert_eq!(layout.display_share, DEFAULT_SHARE);
+    let (mut before, mut after) = (0, 0);
+    for r in &layout.retained {
+        let seg = &body.segments[r.segment];
+        let Some(d) = &r.display else {
+            assert!(seg.layer.is_some(), "{} has faces but no display shape", seg.name);
+            continue;
+        };
+        let w = seg.primitive.shape();
+        // Every vertex kept is one of W's, where W has it.
+        assert_eq!(d.positions.len(), d.of_w.len());
+        for (p, &v) in d.positions.iter().zip(&d.of_w) {
+            assert_eq!(key(*p), key(w.positions()[v as usize]), "{}", seg.name);
+        }
+        let mesh = TriangleMesh { positions: d.positions.clone(), triangles: d.triangles.clone() };
+        let s = check(&mesh);
+        assert!(s.is_watertight(), "{}: {s:?}", seg.name);
+        before += w.triangles().len();
+        after += d.triangles.len();
+    }
+    assert!(after * 10 < before * 9, "the shapes kept {after} of {before} triangles");
+
+    // The collapsed surfaces cut their retained faces from those shapes; the reference
+    // surfaces from W itself. Both close the seated body.
+    let posed = PosedBody::new(&body, &seated()).expect("poses");
+    let item = vistel_polygonize::BatchItem { body: &body, layout: &layout, posed: &posed, avatar: 0 };
+    let cut = |s: &dyn vistel_polygonize::RegionSurfaces| {
+        let r = vistel_polygonize::polygonize_regions_batch(&[item], CELL, s).remove(0);
+        assert_eq!(r.unmatched_loops, 0);
+        assert!(r.meshes.iter().all(|m| check(&m.mesh).is_watertight()));
+        r.retained_triangles
+    };
+    let (full, drawn) =
+        (cut(&vistel_polygonize::CpuSurfaces), cut(&vistel_polygonize::CollapsedSurfaces { share: DEFAULT_SHARE }));
+    assert!(drawn * 10 < full * 9, "{drawn} retained triangles drawn, {full} in W");
+    // Another share than the layout's: W's own faces.
+    let other = cut(&vistel_polygonize::CollapsedSurfaces { share: 0.3 });
+    assert_eq!(other, full);
+    // A layout without display shapes (share 0) keeps W's faces as well.
+    let plain = layout.clone().with_display_share(&body, 0.0);
+    let plain_triangles: usize =
+        plain.retained.iter().filter_map(|r| r.display.as_ref()).map(|d| d.triangles.len()).sum();
+    assert_eq!(plain_triangles, before);
+}

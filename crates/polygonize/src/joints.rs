@@ -606,17 +606,59 @@ impl RegionGrid {
                 if !rk.contains(&k) {
                     continue;
                 }
+                let row = RowDistance::new(z, g.cell);
                 for j in rj.clone() {
-                    for i in ri.clone() {
+                    let first = g.position(*ri.start(), j, k);
+                    for (n, i) in ri.clone().enumerate() {
                         let m = &mut slab[j * nx + i];
                         if !*m {
-                            *m = z.within(g.position(i, j, k), reach);
+                            // A point whose quick distance is within rounding of the reach
+                            // is decided by the zone's own test (the mask answers as `near`).
+                            let d = row.at(first, n);
+                            *m =
+                                if (d - reach).abs() > 1e-9 { d < reach } else { z.within(g.position(i, j, k), reach) };
                         }
                     }
                 }
             }
         });
         mask
+    }
+}
+
+/// A zone's signed distance at the points of a grid row (`first` plus `n` cells along x),
+/// in the zone's frame stepped cell by cell: cheaper than [`Zone::distance`] at each point,
+/// and equal to it to rounding.
+enum RowDistance {
+    Ball { centre: DVec3, radius: f64, step: DVec3 },
+    Box { centre: DVec3, to_local: glam::DMat3, step: DVec3, inner: DVec3, round: f64 },
+}
+
+impl RowDistance {
+    fn new(z: &Zone, cell: f64) -> RowDistance {
+        match *z {
+            Zone::Ball { centre, radius } => RowDistance::Ball { centre, radius, step: DVec3::X * cell },
+            Zone::Box { centre, rotation, half, round } => {
+                let to_local = glam::DMat3::from_quat(rotation.inverse());
+                RowDistance::Box {
+                    centre,
+                    to_local,
+                    step: to_local * (DVec3::X * cell),
+                    inner: half - DVec3::splat(round),
+                    round,
+                }
+            }
+        }
+    }
+
+    fn at(&self, first: DVec3, n: usize) -> f64 {
+        match *self {
+            RowDistance::Ball { centre, radius, step } => (first + step * n as f64 - centre).length() - radius,
+            RowDistance::Box { centre, to_local, step, inner, round } => {
+                let q = (to_local * (first - centre) + step * n as f64).abs() - inner;
+                q.max(DVec3::ZERO).length() + q.max_element().min(0.0) - round
+            }
+        }
     }
 }
 

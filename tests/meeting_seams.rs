@@ -178,3 +178,26 @@ fn the_skins_as_drawn_close_alike() {
         assert!(w1 <= w0 + 2e-3, "seat {k}: a vertex {:.2} mm off, the reference's worst {:.2}", w1 * 1e3, w0 * 1e3);
     }
 }
+
+/// A waving hand near the lap (the bench's seat 1 of 4, frames 18–27) once left a retained
+/// loop of a few vertices where a region's boundary grazed the skin, and the first attempt
+/// failed; the graze is now swallowed into the region before sampling, and these frames close
+/// at once.
+#[test]
+fn a_hand_waving_near_the_lap_closes_at_the_first_attempt() {
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let layout = Layout::new(&body, PARTICIPANT_CELL);
+    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
+    let room = vistel_scene::meeting_room(4);
+    let seat = 1;
+    for f in [18u32, 19, 20, 25, 26, 27] {
+        let t = f as f32 / 30.0;
+        let mut gestures = Gestures::new(seat as u32 + 1);
+        gestures.wave(0.4 * seat as f32);
+        let pose = gestures.apply(&seated_pose(&body, &room.seats[seat], seat, &[]).expect("seated"), t);
+        let posed = PosedBody::with_grids(&body, &baked, &pose).expect("poses");
+        let r = polygonize_regions_posed(&body, &layout, &posed, PARTICIPANT_CELL);
+        assert_eq!((r.attempts, r.unmatched_loops), (1, 0), "frame {f}: attempts, open seams");
+        assert!(r.meshes.iter().all(|m| check(&m.mesh).is_watertight()), "frame {f}");
+    }
+}

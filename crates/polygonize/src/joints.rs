@@ -784,6 +784,38 @@ struct Prepared {
 /// bone, then cut by the regions) and their loops; and the grids of the regions its surface
 /// may enter.
 fn prepare(item: &BatchItem, zones: &[Zone], (cell, extra): (f64, f64), display: Option<f64>) -> Prepared {
+    let first = prepare_cut(item, zones, (cell, extra), display);
+    // A retained loop of a few vertices is where a region's boundary grazes the skin: the
+    // region's surface there rarely makes a partner for it (another loop a few centimetres
+    // off, or none), and the attempt fails. A ball over each such loop swallows the graze
+    // into the region before anything is sampled (cheaper than the next attempt).
+    let balls: Vec<Zone> = first
+        .objects
+        .iter()
+        .flat_map(|(out, loops)| {
+            loops.iter().filter(|(_, lp)| lp.len() <= SMALL_HOLE).map(|(_, lp)| {
+                let pts: Vec<DVec3> = lp.iter().map(|&v| out.mesh.positions[v as usize]).collect();
+                let c = pts.iter().sum::<DVec3>() / pts.len().max(1) as f64;
+                let r = pts.iter().map(|p| p.distance(c)).fold(0.0, f64::max);
+                Zone::ball(c, r + GRAZE_BALL_CELLS * cell)
+            })
+        })
+        .collect();
+    if balls.is_empty() {
+        return first;
+    }
+    let mut more = zones.to_vec();
+    more.extend(balls);
+    prepare_cut(item, &more, (cell, extra), display)
+}
+
+/// How far past a grazing retained loop the ball that swallows it reaches, in cells (in the
+/// bench's 132 seated participant-frames: 12 second attempts without the balls, 8 at one
+/// cell, 5 at 1.5 and at 2–3 cells).
+const GRAZE_BALL_CELLS: f64 = 1.5;
+
+/// [`prepare`] for one set of zones: the retained faces cut by their regions, and the grids.
+fn prepare_cut(item: &BatchItem, zones: &[Zone], (cell, extra): (f64, f64), display: Option<f64>) -> Prepared {
     let BatchItem { body, layout, posed, .. } = *item;
     // The collapsed retained faces, when the surfaces are drawn at the share they were made for.
     let display = display.is_some_and(|share| (share - layout.display_share).abs() < 1e-12);

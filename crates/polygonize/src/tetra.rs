@@ -18,7 +18,6 @@
 use glam::DVec3;
 use rayon::prelude::*;
 // Integer keys from our own meshes: a fast non-cryptographic hash is safe.
-use rustc_hash::FxHashMap as HashMap;
 
 /// A regular grid of sample points.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -283,15 +282,23 @@ fn edges_and_triangles(grid: &Grid, values: &[f64]) -> Option<EdgeMesh> {
             tris
         })
         .collect();
-    let mut map: HashMap<(usize, usize), u32> = HashMap::default();
+    // Each crossed edge numbered once: a Kuhn tetrahedron's edges join a cell corner to one
+    // whose offsets include its own, so an edge is its lower point and one of seven offsets
+    // (a dense table: no hashing).
+    let offsets = [1, nx, nx * ny, 1 + nx, 1 + nx * ny, nx + nx * ny, 1 + nx + nx * ny];
+    let mut slot = vec![u32::MAX; 7 * grid.point_count()];
     let mut edges: Vec<(usize, usize)> = Vec::new();
     let mut triangles = Vec::new();
     for tri in slabs.into_iter().flatten() {
         let ids = tri.map(|e| {
-            *map.entry(e).or_insert_with(|| {
+            let (lo, hi) = if e.0 < e.1 { e } else { (e.1, e.0) };
+            let dir = offsets.iter().position(|&o| o == hi - lo).unwrap_or(0);
+            let id = &mut slot[7 * lo + dir];
+            if *id == u32::MAX {
                 edges.push(e);
-                (edges.len() - 1) as u32
-            })
+                *id = (edges.len() - 1) as u32;
+            }
+            *id
         });
         if ids[0] != ids[1] && ids[1] != ids[2] && ids[0] != ids[2] {
             triangles.push(ids);
@@ -344,41 +351,56 @@ fn cell_triangles(
     if inside.iter().all(|&b| b) || inside.iter().all(|&b| !b) {
         return;
     }
+    // The corners' positions, from the cell's (no division per lookup).
+    let origin = grid.position(i, j, k);
+    let at: [DVec3; 8] = CORNER.map(|c| origin + DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64) * grid.cell);
     for t in TETS {
-        tetra(&t.map(|c| idx[c]), &t.map(|c| inside[c]), grid, out);
+        tetra(&t.map(|c| idx[c]), &t.map(|c| inside[c]), &t.map(|c| at[c]), out);
     }
 }
 
-/// Emits the triangles of one tetrahedron as (inside point, outside point) edge keys,
-/// oriented with normals pointing outside.
-fn tetra(v: &[usize; 4], inside: &[bool; 4], grid: &Grid, out: &mut Vec<[(usize, usize); 3]>) {
-    let ins: Vec<usize> = (0..4).filter(|&q| inside[q]).collect();
-    let outs: Vec<usize> = (0..4).filter(|&q| !inside[q]).collect();
-    let e = |a: usize, b: usize| (v[a], v[b]); // (inside, outside)
-    let p = |q: usize| grid.position_of(v[q]);
-    let mid = |e: (usize, usize)| 0.5 * (grid.position_of(e.0) + grid.position_of(e.1));
+/// Emits the triangles of one tetrahedron (grid points `v` at positions `at`) as (inside
+/// point, outside point) edge keys, oriented with normals pointing outside.
+fn tetra(v: &[usize; 4], inside: &[bool; 4], at: &[DVec3; 4], out: &mut Vec<[(usize, usize); 3]>) {
+    // The corners inside and outside, in order (no allocation: this runs for every
+    // tetrahedron of every surface cell).
+    let (mut ins, mut outs) = ([0usize; 4], [0usize; 4]);
+    let (mut ni, mut no) = (0, 0);
+    for (q, &is_in) in inside.iter().enumerate() {
+        if is_in {
+            ins[ni] = q;
+            ni += 1;
+        } else {
+            outs[no] = q;
+            no += 1;
+        }
+    }
+    // Local corner pairs (inside, outside) -> edge keys; their midpoints orient the triangles.
+    let key = |(a, b): (usize, usize)| (v[a], v[b]);
+    let mid = |(a, b): (usize, usize)| 0.5 * (at[a] + at[b]);
     // Orient `tri` so that its normal points from the inside corners' centroid outwards.
     let mut emit = |tri: [(usize, usize); 3], inner: DVec3| {
         let (a, b, c) = (mid(tri[0]), mid(tri[1]), mid(tri[2]));
         let n = (b - a).cross(c - a);
-        if n.dot(a - inner) >= 0.0 { out.push(tri) } else { out.push([tri[0], tri[2], tri[1]]) }
+        let keys = tri.map(key);
+        if n.dot(a - inner) >= 0.0 { out.push(keys) } else { out.push([keys[0], keys[2], keys[1]]) }
     };
-    match ins.len() {
+    match ni {
         1 => {
             let i = ins[0];
-            emit([e(i, outs[0]), e(i, outs[1]), e(i, outs[2])], p(i));
+            emit([(i, outs[0]), (i, outs[1]), (i, outs[2])], at[i]);
         }
         3 => {
             let o = outs[0];
-            let inner = (p(ins[0]) + p(ins[1]) + p(ins[2])) / 3.0;
-            emit([e(ins[0], o), e(ins[1], o), e(ins[2], o)], inner);
+            let inner = (at[ins[0]] + at[ins[1]] + at[ins[2]]) / 3.0;
+            emit([(ins[0], o), (ins[1], o), (ins[2], o)], inner);
         }
         2 => {
             let (i0, i1, o0, o1) = (ins[0], ins[1], outs[0], outs[1]);
-            let inner = 0.5 * (p(i0) + p(i1));
+            let inner = 0.5 * (at[i0] + at[i1]);
             // Quad i0o0, i0o1, i1o1, i1o0 (a cycle around the separating surface).
-            emit([e(i0, o0), e(i0, o1), e(i1, o1)], inner);
-            emit([e(i0, o0), e(i1, o1), e(i1, o0)], inner);
+            emit([(i0, o0), (i0, o1), (i1, o1)], inner);
+            emit([(i0, o0), (i1, o1), (i1, o0)], inner);
         }
         _ => {}
     }

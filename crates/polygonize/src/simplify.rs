@@ -160,13 +160,18 @@ fn collapse_allowed(from: u32, to: u32, fan: &[u32], tris: &[[u32; 3]], p: &[DVe
         let moved = t.map(|v| if v == from { p[to as usize] } else { p[v as usize] });
         let new = (moved[1] - moved[0]).cross(moved[2] - moved[0]);
         let scale = (moved[1] - moved[0]).length_squared().max((moved[2] - moved[0]).length_squared());
-        let (len, old_len) = (new.length(), old.length());
+        let len2 = new.length_squared();
         // The distance to the triangle is at least that to its plane: most triangles are
         // ruled out (or the vertex is already near enough) without the full test.
-        if nearest > tolerance && len > 0.0 && (x - moved[0]).dot(new).abs() <= tolerance * len {
-            nearest = nearest.min(point_triangle_distance(x, moved));
+        if nearest > tolerance && len2 > 0.0 {
+            let h = (x - moved[0]).dot(new);
+            if h * h <= tolerance * tolerance * len2 {
+                nearest = nearest.min(point_triangle_distance(x, moved));
+            }
         }
-        len > 1e-9 * scale && new.dot(old) > MAX_TURN_COS * len * old_len
+        // Turned by less than the limit: cos > MAX_TURN_COS, compared squared (no roots).
+        let d = new.dot(old);
+        len2 > 1e-18 * scale * scale && d > 0.0 && d * d > MAX_TURN_COS * MAX_TURN_COS * len2 * old.length_squared()
     });
     moved_ok && nearest <= tolerance
 }

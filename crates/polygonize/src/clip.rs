@@ -87,6 +87,18 @@ pub fn clip_signed(mesh: &TriangleMesh, distance: &dyn Fn(DVec3) -> f64, keep_in
     clip_with(mesh, &|p| distance(p) < 0.0, &|a, b| cut_signed(a, b, distance), keep_inside)
 }
 
+/// [`clip_signed`] with the side of each vertex told by `inside`, which must say
+/// `distance(p) < 0` (a quicker test: a union of zones can stop at the first that holds `p`);
+/// `distance` then only places the cuts.
+pub fn clip_signed_sided(
+    mesh: &TriangleMesh,
+    inside: &dyn Fn(DVec3) -> bool,
+    distance: &dyn Fn(DVec3) -> f64,
+    keep_inside: bool,
+) -> Clipped {
+    clip_with(mesh, inside, &|a, b| cut_signed(a, b, distance), keep_inside)
+}
+
 /// [`clip`] with the cut along an edge found by `cut`.
 fn clip_with(
     mesh: &TriangleMesh,
@@ -96,17 +108,20 @@ fn clip_with(
 ) -> Clipped {
     let keep: Vec<bool> = mesh.positions.iter().map(|&p| inside(p) == keep_inside).collect();
     let mut out = Clipped::default();
-    let mut vmap: HashMap<u32, u32> = HashMap::default();
+    // Old vertex -> new (u32::MAX: not yet used).
+    let mut vmap: Vec<u32> = vec![u32::MAX; mesh.positions.len()];
     let mut emap: HashMap<(u32, u32), u32> = HashMap::default();
     // Ordered, so the loops start at the same vertex every run (a hash map's order varies
     // from run to run, and so would the zippers built from the loops).
     let mut boundary: BTreeMap<u32, u32> = BTreeMap::new();
     let mut vertex = |out: &mut Clipped, v: u32| -> u32 {
-        *vmap.entry(v).or_insert_with(|| {
+        let slot = &mut vmap[v as usize];
+        if *slot == u32::MAX {
             out.mesh.positions.push(mesh.positions[v as usize]);
             out.origin.push(Origin::Vertex(v));
-            (out.mesh.positions.len() - 1) as u32
-        })
+            *slot = (out.mesh.positions.len() - 1) as u32;
+        }
+        *slot
     };
     let mut cut_vertex = |out: &mut Clipped, a: u32, b: u32| -> u32 {
         let key = (a.min(b), a.max(b));

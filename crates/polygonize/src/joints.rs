@@ -30,7 +30,7 @@
 //! (the calf against the thigh at full flexion): they blend instead, and any seam that does
 //! not match is reported in [`Polygonized::unmatched_loops`].
 
-use crate::clip::{Side, clip_signed, zip};
+use crate::clip::{Side, clip_signed_sided, zip};
 use crate::tetra::{Grid, TriangleMesh, extract_refined, ratio_form, sample_masked};
 use crate::zone::Zone;
 use crate::{ShadedMesh, check};
@@ -853,7 +853,7 @@ fn prepare_cut(item: &BatchItem, zones: &[Zone], (cell, extra): (f64, f64), disp
             let reach = Aabb::from_points(moved.positions.iter().copied()).expanded(1e-6);
             let near: Vec<Zone> =
                 all_zones.iter().filter(|(_, b)| !b.intersection(reach).is_empty()).map(|(z, _)| *z).collect();
-            let kept = clip_signed(&moved, &|p| union_distance(&near, p), false);
+            let kept = clip_signed_sided(&moved, &|p| union_contains(&near, p), &|p| union_distance(&near, p), false);
             let base = out.mesh.positions.len() as u32;
             for (&p, o) in kept.mesh.positions.iter().zip(&kept.origin) {
                 out.mesh.positions.push(p);
@@ -915,7 +915,8 @@ fn finish(item: &BatchItem, prep: Prepared, meshes: Vec<TriangleMesh>) -> Polygo
                 continue;
             }
             result.cells += job.grid.cell_count();
-            let piece = clip_signed(mt, &|p| union_distance(&posed_regions[ri], p), true);
+            let zones = &posed_regions[ri];
+            let piece = clip_signed_sided(mt, &|p| union_contains(zones, p), &|p| union_distance(zones, p), true);
             let base = out.mesh.positions.len() as u32;
             let shading: Vec<(DVec3, DVec4)> =
                 piece.mesh.positions.par_iter().map(|&p| crate::shade(posed, oi, p)).collect();
@@ -1073,6 +1074,13 @@ fn merged_chain(mut boxes: Vec<Zone>) -> Vec<Zone> {
 }
 
 /// Signed distance to the union of `zones` (negative inside; the minimum of theirs).
+/// Whether `p` lies inside one of `zones`: `union_distance(zones, p) < 0`, stopping at the
+/// first zone that holds it.
+fn union_contains(zones: &[Zone], p: DVec3) -> bool {
+    // A zone holding `p` has it inside its bounding ball (as `union_distance` tests).
+    zones.iter().any(|z| (p - z.centre()).length() - z.bounding_radius() < 0.0 && z.distance(p) < 0.0)
+}
+
 fn union_distance(zones: &[Zone], p: DVec3) -> f64 {
     let mut best = f64::INFINITY;
     for z in zones {

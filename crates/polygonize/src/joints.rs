@@ -1026,6 +1026,15 @@ pub fn posed_zones(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64) -
             }
         }
     }
+    // Each segment as placed in the pose (its baked field, where the body was posed with
+    // grids): a quick first look at whether a point lies inside it.
+    let mut placed: Vec<Option<&dyn Primitive>> = vec![None; body.segments.len()];
+    for (oi, obj) in body.objects.iter().enumerate() {
+        let Some(o) = posed.objects().objects().get(oi) else { continue };
+        for (&s, prim) in obj.segments.iter().zip(o.primitives()) {
+            placed[s] = Some(prim.as_ref());
+        }
+    }
     let grown: Vec<Zone> = pairs
         .par_iter()
         .filter_map(|&(a, b, parent)| {
@@ -1033,8 +1042,8 @@ pub fn posed_zones(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64) -
             let (ta, tb) = (transform(sa.bone), transform(sb.bone));
             // The exact supports decide what touches: a baked value near the edge of a
             // support (where f is near 0) can flip the sign and move the box.
-            let mut points = touching(&sa.primitive, ta, &sb.primitive, tb);
-            points.extend(touching(&sb.primitive, tb, &sa.primitive, ta));
+            let mut points = touching(&sa.primitive, ta, (&sb.primitive, tb, placed[b]));
+            points.extend(touching(&sb.primitive, tb, (&sa.primitive, ta, placed[a])));
             if points.is_empty() {
                 return None;
             }
@@ -1221,24 +1230,36 @@ fn aligned_pair(a: Zone, b: Zone, step: f64) -> Option<(Zone, Zone)> {
 }
 
 /// Points of `p`'s `W` carried by `(pr, pt)` into the pose that lie inside `q`'s support
-/// (`q` carried by `(qr, qt)`; tested in its rest frame).
+/// (`q` carried by `(qr, qt)`; tested in its rest frame, exactly). `placed`, `q` as posed,
+/// answers first for points well inside it (a value above [`SURELY_INSIDE`]: no baked
+/// field errs that much); the rest, near the support's edge, are asked of `q` itself.
 fn touching(
     p: &ModifiedPolyblob,
     (pr, pt): (glam::DQuat, DVec3),
-    q: &ModifiedPolyblob,
-    (qr, qt): (glam::DQuat, DVec3),
+    (q, (qr, qt), placed): (&ModifiedPolyblob, (glam::DQuat, DVec3), Option<&dyn Primitive>),
 ) -> Vec<DVec3> {
     let (bounds, inv) = (q.bounds(), qr.inverse());
+    // p's rest frame into q's in one affine map (most of W falls outside q's bounds).
+    let to_q = glam::DMat3::from_quat(inv * pr);
+    let shift = inv * (pt - qt);
     p.shape()
         .positions()
         .iter()
-        .map(|&w| pr * w + pt)
-        .filter(|&x| {
-            let y = inv * (x - qt);
-            bounds.contains(y) && q.value(y) > 0.0
+        .filter_map(|&w| {
+            let y = to_q * w + shift;
+            if !bounds.contains(y) {
+                return None;
+            }
+            let x = pr * w + pt;
+            (placed.is_some_and(|q| q.value(x) > SURELY_INSIDE) || q.value(y) > 0.0).then_some(x)
         })
         .collect()
 }
+
+/// A segment's field value above which a point is inside its support whatever a baked
+/// grid's error: `f(g) = 0.02` is `g ≈ 0.9` for Wyvill's density, a tenth of the way in from
+/// the support's edge (the grids err by millimetres).
+const SURELY_INSIDE: f64 = 0.02;
 
 /// Most triangles a grazing sliver may have.
 const SLIVER_TRIANGLES: usize = 400;

@@ -209,7 +209,9 @@ mod regions {
                     m.name
                 );
             }
-            assert!(r.field_time > std::time::Duration::ZERO && r.extract_time > r.field_time);
+            // Both timers filled (which one is larger depends on the field and the load: no
+            // speed is asserted here).
+            assert!(r.field_time > std::time::Duration::ZERO && r.extract_time > std::time::Duration::ZERO);
         }
     }
 

@@ -234,7 +234,7 @@ impl FieldGrid {
     /// The cell holding `p` (rest frame) and the trilinear weights of its eight nodes, in
     /// the order x, then y, then z; `None` outside the grid.
     fn corners(&self, p: DVec3) -> Option<[(usize, f64); 8]> {
-        let u = (p - self.origin) / self.cell;
+        let u = (p - self.origin) * (1.0 / self.cell);
         let [nx, ny, nz] = self.dims;
         let max = DVec3::new((nx - 1) as f64, (ny - 1) as f64, (nz - 1) as f64);
         if !(u.cmpge(DVec3::ZERO).all() && u.cmple(max).all()) {

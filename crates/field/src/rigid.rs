@@ -5,7 +5,7 @@
 use crate::aabb::Aabb;
 use crate::attributes::Attributes;
 use crate::primitive::{FieldSample, Piece, Primitive};
-use glam::{DQuat, DVec3};
+use glam::{DMat3, DQuat, DVec3};
 use std::sync::Arc;
 
 /// `inner` placed by `x ↦ rotation · x + translation`.
@@ -15,6 +15,10 @@ pub struct Rigid {
     rotation: DQuat,
     translation: DVec3,
     bounds: Aabb,
+    /// The rotation and its inverse as matrices (a point is carried into the rest frame
+    /// for every value asked: a matrix product is cheaper than a quaternion's).
+    to_world: DMat3,
+    to_rest: DMat3,
 }
 
 impl Rigid {
@@ -27,11 +31,12 @@ impl Rigid {
         };
         let translation = if translation.is_finite() { translation } else { DVec3::ZERO };
         let bounds = inner.bounds().transformed(rotation, translation);
-        Rigid { inner, rotation, translation, bounds }
+        let to_world = DMat3::from_quat(rotation);
+        Rigid { inner, rotation, translation, bounds, to_world, to_rest: to_world.transpose() }
     }
 
     fn to_local(&self, p: DVec3) -> DVec3 {
-        self.rotation.inverse() * (p - self.translation)
+        self.to_rest * (p - self.translation)
     }
 }
 
@@ -41,7 +46,7 @@ impl Primitive for Rigid {
             return FieldSample::default();
         }
         let s = self.inner.sample(self.to_local(p));
-        FieldSample { value: s.value, gradient: self.rotation * s.gradient }
+        FieldSample { value: s.value, gradient: self.to_world * s.gradient }
     }
 
     fn value(&self, p: DVec3) -> f64 {
@@ -75,7 +80,7 @@ impl Primitive for Rigid {
             return (FieldSample::default(), always.then(|| self.color(p)));
         }
         let (s, c) = self.inner.sample_and_color(self.to_local(p), always);
-        (FieldSample { value: s.value, gradient: self.rotation * s.gradient }, c)
+        (FieldSample { value: s.value, gradient: self.to_world * s.gradient }, c)
     }
 
     fn ray_pieces(&self, o: DVec3, d: DVec3, t0: f64, t1: f64) -> Option<Vec<Piece>> {

@@ -577,6 +577,9 @@ impl RegionGrid {
         let g = &self.grid;
         let reach = g.cell * 1.75;
         let [nx, ny, nz] = g.points;
+        if g.point_count() == 0 {
+            return Vec::new();
+        }
         // Per piece, the index range its grown bounds cover (one point of slack each way:
         // the test below decides).
         let ranges: Vec<(&Zone, [std::ops::RangeInclusive<usize>; 3])> = self
@@ -1231,8 +1234,8 @@ fn aligned_pair(a: Zone, b: Zone, step: f64) -> Option<(Zone, Zone)> {
 
 /// Points of `p`'s `W` carried by `(pr, pt)` into the pose that lie inside `q`'s support
 /// (`q` carried by `(qr, qt)`; tested in its rest frame, exactly). `placed`, `q` as posed,
-/// answers first for points well inside it (a value above [`SURELY_INSIDE`]: no baked
-/// field errs that much); the rest, near the support's edge, are asked of `q` itself.
+/// answers first for points well inside it (a value above [`SURELY_INSIDE`]); the rest, near
+/// the support's edge where a baked value can flip the sign, are asked of `q` itself.
 fn touching(
     p: &ModifiedPolyblob,
     (pr, pt): (glam::DQuat, DVec3),
@@ -1256,9 +1259,10 @@ fn touching(
         .collect()
 }
 
-/// A segment's field value above which a point is inside its support whatever a baked
-/// grid's error: `f(g) = 0.02` is `g ≈ 0.9` for Wyvill's density, a tenth of the way in from
-/// the support's edge (the grids err by millimetres).
+/// A segment's (baked) field value above which a point is taken as inside its support
+/// without the exact lookup: `f(g) = 0.02` is `g ≈ 0.9` for Wyvill's density, a tenth of the
+/// way in from the support's edge, where the grids err far less. (Were a point just outside
+/// taken as inside, its box would only grow by that point: a larger region is still exact.)
 const SURELY_INSIDE: f64 = 0.02;
 
 /// Most triangles a grazing sliver may have.

@@ -264,6 +264,11 @@ type EdgeMesh = (Vec<(usize, usize)>, Vec<[u32; 3]>);
 
 /// The crossed edges and the triangles over them.
 fn edges_and_triangles(grid: &Grid, values: &[f64]) -> Option<EdgeMesh> {
+    edges_and_triangles_with(grid, values, EdgeIds::new(grid.point_count()))
+}
+
+/// [`edges_and_triangles`] numbering the edges through `ids`.
+fn edges_and_triangles_with(grid: &Grid, values: &[f64], mut ids: EdgeIds) -> Option<EdgeMesh> {
     let [nx, ny, nz] = grid.points;
     if values.len() != grid.point_count() || nx < 2 || ny < 2 || nz < 2 {
         return None;
@@ -283,28 +288,59 @@ fn edges_and_triangles(grid: &Grid, values: &[f64]) -> Option<EdgeMesh> {
         })
         .collect();
     // Each crossed edge numbered once: a Kuhn tetrahedron's edges join a cell corner to one
-    // whose offsets include its own, so an edge is its lower point and one of seven offsets
-    // (a dense table: no hashing).
+    // whose offsets include its own, so an edge is its lower point and one of seven
+    // (distinct) offsets — a dense table, no hashing; a grid too large for one keeps a map.
     let offsets = [1, nx, nx * ny, 1 + nx, 1 + nx * ny, nx + nx * ny, 1 + nx + nx * ny];
-    let mut slot = vec![u32::MAX; 7 * grid.point_count()];
     let mut edges: Vec<(usize, usize)> = Vec::new();
     let mut triangles = Vec::new();
     for tri in slabs.into_iter().flatten() {
         let ids = tri.map(|e| {
             let (lo, hi) = if e.0 < e.1 { e } else { (e.1, e.0) };
-            let dir = offsets.iter().position(|&o| o == hi - lo).unwrap_or(0);
-            let id = &mut slot[7 * lo + dir];
-            if *id == u32::MAX {
+            let dir = offsets.iter().position(|&o| o == hi - lo).unwrap_or(7);
+            ids.get_or_insert((lo, dir, hi), || {
                 edges.push(e);
-                *id = (edges.len() - 1) as u32;
-            }
-            *id
+                (edges.len() - 1) as u32
+            })
         });
         if ids[0] != ids[1] && ids[1] != ids[2] && ids[0] != ids[2] {
             triangles.push(ids);
         }
     }
     Some((edges, triangles))
+}
+
+/// Grid points beyond which the crossed edges are numbered through a map rather than a
+/// table of seven entries per point (a gigabyte).
+const DENSE_EDGE_POINTS: usize = 1 << 25;
+
+/// Crossed edges' numbers: (lower point, offset index, upper point) -> edge id.
+enum EdgeIds {
+    Dense(Vec<u32>),
+    Sparse(rustc_hash::FxHashMap<(usize, usize), u32>),
+}
+
+impl EdgeIds {
+    fn new(points: usize) -> EdgeIds {
+        if points <= DENSE_EDGE_POINTS {
+            EdgeIds::Dense(vec![u32::MAX; 7 * points])
+        } else {
+            EdgeIds::Sparse(Default::default())
+        }
+    }
+
+    fn get_or_insert(&mut self, (lo, dir, hi): (usize, usize, usize), new: impl FnOnce() -> u32) -> u32 {
+        match self {
+            EdgeIds::Dense(slot) if dir < 7 => {
+                let id = &mut slot[7 * lo + dir];
+                if *id == u32::MAX {
+                    *id = new();
+                }
+                *id
+            }
+            EdgeIds::Dense(_) => new(),
+            EdgeIds::Sparse(map) => *map.entry((lo, hi)).or_insert_with(new),
+        }
+    }
 }
 
 /// CPU reference of the GPU extraction (`shaders/extract.wgsl`): the triangles [`extract`]
@@ -520,6 +556,24 @@ mod tests {
             }
             assert!(r(f64::NAN).is_nan() && r(0.0).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn the_edge_table_and_the_edge_map_number_the_same_mesh() {
+        // A ball with a few unsampled points: the dense table (every grid we polygonize) and
+        // the map (grids too large for a table) give the same edges and triangles.
+        let grid = Grid::covering(DVec3::splat(-0.3), DVec3::splat(0.3), 0.05);
+        let field = |p: DVec3| 0.25 - p.length();
+        let mut values = sample(&grid, &field);
+        values[grid.index(3, 4, 5)] = f64::NAN;
+        let dense = edges_and_triangles_with(&grid, &values, EdgeIds::Dense(vec![u32::MAX; 7 * grid.point_count()]));
+        let sparse = edges_and_triangles_with(&grid, &values, EdgeIds::Sparse(Default::default()));
+        let (dense, sparse) = (dense.expect("a mesh"), sparse.expect("a mesh"));
+        assert!(dense.1.len() > 100, "{} triangles", dense.1.len());
+        assert_eq!(dense, sparse);
+        let m = TriangleMesh { positions: vec![DVec3::ZERO; dense.0.len()], triangles: dense.1 };
+        assert!(crate::check(&m).boundary_edges > 0, "the unsampled point opens the mesh");
+        assert_eq!(crate::check(&m).non_manifold_edges, 0);
     }
 
     #[test]

@@ -169,6 +169,13 @@ mod regions {
         }
         let all: usize = grids.iter().map(|g| g.grid.point_count()).sum();
         assert!(wanted > 0 && wanted < all, "{wanted} of {all} points wanted");
+        // A grid with no points wants none (and does not panic).
+        let empty = vistel_polygonize::RegionGrid {
+            object: 0,
+            grid: Grid { origin: DVec3::ZERO, cell, points: [0, 4, 4] },
+            region: grids[0].region.clone(),
+        };
+        assert!(empty.near_mask().is_empty());
     }
 
     #[test]

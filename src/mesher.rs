@@ -184,7 +184,11 @@ impl Mesher {
         }
         let layout = Layout::new(&body, cell);
         let grids = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {})?;
+        // The skinning mode draws the rest polygonization with its short edges collapsed, as
+        // the implicit skins are drawn (an imported figure's own mesh as it is).
         let skin = SkinnedMesh::new(&body, cell);
+        let skin =
+            if body.skin.is_none() { skin.simplified(cell, vistel_polygonize::simplify::DEFAULT_SHARE) } else { skin };
         Ok(Mesher { body, layout, grids, skin, cell })
     }
 
@@ -383,6 +387,22 @@ mod tests {
         let m = avatars.get("Grace", Some(&text));
         assert!(!Arc::ptr_eq(&m, &default));
         assert!(avatars.take_warnings().is_empty());
+    }
+
+    #[test]
+    fn both_skinning_modes_draw_lean_skins() {
+        // The live client's two modes draw skins of about the same size: the implicit one
+        // collapsed every frame, the skinning one's rest mesh collapsed once.
+        let m = default_mesher();
+        let pose = Pose::rest(glam::Vec3::ZERO);
+        let mut open = 0;
+        let implicit = m.mesh(&pose, Skinning::Implicit, &mut open).expect("implicit skin");
+        let lbs = m.mesh(&pose, Skinning::LinearBlend, &mut open).expect("skinned");
+        assert_eq!(open, 0);
+        let full = SkinnedMesh::new(m.body(), 0.03).triangles.len();
+        let (a, b) = (implicit.triangle_count(), lbs.triangle_count());
+        assert!(b * 10 < full * 9, "LBS draws {b} of its rest mesh's {full} triangles");
+        assert!(b * 2 > a && a * 2 > b, "implicit {a} and LBS {b} triangles");
     }
 
     #[test]

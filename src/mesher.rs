@@ -186,9 +186,7 @@ impl Mesher {
         let grids = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {})?;
         // The skinning mode draws the rest polygonization with its short edges collapsed, as
         // the implicit skins are drawn (an imported figure's own mesh as it is).
-        let skin = SkinnedMesh::new(&body, cell);
-        let skin =
-            if body.skin.is_none() { skin.simplified(cell, vistel_polygonize::simplify::DEFAULT_SHARE) } else { skin };
+        let skin = SkinnedMesh::for_display(&body, cell, vistel_polygonize::simplify::DEFAULT_SHARE);
         Ok(Mesher { body, layout, grids, skin, cell })
     }
 

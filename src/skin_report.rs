@@ -11,7 +11,9 @@ use vistel::meeting::{add_participant, skinned_mesh};
 use vistel_avatar::{Body, Pose, PosedBody};
 use vistel_gpu::{AdapterPreference, GpuContext, Image, SceneRenderer, StereoMode};
 use vistel_humanoid::{Bone, Motion};
-use vistel_polygonize::{Hybrid, SkinnedMesh, TriangleMesh, bone_transforms, check, polygonize_body};
+use vistel_polygonize::{
+    Hybrid, SkinnedMesh, TriangleMesh, bone_transforms, check, closest_on_triangle, polygonize_body,
+};
 use vistel_scene::{CameraPose, Lighting, Material, Scene, StereoProjection, StereoRig};
 
 /// Options of `vistel skin-report`.
@@ -194,42 +196,6 @@ fn largest_crease(mesh: &TriangleMesh, near: &[usize]) -> f64 {
         .filter(|ns| ns.len() == 2)
         .map(|ns| ns[0].dot(ns[1]).clamp(-1.0, 1.0).acos().to_degrees())
         .fold(0.0, f64::max)
-}
-
-/// Closest point to `p` on the triangle `abc` (Ericson, *Real-Time Collision Detection*, 5.1.5).
-fn closest_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> DVec3 {
-    let (ab, ac, ap) = (b - a, c - a, p - a);
-    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
-    if d1 <= 0.0 && d2 <= 0.0 {
-        return a;
-    }
-    let bp = p - b;
-    let (d3, d4) = (ab.dot(bp), ac.dot(bp));
-    if d3 >= 0.0 && d4 <= d3 {
-        return b;
-    }
-    let vc = d1 * d4 - d3 * d2;
-    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
-        return a + ab * (d1 / (d1 - d3));
-    }
-    let cp = p - c;
-    let (d5, d6) = (ab.dot(cp), ac.dot(cp));
-    if d6 >= 0.0 && d5 <= d6 {
-        return c;
-    }
-    let vb = d5 * d2 - d1 * d6;
-    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
-        return a + ac * (d2 / (d2 - d6));
-    }
-    let va = d3 * d6 - d5 * d4;
-    if va <= 0.0 && d4 - d3 >= 0.0 && d5 - d6 >= 0.0 {
-        return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
-    }
-    let denom = va + vb + vc;
-    if denom.abs() < 1e-300 {
-        return a;
-    }
-    a + ab * (vb / denom) + ac * (vc / denom)
 }
 
 /// How deep body parts pass into each other near the joint: the thickness of the thickest
@@ -577,21 +543,6 @@ mod tests {
         thin.triangles.extend(cube().triangles.iter().map(|t| t.map(|v| v + 8)));
         let m = measure(&thin, DVec3::new(0.9, 0.0, 0.0), 0.3);
         assert!((m.penetration_depth - 0.2).abs() < 0.05, "depth {}", m.penetration_depth);
-    }
-
-    #[test]
-    fn closest_points_on_a_triangle_cover_every_region() {
-        use super::closest_on_triangle as c;
-        let (a, b, t) = (DVec3::ZERO, DVec3::X, DVec3::Y);
-        assert_eq!(c(DVec3::new(-1.0, -1.0, 0.0), a, b, t), a);
-        assert_eq!(c(DVec3::new(2.0, -0.5, 0.0), a, b, t), b);
-        assert_eq!(c(DVec3::new(-0.5, 2.0, 0.0), a, b, t), t);
-        assert!((c(DVec3::new(0.5, -1.0, 0.0), a, b, t) - DVec3::new(0.5, 0.0, 0.0)).length() < 1e-12);
-        assert!((c(DVec3::new(-1.0, 0.5, 0.0), a, b, t) - DVec3::new(0.0, 0.5, 0.0)).length() < 1e-12);
-        assert!((c(DVec3::new(1.0, 1.0, 0.0), a, b, t) - DVec3::new(0.5, 0.5, 0.0)).length() < 1e-12);
-        assert!((c(DVec3::new(0.2, 0.3, 5.0), a, b, t) - DVec3::new(0.2, 0.3, 0.0)).length() < 1e-12);
-        // A degenerate triangle does not divide by zero.
-        assert!(c(DVec3::ONE, a, a, a).is_finite());
     }
 
     #[test]

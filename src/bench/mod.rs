@@ -375,9 +375,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     };
     // The skinning baseline draws the same simplification of its rest mesh, made once (its
     // triangles never change); an imported figure's own mesh is drawn as it is.
-    let skin = SkinnedMesh::new(&body, args.cell);
-    let skin =
-        if args.collapse > 0.0 && body.skin.is_none() { skin.simplified(args.cell, args.collapse) } else { skin };
+    let skin = SkinnedMesh::for_display(&body, args.cell, args.collapse);
     let grids = BakedBody::bake(&body, &GridSettings { cell: args.grid_cell, ..Default::default() }, &|_, _| {})?;
     let resident = match args.polygonizer {
         Polygonizer::Gpu => Some(ResidentGrids::new(&ctx, &[&grids])?),

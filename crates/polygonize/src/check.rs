@@ -1,6 +1,7 @@
 //! Mesh quality measures: closed, manifold, oriented, non-degenerate, volume.
 
 use crate::tetra::TriangleMesh;
+use glam::DVec3;
 // Integer keys from our own meshes: a fast non-cryptographic hash is safe.
 use rustc_hash::FxHashMap as HashMap;
 
@@ -78,4 +79,60 @@ pub fn non_manifold_edges(mesh: &TriangleMesh) -> Vec<((u32, u32), usize)> {
     let mut v: Vec<_> = edges.into_iter().filter(|&(_, n)| n > 2).collect();
     v.sort_unstable();
     v
+}
+
+/// Closest point to `p` on the triangle `abc` (Ericson, *Real-Time Collision Detection*, 5.1.5).
+pub fn closest_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> DVec3 {
+    let (ab, ac, ap) = (b - a, c - a, p - a);
+    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return a;
+    }
+    let bp = p - b;
+    let (d3, d4) = (ab.dot(bp), ac.dot(bp));
+    if d3 >= 0.0 && d4 <= d3 {
+        return b;
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        return a + ab * (d1 / (d1 - d3));
+    }
+    let cp = p - c;
+    let (d5, d6) = (ab.dot(cp), ac.dot(cp));
+    if d6 >= 0.0 && d5 <= d6 {
+        return c;
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        return a + ac * (d2 / (d2 - d6));
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && d4 - d3 >= 0.0 && d5 - d6 >= 0.0 {
+        return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
+    }
+    let denom = va + vb + vc;
+    if denom.abs() < 1e-300 {
+        return a;
+    }
+    a + ab * (vb / denom) + ac * (vc / denom)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn closest_points_on_a_triangle_cover_every_region() {
+        let c = closest_on_triangle;
+        let (a, b, t) = (DVec3::ZERO, DVec3::X, DVec3::Y);
+        assert_eq!(c(DVec3::new(-1.0, -1.0, 0.0), a, b, t), a);
+        assert_eq!(c(DVec3::new(2.0, -0.5, 0.0), a, b, t), b);
+        assert_eq!(c(DVec3::new(-0.5, 2.0, 0.0), a, b, t), t);
+        assert!((c(DVec3::new(0.5, -1.0, 0.0), a, b, t) - DVec3::new(0.5, 0.0, 0.0)).length() < 1e-12);
+        assert!((c(DVec3::new(-1.0, 0.5, 0.0), a, b, t) - DVec3::new(0.0, 0.5, 0.0)).length() < 1e-12);
+        assert!((c(DVec3::new(1.0, 1.0, 0.0), a, b, t) - DVec3::new(0.5, 0.5, 0.0)).length() < 1e-12);
+        assert!((c(DVec3::new(0.2, 0.3, 5.0), a, b, t) - DVec3::new(0.2, 0.3, 0.0)).length() < 1e-12);
+        // A degenerate triangle does not divide by zero.
+        assert!(c(DVec3::ONE, a, a, a).is_finite());
+    }
 }

@@ -1085,7 +1085,6 @@ fn merged_chain(mut boxes: Vec<Zone>) -> Vec<Zone> {
     boxes
 }
 
-/// Signed distance to the union of `zones` (negative inside; the minimum of theirs).
 /// Whether `p` lies inside one of `zones`: `union_distance(zones, p) < 0`, stopping at the
 /// first zone that holds it.
 fn union_contains(zones: &[Zone], p: DVec3) -> bool {
@@ -1093,6 +1092,7 @@ fn union_contains(zones: &[Zone], p: DVec3) -> bool {
     zones.iter().any(|z| (p - z.centre()).length() - z.bounding_radius() < 0.0 && z.distance(p) < 0.0)
 }
 
+/// Signed distance to the union of `zones` (negative inside; the minimum of theirs).
 fn union_distance(zones: &[Zone], p: DVec3) -> f64 {
     let mut best = f64::INFINITY;
     for z in zones {

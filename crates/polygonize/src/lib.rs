@@ -15,7 +15,7 @@ pub mod skin;
 pub mod tetra;
 pub mod zone;
 
-pub use check::{MeshStats, check};
+pub use check::{MeshStats, check, closest_on_triangle};
 pub use hybrid::{Hybrid, HybridMesh, vertex_normals};
 pub use joints::{
     BatchItem, CollapsedSurfaces, CpuSurfaces, Layout, Polygonized, RegionGrid, RegionSurfaces, Surfaces,

@@ -21,6 +21,7 @@
 //! collapsed in two halves side by side.
 
 use crate::ShadedMesh;
+use crate::check::closest_on_triangle;
 use crate::tetra::TriangleMesh;
 use glam::DVec3;
 
@@ -115,39 +116,6 @@ fn closed_fan(v: u32, fan: &[u32], tris: &[[u32; 3]], pairs: &mut Vec<(u32, u32)
     false
 }
 
-/// The distance from `x` to triangle `t` (Ericson, *Real-Time Collision Detection* §5.1.5).
-fn point_triangle_distance(x: DVec3, [a, b, c]: [DVec3; 3]) -> f64 {
-    let (ab, ac, ax) = (b - a, c - a, x - a);
-    let (d1, d2) = (ab.dot(ax), ac.dot(ax));
-    if d1 <= 0.0 && d2 <= 0.0 {
-        return x.distance(a);
-    }
-    let bx = x - b;
-    let (d3, d4) = (ab.dot(bx), ac.dot(bx));
-    if d3 >= 0.0 && d4 <= d3 {
-        return x.distance(b);
-    }
-    let vc = d1 * d4 - d3 * d2;
-    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
-        return x.distance(a + ab * (d1 / (d1 - d3)));
-    }
-    let cx = x - c;
-    let (d5, d6) = (ab.dot(cx), ac.dot(cx));
-    if d6 >= 0.0 && d5 <= d6 {
-        return x.distance(c);
-    }
-    let vb = d5 * d2 - d1 * d6;
-    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
-        return x.distance(a + ac * (d2 / (d2 - d6)));
-    }
-    let va = d3 * d6 - d5 * d4;
-    if va <= 0.0 && d4 - d3 >= 0.0 && d5 - d6 >= 0.0 {
-        return x.distance(b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6))));
-    }
-    let denom = 1.0 / (va + vb + vc);
-    x.distance(a + ab * (vb * denom) + ac * (vc * denom))
-}
-
 /// Whether moving `from` onto `to` keeps every triangle of `from`'s fan that does not hold
 /// `to` facing within [`MAX_TURN_COS`] of where it faced, with area, and passes within
 /// `tolerance` of where `from` was (a point of the surface the mesh no longer holds).
@@ -166,7 +134,7 @@ fn collapse_allowed(from: u32, to: u32, fan: &[u32], tris: &[[u32; 3]], p: &[DVe
         if nearest > tolerance && len2 > 0.0 {
             let h = (x - moved[0]).dot(new);
             if h * h <= tolerance * tolerance * len2 {
-                nearest = nearest.min(point_triangle_distance(x, moved));
+                nearest = nearest.min(closest_on_triangle(x, moved[0], moved[1], moved[2]).distance(x));
             }
         }
         // Turned by less than the limit: cos > MAX_TURN_COS, compared squared (no roots).
@@ -207,11 +175,12 @@ pub fn collapse_short_edges(m: &ShadedMesh, max_edge: f64, tolerance: f64) -> (S
         return (m.clone(), Simplified { triangles_before: n, triangles_after: n, collapses: 0 });
     }
     let c = collapse(p, &m.mesh.triangles, max_edge, tolerance);
+    let (positions, normals, colors) = (c.pick(p), c.pick(&m.normals), c.pick(&m.colors));
     let out = ShadedMesh {
         name: m.name.clone(),
-        mesh: TriangleMesh { positions: c.pick(p), triangles: c.triangles.clone() },
-        normals: c.pick(&m.normals),
-        colors: c.pick(&m.colors),
+        mesh: TriangleMesh { positions, triangles: c.triangles },
+        normals,
+        colors,
         cells: m.cells,
     };
     (out, c.stats)

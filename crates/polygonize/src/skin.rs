@@ -49,6 +49,14 @@ impl SkinnedMesh {
         }
     }
 
+    /// The skinning mesh as drawn: [`SkinnedMesh::new`] with its short edges collapsed at
+    /// `share` of `cell` (see [`SkinnedMesh::simplified`]) when it is the body's rest
+    /// polygonization; an imported figure's own mesh, or a share of 0, as it is.
+    pub fn for_display(body: &Body, cell: f64, share: f64) -> SkinnedMesh {
+        let skin = SkinnedMesh::new(body, cell);
+        if share > 0.0 && body.skin.is_none() { skin.simplified(cell, share) } else { skin }
+    }
+
     /// The body's own skin when it came with one (an imported figure: its mesh and weights);
     /// else `body` polygonized in the rest pose at `cell`, with weights derived from the
     /// segments' fields.

@@ -17,7 +17,6 @@
 
 use glam::DVec3;
 use rayon::prelude::*;
-// Integer keys from our own meshes: a fast non-cryptographic hash is safe.
 
 /// A regular grid of sample points.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -268,7 +267,7 @@ fn edges_and_triangles(grid: &Grid, values: &[f64]) -> Option<EdgeMesh> {
 }
 
 /// [`edges_and_triangles`] numbering the edges through `ids`.
-fn edges_and_triangles_with(grid: &Grid, values: &[f64], mut ids: EdgeIds) -> Option<EdgeMesh> {
+fn edges_and_triangles_with(grid: &Grid, values: &[f64], mut numbering: EdgeIds) -> Option<EdgeMesh> {
     let [nx, ny, nz] = grid.points;
     if values.len() != grid.point_count() || nx < 2 || ny < 2 || nz < 2 {
         return None;
@@ -297,7 +296,7 @@ fn edges_and_triangles_with(grid: &Grid, values: &[f64], mut ids: EdgeIds) -> Op
         let ids = tri.map(|e| {
             let (lo, hi) = if e.0 < e.1 { e } else { (e.1, e.0) };
             let dir = offsets.iter().position(|&o| o == hi - lo).unwrap_or(7);
-            ids.get_or_insert((lo, dir, hi), || {
+            numbering.get_or_insert((lo, dir, hi), || {
                 edges.push(e);
                 (edges.len() - 1) as u32
             })
@@ -316,6 +315,7 @@ const DENSE_EDGE_POINTS: usize = 1 << 25;
 /// Crossed edges' numbers: (lower point, offset index, upper point) -> edge id.
 enum EdgeIds {
     Dense(Vec<u32>),
+    // Integer keys from our own meshes: a fast non-cryptographic hash is safe.
     Sparse(rustc_hash::FxHashMap<(usize, usize), u32>),
 }
 

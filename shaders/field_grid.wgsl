@@ -1,7 +1,8 @@
 // Per-frame field evaluation from the baked joint grids (paper §6): for every point of every
 // sampling grid of the frame (a region of one participant's object), in one dispatch, the
-// object's field F = Σ f − T over the segments placed in the pose, each looked up in its own
-// rest frame in the grids baked once per avatar (crates/avatar/src/bake.rs). CPU reference:
+// object's field F = Σ f − T over the segments placed in the pose (or, where the object
+// restricts blending, the largest of its neighbourhoods' sums, see `restricted`), each looked
+// up in its own rest frame in the grids baked once per avatar (crates/avatar/src/bake.rs). CPU reference:
 // vistel_gpu::field_grid::evaluate_cpu (and the avatar's PosedBody::with_grids) —
 // crates/gpu/tests/field_grid.rs compares them on lavapipe. The values feed
 // shaders/extract.wgsl without leaving the GPU.
@@ -27,7 +28,9 @@ struct SegmentInstance {
     // The segment's support box in its rest frame (xyz; w unused): zero outside.
     support_min: vec4<f32>,
     support_max: vec4<f32>,
-    // x: first grid in `grids`, y: grid count; zw unused.
+    // x: first grid in `grids`, y: grid count; z, w: where the job restricts blending, the
+    // job-local primitives this segment blends with (bits 0–31, 32–63; the job's segments,
+    // then its creases; vistel_field::BlendGraph).
     grids: vec4<u32>,
     // A contracted muscle's scaling in the rest frame: unit axis (xyz), 1 / its scale along
     // the axis (w); (1, 0, 0, 1) for the other segments.
@@ -42,7 +45,8 @@ struct SampleJob {
     origin_cell: vec4<f32>,
     // Points along x, y, z; first output value.
     points: vec4<u32>,
-    // x: first instance, y: instance count, z: the job's first point in the dispatch.
+    // x: first instance, y: instance count, z: the job's first point in the dispatch, w: 1
+    // where blending is restricted to the instances' masks (see `restricted`), 0 for Σf.
     instances: vec4<u32>,
     // x: the object's threshold T; y: 1 for the ratio form g* − f⁻¹(Σf) (see `evaluate`),
     // 0 for F itself; z: the ratio form's density kind (as BakedGridDesc.kind.x); w: g* = f⁻¹(T).
@@ -52,7 +56,7 @@ struct SampleJob {
     // x: first mask zone in `balls` (three vec4 each, see `zone_distance`), y: zone count
     // (0: every point is evaluated; otherwise only points within 1.75 cells of a zone, the
     // rest are NaN, "not sampled"); z: first crease in `balls` (three vec4 each, see
-    // `crease_term`), w: crease count.
+    // `crease_value`), w: crease count.
     mask: vec4<u32>,
 }
 
@@ -171,11 +175,11 @@ fn instance_value(inst: SegmentInstance, p: vec3<f32>) -> f32 {
     return -1.0;
 }
 
-// A wrinkle by directional blending (vistel_field::Crease): depth (1 − β) min(fa, fb), which the
-// caller subtracts. Three vec4 at `at` in `balls`: the plane's point (xyz) and half-width
-// (w); its unit normal towards the crease side (xyz); the job-local instances of the two
-// segments (x, y, as floats) and the crease's depth (z).
-fn crease_term(job: SampleJob, at: u32, p: vec3<f32>) -> f32 {
+// A wrinkle by directional blending (vistel_field::Crease): its value −(1 − β) min(fa, fb)
+// from the two segments' values. Three vec4 at `at` in `balls`: the plane's point (xyz) and
+// half-width (w); its unit normal towards the crease side (xyz); the job-local instances of
+// the two segments (x, y, as floats) and the crease's depth (z).
+fn crease_value(at: u32, p: vec3<f32>) -> f32 {
     let plane = balls[at];
     let normal = balls[at + 1u].xyz;
     let pair = balls[at + 2u];
@@ -184,10 +188,51 @@ fn crease_term(job: SampleJob, at: u32, p: vec3<f32>) -> f32 {
     if (weight <= 0.0) {
         return 0.0;
     }
-    let fa = max(instance_value(instances[job.instances.x + u32(pair.x)], p), 0.0);
-    let fb = max(instance_value(instances[job.instances.x + u32(pair.y)], p), 0.0);
-    return weight * min(fa, fb);
+    return -weight * min(vals[u32(pair.x)], vals[u32(pair.y)]);
 }
+
+// Most primitives (segments, then creases) of a job.
+const MAX_PRIMITIVES: u32 = 64u;
+
+// Per invocation: each primitive's value at the point (segments, then creases).
+var<private> vals: array<f32, 64>;
+
+// Whether bit `j` is set in a 64-bit mask (lo: bits 0–31, hi: 32–63).
+fn has_bit(lo: u32, hi: u32, j: u32) -> bool {
+    if (j < 32u) {
+        return ((lo >> j) & 1u) == 1u;
+    }
+    return ((hi >> (j - 32u)) & 1u) == 1u;
+}
+
+// Restricted blending (vistel_field::BlendGraph::combine): max(0, maxᵢ Sᵢ) over the
+// primitives with a value, Sᵢ = fᵢ + w(fᵢ) Σ fⱼ over i's partners j ≠ i, w = smoothstep(0,
+// T/4, f). `live` lists the `count` primitives whose value is not zero.
+fn restricted(job: SampleJob, count: u32) -> f32 {
+    let reach = 0.25 * job.threshold.x;
+    var best = 0.0;
+    for (var a = 0u; a < count; a = a + 1u) {
+        let i = live[a];
+        if (i >= job.instances.y) {
+            continue;
+        }
+        let inst = instances[job.instances.x + i];
+        var rest = 0.0;
+        for (var b = 0u; b < count; b = b + 1u) {
+            let j = live[b];
+            if (j != i && has_bit(inst.grids.z, inst.grids.w, j)) {
+                rest = rest + vals[j];
+            }
+        }
+        let fi = vals[i];
+        let s = clamp(fi / reach, 0.0, 1.0);
+        best = max(best, fi + s * s * (3.0 - 2.0 * s) * rest);
+    }
+    return best;
+}
+
+// Per invocation: the primitives whose value is not zero.
+var<private> live: array<u32, 64>;
 
 // The job holding dispatch point `i` (jobs are in point order).
 fn job_of(i: u32) -> u32 {
@@ -226,15 +271,17 @@ fn evaluate(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroup
             return;
         }
     }
-    var f = 0.0;
+    let segs = min(job.instances.y, MAX_PRIMITIVES);
+    let total = min(segs + job.mask.w, MAX_PRIMITIVES);
     var missed = false;
-    for (var s = 0u; s < job.instances.y; s = s + 1u) {
+    for (var s = 0u; s < segs; s = s + 1u) {
         let v = instance_value(instances[job.instances.x + s], p);
         if (v < 0.0) {
             atomicAdd(&misses[0], 1u);
             missed = true;
+            vals[s] = 0.0;
         } else {
-            f = f + v;
+            vals[s] = v;
         }
     }
     if (missed) {
@@ -243,8 +290,23 @@ fn evaluate(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroup
             atomicStore(&misses[slot + 2u], job.points.w + local);
         }
     }
-    for (var k = 0u; k < job.mask.w; k = k + 1u) {
-        f = f - crease_term(job, job.mask.z + 3u * k, p);
+    for (var k = segs; k < total; k = k + 1u) {
+        vals[k] = crease_value(job.mask.z + 3u * (k - segs), p);
+    }
+    var f = 0.0;
+    if (job.instances.w == 1u) {
+        var count = 0u;
+        for (var k = 0u; k < total; k = k + 1u) {
+            if (vals[k] != 0.0) {
+                live[count] = k;
+                count = count + 1u;
+            }
+        }
+        f = restricted(job, count);
+    } else {
+        for (var k = 0u; k < total; k = k + 1u) {
+            f = f + vals[k];
+        }
     }
     // F = Σf − T has the same zero set as g* − f⁻¹(Σf), g* = f⁻¹(T); the latter is close to
     // linear along cell edges (a polyblob's g is linear inside each face's cone), so the

@@ -22,6 +22,8 @@ pub const PROCEDURAL_TOML: &str = include_str!("../../../assets/body/procedural.
 struct FileSpec {
     threshold: f64,
     blend_width: f64,
+    #[serde(default)]
+    blend: Blending,
     colours: BTreeMap<String, [f64; 3]>,
     segment: Vec<SegmentSpec>,
     object: Vec<ObjectSpec>,
@@ -33,6 +35,19 @@ struct FileSpec {
     layer: Vec<LayerSpec>,
     #[serde(default)]
     wrinkle: Vec<WrinkleSpec>,
+}
+
+/// Which segments of an object blend (the body file's `blend`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Blending {
+    /// Only the two segments of a blend joint (and what lies under each of them) blend; any
+    /// other two meet without blending — a hand on a thigh, a forearm across the chest, a
+    /// hand at the face keep their own shapes (`vistel_field::BlendGraph`).
+    #[default]
+    Joints,
+    /// Every segment of an object blends with every other (the plain sum `Σ f − T`).
+    All,
 }
 
 /// A wrinkle by directional blending at a joint (see [`Wrinkle`]).
@@ -188,6 +203,8 @@ pub struct Body {
     pub contacts: Vec<(usize, usize)>,
     /// Joints that wrinkle on one side (directional blending).
     pub wrinkles: Vec<Wrinkle>,
+    /// Which segments of an object blend.
+    pub blending: Blending,
     /// The skin an imported figure came with, in the rest pose, with its own weights (the
     /// skinning baselines use it; `None` for the procedural body, whose weights are made
     /// from its segments).
@@ -628,8 +645,20 @@ impl Body {
             joints,
             contacts,
             wrinkles,
+            blending: spec.blend,
             skin: None,
         })
+    }
+
+    /// Whether segments `a` and `b` (of one object) blend: always under [`Blending::All`];
+    /// under [`Blending::Joints`] when they are one segment or a blend joint's two ends, a
+    /// layer counting as the segment it lies under.
+    pub fn blends(&self, a: usize, b: usize) -> bool {
+        let unit = |s: usize| self.segments.get(s).map(|seg| seg.layer.as_ref().map_or(s, |l| l.under));
+        let (Some(ua), Some(ub)) = (unit(a), unit(b)) else { return false };
+        self.blending == Blending::All
+            || ua == ub
+            || self.joints.iter().any(|j| (j.parent, j.child) == (ua, ub) || (j.parent, j.child) == (ub, ua))
     }
 
     /// The pose this body actually takes: bones that carry no segment but sit between

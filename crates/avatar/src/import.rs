@@ -623,6 +623,7 @@ pub fn import(fig: SkinnedFigure) -> Result<ImportedBody> {
         joints,
         contacts: Vec::new(),
         wrinkles: Vec::new(),
+        blending: crate::body::Blending::Joints,
         skin: Some(Arc::new(skin)),
     };
     Ok(ImportedBody {

@@ -19,7 +19,7 @@ pub mod proportions;
 pub mod skeleton;
 
 pub use bake::{BakedBody, BakedSegment, BoxRole, FieldGrid, GridSettings, GridTexel, PlannedBox, SurfaceError};
-pub use body::{BlendJoint, Body, BodyObject, BodySkin, Segment, Wrinkle};
+pub use body::{BlendJoint, Blending, Body, BodyObject, BodySkin, Segment, Wrinkle};
 pub use bvh::{BvhClip, Retarget};
 pub use error::{AvatarError, Result};
 pub use gestures::Gestures;

@@ -4,7 +4,7 @@
 //! objects. The reference that GPU output and the polygonizer are compared with.
 
 use crate::bake::BakedBody;
-use crate::body::Body;
+use crate::body::{Blending, Body};
 use crate::error::{AvatarError, Result};
 use crate::layers::motion_fraction;
 use crate::skeleton::Pose;
@@ -31,6 +31,27 @@ pub struct PosedBody {
     /// Wrinkles: (object, parent segment, child segment, crease plane in the pose).
     creases: Vec<(usize, usize, usize, CreasePlane)>,
     fixed: usize,
+}
+
+/// The blending pairs of an object's primitives — its segments `segments` in order, then
+/// its creases `creases` (segment pairs) — for `vistel_field::ImplicitObject::restrict_blending`:
+/// segments that [`Body::blends`], and a crease with every segment that blends with both of
+/// its own.
+fn blend_pairs(body: &Body, segments: &[usize], creases: &[(usize, usize)]) -> Vec<(usize, usize)> {
+    let mut pairs = Vec::new();
+    for (i, &a) in segments.iter().enumerate() {
+        for (j, &b) in segments.iter().enumerate().skip(i + 1) {
+            if body.blends(a, b) {
+                pairs.push((i, j));
+            }
+        }
+        for (k, &(ca, cb)) in creases.iter().enumerate() {
+            if body.blends(a, ca) && body.blends(a, cb) {
+                pairs.push((i, segments.len() + k));
+            }
+        }
+    }
+    pairs
 }
 
 impl PosedBody {
@@ -102,8 +123,13 @@ impl PosedBody {
             for &s in &o.segments {
                 obj.push(placed[s].clone());
             }
+            let mine: Vec<(usize, usize)> = creases.iter().filter(|c| c.0 == oi).map(|c| (c.1, c.2)).collect();
             for &(_, a, b, plane) in creases.iter().filter(|c| c.0 == oi) {
                 obj.push(Arc::new(Crease::new(placed[a].clone(), placed[b].clone(), plane)));
+            }
+            if body.blending == Blending::Joints && o.segments.len() > 1 {
+                obj.restrict_blending(&blend_pairs(body, &o.segments, &mine))
+                    .map_err(|source| AvatarError::Field { segment: o.name.clone(), source })?;
             }
             set.add(obj);
         }

@@ -164,6 +164,14 @@ pub enum FieldError {
     /// A list that must not be empty was empty.
     #[error("{0} must not be empty")]
     Empty(&'static str),
+    /// An object's blend graph does not fit its primitives.
+    #[error("blend graph of object `{object}`: {reason}")]
+    BlendGraph {
+        /// Name of the object.
+        object: String,
+        /// What is wrong.
+        reason: String,
+    },
     /// An index into a list of objects or primitives is out of range.
     #[error("{what} index {index} is out of range (there are {count})")]
     NoSuchItem {

@@ -3,10 +3,15 @@
 use crate::aabb::Aabb;
 use crate::attributes::Attributes;
 use crate::error::{Result, check_threshold};
+use crate::graph::BlendGraph;
 use crate::poly::Poly;
 use crate::primitive::{FieldSample, Piece, Primitive};
 use glam::DVec3;
+use smallvec::SmallVec;
 use std::sync::Arc;
+
+/// The primitives near a point with something of theirs (their value, sample, colour).
+type Near<T> = SmallVec<[(usize, T); 12]>;
 
 /// A ray hit on an implicit surface.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -24,6 +29,8 @@ pub struct SurfaceHit {
 
 /// A blend group: primitives whose densities add; the surface is `F = Σ fᵢ − T = 0`,
 /// inside where `F > 0`. Objects never blend with each other (they interact by contact).
+/// With a blend graph ([`ImplicitObject::restrict_blending`]) a primitive blends only with
+/// its partners and meets the others as a union ([`crate::graph`]).
 #[derive(Debug, Clone)]
 pub struct ImplicitObject {
     name: String,
@@ -33,6 +40,8 @@ pub struct ImplicitObject {
     /// most primitives of a body).
     prim_bounds: Vec<Aabb>,
     bounds: Aabb,
+    /// Which primitives blend with which; `None`: all of them (the plain sum).
+    graph: Option<BlendGraph>,
 }
 
 /// An object's colour mixed from its primitives', met in order: weighted by their positive
@@ -68,6 +77,30 @@ impl ColorMix {
     }
 }
 
+/// The intervals, in order, on which a primitive's pieces reach at least `level`.
+fn windows(pieces: &[Piece], level: f64) -> Vec<(f64, f64)> {
+    let mut out: Vec<(f64, f64)> = Vec::new();
+    for p in pieces {
+        let len = p.t1 - p.t0;
+        if len <= 0.0 {
+            continue;
+        }
+        let mut cuts = vec![0.0, len];
+        cuts.extend(p.num.add(&p.den.scale(-level)).roots_in(0.0, len));
+        cuts.sort_by(f64::total_cmp);
+        for w in cuts.windows(2) {
+            let (a, b) = (p.t0 + w[0], p.t0 + w[1]);
+            if b > a && p.eval(0.5 * (a + b)) >= level {
+                match out.last_mut() {
+                    Some(last) if last.1 >= a => last.1 = b,
+                    _ => out.push((a, b)),
+                }
+            }
+        }
+    }
+    out
+}
+
 impl ImplicitObject {
     /// An empty object with threshold `T ∈ (0, 1)`.
     pub fn new(name: impl Into<String>, threshold: f64) -> Result<Self> {
@@ -78,6 +111,7 @@ impl ImplicitObject {
             primitives: Vec::new(),
             prim_bounds: Vec::new(),
             bounds: Aabb::EMPTY,
+            graph: None,
         })
     }
 
@@ -93,6 +127,20 @@ impl ImplicitObject {
     pub fn with(mut self, p: Arc<dyn Primitive>) -> Self {
         self.push(p);
         self
+    }
+
+    /// Restricts blending to `pairs` of primitive indices (each primitive blends with itself
+    /// as well); any other two primitives meet as a union ([`crate::graph`]). Call it once the
+    /// primitives are pushed: one pushed later blends with none. At most
+    /// [`crate::MAX_GRAPH_PRIMITIVES`] primitives.
+    pub fn restrict_blending(&mut self, pairs: &[(usize, usize)]) -> Result<()> {
+        self.graph = Some(BlendGraph::new(&self.name, self.threshold, self.primitives.len(), pairs)?);
+        Ok(())
+    }
+
+    /// The blend graph, when blending is restricted.
+    pub fn blend_graph(&self) -> Option<&BlendGraph> {
+        self.graph.as_ref()
     }
 
     /// Object name.
@@ -117,6 +165,12 @@ impl ImplicitObject {
 
     /// `F(P)` and its gradient.
     pub fn sample(&self, p: DVec3) -> FieldSample {
+        if let Some(g) = &self.graph {
+            let near: Near<FieldSample> = self.near_indexed(p).map(|(i, q)| (i, q.sample(p))).collect();
+            let (mut s, _) = g.combine_samples(&near);
+            s.value -= self.threshold;
+            return s;
+        }
         let mut s = FieldSample { value: -self.threshold, gradient: DVec3::ZERO };
         for prim in self.near(p) {
             let q = prim.sample(p);
@@ -128,18 +182,53 @@ impl ImplicitObject {
 
     /// The primitives whose bounds hold `p`.
     fn near(&self, p: DVec3) -> impl Iterator<Item = &Arc<dyn Primitive>> {
+        self.near_indexed(p).map(|(_, q)| q)
+    }
+
+    /// [`ImplicitObject::near`] with each primitive's index.
+    fn near_indexed(&self, p: DVec3) -> impl Iterator<Item = (usize, &Arc<dyn Primitive>)> {
         let n = if self.bounds.contains(p) { self.primitives.len() } else { 0 };
-        self.primitives[..n].iter().zip(&self.prim_bounds[..n]).filter(move |(_, b)| b.contains(p)).map(|(q, _)| q)
+        self.primitives[..n]
+            .iter()
+            .zip(&self.prim_bounds[..n])
+            .enumerate()
+            .filter(move |(_, (_, b))| b.contains(p))
+            .map(|(i, (q, _))| (i, q))
     }
 
     /// `F(P)` only.
     pub fn value(&self, p: DVec3) -> f64 {
+        if let Some(g) = &self.graph {
+            // Primitives of value 0 neither win nor add; most near ones are (loose bounds).
+            let mut near: Near<f64> = SmallVec::new();
+            for (i, q) in self.near_indexed(p) {
+                let v = q.value(p);
+                if v != 0.0 {
+                    near.push((i, v));
+                }
+            }
+            return g.combine(&near).0 - self.threshold;
+        }
         self.near(p).map(|q| q.value(p)).sum::<f64>() - self.threshold
+    }
+
+    /// Each near primitive's weight in the value at `p` (1 in a plain blend; with a graph,
+    /// its share in the winning neighbourhood's sum) beside the primitive.
+    fn weighted_near(&self, p: DVec3) -> Near<(f64, &Arc<dyn Primitive>)> {
+        let near: Near<f64> = self.near_indexed(p).map(|(i, q)| (i, q.value(p))).collect();
+        let shares: SmallVec<[f64; 12]> = match &self.graph {
+            None => near.iter().map(|_| 1.0).collect(),
+            Some(g) => match g.combine(&near).1 {
+                Some(w) => g.shares(&near, w).collect(),
+                None => near.iter().map(|_| 1.0).collect(),
+            },
+        };
+        near.iter().zip(shares).map(|(&(i, v), w)| (i, (v * w, &self.primitives[i]))).collect()
     }
 
     /// Attributes at `P`: the contributing primitives' attributes weighted by their values.
     pub fn attributes(&self, p: DVec3) -> Attributes {
-        let live: Vec<_> = self.near(p).map(|q| (q.value(p), q)).collect();
+        let live: Vec<_> = self.weighted_near(p).into_iter().map(|(_, vq)| vq).collect();
         let fallback = live
             .first()
             .map(|(_, q)| q.attributes(p))
@@ -151,6 +240,14 @@ impl ImplicitObject {
     /// The colour of [`ImplicitObject::attributes`], mixed the same way from the primitives'
     /// [`Primitive::color`]s.
     pub fn color(&self, p: DVec3) -> glam::DVec4 {
+        if self.graph.is_some() {
+            let mut mix = ColorMix::default();
+            for (_, (v, q)) in self.weighted_near(p) {
+                let c = (mix.wants_first() || v > 0.0).then(|| q.color(p));
+                mix.add(v, c);
+            }
+            return mix.finish(|| self.primitives.first().map(|q| q.color(p)).unwrap_or_default());
+        }
         let mut mix = ColorMix::default();
         for q in self.near(p) {
             let (v, c) = q.value_and_color(p, mix.wants_first());
@@ -162,6 +259,36 @@ impl ImplicitObject {
     /// [`ImplicitObject::sample`] and [`ImplicitObject::color`] together, each primitive
     /// asked once.
     pub fn sample_and_color(&self, p: DVec3) -> (FieldSample, glam::DVec4) {
+        if let Some(g) = &self.graph {
+            let mut colors: SmallVec<[Option<glam::DVec4>; 12]> = SmallVec::new();
+            let near: Near<FieldSample> = self
+                .near_indexed(p)
+                .map(|(i, q)| {
+                    // The first primitive's colour is the fallback; the others' are wanted
+                    // where they add to the value.
+                    let (f, c) = q.sample_and_color(p, colors.is_empty());
+                    colors.push(c);
+                    (i, f)
+                })
+                .collect();
+            let (mut s, winner) = g.combine_samples(&near);
+            s.value -= self.threshold;
+            let values: Near<f64> = near.iter().map(|&(i, f)| (i, f.value)).collect();
+            let mut mix = ColorMix::default();
+            match winner {
+                Some(w) => {
+                    for ((&(_, v), share), c) in values.iter().zip(g.shares(&values, w)).zip(&colors) {
+                        mix.add(v * share, if mix.wants_first() || v * share > 0.0 { *c } else { None });
+                    }
+                }
+                None => {
+                    for (&(_, v), c) in values.iter().zip(&colors) {
+                        mix.add(v, *c);
+                    }
+                }
+            }
+            return (s, mix.finish(|| self.primitives.first().map(|q| q.color(p)).unwrap_or_default()));
+        }
         let mut s = FieldSample { value: -self.threshold, gradient: DVec3::ZERO };
         let mut mix = ColorMix::default();
         for q in self.near(p) {
@@ -195,18 +322,44 @@ impl ImplicitObject {
         SurfaceHit { t, point, normal, exact }
     }
 
-    /// `Some(root)` when solved exactly, `None` when some primitive has no pieces.
+    /// `Some(root)` when solved exactly, `None` when some primitive has no pieces (or, with a
+    /// blend graph, when the root found does not lie on the graph's surface).
     fn exact_root(&self, o: DVec3, d: DVec3, t0: f64, t1: f64) -> Option<Option<f64>> {
-        let mut all: Vec<Vec<Piece>> = Vec::new();
-        let mut cuts = vec![t0, t1];
-        for prim in &self.primitives {
+        let mut all: Vec<(usize, Vec<Piece>)> = Vec::new();
+        for (i, prim) in self.primitives.iter().enumerate() {
             let Some((a, b)) = prim.bounds().ray_interval(o, d, t0, t1) else {
                 continue;
             };
-            let pieces = prim.ray_pieces(o, d, a, b)?;
-            cuts.extend(pieces.iter().flat_map(|p| [p.t0, p.t1]));
-            all.push(pieces);
+            all.push((i, prim.ray_pieces(o, d, a, b)?));
         }
+        let Some(g) = &self.graph else {
+            let pieces: Vec<&[Piece]> = all.iter().map(|(_, p)| p.as_slice()).collect();
+            return Some(self.first_root(&pieces, t0, t1));
+        };
+        // Where a primitive's own value reaches the graph's reach, its neighbourhood's value
+        // is the plain sum of it and its partners; the first root of those sums over the
+        // primitives, each within its own windows, is the surface's when the graph's field
+        // vanishes there (elsewhere the ray is sampled).
+        let first = all
+            .iter()
+            .filter_map(|(i, own)| {
+                let mask = g.partners(*i);
+                let pieces: Vec<&[Piece]> =
+                    all.iter().filter(|(j, _)| *j < 64 && mask & (1 << j) != 0).map(|(_, p)| p.as_slice()).collect();
+                windows(own, g.reach()).into_iter().find_map(|(a, b)| self.first_root(&pieces, a, b))
+            })
+            .min_by(f64::total_cmp);
+        match first {
+            None => Some(None),
+            Some(t) if self.value(o + d * t).abs() <= 1e-6 * self.threshold.max(1e-3) => Some(Some(t)),
+            Some(_) => None,
+        }
+    }
+
+    /// The first root on `[t0, t1]` of the plain sum of `all`'s fields less `T`, entering.
+    fn first_root(&self, all: &[&[Piece]], t0: f64, t1: f64) -> Option<f64> {
+        let mut cuts = vec![t0, t1];
+        cuts.extend(all.iter().flat_map(|ps| ps.iter().flat_map(|p| [p.t0, p.t1])));
         cuts.retain(|c| *c >= t0 && *c <= t1);
         cuts.sort_by(f64::total_cmp);
         cuts.dedup();
@@ -233,10 +386,10 @@ impl ImplicitObject {
                 let eps = 1e-9 * (hi - lo);
                 r <= eps || num.eval((r - eps).max(0.0)) <= 0.0
             }) {
-                return Some(Some(lo + r));
+                return Some(lo + r);
             }
         }
-        Some(None)
+        None
     }
 
     fn sampled_root(&self, o: DVec3, d: DVec3, t0: f64, t1: f64) -> Option<f64> {

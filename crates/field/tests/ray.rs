@@ -140,3 +140,21 @@ fn degenerate_rays_are_refused_quietly() {
     assert!((hit.t - (3.0 - r)).abs() < 1e-12, "t = {}", hit.t);
     let _ = hit.normal;
 }
+
+#[test]
+fn objects_with_restricted_blending_are_solved_exactly_off_their_creases() {
+    // A chain a – b – c bent so that a and c (not partners) overlap away from b.
+    let blob = |c: DVec3| {
+        Arc::new(Polyblob::new(bumpy(c, &[(DVec3::Y, 0.1)], 3), c, Density::Wyvill).expect("valid"))
+            as Arc<dyn vistel_field::Primitive>
+    };
+    let mut o = ImplicitObject::new("chain", 0.3)
+        .expect("T")
+        .with(blob(DVec3::new(-0.9, 0.0, 0.0)))
+        .with(blob(DVec3::new(0.0, 1.2, 0.0)))
+        .with(blob(DVec3::new(-0.2, 0.2, 0.1)));
+    o.restrict_blending(&[(0, 1), (1, 2)]).expect("graph");
+    let (hits, exact) = check_object(&o, 14, 300);
+    assert!(hits > 100, "too few hits: {hits}");
+    assert!(exact * 10 >= hits * 8, "only {exact} of {hits} hits exact");
+}

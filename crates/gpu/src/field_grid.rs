@@ -2,7 +2,7 @@
 //! every sampling grid of a frame — all regions of all participants — in one dispatch, each
 //! segment looked up in its own rest frame. The grids are uploaded once per set of avatars
 //! ([`ResidentGrids`]); a frame uploads only the segments' placements and the sampling grids.
-//! CPU reference: [`evaluate_cpu`], the same sum through `vistel_avatar`'s f64 lookups.
+//! CPU reference: [`evaluate_cpu`], the same sum (or restricted blend) through `vistel_avatar`'s f64 lookups.
 
 use crate::device::GpuContext;
 use crate::error::{GpuError, Result};
@@ -40,7 +40,9 @@ pub struct SegmentInstance {
     pub support_min: [f32; 4],
     /// Rest-frame support box maximum (xyz).
     pub support_max: [f32; 4],
-    /// First grid and grid count.
+    /// First grid and grid count; then, where the job restricts blending, the job-local
+    /// primitives the segment blends with as a 64-bit mask (z: bits 0–31, w: 32–63; see
+    /// [`FieldJob::blends`]).
     pub grids: [u32; 4],
     /// A contracted muscle's scaling in the rest frame: its unit axis (xyz) and the inverse
     /// of its scale along it (w); `[1, 0, 0, 1]` for every other segment.
@@ -129,6 +131,9 @@ pub struct FieldJob {
     /// Wrinkles by directional blending between two of the object's segments (segment
     /// indices, both in `segments`) across a plane (`PosedBody::creases`).
     pub creases: Vec<(usize, usize, CreasePlane)>,
+    /// Which of the job's primitives blend (`vistel_field::BlendGraph`), numbered as the
+    /// object's: `segments` in order, then `creases`; `None`: all of them (the plain sum).
+    pub blends: Option<vistel_field::BlendGraph>,
     /// What the values are.
     pub form: FieldForm,
     /// The object's density, for [`FieldForm::Ratio`].
@@ -265,8 +270,26 @@ impl ResidentGrids {
             if !(job.cell.is_finite() && job.cell > 0.0 && job.origin.is_finite() && job.threshold.is_finite()) {
                 return Err(bad("origin, cell and threshold must be finite, the cell positive".into()));
             }
+            if job.segments.len() + job.creases.len() > vistel_field::MAX_GRAPH_PRIMITIVES {
+                return Err(bad(format!(
+                    "{} segments and {} creases: the shader holds at most {} primitives per job",
+                    job.segments.len(),
+                    job.creases.len(),
+                    vistel_field::MAX_GRAPH_PRIMITIVES
+                )));
+            }
+            if let Some(g) = &job.blends
+                && g.len() != job.segments.len() + job.creases.len()
+            {
+                return Err(bad(format!(
+                    "a blend graph of {} primitives for {} segments and {} creases",
+                    g.len(),
+                    job.segments.len(),
+                    job.creases.len()
+                )));
+            }
             let first = instances.len() as u32;
-            for &(s, rot, t) in &job.segments {
+            for (local, &(s, rot, t)) in job.segments.iter().enumerate() {
                 let &(g0, gn, support) = avatar.get(s).ok_or_else(|| bad(format!("no segment {s}")))?;
                 if !(rot.is_finite() && rot.length_squared() > 1e-12 && t.is_finite()) {
                     return Err(bad(format!("segment {s}: rotation and translation must be finite")));
@@ -284,7 +307,10 @@ impl ResidentGrids {
                     translation: [t.x as f32, t.y as f32, t.z as f32, 0.0],
                     support_min: [support.min.x as f32, support.min.y as f32, support.min.z as f32, 0.0],
                     support_max: [support.max.x as f32, support.max.y as f32, support.max.z as f32, 0.0],
-                    grids: [g0, gn, 0, 0],
+                    grids: {
+                        let mask = job.blends.as_ref().map_or(0, |g| g.partners(local));
+                        [g0, gn, mask as u32, (mask >> 32) as u32]
+                    },
                 });
             }
             let first_point = u32::try_from(points).map_err(|_| bad("too many points".into()))?;
@@ -330,7 +356,7 @@ impl ResidentGrids {
             out.push(SampleJob {
                 origin_cell: [job.origin.x as f32, job.origin.y as f32, job.origin.z as f32, job.cell as f32],
                 points: [job.points[0], job.points[1], job.points[2], first_point],
-                instances: [first, instances.len() as u32 - first, first_point, 0],
+                instances: [first, instances.len() as u32 - first, first_point, u32::from(job.blends.is_some())],
                 threshold: [job.threshold as f32, ratio, kind as f32, job.density.inverse(job.threshold) as f32],
                 density: coeffs,
                 mask: [first_ball, job.near.len() as u32, first_crease, job.creases.len() as u32],
@@ -540,31 +566,39 @@ pub fn evaluate_cpu(avatars: &[&BakedBody], jobs: &[FieldJob]) -> FieldValues {
                         }
                         seg.grids().iter().find_map(|g| g.value(r))
                     };
-                    let mut f = 0.0;
+                    // Each primitive's value (a miss reads 0), the segments' then the creases'.
+                    let mut values: Vec<f64> = Vec::with_capacity(job.segments.len() + job.creases.len());
                     let mut missed = false;
                     for &(s, rot, t) in &job.segments {
-                        if baked.segments.get(s).is_none() {
-                            continue;
-                        }
-                        match value(s, rot, t) {
-                            Some(v) => f += v,
+                        values.push(match value(s, rot, t) {
+                            Some(v) => v,
                             None => {
-                                out.misses += 1;
-                                missed = true;
+                                out.misses += u32::from(baked.segments.get(s).is_some());
+                                missed |= baked.segments.get(s).is_some();
+                                0.0
                             }
-                        }
+                        });
                     }
                     if missed {
                         out.missed_points.push(out.values.len() as u32);
                     }
                     for &(a, b, plane) in &job.creases {
-                        let placed = |s: usize| job.segments.iter().find(|x| x.0 == s).copied();
-                        let (Some(pa), Some(pb)) = (placed(a), placed(b)) else { continue };
+                        let local = |s: usize| job.segments.iter().position(|x| x.0 == s);
                         let (weight, _) = plane.weight(p);
-                        let fa = value(pa.0, pa.1, pa.2).unwrap_or(0.0);
-                        let fb = value(pb.0, pb.1, pb.2).unwrap_or(0.0);
-                        f -= weight * fa.min(fb);
+                        let crease = match (local(a), local(b)) {
+                            (Some(la), Some(lb)) => -weight * values[la].min(values[lb]),
+                            _ => 0.0,
+                        };
+                        values.push(crease);
                     }
+                    let f = match &job.blends {
+                        None => values.iter().sum(),
+                        Some(g) => {
+                            let near: Vec<(usize, f64)> =
+                                values.iter().copied().enumerate().filter(|&(_, v)| v != 0.0).collect();
+                            g.combine(&near).0
+                        }
+                    };
                     out.values.push(job.stored_value(f));
                 }
             }

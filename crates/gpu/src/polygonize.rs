@@ -88,7 +88,7 @@ impl<'a> GpuSurfaces<'a> {
                 .get(avatar)
                 .ok_or_else(|| crate::GpuError::InvalidInput(format!("no avatar {avatar} on the GPU")))?;
             for g in grids {
-                let segments = body
+                let segments: Vec<_> = body
                     .objects
                     .get(g.object)
                     .map(|o| {
@@ -101,9 +101,20 @@ impl<'a> GpuSurfaces<'a> {
                             .collect()
                     })
                     .unwrap_or_default();
+                let creases = posed.creases(g.object);
+                // The object's graph numbers its segments, then its creases, as the job does
+                // (every segment of the object is placed).
+                let blends = posed
+                    .objects()
+                    .objects()
+                    .get(g.object)
+                    .and_then(|o| o.blend_graph())
+                    .filter(|gr| gr.len() == segments.len() + creases.len())
+                    .cloned();
                 jobs.push(FieldJob {
                     stretches: posed.stretches(),
-                    creases: posed.creases(g.object),
+                    creases,
+                    blends,
                     origin: g.grid.origin,
                     cell: g.grid.cell,
                     points: g.grid.points.map(|n| n.min(u32::MAX as usize) as u32),

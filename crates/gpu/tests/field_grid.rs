@@ -60,6 +60,7 @@ fn joint_jobs(body: &Body, posed: &PosedBody, avatar: usize, size: f64, cell: f6
             FieldJob {
                 stretches: posed.stretches(),
                 creases: posed.creases(object),
+                blends: posed.objects().objects()[object].blend_graph().cloned(),
                 origin: centre - DVec3::splat(size / 2.0),
                 cell,
                 points: [n, n, n],
@@ -93,6 +94,13 @@ fn the_gpu_field_matches_its_cpu_reference_and_the_posed_baked_avatar() {
     eprintln!("{} points, {inside} inside, {} misses; GPU vs CPU: max {worst:e}", gpu.values.len(), gpu.misses);
     assert!(worst < 2e-4, "GPU and CPU differ by {worst}");
     assert!(inside > 1000 && inside < gpu.values.len(), "{inside} points inside");
+    // The pose bends segments that do not blend into each other's reach: the restricted
+    // blend is what was compared.
+    let plain: Vec<FieldJob> = jobs.iter().map(|j| FieldJob { blends: None, ..j.clone() }).collect();
+    let summed = evaluate_cpu(&[&baked], &plain);
+    let restricted = summed.values.iter().zip(&cpu.values).filter(|(a, b)| (*a - *b).abs() > 1e-6).count();
+    eprintln!("{restricted} points where restricted blending differs from the plain sum");
+    assert!(restricted > 100, "only {restricted} points where the blend graph matters");
     // The reference is the avatar's own baked field (objects without contact deformation);
     // a miss — a point of a segment's support outside its boxes — is evaluated exactly there
     // and read as outside the segment here, so only those points may differ.
@@ -218,6 +226,7 @@ fn bad_jobs_are_refused_and_empty_frames_are_empty() {
     let stage = FieldStage::new(&ctx).expect("pipeline");
     assert_eq!(stage.evaluate(&ctx, &grids, &[]).expect("nothing to do").values.len(), 0);
     let good = FieldJob {
+        blends: None,
         origin: DVec3::ZERO,
         cell: 0.01,
         points: [4, 4, 4],

@@ -1006,8 +1006,9 @@ pub fn posed_zones(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64) -
         .collect();
     // Every pair of segments of one object whose supports meet in the pose: the two ends of a
     // joint, and limbs that touch elsewhere (a hand resting on a thigh, a forearm across the
-    // chest), which blend there too: (a, b, the parent's segment when they are a joint's
-    // two ends).
+    // chest), which change each other's surface there too — by blending, or, where the body
+    // restricts blending to its joints (`Blending::Joints`), as a union with a crease: (a, b,
+    // the parent's segment when they are a joint's two ends).
     let mut pairs: Vec<(usize, usize, Option<usize>)> = Vec::new();
     let world_bounds: Vec<Aabb> = body
         .segments

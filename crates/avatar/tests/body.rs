@@ -62,10 +62,30 @@ fn bad_descriptions_are_refused_with_a_reason() {
         ("segments = [\"eye.L\"]", "segments = [\"eye.X\"]", "unknown segment"),
         ("objects = [\"eye.L\", \"body\"]", "objects = [\"eye.L\", \"nobody\"]", "unknown object"),
         ("kind = \"limb\"", "kind = \"blob\"", "blob"),
+        ("blend = \"joints\"", "blend = \"some\"", "some"),
     ] {
         assert!(text.contains(from), "{from}");
         let e = Body::from_toml("test", &text.replacen(from, to, 1), p).expect_err(to);
         assert!(e.to_string().contains(says), "{to}: {e}");
     }
     assert!(Body::from_toml("test", "not toml [", p).is_err());
+    // Blending restricted to the joints unless the file says otherwise.
+    let all = Body::from_toml("test", &text.replacen("blend = \"joints\"", "blend = \"all\"", 1), p).expect("builds");
+    assert_eq!(all.blending, vistel_avatar::Blending::All);
+    let unset = Body::from_toml("test", &text.replacen("blend = \"joints\"", "", 1), p).expect("builds");
+    assert_eq!(unset.blending, vistel_avatar::Blending::Joints);
+}
+
+#[test]
+fn segments_blend_with_their_joints_partners_and_what_lies_under_them() {
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let s = |n: &str| body.segments.iter().position(|x| x.name == n).unwrap_or_else(|| panic!("{n}"));
+    assert!(body.blends(s("forearm.L"), s("hand.L")) && body.blends(s("hand.L"), s("forearm.L")));
+    assert!(body.blends(s("chest"), s("upperArm.L")));
+    // A layer blends as the segment it lies under: the biceps with the forearm too.
+    assert!(body.blends(s("biceps.L"), s("forearm.L")) && body.blends(s("biceps.L"), s("upperArm.L")));
+    for (a, b) in [("hand.L", "thigh.L"), ("hand.L", "head"), ("forearm.L", "abdomen"), ("thigh.L", "thigh.R")] {
+        assert!(!body.blends(s(a), s(b)), "{a} and {b} must not blend");
+    }
+    assert!(!body.blends(s("hand.L"), 10_000), "no such segment");
 }

@@ -50,6 +50,13 @@ pub struct DemoArgs {
     /// Grid cell of the implicit skins, metres.
     #[arg(long, default_value_t = vistel::meeting::PARTICIPANT_CELL)]
     pub cell: f64,
+    /// Level of detail by projected size: each participant's implicit skin at the coarsest of
+    /// 1, 1.5 and 2 cells whose cell appears no larger than this many pixels.
+    #[arg(long, default_value_t = vistel::lod::DEFAULT_MAX_PIXELS, value_parser = vistel::lod::parse_max_pixels)]
+    pub lod: f32,
+    /// Every participant at `--cell`, however small they appear.
+    #[arg(long)]
+    pub no_lod: bool,
     /// Camera: `orbit` (around the table) or `seat` (from your eyes).
     #[arg(long, default_value = "orbit", value_parser = ["orbit", "seat"])]
     pub camera: String,
@@ -130,6 +137,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         ui,
         size: args.size.unwrap_or((1280, 720)),
         cell: args.cell,
+        lod: (!args.no_lod).then_some(args.lod),
         seconds: args.seconds,
         adapter: AdapterPreference::HighPerformance,
     })
@@ -169,16 +177,19 @@ fn headless(args: &DemoArgs, opts: &DemoOptions, stereo: vistel::ui::StereoSetti
         let t = Instant::now();
         let snap = live.step(Instant::now());
         stage.follow(&ctx, &snap)?;
-        let sitters = stage.sitters(&mut avatars, &snap)?;
+        let mut sitters = stage.sitters(&mut avatars, &snap)?;
         for w in avatars.take_warnings() {
             tracing::warn!("{w}");
         }
-        let meshes = mesh_all(&sitters, args.skinning, f as u64)?;
-        stage.apply(&ctx, &meshes, seat_view)?;
         // The orbit camera's start turns a little each frame.
         let mode = if seat_view { CameraMode::Seat } else { CameraMode::ORBIT.turned(0.05 * f as f32) };
         let camera = mode.pose(sitters.first());
         let rig = stereo.rig(camera, w, h);
+        if !args.no_lod {
+            vistel::mesher::set_levels(&mut sitters, &vistel::lod::LodView::of_rig(&rig, w, h, args.lod));
+        }
+        let meshes = mesh_all(&sitters, args.skinning, f as u64)?;
+        stage.apply(&ctx, &meshes, seat_view)?;
         let (images, _) = stage.renderer.render(&ctx, &rig, stereo.mode, w, h)?;
         let base = args.out.join(format!("frame-{f:04}"));
         let paths = crate::render::save_images(&images, &base.with_extension("png"))?;

@@ -2,6 +2,7 @@
 //! the end-to-end tests in `tests/`.
 
 pub mod live;
+pub mod lod;
 pub mod meeting;
 pub mod mesher;
 pub mod stage;

@@ -143,6 +143,9 @@ pub struct Liveliness {
     pub lbs: Option<std::sync::Arc<vistel_polygonize::SkinnedMesh>>,
     /// With `lbs`: blend dual quaternions instead of matrices.
     pub dual_quaternion: bool,
+    /// Level of detail by projected size (the polygonized skins only): each participant at
+    /// the coarsest cell of [`crate::lod::STEPS`] that this view shows small enough.
+    pub lod: Option<crate::lod::LodView>,
 }
 
 /// A skinned participant (linear-blend, or dual-quaternion when `dual`) as a render mesh.
@@ -203,12 +206,12 @@ pub fn populate(
     // The paper's polygonization, as the live meeting makes it: each segment's own faces
     // moved with its bone, the joint regions polygonized from the field baked once into the
     // joint boxes, and the two zippered together.
-    let implicit = match &live.lbs {
+    let grids = match &live.lbs {
         Some(_) => None,
-        None => {
-            Some((Layout::new(body, PARTICIPANT_CELL), BakedBody::bake(body, &GridSettings::default(), &|_, _| {})?))
-        }
+        None => Some(BakedBody::bake(body, &GridSettings::default(), &|_, _| {})?),
     };
+    // The regions' layout per level of detail, made when a participant first needs it.
+    let mut layouts: Vec<Option<Layout>> = vec![None; crate::lod::STEPS.len()];
     for (k, seat) in scene.seats.clone().iter().enumerate() {
         let extra = if k == 0 { flex } else { &[] };
         let mut pose = seated_pose(body, seat, k, extra).with_context(|| format!("posing participant {k}"))?;
@@ -232,9 +235,13 @@ pub fn populate(
                 scene.place(id, skin, glam::Mat4::IDENTITY);
             }
             None => {
-                let (layout, grids) = implicit.as_ref().expect("made without lbs");
+                let grids = grids.as_ref().expect("baked without lbs");
+                let level =
+                    live.lod.map_or(0, |v| v.level(PARTICIPANT_CELL, crate::lod::participant_centre(body, &pose)));
+                let cell = PARTICIPANT_CELL * crate::lod::STEPS[level];
+                let layout = layouts[level].get_or_insert_with(|| Layout::new(body, cell));
                 let posed = PosedBody::with_grids(body, grids, &pose)?;
-                let (shown, open) = skin_for_display(body, layout, &posed, PARTICIPANT_CELL);
+                let (shown, open) = skin_for_display(body, layout, &posed, cell);
                 open_seams += open;
                 for m in &shown {
                     triangles += m.mesh.triangles.len();

@@ -170,7 +170,9 @@ pub fn load_avatar(flag: &str) -> Result<(String, Body)> {
 /// Makes skins for one body.
 pub struct Mesher {
     body: Arc<Body>,
-    layout: Layout,
+    /// The regions' layout per level of detail (`crate::lod::STEPS`): the finest made at
+    /// once, the others when a participant first needs them.
+    layouts: Vec<std::sync::OnceLock<Layout>>,
     grids: BakedBody,
     skin: SkinnedMesh,
     cell: f64,
@@ -182,12 +184,25 @@ impl Mesher {
         if !(cell.is_finite() && (0.004..=0.1).contains(&cell)) {
             bail!("grid cell {cell} m is outside 0.004..=0.1");
         }
-        let layout = Layout::new(&body, cell);
+        let layouts: Vec<std::sync::OnceLock<Layout>> =
+            crate::lod::STEPS.iter().map(|_| std::sync::OnceLock::new()).collect();
+        let _ = layouts[0].set(Layout::new(&body, cell));
         let grids = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {})?;
         // The skinning mode draws the rest polygonization with its short edges collapsed, as
         // the implicit skins are drawn (an imported figure's own mesh as it is).
         let skin = SkinnedMesh::for_display(&body, cell, vistel_polygonize::simplify::DEFAULT_SHARE);
-        Ok(Mesher { body, layout, grids, skin, cell })
+        Ok(Mesher { body, layouts, grids, skin, cell })
+    }
+
+    /// The cell of level of detail `level` (the finest past the last level).
+    pub fn cell_at(&self, level: usize) -> f64 {
+        self.cell * crate::lod::STEPS.get(level).copied().unwrap_or(1.0)
+    }
+
+    /// The regions' layout of `level` (the finest past the last level).
+    fn layout(&self, level: usize) -> &Layout {
+        let level = if level < self.layouts.len() { level } else { 0 };
+        self.layouts[level].get_or_init(|| Layout::new(&self.body, self.cell_at(level)))
     }
 
     /// The body.
@@ -195,8 +210,9 @@ impl Mesher {
         &self.body
     }
 
-    /// One skin; open seams are added to `open_seams`.
-    fn mesh(&self, pose: &Pose, skinning: Skinning, open_seams: &mut usize) -> Result<Mesh> {
+    /// One skin, the implicit one at level of detail `level`; open seams are added to
+    /// `open_seams`.
+    fn mesh(&self, pose: &Pose, skinning: Skinning, level: usize, open_seams: &mut usize) -> Result<Mesh> {
         Ok(match skinning {
             Skinning::LinearBlend => {
                 let (p, n) = self.skin.skin(&bone_transforms(&self.body, pose));
@@ -204,7 +220,9 @@ impl Mesher {
             }
             Skinning::Implicit => {
                 let posed = PosedBody::with_grids(&self.body, &self.grids, pose)?;
-                let (shown, open) = crate::meeting::skin_for_display(&self.body, &self.layout, &posed, self.cell);
+                let level = if level < self.layouts.len() { level } else { 0 };
+                let (shown, open) =
+                    crate::meeting::skin_for_display(&self.body, self.layout(level), &posed, self.cell_at(level));
                 *open_seams += open;
                 crate::meeting::participant_mesh(&shown)
             }
@@ -212,8 +230,31 @@ impl Mesher {
     }
 }
 
-/// A participant to skin: whose body, in which pose.
-pub type Sitter = (Arc<Mesher>, Pose);
+/// A participant to skin: whose body, in which pose, at which level of detail.
+#[derive(Clone)]
+pub struct Sitter {
+    /// The participant's avatar.
+    pub mesher: Arc<Mesher>,
+    /// Their pose on their seat.
+    pub pose: Pose,
+    /// Level of detail (index into `crate::lod::STEPS`; 0, the finest, unless
+    /// [`set_levels`] chose another).
+    pub level: usize,
+}
+
+impl Sitter {
+    /// `mesher`'s avatar in `pose` at the finest level.
+    pub fn new(mesher: Arc<Mesher>, pose: Pose) -> Self {
+        Sitter { mesher, pose, level: 0 }
+    }
+}
+
+/// Each sitter's level of detail as `view` shows them.
+pub fn set_levels(sitters: &mut [Sitter], view: &crate::lod::LodView) {
+    for s in sitters {
+        s.level = view.level(s.mesher.cell, crate::lod::participant_centre(s.mesher.body(), &s.pose));
+    }
+}
 
 /// The skins of several participants, each with its own body.
 /// (Side by side: each skin is parallel inside too, but not throughout.)
@@ -223,9 +264,9 @@ pub fn mesh_all(sitters: &[Sitter], skinning: Skinning, generation: u64) -> Resu
     let mut out = MeshFrame { generation, ..Default::default() };
     let made: Vec<(Mesh, usize)> = sitters
         .par_iter()
-        .map(|(mesher, pose)| {
+        .map(|s| {
             let mut open = 0;
-            mesher.mesh(pose, skinning, &mut open).map(|m| (m, open))
+            s.mesher.mesh(&s.pose, skinning, s.level, &mut open).map(|m| (m, open))
         })
         .collect::<Result<_>>()?;
     for (mesh, open) in made {
@@ -394,13 +435,40 @@ mod tests {
         let m = default_mesher();
         let pose = Pose::rest(glam::Vec3::ZERO);
         let mut open = 0;
-        let implicit = m.mesh(&pose, Skinning::Implicit, &mut open).expect("implicit skin");
-        let lbs = m.mesh(&pose, Skinning::LinearBlend, &mut open).expect("skinned");
+        let implicit = m.mesh(&pose, Skinning::Implicit, 0, &mut open).expect("implicit skin");
+        let lbs = m.mesh(&pose, Skinning::LinearBlend, 0, &mut open).expect("skinned");
         assert_eq!(open, 0);
         let full = SkinnedMesh::new(m.body(), 0.03).triangles.len();
         let (a, b) = (implicit.triangle_count(), lbs.triangle_count());
         assert!(b * 10 < full * 9, "LBS draws {b} of its rest mesh's {full} triangles");
         assert!(b * 2 > a && a * 2 > b, "implicit {a} and LBS {b} triangles");
+    }
+
+    #[test]
+    fn far_participants_are_skinned_at_coarser_levels() {
+        // Seen from 12 m a participant's cell appears a pixel or so: the coarsest level, a
+        // closed skin of far fewer triangles; from 1.5 m, the finest.
+        let m = default_mesher();
+        let pose = Pose::rest(glam::Vec3::ZERO);
+        let rig = |z: f32| vistel_scene::StereoRig {
+            pose: vistel_scene::CameraPose::look_at(glam::Vec3::new(0.0, 1.2, z), glam::Vec3::new(0.0, 1.2, 0.0)),
+            ipd: 0.063,
+            projection: vistel_scene::StereoProjection::Parallel { fov_y: 50f32.to_radians() },
+            near: 0.05,
+            far: 50.0,
+        };
+        let mut sitters = vec![Sitter::new(m.clone(), pose), Sitter::new(m.clone(), pose)];
+        let near = crate::lod::LodView::of_rig(&rig(1.5), 640, 360, 8.0);
+        let far = crate::lod::LodView::of_rig(&rig(12.0), 640, 360, 8.0);
+        set_levels(&mut sitters[..1], &near);
+        set_levels(&mut sitters[1..], &far);
+        assert_eq!((sitters[0].level, sitters[1].level), (0, crate::lod::STEPS.len() - 1));
+        let frame = mesh_all(&sitters, Skinning::Implicit, 1).expect("skins");
+        assert_eq!(frame.open_seams, 0);
+        let (fine, coarse) = (frame.meshes[0].triangle_count(), frame.meshes[1].triangle_count());
+        assert!(coarse * 2 < fine, "{coarse} triangles at the coarsest level, {fine} at the finest");
+        assert!((m.cell_at(2) / m.cell_at(0) - crate::lod::STEPS[2]).abs() < 1e-12);
+        assert_eq!(m.cell_at(99), m.cell_at(0), "past the last level: the finest");
     }
 
     #[test]

@@ -84,6 +84,11 @@ pub struct RenderArgs {
     /// (dual-quaternion skinning of the same mesh).
     #[arg(long, value_enum, default_value_t = Skinning::Implicit)]
     pub skinning: Skinning,
+    /// Level of detail by projected size (polygonized skins): each participant at the
+    /// coarsest of 1, 1.5 and 2 cells whose cell appears no larger than this many pixels in
+    /// the left eye; off when not given.
+    #[arg(long, value_parser = vistel::lod::parse_max_pixels)]
+    pub lod: Option<f32>,
     /// A room assembled from glTF pieces by a layout file (e.g. assets/room/kenney.json,
     /// which uses the Kenney kit in ../shared/assets/room) instead of the built-in room.
     #[arg(long)]
@@ -193,6 +198,7 @@ pub fn run(args: &RenderArgs) -> Result<()> {
             first_upper_body,
             lbs,
             dual_quaternion: args.skinning == Skinning::Dqs,
+            lod: args.lod.map(|px| vistel::lod::LodView::of_rig(&rig, w, h, px)),
         };
         match base {
             Some(mut room) => {

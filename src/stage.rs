@@ -55,7 +55,7 @@ impl Stage {
         for (k, (p, seat)) in snapshot.participants.iter().zip(self.seats()).enumerate() {
             let mesher = avatars.get(&p.name, p.avatar.as_deref());
             let pose = on_seat(mesher.body(), seat, k, p.pose.as_ref())?;
-            out.push((mesher, pose));
+            out.push(Sitter::new(mesher, pose));
         }
         Ok(out)
     }

@@ -156,7 +156,7 @@ impl CameraMode {
     pub fn pose(self, me: Option<&crate::mesher::Sitter>) -> vistel_scene::CameraPose {
         match (self, me) {
             (CameraMode::Orbit { yaw, pitch, distance }, _) => crate::meeting::orbit_camera(yaw, pitch, distance),
-            (CameraMode::Seat, Some((m, pose))) => crate::meeting::seat_camera(m.body(), pose),
+            (CameraMode::Seat, Some(s)) => crate::meeting::seat_camera(s.mesher.body(), &s.pose),
             (CameraMode::Seat, None) => crate::meeting::overview_camera(),
         }
     }

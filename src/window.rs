@@ -38,6 +38,9 @@ pub struct WindowOptions {
     pub size: (u32, u32),
     /// Grid cell of the implicit skins (metres).
     pub cell: f64,
+    /// Level of detail by projected size: the largest a participant's cell may appear
+    /// (pixels); `None`: every participant at `cell`.
+    pub lod: Option<f32>,
     /// Close after this long (tests, scripted screenshots).
     pub seconds: Option<f64>,
     /// Adapter preference.
@@ -318,7 +321,13 @@ impl App {
         }
         if self.in_flight.is_none() {
             self.generation += 1;
-            let sitters = stage.sitters(&mut self.avatars, &snap)?;
+            let mut sitters = stage.sitters(&mut self.avatars, &snap)?;
+            // Levels of detail as this frame's camera shows the participants.
+            if let (Some(px), Some(gfx)) = (self.opts.lod, &self.gfx) {
+                let (ew, eh) = self.ui.stereo.mode.eye_size(gfx.config.width, gfx.config.height);
+                let rig = self.ui.stereo.rig(self.ui.camera.pose(sitters.first()), ew, eh);
+                vistel::mesher::set_levels(&mut sitters, &vistel::lod::LodView::of_rig(&rig, ew, eh, px));
+            }
             for w in self.avatars.take_warnings() {
                 tracing::warn!("{w}");
                 self.ui.notify(w);

@@ -201,3 +201,57 @@ fn a_hand_waving_near_the_lap_closes_at_the_first_attempt() {
         assert!(r.meshes.iter().all(|m| check(&m.mesh).is_watertight()), "frame {f}");
     }
 }
+
+/// Level of detail: the meeting's skins as drawn at the coarser cells (`vistel::lod::STEPS`)
+/// close like the finest, with far fewer triangles and about the same volume.
+#[test]
+fn the_skins_as_drawn_close_at_every_level_of_detail() {
+    use vistel_polygonize::joints::watertight;
+    use vistel_polygonize::{BatchItem, CollapsedSurfaces, polygonize_regions_batch, simplify};
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
+    let posed: Vec<PosedBody> =
+        meeting_poses(&body, 4).iter().map(|p| PosedBody::with_grids(&body, &baked, p).expect("poses")).collect();
+    let mut finest: Vec<(usize, f64)> = Vec::new();
+    for (level, step) in vistel::lod::STEPS.iter().enumerate() {
+        let cell = PARTICIPANT_CELL * step;
+        let layout = Layout::new(&body, cell);
+        let items: Vec<BatchItem> =
+            posed.iter().map(|p| BatchItem { body: &body, layout: &layout, posed: p, avatar: 0 }).collect();
+        let drawn = polygonize_regions_batch(&items, cell, &CollapsedSurfaces { share: simplify::DEFAULT_SHARE });
+        for (k, d) in drawn.iter().enumerate() {
+            assert!(
+                watertight(d),
+                "level {level}, seat {k}: {} attempts, {} open seams",
+                d.attempts,
+                d.unmatched_loops
+            );
+            assert!(d.attempts <= 2, "level {level}, seat {k}: {} attempts", d.attempts);
+            let shown = simplify::for_display(&d.meshes, cell, simplify::DEFAULT_SHARE);
+            let s = check(&shown[0].mesh);
+            assert!(s.is_watertight(), "level {level}, seat {k}: {s:?}");
+            if level == 0 {
+                finest.push((s.triangles, s.volume));
+            } else {
+                let (t0, v0) = finest[k];
+                assert!(
+                    s.triangles * 10 < t0 * 8,
+                    "level {level}, seat {k}: {} triangles, {t0} at the finest",
+                    s.triangles
+                );
+                // (About −1.4% at 1.5 cells, −3.4% at 2: the facets' chords cut further into
+                // the convex skin the longer they are.)
+                eprintln!(
+                    "level {level}, seat {k}: {} triangles ({t0}), volume {:+.2}%",
+                    s.triangles,
+                    100.0 * (s.volume / v0 - 1.0)
+                );
+                assert!(
+                    (s.volume / v0 - 1.0).abs() < 0.05,
+                    "level {level}, seat {k}: volume {} against {v0}",
+                    s.volume
+                );
+            }
+        }
+    }
+}

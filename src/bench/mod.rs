@@ -84,6 +84,12 @@ pub struct BenchArgs {
     /// `simplify` stage); 0 draws them as polygonized.
     #[arg(long, default_value_t = simplify::DEFAULT_SHARE)]
     pub collapse: f64,
+    /// Level of detail by projected size: each participant (with every method: the model,
+    /// the skinning baseline's rest mesh and the naive grid) at the coarsest of 1, 1.5 and 2
+    /// cells whose cell appears no larger than this many pixels in the left eye; off when not
+    /// given (every participant at `--cell`).
+    #[arg(long, value_parser = vistel::lod::parse_max_pixels)]
+    pub lod: Option<f32>,
     /// Where the model's region grids are made: `cpu`, or `gpu` (the rendering adapter).
     #[arg(long, value_enum, default_value_t = Polygonizer::Cpu)]
     pub polygonizer: Polygonizer,
@@ -192,13 +198,18 @@ impl<'a> Bots<'a> {
 /// Everything a frame needs that is made once.
 struct Harness<'a> {
     body: &'a Body,
-    layout: &'a Layout,
+    /// The regions' layout per level of detail (one without `--lod`).
+    layouts: &'a [Layout],
     grids: &'a BakedBody,
     /// The model's region surfaces on the GPU (`--polygonizer gpu`).
     gpu: Option<&'a GpuSurfaces<'a>>,
-    skin: &'a SkinnedMesh,
+    /// The skinning baseline's rest mesh per level of detail.
+    skins: &'a [SkinnedMesh],
     bots: Bots<'a>,
+    /// The finest cell (`--cell`).
     cell: f64,
+    /// Where the participants are seen from, with `--lod`.
+    lod: Option<vistel::lod::LodView>,
     /// `--collapse`.
     collapse: f64,
     /// Scene mesh index of each participant's skin.
@@ -211,6 +222,17 @@ fn ms(t: Instant) -> f64 {
 }
 
 impl Harness<'_> {
+    /// The level of detail of a participant in `pose` (0 without `--lod`).
+    fn level(&self, pose: &vistel_avatar::Pose) -> usize {
+        let top = self.layouts.len().min(self.skins.len()).saturating_sub(1);
+        self.lod.map_or(0, |v| v.level(self.cell, vistel::lod::participant_centre(self.body, pose))).min(top)
+    }
+
+    /// The cell of level `level`.
+    fn cell_at(&self, level: usize) -> f64 {
+        self.cell * vistel::lod::STEPS.get(level).copied().unwrap_or(1.0)
+    }
+
     /// Participants' meshes by `method` at time `t`, with the frame's timings so far (pose,
     /// field, surface, upload into `renderer`).
     fn geometry(
@@ -224,6 +246,10 @@ impl Harness<'_> {
         let [mut pose, mut field, mut surface, mut simplified, mut upload, mut triangles, mut cells] = [0.0; 7];
         let start = Instant::now();
         let poses = (0..self.slots.len()).map(|k| self.bots.pose(k, t)).collect::<Result<Vec<_>>>()?;
+        let levels: Vec<usize> = poses.iter().map(|p| self.level(p)).collect();
+        for &l in &levels {
+            run.levels[l.min(run.levels.len() - 1)] += 1;
+        }
         // Every method makes the participants' skins side by side (each skin is parallel
         // inside too, but not throughout).
         let meshes: Vec<Mesh> = match method {
@@ -231,12 +257,15 @@ impl Harness<'_> {
                 let transforms: Vec<_> = poses.iter().map(|p| bone_transforms(self.body, p)).collect();
                 pose += ms(start);
                 let s = Instant::now();
-                let skinned: Vec<_> = transforms.par_iter().map(|tr| self.skin.skin(tr)).collect();
+                let skinned: Vec<_> =
+                    transforms.par_iter().zip(&levels).map(|(tr, &l)| (self.skins[l].skin(tr), l)).collect();
                 surface += ms(s);
                 let s = Instant::now();
                 let m = skinned
                     .iter()
-                    .map(|(p, n)| meeting::render_vertices(p, n, &self.skin.colors, &self.skin.triangles))
+                    .map(|((p, n), l)| {
+                        meeting::render_vertices(p, n, &self.skins[*l].colors, &self.skins[*l].triangles)
+                    })
                     .collect();
                 upload += ms(s);
                 m
@@ -263,29 +292,38 @@ impl Harness<'_> {
                 let skins: Vec<(Vec<ShadedMesh>, Duration, Duration)> = if naive {
                     posed
                         .par_iter()
-                        .map(|p| {
-                            let g = polygonize_one_grid_with(p, self.cell, collapse);
+                        .zip(&levels)
+                        .map(|(p, &l)| {
+                            let g = polygonize_one_grid_with(p, self.cell_at(l), collapse);
                             (vec![g.mesh], g.field_time, g.extract_time)
                         })
                         .collect()
                 } else {
-                    let items: Vec<BatchItem> = posed
-                        .iter()
-                        .map(|p| BatchItem { body: self.body, layout: self.layout, posed: p, avatar: 0 })
-                        .collect();
-                    // On the GPU, the whole meeting's region grids go in one batch per attempt.
-                    let results = match (self.gpu, collapse) {
-                        (Some(gpu), _) => polygonize_regions_batch(&items, self.cell, gpu),
-                        (None, Some(share)) => {
-                            polygonize_regions_batch(&items, self.cell, &CollapsedSurfaces { share })
+                    // One batch per level of detail (all of them at one level without
+                    // `--lod`); on the GPU, a level's region grids go in one batch per attempt.
+                    let mut made: Vec<Option<(Vec<ShadedMesh>, Duration, Duration)>> = vec![None; posed.len()];
+                    for (l, layout) in self.layouts.iter().enumerate() {
+                        let at: Vec<usize> = (0..posed.len()).filter(|&k| levels[k] == l).collect();
+                        if at.is_empty() {
+                            continue;
                         }
-                        (None, None) => polygonize_regions_batch(&items, self.cell, &CpuSurfaces),
-                    };
-                    for r in &results {
-                        run.unmatched_seams += r.unmatched_loops;
-                        run.attempts.push(r.attempts as f64);
+                        let items: Vec<BatchItem> = at
+                            .iter()
+                            .map(|&k| BatchItem { body: self.body, layout, posed: &posed[k], avatar: 0 })
+                            .collect();
+                        let cell = self.cell_at(l);
+                        let results = match (self.gpu, collapse) {
+                            (Some(gpu), _) => polygonize_regions_batch(&items, cell, gpu),
+                            (None, Some(share)) => polygonize_regions_batch(&items, cell, &CollapsedSurfaces { share }),
+                            (None, None) => polygonize_regions_batch(&items, cell, &CpuSurfaces),
+                        };
+                        for (&k, r) in at.iter().zip(results) {
+                            run.unmatched_seams += r.unmatched_loops;
+                            run.attempts.push(r.attempts as f64);
+                            made[k] = Some((r.meshes, r.field_time, r.extract_time));
+                        }
                     }
-                    results.into_iter().map(|r| (r.meshes, r.field_time, r.extract_time)).collect()
+                    made.into_iter().flatten().collect()
                 };
                 // The wall time of the skins, split between field and surface as the
                 // participants' own timers split theirs (which overlap).
@@ -300,7 +338,11 @@ impl Harness<'_> {
                 // the skins are drawn as made).
                 let s = Instant::now();
                 let collapsed: Option<Vec<Vec<ShadedMesh>>> = collapse.map(|share| {
-                    skins.par_iter().map(|(objects, _, _)| simplify::for_display(objects, self.cell, share)).collect()
+                    skins
+                        .par_iter()
+                        .zip(&levels)
+                        .map(|((objects, _, _), &l)| simplify::for_display(objects, self.cell_at(l), share))
+                        .collect()
                 });
                 simplified += if collapsed.is_some() { ms(s) } else { 0.0 };
                 let s = Instant::now();
@@ -367,15 +409,25 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let layout_start = Instant::now();
     // The retained faces drawn from W collapsed at the bench's share (made once, as the
     // baseline's rest mesh below).
-    let layout = Layout::new(&body, args.cell);
-    let layout = if args.collapse > 0.0 && args.collapse != layout.display_share {
-        layout.with_display_share(&body, args.collapse)
-    } else {
-        layout
-    };
-    // The skinning baseline draws the same simplification of its rest mesh, made once (its
-    // triangles never change); an imported figure's own mesh is drawn as it is.
-    let skin = SkinnedMesh::for_display(&body, args.cell, args.collapse);
+    let levels = if args.lod.is_some() { vistel::lod::STEPS.len() } else { 1 };
+    let cells: Vec<f64> = vistel::lod::STEPS[..levels].iter().map(|s| args.cell * s).collect();
+    let layouts: Vec<Layout> = cells
+        .iter()
+        .map(|&cell| {
+            let layout = Layout::new(&body, cell);
+            if args.collapse > 0.0 && args.collapse != layout.display_share {
+                layout.with_display_share(&body, args.collapse)
+            } else {
+                layout
+            }
+        })
+        .collect();
+    let layout = &layouts[0];
+    // The skinning baseline draws the same simplification of its rest mesh, made once per
+    // level (its triangles never change); an imported figure's own mesh is drawn as it is.
+    let skins: Vec<SkinnedMesh> =
+        cells.iter().map(|&cell| SkinnedMesh::for_display(&body, cell, args.collapse)).collect();
+    let skin = &skins[0];
     let grids = BakedBody::bake(&body, &GridSettings { cell: args.grid_cell, ..Default::default() }, &|_, _| {})?;
     let resident = match args.polygonizer {
         Polygonizer::Gpu => Some(ResidentGrids::new(&ctx, &[&grids])?),
@@ -410,12 +462,13 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         let mut renderer = SceneRenderer::new(&ctx, &scene)?;
         let harness = Harness {
             body: &body,
-            layout: &layout,
+            layouts: &layouts,
             grids: &grids,
             gpu: gpu.as_ref(),
-            skin: &skin,
+            skins: &skins,
             bots,
             cell: args.cell,
+            lod: args.lod.map(|px| vistel::lod::LodView::of_rig(&rig, w, h, px)),
             collapse: args.collapse,
             slots,
         };
@@ -443,7 +496,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         runs.push(CountRun { participants: n, methods });
     }
     bar.finish_and_clear();
-    let mut report = report(args, &ctx, clip.is_some(), (&layout, &grids), &runs);
+    let mut report = report(args, &ctx, clip.is_some(), (layout, &grids), &runs);
     if let Some(g) = &gpu {
         report["gpu_polygonizer"] = gpu_run_json(&g.stats());
     }
@@ -476,6 +529,9 @@ fn merge(total: &mut MethodRun, frame: MethodRun) {
     total.cells.0.extend(frame.cells.0);
     total.unmatched_seams += frame.unmatched_seams;
     total.attempts.0.extend(frame.attempts.0);
+    for (a, b) in total.levels.iter_mut().zip(frame.levels) {
+        *a += b;
+    }
 }
 
 /// One line per method on the log.
@@ -536,6 +592,8 @@ fn report(
         "step_s": args.step,
         "cell_m": args.cell,
         "collapse_share": args.collapse,
+        "lod_max_pixels": args.lod,
+        "lod_cells_m": vistel::lod::STEPS.iter().map(|s| args.cell * s).collect::<Vec<_>>(),
         "polygonizer": format!("{:?}", args.polygonizer).to_lowercase(),
         "motion": if clip { args.motion.as_str() } else { "gestures" },
         "retained_fraction": stats::round(layout.retained_fraction()),

@@ -68,6 +68,8 @@ pub struct MethodRun {
     pub unmatched_seams: usize,
     /// Polygonization attempts per participant and frame (region polygonizer; 1 is best).
     pub attempts: Series,
+    /// Participant-frames at each level of detail (`vistel::lod::STEPS`).
+    pub levels: [usize; vistel::lod::STEPS.len()],
 }
 
 impl MethodRun {
@@ -98,6 +100,7 @@ impl MethodRun {
             "cells": round(self.cells.mean()),
             "unmatched_seams": self.unmatched_seams,
             "attempts": round(self.attempts.mean()),
+            "participant_frames_per_level": self.levels,
             "frames_ms": self.frame.0.iter().map(|&v| round(v)).collect::<Vec<_>>(),
         })
     }

@@ -59,6 +59,9 @@ fn bad_flags_get_clear_errors() {
         (&["render", "--out", "x.png", "--motion", "/nonexistent.bvh"][..], "cannot read"),
         (&["render", "--out", "x.png", "--frame", "3"][..], "--motion"),
         (&["render", "--out", "x.png", "--skinning", "spline"][..], "spline"),
+        (&["render", "--out", "x.png", "--lod", "0"][..], "pixels"),
+        (&["bench", "--json", "x.json", "--lod", "NaN"][..], "pixels"),
+        (&["demo", "--headless", "--lod=-2"][..], "pixels"),
         (&["server", "--secret-file", "/nonexistent/secret"][..], "reading the secret file"),
         (&["server", "--secret-file", "/dev/null", "--bind", "nowhere"][..], "invalid"),
     ] {

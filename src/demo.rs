@@ -169,6 +169,8 @@ fn headless(args: &DemoArgs, opts: &DemoOptions, stereo: vistel::ui::StereoSetti
     let seat_view = args.camera == "seat";
     let mut written = Vec::new();
     let mut frame_ms = Vec::new();
+    // Each seat's level of detail in the frame before.
+    let mut levels: Vec<usize> = Vec::new();
     for f in 0..args.frames {
         let due = start + Duration::from_secs_f64(f as f64 / args.fps);
         if let Some(wait) = due.checked_duration_since(Instant::now()) {
@@ -176,7 +178,9 @@ fn headless(args: &DemoArgs, opts: &DemoOptions, stereo: vistel::ui::StereoSetti
         }
         let t = Instant::now();
         let snap = live.step(Instant::now());
-        stage.follow(&ctx, &snap)?;
+        if stage.follow(&ctx, &snap)? {
+            levels.clear();
+        }
         let mut sitters = stage.sitters(&mut avatars, &snap)?;
         for w in avatars.take_warnings() {
             tracing::warn!("{w}");
@@ -186,7 +190,8 @@ fn headless(args: &DemoArgs, opts: &DemoOptions, stereo: vistel::ui::StereoSetti
         let camera = mode.pose(sitters.first());
         let rig = stereo.rig(camera, w, h);
         if !args.no_lod {
-            vistel::mesher::set_levels(&mut sitters, &vistel::lod::LodView::of_rig(&rig, w, h, args.lod));
+            vistel::mesher::set_levels(&mut sitters, &vistel::lod::LodView::of_rig(&rig, w, h, args.lod), &levels);
+            levels = sitters.iter().map(|s| s.level).collect();
         }
         let meshes = mesh_all(&sitters, args.skinning, f as u64)?;
         stage.apply(&ctx, &meshes, seat_view)?;

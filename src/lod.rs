@@ -59,6 +59,22 @@ impl LodView {
     }
 }
 
+/// How far past [`LodView::max_pixels`] (either way, as a factor) a participant keeps the
+/// level it had, so that one seen at about the limit does not switch every frame.
+pub const HYSTERESIS: f32 = 1.15;
+
+impl LodView {
+    /// [`LodView::level`] for a participant that had level `previous`: kept while its cell
+    /// appears within [`HYSTERESIS`] of the limit either way, else the nearest level that
+    /// does.
+    pub fn level_after(&self, cell: f64, at: Vec3, previous: Option<usize>) -> usize {
+        let Some(previous) = previous else { return self.level(cell, at) };
+        let with = |max_pixels: f32| LodView { max_pixels, ..*self }.level(cell, at);
+        let (low, high) = (with(self.max_pixels / HYSTERESIS), with(self.max_pixels * HYSTERESIS));
+        previous.clamp(low, high.max(low))
+    }
+}
+
 /// Where a posed participant is, for its projected size: the middle of the trunk.
 pub fn participant_centre(body: &Body, pose: &Pose) -> Vec3 {
     let hips = body.skeleton.joints().first().map_or(Vec3::ZERO, |j| j.offset);
@@ -120,6 +136,30 @@ mod tests {
         }
         // A larger allowance coarsens sooner.
         assert!(view(12.0).level(0.02, Vec3::new(0.0, 1.2, -2.0)) >= v.level(0.02, Vec3::new(0.0, 1.2, -2.0)));
+    }
+
+    #[test]
+    fn a_participant_near_a_limit_keeps_its_level() {
+        let v = view(6.0);
+        let at = |d: f32| Vec3::new(0.0, 1.2, -d);
+        // Find the distance where the level first turns coarser, walking away.
+        let mut d = 1.0;
+        while v.level(0.02, at(d)) == v.level(0.02, at(1.0)) {
+            d += 0.01;
+        }
+        let (fine, coarse) = (v.level(0.02, at(d - 0.01)), v.level(0.02, at(d)));
+        assert!(coarse > fine);
+        // Just either side of the limit, each keeps what it had.
+        assert_eq!(v.level_after(0.02, at(d + 0.05), Some(fine)), fine);
+        assert_eq!(v.level_after(0.02, at(d - 0.05), Some(coarse)), coarse);
+        // Well past it, each leaves its level for one the limit allows; without a past, the
+        // plain level.
+        let farther = v.level_after(0.02, at(d * 1.5), Some(fine));
+        assert!(farther > fine && farther <= v.level(0.02, at(d * 1.5)), "{farther}");
+        let nearer = v.level_after(0.02, at(d * 0.6), Some(coarse));
+        assert!(nearer < coarse && nearer >= v.level(0.02, at(d * 0.6)), "{nearer}");
+        assert_eq!(v.level_after(0.02, at(d), None), coarse);
+        assert!(v.level_after(0.02, at(d), Some(99)) < STEPS.len());
     }
 
     #[test]

@@ -249,10 +249,12 @@ impl Sitter {
     }
 }
 
-/// Each sitter's level of detail as `view` shows them.
-pub fn set_levels(sitters: &mut [Sitter], view: &crate::lod::LodView) {
-    for s in sitters {
-        s.level = view.level(s.mesher.cell, crate::lod::participant_centre(s.mesher.body(), &s.pose));
+/// Each sitter's level of detail as `view` shows them, the sitter on seat `k` keeping
+/// `previous[k]` near a level's limit ([`crate::lod::LodView::level_after`]).
+pub fn set_levels(sitters: &mut [Sitter], view: &crate::lod::LodView, previous: &[usize]) {
+    for (k, s) in sitters.iter_mut().enumerate() {
+        let at = crate::lod::participant_centre(s.mesher.body(), &s.pose);
+        s.level = view.level_after(s.mesher.cell, at, previous.get(k).copied());
     }
 }
 
@@ -460,8 +462,8 @@ mod tests {
         let mut sitters = vec![Sitter::new(m.clone(), pose), Sitter::new(m.clone(), pose)];
         let near = crate::lod::LodView::of_rig(&rig(1.5), 640, 360, 8.0);
         let far = crate::lod::LodView::of_rig(&rig(12.0), 640, 360, 8.0);
-        set_levels(&mut sitters[..1], &near);
-        set_levels(&mut sitters[1..], &far);
+        set_levels(&mut sitters[..1], &near, &[]);
+        set_levels(&mut sitters[1..], &far, &[]);
         assert_eq!((sitters[0].level, sitters[1].level), (0, crate::lod::STEPS.len() - 1));
         let frame = mesh_all(&sitters, Skinning::Implicit, 1).expect("skins");
         assert_eq!(frame.open_seams, 0);

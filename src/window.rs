@@ -72,6 +72,8 @@ struct App {
     worker: MeshWorker,
     /// Our avatar and pose on our seat, for the seat camera.
     me: Option<Sitter>,
+    /// Each seat's level of detail in the last job (kept near a level's limit).
+    levels: Vec<usize>,
     /// Generation of the job in flight and the names it was made for.
     in_flight: Option<(u64, Vec<String>)>,
     generation: u64,
@@ -111,6 +113,7 @@ pub fn run(opts: WindowOptions) -> Result<()> {
         avatars,
         worker,
         me: None,
+        levels: Vec::new(),
         in_flight: None,
         generation: 0,
         last_mesh_ms: 0.0,
@@ -299,6 +302,7 @@ impl App {
             Some(s) => {
                 if s.follow(ctx, &snap)? {
                     self.in_flight = None;
+                    self.levels.clear();
                 }
             }
             None => self.stage = Some(Stage::new(ctx, &snap.names())?),
@@ -326,7 +330,9 @@ impl App {
             if let (Some(px), Some(gfx)) = (self.opts.lod, &self.gfx) {
                 let (ew, eh) = self.ui.stereo.mode.eye_size(gfx.config.width, gfx.config.height);
                 let rig = self.ui.stereo.rig(self.ui.camera.pose(sitters.first()), ew, eh);
-                vistel::mesher::set_levels(&mut sitters, &vistel::lod::LodView::of_rig(&rig, ew, eh, px));
+                let view = vistel::lod::LodView::of_rig(&rig, ew, eh, px);
+                vistel::mesher::set_levels(&mut sitters, &view, &self.levels);
+                self.levels = sitters.iter().map(|s| s.level).collect();
             }
             for w in self.avatars.take_warnings() {
                 tracing::warn!("{w}");

@@ -130,6 +130,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         stereo,
         skinning: args.skinning,
         camera: if args.camera == "seat" { CameraMode::Seat } else { CameraMode::ORBIT },
+        lod: (!args.no_lod).then_some(args.lod),
         ..Default::default()
     };
     crate::window::run(crate::window::WindowOptions {
@@ -137,7 +138,6 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         ui,
         size: args.size.unwrap_or((1280, 720)),
         cell: args.cell,
-        lod: (!args.no_lod).then_some(args.lod),
         seconds: args.seconds,
         adapter: AdapterPreference::HighPerformance,
     })

@@ -106,7 +106,6 @@ pub fn run(args: &JoinArgs) -> Result<()> {
             ui,
             size: args.size,
             cell: vistel::meeting::PARTICIPANT_CELL,
-            lod: Some(vistel::lod::DEFAULT_MAX_PIXELS),
             seconds: args.seconds,
             adapter: AdapterPreference::HighPerformance,
         });

@@ -224,6 +224,9 @@ pub struct UiState {
     pub camera: CameraMode,
     /// How skins are made.
     pub skinning: Skinning,
+    /// Level of detail by projected size: the largest a participant's cell may appear
+    /// (pixels); `None`: every participant at the finest cell.
+    pub lod: Option<f32>,
     /// Show the side panel.
     pub show_panel: bool,
     /// Show the performance overlay.
@@ -251,6 +254,7 @@ impl Default for UiState {
             stereo: StereoSettings::default(),
             camera: CameraMode::ORBIT,
             skinning: Skinning::Implicit,
+            lod: Some(crate::lod::DEFAULT_MAX_PIXELS),
             show_panel: true,
             show_perf: false,
             perf: PerfHistory::default(),
@@ -511,6 +515,17 @@ fn view_settings(ui: &mut egui::Ui, state: &mut UiState) {
             ui.selectable_value(&mut state.skinning, k, k.name());
         }
     });
+    let mut lod = state.lod.is_some();
+    if ui
+        .checkbox(&mut lod, "Level of detail")
+        .on_hover_text("Participants who appear small are polygonized at a coarser cell")
+        .changed()
+    {
+        state.lod = lod.then_some(crate::lod::DEFAULT_MAX_PIXELS);
+    }
+    if let Some(px) = &mut state.lod {
+        ui.add(egui::Slider::new(px, 2.0..=20.0).text("pixels per cell"));
+    }
     if !state.adapter.is_empty() {
         ui.small(format!("drawn by {}", state.adapter));
     }

@@ -38,9 +38,6 @@ pub struct WindowOptions {
     pub size: (u32, u32),
     /// Grid cell of the implicit skins (metres).
     pub cell: f64,
-    /// Level of detail by projected size: the largest a participant's cell may appear
-    /// (pixels); `None`: every participant at `cell`.
-    pub lod: Option<f32>,
     /// Close after this long (tests, scripted screenshots).
     pub seconds: Option<f64>,
     /// Adapter preference.
@@ -327,7 +324,7 @@ impl App {
             self.generation += 1;
             let mut sitters = stage.sitters(&mut self.avatars, &snap)?;
             // Levels of detail as this frame's camera shows the participants.
-            if let (Some(px), Some(gfx)) = (self.opts.lod, &self.gfx) {
+            if let (Some(px), Some(gfx)) = (self.ui.lod, &self.gfx) {
                 let (ew, eh) = self.ui.stereo.mode.eye_size(gfx.config.width, gfx.config.height);
                 let rig = self.ui.stereo.rig(self.ui.camera.pose(sitters.first()), ew, eh);
                 let view = vistel::lod::LodView::of_rig(&rig, ew, eh, px);

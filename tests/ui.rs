@@ -161,6 +161,21 @@ fn stereo_settings_change_the_mode_and_the_projection() {
 }
 
 #[test]
+fn level_of_detail_is_switched_and_tuned_in_the_view_settings() {
+    let mut h = harness(UiState::default());
+    h.run();
+    assert_eq!(h.state().lod, Some(vistel::lod::DEFAULT_MAX_PIXELS));
+    h.get_by_role_and_label(Role::Slider, "pixels per cell");
+    h.get_by_label("Level of detail").click();
+    h.run();
+    assert_eq!(h.state().lod, None);
+    assert!(h.query_by_role_and_label(Role::Slider, "pixels per cell").is_none(), "no slider while it is off");
+    h.get_by_label("Level of detail").click();
+    h.run();
+    assert_eq!(h.state().lod, Some(vistel::lod::DEFAULT_MAX_PIXELS));
+}
+
+#[test]
 fn keyboard_gestures_only_in_a_meeting_and_tab_hides_the_controls() {
     let mut h = harness(UiState::default());
     h.run();

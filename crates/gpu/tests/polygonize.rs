@@ -91,6 +91,16 @@ fn compare_with_cpu(f: &Fixture, name: &str) {
         ("elbow 120°", posed(&[(Bone::LeftLowerArm, Motion::Flexion, 120.0)])),
         ("shoulder 140°", posed(&[(Bone::LeftUpperArm, Motion::Abduction, 140.0)])),
         ("seated", posed(&seated)),
+        // A forearm across the belly: segments no joint joins meet in a crease (restricted
+        // blending, evaluated by the GPU's field shader as by the CPU's).
+        (
+            "forearm across the body",
+            posed(&[
+                (Bone::LeftUpperArm, Motion::Twist, 90.0),
+                (Bone::LeftUpperArm, Motion::Abduction, 20.0),
+                (Bone::LeftLowerArm, Motion::Flexion, 120.0),
+            ]),
+        ),
     ] {
         let what = format!("{name} {what}");
         let p = PosedBody::with_grids(body, baked, &pose).expect("poses");
@@ -141,7 +151,7 @@ fn compare_with_cpu(f: &Fixture, name: &str) {
         );
     }
     let s = gpu.stats();
-    assert!(s.batches >= 4 && s.cpu_fallbacks == 0 && s.points > 0 && s.triangles > 0, "{s:?}");
+    assert!(s.batches >= 5 && s.cpu_fallbacks == 0 && s.points > 0 && s.triangles > 0, "{s:?}");
 }
 
 #[test]

@@ -236,6 +236,7 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
         "objects": body.objects.iter().map(|o| serde_json::json!({ "name": o.name, "segments": o.segments.iter().map(|&s| body.segments[s].name.clone()).collect::<Vec<_>>() })).collect::<Vec<_>>(),
         "blend_joints": body.joints.iter().map(|j| serde_json::json!({ "bone": j.bone.name(), "parent": body.segments[j.parent].name, "child": body.segments[j.child].name })).collect::<Vec<_>>(),
         "contacts": body.contacts.iter().map(|&(a, b)| [body.objects[a].name.clone(), body.objects[b].name.clone()]).collect::<Vec<_>>(),
+        "blending": blending_name(&body),
         "wrinkles": body.wrinkles.iter().map(|w| serde_json::json!({ "joint": body.joints[w.joint].bone.name(), "side": w.side.to_array(), "width_m": w.width })).collect::<Vec<_>>(),
         "regions": regions,
         "triangles": layout.total_triangles,
@@ -314,6 +315,7 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
                     .collect::<Vec<_>>()
                     .join(", ")
             );
+            println!("blending: {}", blending_text(&body));
             println!(
                 "contacts: {}",
                 body.contacts
@@ -453,5 +455,23 @@ fn print_import(r: &ImportReport) {
     }
     for n in &r.notes {
         println!("note: {n}");
+    }
+}
+
+/// The body's blending as the JSON report names it.
+fn blending_name(body: &Body) -> &'static str {
+    match body.blending {
+        vistel_avatar::Blending::Joints => "joints",
+        vistel_avatar::Blending::All => "all",
+    }
+}
+
+/// The body's blending in a sentence, for the table.
+fn blending_text(body: &Body) -> &'static str {
+    match body.blending {
+        vistel_avatar::Blending::Joints => {
+            "joints (a segment blends with the segments a blend joint joins it to; the others meet it in a crease)"
+        }
+        vistel_avatar::Blending::All => "all (every segment of an object blends with every other)",
     }
 }

@@ -217,6 +217,7 @@ fn avatar_inspect_describes_the_procedural_body() {
     assert_eq!(biceps["layer"]["actuation"]["joint"], "leftLowerArm");
     assert_eq!(v["wrinkles"].as_array().map(Vec::len), Some(2), "both inner elbows wrinkle");
     assert_eq!(v["contacts"].as_array().map(Vec::len), Some(2));
+    assert_eq!(v["blending"], "joints");
     assert!(v["retained_fraction"].as_f64().is_some_and(|f| f > 0.0 && f < 1.0));
     // The baked joint grids: within the 8 MiB budget, a box at every joint side, measured.
     let bytes = v["grid_memory_bytes"].as_u64().unwrap_or(0);

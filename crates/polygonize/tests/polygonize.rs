@@ -224,58 +224,75 @@ mod regions {
 
     #[test]
     fn limbs_that_meet_away_from_a_joint_grow_no_web_and_stay_closed() {
-        // Standing, the left forearm across the belly, the hand pressed into the chest (neither
-        // blends with the forearm or hand: no joint joins them), and the other arm hanging
-        // beside the thigh (blend = "joints", the body file's default).
+        // Standing (blend = "joints", the body file's default): the left forearm across the
+        // belly, the hand pressed into the chest; and the left hand raised against the face.
+        // Neither blends with what it meets: no joint joins them.
         let mut body = Body::procedural(BodyParams::default()).expect("builds");
         assert_eq!(body.blending, vistel_avatar::Blending::Joints);
-        let mut pose = Pose::rest(glam::Vec3::ZERO);
-        for (b, m, d) in [
-            (Bone::LeftUpperArm, Motion::Twist, 90.0),
-            (Bone::LeftUpperArm, Motion::Abduction, 20.0),
-            (Bone::LeftLowerArm, Motion::Flexion, 120.0),
-            (Bone::RightUpperArm, Motion::Abduction, 0.0),
-        ] {
-            pose.set_motion(b, m, d).expect("range");
-        }
         let cell = 0.02;
         let layout = Layout::new(&body, cell);
         let grids = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
-        let restricted = posed(&body, None, &pose);
-        body.blending = vistel_avatar::Blending::All;
-        let plain = posed(&body, None, &pose);
-        // Around the hand and forearm the plain blend has a web of skin where they meet the
-        // torso: points inside it and outside every neighbourhood; the restricted field is
-        // never inside where the plain one is not.
-        let hand = restricted.joint_centre(Bone::LeftHand);
-        let elbow = restricted.joint_centre(Bone::LeftLowerArm);
-        let (mut web, mut inside) = (0, 0);
-        for k in 0..40 {
-            for j in 0..40 {
-                for i in 0..40 {
-                    let f = DVec3::new(i as f64, j as f64, k as f64) / 39.0;
-                    let p = elbow.lerp(hand, f.x) + (DVec3::new(0.0, f.y, f.z) - 0.5) * 0.2;
-                    let (a, b) = (plain.field_value(0, p), restricted.field_value(0, p));
-                    assert!(b <= a + 1e-9, "at {p}: restricted {b} above plain {a}");
-                    web += usize::from(a > 0.0 && b < 0.0);
-                    inside += usize::from(b > 0.0);
+        let cases: [(&str, [(Bone, Motion, f32); 4]); 2] = [
+            (
+                "forearm across the belly",
+                [
+                    (Bone::LeftUpperArm, Motion::Twist, 90.0),
+                    (Bone::LeftUpperArm, Motion::Abduction, 20.0),
+                    (Bone::LeftLowerArm, Motion::Flexion, 120.0),
+                    (Bone::RightUpperArm, Motion::Abduction, 0.0),
+                ],
+            ),
+            (
+                "hand against the face",
+                [
+                    (Bone::LeftUpperArm, Motion::Twist, -60.0),
+                    (Bone::LeftUpperArm, Motion::Abduction, 70.0),
+                    (Bone::LeftUpperArm, Motion::Flexion, 150.0),
+                    (Bone::LeftLowerArm, Motion::Flexion, 120.0),
+                ],
+            ),
+        ];
+        for (what, moves) in cases {
+            let mut pose = Pose::rest(glam::Vec3::ZERO);
+            for (b, m, d) in moves {
+                pose.set_motion(b, m, d).expect("range");
+            }
+            body.blending = vistel_avatar::Blending::Joints;
+            let restricted = posed(&body, None, &pose);
+            body.blending = vistel_avatar::Blending::All;
+            let plain = posed(&body, None, &pose);
+            body.blending = vistel_avatar::Blending::Joints;
+            // Around the wrist the plain blend has a web of skin where the arm meets the body:
+            // points inside it and outside every neighbourhood; the restricted field is never
+            // inside where the plain one is not.
+            let hand = restricted.joint_centre(Bone::LeftHand);
+            let (mut web, mut inside) = (0, 0);
+            for k in 0..60 {
+                for j in 0..60 {
+                    for i in 0..60 {
+                        let f = DVec3::new(i as f64, j as f64, k as f64) / 59.0;
+                        let p = hand + (f - 0.5) * 0.3;
+                        let (a, b) = (plain.field_value(0, p), restricted.field_value(0, p));
+                        assert!(b <= a + 1e-9, "{what}, at {p}: restricted {b} above plain {a}");
+                        web += usize::from(a > 0.0 && b < 0.0);
+                        inside += usize::from(b > 0.0);
+                    }
                 }
             }
-        }
-        assert!(web > 10 && web * 20 < inside, "{web} web points, {inside} inside");
-        // Polygonized the paper's way (exact and baked), the crease closes like any seam.
-        body.blending = vistel_avatar::Blending::Joints;
-        for field in [None, Some(&grids)] {
-            let r = polygonize_regions_posed(&body, &layout, &posed(&body, field, &pose), cell);
-            let what = if field.is_some() { "baked" } else { "exact" };
-            assert_eq!(assert_closed(&r, what), 0, "{what}: non-manifold edges");
-            // The skin drawn is the restricted surface: along the crease its vertices lie well
-            // inside the plain blend's surface.
-            let body_mesh = r.meshes.iter().find(|m| m.name == "body").expect("the body");
-            let crease = body_mesh.mesh.positions.iter().filter(|&&v| plain.field_value(0, v) > 0.003).count();
-            let near = body_mesh.mesh.positions.iter().filter(|&&v| restricted.field_value(0, v).abs() < 0.003).count();
-            eprintln!("{what}: {crease} crease vertices, {near} of {} on the surface", body_mesh.mesh.positions.len());
-            assert!(crease > 10, "{what}: only {crease} vertices inside the plain blend");
+            eprintln!("{what}: {web} web points, {inside} inside");
+            assert!(web > 25 && web * 20 < inside, "{what}: {web} web points, {inside} inside");
+            // Polygonized the paper's way (exact and baked), the crease closes like any seam.
+            for field in [None, Some(&grids)] {
+                let r = polygonize_regions_posed(&body, &layout, &posed(&body, field, &pose), cell);
+                let how = format!("{what}, {}", if field.is_some() { "baked" } else { "exact" });
+                assert_eq!(assert_closed(&r, &how), 0, "{how}: non-manifold edges");
+                // The skin drawn is the restricted surface: along the crease its vertices lie
+                // well inside the plain blend's surface.
+                let body_mesh = r.meshes.iter().find(|m| m.name == "body").expect("the body");
+                let crease = body_mesh.mesh.positions.iter().filter(|&&v| plain.field_value(0, v) > 0.003).count();
+                eprintln!("{how}: {crease} crease vertices of {}", body_mesh.mesh.positions.len());
+                assert!(crease > 10, "{how}: only {crease} vertices inside the plain blend");
+            }
         }
     }
 

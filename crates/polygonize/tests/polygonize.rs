@@ -232,7 +232,8 @@ mod regions {
         let cell = 0.02;
         let layout = Layout::new(&body, cell);
         let grids = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
-        let cases: [(&str, [(Bone, Motion, f32); 4]); 2] = [
+        type Moves = [(Bone, Motion, f32); 4];
+        let cases: [(&str, Moves); 2] = [
             (
                 "forearm across the belly",
                 [

@@ -166,7 +166,9 @@ impl ImplicitObject {
     /// `F(P)` and its gradient.
     pub fn sample(&self, p: DVec3) -> FieldSample {
         if let Some(g) = &self.graph {
-            let near: Near<FieldSample> = self.near_indexed(p).map(|(i, q)| (i, q.sample(p))).collect();
+            // (A primitive of value 0 has no gradient either: its density is C¹ at its edge.)
+            let near: Near<FieldSample> =
+                self.near_indexed(p).map(|(i, q)| (i, q.sample(p))).filter(|(_, s)| s.value != 0.0).collect();
             let (mut s, _) = g.combine_samples(&near);
             s.value -= self.threshold;
             return s;

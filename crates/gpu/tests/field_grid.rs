@@ -244,6 +244,14 @@ fn bad_jobs_are_refused_and_empty_frames_are_empty() {
         (FieldJob { avatar: 3, ..good.clone() }, "avatar"),
         (FieldJob { segments: vec![(999, glam::DQuat::IDENTITY, DVec3::ZERO)], ..good.clone() }, "segment"),
         (FieldJob { points: [1, 4, 4], ..good.clone() }, "points"),
+        (
+            FieldJob {
+                blends: Some(vistel_field::BlendGraph::new("o", body.threshold, 3, &[(0, 1)]).expect("graph")),
+                ..good.clone()
+            },
+            "blend graph of 3 primitives",
+        ),
+        (FieldJob { segments: vec![(0, glam::DQuat::IDENTITY, DVec3::ZERO); 65], ..good.clone() }, "at most 64"),
         (FieldJob { cell: f64::NAN, ..good.clone() }, "finite"),
         (FieldJob { origin: DVec3::splat(f64::INFINITY), ..good.clone() }, "finite"),
         (

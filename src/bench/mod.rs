@@ -550,6 +550,12 @@ fn summarize(n: usize, methods: &[MethodRun]) {
                 format!("; {:.2} attempts per participant, {} seams left open", m.attempts.mean(), m.unmatched_seams)
             }
         );
+        if m.levels.iter().skip(1).any(|&n| n > 0) {
+            tracing::info!(
+                "{n} participant(s), {name}: participant-frames at 1 / 1.5 / 2 cells: {}",
+                m.levels.iter().map(usize::to_string).collect::<Vec<_>>().join(" / ")
+            );
+        }
     }
 }
 

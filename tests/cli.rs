@@ -61,6 +61,7 @@ fn bad_flags_get_clear_errors() {
         (&["render", "--out", "x.png", "--skinning", "spline"][..], "spline"),
         (&["render", "--out", "x.png", "--lod", "0"][..], "pixels"),
         (&["bench", "--json", "x.json", "--lod", "NaN"][..], "pixels"),
+        (&["bench", "--json", "x.json", "--blend", "some"][..], "not a blending"),
         (&["demo", "--headless", "--lod=-2"][..], "pixels"),
         (&["server", "--secret-file", "/nonexistent/secret"][..], "reading the secret file"),
         (&["server", "--secret-file", "/dev/null", "--bind", "nowhere"][..], "invalid"),

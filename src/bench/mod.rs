@@ -26,7 +26,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 use std::time::Instant;
 use vistel::meeting::{self, PARTICIPANT_CELL};
-use vistel_avatar::{BakedBody, Body, BvhClip, Gestures, GridSettings, Pose, PosedBody, Retarget};
+use vistel_avatar::{BakedBody, Blending, Body, BvhClip, Gestures, GridSettings, Pose, PosedBody, Retarget};
 use vistel_gpu::field_grid::ResidentGrids;
 use vistel_gpu::polygonize::GpuSurfaces;
 use vistel_gpu::{AdapterPreference, GpuContext, SceneRenderer, StereoMode};
@@ -69,6 +69,10 @@ pub struct BenchArgs {
     /// Every participant's avatar: `procedural`, a body file (TOML), or a glTF figure.
     #[arg(long, default_value = "procedural")]
     pub avatar: String,
+    /// Which segments of the avatar blend, overriding its file: `joints` (restricted
+    /// blending) or `all` (the plain blend); the avatar's own when not given.
+    #[arg(long, value_parser = parse_blending)]
+    pub blend: Option<vistel_avatar::Blending>,
     /// Frames measured per participant count (each frame runs every method).
     #[arg(long, default_value_t = 30)]
     pub frames: usize,
@@ -114,6 +118,15 @@ pub struct BenchArgs {
     /// A plot of the frame times (PNG).
     #[arg(long)]
     pub plot: Option<PathBuf>,
+}
+
+/// `--blend` values: `joints`, `all`.
+fn parse_blending(s: &str) -> Result<vistel_avatar::Blending, String> {
+    match s {
+        "joints" => Ok(vistel_avatar::Blending::Joints),
+        "all" => Ok(vistel_avatar::Blending::All),
+        _ => Err(format!("`{s}` is not a blending (joints, all)")),
+    }
 }
 
 /// `--adapter` values: `cpu`, `gpu` (or `high-performance`), `low-power`.
@@ -401,7 +414,10 @@ fn load_clip(motion: &str, body: &Body) -> Result<Option<(BvhClip, Retarget)>> {
 /// `vistel bench`.
 pub fn run(args: &BenchArgs) -> Result<()> {
     check(args)?;
-    let body = crate::avatar_cmd::load_body(&args.avatar)?;
+    let mut body = crate::avatar_cmd::load_body(&args.avatar)?;
+    if let Some(b) = args.blend {
+        body.blending = b;
+    }
     let clip = load_clip(&args.motion, &body)?;
     let ctx = GpuContext::headless(args.adapter)?;
     let (w, h) = args.size;
@@ -599,6 +615,11 @@ fn report(
         "cell_m": args.cell,
         "collapse_share": args.collapse,
         "lod_max_pixels": args.lod,
+        // `--blend`; null: the avatar's own.
+        "blend": args.blend.map(|b| match b {
+            Blending::Joints => "joints",
+            Blending::All => "all",
+        }),
         "lod_cells_m": vistel::lod::STEPS.iter().map(|s| args.cell * s).collect::<Vec<_>>(),
         "polygonizer": format!("{:?}", args.polygonizer).to_lowercase(),
         "motion": if clip { args.motion.as_str() } else { "gestures" },

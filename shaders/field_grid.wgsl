@@ -113,23 +113,51 @@ fn density(desc: BakedGridDesc, g: f32) -> f32 {
     return density_of(desc.density, desc.kind.x, g);
 }
 
-// The g in [0, 1] with f(g) = t (f decreases from 1 at g = 0 to 0 at g = 1), by bisection.
+// The g in [0, 1] with f(g) = t (f decreases from 1 at g = 0 to 0 at g = 1). Every even
+// density is the shaped family (1 − u)² (1 + k u) in u = g², k its u³ coefficient (c.w);
+// as in vistel_field::Density::inverse, v = 1 − u solves v² (1 + k − k v) = t by Newton's
+// method from v₀ = √(t / (1 + k)), kept inside a bracket (a step leaving it bisects):
+// about four steps where bisecting g to f32 precision took 24.
 fn density_inverse(c: vec4<f32>, kind: u32, t_in: f32) -> f32 {
     let t = clamp(t_in, 0.0, 1.0);
     if (kind == 1u) {
         return 1.0 - sqrt(t);
     }
+    if (t <= 0.0) {
+        return 1.0;
+    }
+    if (t >= 1.0) {
+        return 0.0;
+    }
+    let k = c.w;
     var lo = 0.0;
     var hi = 1.0;
-    for (var k = 0u; k < 24u; k = k + 1u) {
-        let mid = 0.5 * (lo + hi);
-        if (density_of(c, kind, mid) > t) {
-            lo = mid;
+    var v = clamp(sqrt(t / max(1.0 + k, 1e-6)), 0.0, 1.0);
+    for (var it = 0u; it < 12u; it = it + 1u) {
+        let r = v * v * (1.0 + k - k * v) - t;
+        if (r == 0.0) {
+            break;
+        }
+        if (r < 0.0) {
+            lo = max(lo, v);
         } else {
-            hi = mid;
+            hi = min(hi, v);
+        }
+        let d = v * (2.0 * (1.0 + k) - 3.0 * k * v);
+        var next = 0.5 * (lo + hi);
+        if (d > 0.0) {
+            let newton = v - r / d;
+            if (newton >= lo && newton <= hi) {
+                next = newton;
+            }
+        }
+        let step = abs(next - v);
+        v = next;
+        if (step <= 2e-7 * v) {
+            break;
         }
     }
-    return 0.5 * (lo + hi);
+    return sqrt(max(1.0 - v, 0.0));
 }
 
 // The baked value of grid `gi` at rest-frame point `r`, or a negative number outside it.

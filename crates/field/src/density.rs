@@ -160,7 +160,7 @@ fn solve_shaped(c: f64, t: f64) -> f64 {
         }
         let d = dh(v);
         let mut next = if d > 0.0 { v - r / d } else { f64::NAN };
-        if !(next > lo && next < hi) {
+        if !(next >= lo && next <= hi) {
             next = 0.5 * (lo + hi);
         }
         if (next - v).abs() <= 4.0 * f64::EPSILON * v.max(1e-300) {

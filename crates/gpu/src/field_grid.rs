@@ -606,3 +606,23 @@ pub fn evaluate_cpu(avatars: &[&BakedBody], jobs: &[FieldJob]) -> FieldValues {
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The shader inverts every even density as the shaped family `(1 − u)² (1 + k u)` with
+    /// `k` its `u³` coefficient: each density the field crate offers has that form.
+    #[test]
+    fn every_even_density_is_the_shaped_family_of_its_cubic_coefficient() {
+        for d in Density::catalogue() {
+            let (c, kind) = density_form(d);
+            if kind == 1 {
+                assert!(matches!(d, Density::Quadratic), "{d:?}");
+                continue;
+            }
+            let k = c[3];
+            assert_eq!(c, [1.0, k - 2.0, 1.0 - 2.0 * k, k], "{d:?}");
+        }
+    }
+}

@@ -161,10 +161,11 @@ fn a_masked_job_evaluates_only_the_points_near_its_zones() {
             }
         }
     }
-    // The ratio form: g* − f⁻¹(Σf), bisected in f32 on the GPU, exact on the CPU. Deep
+    // The ratio form: g* − f⁻¹(Σf), by Newton's method in f32 on the GPU, exact on the CPU. Deep
     // inside (Σf near 1, g near 0) f⁻¹ is ill-conditioned in f32; near the surface, where
     // the extraction places vertices, the two agree closely.
     // (5e-4 of a distance ratio is 25 µm on a 5 cm limb.)
+    eprintln!("ratio forms differ by {worst_near} near the surface, {worst} anywhere");
     assert!(worst_near < 5e-4 && worst < 2e-3, "ratio forms differ by {worst_near} near the surface, {worst} anywhere");
     // The same sign as the field itself wherever both are defined.
     let plain: Vec<FieldJob> = jobs.iter().map(|j| FieldJob { form: FieldForm::Field, ..j.clone() }).collect();

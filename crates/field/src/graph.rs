@@ -87,8 +87,8 @@ impl BlendGraph {
         (s * s * (3.0 - 2.0 * s), 6.0 * s * (1.0 - s) / self.reach)
     }
 
-    /// `max(0, maxᵢ Sᵢ)` over the near primitives `near` (index, value), and the winner
-    /// (`None` where no `Sᵢ` is positive).
+    /// `max(0, maxᵢ Sᵢ)` over the near primitives `near` (index, value), and the winner's
+    /// position in `near` (`None` where no `Sᵢ` is positive).
     pub fn combine(&self, near: &[(usize, f64)]) -> (f64, Option<usize>) {
         let mut best = (0.0, None);
         for (k, &(i, fi)) in near.iter().enumerate() {

@@ -190,8 +190,7 @@ fn headless(args: &DemoArgs, opts: &DemoOptions, stereo: vistel::ui::StereoSetti
         let camera = mode.pose(sitters.first());
         let rig = stereo.rig(camera, w, h);
         if !args.no_lod {
-            vistel::mesher::set_levels(&mut sitters, &vistel::lod::LodView::of_rig(&rig, w, h, args.lod), &levels);
-            levels = sitters.iter().map(|s| s.level).collect();
+            vistel::mesher::set_levels(&mut sitters, &vistel::lod::LodView::of_rig(&rig, w, h, args.lod), &mut levels);
         }
         let meshes = mesh_all(&sitters, args.skinning, f as u64)?;
         stage.apply(&ctx, &meshes, seat_view)?;

@@ -11,6 +11,11 @@ use vistel_scene::{EyeView, StereoRig};
 /// The cells of the levels of detail, as multiples of the finest (level 0).
 pub const STEPS: [f64; 3] = [1.0, 1.5, 2.0];
 
+/// The cell of level `level` for a finest cell `cell` (the finest past the last level).
+pub fn cell_of(cell: f64, level: usize) -> f64 {
+    cell * STEPS.get(level).copied().unwrap_or(1.0)
+}
+
 /// The largest a participant's cell may appear (pixels) before a finer level is used, by
 /// default in the window and the headless demo: at 8 pixels the coarser skins look as the
 /// finest do at a meeting's distances (the skins' normals come from the field, smooth at any

@@ -238,7 +238,7 @@ pub fn populate(
                 let grids = grids.as_ref().expect("baked without lbs");
                 let level =
                     live.lod.map_or(0, |v| v.level(PARTICIPANT_CELL, crate::lod::participant_centre(body, &pose)));
-                let cell = PARTICIPANT_CELL * crate::lod::STEPS[level];
+                let cell = crate::lod::cell_of(PARTICIPANT_CELL, level);
                 let layout = layouts[level].get_or_insert_with(|| Layout::new(body, cell));
                 let posed = PosedBody::with_grids(body, grids, &pose)?;
                 let (shown, open) = skin_for_display(body, layout, &posed, cell);

@@ -196,7 +196,7 @@ impl Mesher {
 
     /// The cell of level of detail `level` (the finest past the last level).
     pub fn cell_at(&self, level: usize) -> f64 {
-        self.cell * crate::lod::STEPS.get(level).copied().unwrap_or(1.0)
+        crate::lod::cell_of(self.cell, level)
     }
 
     /// The regions' layout of `level` (the finest past the last level).
@@ -220,7 +220,6 @@ impl Mesher {
             }
             Skinning::Implicit => {
                 let posed = PosedBody::with_grids(&self.body, &self.grids, pose)?;
-                let level = if level < self.layouts.len() { level } else { 0 };
                 let (shown, open) =
                     crate::meeting::skin_for_display(&self.body, self.layout(level), &posed, self.cell_at(level));
                 *open_seams += open;
@@ -250,12 +249,14 @@ impl Sitter {
 }
 
 /// Each sitter's level of detail as `view` shows them, the sitter on seat `k` keeping
-/// `previous[k]` near a level's limit ([`crate::lod::LodView::level_after`]).
-pub fn set_levels(sitters: &mut [Sitter], view: &crate::lod::LodView, previous: &[usize]) {
+/// `levels[k]` (the level it had) near a level's limit
+/// ([`crate::lod::LodView::level_after`]); `levels` becomes the levels chosen.
+pub fn set_levels(sitters: &mut [Sitter], view: &crate::lod::LodView, levels: &mut Vec<usize>) {
     for (k, s) in sitters.iter_mut().enumerate() {
         let at = crate::lod::participant_centre(s.mesher.body(), &s.pose);
-        s.level = view.level_after(s.mesher.cell, at, previous.get(k).copied());
+        s.level = view.level_after(s.mesher.cell, at, levels.get(k).copied());
     }
+    *levels = sitters.iter().map(|s| s.level).collect();
 }
 
 /// The skins of several participants, each with its own body.
@@ -462,8 +463,8 @@ mod tests {
         let mut sitters = vec![Sitter::new(m.clone(), pose), Sitter::new(m.clone(), pose)];
         let near = crate::lod::LodView::of_rig(&rig(1.5), 640, 360, 8.0);
         let far = crate::lod::LodView::of_rig(&rig(12.0), 640, 360, 8.0);
-        set_levels(&mut sitters[..1], &near, &[]);
-        set_levels(&mut sitters[1..], &far, &[]);
+        set_levels(&mut sitters[..1], &near, &mut Vec::new());
+        set_levels(&mut sitters[1..], &far, &mut Vec::new());
         assert_eq!((sitters[0].level, sitters[1].level), (0, crate::lod::STEPS.len() - 1));
         let frame = mesh_all(&sitters, Skinning::Implicit, 1).expect("skins");
         assert_eq!(frame.open_seams, 0);

@@ -328,8 +328,7 @@ impl App {
                 let (ew, eh) = self.ui.stereo.mode.eye_size(gfx.config.width, gfx.config.height);
                 let rig = self.ui.stereo.rig(self.ui.camera.pose(sitters.first()), ew, eh);
                 let view = vistel::lod::LodView::of_rig(&rig, ew, eh, px);
-                vistel::mesher::set_levels(&mut sitters, &view, &self.levels);
-                self.levels = sitters.iter().map(|s| s.level).collect();
+                vistel::mesher::set_levels(&mut sitters, &view, &mut self.levels);
             }
             for w in self.avatars.take_warnings() {
                 tracing::warn!("{w}");

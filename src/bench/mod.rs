@@ -243,7 +243,7 @@ impl Harness<'_> {
 
     /// The cell of level `level`.
     fn cell_at(&self, level: usize) -> f64 {
-        self.cell * vistel::lod::STEPS.get(level).copied().unwrap_or(1.0)
+        vistel::lod::cell_of(self.cell, level)
     }
 
     /// Participants' meshes by `method` at time `t`, with the frame's timings so far (pose,

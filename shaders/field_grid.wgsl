@@ -39,7 +39,7 @@ struct SegmentInstance {
     scale_centre: vec4<f32>,
 }
 
-// Rust twin: vistel_gpu::field_grid::SampleJob (64 bytes). One sampling grid of the frame.
+// Rust twin: vistel_gpu::field_grid::SampleJob (112 bytes). One sampling grid of the frame.
 struct SampleJob {
     // World position of point (0, 0, 0) (xyz), spacing (w).
     origin_cell: vec4<f32>,
@@ -58,6 +58,9 @@ struct SampleJob {
     // rest are NaN, "not sampled"); z: first crease in `balls` (three vec4 each, see
     // `crease_value`), w: crease count.
     mask: vec4<u32>,
+    // The blend graph's links in `balls`, two vec4 each (see `local_share`, `restricted`):
+    // x: the first, y: local blends, z: contacts after them.
+    links: vec4<u32>,
 }
 
 // Rust twin: vistel_gpu::field_grid::FieldParams (16 bytes).
@@ -233,14 +236,49 @@ fn has_bit(lo: u32, hi: u32, j: u32) -> bool {
     return ((hi >> (j - 32u)) & 1u) == 1u;
 }
 
+// How much of partner j enters i's sum at p (vistel_field::LocalBlend::weight): 1 unless
+// the job lists a local blend of the pair — (centre, reach) and (i, j) in `balls` — then
+// 1 − smoothstep(0.6 reach, reach, |p − centre|).
+fn local_share(job: SampleJob, i: u32, j: u32, p: vec3<f32>) -> f32 {
+    for (var l = 0u; l < job.links.y; l = l + 1u) {
+        let at = job.links.x + 2u * l;
+        let pair = vec2<u32>(balls[at + 1u].xy);
+        if ((pair.x == i && pair.y == j) || (pair.x == j && pair.y == i)) {
+            let c = balls[at];
+            let s = clamp((length(p - c.xyz) - 0.6 * c.w) / (0.4 * c.w), 0.0, 1.0);
+            return 1.0 - s * s * (3.0 - 2.0 * s);
+        }
+    }
+    return 1.0;
+}
+
+// Gascuel's contact term G(x) for the other's value x (vistel_field::ContactLaw::term):
+// width w, bulge k.
+fn contact_term(x: f32, w: f32, k: f32) -> f32 {
+    if (x > 0.0) {
+        return -x;
+    }
+    if (x > -w) {
+        let u = -x / w;
+        let om = 1.0 - u;
+        return w * (u * om * om + k * u * u * om * om);
+    }
+    return 0.0;
+}
+
+// Per invocation: each live primitive's neighbourhood sum (by its position in `live`).
+var<private> sums: array<f32, 64>;
+
 // Restricted blending (vistel_field::BlendGraph::combine): max(0, maxᵢ Sᵢ) over the
-// primitives with a value, Sᵢ = fᵢ + w(fᵢ) Σ fⱼ over i's partners j ≠ i, w = smoothstep(0,
-// T/4, f). `live` lists the `count` primitives whose value is not zero.
-fn restricted(job: SampleJob, count: u32) -> f32 {
+// primitives with a value, Nᵢ = fᵢ + w(fᵢ) Σ λᵢⱼ fⱼ over i's partners j ≠ i, w = smoothstep(0,
+// T/4, f), λ from `local_share`; Sᵢ = Nᵢ + Σ κ G(Nⱼ − T) over i's contacts (κ = 1 − λ for
+// partners, 1 for the others). `live` lists the `count` primitives whose value is not zero.
+fn restricted(job: SampleJob, count: u32, p: vec3<f32>) -> f32 {
     let reach = 0.25 * job.threshold.x;
     var best = 0.0;
     for (var a = 0u; a < count; a = a + 1u) {
         let i = live[a];
+        sums[a] = 0.0;
         if (i >= job.instances.y) {
             continue;
         }
@@ -249,12 +287,48 @@ fn restricted(job: SampleJob, count: u32) -> f32 {
         for (var b = 0u; b < count; b = b + 1u) {
             let j = live[b];
             if (j != i && has_bit(inst.grids.z, inst.grids.w, j)) {
-                rest = rest + vals[j];
+                rest = rest + local_share(job, i, j, p) * vals[j];
             }
         }
         let fi = vals[i];
         let s = clamp(fi / reach, 0.0, 1.0);
-        best = max(best, fi + s * s * (3.0 - 2.0 * s) * rest);
+        sums[a] = fi + s * s * (3.0 - 2.0 * s) * rest;
+        best = max(best, sums[a]);
+    }
+    if (job.links.z == 0u) {
+        return best;
+    }
+    // With contacts, the largest Sᵢ (a contact term may lower a sum below another's).
+    best = 0.0;
+    for (var a = 0u; a < count; a = a + 1u) {
+        let i = live[a];
+        if (i >= job.instances.y) {
+            continue;
+        }
+        let inst = instances[job.instances.x + i];
+        var s = sums[a];
+        for (var c = 0u; c < job.links.z; c = c + 1u) {
+            let at = job.links.x + 2u * (job.links.y + c);
+            let law = balls[at];
+            let ids = balls[at + 1u];
+            let pair = vec2<u32>(ids.xy);
+            var j = pair.y;
+            if (pair.y == i) {
+                j = pair.x;
+            } else if (pair.x != i) {
+                continue;
+            }
+            for (var b = 0u; b < count; b = b + 1u) {
+                if (live[b] == j) {
+                    var kappa = 1.0;
+                    if (has_bit(inst.grids.z, inst.grids.w, j)) {
+                        kappa = 1.0 - local_share(job, i, j, p);
+                    }
+                    s = s + kappa * contact_term(sums[b] - job.threshold.x, law.w, ids.z);
+                }
+            }
+        }
+        best = max(best, s);
     }
     return best;
 }
@@ -330,7 +404,7 @@ fn evaluate(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroup
                 count = count + 1u;
             }
         }
-        f = restricted(job, count);
+        f = restricted(job, count, p);
     } else {
         for (var k = 0u; k < total; k = k + 1u) {
             f = f + vals[k];

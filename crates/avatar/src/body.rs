@@ -136,12 +136,19 @@ struct ObjectSpec {
 struct JointSpec {
     segments: [String; 2],
     bone: String,
+    /// Metres from the joint's centre within which the two blend (absent: everywhere).
+    #[serde(default)]
+    reach: Option<f64>,
 }
 
+/// Two objects in contact, or two segments of one object.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ContactSpec {
-    objects: [String; 2],
+    #[serde(default)]
+    objects: Option<[String; 2]>,
+    #[serde(default)]
+    segments: Option<[String; 2]>,
 }
 
 /// One part of the body: a modified polyblob rigidly attached to a bone, in the rest pose.
@@ -182,6 +189,11 @@ pub struct BlendJoint {
     /// (rest coordinates; empty: nothing more). An imported body's parts are closed by caps
     /// across their cuts; the caps are not skin, so its joints' regions hold them.
     pub cover: vistel_field::Aabb,
+    /// Where blending is restricted to the joints: the distance from the joint's centre
+    /// within which the two blend (`vistel_field::LocalBlend`; `None`: wherever they
+    /// reach each other). An upper arm hanging beside the chest meets it below the shoulder
+    /// without a web of skin between them.
+    pub reach: Option<f64>,
 }
 
 /// The layered figure: skeleton plus muscle-and-skin segments.
@@ -201,6 +213,11 @@ pub struct Body {
     pub joints: Vec<BlendJoint>,
     /// Object pairs in contact.
     pub contacts: Vec<(usize, usize)>,
+    /// Segment pairs of one object in contact where they do not blend (arms against the
+    /// torso, a hand against the face or a thigh; `vistel_field::GraphContact`): the skin
+    /// swells around where one presses into the other. Only where blending is restricted
+    /// to the joints ([`Blending::Joints`]).
+    pub segment_contacts: Vec<(usize, usize)>,
     /// Joints that wrinkle on one side (directional blending).
     pub wrinkles: Vec<Wrinkle>,
     /// Which segments of an object blend.
@@ -581,6 +598,7 @@ impl Body {
             (j.segments.iter().any(|n| n.ends_with(".L"))).then(|| JointSpec {
                 segments: [m(&j.segments[0]), m(&j.segments[1])],
                 bone: mirror_bone_name(&j.bone),
+                reach: j.reach,
             })
         }));
         let mut joints = Vec::new();
@@ -591,7 +609,14 @@ impl Body {
             if segments[p].object != segments[c].object {
                 return Err(bad(format!("{source}: joint {:?} joins segments of different objects", j.segments)));
             }
-            joints.push(BlendJoint { parent: p, child: c, bone, cover: vistel_field::Aabb::EMPTY });
+            let reach = match j.reach {
+                None => None,
+                Some(r) if r.is_finite() && r > 0.0 && r < 1.0 => Some(r * scale),
+                Some(r) => {
+                    return Err(bad(format!("{source}: joint {:?}: reach {r} must lie in (0, 1) metres", j.segments)));
+                }
+            };
+            joints.push(BlendJoint { parent: p, child: c, bone, cover: vistel_field::Aabb::EMPTY, reach });
         }
         let find_obj = |n: &str| {
             objects
@@ -599,11 +624,33 @@ impl Body {
                 .position(|o: &BodyObject| o.name == n)
                 .ok_or_else(|| bad(format!("{source}: unknown object `{n}`")))
         };
-        let contacts = spec
-            .contact
-            .iter()
-            .map(|c| Ok((find_obj(&c.objects[0])?, find_obj(&c.objects[1])?)))
-            .collect::<Result<Vec<_>>>()?;
+        let mut contacts = Vec::new();
+        let mut segment_contacts = Vec::new();
+        for c in &spec.contact {
+            match (&c.objects, &c.segments) {
+                (Some([a, b]), None) => contacts.push((find_obj(a)?, find_obj(b)?)),
+                (None, Some(pair)) => {
+                    let m = |n: &String| mirror_name(n).unwrap_or_else(|| n.clone());
+                    let mirrored = [m(&pair[0]), m(&pair[1])];
+                    for [a, b] in [pair.clone(), mirrored] {
+                        let (ia, ib) = (find(&a)?, find(&b)?);
+                        if ia == ib || segments[ia].object != segments[ib].object {
+                            return Err(bad(format!(
+                                "{source}: contact {:?}: two different segments of one object (objects in contact are named by `objects`)",
+                                [a, b]
+                            )));
+                        }
+                        let key = (ia.min(ib), ia.max(ib));
+                        if !segment_contacts.contains(&key) {
+                            segment_contacts.push(key);
+                        }
+                    }
+                }
+                _ => {
+                    return Err(bad(format!("{source}: a [[contact]] names either `objects` or `segments`, not {c:?}")));
+                }
+            }
+        }
         let mut layer_specs = spec.layer.clone();
         layer_specs.extend(spec.layer.iter().filter_map(mirror_layer));
         let ctx = LayerContext { source, spec: &spec, joint_pos: &joint_pos, scale, girth };
@@ -644,6 +691,7 @@ impl Body {
             objects,
             joints,
             contacts,
+            segment_contacts,
             wrinkles,
             blending: spec.blend,
             skin: None,

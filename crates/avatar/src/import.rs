@@ -547,7 +547,7 @@ pub fn import(fig: SkinnedFigure) -> Result<ImportedBody> {
         let mut p = s.bone.parent();
         while let Some(q) = p {
             if let Some(pi) = seg_of(q) {
-                joints.push(BlendJoint { parent: pi, child: k, bone: s.bone, cover: Aabb::EMPTY });
+                joints.push(BlendJoint { parent: pi, child: k, bone: s.bone, cover: Aabb::EMPTY, reach: None });
                 break;
             }
             p = q.parent();
@@ -622,6 +622,7 @@ pub fn import(fig: SkinnedFigure) -> Result<ImportedBody> {
         objects,
         joints,
         contacts: Vec::new(),
+        segment_contacts: Vec::new(),
         wrinkles: Vec::new(),
         blending: crate::body::Blending::Joints,
         skin: Some(Arc::new(skin)),

@@ -11,8 +11,8 @@ use crate::skeleton::Pose;
 use glam::{DQuat, DVec3, Quat, Vec3};
 use std::sync::Arc;
 use vistel_field::{
-    Attributes, AxialScale, ContactLaw, Crease, CreasePlane, FieldSample, ImplicitObject, ObjectSet, Primitive, Rigid,
-    Stretched, SurfaceHit,
+    Attributes, AxialScale, ContactLaw, Crease, CreasePlane, FieldSample, GraphContact, ImplicitObject, LocalBlend,
+    ObjectSet, Primitive, Rigid, Stretched, SurfaceHit,
 };
 use vistel_humanoid::{BONE_COUNT, Bone, Motion};
 
@@ -52,6 +52,36 @@ fn blend_pairs(body: &Body, segments: &[usize], creases: &[(usize, usize)]) -> V
         }
     }
     pairs
+}
+
+/// The local blends and contacts of an object's graph (its segments `segments`, blending
+/// `pairs` as [`blend_pairs`] numbers them) with the joints' centres `joints` in the pose:
+/// each pair whose units are the two ends of a joint with a reach blends only within it
+/// (a layer counting as the segment it lies under), and each of [`Body::segment_contacts`]
+/// in the object meets by contact.
+fn links(
+    body: &Body,
+    segments: &[usize],
+    pairs: &[(usize, usize)],
+    joints: &[DVec3; BONE_COUNT],
+) -> vistel_field::Result<(Vec<LocalBlend>, Vec<GraphContact>)> {
+    let unit = |s: usize| body.segments[s].layer.as_ref().map_or(s, |l| l.under);
+    let mut local = Vec::new();
+    for &(i, j) in pairs {
+        let (Some(&a), Some(&b)) = (segments.get(i), segments.get(j)) else { continue };
+        let (ua, ub) = (unit(a), unit(b));
+        let joint =
+            body.joints.iter().find(|jt| (jt.parent, jt.child) == (ua, ub) || (jt.parent, jt.child) == (ub, ua));
+        if let Some(reach) = joint.and_then(|jt| jt.reach) {
+            let centre = joints[joint.map_or(0, |jt| jt.bone.index())];
+            local.push(LocalBlend { a: i, b: j, centre, reach });
+        }
+    }
+    let law = ContactLaw::new(CONTACT_WIDTH.min(body.threshold), 2.0)?;
+    let at = |s: usize| segments.iter().position(|&x| x == s);
+    let contacts =
+        body.segment_contacts.iter().filter_map(|&(a, b)| Some(GraphContact { a: at(a)?, b: at(b)?, law })).collect();
+    Ok((local, contacts))
 }
 
 impl PosedBody {
@@ -128,7 +158,10 @@ impl PosedBody {
                 obj.push(Arc::new(Crease::new(placed[a].clone(), placed[b].clone(), plane)));
             }
             if body.blending == Blending::Joints && o.segments.len() > 1 {
-                obj.restrict_blending(&blend_pairs(body, &o.segments, &mine))
+                let pairs = blend_pairs(body, &o.segments, &mine);
+                let (local, contacts) = links(body, &o.segments, &pairs, &joints)
+                    .map_err(|source| AvatarError::Field { segment: o.name.clone(), source })?;
+                obj.restrict_blending_with(&pairs, &local, &contacts)
                     .map_err(|source| AvatarError::Field { segment: o.name.clone(), source })?;
             }
             set.add(obj);

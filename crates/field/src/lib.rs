@@ -49,7 +49,7 @@ pub use cubemap::{RadialCubeMap, RadialTexel};
 pub use density::{Density, Shape};
 pub use directional::DirectionalBlend;
 pub use error::{FieldError, Result};
-pub use graph::{BlendGraph, MAX_GRAPH_PRIMITIVES};
+pub use graph::{BlendGraph, GraphContact, LOCAL_FADE_START, LocalBlend, MAX_GRAPH_PRIMITIVES};
 pub use mesh::TriMesh;
 pub use modified::{BlendCentre, ModifiedPolyblob, ModifiedSample, RadialModifiedPolyblob};
 pub use object::{ImplicitObject, SurfaceHit};

@@ -3,7 +3,7 @@
 use crate::aabb::Aabb;
 use crate::attributes::Attributes;
 use crate::error::{Result, check_threshold};
-use crate::graph::BlendGraph;
+use crate::graph::{BlendGraph, GraphContact, LocalBlend};
 use crate::poly::Poly;
 use crate::primitive::{FieldSample, Piece, Primitive};
 use glam::DVec3;
@@ -134,7 +134,25 @@ impl ImplicitObject {
     /// primitives are pushed: one pushed later blends with none. At most
     /// [`crate::MAX_GRAPH_PRIMITIVES`] primitives.
     pub fn restrict_blending(&mut self, pairs: &[(usize, usize)]) -> Result<()> {
-        self.graph = Some(BlendGraph::new(&self.name, self.threshold, self.primitives.len(), pairs)?);
+        self.restrict_blending_with(pairs, &[], &[])
+    }
+
+    /// [`ImplicitObject::restrict_blending`], with some partners blending only near a point
+    /// (`local`) and some pairs meeting by contact (`contacts`; [`crate::graph`]).
+    pub fn restrict_blending_with(
+        &mut self,
+        pairs: &[(usize, usize)],
+        local: &[LocalBlend],
+        contacts: &[GraphContact],
+    ) -> Result<()> {
+        let mut g = BlendGraph::new(&self.name, self.threshold, self.primitives.len(), pairs)?;
+        for &l in local {
+            g = g.with_local(&self.name, l)?;
+        }
+        for &c in contacts {
+            g = g.with_contact(&self.name, c)?;
+        }
+        self.graph = Some(g);
         Ok(())
     }
 
@@ -169,7 +187,7 @@ impl ImplicitObject {
             // (A primitive of value 0 has no gradient either: its density is C¹ at its edge.)
             let near: Near<FieldSample> =
                 self.near_indexed(p).map(|(i, q)| (i, q.sample(p))).filter(|(_, s)| s.value != 0.0).collect();
-            let (mut s, _) = g.combine_samples(&near);
+            let (mut s, _) = g.combine_samples(p, &near);
             s.value -= self.threshold;
             return s;
         }
@@ -209,7 +227,7 @@ impl ImplicitObject {
                     near.push((i, v));
                 }
             }
-            return g.combine(&near).0 - self.threshold;
+            return g.combine(p, &near).0 - self.threshold;
         }
         self.near(p).map(|q| q.value(p)).sum::<f64>() - self.threshold
     }
@@ -220,8 +238,8 @@ impl ImplicitObject {
         let near: Near<f64> = self.near_indexed(p).map(|(i, q)| (i, q.value(p))).collect();
         let shares: SmallVec<[f64; 12]> = match &self.graph {
             None => near.iter().map(|_| 1.0).collect(),
-            Some(g) => match g.combine(&near).1 {
-                Some(w) => g.shares(&near, w).collect(),
+            Some(g) => match g.combine(p, &near).1 {
+                Some(w) => g.shares(p, &near, w).collect(),
                 None => near.iter().map(|_| 1.0).collect(),
             },
         };
@@ -273,13 +291,13 @@ impl ImplicitObject {
                     (i, f)
                 })
                 .collect();
-            let (mut s, winner) = g.combine_samples(&near);
+            let (mut s, winner) = g.combine_samples(p, &near);
             s.value -= self.threshold;
             let values: Near<f64> = near.iter().map(|&(i, f)| (i, f.value)).collect();
             let mut mix = ColorMix::default();
             match winner {
                 Some(w) => {
-                    for ((&(_, v), share), c) in values.iter().zip(g.shares(&values, w)).zip(&colors) {
+                    for ((&(_, v), share), c) in values.iter().zip(g.shares(p, &values, w)).zip(&colors) {
                         mix.add(v * share, if mix.wants_first() || v * share > 0.0 { *c } else { None });
                     }
                 }
@@ -338,6 +356,14 @@ impl ImplicitObject {
             let pieces: Vec<&[Piece]> = all.iter().map(|(_, p)| p.as_slice()).collect();
             return Some(self.first_root(&pieces, t0, t1));
         };
+        // A contact's bulge can put the surface before every neighbourhood's own root: where
+        // the ray meets both primitives of a contact, it is sampled. (A local blend only
+        // lowers a sum, so a neighbourhood's first root that lies on the graph's surface is
+        // still the first.)
+        let met = |i: usize| all.iter().any(|(j, _)| *j == i);
+        if g.contacts().iter().any(|c| met(c.a) && met(c.b)) {
+            return None;
+        }
         // Where a primitive's own value reaches the graph's reach, its neighbourhood's value
         // is the plain sum of it and its partners; the first root of those sums over the
         // primitives, each within its own windows, is the surface's when the graph's field

@@ -46,7 +46,7 @@ fn non_partners_meet_as_a_union_and_grow_no_web() {
         // The object's value and its sample both equal the graph's full comparison.
         let g = graph.blend_graph().expect("restricted");
         let near: Vec<(usize, f64)> = f.iter().copied().enumerate().filter(|&(_, v)| v != 0.0).collect();
-        assert!((graph.value(x) - (g.combine(&near).0 - T)).abs() < 1e-12, "at {x}");
+        assert!((graph.value(x) - (g.combine(x, &near).0 - T)).abs() < 1e-12, "at {x}");
         assert!((graph.sample(x).value - graph.value(x)).abs() < 1e-12, "at {x}");
         // Only a union: no point is inside the graph's object but outside every neighbourhood.
         assert!(graph.value(x) <= plain.value(x) + 1e-12);

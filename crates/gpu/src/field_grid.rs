@@ -68,8 +68,12 @@ pub struct SampleJob {
     pub density: [f32; 4],
     /// First mask ball and ball count (0: no mask).
     pub mask: [u32; 4],
+    /// The blend graph's links in `balls` (two vec4 each): the first, the local blends
+    /// (centre, reach; the pair), then the contacts ((0, 0, 0, width); the pair, bulge), their
+    /// counts (x: first, y: local blends, z: contacts).
+    pub links: [u32; 4],
 }
-const _: () = assert!(std::mem::size_of::<SampleJob>() == 96);
+const _: () = assert!(std::mem::size_of::<SampleJob>() == 112);
 
 /// What a job's values are.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -351,6 +355,18 @@ impl ResidentGrids {
                 balls.push([n.x, n.y, n.z, 0.0]);
                 balls.push([la as f32, lb as f32, plane.depth as f32, 0.0]);
             }
+            let first_link = balls.len() as u32;
+            let (locals, contacts) =
+                job.blends.as_ref().map_or((&[][..], &[][..]), |g| (g.local_blends(), g.contacts()));
+            for l in locals {
+                let c = l.centre.as_vec3();
+                balls.push([c.x, c.y, c.z, l.reach as f32]);
+                balls.push([l.a as f32, l.b as f32, 0.0, 0.0]);
+            }
+            for c in contacts {
+                balls.push([0.0, 0.0, 0.0, c.law.width() as f32]);
+                balls.push([c.a as f32, c.b as f32, c.law.bulge() as f32, 0.0]);
+            }
             let (coeffs, kind) = density_form(job.density);
             let ratio = if job.form == FieldForm::Ratio { 1.0 } else { 0.0 };
             out.push(SampleJob {
@@ -360,6 +376,7 @@ impl ResidentGrids {
                 threshold: [job.threshold as f32, ratio, kind as f32, job.density.inverse(job.threshold) as f32],
                 density: coeffs,
                 mask: [first_ball, job.near.len() as u32, first_crease, job.creases.len() as u32],
+                links: [first_link, locals.len() as u32, contacts.len() as u32, 0],
             });
             points += job.point_count() as u64;
         }
@@ -596,7 +613,7 @@ pub fn evaluate_cpu(avatars: &[&BakedBody], jobs: &[FieldJob]) -> FieldValues {
                         Some(g) => {
                             let near: Vec<(usize, f64)> =
                                 values.iter().copied().enumerate().filter(|&(_, v)| v != 0.0).collect();
-                            g.combine(&near).0
+                            g.combine(p, &near).0
                         }
                     };
                     out.values.push(job.stored_value(f));

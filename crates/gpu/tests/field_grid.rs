@@ -130,6 +130,39 @@ fn the_gpu_field_matches_its_cpu_reference_and_the_posed_baked_avatar() {
 }
 
 #[test]
+fn the_gpu_evaluates_local_blends_and_contacts_like_the_cpu() {
+    let (ctx, body, baked, grids) = setup();
+    // Arms down beside the chest, sitting with the hands on the thighs: the shoulders blend
+    // only near their joints, the arms press the torso, the hands the thighs.
+    let mut pose = Pose::rest(Vec3::ZERO);
+    for (b, m, d) in [
+        (Bone::LeftUpperArm, Motion::Abduction, 5.0),
+        (Bone::RightUpperArm, Motion::Abduction, 8.0),
+        (Bone::LeftLowerArm, Motion::Flexion, 60.0),
+        (Bone::LeftUpperLeg, Motion::Flexion, 85.0),
+        (Bone::RightUpperLeg, Motion::Flexion, 85.0),
+    ] {
+        pose.set_motion(b, m, d).expect("in range");
+    }
+    let posed = PosedBody::with_grids(&body, &baked, &pose).expect("poses");
+    let jobs = joint_jobs(&body, &posed, 0, 0.24, 0.012);
+    assert!(jobs.iter().any(|j| j.blends.as_ref().is_some_and(|g| g.has_links())), "no job has links");
+    let stage = FieldStage::new(&ctx).expect("pipeline");
+    let gpu = stage.evaluate(&ctx, &grids, &jobs).expect("evaluates");
+    let cpu = evaluate_cpu(&[&baked], &jobs);
+    assert_eq!(gpu.misses, cpu.misses, "misses");
+    let worst = gpu.values.iter().zip(&cpu.values).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    assert!(worst < 2e-4, "GPU and CPU differ by {worst}");
+    // The links are what was compared: without them the field differs.
+    let unlinked: Vec<FieldJob> =
+        jobs.iter().map(|j| FieldJob { blends: j.blends.as_ref().map(|g| g.without_links()), ..j.clone() }).collect();
+    let plain = evaluate_cpu(&[&baked], &unlinked);
+    let linked = plain.values.iter().zip(&cpu.values).filter(|(a, b)| (*a - *b).abs() > 1e-5).count();
+    eprintln!("{} points; GPU vs CPU max {worst:e}; {linked} points where the links matter", gpu.values.len());
+    assert!(linked > 100, "only {linked} points where the links matter");
+}
+
+#[test]
 fn a_masked_job_evaluates_only_the_points_near_its_zones() {
     let (ctx, body, baked, grids) = setup();
     let posed = PosedBody::with_grids(&body, &baked, &pose()).expect("poses");

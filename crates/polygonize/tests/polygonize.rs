@@ -259,7 +259,11 @@ mod regions {
                 pose.set_motion(b, m, d).expect("range");
             }
             body.blending = vistel_avatar::Blending::Joints;
-            let restricted = posed(&body, None, &pose);
+            // The web is the blend graph's; the contacts (which swell the skin where the
+            // two press together) are left out of the comparison.
+            let mut unlinked = body.clone();
+            unlinked.segment_contacts.clear();
+            let restricted = posed(&unlinked, None, &pose);
             body.blending = vistel_avatar::Blending::All;
             let plain = posed(&body, None, &pose);
             body.blending = vistel_avatar::Blending::Joints;

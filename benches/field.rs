@@ -2,7 +2,10 @@
 //!
 //! * polyblob value + gradient through the BVH vs brute force over all triangles, ~1,000
 //!   triangles, same points;
-//! * the GPU-ready radial cube-map form vs the exact (BVH) modified polyblob, same points.
+//! * the GPU-ready radial cube-map form vs the exact (BVH) modified polyblob, same points;
+//! * the posed body's field around a shoulder with the arm down beside the chest, with the
+//!   blend graph's links (the shoulder's local blend, the arm's contacts with the torso) and
+//!   without them, same points.
 //!
 //! Run: `cargo bench --bench field`. Throughput is reported in evaluations per second.
 
@@ -66,5 +69,37 @@ fn modified(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, polyblob, modified);
+/// The procedural body's text without its links (the shoulders' reach, the segment contacts).
+fn unlinked_toml() -> String {
+    let mut text = vistel_avatar::body::PROCEDURAL_TOML.replace("reach = 0.12\n", "");
+    let cut = text.find("# Segments of one object that meet by contact").expect("contacts section");
+    let end = text.find("# Under the skin").expect("layers section");
+    text.replace_range(cut..end, "");
+    text
+}
+
+fn links(c: &mut Criterion) {
+    use vistel_avatar::{Body, BodyParams, Pose, PosedBody};
+    use vistel_humanoid::{Bone, Motion};
+    let p = BodyParams::default();
+    let linked = Body::procedural(p).expect("builds");
+    let unlinked = Body::from_toml("unlinked", &unlinked_toml(), p).expect("builds");
+    let mut pose = Pose::rest(glam::Vec3::ZERO);
+    pose.set_motion(Bone::LeftUpperArm, Motion::Abduction, 5.0).expect("in range");
+    let rest = linked.skeleton.forward_kinematics(glam::Vec3::ZERO, glam::Quat::IDENTITY, &[]);
+    let shoulder = DVec3::from(glam::Vec3::from(rest[Bone::LeftUpperArm.index()].translation));
+    // 30 × 50 × 30 cm from the shoulder down beside the chest.
+    let region =
+        vistel_field::Aabb::new(shoulder - DVec3::new(0.15, 0.4, 0.15), shoulder + DVec3::new(0.15, 0.1, 0.15));
+    let pts = points(region, 4096);
+    let mut g = c.benchmark_group("body_field_beside_the_chest");
+    g.throughput(Throughput::Elements(pts.len() as u64));
+    for (name, body) in [("with_links", &linked), ("without_links", &unlinked)] {
+        let posed = PosedBody::new(body, &pose).expect("poses");
+        g.bench_function(name, |b| b.iter(|| pts.iter().map(|&q| posed.field_value(0, black_box(q))).sum::<f64>()));
+    }
+    g.finish();
+}
+
+criterion_group!(benches, polyblob, modified, links);
 criterion_main!(benches);

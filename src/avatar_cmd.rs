@@ -234,8 +234,9 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
         "threshold": body.threshold,
         "segments": segments,
         "objects": body.objects.iter().map(|o| serde_json::json!({ "name": o.name, "segments": o.segments.iter().map(|&s| body.segments[s].name.clone()).collect::<Vec<_>>() })).collect::<Vec<_>>(),
-        "blend_joints": body.joints.iter().map(|j| serde_json::json!({ "bone": j.bone.name(), "parent": body.segments[j.parent].name, "child": body.segments[j.child].name })).collect::<Vec<_>>(),
+        "blend_joints": body.joints.iter().map(|j| serde_json::json!({ "bone": j.bone.name(), "parent": body.segments[j.parent].name, "child": body.segments[j.child].name, "reach_m": j.reach })).collect::<Vec<_>>(),
         "contacts": body.contacts.iter().map(|&(a, b)| [body.objects[a].name.clone(), body.objects[b].name.clone()]).collect::<Vec<_>>(),
+        "segment_contacts": body.segment_contacts.iter().map(|&(a, b)| [body.segments[a].name.clone(), body.segments[b].name.clone()]).collect::<Vec<_>>(),
         "blending": blending_name(&body),
         "wrinkles": body.wrinkles.iter().map(|w| serde_json::json!({ "joint": body.joints[w.joint].bone.name(), "side": w.side.to_array(), "width_m": w.width })).collect::<Vec<_>>(),
         "regions": regions,
@@ -311,7 +312,13 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
                 "blend joints: {}",
                 body.joints
                     .iter()
-                    .map(|j| format!("{}–{}", body.segments[j.parent].name, body.segments[j.child].name))
+                    .map(|j| match j.reach {
+                        Some(r) => format!(
+                            "{}–{} (within {r:.2} m)",
+                            body.segments[j.parent].name, body.segments[j.child].name
+                        ),
+                        None => format!("{}–{}", body.segments[j.parent].name, body.segments[j.child].name),
+                    })
                     .collect::<Vec<_>>()
                     .join(", ")
             );
@@ -324,6 +331,16 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
                     .collect::<Vec<_>>()
                     .join(", ")
             );
+            if !body.segment_contacts.is_empty() {
+                println!(
+                    "contacts inside an object: {}",
+                    body.segment_contacts
+                        .iter()
+                        .map(|&(a, b)| format!("{}–{}", body.segments[a].name, body.segments[b].name))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                );
+            }
             for (k, r) in layout.regions.iter().enumerate() {
                 let desc: Vec<String> = r
                     .iter()

@@ -218,6 +218,11 @@ fn avatar_inspect_describes_the_procedural_body() {
     assert_eq!(biceps["layer"]["actuation"]["joint"], "leftLowerArm");
     assert_eq!(v["wrinkles"].as_array().map(Vec::len), Some(2), "both inner elbows wrinkle");
     assert_eq!(v["contacts"].as_array().map(Vec::len), Some(2));
+    let inside = v["segment_contacts"].as_array().expect("segment contacts");
+    assert_eq!(inside.len(), 14, "seven pairs, mirrored");
+    assert!(inside.iter().any(|c| c.to_string().contains("hand.R") && c.to_string().contains("head")), "{inside:?}");
+    let joints = v["blend_joints"].as_array().expect("blend joints");
+    assert_eq!(joints.iter().filter(|j| j["reach_m"].as_f64().is_some_and(|r| r > 0.1 && r < 0.14)).count(), 2);
     assert_eq!(v["blending"], "joints");
     assert!(v["retained_fraction"].as_f64().is_some_and(|f| f > 0.0 && f < 1.0));
     // The baked joint grids: within the 8 MiB budget, a box at every joint side, measured.
@@ -231,6 +236,7 @@ fn avatar_inspect_describes_the_procedural_body() {
     let table = vistel(&["avatar", "inspect", "procedural", "--grid-sweep", "0.02,0.01"]);
     let text = String::from_utf8_lossy(&table.stdout);
     assert!(text.contains("hand.L") && text.contains("field grids:") && text.contains("bake ms"), "{text}");
+    assert!(text.contains("chest–upperArm.L (within 0.12 m)") && text.contains("contacts inside an object:"), "{text}");
     let bad = vistel(&["avatar", "inspect", "/nonexistent.toml"]);
     assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("reading"));
     // Grids over the budget and unusable cells are refused with what to do.

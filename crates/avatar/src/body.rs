@@ -647,7 +647,9 @@ impl Body {
                     }
                 }
                 _ => {
-                    return Err(bad(format!("{source}: a [[contact]] names either `objects` or `segments`, not {c:?}")));
+                    return Err(bad(format!(
+                        "{source}: a [[contact]] names either `objects` or `segments`, not {c:?}"
+                    )));
                 }
             }
         }

@@ -98,6 +98,10 @@ pub struct BlendGraph {
     local: Vec<LocalBlend>,
     /// Pairs in contact.
     contacts: Vec<GraphContact>,
+    /// Per primitive, those it has a local blend with (one bit each).
+    local_mask: Vec<u64>,
+    /// Per primitive, those it is in contact with.
+    contact_mask: Vec<u64>,
 }
 
 /// Per near primitive: its neighbourhood sum `N` and gradient (see [`BlendGraph::sums`]).
@@ -119,7 +123,15 @@ impl BlendGraph {
             partners[a] |= 1 << b;
             partners[b] |= 1 << a;
         }
-        Ok(BlendGraph { partners, reach: 0.25 * threshold, threshold, local: Vec::new(), contacts: Vec::new() })
+        Ok(BlendGraph {
+            partners,
+            reach: 0.25 * threshold,
+            threshold,
+            local: Vec::new(),
+            contacts: Vec::new(),
+            local_mask: vec![0; count],
+            contact_mask: vec![0; count],
+        })
     }
 
     /// Makes partners `a` and `b` blend only within `reach` of `centre` (fading from
@@ -139,6 +151,8 @@ impl BlendGraph {
             return Err(bad(format!("two local blends of ({a}, {b})")));
         }
         self.local.push(local);
+        self.local_mask[a] |= 1 << b;
+        self.local_mask[b] |= 1 << a;
         Ok(self)
     }
 
@@ -162,6 +176,8 @@ impl BlendGraph {
             return Err(bad(format!("two contacts of ({a}, {b})")));
         }
         self.contacts.push(contact);
+        self.contact_mask[a] |= 1 << b;
+        self.contact_mask[b] |= 1 << a;
         Ok(self)
     }
 
@@ -207,7 +223,14 @@ impl BlendGraph {
 
     /// The same partners without local blends or contacts (each neighbourhood its plain sum).
     pub fn without_links(&self) -> BlendGraph {
-        BlendGraph { local: Vec::new(), contacts: Vec::new(), ..self.clone() }
+        let none = vec![0; self.len()];
+        BlendGraph {
+            local: Vec::new(),
+            contacts: Vec::new(),
+            local_mask: none.clone(),
+            contact_mask: none,
+            ..self.clone()
+        }
     }
 
     /// Whether the graph has local blends or contacts (its field is then more than each
@@ -222,12 +245,18 @@ impl BlendGraph {
         if !self.has_links() {
             return false;
         }
-        let mask = near.filter(|&i| i < 64).fold(0u64, |m, i| m | 1 << i);
-        let both = |a: usize, b: usize| a < 64 && b < 64 && mask & (1 << a) != 0 && mask & (1 << b) != 0;
-        self.local.iter().any(|l| both(l.a, l.b)) || self.contacts.iter().any(|c| both(c.a, c.b))
+        let (mut mask, mut linked) = (0u64, 0u64);
+        for i in near.filter(|&i| i < self.len()) {
+            mask |= 1 << i;
+            linked |= self.local_mask[i] | self.contact_mask[i];
+        }
+        mask & linked != 0
     }
 
     fn local_of(&self, a: usize, b: usize) -> Option<&LocalBlend> {
+        if a >= self.len() || b >= 64 || self.local_mask[a] & (1 << b) == 0 {
+            return None;
+        }
         self.local.iter().find(|l| (l.a, l.b) == (a, b) || (l.a, l.b) == (b, a))
     }
 
@@ -283,6 +312,9 @@ impl BlendGraph {
     /// The contact weight `κ` of `a` against `b` at `p` and its gradient, with the law; `None`
     /// where they are not in contact.
     fn contact_of(&self, a: usize, b: usize, p: DVec3) -> Option<(f64, DVec3, ContactLaw)> {
+        if a >= self.len() || b >= 64 || self.contact_mask[a] & (1 << b) == 0 {
+            return None;
+        }
         let c = self.contacts.iter().find(|c| (c.a, c.b) == (a, b) || (c.a, c.b) == (b, a))?;
         let (l, dl) = self.share_of(a, b, p);
         Some((1.0 - l, -dl, c.law))

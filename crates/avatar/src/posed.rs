@@ -54,27 +54,34 @@ fn blend_pairs(body: &Body, segments: &[usize], creases: &[(usize, usize)]) -> V
     pairs
 }
 
-/// The local blends and contacts of an object's graph (its segments `segments`, blending
-/// `pairs` as [`blend_pairs`] numbers them) with the joints' centres `joints` in the pose:
-/// each pair whose units are the two ends of a joint with a reach blends only within it
-/// (a layer counting as the segment it lies under), and each of [`Body::segment_contacts`]
-/// in the object meets by contact.
+/// The local blends and contacts of an object's graph (its segments `segments`, then its
+/// creases `creases`, blending `pairs` as [`blend_pairs`] numbers them) with the joints'
+/// centres `joints` in the pose: each pair whose units are the two ends of a joint with a
+/// reach blends only within it (a layer counting as the segment it lies under, a crease as
+/// its joint's two ends: its groove fades with the blend it carves), and each of
+/// [`Body::segment_contacts`] in the object meets by contact.
 fn links(
     body: &Body,
     segments: &[usize],
+    creases: &[(usize, usize)],
     pairs: &[(usize, usize)],
     joints: &[DVec3; BONE_COUNT],
 ) -> vistel_field::Result<(Vec<LocalBlend>, Vec<GraphContact>)> {
     let unit = |s: usize| body.segments[s].layer.as_ref().map_or(s, |l| l.under);
+    let joint_of = |a: usize, b: usize| {
+        body.joints.iter().find(|jt| (jt.parent, jt.child) == (a, b) || (jt.parent, jt.child) == (b, a))
+    };
     let mut local = Vec::new();
     for &(i, j) in pairs {
-        let (Some(&a), Some(&b)) = (segments.get(i), segments.get(j)) else { continue };
-        let (ua, ub) = (unit(a), unit(b));
-        let joint =
-            body.joints.iter().find(|jt| (jt.parent, jt.child) == (ua, ub) || (jt.parent, jt.child) == (ub, ua));
-        if let Some(reach) = joint.and_then(|jt| jt.reach) {
-            let centre = joints[joint.map_or(0, |jt| jt.bone.index())];
-            local.push(LocalBlend { a: i, b: j, centre, reach });
+        let Some(&a) = segments.get(i) else { continue };
+        let joint = match segments.get(j) {
+            Some(&b) => joint_of(unit(a), unit(b)),
+            None => creases.get(j - segments.len()).and_then(|&(ca, cb)| joint_of(ca, cb)),
+        };
+        if let Some(jt) = joint
+            && let Some(reach) = jt.reach
+        {
+            local.push(LocalBlend { a: i, b: j, centre: joints[jt.bone.index()], reach });
         }
     }
     let law = ContactLaw::new(CONTACT_WIDTH.min(body.threshold), 2.0)?;
@@ -159,7 +166,7 @@ impl PosedBody {
             }
             if body.blending == Blending::Joints && o.segments.len() > 1 {
                 let pairs = blend_pairs(body, &o.segments, &mine);
-                let (local, contacts) = links(body, &o.segments, &pairs, &joints)
+                let (local, contacts) = links(body, &o.segments, &mine, &pairs, &joints)
                     .map_err(|source| AvatarError::Field { segment: o.name.clone(), source })?;
                 obj.restrict_blending_with(&pairs, &local, &contacts)
                     .map_err(|source| AvatarError::Field { segment: o.name.clone(), source })?;

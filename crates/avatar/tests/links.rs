@@ -128,3 +128,48 @@ fn bad_links_in_a_body_file_are_refused_with_a_reason() {
         assert!(e.to_string().contains(says), "{to}: {e}");
     }
 }
+
+#[test]
+fn an_elbow_that_blends_only_near_its_joint_keeps_its_wrinkle_local_too() {
+    // The body file allows a reach on any joint; at the elbow, which also wrinkles, the
+    // crease's groove must fade with the blend it carves, or where the blend has faded it
+    // would cut into the union of the arm's parts. So every point is at least as deep as in
+    // its deepest part: F ≥ maxᵢ fᵢ − T (no contacts here, whose law may take from a sum).
+    let mut text = PROCEDURAL_TOML.replace(
+        "segments = [\"upperArm.L\", \"forearm.L\"]\nbone = \"leftLowerArm\"\n",
+        "segments = [\"upperArm.L\", \"forearm.L\"]\nbone = \"leftLowerArm\"\nreach = 0.1\n",
+    );
+    let cut = text.find("# Segments of one object that meet by contact").expect("contacts section");
+    let end = text.find("# Under the skin").expect("layers section");
+    text.replace_range(cut..end, "");
+    let reaching = Body::from_toml("elbow", &text, BodyParams::default()).expect("builds");
+    assert_eq!(reaching.joints.iter().filter(|j| j.reach.is_some()).count(), 4, "shoulders and elbows reach");
+    let plain = body(Links::None);
+    for flexion in [0.0, 90.0, 150.0] {
+        let mut pose = Pose::rest(Vec3::ZERO);
+        pose.set_motion(Bone::LeftLowerArm, Motion::Flexion, flexion).expect("motion");
+        let (a, b) = (PosedBody::new(&plain, &pose).expect("poses"), PosedBody::new(&reaching, &pose).expect("poses"));
+        let object = &b.objects().objects()[0];
+        let c = b.joint_centre(Bone::LeftLowerArm);
+        let (mut below, mut lost, mut changed) = (0, 0, 0);
+        let n = 40;
+        for t in 0..n * n * n {
+            let f = DVec3::new((t / (n * n)) as f64, (t / n % n) as f64, (t % n) as f64) / (n - 1) as f64;
+            let q = c + (f - 0.5) * 0.3;
+            let deepest = object.primitives().iter().map(|p| p.value(q)).fold(0.0, f64::max) - object.threshold();
+            let (x, y) = (a.field_value(0, q), b.field_value(0, q));
+            below += usize::from(y < deepest - 1e-9);
+            lost += usize::from(x > 0.0 && y <= 0.0);
+            changed += usize::from((x - y).abs() > 1e-6);
+        }
+        eprintln!("elbow flexed {flexion}°: {below} below their deepest part, {lost} points lost, {changed} changed");
+        assert_eq!(below, 0, "elbow flexed {flexion}°: {below} points below their deepest part");
+        // Straight or at a right angle the skin is the same; bent far, the web inside the
+        // elbow beyond the reach goes.
+        if flexion < 100.0 {
+            assert_eq!(lost, 0, "elbow flexed {flexion}°");
+        } else {
+            assert!(changed > 100, "elbow flexed {flexion}°: only {changed} points changed");
+        }
+    }
+}

@@ -69,21 +69,12 @@ fn modified(c: &mut Criterion) {
     g.finish();
 }
 
-/// The procedural body's text without its links (the shoulders' reach, the segment contacts).
-fn unlinked_toml() -> String {
-    let mut text = vistel_avatar::body::PROCEDURAL_TOML.replace("reach = 0.12\n", "");
-    let cut = text.find("# Segments of one object that meet by contact").expect("contacts section");
-    let end = text.find("# Under the skin").expect("layers section");
-    text.replace_range(cut..end, "");
-    text
-}
-
 fn links(c: &mut Criterion) {
     use vistel_avatar::{Body, BodyParams, Pose, PosedBody};
     use vistel_humanoid::{Bone, Motion};
     let p = BodyParams::default();
     let linked = Body::procedural(p).expect("builds");
-    let unlinked = Body::from_toml("unlinked", &unlinked_toml(), p).expect("builds");
+    let unlinked = linked.without_links();
     let mut pose = Pose::rest(glam::Vec3::ZERO);
     pose.set_motion(Bone::LeftUpperArm, Motion::Abduction, 5.0).expect("in range");
     let rest = linked.skeleton.forward_kinematics(glam::Vec3::ZERO, glam::Quat::IDENTITY, &[]);

@@ -488,6 +488,7 @@ fn bench_times_the_model_and_its_baselines_on_the_same_frames() {
     assert!(r["adapter"].as_str().is_some_and(|a| !a.is_empty()));
     assert_eq!(r["motion"], CMU);
     assert_eq!(r["stereo"], "sbs");
+    assert_eq!(r["links"], true);
     let runs = r["runs"].as_array().expect("runs");
     assert_eq!(runs.iter().map(|x| x["participants"].as_u64()).collect::<Vec<_>>(), vec![Some(1), Some(2)]);
     for run in runs {
@@ -534,6 +535,7 @@ fn bench_times_the_model_and_its_baselines_on_the_same_frames() {
         "bench",
         "--polygonizer",
         "gpu",
+        "--no-links",
         "--participants",
         "2",
         "--frames",
@@ -551,6 +553,7 @@ fn bench_times_the_model_and_its_baselines_on_the_same_frames() {
     let g: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&gpu_json).expect("json")).expect("parses");
     assert_eq!(g["polygonizer"], "gpu");
+    assert_eq!(g["links"], false, "--no-links");
     assert!(g["gpu_polygonizer"]["batches"].as_u64() >= Some(1), "{}", g["gpu_polygonizer"]);
     assert_eq!(g["gpu_polygonizer"]["cpu_fallbacks"], 0);
     assert!(g["runs"][0]["methods"]["implicit"]["triangles"].as_f64() > Some(4000.0));

@@ -73,6 +73,10 @@ pub struct BenchArgs {
     /// blending) or `all` (the plain blend); the avatar's own when not given.
     #[arg(long, value_parser = parse_blending)]
     pub blend: Option<vistel_avatar::Blending>,
+    /// Drop the avatar's blend-graph links (joints that blend only near their centre,
+    /// segments of one object in contact), to measure what they cost.
+    #[arg(long)]
+    pub no_links: bool,
     /// Frames measured per participant count (each frame runs every method).
     #[arg(long, default_value_t = 30)]
     pub frames: usize,
@@ -418,6 +422,9 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     if let Some(b) = args.blend {
         body.blending = b;
     }
+    if args.no_links {
+        body = body.without_links();
+    }
     let clip = load_clip(&args.motion, &body)?;
     let ctx = GpuContext::headless(args.adapter)?;
     let (w, h) = args.size;
@@ -620,6 +627,7 @@ fn report(
             Blending::Joints => "joints",
             Blending::All => "all",
         }),
+        "links": !args.no_links,
         "lod_cells_m": vistel::lod::STEPS.iter().map(|s| args.cell * s).collect::<Vec<_>>(),
         "polygonizer": format!("{:?}", args.polygonizer).to_lowercase(),
         "motion": if clip { args.motion.as_str() } else { "gestures" },

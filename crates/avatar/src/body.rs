@@ -700,6 +700,18 @@ impl Body {
         })
     }
 
+    /// The same body without its blend graph's links: every joint blends wherever its two
+    /// ends reach each other ([`BlendJoint::reach`] cleared) and no segments of one object
+    /// meet by contact ([`Body::segment_contacts`] cleared). For comparisons.
+    pub fn without_links(&self) -> Body {
+        let mut body = self.clone();
+        body.segment_contacts.clear();
+        for j in &mut body.joints {
+            j.reach = None;
+        }
+        body
+    }
+
     /// Whether segments `a` and `b` (of one object) blend: always under [`Blending::All`];
     /// under [`Blending::Joints`] when they are one segment or a blend joint's two ends, a
     /// layer counting as the segment it lies under.

@@ -17,16 +17,12 @@ enum Links {
 
 /// The procedural body with its reaches and segment contacts, or without some.
 fn body(links: Links) -> Body {
-    let mut text = PROCEDURAL_TOML.to_string();
-    if links == Links::None {
-        text = text.replace("reach = 0.12\n", "");
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    match links {
+        Links::All => body,
+        Links::Reach => Body { segment_contacts: Vec::new(), ..body },
+        Links::None => body.without_links(),
     }
-    if links != Links::All {
-        let cut = text.find("# Segments of one object that meet by contact").expect("contacts section");
-        let end = text.find("# Under the skin").expect("layers section");
-        text.replace_range(cut..end, "");
-    }
-    Body::from_toml("links", &text, BodyParams::default()).expect("builds")
 }
 
 #[test]
@@ -135,14 +131,12 @@ fn an_elbow_that_blends_only_near_its_joint_keeps_its_wrinkle_local_too() {
     // crease's groove must fade with the blend it carves, or where the blend has faded it
     // would cut into the union of the arm's parts. So every point is at least as deep as in
     // its deepest part: F ≥ maxᵢ fᵢ − T (no contacts here, whose law may take from a sum).
-    let mut text = PROCEDURAL_TOML.replace(
+    let text = PROCEDURAL_TOML.replace(
         "segments = [\"upperArm.L\", \"forearm.L\"]\nbone = \"leftLowerArm\"\n",
         "segments = [\"upperArm.L\", \"forearm.L\"]\nbone = \"leftLowerArm\"\nreach = 0.1\n",
     );
-    let cut = text.find("# Segments of one object that meet by contact").expect("contacts section");
-    let end = text.find("# Under the skin").expect("layers section");
-    text.replace_range(cut..end, "");
-    let reaching = Body::from_toml("elbow", &text, BodyParams::default()).expect("builds");
+    let mut reaching = Body::from_toml("elbow", &text, BodyParams::default()).expect("builds");
+    reaching.segment_contacts.clear();
     assert_eq!(reaching.joints.iter().filter(|j| j.reach.is_some()).count(), 4, "shoulders and elbows reach");
     let plain = body(Links::None);
     for flexion in [0.0, 90.0, 150.0] {

@@ -323,23 +323,13 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
                     .join(", ")
             );
             println!("blending: {}", blending_text(&body));
-            println!(
-                "contacts: {}",
-                body.contacts
-                    .iter()
-                    .map(|&(a, b)| format!("{}–{}", body.objects[a].name, body.objects[b].name))
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            );
+            let pairs = |pairs: &[(usize, usize)], name: &dyn Fn(usize) -> String| {
+                pairs.iter().map(|&(a, b)| format!("{}–{}", name(a), name(b))).collect::<Vec<_>>().join(", ")
+            };
+            println!("contacts: {}", pairs(&body.contacts, &|o| body.objects[o].name.clone()));
             if !body.segment_contacts.is_empty() {
-                println!(
-                    "contacts inside an object: {}",
-                    body.segment_contacts
-                        .iter()
-                        .map(|&(a, b)| format!("{}–{}", body.segments[a].name, body.segments[b].name))
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                );
+                let inside = pairs(&body.segment_contacts, &|s| body.segments[s].name.clone());
+                println!("contacts inside an object: {inside}");
             }
             for (k, r) in layout.regions.iter().enumerate() {
                 let desc: Vec<String> = r

@@ -263,6 +263,11 @@ fn mirror_name(n: &str) -> Option<String> {
     n.strip_suffix(".L").map(|b| format!("{b}.R"))
 }
 
+/// Two segment names, each mirrored to the right where it is a left one.
+fn mirror_pair(pair: &[String; 2]) -> [String; 2] {
+    pair.clone().map(|n| mirror_name(&n).unwrap_or(n))
+}
+
 fn mirror_bone_name(n: &str) -> String {
     Bone::from_name(n).map_or_else(|| n.to_string(), |b| b.mirror().name().to_string())
 }
@@ -593,13 +598,8 @@ impl Body {
             return Err(bad(format!("{source}: segment `{}` belongs to no object", s.name)));
         }
         let mut joint_specs = spec.joint.clone();
-        joint_specs.extend(spec.joint.iter().filter_map(|j| {
-            let m = |n: &String| mirror_name(n).unwrap_or_else(|| n.clone());
-            (j.segments.iter().any(|n| n.ends_with(".L"))).then(|| JointSpec {
-                segments: [m(&j.segments[0]), m(&j.segments[1])],
-                bone: mirror_bone_name(&j.bone),
-                reach: j.reach,
-            })
+        joint_specs.extend(spec.joint.iter().filter(|j| j.segments.iter().any(|n| n.ends_with(".L"))).map(|j| {
+            JointSpec { segments: mirror_pair(&j.segments), bone: mirror_bone_name(&j.bone), reach: j.reach }
         }));
         let mut joints = Vec::new();
         for j in &joint_specs {
@@ -630,9 +630,7 @@ impl Body {
             match (&c.objects, &c.segments) {
                 (Some([a, b]), None) => contacts.push((find_obj(a)?, find_obj(b)?)),
                 (None, Some(pair)) => {
-                    let m = |n: &String| mirror_name(n).unwrap_or_else(|| n.clone());
-                    let mirrored = [m(&pair[0]), m(&pair[1])];
-                    for [a, b] in [pair.clone(), mirrored] {
+                    for [a, b] in [pair.clone(), mirror_pair(pair)] {
                         let (ia, ib) = (find(&a)?, find(&b)?);
                         if ia == ib || segments[ia].object != segments[ib].object {
                             return Err(bad(format!(

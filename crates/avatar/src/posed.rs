@@ -59,14 +59,15 @@ fn blend_pairs(body: &Body, segments: &[usize], creases: &[(usize, usize)]) -> V
 /// centres `joints` in the pose: each pair whose units are the two ends of a joint with a
 /// reach blends only within it (a layer counting as the segment it lies under, a crease as
 /// its joint's two ends: its groove fades with the blend it carves), and each of
-/// [`Body::segment_contacts`] in the object meets by contact.
+/// [`Body::segment_contacts`] in the object meets by contact with `law`.
 fn links(
     body: &Body,
     segments: &[usize],
     creases: &[(usize, usize)],
     pairs: &[(usize, usize)],
     joints: &[DVec3; BONE_COUNT],
-) -> vistel_field::Result<(Vec<LocalBlend>, Vec<GraphContact>)> {
+    law: ContactLaw,
+) -> (Vec<LocalBlend>, Vec<GraphContact>) {
     let unit = |s: usize| body.segments[s].layer.as_ref().map_or(s, |l| l.under);
     let joint_of = |a: usize, b: usize| {
         body.joints.iter().find(|jt| (jt.parent, jt.child) == (a, b) || (jt.parent, jt.child) == (b, a))
@@ -84,11 +85,10 @@ fn links(
             local.push(LocalBlend { a: i, b: j, centre: joints[jt.bone.index()], reach });
         }
     }
-    let law = ContactLaw::new(CONTACT_WIDTH.min(body.threshold), 2.0)?;
     let at = |s: usize| segments.iter().position(|&x| x == s);
     let contacts =
         body.segment_contacts.iter().filter_map(|&(a, b)| Some(GraphContact { a: at(a)?, b: at(b)?, law })).collect();
-    Ok((local, contacts))
+    (local, contacts)
 }
 
 impl PosedBody {
@@ -153,6 +153,9 @@ impl PosedBody {
             let plane = CreasePlane::new(joints[j.bone.index()], rp * w.side, w.width, depth).map_err(field_err)?;
             creases.push((body.segments[j.parent].object, j.parent, j.child, plane));
         }
+        // One contact law for the objects in contact and the segments of one object.
+        let contact_err = |source| AvatarError::Field { segment: "contact".into(), source };
+        let law = ContactLaw::new(CONTACT_WIDTH.min(body.threshold), 2.0).map_err(contact_err)?;
         let mut set = ObjectSet::new();
         for (oi, o) in body.objects.iter().enumerate() {
             let mut obj = ImplicitObject::new(o.name.clone(), body.threshold)
@@ -166,17 +169,14 @@ impl PosedBody {
             }
             if body.blending == Blending::Joints && o.segments.len() > 1 {
                 let pairs = blend_pairs(body, &o.segments, &mine);
-                let (local, contacts) = links(body, &o.segments, &mine, &pairs, &joints)
-                    .map_err(|source| AvatarError::Field { segment: o.name.clone(), source })?;
+                let (local, contacts) = links(body, &o.segments, &mine, &pairs, &joints, law);
                 obj.restrict_blending_with(&pairs, &local, &contacts)
                     .map_err(|source| AvatarError::Field { segment: o.name.clone(), source })?;
             }
             set.add(obj);
         }
-        let field_err = |source| AvatarError::Field { segment: "contact".into(), source };
-        let law = ContactLaw::new(CONTACT_WIDTH.min(body.threshold), 2.0).map_err(field_err)?;
         for &(a, b) in &body.contacts {
-            set.add_contact(a, b, law).map_err(field_err)?;
+            set.add_contact(a, b, law).map_err(contact_err)?;
         }
         Ok(PosedBody { set, skinning, joints, scalings, creases, fixed })
     }

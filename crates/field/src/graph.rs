@@ -104,6 +104,11 @@ pub struct BlendGraph {
     contact_mask: Vec<u64>,
 }
 
+/// Whether `pair` joins `a` and `b`, either way round.
+fn same_pair(pair: (usize, usize), a: usize, b: usize) -> bool {
+    pair == (a, b) || pair == (b, a)
+}
+
 /// Per near primitive: its neighbourhood sum `N` and gradient (see [`BlendGraph::sums`]).
 type Sums = SmallVec<[FieldSample; 12]>;
 
@@ -172,7 +177,7 @@ impl BlendGraph {
                 self.threshold
             )));
         }
-        if self.contacts.iter().any(|c| (c.a, c.b) == (a, b) || (c.a, c.b) == (b, a)) {
+        if self.contact_mask[a] & (1 << b) != 0 {
             return Err(bad(format!("two contacts of ({a}, {b})")));
         }
         self.contacts.push(contact);
@@ -257,7 +262,7 @@ impl BlendGraph {
         if a >= self.len() || b >= 64 || self.local_mask[a] & (1 << b) == 0 {
             return None;
         }
-        self.local.iter().find(|l| (l.a, l.b) == (a, b) || (l.a, l.b) == (b, a))
+        self.local.iter().find(|l| same_pair((l.a, l.b), a, b))
     }
 
     /// The weight `w(f)` of a primitive's partners at its own value `f`, and `dw/df`.
@@ -315,7 +320,7 @@ impl BlendGraph {
         if a >= self.len() || b >= 64 || self.contact_mask[a] & (1 << b) == 0 {
             return None;
         }
-        let c = self.contacts.iter().find(|c| (c.a, c.b) == (a, b) || (c.a, c.b) == (b, a))?;
+        let c = self.contacts.iter().find(|c| same_pair((c.a, c.b), a, b))?;
         let (l, dl) = self.share_of(a, b, p);
         Some((1.0 - l, -dl, c.law))
     }

@@ -39,11 +39,20 @@ fn polyblob(c: &mut Criterion) {
     let pts = points(blob.volume().bounds(), 4096);
     let mut g = c.benchmark_group(format!("polyblob_{tris}_tris"));
     g.throughput(Throughput::Elements(pts.len() as u64));
-    g.bench_function(BenchmarkId::new("value_gradient", "bvh"), |b| {
+    g.bench_function(BenchmarkId::new("value_gradient", "exact"), |b| {
         b.iter(|| pts.iter().map(|&p| blob.sample_detailed(black_box(p)).value).sum::<f64>())
     });
     g.bench_function(BenchmarkId::new("value_gradient", "brute_force"), |b| {
         b.iter(|| pts.iter().map(|&p| blob.sample_brute_force(black_box(p)).value).sum::<f64>())
+    });
+    // The radial query alone, from the direction table (the default) and through the BVH.
+    let radial = vistel_field::RadialMesh::with_centres(blob.volume().clone(), &[blob.centre()]);
+    let s = blob.centre();
+    g.bench_function(BenchmarkId::new("radial_query", "direction_table"), |b| {
+        b.iter(|| pts.iter().map(|&p| radial.query(s, black_box(p)).ratio).sum::<f64>())
+    });
+    g.bench_function(BenchmarkId::new("radial_query", "bvh"), |b| {
+        b.iter(|| pts.iter().map(|&p| radial.query_bvh(s, black_box(p)).ratio).sum::<f64>())
     });
     let map = blob.radial_form(RadialCubeMap::DEFAULT_RESOLUTION);
     g.bench_function(BenchmarkId::new("value_gradient", "radial_cube_map"), |b| {

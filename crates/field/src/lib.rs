@@ -56,6 +56,6 @@ pub use object::{ImplicitObject, SurfaceHit};
 pub use poly::Poly;
 pub use polyblob::{Polyblob, PolyblobSample};
 pub use primitive::{FieldSample, Piece, Primitive};
-pub use radial::{RadialHit, RadialMesh};
+pub use radial::{DIRECTION_TABLE_RESOLUTION, DirectionTable, RadialHit, RadialMesh};
 pub use rigid::Rigid;
 pub use stretch::{AxialScale, Stretched};

@@ -116,7 +116,9 @@ impl ModifiedPolyblob {
             });
         }
         let bounds = centres.iter().fold(Aabb::EMPTY, |b, c| b.union(wb.scaled_about(c.position, 1.0 / c.g_star)));
-        Ok(ModifiedPolyblob { shape: Arc::new(RadialMesh::new(shape)), centres, threshold, width, bounds })
+        let positions: Vec<DVec3> = centres.iter().map(|c| c.position).collect();
+        let shape = Arc::new(RadialMesh::with_centres(shape, &positions));
+        Ok(ModifiedPolyblob { shape, centres, threshold, width, bounds })
     }
 
     /// The isolated shape `W`.

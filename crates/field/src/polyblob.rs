@@ -41,7 +41,7 @@ impl Polyblob {
     pub fn new(volume: TriMesh, centre: DVec3, density: Density) -> Result<Self> {
         volume.check_star_shaped(centre, 0)?;
         let bounds = volume.bounds();
-        Ok(Polyblob { shape: Arc::new(RadialMesh::new(volume)), centre, density, bounds })
+        Ok(Polyblob { shape: Arc::new(RadialMesh::with_centres(volume, &[centre])), centre, density, bounds })
     }
 
     /// The bounding volume `V`.

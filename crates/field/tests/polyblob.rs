@@ -121,3 +121,57 @@ fn limb_and_ellipsoid_generators_are_star_shaped() {
     let exact = 4.0 / 3.0 * std::f64::consts::PI * 1.0;
     assert!((v - exact).abs() / exact < 0.015, "volume {v} vs {exact}");
 }
+
+#[test]
+fn the_direction_table_gives_the_bvh_answer() {
+    // Queries from a table's centre start from the table; from any other point they go
+    // through the BVH. Both must find a triangle whose cone holds the ray, so the ratio, its
+    // gradient (off edges) and the hit point agree with the BVH-only and brute-force queries.
+    let mesh =
+        bumpy(DVec3::new(0.1, -0.2, 0.3), &[(DVec3::X, 0.35), (DVec3::new(1.0, 1.0, 0.0), -0.25), (DVec3::Z, 0.2)], 4);
+    let centres = [DVec3::new(0.15, -0.1, 0.25), DVec3::new(0.05, -0.25, 0.35)];
+    let radial = vistel_field::RadialMesh::with_centres(mesh.clone(), &centres);
+    assert_eq!(radial.tables().len(), 2);
+    let mut rng = Rng(11);
+    let bx = mesh.bounds();
+    let mut directions: Vec<DVec3> = (0..4000).map(|_| bx.min + (bx.max - bx.min) * rng.vec(-0.2, 1.2)).collect();
+    // Along the cube map's axes, face diagonals and corners (its seams), from each centre.
+    for c in centres {
+        for x in [-1.0, 0.0, 1.0] {
+            for y in [-1.0, 0.0, 1.0] {
+                for z in [-1.0, 0.0, 1.0] {
+                    directions.push(c + DVec3::new(x, y, z) * 0.1);
+                }
+            }
+        }
+    }
+    let other = DVec3::new(0.12, -0.15, 0.3);
+    let mut from_table = 0;
+    for &p in &directions {
+        assert!(radial.query_table(other, p).is_none(), "no table for {other}");
+        for s in centres {
+            let hit = radial.query_table(s, p);
+            from_table += usize::from(hit.is_some());
+            if let Some(hit) = hit {
+                assert_eq!(hit, radial.query(s, p));
+            }
+        }
+        for s in centres.into_iter().chain([other]) {
+            let (fast, bvh, slow) = (radial.query(s, p), radial.query_bvh(s, p), radial.query_brute_force(s, p));
+            for reference in [bvh, slow] {
+                assert!((fast.ratio - reference.ratio).abs() <= 1e-12 * (1.0 + reference.ratio), "{s} → {p}");
+                let point = |h: vistel_field::RadialHit| {
+                    let [a, b, c] = mesh.corners(h.triangle as usize);
+                    a * h.barycentric[0] + b * h.barycentric[1] + c * h.barycentric[2]
+                };
+                assert!((point(fast) - point(reference)).length() < 1e-9, "{s} → {p}");
+                if fast.triangle == reference.triangle {
+                    assert_eq!(fast.gradient, reference.gradient);
+                }
+            }
+        }
+    }
+    // The table is what answers (its walk seldom needs the BVH).
+    let queries = 2 * directions.len();
+    assert!(from_table * 100 >= queries * 99, "{from_table} of {queries} queries answered from the tables");
+}

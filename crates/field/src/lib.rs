@@ -31,6 +31,7 @@ pub mod error;
 pub mod graph;
 pub mod mesh;
 pub mod modified;
+mod near_index;
 pub mod object;
 pub mod poly;
 pub mod polyblob;

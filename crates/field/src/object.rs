@@ -4,11 +4,12 @@ use crate::aabb::Aabb;
 use crate::attributes::Attributes;
 use crate::error::{Result, check_threshold};
 use crate::graph::{BlendGraph, GraphContact, LocalBlend};
+use crate::near_index::{Candidates, NearIndex};
 use crate::poly::Poly;
 use crate::primitive::{FieldSample, Piece, Primitive};
 use glam::DVec3;
 use smallvec::SmallVec;
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 /// The primitives near a point with something of theirs (their value, sample, colour).
 type Near<T> = SmallVec<[(usize, T); 12]>;
@@ -42,6 +43,9 @@ pub struct ImplicitObject {
     bounds: Aabb,
     /// Which primitives blend with which; `None`: all of them (the plain sum).
     graph: Option<BlendGraph>,
+    /// Which primitives' bounds reach each cell of a coarse grid over `bounds`, made at the
+    /// first lookup after the last push (`None` inside: too many primitives to index).
+    near_index: OnceLock<Option<NearIndex>>,
 }
 
 /// An object's colour mixed from its primitives', met in order: weighted by their positive
@@ -112,6 +116,7 @@ impl ImplicitObject {
             prim_bounds: Vec::new(),
             bounds: Aabb::EMPTY,
             graph: None,
+            near_index: OnceLock::new(),
         })
     }
 
@@ -121,6 +126,7 @@ impl ImplicitObject {
         self.bounds = self.bounds.union(b);
         self.prim_bounds.push(b);
         self.primitives.push(p);
+        self.near_index = OnceLock::new();
     }
 
     /// Builder form of [`ImplicitObject::push`].
@@ -207,13 +213,17 @@ impl ImplicitObject {
 
     /// [`ImplicitObject::near`] with each primitive's index.
     fn near_indexed(&self, p: DVec3) -> impl Iterator<Item = (usize, &Arc<dyn Primitive>)> {
-        let n = if self.bounds.contains(p) { self.primitives.len() } else { 0 };
-        self.primitives[..n]
-            .iter()
-            .zip(&self.prim_bounds[..n])
-            .enumerate()
-            .filter(move |(_, (_, b))| b.contains(p))
-            .map(|(i, (q, _))| (i, q))
+        let candidates = if !self.bounds.contains(p) {
+            Candidates::Bits(0)
+        } else {
+            match self.near_index.get_or_init(|| NearIndex::new(self.bounds, &self.prim_bounds)) {
+                Some(index) => Candidates::Bits(index.candidates(p)),
+                None => Candidates::All(0..self.primitives.len()),
+            }
+        };
+        candidates
+            .filter(move |&i| self.prim_bounds.get(i).is_some_and(|b| b.contains(p)))
+            .filter_map(|i| self.primitives.get(i).map(|q| (i, q)))
     }
 
     /// `F(P)` only.

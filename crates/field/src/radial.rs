@@ -193,19 +193,23 @@ impl RadialMesh {
     /// `steps` times; the triangle in front of `s` whose `f64` cone holds the ray, if reached.
     fn walk(&self, s: DVec3, dir: DVec3, mut t: usize, steps: usize) -> Option<usize> {
         for _ in 0..=steps {
-            let [a, b, c] = self.mesh.corners(t);
-            let w = barycentric_of_ray(s, dir, a, b, c);
-            let (k, min) = w
-                .iter()
-                .enumerate()
-                .fold((0, f64::INFINITY), |(bk, bm), (k, &v)| if v < bm { (k, v) } else { (bk, bm) });
-            if min >= -1e-12 {
+            match self.step(s, dir, t) {
                 // (The line through s also crosses the mesh behind s, with the same signs.)
-                return (self.normals[t].dot(dir) > 0.0).then_some(t);
+                Ok(t) => return (self.normals[t].dot(dir) > 0.0).then_some(t),
+                Err(next) => t = next,
             }
-            t = self.mesh.neighbour(t, k);
         }
         None
+    }
+
+    /// `Ok(t)` when triangle `t`'s `f64` cone holds the ray from `s` along `dir`; else the
+    /// neighbour across the edge the ray passes furthest outside of.
+    fn step(&self, s: DVec3, dir: DVec3, t: usize) -> Result<usize, usize> {
+        let [a, b, c] = self.mesh.corners(t);
+        let w = barycentric_of_ray(s, dir, a, b, c);
+        let (k, min) =
+            w.iter().enumerate().fold((0, f64::INFINITY), |(bk, bm), (k, &v)| if v < bm { (k, v) } else { (bk, bm) });
+        if min >= -1e-12 { Ok(t) } else { Err(self.mesh.neighbour(t, k)) }
     }
 
     /// The same query by testing every triangle (the baseline the BVH is measured against).
@@ -238,16 +242,10 @@ impl RadialMesh {
     /// Walks from the candidate triangle to the one whose `f64` cone contains the ray.
     fn refine(&self, s: DVec3, dir: DVec3, mut t: usize) -> usize {
         for _ in 0..8 {
-            let [a, b, c] = self.mesh.corners(t);
-            let w = barycentric_of_ray(s, dir, a, b, c);
-            let (k, min) = w
-                .iter()
-                .enumerate()
-                .fold((0, f64::INFINITY), |(bk, bm), (k, &v)| if v < bm { (k, v) } else { (bk, bm) });
-            if min >= -1e-12 {
-                return t;
+            match self.step(s, dir, t) {
+                Ok(t) => return t,
+                Err(next) => t = next,
             }
-            t = self.mesh.neighbour(t, k);
         }
         t
     }

@@ -71,7 +71,7 @@ fn modified(c: &mut Criterion) {
     let pts = points(m.bounds(), 4096);
     let mut g = c.benchmark_group("modified_polyblob_2_centres");
     g.throughput(Throughput::Elements(pts.len() as u64));
-    g.bench_function("exact_bvh", |b| b.iter(|| pts.iter().map(|&p| m.sample(black_box(p)).value).sum::<f64>()));
+    g.bench_function("exact", |b| b.iter(|| pts.iter().map(|&p| m.sample(black_box(p)).value).sum::<f64>()));
     g.bench_function("radial_cube_map", |b| {
         b.iter(|| pts.iter().map(|&p| form.sample(black_box(p)).value).sum::<f64>())
     });

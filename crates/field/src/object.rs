@@ -221,9 +221,10 @@ impl ImplicitObject {
                 None => Candidates::All(0..self.primitives.len()),
             }
         };
-        candidates
-            .filter(move |&i| self.prim_bounds.get(i).is_some_and(|b| b.contains(p)))
-            .filter_map(|i| self.primitives.get(i).map(|q| (i, q)))
+        candidates.filter_map(move |i| {
+            let q = self.primitives.get(i)?;
+            self.prim_bounds.get(i)?.contains(p).then_some((i, q))
+        })
     }
 
     /// `F(P)` only.

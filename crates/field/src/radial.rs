@@ -140,8 +140,7 @@ impl RadialMesh {
             for j in 0..n {
                 for i in 0..n {
                     let d = DirectionTable::direction(n, face, j, i);
-                    let t = self.cast(centre, d).unwrap_or_else(|| self.brute_force_triangle(centre, d));
-                    triangles.push(self.refine(centre, d, t) as u32);
+                    triangles.push(self.bvh_triangle(centre, d) as u32);
                 }
             }
         }
@@ -169,8 +168,7 @@ impl RadialMesh {
     /// The query from the direction table alone: `None` when `s` is not one of the mesh's
     /// centres or the walk from the table's guess does not arrive.
     pub fn query_table(&self, s: DVec3, p: DVec3) -> Option<RadialHit> {
-        let dir = p - s;
-        let dir = if dir.length_squared() > 0.0 { dir } else { DVec3::Y };
+        let dir = ray_direction(s, p);
         let table = self.tables.iter().find(|tb| tb.centre == s)?;
         let t = self.walk(s, dir, table.guess(dir), TABLE_WALK_STEPS)?;
         Some(self.hit_on(s, p, dir, t))
@@ -178,8 +176,7 @@ impl RadialMesh {
 
     /// The same query through the BVH alone (what the tables are measured against).
     pub fn query_bvh(&self, s: DVec3, p: DVec3) -> RadialHit {
-        let dir = p - s;
-        let dir = if dir.length_squared() > 0.0 { dir } else { DVec3::Y };
+        let dir = ray_direction(s, p);
         let t = self.bvh_triangle(s, dir);
         self.hit_on(s, p, dir, t)
     }
@@ -214,8 +211,7 @@ impl RadialMesh {
 
     /// The same query by testing every triangle (the baseline the BVH is measured against).
     pub fn query_brute_force(&self, s: DVec3, p: DVec3) -> RadialHit {
-        let dir = p - s;
-        let dir = if dir.length_squared() > 0.0 { dir } else { DVec3::Y };
+        let dir = ray_direction(s, p);
         let t = self.brute_force_triangle(s, dir);
         self.hit_on(s, p, dir, t)
     }
@@ -269,6 +265,12 @@ impl RadialMesh {
         }
         best.0
     }
+}
+
+/// The direction from `s` through `p` (any direction where they coincide).
+fn ray_direction(s: DVec3, p: DVec3) -> DVec3 {
+    let dir = p - s;
+    if dir.length_squared() > 0.0 { dir } else { DVec3::Y }
 }
 
 /// Barycentric coordinates (in the triangle's plane) of the point where the line through

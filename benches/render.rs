@@ -1,14 +1,21 @@
 //! Frame timing of the meeting renderer: 2 × 640×360 stereo (side by side) with 1 and 4
 //! participants, per stage (render = shadow map + both eyes, compose, read-back), p50 and
 //! p99 over the frames. Participants are polygonized once (the CPU reference path), so this
-//! measures rendering alone.
+//! measures rendering alone; each at the level of detail the live meeting gives it at this
+//! image size (`vistel demo`'s default `--lod 8`: the largest a cell may appear, in pixels),
+//! or at the finest cell with `VISTEL_LOD=off`.
+//!
+//! Each count is rendered three ways in the same run, taking turns frame by frame: every frame drawn in full (the room
+//! layer off: the baseline), with the room layer and a fixed view (a meeting watched from
+//! one place), and with the room layer while the view moves a little every frame (the layer
+//! never applies: what a moving viewer pays).
 //!
 //! Run: `cargo bench --bench render` (`VISTEL_FRAMES` frames, default 40;
 //! `VISTEL_PARTICIPANTS` counts, default `1,4`; 0 renders the empty room).
 
 use std::time::Instant;
 use vistel_avatar::{Body, BodyParams};
-use vistel_gpu::{AdapterPreference, FrameTimings, GpuContext, SceneRenderer, StereoMode};
+use vistel_gpu::{AdapterPreference, FrameTimings, GpuContext, RoomDraw, SceneRenderer, StereoMode};
 
 fn percentile(v: &mut [f64], p: f64) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -22,6 +29,19 @@ fn main() {
     let body = Body::procedural(BodyParams::default()).expect("builds");
     let (w, h) = (640, 360);
     let rig = vistel::meeting::overview_rig(w, h);
+    let lod = match std::env::var("VISTEL_LOD").ok().as_deref() {
+        Some("off") => None,
+        Some(px) => Some(vistel::lod::parse_max_pixels(px).expect("VISTEL_LOD: pixels, or off")),
+        None => Some(vistel::lod::DEFAULT_MAX_PIXELS),
+    };
+    println!(
+        "level of detail: {}",
+        lod.map_or("off (the finest cell)".to_string(), |px| format!("cells up to {px} px"))
+    );
+    let live = vistel::meeting::Liveliness {
+        lod: lod.map(|px| vistel::lod::LodView::of_rig(&rig, w, h, px)),
+        ..Default::default()
+    };
     let counts: Vec<usize> = std::env::var("VISTEL_PARTICIPANTS")
         .ok()
         .map(|s| s.split(',').filter_map(|v| v.trim().parse().ok()).collect())
@@ -30,9 +50,8 @@ fn main() {
         let scene = if n == 0 {
             vistel_scene::meeting_room(1)
         } else {
-            vistel::meeting::meeting(&body, n, &[], &[]).expect("meeting")
+            vistel::meeting::meeting_at(&body, n, &[], &[], &live).expect("meeting")
         };
-        let mut r = SceneRenderer::new(&ctx, &scene).expect("uploads");
         // The participants' skins, replaced every frame as in a live meeting (so their
         // shadows are drawn every frame; the room's shadow map is drawn once).
         let skins: Vec<usize> =
@@ -42,32 +61,61 @@ fn main() {
                 r.set_mesh(&ctx, m, &scene.meshes[m]).expect("replaces");
             }
         };
-        // Warm-up.
-        for _ in 0..3 {
-            replace(&mut r);
-            r.render(&ctx, &rig, StereoMode::SideBySide, w, h).expect("renders");
-        }
-        let mut t: Vec<FrameTimings> = Vec::new();
-        let mut total = Vec::new();
-        for _ in 0..frames {
-            let start = Instant::now();
-            replace(&mut r);
-            let (_, timings) = r.render(&ctx, &rig, StereoMode::SideBySide, w, h).expect("renders");
-            total.push(start.elapsed().as_secs_f64() * 1e3);
-            t.push(timings);
-        }
-        let col = |f: fn(&FrameTimings) -> f64| {
-            let mut v: Vec<f64> = t.iter().map(f).collect();
-            (percentile(&mut v, 0.5), percentile(&mut v, 0.99))
+        let ways =
+            [("drawn in full", false, false), ("room layer", true, false), ("room layer, moving view", true, true)];
+        let mut renderers: Vec<SceneRenderer> = ways
+            .iter()
+            .map(|&(_, layer, _)| {
+                let mut r = SceneRenderer::new(&ctx, &scene).expect("uploads");
+                r.set_room_layer(layer);
+                r
+            })
+            .collect();
+        // A view a millimetre further along each frame when it moves.
+        let view = |k: usize, moving: bool| {
+            let mut v = rig;
+            if moving {
+                v.pose.position.x += 0.001 * k as f32;
+            }
+            v
         };
-        let (r50, r99) = col(|t| t.render_ms);
-        let (c50, c99) = col(|t| t.compose_ms);
-        let (b50, b99) = col(|t| t.readback_ms);
-        let (g50, g99) = col(|t| t.gpu_render_ms.unwrap_or(f64::NAN));
-        let (t50, t99) = (percentile(&mut total.clone(), 0.5), percentile(&mut total, 0.99));
-        println!(
-            "{n} participant(s), {} triangles, 2×{w}×{h} sbs, {frames} frames: total p50 {t50:.1} ms p99 {t99:.1} ms | render p50 {r50:.1} p99 {r99:.1} | compose p50 {c50:.1} p99 {c99:.1} | read-back p50 {b50:.1} p99 {b99:.1} | GPU timestamps, render p50 {g50:.1} p99 {g99:.1}",
-            scene.triangle_count()
-        );
+        // The ways take turns frame by frame, so a slow phase of the machine falls on all.
+        let mut t: Vec<Vec<FrameTimings>> = vec![Vec::new(); ways.len()];
+        let mut total: Vec<Vec<f64>> = vec![Vec::new(); ways.len()];
+        let mut reused = vec![0; ways.len()];
+        for k in 0..frames + 3 {
+            for (j, (r, &(_, _, moving))) in renderers.iter_mut().zip(&ways).enumerate() {
+                let start = Instant::now();
+                replace(r);
+                let (_, timings) = r.render(&ctx, &view(k, moving), StereoMode::SideBySide, w, h).expect("renders");
+                // (The first three frames warm up.)
+                if k >= 3 {
+                    total[j].push(start.elapsed().as_secs_f64() * 1e3);
+                    reused[j] += usize::from(timings.room == RoomDraw::LayerReused);
+                    t[j].push(timings);
+                }
+            }
+        }
+        let mut baseline = f64::NAN;
+        for (j, &(how, _, _)) in ways.iter().enumerate() {
+            let col = |f: fn(&FrameTimings) -> f64| {
+                let mut v: Vec<f64> = t[j].iter().map(f).collect();
+                (percentile(&mut v, 0.5), percentile(&mut v, 0.99))
+            };
+            let (r50, r99) = col(|t| t.render_ms);
+            let (c50, c99) = col(|t| t.compose_ms);
+            let (b50, b99) = col(|t| t.readback_ms);
+            let (g50, g99) = col(|t| t.gpu_render_ms.unwrap_or(f64::NAN));
+            let (t50, t99) = (percentile(&mut total[j].clone(), 0.5), percentile(&mut total[j], 0.99));
+            if j == 0 {
+                baseline = t50;
+            }
+            println!(
+                "{n} participant(s), {how} ({}/{frames} frames from the layer; total p50 {:.2}× as fast as drawn in full), {} triangles, 2×{w}×{h} sbs, {frames} frames: total p50 {t50:.1} ms p99 {t99:.1} ms | render p50 {r50:.1} p99 {r99:.1} | compose p50 {c50:.1} p99 {c99:.1} | read-back p50 {b50:.1} p99 {b99:.1} | GPU timestamps, render p50 {g50:.1} p99 {g99:.1}",
+                reused[j],
+                baseline / t50,
+                scene.triangle_count()
+            );
+        }
     }
 }

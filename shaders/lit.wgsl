@@ -31,6 +31,19 @@ struct Object {
 @group(2) @binding(0) var albedo_tex: texture_2d<f32>;
 @group(2) @binding(1) var albedo_sampler: sampler;
 
+// The casters that change from frame to frame, as boxes in shadow-map space (u, v, depth),
+// for the room layer's relit pass. Rust twin: vistel_gpu::layer::ReceiversUniform (528
+// bytes).
+struct Receivers {
+    // x: boxes in use.
+    count: vec4<u32>,
+    // Least u, least v, nearest depth.
+    lo: array<vec4<f32>, 16>,
+    // Greatest u, greatest v.
+    hi: array<vec4<f32>, 16>,
+}
+@group(3) @binding(0) var<uniform> receivers: Receivers;
+
 // Rust twin: vistel_scene::Vertex (48 bytes).
 struct VertexIn {
     @location(0) position: vec3<f32>,
@@ -40,7 +53,9 @@ struct VertexIn {
 }
 
 struct VertexOut {
-    @builtin(position) clip: vec4<f32>,
+    // Invariant: the room layer's relit pass draws the room again with another pipeline
+    // and must land on the depths the layer holds.
+    @invariant @builtin(position) clip: vec4<f32>,
     @location(0) world: vec3<f32>,
     @location(1) normal: vec3<f32>,
     @location(2) uv: vec2<f32>,
@@ -64,12 +79,18 @@ fn vs_shadow(v: VertexIn) -> @builtin(position) vec4<f32> {
     return view.light_view_proj * object.model * vec4<f32>(v.position, 1.0);
 }
 
-fn shadow_factor(world: vec3<f32>, n: vec3<f32>) -> f32 {
+// A surface point's shadow-map coordinates (u, v, depth), offset along its normal `n`.
+fn light_coords(world: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
     let offset = world + n * 0.01;
     let lc = view.light_view_proj * vec4<f32>(offset, 1.0);
     let ndc = lc.xyz / lc.w;
-    let uv = vec2<f32>(ndc.x * 0.5 + 0.5, 0.5 - ndc.y * 0.5);
-    if uv.x < 0.0 || uv.x > 1.0 || uv.y < 0.0 || uv.y > 1.0 || ndc.z > 1.0 {
+    return vec3<f32>(ndc.x * 0.5 + 0.5, 0.5 - ndc.y * 0.5, ndc.z);
+}
+
+fn shadow_factor(world: vec3<f32>, n: vec3<f32>) -> f32 {
+    let c = light_coords(world, n);
+    let uv = c.xy;
+    if uv.x < 0.0 || uv.x > 1.0 || uv.y < 0.0 || uv.y > 1.0 || c.z > 1.0 {
         return 1.0;
     }
     // Four bilinear comparison taps (each already a 2×2 PCF) half a texel apart.
@@ -77,17 +98,20 @@ fn shadow_factor(world: vec3<f32>, n: vec3<f32>) -> f32 {
     var lit = 0.0;
     for (var k = 0; k < 4; k++) {
         let o = vec2<f32>(f32(k & 1) * 2.0 - 1.0, f32(k >> 1u) * 2.0 - 1.0) * texel;
-        lit += textureSampleCompareLevel(shadow_map, shadow_sampler, uv + o, ndc.z - 0.002);
+        lit += textureSampleCompareLevel(shadow_map, shadow_sampler, uv + o, c.z - 0.002);
     }
     return lit * 0.25;
 }
 
+// The normal of the side of the surface facing the eye.
+fn facing(in: VertexOut, front: bool) -> vec3<f32> {
+    let n = normalize(in.normal);
+    return select(-n, n, front);
+}
+
 // The lit colour of a fragment whose surface colour (texture × material × vertex) is `albedo`.
 fn shade(in: VertexOut, front: bool, albedo: vec3<f32>) -> vec4<f32> {
-    var n = normalize(in.normal);
-    if !front {
-        n = -n;
-    }
+    let n = facing(in, front);
     let v = normalize(view.eye.xyz - in.world);
     let l = view.key_dir.xyz;
     let shadow = shadow_factor(in.world, n);
@@ -104,11 +128,14 @@ fn shade(in: VertexOut, front: bool, albedo: vec3<f32>) -> vec4<f32> {
     return vec4<f32>(color, 1.0);
 }
 
+fn textured_albedo(in: VertexOut) -> vec3<f32> {
+    return textureSample(albedo_tex, albedo_sampler, in.uv).rgb * object.base_color.rgb * in.color.rgb;
+}
+
 // Textured materials.
 @fragment
 fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f32> {
-    let albedo = textureSample(albedo_tex, albedo_sampler, in.uv).rgb * object.base_color.rgb * in.color.rgb;
-    return shade(in, front, albedo);
+    return shade(in, front, textured_albedo(in));
 }
 
 // Materials without a texture (the participants' skins, coloured per vertex): the same
@@ -116,5 +143,41 @@ fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) ve
 // rasterizer a filtered lookup is a large share of a fragment's cost.
 @fragment
 fn fs_untextured(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f32> {
+    return shade(in, front, object.base_color.rgb * in.color.rgb);
+}
+
+// Whether the changing casters (`receivers`) may shade this fragment: its shadow-map point
+// inside one of their boxes and behind the box's nearest depth. Elsewhere their shadow-map
+// texels are not within its filter's reach or not in front of it, so its colour is the
+// room layer's.
+fn reached_by_casters(in: VertexOut, front: bool) -> bool {
+    let c = light_coords(in.world, facing(in, front));
+    for (var k = 0u; k < min(receivers.count.x, 16u); k++) {
+        let lo = receivers.lo[k];
+        let hi = receivers.hi[k];
+        if c.x >= lo.x && c.x <= hi.x && c.y >= lo.y && c.y <= hi.y && c.z - 0.002 > lo.z {
+            return true;
+        }
+    }
+    return false;
+}
+
+// The room layer's relit pass: `fs_main`'s colour where the changing casters may shade the
+// fragment, blended in by its alpha (1), and nothing elsewhere (alpha 0). (Not `discard`:
+// it would make a software rasterizer test depth after shading, for every hidden fragment.)
+@fragment
+fn fs_relit(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f32> {
+    if !reached_by_casters(in, front) {
+        return vec4<f32>(0.0);
+    }
+    return shade(in, front, textured_albedo(in));
+}
+
+// The same for untextured materials (`fs_untextured`).
+@fragment
+fn fs_relit_untextured(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f32> {
+    if !reached_by_casters(in, front) {
+        return vec4<f32>(0.0);
+    }
     return shade(in, front, object.base_color.rgb * in.color.rgb);
 }

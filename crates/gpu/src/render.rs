@@ -3,6 +3,7 @@
 
 use crate::device::GpuContext;
 use crate::error::{GpuError, Result};
+use crate::layer::{self, LayerKey, PixelRect, RoomLayer};
 use bytemuck::{Pod, Zeroable};
 use glam::{Mat4, Vec3};
 use std::str::FromStr;
@@ -16,6 +17,10 @@ const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 /// MSAA sample count.
 pub const SAMPLES: u32 = 4;
 const SHADOW_SIZE: u32 = 1024;
+/// The largest share of the eye images the room layer's relit pass may cover; beyond it
+/// the frame is drawn directly (measured on lavapipe: at 51% the layer made a frame 1.2–1.3×
+/// faster, at 85% 0.8–0.9×; `cargo bench --bench render`).
+const RELIT_SHARE: f64 = 0.6;
 const OBJECT_STRIDE: u64 = 256;
 
 /// Per-view uniforms. WGSL twin: `View` in `shaders/lit.wgsl`.
@@ -174,6 +179,25 @@ pub struct FrameTimings {
     /// GPU time of the shadow map and both eyes, from timestamp queries (when the adapter
     /// supports them).
     pub gpu_render_ms: Option<f64>,
+    /// How the static room was drawn this frame.
+    pub room: RoomDraw,
+}
+
+/// [`SceneRenderer::relit_region`]'s answer: per eye the relit pass's scissor rectangle,
+/// the casters' boxes, and per draw whether it can receive their shadows (none: all can).
+type Relit = (Vec<Option<PixelRect>>, layer::ReceiversUniform, Option<Vec<bool>>);
+
+/// How a frame drew the static part of the scene (see [`crate::layer`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum RoomDraw {
+    /// Drawn with the participants, as every frame whose view differs from the last one's.
+    #[default]
+    Direct,
+    /// Drawn into the room layer (the view was the same as the last frame's), then used.
+    LayerBuilt,
+    /// The room layer reused: only the participants and the room pixels their shadows may
+    /// reach were drawn.
+    LayerReused,
 }
 
 struct GpuMesh {
@@ -231,6 +255,20 @@ pub struct SceneRenderer {
     lit: [[wgpu::RenderPipeline; 2]; 2],
     /// The shadow pipelines, likewise.
     shadow: [wgpu::RenderPipeline; 2],
+    /// The room layer's relit pipelines (`fs_relit*`), arranged as `lit`.
+    relit: [[wgpu::RenderPipeline; 2]; 2],
+    receivers_layout: wgpu::BindGroupLayout,
+    /// The static scene per eye, kept while the view stays put.
+    layer: Option<RoomLayer>,
+    /// The last frame's key when it was drawn directly: an equal key next frame builds the
+    /// layer.
+    layer_candidate: Option<LayerKey>,
+    /// Whether the room layer is used at all ([`SceneRenderer::set_room_layer`]).
+    layer_enabled: bool,
+    /// Counts the changes of the static set.
+    statics_generation: u64,
+    /// World size of a shadow-map texel.
+    shadow_texel: f32,
     compose: wgpu::RenderPipeline,
     /// Compose pipelines for other target formats (window surfaces), made when first asked.
     compose_for: Vec<(wgpu::TextureFormat, wgpu::RenderPipeline)>,
@@ -430,25 +468,72 @@ impl SceneRenderer {
         };
         // Back faces are culled (closed meshes, one-sided walls), except for double-sided
         // materials: on lavapipe that halves the triangles rasterized for the avatars.
-        let lit_culled = |fragment: &'static str, cull: Option<wgpu::Face>| {
+        let lit_pipeline = |layout: &wgpu::PipelineLayout,
+                            fragment: &'static str,
+                            cull: Option<wgpu::Face>,
+                            depth_stencil: Option<wgpu::DepthStencilState>| {
+            // The relit pipelines blend their colour in by its alpha.
+            let blend = depth_stencil.as_ref().is_some_and(|d| d.depth_write_enabled == Some(false));
             d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some("lit"),
-                layout: Some(&lit_layout),
+                label: Some(fragment),
+                layout: Some(layout),
                 vertex: vertex("vs_main"),
                 fragment: Some(wgpu::FragmentState {
                     module: &lit_module,
                     entry_point: Some(fragment),
                     compilation_options: Default::default(),
-                    targets: &[Some(COLOR_FORMAT.into())],
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: COLOR_FORMAT,
+                        blend: blend.then_some(wgpu::BlendState {
+                            color: wgpu::BlendComponent {
+                                src_factor: wgpu::BlendFactor::SrcAlpha,
+                                dst_factor: wgpu::BlendFactor::OneMinusSrcAlpha,
+                                operation: wgpu::BlendOperation::Add,
+                            },
+                            alpha: wgpu::BlendComponent {
+                                src_factor: wgpu::BlendFactor::Zero,
+                                dst_factor: wgpu::BlendFactor::One,
+                                operation: wgpu::BlendOperation::Add,
+                            },
+                        }),
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
                 }),
                 primitive: wgpu::PrimitiveState { cull_mode: cull, ..Default::default() },
-                depth_stencil: depth(Default::default()),
+                depth_stencil,
                 multisample: wgpu::MultisampleState { count: SAMPLES, ..Default::default() },
                 multiview_mask: None,
                 cache: None,
             })
         };
-        let lit = ["fs_main", "fs_untextured"].map(|f| [lit_culled(f, Some(wgpu::Face::Back)), lit_culled(f, None)]);
+        let sides = |layout: &wgpu::PipelineLayout, f: &'static str, depth: Option<wgpu::DepthStencilState>| {
+            [lit_pipeline(layout, f, Some(wgpu::Face::Back), depth.clone()), lit_pipeline(layout, f, None, depth)]
+        };
+        let lit = ["fs_main", "fs_untextured"].map(|f| sides(&lit_layout, f, depth(Default::default())));
+        // The relit pass lands on the depths the room layer holds (the vertex position is
+        // invariant): it tests them, equal passes, and writes none.
+        let receivers_layout = d.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("receivers"),
+            entries: &[uniform(0, wgpu::ShaderStages::FRAGMENT, false)],
+        });
+        let relit_layout = d.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("relit"),
+            bind_group_layouts: &[
+                Some(&view_layout),
+                Some(&object_layout),
+                Some(&material_layout),
+                Some(&receivers_layout),
+            ],
+            immediate_size: 0,
+        });
+        let relit_depth = Some(wgpu::DepthStencilState {
+            format: DEPTH_FORMAT,
+            depth_write_enabled: Some(false),
+            depth_compare: Some(wgpu::CompareFunction::LessEqual),
+            stencil: Default::default(),
+            bias: Default::default(),
+        });
+        let relit = ["fs_relit", "fs_relit_untextured"].map(|f| sides(&relit_layout, f, relit_depth.clone()));
         let shadow_layout = d.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("shadow"),
             bind_group_layouts: &[Some(&shadow_view_layout), Some(&object_layout)],
@@ -613,7 +698,8 @@ impl SceneRenderer {
         };
         let shadow_map =
             shadow_texture("shadow map", wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST);
-        let static_shadow = shadow_texture("static shadow map", wgpu::TextureUsages::COPY_SRC);
+        let static_shadow =
+            shadow_texture("static shadow map", wgpu::TextureUsages::COPY_SRC | wgpu::TextureUsages::TEXTURE_BINDING);
         let shadow_sampler = d.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("shadow"),
             mag_filter: wgpu::FilterMode::Linear,
@@ -633,6 +719,13 @@ impl SceneRenderer {
             textured,
             lit,
             shadow,
+            relit,
+            receivers_layout,
+            layer: None,
+            layer_candidate: None,
+            layer_enabled: true,
+            statics_generation: 0,
+            shadow_texel: 2.0 * radius / SHADOW_SIZE as f32,
             compose,
             compose_for: Vec::new(),
             compose_module,
@@ -725,6 +818,18 @@ impl SceneRenderer {
         {
             *d = true;
             self.static_ready = false;
+            self.statics_generation += 1;
+        }
+    }
+
+    /// Turns the room layer on (the default) or off: with it, a frame whose view is the
+    /// same as the last one's draws the static scene from a kept image (see
+    /// [`crate::layer`]); without it, every frame draws everything.
+    pub fn set_room_layer(&mut self, on: bool) {
+        self.layer_enabled = on;
+        if !on {
+            self.layer = None;
+            self.layer_candidate = None;
         }
     }
 
@@ -747,12 +852,14 @@ impl SceneRenderer {
                     view_formats: &[],
                 })
             };
+            // (Copied into from the room layer.)
+            let attachment = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_DST;
             let eye_usage = wgpu::TextureUsages::RENDER_ATTACHMENT
                 | wgpu::TextureUsages::TEXTURE_BINDING
                 | wgpu::TextureUsages::COPY_SRC;
             self.targets = Some(EyeTargets {
-                msaa: tex("eye msaa", SAMPLES, COLOR_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT),
-                depth: tex("eye depth", SAMPLES, DEPTH_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT),
+                msaa: tex("eye msaa", SAMPLES, COLOR_FORMAT, attachment),
+                depth: tex("eye depth", SAMPLES, DEPTH_FORMAT, attachment),
                 resolved: [tex("left eye", 1, COLOR_FORMAT, eye_usage), tex("right eye", 1, COLOR_FORMAT, eye_usage)],
                 width: w,
                 height: h,
@@ -829,6 +936,93 @@ impl SceneRenderer {
         let mut order: Vec<(f32, usize)> = (0..self.draws.len()).map(|k| (key(k), k)).collect();
         order.sort_by(|a, b| a.0.total_cmp(&b.0));
         order.into_iter().map(|(_, k)| k).collect()
+    }
+
+    /// How this frame draws the static scene: from the room layer when it holds `key`,
+    /// into it first when the last frame had the same key, else directly (and `key` is
+    /// remembered); directly as well when the room is to be drawn again over more than
+    /// [`RELIT_SHARE`] of the image (`small` false).
+    fn room_draw(&mut self, key: &LayerKey, small: bool) -> RoomDraw {
+        if !self.layer_enabled {
+            RoomDraw::Direct
+        } else if !small {
+            if self.layer.as_ref().and_then(|l| l.key.as_ref()) != Some(key) {
+                self.layer_candidate = Some(key.clone());
+            }
+            RoomDraw::Direct
+        } else if self.layer.as_ref().and_then(|l| l.key.as_ref()) == Some(key) {
+            RoomDraw::LayerReused
+        } else if self.layer_candidate.as_ref() == Some(key) {
+            RoomDraw::LayerBuilt
+        } else {
+            self.layer_candidate = Some(key.clone());
+            RoomDraw::Direct
+        }
+    }
+
+    /// Where the changing casters' shadows may fall this frame: per eye the scissor
+    /// rectangle of the relit pass (none when nothing is to be drawn again), their boxes in
+    /// shadow-map space, and per draw whether it can receive them (none: all can). A caster
+    /// whose bounds are unknown (GPU-made geometry) makes it the whole image and the whole
+    /// map.
+    fn relit_region(&self, views: &[EyeView], w: u32, h: u32) -> Relit {
+        let mut casters = Vec::new();
+        let mut unknown = false;
+        let mut room: Option<layer::Bounds> = None;
+        for (k, &(mesh, _, _, casts)) in self.draws.iter().enumerate() {
+            let m = &self.meshes[mesh];
+            let dynamic = self.dynamic.get(mesh).copied().unwrap_or(false);
+            match (m.bounds, dynamic) {
+                (Some(b), false) => {
+                    let b = layer::transformed(b, self.transforms[k]);
+                    room = Some(room.map_or(b, |(lo, hi)| (lo.min(b.0), hi.max(b.1))));
+                }
+                (bounds, true) if casts && (m.count > 0 || m.indirect.is_some()) => match bounds {
+                    Some(b) => casters.push(layer::transformed(b, self.transforms[k])),
+                    None => unknown = true,
+                },
+                _ => {}
+            }
+        }
+        // The shadow filter reaches 1.5 texels from the shading point; that point is 1 cm
+        // off the surface along its normal.
+        let reach = 2.5;
+        if unknown {
+            let mut all = layer::ReceiversUniform::zeroed();
+            all.count[0] = 1;
+            all.lo[0] = [-1e30, -1e30, -1e30, 0.0];
+            all.hi[0] = [1e30, 1e30, 0.0, 0.0];
+            return (vec![Some(PixelRect { x: 0, y: 0, width: w, height: h }); views.len()], all, None);
+        }
+        let receivers = layer::receivers(&casters, self.light_view_proj, reach / SHADOW_SIZE as f32);
+        let Some(room) = room else {
+            return (vec![None; views.len()], receivers, None);
+        };
+        let margin = 0.01 + reach * self.shadow_texel;
+        let key = self.scene_lighting.key_direction;
+        let Some(hulls) = casters.iter().map(|&c| layer::sweep(c, key, room, margin)).collect::<Option<Vec<_>>>()
+        else {
+            return (vec![Some(PixelRect { x: 0, y: 0, width: w, height: h }); views.len()], receivers, None);
+        };
+        let rects = views
+            .iter()
+            .map(|v| {
+                let vp = v.view_projection();
+                hulls.iter().filter_map(|hull| layer::receiver_rect(hull, vp, w, h)).reduce(PixelRect::union)
+            })
+            .collect();
+        // The static draws that can receive the shadows: those meeting a sweep.
+        let receiving = self
+            .draws
+            .iter()
+            .enumerate()
+            .map(|(k, &(mesh, ..))| {
+                self.meshes[mesh]
+                    .bounds
+                    .is_none_or(|b| hulls.iter().any(|h| layer::meets(h, layer::transformed(b, self.transforms[k]))))
+            })
+            .collect();
+        (rects, receivers, Some(receiving))
     }
 
     /// Records the key light's shadow map: the static casters' map (drawn again only when a
@@ -950,17 +1144,31 @@ impl SceneRenderer {
         let eyes: Vec<Eye> = if mode == StereoMode::Mono { vec![Eye::Centre] } else { vec![Eye::Left, Eye::Right] };
         let views: Vec<EyeView> = eyes.iter().map(|&e| rig.eye(e, aspect)).collect();
         let d = &ctx.device;
-        let view_buffers: Vec<wgpu::Buffer> = views
+        let uniforms: Vec<ViewUniform> = views.iter().map(|v| self.view_uniform(v)).collect();
+        let view_buffers: Vec<wgpu::Buffer> = uniforms
             .iter()
-            .map(|v| {
+            .map(|u| {
                 d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                     label: Some("view"),
-                    contents: bytemuck::bytes_of(&self.view_uniform(v)),
+                    contents: bytemuck::bytes_of(u),
                     usage: wgpu::BufferUsages::UNIFORM,
                 })
             })
             .collect();
-        let shadow_view = self.shadow_map.create_view(&Default::default());
+        let c = self.clear;
+        let key = LayerKey {
+            views: uniforms.iter().flat_map(|u| bytemuck::bytes_of(u).iter().copied()).collect(),
+            size: (w, h),
+            clear: [c.r, c.g, c.b, c.a].map(f64::to_bits),
+            statics: self.statics_generation,
+        };
+        // Drawing the room again where the participants' shadows may fall costs about what
+        // drawing it costs, per pixel (on a software rasterizer, more than half of it is
+        // rasterization and depth testing): the layer pays only while that region is small.
+        let region = self.relit_region(&views, w, h);
+        let again: u64 = region.0.iter().flatten().map(|r| r.area()).sum();
+        let small = (again as f64) <= RELIT_SHARE * (w as u64 * h as u64 * views.len() as u64) as f64;
+        timings.room = self.room_draw(&key, small);
         let queries = d.features().contains(wgpu::Features::TIMESTAMP_QUERY).then(|| {
             d.create_query_set(&wgpu::QuerySetDescriptor {
                 label: Some("frame timestamps"),
@@ -970,57 +1178,106 @@ impl SceneRenderer {
         });
         let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
         self.shadow_pass(d, &mut enc, &view_buffers[0], queries.as_ref());
-        let view_groups: Vec<wgpu::BindGroup> = view_buffers
-            .iter()
-            .map(|b| {
-                d.create_bind_group(&wgpu::BindGroupDescriptor {
-                    label: Some("view"),
-                    layout: &self.view_layout,
-                    entries: &[
-                        wgpu::BindGroupEntry { binding: 0, resource: b.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&shadow_view) },
-                        wgpu::BindGroupEntry {
-                            binding: 2,
-                            resource: wgpu::BindingResource::Sampler(&self.shadow_sampler),
-                        },
-                    ],
+        let view_groups = |shadow: &wgpu::Texture| -> Vec<wgpu::BindGroup> {
+            let shadow_view = shadow.create_view(&Default::default());
+            view_buffers
+                .iter()
+                .map(|b| {
+                    d.create_bind_group(&wgpu::BindGroupDescriptor {
+                        label: Some("view"),
+                        layout: &self.view_layout,
+                        entries: &[
+                            wgpu::BindGroupEntry { binding: 0, resource: b.as_entire_binding() },
+                            wgpu::BindGroupEntry {
+                                binding: 1,
+                                resource: wgpu::BindingResource::TextureView(&shadow_view),
+                            },
+                            wgpu::BindGroupEntry {
+                                binding: 2,
+                                resource: wgpu::BindingResource::Sampler(&self.shadow_sampler),
+                            },
+                        ],
+                    })
                 })
-            })
-            .collect();
-        self.targets(ctx, w, h);
-        let t = self.targets.as_ref().expect("targets exist");
-        let msaa_view = t.msaa.create_view(&Default::default());
+                .collect()
+        };
+        let frame_groups = view_groups(&self.shadow_map);
         // One order for both eyes, from between them (they are centimetres apart).
         let centre = views.iter().map(|v| v.position).sum::<Vec3>() / views.len().max(1) as f32;
         let order = self.front_to_back(centre);
+        let (dynamics, statics): (Vec<usize>, Vec<usize>) =
+            order.iter().partition(|&&k| self.dynamic.get(self.draws[k].0).copied().unwrap_or(false));
+        if timings.room == RoomDraw::LayerBuilt {
+            let static_groups = view_groups(&self.static_shadow);
+            if self.layer.as_ref().is_none_or(|l| l.colour[0].width() != w || l.colour[0].height() != h) {
+                self.layer = Some(RoomLayer::new(d, w, h, SAMPLES, COLOR_FORMAT, DEPTH_FORMAT));
+            }
+            let l = self.layer.as_ref().expect("just made");
+            for (k, group) in static_groups.iter().enumerate() {
+                let colour = l.colour[k].create_view(&Default::default());
+                let depth = l.depth[k].create_view(&Default::default());
+                let mut pass = eye_pass(&mut enc, &colour, &depth, None, Some(self.clear), None);
+                pass.set_bind_group(0, group, &[]);
+                self.draw_all(&mut pass, Some(&self.lit), &statics);
+            }
+            self.layer.as_mut().expect("just made").key = Some(key);
+        }
+        self.targets(ctx, w, h);
+        let t = self.targets.as_ref().expect("targets exist");
+        let msaa_view = t.msaa.create_view(&Default::default());
         let depth_view = t.depth.create_view(&Default::default());
-        for (k, group) in view_groups.iter().enumerate() {
-            let resolve = t.resolved[k].create_view(&Default::default());
-            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("eye"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &msaa_view,
-                    depth_slice: None,
-                    resolve_target: Some(&resolve),
-                    ops: wgpu::Operations { load: wgpu::LoadOp::Clear(self.clear), store: wgpu::StoreOp::Discard },
-                })],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &depth_view,
-                    depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Discard }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: queries.as_ref().filter(|_| k + 1 == view_groups.len()).map(|q| {
-                    wgpu::RenderPassTimestampWrites {
-                        query_set: q,
-                        beginning_of_pass_write_index: None,
-                        end_of_pass_write_index: Some(1),
+        let last_stamp = |k: usize| {
+            queries.as_ref().filter(|_| k + 1 == frame_groups.len()).map(|q| wgpu::RenderPassTimestampWrites {
+                query_set: q,
+                beginning_of_pass_write_index: None,
+                end_of_pass_write_index: Some(1),
+            })
+        };
+        match (timings.room, self.layer.as_ref()) {
+            (RoomDraw::LayerBuilt | RoomDraw::LayerReused, Some(l)) => {
+                let (rects, receivers, receiving) = region;
+                let relit: Vec<usize> = match receiving {
+                    Some(r) => statics.iter().copied().filter(|&k| r[k]).collect(),
+                    None => statics.clone(),
+                };
+                let receivers = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some("receivers"),
+                    contents: bytemuck::bytes_of(&receivers),
+                    usage: wgpu::BufferUsages::UNIFORM,
+                });
+                let receivers = d.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("receivers"),
+                    layout: &self.receivers_layout,
+                    entries: &[wgpu::BindGroupEntry { binding: 0, resource: receivers.as_entire_binding() }],
+                });
+                for (k, group) in frame_groups.iter().enumerate() {
+                    enc.copy_texture_to_texture(
+                        l.colour[k].as_image_copy(),
+                        t.msaa.as_image_copy(),
+                        l.colour[k].size(),
+                    );
+                    enc.copy_texture_to_texture(l.depth[k].as_image_copy(), t.depth.as_image_copy(), l.depth[k].size());
+                    let resolve = t.resolved[k].create_view(&Default::default());
+                    let mut pass = eye_pass(&mut enc, &msaa_view, &depth_view, Some(&resolve), None, last_stamp(k));
+                    pass.set_bind_group(0, group, &[]);
+                    // The participants first: the room behind them is not shaded again.
+                    self.draw_all(&mut pass, Some(&self.lit), &dynamics);
+                    if let Some(r) = rects[k] {
+                        pass.set_bind_group(3, &receivers, &[]);
+                        pass.set_scissor_rect(r.x, r.y, r.width, r.height);
+                        self.draw_all(&mut pass, Some(&self.relit), &relit);
                     }
-                }),
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_bind_group(0, group, &[]);
-            self.draw_all(&mut pass, Some(&self.lit), &order);
+                }
+            }
+            _ => {
+                for (k, group) in frame_groups.iter().enumerate() {
+                    let resolve = t.resolved[k].create_view(&Default::default());
+                    let mut pass =
+                        eye_pass(&mut enc, &msaa_view, &depth_view, Some(&resolve), Some(self.clear), last_stamp(k));
+                    pass.set_bind_group(0, group, &[]);
+                    self.draw_all(&mut pass, Some(&self.lit), &order);
+                }
+            }
         }
         let stamps = queries.as_ref().map(|q| {
             let resolve = d.create_buffer(&wgpu::BufferDescriptor {
@@ -1118,6 +1375,40 @@ impl SceneRenderer {
         ctx.queue.submit([enc.finish()]);
         Ok(())
     }
+}
+
+/// An eye's render pass into `colour` (multisampled) and `depth`: cleared to `clear` (and
+/// the far plane), else both loaded; resolved into `resolve` when given (else the colour
+/// is kept); the depth is kept only when there is no resolve target (the room layer).
+fn eye_pass<'e>(
+    enc: &'e mut wgpu::CommandEncoder,
+    colour: &wgpu::TextureView,
+    depth: &wgpu::TextureView,
+    resolve: Option<&wgpu::TextureView>,
+    clear: Option<wgpu::Color>,
+    timestamp_writes: Option<wgpu::RenderPassTimestampWrites<'e>>,
+) -> wgpu::RenderPass<'e> {
+    let keep = if resolve.is_some() { wgpu::StoreOp::Discard } else { wgpu::StoreOp::Store };
+    enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+        label: Some("eye"),
+        color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+            view: colour,
+            depth_slice: None,
+            resolve_target: resolve,
+            ops: wgpu::Operations { load: clear.map_or(wgpu::LoadOp::Load, wgpu::LoadOp::Clear), store: keep },
+        })],
+        depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+            view: depth,
+            depth_ops: Some(wgpu::Operations {
+                load: if clear.is_some() { wgpu::LoadOp::Clear(1.0) } else { wgpu::LoadOp::Load },
+                store: keep,
+            }),
+            stencil_ops: None,
+        }),
+        timestamp_writes,
+        occlusion_query_set: None,
+        multiview_mask: None,
+    })
 }
 
 /// Copies an RGBA8 texture back to the CPU, removing row padding.

@@ -264,3 +264,79 @@ fn back_faces_are_culled_unless_the_material_is_double_sided() {
     assert!(differs(&with_quad(true, false)), "a one-sided quad seen from the front is drawn");
     assert!(differs(&with_quad(true, true)));
 }
+
+/// The room layer (the static scene kept while the view stays put): frames drawn from it
+/// are the frames drawn directly, as a participant moves and its shadow moves over the
+/// room, for both eyes; a changed view draws directly and builds the layer again.
+#[test]
+fn the_room_layer_gives_the_directly_drawn_frame() {
+    use vistel_gpu::RoomDraw;
+    let ctx = context();
+    let scene = room_with_prop(true);
+    let prop = scene.meshes.len() - 1;
+    // The ellipsoid at x, lifted by y: its shadow falls on the table, then the floor.
+    let at = |x: f32, y: f32| {
+        let mut m = scene.meshes[prop].clone();
+        for v in &mut m.vertices {
+            v.position[0] += x;
+            v.position[1] += y;
+        }
+        m
+    };
+    let mut kept = SceneRenderer::new(&ctx, &scene).expect("uploads");
+    let mut direct = SceneRenderer::new(&ctx, &scene).expect("uploads");
+    direct.set_room_layer(false);
+    let mode = StereoMode::SideBySide;
+    let frame = |kept: &mut SceneRenderer, direct: &mut SceneRenderer, rig: &StereoRig, mesh| {
+        kept.set_mesh(&ctx, prop, &mesh).expect("replaces");
+        direct.set_mesh(&ctx, prop, &mesh).expect("replaces");
+        let (a, t) = kept.render(&ctx, rig, mode, W, H).expect("renders");
+        let (b, u) = direct.render(&ctx, rig, mode, W, H).expect("renders");
+        assert_eq!(u.room, RoomDraw::Direct);
+        let d = diff(&a[0], &b[0]);
+        let (off, max) = (d.iter().filter(|&&v| v > 0).count(), d.iter().copied().max().unwrap_or(0));
+        assert!(
+            off <= d.len() / 1000 && max <= 2,
+            "{:?}: {off} pixels off, by up to {max}, from the direct frame",
+            t.room
+        );
+        (a.into_iter().next().expect("one image"), t.room)
+    };
+    let positions = [(0.0, 0.0), (0.0, 0.0), (0.25, 0.0), (-0.4, 0.1), (0.9, -0.3), (0.9, -0.3)];
+    let mut images = Vec::new();
+    let mut draws = Vec::new();
+    for (x, y) in positions {
+        let (img, how) = frame(&mut kept, &mut direct, &rig(), at(x, y));
+        images.push(img);
+        draws.push(how);
+    }
+    use RoomDraw::{Direct, LayerBuilt, LayerReused};
+    assert_eq!(draws, [Direct, LayerBuilt, LayerReused, LayerReused, LayerReused, LayerReused]);
+    // The frames differ beyond the prop itself: its shadow moved over the room.
+    let changed = |a: &Image, b: &Image| diff(a, b).iter().filter(|&&v| v > 8).count();
+    assert!(changed(&images[1], &images[2]) > 200, "{}", changed(&images[1], &images[2]));
+    assert!(changed(&images[3], &images[4]) > 200, "{}", changed(&images[3], &images[4]));
+    // A moved camera draws directly, then keeps the room for the new view.
+    let mut moved = rig();
+    moved.pose = CameraPose::look_at(Vec3::new(0.6, 1.6, 2.2), Vec3::new(0.0, 0.7, -0.2));
+    let mut how = Vec::new();
+    for (x, y) in [(0.1, 0.0), (0.2, 0.0), (0.3, 0.05)] {
+        how.push(frame(&mut kept, &mut direct, &moved, at(x, y)).1);
+    }
+    assert_eq!(how, [Direct, LayerBuilt, LayerReused]);
+    // A participant whose shadows may fall over most of the image: drawing the room again
+    // there would cost more than drawing it, so those frames are drawn directly; the layer
+    // is used again once the region is small.
+    let mut big = at(0.0, 0.0);
+    for v in &mut big.vertices {
+        v.position = (Vec3::from_array(v.position) * Vec3::new(12.0, 3.0, 12.0)).to_array();
+    }
+    let mut how = Vec::new();
+    for mesh in [big.clone(), big, at(0.3, 0.05)] {
+        how.push(frame(&mut kept, &mut direct, &moved, mesh).1);
+    }
+    assert_eq!(how, [Direct, Direct, LayerReused]);
+    // Another layout (one eye instead of two) is another view.
+    let (_, t) = kept.render(&ctx, &moved, StereoMode::Mono, W, H).expect("renders");
+    assert_eq!(t.room, Direct);
+}

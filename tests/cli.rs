@@ -499,6 +499,8 @@ fn bench_times_the_model_and_its_baselines_on_the_same_frames() {
             let q = |k: &str| f[k].as_f64().unwrap_or_else(|| panic!("{method} {k}: {m}"));
             assert!(0.0 < q("p50") && q("p50") <= q("p95") && q("p95") <= q("p99"), "{method}: {f}");
             assert_eq!(m["frames_ms"].as_array().map(Vec::len), Some(2), "{method}: two measured frames");
+            // How many of them drew the room from the renderer's kept layer.
+            assert!(m["room_layer_frames"].as_u64().is_some_and(|k| k <= 2), "{method}: {m}");
             // The stages add up to no more than the frame.
             let stages: f64 = ["pose", "field", "surface", "simplify", "upload", "render", "compose", "readback"]
                 .iter()

@@ -504,6 +504,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
                 harness.geometry(method, t, &ctx, &mut renderer, &mut run)?;
                 let (_, timings) = renderer.render(&ctx, &rig, args.stereo, w, h)?;
                 run.frame.push(ms(start));
+                run.layer_frames += usize::from(timings.room == vistel_gpu::RoomDraw::LayerReused);
                 for (name, v) in
                     [("render", timings.render_ms), ("compose", timings.compose_ms), ("readback", timings.readback_ms)]
                 {
@@ -551,6 +552,7 @@ fn merge(total: &mut MethodRun, frame: MethodRun) {
     total.triangles.0.extend(frame.triangles.0);
     total.cells.0.extend(frame.cells.0);
     total.unmatched_seams += frame.unmatched_seams;
+    total.layer_frames += frame.layer_frames;
     total.attempts.0.extend(frame.attempts.0);
     for (a, b) in total.levels.iter_mut().zip(frame.levels) {
         *a += b;
@@ -561,12 +563,14 @@ fn merge(total: &mut MethodRun, frame: MethodRun) {
 fn summarize(n: usize, methods: &[MethodRun]) {
     for (name, m) in METHODS.iter().zip(methods) {
         tracing::info!(
-            "{n} participant(s), {name}: frame p50 {:.1} ms p95 {:.1} p99 {:.1}; geometry p50 {:.1} ms; {:.0} triangles{}",
+            "{n} participant(s), {name}: frame p50 {:.1} ms p95 {:.1} p99 {:.1}; geometry p50 {:.1} ms; {:.0} triangles; {} of {} frames drew the room from its layer{}",
             m.frame.percentile(0.5),
             m.frame.percentile(0.95),
             m.frame.percentile(0.99),
             m.geometry().percentile(0.5),
             m.triangles.mean(),
+            m.layer_frames,
+            m.frame.0.len(),
             if m.attempts.0.is_empty() {
                 String::new()
             } else {

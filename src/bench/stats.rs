@@ -70,6 +70,9 @@ pub struct MethodRun {
     pub attempts: Series,
     /// Participant-frames at each level of detail (`vistel::lod::STEPS`).
     pub levels: [usize; vistel::lod::STEPS.len()],
+    /// Frames whose static room came from the renderer's room layer
+    /// (`vistel_gpu::RoomDraw::LayerReused`).
+    pub layer_frames: usize,
 }
 
 impl MethodRun {
@@ -101,6 +104,7 @@ impl MethodRun {
             "unmatched_seams": self.unmatched_seams,
             "attempts": round(self.attempts.mean()),
             "participant_frames_per_level": self.levels,
+            "room_layer_frames": self.layer_frames,
             "frames_ms": self.frame.0.iter().map(|&v| round(v)).collect::<Vec<_>>(),
         })
     }

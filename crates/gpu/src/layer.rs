@@ -215,18 +215,8 @@ impl RoomLayer {
         colour: wgpu::TextureFormat,
         depth: wgpu::TextureFormat,
     ) -> Self {
-        let tex = |label, format| {
-            d.create_texture(&wgpu::TextureDescriptor {
-                label: Some(label),
-                size: wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
-                mip_level_count: 1,
-                sample_count: samples,
-                dimension: wgpu::TextureDimension::D2,
-                format,
-                usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-                view_formats: &[],
-            })
-        };
+        let usage = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC;
+        let tex = |label, format| crate::render::image_texture(d, label, (w, h), samples, format, usage);
         RoomLayer {
             colour: [tex("room layer colour", colour), tex("room layer colour", colour)],
             depth: [tex("room layer depth", depth), tex("room layer depth", depth)],

@@ -840,18 +840,7 @@ impl SceneRenderer {
 
     fn targets(&mut self, ctx: &GpuContext, w: u32, h: u32) -> &EyeTargets {
         if self.targets.as_ref().is_none_or(|t| t.width != w || t.height != h) {
-            let tex = |label, samples, format, usage| {
-                ctx.device.create_texture(&wgpu::TextureDescriptor {
-                    label: Some(label),
-                    size: wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
-                    mip_level_count: 1,
-                    sample_count: samples,
-                    dimension: wgpu::TextureDimension::D2,
-                    format,
-                    usage,
-                    view_formats: &[],
-                })
-            };
+            let tex = |label, samples, format, usage| image_texture(&ctx.device, label, (w, h), samples, format, usage);
             // (Copied into from the room layer.)
             let attachment = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_DST;
             let eye_usage = wgpu::TextureUsages::RENDER_ATTACHMENT
@@ -1408,6 +1397,28 @@ fn eye_pass<'e>(
         timestamp_writes,
         occlusion_query_set: None,
         multiview_mask: None,
+    })
+}
+
+/// A 2D image of `w × h` pixels at `samples` samples, one mip level (eye targets, the room
+/// layer).
+pub(crate) fn image_texture(
+    d: &wgpu::Device,
+    label: &str,
+    (w, h): (u32, u32),
+    samples: u32,
+    format: wgpu::TextureFormat,
+    usage: wgpu::TextureUsages,
+) -> wgpu::Texture {
+    d.create_texture(&wgpu::TextureDescriptor {
+        label: Some(label),
+        size: wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
+        mip_level_count: 1,
+        sample_count: samples,
+        dimension: wgpu::TextureDimension::D2,
+        format,
+        usage,
+        view_formats: &[],
     })
 }
 

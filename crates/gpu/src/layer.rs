@@ -6,11 +6,14 @@
 //! The layer is lit with the static casters' shadow map alone. A participant changes the
 //! colour of a room pixel only through the shadow map: where its shadow-map texels lie
 //! in front of the pixel's surface, within the pixel's filter footprint. Those pixels are
-//! shaded again each frame by the exact lit shader (`fs_relit*` in `shaders/lit.wgsl`),
-//! limited on the screen by a scissor rectangle ([`receiver_rect`]: the casters' bounds
-//! swept away from the key light, clipped by the room's bounds) and per fragment by the
-//! casters' boxes in shadow-map space ([`ReceiversUniform`]); every other pixel keeps the
-//! layer's colour, which is what the full frame would give it.
+//! shaded again each frame by the exact lit shader (`fs_relit*` in `shaders/lit.wgsl`,
+//! blended in with alpha 1, or 0 elsewhere), limited on the screen by a scissor rectangle
+//! ([`receiver_rect`] of a [`sweep`]: the casters' bounds swept away from the key light
+//! until they leave the room's bounds) and per fragment by the casters' boxes in
+//! shadow-map space ([`ReceiversUniform`]); every other pixel keeps the layer's colour,
+//! which is what the full frame would give it. (`SceneRenderer` draws a frame directly
+//! instead when the rectangles cover most of the image: drawing the room again there
+//! costs about what drawing it does.)
 
 use bytemuck::{Pod, Zeroable};
 use glam::{Mat4, Vec3, Vec4};

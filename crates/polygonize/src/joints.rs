@@ -1341,14 +1341,17 @@ struct Defects {
     seams: usize,
     /// Open, non-manifold and misoriented edges over all meshes.
     edges: usize,
+    /// Degenerate (zero-area) triangles over all meshes.
+    degenerate: usize,
     /// What [`watertight`] says.
     closed: bool,
 }
 
 impl Defects {
-    /// Open seams first, then bad edges.
-    fn rank(&self) -> (usize, usize) {
-        (self.seams, self.edges)
+    /// Open seams first, then bad edges, then degenerate triangles (an attempt that only
+    /// degenerates is not closed: a later one without them is better).
+    fn rank(&self) -> (usize, usize, usize) {
+        (self.seams, self.edges, self.degenerate)
     }
 }
 
@@ -1358,6 +1361,7 @@ fn defects(p: &Polygonized) -> Defects {
     Defects {
         seams: p.unmatched_loops,
         edges: stats.iter().map(|s| s.boundary_edges + s.non_manifold_edges + s.misoriented_edges).sum(),
+        degenerate: stats.iter().map(|s| s.degenerate_triangles).sum(),
         closed: p.unmatched_loops == 0 && stats.iter().all(|s| s.is_watertight()),
     }
 }
@@ -1378,4 +1382,20 @@ impl Polygonized {
 /// Convenience: polygonize and check every object; returns the worst stats.
 pub fn watertight(p: &Polygonized) -> bool {
     p.unmatched_loops == 0 && p.meshes.iter().all(|m| check(&m.mesh).is_watertight())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Defects;
+
+    /// Of two attempts with no open seam and no bad edge, the one without degenerate
+    /// triangles is the better: it is closed, the other is not.
+    #[test]
+    fn a_degenerate_attempt_ranks_below_a_clean_one() {
+        let clean = Defects { seams: 0, edges: 0, degenerate: 0, closed: true };
+        let sliver = Defects { seams: 0, edges: 0, degenerate: 1, closed: false };
+        let open = Defects { seams: 1, edges: 0, degenerate: 0, closed: false };
+        assert!(clean.rank() < sliver.rank());
+        assert!(sliver.rank() < open.rank(), "an open seam is worse than a sliver");
+    }
 }

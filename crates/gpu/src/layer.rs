@@ -50,10 +50,14 @@ pub fn corners((lo, hi): Bounds) -> [Vec3; 8] {
     })
 }
 
+/// The bounds of `points` (none when there are none).
+pub fn bounds_of(points: impl IntoIterator<Item = Vec3>) -> Option<Bounds> {
+    points.into_iter().fold(None, |b, p| Some(b.map_or((p, p), |(lo, hi): Bounds| (lo.min(p), hi.max(p)))))
+}
+
 /// The world bounds of `bounds` (model space) placed by `transform`.
 pub fn transformed(bounds: Bounds, transform: Mat4) -> Bounds {
-    let c = corners(bounds).map(|p| transform.transform_point3(p));
-    c.iter().skip(1).fold((c[0], c[0]), |(lo, hi), &p| (lo.min(p), hi.max(p)))
+    bounds_of(corners(bounds).map(|p| transform.transform_point3(p))).unwrap_or(bounds)
 }
 
 /// A box in shadow-map space: `[u_lo, v_lo, depth_lo]` and `[u_hi, v_hi]`, of a caster's
@@ -147,11 +151,9 @@ pub fn sweep(caster: Bounds, towards_light: Vec3, room: Bounds, margin: f32) -> 
     Some(std::array::from_fn(|k| c[k / 2] + d * reach * (k % 2) as f32))
 }
 
-/// Whether box `b` meets the bounds of the points `hull`.
-pub fn meets(hull: &[Vec3], b: Bounds) -> bool {
-    let lo = hull.iter().fold(Vec3::splat(f32::INFINITY), |a, &p| a.min(p));
-    let hi = hull.iter().fold(Vec3::splat(f32::NEG_INFINITY), |a, &p| a.max(p));
-    !(b.0.cmpgt(hi).any() || b.1.cmplt(lo).any())
+/// Whether boxes `a` and `b` meet.
+pub fn overlap(a: Bounds, b: Bounds) -> bool {
+    !(b.0.cmpgt(a.1).any() || b.1.cmplt(a.0).any())
 }
 
 /// The pixels of a `w × h` eye image (view `view_proj`) that can show a point of the
@@ -271,7 +273,8 @@ mod tests {
                     continue;
                 }
                 inside += 1;
-                assert!(meets(&hull, (p, p)), "{p} outside the sweep's bounds");
+                let swept = bounds_of(hull).expect("16 points");
+                assert!(overlap(swept, (p, p)), "{p} outside the sweep's bounds");
                 let (px, py) = (x as u32, y as u32);
                 assert!(
                     px >= r.x && px < r.x + r.width && py >= r.y && py < r.y + r.height,

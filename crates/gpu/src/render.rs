@@ -213,9 +213,7 @@ struct GpuMesh {
 
 /// The bounds of a mesh's vertices (none when it has none).
 fn mesh_bounds(m: &Mesh) -> Option<(Vec3, Vec3)> {
-    let mut it = m.vertices.iter().map(|v| Vec3::from_array(v.position));
-    let first = it.next()?;
-    Some(it.fold((first, first), |(lo, hi), p| (lo.min(p), hi.max(p))))
+    layer::bounds_of(m.vertices.iter().map(|v| Vec3::from_array(v.position)))
 }
 
 impl GpuMesh {
@@ -932,21 +930,22 @@ impl SceneRenderer {
     /// remembered); directly as well when the room is to be drawn again over more than
     /// [`RELIT_SHARE`] of the image (`small` false).
     fn room_draw(&mut self, key: &LayerKey, small: bool) -> RoomDraw {
-        if !self.layer_enabled {
-            RoomDraw::Direct
-        } else if !small {
-            if self.layer.as_ref().and_then(|l| l.key.as_ref()) != Some(key) {
+        let held = self.layer.as_ref().and_then(|l| l.key.as_ref()) == Some(key);
+        if small && held {
+            RoomDraw::LayerReused
+        } else if small && self.layer_candidate.as_ref() == Some(key) {
+            RoomDraw::LayerBuilt
+        } else {
+            if !held {
                 self.layer_candidate = Some(key.clone());
             }
             RoomDraw::Direct
-        } else if self.layer.as_ref().and_then(|l| l.key.as_ref()) == Some(key) {
-            RoomDraw::LayerReused
-        } else if self.layer_candidate.as_ref() == Some(key) {
-            RoomDraw::LayerBuilt
-        } else {
-            self.layer_candidate = Some(key.clone());
-            RoomDraw::Direct
         }
+    }
+
+    /// Whether draw `k`'s mesh changes from frame to frame ([`SceneRenderer::set_mesh`]).
+    fn is_dynamic(&self, k: usize) -> bool {
+        self.dynamic.get(self.draws[k].0).copied().unwrap_or(false)
     }
 
     /// Where the changing casters' shadows may fall this frame: per eye the scissor
@@ -960,11 +959,10 @@ impl SceneRenderer {
         let mut room: Option<layer::Bounds> = None;
         for (k, &(mesh, _, _, casts)) in self.draws.iter().enumerate() {
             let m = &self.meshes[mesh];
-            let dynamic = self.dynamic.get(mesh).copied().unwrap_or(false);
-            match (m.bounds, dynamic) {
+            match (m.bounds, self.is_dynamic(k)) {
                 (Some(b), false) => {
                     let b = layer::transformed(b, self.transforms[k]);
-                    room = Some(room.map_or(b, |(lo, hi)| (lo.min(b.0), hi.max(b.1))));
+                    room = layer::bounds_of(room.into_iter().flat_map(|(lo, hi)| [lo, hi]).chain([b.0, b.1]));
                 }
                 (bounds, true) if casts && (m.count > 0 || m.indirect.is_some()) => match bounds {
                     Some(b) => casters.push(layer::transformed(b, self.transforms[k])),
@@ -976,12 +974,13 @@ impl SceneRenderer {
         // The shadow filter reaches 1.5 texels from the shading point; that point is 1 cm
         // off the surface along its normal.
         let reach = 2.5;
+        let whole = || vec![Some(PixelRect { x: 0, y: 0, width: w, height: h }); views.len()];
         if unknown {
             let mut all = layer::ReceiversUniform::zeroed();
             all.count[0] = 1;
             all.lo[0] = [-1e30, -1e30, -1e30, 0.0];
             all.hi[0] = [1e30, 1e30, 0.0, 0.0];
-            return (vec![Some(PixelRect { x: 0, y: 0, width: w, height: h }); views.len()], all, None);
+            return (whole(), all, None);
         }
         let receivers = layer::receivers(&casters, self.light_view_proj, reach / SHADOW_SIZE as f32);
         let Some(room) = room else {
@@ -991,7 +990,7 @@ impl SceneRenderer {
         let key = self.scene_lighting.key_direction;
         let Some(hulls) = casters.iter().map(|&c| layer::sweep(c, key, room, margin)).collect::<Option<Vec<_>>>()
         else {
-            return (vec![Some(PixelRect { x: 0, y: 0, width: w, height: h }); views.len()], receivers, None);
+            return (whole(), receivers, None);
         };
         let rects = views
             .iter()
@@ -1000,15 +999,17 @@ impl SceneRenderer {
                 hulls.iter().filter_map(|hull| layer::receiver_rect(hull, vp, w, h)).reduce(PixelRect::union)
             })
             .collect();
-        // The static draws that can receive the shadows: those meeting a sweep.
+        // The static draws that can receive the shadows: those meeting a sweep's bounds.
+        let swept: Vec<layer::Bounds> = hulls.iter().filter_map(|h| layer::bounds_of(h.iter().copied())).collect();
         let receiving = self
             .draws
             .iter()
             .enumerate()
             .map(|(k, &(mesh, ..))| {
-                self.meshes[mesh]
-                    .bounds
-                    .is_none_or(|b| hulls.iter().any(|h| layer::meets(h, layer::transformed(b, self.transforms[k]))))
+                self.meshes[mesh].bounds.is_none_or(|b| {
+                    let b = layer::transformed(b, self.transforms[k]);
+                    swept.iter().any(|&s| layer::overlap(s, b))
+                })
             })
             .collect();
         (rects, receivers, Some(receiving))
@@ -1029,8 +1030,7 @@ impl SceneRenderer {
             layout: &self.shadow_view_layout,
             entries: &[wgpu::BindGroupEntry { binding: 0, resource: view.as_entire_binding() }],
         });
-        let (statics, dynamics): (Vec<usize>, Vec<usize>) =
-            (0..self.draws.len()).partition(|&k| !self.dynamic.get(self.draws[k].0).copied().unwrap_or(false));
+        let (statics, dynamics): (Vec<usize>, Vec<usize>) = (0..self.draws.len()).partition(|&k| !self.is_dynamic(k));
         let mut stamp = queries.map(|q| wgpu::RenderPassTimestampWrites {
             query_set: q,
             beginning_of_pass_write_index: Some(0),
@@ -1154,10 +1154,12 @@ impl SceneRenderer {
         // Drawing the room again where the participants' shadows may fall costs about what
         // drawing it costs, per pixel (on a software rasterizer, more than half of it is
         // rasterization and depth testing): the layer pays only while that region is small.
-        let region = self.relit_region(&views, w, h);
-        let again: u64 = region.0.iter().flatten().map(|r| r.area()).sum();
-        let small = (again as f64) <= RELIT_SHARE * (w as u64 * h as u64 * views.len() as u64) as f64;
-        timings.room = self.room_draw(&key, small);
+        let region = self.layer_enabled.then(|| self.relit_region(&views, w, h));
+        if let Some((rects, ..)) = &region {
+            let again: u64 = rects.iter().flatten().map(|r| r.area()).sum();
+            let small = (again as f64) <= RELIT_SHARE * (w as u64 * h as u64 * views.len() as u64) as f64;
+            timings.room = self.room_draw(&key, small);
+        }
         let queries = d.features().contains(wgpu::Features::TIMESTAMP_QUERY).then(|| {
             d.create_query_set(&wgpu::QuerySetDescriptor {
                 label: Some("frame timestamps"),
@@ -1194,8 +1196,7 @@ impl SceneRenderer {
         // One order for both eyes, from between them (they are centimetres apart).
         let centre = views.iter().map(|v| v.position).sum::<Vec3>() / views.len().max(1) as f32;
         let order = self.front_to_back(centre);
-        let (dynamics, statics): (Vec<usize>, Vec<usize>) =
-            order.iter().partition(|&&k| self.dynamic.get(self.draws[k].0).copied().unwrap_or(false));
+        let (dynamics, statics): (Vec<usize>, Vec<usize>) = order.iter().partition(|&&k| self.is_dynamic(k));
         if timings.room == RoomDraw::LayerBuilt {
             let static_groups = view_groups(&self.static_shadow);
             if self.layer.as_ref().is_none_or(|l| l.colour[0].width() != w || l.colour[0].height() != h) {
@@ -1222,9 +1223,8 @@ impl SceneRenderer {
                 end_of_pass_write_index: Some(1),
             })
         };
-        match (timings.room, self.layer.as_ref()) {
-            (RoomDraw::LayerBuilt | RoomDraw::LayerReused, Some(l)) => {
-                let (rects, receivers, receiving) = region;
+        match (timings.room, self.layer.as_ref(), region) {
+            (RoomDraw::LayerBuilt | RoomDraw::LayerReused, Some(l), Some((rects, receivers, receiving))) => {
                 let relit: Vec<usize> = match receiving {
                     Some(r) => statics.iter().copied().filter(|&k| r[k]).collect(),
                     None => statics.clone(),

@@ -5,10 +5,12 @@
 //! image size (`vistel demo`'s default `--lod 8`: the largest a cell may appear, in pixels),
 //! or at the finest cell with `VISTEL_LOD=off`.
 //!
-//! Each count is rendered three ways in the same run, taking turns frame by frame: every frame drawn in full (the room
-//! layer off: the baseline), with the room layer and a fixed view (a meeting watched from
-//! one place), and with the room layer while the view moves a little every frame (the layer
-//! never applies: what a moving viewer pays).
+//! Each count is rendered four ways in the same run, taking turns frame by frame: every
+//! frame drawn in full and composed by the compose shader (the baseline: the room layer and
+//! the composition by copy off), drawn in full with the eyes copied into the side-by-side
+//! frame, with the room layer and a fixed view (a meeting watched from one place), and with
+//! the room layer while the view moves a little every frame (the layer never applies: what a
+//! moving viewer pays); the last two copy the eyes too.
 //!
 //! Run: `cargo bench --bench render` (`VISTEL_FRAMES` frames, default 40;
 //! `VISTEL_PARTICIPANTS` counts, default `1,4`; 0 renders the empty room).
@@ -61,13 +63,19 @@ fn main() {
                 r.set_mesh(&ctx, m, &scene.meshes[m]).expect("replaces");
             }
         };
-        let ways =
-            [("drawn in full", false, false), ("room layer", true, false), ("room layer, moving view", true, true)];
+        // (name, room layer, moving view, composed by copying the eyes)
+        let ways = [
+            ("drawn in full, composed by the shader", false, false, false),
+            ("drawn in full", false, false, true),
+            ("room layer", true, false, true),
+            ("room layer, moving view", true, true, true),
+        ];
         let mut renderers: Vec<SceneRenderer> = ways
             .iter()
-            .map(|&(_, layer, _)| {
+            .map(|&(_, layer, _, copy)| {
                 let mut r = SceneRenderer::new(&ctx, &scene).expect("uploads");
                 r.set_room_layer(layer);
+                r.set_compose_by_copy(copy);
                 r
             })
             .collect();
@@ -84,7 +92,7 @@ fn main() {
         let mut total: Vec<Vec<f64>> = vec![Vec::new(); ways.len()];
         let mut reused = vec![0; ways.len()];
         for k in 0..frames + 3 {
-            for (j, (r, &(_, _, moving))) in renderers.iter_mut().zip(&ways).enumerate() {
+            for (j, (r, &(_, _, moving, _))) in renderers.iter_mut().zip(&ways).enumerate() {
                 let start = Instant::now();
                 replace(r);
                 let (_, timings) = r.render(&ctx, &view(k, moving), StereoMode::SideBySide, w, h).expect("renders");
@@ -97,7 +105,7 @@ fn main() {
             }
         }
         let mut baseline = f64::NAN;
-        for (j, &(how, _, _)) in ways.iter().enumerate() {
+        for (j, &(how, ..)) in ways.iter().enumerate() {
             let col = |f: fn(&FrameTimings) -> f64| {
                 let mut v: Vec<f64> = t[j].iter().map(f).collect();
                 (percentile(&mut v, 0.5), percentile(&mut v, 0.99))
@@ -111,7 +119,7 @@ fn main() {
                 baseline = t50;
             }
             println!(
-                "{n} participant(s), {how} ({}/{frames} frames from the layer; total p50 {:.2}× as fast as drawn in full), {} triangles, 2×{w}×{h} sbs, {frames} frames: total p50 {t50:.1} ms p99 {t99:.1} ms | render p50 {r50:.1} p99 {r99:.1} | compose p50 {c50:.1} p99 {c99:.1} | read-back p50 {b50:.1} p99 {b99:.1} | GPU timestamps, render p50 {g50:.1} p99 {g99:.1}",
+                "{n} participant(s), {how} ({}/{frames} frames from the layer; total p50 {:.2}× as fast as the first way), {} triangles, 2×{w}×{h} sbs, {frames} frames: total p50 {t50:.1} ms p99 {t99:.1} ms | render p50 {r50:.1} p99 {r99:.1} | compose p50 {c50:.1} p99 {c99:.1} | read-back p50 {b50:.1} p99 {b99:.1} | GPU timestamps, render p50 {g50:.1} p99 {g99:.1}",
                 reused[j],
                 baseline / t50,
                 scene.triangle_count()

@@ -263,6 +263,9 @@ pub struct SceneRenderer {
     layer_candidate: Option<LayerKey>,
     /// Whether the room layer is used at all ([`SceneRenderer::set_room_layer`]).
     layer_enabled: bool,
+    /// Whether headless frames of the modes that only place the eyes (mono, side by side,
+    /// top-bottom) are composed by copying them (else by the compose shader).
+    compose_by_copy: bool,
     /// Counts the changes of the static set.
     statics_generation: u64,
     /// World size of a shadow-map texel.
@@ -722,6 +725,7 @@ impl SceneRenderer {
             layer: None,
             layer_candidate: None,
             layer_enabled: true,
+            compose_by_copy: true,
             statics_generation: 0,
             shadow_texel: 2.0 * radius / SHADOW_SIZE as f32,
             compose,
@@ -818,6 +822,14 @@ impl SceneRenderer {
             self.static_ready = false;
             self.statics_generation += 1;
         }
+    }
+
+    /// Composes headless frames of mono, side-by-side and top-bottom by copying the eye
+    /// images into place (the default: on a software rasterizer the compose pass costs a
+    /// few milliseconds a frame, a copy a fraction of one), or, turned off, by the compose
+    /// shader as every other mode and every window frame are. Both give the same pixels.
+    pub fn set_compose_by_copy(&mut self, on: bool) {
+        self.compose_by_copy = on;
     }
 
     /// Turns the room layer on (the default) or off: with it, a frame whose view is the
@@ -1094,10 +1106,37 @@ impl SceneRenderer {
                 sample_count: 1,
                 dimension: wgpu::TextureDimension::D2,
                 format: COLOR_FORMAT,
-                usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+                usage: wgpu::TextureUsages::RENDER_ATTACHMENT
+                    | wgpu::TextureUsages::COPY_SRC
+                    | wgpu::TextureUsages::COPY_DST,
                 view_formats: &[],
             });
-            self.compose_into(ctx, mode, &out.create_view(&Default::default()), COLOR_FORMAT, ow, oh)?;
+            // Where each eye goes when the mode only places them, in pixels.
+            let places: Option<&[(usize, u32, u32)]> = match mode {
+                StereoMode::Mono => Some(&[(0, 0, 0)]),
+                StereoMode::SideBySide => Some(&[(0, 0, 0), (1, w, 0)]),
+                StereoMode::TopBottom => Some(&[(0, 0, 0), (1, 0, h)]),
+                _ => None,
+            };
+            match places.filter(|_| self.compose_by_copy) {
+                Some(places) => {
+                    let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("compose") });
+                    for &(eye, x, y) in places {
+                        enc.copy_texture_to_texture(
+                            t.resolved[eye].as_image_copy(),
+                            wgpu::TexelCopyTextureInfo {
+                                texture: &out,
+                                mip_level: 0,
+                                origin: wgpu::Origin3d { x, y, z: 0 },
+                                aspect: wgpu::TextureAspect::All,
+                            },
+                            wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
+                        );
+                    }
+                    ctx.queue.submit([enc.finish()]);
+                }
+                None => self.compose_into(ctx, mode, &out.create_view(&Default::default()), COLOR_FORMAT, ow, oh)?,
+            }
             ctx.wait()?;
             timings.compose_ms = start.elapsed().as_secs_f64() * 1e3;
             let r = Instant::now();

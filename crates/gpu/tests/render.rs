@@ -67,19 +67,35 @@ fn gpu_composition_matches_the_cpu_reference() {
     let ctx = context();
     let mut r = SceneRenderer::new(&ctx, &meeting_room(4)).expect("uploads");
     let eyes = render(&ctx, &mut r, StereoMode::Separate);
-    for mode in [
-        StereoMode::SideBySide,
-        StereoMode::SideBySideHalf,
-        StereoMode::TopBottom,
-        StereoMode::Anaglyph,
-        StereoMode::Interleaved,
-    ] {
-        let gpu = render(&ctx, &mut r, mode).remove(0);
-        let cpu = compose_cpu::compose(mode, &eyes[0], &eyes[1]);
-        assert_eq!((gpu.width, gpu.height), (cpu.width, cpu.height));
-        let (mean, p99) = stats(&diff(&gpu, &cpu));
-        assert!(mean < 0.6 && p99 <= 3, "{}: GPU vs CPU composition mean {mean:.3}, p99 {p99}", mode.name());
+    // Both ways the renderer composes headless frames: the eyes copied into place (mono,
+    // side by side, top-bottom) and the compose shader (every mode, as in a window).
+    for by_copy in [true, false] {
+        r.set_compose_by_copy(by_copy);
+        for mode in [
+            StereoMode::SideBySide,
+            StereoMode::SideBySideHalf,
+            StereoMode::TopBottom,
+            StereoMode::Anaglyph,
+            StereoMode::Interleaved,
+        ] {
+            let gpu = render(&ctx, &mut r, mode).remove(0);
+            let cpu = compose_cpu::compose(mode, &eyes[0], &eyes[1]);
+            assert_eq!((gpu.width, gpu.height), (cpu.width, cpu.height));
+            let (mean, p99) = stats(&diff(&gpu, &cpu));
+            assert!(
+                mean < 0.6 && p99 <= 3,
+                "{} (by copy: {by_copy}): GPU vs CPU composition mean {mean:.3}, p99 {p99}",
+                mode.name()
+            );
+        }
     }
+    // Mono draws a centre eye: the copied frame is the shader's.
+    r.set_compose_by_copy(true);
+    let copied = render(&ctx, &mut r, StereoMode::Mono).remove(0);
+    r.set_compose_by_copy(false);
+    let shaded = render(&ctx, &mut r, StereoMode::Mono).remove(0);
+    let (mean, p99) = stats(&diff(&copied, &shaded));
+    assert!(mean < 0.6 && p99 <= 3, "mono: copied vs composed mean {mean:.3}, p99 {p99}");
 }
 
 fn luminance(img: &Image) -> Vec<f64> {

@@ -966,23 +966,28 @@ impl SceneRenderer {
     /// whose bounds are unknown (GPU-made geometry) makes it the whole image and the whole
     /// map.
     fn relit_region(&self, views: &[EyeView], w: u32, h: u32) -> Relit {
+        // Every draw's world bounds (none for GPU-made geometry), placed once.
+        let world: Vec<Option<layer::Bounds>> = self
+            .draws
+            .iter()
+            .enumerate()
+            .map(|(k, &(mesh, ..))| self.meshes[mesh].bounds.map(|b| layer::transformed(b, self.transforms[k])))
+            .collect();
         let mut casters = Vec::new();
         let mut unknown = false;
-        let mut room: Option<layer::Bounds> = None;
+        let mut room_points = Vec::new();
         for (k, &(mesh, _, _, casts)) in self.draws.iter().enumerate() {
             let m = &self.meshes[mesh];
-            match (m.bounds, self.is_dynamic(k)) {
-                (Some(b), false) => {
-                    let b = layer::transformed(b, self.transforms[k]);
-                    room = layer::bounds_of(room.into_iter().flat_map(|(lo, hi)| [lo, hi]).chain([b.0, b.1]));
-                }
+            match (world[k], self.is_dynamic(k)) {
+                (Some(b), false) => room_points.extend([b.0, b.1]),
                 (bounds, true) if casts && (m.count > 0 || m.indirect.is_some()) => match bounds {
-                    Some(b) => casters.push(layer::transformed(b, self.transforms[k])),
+                    Some(b) => casters.push(b),
                     None => unknown = true,
                 },
                 _ => {}
             }
         }
+        let room = layer::bounds_of(room_points);
         // The shadow filter reaches 1.5 texels from the shading point; that point is 1 cm
         // off the surface along its normal.
         let reach = 2.5;
@@ -1013,17 +1018,7 @@ impl SceneRenderer {
             .collect();
         // The static draws that can receive the shadows: those meeting a sweep's bounds.
         let swept: Vec<layer::Bounds> = hulls.iter().filter_map(|h| layer::bounds_of(h.iter().copied())).collect();
-        let receiving = self
-            .draws
-            .iter()
-            .enumerate()
-            .map(|(k, &(mesh, ..))| {
-                self.meshes[mesh].bounds.is_none_or(|b| {
-                    let b = layer::transformed(b, self.transforms[k]);
-                    swept.iter().any(|&s| layer::overlap(s, b))
-                })
-            })
-            .collect();
+        let receiving = world.iter().map(|b| b.is_none_or(|b| swept.iter().any(|&s| layer::overlap(s, b)))).collect();
         (rects, receivers, Some(receiving))
     }
 
@@ -1099,18 +1094,9 @@ impl SceneRenderer {
             timings.readback_ms = start.elapsed().as_secs_f64() * 1e3;
             images
         } else {
-            let out = d.create_texture(&wgpu::TextureDescriptor {
-                label: Some("output"),
-                size: wgpu::Extent3d { width: ow, height: oh, depth_or_array_layers: 1 },
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format: COLOR_FORMAT,
-                usage: wgpu::TextureUsages::RENDER_ATTACHMENT
-                    | wgpu::TextureUsages::COPY_SRC
-                    | wgpu::TextureUsages::COPY_DST,
-                view_formats: &[],
-            });
+            let usage =
+                wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC | wgpu::TextureUsages::COPY_DST;
+            let out = image_texture(d, "output", (ow, oh), 1, COLOR_FORMAT, usage);
             // Where each eye goes when the mode only places them, in pixels.
             let places: Option<&[(usize, u32, u32)]> = match mode {
                 StereoMode::Mono => Some(&[(0, 0, 0)]),
@@ -1440,7 +1426,7 @@ fn eye_pass<'e>(
 }
 
 /// A 2D image of `w × h` pixels at `samples` samples, one mip level (eye targets, the room
-/// layer).
+/// layer, the composed output).
 pub(crate) fn image_texture(
     d: &wgpu::Device,
     label: &str,

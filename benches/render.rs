@@ -6,14 +6,15 @@
 //! or at the finest cell with `VISTEL_LOD=off`.
 //!
 //! Each count is rendered four ways in the same run, taking turns frame by frame: every
-//! frame drawn in full and composed by the compose shader (the baseline: the room layer and
-//! the composition by copy off), drawn in full with the eyes copied into the side-by-side
-//! frame, with the room layer and a fixed view (a meeting watched from one place), and with
-//! the room layer while the view moves a little every frame (the layer never applies: what a
-//! moving viewer pays); the last two copy the eyes too.
+//! frame drawn in full with every skin lit per pixel (the baseline: the room layer and the
+//! vertex lighting off), drawn in full with the renderer's default vertex lighting of skins
+//! seen small, with the room layer as well and a fixed view (a meeting watched from one
+//! place), and with the room layer while the view moves a little every frame (the layer
+//! never applies: what a moving viewer pays).
 //!
 //! Run: `cargo bench --bench render` (`VISTEL_FRAMES` frames, default 40;
-//! `VISTEL_PARTICIPANTS` counts, default `1,4`; 0 renders the empty room).
+//! `VISTEL_PARTICIPANTS` counts, default `1,4`; 0 renders the empty room; `VISTEL_WAYS`,
+//! e.g. `0,1`, only those ways).
 
 use std::time::Instant;
 use vistel_avatar::{Body, BodyParams};
@@ -48,6 +49,8 @@ fn main() {
         .ok()
         .map(|s| s.split(',').filter_map(|v| v.trim().parse().ok()).collect())
         .unwrap_or_else(|| vec![1, 4]);
+    let chosen_ways: Option<Vec<usize>> =
+        std::env::var("VISTEL_WAYS").ok().map(|s| s.split(',').filter_map(|v| v.trim().parse().ok()).collect());
     for n in counts {
         let scene = if n == 0 {
             vistel_scene::meeting_room(1)
@@ -63,19 +66,23 @@ fn main() {
                 r.set_mesh(&ctx, m, &scene.meshes[m]).expect("replaces");
             }
         };
-        // (name, room layer, moving view, composed by copying the eyes)
+        // (name, room layer, moving view, vertex lighting)
         let ways = [
-            ("drawn in full, composed by the shader", false, false, false),
+            ("drawn in full, lit per pixel", false, false, false),
             ("drawn in full", false, false, true),
             ("room layer", true, false, true),
             ("room layer, moving view", true, true, true),
         ];
+        let chosen = |j: usize| chosen_ways.as_ref().is_none_or(|w| w.contains(&j));
+        let ways: Vec<_> = ways.into_iter().enumerate().filter(|&(j, _)| chosen(j)).map(|(_, w)| w).collect();
         let mut renderers: Vec<SceneRenderer> = ways
             .iter()
-            .map(|&(_, layer, _, copy)| {
+            .map(|&(_, layer, _, vertex_lit)| {
                 let mut r = SceneRenderer::new(&ctx, &scene).expect("uploads");
                 r.set_room_layer(layer);
-                r.set_compose_by_copy(copy);
+                if !vertex_lit {
+                    r.set_vertex_lighting(None);
+                }
                 r
             })
             .collect();
@@ -125,5 +132,48 @@ fn main() {
                 scene.triangle_count()
             );
         }
+        if n > 0 && std::env::var_os("VISTEL_QUALITY").is_some() {
+            vertex_lighting_quality(&ctx, &scene, &skins);
+        }
+    }
+}
+
+/// What vertex lighting changes in the picture: the meeting at three image sizes (the skins'
+/// edges about half, once and twice as long on screen as at 640×360), mono, each frame lit per
+/// pixel against vertex-lit with the default limit and with every skin vertex-lit; the
+/// difference (largest channel, levels of 255) over the pixels the participants change
+/// (they and their shadows: where the room without them differs).
+fn vertex_lighting_quality(ctx: &GpuContext, scene: &vistel_scene::Scene, skins: &[usize]) {
+    use vistel_gpu::reference::{difference, stats};
+    for (w, h) in [(320, 180), (640, 360), (1280, 720)] {
+        let rig = vistel::meeting::overview_rig(w, h);
+        let frame = |limit: Option<f32>, empty: bool| {
+            let mut r = SceneRenderer::new(ctx, scene).expect("uploads");
+            r.set_vertex_lighting(limit);
+            for &m in skins {
+                let mesh = if empty { vistel_scene::Mesh::default() } else { scene.meshes[m].clone() };
+                r.set_mesh(ctx, m, &mesh).expect("replaces");
+            }
+            let (mut images, t) = r.render(ctx, &rig, StereoMode::Mono, w, h).expect("renders");
+            (images.remove(0), t.vertex_lit_draws)
+        };
+        let (per_pixel, _) = frame(None, false);
+        let (room, _) = frame(None, true);
+        let shown: Vec<bool> = difference(&room, &per_pixel).iter().map(|&d| d > 0).collect();
+        let over_participants = |img: &vistel_gpu::Image| {
+            let d: Vec<u8> =
+                difference(&per_pixel, img).into_iter().zip(&shown).filter(|&(_, &s)| s).map(|(d, _)| d).collect();
+            let (mean, p99) = stats(&d);
+            (mean, p99, d.iter().copied().max().unwrap_or(0))
+        };
+        let limit = vistel_gpu::vertex_lit::DEFAULT_MAX_PIXELS;
+        let (default, lit) = frame(Some(limit), false);
+        let (all, all_lit) = frame(Some(1000.0), false);
+        let (m1, p1, x1) = over_participants(&default);
+        let (m2, p2, x2) = over_participants(&all);
+        println!(
+            "  vertex lighting at {w}×{h} ({} participant pixels): limit {limit} px — {lit} of {all_lit} skin draws vertex-lit, mean {m1:.2} p99 {p1} max {x1}; every skin vertex-lit — mean {m2:.2} p99 {p2} max {x2}",
+            shown.iter().filter(|&&s| s).count()
+        );
     }
 }

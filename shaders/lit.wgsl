@@ -111,10 +111,15 @@ fn facing(in: VertexOut, front: bool) -> vec3<f32> {
 
 // The lit colour of a fragment whose surface colour (texture × material × vertex) is `albedo`.
 fn shade(in: VertexOut, front: bool, albedo: vec3<f32>) -> vec4<f32> {
-    let n = facing(in, front);
-    let v = normalize(view.eye.xyz - in.world);
+    return shade_at(in.world, facing(in, front), albedo);
+}
+
+// The lit colour of surface point `world` with unit normal `n` (facing the eye) and
+// surface colour `albedo`.
+fn shade_at(world: vec3<f32>, n: vec3<f32>, albedo: vec3<f32>) -> vec4<f32> {
+    let v = normalize(view.eye.xyz - world);
     let l = view.key_dir.xyz;
-    let shadow = shadow_factor(in.world, n);
+    let shadow = shadow_factor(world, n);
     let key = max(dot(n, l), 0.0) * shadow;
     let fill = max(dot(n, view.fill_dir.xyz), 0.0);
     let ambient = mix(view.ground.rgb, view.sky.rgb, 0.5 + 0.5 * n.y);
@@ -144,6 +149,32 @@ fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) ve
 @fragment
 fn fs_untextured(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f32> {
     return shade(in, front, object.base_color.rgb * in.color.rgb);
+}
+
+// Vertex lighting (vistel_gpu::render, `SceneRenderer::set_vertex_lighting`): the colour of
+// `fs_untextured` computed at the vertices and interpolated, for single-sided untextured
+// meshes whose triangles cover a few pixels (participants seen across the room). Their
+// drawn triangles face the eye (back faces are culled), so the normal needs no flip. On a
+// software rasterizer a small triangle runs its fragment shader over whole blocks of
+// pixels, so a shadowed, specular fragment costs far more there than at its vertices.
+struct VertexLitOut {
+    @invariant @builtin(position) clip: vec4<f32>,
+    @location(0) color: vec4<f32>,
+}
+
+@vertex
+fn vs_vertex_lit(v: VertexIn) -> VertexLitOut {
+    let world = object.model * vec4<f32>(v.position, 1.0);
+    let n = normalize((object.normal_matrix * vec4<f32>(v.normal, 0.0)).xyz);
+    var out: VertexLitOut;
+    out.clip = view.view_proj * world;
+    out.color = shade_at(world.xyz, n, object.base_color.rgb * v.color.rgb);
+    return out;
+}
+
+@fragment
+fn fs_vertex_lit(in: VertexLitOut) -> @location(0) vec4<f32> {
+    return in.color;
 }
 
 // Whether the changing casters (`receivers`) may shade this fragment: its shadow-map point

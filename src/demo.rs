@@ -57,6 +57,10 @@ pub struct DemoArgs {
     /// Every participant at `--cell`, however small they appear.
     #[arg(long)]
     pub no_lod: bool,
+    /// Skins whose edges appear at most this many pixels long are lit at their vertices
+    /// (on a software rasterizer most of their cost), `off` for per-pixel lighting always.
+    #[arg(long, default_value = "10", value_parser = vistel::lod::parse_vertex_lighting)]
+    pub vertex_lighting: vistel::lod::VertexLighting,
     /// Camera: `orbit` (around the table) or `seat` (from your eyes).
     #[arg(long, default_value = "orbit", value_parser = ["orbit", "seat"])]
     pub camera: String,
@@ -165,6 +169,7 @@ fn headless(args: &DemoArgs, opts: &DemoOptions, stereo: vistel::ui::StereoSetti
         tracing::warn!("only {} of {want} participants arrived in 10 s", snap.participants.len());
     }
     let mut stage = Stage::new(&ctx, &snap.names())?;
+    stage.set_vertex_lighting(args.vertex_lighting.0);
     let start = Instant::now();
     let seat_view = args.camera == "seat";
     let mut written = Vec::new();

@@ -22,6 +22,24 @@ pub fn cell_of(cell: f64, level: usize) -> f64 {
 /// cell; compared by eye on `vistel render --lod`).
 pub const DEFAULT_MAX_PIXELS: f32 = 8.0;
 
+/// A command line's vertex lighting: the longest a skin's edges may appear (pixels) for it to
+/// be lit at its vertices, none for per-pixel lighting always.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VertexLighting(pub Option<f32>);
+
+/// Parses a command line's vertex lighting (`--vertex-lighting`): `off`, or the longest a
+/// live skin's edges may appear (0.5 to 100 pixels) for it to be lit at its vertices
+/// (`vistel_gpu::SceneRenderer::set_vertex_lighting`).
+pub fn parse_vertex_lighting(s: &str) -> Result<VertexLighting, String> {
+    if s == "off" {
+        return Ok(VertexLighting(None));
+    }
+    match s.parse::<f32>() {
+        Ok(px) if px.is_finite() && (0.5..=100.0).contains(&px) => Ok(VertexLighting(Some(px))),
+        _ => Err(format!("`{s}`: give `off` or the longest a lit-at-vertices edge may appear, 0.5 to 100 pixels")),
+    }
+}
+
 /// Parses a command line's largest projected cell (`--lod`): 0.5 to 100 pixels.
 pub fn parse_max_pixels(s: &str) -> Result<f32, String> {
     match s.parse::<f32>() {

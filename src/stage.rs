@@ -16,6 +16,8 @@ pub struct Stage {
     pub renderer: SceneRenderer,
     /// Whether each seat has had a skin yet.
     filled: Vec<bool>,
+    /// The renderer's vertex lighting, kept when the room is rebuilt.
+    vertex_lighting: Option<f32>,
 }
 
 impl Stage {
@@ -24,7 +26,15 @@ impl Stage {
         let room = room_scene(names);
         let renderer = SceneRenderer::new(ctx, &room.scene)?;
         let filled = vec![false; room.slots.len()];
-        Ok(Stage { room, renderer, filled })
+        let vertex_lighting = Some(vistel_gpu::vertex_lit::DEFAULT_MAX_PIXELS);
+        Ok(Stage { room, renderer, filled, vertex_lighting })
+    }
+
+    /// Sets the renderer's vertex lighting of the skins (`SceneRenderer::set_vertex_lighting`),
+    /// now and after every rebuild.
+    pub fn set_vertex_lighting(&mut self, max_pixels: Option<f32>) {
+        self.vertex_lighting = max_pixels;
+        self.renderer.set_vertex_lighting(max_pixels);
     }
 
     /// Who sits where.
@@ -44,7 +54,9 @@ impl Stage {
         if names.is_empty() || names == self.room.names {
             return Ok(false);
         }
+        let vertex_lighting = self.vertex_lighting;
         *self = Stage::new(ctx, &names)?;
+        self.set_vertex_lighting(vertex_lighting);
         Ok(true)
     }
 

@@ -98,6 +98,10 @@ pub struct BenchArgs {
     /// given (every participant at `--cell`).
     #[arg(long, value_parser = vistel::lod::parse_max_pixels)]
     pub lod: Option<f32>,
+    /// Skins (every method's) whose edges appear at most this many pixels long are lit at
+    /// their vertices, `off` for per-pixel lighting always.
+    #[arg(long, default_value = "10", value_parser = vistel::lod::parse_vertex_lighting)]
+    pub vertex_lighting: vistel::lod::VertexLighting,
     /// Where the model's region grids are made: `cpu`, or `gpu` (the rendering adapter).
     #[arg(long, value_enum, default_value_t = Polygonizer::Cpu)]
     pub polygonizer: Polygonizer,
@@ -483,6 +487,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         let meeting::RoomScene { scene, slots, .. } = meeting::room_scene(&names);
         let bots = Bots::new(&body, &scene, clip.as_ref())?;
         let mut renderer = SceneRenderer::new(&ctx, &scene)?;
+        renderer.set_vertex_lighting(args.vertex_lighting.0);
         let harness = Harness {
             body: &body,
             layouts: &layouts,
@@ -626,6 +631,7 @@ fn report(
         "cell_m": args.cell,
         "collapse_share": args.collapse,
         "lod_max_pixels": args.lod,
+        "vertex_lighting_max_pixels": args.vertex_lighting.0,
         // `--blend`; null: the avatar's own.
         "blend": args.blend.map(|b| match b {
             Blending::Joints => "joints",

@@ -17,6 +17,7 @@ pub mod reference;
 pub mod render;
 pub mod shader;
 pub mod skin;
+pub mod vertex_lit;
 
 pub use device::{AdapterPreference, GpuContext};
 pub use error::{GpuError, Result};

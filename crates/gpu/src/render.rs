@@ -4,6 +4,7 @@
 use crate::device::GpuContext;
 use crate::error::{GpuError, Result};
 use crate::layer::{self, LayerKey, PixelRect, RoomLayer};
+use crate::vertex_lit;
 use bytemuck::{Pod, Zeroable};
 use glam::{Mat4, Vec3};
 use std::str::FromStr;
@@ -181,6 +182,8 @@ pub struct FrameTimings {
     pub gpu_render_ms: Option<f64>,
     /// How the static room was drawn this frame.
     pub room: RoomDraw,
+    /// How many draws were vertex-lit this frame ([`SceneRenderer::set_vertex_lighting`]).
+    pub vertex_lit_draws: usize,
 }
 
 /// [`SceneRenderer::relit_region`]'s answer: per eye the relit pass's scissor rectangle,
@@ -209,6 +212,9 @@ struct GpuMesh {
     /// The vertices' bounds in model space (none for GPU-made geometry, whose vertices the
     /// CPU never sees): orders the draws front to back.
     bounds: Option<(Vec3, Vec3)>,
+    /// The root-mean-square edge length (model units; none for GPU-made geometry or no
+    /// triangles): whether its triangles look small enough for vertex lighting.
+    edge: Option<f32>,
 }
 
 /// The bounds of a mesh's vertices (none when it has none).
@@ -234,6 +240,7 @@ impl GpuMesh {
             count: m.indices.len() as u32,
             indirect: None,
             bounds: mesh_bounds(m),
+            edge: vertex_lit::rms_edge(m),
         }
     }
 }
@@ -251,6 +258,11 @@ pub struct SceneRenderer {
     /// The lit pipelines: `lit[0]` for textured materials, `lit[1]` for untextured ones;
     /// each culling back faces (`[0]`) or drawing both sides (`[1]`, double-sided materials).
     lit: [[wgpu::RenderPipeline; 2]; 2],
+    /// The vertex-lit pipeline for untextured single-sided meshes seen small
+    /// ([`SceneRenderer::set_vertex_lighting`]).
+    vertex_lit: wgpu::RenderPipeline,
+    /// The longest on-screen edge of a replaced mesh drawn with vertex lighting (none: off).
+    vertex_lit_px: Option<f32>,
     /// The shadow pipelines, likewise.
     shadow: [wgpu::RenderPipeline; 2],
     /// The room layer's relit pipelines (`fs_relit*`), arranged as `lit`.
@@ -410,9 +422,10 @@ impl SceneRenderer {
             label: Some("view"),
             entries: &[
                 uniform(0, vf, false),
+                // (The vertex-lit pipeline shades, shadow included, in the vertex stage.)
                 wgpu::BindGroupLayoutEntry {
                     binding: 1,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    visibility: vf,
                     ty: wgpu::BindingType::Texture {
                         sample_type: wgpu::TextureSampleType::Depth,
                         view_dimension: wgpu::TextureViewDimension::D2,
@@ -422,7 +435,7 @@ impl SceneRenderer {
                 },
                 wgpu::BindGroupLayoutEntry {
                     binding: 2,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    visibility: vf,
                     ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Comparison),
                     count: None,
                 },
@@ -470,7 +483,7 @@ impl SceneRenderer {
         // Back faces are culled (closed meshes, one-sided walls), except for double-sided
         // materials: on lavapipe that halves the triangles rasterized for the avatars.
         let lit_pipeline = |layout: &wgpu::PipelineLayout,
-                            fragment: &'static str,
+                            (vertex_entry, fragment): (&'static str, &'static str),
                             cull: Option<wgpu::Face>,
                             depth_stencil: Option<wgpu::DepthStencilState>| {
             // The relit pipelines blend their colour in by its alpha.
@@ -478,7 +491,7 @@ impl SceneRenderer {
             d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(fragment),
                 layout: Some(layout),
-                vertex: vertex("vs_main"),
+                vertex: vertex(vertex_entry),
                 fragment: Some(wgpu::FragmentState {
                     module: &lit_module,
                     entry_point: Some(fragment),
@@ -508,9 +521,18 @@ impl SceneRenderer {
             })
         };
         let sides = |layout: &wgpu::PipelineLayout, f: &'static str, depth: Option<wgpu::DepthStencilState>| {
-            [lit_pipeline(layout, f, Some(wgpu::Face::Back), depth.clone()), lit_pipeline(layout, f, None, depth)]
+            [
+                lit_pipeline(layout, ("vs_main", f), Some(wgpu::Face::Back), depth.clone()),
+                lit_pipeline(layout, ("vs_main", f), None, depth),
+            ]
         };
         let lit = ["fs_main", "fs_untextured"].map(|f| sides(&lit_layout, f, depth(Default::default())));
+        let vertex_lit = lit_pipeline(
+            &lit_layout,
+            ("vs_vertex_lit", "fs_vertex_lit"),
+            Some(wgpu::Face::Back),
+            depth(Default::default()),
+        );
         // The relit pass lands on the depths the room layer holds (the vertex position is
         // invariant): it tests them, equal passes, and writes none.
         let receivers_layout = d.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -719,6 +741,8 @@ impl SceneRenderer {
             double_sided,
             textured,
             lit,
+            vertex_lit,
+            vertex_lit_px: Some(vertex_lit::DEFAULT_MAX_PIXELS),
             shadow,
             relit,
             receivers_layout,
@@ -786,6 +810,7 @@ impl SceneRenderer {
             slot.count = mesh.indices.len() as u32;
             slot.indirect = None;
             slot.bounds = mesh_bounds(mesh);
+            slot.edge = vertex_lit::rms_edge(mesh);
         }
         Ok(())
     }
@@ -809,6 +834,7 @@ impl SceneRenderer {
         slot.indirect = Some(draw.clone());
         slot.count = 0;
         slot.bounds = None;
+        slot.edge = None;
         Ok(())
     }
 
@@ -841,6 +867,37 @@ impl SceneRenderer {
             self.layer = None;
             self.layer_candidate = None;
         }
+    }
+
+    /// Draws the replaced meshes (the participants) of untextured, single-sided materials
+    /// with their colour computed at the vertices wherever their edges appear at most
+    /// `max_pixels` long (the default [`vertex_lit::DEFAULT_MAX_PIXELS`]; none: always per
+    /// pixel). On a software rasterizer that is most of such a mesh's cost; see
+    /// [`crate::vertex_lit`].
+    pub fn set_vertex_lighting(&mut self, max_pixels: Option<f32>) {
+        self.vertex_lit_px = max_pixels.filter(|p| p.is_finite() && *p > 0.0);
+    }
+
+    /// Per draw, whether this frame draws it with vertex lighting: a replaced mesh of an
+    /// untextured single-sided material whose edges appear at most the set length in every
+    /// eye.
+    fn vertex_lit_draws(&self, views: &[EyeView], w: u32, h: u32) -> Vec<bool> {
+        let Some(max) = self.vertex_lit_px else { return vec![false; self.draws.len()] };
+        (0..self.draws.len())
+            .map(|k| {
+                let (mesh, material, ..) = self.draws[k];
+                let m = &self.meshes[mesh];
+                let plain = !self.textured.get(material).copied().unwrap_or(false)
+                    && !self.double_sided.get(material).copied().unwrap_or(false);
+                match (m.edge, m.bounds) {
+                    (Some(edge), Some(b)) if plain && self.is_dynamic(k) => {
+                        let world = layer::transformed(b, self.transforms[k]);
+                        views.iter().all(|v| vertex_lit::edge_pixels(edge, self.transforms[k], world, v, w, h) <= max)
+                    }
+                    _ => false,
+                }
+            })
+            .collect()
     }
 
     /// Sets the background colour (linear RGB) behind everything drawn.
@@ -884,10 +941,17 @@ impl SceneRenderer {
 
     /// Draws the placements in `order` (in the shadow pass, `lit` none, only the shadow
     /// casters), with the pipeline each one's material needs: back faces culled or not
-    /// (double-sided materials), textured or not (`lit`'s two kinds).
-    fn draw_all(&self, pass: &mut wgpu::RenderPass<'_>, lit: Option<&[[wgpu::RenderPipeline; 2]; 2]>, order: &[usize]) {
+    /// (double-sided materials), textured or not (`lit`'s two kinds), or the vertex-lit
+    /// one for the draws `vertex_lit` marks (by draw; empty: none).
+    fn draw_all(
+        &self,
+        pass: &mut wgpu::RenderPass<'_>,
+        lit: Option<&[[wgpu::RenderPipeline; 2]; 2]>,
+        order: &[usize],
+        vertex_lit: &[bool],
+    ) {
         let mut bound = None;
-        for &(mesh, material, offset, casts) in order.iter().map(|&k| &self.draws[k]) {
+        for (k, &(mesh, material, offset, casts)) in order.iter().map(|&k| (k, &self.draws[k])) {
             if lit.is_none() && !casts {
                 continue;
             }
@@ -898,12 +962,15 @@ impl SceneRenderer {
             let sides = usize::from(self.double_sided.get(material).copied().unwrap_or(false));
             // (The shadow pipelines do not sample textures: only the sides matter there.)
             let plain = usize::from(lit.is_some() && !self.textured.get(material).copied().unwrap_or(false));
-            if bound != Some((sides, plain)) {
+            // (Kind 2: vertex-lit.)
+            let kind = if lit.is_some() && vertex_lit.get(k).copied().unwrap_or(false) { 2 } else { plain };
+            if bound != Some((sides, kind)) {
                 pass.set_pipeline(match lit {
+                    Some(_) if kind == 2 => &self.vertex_lit,
                     Some(lit) => &lit[plain][sides],
                     None => &self.shadow[sides],
                 });
-                bound = Some((sides, plain));
+                bound = Some((sides, kind));
             }
             pass.set_bind_group(1, &self.object_group, &[offset]);
             if lit.is_some() {
@@ -1059,7 +1126,7 @@ impl SceneRenderer {
                     multiview_mask: None,
                 });
                 pass.set_bind_group(0, &group, &[]);
-                self.draw_all(&mut pass, None, order);
+                self.draw_all(&mut pass, None, order, &[]);
             };
         if !self.static_ready {
             pass(&self.static_shadow, wgpu::LoadOp::Clear(1.0), &statics, enc);
@@ -1180,6 +1247,8 @@ impl SceneRenderer {
         // drawing it costs, per pixel (on a software rasterizer, more than half of it is
         // rasterization and depth testing): the layer pays only while that region is small.
         let region = self.layer_enabled.then(|| self.relit_region(&views, w, h));
+        let vertex_lit = self.vertex_lit_draws(&views, w, h);
+        timings.vertex_lit_draws = vertex_lit.iter().filter(|&&v| v).count();
         if let Some((rects, ..)) = &region {
             let again: u64 = rects.iter().flatten().map(|r| r.area()).sum();
             let small = (again as f64) <= RELIT_SHARE * (w as u64 * h as u64 * views.len() as u64) as f64;
@@ -1233,7 +1302,7 @@ impl SceneRenderer {
                 let depth = l.depth[k].create_view(&Default::default());
                 let mut pass = eye_pass(&mut enc, &colour, &depth, None, Some(self.clear), None);
                 pass.set_bind_group(0, group, &[]);
-                self.draw_all(&mut pass, Some(&self.lit), &statics);
+                self.draw_all(&mut pass, Some(&self.lit), &statics, &[]);
             }
             self.layer.as_mut().expect("just made").key = Some(key);
         }
@@ -1275,11 +1344,11 @@ impl SceneRenderer {
                     let mut pass = eye_pass(&mut enc, &msaa_view, &depth_view, Some(&resolve), None, last_stamp(k));
                     pass.set_bind_group(0, group, &[]);
                     // The participants first: the room behind them is not shaded again.
-                    self.draw_all(&mut pass, Some(&self.lit), &dynamics);
+                    self.draw_all(&mut pass, Some(&self.lit), &dynamics, &vertex_lit);
                     if let Some(r) = rects[k] {
                         pass.set_bind_group(3, &receivers, &[]);
                         pass.set_scissor_rect(r.x, r.y, r.width, r.height);
-                        self.draw_all(&mut pass, Some(&self.relit), &relit);
+                        self.draw_all(&mut pass, Some(&self.relit), &relit, &[]);
                     }
                 }
             }
@@ -1289,7 +1358,7 @@ impl SceneRenderer {
                     let mut pass =
                         eye_pass(&mut enc, &msaa_view, &depth_view, Some(&resolve), Some(self.clear), last_stamp(k));
                     pass.set_bind_group(0, group, &[]);
-                    self.draw_all(&mut pass, Some(&self.lit), &order);
+                    self.draw_all(&mut pass, Some(&self.lit), &order, &vertex_lit);
                 }
             }
         }

@@ -226,6 +226,9 @@ fn replacing_a_mesh_renders_like_a_scene_built_with_it() {
     let (small, big) = (room_with_prop(false), room_with_prop(true));
     let prop = small.meshes.len() - 1;
     let mut r = SceneRenderer::new(&ctx, &small).expect("uploads");
+    // A replaced mesh seen small may be vertex-lit (see the test below); a scene built
+    // with it never is.
+    r.set_vertex_lighting(None);
     let before = render(&ctx, &mut r, StereoMode::Mono);
     // Grows the buffers (the ellipsoid has more vertices than the box) ...
     r.set_mesh(&ctx, prop, &big.meshes[prop]).expect("replaces");
@@ -246,6 +249,41 @@ fn replacing_a_mesh_renders_like_a_scene_built_with_it() {
     broken.indices.pop();
     assert!(r.set_mesh(&ctx, prop, &broken).is_err(), "not whole triangles");
     assert!(r.set_mesh(&ctx, small.meshes.len(), &small.meshes[prop]).is_err(), "no such mesh");
+}
+
+/// A replaced mesh whose triangles appear a few pixels long is drawn with its colour computed
+/// at the vertices: the same picture as per-pixel lighting within a few levels where it
+/// shows (its lit, shadowed and highlighted sides), and exactly per-pixel lighting when the
+/// triangles appear longer than the limit or the limit is off.
+#[test]
+fn vertex_lighting_matches_per_pixel_lighting_where_triangles_are_small() {
+    let ctx = context();
+    let scene = room_with_prop(true);
+    let prop = scene.meshes.len() - 1;
+    let frame = |max_px: Option<f32>| {
+        let mut r = SceneRenderer::new(&ctx, &scene).expect("uploads");
+        r.set_mesh(&ctx, prop, &scene.meshes[prop]).expect("replaces");
+        r.set_vertex_lighting(max_px);
+        render(&ctx, &mut r, StereoMode::SideBySide).remove(0)
+    };
+    let per_pixel = frame(None);
+    let vertex_lit = frame(Some(vistel_gpu::vertex_lit::DEFAULT_MAX_PIXELS));
+    // The ellipsoid (24 × 32 facets, 0.6 m tall) has 2–3 cm edges: about 1.5 px here.
+    assert_ne!(per_pixel.rgba, vertex_lit.rgba, "the prop must be vertex-lit");
+    assert_eq!(frame(Some(0.5)).rgba, per_pixel.rgba, "edges longer than the limit: per pixel");
+    // Compared where the prop shows (it and its shadow: where the room alone differs).
+    let mut room = SceneRenderer::new(&ctx, &meeting_room(2)).expect("uploads");
+    let plain = render(&ctx, &mut room, StereoMode::SideBySide).remove(0);
+    let shown: Vec<bool> = diff(&plain, &per_pixel).iter().map(|&d| d > 0).collect();
+    let prop_diff: Vec<u8> =
+        diff(&per_pixel, &vertex_lit).into_iter().zip(&shown).filter(|&(_, &s)| s).map(|(d, _)| d).collect();
+    assert!(prop_diff.len() > 500, "the prop covers {} pixels", prop_diff.len());
+    let (mean, p99) = stats(&prop_diff);
+    eprintln!("vertex-lit against per-pixel over the prop ({} px): mean {mean:.2}, p99 {p99}", prop_diff.len());
+    assert!(mean < 1.5 && p99 < 12, "vertex-lit against per-pixel over the prop: mean {mean:.2}, p99 {p99}");
+    // Nothing outside the prop changes.
+    let outside = diff(&per_pixel, &vertex_lit).into_iter().zip(&shown).filter(|&(d, &s)| !s && d > 0).count();
+    assert_eq!(outside, 0, "pixels changed away from the prop");
 }
 
 /// Back faces are culled, except for double-sided materials: a quad turned away from the

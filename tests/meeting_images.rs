@@ -42,6 +42,60 @@ fn four_participants_in_the_room() {
     check_reference("meeting-four", &img[0]);
 }
 
+/// The room layer with a live meeting: four seated participants, their skins replaced every
+/// frame as they move (vertex-lit, as in the live meeting), and their shadows on the floor,
+/// the rug, the table and the chairs drawn again only where they can fall — each frame as
+/// the directly drawn one: at most a thousandth of the pixels off, and at most one in
+/// 5,000 by more than 2 of 255 (where a chair's foot meets the rug, the relit pieces'
+/// depth bias can take a sample from the rug: 1 pixel of 115,200, by 16, on this scene).
+#[test]
+fn the_room_layer_draws_a_live_meeting_as_drawn_directly() {
+    use vistel_gpu::RoomDraw;
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let at = |t: f32| {
+        let live = vistel::meeting::Liveliness { time: Some(t), ..Default::default() };
+        vistel::meeting::meeting_at(&body, 4, &[], &[], &live).expect("builds the meeting")
+    };
+    let scenes: Vec<Scene> = [0.0, 0.7, 1.4, 2.1].into_iter().map(at).collect();
+    let skins: Vec<usize> = scenes[0]
+        .instances
+        .iter()
+        .filter(|i| scenes[0].materials[i.material].name == "avatar")
+        .map(|i| i.mesh)
+        .collect();
+    // (Each participant: the skin and two eyes.)
+    assert_eq!(skins.len(), 12);
+    let ctx = context();
+    let mut kept = SceneRenderer::new(&ctx, &scenes[0]).expect("uploads");
+    let mut direct = SceneRenderer::new(&ctx, &scenes[0]).expect("uploads");
+    direct.set_room_layer(false);
+    let (w, h) = (320, 180);
+    let rig = vistel::meeting::overview_rig(w, h);
+    let mut how = Vec::new();
+    for scene in scenes.iter().chain(scenes.iter().rev()) {
+        for r in [&mut kept, &mut direct] {
+            for &m in &skins {
+                r.set_mesh(&ctx, m, &scene.meshes[m]).expect("replaces");
+            }
+        }
+        let (a, t) = kept.render(&ctx, &rig, StereoMode::SideBySide, w, h).expect("renders");
+        let (b, _) = direct.render(&ctx, &rig, StereoMode::SideBySide, w, h).expect("renders");
+        assert!(t.vertex_lit_draws >= 4, "{} draws vertex-lit", t.vertex_lit_draws);
+        let d = vistel_gpu::reference::difference(&a[0], &b[0]);
+        let off = d.iter().filter(|&&v| v > 0).count();
+        let far_off = d.iter().filter(|&&v| v > 2).count();
+        assert!(
+            off <= d.len() / 1000 && far_off <= d.len() / 5000,
+            "{:?}: {off} pixels off, {far_off} by more than 2",
+            t.room
+        );
+        how.push(t.room);
+    }
+    // The first frame keeps the view, the second builds the layer, the rest reuse it.
+    assert_eq!(how[..2], [RoomDraw::Direct, RoomDraw::LayerBuilt]);
+    assert!(how[2..].iter().all(|&r| r == RoomDraw::LayerReused), "{how:?}");
+}
+
 #[test]
 fn elbow_close_up() {
     let body = Body::procedural(BodyParams::default()).expect("builds");

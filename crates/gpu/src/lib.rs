@@ -14,6 +14,7 @@ pub mod layer;
 pub mod polygonize;
 pub mod radial;
 pub mod reference;
+pub mod relit;
 pub mod render;
 pub mod shader;
 pub mod skin;

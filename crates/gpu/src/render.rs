@@ -3,7 +3,8 @@
 
 use crate::device::GpuContext;
 use crate::error::{GpuError, Result};
-use crate::layer::{self, LayerKey, PixelRect, RoomLayer};
+use crate::layer::{self, LayerKey, RoomLayer};
+use crate::relit;
 use crate::vertex_lit;
 use bytemuck::{Pod, Zeroable};
 use glam::{Mat4, Vec3};
@@ -18,11 +19,15 @@ const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 /// MSAA sample count.
 pub const SAMPLES: u32 = 4;
 const SHADOW_SIZE: u32 = 1024;
-/// The largest share of the eye images the room layer's relit pass may cover; beyond it
-/// the frame is drawn directly (measured on lavapipe: at 51% the layer made a frame 1.2–1.3×
-/// faster, at 85% 0.8–0.9×; `cargo bench --bench render`).
-const RELIT_SHARE: f64 = 0.6;
+/// The largest share of the eye images the room layer's relit pass may cover (the pieces'
+/// areas on screen, summed: [`relit::screen_area`]); beyond it the frame is drawn directly.
+/// Measured on lavapipe (`cargo bench --bench render`): four participants' pieces cover 56%
+/// and the layer makes the frame 1.28× faster; a share's cost is about that of drawing the
+/// room once, so the layer stops paying near the whole image.
+const RELIT_SHARE: f64 = 0.8;
 const OBJECT_STRIDE: u64 = 256;
+/// The relit pass's depth bias towards the eye, in units of the depth format's precision.
+const RELIT_DEPTH_BIAS: i32 = 8;
 
 /// Per-view uniforms. WGSL twin: `View` in `shaders/lit.wgsl`.
 #[repr(C)]
@@ -186,9 +191,24 @@ pub struct FrameTimings {
     pub vertex_lit_draws: usize,
 }
 
-/// [`SceneRenderer::relit_region`]'s answer: per eye the relit pass's scissor rectangle,
-/// the casters' boxes, and per draw whether it can receive their shadows (none: all can).
-type Relit = (Vec<Option<PixelRect>>, layer::ReceiversUniform, Option<Vec<bool>>);
+/// What the room layer's relit pass draws again ([`SceneRenderer::relit_region`]).
+struct Relit {
+    /// The static geometry to draw again.
+    geometry: RelitGeometry,
+    /// The changing casters' boxes in shadow-map space, for the relit shader's test.
+    receivers: layer::ReceiversUniform,
+    /// The share of the eye images the geometry covers (summed over its pieces).
+    share: f64,
+}
+
+/// The static geometry the relit pass draws.
+enum RelitGeometry {
+    /// Every static draw whole (a caster's bounds are unknown).
+    Everything(Vec<usize>),
+    /// The pieces of the static draws' triangles inside the casters' sweeps ([`crate::relit`]):
+    /// a triangle list in each draw's model space, and per draw its range of it.
+    Pieces(Vec<vistel_scene::Vertex>, Vec<(usize, std::ops::Range<u32>)>),
+}
 
 /// How a frame drew the static part of the scene (see [`crate::layer`]).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -215,6 +235,22 @@ struct GpuMesh {
     /// The root-mean-square edge length (model units; none for GPU-made geometry or no
     /// triangles): whether its triangles look small enough for vertex lighting.
     edge: Option<f32>,
+    /// A replaced mesh's vertex positions and longest edge (model space; empty for GPU-made
+    /// geometry and the meshes built with the scene): where a changing caster's shadow can
+    /// fall is found from these ([`relit::ShadowPrisms`]).
+    caster: (Vec<Vec3>, f32),
+}
+
+/// A mesh's vertex positions and its longest triangle edge.
+fn caster_points(m: &Mesh) -> (Vec<Vec3>, f32) {
+    let points: Vec<Vec3> = m.vertices.iter().map(|v| Vec3::from_array(v.position)).collect();
+    let longest = m
+        .indices
+        .chunks_exact(3)
+        .filter_map(|t| Some([*points.get(t[0] as usize)?, *points.get(t[1] as usize)?, *points.get(t[2] as usize)?]))
+        .map(|[a, b, c]| a.distance(b).max(b.distance(c)).max(c.distance(a)))
+        .fold(0.0f32, f32::max);
+    (points, longest)
 }
 
 /// The bounds of a mesh's vertices (none when it has none).
@@ -241,6 +277,7 @@ impl GpuMesh {
             indirect: None,
             bounds: mesh_bounds(m),
             edge: vertex_lit::rms_edge(m),
+            caster: (Vec::new(), 0.0),
         }
     }
 }
@@ -291,6 +328,8 @@ pub struct SceneRenderer {
     view_layout: wgpu::BindGroupLayout,
     shadow_view_layout: wgpu::BindGroupLayout,
     meshes: Vec<GpuMesh>,
+    /// The scene's meshes as built (the static ones are cut into the relit pass's pieces).
+    scene_meshes: Vec<Mesh>,
     object_group: wgpu::BindGroup,
     materials: Vec<wgpu::BindGroup>,
     /// Per material: drawn from both sides.
@@ -549,12 +588,15 @@ impl SceneRenderer {
             ],
             immediate_size: 0,
         });
+        // (A piece of a triangle lands on its triangle's depths within a rounding: the bias
+        // of a few units of the depth format's precision takes that, far less than the
+        // centimetre between the room's nearest layers, the rug and the floor.)
         let relit_depth = Some(wgpu::DepthStencilState {
             format: DEPTH_FORMAT,
             depth_write_enabled: Some(false),
             depth_compare: Some(wgpu::CompareFunction::LessEqual),
             stencil: Default::default(),
-            bias: Default::default(),
+            bias: wgpu::DepthBiasState { constant: -RELIT_DEPTH_BIAS, slope_scale: 0.0, clamp: 0.0 },
         });
         let relit = ["fs_relit", "fs_relit_untextured"].map(|f| sides(&relit_layout, f, relit_depth.clone()));
         let shadow_layout = d.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -594,6 +636,7 @@ impl SceneRenderer {
 
         // Geometry.
         let meshes = scene.meshes.iter().map(|m| GpuMesh::upload(d, m)).collect();
+        let scene_meshes = scene.meshes.clone();
         // Object uniforms at 256-byte strides.
         let mut object_bytes = vec![0u8; (scene.instances.len().max(1) as u64 * OBJECT_STRIDE) as usize];
         let mut draws = Vec::new();
@@ -740,6 +783,7 @@ impl SceneRenderer {
         Ok(SceneRenderer {
             double_sided,
             textured,
+            scene_meshes,
             lit,
             vertex_lit,
             vertex_lit_px: Some(vertex_lit::DEFAULT_MAX_PIXELS),
@@ -801,6 +845,7 @@ impl SceneRenderer {
         let index_bytes: &[u8] = bytemuck::cast_slice(&mesh.indices);
         if vertex_bytes.len() as u64 > slot.vertices.size() || index_bytes.len() as u64 > slot.indices.size() {
             *slot = GpuMesh::upload(&ctx.device, mesh);
+            slot.caster = caster_points(mesh);
         } else {
             // An empty mesh (a hidden participant) only sets the count.
             if !index_bytes.is_empty() {
@@ -811,6 +856,7 @@ impl SceneRenderer {
             slot.indirect = None;
             slot.bounds = mesh_bounds(mesh);
             slot.edge = vertex_lit::rms_edge(mesh);
+            slot.caster = caster_points(mesh);
         }
         Ok(())
     }
@@ -835,6 +881,7 @@ impl SceneRenderer {
         slot.count = 0;
         slot.bounds = None;
         slot.edge = None;
+        slot.caster = (Vec::new(), 0.0);
         Ok(())
     }
 
@@ -987,6 +1034,30 @@ impl SceneRenderer {
         }
     }
 
+    /// Draws the relit pass's pieces of static triangles (non-indexed, from `buffer`), each
+    /// with its draw's placement and material.
+    fn draw_pieces(
+        &self,
+        pass: &mut wgpu::RenderPass<'_>,
+        buffer: &wgpu::Buffer,
+        pieces: &[(usize, std::ops::Range<u32>)],
+    ) {
+        pass.set_vertex_buffer(0, buffer.slice(..));
+        let mut bound = None;
+        for (k, range) in pieces {
+            let (_, material, offset, _) = self.draws[*k];
+            let sides = usize::from(self.double_sided.get(material).copied().unwrap_or(false));
+            let plain = usize::from(!self.textured.get(material).copied().unwrap_or(false));
+            if bound != Some((sides, plain)) {
+                pass.set_pipeline(&self.relit[plain][sides]);
+                bound = Some((sides, plain));
+            }
+            pass.set_bind_group(1, &self.object_group, &[offset]);
+            pass.set_bind_group(2, &self.materials[material], &[]);
+            pass.draw(range.clone(), 0..1);
+        }
+    }
+
     /// The draws front to back as seen from `eye`, by the distance to their bounds' centres
     /// (GPU-made geometry, whose bounds the CPU does not know, first: it is the participants).
     /// A software rasterizer tests depth before it shades, so what is drawn behind something
@@ -1027,66 +1098,70 @@ impl SceneRenderer {
         self.dynamic.get(self.draws[k].0).copied().unwrap_or(false)
     }
 
-    /// Where the changing casters' shadows may fall this frame: per eye the scissor
-    /// rectangle of the relit pass (none when nothing is to be drawn again), their boxes in
-    /// shadow-map space, and per draw whether it can receive them (none: all can). A caster
-    /// whose bounds are unknown (GPU-made geometry) makes it the whole image and the whole
-    /// map.
+    /// What the relit pass draws again this frame: the pieces of the static triangles that
+    /// the changing casters' sweeps away from the light reach ([`crate::relit`]), and the
+    /// casters' boxes in shadow-map space. A caster whose bounds are unknown (GPU-made
+    /// geometry) makes it every static draw whole, and the whole map.
     fn relit_region(&self, views: &[EyeView], w: u32, h: u32) -> Relit {
-        // Every draw's world bounds (none for GPU-made geometry), placed once.
-        let world: Vec<Option<layer::Bounds>> = self
-            .draws
-            .iter()
-            .enumerate()
-            .map(|(k, &(mesh, ..))| self.meshes[mesh].bounds.map(|b| layer::transformed(b, self.transforms[k])))
-            .collect();
         let mut casters = Vec::new();
+        let mut columns = relit::ShadowPrisms::new(self.light_view_proj);
+        // The shadow filter reaches 1.5 texels from the shading point; that point is 1 cm
+        // off the surface along its normal.
+        let reach = 2.5;
+        let margin = 0.01 + reach * self.shadow_texel;
         let mut unknown = false;
-        let mut room_points = Vec::new();
+        // The static draws with something to draw, and their world bounds.
+        let mut statics = Vec::new();
         for (k, &(mesh, _, _, casts)) in self.draws.iter().enumerate() {
             let m = &self.meshes[mesh];
-            match (world[k], self.is_dynamic(k)) {
-                (Some(b), false) => room_points.extend([b.0, b.1]),
-                (bounds, true) if casts && (m.count > 0 || m.indirect.is_some()) => match bounds {
-                    Some(b) => casters.push(b),
-                    None => unknown = true,
+            let model = self.transforms[k];
+            let world = m.bounds.map(|b| layer::transformed(b, model));
+            let drawn = m.count > 0 || m.indirect.is_some();
+            match (world, self.is_dynamic(k)) {
+                (Some(_), false) if drawn => statics.push(k),
+                (bounds, true) if casts && drawn => match bounds {
+                    Some(b) if !m.caster.0.is_empty() => {
+                        casters.push(b);
+                        let scale = [model.x_axis, model.y_axis, model.z_axis]
+                            .iter()
+                            .map(|a| a.truncate().length())
+                            .fold(0.0, f32::max);
+                        columns.add(m.caster.0.iter().map(|&p| model.transform_point3(p)), m.caster.1 * scale, margin);
+                    }
+                    _ => unknown = true,
                 },
                 _ => {}
             }
         }
-        let room = layer::bounds_of(room_points);
-        // The shadow filter reaches 1.5 texels from the shading point; that point is 1 cm
-        // off the surface along its normal.
-        let reach = 2.5;
-        let whole = || vec![Some(PixelRect { x: 0, y: 0, width: w, height: h }); views.len()];
         if unknown {
             let mut all = layer::ReceiversUniform::zeroed();
             all.count[0] = 1;
             all.lo[0] = [-1e30, -1e30, -1e30, 0.0];
             all.hi[0] = [1e30, 1e30, 0.0, 0.0];
-            return (whole(), all, None);
+            return Relit { geometry: RelitGeometry::Everything(statics), receivers: all, share: 1.0 };
         }
         let receivers = layer::receivers(&casters, self.light_view_proj, reach / SHADOW_SIZE as f32);
-        let Some(room) = room else {
-            return (vec![None; views.len()], receivers, None);
-        };
-        let margin = 0.01 + reach * self.shadow_texel;
-        let key = self.scene_lighting.key_direction;
-        let Some(hulls) = casters.iter().map(|&c| layer::sweep(c, key, room, margin)).collect::<Option<Vec<_>>>()
-        else {
-            return (whole(), receivers, None);
-        };
-        let rects = views
-            .iter()
-            .map(|v| {
-                let vp = v.view_projection();
-                hulls.iter().filter_map(|hull| layer::receiver_rect(hull, vp, w, h)).reduce(PixelRect::union)
-            })
-            .collect();
-        // The static draws that can receive the shadows: those meeting a sweep's bounds.
-        let swept: Vec<layer::Bounds> = hulls.iter().filter_map(|h| layer::bounds_of(h.iter().copied())).collect();
-        let receiving = world.iter().map(|b| b.is_none_or(|b| swept.iter().any(|&s| layer::overlap(s, b)))).collect();
-        (rects, receivers, Some(receiving))
+        let mut vertices = Vec::new();
+        let mut pieces = Vec::new();
+        let mut area = 0.0;
+        for k in statics {
+            if columns.is_empty() {
+                break;
+            }
+            let (model, mesh) = (self.transforms[k], &self.scene_meshes[self.draws[k].0]);
+            let two_sided = self.double_sided.get(self.draws[k].1).copied().unwrap_or(false);
+            let start = vertices.len();
+            columns.clip(mesh, model, &mut vertices);
+            if vertices.len() > start {
+                area += views
+                    .iter()
+                    .map(|v| relit::screen_area(&vertices[start..], model, v.view_projection(), w, h, two_sided))
+                    .sum::<f64>();
+                pieces.push((k, start as u32..vertices.len() as u32));
+            }
+        }
+        let share = area / (w as f64 * h as f64 * views.len().max(1) as f64);
+        Relit { geometry: RelitGeometry::Pieces(vertices, pieces), receivers, share }
     }
 
     /// Records the key light's shadow map: the static casters' map (drawn again only when a
@@ -1249,10 +1324,8 @@ impl SceneRenderer {
         let region = self.layer_enabled.then(|| self.relit_region(&views, w, h));
         let vertex_lit = self.vertex_lit_draws(&views, w, h);
         timings.vertex_lit_draws = vertex_lit.iter().filter(|&&v| v).count();
-        if let Some((rects, ..)) = &region {
-            let again: u64 = rects.iter().flatten().map(|r| r.area()).sum();
-            let small = (again as f64) <= RELIT_SHARE * (w as u64 * h as u64 * views.len() as u64) as f64;
-            timings.room = self.room_draw(&key, small);
+        if let Some(region) = &region {
+            timings.room = self.room_draw(&key, region.share <= RELIT_SHARE);
         }
         let queries = d.features().contains(wgpu::Features::TIMESTAMP_QUERY).then(|| {
             d.create_query_set(&wgpu::QuerySetDescriptor {
@@ -1318,16 +1391,22 @@ impl SceneRenderer {
             })
         };
         match (timings.room, self.layer.as_ref(), region) {
-            (RoomDraw::LayerBuilt | RoomDraw::LayerReused, Some(l), Some((rects, receivers, receiving))) => {
-                let relit: Vec<usize> = match receiving {
-                    Some(r) => statics.iter().copied().filter(|&k| r[k]).collect(),
-                    None => statics.clone(),
-                };
+            (RoomDraw::LayerBuilt | RoomDraw::LayerReused, Some(l), Some(region)) => {
                 let receivers = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                     label: Some("receivers"),
-                    contents: bytemuck::bytes_of(&receivers),
+                    contents: bytemuck::bytes_of(&region.receivers),
                     usage: wgpu::BufferUsages::UNIFORM,
                 });
+                let pieces = match &region.geometry {
+                    RelitGeometry::Pieces(vertices, _) if !vertices.is_empty() => {
+                        Some(d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                            label: Some("relit pieces"),
+                            contents: bytemuck::cast_slice(vertices),
+                            usage: wgpu::BufferUsages::VERTEX,
+                        }))
+                    }
+                    _ => None,
+                };
                 let receivers = d.create_bind_group(&wgpu::BindGroupDescriptor {
                     label: Some("receivers"),
                     layout: &self.receivers_layout,
@@ -1343,13 +1422,19 @@ impl SceneRenderer {
                     let resolve = t.resolved[k].create_view(&Default::default());
                     let mut pass = eye_pass(&mut enc, &msaa_view, &depth_view, Some(&resolve), None, last_stamp(k));
                     pass.set_bind_group(0, group, &[]);
-                    // The participants first: the room behind them is not shaded again.
-                    self.draw_all(&mut pass, Some(&self.lit), &dynamics, &vertex_lit);
-                    if let Some(r) = rects[k] {
-                        pass.set_bind_group(3, &receivers, &[]);
-                        pass.set_scissor_rect(r.x, r.y, r.width, r.height);
-                        self.draw_all(&mut pass, Some(&self.relit), &relit, &[]);
+                    // The room drawn again before the participants: its pieces are tested with
+                    // a small depth bias (see `relit_depth`), which must not let them cover a
+                    // participant touching the room (a thigh on a chair); drawn after it, the
+                    // participants meet the room's depths as in a directly drawn frame.
+                    pass.set_bind_group(3, &receivers, &[]);
+                    match (&region.geometry, &pieces) {
+                        (RelitGeometry::Everything(draws), _) => {
+                            self.draw_all(&mut pass, Some(&self.relit), draws, &[])
+                        }
+                        (RelitGeometry::Pieces(_, pieces), Some(buffer)) => self.draw_pieces(&mut pass, buffer, pieces),
+                        _ => {}
                     }
+                    self.draw_all(&mut pass, Some(&self.lit), &dynamics, &vertex_lit);
                 }
             }
             _ => {

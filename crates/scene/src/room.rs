@@ -176,7 +176,9 @@ pub fn meeting_room(participants: usize) -> Scene {
     let ceiling = s.add_mesh(b.finish());
     s.place_unshadowed(ceiling, plain_m, Mat4::IDENTITY);
 
-    // Walls (inward-facing). The back wall (−Z) has a window: four panels around the opening.
+    // Walls (inward-facing), one mesh each (a renderer drawing the room again where a
+    // participant's shadow may fall tests each mesh's bounds). The back wall (−Z) has a
+    // window: four panels around the opening.
     let (wx0, wx1, wy0, wy1) = (-1.3f32, 1.3f32, 0.9f32, 2.2f32);
     let mut b = MeshBuilder::new();
     let wc = Vec4::ONE;
@@ -192,6 +194,8 @@ pub fn meeting_room(participants: usize) -> Scene {
             uv(x1 - x0, y1 - y0),
         );
     }
+    let mut walls = vec![s.add_mesh(b.finish())];
+    let mut b = MeshBuilder::new();
     b.quad(
         Vec3::new(hx, 0.0, hz),
         Vec3::new(-hx, 0.0, hz),
@@ -200,6 +204,8 @@ pub fn meeting_room(participants: usize) -> Scene {
         wc,
         uv(ROOM.x, h),
     );
+    walls.push(s.add_mesh(b.finish()));
+    let mut b = MeshBuilder::new();
     b.quad(
         Vec3::new(-hx, 0.0, hz),
         Vec3::new(-hx, 0.0, -hz),
@@ -208,6 +214,8 @@ pub fn meeting_room(participants: usize) -> Scene {
         wc,
         uv(ROOM.z, h),
     );
+    walls.push(s.add_mesh(b.finish()));
+    let mut b = MeshBuilder::new();
     b.quad(
         Vec3::new(hx, 0.0, -hz),
         Vec3::new(hx, 0.0, hz),
@@ -216,8 +224,10 @@ pub fn meeting_room(participants: usize) -> Scene {
         wc,
         uv(ROOM.z, h),
     );
-    let walls = s.add_mesh(b.finish());
-    s.place_unshadowed(walls, wall_m, Mat4::IDENTITY);
+    walls.push(s.add_mesh(b.finish()));
+    for wall in walls {
+        s.place_unshadowed(wall, wall_m, Mat4::IDENTITY);
+    }
 
     // Window: the bright sky behind, a frame and mullions in front.
     let mut b = MeshBuilder::new();

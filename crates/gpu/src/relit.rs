@@ -1,0 +1,412 @@
+//! The geometry the room layer's relit pass draws: the room's triangles cut down to where a
+//! participant's shadow can reach them.
+//!
+//! The key light's shadow map is an orthographic view, so a caster darkens a surface point
+//! only if the point lies behind it along the light, within the shadow filter's reach
+//! across it. [`ShadowPrisms`] bounds that per changing caster on the CPU from its
+//! vertices: the prism along the light over the convex hull of its silhouette (widened by
+//! the filter's reach), behind its nearest depth. A room triangle is cut to its pieces
+//! inside the prisms ([`ShadowPrisms::clip`]); the relit pass rasterizes only those. On a
+//! software rasterizer the relit pass costs what it covers, and the floor under four
+//! seated participants gets the patches of their shadows, not a rectangle around all of
+//! them; one convex piece per triangle and caster keeps the pieces few and large.
+//!
+//! The pieces lie in their triangles' planes and carry their attributes interpolated
+//! linearly, which is what rasterizing the whole triangle gives at the same points, so a
+//! piece shades as its triangle does; its depths may differ from the triangle's by a
+//! rounding, which the relit pipeline's small depth bias absorbs.
+
+use glam::{Mat4, Vec2, Vec3, Vec4};
+use vistel_scene::{Mesh, Vertex};
+
+/// One caster's shadow volume in the light's normalised coordinates: the convex hull of
+/// its vertices across the light, widened, as half-planes `w · c ≤ bound` (w's z zero),
+/// and everything behind its nearest depth, lowered.
+#[derive(Debug, Clone)]
+struct Prism {
+    planes: Vec<(Vec3, f32)>,
+    /// The hull's bounds across the light (widened).
+    lo: Vec2,
+    hi: Vec2,
+    /// The nearest depth it can shade from.
+    cap: f32,
+}
+
+/// The changing casters' shadow volumes in the key light's view (see the module): per
+/// caster, the prism over the convex hull of its silhouette, behind its nearest depth.
+#[derive(Debug, Clone)]
+pub struct ShadowPrisms {
+    /// World → the light's normalised device coordinates (orthographic: affine).
+    light: Mat4,
+    prisms: Vec<Prism>,
+}
+
+/// The convex hull of points (Andrew's monotone chain), counter-clockwise, without
+/// repeated or collinear points.
+fn hull(mut p: Vec<Vec2>) -> Vec<Vec2> {
+    p.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+    p.dedup();
+    if p.len() < 3 {
+        return p;
+    }
+    let turn = |o: Vec2, a: Vec2, b: Vec2| (a - o).perp_dot(b - o);
+    let mut h: Vec<Vec2> = Vec::with_capacity(2 * p.len());
+    for pass in 0..2 {
+        let start = h.len();
+        let points: Box<dyn Iterator<Item = &Vec2>> =
+            if pass == 0 { Box::new(p.iter()) } else { Box::new(p.iter().rev()) };
+        for &q in points {
+            while h.len() >= start + 2 && turn(h[h.len() - 2], h[h.len() - 1], q) <= 0.0 {
+                h.pop();
+            }
+            h.push(q);
+        }
+        // The last point of each chain starts the other.
+        h.pop();
+    }
+    h
+}
+
+impl ShadowPrisms {
+    /// No casters yet, in the light's view `light` (world → normalised device coordinates
+    /// of an orthographic shadow map).
+    pub fn new(light: Mat4) -> ShadowPrisms {
+        ShadowPrisms { light, prisms: Vec::new() }
+    }
+
+    /// Adds a caster: its world-space vertices. Every point of its triangles lies within
+    /// `longest / √3` (`longest`: metres, its longest edge) of one of their corners, and a
+    /// receiver point is shaded by shadow-map texels within `margin` (metres, across the
+    /// light) of it; both widen the hull and lower the depth.
+    pub fn add(&mut self, vertices: impl IntoIterator<Item = Vec3>, longest: f32, margin: f32) {
+        // Metres → normalised units across and along the light (the map's axes are
+        // orthogonal and uniformly scaled; the depth axis has its own scale).
+        let rows = self.light.transpose();
+        let across = rows.x_axis.truncate().length().max(rows.y_axis.truncate().length());
+        let along = rows.z_axis.truncate().length();
+        let grow = longest / 3f32.sqrt() + margin;
+        let (reach, lower) = (grow * across, grow * along);
+        let mut nearest = f32::INFINITY;
+        let points: Vec<Vec2> = vertices
+            .into_iter()
+            .map(|p| self.light.project_point3(p))
+            .filter(|c| c.is_finite())
+            .map(|c| {
+                nearest = nearest.min(c.z);
+                c.truncate()
+            })
+            .collect();
+        let h = hull(points);
+        if h.is_empty() {
+            return;
+        }
+        let mut planes = Vec::with_capacity(h.len() + 4);
+        for k in 0..h.len().max(1) {
+            let (a, b) = (h[k], h[(k + 1) % h.len()]);
+            let edge = b - a;
+            if edge.length_squared() > 0.0 {
+                // Outward of a counter-clockwise hull: the edge turned clockwise.
+                let n = Vec2::new(edge.y, -edge.x).normalize();
+                planes.push((n.extend(0.0), n.dot(a) + reach));
+            }
+        }
+        let (lo, hi) = h.iter().fold((Vec2::INFINITY, Vec2::NEG_INFINITY), |(lo, hi), &q| (lo.min(q), hi.max(q)));
+        let (lo, hi) = (lo - Vec2::splat(reach), hi + Vec2::splat(reach));
+        // The hull's bounds too (one or two points make no edges; sharp corners reach less
+        // far out than the widened bounds).
+        planes.extend([(Vec3::NEG_X, -lo.x), (Vec3::X, hi.x), (Vec3::NEG_Y, -lo.y), (Vec3::Y, hi.y)]);
+        let cap = nearest - lower;
+        planes.push((Vec3::NEG_Z, -cap));
+        self.prisms.push(Prism { planes, lo, hi, cap });
+    }
+
+    /// Whether no caster was added.
+    pub fn is_empty(&self) -> bool {
+        self.prisms.is_empty()
+    }
+
+    /// The pieces of `mesh`'s triangles (placed by `model`) inside the casters' shadow
+    /// volumes, appended to `out` as a triangle list in model space (fans of convex
+    /// polygons, in the triangles' winding; where two volumes overlap, a point may be in a
+    /// piece of each).
+    pub fn clip(&self, mesh: &Mesh, model: Mat4, out: &mut Vec<Vertex>) {
+        let to_light = self.light * model;
+        for t in mesh.indices.chunks_exact(3) {
+            let Some(tri) = t
+                .iter()
+                .map(|&i| mesh.vertices.get(i as usize).map(|v| (*v, to_light.project_point3(Vec3::from(v.position)))))
+                .collect::<Option<Vec<(Vertex, Vec3)>>>()
+            else {
+                continue;
+            };
+            let (lo, hi) =
+                tri.iter().fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), (_, c)| (lo.min(*c), hi.max(*c)));
+            if !(lo.is_finite() && hi.is_finite()) {
+                continue;
+            }
+            for p in &self.prisms {
+                // Beside the volume, or the whole triangle in front of its nearest depth.
+                if hi.x < p.lo.x || hi.y < p.lo.y || lo.x > p.hi.x || lo.y > p.hi.y || hi.z < p.cap {
+                    continue;
+                }
+                let poly = clip_polygon(tri.clone(), &p.planes);
+                for k in 1..poly.len().saturating_sub(1) {
+                    out.extend([poly[0].0, poly[k].0, poly[k + 1].0]);
+                }
+            }
+        }
+    }
+}
+
+fn lerp(a: &(Vertex, Vec3), b: &(Vertex, Vec3), s: f32) -> (Vertex, Vec3) {
+    let (a, ca) = a;
+    let (b, cb) = b;
+    let l3 = |x: [f32; 3], y: [f32; 3]| Vec3::from(x).lerp(Vec3::from(y), s).to_array();
+    (
+        Vertex {
+            position: l3(a.position, b.position),
+            normal: l3(a.normal, b.normal),
+            uv: Vec2::from(a.uv).lerp(Vec2::from(b.uv), s).to_array(),
+            color: Vec4::from(a.color).lerp(Vec4::from(b.color), s).to_array(),
+        },
+        ca.lerp(*cb, s),
+    )
+}
+
+/// Clips a convex polygon (vertices with their light coordinates) to half-spaces of the
+/// light coordinates `w · c ≤ bound` (Sutherland–Hodgman), attributes interpolated linearly
+/// along the cut edges.
+fn clip_polygon(mut poly: Vec<(Vertex, Vec3)>, planes: &[(Vec3, f32)]) -> Vec<(Vertex, Vec3)> {
+    for &(n, bound) in planes {
+        if poly.len() < 3 {
+            return Vec::new();
+        }
+        let side = |v: &(Vertex, Vec3)| n.dot(v.1) - bound;
+        if poly.iter().all(|v| side(v) <= 0.0) {
+            continue;
+        }
+        let mut out = Vec::with_capacity(poly.len() + 2);
+        for (k, a) in poly.iter().enumerate() {
+            let b = &poly[(k + 1) % poly.len()];
+            let (da, db) = (side(a), side(b));
+            if da <= 0.0 {
+                out.push(*a);
+            }
+            if (da <= 0.0) != (db <= 0.0) {
+                out.push(lerp(a, b, da / (da - db)));
+            }
+        }
+        poly = out;
+    }
+    if poly.len() < 3 { Vec::new() } else { poly }
+}
+
+/// The area a triangle list covers in a `w × h` image of `view_proj` (pixels, before the
+/// depth test): each triangle clipped to the view's frustum sides and near plane, back
+/// faces left out unless `two_sided` — what the relit pass will rasterize.
+pub fn screen_area(triangles: &[Vertex], model: Mat4, view_proj: Mat4, w: u32, h: u32, two_sided: bool) -> f64 {
+    let m = view_proj * model;
+    // In clip space: w > ε and |x|, |y| ≤ w, as half-spaces n · c ≤ 0.
+    let planes = [
+        Vec4::new(0.0, 0.0, 0.0, -1.0),
+        Vec4::new(1.0, 0.0, 0.0, -1.0),
+        Vec4::new(-1.0, 0.0, 0.0, -1.0),
+        Vec4::new(0.0, 1.0, 0.0, -1.0),
+        Vec4::new(0.0, -1.0, 0.0, -1.0),
+    ];
+    let mut sum = 0.0;
+    for t in triangles.chunks_exact(3) {
+        let mut poly: Vec<Vec4> = t.iter().map(|v| m * Vec3::from(v.position).extend(1.0)).collect();
+        for (k, n) in planes.iter().enumerate() {
+            // (The near plane a little in front of the eye.)
+            let side = |c: &Vec4| n.dot(*c) + if k == 0 { 1e-5 } else { 0.0 };
+            let mut out = Vec::with_capacity(poly.len() + 2);
+            for (i, a) in poly.iter().enumerate() {
+                let b = poly[(i + 1) % poly.len()];
+                let (da, db) = (side(a), side(&b));
+                if da <= 0.0 {
+                    out.push(*a);
+                }
+                if (da <= 0.0) != (db <= 0.0) {
+                    out.push(a.lerp(b, da / (da - db)));
+                }
+            }
+            poly = out;
+            if poly.len() < 3 {
+                break;
+            }
+        }
+        if poly.len() < 3 {
+            continue;
+        }
+        // Signed area in normalised device coordinates (counter-clockwise: front).
+        let p: Vec<Vec2> = poly.iter().map(|c| Vec2::new(c.x / c.w, c.y / c.w)).collect();
+        let signed: f32 = (1..p.len() - 1).map(|k| 0.5 * (p[k] - p[0]).perp_dot(p[k + 1] - p[0])).sum();
+        if signed > 0.0 || two_sided {
+            sum += signed.abs() as f64 * 0.25 * w as f64 * h as f64;
+        }
+    }
+    sum
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use vistel_scene::CameraPose;
+
+    fn vertex(p: Vec3) -> Vertex {
+        Vertex { position: p.to_array(), normal: [0.0, 1.0, 0.0], uv: [p.x, p.z], color: [1.0; 4] }
+    }
+
+    /// A point from a counter (a fixed low-discrepancy sequence in the unit cube).
+    fn sample(k: u32) -> Vec3 {
+        let f = |b: f32| (k as f32 * b).fract();
+        Vec3::new(f(0.618_034), f(0.754_878), f(0.569_840))
+    }
+
+    fn light() -> (Mat4, Vec3) {
+        let towards = Vec3::new(-0.45, 0.8, 0.4).normalize();
+        let radius = 4.0;
+        let pose = CameraPose::look_at(towards * radius * 2.0, Vec3::ZERO);
+        (vistel_scene::orthographic(-radius, radius, -radius, radius, 0.01, radius * 4.0) * pose.view_matrix(), towards)
+    }
+
+    fn floor() -> Mesh {
+        Mesh {
+            vertices: [(-3.0, 3.0), (3.0, 3.0), (3.0, -3.0), (-3.0, -3.0)]
+                .map(|(x, z)| vertex(Vec3::new(x, 0.0, z)))
+                .to_vec(),
+            indices: vec![0, 1, 2, 0, 2, 3],
+        }
+    }
+
+    fn in_pieces(pieces: &[Vertex], q: Vec3) -> usize {
+        pieces
+            .chunks_exact(3)
+            .filter(|t| {
+                let p: Vec<Vec3> = t.iter().map(|v| Vec3::from(v.position)).collect();
+                let s = |i: usize, j: usize| (p[j] - p[i]).cross(q - p[i]).y;
+                let (x, y, z) = (s(0, 1), s(1, 2), s(2, 0));
+                (x >= 0.0 && y >= 0.0 && z >= 0.0) || (x <= 0.0 && y <= 0.0 && z <= 0.0)
+            })
+            .count()
+    }
+
+    /// Every floor point a caster's shadow-map texels can reach (behind a caster point along
+    /// the light, within the margin across it) lies in a piece; the pieces keep the floor's
+    /// attributes and winding, and cover about the shadow's patch, not the floor.
+    #[test]
+    fn the_pieces_hold_every_point_a_caster_can_shade() {
+        let (light, towards) = light();
+        let (lo, hi) = (Vec3::new(-0.3, 0.4, -0.2), Vec3::new(0.1, 1.4, 0.3));
+        // The caster: a box's surface as points (its "vertices"), 5 cm apart.
+        let mut points = Vec::new();
+        for k in 0..4000 {
+            let s = sample(k);
+            let mut p = lo + s * (hi - lo);
+            // Onto the nearest face.
+            let axis = (k % 3) as usize;
+            p[axis] = if k % 2 == 0 { lo[axis] } else { hi[axis] };
+            points.push(p);
+        }
+        let (longest, margin) = (0.05, 0.03);
+        let mut columns = ShadowPrisms::new(light);
+        assert!(columns.is_empty());
+        columns.add(points.iter().copied(), longest, margin);
+        assert!(!columns.is_empty());
+        let mut pieces = Vec::new();
+        columns.clip(&floor(), Mat4::IDENTITY, &mut pieces);
+        assert!(!pieces.is_empty() && pieces.len() % 3 == 0);
+        let mut area = 0.0;
+        for t in pieces.chunks_exact(3) {
+            let p: Vec<Vec3> = t.iter().map(|v| Vec3::from(v.position)).collect();
+            let n = (p[1] - p[0]).cross(p[2] - p[0]);
+            area += 0.5 * n.length();
+            assert!(n.y >= -1e-7, "the floor's winding");
+            for v in t {
+                let q = Vec3::from(v.position);
+                assert!(q.y.abs() < 1e-6 && (v.uv[0] - q.x).abs() < 1e-4 && (v.uv[1] - q.z).abs() < 1e-4);
+            }
+        }
+        // The box's shadow on the floor: its 0.4 × 0.5 m footprint stretched by its 1 m
+        // height along the light, about 0.5 m², widened by the margins and the columns.
+        assert!(area > 0.3 && area < 2.5, "patch of {area} m² (the floor: 36)");
+        // Points under the caster along the light, moved across it by up to the margin.
+        let mut tested = 0;
+        for k in 0..3000 {
+            let q = points[k % points.len()];
+            let s = sample(k as u32 + 7);
+            let across = (s - Vec3::splat(0.5)) * 2.0 * margin * 0.99;
+            let across = across - towards * across.dot(towards);
+            let on_floor = q + across - towards * ((q + across).y / towards.y);
+            if on_floor.x.abs() < 3.0 && on_floor.z.abs() < 3.0 {
+                tested += 1;
+                assert!(in_pieces(&pieces, on_floor) > 0, "{on_floor} (under {q}) in no piece");
+            }
+        }
+        assert!(tested > 2000);
+        // Far from the shadow: no piece.
+        assert_eq!(in_pieces(&pieces, Vec3::new(-2.0, 0.0, 2.0)), 0);
+        assert_eq!(in_pieces(&pieces, Vec3::new(2.5, 0.0, -2.5)), 0);
+    }
+
+    #[test]
+    fn the_hull_is_convex_and_holds_its_points() {
+        let pts: Vec<Vec2> = (0..500).map(|k| sample(k).truncate() * 2.0 - Vec2::ONE).collect();
+        let h = hull(pts.clone());
+        assert!(h.len() >= 3);
+        for k in 0..h.len() {
+            let (a, b) = (h[k], h[(k + 1) % h.len()]);
+            for &q in &pts {
+                assert!((b - a).perp_dot(q - a) >= -1e-6, "{q} outside the edge {a}–{b}");
+            }
+        }
+        assert_eq!(hull(vec![Vec2::ONE, Vec2::ONE]), vec![Vec2::ONE]);
+        assert!(hull(Vec::new()).is_empty());
+    }
+
+    /// A receiver in front of the casters along the light (a shelf above them) gets no
+    /// piece; bad indices are skipped.
+    #[test]
+    fn receivers_nearer_the_light_are_left_alone() {
+        let (light, _) = light();
+        let mut columns = ShadowPrisms::new(light);
+        columns.add([Vec3::new(0.0, 0.5, 0.0), Vec3::new(0.1, 0.6, 0.0)], 0.05, 0.03);
+        let shelf = Mesh {
+            vertices: [(-3.0, 3.0), (3.0, 3.0), (3.0, -3.0), (-3.0, -3.0)]
+                .map(|(x, z)| vertex(Vec3::new(x, 2.5, z)))
+                .to_vec(),
+            indices: vec![0, 1, 2, 0, 2, 3],
+        };
+        let mut out = Vec::new();
+        columns.clip(&shelf, Mat4::IDENTITY, &mut out);
+        assert!(out.is_empty(), "{} pieces above the caster", out.len() / 3);
+        columns.clip(&Mesh { indices: vec![0, 1, 9], ..floor() }, Mat4::IDENTITY, &mut out);
+        assert!(out.is_empty());
+        // Placed by a model transform: the floor moved up 2.5 m is the shelf.
+        columns.clip(&floor(), Mat4::from_translation(Vec3::new(0.0, 2.5, 0.0)), &mut out);
+        assert!(out.is_empty());
+        columns.clip(&floor(), Mat4::IDENTITY, &mut out);
+        assert!(!out.is_empty());
+    }
+
+    #[test]
+    fn screen_area_counts_what_the_view_shows() {
+        let view_proj = vistel_scene::orthographic(0.0, 1.0, 0.0, 1.0, -1.0, 1.0);
+        let tri = [Vec3::ZERO, Vec3::new(1.0, 0.0, 0.0), Vec3::new(1.0, 1.0, 0.0)].map(vertex);
+        let a = screen_area(&tri, Mat4::IDENTITY, view_proj, 100, 50, false);
+        assert!((a - 2500.0).abs() < 1e-3, "half the image: {a}");
+        // Turned away: culled, unless two-sided.
+        let back = [tri[0], tri[2], tri[1]];
+        assert_eq!(screen_area(&back, Mat4::IDENTITY, view_proj, 100, 50, false), 0.0);
+        assert!((screen_area(&back, Mat4::IDENTITY, view_proj, 100, 50, true) - 2500.0).abs() < 1e-3);
+        // Reaching past the image: only its part inside.
+        let big = [Vec3::new(-1.0, -1.0, 0.0), Vec3::new(3.0, -1.0, 0.0), Vec3::new(-1.0, 3.0, 0.0)].map(vertex);
+        assert!((screen_area(&big, Mat4::IDENTITY, view_proj, 100, 50, false) - 5000.0).abs() < 1e-2);
+        // Half behind a perspective eye: the part in front, not the whole image.
+        let eye = vistel_scene::perspective(1.0, 2.0, 0.1, 10.0);
+        let floor = [Vec3::new(-1.0, -1.0, 1.0), Vec3::new(1.0, -1.0, -3.0), Vec3::new(-1.0, -1.0, -3.0)].map(vertex);
+        let a = screen_area(&floor, Mat4::IDENTITY, eye, 100, 50, true);
+        assert!(a > 0.0 && a < 5000.0, "{a}");
+    }
+}

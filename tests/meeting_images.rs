@@ -43,11 +43,9 @@ fn four_participants_in_the_room() {
 }
 
 /// The room layer with a live meeting: four seated participants, their skins replaced every
-/// frame as they move (vertex-lit, as in the live meeting), and their shadows on the floor,
-/// the rug, the table and the chairs drawn again only where they can fall — each frame as
-/// the directly drawn one: at most a thousandth of the pixels off, and at most one in
-/// 5,000 by more than 2 of 255 (where a chair's foot meets the rug, the relit pieces'
-/// depth bias can take a sample from the rug: 1 pixel of 115,200, by 16, on this scene).
+/// frame as they move (vertex-lit, as in the live meeting), and the room's triangles their
+/// shadows can reach (floor, rug, table, chairs) drawn again — each frame byte for byte the
+/// directly drawn one, feet on the rug and thighs on the chairs included.
 #[test]
 fn the_room_layer_draws_a_live_meeting_as_drawn_directly() {
     use vistel_gpu::RoomDraw;
@@ -82,13 +80,8 @@ fn the_room_layer_draws_a_live_meeting_as_drawn_directly() {
         let (b, _) = direct.render(&ctx, &rig, StereoMode::SideBySide, w, h).expect("renders");
         assert!(t.vertex_lit_draws >= 4, "{} draws vertex-lit", t.vertex_lit_draws);
         let d = vistel_gpu::reference::difference(&a[0], &b[0]);
-        let off = d.iter().filter(|&&v| v > 0).count();
-        let far_off = d.iter().filter(|&&v| v > 2).count();
-        assert!(
-            off <= d.len() / 1000 && far_off <= d.len() / 5000,
-            "{:?}: {off} pixels off, {far_off} by more than 2",
-            t.room
-        );
+        let (off, max) = (d.iter().filter(|&&v| v > 0).count(), d.iter().copied().max().unwrap_or(0));
+        assert!(off == 0, "{:?}: {off} pixels off, by up to {max}", t.room);
         how.push(t.room);
     }
     // The first frame keeps the view, the second builds the layer, the rest reuse it.

@@ -1,23 +1,21 @@
-//! The geometry the room layer's relit pass draws: the room's triangles cut down to where a
-//! participant's shadow can reach them.
+//! The geometry the room layer's relit pass draws: the room's triangles a participant's
+//! shadow can reach.
 //!
 //! The key light's shadow map is an orthographic view, so a caster darkens a surface point
 //! only if the point lies behind it along the light, within the shadow filter's reach
 //! across it. [`ShadowPrisms`] bounds that per changing caster on the CPU from its
 //! vertices: the prism along the light over the convex hull of its silhouette (widened by
-//! the filter's reach), behind its nearest depth. A room triangle is cut to its pieces
-//! inside the prisms ([`ShadowPrisms::clip`]); the relit pass rasterizes only those. On a
-//! software rasterizer the relit pass costs what it covers, and the floor under four
-//! seated participants gets the patches of their shadows, not a rectangle around all of
-//! them; one convex piece per triangle and caster keeps the pieces few and large.
-//!
-//! The pieces lie in their triangles' planes and carry their attributes interpolated
-//! linearly, which is what rasterizing the whole triangle gives at the same points, so a
-//! piece shades as its triangle does; its depths may differ from the triangle's by a
-//! rounding, which the relit pipeline's small depth bias absorbs.
+//! the filter's reach), behind its nearest depth. The relit pass draws only the room's
+//! triangles that meet a prism ([`ShadowPrisms::select`]), whole, so each lands exactly on
+//! the samples the layer holds. On a software rasterizer the relit pass costs what it
+//! covers, and the room's triangles under four seated participants' shadows are a part of
+//! the image, not a rectangle around all of them.
 
 use glam::{Mat4, Vec2, Vec3, Vec4};
 use vistel_scene::{Mesh, Vertex};
+
+/// Rows of the light's view in which a caster's extreme points are kept for its hull.
+const HULL_ROWS: usize = 512;
 
 /// One caster's shadow volume in the light's normalised coordinates: the convex hull of
 /// its vertices across the light, widened, as half-planes `w · c ≤ bound` (w's z zero),
@@ -86,16 +84,37 @@ impl ShadowPrisms {
         let along = rows.z_axis.truncate().length();
         let grow = longest / 3f32.sqrt() + margin;
         let (reach, lower) = (grow * across, grow * along);
+        // The hull of each row's leftmost and rightmost points (rows of the light's view): a
+        // point between them lies within a row's height of their segment, so the hull
+        // widened by that holds every point — and is made from about a thousand points, not
+        // a participant's thousands of vertices.
         let mut nearest = f32::INFINITY;
-        let points: Vec<Vec2> = vertices
-            .into_iter()
-            .map(|p| self.light.project_point3(p))
-            .filter(|c| c.is_finite())
-            .map(|c| {
-                nearest = nearest.min(c.z);
-                c.truncate()
-            })
-            .collect();
+        let mut rows: Vec<Option<(Vec2, Vec2)>> = vec![None; HULL_ROWS];
+        // (Points above or below the view's rows are kept as they are.)
+        let mut beyond = Vec::new();
+        for p in vertices {
+            let c = self.light.project_point3(p);
+            if !c.is_finite() {
+                continue;
+            }
+            nearest = nearest.min(c.z);
+            let q = c.truncate();
+            let r = ((q.y + 1.0) * 0.5 * HULL_ROWS as f32).floor();
+            if !(0.0..HULL_ROWS as f32).contains(&r) {
+                beyond.push(q);
+                continue;
+            }
+            let row = rows[r as usize].get_or_insert((q, q));
+            if q.x < row.0.x {
+                row.0 = q;
+            }
+            if q.x > row.1.x {
+                row.1 = q;
+            }
+        }
+        let mut points: Vec<Vec2> = rows.into_iter().flatten().flat_map(|(a, b)| [a, b]).collect();
+        points.extend(beyond);
+        let reach = reach + 2.0 / HULL_ROWS as f32;
         let h = hull(points);
         if h.is_empty() {
             return;
@@ -125,12 +144,22 @@ impl ShadowPrisms {
         self.prisms.is_empty()
     }
 
-    /// The pieces of `mesh`'s triangles (placed by `model`) inside the casters' shadow
-    /// volumes, appended to `out` as a triangle list in model space (fans of convex
-    /// polygons, in the triangles' winding; where two volumes overlap, a point may be in a
-    /// piece of each).
-    pub fn clip(&self, mesh: &Mesh, model: Mat4, out: &mut Vec<Vertex>) {
+    /// The triangles of `mesh` (placed by `model`) that meet a caster's shadow volume,
+    /// appended to `out` whole, as a triangle list in model space.
+    ///
+    /// Whole, not cut to the volumes: a piece of a triangle is rasterized from other
+    /// corners, so its samples' depths and coverage are not exactly its triangle's, and the
+    /// relit pass must land on the samples the layer holds (cut pieces left a sample here
+    /// and there unlit next to a participant's foot, and slivers seen edge-on failed the
+    /// depth test). A multisampled pixel is shaded once, at its centre, even for a triangle
+    /// that covers only some of its samples: so the volumes are widened, per triangle, by
+    /// `pixel(world point, world normal)` — how far (metres) on the triangle's plane a
+    /// pixel's centre can lie from its samples there — taken at its corners.
+    pub fn select(&self, mesh: &Mesh, model: Mat4, pixel: impl Fn(Vec3, Vec3) -> f32, out: &mut Vec<Vertex>) {
         let to_light = self.light * model;
+        let rows = self.light.transpose();
+        let across = rows.x_axis.truncate().length().max(rows.y_axis.truncate().length());
+        let along = rows.z_axis.truncate().length();
         for t in mesh.indices.chunks_exact(3) {
             let Some(tri) = t
                 .iter()
@@ -144,56 +173,49 @@ impl ShadowPrisms {
             if !(lo.is_finite() && hi.is_finite()) {
                 continue;
             }
-            for p in &self.prisms {
+            let world: Vec<Vec3> = tri.iter().map(|(v, _)| model.transform_point3(Vec3::from(v.position))).collect();
+            let normal = (world[1] - world[0]).cross(world[2] - world[0]).normalize_or_zero();
+            let widen = world.iter().map(|&w| pixel(w, normal)).fold(0.0f32, f32::max);
+            let (wide, deep) = (widen * across, widen * along);
+            let meets = self.prisms.iter().any(|p| {
                 // Beside the volume, or the whole triangle in front of its nearest depth.
-                if hi.x < p.lo.x || hi.y < p.lo.y || lo.x > p.hi.x || lo.y > p.hi.y || hi.z < p.cap {
-                    continue;
+                if hi.x < p.lo.x - wide || hi.y < p.lo.y - wide || lo.x > p.hi.x + wide || lo.y > p.hi.y + wide {
+                    return false;
                 }
-                let poly = clip_polygon(tri.clone(), &p.planes);
-                for k in 1..poly.len().saturating_sub(1) {
-                    out.extend([poly[0].0, poly[k].0, poly[k + 1].0]);
+                if hi.z < p.cap - deep {
+                    return false;
                 }
+                let planes: Vec<(Vec3, f32)> =
+                    p.planes.iter().map(|&(n, b)| (n, b + if n.z == 0.0 { wide } else { deep })).collect();
+                clip_polygon(tri.iter().map(|(_, c)| *c).collect(), &planes).len() >= 3
+            });
+            if meets {
+                out.extend(tri.iter().map(|(v, _)| *v));
             }
         }
     }
 }
 
-fn lerp(a: &(Vertex, Vec3), b: &(Vertex, Vec3), s: f32) -> (Vertex, Vec3) {
-    let (a, ca) = a;
-    let (b, cb) = b;
-    let l3 = |x: [f32; 3], y: [f32; 3]| Vec3::from(x).lerp(Vec3::from(y), s).to_array();
-    (
-        Vertex {
-            position: l3(a.position, b.position),
-            normal: l3(a.normal, b.normal),
-            uv: Vec2::from(a.uv).lerp(Vec2::from(b.uv), s).to_array(),
-            color: Vec4::from(a.color).lerp(Vec4::from(b.color), s).to_array(),
-        },
-        ca.lerp(*cb, s),
-    )
-}
-
-/// Clips a convex polygon (vertices with their light coordinates) to half-spaces of the
-/// light coordinates `w · c ≤ bound` (Sutherland–Hodgman), attributes interpolated linearly
-/// along the cut edges.
-fn clip_polygon(mut poly: Vec<(Vertex, Vec3)>, planes: &[(Vec3, f32)]) -> Vec<(Vertex, Vec3)> {
+/// Clips a convex polygon (light coordinates) to half-spaces `w · c ≤ bound`
+/// (Sutherland–Hodgman).
+fn clip_polygon(mut poly: Vec<Vec3>, planes: &[(Vec3, f32)]) -> Vec<Vec3> {
     for &(n, bound) in planes {
         if poly.len() < 3 {
             return Vec::new();
         }
-        let side = |v: &(Vertex, Vec3)| n.dot(v.1) - bound;
-        if poly.iter().all(|v| side(v) <= 0.0) {
+        let side = |c: Vec3| n.dot(c) - bound;
+        if poly.iter().all(|&c| side(c) <= 0.0) {
             continue;
         }
         let mut out = Vec::with_capacity(poly.len() + 2);
-        for (k, a) in poly.iter().enumerate() {
-            let b = &poly[(k + 1) % poly.len()];
+        for (k, &a) in poly.iter().enumerate() {
+            let b = poly[(k + 1) % poly.len()];
             let (da, db) = (side(a), side(b));
             if da <= 0.0 {
-                out.push(*a);
+                out.push(a);
             }
             if (da <= 0.0) != (db <= 0.0) {
-                out.push(lerp(a, b, da / (da - db)));
+                out.push(a.lerp(b, da / (da - db)));
             }
         }
         poly = out;
@@ -271,13 +293,23 @@ mod tests {
         (vistel_scene::orthographic(-radius, radius, -radius, radius, 0.01, radius * 4.0) * pose.view_matrix(), towards)
     }
 
+    /// A 6 × 6 m floor of 10 cm squares (two triangles each), facing up.
     fn floor() -> Mesh {
-        Mesh {
-            vertices: [(-3.0, 3.0), (3.0, 3.0), (3.0, -3.0), (-3.0, -3.0)]
-                .map(|(x, z)| vertex(Vec3::new(x, 0.0, z)))
-                .to_vec(),
-            indices: vec![0, 1, 2, 0, 2, 3],
+        let n = 60;
+        let mut m = Mesh::default();
+        for j in 0..=n {
+            for i in 0..=n {
+                m.vertices.push(vertex(Vec3::new(-3.0 + 0.1 * i as f32, 0.0, 3.0 - 0.1 * j as f32)));
+            }
         }
+        for j in 0..n {
+            for i in 0..n {
+                let a = (j * (n + 1) + i) as u32;
+                let (b, c, d) = (a + 1, a + 1 + (n + 1) as u32, a + (n + 1) as u32);
+                m.indices.extend([a, b, c, a, c, d]);
+            }
+        }
+        m
     }
 
     fn in_pieces(pieces: &[Vertex], q: Vec3) -> usize {
@@ -293,8 +325,8 @@ mod tests {
     }
 
     /// Every floor point a caster's shadow-map texels can reach (behind a caster point along
-    /// the light, within the margin across it) lies in a piece; the pieces keep the floor's
-    /// attributes and winding, and cover about the shadow's patch, not the floor.
+    /// the light, within the margin across it) lies in a selected triangle; they keep the
+    /// floor's attributes and winding, and cover about the shadow's patch, not the floor.
     #[test]
     fn the_pieces_hold_every_point_a_caster_can_shade() {
         let (light, towards) = light();
@@ -315,7 +347,7 @@ mod tests {
         columns.add(points.iter().copied(), longest, margin);
         assert!(!columns.is_empty());
         let mut pieces = Vec::new();
-        columns.clip(&floor(), Mat4::IDENTITY, &mut pieces);
+        columns.select(&floor(), Mat4::IDENTITY, |_, _| 0.0, &mut pieces);
         assert!(!pieces.is_empty() && pieces.len() % 3 == 0);
         let mut area = 0.0;
         for t in pieces.chunks_exact(3) {
@@ -329,7 +361,7 @@ mod tests {
             }
         }
         // The box's shadow on the floor: its 0.4 × 0.5 m footprint stretched by its 1 m
-        // height along the light, about 0.5 m², widened by the margins and the columns.
+        // height along the light, about 0.5 m², widened by the margins and the squares.
         assert!(area > 0.3 && area < 2.5, "patch of {area} m² (the floor: 36)");
         // Points under the caster along the light, moved across it by up to the margin.
         let mut tested = 0;
@@ -379,15 +411,28 @@ mod tests {
             indices: vec![0, 1, 2, 0, 2, 3],
         };
         let mut out = Vec::new();
-        columns.clip(&shelf, Mat4::IDENTITY, &mut out);
+        columns.select(&shelf, Mat4::IDENTITY, |_, _| 0.0, &mut out);
         assert!(out.is_empty(), "{} pieces above the caster", out.len() / 3);
-        columns.clip(&Mesh { indices: vec![0, 1, 9], ..floor() }, Mat4::IDENTITY, &mut out);
+        columns.select(&Mesh { indices: vec![0, 1, 9], ..floor() }, Mat4::IDENTITY, |_, _| 0.0, &mut out);
         assert!(out.is_empty());
         // Placed by a model transform: the floor moved up 2.5 m is the shelf.
-        columns.clip(&floor(), Mat4::from_translation(Vec3::new(0.0, 2.5, 0.0)), &mut out);
+        columns.select(&floor(), Mat4::from_translation(Vec3::new(0.0, 2.5, 0.0)), |_, _| 0.0, &mut out);
         assert!(out.is_empty());
-        columns.clip(&floor(), Mat4::IDENTITY, &mut out);
+        columns.select(&floor(), Mat4::IDENTITY, |_, _| 0.0, &mut out);
         assert!(!out.is_empty());
+        // Widened for the pixels' footprint: more floor, and the widening reaches the points
+        // that far beyond the volume.
+        let area = |v: &[Vertex]| -> f32 {
+            v.chunks_exact(3)
+                .map(|t| {
+                    let p: Vec<Vec3> = t.iter().map(|v| Vec3::from(v.position)).collect();
+                    0.5 * (p[1] - p[0]).cross(p[2] - p[0]).length()
+                })
+                .sum()
+        };
+        let mut wide = Vec::new();
+        columns.select(&floor(), Mat4::IDENTITY, |_, n| if n.y > 0.5 { 0.2 } else { 0.0 }, &mut wide);
+        assert!(area(&wide) > area(&out) + 0.3, "{} m² widened, {} m² not", area(&wide), area(&out));
     }
 
     #[test]

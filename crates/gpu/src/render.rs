@@ -16,18 +16,25 @@ use wgpu::util::DeviceExt;
 /// Colour format of eye and output images.
 pub const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+/// The eyes' depth with a stencil, where the device has it: the room layer tags each sample
+/// with the static draw it shows, and the relit pass redraws a triangle only on its own
+/// draw's samples (see `relit_depth`).
+const EYE_DEPTH_STENCIL: wgpu::TextureFormat = wgpu::TextureFormat::Depth32FloatStencil8;
+
+/// A draw's stencil tag in the room layer (1–255; 0 where nothing static shows).
+fn stencil_tag(draw: usize) -> u32 {
+    (draw % 255) as u32 + 1
+}
 /// MSAA sample count.
 pub const SAMPLES: u32 = 4;
 const SHADOW_SIZE: u32 = 1024;
-/// The largest share of the eye images the room layer's relit pass may cover (the pieces'
-/// areas on screen, summed: [`relit::screen_area`]); beyond it the frame is drawn directly.
-/// Measured on lavapipe (`cargo bench --bench render`): four participants' pieces cover 56%
-/// and the layer makes the frame 1.28× faster; a share's cost is about that of drawing the
-/// room once, so the layer stops paying near the whole image.
+/// The largest share of the eye images the room layer's relit pass may cover (its
+/// triangles' areas on screen, summed: [`relit::screen_area`]); beyond it the frame is drawn
+/// directly. Measured on lavapipe (`cargo bench --bench render`): a share costs about what
+/// drawing the room once does, so the layer stops paying near the whole image; four seated
+/// participants' shadows reach about three fifths of it.
 const RELIT_SHARE: f64 = 0.8;
 const OBJECT_STRIDE: u64 = 256;
-/// The relit pass's depth bias towards the eye, in units of the depth format's precision.
-const RELIT_DEPTH_BIAS: i32 = 8;
 
 /// Per-view uniforms. WGSL twin: `View` in `shaders/lit.wgsl`.
 #[repr(C)]
@@ -197,7 +204,7 @@ struct Relit {
     geometry: RelitGeometry,
     /// The changing casters' boxes in shadow-map space, for the relit shader's test.
     receivers: layer::ReceiversUniform,
-    /// The share of the eye images the geometry covers (summed over its pieces).
+    /// The share of the eye images the geometry covers (its triangles' areas, summed).
     share: f64,
 }
 
@@ -205,9 +212,9 @@ struct Relit {
 enum RelitGeometry {
     /// Every static draw whole (a caster's bounds are unknown).
     Everything(Vec<usize>),
-    /// The pieces of the static draws' triangles inside the casters' sweeps ([`crate::relit`]):
+    /// The static draws' triangles that meet the casters' shadow volumes ([`crate::relit`]):
     /// a triangle list in each draw's model space, and per draw its range of it.
-    Pieces(Vec<vistel_scene::Vertex>, Vec<(usize, std::ops::Range<u32>)>),
+    Triangles(Vec<vistel_scene::Vertex>, Vec<(usize, std::ops::Range<u32>)>),
 }
 
 /// How a frame drew the static part of the scene (see [`crate::layer`]).
@@ -295,6 +302,9 @@ pub struct SceneRenderer {
     /// The lit pipelines: `lit[0]` for textured materials, `lit[1]` for untextured ones;
     /// each culling back faces (`[0]`) or drawing both sides (`[1]`, double-sided materials).
     lit: [[wgpu::RenderPipeline; 2]; 2],
+    /// The eyes' depth format (with a stencil for the room layer's tags where the device has
+    /// one).
+    eye_depth: wgpu::TextureFormat,
     /// The vertex-lit pipeline for untextured single-sided meshes seen small
     /// ([`SceneRenderer::set_vertex_lighting`]).
     vertex_lit: wgpu::RenderPipeline,
@@ -328,7 +338,7 @@ pub struct SceneRenderer {
     view_layout: wgpu::BindGroupLayout,
     shadow_view_layout: wgpu::BindGroupLayout,
     meshes: Vec<GpuMesh>,
-    /// The scene's meshes as built (the static ones are cut into the relit pass's pieces).
+    /// The scene's meshes as built (the relit pass draws the static ones' triangles again).
     scene_meshes: Vec<Mesh>,
     object_group: wgpu::BindGroup,
     materials: Vec<wgpu::BindGroup>,
@@ -510,12 +520,24 @@ impl SceneRenderer {
             compilation_options: Default::default(),
             buffers: &vertex_buffers,
         };
+        let eye_depth =
+            if d.features().contains(wgpu::Features::DEPTH32FLOAT_STENCIL8) { EYE_DEPTH_STENCIL } else { DEPTH_FORMAT };
+        let tagged = eye_depth.has_stencil_aspect();
+        // The eyes' lit pipelines write each draw's tag into the stencil where they pass the
+        // depth test (the room layer keeps them).
+        let tag = wgpu::StencilFaceState {
+            compare: wgpu::CompareFunction::Always,
+            fail_op: wgpu::StencilOperation::Keep,
+            depth_fail_op: wgpu::StencilOperation::Keep,
+            pass_op: wgpu::StencilOperation::Replace,
+        };
+        let tagging = wgpu::StencilState { front: tag, back: tag, read_mask: 0xff, write_mask: 0xff };
         let depth = |bias: wgpu::DepthBiasState| {
             Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
+                format: eye_depth,
                 depth_write_enabled: Some(true),
                 depth_compare: Some(wgpu::CompareFunction::Less),
-                stencil: Default::default(),
+                stencil: if tagged { tagging.clone() } else { Default::default() },
                 bias,
             })
         };
@@ -588,15 +610,25 @@ impl SceneRenderer {
             ],
             immediate_size: 0,
         });
-        // (A piece of a triangle lands on its triangle's depths within a rounding: the bias
-        // of a few units of the depth format's precision takes that, far less than the
-        // centimetre between the room's nearest layers, the rug and the floor.)
+        // With the stencil, a triangle is drawn again only on the samples its own draw shows
+        // in the layer: another surface whose depth ties with it where they touch (a chair's
+        // foot on the rug) keeps its samples.
+        let own = wgpu::StencilFaceState {
+            compare: wgpu::CompareFunction::Equal,
+            fail_op: wgpu::StencilOperation::Keep,
+            depth_fail_op: wgpu::StencilOperation::Keep,
+            pass_op: wgpu::StencilOperation::Keep,
+        };
         let relit_depth = Some(wgpu::DepthStencilState {
-            format: DEPTH_FORMAT,
+            format: eye_depth,
             depth_write_enabled: Some(false),
             depth_compare: Some(wgpu::CompareFunction::LessEqual),
-            stencil: Default::default(),
-            bias: wgpu::DepthBiasState { constant: -RELIT_DEPTH_BIAS, slope_scale: 0.0, clamp: 0.0 },
+            stencil: if tagged {
+                wgpu::StencilState { front: own, back: own, read_mask: 0xff, write_mask: 0 }
+            } else {
+                Default::default()
+            },
+            bias: Default::default(),
         });
         let relit = ["fs_relit", "fs_relit_untextured"].map(|f| sides(&relit_layout, f, relit_depth.clone()));
         let shadow_layout = d.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -611,7 +643,13 @@ impl SceneRenderer {
                 vertex: vertex("vs_shadow"),
                 fragment: None,
                 primitive: wgpu::PrimitiveState { cull_mode: cull, ..Default::default() },
-                depth_stencil: depth(wgpu::DepthBiasState { constant: 2, slope_scale: 2.0, clamp: 0.0 }),
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH_FORMAT,
+                    depth_write_enabled: Some(true),
+                    depth_compare: Some(wgpu::CompareFunction::Less),
+                    stencil: Default::default(),
+                    bias: wgpu::DepthBiasState { constant: 2, slope_scale: 2.0, clamp: 0.0 },
+                }),
                 multisample: Default::default(),
                 multiview_mask: None,
                 cache: None,
@@ -784,6 +822,7 @@ impl SceneRenderer {
             double_sided,
             textured,
             scene_meshes,
+            eye_depth,
             lit,
             vertex_lit,
             vertex_lit_px: Some(vertex_lit::DEFAULT_MAX_PIXELS),
@@ -962,7 +1001,7 @@ impl SceneRenderer {
                 | wgpu::TextureUsages::COPY_SRC;
             self.targets = Some(EyeTargets {
                 msaa: tex("eye msaa", SAMPLES, COLOR_FORMAT, attachment),
-                depth: tex("eye depth", SAMPLES, DEPTH_FORMAT, attachment),
+                depth: tex("eye depth", SAMPLES, self.eye_depth, attachment),
                 resolved: [tex("left eye", 1, COLOR_FORMAT, eye_usage), tex("right eye", 1, COLOR_FORMAT, eye_usage)],
                 width: w,
                 height: h,
@@ -1022,6 +1061,7 @@ impl SceneRenderer {
             pass.set_bind_group(1, &self.object_group, &[offset]);
             if lit.is_some() {
                 pass.set_bind_group(2, &self.materials[material], &[]);
+                pass.set_stencil_reference(stencil_tag(k));
             }
             pass.set_vertex_buffer(0, m.vertices.slice(..));
             match &m.indirect {
@@ -1034,9 +1074,9 @@ impl SceneRenderer {
         }
     }
 
-    /// Draws the relit pass's pieces of static triangles (non-indexed, from `buffer`), each
+    /// Draws the relit pass's static triangles (non-indexed, from `buffer`), each
     /// with its draw's placement and material.
-    fn draw_pieces(
+    fn draw_relit(
         &self,
         pass: &mut wgpu::RenderPass<'_>,
         buffer: &wgpu::Buffer,
@@ -1054,6 +1094,7 @@ impl SceneRenderer {
             }
             pass.set_bind_group(1, &self.object_group, &[offset]);
             pass.set_bind_group(2, &self.materials[material], &[]);
+            pass.set_stencil_reference(stencil_tag(*k));
             pass.draw(range.clone(), 0..1);
         }
     }
@@ -1098,13 +1139,13 @@ impl SceneRenderer {
         self.dynamic.get(self.draws[k].0).copied().unwrap_or(false)
     }
 
-    /// What the relit pass draws again this frame: the pieces of the static triangles that
-    /// the changing casters' sweeps away from the light reach ([`crate::relit`]), and the
-    /// casters' boxes in shadow-map space. A caster whose bounds are unknown (GPU-made
+    /// What the relit pass draws again this frame: the static triangles that meet the
+    /// changing casters' shadow volumes ([`crate::relit`]), and the casters' boxes in
+    /// shadow-map space. A caster whose bounds are unknown (GPU-made
     /// geometry) makes it every static draw whole, and the whole map.
     fn relit_region(&self, views: &[EyeView], w: u32, h: u32) -> Relit {
         let mut casters = Vec::new();
-        let mut columns = relit::ShadowPrisms::new(self.light_view_proj);
+        let mut volumes = relit::ShadowPrisms::new(self.light_view_proj);
         // The shadow filter reaches 1.5 texels from the shading point; that point is 1 cm
         // off the surface along its normal.
         let reach = 2.5;
@@ -1126,7 +1167,7 @@ impl SceneRenderer {
                             .iter()
                             .map(|a| a.truncate().length())
                             .fold(0.0, f32::max);
-                        columns.add(m.caster.0.iter().map(|&p| model.transform_point3(p)), m.caster.1 * scale, margin);
+                        volumes.add(m.caster.0.iter().map(|&p| model.transform_point3(p)), m.caster.1 * scale, margin);
                     }
                     _ => unknown = true,
                 },
@@ -1141,17 +1182,32 @@ impl SceneRenderer {
             return Relit { geometry: RelitGeometry::Everything(statics), receivers: all, share: 1.0 };
         }
         let receivers = layer::receivers(&casters, self.light_view_proj, reach / SHADOW_SIZE as f32);
+        // How far on a surface through `p` (normal `n`) a pixel's centre can be from its
+        // samples, in any eye: three quarters of a pixel at that distance, stretched as
+        // the surface turns from the eye (to 50× at grazing).
+        let pixel = |p: Vec3, n: Vec3| -> f32 {
+            views
+                .iter()
+                .map(|v| {
+                    let distance = -v.view.transform_point3(p).z;
+                    let size = (2.0 / (v.projection.x_axis.x.abs() * w as f32))
+                        .max(2.0 / (v.projection.y_axis.y.abs() * h as f32));
+                    let facing = n.dot((p - v.position).normalize_or_zero()).abs().max(0.02);
+                    0.75 * size * distance.max(0.0) / facing
+                })
+                .fold(0.0, f32::max)
+        };
         let mut vertices = Vec::new();
         let mut pieces = Vec::new();
         let mut area = 0.0;
         for k in statics {
-            if columns.is_empty() {
+            if volumes.is_empty() {
                 break;
             }
             let (model, mesh) = (self.transforms[k], &self.scene_meshes[self.draws[k].0]);
             let two_sided = self.double_sided.get(self.draws[k].1).copied().unwrap_or(false);
             let start = vertices.len();
-            columns.clip(mesh, model, &mut vertices);
+            volumes.select(mesh, model, pixel, &mut vertices);
             if vertices.len() > start {
                 area += views
                     .iter()
@@ -1161,7 +1217,7 @@ impl SceneRenderer {
             }
         }
         let share = area / (w as f64 * h as f64 * views.len().max(1) as f64);
-        Relit { geometry: RelitGeometry::Pieces(vertices, pieces), receivers, share }
+        Relit { geometry: RelitGeometry::Triangles(vertices, pieces), receivers, share }
     }
 
     /// Records the key light's shadow map: the static casters' map (drawn again only when a
@@ -1367,7 +1423,7 @@ impl SceneRenderer {
         if timings.room == RoomDraw::LayerBuilt {
             let static_groups = view_groups(&self.static_shadow);
             if self.layer.as_ref().is_none_or(|l| l.colour[0].width() != w || l.colour[0].height() != h) {
-                self.layer = Some(RoomLayer::new(d, w, h, SAMPLES, COLOR_FORMAT, DEPTH_FORMAT));
+                self.layer = Some(RoomLayer::new(d, w, h, SAMPLES, COLOR_FORMAT, self.eye_depth));
             }
             let l = self.layer.as_ref().expect("just made");
             for (k, group) in static_groups.iter().enumerate() {
@@ -1398,9 +1454,9 @@ impl SceneRenderer {
                     usage: wgpu::BufferUsages::UNIFORM,
                 });
                 let pieces = match &region.geometry {
-                    RelitGeometry::Pieces(vertices, _) if !vertices.is_empty() => {
+                    RelitGeometry::Triangles(vertices, _) if !vertices.is_empty() => {
                         Some(d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                            label: Some("relit pieces"),
+                            label: Some("relit triangles"),
                             contents: bytemuck::cast_slice(vertices),
                             usage: wgpu::BufferUsages::VERTEX,
                         }))
@@ -1422,16 +1478,16 @@ impl SceneRenderer {
                     let resolve = t.resolved[k].create_view(&Default::default());
                     let mut pass = eye_pass(&mut enc, &msaa_view, &depth_view, Some(&resolve), None, last_stamp(k));
                     pass.set_bind_group(0, group, &[]);
-                    // The room drawn again before the participants: its pieces are tested with
-                    // a small depth bias (see `relit_depth`), which must not let them cover a
-                    // participant touching the room (a thigh on a chair); drawn after it, the
-                    // participants meet the room's depths as in a directly drawn frame.
+                    // The room drawn again before the participants, which then meet the room's
+                    // depths as in a directly drawn frame (the room first there too).
                     pass.set_bind_group(3, &receivers, &[]);
                     match (&region.geometry, &pieces) {
                         (RelitGeometry::Everything(draws), _) => {
                             self.draw_all(&mut pass, Some(&self.relit), draws, &[])
                         }
-                        (RelitGeometry::Pieces(_, pieces), Some(buffer)) => self.draw_pieces(&mut pass, buffer, pieces),
+                        (RelitGeometry::Triangles(_, pieces), Some(buffer)) => {
+                            self.draw_relit(&mut pass, buffer, pieces)
+                        }
                         _ => {}
                     }
                     self.draw_all(&mut pass, Some(&self.lit), &dynamics, &vertex_lit);
@@ -1443,7 +1499,11 @@ impl SceneRenderer {
                     let mut pass =
                         eye_pass(&mut enc, &msaa_view, &depth_view, Some(&resolve), Some(self.clear), last_stamp(k));
                     pass.set_bind_group(0, group, &[]);
-                    self.draw_all(&mut pass, Some(&self.lit), &order, &vertex_lit);
+                    // The room first, as the layer has it: where a participant touches the
+                    // room (a foot on the rug) and their depths tie, the room keeps the sample
+                    // in either way of drawing.
+                    self.draw_all(&mut pass, Some(&self.lit), &statics, &vertex_lit);
+                    self.draw_all(&mut pass, Some(&self.lit), &dynamics, &vertex_lit);
                 }
             }
         }
@@ -1571,7 +1631,10 @@ fn eye_pass<'e>(
                 load: if clear.is_some() { wgpu::LoadOp::Clear(1.0) } else { wgpu::LoadOp::Load },
                 store: keep,
             }),
-            stencil_ops: None,
+            stencil_ops: depth.texture().format().has_stencil_aspect().then_some(wgpu::Operations {
+                load: if clear.is_some() { wgpu::LoadOp::Clear(0) } else { wgpu::LoadOp::Load },
+                store: keep,
+            }),
         }),
         timestamp_writes,
         occlusion_query_set: None,

@@ -341,7 +341,7 @@ fn the_room_layer_gives_the_directly_drawn_frame() {
     let mut direct = SceneRenderer::new(&ctx, &scene).expect("uploads");
     direct.set_room_layer(false);
     let mode = StereoMode::SideBySide;
-    let frame = |kept: &mut SceneRenderer, direct: &mut SceneRenderer, rig: &StereoRig, mesh| {
+    let frame = |kept: &mut SceneRenderer, direct: &mut SceneRenderer, rig: &StereoRig, mesh: vistel_scene::Mesh| {
         kept.set_mesh(&ctx, prop, &mesh).expect("replaces");
         direct.set_mesh(&ctx, prop, &mesh).expect("replaces");
         let (a, t) = kept.render(&ctx, rig, mode, W, H).expect("renders");
@@ -381,9 +381,10 @@ fn the_room_layer_gives_the_directly_drawn_frame() {
     // A participant whose shadows may fall over most of the image: drawing the room again
     // there would cost more than drawing it, so those frames are drawn directly; the layer
     // is used again once the region is small.
+    // (A blob 9 m across over the room: its shadow falls on all of it.)
     let mut big = at(0.0, 0.0);
     for v in &mut big.vertices {
-        v.position = (Vec3::from_array(v.position) * Vec3::new(12.0, 3.0, 12.0)).to_array();
+        v.position = (Vec3::from_array(v.position) * Vec3::new(30.0, 1.0, 30.0) + Vec3::Y * 2.5).to_array();
     }
     let mut how = Vec::new();
     for mesh in [big.clone(), big, at(0.3, 0.05)] {

@@ -109,6 +109,52 @@ pub fn seats(n: usize) -> Vec<Seat> {
         .collect()
 }
 
+/// Radius of the round rug under the table and chairs.
+const RUG_RADIUS: f32 = 1.7;
+
+/// The floor of a room `2 hx × 2 hz` (at y = 0, facing up) with a hole of radius `hole` (a
+/// 64-gon) at its centre, where the rug lies: the rug covers the hole (its own 64-gon, 1 cm
+/// wider, holds it whatever their turn), so nothing under it is drawn. UVs as a quad's
+/// scaled by `uv_scale` over the whole floor.
+fn floor_around(hx: f32, hz: f32, hole: f32, uv_scale: Vec2) -> Mesh {
+    use crate::mesh::Vertex;
+    const SEGMENTS: usize = 64;
+    let vertex = |p: Vec3| Vertex {
+        position: p.to_array(),
+        normal: [0.0, 1.0, 0.0],
+        uv: (Vec2::new((p.x + hx) / (2.0 * hx), (hz - p.z) / (2.0 * hz)) * uv_scale).to_array(),
+        color: [1.0; 4],
+    };
+    // Angles as the cylinders': (cos a, 0, −sin a), counter-clockwise seen from above.
+    let dir = |a: f32| Vec3::new(a.cos(), 0.0, -a.sin());
+    let to_wall = |d: Vec3| d * (hx / d.x.abs().max(1e-9)).min(hz / d.z.abs().max(1e-9));
+    let corner_angle = hz.atan2(hx);
+    let corners = [
+        (corner_angle, Vec3::new(hx, 0.0, -hz)),
+        (std::f32::consts::PI - corner_angle, Vec3::new(-hx, 0.0, -hz)),
+        (std::f32::consts::PI + corner_angle, Vec3::new(-hx, 0.0, hz)),
+        (std::f32::consts::TAU - corner_angle, Vec3::new(hx, 0.0, hz)),
+    ];
+    let mut mesh = Mesh::default();
+    for k in 0..SEGMENTS {
+        let (a0, a1) = (
+            k as f32 / SEGMENTS as f32 * std::f32::consts::TAU,
+            (k + 1) as f32 / SEGMENTS as f32 * std::f32::consts::TAU,
+        );
+        // The outline from this segment's ray at the walls to the next, round any corner.
+        let mut points = vec![dir(a0) * hole, to_wall(dir(a0))];
+        points.extend(corners.iter().filter(|&&(a, _)| a > a0 && a < a1).map(|&(_, c)| c));
+        points.extend([to_wall(dir(a1)), dir(a1) * hole]);
+        // A fan from the hole's first corner over the convex outline.
+        let base = mesh.vertices.len() as u32;
+        mesh.vertices.extend(points.iter().map(|&p| vertex(p)));
+        for j in 1..points.len() as u32 - 1 {
+            mesh.indices.extend([base, base + j, base + j + 1]);
+        }
+    }
+    mesh
+}
+
 /// The meeting room with chairs for `participants` people (at least one chair, at most 16).
 pub fn meeting_room(participants: usize) -> Scene {
     let mut s = Scene::default();
@@ -152,17 +198,8 @@ pub fn meeting_room(participants: usize) -> Scene {
         anisotropic: false,
     });
 
-    // Floor and ceiling.
-    let mut b = MeshBuilder::new();
-    b.quad(
-        Vec3::new(-hx, 0.0, hz),
-        Vec3::new(hx, 0.0, hz),
-        Vec3::new(hx, 0.0, -hz),
-        Vec3::new(-hx, 0.0, -hz),
-        Vec4::ONE,
-        Vec2::new(3.0, 2.5),
-    );
-    let floor = s.add_mesh(b.finish());
+    // Floor (around the rug: the floor under it never shows) and ceiling.
+    let floor = s.add_mesh(floor_around(hx, hz, RUG_RADIUS - 0.01, Vec2::new(3.0, 2.5)));
     s.place_unshadowed(floor, floor_m, Mat4::IDENTITY);
     let mut b = MeshBuilder::new();
     b.quad(
@@ -261,7 +298,7 @@ pub fn meeting_room(participants: usize) -> Scene {
 
     // Rug, table.
     let mut b = MeshBuilder::new();
-    b.cylinder(Vec3::new(0.0, 0.0, 0.0), 1.7, 1.7, 0.01, 64, Vec4::new(0.45, 0.12, 0.12, 1.0));
+    b.cylinder(Vec3::ZERO, RUG_RADIUS, RUG_RADIUS, 0.01, 64, Vec4::new(0.45, 0.12, 0.12, 1.0));
     let rug = s.add_mesh(b.finish());
     s.place_unshadowed(rug, fabric_m, Mat4::IDENTITY);
     let mut b = MeshBuilder::new();
@@ -301,6 +338,32 @@ pub fn meeting_room(participants: usize) -> Scene {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The floor around the rug: facing up, the room's area less the hole's, its UVs the
+    /// whole floor's, and the rug covering the hole.
+    #[test]
+    fn the_floor_leaves_the_rug_its_place() {
+        let (hx, hz) = (ROOM.x * 0.5, ROOM.z * 0.5);
+        let floor = floor_around(hx, hz, RUG_RADIUS - 0.01, Vec2::new(3.0, 2.5));
+        let mut area = 0.0;
+        for t in floor.indices.chunks_exact(3) {
+            let p: Vec<Vec3> = t.iter().map(|&i| Vec3::from(floor.vertices[i as usize].position)).collect();
+            let n = (p[1] - p[0]).cross(p[2] - p[0]);
+            assert!(n.y >= 0.0 && n.x.abs() < 1e-6 && n.z.abs() < 1e-6, "a triangle facing {n}");
+            area += 0.5 * n.y;
+        }
+        let r = RUG_RADIUS - 0.01;
+        let hole = 0.5 * 64.0 * r * r * (std::f32::consts::TAU / 64.0).sin();
+        assert!((area - (ROOM.x * ROOM.z - hole)).abs() < 1e-3, "{area} m²");
+        for v in &floor.vertices {
+            let p = Vec3::from(v.position);
+            assert!(p.x.abs() <= hx + 1e-5 && p.z.abs() <= hz + 1e-5);
+            let uv = Vec2::new((p.x + hx) / ROOM.x * 3.0, (hz - p.z) / ROOM.z * 2.5);
+            assert!((Vec2::from(v.uv) - uv).length() < 1e-5);
+            // Inside the rug's 64-gon wherever the hole's corners fall.
+            assert!(p.length() > RUG_RADIUS * (std::f32::consts::PI / 64.0).cos() || p.length() < r + 1e-4);
+        }
+    }
 
     #[test]
     fn room_has_every_piece_and_seats_face_the_table() {

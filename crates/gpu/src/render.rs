@@ -32,7 +32,7 @@ const SHADOW_SIZE: u32 = 1024;
 /// triangles' areas on screen, summed: [`relit::screen_area`]); beyond it the frame is drawn
 /// directly. Measured on lavapipe (`cargo bench --bench render`): a share costs about what
 /// drawing the room once does, so the layer stops paying near the whole image; four seated
-/// participants' shadows reach about three fifths of it.
+/// participants' shadows reach about seven tenths of it.
 const RELIT_SHARE: f64 = 0.8;
 const OBJECT_STRIDE: u64 = 256;
 
@@ -196,6 +196,10 @@ pub struct FrameTimings {
     pub room: RoomDraw,
     /// How many draws were vertex-lit this frame ([`SceneRenderer::set_vertex_lighting`]).
     pub vertex_lit_draws: usize,
+    /// With the room layer on: the share of the eye images the room's triangles that the
+    /// changing casters' shadows can reach cover (summed areas; the layer is used up to
+    /// 0.8, see [`crate::relit`]).
+    pub relit_share: Option<f64>,
 }
 
 /// What the room layer's relit pass draws again ([`SceneRenderer::relit_region`]).
@@ -1381,6 +1385,7 @@ impl SceneRenderer {
         let vertex_lit = self.vertex_lit_draws(&views, w, h);
         timings.vertex_lit_draws = vertex_lit.iter().filter(|&&v| v).count();
         if let Some(region) = &region {
+            timings.relit_share = Some(region.share);
             timings.room = self.room_draw(&key, region.share <= RELIT_SHARE);
         }
         let queries = d.features().contains(wgpu::Features::TIMESTAMP_QUERY).then(|| {

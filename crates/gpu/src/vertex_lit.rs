@@ -15,8 +15,10 @@ use glam::{Mat4, Vec3};
 use vistel_scene::{EyeView, Mesh};
 
 /// The default longest on-screen edge, in pixels, of a mesh drawn with vertex lighting
-/// (`SceneRenderer::set_vertex_lighting`): chosen by measurement, see docs/results.md
-/// ("Vertex lighting for participants seen small").
+/// (`SceneRenderer::set_vertex_lighting`): the meeting's skins at 640×360 are all under it;
+/// at about 17 px (1280×720) a near figure's highlight and shadow edges soften visibly in a
+/// 2× crop (docs/results.md, "Skins lit at their vertices, and the room layer with four
+/// participants").
 pub const DEFAULT_MAX_PIXELS: f32 = 10.0;
 
 /// The root-mean-square length of a mesh's triangle edges (model units), or none for a

@@ -155,6 +155,65 @@ fn floor_around(hx: f32, hz: f32, hole: f32, uv_scale: Vec2) -> Mesh {
     mesh
 }
 
+/// The rug: a disc of `radius`, `height` thick, its top in rings of 64 segments (a renderer
+/// drawing the room again where a participant's shadow falls draws whole triangles: rings
+/// keep them near the shadow) and its edge; no underside (it lies on the floor). UVs as a
+/// cylinder's cap and side.
+fn rug(radius: f32, height: f32, color: Vec4) -> Mesh {
+    use crate::mesh::Vertex;
+    const SEGMENTS: usize = 64;
+    const RINGS: usize = 6;
+    let mut mesh = Mesh::default();
+    let mut vertex = |p: Vec3, n: Vec3, uv: Vec2| {
+        mesh.vertices.push(Vertex {
+            position: p.to_array(),
+            normal: n.to_array(),
+            uv: uv.to_array(),
+            color: color.to_array(),
+        });
+        (mesh.vertices.len() - 1) as u32
+    };
+    let dir = |a: f32| Vec3::new(a.cos(), 0.0, -a.sin());
+    let top = |d: Vec3, r: f32| {
+        (Vec3::new(0.0, height, 0.0) + d * r, Vec2::new(0.5 + 0.5 * d.x * r / radius, 0.5 + 0.5 * d.z * r / radius))
+    };
+    let mut indices = Vec::new();
+    for k in 0..SEGMENTS {
+        let (a0, a1) = (
+            k as f32 / SEGMENTS as f32 * std::f32::consts::TAU,
+            (k + 1) as f32 / SEGMENTS as f32 * std::f32::consts::TAU,
+        );
+        let (d0, d1) = (dir(a0), dir(a1));
+        for j in 0..RINGS {
+            let (r0, r1) = (radius * j as f32 / RINGS as f32, radius * (j + 1) as f32 / RINGS as f32);
+            let q = |d: Vec3, r: f32, vertex: &mut dyn FnMut(Vec3, Vec3, Vec2) -> u32| {
+                let (p, uv) = top(d, r);
+                vertex(p, Vec3::Y, uv)
+            };
+            let (p10, p11) = (q(d0, r1, &mut vertex), q(d1, r1, &mut vertex));
+            if j == 0 {
+                let c = q(d0, 0.0, &mut vertex);
+                indices.extend([c, p10, p11]);
+            } else {
+                let (p00, p01) = (q(d0, r0, &mut vertex), q(d1, r0, &mut vertex));
+                indices.extend([p00, p10, p11, p00, p11, p01]);
+            }
+        }
+        // The edge, as a cylinder's side.
+        let (u0, u1) = (k as f32 / SEGMENTS as f32, (k + 1) as f32 / SEGMENTS as f32);
+        let up = Vec3::Y * height;
+        let i = [
+            vertex(d0 * radius, d0, Vec2::new(u0, 1.0)),
+            vertex(d1 * radius, d1, Vec2::new(u1, 1.0)),
+            vertex(up + d1 * radius, d1, Vec2::new(u1, 0.0)),
+            vertex(up + d0 * radius, d0, Vec2::new(u0, 0.0)),
+        ];
+        indices.extend([i[0], i[1], i[2], i[0], i[2], i[3]]);
+    }
+    mesh.indices = indices;
+    mesh
+}
+
 /// The meeting room with chairs for `participants` people (at least one chair, at most 16).
 pub fn meeting_room(participants: usize) -> Scene {
     let mut s = Scene::default();
@@ -297,9 +356,7 @@ pub fn meeting_room(participants: usize) -> Scene {
     s.place_unshadowed(window_frame, plain_m, Mat4::IDENTITY);
 
     // Rug, table.
-    let mut b = MeshBuilder::new();
-    b.cylinder(Vec3::ZERO, RUG_RADIUS, RUG_RADIUS, 0.01, 64, Vec4::new(0.45, 0.12, 0.12, 1.0));
-    let rug = s.add_mesh(b.finish());
+    let rug = s.add_mesh(rug(RUG_RADIUS, 0.01, Vec4::new(0.45, 0.12, 0.12, 1.0)));
     s.place_unshadowed(rug, fabric_m, Mat4::IDENTITY);
     let mut b = MeshBuilder::new();
     b.cylinder(Vec3::new(0.0, TABLE_HEIGHT - 0.04, 0.0), TABLE_RADIUS, TABLE_RADIUS, 0.04, 64, Vec4::ONE);
@@ -338,6 +395,32 @@ pub fn meeting_room(participants: usize) -> Scene {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The rug: its top faces up in rings with a cap's UVs, its edge outwards; its top's
+    /// area the 64-gon's.
+    #[test]
+    fn the_rug_is_a_ringed_disc() {
+        let r = rug(RUG_RADIUS, 0.01, Vec4::ONE);
+        let mut top = 0.0;
+        for t in r.indices.chunks_exact(3) {
+            let p: Vec<Vec3> = t.iter().map(|&i| Vec3::from(r.vertices[i as usize].position)).collect();
+            let n = (p[1] - p[0]).cross(p[2] - p[0]);
+            let centre = (p[0] + p[1] + p[2]) / 3.0;
+            if (centre.y - 0.01).abs() < 1e-6 {
+                assert!(n.y >= 0.0, "the top faces up");
+                top += 0.5 * n.y;
+            } else {
+                assert!(n.dot(centre * Vec3::new(1.0, 0.0, 1.0)) > 0.0, "the edge faces out");
+            }
+        }
+        let polygon = 0.5 * 64.0 * RUG_RADIUS * RUG_RADIUS * (std::f32::consts::TAU / 64.0).sin();
+        assert!((top - polygon).abs() < 1e-3, "{top} m²");
+        for v in r.vertices.iter().filter(|v| v.normal[1] > 0.5) {
+            let p = Vec3::from(v.position);
+            let uv = Vec2::new(0.5 + 0.5 * p.x / RUG_RADIUS, 0.5 + 0.5 * p.z / RUG_RADIUS);
+            assert!((Vec2::from(v.uv) - uv).length() < 1e-5);
+        }
+    }
 
     /// The floor around the rug: facing up, the room's area less the hole's, its UVs the
     /// whole floor's, and the rug covering the hole.

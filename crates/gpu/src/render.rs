@@ -32,7 +32,7 @@ const SHADOW_SIZE: u32 = 1024;
 /// triangles' areas on screen, summed: [`relit::screen_area`]); beyond it the frame is drawn
 /// directly. Measured on lavapipe (`cargo bench --bench render`): a share costs about what
 /// drawing the room once does, so the layer stops paying near the whole image; four seated
-/// participants' shadows reach about seven tenths of it.
+/// participants' shadows reach about three fifths of it.
 const RELIT_SHARE: f64 = 0.8;
 const OBJECT_STRIDE: u64 = 256;
 

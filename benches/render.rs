@@ -145,7 +145,7 @@ fn main() {
 /// difference (largest channel, levels of 255) over the pixels the participants change
 /// (they and their shadows: where the room without them differs).
 fn vertex_lighting_quality(ctx: &GpuContext, scene: &vistel_scene::Scene, skins: &[usize]) {
-    use vistel_gpu::reference::{difference, stats};
+    use vistel_gpu::reference::{difference, difference_where, stats};
     for (w, h) in [(320, 180), (640, 360), (1280, 720)] {
         let rig = vistel::meeting::overview_rig(w, h);
         let frame = |limit: Option<f32>, empty: bool| {
@@ -162,8 +162,7 @@ fn vertex_lighting_quality(ctx: &GpuContext, scene: &vistel_scene::Scene, skins:
         let (room, _) = frame(None, true);
         let shown: Vec<bool> = difference(&room, &per_pixel).iter().map(|&d| d > 0).collect();
         let over_participants = |img: &vistel_gpu::Image| {
-            let d: Vec<u8> =
-                difference(&per_pixel, img).into_iter().zip(&shown).filter(|&(_, &s)| s).map(|(d, _)| d).collect();
+            let d = difference_where(&per_pixel, img, &shown);
             let (mean, p99) = stats(&d);
             (mean, p99, d.iter().copied().max().unwrap_or(0))
         };

@@ -59,7 +59,7 @@ pub struct DemoArgs {
     pub no_lod: bool,
     /// Skins whose edges appear at most this many pixels long are lit at their vertices
     /// (on a software rasterizer most of their cost), `off` for per-pixel lighting always.
-    #[arg(long, default_value = "10", value_parser = vistel::lod::parse_vertex_lighting)]
+    #[arg(long, default_value_t = vistel::lod::VertexLighting::default(), value_parser = vistel::lod::parse_vertex_lighting)]
     pub vertex_lighting: vistel::lod::VertexLighting,
     /// Camera: `orbit` (around the table) or `seat` (from your eyes).
     #[arg(long, default_value = "orbit", value_parser = ["orbit", "seat"])]

@@ -27,6 +27,23 @@ pub const DEFAULT_MAX_PIXELS: f32 = 8.0;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VertexLighting(pub Option<f32>);
 
+impl Default for VertexLighting {
+    /// The renderer's default limit.
+    fn default() -> Self {
+        VertexLighting(Some(vistel_gpu::vertex_lit::DEFAULT_MAX_PIXELS))
+    }
+}
+
+impl std::fmt::Display for VertexLighting {
+    /// As the command line takes it (`off`, or the pixels).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.0 {
+            Some(px) => write!(f, "{px}"),
+            None => f.write_str("off"),
+        }
+    }
+}
+
 /// Parses a command line's vertex lighting (`--vertex-lighting`): `off`, or the longest a
 /// live skin's edges may appear (0.5 to 100 pixels) for it to be lit at its vertices
 /// (`vistel_gpu::SceneRenderer::set_vertex_lighting`).
@@ -34,10 +51,9 @@ pub fn parse_vertex_lighting(s: &str) -> Result<VertexLighting, String> {
     if s == "off" {
         return Ok(VertexLighting(None));
     }
-    match s.parse::<f32>() {
-        Ok(px) if px.is_finite() && (0.5..=100.0).contains(&px) => Ok(VertexLighting(Some(px))),
-        _ => Err(format!("`{s}`: give `off` or the longest a lit-at-vertices edge may appear, 0.5 to 100 pixels")),
-    }
+    parse_max_pixels(s)
+        .map(|px| VertexLighting(Some(px)))
+        .map_err(|_| format!("`{s}`: give `off` or the longest a lit-at-vertices edge may appear, 0.5 to 100 pixels"))
 }
 
 /// Parses a command line's largest projected cell (`--lod`): 0.5 to 100 pixels.

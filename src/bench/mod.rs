@@ -100,7 +100,7 @@ pub struct BenchArgs {
     pub lod: Option<f32>,
     /// Skins (every method's) whose edges appear at most this many pixels long are lit at
     /// their vertices, `off` for per-pixel lighting always.
-    #[arg(long, default_value = "10", value_parser = vistel::lod::parse_vertex_lighting)]
+    #[arg(long, default_value_t = vistel::lod::VertexLighting::default(), value_parser = vistel::lod::parse_vertex_lighting)]
     pub vertex_lighting: vistel::lod::VertexLighting,
     /// Where the model's region grids are made: `cpu`, or `gpu` (the rendering adapter).
     #[arg(long, value_enum, default_value_t = Polygonizer::Cpu)]

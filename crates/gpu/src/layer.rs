@@ -59,6 +59,11 @@ pub fn transformed(bounds: Bounds, transform: Mat4) -> Bounds {
     bounds_of(corners(bounds).map(|p| transform.transform_point3(p))).unwrap_or(bounds)
 }
 
+/// The largest factor by which `transform` scales a length (its longest axis).
+pub fn largest_scale(transform: Mat4) -> f32 {
+    [transform.x_axis, transform.y_axis, transform.z_axis].iter().map(|a| a.truncate().length()).fold(0.0, f32::max)
+}
+
 /// A box in shadow-map space: `[u_lo, v_lo, depth_lo]` and `[u_hi, v_hi]`, of a caster's
 /// world bounds under the light's `light_view_proj`, grown by `margin` in u and v.
 pub fn light_box(bounds: Bounds, light_view_proj: Mat4, margin: f32) -> ([f32; 3], [f32; 2]) {

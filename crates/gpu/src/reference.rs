@@ -25,6 +25,11 @@ pub fn difference(a: &Image, b: &Image) -> Vec<u8> {
         .collect()
 }
 
+/// [`difference`] at the pixels `mask` marks only (e.g. where an object shows).
+pub fn difference_where(a: &Image, b: &Image, mask: &[bool]) -> Vec<u8> {
+    difference(a, b).into_iter().zip(mask).filter(|&(_, &m)| m).map(|(d, _)| d).collect()
+}
+
 /// Mean and 99th percentile of a difference.
 pub fn stats(d: &[u8]) -> (f64, u8) {
     let mean = d.iter().map(|&v| v as f64).sum::<f64>() / d.len().max(1) as f64;

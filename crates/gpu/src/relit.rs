@@ -36,6 +36,10 @@ struct Prism {
 pub struct ShadowPrisms {
     /// World → the light's normalised device coordinates (orthographic: affine).
     light: Mat4,
+    /// Normalised units per metre across the light and along it (the map's axes are
+    /// orthogonal and uniformly scaled; the depth axis has its own scale).
+    across: f32,
+    along: f32,
     prisms: Vec<Prism>,
 }
 
@@ -69,7 +73,10 @@ impl ShadowPrisms {
     /// No casters yet, in the light's view `light` (world → normalised device coordinates
     /// of an orthographic shadow map).
     pub fn new(light: Mat4) -> ShadowPrisms {
-        ShadowPrisms { light, prisms: Vec::new() }
+        let rows = light.transpose();
+        let across = rows.x_axis.truncate().length().max(rows.y_axis.truncate().length());
+        let along = rows.z_axis.truncate().length();
+        ShadowPrisms { light, across, along, prisms: Vec::new() }
     }
 
     /// Adds a caster: its world-space vertices. Every point of its triangles lies within
@@ -77,13 +84,8 @@ impl ShadowPrisms {
     /// receiver point is shaded by shadow-map texels within `margin` (metres, across the
     /// light) of it; both widen the hull and lower the depth.
     pub fn add(&mut self, vertices: impl IntoIterator<Item = Vec3>, longest: f32, margin: f32) {
-        // Metres → normalised units across and along the light (the map's axes are
-        // orthogonal and uniformly scaled; the depth axis has its own scale).
-        let rows = self.light.transpose();
-        let across = rows.x_axis.truncate().length().max(rows.y_axis.truncate().length());
-        let along = rows.z_axis.truncate().length();
         let grow = longest / 3f32.sqrt() + margin;
-        let (reach, lower) = (grow * across, grow * along);
+        let (reach, lower) = (grow * self.across, grow * self.along);
         // The hull of each row's leftmost and rightmost points (rows of the light's view): a
         // point between them lies within a row's height of their segment, so the hull
         // widened by that holds every point — and is made from about a thousand points, not
@@ -157,9 +159,6 @@ impl ShadowPrisms {
     /// pixel's centre can lie from its samples there — taken at its corners.
     pub fn select(&self, mesh: &Mesh, model: Mat4, pixel: impl Fn(Vec3, Vec3) -> f32, out: &mut Vec<Vertex>) {
         let to_light = self.light * model;
-        let rows = self.light.transpose();
-        let across = rows.x_axis.truncate().length().max(rows.y_axis.truncate().length());
-        let along = rows.z_axis.truncate().length();
         for t in mesh.indices.chunks_exact(3) {
             let Some(tri) = t
                 .iter()
@@ -176,7 +175,7 @@ impl ShadowPrisms {
             let world: Vec<Vec3> = tri.iter().map(|(v, _)| model.transform_point3(Vec3::from(v.position))).collect();
             let normal = (world[1] - world[0]).cross(world[2] - world[0]).normalize_or_zero();
             let widen = world.iter().map(|&w| pixel(w, normal)).fold(0.0f32, f32::max);
-            let (wide, deep) = (widen * across, widen * along);
+            let (wide, deep) = (widen * self.across, widen * self.along);
             let meets = self.prisms.iter().any(|p| {
                 // Beside the volume, or the whole triangle in front of its nearest depth.
                 if hi.x < p.lo.x - wide || hi.y < p.lo.y - wide || lo.x > p.hi.x + wide || lo.y > p.hi.y + wide {
@@ -196,29 +195,33 @@ impl ShadowPrisms {
     }
 }
 
-/// Clips a convex polygon (light coordinates) to half-spaces `w · c ≤ bound`
-/// (Sutherland–Hodgman).
+/// One Sutherland–Hodgman step: the part of a convex polygon where `side` is at most zero
+/// (`side` affine in the vertices, which `lerp` interpolates).
+fn clip_by<T: Copy>(poly: Vec<T>, side: impl Fn(T) -> f32, lerp: impl Fn(T, T, f32) -> T) -> Vec<T> {
+    if poly.iter().all(|&c| side(c) <= 0.0) {
+        return poly;
+    }
+    let mut out = Vec::with_capacity(poly.len() + 2);
+    for (k, &a) in poly.iter().enumerate() {
+        let b = poly[(k + 1) % poly.len()];
+        let (da, db) = (side(a), side(b));
+        if da <= 0.0 {
+            out.push(a);
+        }
+        if (da <= 0.0) != (db <= 0.0) {
+            out.push(lerp(a, b, da / (da - db)));
+        }
+    }
+    out
+}
+
+/// Clips a convex polygon (light coordinates) to half-spaces `w · c ≤ bound`.
 fn clip_polygon(mut poly: Vec<Vec3>, planes: &[(Vec3, f32)]) -> Vec<Vec3> {
     for &(n, bound) in planes {
         if poly.len() < 3 {
             return Vec::new();
         }
-        let side = |c: Vec3| n.dot(c) - bound;
-        if poly.iter().all(|&c| side(c) <= 0.0) {
-            continue;
-        }
-        let mut out = Vec::with_capacity(poly.len() + 2);
-        for (k, &a) in poly.iter().enumerate() {
-            let b = poly[(k + 1) % poly.len()];
-            let (da, db) = (side(a), side(b));
-            if da <= 0.0 {
-                out.push(a);
-            }
-            if (da <= 0.0) != (db <= 0.0) {
-                out.push(a.lerp(b, da / (da - db)));
-            }
-        }
-        poly = out;
+        poly = clip_by(poly, |c| n.dot(c) - bound, Vec3::lerp);
     }
     if poly.len() < 3 { Vec::new() } else { poly }
 }
@@ -241,19 +244,8 @@ pub fn screen_area(triangles: &[Vertex], model: Mat4, view_proj: Mat4, w: u32, h
         let mut poly: Vec<Vec4> = t.iter().map(|v| m * Vec3::from(v.position).extend(1.0)).collect();
         for (k, n) in planes.iter().enumerate() {
             // (The near plane a little in front of the eye.)
-            let side = |c: &Vec4| n.dot(*c) + if k == 0 { 1e-5 } else { 0.0 };
-            let mut out = Vec::with_capacity(poly.len() + 2);
-            for (i, a) in poly.iter().enumerate() {
-                let b = poly[(i + 1) % poly.len()];
-                let (da, db) = (side(a), side(&b));
-                if da <= 0.0 {
-                    out.push(*a);
-                }
-                if (da <= 0.0) != (db <= 0.0) {
-                    out.push(a.lerp(b, da / (da - db)));
-                }
-            }
-            poly = out;
+            let near = if k == 0 { 1e-5 } else { 0.0 };
+            poly = clip_by(poly, |c| n.dot(c) + near, Vec4::lerp);
             if poly.len() < 3 {
                 break;
             }

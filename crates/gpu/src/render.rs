@@ -196,29 +196,24 @@ pub struct FrameTimings {
     pub room: RoomDraw,
     /// How many draws were vertex-lit this frame ([`SceneRenderer::set_vertex_lighting`]).
     pub vertex_lit_draws: usize,
-    /// With the room layer on: the share of the eye images the room's triangles that the
-    /// changing casters' shadows can reach cover (summed areas; the layer is used up to
-    /// 0.8, see [`crate::relit`]).
+    /// With the room layer on and its view held or about to be: the share of the eye images
+    /// the room's triangles that the changing casters' shadows can reach cover (summed
+    /// areas; the layer is used up to 0.8, see [`crate::relit`]); none for a moving view
+    /// or casters of unknown bounds (drawn directly either way).
     pub relit_share: Option<f64>,
 }
 
 /// What the room layer's relit pass draws again ([`SceneRenderer::relit_region`]).
 struct Relit {
-    /// The static geometry to draw again.
-    geometry: RelitGeometry,
+    /// The static draws' triangles that meet the casters' shadow volumes ([`crate::relit`]),
+    /// a triangle list in each draw's model space ...
+    vertices: Vec<vistel_scene::Vertex>,
+    /// ... and per draw its range of it.
+    pieces: Vec<(usize, std::ops::Range<u32>)>,
     /// The changing casters' boxes in shadow-map space, for the relit shader's test.
     receivers: layer::ReceiversUniform,
-    /// The share of the eye images the geometry covers (its triangles' areas, summed).
+    /// The share of the eye images the triangles cover (their areas, summed).
     share: f64,
-}
-
-/// The static geometry the relit pass draws.
-enum RelitGeometry {
-    /// Every static draw whole (a caster's bounds are unknown).
-    Everything(Vec<usize>),
-    /// The static draws' triangles that meet the casters' shadow volumes ([`crate::relit`]):
-    /// a triangle list in each draw's model space, and per draw its range of it.
-    Triangles(Vec<vistel_scene::Vertex>, Vec<(usize, std::ops::Range<u32>)>),
 }
 
 /// How a frame drew the static part of the scene (see [`crate::layer`]).
@@ -977,8 +972,7 @@ impl SceneRenderer {
             .map(|k| {
                 let (mesh, material, ..) = self.draws[k];
                 let m = &self.meshes[mesh];
-                let plain = !self.textured.get(material).copied().unwrap_or(false)
-                    && !self.double_sided.get(material).copied().unwrap_or(false);
+                let plain = self.kinds(material) == (0, 1);
                 match (m.edge, m.bounds) {
                     (Some(edge), Some(b)) if plain && self.is_dynamic(k) => {
                         let world = layer::transformed(b, self.transforms[k]);
@@ -1029,6 +1023,13 @@ impl SceneRenderer {
         }
     }
 
+    /// A material's pipeline indices: 1 for drawn from both sides (double-sided), and 1 for
+    /// without a texture of its own (lit by the untextured entry).
+    fn kinds(&self, material: usize) -> (usize, usize) {
+        let flag = |v: &[bool]| usize::from(v.get(material).copied().unwrap_or(false));
+        (flag(&self.double_sided), 1 - flag(&self.textured))
+    }
+
     /// Draws the placements in `order` (in the shadow pass, `lit` none, only the shadow
     /// casters), with the pipeline each one's material needs: back faces culled or not
     /// (double-sided materials), textured or not (`lit`'s two kinds), or the vertex-lit
@@ -1049,9 +1050,9 @@ impl SceneRenderer {
             if m.count == 0 && m.indirect.is_none() {
                 continue;
             }
-            let sides = usize::from(self.double_sided.get(material).copied().unwrap_or(false));
+            let (sides, untextured) = self.kinds(material);
             // (The shadow pipelines do not sample textures: only the sides matter there.)
-            let plain = usize::from(lit.is_some() && !self.textured.get(material).copied().unwrap_or(false));
+            let plain = if lit.is_some() { untextured } else { 0 };
             // (Kind 2: vertex-lit.)
             let kind = if lit.is_some() && vertex_lit.get(k).copied().unwrap_or(false) { 2 } else { plain };
             if bound != Some((sides, kind)) {
@@ -1090,8 +1091,7 @@ impl SceneRenderer {
         let mut bound = None;
         for (k, range) in pieces {
             let (_, material, offset, _) = self.draws[*k];
-            let sides = usize::from(self.double_sided.get(material).copied().unwrap_or(false));
-            let plain = usize::from(!self.textured.get(material).copied().unwrap_or(false));
+            let (sides, plain) = self.kinds(material);
             if bound != Some((sides, plain)) {
                 pass.set_pipeline(&self.relit[plain][sides]);
                 bound = Some((sides, plain));
@@ -1122,20 +1122,26 @@ impl SceneRenderer {
 
     /// How this frame draws the static scene: from the room layer when it holds `key`,
     /// into it first when the last frame had the same key, else directly (and `key` is
-    /// remembered); directly as well when the room is to be drawn again over more than
-    /// [`RELIT_SHARE`] of the image (`small` false).
-    fn room_draw(&mut self, key: &LayerKey, small: bool) -> RoomDraw {
+    /// remembered); directly as well when the room is to be drawn again
+    /// ([`SceneRenderer::relit_region`]) over more than [`RELIT_SHARE`] of the image, or
+    /// cannot be bounded. The region is worked out only for a key the layer holds or is
+    /// to be built for (a moving view pays nothing for it).
+    fn room_draw(&mut self, key: &LayerKey, views: &[EyeView], w: u32, h: u32) -> (RoomDraw, Option<Relit>) {
         let held = self.layer.as_ref().and_then(|l| l.key.as_ref()) == Some(key);
-        if small && held {
+        let candidate = self.layer_candidate.as_ref() == Some(key);
+        let region = (held || candidate).then(|| self.relit_region(views, w, h)).flatten();
+        let small = region.as_ref().is_some_and(|r| r.share <= RELIT_SHARE);
+        let how = if small && held {
             RoomDraw::LayerReused
-        } else if small && self.layer_candidate.as_ref() == Some(key) {
+        } else if small && candidate {
             RoomDraw::LayerBuilt
         } else {
             if !held {
                 self.layer_candidate = Some(key.clone());
             }
             RoomDraw::Direct
-        }
+        };
+        (how, region)
     }
 
     /// Whether draw `k`'s mesh changes from frame to frame ([`SceneRenderer::set_mesh`]).
@@ -1145,45 +1151,31 @@ impl SceneRenderer {
 
     /// What the relit pass draws again this frame: the static triangles that meet the
     /// changing casters' shadow volumes ([`crate::relit`]), and the casters' boxes in
-    /// shadow-map space. A caster whose bounds are unknown (GPU-made
-    /// geometry) makes it every static draw whole, and the whole map.
-    fn relit_region(&self, views: &[EyeView], w: u32, h: u32) -> Relit {
+    /// shadow-map space. None when a caster's bounds are unknown (GPU-made geometry): its
+    /// shadow may fall anywhere, and the frame is drawn directly.
+    fn relit_region(&self, views: &[EyeView], w: u32, h: u32) -> Option<Relit> {
         let mut casters = Vec::new();
         let mut volumes = relit::ShadowPrisms::new(self.light_view_proj);
         // The shadow filter reaches 1.5 texels from the shading point; that point is 1 cm
         // off the surface along its normal.
         let reach = 2.5;
         let margin = 0.01 + reach * self.shadow_texel;
-        let mut unknown = false;
-        // The static draws with something to draw, and their world bounds.
+        // The static draws with something to draw.
         let mut statics = Vec::new();
         for (k, &(mesh, _, _, casts)) in self.draws.iter().enumerate() {
             let m = &self.meshes[mesh];
             let model = self.transforms[k];
-            let world = m.bounds.map(|b| layer::transformed(b, model));
             let drawn = m.count > 0 || m.indirect.is_some();
-            match (world, self.is_dynamic(k)) {
+            match (m.bounds, self.is_dynamic(k)) {
                 (Some(_), false) if drawn => statics.push(k),
-                (bounds, true) if casts && drawn => match bounds {
-                    Some(b) if !m.caster.0.is_empty() => {
-                        casters.push(b);
-                        let scale = [model.x_axis, model.y_axis, model.z_axis]
-                            .iter()
-                            .map(|a| a.truncate().length())
-                            .fold(0.0, f32::max);
-                        volumes.add(m.caster.0.iter().map(|&p| model.transform_point3(p)), m.caster.1 * scale, margin);
-                    }
-                    _ => unknown = true,
-                },
+                (bounds, true) if casts && drawn => {
+                    let b = bounds.filter(|_| !m.caster.0.is_empty())?;
+                    casters.push(layer::transformed(b, model));
+                    let longest = m.caster.1 * layer::largest_scale(model);
+                    volumes.add(m.caster.0.iter().map(|&p| model.transform_point3(p)), longest, margin);
+                }
                 _ => {}
             }
-        }
-        if unknown {
-            let mut all = layer::ReceiversUniform::zeroed();
-            all.count[0] = 1;
-            all.lo[0] = [-1e30, -1e30, -1e30, 0.0];
-            all.hi[0] = [1e30, 1e30, 0.0, 0.0];
-            return Relit { geometry: RelitGeometry::Everything(statics), receivers: all, share: 1.0 };
         }
         let receivers = layer::receivers(&casters, self.light_view_proj, reach / SHADOW_SIZE as f32);
         // How far on a surface through `p` (normal `n`) a pixel's centre can be from its
@@ -1209,7 +1201,7 @@ impl SceneRenderer {
                 break;
             }
             let (model, mesh) = (self.transforms[k], &self.scene_meshes[self.draws[k].0]);
-            let two_sided = self.double_sided.get(self.draws[k].1).copied().unwrap_or(false);
+            let two_sided = self.kinds(self.draws[k].1).0 == 1;
             let start = vertices.len();
             volumes.select(mesh, model, pixel, &mut vertices);
             if vertices.len() > start {
@@ -1221,7 +1213,7 @@ impl SceneRenderer {
             }
         }
         let share = area / (w as f64 * h as f64 * views.len().max(1) as f64);
-        Relit { geometry: RelitGeometry::Triangles(vertices, pieces), receivers, share }
+        Some(Relit { vertices, pieces, receivers, share })
     }
 
     /// Records the key light's shadow map: the static casters' map (drawn again only when a
@@ -1381,13 +1373,16 @@ impl SceneRenderer {
         // Drawing the room again where the participants' shadows may fall costs about what
         // drawing it costs, per pixel (on a software rasterizer, more than half of it is
         // rasterization and depth testing): the layer pays only while that region is small.
-        let region = self.layer_enabled.then(|| self.relit_region(&views, w, h));
+        let region = if self.layer_enabled {
+            let (how, region) = self.room_draw(&key, &views, w, h);
+            timings.room = how;
+            timings.relit_share = region.as_ref().map(|r| r.share);
+            region
+        } else {
+            None
+        };
         let vertex_lit = self.vertex_lit_draws(&views, w, h);
         timings.vertex_lit_draws = vertex_lit.iter().filter(|&&v| v).count();
-        if let Some(region) = &region {
-            timings.relit_share = Some(region.share);
-            timings.room = self.room_draw(&key, region.share <= RELIT_SHARE);
-        }
         let queries = d.features().contains(wgpu::Features::TIMESTAMP_QUERY).then(|| {
             d.create_query_set(&wgpu::QuerySetDescriptor {
                 label: Some("frame timestamps"),
@@ -1458,16 +1453,13 @@ impl SceneRenderer {
                     contents: bytemuck::bytes_of(&region.receivers),
                     usage: wgpu::BufferUsages::UNIFORM,
                 });
-                let pieces = match &region.geometry {
-                    RelitGeometry::Triangles(vertices, _) if !vertices.is_empty() => {
-                        Some(d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                            label: Some("relit triangles"),
-                            contents: bytemuck::cast_slice(vertices),
-                            usage: wgpu::BufferUsages::VERTEX,
-                        }))
-                    }
-                    _ => None,
-                };
+                let triangles = (!region.vertices.is_empty()).then(|| {
+                    d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                        label: Some("relit triangles"),
+                        contents: bytemuck::cast_slice(&region.vertices),
+                        usage: wgpu::BufferUsages::VERTEX,
+                    })
+                });
                 let receivers = d.create_bind_group(&wgpu::BindGroupDescriptor {
                     label: Some("receivers"),
                     layout: &self.receivers_layout,
@@ -1486,14 +1478,8 @@ impl SceneRenderer {
                     // The room drawn again before the participants, which then meet the room's
                     // depths as in a directly drawn frame (the room first there too).
                     pass.set_bind_group(3, &receivers, &[]);
-                    match (&region.geometry, &pieces) {
-                        (RelitGeometry::Everything(draws), _) => {
-                            self.draw_all(&mut pass, Some(&self.relit), draws, &[])
-                        }
-                        (RelitGeometry::Triangles(_, pieces), Some(buffer)) => {
-                            self.draw_relit(&mut pass, buffer, pieces)
-                        }
-                        _ => {}
+                    if let Some(buffer) = &triangles {
+                        self.draw_relit(&mut pass, buffer, &region.pieces);
                     }
                     self.draw_all(&mut pass, Some(&self.lit), &dynamics, &vertex_lit);
                 }

@@ -10,7 +10,7 @@
 //! everything else. [`edge_pixels`] is the test; the renderer applies it to the meshes
 //! replaced each frame (the participants) with untextured, single-sided materials.
 
-use crate::layer::{Bounds, corners};
+use crate::layer::{Bounds, corners, largest_scale};
 use glam::{Mat4, Vec3};
 use vistel_scene::{EyeView, Mesh};
 
@@ -43,7 +43,7 @@ pub fn rms_edge(mesh: &Mesh) -> Option<f32> {
 /// nearest depth, along the image axis that magnifies more. Infinite when the bounds reach
 /// the eye's plane (nothing small there).
 pub fn edge_pixels(edge: f32, model: Mat4, world: Bounds, view: &EyeView, w: u32, h: u32) -> f32 {
-    let scale = [model.x_axis, model.y_axis, model.z_axis].iter().map(|a| a.truncate().length()).fold(0.0, f32::max);
+    let scale = largest_scale(model);
     let nearest = corners(world).iter().map(|&c| -view.view.transform_point3(c).z).fold(f32::INFINITY, f32::min);
     if nearest.is_nan() || nearest <= 0.0 {
         return f32::INFINITY;

@@ -275,11 +275,9 @@ fn vertex_lighting_matches_per_pixel_lighting_where_triangles_are_small() {
     let mut room = SceneRenderer::new(&ctx, &meeting_room(2)).expect("uploads");
     let plain = render(&ctx, &mut room, StereoMode::SideBySide).remove(0);
     let shown: Vec<bool> = diff(&plain, &per_pixel).iter().map(|&d| d > 0).collect();
-    let prop_diff: Vec<u8> =
-        diff(&per_pixel, &vertex_lit).into_iter().zip(&shown).filter(|&(_, &s)| s).map(|(d, _)| d).collect();
+    let prop_diff = reference::difference_where(&per_pixel, &vertex_lit, &shown);
     assert!(prop_diff.len() > 500, "the prop covers {} pixels", prop_diff.len());
     let (mean, p99) = stats(&prop_diff);
-    eprintln!("vertex-lit against per-pixel over the prop ({} px): mean {mean:.2}, p99 {p99}", prop_diff.len());
     assert!(mean < 1.5 && p99 < 12, "vertex-lit against per-pixel over the prop: mean {mean:.2}, p99 {p99}");
     // Nothing outside the prop changes.
     let outside = diff(&per_pixel, &vertex_lit).into_iter().zip(&shown).filter(|&(d, &s)| !s && d > 0).count();

@@ -70,7 +70,8 @@ impl MeshBuilder {
         self.mesh
     }
 
-    fn vertex(&mut self, p: Vec3, n: Vec3, uv: Vec2, c: Vec4) -> u32 {
+    /// Adds a vertex; its index.
+    pub fn vertex(&mut self, p: Vec3, n: Vec3, uv: Vec2, c: Vec4) -> u32 {
         self.mesh.vertices.push(Vertex {
             position: p.to_array(),
             normal: n.to_array(),
@@ -112,6 +113,60 @@ impl MeshBuilder {
         self
     }
 
+    /// Segment `k` of `n` of a vertical tube's side (see [`MeshBuilder::tube`]); the unit
+    /// directions of its two edges.
+    #[allow(clippy::too_many_arguments)]
+    fn side_segment(
+        &mut self,
+        base: Vec3,
+        r_bottom: f32,
+        r_top: f32,
+        height: f32,
+        k: u32,
+        n: u32,
+        color: Vec4,
+    ) -> [Vec3; 2] {
+        let slope = (r_bottom - r_top) / height.max(1e-6);
+        let (a0, a1) = (k as f32 / n as f32 * std::f32::consts::TAU, (k + 1) as f32 / n as f32 * std::f32::consts::TAU);
+        let (d0, d1) = (Vec3::new(a0.cos(), 0.0, -a0.sin()), Vec3::new(a1.cos(), 0.0, -a1.sin()));
+        let up = Vec3::Y * height;
+        let (n0, n1) = ((d0 + Vec3::Y * slope).normalize(), (d1 + Vec3::Y * slope).normalize());
+        let u0 = k as f32 / n as f32;
+        let u1 = (k + 1) as f32 / n as f32;
+        let i = [
+            self.vertex(base + d0 * r_bottom, n0, Vec2::new(u0, 1.0), color),
+            self.vertex(base + d1 * r_bottom, n1, Vec2::new(u1, 1.0), color),
+            self.vertex(base + up + d1 * r_top, n1, Vec2::new(u1, 0.0), color),
+            self.vertex(base + up + d0 * r_top, n0, Vec2::new(u0, 0.0), color),
+        ];
+        self.mesh.indices.extend([i[0], i[1], i[2], i[0], i[2], i[3]]);
+        [d0, d1]
+    }
+
+    /// The side of a vertical tube (a cylinder without caps), as [`MeshBuilder::cylinder`]
+    /// makes it.
+    pub fn tube(
+        &mut self,
+        base: Vec3,
+        r_bottom: f32,
+        r_top: f32,
+        height: f32,
+        segments: u32,
+        color: Vec4,
+    ) -> &mut Self {
+        let n = segments.clamp(3, 256);
+        for k in 0..n {
+            self.side_segment(base, r_bottom, r_top, height, k, n, color);
+        }
+        self
+    }
+
+    /// Adds a triangle of vertices already added (counter-clockwise seen from its front).
+    pub fn triangle(&mut self, a: u32, b: u32, c: u32) -> &mut Self {
+        self.mesh.indices.extend([a, b, c]);
+        self
+    }
+
     /// A capped vertical cylinder (or frustum: `r_top ≠ r_bottom`) standing on `base`.
     pub fn cylinder(
         &mut self,
@@ -123,22 +178,8 @@ impl MeshBuilder {
         color: Vec4,
     ) -> &mut Self {
         let n = segments.clamp(3, 256);
-        let slope = (r_bottom - r_top) / height.max(1e-6);
         for k in 0..n {
-            let (a0, a1) =
-                (k as f32 / n as f32 * std::f32::consts::TAU, (k + 1) as f32 / n as f32 * std::f32::consts::TAU);
-            let (d0, d1) = (Vec3::new(a0.cos(), 0.0, -a0.sin()), Vec3::new(a1.cos(), 0.0, -a1.sin()));
-            let up = Vec3::Y * height;
-            let (n0, n1) = ((d0 + Vec3::Y * slope).normalize(), (d1 + Vec3::Y * slope).normalize());
-            let u0 = k as f32 / n as f32;
-            let u1 = (k + 1) as f32 / n as f32;
-            let i = [
-                self.vertex(base + d0 * r_bottom, n0, Vec2::new(u0, 1.0), color),
-                self.vertex(base + d1 * r_bottom, n1, Vec2::new(u1, 1.0), color),
-                self.vertex(base + up + d1 * r_top, n1, Vec2::new(u1, 0.0), color),
-                self.vertex(base + up + d0 * r_top, n0, Vec2::new(u0, 0.0), color),
-            ];
-            self.mesh.indices.extend([i[0], i[1], i[2], i[0], i[2], i[3]]);
+            let [d0, d1] = self.side_segment(base, r_bottom, r_top, height, k, n, color);
             // Caps.
             for (y, r, normal, flip) in [(height, r_top, Vec3::Y, false), (0.0, r_bottom, -Vec3::Y, true)] {
                 if r <= 0.0 {

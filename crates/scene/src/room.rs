@@ -160,24 +160,15 @@ fn floor_around(hx: f32, hz: f32, hole: f32, uv_scale: Vec2) -> Mesh {
 /// keep them near the shadow) and its edge; no underside (it lies on the floor). UVs as a
 /// cylinder's cap and side.
 fn rug(radius: f32, height: f32, color: Vec4) -> Mesh {
-    use crate::mesh::Vertex;
-    const SEGMENTS: usize = 64;
+    const SEGMENTS: u32 = 64;
     const RINGS: usize = 6;
-    let mut mesh = Mesh::default();
-    let mut vertex = |p: Vec3, n: Vec3, uv: Vec2| {
-        mesh.vertices.push(Vertex {
-            position: p.to_array(),
-            normal: n.to_array(),
-            uv: uv.to_array(),
-            color: color.to_array(),
-        });
-        (mesh.vertices.len() - 1) as u32
+    let mut b = MeshBuilder::new();
+    // A top vertex at direction `d` and radius `r`, with a cylinder cap's UVs.
+    let top = |b: &mut MeshBuilder, d: Vec3, r: f32| {
+        let uv = Vec2::new(0.5 + 0.5 * d.x * r / radius, 0.5 + 0.5 * d.z * r / radius);
+        b.vertex(Vec3::new(0.0, height, 0.0) + d * r, Vec3::Y, uv, color)
     };
     let dir = |a: f32| Vec3::new(a.cos(), 0.0, -a.sin());
-    let top = |d: Vec3, r: f32| {
-        (Vec3::new(0.0, height, 0.0) + d * r, Vec2::new(0.5 + 0.5 * d.x * r / radius, 0.5 + 0.5 * d.z * r / radius))
-    };
-    let mut indices = Vec::new();
     for k in 0..SEGMENTS {
         let (a0, a1) = (
             k as f32 / SEGMENTS as f32 * std::f32::consts::TAU,
@@ -186,32 +177,18 @@ fn rug(radius: f32, height: f32, color: Vec4) -> Mesh {
         let (d0, d1) = (dir(a0), dir(a1));
         for j in 0..RINGS {
             let (r0, r1) = (radius * j as f32 / RINGS as f32, radius * (j + 1) as f32 / RINGS as f32);
-            let q = |d: Vec3, r: f32, vertex: &mut dyn FnMut(Vec3, Vec3, Vec2) -> u32| {
-                let (p, uv) = top(d, r);
-                vertex(p, Vec3::Y, uv)
-            };
-            let (p10, p11) = (q(d0, r1, &mut vertex), q(d1, r1, &mut vertex));
+            let (p10, p11) = (top(&mut b, d0, r1), top(&mut b, d1, r1));
             if j == 0 {
-                let c = q(d0, 0.0, &mut vertex);
-                indices.extend([c, p10, p11]);
+                let c = top(&mut b, d0, 0.0);
+                b.triangle(c, p10, p11);
             } else {
-                let (p00, p01) = (q(d0, r0, &mut vertex), q(d1, r0, &mut vertex));
-                indices.extend([p00, p10, p11, p00, p11, p01]);
+                let (p00, p01) = (top(&mut b, d0, r0), top(&mut b, d1, r0));
+                b.triangle(p00, p10, p11).triangle(p00, p11, p01);
             }
         }
-        // The edge, as a cylinder's side.
-        let (u0, u1) = (k as f32 / SEGMENTS as f32, (k + 1) as f32 / SEGMENTS as f32);
-        let up = Vec3::Y * height;
-        let i = [
-            vertex(d0 * radius, d0, Vec2::new(u0, 1.0)),
-            vertex(d1 * radius, d1, Vec2::new(u1, 1.0)),
-            vertex(up + d1 * radius, d1, Vec2::new(u1, 0.0)),
-            vertex(up + d0 * radius, d0, Vec2::new(u0, 0.0)),
-        ];
-        indices.extend([i[0], i[1], i[2], i[0], i[2], i[3]]);
     }
-    mesh.indices = indices;
-    mesh
+    b.tube(Vec3::ZERO, radius, radius, height, SEGMENTS, color);
+    b.finish()
 }
 
 /// The meeting room with chairs for `participants` people (at least one chair, at most 16).

@@ -77,8 +77,19 @@ pub fn seated_pose(body: &Body, seat: &Seat, k: usize, flex: &[(Bone, Motion, f3
 /// ([`CollapsedSurfaces`]), then the zippered skin's ([`simplify::for_display`]); and how
 /// many seams stayed open.
 pub fn skin_for_display(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64) -> (Vec<ShadedMesh>, usize) {
-    let surfaces = CollapsedSurfaces { share: simplify::DEFAULT_SHARE };
-    let made = polygonize_regions_with(body, layout, posed, cell, &surfaces);
+    skin_for_display_with(body, layout, posed, cell, &CollapsedSurfaces { share: simplify::DEFAULT_SHARE })
+}
+
+/// [`skin_for_display`] with the region surfaces made by `surfaces` (a
+/// [`vistel_polygonize::ReusedSurfaces`] over [`CollapsedSurfaces`] in the live client).
+pub fn skin_for_display_with(
+    body: &Body,
+    layout: &Layout,
+    posed: &PosedBody,
+    cell: f64,
+    surfaces: &dyn vistel_polygonize::RegionSurfaces,
+) -> (Vec<ShadedMesh>, usize) {
+    let made = polygonize_regions_with(body, layout, posed, cell, surfaces);
     (simplify::for_display(&made.meshes, cell, simplify::DEFAULT_SHARE), made.unmatched_loops)
 }
 

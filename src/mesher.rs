@@ -8,7 +8,7 @@ use std::sync::mpsc;
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Instant;
 use vistel_avatar::{BakedBody, Body, GridSettings, Pose, PosedBody};
-use vistel_polygonize::{Layout, SkinnedMesh, bone_transforms};
+use vistel_polygonize::{CollapsedSurfaces, Layout, ReusedSurfaces, SkinnedMesh, bone_transforms};
 use vistel_scene::Mesh;
 
 /// How participants' skins are made.
@@ -176,6 +176,9 @@ pub struct Mesher {
     grids: BakedBody,
     skin: SkinnedMesh,
     cell: f64,
+    /// The implicit skins' region surfaces, those of the frame before kept: a seated
+    /// participant's hips, knees and feet are not polygonized again while they keep still.
+    surfaces: ReusedSurfaces<CollapsedSurfaces>,
 }
 
 impl Mesher {
@@ -191,7 +194,8 @@ impl Mesher {
         // The skinning mode draws the rest polygonization with its short edges collapsed, as
         // the implicit skins are drawn (an imported figure's own mesh as it is).
         let skin = SkinnedMesh::for_display(&body, cell, vistel_polygonize::simplify::DEFAULT_SHARE);
-        Ok(Mesher { body, layouts, grids, skin, cell })
+        let surfaces = ReusedSurfaces::new(CollapsedSurfaces { share: vistel_polygonize::simplify::DEFAULT_SHARE });
+        Ok(Mesher { body, layouts, grids, skin, cell, surfaces })
     }
 
     /// The cell of level of detail `level` (the finest past the last level).
@@ -220,8 +224,13 @@ impl Mesher {
             }
             Skinning::Implicit => {
                 let posed = PosedBody::with_grids(&self.body, &self.grids, pose)?;
-                let (shown, open) =
-                    crate::meeting::skin_for_display(&self.body, self.layout(level), &posed, self.cell_at(level));
+                let (shown, open) = crate::meeting::skin_for_display_with(
+                    &self.body,
+                    self.layout(level),
+                    &posed,
+                    self.cell_at(level),
+                    &self.surfaces,
+                );
                 *open_seams += open;
                 crate::meeting::participant_mesh(&shown)
             }
@@ -265,6 +274,12 @@ pub fn mesh_all(sitters: &[Sitter], skinning: Skinning, generation: u64) -> Resu
     use rayon::prelude::*;
     let start = Instant::now();
     let mut out = MeshFrame { generation, ..Default::default() };
+    // A new frame for each avatar's kept surfaces (once per mesher, however many sit).
+    for (k, s) in sitters.iter().enumerate() {
+        if !sitters[..k].iter().any(|o| Arc::ptr_eq(&o.mesher, &s.mesher)) {
+            s.mesher.surfaces.next_frame();
+        }
+    }
     let made: Vec<(Mesh, usize)> = sitters
         .par_iter()
         .map(|s| {

@@ -31,8 +31,8 @@ use vistel_gpu::field_grid::ResidentGrids;
 use vistel_gpu::polygonize::GpuSurfaces;
 use vistel_gpu::{AdapterPreference, GpuContext, SceneRenderer, StereoMode};
 use vistel_polygonize::{
-    BatchItem, CollapsedSurfaces, CpuSurfaces, Layout, ShadedMesh, SkinnedMesh, bone_transforms,
-    polygonize_one_grid_with, polygonize_regions_batch, simplify,
+    BatchItem, CollapsedSurfaces, CpuSurfaces, Layout, RegionSurfaces, ReusedSurfaces, ShadedMesh, SkinnedMesh,
+    bone_transforms, polygonize_one_grid_with, polygonize_regions_batch, simplify,
 };
 use vistel_scene::{Mesh, Scene, StereoRig};
 
@@ -105,6 +105,12 @@ pub struct BenchArgs {
     /// Where the model's region grids are made: `cpu`, or `gpu` (the rendering adapter).
     #[arg(long, value_enum, default_value_t = Polygonizer::Cpu)]
     pub polygonizer: Polygonizer,
+    /// Polygonize every region grid every frame. Without it, a grid whose field is made by
+    /// exactly the same pieces in exactly the same states as in the frame before (a seated
+    /// participant's hips, knees and feet) gets that frame's surface back, as the live client
+    /// does (`vistel_polygonize::ReusedSurfaces`).
+    #[arg(long)]
+    pub no_reuse: bool,
     /// Cell of the field grids baked in the joint boxes (metres), which the model's
     /// polygonization reads.
     #[arg(long, default_value_t = vistel_avatar::bake::DEFAULT_GRID_CELL)]
@@ -222,8 +228,11 @@ struct Harness<'a> {
     /// The regions' layout per level of detail (one without `--lod`).
     layouts: &'a [Layout],
     grids: &'a BakedBody,
-    /// The model's region surfaces on the GPU (`--polygonizer gpu`).
-    gpu: Option<&'a GpuSurfaces<'a>>,
+    /// The model's region surfaces (CPU, collapsed or not, or `--polygonizer gpu`), with the
+    /// surfaces of the frame before kept.
+    surfaces: &'a ReusedSurfaces<Box<dyn RegionSurfaces + 'a>>,
+    /// False with `--no-reuse`: every grid made anew.
+    reuse: bool,
     /// The skinning baseline's rest mesh per level of detail.
     skins: &'a [SkinnedMesh],
     bots: Bots<'a>,
@@ -322,6 +331,8 @@ impl Harness<'_> {
                 } else {
                     // One batch per level of detail (all of them at one level without
                     // `--lod`); on the GPU, a level's region grids go in one batch per attempt.
+                    // A new frame: what the last one did not ask for is dropped.
+                    self.surfaces.next_frame();
                     let mut made: Vec<Option<(Vec<ShadedMesh>, Duration, Duration)>> = vec![None; posed.len()];
                     for (l, layout) in self.layouts.iter().enumerate() {
                         let at: Vec<usize> = (0..posed.len()).filter(|&k| levels[k] == l).collect();
@@ -333,11 +344,13 @@ impl Harness<'_> {
                             .map(|&k| BatchItem { body: self.body, layout, posed: &posed[k], avatar: 0 })
                             .collect();
                         let cell = self.cell_at(l);
-                        let results = match (self.gpu, collapse) {
-                            (Some(gpu), _) => polygonize_regions_batch(&items, cell, gpu),
-                            (None, Some(share)) => polygonize_regions_batch(&items, cell, &CollapsedSurfaces { share }),
-                            (None, None) => polygonize_regions_batch(&items, cell, &CpuSurfaces),
-                        };
+                        let surfaces: &dyn RegionSurfaces =
+                            if self.reuse { self.surfaces } else { self.surfaces.inner() };
+                        let before = self.surfaces.stats();
+                        let results = polygonize_regions_batch(&items, cell, surfaces);
+                        let after = self.surfaces.stats();
+                        run.reused.0 += after.grids - before.grids;
+                        run.reused.1 += after.reused - before.reused;
                         for (&k, r) in at.iter().zip(results) {
                             run.unmatched_seams += r.unmatched_loops;
                             run.attempts.push(r.attempts as f64);
@@ -461,6 +474,12 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         Polygonizer::Cpu => None,
     };
     let gpu = resident.as_ref().map(|r| GpuSurfaces::new(&ctx, &[&body], r)).transpose()?;
+    let inner: Box<dyn RegionSurfaces + '_> = match (&gpu, args.collapse > 0.0) {
+        (Some(gpu), _) => Box::new(gpu),
+        (None, true) => Box::new(CollapsedSurfaces { share: args.collapse }),
+        (None, false) => Box::new(CpuSurfaces),
+    };
+    let surfaces = ReusedSurfaces::new(inner);
     tracing::info!(
         "field grids baked in {:.0} ms: {} boxes, {:.2} MiB",
         grids.bake_time.as_secs_f64() * 1e3,
@@ -492,7 +511,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             body: &body,
             layouts: &layouts,
             grids: &grids,
-            gpu: gpu.as_ref(),
+            surfaces: &surfaces,
+            reuse: !args.no_reuse,
             skins: &skins,
             bots,
             cell: args.cell,
@@ -559,6 +579,8 @@ fn merge(total: &mut MethodRun, frame: MethodRun) {
     total.unmatched_seams += frame.unmatched_seams;
     total.layer_frames += frame.layer_frames;
     total.attempts.0.extend(frame.attempts.0);
+    total.reused.0 += frame.reused.0;
+    total.reused.1 += frame.reused.1;
     for (a, b) in total.levels.iter_mut().zip(frame.levels) {
         *a += b;
     }
@@ -579,7 +601,13 @@ fn summarize(n: usize, methods: &[MethodRun]) {
             if m.attempts.0.is_empty() {
                 String::new()
             } else {
-                format!("; {:.2} attempts per participant, {} seams left open", m.attempts.mean(), m.unmatched_seams)
+                format!(
+                    "; {:.2} attempts per participant, {} seams left open; {} of {} region grids kept from the frame before",
+                    m.attempts.mean(),
+                    m.unmatched_seams,
+                    m.reused.1,
+                    m.reused.0
+                )
             }
         );
         if m.levels.iter().skip(1).any(|&n| n > 0) {

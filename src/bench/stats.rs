@@ -68,6 +68,9 @@ pub struct MethodRun {
     pub unmatched_seams: usize,
     /// Polygonization attempts per participant and frame (region polygonizer; 1 is best).
     pub attempts: Series,
+    /// Region grids asked for, and of them surfaces kept from the frame before
+    /// (`vistel_polygonize::ReusedSurfaces`), summed over frames.
+    pub reused: (u64, u64),
     /// Participant-frames at each level of detail (`vistel::lod::STEPS`).
     pub levels: [usize; vistel::lod::STEPS.len()],
     /// Frames whose static room came from the renderer's room layer
@@ -103,6 +106,8 @@ impl MethodRun {
             "cells": round(self.cells.mean()),
             "unmatched_seams": self.unmatched_seams,
             "attempts": round(self.attempts.mean()),
+            "region_grids": self.reused.0,
+            "region_grids_reused": self.reused.1,
             "participant_frames_per_level": self.levels,
             "room_layer_frames": self.layer_frames,
             "frames_ms": self.frame.0.iter().map(|&v| round(v)).collect::<Vec<_>>(),

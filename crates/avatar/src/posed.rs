@@ -11,8 +11,8 @@ use crate::skeleton::Pose;
 use glam::{DQuat, DVec3, Quat, Vec3};
 use std::sync::Arc;
 use vistel_field::{
-    Attributes, AxialScale, ContactLaw, Crease, CreasePlane, FieldSample, GraphContact, ImplicitObject, LocalBlend,
-    ObjectSet, Primitive, Rigid, Stretched, SurfaceHit,
+    Aabb, Attributes, AxialScale, ContactLaw, Crease, CreasePlane, FieldSample, GraphContact, ImplicitObject,
+    LocalBlend, ObjectSet, Primitive, Rigid, Stretched, SurfaceHit,
 };
 use vistel_humanoid::{BONE_COUNT, Bone, Motion};
 
@@ -31,6 +31,22 @@ pub struct PosedBody {
     /// Wrinkles: (object, parent segment, child segment, crease plane in the pose).
     creases: Vec<(usize, usize, usize, CreasePlane)>,
     fixed: usize,
+    /// What makes the field, piece by piece, with where each piece can weigh in
+    /// ([`PosedBody::state_within`]).
+    states: Vec<PieceState>,
+}
+
+/// One piece of a posed body's field — a segment placed with its bone, a crease, a local
+/// blend's centre — as exact bits, and the box outside which it has no value.
+#[derive(Debug, Clone)]
+struct PieceState {
+    bounds: Aabb,
+    words: Vec<u64>,
+}
+
+/// Appends the bits of `v`'s coordinates.
+fn push_vec(out: &mut Vec<u64>, v: DVec3) {
+    out.extend([v.x.to_bits(), v.y.to_bits(), v.z.to_bits()]);
 }
 
 /// The blending pairs of an object's primitives — its segments `segments` in order, then
@@ -128,6 +144,7 @@ impl PosedBody {
             joints[k] = pos;
         }
         let scalings: Vec<AxialScale> = (0..body.segments.len()).map(|s| body.segment_scaling(s, &pose)).collect();
+        let mut states = Vec::new();
         let placed: Vec<Arc<dyn Primitive>> = body
             .segments
             .iter()
@@ -142,6 +159,17 @@ impl PosedBody {
                 Arc::new(Rigid::new(prim, rot, t)) as Arc<dyn Primitive>
             })
             .collect();
+        for (s, seg) in body.segments.iter().enumerate() {
+            let (rot, t) = skinning[seg.bone.index()];
+            let sc = scalings[s];
+            let mut words = vec![0, s as u64, rot.x.to_bits(), rot.y.to_bits(), rot.z.to_bits(), rot.w.to_bits()];
+            push_vec(&mut words, t);
+            push_vec(&mut words, joints[seg.bone.index()]);
+            push_vec(&mut words, sc.centre);
+            push_vec(&mut words, sc.axis);
+            words.extend([sc.axial.to_bits(), sc.radial.to_bits()]);
+            states.push(PieceState { bounds: placed[s].bounds(), words });
+        }
         // Wrinkles: the crease plane through the posed joint centre, turned with the parent,
         // deepening with the joint's flexion through its range.
         let mut creases = Vec::new();
@@ -165,11 +193,26 @@ impl PosedBody {
             }
             let mine: Vec<(usize, usize)> = creases.iter().filter(|c| c.0 == oi).map(|c| (c.1, c.2)).collect();
             for &(_, a, b, plane) in creases.iter().filter(|c| c.0 == oi) {
-                obj.push(Arc::new(Crease::new(placed[a].clone(), placed[b].clone(), plane)));
+                let crease = Arc::new(Crease::new(placed[a].clone(), placed[b].clone(), plane));
+                let mut words = vec![1, a as u64, b as u64];
+                push_vec(&mut words, plane.centre);
+                push_vec(&mut words, plane.normal);
+                words.extend([plane.width.to_bits(), plane.depth.to_bits()]);
+                states.push(PieceState { bounds: crease.bounds(), words });
+                obj.push(crease);
             }
             if body.blending == Blending::Joints && o.segments.len() > 1 {
                 let pairs = blend_pairs(body, &o.segments, &mine);
                 let (local, contacts) = links(body, &o.segments, &mine, &pairs, &joints, law);
+                for l in &local {
+                    // Where both partners reach (a crease partner: its own segments'
+                    // bounds hold it).
+                    let of = |i: usize| o.segments.get(i).map(|&s| placed[s].bounds());
+                    let (Some(a), b) = (of(l.a), of(l.b)) else { continue };
+                    let mut words = vec![2, oi as u64, l.a as u64, l.b as u64, l.reach.to_bits()];
+                    push_vec(&mut words, l.centre);
+                    states.push(PieceState { bounds: b.map_or(a, |b| a.intersection(b)), words });
+                }
                 obj.restrict_blending_with(&pairs, &local, &contacts)
                     .map_err(|source| AvatarError::Field { segment: o.name.clone(), source })?;
             }
@@ -178,7 +221,21 @@ impl PosedBody {
         for &(a, b) in &body.contacts {
             set.add_contact(a, b, law).map_err(contact_err)?;
         }
-        Ok(PosedBody { set, skinning, joints, scalings, creases, fixed })
+        Ok(PosedBody { set, skinning, joints, scalings, creases, fixed, states })
+    }
+
+    /// Appends to `out` the exact state — bone placement, muscle scaling, crease plane, local
+    /// blend centre, as bits — of every piece of the field that can weigh in inside `region`
+    /// (its bounds meet it), each tagged with what it is. The field anywhere in `region` is a
+    /// function of these words and the body alone, so two poses of one body that append the
+    /// same words have the same field there: what the polygonizer's surface reuse keys on.
+    pub fn state_within(&self, region: Aabb, out: &mut Vec<u64>) {
+        for st in &self.states {
+            if !st.bounds.intersection(region).is_empty() {
+                out.push(st.words.len() as u64);
+                out.extend_from_slice(&st.words);
+            }
+        }
     }
 
     /// How many pose values had to be repaired (NaN, zero or non-unit quaternions).

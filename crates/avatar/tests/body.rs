@@ -89,3 +89,44 @@ fn segments_blend_with_their_joints_partners_and_what_lies_under_them() {
     }
     assert!(!body.blends(s("hand.L"), 10_000), "no such segment");
 }
+
+#[test]
+fn the_posed_state_near_a_box_changes_exactly_when_the_field_there_can() {
+    use vistel_avatar::PosedBody;
+    use vistel_field::Aabb;
+    use vistel_humanoid::{Bone, Motion};
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let rest = glam::Vec3::ZERO;
+    let posed = |moves: &[(Bone, Motion, f32)]| {
+        let mut p = vistel_avatar::Pose::rest(rest);
+        for &(b, m, d) in moves {
+            p.set_motion(b, m, d).expect("in range");
+        }
+        PosedBody::new(&body, &p).expect("poses")
+    };
+    let words = |p: &PosedBody, b: Aabb| {
+        let mut out = Vec::new();
+        p.state_within(b, &mut out);
+        out
+    };
+    let joint = |p: &PosedBody, bone: Bone| p.joint_centre(bone);
+    let a = posed(&[(Bone::LeftLowerArm, Motion::Flexion, 20.0)]);
+    let b = posed(&[(Bone::LeftLowerArm, Motion::Flexion, 35.0)]);
+    let around = |c: glam::DVec3, r: f64| Aabb::new(c - glam::DVec3::splat(r), c + glam::DVec3::splat(r));
+    // Around the right knee nothing changed; around the left elbow the forearm turned.
+    let knee = around(joint(&a, Bone::RightLowerLeg), 0.1);
+    assert!(!words(&a, knee).is_empty());
+    assert_eq!(words(&a, knee), words(&b, knee));
+    let elbow = around(joint(&a, Bone::LeftLowerArm), 0.05);
+    assert_ne!(words(&a, elbow), words(&b, elbow));
+    // Mid upper arm: the bone did not move, but the biceps contracts with the elbow.
+    let mid = (joint(&a, Bone::LeftUpperArm) + joint(&a, Bone::LeftLowerArm)) * 0.5;
+    let upper_arm = around(mid, 0.01);
+    assert_ne!(words(&a, upper_arm), words(&b, upper_arm), "the muscle's contraction is part of the state");
+    // The same pose twice: the same words everywhere.
+    let again = posed(&[(Bone::LeftLowerArm, Motion::Flexion, 20.0)]);
+    let all = around(glam::DVec3::ZERO, 10.0);
+    assert_eq!(words(&a, all), words(&again, all));
+    // Nowhere near the body: nothing.
+    assert!(words(&a, around(glam::DVec3::splat(50.0), 0.1)).is_empty());
+}

@@ -10,6 +10,7 @@ pub mod check;
 pub mod clip;
 pub mod hybrid;
 pub mod joints;
+pub mod reuse;
 pub mod simplify;
 pub mod skin;
 pub mod tetra;
@@ -22,6 +23,7 @@ pub use joints::{
     polygonize_regions, polygonize_regions_batch, polygonize_regions_posed, polygonize_regions_with, posed_zones,
     region_grids,
 };
+pub use reuse::{ReuseStats, ReusedSurfaces};
 pub use skin::{SkinnedMesh, bone_transforms};
 pub use tetra::{
     Grid, TriangleMesh, extract, extract_linear, extract_refined, extract_refined_collapsed, extract_with_gradient,

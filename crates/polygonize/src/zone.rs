@@ -33,6 +33,26 @@ pub enum Zone {
 }
 
 impl Zone {
+    /// Appends the zone's exact bits (kind, then every number) to `out`: equal words, equal
+    /// zones.
+    pub fn push_words(&self, out: &mut Vec<u64>) {
+        let v = |out: &mut Vec<u64>, v: DVec3| out.extend([v.x.to_bits(), v.y.to_bits(), v.z.to_bits()]);
+        match *self {
+            Zone::Ball { centre, radius } => {
+                out.push(0);
+                v(out, centre);
+                out.push(radius.to_bits());
+            }
+            Zone::Box { centre, rotation, half, round } => {
+                out.push(1);
+                v(out, centre);
+                out.extend([rotation.x, rotation.y, rotation.z, rotation.w].map(f64::to_bits));
+                v(out, half);
+                out.push(round.to_bits());
+            }
+        }
+    }
+
     /// A ball.
     pub fn ball(centre: DVec3, radius: f64) -> Zone {
         Zone::Ball { centre, radius }

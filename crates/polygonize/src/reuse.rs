@@ -1,0 +1,196 @@
+//! Region surfaces kept from one frame to the next.
+//!
+//! A region grid's surface is a function of the grid, its region's pieces and the field
+//! inside it — and the field there is made only by the pieces of the posed body whose bounds
+//! meet the grid ([`PosedBody::state_within`]). A seated participant's hips, knees and feet
+//! keep their pose while the upper body talks and gestures, so most of those grids are, bit
+//! for bit, what they were a frame before; [`ReusedSurfaces`] hands back the surface made then
+//! instead of sampling and extracting it again. The key is the exact bits of everything the
+//! surface depends on, compared whole (never a hash alone), so a reused surface is exactly the
+//! surface that would have been made.
+
+use crate::joints::{RegionGrid, RegionSurfaces, Surfaces};
+use crate::tetra::TriangleMesh;
+use rustc_hash::FxHashMap;
+use std::hash::{Hash, Hasher};
+use std::sync::Mutex;
+use vistel_avatar::PosedBody;
+use vistel_field::Aabb;
+
+/// Most surfaces kept: two frames of a 16-person meeting (about five grids a participant,
+/// a second or third attempt now and then) with room to spare; past it new surfaces are
+/// made but not kept.
+pub const MAX_KEPT: usize = 512;
+
+/// How many reuses a [`ReusedSurfaces`] has made.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ReuseStats {
+    /// Region grids asked for.
+    pub grids: u64,
+    /// Of them, surfaces handed back from an earlier frame.
+    pub reused: u64,
+}
+
+#[derive(Debug)]
+struct Kept {
+    key: Vec<u64>,
+    mesh: TriangleMesh,
+    /// The frame it was last asked for in.
+    frame: u64,
+}
+
+#[derive(Debug, Default)]
+struct Cache {
+    frame: u64,
+    kept: FxHashMap<u64, Vec<Kept>>,
+    count: usize,
+    stats: ReuseStats,
+}
+
+/// Another maker of region surfaces (`inner`), with the surfaces of the frame before kept:
+/// a grid whose key — the avatar, the object, the grid, the region's pieces and the state of
+/// every piece of the field that reaches it — equals one made in this frame or the one
+/// before gets that surface back. Call [`ReusedSurfaces::next_frame`] once per frame.
+#[derive(Debug)]
+pub struct ReusedSurfaces<S> {
+    inner: S,
+    cache: Mutex<Cache>,
+}
+
+/// The exact bits a grid's surface depends on.
+fn key(avatar: usize, posed: &PosedBody, g: &RegionGrid) -> Vec<u64> {
+    let grid = &g.grid;
+    let mut k = Vec::with_capacity(256);
+    k.extend([avatar as u64, g.object as u64]);
+    k.extend([grid.origin.x, grid.origin.y, grid.origin.z, grid.cell].map(f64::to_bits));
+    k.extend(grid.points.map(|n| n as u64));
+    k.push(g.region.len() as u64);
+    for z in &g.region {
+        z.push_words(&mut k);
+    }
+    // Every sample and every refined vertex lies in the grid's box; a cell more on each side
+    // is margin for rounding.
+    let extent = grid.points.map(|n| n.saturating_sub(1) as f64 * grid.cell);
+    let max = grid.origin + glam::DVec3::from_array(extent);
+    posed.state_within(Aabb::new(grid.origin, max).expanded(grid.cell), &mut k);
+    k
+}
+
+fn hash_of(key: &[u64]) -> u64 {
+    let mut h = rustc_hash::FxHasher::default();
+    key.hash(&mut h);
+    h.finish()
+}
+
+impl<S: RegionSurfaces> ReusedSurfaces<S> {
+    /// `inner`, with nothing kept yet.
+    pub fn new(inner: S) -> Self {
+        ReusedSurfaces { inner, cache: Mutex::new(Cache::default()) }
+    }
+
+    /// The maker of new surfaces.
+    pub fn inner(&self) -> &S {
+        &self.inner
+    }
+
+    /// Starts a frame: surfaces not asked for in the frame that just ended are dropped.
+    pub fn next_frame(&self) {
+        let mut c = self.cache.lock().unwrap_or_else(|e| e.into_inner());
+        c.frame += 1;
+        let keep_from = c.frame.saturating_sub(1);
+        c.kept.retain(|_, list| {
+            list.retain(|k| k.frame >= keep_from);
+            !list.is_empty()
+        });
+        c.count = c.kept.values().map(Vec::len).sum();
+    }
+
+    /// Reuses so far.
+    pub fn stats(&self) -> ReuseStats {
+        self.cache.lock().unwrap_or_else(|e| e.into_inner()).stats
+    }
+}
+
+impl<S: RegionSurfaces> RegionSurfaces for ReusedSurfaces<S> {
+    fn surfaces(&self, posed: &PosedBody, grids: &[RegionGrid]) -> Surfaces {
+        self.surfaces_batch(&[(usize::MAX, posed, grids)]).pop().unwrap_or_default()
+    }
+
+    fn display_share(&self) -> Option<f64> {
+        self.inner.display_share()
+    }
+
+    fn surfaces_batch(&self, batch: &[(usize, &PosedBody, &[RegionGrid])]) -> Vec<Surfaces> {
+        use rayon::prelude::*;
+        let keys: Vec<Vec<(u64, Vec<u64>)>> = batch
+            .par_iter()
+            .map(|(avatar, posed, grids)| {
+                grids
+                    .iter()
+                    .map(|g| {
+                        let k = key(*avatar, posed, g);
+                        (hash_of(&k), k)
+                    })
+                    .collect()
+            })
+            .collect();
+        // What is kept, and which grids are new.
+        let mut found: Vec<Vec<Option<TriangleMesh>>> = Vec::with_capacity(batch.len());
+        {
+            let mut c = self.cache.lock().unwrap_or_else(|e| e.into_inner());
+            let frame = c.frame;
+            for body in &keys {
+                let mut row = Vec::with_capacity(body.len());
+                for (h, k) in body {
+                    let hit = c.kept.get_mut(h).and_then(|list| list.iter_mut().find(|e| e.key == *k));
+                    row.push(hit.map(|e| {
+                        e.frame = frame;
+                        e.mesh.clone()
+                    }));
+                }
+                c.stats.grids += body.len() as u64;
+                c.stats.reused += row.iter().filter(|m| m.is_some()).count() as u64;
+                found.push(row);
+            }
+        }
+        let missing: Vec<Vec<RegionGrid>> = batch
+            .iter()
+            .zip(&found)
+            .map(|((_, _, grids), row)| {
+                grids.iter().zip(row).filter(|(_, m)| m.is_none()).map(|(g, _)| g.clone()).collect()
+            })
+            .collect();
+        let asks: Vec<(usize, &PosedBody, &[RegionGrid])> =
+            batch.iter().zip(&missing).map(|(&(a, p, _), m)| (a, p, m.as_slice())).collect();
+        let made = if missing.iter().all(Vec::is_empty) {
+            vec![Surfaces::default(); batch.len()]
+        } else {
+            self.inner.surfaces_batch(&asks)
+        };
+        let mut c = self.cache.lock().unwrap_or_else(|e| e.into_inner());
+        let frame = c.frame;
+        let mut out = Vec::with_capacity(batch.len());
+        for ((row, body_keys), new) in found.into_iter().zip(keys).zip(made) {
+            let mut new_meshes = new.meshes.into_iter();
+            let mut meshes = Vec::with_capacity(row.len());
+            for (kept, (h, k)) in row.into_iter().zip(body_keys) {
+                match kept {
+                    Some(m) => meshes.push(m),
+                    None => {
+                        let m = new_meshes.next().unwrap_or_default();
+                        let full = c.count >= MAX_KEPT;
+                        let list = c.kept.entry(h).or_default();
+                        // (Two grids of one batch may be the same.)
+                        if !full && !list.iter().any(|e| e.key == k) {
+                            list.push(Kept { key: k, mesh: m.clone(), frame });
+                            c.count += 1;
+                        }
+                        meshes.push(m);
+                    }
+                }
+            }
+            out.push(Surfaces { meshes, field_time: new.field_time });
+        }
+        out
+    }
+}

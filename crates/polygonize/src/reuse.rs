@@ -32,19 +32,68 @@ pub struct ReuseStats {
 }
 
 #[derive(Debug)]
-struct Kept {
+struct Kept<V> {
     key: Vec<u64>,
-    mesh: TriangleMesh,
+    value: V,
     /// The frame it was last asked for in.
     frame: u64,
 }
 
-#[derive(Debug, Default)]
-struct Cache {
+/// Values kept by their exact keys for a frame and the next (a hash picks the bucket, the
+/// whole key decides).
+#[derive(Debug)]
+pub(crate) struct Store<V> {
     frame: u64,
-    kept: FxHashMap<u64, Vec<Kept>>,
+    kept: FxHashMap<u64, Vec<Kept<V>>>,
     count: usize,
-    stats: ReuseStats,
+    pub(crate) stats: ReuseStats,
+}
+
+impl<V> Default for Store<V> {
+    fn default() -> Self {
+        Store { frame: 0, kept: FxHashMap::default(), count: 0, stats: ReuseStats::default() }
+    }
+}
+
+impl<V: Clone> Store<V> {
+    /// Starts a frame: what the frame that just ended did not ask for is dropped.
+    pub(crate) fn next_frame(&mut self) {
+        self.frame += 1;
+        let keep_from = self.frame.saturating_sub(1);
+        self.kept.retain(|_, list| {
+            list.retain(|k| k.frame >= keep_from);
+            !list.is_empty()
+        });
+        self.count = self.kept.values().map(Vec::len).sum();
+    }
+
+    /// The value kept under `key` (hashed `h`), marked as asked for in this frame.
+    pub(crate) fn get(&mut self, h: u64, key: &[u64]) -> Option<V> {
+        let frame = self.frame;
+        let hit = self.kept.get_mut(&h).and_then(|list| list.iter_mut().find(|e| e.key == key));
+        hit.map(|e| {
+            e.frame = frame;
+            e.value.clone()
+        })
+    }
+
+    /// Keeps `value` under `key` (unless full, or already kept: two asks of one batch may be
+    /// the same).
+    pub(crate) fn put(&mut self, h: u64, key: Vec<u64>, value: V, max: usize) {
+        let (full, frame) = (self.count >= max, self.frame);
+        let list = self.kept.entry(h).or_default();
+        if !full && !list.iter().any(|e| e.key == key) {
+            list.push(Kept { key, value, frame });
+            self.count += 1;
+        }
+    }
+}
+
+/// A hash of an exact key.
+pub(crate) fn hash_of(key: &[u64]) -> u64 {
+    let mut h = rustc_hash::FxHasher::default();
+    key.hash(&mut h);
+    h.finish()
 }
 
 /// Another maker of region surfaces (`inner`), with the surfaces of the frame before kept:
@@ -54,7 +103,7 @@ struct Cache {
 #[derive(Debug)]
 pub struct ReusedSurfaces<S> {
     inner: S,
-    cache: Mutex<Cache>,
+    cache: Mutex<Store<TriangleMesh>>,
 }
 
 /// The exact bits a grid's surface depends on.
@@ -76,16 +125,10 @@ fn key(avatar: usize, posed: &PosedBody, g: &RegionGrid) -> Vec<u64> {
     k
 }
 
-fn hash_of(key: &[u64]) -> u64 {
-    let mut h = rustc_hash::FxHasher::default();
-    key.hash(&mut h);
-    h.finish()
-}
-
 impl<S: RegionSurfaces> ReusedSurfaces<S> {
     /// `inner`, with nothing kept yet.
     pub fn new(inner: S) -> Self {
-        ReusedSurfaces { inner, cache: Mutex::new(Cache::default()) }
+        ReusedSurfaces { inner, cache: Mutex::new(Store::default()) }
     }
 
     /// The maker of new surfaces.
@@ -95,14 +138,7 @@ impl<S: RegionSurfaces> ReusedSurfaces<S> {
 
     /// Starts a frame: surfaces not asked for in the frame that just ended are dropped.
     pub fn next_frame(&self) {
-        let mut c = self.cache.lock().unwrap_or_else(|e| e.into_inner());
-        c.frame += 1;
-        let keep_from = c.frame.saturating_sub(1);
-        c.kept.retain(|_, list| {
-            list.retain(|k| k.frame >= keep_from);
-            !list.is_empty()
-        });
-        c.count = c.kept.values().map(Vec::len).sum();
+        self.cache.lock().unwrap_or_else(|e| e.into_inner()).next_frame();
     }
 
     /// Reuses so far.
@@ -138,16 +174,8 @@ impl<S: RegionSurfaces> RegionSurfaces for ReusedSurfaces<S> {
         let mut found: Vec<Vec<Option<TriangleMesh>>> = Vec::with_capacity(batch.len());
         {
             let mut c = self.cache.lock().unwrap_or_else(|e| e.into_inner());
-            let frame = c.frame;
             for body in &keys {
-                let mut row = Vec::with_capacity(body.len());
-                for (h, k) in body {
-                    let hit = c.kept.get_mut(h).and_then(|list| list.iter_mut().find(|e| e.key == *k));
-                    row.push(hit.map(|e| {
-                        e.frame = frame;
-                        e.mesh.clone()
-                    }));
-                }
+                let row: Vec<Option<TriangleMesh>> = body.iter().map(|(h, k)| c.get(*h, k)).collect();
                 c.stats.grids += body.len() as u64;
                 c.stats.reused += row.iter().filter(|m| m.is_some()).count() as u64;
                 found.push(row);
@@ -168,7 +196,6 @@ impl<S: RegionSurfaces> RegionSurfaces for ReusedSurfaces<S> {
             self.inner.surfaces_batch(&asks)
         };
         let mut c = self.cache.lock().unwrap_or_else(|e| e.into_inner());
-        let frame = c.frame;
         let mut out = Vec::with_capacity(batch.len());
         for ((row, body_keys), new) in found.into_iter().zip(keys).zip(made) {
             let mut new_meshes = new.meshes.into_iter();
@@ -178,13 +205,7 @@ impl<S: RegionSurfaces> RegionSurfaces for ReusedSurfaces<S> {
                     Some(m) => meshes.push(m),
                     None => {
                         let m = new_meshes.next().unwrap_or_default();
-                        let full = c.count >= MAX_KEPT;
-                        let list = c.kept.entry(h).or_default();
-                        // (Two grids of one batch may be the same.)
-                        if !full && !list.iter().any(|e| e.key == k) {
-                            list.push(Kept { key: k, mesh: m.clone(), frame });
-                            c.count += 1;
-                        }
+                        c.put(h, k, m.clone(), MAX_KEPT);
                         meshes.push(m);
                     }
                 }

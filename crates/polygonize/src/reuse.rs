@@ -2,12 +2,14 @@
 //!
 //! A region grid's surface is a function of the grid, its region's pieces and the field
 //! inside it — and the field there is made only by the pieces of the posed body whose bounds
-//! meet the grid ([`PosedBody::state_within`]). A seated participant's hips, knees and feet
-//! keep their pose while the upper body talks and gestures, so most of those grids are, bit
-//! for bit, what they were a frame before; [`ReusedSurfaces`] hands back the surface made then
-//! instead of sampling and extracting it again. The key is the exact bits of everything the
-//! surface depends on, compared whole (never a hash alone), so a reused surface is exactly the
-//! surface that would have been made.
+//! meet the grid ([`PosedBody::state_within`]). A seated participant's knees and feet keep
+//! their pose while the upper body talks and gestures (and a participant whose pose stops
+//! changing keeps all of it), so their grids are, bit for bit, what they were a frame before;
+//! [`ReusedSurfaces`] hands back the surface made then instead of sampling and extracting it
+//! again. The key is the exact bits of everything the surface depends on, compared whole
+//! (never a hash alone), so a reused surface is exactly the surface that would have been
+//! made. (The grid that holds a seated body's hips also holds its chest and shoulders, so it
+//! changes every frame: in `vistel bench`'s meeting about a third of the grids are reused.)
 
 use crate::joints::{RegionGrid, RegionSurfaces, Surfaces};
 use crate::tetra::TriangleMesh;
@@ -17,10 +19,10 @@ use std::sync::Mutex;
 use vistel_avatar::PosedBody;
 use vistel_field::Aabb;
 
-/// Most surfaces kept: two frames of a 16-person meeting (about five grids a participant,
-/// a second or third attempt now and then) with room to spare; past it new surfaces are
-/// made but not kept.
-pub const MAX_KEPT: usize = 512;
+/// Most bytes of surfaces kept (vertices, triangles, keys): a participant's region surfaces
+/// at 2 cm cells take about 1 MB a frame, so two frames of a 16-person meeting about a tenth
+/// of it; past it new surfaces are made but not kept.
+pub const MAX_KEPT_BYTES: usize = 256 << 20;
 
 /// How many reuses a [`ReusedSurfaces`] has made.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -35,6 +37,7 @@ pub struct ReuseStats {
 struct Kept<V> {
     key: Vec<u64>,
     value: V,
+    bytes: usize,
     /// The frame it was last asked for in.
     frame: u64,
 }
@@ -45,13 +48,14 @@ struct Kept<V> {
 pub(crate) struct Store<V> {
     frame: u64,
     kept: FxHashMap<u64, Vec<Kept<V>>>,
-    count: usize,
+    /// Bytes kept (values and keys).
+    bytes: usize,
     pub(crate) stats: ReuseStats,
 }
 
 impl<V> Default for Store<V> {
     fn default() -> Self {
-        Store { frame: 0, kept: FxHashMap::default(), count: 0, stats: ReuseStats::default() }
+        Store { frame: 0, kept: FxHashMap::default(), bytes: 0, stats: ReuseStats::default() }
     }
 }
 
@@ -64,7 +68,7 @@ impl<V: Clone> Store<V> {
             list.retain(|k| k.frame >= keep_from);
             !list.is_empty()
         });
-        self.count = self.kept.values().map(Vec::len).sum();
+        self.bytes = self.kept.values().flatten().map(|k| k.bytes).sum();
     }
 
     /// The value kept under `key` (hashed `h`), marked as asked for in this frame.
@@ -77,14 +81,18 @@ impl<V: Clone> Store<V> {
         })
     }
 
-    /// Keeps `value` under `key` (unless full, or already kept: two asks of one batch may be
-    /// the same).
-    pub(crate) fn put(&mut self, h: u64, key: Vec<u64>, value: V, max: usize) {
-        let (full, frame) = (self.count >= max, self.frame);
+    /// Keeps `value` (`bytes` large) under `key`, unless that would pass `max` bytes or it is
+    /// kept already (two asks of one batch may be the same).
+    pub(crate) fn put(&mut self, h: u64, key: Vec<u64>, value: V, bytes: usize, max: usize) {
+        let bytes = bytes + 8 * key.len();
+        if self.bytes + bytes > max {
+            return;
+        }
+        let frame = self.frame;
         let list = self.kept.entry(h).or_default();
-        if !full && !list.iter().any(|e| e.key == key) {
-            list.push(Kept { key, value, frame });
-            self.count += 1;
+        if !list.iter().any(|e| e.key == key) {
+            list.push(Kept { key, value, bytes, frame });
+            self.bytes += bytes;
         }
     }
 }
@@ -205,7 +213,9 @@ impl<S: RegionSurfaces> RegionSurfaces for ReusedSurfaces<S> {
                     Some(m) => meshes.push(m),
                     None => {
                         let m = new_meshes.next().unwrap_or_default();
-                        c.put(h, k, m.clone(), MAX_KEPT);
+                        let bytes = m.positions.len() * std::mem::size_of::<glam::DVec3>()
+                            + m.triangles.len() * std::mem::size_of::<[u32; 3]>();
+                        c.put(h, k, m.clone(), bytes, MAX_KEPT_BYTES);
                         meshes.push(m);
                     }
                 }
@@ -213,5 +223,35 @@ impl<S: RegionSurfaces> RegionSurfaces for ReusedSurfaces<S> {
             out.push(Surfaces { meshes, field_time: new.field_time });
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_store_keeps_a_frame_and_the_next_within_its_bytes() {
+        let mut s: Store<u32> = Store::default();
+        let key = |v: u64| vec![v, 7];
+        s.put(hash_of(&key(1)), key(1), 10, 100, 1000);
+        assert_eq!(s.get(hash_of(&key(1)), &key(1)), Some(10));
+        // Same hash bucket, other key: not found (the whole key decides).
+        assert_eq!(s.get(hash_of(&key(1)), &key(2)), None);
+        // Past the byte limit: not kept.
+        s.put(hash_of(&key(2)), key(2), 20, 950, 1000);
+        assert_eq!(s.get(hash_of(&key(2)), &key(2)), None);
+        // Asked for in the next frame: kept; not asked for in a whole frame: dropped.
+        s.next_frame();
+        assert_eq!(s.get(hash_of(&key(1)), &key(1)), Some(10));
+        s.next_frame();
+        s.next_frame();
+        assert_eq!(s.get(hash_of(&key(1)), &key(1)), None);
+        assert_eq!(s.bytes, 0);
+        // Kept once however often it is put.
+        s.put(hash_of(&key(3)), key(3), 30, 10, 1000);
+        s.put(hash_of(&key(3)), key(3), 31, 10, 1000);
+        assert_eq!(s.get(hash_of(&key(3)), &key(3)), Some(30));
+        assert_eq!(s.bytes, 10 + 16);
     }
 }

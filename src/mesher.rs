@@ -177,7 +177,7 @@ pub struct Mesher {
     skin: SkinnedMesh,
     cell: f64,
     /// The implicit skins' region surfaces, those of the frame before kept: a seated
-    /// participant's hips, knees and feet are not polygonized again while they keep still.
+    /// participant's knees and feet are not polygonized again while they keep still.
     surfaces: ReusedSurfaces<CollapsedSurfaces>,
 }
 

@@ -489,6 +489,7 @@ fn bench_times_the_model_and_its_baselines_on_the_same_frames() {
     assert_eq!(r["motion"], CMU);
     assert_eq!(r["stereo"], "sbs");
     assert_eq!(r["links"], true);
+    assert_eq!(r["reuse"], true, "region surfaces are kept unless --no-reuse");
     let runs = r["runs"].as_array().expect("runs");
     assert_eq!(runs.iter().map(|x| x["participants"].as_u64()).collect::<Vec<_>>(), vec![Some(1), Some(2)]);
     for run in runs {
@@ -513,6 +514,10 @@ fn bench_times_the_model_and_its_baselines_on_the_same_frames() {
         }
         let attempts = run["methods"]["implicit"]["attempts"].as_f64().expect("attempts");
         assert!((1.0..=6.0).contains(&attempts), "{attempts} attempts per participant");
+        // The region grids asked for, and how many came back from the frame before.
+        let grids = run["methods"]["implicit"]["region_grids"].as_u64().expect("region grids");
+        let reused = run["methods"]["implicit"]["region_grids_reused"].as_u64().expect("reused");
+        assert!(grids > 0 && reused <= grids, "{reused} of {grids} grids reused");
         // Skinning evaluates no field; the polygonizers do.
         assert_eq!(run["methods"]["lbs"]["stages_ms"]["field"]["p50"].as_f64(), Some(0.0));
         for method in ["implicit", "naive"] {

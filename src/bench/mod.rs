@@ -107,8 +107,8 @@ pub struct BenchArgs {
     pub polygonizer: Polygonizer,
     /// Polygonize every region grid every frame. Without it, a grid whose field is made by
     /// exactly the same pieces in exactly the same states as in the frame before (a seated
-    /// participant's hips, knees and feet) gets that frame's surface back, as the live client
-    /// does (`vistel_polygonize::ReusedSurfaces`).
+    /// participant's knees and feet) gets that frame's surface back, as the live client does
+    /// (`vistel_polygonize::ReusedSurfaces`).
     #[arg(long)]
     pub no_reuse: bool,
     /// Cell of the field grids baked in the joint boxes (metres), which the model's
@@ -230,7 +230,7 @@ struct Harness<'a> {
     grids: &'a BakedBody,
     /// The model's region surfaces (CPU, collapsed or not, or `--polygonizer gpu`), with the
     /// surfaces of the frame before kept.
-    surfaces: &'a ReusedSurfaces<Box<dyn RegionSurfaces + 'a>>,
+    surfaces: &'a ReusedSurfaces<&'a (dyn RegionSurfaces + 'a)>,
     /// False with `--no-reuse`: every grid made anew.
     reuse: bool,
     /// The skinning baseline's rest mesh per level of detail.
@@ -479,7 +479,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         (None, true) => Box::new(CollapsedSurfaces { share: args.collapse }),
         (None, false) => Box::new(CpuSurfaces),
     };
-    let surfaces = ReusedSurfaces::new(inner);
+    let surfaces = ReusedSurfaces::new(inner.as_ref());
     tracing::info!(
         "field grids baked in {:.0} ms: {} boxes, {:.2} MiB",
         grids.bake_time.as_secs_f64() * 1e3,
@@ -668,6 +668,8 @@ fn report(
         "links": !args.no_links,
         "lod_cells_m": vistel::lod::STEPS.iter().map(|s| args.cell * s).collect::<Vec<_>>(),
         "polygonizer": format!("{:?}", args.polygonizer).to_lowercase(),
+        // Region surfaces kept from the frame before where nothing in their grid changed.
+        "reuse": !args.no_reuse,
         "motion": if clip { args.motion.as_str() } else { "gestures" },
         "retained_fraction": stats::round(layout.retained_fraction()),
         "retained_area_fraction": stats::round(layout.retained_area_fraction()),

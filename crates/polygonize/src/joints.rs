@@ -711,20 +711,6 @@ impl<S: RegionSurfaces + ?Sized> RegionSurfaces for &S {
     }
 }
 
-impl<S: RegionSurfaces + ?Sized> RegionSurfaces for Box<S> {
-    fn surfaces(&self, posed: &PosedBody, grids: &[RegionGrid]) -> Surfaces {
-        (**self).surfaces(posed, grids)
-    }
-
-    fn display_share(&self) -> Option<f64> {
-        (**self).display_share()
-    }
-
-    fn surfaces_batch(&self, batch: &[(usize, &PosedBody, &[RegionGrid])]) -> Vec<Surfaces> {
-        (**self).surfaces_batch(batch)
-    }
-}
-
 /// The CPU reference: the posed field (with contact) sampled near each region, marching
 /// tetrahedra, every vertex refined onto the field by Newton steps.
 #[derive(Debug, Clone, Copy, Default)]

@@ -81,3 +81,28 @@ fn kept_surfaces_are_exactly_the_surfaces_made_afresh() {
     assert_eq!(nothing_moved.0, nothing_moved.1, "a frame like the one before reuses every grid");
     assert!(shoulder_moved.0 < shoulder_moved.1, "{shoulder_moved:?}");
 }
+
+#[test]
+fn a_broken_pose_is_repaired_the_same_way_every_frame_and_its_surfaces_kept() {
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let layout = Layout::new(&body, CELL);
+    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
+    let fresh = CollapsedSurfaces { share: 0.5 };
+    let reusing = ReusedSurfaces::new(fresh);
+    let mut broken = pose(&[(Bone::LeftLowerArm, Motion::Flexion, 30.0)]);
+    broken.rotations[Bone::RightLowerLeg.index()] = glam::Quat::from_xyzw(f32::NAN, 0.0, 0.0, 1.0);
+    broken.rotations[Bone::Neck.index()] = glam::Quat::from_xyzw(0.0, 0.0, 0.0, 0.0);
+    broken.root_position.x = f32::INFINITY;
+    for frame in 0..2 {
+        let posed = [PosedBody::with_grids(&body, &baked, &broken).expect("a broken pose is repaired")];
+        assert!(posed[0].fixed_values() > 0);
+        reusing.next_frame();
+        let before = reusing.stats();
+        let kept = polygonize(&body, &layout, &posed, &reusing);
+        let after = reusing.stats();
+        assert_same(&kept, &polygonize(&body, &layout, &posed, &fresh), frame);
+        if frame == 1 {
+            assert_eq!(after.reused - before.reused, after.grids - before.grids, "the same repair twice");
+        }
+    }
+}

@@ -204,10 +204,11 @@ fn headless(args: &DemoArgs, opts: &DemoOptions, stereo: vistel::ui::StereoSetti
         let paths = crate::render::save_images(&images, &base.with_extension("png"))?;
         frame_ms.push(t.elapsed().as_secs_f64() * 1e3);
         tracing::info!(
-            "frame {f}: {} participants, {} triangles, open seams {}, {:.0} ms",
+            "frame {f}: {} participants, {} triangles, open seams {}, {} skins kept from the frame before, {:.0} ms",
             snap.participants.len(),
             meshes.triangles,
             meshes.open_seams,
+            meshes.kept,
             frame_ms.last().copied().unwrap_or(0.0)
         );
         written.extend(paths);

@@ -44,6 +44,9 @@ pub struct MeshFrame {
     pub triangles: usize,
     /// Region seams that did not close (implicit model only; 0 is watertight).
     pub open_seams: usize,
+    /// Skins handed back from the frame before: their participant's pose, skinning and level
+    /// of detail were exactly the same.
+    pub kept: usize,
 }
 
 /// The avatar preset every client has.
@@ -179,6 +182,31 @@ pub struct Mesher {
     /// The implicit skins' region surfaces, those of the frame before kept: a seated
     /// participant's knees and feet are not polygonized again while they keep still.
     surfaces: ReusedSurfaces<CollapsedSurfaces>,
+    /// Whole skins of this frame and the one before, by the exact bits of what made them:
+    /// a participant who keeps still (no motion source, gestures off, a stalled stream) is
+    /// not skinned again.
+    made: Mutex<MadeSkins>,
+}
+
+/// Skins by key ([`skin_key`]), each with the frame it was last asked for in.
+#[derive(Default)]
+struct MadeSkins {
+    frame: u64,
+    skins: Vec<(Vec<u32>, u64, Mesh, usize)>,
+}
+
+/// Most whole skins a [`Mesher`] keeps (a frame's participants on one avatar, twice over).
+const MAX_MADE_SKINS: usize = 64;
+
+/// The exact bits a skin depends on besides the body: the pose, the skinning, the level.
+fn skin_key(pose: &Pose, skinning: Skinning, level: usize) -> Vec<u32> {
+    let mut k = vec![skinning as u32, level as u32];
+    k.extend(pose.root_position.to_array().map(f32::to_bits));
+    k.extend(pose.root_rotation.to_array().map(f32::to_bits));
+    for r in &pose.rotations {
+        k.extend(r.to_array().map(f32::to_bits));
+    }
+    k
 }
 
 impl Mesher {
@@ -195,7 +223,7 @@ impl Mesher {
         // the implicit skins are drawn (an imported figure's own mesh as it is).
         let skin = SkinnedMesh::for_display(&body, cell, vistel_polygonize::simplify::DEFAULT_SHARE);
         let surfaces = ReusedSurfaces::new(CollapsedSurfaces { share: vistel_polygonize::simplify::DEFAULT_SHARE });
-        Ok(Mesher { body, layouts, grids, skin, cell, surfaces })
+        Ok(Mesher { body, layouts, grids, skin, cell, surfaces, made: Mutex::new(MadeSkins::default()) })
     }
 
     /// The cell of level of detail `level` (the finest past the last level).
@@ -212,6 +240,48 @@ impl Mesher {
     /// The body.
     pub fn body(&self) -> &Body {
         &self.body
+    }
+
+    /// Starts a frame: the skins and region surfaces the frame that just ended did not ask
+    /// for are dropped.
+    fn next_frame(&self) {
+        self.surfaces.next_frame();
+        if let Ok(mut m) = self.made.lock() {
+            m.frame += 1;
+            let keep_from = m.frame.saturating_sub(1);
+            m.skins.retain(|s| s.1 >= keep_from);
+        }
+    }
+
+    /// [`Mesher::mesh`], or the skin made for exactly this pose, skinning and level in this
+    /// frame or the one before; true when it was kept.
+    fn mesh_or_kept(
+        &self,
+        pose: &Pose,
+        skinning: Skinning,
+        level: usize,
+        open_seams: &mut usize,
+    ) -> Result<(Mesh, bool)> {
+        let key = skin_key(pose, skinning, level);
+        if let Ok(mut m) = self.made.lock() {
+            let frame = m.frame;
+            if let Some(s) = m.skins.iter_mut().find(|s| s.0 == key) {
+                s.1 = frame;
+                *open_seams += s.3;
+                return Ok((s.2.clone(), true));
+            }
+        }
+        let mut open = 0;
+        let mesh = self.mesh(pose, skinning, level, &mut open)?;
+        *open_seams += open;
+        if let Ok(mut m) = self.made.lock()
+            && m.skins.len() < MAX_MADE_SKINS
+            && !m.skins.iter().any(|s| s.0 == key)
+        {
+            let frame = m.frame;
+            m.skins.push((key, frame, mesh.clone(), open));
+        }
+        Ok((mesh, false))
     }
 
     /// One skin, the implicit one at level of detail `level`; open seams are added to
@@ -274,21 +344,23 @@ pub fn mesh_all(sitters: &[Sitter], skinning: Skinning, generation: u64) -> Resu
     use rayon::prelude::*;
     let start = Instant::now();
     let mut out = MeshFrame { generation, ..Default::default() };
-    // A new frame for each avatar's kept surfaces (once per mesher, however many sit).
+    // A new frame for each avatar's kept skins and surfaces (once per mesher, however many
+    // sit).
     for (k, s) in sitters.iter().enumerate() {
         if !sitters[..k].iter().any(|o| Arc::ptr_eq(&o.mesher, &s.mesher)) {
-            s.mesher.surfaces.next_frame();
+            s.mesher.next_frame();
         }
     }
-    let made: Vec<(Mesh, usize)> = sitters
+    let made: Vec<(Mesh, usize, bool)> = sitters
         .par_iter()
         .map(|s| {
             let mut open = 0;
-            s.mesher.mesh(&s.pose, skinning, s.level, &mut open).map(|m| (m, open))
+            s.mesher.mesh_or_kept(&s.pose, skinning, s.level, &mut open).map(|(m, kept)| (m, open, kept))
         })
         .collect::<Result<_>>()?;
-    for (mesh, open) in made {
+    for (mesh, open, kept) in made {
         out.open_seams += open;
+        out.kept += usize::from(kept);
         out.triangles += mesh.triangle_count();
         out.meshes.push(mesh);
     }
@@ -444,6 +516,32 @@ mod tests {
         let m = avatars.get("Grace", Some(&text));
         assert!(!Arc::ptr_eq(&m, &default));
         assert!(avatars.take_warnings().is_empty());
+    }
+
+    #[test]
+    fn a_participant_who_keeps_still_is_not_skinned_again() {
+        let m = default_mesher();
+        let mut moving = Pose::rest(glam::Vec3::ZERO);
+        moving.set_motion(vistel_humanoid::Bone::LeftLowerArm, vistel_humanoid::Motion::Flexion, 40.0).expect("flexes");
+        let still = Pose::rest(glam::Vec3::new(1.0, 0.0, 0.0));
+        let sitters = |p: &Pose| vec![Sitter::new(m.clone(), *p), Sitter::new(m.clone(), still)];
+        let first = mesh_all(&sitters(&moving), Skinning::Implicit, 1).expect("skins");
+        assert_eq!(first.kept, 0);
+        // The same poses again: both skins handed back, exactly as made.
+        let again = mesh_all(&sitters(&moving), Skinning::Implicit, 2).expect("skins");
+        assert_eq!(again.kept, 2);
+        assert_eq!(again.meshes, first.meshes);
+        // One participant moves: their skin is made again (as a fresh one), the other's kept.
+        moving.set_motion(vistel_humanoid::Bone::LeftLowerArm, vistel_humanoid::Motion::Flexion, 60.0).expect("flexes");
+        let moved = mesh_all(&sitters(&moving), Skinning::Implicit, 3).expect("skins");
+        assert_eq!(moved.kept, 1);
+        assert_eq!(moved.meshes[1], first.meshes[1]);
+        assert_ne!(moved.meshes[0], first.meshes[0]);
+        let mut open = 0;
+        assert_eq!(moved.meshes[0], m.mesh(&moving, Skinning::Implicit, 0, &mut open).expect("skin"));
+        // Another skinning of the same pose is another skin.
+        let lbs = mesh_all(&sitters(&moving), Skinning::LinearBlend, 4).expect("skins");
+        assert_eq!(lbs.kept, 0);
     }
 
     #[test]

@@ -44,6 +44,16 @@ struct PieceState {
     words: Vec<u64>,
 }
 
+impl PieceState {
+    /// The piece's state `words`, its bounds' bits appended (they also tell most bodies of
+    /// one skeleton apart).
+    fn new(bounds: Aabb, mut words: Vec<u64>) -> PieceState {
+        push_vec(&mut words, bounds.min);
+        push_vec(&mut words, bounds.max);
+        PieceState { bounds, words }
+    }
+}
+
 /// Appends the bits of `v`'s coordinates.
 fn push_vec(out: &mut Vec<u64>, v: DVec3) {
     out.extend([v.x.to_bits(), v.y.to_bits(), v.z.to_bits()]);
@@ -168,7 +178,7 @@ impl PosedBody {
             push_vec(&mut words, sc.centre);
             push_vec(&mut words, sc.axis);
             words.extend([sc.axial.to_bits(), sc.radial.to_bits()]);
-            states.push(PieceState { bounds: placed[s].bounds(), words });
+            states.push(PieceState::new(placed[s].bounds(), words));
         }
         // Wrinkles: the crease plane through the posed joint centre, turned with the parent,
         // deepening with the joint's flexion through its range.
@@ -198,7 +208,7 @@ impl PosedBody {
                 push_vec(&mut words, plane.centre);
                 push_vec(&mut words, plane.normal);
                 words.extend([plane.width.to_bits(), plane.depth.to_bits()]);
-                states.push(PieceState { bounds: crease.bounds(), words });
+                states.push(PieceState::new(crease.bounds(), words));
                 obj.push(crease);
             }
             if body.blending == Blending::Joints && o.segments.len() > 1 {
@@ -211,7 +221,7 @@ impl PosedBody {
                     let (Some(a), b) = (of(l.a), of(l.b)) else { continue };
                     let mut words = vec![2, oi as u64, l.a as u64, l.b as u64, l.reach.to_bits()];
                     push_vec(&mut words, l.centre);
-                    states.push(PieceState { bounds: b.map_or(a, |b| a.intersection(b)), words });
+                    states.push(PieceState::new(b.map_or(a, |b| a.intersection(b)), words));
                 }
                 obj.restrict_blending_with(&pairs, &local, &contacts)
                     .map_err(|source| AvatarError::Field { segment: o.name.clone(), source })?;

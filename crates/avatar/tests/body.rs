@@ -129,4 +129,10 @@ fn the_posed_state_near_a_box_changes_exactly_when_the_field_there_can() {
     assert_eq!(words(&a, all), words(&again, all));
     // Nowhere near the body: nothing.
     assert!(words(&a, around(glam::DVec3::splat(50.0), 0.1)).is_empty());
+    // A stouter body on the same skeleton, posed alike: other words (its pieces' bounds).
+    let stout = Body::procedural(BodyParams { build: 1.3, ..Default::default() }).expect("builds");
+    let mut p = vistel_avatar::Pose::rest(rest);
+    p.set_motion(Bone::LeftLowerArm, Motion::Flexion, 20.0).expect("in range");
+    let s = PosedBody::new(&stout, &p).expect("poses");
+    assert_ne!(words(&a, knee), words(&s, knee));
 }

@@ -108,6 +108,10 @@ pub(crate) fn hash_of(key: &[u64]) -> u64 {
 /// a grid whose key — the avatar, the object, the grid, the region's pieces and the state of
 /// every piece of the field that reaches it — equals one made in this frame or the one
 /// before gets that surface back. Call [`ReusedSurfaces::next_frame`] once per frame.
+///
+/// The state says how a body is posed, not which body it is: keep one per avatar (as the
+/// live mesher does), or give each avatar of a batch its own index (`BatchItem::avatar`);
+/// [`RegionSurfaces::surfaces`] counts as one avatar of its own.
 #[derive(Debug)]
 pub struct ReusedSurfaces<S> {
     inner: S,

@@ -17,6 +17,14 @@ fn pose(moves: &[(Bone, Motion, f32)]) -> Pose {
     p
 }
 
+/// The default body, its regions' layout at [`CELL`] and its baked grids.
+fn procedural() -> (Body, Layout, BakedBody) {
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let layout = Layout::new(&body, CELL);
+    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
+    (body, layout, baked)
+}
+
 fn polygonize(body: &Body, layout: &Layout, posed: &[PosedBody], surfaces: &dyn RegionSurfaces) -> Vec<Polygonized> {
     let items: Vec<BatchItem> = posed.iter().map(|p| BatchItem { body, layout, posed: p, avatar: 0 }).collect();
     polygonize_regions_batch(&items, CELL, surfaces)
@@ -37,9 +45,7 @@ fn assert_same(a: &[Polygonized], b: &[Polygonized], frame: usize) {
 
 #[test]
 fn kept_surfaces_are_exactly_the_surfaces_made_afresh() {
-    let body = Body::procedural(BodyParams::default()).expect("builds");
-    let layout = Layout::new(&body, CELL);
-    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
+    let (body, layout, baked) = procedural();
     let fresh = CollapsedSurfaces { share: 0.5 };
     let reusing = ReusedSurfaces::new(fresh);
     let elbow = |d| (Bone::LeftLowerArm, Motion::Flexion, d);
@@ -84,9 +90,7 @@ fn kept_surfaces_are_exactly_the_surfaces_made_afresh() {
 
 #[test]
 fn a_broken_pose_is_repaired_the_same_way_every_frame_and_its_surfaces_kept() {
-    let body = Body::procedural(BodyParams::default()).expect("builds");
-    let layout = Layout::new(&body, CELL);
-    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
+    let (body, layout, baked) = procedural();
     let fresh = CollapsedSurfaces { share: 0.5 };
     let reusing = ReusedSurfaces::new(fresh);
     let mut broken = pose(&[(Bone::LeftLowerArm, Motion::Flexion, 30.0)]);

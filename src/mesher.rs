@@ -8,7 +8,7 @@ use std::sync::mpsc;
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Instant;
 use vistel_avatar::{BakedBody, Body, GridSettings, Pose, PosedBody};
-use vistel_polygonize::{CollapsedSurfaces, Layout, ReusedSurfaces, SkinnedMesh, bone_transforms};
+use vistel_polygonize::{CollapsedSurfaces, FrameStore, Layout, ReusedSurfaces, SkinnedMesh, bone_transforms};
 use vistel_scene::Mesh;
 
 /// How participants' skins are made.
@@ -185,26 +185,22 @@ pub struct Mesher {
     /// Whole skins of this frame and the one before, by the exact bits of what made them:
     /// a participant who keeps still (no motion source, gestures off, a stalled stream) is
     /// not skinned again.
-    made: Mutex<MadeSkins>,
+    /// (Each skin with the seams it left open.)
+    made: Mutex<FrameStore<(Mesh, usize)>>,
 }
 
-/// Skins by key ([`skin_key`]), each with the frame it was last asked for in.
-#[derive(Default)]
-struct MadeSkins {
-    frame: u64,
-    skins: Vec<(Vec<u32>, u64, Mesh, usize)>,
-}
-
-/// Most whole skins a [`Mesher`] keeps (a frame's participants on one avatar, twice over).
-const MAX_MADE_SKINS: usize = 64;
+/// Most bytes of whole skins a [`Mesher`] keeps: a skin at 2 cm cells is about half a
+/// megabyte, so two frames of a 16-person meeting on one avatar fit several times over.
+const MAX_MADE_SKIN_BYTES: usize = 64 << 20;
 
 /// The exact bits a skin depends on besides the body: the pose, the skinning, the level.
-fn skin_key(pose: &Pose, skinning: Skinning, level: usize) -> Vec<u32> {
-    let mut k = vec![skinning as u32, level as u32];
-    k.extend(pose.root_position.to_array().map(f32::to_bits));
-    k.extend(pose.root_rotation.to_array().map(f32::to_bits));
+fn skin_key(pose: &Pose, skinning: Skinning, level: usize) -> Vec<u64> {
+    let mut k = vec![skinning as u64, level as u64];
+    let bits = |v: &[f32]| v.iter().map(|x| u64::from(x.to_bits())).collect::<Vec<_>>();
+    k.extend(bits(&pose.root_position.to_array()));
+    k.extend(bits(&pose.root_rotation.to_array()));
     for r in &pose.rotations {
-        k.extend(r.to_array().map(f32::to_bits));
+        k.extend(bits(&r.to_array()));
     }
     k
 }
@@ -223,7 +219,7 @@ impl Mesher {
         // the implicit skins are drawn (an imported figure's own mesh as it is).
         let skin = SkinnedMesh::for_display(&body, cell, vistel_polygonize::simplify::DEFAULT_SHARE);
         let surfaces = ReusedSurfaces::new(CollapsedSurfaces { share: vistel_polygonize::simplify::DEFAULT_SHARE });
-        Ok(Mesher { body, layouts, grids, skin, cell, surfaces, made: Mutex::new(MadeSkins::default()) })
+        Ok(Mesher { body, layouts, grids, skin, cell, surfaces, made: Mutex::new(FrameStore::default()) })
     }
 
     /// The cell of level of detail `level` (the finest past the last level).
@@ -247,9 +243,7 @@ impl Mesher {
     fn next_frame(&self) {
         self.surfaces.next_frame();
         if let Ok(mut m) = self.made.lock() {
-            m.frame += 1;
-            let keep_from = m.frame.saturating_sub(1);
-            m.skins.retain(|s| s.1 >= keep_from);
+            m.next_frame();
         }
     }
 
@@ -263,23 +257,17 @@ impl Mesher {
         open_seams: &mut usize,
     ) -> Result<(Mesh, bool)> {
         let key = skin_key(pose, skinning, level);
-        if let Ok(mut m) = self.made.lock() {
-            let frame = m.frame;
-            if let Some(s) = m.skins.iter_mut().find(|s| s.0 == key) {
-                s.1 = frame;
-                *open_seams += s.3;
-                return Ok((s.2.clone(), true));
-            }
+        if let Some((mesh, open)) = self.made.lock().ok().and_then(|mut m| m.get(&key)) {
+            *open_seams += open;
+            return Ok((mesh, true));
         }
         let mut open = 0;
         let mesh = self.mesh(pose, skinning, level, &mut open)?;
         *open_seams += open;
-        if let Ok(mut m) = self.made.lock()
-            && m.skins.len() < MAX_MADE_SKINS
-            && !m.skins.iter().any(|s| s.0 == key)
-        {
-            let frame = m.frame;
-            m.skins.push((key, frame, mesh.clone(), open));
+        if let Ok(mut m) = self.made.lock() {
+            let bytes =
+                std::mem::size_of_val(mesh.vertices.as_slice()) + std::mem::size_of_val(mesh.indices.as_slice());
+            m.put(key, (mesh.clone(), open), bytes, MAX_MADE_SKIN_BYTES);
         }
         Ok((mesh, false))
     }

@@ -122,7 +122,7 @@ impl ShadowPrisms {
             return;
         }
         let mut planes = Vec::with_capacity(h.len() + 4);
-        for k in 0..h.len().max(1) {
+        for k in 0..h.len() {
             let (a, b) = (h[k], h[(k + 1) % h.len()]);
             let edge = b - a;
             if edge.length_squared() > 0.0 {
@@ -160,19 +160,18 @@ impl ShadowPrisms {
     pub fn select(&self, mesh: &Mesh, model: Mat4, pixel: impl Fn(Vec3, Vec3) -> f32, out: &mut Vec<Vertex>) {
         let to_light = self.light * model;
         for t in mesh.indices.chunks_exact(3) {
-            let Some(tri) = t
-                .iter()
-                .map(|&i| mesh.vertices.get(i as usize).map(|v| (*v, to_light.project_point3(Vec3::from(v.position)))))
-                .collect::<Option<Vec<(Vertex, Vec3)>>>()
+            let (Some(&a), Some(&b), Some(&c)) =
+                (mesh.vertices.get(t[0] as usize), mesh.vertices.get(t[1] as usize), mesh.vertices.get(t[2] as usize))
             else {
                 continue;
             };
-            let (lo, hi) =
-                tri.iter().fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), (_, c)| (lo.min(*c), hi.max(*c)));
+            let tri = [a, b, c];
+            let at = tri.map(|v| to_light.project_point3(Vec3::from(v.position)));
+            let (lo, hi) = at.iter().fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), c| (lo.min(*c), hi.max(*c)));
             if !(lo.is_finite() && hi.is_finite()) {
                 continue;
             }
-            let world: Vec<Vec3> = tri.iter().map(|(v, _)| model.transform_point3(Vec3::from(v.position))).collect();
+            let world = tri.map(|v| model.transform_point3(Vec3::from(v.position)));
             let normal = (world[1] - world[0]).cross(world[2] - world[0]).normalize_or_zero();
             let widen = world.iter().map(|&w| pixel(w, normal)).fold(0.0f32, f32::max);
             let (wide, deep) = (widen * self.across, widen * self.along);
@@ -184,12 +183,12 @@ impl ShadowPrisms {
                 if hi.z < p.cap - deep {
                     return false;
                 }
-                let planes: Vec<(Vec3, f32)> =
-                    p.planes.iter().map(|&(n, b)| (n, b + if n.z == 0.0 { wide } else { deep })).collect();
-                clip_polygon(tri.iter().map(|(_, c)| *c).collect(), &planes).len() >= 3
+                // The volume widened: its sides across the light, its cap along it.
+                let planes = p.planes.iter().map(|&(n, b)| (n, b + if n.z == 0.0 { wide } else { deep }));
+                clip_polygon(at.to_vec(), planes).len() >= 3
             });
             if meets {
-                out.extend(tri.iter().map(|(v, _)| *v));
+                out.extend(tri);
             }
         }
     }
@@ -216,8 +215,8 @@ fn clip_by<T: Copy>(poly: Vec<T>, side: impl Fn(T) -> f32, lerp: impl Fn(T, T, f
 }
 
 /// Clips a convex polygon (light coordinates) to half-spaces `w · c ≤ bound`.
-fn clip_polygon(mut poly: Vec<Vec3>, planes: &[(Vec3, f32)]) -> Vec<Vec3> {
-    for &(n, bound) in planes {
+fn clip_polygon(mut poly: Vec<Vec3>, planes: impl IntoIterator<Item = (Vec3, f32)>) -> Vec<Vec3> {
+    for (n, bound) in planes {
         if poly.len() < 3 {
             return Vec::new();
         }

@@ -247,18 +247,6 @@ struct GpuMesh {
     caster: (Vec<Vec3>, f32),
 }
 
-/// A mesh's vertex positions and its longest triangle edge.
-fn caster_points(m: &Mesh) -> (Vec<Vec3>, f32) {
-    let points: Vec<Vec3> = m.vertices.iter().map(|v| Vec3::from_array(v.position)).collect();
-    let longest = m
-        .indices
-        .chunks_exact(3)
-        .filter_map(|t| Some([*points.get(t[0] as usize)?, *points.get(t[1] as usize)?, *points.get(t[2] as usize)?]))
-        .map(|[a, b, c]| a.distance(b).max(b.distance(c)).max(c.distance(a)))
-        .fold(0.0f32, f32::max);
-    (points, longest)
-}
-
 /// The bounds of a mesh's vertices (none when it has none).
 fn mesh_bounds(m: &Mesh) -> Option<(Vec3, Vec3)> {
     layer::bounds_of(m.vertices.iter().map(|v| Vec3::from_array(v.position)))
@@ -883,7 +871,6 @@ impl SceneRenderer {
         let index_bytes: &[u8] = bytemuck::cast_slice(&mesh.indices);
         if vertex_bytes.len() as u64 > slot.vertices.size() || index_bytes.len() as u64 > slot.indices.size() {
             *slot = GpuMesh::upload(&ctx.device, mesh);
-            slot.caster = caster_points(mesh);
         } else {
             // An empty mesh (a hidden participant) only sets the count.
             if !index_bytes.is_empty() {
@@ -893,9 +880,12 @@ impl SceneRenderer {
             slot.count = mesh.indices.len() as u32;
             slot.indirect = None;
             slot.bounds = mesh_bounds(mesh);
-            slot.edge = vertex_lit::rms_edge(mesh);
-            slot.caster = caster_points(mesh);
         }
+        // One pass over the triangles for the vertex lighting's measure and the caster's
+        // longest edge.
+        let (rms, longest) = vertex_lit::edge_stats(mesh);
+        slot.edge = rms;
+        slot.caster = (mesh.vertices.iter().map(|v| Vec3::from_array(v.position)).collect(), longest);
         Ok(())
     }
 

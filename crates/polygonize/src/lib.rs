@@ -23,7 +23,7 @@ pub use joints::{
     polygonize_regions, polygonize_regions_batch, polygonize_regions_posed, polygonize_regions_with, posed_zones,
     region_grids,
 };
-pub use reuse::{ReuseStats, ReusedSurfaces};
+pub use reuse::{FrameStore, ReuseStats, ReusedSurfaces};
 pub use skin::{SkinnedMesh, bone_transforms};
 pub use tetra::{
     Grid, TriangleMesh, extract, extract_linear, extract_refined, extract_refined_collapsed, extract_with_gradient,

@@ -42,26 +42,26 @@ struct Kept<V> {
     frame: u64,
 }
 
-/// Values kept by their exact keys for a frame and the next (a hash picks the bucket, the
-/// whole key decides).
+/// Values kept by their exact keys (the bits of everything they were made from) for the
+/// frame they were asked for in and the next; a hash picks the bucket, the whole key
+/// decides. What [`ReusedSurfaces`] keeps its surfaces in, and the live mesher its skins.
 #[derive(Debug)]
-pub(crate) struct Store<V> {
+pub struct FrameStore<V> {
     frame: u64,
     kept: FxHashMap<u64, Vec<Kept<V>>>,
     /// Bytes kept (values and keys).
     bytes: usize,
-    pub(crate) stats: ReuseStats,
 }
 
-impl<V> Default for Store<V> {
+impl<V> Default for FrameStore<V> {
     fn default() -> Self {
-        Store { frame: 0, kept: FxHashMap::default(), bytes: 0, stats: ReuseStats::default() }
+        FrameStore { frame: 0, kept: FxHashMap::default(), bytes: 0 }
     }
 }
 
-impl<V: Clone> Store<V> {
+impl<V: Clone> FrameStore<V> {
     /// Starts a frame: what the frame that just ended did not ask for is dropped.
-    pub(crate) fn next_frame(&mut self) {
+    pub fn next_frame(&mut self) {
         self.frame += 1;
         let keep_from = self.frame.saturating_sub(1);
         self.kept.retain(|_, list| {
@@ -71,10 +71,10 @@ impl<V: Clone> Store<V> {
         self.bytes = self.kept.values().flatten().map(|k| k.bytes).sum();
     }
 
-    /// The value kept under `key` (hashed `h`), marked as asked for in this frame.
-    pub(crate) fn get(&mut self, h: u64, key: &[u64]) -> Option<V> {
+    /// The value kept under `key`, marked as asked for in this frame.
+    pub fn get(&mut self, key: &[u64]) -> Option<V> {
         let frame = self.frame;
-        let hit = self.kept.get_mut(&h).and_then(|list| list.iter_mut().find(|e| e.key == key));
+        let hit = self.kept.get_mut(&hash_of(key)).and_then(|list| list.iter_mut().find(|e| e.key == key));
         hit.map(|e| {
             e.frame = frame;
             e.value.clone()
@@ -83,13 +83,13 @@ impl<V: Clone> Store<V> {
 
     /// Keeps `value` (`bytes` large) under `key`, unless that would pass `max` bytes or it is
     /// kept already (two asks of one batch may be the same).
-    pub(crate) fn put(&mut self, h: u64, key: Vec<u64>, value: V, bytes: usize, max: usize) {
+    pub fn put(&mut self, key: Vec<u64>, value: V, bytes: usize, max: usize) {
         let bytes = bytes + 8 * key.len();
         if self.bytes + bytes > max {
             return;
         }
         let frame = self.frame;
-        let list = self.kept.entry(h).or_default();
+        let list = self.kept.entry(hash_of(&key)).or_default();
         if !list.iter().any(|e| e.key == key) {
             list.push(Kept { key, value, bytes, frame });
             self.bytes += bytes;
@@ -98,7 +98,7 @@ impl<V: Clone> Store<V> {
 }
 
 /// A hash of an exact key.
-pub(crate) fn hash_of(key: &[u64]) -> u64 {
+fn hash_of(key: &[u64]) -> u64 {
     let mut h = rustc_hash::FxHasher::default();
     key.hash(&mut h);
     h.finish()
@@ -115,7 +115,7 @@ pub(crate) fn hash_of(key: &[u64]) -> u64 {
 #[derive(Debug)]
 pub struct ReusedSurfaces<S> {
     inner: S,
-    cache: Mutex<Store<TriangleMesh>>,
+    cache: Mutex<(FrameStore<TriangleMesh>, ReuseStats)>,
 }
 
 /// The exact bits a grid's surface depends on.
@@ -140,7 +140,7 @@ fn key(avatar: usize, posed: &PosedBody, g: &RegionGrid) -> Vec<u64> {
 impl<S: RegionSurfaces> ReusedSurfaces<S> {
     /// `inner`, with nothing kept yet.
     pub fn new(inner: S) -> Self {
-        ReusedSurfaces { inner, cache: Mutex::new(Store::default()) }
+        ReusedSurfaces { inner, cache: Mutex::new((FrameStore::default(), ReuseStats::default())) }
     }
 
     /// The maker of new surfaces.
@@ -150,12 +150,12 @@ impl<S: RegionSurfaces> ReusedSurfaces<S> {
 
     /// Starts a frame: surfaces not asked for in the frame that just ended are dropped.
     pub fn next_frame(&self) {
-        self.cache.lock().unwrap_or_else(|e| e.into_inner()).next_frame();
+        self.cache.lock().unwrap_or_else(|e| e.into_inner()).0.next_frame();
     }
 
     /// Reuses so far.
     pub fn stats(&self) -> ReuseStats {
-        self.cache.lock().unwrap_or_else(|e| e.into_inner()).stats
+        self.cache.lock().unwrap_or_else(|e| e.into_inner()).1
     }
 }
 
@@ -170,26 +170,18 @@ impl<S: RegionSurfaces> RegionSurfaces for ReusedSurfaces<S> {
 
     fn surfaces_batch(&self, batch: &[(usize, &PosedBody, &[RegionGrid])]) -> Vec<Surfaces> {
         use rayon::prelude::*;
-        let keys: Vec<Vec<(u64, Vec<u64>)>> = batch
+        let keys: Vec<Vec<Vec<u64>>> = batch
             .par_iter()
-            .map(|(avatar, posed, grids)| {
-                grids
-                    .iter()
-                    .map(|g| {
-                        let k = key(*avatar, posed, g);
-                        (hash_of(&k), k)
-                    })
-                    .collect()
-            })
+            .map(|(avatar, posed, grids)| grids.iter().map(|g| key(*avatar, posed, g)).collect())
             .collect();
         // What is kept, and which grids are new.
         let mut found: Vec<Vec<Option<TriangleMesh>>> = Vec::with_capacity(batch.len());
         {
-            let mut c = self.cache.lock().unwrap_or_else(|e| e.into_inner());
+            let (store, stats) = &mut *self.cache.lock().unwrap_or_else(|e| e.into_inner());
             for body in &keys {
-                let row: Vec<Option<TriangleMesh>> = body.iter().map(|(h, k)| c.get(*h, k)).collect();
-                c.stats.grids += body.len() as u64;
-                c.stats.reused += row.iter().filter(|m| m.is_some()).count() as u64;
+                let row: Vec<Option<TriangleMesh>> = body.iter().map(|k| store.get(k)).collect();
+                stats.grids += body.len() as u64;
+                stats.reused += row.iter().filter(|m| m.is_some()).count() as u64;
                 found.push(row);
             }
         }
@@ -207,19 +199,19 @@ impl<S: RegionSurfaces> RegionSurfaces for ReusedSurfaces<S> {
         } else {
             self.inner.surfaces_batch(&asks)
         };
-        let mut c = self.cache.lock().unwrap_or_else(|e| e.into_inner());
+        let (store, _) = &mut *self.cache.lock().unwrap_or_else(|e| e.into_inner());
         let mut out = Vec::with_capacity(batch.len());
         for ((row, body_keys), new) in found.into_iter().zip(keys).zip(made) {
             let mut new_meshes = new.meshes.into_iter();
             let mut meshes = Vec::with_capacity(row.len());
-            for (kept, (h, k)) in row.into_iter().zip(body_keys) {
+            for (kept, k) in row.into_iter().zip(body_keys) {
                 match kept {
                     Some(m) => meshes.push(m),
                     None => {
                         let m = new_meshes.next().unwrap_or_default();
                         let bytes = m.positions.len() * std::mem::size_of::<glam::DVec3>()
                             + m.triangles.len() * std::mem::size_of::<[u32; 3]>();
-                        c.put(h, k, m.clone(), bytes, MAX_KEPT_BYTES);
+                        store.put(k, m.clone(), bytes, MAX_KEPT_BYTES);
                         meshes.push(m);
                     }
                 }
@@ -236,26 +228,26 @@ mod tests {
 
     #[test]
     fn the_store_keeps_a_frame_and_the_next_within_its_bytes() {
-        let mut s: Store<u32> = Store::default();
+        let mut s: FrameStore<u32> = FrameStore::default();
         let key = |v: u64| vec![v, 7];
-        s.put(hash_of(&key(1)), key(1), 10, 100, 1000);
-        assert_eq!(s.get(hash_of(&key(1)), &key(1)), Some(10));
-        // Same hash bucket, other key: not found (the whole key decides).
-        assert_eq!(s.get(hash_of(&key(1)), &key(2)), None);
+        s.put(key(1), 10, 100, 1000);
+        assert_eq!(s.get(&key(1)), Some(10));
+        // Another key: not found (the whole key decides).
+        assert_eq!(s.get(&key(2)), None);
         // Past the byte limit: not kept.
-        s.put(hash_of(&key(2)), key(2), 20, 950, 1000);
-        assert_eq!(s.get(hash_of(&key(2)), &key(2)), None);
+        s.put(key(2), 20, 950, 1000);
+        assert_eq!(s.get(&key(2)), None);
         // Asked for in the next frame: kept; not asked for in a whole frame: dropped.
         s.next_frame();
-        assert_eq!(s.get(hash_of(&key(1)), &key(1)), Some(10));
+        assert_eq!(s.get(&key(1)), Some(10));
         s.next_frame();
         s.next_frame();
-        assert_eq!(s.get(hash_of(&key(1)), &key(1)), None);
+        assert_eq!(s.get(&key(1)), None);
         assert_eq!(s.bytes, 0);
         // Kept once however often it is put.
-        s.put(hash_of(&key(3)), key(3), 30, 10, 1000);
-        s.put(hash_of(&key(3)), key(3), 31, 10, 1000);
-        assert_eq!(s.get(hash_of(&key(3)), &key(3)), Some(30));
+        s.put(key(3), 30, 10, 1000);
+        s.put(key(3), 31, 10, 1000);
+        assert_eq!(s.get(&key(3)), Some(30));
         assert_eq!(s.bytes, 10 + 16);
     }
 }

@@ -170,35 +170,57 @@ fn emit(e0: array<vec3<u32>, 2>, e1: array<vec3<u32>, 2>, e2: array<vec3<u32>, 2
     }
 }
 
-fn tetra(v: array<vec3<u32>, 4>, inside: array<bool, 4>) {
+// A cell's triangles before they are emitted: per triangle its three edges as corner-slot
+// pairs (inside first; 3 bits each, edge q at bits 6q..6q+5) and its inner point. A cell
+// makes at most two per tetrahedron.
+var<private> g_tri_edges: array<u32, 12>;
+var<private> g_tri_inner: array<vec3<f32>, 12>;
+var<private> g_tris: u32;
+
+fn edge_bits(a: u32, b: u32) -> u32 {
+    return a | (b << 3u);
+}
+
+fn push_triangle(e0: u32, e1: u32, e2: u32, inner: vec3<f32>) {
+    g_tri_edges[g_tris] = e0 | (e1 << 6u) | (e2 << 12u);
+    g_tri_inner[g_tris] = inner;
+    g_tris++;
+}
+
+// The triangles of the tetrahedron of corner slots `k` (the case handling of the CPU's
+// `tetra`), listed for `extract` to emit: one emitting loop per cell instead of a copy of
+// `emit` for every case of every tetrahedron, which a SIMD rasterizer's compute runs masked
+// for every crossed cell.
+fn tetra(k: vec4<u32>, corner: array<vec3<u32>, 8>, inside: array<bool, 8>) {
+    let v = array<u32, 4>(k.x, k.y, k.z, k.w);
     var ins: array<u32, 4>;
     var outs: array<u32, 4>;
     var ni = 0u;
     var no = 0u;
     for (var q = 0u; q < 4u; q++) {
-        if (inside[q]) {
-            ins[ni] = q;
+        if (inside[v[q]]) {
+            ins[ni] = v[q];
             ni++;
         } else {
-            outs[no] = q;
+            outs[no] = v[q];
             no++;
         }
     }
     if (ni == 1u) {
-        let i = v[ins[0]];
-        emit(array(i, v[outs[0]]), array(i, v[outs[1]]), array(i, v[outs[2]]), position(i));
+        let i = ins[0];
+        push_triangle(edge_bits(i, outs[0]), edge_bits(i, outs[1]), edge_bits(i, outs[2]), position(corner[i]));
     } else if (ni == 3u) {
-        let o = v[outs[0]];
-        let inner = (position(v[ins[0]]) + position(v[ins[1]]) + position(v[ins[2]])) / 3.0;
-        emit(array(v[ins[0]], o), array(v[ins[1]], o), array(v[ins[2]], o), inner);
+        let o = outs[0];
+        let inner = (position(corner[ins[0]]) + position(corner[ins[1]]) + position(corner[ins[2]])) / 3.0;
+        push_triangle(edge_bits(ins[0], o), edge_bits(ins[1], o), edge_bits(ins[2], o), inner);
     } else if (ni == 2u) {
-        let i0 = v[ins[0]];
-        let i1 = v[ins[1]];
-        let o0 = v[outs[0]];
-        let o1 = v[outs[1]];
-        let inner = 0.5 * (position(i0) + position(i1));
-        emit(array(i0, o0), array(i0, o1), array(i1, o1), inner);
-        emit(array(i0, o0), array(i1, o1), array(i1, o0), inner);
+        let i0 = ins[0];
+        let i1 = ins[1];
+        let o0 = outs[0];
+        let o1 = outs[1];
+        let inner = 0.5 * (position(corner[i0]) + position(corner[i1]));
+        push_triangle(edge_bits(i0, o0), edge_bits(i0, o1), edge_bits(i1, o1), inner);
+        push_triangle(edge_bits(i0, o0), edge_bits(i1, o1), edge_bits(i1, o0), inner);
     }
 }
 
@@ -208,9 +230,18 @@ fn extract(@builtin(global_invocation_id) id: vec3<u32>) {
     if (cell >= params.cells) {
         return;
     }
+    // The cell's grid: the last whose first cell is at most `cell` (first cells ascend; a
+    // grid of no cells shares its first cell with the next), by bisection — a meeting's
+    // frame has hundreds of grids.
     var g = 0u;
-    while (g + 1u < params.grids && cell >= grids[g + 1u].first_cell.x) {
-        g++;
+    var hi = max(params.grids, 1u);
+    while (hi - g > 1u) {
+        let m = (g + hi) / 2u;
+        if (grids[m].first_cell.x <= cell) {
+            g = m;
+        } else {
+            hi = m;
+        }
     }
     g_index = g;
     g_desc = grids[g];
@@ -237,12 +268,17 @@ fn extract(@builtin(global_invocation_id) id: vec3<u32>) {
     if (!(any_in && any_out)) {
         return;
     }
+    g_tris = 0u;
     for (var t = 0u; t < 6u; t++) {
-        let k = TETS[t];
-        tetra(
-            array(corner[k.x], corner[k.y], corner[k.z], corner[k.w]),
-            array(inside[k.x], inside[k.y], inside[k.z], inside[k.w]),
+        tetra(TETS[t], corner, inside);
+    }
+    for (var q = 0u; q < g_tris; q++) {
+        let e = g_tri_edges[q];
+        let edge = array<vec3<u32>, 6>(
+            corner[e & 7u], corner[(e >> 3u) & 7u], corner[(e >> 6u) & 7u],
+            corner[(e >> 9u) & 7u], corner[(e >> 12u) & 7u], corner[(e >> 15u) & 7u],
         );
+        emit(array(edge[0], edge[1]), array(edge[2], edge[3]), array(edge[4], edge[5]), g_tri_inner[q]);
     }
 }
 

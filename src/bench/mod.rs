@@ -562,7 +562,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
 /// What the GPU polygonizer did, for a JSON report (`vistel bench`, `vistel mesh`).
 pub(crate) fn gpu_run_json(s: &vistel_gpu::polygonize::GpuRunStats) -> Value {
     json!({
-        "batches": s.batches, "grid_points": s.points, "triangles_extracted": s.triangles,
+        "batches": s.batches, "extractions": s.extractions, "grid_points": s.points, "triangles_extracted": s.triangles,
         "grid_misses": s.misses, "gpu_ms": stats::round(s.gpu_time.as_secs_f64() * 1e3),
         "bytes_up": s.bytes_up, "bytes_down": s.bytes_down, "cpu_fallbacks": s.cpu_fallbacks,
     })

@@ -39,6 +39,9 @@ pub struct GpuRunStats {
     pub bytes_up: u64,
     /// Bytes read back, summed: triangles (three render vertices each) and counters.
     pub bytes_down: u64,
+    /// Extraction dispatches, summed: one per batch, and one more each time the triangles
+    /// overflowed the buffer and it was grown (see [`GpuSurfaces`]).
+    pub extractions: usize,
     /// Batches the GPU refused (an error), made on the CPU instead, with the last error.
     pub cpu_fallbacks: usize,
     /// The last error, if any.
@@ -56,7 +59,17 @@ pub struct GpuSurfaces<'a> {
     field: FieldStage,
     extract: ExtractStage,
     stats: Mutex<GpuRunStats>,
+    /// Triangles per grid point of the last batch: the next batch's triangle buffer is
+    /// sized from it (a buffer too small costs the whole extraction again).
+    density_of_triangles: Mutex<f64>,
 }
+
+/// Triangles per grid point a first batch's buffer is sized for (a seated meeting's regions
+/// make about 0.35).
+const FIRST_TRIANGLES_PER_POINT: f64 = 0.5;
+
+/// How much room over the last batch's triangles per point the next batch's buffer leaves.
+const TRIANGLE_HEADROOM: f64 = 1.25;
 
 impl<'a> GpuSurfaces<'a> {
     /// Surfaces of `bodies`, whose baked grids were uploaded as `grids` in the same order
@@ -71,6 +84,7 @@ impl<'a> GpuSurfaces<'a> {
             field: FieldStage::new(ctx)?,
             extract: ExtractStage::new(ctx)?,
             stats: Mutex::new(GpuRunStats::default()),
+            density_of_triangles: Mutex::new(FIRST_TRIANGLES_PER_POINT),
         })
     }
 
@@ -221,8 +235,15 @@ impl<'a> GpuSurfaces<'a> {
         let missed = values.read_missed(self.ctx)?;
         let patched = self.patch_missed(batch, &jobs, &values.values, &missed)?;
         let shapes: Vec<GridShape> = jobs.iter().map(|j| j.shape([1.0; 4])).collect();
-        let capacity = (points / 8).clamp(1024, 4 << 20) as u32;
+        let per_point = self.density_of_triangles.lock().map_or(FIRST_TRIANGLES_PER_POINT, |d| *d);
+        let capacity = (points as f64 * per_point * TRIANGLE_HEADROOM).clamp(1024.0, (4 << 20) as f64) as u32;
         let surface = self.extract.run_with_values(self.ctx, &shapes, &values.values, capacity)?;
+        let extractions = surface.as_ref().map_or(0, |s| s.attempts as usize);
+        if let (Some(made), Ok(mut d)) = (&surface, self.density_of_triangles.lock())
+            && points > 0
+        {
+            *d = made.triangles as f64 / points as f64;
+        }
         let got = self.extract.read_back(self.ctx, surface)?;
         let extracted = got.triangles.len() as u64;
         let meshes = weld(got.triangles, jobs.len());
@@ -238,6 +259,7 @@ impl<'a> GpuSurfaces<'a> {
             // Three 48-byte vertices per triangle, the counters and draw arguments, the
             // missed points' indices; up, their patched values.
             bytes_down: 144 * extracted + 28 + 8 + 4 * patched as u64,
+            extractions,
             ..Default::default()
         };
         Ok((per_item(batch, meshes), stats))
@@ -285,6 +307,7 @@ impl RegionSurfaces for GpuSurfaces<'_> {
                     s.patched += made.patched;
                     s.bytes_up += made.bytes_up;
                     s.bytes_down += made.bytes_down;
+                    s.extractions += made.extractions;
                     s.gpu_time += start.elapsed();
                 }
                 meshes.into_iter().map(|meshes| Surfaces { meshes, field_time: Duration::ZERO }).collect()

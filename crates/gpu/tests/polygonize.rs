@@ -167,10 +167,14 @@ fn a_meeting_is_polygonized_in_one_gpu_batch_per_attempt() {
         })
         .collect();
     let items: Vec<BatchItem> = poses.iter().map(|p| BatchItem { body, layout, posed: p, avatar: 0 }).collect();
-    let before = gpu.stats().batches;
+    let before = gpu.stats();
     let together = polygonize_regions_batch(&items, cell, &gpu);
     let most_attempts = together.iter().map(|r| r.attempts).max().unwrap_or(0);
-    assert_eq!(gpu.stats().batches - before, most_attempts, "one GPU batch per attempt for the whole meeting");
+    let after = gpu.stats();
+    assert_eq!(after.batches - before.batches, most_attempts, "one GPU batch per attempt for the whole meeting");
+    // The triangle buffer is sized from the batch before (and the first from a generous
+    // guess): no batch extracts twice.
+    assert_eq!(after.extractions - before.extractions, most_attempts, "{after:?}");
     for (r, p) in together.iter().zip(&poses) {
         let alone = polygonize_regions_with(body, layout, p, cell, &gpu);
         assert_eq!(r.unmatched_loops, 0);

@@ -562,6 +562,8 @@ fn bench_times_the_model_and_its_baselines_on_the_same_frames() {
     assert_eq!(g["polygonizer"], "gpu");
     assert_eq!(g["links"], false, "--no-links");
     assert!(g["gpu_polygonizer"]["batches"].as_u64() >= Some(1), "{}", g["gpu_polygonizer"]);
+    // At least one extraction per batch (more only where a batch outgrew its buffer).
+    assert!(g["gpu_polygonizer"]["extractions"].as_u64() >= g["gpu_polygonizer"]["batches"].as_u64());
     assert_eq!(g["gpu_polygonizer"]["cpu_fallbacks"], 0);
     assert!(g["runs"][0]["methods"]["implicit"]["triangles"].as_f64() > Some(4000.0));
     assert_eq!(r["polygonizer"], "cpu");

@@ -68,6 +68,10 @@ pub struct GpuSurfaces<'a> {
 /// make about 0.35).
 const FIRST_TRIANGLES_PER_POINT: f64 = 0.5;
 
+/// The least triangles per point a buffer is sized for, whatever the batch before made (a
+/// batch of nearly empty grids must not leave the next one a buffer it overflows).
+const LEAST_TRIANGLES_PER_POINT: f64 = 0.125;
+
 /// How much room over the last batch's triangles per point the next batch's buffer leaves.
 const TRIANGLE_HEADROOM: f64 = 1.25;
 
@@ -235,7 +239,8 @@ impl<'a> GpuSurfaces<'a> {
         let missed = values.read_missed(self.ctx)?;
         let patched = self.patch_missed(batch, &jobs, &values.values, &missed)?;
         let shapes: Vec<GridShape> = jobs.iter().map(|j| j.shape([1.0; 4])).collect();
-        let per_point = self.density_of_triangles.lock().map_or(FIRST_TRIANGLES_PER_POINT, |d| *d);
+        let per_point =
+            self.density_of_triangles.lock().map_or(FIRST_TRIANGLES_PER_POINT, |d| *d).max(LEAST_TRIANGLES_PER_POINT);
         let capacity = (points as f64 * per_point * TRIANGLE_HEADROOM).clamp(1024.0, (4 << 20) as f64) as u32;
         let surface = self.extract.run_with_values(self.ctx, &shapes, &values.values, capacity)?;
         let extractions = surface.as_ref().map_or(0, |s| s.attempts as usize);

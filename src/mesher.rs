@@ -182,10 +182,9 @@ pub struct Mesher {
     /// The implicit skins' region surfaces, those of the frame before kept: a seated
     /// participant's knees and feet are not polygonized again while they keep still.
     surfaces: ReusedSurfaces<CollapsedSurfaces>,
-    /// Whole skins of this frame and the one before, by the exact bits of what made them:
-    /// a participant who keeps still (no motion source, gestures off, a stalled stream) is
-    /// not skinned again.
-    /// (Each skin with the seams it left open.)
+    /// Whole skins of this frame and the one before (each with the seams it left open), by
+    /// the exact bits of what made them: a participant who keeps still (no motion source,
+    /// gestures off, a stalled stream) is not skinned again.
     made: Mutex<FrameStore<(Mesh, usize)>>,
 }
 
@@ -195,12 +194,13 @@ const MAX_MADE_SKIN_BYTES: usize = 64 << 20;
 
 /// The exact bits a skin depends on besides the body: the pose, the skinning, the level.
 fn skin_key(pose: &Pose, skinning: Skinning, level: usize) -> Vec<u64> {
-    let mut k = vec![skinning as u64, level as u64];
-    let bits = |v: &[f32]| v.iter().map(|x| u64::from(x.to_bits())).collect::<Vec<_>>();
-    k.extend(bits(&pose.root_position.to_array()));
-    k.extend(bits(&pose.root_rotation.to_array()));
+    let bits = |x: f32| u64::from(x.to_bits());
+    let mut k = Vec::with_capacity(2 + 3 + 4 * (1 + pose.rotations.len()));
+    k.extend([skinning as u64, level as u64]);
+    k.extend(pose.root_position.to_array().map(bits));
+    k.extend(pose.root_rotation.to_array().map(bits));
     for r in &pose.rotations {
-        k.extend(bits(&r.to_array()));
+        k.extend(r.to_array().map(bits));
     }
     k
 }

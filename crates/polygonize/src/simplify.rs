@@ -86,8 +86,15 @@ impl Fans {
 
 /// The vertices after and before `v` in triangle `t` (counter-clockwise).
 fn around(t: &[u32; 3], v: u32) -> Option<(u32, u32)> {
-    let k = t.iter().position(|&x| x == v)?;
-    Some((t[(k + 1) % 3], t[(k + 2) % 3]))
+    if t[0] == v {
+        Some((t[1], t[2]))
+    } else if t[1] == v {
+        Some((t[2], t[0]))
+    } else if t[2] == v {
+        Some((t[0], t[1]))
+    } else {
+        None
+    }
 }
 
 /// `v`'s neighbours in `pairs` (per triangle of `fan`: the vertices after and before `v`),
@@ -96,7 +103,11 @@ fn around(t: &[u32; 3], v: u32) -> Option<(u32, u32)> {
 /// skips the walk for a vertex already found closed.
 fn closed_fan(v: u32, fan: &[u32], tris: &[[u32; 3]], pairs: &mut Vec<(u32, u32)>, known: bool) -> bool {
     pairs.clear();
-    pairs.extend(fan.iter().filter_map(|&t| around(&tris[t as usize], v)));
+    for &t in fan {
+        if let Some(pair) = around(&tris[t as usize], v) {
+            pairs.push(pair);
+        }
+    }
     if known {
         return true;
     }
@@ -104,12 +115,22 @@ fn closed_fan(v: u32, fan: &[u32], tris: &[[u32; 3]], pairs: &mut Vec<(u32, u32)
         return false;
     }
     // Walk next → the triangle whose previous vertex it is; a single cycle visits them all.
-    let mut at = pairs[0].0;
+    let first = pairs[0].0;
+    let mut at = first;
     for step in 1..=pairs.len() {
-        let mut hits = pairs.iter().filter(|p| p.1 == at);
-        let (Some(p), None) = (hits.next(), hits.next()) else { return false };
-        at = p.0;
-        if at == pairs[0].0 {
+        // The one pair whose previous vertex is `at` (none, or two, is no closed fan).
+        let mut next = None;
+        for q in pairs.iter() {
+            if q.1 == at {
+                if next.is_some() {
+                    return false;
+                }
+                next = Some(q.0);
+            }
+        }
+        let Some(n) = next else { return false };
+        at = n;
+        if at == first {
             return step == pairs.len();
         }
     }
@@ -121,27 +142,42 @@ fn closed_fan(v: u32, fan: &[u32], tris: &[[u32; 3]], pairs: &mut Vec<(u32, u32)
 /// `tolerance` of where `from` was (a point of the surface the mesh no longer holds).
 fn collapse_allowed(from: u32, to: u32, fan: &[u32], tris: &[[u32; 3]], p: &[DVec3], tolerance: f64) -> bool {
     let x = p[from as usize];
-    let mut nearest = f64::INFINITY;
-    let moved_ok = fan.iter().map(|&t| tris[t as usize]).filter(|t| !t.contains(&to)).all(|t| {
-        let q = t.map(|v| p[v as usize]);
-        let old = (q[1] - q[0]).cross(q[2] - q[0]);
-        let moved = t.map(|v| if v == from { p[to as usize] } else { p[v as usize] });
-        let new = (moved[1] - moved[0]).cross(moved[2] - moved[0]);
-        let scale = (moved[1] - moved[0]).length_squared().max((moved[2] - moved[0]).length_squared());
-        let len2 = new.length_squared();
-        // The distance to the triangle is at least that to its plane: most triangles are
-        // ruled out (or the vertex is already near enough) without the full test.
-        if nearest > tolerance && len2 > 0.0 {
-            let h = (x - moved[0]).dot(new);
-            if h * h <= tolerance * tolerance * len2 {
-                nearest = nearest.min(closest_on_triangle(x, moved[0], moved[1], moved[2]).distance(x));
-            }
+    let target = p[to as usize];
+    // The triangles `from` moves (those without `to`), each as its corners after the move.
+    let moved = |t: &[u32; 3]| {
+        let at = |v: u32| if v == from { target } else { p[v as usize] };
+        [at(t[0]), at(t[1]), at(t[2])]
+    };
+    // Every one turned by less than the limit, with area: cos > MAX_TURN_COS, compared
+    // squared (no roots).
+    for &t in fan {
+        let t = &tris[t as usize];
+        if t.contains(&to) {
+            continue;
         }
-        // Turned by less than the limit: cos > MAX_TURN_COS, compared squared (no roots).
+        let q = [p[t[0] as usize], p[t[1] as usize], p[t[2] as usize]];
+        let old = (q[1] - q[0]).cross(q[2] - q[0]);
+        let m = moved(t);
+        let new = (m[1] - m[0]).cross(m[2] - m[0]);
+        let scale = (m[1] - m[0]).length_squared().max((m[2] - m[0]).length_squared());
+        let len2 = new.length_squared();
         let d = new.dot(old);
-        len2 > 1e-18 * scale * scale && d > 0.0 && d * d > MAX_TURN_COS * MAX_TURN_COS * len2 * old.length_squared()
-    });
-    moved_ok && nearest <= tolerance
+        if !(len2 > 1e-18 * scale * scale
+            && d > 0.0
+            && d * d > MAX_TURN_COS * MAX_TURN_COS * len2 * old.length_squared())
+        {
+            return false;
+        }
+    }
+    // And one passes within `tolerance` of `from`. The distance to a triangle is at least
+    // that to its plane: most are ruled out without the full test.
+    fan.iter().map(|&t| &tris[t as usize]).filter(|t| !t.contains(&to)).any(|t| {
+        let m = moved(t);
+        let new = (m[1] - m[0]).cross(m[2] - m[0]);
+        let h = (x - m[0]).dot(new);
+        h * h <= tolerance * tolerance * new.length_squared()
+            && closest_on_triangle(x, m[0], m[1], m[2]).distance(x) <= tolerance
+    })
 }
 
 /// The result of a collapse on indexed triangles: the triangles left, in the new vertex
@@ -307,7 +343,11 @@ fn collapse_part(p: &[DVec3], mut tris: Vec<[u32; 3]>, max_edge: f64, tolerance:
                     k => &lists[k as usize + 1..][..lists[k as usize] as usize],
                 };
                 out.clear();
-                out.extend(listed.iter().copied().filter(|&t| alive[t as usize]));
+                for &t in listed {
+                    if alive[t as usize] {
+                        out.push(t);
+                    }
+                }
             };
             fan_of(a, &mut fa);
             fan_of(b, &mut fb);
@@ -326,7 +366,12 @@ fn collapse_part(p: &[DVec3], mut tris: Vec<[u32; 3]>, max_edge: f64, tolerance:
             // Link condition: a and b share no neighbour but o1 and o2 (their rings are the
             // fans' next vertices, each once), and the survivor keeps three neighbours or
             // more (no closed tetrahedron flattens).
-            let common = pa.iter().filter(|x| pb.iter().any(|y| y.0 == x.0)).count();
+            let mut common = 0;
+            for x in pa.iter() {
+                if pb.iter().any(|y| y.0 == x.0) {
+                    common += 1;
+                }
+            }
             if common != 2 || o1 == o2 || pa.len() + pb.len() < 7 {
                 continue;
             }

@@ -143,24 +143,22 @@ fn closed_fan(v: u32, fan: &[u32], tris: &[[u32; 3]], pairs: &mut Vec<(u32, u32)
 fn collapse_allowed(from: u32, to: u32, fan: &[u32], tris: &[[u32; 3]], p: &[DVec3], tolerance: f64) -> bool {
     let x = p[from as usize];
     let target = p[to as usize];
-    // The triangles `from` moves (those without `to`), each as its corners after the move.
-    let moved = |t: &[u32; 3]| {
-        let at = |v: u32| if v == from { target } else { p[v as usize] };
-        [at(t[0]), at(t[1]), at(t[2])]
-    };
-    // Every one turned by less than the limit, with area: cos > MAX_TURN_COS, compared
-    // squared (no roots).
+    let mut near = false;
     for &t in fan {
         let t = &tris[t as usize];
         if t.contains(&to) {
             continue;
         }
         let q = [p[t[0] as usize], p[t[1] as usize], p[t[2] as usize]];
+        let at = |k: usize| if t[k] == from { target } else { q[k] };
+        let m = [at(0), at(1), at(2)];
         let old = (q[1] - q[0]).cross(q[2] - q[0]);
-        let m = moved(t);
-        let new = (m[1] - m[0]).cross(m[2] - m[0]);
-        let scale = (m[1] - m[0]).length_squared().max((m[2] - m[0]).length_squared());
+        let (e1, e2) = (m[1] - m[0], m[2] - m[0]);
+        let new = e1.cross(e2);
+        let scale = e1.length_squared().max(e2.length_squared());
         let len2 = new.length_squared();
+        // Turned by less than the limit, with area: cos > MAX_TURN_COS, compared squared (no
+        // roots).
         let d = new.dot(old);
         if !(len2 > 1e-18 * scale * scale
             && d > 0.0
@@ -168,16 +166,15 @@ fn collapse_allowed(from: u32, to: u32, fan: &[u32], tris: &[[u32; 3]], p: &[DVe
         {
             return false;
         }
+        // The distance to the triangle is at least that to its plane: most triangles are
+        // ruled out (or the vertex is already near enough) without the full test.
+        if !near {
+            let h = (x - m[0]).dot(new);
+            near = h * h <= tolerance * tolerance * len2
+                && closest_on_triangle(x, m[0], m[1], m[2]).distance(x) <= tolerance;
+        }
     }
-    // And one passes within `tolerance` of `from`. The distance to a triangle is at least
-    // that to its plane: most are ruled out without the full test.
-    fan.iter().map(|&t| &tris[t as usize]).filter(|t| !t.contains(&to)).any(|t| {
-        let m = moved(t);
-        let new = (m[1] - m[0]).cross(m[2] - m[0]);
-        let h = (x - m[0]).dot(new);
-        h * h <= tolerance * tolerance * new.length_squared()
-            && closest_on_triangle(x, m[0], m[1], m[2]).distance(x) <= tolerance
-    })
+    near
 }
 
 /// The result of a collapse on indexed triangles: the triangles left, in the new vertex

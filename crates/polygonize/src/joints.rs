@@ -712,7 +712,8 @@ impl<S: RegionSurfaces + ?Sized> RegionSurfaces for &S {
 }
 
 /// The CPU reference: the posed field (with contact) sampled near each region, marching
-/// tetrahedra, every vertex refined onto the field by Newton steps.
+/// tetrahedra, every vertex refined onto the field along its grid edge
+/// ([`crate::extract_refined`]: secant steps on the straightened field).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct CpuSurfaces;
 

@@ -184,8 +184,8 @@ pub fn extract_refined(
     let positions = edges
         .par_iter()
         .zip(&guesses)
-        .map(|(&(a, b), &t)| {
-            refine_straightened(grid.position_of(a), grid.position_of(b), (t, straighten(values[a])), value, straighten)
+        .map(|(&(a, b), &guess)| {
+            refine_straightened(grid.position_of(a), grid.position_of(b), guess, value, straighten)
         })
         .collect();
     TriangleMesh { positions, triangles }
@@ -217,7 +217,7 @@ pub fn extract_refined_collapsed(
     let guesses: Vec<DVec3> = edges
         .iter()
         .zip(&shares)
-        .map(|(&e, &t)| {
+        .map(|(&e, &(t, _))| {
             let (pa, pb) = ends(e);
             pa + (pb - pa) * t
         })
@@ -228,8 +228,7 @@ pub fn extract_refined_collapsed(
         .par_iter()
         .map(|&v| {
             let (pa, pb) = ends(edges[v as usize]);
-            let a = edges[v as usize].0;
-            refine_straightened(pa, pb, (shares[v as usize], straighten(values[a])), value, straighten)
+            refine_straightened(pa, pb, shares[v as usize], value, straighten)
         })
         .collect();
     TriangleMesh { positions, triangles: c.triangles }
@@ -460,7 +459,8 @@ fn first_guess(ra: f64, rb: f64) -> f64 {
 }
 
 /// The first guess on each crossed edge (inside end first), as a share of the edge from its
-/// inside end. Where the outside end lies in some primitive's support, the straightened
+/// inside end, with the inside end's straightened sample (where refinement's first secant
+/// starts). Where the outside end lies in some primitive's support, the straightened
 /// samples are close to linear along the edge and the guess is their linear zero
 /// ([`first_guess`]). Beyond every support the straightened sample is clamped at its floor
 /// (`g* − 1` whatever the distance), which puts the linear zero too far out — a third of a
@@ -473,41 +473,42 @@ fn first_guesses(
     edges: &[(usize, usize)],
     field: &FieldAndGradient<'_>,
     straighten: &(dyn Fn(f64) -> f64 + Sync),
-) -> Vec<f64> {
+) -> Vec<(f64, f64)> {
     let floor = straighten(f64::NEG_INFINITY);
-    let clamped = |b: usize| straighten(values[b]) <= floor;
+    // Per edge: its ends' straightened samples, and whether the outside one is clamped.
+    let ends: Vec<(f64, f64)> = edges.iter().map(|&(a, b)| (straighten(values[a]), straighten(values[b]))).collect();
     // The inside points of the clamped edges, each once.
     let mut slot = vec![u32::MAX; values.len()];
-    let mut inside: Vec<usize> = Vec::new();
-    for &(a, b) in edges {
-        if clamped(b) && slot[a] == u32::MAX {
+    let mut inside: Vec<(usize, f64)> = Vec::new();
+    for (&(a, _), &(ra, rb)) in edges.iter().zip(&ends) {
+        if rb <= floor && slot[a] == u32::MAX {
             slot[a] = inside.len() as u32;
-            inside.push(a);
+            inside.push((a, ra));
         }
     }
-    // Per inside point: its straightened sample and that sample's gradient (the field's,
-    // times the straightening's slope there).
-    let slopes: Vec<(f64, DVec3)> = inside
+    // Per inside point: the gradient of its straightened sample (the field's, times the
+    // straightening's slope there).
+    let slopes: Vec<DVec3> = inside
         .par_iter()
-        .map(|&a| {
+        .map(|&(a, _)| {
             let v = values[a];
             let (_, g) = field(grid.position_of(a));
             let h = 1e-4 * v.abs().max(1.0);
-            let ds = (straighten(v + h) - straighten(v - h)) / (2.0 * h);
-            (straighten(v), g * ds)
+            g * ((straighten(v + h) - straighten(v - h)) / (2.0 * h))
         })
         .collect();
     edges
         .iter()
-        .map(|&(a, b)| {
-            let linear = first_guess(straighten(values[a]), straighten(values[b]));
-            if slot[a] == u32::MAX || !clamped(b) {
-                return linear;
+        .zip(&ends)
+        .map(|(&(a, b), &(ra, rb))| {
+            let linear = first_guess(ra, rb);
+            if rb > floor || slot[a] == u32::MAX {
+                return (linear, ra);
             }
-            let (s, g) = slopes[slot[a] as usize];
-            let along = g.dot(grid.position_of(b) - grid.position_of(a));
-            let newton = s / -along;
-            if along < 0.0 && newton.is_finite() && newton < linear { newton.max(1e-6) } else { linear }
+            let along = slopes[slot[a] as usize].dot(grid.position_of(b) - grid.position_of(a));
+            let newton = ra / -along;
+            let t = if along < 0.0 && newton.is_finite() && newton < linear { newton.max(1e-6) } else { linear };
+            (t, ra)
         })
         .collect()
 }
@@ -648,7 +649,7 @@ mod tests {
         });
         assert_eq!(a.triangles, b.triangles);
         assert!(!a.positions.is_empty());
-        // Both on the surface to a tenth of a micrometre (the steps stop under 10 µm; the
+        // Both on the surface to a tenth of a micrometre (the steps stop under 1 µm; the
         // point a last step reaches is far closer than that).
         for (p, q) in a.positions.iter().zip(&b.positions) {
             assert!(p.distance(*q) < 1e-7, "{p} vs {q}");

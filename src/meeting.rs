@@ -10,7 +10,7 @@ use std::time::Instant;
 use vistel_avatar::gestures::WAVE_SECONDS;
 use vistel_avatar::{BakedBody, Body, Gestures, GridSettings, Pose, PosedBody};
 use vistel_humanoid::{Bone, Motion};
-use vistel_polygonize::{CollapsedSurfaces, Layout, ShadedMesh, polygonize_body, polygonize_regions_with, simplify};
+use vistel_polygonize::{CollapsedSurfaces, Layout, ShadedMesh, polygonize_body, simplify};
 use vistel_scene::{Material, Mesh, Scene, Seat, Vertex, add_name_card, meeting_room};
 
 /// The overview camera: standing behind the first seat, looking at the table.
@@ -89,8 +89,14 @@ pub fn skin_for_display_with(
     cell: f64,
     surfaces: &dyn vistel_polygonize::RegionSurfaces,
 ) -> (Vec<ShadedMesh>, usize) {
-    let made = polygonize_regions_with(body, layout, posed, cell, surfaces);
-    (simplify::for_display(&made.meshes, cell, simplify::DEFAULT_SHARE), made.unmatched_loops)
+    // Shaded after the collapse (the vertices it removes are never shaded): the same skin
+    // as `simplify::for_display` of `polygonize_regions_with`'s.
+    let item = vistel_polygonize::BatchItem { body, layout, posed, avatar: 0 };
+    let made =
+        vistel_polygonize::polygonize_regions_batch_for_display(&[item], cell, surfaces, simplify::DEFAULT_SHARE)
+            .pop()
+            .unwrap_or_default();
+    (made.meshes, made.unmatched_loops)
 }
 
 /// Converts a polygonized object into a render mesh.

@@ -32,7 +32,8 @@ use vistel_gpu::polygonize::GpuSurfaces;
 use vistel_gpu::{AdapterPreference, GpuContext, SceneRenderer, StereoMode};
 use vistel_polygonize::{
     BatchItem, CollapsedSurfaces, CpuSurfaces, Layout, RegionSurfaces, ReusedSurfaces, ShadedMesh, SkinnedMesh,
-    bone_transforms, polygonize_one_grid_with, polygonize_regions_batch, simplify,
+    bone_transforms, polygonize_one_grid_for_display, polygonize_one_grid_with, polygonize_regions_batch,
+    polygonize_regions_batch_for_display, simplify,
 };
 use vistel_scene::{Mesh, Scene, StereoRig};
 
@@ -246,6 +247,10 @@ struct Harness<'a> {
     slots: Vec<usize>,
 }
 
+/// A participant's skin as made: its meshes, and the time of sampling, of the rest of
+/// polygonization and of the collapse for drawing.
+type Skin = (Vec<ShadedMesh>, Duration, Duration, Duration);
+
 /// Milliseconds since `t`.
 fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
@@ -319,13 +324,21 @@ impl Harness<'_> {
                 // With `--collapse`, the regions' (and the naive grid's) short edges collapse
                 // before refinement (the GPU's surfaces are collapsed afterwards only).
                 let collapse = (self.collapse > 0.0).then_some(self.collapse);
-                let skins: Vec<(Vec<ShadedMesh>, Duration, Duration)> = if naive {
+                // Per participant: the meshes, and the time of sampling, of the rest of
+                // polygonization and of the collapse for drawing (with `--collapse`, both
+                // methods' skins come collapsed, shaded once the collapse has kept their
+                // vertices).
+                let skins: Vec<Skin> = if naive {
                     posed
                         .par_iter()
                         .zip(&levels)
                         .map(|(p, &l)| {
-                            let g = polygonize_one_grid_with(p, self.cell_at(l), collapse);
-                            (vec![g.mesh], g.field_time, g.extract_time)
+                            let cell = self.cell_at(l);
+                            let g = match collapse {
+                                Some(share) => polygonize_one_grid_for_display(p, cell, share),
+                                None => polygonize_one_grid_with(p, cell, None),
+                            };
+                            (vec![g.mesh], g.field_time, g.extract_time, g.display_time)
                         })
                         .collect()
                 } else {
@@ -333,7 +346,7 @@ impl Harness<'_> {
                     // `--lod`); on the GPU, a level's region grids go in one batch per attempt.
                     // A new frame: what the last one did not ask for is dropped.
                     self.surfaces.next_frame();
-                    let mut made: Vec<Option<(Vec<ShadedMesh>, Duration, Duration)>> = vec![None; posed.len()];
+                    let mut made: Vec<Option<Skin>> = vec![None; posed.len()];
                     for (l, layout) in self.layouts.iter().enumerate() {
                         let at: Vec<usize> = (0..posed.len()).filter(|&k| levels[k] == l).collect();
                         if at.is_empty() {
@@ -347,45 +360,40 @@ impl Harness<'_> {
                         let surfaces: &dyn RegionSurfaces =
                             if self.reuse { self.surfaces } else { self.surfaces.inner() };
                         let before = self.surfaces.stats();
-                        let results = polygonize_regions_batch(&items, cell, surfaces);
+                        let results = match collapse {
+                            Some(share) => polygonize_regions_batch_for_display(&items, cell, surfaces, share),
+                            None => polygonize_regions_batch(&items, cell, surfaces),
+                        };
                         let after = self.surfaces.stats();
                         run.reused.0 += after.grids - before.grids;
                         run.reused.1 += after.reused - before.reused;
                         for (&k, r) in at.iter().zip(results) {
                             run.unmatched_seams += r.unmatched_loops;
                             run.attempts.push(r.attempts as f64);
-                            made[k] = Some((r.meshes, r.field_time, r.extract_time));
+                            made[k] = Some((r.meshes, r.field_time, r.extract_time, r.display_time));
                         }
                     }
                     made.into_iter().flatten().collect()
                 };
-                // The wall time of the skins, split between field and surface as the
-                // participants' own timers split theirs (which overlap).
+                // The wall time of the skins, split between field, surface and simplify as
+                // the participants' own timers split theirs (which overlap).
                 let wall = ms(s);
-                let (f, all) = skins.iter().fold((0.0, 0.0), |(f, all), (_, fi, ei)| {
-                    (f + fi.as_secs_f64(), all + fi.as_secs_f64() + ei.as_secs_f64())
-                });
-                let share = if all > 0.0 { f / all } else { 0.0 };
-                field += wall * share;
-                surface += wall * (1.0 - share);
-                // Short edges collapsed for drawing, the participants side by side (none:
-                // the skins are drawn as made).
-                let s = Instant::now();
-                let collapsed: Option<Vec<Vec<ShadedMesh>>> = collapse.map(|share| {
-                    skins
-                        .par_iter()
-                        .zip(&levels)
-                        .map(|((objects, _, _), &l)| simplify::for_display(objects, self.cell_at(l), share))
-                        .collect()
-                });
-                simplified += if collapsed.is_some() { ms(s) } else { 0.0 };
+                let secs = |d: &Duration| d.as_secs_f64();
+                let [f, e, d] = skins
+                    .iter()
+                    .fold([0.0; 3], |[f, e, d], (_, fi, ei, di)| [f + secs(fi), e + secs(ei), d + secs(di)]);
+                let all = f + e + d;
+                if all > 0.0 {
+                    field += wall * f / all;
+                    surface += wall * e / all;
+                    simplified += wall * d / all;
+                }
                 let s = Instant::now();
                 let m = skins
                     .iter()
-                    .enumerate()
-                    .map(|(k, (objects, _, _))| {
+                    .map(|(objects, ..)| {
                         cells += objects.iter().map(|m| m.cells).max().unwrap_or(0) as f64;
-                        meeting::participant_mesh(collapsed.as_ref().map_or(objects, |c| &c[k]))
+                        meeting::participant_mesh(objects)
                     })
                     .collect();
                 upload += ms(s);

@@ -36,33 +36,73 @@ impl MeshStats {
     }
 }
 
+/// A triangle's three directed edges.
+fn edges_of(t: &[u32; 3]) -> [(u32, u32); 3] {
+    [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])]
+}
+
 /// Measures `mesh`.
 pub fn check(mesh: &TriangleMesh) -> MeshStats {
-    let mut edges: HashMap<(u32, u32), (u32, u32)> =
-        HashMap::with_capacity_and_hasher(mesh.triangles.len() * 2, Default::default());
-    let mut stats = MeshStats { vertices: mesh.positions.len(), triangles: mesh.triangles.len(), ..Default::default() };
-    for t in &mesh.triangles {
-        let [a, b, c] = t.map(|v| mesh.positions.get(v as usize).copied().unwrap_or_default());
-        let n = (b - a).cross(c - a);
-        stats.area += 0.5 * n.length();
-        stats.volume += a.dot(b.cross(c)) / 6.0;
-        let scale = (b - a).length().max((c - a).length()).max(1e-300);
-        if n.length() <= 1e-14 * scale * scale {
-            stats.degenerate_triangles += 1;
-        }
-        for k in 0..3 {
-            let (p, q) = (t[k], t[(k + 1) % 3]);
-            let e = edges.entry((p.min(q), p.max(q))).or_default();
-            if p < q { e.0 += 1 } else { e.1 += 1 }
+    let n = mesh.positions.len();
+    let mut stats = MeshStats { vertices: n, triangles: mesh.triangles.len(), ..Default::default() };
+    // Each edge is listed under its lower vertex (with the other end, and whether a triangle
+    // runs it upwards) and counted per vertex, without hashing; an edge reaching past the
+    // vertices (a malformed mesh) is counted in a map of its own.
+    let mut start = vec![0u32; n + 1];
+    for (p, q) in mesh.triangles.iter().flat_map(edges_of) {
+        if p.max(q) < n as u32 {
+            start[p.min(q) as usize + 1] += 1;
         }
     }
-    for &(fwd, bwd) in edges.values() {
-        match fwd + bwd {
-            1 => stats.boundary_edges += 1,
-            2 if fwd != 1 => stats.misoriented_edges += 1,
-            2 => {}
-            _ => stats.non_manifold_edges += 1,
+    for i in 0..n {
+        start[i + 1] += start[i];
+    }
+    let mut fill = start.clone();
+    let mut ends = vec![(0u32, false); start[n] as usize];
+    let mut outside: HashMap<(u32, u32), (u32, u32)> = HashMap::default();
+    for t in &mesh.triangles {
+        let [a, b, c] = t.map(|v| mesh.positions.get(v as usize).copied().unwrap_or_default());
+        let nrm = (b - a).cross(c - a);
+        stats.area += 0.5 * nrm.length();
+        stats.volume += a.dot(b.cross(c)) / 6.0;
+        let scale = (b - a).length().max((c - a).length()).max(1e-300);
+        if nrm.length() <= 1e-14 * scale * scale {
+            stats.degenerate_triangles += 1;
         }
+        for (p, q) in edges_of(t) {
+            let (low, high) = (p.min(q), p.max(q));
+            if high < n as u32 {
+                ends[fill[low as usize] as usize] = (high, p < q);
+                fill[low as usize] += 1;
+            } else {
+                let e = outside.entry((low, high)).or_default();
+                if p < q { e.0 += 1 } else { e.1 += 1 }
+            }
+        }
+    }
+    let mut count = |fwd: u32, bwd: u32| match fwd + bwd {
+        1 => stats.boundary_edges += 1,
+        2 if fwd != 1 => stats.misoriented_edges += 1,
+        2 => {}
+        _ => stats.non_manifold_edges += 1,
+    };
+    // Per vertex, its upper ends: each distinct one is an edge, used so often each way.
+    let mut seen: Vec<(u32, u32, u32)> = Vec::new();
+    for v in 0..n {
+        seen.clear();
+        for &(other, up) in &ends[start[v] as usize..start[v + 1] as usize] {
+            let at = seen.iter().position(|e| e.0 == other).unwrap_or_else(|| {
+                seen.push((other, 0, 0));
+                seen.len() - 1
+            });
+            if up { seen[at].1 += 1 } else { seen[at].2 += 1 }
+        }
+        for &(_, fwd, bwd) in &seen {
+            count(fwd, bwd);
+        }
+    }
+    for &(fwd, bwd) in outside.values() {
+        count(fwd, bwd);
     }
     stats
 }
@@ -134,5 +174,59 @@ mod tests {
         assert!((c(DVec3::new(0.2, 0.3, 5.0), a, b, t) - DVec3::new(0.2, 0.3, 0.0)).length() < 1e-12);
         // A degenerate triangle does not divide by zero.
         assert!(c(DVec3::ONE, a, a, a).is_finite());
+    }
+
+    /// The edge counts the way they were first made: one map entry per edge.
+    fn counted_in_a_map(mesh: &TriangleMesh) -> (usize, usize, usize) {
+        let mut edges: HashMap<(u32, u32), (u32, u32)> = HashMap::default();
+        for t in &mesh.triangles {
+            for (p, q) in edges_of(t) {
+                let e = edges.entry((p.min(q), p.max(q))).or_default();
+                if p < q { e.0 += 1 } else { e.1 += 1 }
+            }
+        }
+        let (mut boundary, mut misoriented, mut non_manifold) = (0, 0, 0);
+        for &(fwd, bwd) in edges.values() {
+            match fwd + bwd {
+                1 => boundary += 1,
+                2 if fwd != 1 => misoriented += 1,
+                2 => {}
+                _ => non_manifold += 1,
+            }
+        }
+        (boundary, misoriented, non_manifold)
+    }
+
+    proptest::proptest! {
+        /// Meshes of a few vertices and many triangles (so edges are shared every way, some
+        /// indices past the vertices): the per-vertex count finds what a map of edges finds.
+        #[test]
+        fn edge_counts_match_a_map_of_edges(
+            vertices in 0usize..12,
+            triangles in proptest::collection::vec(proptest::array::uniform3(0u32..14), 0..60),
+        ) {
+            let mesh = TriangleMesh {
+                positions: (0..vertices).map(|k| DVec3::new(k as f64, (k * k) as f64, 1.0)).collect(),
+                triangles,
+            };
+            let s = check(&mesh);
+            proptest::prop_assert_eq!(
+                (s.boundary_edges, s.misoriented_edges, s.non_manifold_edges),
+                counted_in_a_map(&mesh)
+            );
+        }
+    }
+
+    #[test]
+    fn a_closed_tetrahedron_is_watertight_and_a_flipped_face_is_not() {
+        let positions = vec![DVec3::ZERO, DVec3::X, DVec3::Y, DVec3::Z];
+        let closed = vec![[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]];
+        let s = check(&TriangleMesh { positions: positions.clone(), triangles: closed.clone() });
+        assert!(s.is_watertight(), "{s:?}");
+        assert!((s.volume - 1.0 / 6.0).abs() < 1e-12, "{}", s.volume);
+        let mut flipped = closed;
+        flipped[3] = [0, 2, 3];
+        let s = check(&TriangleMesh { positions, triangles: flipped });
+        assert_eq!(s.misoriented_edges, 3, "{s:?}");
     }
 }

@@ -401,6 +401,9 @@ pub struct Polygonized {
     /// Wall time spent on everything else: moving and cutting the retained faces,
     /// extracting, cutting and shading the region meshes, zippering (all attempts).
     pub extract_time: Duration,
+    /// Wall time of the collapse for drawing and of shading the region vertices it kept
+    /// ([`polygonize_regions_batch_for_display`]; zero otherwise).
+    pub display_time: Duration,
 }
 
 /// Polygonizes `body` in `pose` the paper's way, using `layout` (made for the same body)
@@ -460,9 +463,64 @@ const ATTEMPT_GROWTH: [f64; 6] = [0.0, 0.37, 0.71, 1.13, 1.9, 3.1];
 /// attempt's grids of every body still open in one call of `surfaces` (one pair of GPU
 /// dispatches for a whole meeting). Results in the order of `items`.
 pub fn polygonize_regions_batch(items: &[BatchItem], cell: f64, surfaces: &dyn RegionSurfaces) -> Vec<Polygonized> {
+    let made = batch_unshaded(items, cell, surfaces);
+    made.into_par_iter()
+        .zip(items)
+        .map(|((mut p, pending), item)| {
+            let start = Instant::now();
+            for (m, (oi, pending)) in p.meshes.iter_mut().zip(pending.iter().enumerate()) {
+                let shading: Vec<(DVec3, DVec4)> =
+                    pending.par_iter().map(|&v| crate::shade(item.posed, oi, m.mesh.positions[v as usize])).collect();
+                for (&v, (n, c)) in pending.iter().zip(shading) {
+                    m.normals[v as usize] = n;
+                    m.colors[v as usize] = c;
+                }
+            }
+            p.extract_time += start.elapsed();
+            p
+        })
+        .collect()
+}
+
+/// [`polygonize_regions_batch`] with each skin made ready to draw as
+/// [`crate::simplify::for_display`] makes it (every object of at least
+/// [`crate::simplify::MIN_TRIANGLES`] triangles with its edges under `share` of `cell`
+/// collapsed), for less work: the region vertices are shaded only once the collapse has kept
+/// them. The same meshes, normals and colours as `for_display` of the batch's results; the
+/// collapse and that shading are timed in [`Polygonized::display_time`].
+pub fn polygonize_regions_batch_for_display(
+    items: &[BatchItem],
+    cell: f64,
+    surfaces: &dyn RegionSurfaces,
+    share: f64,
+) -> Vec<Polygonized> {
+    let made = batch_unshaded(items, cell, surfaces);
+    made.into_par_iter()
+        .zip(items)
+        .map(|((mut p, pending), item)| {
+            let start = Instant::now();
+            let meshes = std::mem::take(&mut p.meshes);
+            p.meshes = meshes
+                .into_iter()
+                .zip(pending)
+                .enumerate()
+                .map(|(oi, (m, pending))| {
+                    crate::simplify::display_shaded(m, &pending, cell, share, &|v| crate::shade(item.posed, oi, v))
+                })
+                .collect();
+            p.display_time += start.elapsed();
+            p
+        })
+        .collect()
+}
+
+/// The attempts of [`polygonize_regions_batch`], the best of each body kept with its region
+/// vertices not shaded yet: per object, the vertices still to shade (their normals and
+/// colours placeholders).
+fn batch_unshaded(items: &[BatchItem], cell: f64, surfaces: &dyn RegionSurfaces) -> Vec<(Polygonized, Vec<Vec<u32>>)> {
     struct State {
         zones: Vec<Zone>,
-        best: Option<(Polygonized, Defects)>,
+        best: Option<(Polygonized, Vec<Vec<u32>>, Defects)>,
         attempts: usize,
         field_time: Duration,
         total: Duration,
@@ -508,26 +566,28 @@ pub fn polygonize_regions_batch(items: &[BatchItem], cell: f64, surfaces: &dyn R
         let points: Vec<usize> = prepared.iter().map(|p| p.grids.iter().map(|g| g.grid.point_count()).sum()).collect();
         let all = points.iter().sum::<usize>().max(1);
         let field_times: Vec<Duration> = made.iter().map(|m| m.field_time).collect();
-        let finished: Vec<(Polygonized, Defects, Duration)> = active
+        let finished: Vec<(Polygonized, Vec<Vec<u32>>, Defects, Duration)> = active
             .par_iter()
             .zip(prepared)
             .zip(made)
-            .map(|((&i, prep), made)| {
+            .map(|((_, prep), made)| {
                 let start = Instant::now();
-                let last = finish(&items[i], prep, made.meshes);
+                let (last, pending) = finish(prep, made.meshes);
                 let found = defects(&last);
-                (last, found, start.elapsed())
+                (last, pending, found, start.elapsed())
             })
             .collect();
-        for (((&i, (last, found, took)), pts), field) in active.iter().zip(finished).zip(points).zip(field_times) {
+        for (((&i, (last, pending, found, took)), pts), field) in
+            active.iter().zip(finished).zip(points).zip(field_times)
+        {
             let st = &mut states[i];
             let share = elapsed.mul_f64(pts as f64 / all as f64);
             st.total += share + took;
             st.field_time += field.min(share);
             st.attempts += 1;
             let closed = found.closed;
-            if st.best.as_ref().is_none_or(|b| found.rank() < b.1.rank()) {
-                st.best = Some((last, found));
+            if st.best.as_ref().is_none_or(|b| found.rank() < b.2.rank()) {
+                st.best = Some((last, pending, found));
             }
             st.open = !closed;
         }
@@ -535,11 +595,11 @@ pub fn polygonize_regions_batch(items: &[BatchItem], cell: f64, surfaces: &dyn R
     states
         .into_iter()
         .map(|st| {
-            let mut last = st.best.map(|b| b.0).unwrap_or_default();
+            let (mut last, pending) = st.best.map(|b| (b.0, b.1)).unwrap_or_default();
             last.attempts = st.attempts;
             last.field_time = st.field_time;
             last.extract_time = st.total.saturating_sub(st.field_time);
-            last
+            (last, pending)
         })
         .collect()
 }
@@ -920,12 +980,15 @@ fn prepare_cut(item: &BatchItem, zones: &[Zone], (cell, extra): (f64, f64), disp
 /// Pass 2 of an attempt, per object: each region's surface (`meshes`, one per grid of
 /// `prep`) cut to the region, shaded, zippered to the retained loops that lie on that
 /// region's boundary.
-fn finish(item: &BatchItem, prep: Prepared, meshes: Vec<TriangleMesh>) -> Polygonized {
-    let posed = item.posed;
+/// Pass 2 of an attempt: the region meshes cut to their regions and zipped to the retained
+/// faces; per object, the region vertices, not shaded yet (placeholder normals and colours).
+fn finish(prep: Prepared, meshes: Vec<TriangleMesh>) -> (Polygonized, Vec<Vec<u32>>) {
     let Prepared { regions: posed_regions, objects, region_of_grid, grids, cell, retained_triangles, retained_area } =
         prep;
     let mut result = Polygonized { retained_triangles, retained_area, ..Default::default() };
+    let mut unshaded = Vec::with_capacity(objects.len());
     for (oi, (mut out, loops)) in objects.into_iter().enumerate() {
+        let mut pending = Vec::new();
         let mut unmatched: Vec<Vec<u32>> = Vec::new();
         for ((&ri, job), mt) in region_of_grid.iter().zip(&grids).zip(&meshes).filter(|((_, g), _)| g.object == oi) {
             let has_loops = loops.iter().any(|(reg, _)| *reg == ri);
@@ -936,13 +999,10 @@ fn finish(item: &BatchItem, prep: Prepared, meshes: Vec<TriangleMesh>) -> Polygo
             let zones = &posed_regions[ri];
             let piece = clip_signed_sided(mt, &|p| union_contains(zones, p), &|p| union_distance(zones, p), true);
             let base = out.mesh.positions.len() as u32;
-            let shading: Vec<(DVec3, DVec4)> =
-                piece.mesh.positions.par_iter().map(|&p| crate::shade(posed, oi, p)).collect();
+            pending.extend(base..base + piece.mesh.positions.len() as u32);
             out.mesh.positions.extend_from_slice(&piece.mesh.positions);
-            for (n, c) in shading {
-                out.normals.push(n);
-                out.colors.push(c);
-            }
+            out.normals.resize(out.mesh.positions.len(), DVec3::ZERO);
+            out.colors.resize(out.mesh.positions.len(), DVec4::ZERO);
             out.mesh.triangles.extend(piece.mesh.triangles.iter().map(|t| t.map(|v| v + base)));
             result.generated_triangles += piece.mesh.triangles.len();
             // Match retained loops of this region with the piece's loops by centroid.
@@ -999,8 +1059,9 @@ fn finish(item: &BatchItem, prep: Prepared, meshes: Vec<TriangleMesh>) -> Polygo
         result.unmatched_loops += drop_slivers(&mut out.mesh, &unmatched, SMALL_HOLE_CELLS * cell);
         out.cells = result.cells;
         result.meshes.push(out);
+        unshaded.push(pending);
     }
-    result
+    (result, unshaded)
 }
 
 /// The region pieces in `posed`, which each attempt grows and groups: the layout's pieces

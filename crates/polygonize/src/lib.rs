@@ -20,8 +20,8 @@ pub use check::{MeshStats, check, closest_on_triangle};
 pub use hybrid::{Hybrid, HybridMesh, vertex_normals};
 pub use joints::{
     BatchItem, CollapsedSurfaces, CpuSurfaces, Layout, Polygonized, RegionGrid, RegionSurfaces, Surfaces,
-    polygonize_regions, polygonize_regions_batch, polygonize_regions_posed, polygonize_regions_with, posed_zones,
-    region_grids,
+    polygonize_regions, polygonize_regions_batch, polygonize_regions_batch_for_display, polygonize_regions_posed,
+    polygonize_regions_with, posed_zones, region_grids,
 };
 pub use reuse::{FrameStore, ReuseStats, ReusedSurfaces};
 pub use skin::{SkinnedMesh, bone_transforms};
@@ -112,6 +112,9 @@ pub struct OneGrid {
     pub field_time: std::time::Duration,
     /// Wall time of extraction, refinement and shading.
     pub extract_time: std::time::Duration,
+    /// Wall time of the collapse for drawing and the shading after it
+    /// ([`polygonize_one_grid_for_display`]; zero otherwise).
+    pub display_time: std::time::Duration,
 }
 
 /// Polygonizes all of `body` on one grid of `cell` (see [`OneGrid`]).
@@ -123,27 +126,71 @@ pub fn polygonize_one_grid(body: &PosedBody, cell: f64) -> OneGrid {
 /// gives a share of the cell ([`extract_refined_collapsed`], as [`CollapsedSurfaces`] does
 /// for the model's regions).
 pub fn polygonize_one_grid_with(body: &PosedBody, cell: f64, collapse: Option<f64>) -> OneGrid {
-    let set = body.objects();
-    let objects = set.objects();
-    let bounds = objects.iter().fold(Aabb::EMPTY, |b, o| b.union(o.bounds()));
-    // The winning object at `p` (the largest field; none outside every object's bounds)
-    // and its field there.
-    let winner = |p: DVec3| {
-        (0..objects.len())
-            .filter(|&i| objects[i].bounds().contains(p))
-            .map(|i| (i, body.field_value(i, p)))
-            .max_by(|a, b| a.1.total_cmp(&b.1))
+    let Some((mesh, cells, field_time, start)) = one_grid_unshaded(body, cell, collapse) else {
+        return OneGrid::default();
     };
-    let field = |p: DVec3| winner(p).map_or(-1.0, |(_, v)| v);
+    let (normals, colors): (Vec<DVec3>, Vec<DVec4>) =
+        mesh.positions.par_iter().map(|&p| shade_by_winner(body, p)).unzip();
+    let extract_time = start.elapsed().saturating_sub(field_time);
+    let mesh = ShadedMesh { name: "body".into(), mesh, normals, colors, cells };
+    OneGrid { mesh, field_time, extract_time, display_time: std::time::Duration::ZERO }
+}
+
+/// [`polygonize_one_grid_with`] (collapsed before refinement at `share`) made ready to draw
+/// as [`simplify::for_display`] makes it, each vertex shaded only once that collapse has
+/// kept it — the naive baseline's twin of [`polygonize_regions_batch_for_display`], and the
+/// same mesh as `for_display` of `polygonize_one_grid_with`'s.
+pub fn polygonize_one_grid_for_display(body: &PosedBody, cell: f64, share: f64) -> OneGrid {
+    let Some((mesh, cells, field_time, start)) = one_grid_unshaded(body, cell, Some(share)) else {
+        return OneGrid::default();
+    };
+    let extract_time = start.elapsed().saturating_sub(field_time);
+    let display = std::time::Instant::now();
+    let n = mesh.positions.len();
+    let placeholder =
+        ShadedMesh { name: "body".into(), mesh, normals: vec![DVec3::ZERO; n], colors: vec![DVec4::ZERO; n], cells };
+    let all: Vec<u32> = (0..n as u32).collect();
+    let mesh = simplify::display_shaded(placeholder, &all, cell, share, &|p| shade_by_winner(body, p));
+    OneGrid { mesh, field_time, extract_time, display_time: display.elapsed() }
+}
+
+/// The winning object at `p` (the largest field; none outside every object's bounds) and
+/// its field there.
+fn winner(body: &PosedBody, p: DVec3) -> Option<(usize, f64)> {
+    let objects = body.objects().objects();
+    (0..objects.len())
+        .filter(|&i| objects[i].bounds().contains(p))
+        .map(|i| (i, body.field_value(i, p)))
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+}
+
+/// A vertex of the one grid shaded by the object that wins there.
+fn shade_by_winner(body: &PosedBody, p: DVec3) -> (DVec3, DVec4) {
+    match winner(body, p) {
+        Some((i, _)) => shade(body, i, p),
+        None => (DVec3::Y, DVec4::ONE),
+    }
+}
+
+/// The one grid's surface before shading: the mesh, the cells, the sampling time and when
+/// the work began; none for a body without bounds.
+fn one_grid_unshaded(
+    body: &PosedBody,
+    cell: f64,
+    collapse: Option<f64>,
+) -> Option<(TriangleMesh, usize, std::time::Duration, std::time::Instant)> {
+    let objects = body.objects().objects();
+    let bounds = objects.iter().fold(Aabb::EMPTY, |b, o| b.union(o.bounds()));
+    let field = |p: DVec3| winner(body, p).map_or(-1.0, |(_, v)| v);
     let start = std::time::Instant::now();
     if bounds.is_empty() {
-        return OneGrid::default();
+        return None;
     }
     let grid = Grid::covering(bounds.min, bounds.max, cell);
     let values = sample(&grid, &field);
     let field_time = start.elapsed();
     let with_gradient = |p: DVec3| {
-        winner(p).map_or((-1.0, DVec3::ZERO), |(i, _)| {
+        winner(body, p).map_or((-1.0, DVec3::ZERO), |(i, _)| {
             let f = body.field(i, p);
             (f.value, f.gradient)
         })
@@ -161,18 +208,5 @@ pub fn polygonize_one_grid_with(body: &PosedBody, cell: f64, collapse: Option<f6
         ),
         None => extract_refined(&grid, &values, &with_gradient, &field, &straighten),
     };
-    let (normals, colors): (Vec<DVec3>, Vec<DVec4>) = mesh
-        .positions
-        .par_iter()
-        .map(|&p| match winner(p) {
-            Some((i, _)) => shade(body, i, p),
-            None => (DVec3::Y, DVec4::ONE),
-        })
-        .unzip();
-    let extract_time = start.elapsed().saturating_sub(field_time);
-    OneGrid {
-        mesh: ShadedMesh { name: "body".into(), mesh, normals, colors, cells: grid.cell_count() },
-        field_time,
-        extract_time,
-    }
+    Some((mesh, grid.cell_count(), field_time, start))
 }

@@ -149,11 +149,18 @@ fn collapse_allowed(from: u32, to: u32, fan: &[u32], tris: &[[u32; 3]], p: &[DVe
         if t.contains(&to) {
             continue;
         }
-        let q = [p[t[0] as usize], p[t[1] as usize], p[t[2] as usize]];
-        let at = |k: usize| if t[k] == from { target } else { q[k] };
-        let m = [at(0), at(1), at(2)];
-        let old = (q[1] - q[0]).cross(q[2] - q[0]);
-        let (e1, e2) = (m[1] - m[0], m[2] - m[0]);
+        // The triangle turned to start at `from` (the same orientation): (x, b, c) before,
+        // (target, b, c) after.
+        let (b, c) = if t[0] == from {
+            (t[1], t[2])
+        } else if t[1] == from {
+            (t[2], t[0])
+        } else {
+            (t[0], t[1])
+        };
+        let (b, c) = (p[b as usize], p[c as usize]);
+        let old = (b - x).cross(c - x);
+        let (e1, e2) = (b - target, c - target);
         let new = e1.cross(e2);
         let scale = e1.length_squared().max(e2.length_squared());
         let len2 = new.length_squared();
@@ -169,9 +176,9 @@ fn collapse_allowed(from: u32, to: u32, fan: &[u32], tris: &[[u32; 3]], p: &[DVe
         // The distance to the triangle is at least that to its plane: most triangles are
         // ruled out (or the vertex is already near enough) without the full test.
         if !near {
-            let h = (x - m[0]).dot(new);
-            near = h * h <= tolerance * tolerance * len2
-                && closest_on_triangle(x, m[0], m[1], m[2]).distance(x) <= tolerance;
+            let h = (x - target).dot(new);
+            near =
+                h * h <= tolerance * tolerance * len2 && closest_on_triangle(x, target, b, c).distance(x) <= tolerance;
         }
     }
     near
@@ -240,7 +247,7 @@ pub fn collapse(p: &[DVec3], triangles: &[[u32; 3]], max_edge: f64, tolerance: f
     };
     // Keep the live triangles and the vertices they use, in their order.
     let mut remap = vec![u32::MAX; p.len()];
-    let mut kept = Vec::new();
+    let mut kept = Vec::with_capacity(p.len());
     let triangles: Vec<[u32; 3]> = live
         .iter()
         .map(|t| {
@@ -260,6 +267,9 @@ pub fn collapse(p: &[DVec3], triangles: &[[u32; 3]], max_edge: f64, tolerance: f
 /// Meshes of at least twice this many triangles are collapsed in two halves side by side.
 const SPLIT_TRIANGLES: usize = 4000;
 
+/// Every this many triangles one gives its corners to the median a split is made at.
+const MEDIAN_SAMPLE: usize = 8;
+
 /// Collapses the two halves of a mesh on either side of the median vertex along its longest
 /// extent side by side (a participant's skin is one large object, and one core would idle).
 /// The triangles crossing the middle are kept as they are: their vertices' fans are open in
@@ -270,11 +280,14 @@ fn split_and_collapse(p: &[DVec3], tris: Vec<[u32; 3]>, max_edge: f64, tolerance
         .flatten()
         .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &v| (lo.min(p[v as usize]), hi.max(p[v as usize])));
     let axis = (hi - lo).max_position();
-    let mut along: Vec<f64> = tris.iter().flatten().map(|&v| p[v as usize][axis]).collect();
+    // The median of a sample (every eighth triangle's corners) splits the mesh evenly enough,
+    // for a fraction of the work of the exact one.
+    let mut along: Vec<f64> = tris.iter().step_by(MEDIAN_SAMPLE).flatten().map(|&v| p[v as usize][axis]).collect();
     let mid = along.len() / 2;
     let middle = *along.select_nth_unstable_by(mid, f64::total_cmp).1;
     let side = |t: &[u32; 3]| t.map(|v| p[v as usize][axis] < middle);
-    let (mut low, mut high, mut across) = (Vec::new(), Vec::new(), Vec::new());
+    let half = tris.len() / 2 + 1;
+    let (mut low, mut high, mut across) = (Vec::with_capacity(half), Vec::with_capacity(half), Vec::new());
     for t in tris {
         match side(&t) {
             [true, true, true] => low.push(t),
@@ -424,6 +437,50 @@ pub fn for_display(objects: &[ShadedMesh], cell: f64, share: f64) -> Vec<ShadedM
             }
         })
         .collect()
+}
+
+/// [`for_display`] of one object whose vertices `pending` are not shaded yet: collapsed as
+/// `for_display` collapses it (the collapse reads positions only), then each of those
+/// vertices it kept shaded by `shade` — the same mesh as `for_display` of the shaded object,
+/// without shading the vertices the collapse removes.
+pub(crate) fn display_shaded(
+    m: ShadedMesh,
+    pending: &[u32],
+    cell: f64,
+    share: f64,
+    shade: &(dyn Fn(DVec3) -> (DVec3, glam::DVec4) + Sync),
+) -> ShadedMesh {
+    use rayon::prelude::*;
+    let mut todo = vec![false; m.mesh.positions.len()];
+    for &v in pending {
+        if let Some(t) = todo.get_mut(v as usize) {
+            *t = true;
+        }
+    }
+    let lengths_match = m.normals.len() == todo.len() && m.colors.len() == todo.len();
+    let mut out = if m.mesh.triangles.len() >= MIN_TRIANGLES && lengths_match {
+        let c = collapse(&m.mesh.positions, &m.mesh.triangles, share * cell, TOLERANCE * cell);
+        todo = c.pick(&todo);
+        let (positions, normals, colors) = (c.pick(&m.mesh.positions), c.pick(&m.normals), c.pick(&m.colors));
+        ShadedMesh {
+            name: m.name,
+            mesh: TriangleMesh { positions, triangles: c.triangles },
+            normals,
+            colors,
+            cells: m.cells,
+        }
+    } else {
+        m
+    };
+    let shaded: Vec<(usize, (DVec3, glam::DVec4))> =
+        (0..todo.len()).into_par_iter().filter(|&v| todo[v]).map(|v| (v, shade(out.mesh.positions[v]))).collect();
+    for (v, (n, c)) in shaded {
+        if let (Some(normal), Some(color)) = (out.normals.get_mut(v), out.colors.get_mut(v)) {
+            *normal = n;
+            *color = c;
+        }
+    }
+    out
 }
 
 /// How far from a removed vertex the surface may pass after its collapse, as a share of the

@@ -270,3 +270,66 @@ fn the_retained_faces_drawn_come_from_each_segments_collapsed_shape() {
         plain.retained.iter().filter_map(|r| r.display.as_ref()).map(|d| d.triangles.len()).sum();
     assert_eq!(plain_triangles, before);
 }
+
+#[test]
+fn skins_shaded_after_their_display_collapse_equal_the_collapse_of_shaded_skins() {
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let grids = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
+    let layout = Layout::new(&body, CELL);
+    let mut raised = seated();
+    raised.set_motion(Bone::RightUpperArm, Motion::Abduction, 60.0).expect("within range");
+    let posed: Vec<PosedBody> =
+        [seated(), raised].iter().map(|p| PosedBody::with_grids(&body, &grids, p).expect("poses")).collect();
+    let items: Vec<vistel_polygonize::BatchItem> = posed
+        .iter()
+        .map(|p| vistel_polygonize::BatchItem { body: &body, layout: &layout, posed: p, avatar: 0 })
+        .collect();
+    let surfaces = vistel_polygonize::CollapsedSurfaces { share: DEFAULT_SHARE };
+    let shaded = vistel_polygonize::polygonize_regions_batch(&items, CELL, &surfaces);
+    let deferred = vistel_polygonize::polygonize_regions_batch_for_display(&items, CELL, &surfaces, DEFAULT_SHARE);
+    assert_eq!(deferred.len(), 2);
+    let bits = |v: &[DVec3]| v.iter().map(|p| key(*p)).collect::<Vec<_>>();
+    let colour_bits = |v: &[DVec4]| v.iter().map(|c| c.to_array().map(f64::to_bits)).collect::<Vec<_>>();
+    for (s, d) in shaded.iter().zip(&deferred) {
+        assert_eq!(s.unmatched_loops, d.unmatched_loops);
+        assert_eq!(s.attempts, d.attempts);
+        assert!(d.display_time > std::time::Duration::ZERO);
+        let shown = for_display(&s.meshes, CELL, DEFAULT_SHARE);
+        assert_eq!(shown.len(), d.meshes.len());
+        for (a, b) in shown.iter().zip(&d.meshes) {
+            assert_eq!(a.name, b.name);
+            assert_eq!(a.mesh.triangles, b.mesh.triangles, "{}", a.name);
+            assert_eq!(bits(&a.mesh.positions), bits(&b.mesh.positions), "{}", a.name);
+            assert_eq!(bits(&a.normals), bits(&b.normals), "{}: normals", a.name);
+            assert_eq!(colour_bits(&a.colors), colour_bits(&b.colors), "{}: colours", a.name);
+            // No placeholder is left: every normal is a unit vector (the retained faces' to f32).
+            let odd: Vec<f64> = b.normals.iter().map(|n| n.length()).filter(|l| (l - 1.0).abs() >= 1e-6).collect();
+            assert!(
+                odd.is_empty(),
+                "{}: {} of {} normals not unit, {:?}",
+                a.name,
+                odd.len(),
+                b.normals.len(),
+                &odd[..odd.len().min(5)]
+            );
+        }
+    }
+}
+
+#[test]
+fn the_naive_grid_shaded_after_its_display_collapse_equals_the_collapse_of_the_shaded_grid() {
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let posed = PosedBody::new(&body, &seated()).expect("poses");
+    let shaded = vistel_polygonize::polygonize_one_grid_with(&posed, CELL, Some(DEFAULT_SHARE));
+    let shown = for_display(std::slice::from_ref(&shaded.mesh), CELL, DEFAULT_SHARE).remove(0);
+    let deferred = vistel_polygonize::polygonize_one_grid_for_display(&posed, CELL, DEFAULT_SHARE);
+    let d = &deferred.mesh;
+    assert!(d.mesh.triangles.len() * 10 < shaded.mesh.mesh.triangles.len() * 9, "the collapse removed little");
+    assert_eq!(shown.mesh.triangles, d.mesh.triangles);
+    let bits = |v: &[DVec3]| v.iter().map(|p| key(*p)).collect::<Vec<_>>();
+    assert_eq!(bits(&shown.mesh.positions), bits(&d.mesh.positions));
+    assert_eq!(bits(&shown.normals), bits(&d.normals));
+    let colour_bits = |v: &[DVec4]| v.iter().map(|c| c.to_array().map(f64::to_bits)).collect::<Vec<_>>();
+    assert_eq!(colour_bits(&shown.colors), colour_bits(&d.colors));
+    assert!(deferred.display_time > std::time::Duration::ZERO && shaded.display_time.is_zero());
+}

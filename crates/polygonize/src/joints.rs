@@ -978,10 +978,9 @@ fn prepare_cut(item: &BatchItem, zones: &[Zone], (cell, extra): (f64, f64), disp
 }
 
 /// Pass 2 of an attempt, per object: each region's surface (`meshes`, one per grid of
-/// `prep`) cut to the region, shaded, zippered to the retained loops that lie on that
-/// region's boundary.
-/// Pass 2 of an attempt: the region meshes cut to their regions and zipped to the retained
-/// faces; per object, the region vertices, not shaded yet (placeholder normals and colours).
+/// `prep`) cut to the region and zippered to the retained loops that lie on that region's
+/// boundary; and per object the region vertices, not shaded yet (their normals and colours
+/// placeholders).
 fn finish(prep: Prepared, meshes: Vec<TriangleMesh>) -> (Polygonized, Vec<Vec<u32>>) {
     let Prepared { regions: posed_regions, objects, region_of_grid, grids, cell, retained_triangles, retained_area } =
         prep;

@@ -17,8 +17,10 @@
 //! Used twice for the meeting's skins: on each region grid's mesh before its vertices are
 //! refined ([`crate::extract_refined_collapsed`], through [`crate::CollapsedSurfaces`]: a
 //! removed vertex costs no refinement and no shading), then on the zippered skin
-//! ([`for_display`]: the slivers the region cuts and the zipper make). A large mesh is
-//! collapsed in two halves side by side.
+//! ([`for_display`]: the slivers the region cuts and the zipper make, and the short edges
+//! that refinement leaves; [`crate::polygonize_regions_batch_for_display`] does the same
+//! before the region vertices are shaded, so that the ones it removes never are). A large
+//! mesh is collapsed in two halves side by side.
 
 use crate::ShadedMesh;
 use crate::check::closest_on_triangle;

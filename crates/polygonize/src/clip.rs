@@ -209,12 +209,23 @@ fn zip_with_limit(
     // begins where the seam is narrowest (and does not depend on where a loop happens to
     // begin).
     let rb: Vec<u32> = b.iter().rev().copied().collect();
-    let (a0, start) = (0..na)
-        .flat_map(|i| (0..nb).map(move |j| (i, j)))
-        .min_by(|&(i, j), &(k, l)| (pb(rb[j]) - pa(a[i])).length().total_cmp(&(pb(rb[l]) - pa(a[k])).length()))
-        .unwrap_or((0, 0));
+    // (Each position looked up once: the searches below visit every pair.)
+    let (qa, qrb): (Vec<DVec3>, Vec<DVec3>) = (a.iter().map(|&v| pa(v)).collect(), rb.iter().map(|&v| pb(v)).collect());
+    // The first closest pair, as `min_by` finds it.
+    let (mut a0, mut start, mut best) = (0, 0, f64::INFINITY);
+    for (i, p) in qa.iter().enumerate() {
+        for (j, q) in qrb.iter().enumerate() {
+            let d = (*q - *p).length();
+            if d.total_cmp(&best).is_lt() {
+                (a0, start, best) = (i, j, d);
+            }
+        }
+    }
     let bv = |j: usize| rb[(start + j) % nb];
     let av = |i: usize| a[(a0 + i) % na];
+    // The strip's vertices' positions in its order, both ends included (i = 0..=na).
+    let (sa, sb): (Vec<DVec3>, Vec<DVec3>) =
+        ((0..=na).map(|i| qa[(a0 + i) % na]).collect(), (0..=nb).map(|j| qrb[(start + j) % nb]).collect());
     // The strip is a monotone path through the (i, j) lattice from (0, 0) to (na, nb); each
     // step adds one triangle and one diagonal. The path with the shortest diagonals in all
     // (dynamic programming, after Fuchs, Kedem and Uselton) cannot run around one whole loop
@@ -255,7 +266,7 @@ fn zip_with_limit(
                     if constrained && !allowed(i, j) {
                         continue;
                     }
-                    let d = (pa(av(i)) - pb(bv(j))).length();
+                    let d = (sa[i] - sb[j]).length();
                     let via_a = if i > 0 { cost[idx(i - 1, j)] + d } else { f64::INFINITY };
                     let via_b = if j > 0 { cost[idx(i, j - 1)] + d } else { f64::INFINITY };
                     if via_a <= via_b {
@@ -284,7 +295,7 @@ fn zip_with_limit(
             } else if j >= nb {
                 true
             } else {
-                (pa(av(i + 1)) - pb(bv(j))).length() <= (pb(bv(j + 1)) - pa(av(i))).length()
+                (sa[i + 1] - sb[j]).length() <= (sb[j + 1] - sa[i]).length()
             };
             steps.push(adv_a);
             if adv_a { i += 1 } else { j += 1 }

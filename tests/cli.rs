@@ -524,10 +524,20 @@ fn bench_times_the_model_and_its_baselines_on_the_same_frames() {
             assert!(run["methods"][method]["stages_ms"]["field"]["p50"].as_f64() > Some(0.0));
             assert!(run["methods"][method]["cells"].as_f64() > Some(0.0));
         }
-        for k in
-            ["implicit_over_lbs_frame_p50", "naive_over_implicit_frame_p50", "naive_over_implicit_polygonization_p50"]
-        {
+        for k in [
+            "implicit_over_lbs_frame_p50",
+            "naive_over_implicit_frame_p50",
+            "naive_over_implicit_polygonization_p50",
+            "naive_over_implicit_skins_p50",
+        ] {
             assert!(run["ratios"][k].as_f64().is_some_and(|v| v > 0.0), "{k}: {}", run["ratios"]);
+        }
+        // The skins as drawn cost their geometry and the collapse for drawing.
+        for method in ["implicit", "naive"] {
+            let m = &run["methods"][method];
+            let p = |k: &str| m[k]["mean"].as_f64().unwrap_or_else(|| panic!("{method} {k}"));
+            let simplify = m["stages_ms"]["simplify"]["mean"].as_f64().expect("simplify");
+            assert!((p("skins_ms") - p("geometry_ms") - simplify).abs() < 0.01, "{method}: {m}");
         }
     }
     let png = image::open(&plot).expect("the plot is a PNG").to_rgb8();

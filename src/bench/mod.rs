@@ -3,7 +3,8 @@
 //!
 //! Every frame, for each method in turn, the bots' poses are computed (the CMU clip's upper
 //! body on even seats, procedural gestures on all), the participants' skins are made, the
-//! skins' short edges collapsed for drawing, the meshes uploaded and the room rendered and composed in the stereo layout, then read back:
+//! skins' short edges collapsed for drawing (their vertices shaded after it), the meshes
+//! uploaded and the room rendered and composed in the stereo layout, then read back:
 //! - `implicit` — the paper's model: retained faces plus the polygonized interaction regions
 //!   ([`polygonize_regions_batch`], the meeting's bodies together);
 //! - `lbs` — linear-blend skinning of the rest-pose mesh of the same body (the baseline the
@@ -89,8 +90,9 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = PARTICIPANT_CELL)]
     pub cell: f64,
     /// Edges of the polygonized skins (the model's and the naive baseline's) shorter than this
-    /// share of the cell are collapsed before drawing (`simplify::for_display`; the
-    /// `simplify` stage); 0 draws them as polygonized.
+    /// share of the cell are collapsed before drawing (as `simplify::for_display` does; the
+    /// `simplify` stage, which also shades the vertices the collapse keeps); 0 draws them as
+    /// polygonized.
     #[arg(long, default_value_t = simplify::DEFAULT_SHARE)]
     pub collapse: f64,
     /// Level of detail by projected size: each participant (with every method: the model,
@@ -598,11 +600,12 @@ fn merge(total: &mut MethodRun, frame: MethodRun) {
 fn summarize(n: usize, methods: &[MethodRun]) {
     for (name, m) in METHODS.iter().zip(methods) {
         tracing::info!(
-            "{n} participant(s), {name}: frame p50 {:.1} ms p95 {:.1} p99 {:.1}; geometry p50 {:.1} ms; {:.0} triangles; {} of {} frames drew the room from its layer{}",
+            "{n} participant(s), {name}: frame p50 {:.1} ms p95 {:.1} p99 {:.1}; geometry p50 {:.1} ms, skins as drawn {:.1} ms; {:.0} triangles; {} of {} frames drew the room from its layer{}",
             m.frame.percentile(0.5),
             m.frame.percentile(0.95),
             m.frame.percentile(0.99),
             m.geometry().percentile(0.5),
+            m.skins().percentile(0.5),
             m.triangles.mean(),
             m.layer_frames,
             m.frame.0.len(),
@@ -641,6 +644,7 @@ fn report(
             let [implicit, lbs, naive] = [0, 1, 2].map(|i| &r.methods[i]);
             let p50 = |m: &MethodRun| m.frame.percentile(0.5);
             let g50 = |m: &MethodRun| m.geometry().percentile(0.5);
+            let s50 = |m: &MethodRun| m.skins().percentile(0.5);
             json!({
                 "participants": r.participants,
                 "methods": METHODS.iter().zip(&r.methods).map(|(n, m)| (n.to_string(), m.to_json()))
@@ -649,6 +653,7 @@ fn report(
                     "implicit_over_lbs_frame_p50": stats::ratio(p50(implicit), p50(lbs)),
                     "naive_over_implicit_frame_p50": stats::ratio(p50(naive), p50(implicit)),
                     "naive_over_implicit_polygonization_p50": stats::ratio(g50(naive), g50(implicit)),
+                    "naive_over_implicit_skins_p50": stats::ratio(s50(naive), s50(implicit)),
                 },
             })
         })

@@ -94,6 +94,13 @@ impl MethodRun {
         Series(self.stage("field").0.iter().zip(&self.stage("surface").0).map(|(a, b)| a + b).collect())
     }
 
+    /// Field, surface and the collapse for drawing, per frame: everything that makes the
+    /// skins as drawn (with `--collapse` the shading of the kept vertices is in the collapse's
+    /// stage, so `geometry` alone leaves it out).
+    pub fn skins(&self) -> Series {
+        Series(self.geometry().0.iter().zip(&self.stage("simplify").0).map(|(a, b)| a + b).collect())
+    }
+
     /// The method's results as JSON.
     pub fn to_json(&self) -> Value {
         let stages: serde_json::Map<String, Value> =
@@ -102,6 +109,7 @@ impl MethodRun {
             "frame_ms": self.frame.summary(),
             "stages_ms": stages,
             "geometry_ms": self.geometry().summary(),
+            "skins_ms": self.skins().summary(),
             "triangles": round(self.triangles.mean()),
             "cells": round(self.cells.mean()),
             "unmatched_seams": self.unmatched_seams,
@@ -154,6 +162,9 @@ mod tests {
         assert_eq!(m.geometry(), Series(vec![11.0, 22.0]));
         let j = m.to_json();
         assert_eq!(j["geometry_ms"]["p50"], json!(11.0));
+        m.stages[3] = Series(vec![100.0, 200.0]);
+        assert_eq!(m.skins(), Series(vec![111.0, 222.0]));
+        assert_eq!(m.to_json()["skins_ms"]["p99"], json!(222.0));
         assert_eq!(j["stages_ms"]["surface"]["p99"], json!(20.0));
     }
 }

@@ -6,7 +6,8 @@
 //! skins' short edges collapsed for drawing (their vertices shaded after it), the meshes
 //! uploaded and the room rendered and composed in the stereo layout, then read back:
 //! - `implicit` — the paper's model: retained faces plus the polygonized interaction regions
-//!   ([`polygonize_regions_batch`], the meeting's bodies together);
+//!   ([`polygonize_regions_batch_for_display`], the meeting's bodies together;
+//!   [`polygonize_regions_batch`] with `--collapse 0`);
 //! - `lbs` — linear-blend skinning of the rest-pose mesh of the same body (the baseline the
 //!   frame-cost target is measured against);
 //! - `naive` — the whole body polygonized on one grid at the same cell size each frame (the

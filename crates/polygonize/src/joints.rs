@@ -399,7 +399,8 @@ pub struct Polygonized {
     /// Wall time spent sampling the field on the region grids (all attempts).
     pub field_time: Duration,
     /// Wall time spent on everything else: moving and cutting the retained faces,
-    /// extracting, cutting and shading the region meshes, zippering (all attempts).
+    /// extracting, cutting and shading the region meshes, zippering (all attempts; the
+    /// shading is in `display_time` instead with [`polygonize_regions_batch_for_display`]).
     pub extract_time: Duration,
     /// Wall time of the collapse for drawing and of shading the region vertices it kept
     /// ([`polygonize_regions_batch_for_display`]; zero otherwise).

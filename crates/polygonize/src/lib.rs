@@ -110,7 +110,8 @@ pub struct OneGrid {
     pub mesh: ShadedMesh,
     /// Wall time of sampling the field on the grid.
     pub field_time: std::time::Duration,
-    /// Wall time of extraction, refinement and shading.
+    /// Wall time of extraction, refinement and shading (the shading is in `display_time`
+    /// instead with [`polygonize_one_grid_for_display`]).
     pub extract_time: std::time::Duration,
     /// Wall time of the collapse for drawing and the shading after it
     /// ([`polygonize_one_grid_for_display`]; zero otherwise).

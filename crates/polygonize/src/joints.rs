@@ -223,7 +223,7 @@ fn region_box(points: impl IntoIterator<Item = DVec3>, cell: f64) -> Zone {
 
 impl Layout {
     /// Computes the region pieces, regions and retained faces of `body`; `cell` is the grid
-    /// cell the regions will be polygonized with (the pieces get [`MARGIN_CELLS`] of margin).
+    /// cell the regions will be polygonized with (the pieces get two cells of margin).
     pub fn new(body: &Body, cell: f64) -> Layout {
         let rest = body.skeleton.forward_kinematics(glam::Vec3::ZERO, Quat::IDENTITY, &[]);
         let joint_pos = |b: Bone| DVec3::from(glam::Vec3::from(rest[b.index()].translation));

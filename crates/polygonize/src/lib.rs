@@ -2,9 +2,12 @@
 //!
 //! Marching tetrahedra on regular grids ([`tetra`]), vertices refined onto the exact
 //! isosurface, normals from the field gradient, attributes from the objects; mesh quality
-//! checks ([`check`]). Today it polygonizes each implicit object of a posed avatar over its
-//! whole bounding box — the naive baseline; the paper's intersection-box polygonization with
-//! retained faces builds on the same extraction.
+//! checks ([`mod@check`]). On that extraction: the paper's polygonization of a posed avatar
+//! — retained faces, interaction regions, zippered seams ([`joints`], [`zone`], [`clip`]),
+//! surfaces kept from frame to frame ([`reuse`]) —, the short-edge collapse for drawing
+//! ([`simplify`]), the naive baselines (each object's whole box, [`polygonize_body`]; the
+//! whole body on one grid, [`polygonize_one_grid`]), linear-blend and dual-quaternion
+//! skinning ([`skin`]) and the paper's hybrid model ([`hybrid`]).
 
 pub mod check;
 pub mod clip;

@@ -169,9 +169,9 @@ pub fn extract_with_gradient(
 /// Marching tetrahedra with each vertex refined onto the field along its grid edge: the
 /// first guess made on `straighten`ed samples — a map that keeps their signs, makes the
 /// field closer to linear along an edge (see [`ratio_form`]; the identity otherwise) and may
-/// clamp samples beyond the field's support, where `field`'s gradient at the inside end
-/// gives the guess instead ([`first_guesses`]) — then secant steps on the straightened
-/// `value` (no gradient: a value-only evaluation is cheaper).
+/// clamp samples beyond the field's support, where a Newton step on `field`'s gradient at
+/// the inside end gives the guess instead — then secant steps on the straightened `value`
+/// (no gradient: a value-only evaluation is cheaper).
 pub fn extract_refined(
     grid: &Grid,
     values: &[f64],

@@ -649,7 +649,7 @@ pub struct SurfaceError {
 }
 
 /// Rotations sampling a joint's whole range: every combination of its anatomical motions at
-/// [`RANGE_SAMPLES`] angles each.
+/// `RANGE_SAMPLES` (seven) angles each.
 pub fn range_rotations(bone: Bone) -> Vec<DQuat> {
     let mut out = vec![DQuat::IDENTITY];
     for m in [Motion::Flexion, Motion::Abduction, Motion::Twist] {

@@ -80,7 +80,8 @@ const _: () = assert!(std::mem::size_of::<ObjectUniform>() == 160);
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
 pub struct ComposeUniform {
-    /// [`StereoMode::shader_mode`].
+    /// The layout, as `compose.wgsl` numbers it: 0 mono (and separate), 1 side by side, 2 side
+    /// by side at half width, 3 top-bottom, 4 anaglyph, 5 row-interleaved.
     pub mode: u32,
     /// Output width.
     pub out_width: u32,

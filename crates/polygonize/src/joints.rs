@@ -469,13 +469,8 @@ pub fn polygonize_regions_batch(items: &[BatchItem], cell: f64, surfaces: &dyn R
         .zip(items)
         .map(|((mut p, pending), item)| {
             let start = Instant::now();
-            for (m, (oi, pending)) in p.meshes.iter_mut().zip(pending.iter().enumerate()) {
-                let shading: Vec<(DVec3, DVec4)> =
-                    pending.par_iter().map(|&v| crate::shade(item.posed, oi, m.mesh.positions[v as usize])).collect();
-                for (&v, (n, c)) in pending.iter().zip(shading) {
-                    m.normals[v as usize] = n;
-                    m.colors[v as usize] = c;
-                }
+            for (oi, (m, pending)) in p.meshes.iter_mut().zip(&pending).enumerate() {
+                crate::shade_listed(m, pending, &|v| crate::shade(item.posed, oi, v));
             }
             p.extract_time += start.elapsed();
             p
@@ -506,7 +501,7 @@ pub fn polygonize_regions_batch_for_display(
                 .zip(pending)
                 .enumerate()
                 .map(|(oi, (m, pending))| {
-                    crate::simplify::display_shaded(m, &pending, cell, share, &|v| crate::shade(item.posed, oi, v))
+                    crate::simplify::display_shaded(&m, &pending, cell, share, &|v| crate::shade(item.posed, oi, v))
                 })
                 .collect();
             p.display_time += start.elapsed();
@@ -517,7 +512,7 @@ pub fn polygonize_regions_batch_for_display(
 
 /// The attempts of [`polygonize_regions_batch`], the best of each body kept with its region
 /// vertices not shaded yet: per object, the vertices still to shade (their normals and
-/// colours placeholders).
+/// colours zero until then).
 fn batch_unshaded(items: &[BatchItem], cell: f64, surfaces: &dyn RegionSurfaces) -> Vec<(Polygonized, Vec<Vec<u32>>)> {
     struct State {
         zones: Vec<Zone>,
@@ -981,7 +976,7 @@ fn prepare_cut(item: &BatchItem, zones: &[Zone], (cell, extra): (f64, f64), disp
 /// Pass 2 of an attempt, per object: each region's surface (`meshes`, one per grid of
 /// `prep`) cut to the region and zippered to the retained loops that lie on that region's
 /// boundary; and per object the region vertices, not shaded yet (their normals and colours
-/// placeholders).
+/// zero until then).
 fn finish(prep: Prepared, meshes: Vec<TriangleMesh>) -> (Polygonized, Vec<Vec<u32>>) {
     let Prepared { regions: posed_regions, objects, region_of_grid, grids, cell, retained_triangles, retained_area } =
         prep;

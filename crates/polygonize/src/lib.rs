@@ -52,6 +52,22 @@ pub(crate) fn shade(body: &PosedBody, object: usize, p: DVec3) -> (DVec3, DVec4)
     (outward_normal(f.gradient), color)
 }
 
+/// Shades the vertices `listed` of `m` by `shade` (side by side), into its normals and colours
+/// (an index past them is skipped).
+pub(crate) fn shade_listed(m: &mut ShadedMesh, listed: &[u32], shade: &(dyn Fn(DVec3) -> (DVec3, DVec4) + Sync)) {
+    let positions = &m.mesh.positions;
+    let shading: Vec<Option<(DVec3, DVec4)>> =
+        listed.par_iter().map(|&v| positions.get(v as usize).map(|&p| shade(p))).collect();
+    for (&v, s) in listed.iter().zip(shading) {
+        if let (Some((n, c)), Some(normal), Some(color)) =
+            (s, m.normals.get_mut(v as usize), m.colors.get_mut(v as usize))
+        {
+            *normal = n;
+            *color = c;
+        }
+    }
+}
+
 /// A polygonized object with per-vertex shading data.
 #[derive(Debug, Clone, Default)]
 pub struct ShadedMesh {
@@ -151,10 +167,11 @@ pub fn polygonize_one_grid_for_display(body: &PosedBody, cell: f64, share: f64) 
     let extract_time = start.elapsed().saturating_sub(field_time);
     let display = std::time::Instant::now();
     let n = mesh.positions.len();
-    let placeholder =
+    // Every vertex is still to shade (normals and colours zero until then).
+    let unshaded =
         ShadedMesh { name: "body".into(), mesh, normals: vec![DVec3::ZERO; n], colors: vec![DVec4::ZERO; n], cells };
     let all: Vec<u32> = (0..n as u32).collect();
-    let mesh = simplify::display_shaded(placeholder, &all, cell, share, &|p| shade_by_winner(body, p));
+    let mesh = simplify::display_shaded(&unshaded, &all, cell, share, &|p| shade_by_winner(body, p));
     OneGrid { mesh, field_time, extract_time, display_time: display.elapsed() }
 }
 

@@ -211,10 +211,17 @@ impl Collapsed {
 /// vertices dropped) and what was done. A mesh whose attributes do not match its vertices is
 /// returned as it is.
 pub fn collapse_short_edges(m: &ShadedMesh, max_edge: f64, tolerance: f64) -> (ShadedMesh, Simplified) {
+    let (out, stats, _) = collapse_keeping(m, max_edge, tolerance);
+    (out, stats)
+}
+
+/// [`collapse_short_edges`], and the old index of each vertex kept (none when the mesh is
+/// returned as it is).
+fn collapse_keeping(m: &ShadedMesh, max_edge: f64, tolerance: f64) -> (ShadedMesh, Simplified, Option<Vec<u32>>) {
     let p = &m.mesh.positions;
     if m.normals.len() != p.len() || m.colors.len() != p.len() {
         let n = m.mesh.triangles.len();
-        return (m.clone(), Simplified { triangles_before: n, triangles_after: n, collapses: 0 });
+        return (m.clone(), Simplified { triangles_before: n, triangles_after: n, collapses: 0 }, None);
     }
     let c = collapse(p, &m.mesh.triangles, max_edge, tolerance);
     let (positions, normals, colors) = (c.pick(p), c.pick(&m.normals), c.pick(&m.colors));
@@ -225,7 +232,7 @@ pub fn collapse_short_edges(m: &ShadedMesh, max_edge: f64, tolerance: f64) -> (S
         colors,
         cells: m.cells,
     };
-    (out, c.stats)
+    (out, c.stats, Some(c.kept))
 }
 
 /// The collapse itself on `positions` and `triangles` (see the module notes): what is left,
@@ -429,16 +436,18 @@ fn collapse_part(p: &[DVec3], mut tris: Vec<[u32; 3]>, max_edge: f64, tolerance:
 /// [`MIN_TRIANGLES`] triangles has its edges shorter than `share` of `cell` collapsed (small
 /// objects, the eyes at a 2 cm cell, keep their few triangles). See [`collapse_short_edges`].
 pub fn for_display(objects: &[ShadedMesh], cell: f64, share: f64) -> Vec<ShadedMesh> {
-    objects
-        .iter()
-        .map(|m| {
-            if m.mesh.triangles.len() >= MIN_TRIANGLES {
-                collapse_short_edges(m, share * cell, TOLERANCE * cell).0
-            } else {
-                m.clone()
-            }
-        })
-        .collect()
+    objects.iter().map(|m| shown(m, cell, share).0).collect()
+}
+
+/// One object of [`for_display`], and the old index of each vertex it kept (none when it is
+/// drawn as it is).
+fn shown(m: &ShadedMesh, cell: f64, share: f64) -> (ShadedMesh, Option<Vec<u32>>) {
+    if m.mesh.triangles.len() >= MIN_TRIANGLES {
+        let (out, _, kept) = collapse_keeping(m, share * cell, TOLERANCE * cell);
+        (out, kept)
+    } else {
+        (m.clone(), None)
+    }
 }
 
 /// [`for_display`] of one object whose vertices `pending` are not shaded yet: collapsed as
@@ -446,42 +455,27 @@ pub fn for_display(objects: &[ShadedMesh], cell: f64, share: f64) -> Vec<ShadedM
 /// vertices it kept shaded by `shade` — the same mesh as `for_display` of the shaded object,
 /// without shading the vertices the collapse removes.
 pub(crate) fn display_shaded(
-    m: ShadedMesh,
+    m: &ShadedMesh,
     pending: &[u32],
     cell: f64,
     share: f64,
     shade: &(dyn Fn(DVec3) -> (DVec3, glam::DVec4) + Sync),
 ) -> ShadedMesh {
-    use rayon::prelude::*;
-    let mut todo = vec![false; m.mesh.positions.len()];
-    for &v in pending {
-        if let Some(t) = todo.get_mut(v as usize) {
-            *t = true;
+    let (mut out, kept) = shown(m, cell, share);
+    // The pending vertices in the kept mesh's numbering.
+    let listed: Vec<u32> = match kept {
+        Some(kept) => {
+            let mut todo = vec![false; m.mesh.positions.len()];
+            for &v in pending {
+                if let Some(t) = todo.get_mut(v as usize) {
+                    *t = true;
+                }
+            }
+            (0..kept.len() as u32).filter(|&k| todo[kept[k as usize] as usize]).collect()
         }
-    }
-    let lengths_match = m.normals.len() == todo.len() && m.colors.len() == todo.len();
-    let mut out = if m.mesh.triangles.len() >= MIN_TRIANGLES && lengths_match {
-        let c = collapse(&m.mesh.positions, &m.mesh.triangles, share * cell, TOLERANCE * cell);
-        todo = c.pick(&todo);
-        let (positions, normals, colors) = (c.pick(&m.mesh.positions), c.pick(&m.normals), c.pick(&m.colors));
-        ShadedMesh {
-            name: m.name,
-            mesh: TriangleMesh { positions, triangles: c.triangles },
-            normals,
-            colors,
-            cells: m.cells,
-        }
-    } else {
-        m
+        None => pending.to_vec(),
     };
-    let shaded: Vec<(usize, (DVec3, glam::DVec4))> =
-        (0..todo.len()).into_par_iter().filter(|&v| todo[v]).map(|v| (v, shade(out.mesh.positions[v]))).collect();
-    for (v, (n, c)) in shaded {
-        if let (Some(normal), Some(color)) = (out.normals.get_mut(v), out.colors.get_mut(v)) {
-            *normal = n;
-            *color = c;
-        }
-    }
+    crate::shade_listed(&mut out, &listed, shade);
     out
 }
 

@@ -302,7 +302,7 @@ fn skins_shaded_after_their_display_collapse_equal_the_collapse_of_shaded_skins(
             assert_eq!(bits(&a.mesh.positions), bits(&b.mesh.positions), "{}", a.name);
             assert_eq!(bits(&a.normals), bits(&b.normals), "{}: normals", a.name);
             assert_eq!(colour_bits(&a.colors), colour_bits(&b.colors), "{}: colours", a.name);
-            // No placeholder is left: every normal is a unit vector (the retained faces' to f32).
+            // Every vertex is shaded: every normal is a unit vector (the retained faces' to f32).
             let odd: Vec<f64> = b.normals.iter().map(|n| n.length()).filter(|l| (l - 1.0).abs() >= 1e-6).collect();
             assert!(
                 odd.is_empty(),

@@ -69,7 +69,7 @@ fn the_room_layer_draws_a_live_meeting_as_drawn_directly() {
     direct.set_room_layer(false);
     let (w, h) = (320, 180);
     let rig = vistel::meeting::overview_rig(w, h);
-    let mut how = Vec::new();
+    let (mut how, mut shares) = (Vec::new(), Vec::new());
     for scene in scenes.iter().chain(scenes.iter().rev()) {
         for r in [&mut kept, &mut direct] {
             for &m in &skins {
@@ -83,10 +83,14 @@ fn the_room_layer_draws_a_live_meeting_as_drawn_directly() {
         let (off, max) = (d.iter().filter(|&&v| v > 0).count(), d.iter().copied().max().unwrap_or(0));
         assert!(off == 0, "{:?}: {off} pixels off, by up to {max}", t.room);
         how.push(t.room);
+        shares.push(t.relit_share.unwrap_or(f64::NAN));
     }
-    // The first frame keeps the view, the second builds the layer, the rest reuse it.
+    // The first frame keeps the view, the second builds the layer, the rest reuse it — and
+    // draw again less of it once its depths tell what the room hides (the building frame
+    // does not know them yet).
     assert_eq!(how[..2], [RoomDraw::Direct, RoomDraw::LayerBuilt]);
     assert!(how[2..].iter().all(|&r| r == RoomDraw::LayerReused), "{how:?}");
+    assert!(shares[2..].iter().all(|&s| s < shares[1] && s < 0.55), "relit shares {shares:?}");
 }
 
 #[test]

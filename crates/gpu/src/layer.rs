@@ -7,12 +7,13 @@
 //! colour of a room pixel only through the shadow map: where its shadow-map texels lie
 //! in front of the pixel's surface, within the pixel's filter footprint. Those pixels are
 //! shaded again each frame by the exact lit shader (`fs_relit*` in `shaders/lit.wgsl`,
-//! blended in with alpha 1, or 0 elsewhere), drawn only over the pieces of the room's
-//! triangles inside the changing casters' shadow volumes ([`crate::relit`]) and tested per
-//! fragment against the casters' boxes in shadow-map space ([`ReceiversUniform`]); every
-//! other pixel keeps the layer's colour, which is what the full frame would give it.
-//! (`SceneRenderer` draws a frame directly instead when the pieces cover most of the
-//! image: drawing the room again there costs about what drawing it does.)
+//! blended in with alpha 1, or 0 elsewhere): the room's triangles the changing casters'
+//! shadows can reach, each whole, inside the screen tiles where they can be reached and
+//! seen ([`crate::relit`]), and tested per fragment against the casters' boxes in
+//! shadow-map space ([`ReceiversUniform`]); every other pixel keeps the layer's colour,
+//! which is what the full frame would give it. (`SceneRenderer` draws a frame directly
+//! instead when those tiles cover most of the image: drawing the room again there costs
+//! about what drawing it does.)
 
 use bytemuck::{Pod, Zeroable};
 use glam::{Mat4, Vec3};
@@ -121,6 +122,9 @@ pub struct RoomLayer {
     pub depth: [wgpu::Texture; 2],
     /// What the textures hold (none until drawn).
     pub key: Option<LayerKey>,
+    /// Per eye slot, the farthest depth of each screen tile of `depth`
+    /// ([`crate::tile_depth`]; none until read back after the layer is drawn).
+    pub farthest: Option<Vec<Vec<f32>>>,
 }
 
 impl RoomLayer {
@@ -133,12 +137,16 @@ impl RoomLayer {
         colour: wgpu::TextureFormat,
         depth: wgpu::TextureFormat,
     ) -> Self {
-        let usage = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC;
+        // (The depths are read by the tiles' farthest-depth pass too.)
+        let usage = wgpu::TextureUsages::RENDER_ATTACHMENT
+            | wgpu::TextureUsages::COPY_SRC
+            | wgpu::TextureUsages::TEXTURE_BINDING;
         let tex = |label, format| crate::render::image_texture(d, label, (w, h), samples, format, usage);
         RoomLayer {
             colour: [tex("room layer colour", colour), tex("room layer colour", colour)],
             depth: [tex("room layer depth", depth), tex("room layer depth", depth)],
             key: None,
+            farthest: None,
         }
     }
 }

@@ -18,6 +18,7 @@ pub mod relit;
 pub mod render;
 pub mod shader;
 pub mod skin;
+pub mod tile_depth;
 pub mod vertex_lit;
 
 pub use device::{AdapterPreference, GpuContext};

@@ -28,11 +28,11 @@ fn stencil_tag(draw: usize) -> u32 {
 /// MSAA sample count.
 pub const SAMPLES: u32 = 4;
 const SHADOW_SIZE: u32 = 1024;
-/// The largest share of the eye images the room layer's relit pass may cover (its
-/// triangles' areas on screen, summed: [`relit::screen_area`]); beyond it the frame is drawn
+/// The largest share of the eye images the room layer's relit pass may cover (its scissor
+/// rectangles' areas: [`relit::ScreenTiles::rects`]); beyond it the frame is drawn
 /// directly. Measured on lavapipe (`cargo bench --bench render`): a share costs about what
 /// drawing the room once does, so the layer stops paying near the whole image; four seated
-/// participants' shadows reach about three fifths of it.
+/// participants' shadows reach about two fifths of it at 640×360.
 const RELIT_SHARE: f64 = 0.8;
 const OBJECT_STRIDE: u64 = 256;
 
@@ -198,22 +198,30 @@ pub struct FrameTimings {
     /// How many draws were vertex-lit this frame ([`SceneRenderer::set_vertex_lighting`]).
     pub vertex_lit_draws: usize,
     /// With the room layer on and its view held or about to be: the share of the eye images
-    /// the room's triangles that the changing casters' shadows can reach cover (summed
-    /// areas; the layer is used up to 0.8, see [`crate::relit`]); none for a moving view
-    /// or casters of unknown bounds (drawn directly either way).
+    /// inside the relit pass's scissor rectangles — the tiles where the changing casters'
+    /// shadows can reach a room surface the room itself does not hide (the layer is used up
+    /// to 0.8, see [`crate::relit`]); none for a moving view or casters of unknown bounds
+    /// (drawn directly either way).
     pub relit_share: Option<f64>,
 }
+
+/// One scissor rectangle of the relit pass with the draws whose triangles may cover it
+/// and their ranges of [`Relit::indices`].
+type ScissoredDraws = (relit::Rect, Vec<(usize, std::ops::Range<u32>)>);
 
 /// What the room layer's relit pass draws again ([`SceneRenderer::relit_region`]).
 struct Relit {
     /// The static draws' triangles that meet the casters' shadow volumes ([`crate::relit`]),
-    /// a triangle list in each draw's model space ...
+    /// a triangle list in each draw's model space.
     vertices: Vec<vistel_scene::Vertex>,
-    /// ... and per draw its range of it.
-    pieces: Vec<(usize, std::ops::Range<u32>)>,
+    /// Indices into it, per eye and scissor rectangle and draw ...
+    indices: Vec<u32>,
+    /// ... per eye: the rectangles (the tiles the volumes' parts fall on), each with the
+    /// draws whose triangles may cover it and their ranges of `indices`.
+    eyes: Vec<Vec<ScissoredDraws>>,
     /// The changing casters' boxes in shadow-map space, for the relit shader's test.
     receivers: layer::ReceiversUniform,
-    /// The share of the eye images the triangles cover (their areas, summed).
+    /// The share of the eye images the rectangles cover.
     share: f64,
 }
 
@@ -242,10 +250,10 @@ struct GpuMesh {
     /// The root-mean-square edge length (model units; none for GPU-made geometry or no
     /// triangles): whether its triangles look small enough for vertex lighting.
     edge: Option<f32>,
-    /// A replaced mesh's vertex positions and longest edge (model space; empty for GPU-made
+    /// A replaced mesh's vertex positions (model space) and triangles (empty for GPU-made
     /// geometry and the meshes built with the scene): where a changing caster's shadow can
     /// fall is found from these ([`relit::ShadowPrisms`]).
-    caster: (Vec<Vec3>, f32),
+    caster: (Vec<Vec3>, Vec<u32>),
 }
 
 /// The bounds of a mesh's vertices (none when it has none).
@@ -272,7 +280,7 @@ impl GpuMesh {
             indirect: None,
             bounds: mesh_bounds(m),
             edge: vertex_lit::rms_edge(m),
-            caster: (Vec::new(), 0.0),
+            caster: (Vec::new(), Vec::new()),
         }
     }
 }
@@ -347,6 +355,11 @@ pub struct SceneRenderer {
     /// [`SceneRenderer::set_gpu_mesh`]), so its shadow is drawn every frame.
     dynamic: Vec<bool>,
     shadow_sampler: wgpu::Sampler,
+    /// The tiles' farthest depths of the room layer ([`crate::tile_depth`]).
+    tile_depth: crate::tile_depth::TileDepth,
+    /// The static draws' triangles as the relit pass selects them, for the view they were
+    /// worked out for ([`relit::Receivers`]).
+    receivers: Option<(LayerKey, Vec<(usize, relit::Receivers)>)>,
     eye_sampler: wgpu::Sampler,
     light_view_proj: Mat4,
     scene_lighting: vistel_scene::Lighting,
@@ -840,6 +853,8 @@ impl SceneRenderer {
             static_ready: false,
             dynamic: vec![false; scene.meshes.len()],
             shadow_sampler,
+            tile_depth: crate::tile_depth::TileDepth::new(d)?,
+            receivers: None,
             eye_sampler,
             light_view_proj,
             scene_lighting: scene.lighting,
@@ -882,11 +897,8 @@ impl SceneRenderer {
             slot.indirect = None;
             slot.bounds = mesh_bounds(mesh);
         }
-        // One pass over the triangles for the vertex lighting's measure and the caster's
-        // longest edge.
-        let (rms, longest) = vertex_lit::edge_stats(mesh);
-        slot.edge = rms;
-        slot.caster = (mesh.vertices.iter().map(|v| Vec3::from_array(v.position)).collect(), longest);
+        slot.edge = vertex_lit::rms_edge(mesh);
+        slot.caster = (mesh.vertices.iter().map(|v| Vec3::from_array(v.position)).collect(), mesh.indices.clone());
         Ok(())
     }
 
@@ -910,7 +922,7 @@ impl SceneRenderer {
         slot.count = 0;
         slot.bounds = None;
         slot.edge = None;
-        slot.caster = (Vec::new(), 0.0);
+        slot.caster = (Vec::new(), Vec::new());
         Ok(())
     }
 
@@ -1070,28 +1082,38 @@ impl SceneRenderer {
         }
     }
 
-    /// Draws the relit pass's static triangles (non-indexed, from `buffer`), each
-    /// with its draw's placement and material.
+    /// Draws the relit pass's static triangles (`vertices`, by `indices`) inside each of
+    /// one eye's rectangles, each with its draw's placement and material; the scissor left
+    /// at the whole `w × h` image.
+    #[allow(clippy::too_many_arguments)]
     fn draw_relit(
         &self,
         pass: &mut wgpu::RenderPass<'_>,
-        buffer: &wgpu::Buffer,
-        pieces: &[(usize, std::ops::Range<u32>)],
+        vertices: &wgpu::Buffer,
+        indices: &wgpu::Buffer,
+        rects: &[ScissoredDraws],
+        w: u32,
+        h: u32,
     ) {
-        pass.set_vertex_buffer(0, buffer.slice(..));
+        pass.set_vertex_buffer(0, vertices.slice(..));
+        pass.set_index_buffer(indices.slice(..), wgpu::IndexFormat::Uint32);
         let mut bound = None;
-        for (k, range) in pieces {
-            let (_, material, offset, _) = self.draws[*k];
-            let (sides, plain) = self.kinds(material);
-            if bound != Some((sides, plain)) {
-                pass.set_pipeline(&self.relit[plain][sides]);
-                bound = Some((sides, plain));
+        for ([x, y, rw, rh], draws) in rects {
+            pass.set_scissor_rect(*x, *y, *rw, *rh);
+            for (k, range) in draws {
+                let (_, material, offset, _) = self.draws[*k];
+                let (sides, plain) = self.kinds(material);
+                if bound != Some((sides, plain)) {
+                    pass.set_pipeline(&self.relit[plain][sides]);
+                    bound = Some((sides, plain));
+                }
+                pass.set_bind_group(1, &self.object_group, &[offset]);
+                pass.set_bind_group(2, &self.materials[material], &[]);
+                pass.set_stencil_reference(stencil_tag(*k));
+                pass.draw_indexed(range.clone(), 0, 0..1);
             }
-            pass.set_bind_group(1, &self.object_group, &[offset]);
-            pass.set_bind_group(2, &self.materials[material], &[]);
-            pass.set_stencil_reference(stencil_tag(*k));
-            pass.draw(range.clone(), 0..1);
         }
+        pass.set_scissor_rect(0, 0, w, h);
     }
 
     /// The draws front to back as seen from `eye`, by the distance to their bounds' centres
@@ -1120,7 +1142,9 @@ impl SceneRenderer {
     fn room_draw(&mut self, key: &LayerKey, views: &[EyeView], w: u32, h: u32) -> (RoomDraw, Option<Relit>) {
         let held = self.layer.as_ref().and_then(|l| l.key.as_ref()) == Some(key);
         let candidate = self.layer_candidate.as_ref() == Some(key);
-        let region = (held || candidate).then(|| self.relit_region(views, w, h)).flatten();
+        // (The layer's tiles' farthest depths, when it holds this view: what the room hides.)
+        let farthest = self.layer.as_ref().filter(|_| held).and_then(|l| l.farthest.clone());
+        let region = (held || candidate).then(|| self.relit_region(key, views, w, h, farthest.as_deref())).flatten();
         let small = region.as_ref().is_some_and(|r| r.share <= RELIT_SHARE);
         let how = if small && held {
             RoomDraw::LayerReused
@@ -1144,7 +1168,14 @@ impl SceneRenderer {
     /// changing casters' shadow volumes ([`crate::relit`]), and the casters' boxes in
     /// shadow-map space. None when a caster's bounds are unknown (GPU-made geometry): its
     /// shadow may fall anywhere, and the frame is drawn directly.
-    fn relit_region(&self, views: &[EyeView], w: u32, h: u32) -> Option<Relit> {
+    fn relit_region(
+        &mut self,
+        key: &LayerKey,
+        views: &[EyeView],
+        w: u32,
+        h: u32,
+        farthest: Option<&[Vec<f32>]>,
+    ) -> Option<Relit> {
         let mut casters = Vec::new();
         let mut volumes = relit::ShadowPrisms::new(self.light_view_proj);
         // The shadow filter reaches 1.5 texels from the shading point; that point is 1 cm
@@ -1162,8 +1193,8 @@ impl SceneRenderer {
                 (bounds, true) if casts && drawn => {
                     let b = bounds.filter(|_| !m.caster.0.is_empty())?;
                     casters.push(layer::transformed(b, model));
-                    let longest = m.caster.1 * layer::largest_scale(model);
-                    volumes.add(m.caster.0.iter().map(|&p| model.transform_point3(p)), longest, margin);
+                    let placed: Vec<Vec3> = m.caster.0.iter().map(|&p| model.transform_point3(p)).collect();
+                    volumes.add(&placed, &m.caster.1, margin);
                 }
                 _ => {}
             }
@@ -1186,25 +1217,67 @@ impl SceneRenderer {
         };
         let mut vertices = Vec::new();
         let mut pieces = Vec::new();
-        let mut area = 0.0;
-        for k in statics {
+        let mut tiles: Vec<relit::ScreenTiles> = views
+            .iter()
+            .enumerate()
+            .map(|(k, v)| relit::ScreenTiles::new(v.view_projection(), w, h, farthest.and_then(|f| f.get(k)).cloned()))
+            .collect();
+        // The static draws' triangles in the light's view and on the eyes, worked out once
+        // per view.
+        if self.receivers.as_ref().is_none_or(|(held, _)| held != key) {
+            let all = statics
+                .iter()
+                .map(|&k| {
+                    let (model, mesh) = (self.transforms[k], &self.scene_meshes[self.draws[k].0]);
+                    (k, relit::Receivers::new(&volumes, mesh, model, pixel, &tiles))
+                })
+                .collect();
+            self.receivers = Some((key.clone(), all));
+        }
+        let (_, all) = self.receivers.as_ref().expect("just made");
+        for (k, receivers) in all {
             if volumes.is_empty() {
                 break;
             }
-            let (model, mesh) = (self.transforms[k], &self.scene_meshes[self.draws[k].0]);
-            let two_sided = self.kinds(self.draws[k].1).0 == 1;
             let start = vertices.len();
-            volumes.select(mesh, model, pixel, &mut vertices);
+            volumes.select(receivers, &mut vertices, &mut tiles);
             if vertices.len() > start {
-                area += views
-                    .iter()
-                    .map(|v| relit::screen_area(&vertices[start..], model, v.view_projection(), w, h, two_sided))
-                    .sum::<f64>();
-                pieces.push((k, start as u32..vertices.len() as u32));
+                pieces.push((*k, start as u32..vertices.len() as u32));
             }
         }
-        let share = area / (w as f64 * h as f64 * views.len().max(1) as f64);
-        Some(Relit { vertices, pieces, receivers, share })
+        // Per eye, per rectangle, the draws' triangles that may cover it.
+        let mut indices = Vec::new();
+        let mut eyes = Vec::new();
+        let mut share = 0.0;
+        for t in &tiles {
+            let rects = t.rects();
+            share += relit::ScreenTiles::share(&rects, w, h) / views.len().max(1) as f64;
+            let mut binned: Vec<Vec<Vec<u32>>> = vec![vec![Vec::new(); pieces.len()]; rects.len()];
+            for (j, (k, range)) in pieces.iter().enumerate() {
+                let mut lists: Vec<Vec<u32>> = vec![Vec::new(); rects.len()];
+                let triangles = &vertices[range.start as usize..range.end as usize];
+                t.bin(&rects, triangles, self.transforms[*k], range.start, &mut lists);
+                for (r, list) in lists.into_iter().enumerate() {
+                    binned[r][j] = list;
+                }
+            }
+            let mut eye = Vec::new();
+            for (rect, lists) in rects.into_iter().zip(binned) {
+                let mut draws = Vec::new();
+                for ((k, _), list) in pieces.iter().zip(lists) {
+                    if !list.is_empty() {
+                        let start = indices.len() as u32;
+                        indices.extend(list);
+                        draws.push((*k, start..indices.len() as u32));
+                    }
+                }
+                if !draws.is_empty() {
+                    eye.push((rect, draws));
+                }
+            }
+            eyes.push(eye);
+        }
+        Some(Relit { vertices, indices, eyes, receivers, share })
     }
 
     /// Records the key light's shadow map: the static casters' map (drawn again only when a
@@ -1411,6 +1484,7 @@ impl SceneRenderer {
         let centre = views.iter().map(|v| v.position).sum::<Vec3>() / views.len().max(1) as f32;
         let order = self.front_to_back(centre);
         let (dynamics, statics): (Vec<usize>, Vec<usize>) = order.iter().partition(|&&k| self.is_dynamic(k));
+        let mut farthest_reads: Vec<wgpu::Buffer> = Vec::new();
         if timings.room == RoomDraw::LayerBuilt {
             let static_groups = view_groups(&self.static_shadow);
             if self.layer.as_ref().is_none_or(|l| l.colour[0].width() != w || l.colour[0].height() != h) {
@@ -1424,7 +1498,12 @@ impl SceneRenderer {
                 pass.set_bind_group(0, group, &[]);
                 self.draw_all(&mut pass, Some(&self.lit), &statics, &[]);
             }
-            self.layer.as_mut().expect("just made").key = Some(key);
+            // Its tiles' farthest depths, read back once the frame is done.
+            farthest_reads =
+                (0..static_groups.len()).map(|k| self.tile_depth.record(d, &mut enc, &l.depth[k])).collect();
+            let l = self.layer.as_mut().expect("just made");
+            l.key = Some(key);
+            l.farthest = None;
         }
         self.targets(ctx, w, h);
         let t = self.targets.as_ref().expect("targets exist");
@@ -1444,12 +1523,18 @@ impl SceneRenderer {
                     contents: bytemuck::bytes_of(&region.receivers),
                     usage: wgpu::BufferUsages::UNIFORM,
                 });
-                let triangles = (!region.vertices.is_empty()).then(|| {
-                    d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                let triangles = (!region.indices.is_empty()).then(|| {
+                    let vertices = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                         label: Some("relit triangles"),
                         contents: bytemuck::cast_slice(&region.vertices),
                         usage: wgpu::BufferUsages::VERTEX,
-                    })
+                    });
+                    let indices = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                        label: Some("relit indices"),
+                        contents: bytemuck::cast_slice(&region.indices),
+                        usage: wgpu::BufferUsages::INDEX,
+                    });
+                    (vertices, indices)
                 });
                 let receivers = d.create_bind_group(&wgpu::BindGroupDescriptor {
                     label: Some("receivers"),
@@ -1469,8 +1554,8 @@ impl SceneRenderer {
                     // The room drawn again before the participants, which then meet the room's
                     // depths as in a directly drawn frame (the room first there too).
                     pass.set_bind_group(3, &receivers, &[]);
-                    if let Some(buffer) = &triangles {
-                        self.draw_relit(&mut pass, buffer, &region.pieces);
+                    if let (Some((vertices, indices)), Some(rects)) = (&triangles, region.eyes.get(k)) {
+                        self.draw_relit(&mut pass, vertices, indices, rects, w, h);
                     }
                     self.draw_all(&mut pass, Some(&self.lit), &dynamics, &vertex_lit);
                 }
@@ -1509,6 +1594,15 @@ impl SceneRenderer {
         ctx.queue.submit([enc.finish()]);
         ctx.wait()?;
         timings.render_ms = start.elapsed().as_secs_f64() * 1e3;
+        if !farthest_reads.is_empty() {
+            let farthest = farthest_reads
+                .iter()
+                .map(|b| ctx.read_buffer(b).map(|bytes| bytemuck::pod_collect_to_vec::<u8, f32>(&bytes)))
+                .collect::<Result<Vec<_>>>()?;
+            if let Some(l) = self.layer.as_mut() {
+                l.farthest = Some(farthest);
+            }
+        }
         if let Some(read) = stamps {
             let data = ctx.read_buffer(&read)?;
             let t: &[u64] = bytemuck::cast_slice(&data);

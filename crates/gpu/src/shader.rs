@@ -25,6 +25,7 @@ pub const SHADERS: &[ShaderFile] = &[
     ShaderFile { name: "lit.wgsl", source: include_str!("../../../shaders/lit.wgsl") },
     ShaderFile { name: "radial_map.wgsl", source: include_str!("../../../shaders/radial_map.wgsl") },
     ShaderFile { name: "skin.wgsl", source: include_str!("../../../shaders/skin.wgsl") },
+    ShaderFile { name: "tile_depth.wgsl", source: include_str!("../../../shaders/tile_depth.wgsl") },
 ];
 
 const DIRECTIVE: &str = "//! include \"";

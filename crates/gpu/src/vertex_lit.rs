@@ -25,25 +25,17 @@ pub const DEFAULT_MAX_PIXELS: f32 = 10.0;
 /// mesh without triangles. The mean of squares leans towards the long edges, so a mesh
 /// with a few large faces among many small ones is not taken for a fine one.
 pub fn rms_edge(mesh: &Mesh) -> Option<f32> {
-    edge_stats(mesh).0
-}
-
-/// [`rms_edge`] and the longest triangle edge (0 without triangles), in one pass over the
-/// triangles (triangles referring past the vertices skipped).
-pub fn edge_stats(mesh: &Mesh) -> (Option<f32>, f32) {
     let p = |i: u32| mesh.vertices.get(i as usize).map(|v| Vec3::from_array(v.position));
-    let (mut sum, mut n, mut longest) = (0.0f64, 0u64, 0.0f32);
+    let (mut sum, mut n) = (0.0f64, 0u64);
     for t in mesh.indices.chunks_exact(3) {
         let (Some(a), Some(b), Some(c)) = (p(t[0]), p(t[1]), p(t[2])) else { continue };
         for (u, v) in [(a, b), (b, c), (c, a)] {
-            let d2 = u.distance_squared(v);
-            sum += f64::from(d2);
-            longest = longest.max(d2.sqrt());
+            sum += f64::from(u.distance_squared(v));
             n += 1;
         }
     }
     let rms = (sum / n as f64).sqrt() as f32;
-    ((n > 0 && rms.is_finite()).then_some(rms), longest)
+    (n > 0 && rms.is_finite()).then_some(rms)
 }
 
 /// How long, in pixels, an edge of model length `edge` can appear in an image `w × h` of

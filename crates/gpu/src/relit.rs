@@ -176,13 +176,30 @@ impl ShadowPrisms {
         ShadowPrisms { light, across, along, prisms: Vec::new() }
     }
 
-    /// Adds a caster: its world-space vertices and its triangles (indices into them; a
-    /// triangle referring past them is skipped). A receiver point is shaded by shadow-map
-    /// texels within `margin` (metres, across the light) of it; the margin lowers the
-    /// depths as well (the shading point lies off the surface, along its normal).
-    pub fn add(&mut self, vertices: &[Vec3], triangles: &[u32], margin: f32) {
+    /// Adds a caster: its vertices (model space, placed by `model`) and its triangles
+    /// (indices into them; a triangle referring past them is skipped). A receiver point is
+    /// shaded by shadow-map texels within `margin` (metres, across the light) of it; the
+    /// margin lowers the depths as well (the shading point lies off the surface, along its
+    /// normal).
+    pub fn add(&mut self, vertices: &[Vec3], model: Mat4, triangles: &[u32], margin: f32) {
+        self.prisms.extend(self.prism(vertices, model, triangles, margin));
+    }
+
+    /// Adds casters as [`ShadowPrisms::add`] does, in parallel.
+    pub fn add_all(&mut self, casters: &[(&[Vec3], Mat4, &[u32])], margin: f32) {
+        use rayon::prelude::*;
+        let prisms: Vec<Option<Prism>> = casters
+            .par_iter()
+            .map(|&(vertices, model, triangles)| self.prism(vertices, model, triangles, margin))
+            .collect();
+        self.prisms.extend(prisms.into_iter().flatten());
+    }
+
+    /// One caster's volume (none when it has no finite vertex).
+    fn prism(&self, vertices: &[Vec3], model: Mat4, triangles: &[u32], margin: f32) -> Option<Prism> {
+        let to_light = self.light * model;
         let (reach, lower) = (margin * self.across, margin * self.along);
-        let at: Vec<Vec3> = vertices.iter().map(|&p| self.light.project_point3(p)).collect();
+        let at: Vec<Vec3> = vertices.iter().map(|&p| to_light.project_point3(p)).collect();
         // The prism: the convex hull of the vertices holds their triangles, and their
         // nearest depth is a vertex's. The hull of each row's leftmost and rightmost points
         // (rows of the light's view): a point between them lies within a row's height of
@@ -213,7 +230,7 @@ impl ShadowPrisms {
         let widened = reach + 2.0 / HULL_ROWS as f32;
         let h = hull(points);
         if h.is_empty() {
-            return;
+            return None;
         }
         let mut planes = Vec::with_capacity(h.len() + 4);
         for k in 0..h.len() {
@@ -247,7 +264,7 @@ impl ShadowPrisms {
             columns.lower(tlo.truncate() - Vec2::splat(reach), thi.truncate() + Vec2::splat(reach), tlo.z - lower);
         }
         let blocks = columns.pooled(MASK_BLOCK);
-        self.prisms.push(Prism { planes, lo, hi, cap, columns, blocks });
+        Some(Prism { planes, lo, hi, cap, columns, blocks })
     }
 
     /// Whether no caster was added.
@@ -486,6 +503,15 @@ impl ScreenTiles {
         }
     }
 
+    /// Marks the tiles `other` (an image of the same size) marks.
+    pub fn merge(&mut self, other: &ScreenTiles) {
+        if other.marked.len() == self.marked.len() {
+            for (a, b) in self.marked.iter_mut().zip(&other.marked) {
+                *a |= *b;
+            }
+        }
+    }
+
     /// The marked tiles as disjoint rectangles (runs along each row of tiles, a run grown
     /// down while the rows below have the same run), clipped to the image.
     pub fn rects(&self) -> Vec<Rect> {
@@ -712,7 +738,7 @@ mod tests {
         let margin = 0.03;
         let mut columns = ShadowPrisms::new(light);
         assert!(columns.is_empty());
-        columns.add(&vertices, &triangles, margin);
+        columns.add(&vertices, Mat4::IDENTITY, &triangles, margin);
         assert!(!columns.is_empty());
         let (view_proj, w, h) = eye();
         let mut eyes = [ScreenTiles::new(view_proj, w, h, None)];
@@ -837,7 +863,7 @@ mod tests {
         let (light, _) = light();
         let mut columns = ShadowPrisms::new(light);
         let (vertices, triangles) = box_caster(Vec3::new(0.0, 0.5, 0.0), Vec3::new(0.1, 0.6, 0.05));
-        columns.add(&vertices, &triangles, 0.03);
+        columns.add(&vertices, Mat4::IDENTITY, &triangles, 0.03);
         let shelf = Mesh {
             vertices: [(-3.0, 3.0), (3.0, 3.0), (3.0, -3.0), (-3.0, -3.0)]
                 .map(|(x, z)| vertex(Vec3::new(x, 2.5, z)))
@@ -870,7 +896,7 @@ mod tests {
         assert!(area(&wide) > area(&out) + 0.3, "{} m² widened, {} m² not", area(&wide), area(&out));
         // A caster with bad indices adds what its good triangles hold.
         let mut bad = ShadowPrisms::new(light);
-        bad.add(&vertices, &[0, 1, 99, 0, 1, 2], 0.03);
+        bad.add(&vertices, Mat4::IDENTITY, &[0, 1, 99, 0, 1, 2], 0.03);
         assert!(!bad.is_empty());
     }
 
@@ -886,7 +912,7 @@ mod tests {
         let base = vertices.len() as u32;
         vertices.extend(v2);
         triangles.extend(t2.iter().map(|i| i + base));
-        columns.add(&vertices, &triangles, 0.03);
+        columns.add(&vertices, Mat4::IDENTITY, &triangles, 0.03);
         let mut out = Vec::new();
         columns.select(&Receivers::new(&columns, &floor(), Mat4::IDENTITY, |_, _| 0.0, &[]), &mut out, &mut []);
         // Under the L's hull between its arms, along the light from (−0.2, 1.05, −0.2): no

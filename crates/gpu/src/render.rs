@@ -1182,8 +1182,9 @@ impl SceneRenderer {
         // off the surface along its normal.
         let reach = 2.5;
         let margin = 0.01 + reach * self.shadow_texel;
-        // The static draws with something to draw.
+        // The static draws with something to draw, and the changing casters' shapes.
         let mut statics = Vec::new();
+        let mut shapes = Vec::new();
         for (k, &(mesh, _, _, casts)) in self.draws.iter().enumerate() {
             let m = &self.meshes[mesh];
             let model = self.transforms[k];
@@ -1193,12 +1194,13 @@ impl SceneRenderer {
                 (bounds, true) if casts && drawn => {
                     let b = bounds.filter(|_| !m.caster.0.is_empty())?;
                     casters.push(layer::transformed(b, model));
-                    let placed: Vec<Vec3> = m.caster.0.iter().map(|&p| model.transform_point3(p)).collect();
-                    volumes.add(&placed, &m.caster.1, margin);
+                    shapes.push((&m.caster.0[..], model, &m.caster.1[..]));
                 }
                 _ => {}
             }
         }
+        volumes.add_all(&shapes, margin);
+        drop(shapes);
         let receivers = layer::receivers(&casters, self.light_view_proj, reach / SHADOW_SIZE as f32);
         // How far on a surface through `p` (normal `n`) a pixel's centre can be from its
         // samples, in any eye: three quarters of a pixel at that distance, stretched as
@@ -1235,14 +1237,27 @@ impl SceneRenderer {
             self.receivers = Some((key.clone(), all));
         }
         let (_, all) = self.receivers.as_ref().expect("just made");
-        for (k, receivers) in all {
-            if volumes.is_empty() {
-                break;
-            }
-            let start = vertices.len();
-            volumes.select(receivers, &mut vertices, &mut tiles);
-            if vertices.len() > start {
-                pieces.push((*k, start as u32..vertices.len() as u32));
+        // The draws in parallel, each marking tiles of its own (merged in order after).
+        let picked: Vec<(usize, Vec<vistel_scene::Vertex>, Vec<relit::ScreenTiles>)> = if volumes.is_empty() {
+            Vec::new()
+        } else {
+            use rayon::prelude::*;
+            all.par_iter()
+                .map(|(k, receivers)| {
+                    let (mut out, mut marked) = (Vec::new(), tiles.clone());
+                    volumes.select(receivers, &mut out, &mut marked);
+                    (*k, out, marked)
+                })
+                .collect()
+        };
+        for (k, out, marked) in picked {
+            if !out.is_empty() {
+                let start = vertices.len() as u32;
+                vertices.extend(out);
+                pieces.push((k, start..vertices.len() as u32));
+                for (t, m) in tiles.iter_mut().zip(&marked) {
+                    t.merge(m);
+                }
             }
         }
         // Per eye, per rectangle, the draws' triangles that may cover it.

@@ -16,10 +16,13 @@ use wgpu::util::DeviceExt;
 /// Colour format of eye and output images.
 pub const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
-/// The eyes' depth with a stencil, where the device has it: the room layer tags each sample
-/// with the static draw it shows, and the relit pass redraws a triangle only on its own
-/// draw's samples (see `relit_depth`).
-const EYE_DEPTH_STENCIL: wgpu::TextureFormat = wgpu::TextureFormat::Depth32FloatStencil8;
+/// The eyes' depth with a stencil (every WebGPU device has it): the room layer tags each
+/// sample with the static draw it shows, and the relit pass redraws a triangle only on its
+/// own draw's samples (see `relit_depth`). 24-bit depth, packed with the stencil: the layer
+/// frame copies the layer's depths in every frame, and on lavapipe four bytes a sample
+/// instead of `Depth32FloatStencil8`'s eight made a four-participant frame 7% faster
+/// (docs/results.md); 24 bits resolve 10 µm at the table, 3 m from the eye.
+const EYE_DEPTH_STENCIL: wgpu::TextureFormat = wgpu::TextureFormat::Depth24PlusStencil8;
 
 /// A draw's stencil tag in the room layer (1–255; 0 where nothing static shows).
 fn stencil_tag(draw: usize) -> u32 {
@@ -521,8 +524,7 @@ impl SceneRenderer {
             compilation_options: Default::default(),
             buffers: &vertex_buffers,
         };
-        let eye_depth =
-            if d.features().contains(wgpu::Features::DEPTH32FLOAT_STENCIL8) { EYE_DEPTH_STENCIL } else { DEPTH_FORMAT };
+        let eye_depth = EYE_DEPTH_STENCIL;
         let tagged = eye_depth.has_stencil_aspect();
         // The eyes' lit pipelines write each draw's tag into the stencil where they pass the
         // depth test (the room layer keeps them).

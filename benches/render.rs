@@ -122,12 +122,13 @@ fn main() {
             let (b50, b99) = col(|t| t.readback_ms);
             let (g50, g99) = col(|t| t.gpu_render_ms.unwrap_or(f64::NAN));
             let (s50, _) = col(|t| t.relit_share.unwrap_or(f64::NAN));
+            let (hidden, _) = col(|t| t.hidden_triangles as f64);
             let (t50, t99) = (percentile(&mut total[j].clone(), 0.5), percentile(&mut total[j], 0.99));
             if j == 0 {
                 baseline = t50;
             }
             println!(
-                "{n} participant(s), {how} ({}/{frames} frames from the layer; total p50 {:.2}× as fast as the first way), {} triangles, 2×{w}×{h} sbs, {frames} frames: total p50 {t50:.1} ms p99 {t99:.1} ms | render p50 {r50:.1} p99 {r99:.1} | compose p50 {c50:.1} p99 {c99:.1} | read-back p50 {b50:.1} p99 {b99:.1} | GPU timestamps, render p50 {g50:.1} p99 {g99:.1} | relit share p50 {s50:.2}",
+                "{n} participant(s), {how} ({}/{frames} frames from the layer; total p50 {:.2}× as fast as the first way), {} triangles, 2×{w}×{h} sbs, {frames} frames: total p50 {t50:.1} ms p99 {t99:.1} ms | render p50 {r50:.1} p99 {r99:.1} | compose p50 {c50:.1} p99 {c99:.1} | read-back p50 {b50:.1} p99 {b99:.1} | GPU timestamps, render p50 {g50:.1} p99 {g99:.1} | relit share p50 {s50:.2} | skins' triangles the room hides p50 {hidden:.0}",
                 reused[j],
                 baseline / t50,
                 scene.triangle_count()

@@ -44,8 +44,9 @@ fn four_participants_in_the_room() {
 
 /// The room layer with a live meeting: four seated participants, their skins replaced every
 /// frame as they move (vertex-lit, as in the live meeting), and the room's triangles their
-/// shadows can reach (floor, rug, table, chairs) drawn again — each frame byte for byte the
-/// directly drawn one, feet on the rug and thighs on the chairs included.
+/// shadows can reach (floor, rug, table, chairs) drawn again, the skins' triangles the room
+/// hides left out — each frame byte for byte the directly drawn one, feet on the rug and
+/// thighs on the chairs included.
 #[test]
 fn the_room_layer_draws_a_live_meeting_as_drawn_directly() {
     use vistel_gpu::RoomDraw;
@@ -69,7 +70,7 @@ fn the_room_layer_draws_a_live_meeting_as_drawn_directly() {
     direct.set_room_layer(false);
     let (w, h) = (320, 180);
     let rig = vistel::meeting::overview_rig(w, h);
-    let (mut how, mut shares) = (Vec::new(), Vec::new());
+    let (mut how, mut shares, mut hidden) = (Vec::new(), Vec::new(), Vec::new());
     for scene in scenes.iter().chain(scenes.iter().rev()) {
         for r in [&mut kept, &mut direct] {
             for &m in &skins {
@@ -84,6 +85,7 @@ fn the_room_layer_draws_a_live_meeting_as_drawn_directly() {
         assert!(off == 0, "{:?}: {off} pixels off, by up to {max}", t.room);
         how.push(t.room);
         shares.push(t.relit_share.unwrap_or(f64::NAN));
+        hidden.push(t.hidden_triangles);
     }
     // The first frame keeps the view, the second builds the layer, the rest reuse it — and
     // draw again less of it once its depths tell what the room hides (the building frame
@@ -91,6 +93,9 @@ fn the_room_layer_draws_a_live_meeting_as_drawn_directly() {
     assert_eq!(how[..2], [RoomDraw::Direct, RoomDraw::LayerBuilt]);
     assert!(how[2..].iter().all(|&r| r == RoomDraw::LayerReused), "{how:?}");
     assert!(shares[2..].iter().all(|&s| s < shares[1] && s < 0.55), "relit shares {shares:?}");
+    // ... and leave out the participants' triangles the room hides (behind the chairs' backs
+    // and the table): thousands of the skins' triangles, the frames still the same.
+    assert!(hidden[..2].iter().all(|&n| n == 0) && hidden[2..].iter().all(|&n| n > 1000), "hidden {hidden:?}");
 }
 
 #[test]

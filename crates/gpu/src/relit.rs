@@ -503,6 +503,58 @@ impl ScreenTiles {
         }
     }
 
+    /// Whether the room hides every sample under `bounds` (pixels, grown by a pixel; nearest
+    /// normalised depth): each tile under them has its farthest depth in front of the nearest,
+    /// or they lie beside the image. False without the room's depths.
+    fn hides(&self, (lo, hi, near): ScreenBounds) -> bool {
+        let Some(farthest) = &self.farthest else { return false };
+        let (w, h) = (self.size.0 as f32, self.size.1 as f32);
+        let (a, b) = (lo - Vec2::ONE, hi + Vec2::ONE);
+        if b.x < 0.0 || b.y < 0.0 || a.x > w || a.y > h {
+            return true;
+        }
+        let (tx, ty) = self.tiles;
+        let tile = |v: f32, n: u32| ((v / TILE as f32).floor().max(0.0) as u32).min(n - 1);
+        (tile(a.y, ty)..=tile(b.y, ty))
+            .all(|y| (tile(a.x, tx)..=tile(b.x, tx)).all(|x| near > farthest[(y * tx + x) as usize] + HIDDEN_BY))
+    }
+
+    /// The triangles of a mesh (its vertex positions placed by `model`, its indices) that the
+    /// room does not hide from this eye ([`ScreenTiles::new`]'s farthest depths), appended to
+    /// `out` as indices: a triangle behind the room's samples in every tile it touches, or
+    /// beside the image, would fail the depth test at every sample it covers. A triangle
+    /// reaching behind the eye, or referring past the vertices, is kept.
+    pub fn visible(&self, positions: &[Vec3], model: Mat4, indices: &[u32], out: &mut Vec<u32>) {
+        if self.farthest.is_none() {
+            out.extend(indices.iter().take(indices.len() / 3 * 3));
+            return;
+        }
+        let to_clip = self.view_proj * model;
+        let (w, h) = (self.size.0 as f32, self.size.1 as f32);
+        // Each vertex on the image (x right, y down) and its depth; none behind the eye.
+        let on_image: Vec<Option<Vec3>> = positions
+            .iter()
+            .map(|&p| {
+                let c = to_clip * p.extend(1.0);
+                (c.w > 1e-6 && c.is_finite())
+                    .then(|| Vec3::new((c.x / c.w + 1.0) * 0.5 * w, (1.0 - c.y / c.w) * 0.5 * h, c.z / c.w))
+            })
+            .collect();
+        for t in indices.chunks_exact(3) {
+            let corners = [t[0], t[1], t[2]].map(|i| on_image.get(i as usize).copied().flatten());
+            let hidden = match corners {
+                [Some(a), Some(b), Some(c)] => {
+                    let (lo, hi) = (a.min(b).min(c), a.max(b).max(c));
+                    self.hides((lo.truncate(), hi.truncate(), lo.z))
+                }
+                _ => false,
+            };
+            if !hidden {
+                out.extend(t);
+            }
+        }
+    }
+
     /// Marks the tiles `other` (an image of the same size) marks.
     pub fn merge(&mut self, other: &ScreenTiles) {
         if other.marked.len() == self.marked.len() {
@@ -854,6 +906,48 @@ mod tests {
         }
         assert_eq!(hull(vec![Vec2::ONE, Vec2::ONE]), vec![Vec2::ONE]);
         assert!(hull(Vec::new()).is_empty());
+    }
+
+    /// Triangles behind the room's depths in every tile they touch, or beside the image, are
+    /// left out; those in front of them, reaching a tile where the room is farther, reaching
+    /// behind the eye or referring past the vertices are kept; without depths, all are.
+    #[test]
+    fn the_room_hides_what_lies_behind_it_in_every_tile() {
+        let (view_proj, w, h) = eye();
+        let n = (w.div_ceil(TILE) * h.div_ceil(TILE)) as usize;
+        let depth_at = |p: Vec3| view_proj.project_point3(p).z;
+        // The room: a wall at the depth of the point (0, 0.3, 0) in the left half of the image
+        // (tiles whose columns start left of the middle), nothing (depth 1) on the right.
+        let wall = depth_at(Vec3::new(0.0, 0.3, 0.0));
+        let tx = w.div_ceil(TILE);
+        let farthest: Vec<f32> = (0..n as u32).map(|t| if (t % tx + 1) * TILE <= w / 2 { wall } else { 1.0 }).collect();
+        let tiles = ScreenTiles::new(view_proj, w, h, Some(farthest));
+        let pixel_of = |p: Vec3| {
+            let c = view_proj.project_point3(p);
+            Vec2::new((c.x + 1.0) * 0.5 * w as f32, (1.0 - c.y) * 0.5 * h as f32)
+        };
+        // A small triangle behind the wall (1 m further along the view), on its left part.
+        let (eye_pos, centre) = (Vec3::new(0.3, 2.2, 3.4), Vec3::new(0.0, 0.3, 0.0));
+        let back = (centre - eye_pos).normalize();
+        let left = centre + Vec3::new(-1.0, 0.0, 0.0);
+        assert!(pixel_of(left).x < (w / 2) as f32 - 40.0, "{}", pixel_of(left));
+        let small = |c: Vec3| [c, c + Vec3::new(0.02, 0.0, 0.0), c + Vec3::new(0.0, 0.02, 0.0)];
+        let hidden = small(left + back);
+        let in_front = small(left - back * 0.5);
+        let right = small(centre + Vec3::new(1.0, 0.0, 0.0) + back);
+        let beside = small(Vec3::new(40.0, 0.3, 0.0));
+        let behind_eye = small(eye_pos + (eye_pos - centre));
+        let mut positions = Vec::new();
+        for t in [hidden, in_front, right, beside, behind_eye] {
+            positions.extend(t);
+        }
+        let indices: Vec<u32> = (0..15).chain([0, 1, 99]).collect();
+        let mut out = Vec::new();
+        tiles.visible(&positions, Mat4::IDENTITY, &indices, &mut out);
+        assert_eq!(out, vec![3, 4, 5, 6, 7, 8, 12, 13, 14, 0, 1, 99]);
+        let mut all = Vec::new();
+        ScreenTiles::new(view_proj, w, h, None).visible(&positions, Mat4::IDENTITY, &indices, &mut all);
+        assert_eq!(all, indices);
     }
 
     /// A receiver in front of the casters along the light (a shelf above them) gets no

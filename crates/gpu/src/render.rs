@@ -206,7 +206,13 @@ pub struct FrameTimings {
     /// to 0.8, see [`crate::relit`]); none for a moving view or casters of unknown bounds
     /// (drawn directly either way).
     pub relit_share: Option<f64>,
+    /// The replaced meshes' triangles the room hid and the eyes' passes left out (summed over
+    /// the eyes; only while the room layer is reused, whose depths tell).
+    pub hidden_triangles: usize,
 }
+
+/// Per draw, a range of an index buffer to draw it by (none: its mesh's own indices).
+type DrawRanges = Vec<Option<std::ops::Range<u32>>>;
 
 /// One scissor rectangle of the relit pass with the draws whose triangles may cover it
 /// and their ranges of [`Relit::indices`].
@@ -1046,6 +1052,19 @@ impl SceneRenderer {
         order: &[usize],
         vertex_lit: &[bool],
     ) {
+        self.draw_all_of(pass, lit, order, vertex_lit, None);
+    }
+
+    /// [`SceneRenderer::draw_all`], with the draws `visible` gives a range of its index
+    /// buffer drawn by those indices instead of their mesh's ([`SceneRenderer::visible_draws`]).
+    fn draw_all_of(
+        &self,
+        pass: &mut wgpu::RenderPass<'_>,
+        lit: Option<&[[wgpu::RenderPipeline; 2]; 2]>,
+        order: &[usize],
+        vertex_lit: &[bool],
+        visible: Option<(&wgpu::Buffer, &DrawRanges)>,
+    ) {
         let mut bound = None;
         for (k, &(mesh, material, offset, casts)) in order.iter().map(|&k| (k, &self.draws[k])) {
             if lit.is_none() && !casts {
@@ -1074,14 +1093,53 @@ impl SceneRenderer {
                 pass.set_stencil_reference(stencil_tag(k));
             }
             pass.set_vertex_buffer(0, m.vertices.slice(..));
-            match &m.indirect {
-                Some(args) => pass.draw_indirect(args, 0),
-                None => {
+            let subset = visible.and_then(|(buffer, ranges)| Some((buffer, ranges.get(k)?.clone()?)));
+            match (&m.indirect, subset) {
+                (Some(args), _) => pass.draw_indirect(args, 0),
+                (None, Some((buffer, range))) => {
+                    if !range.is_empty() {
+                        pass.set_index_buffer(buffer.slice(..), wgpu::IndexFormat::Uint32);
+                        pass.draw_indexed(range, 0, 0..1);
+                    }
+                }
+                (None, None) => {
                     pass.set_index_buffer(m.indices.slice(..), wgpu::IndexFormat::Uint32);
                     pass.draw_indexed(0..m.count, 0, 0..1);
                 }
             }
         }
+    }
+
+    /// Per eye, the triangles of the replaced meshes among `draws` that the room does not
+    /// hide (`farthest`: the layer's tiles' farthest depths per eye; [`relit::ScreenTiles::visible`]):
+    /// their indices, and per eye and draw its range of them (none for a draw whose
+    /// triangles the CPU does not hold). A hidden triangle fails the depth test at every
+    /// sample, so leaving it out changes nothing drawn. Also how many were left out.
+    fn visible_draws(
+        &self,
+        views: &[EyeView],
+        w: u32,
+        h: u32,
+        farthest: &[Vec<f32>],
+        draws: &[usize],
+    ) -> (Vec<u32>, Vec<DrawRanges>, usize) {
+        let (mut indices, mut eyes, mut hidden) = (Vec::new(), Vec::new(), 0);
+        for (e, v) in views.iter().enumerate() {
+            let tiles = relit::ScreenTiles::new(v.view_projection(), w, h, farthest.get(e).cloned());
+            let mut ranges = vec![None; self.draws.len()];
+            for &k in draws {
+                let m = &self.meshes[self.draws[k].0];
+                if m.indirect.is_some() || m.caster.1.len() != m.count as usize {
+                    continue;
+                }
+                let start = indices.len();
+                tiles.visible(&m.caster.0, self.transforms[k], &m.caster.1, &mut indices);
+                hidden += (m.caster.1.len() - (indices.len() - start)) / 3;
+                ranges[k] = Some(start as u32..indices.len() as u32);
+            }
+            eyes.push(ranges);
+        }
+        (indices, eyes, hidden)
     }
 
     /// Draws the relit pass's static triangles (`vertices`, by `indices`) inside each of
@@ -1535,6 +1593,18 @@ impl SceneRenderer {
         };
         match (timings.room, self.layer.as_ref(), region) {
             (RoomDraw::LayerBuilt | RoomDraw::LayerReused, Some(l), Some(region)) => {
+                // The participants' triangles the room hides left out, once its depths are
+                // known (not in the frame that draws it).
+                let visible = l.farthest.as_ref().filter(|_| timings.room == RoomDraw::LayerReused).map(|f| {
+                    let (indices, eyes, hidden) = self.visible_draws(&views, w, h, f, &dynamics);
+                    timings.hidden_triangles = hidden;
+                    let buffer = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                        label: Some("visible triangles"),
+                        contents: if indices.is_empty() { &[0u8; 4] } else { bytemuck::cast_slice(&indices) },
+                        usage: wgpu::BufferUsages::INDEX,
+                    });
+                    (buffer, eyes)
+                });
                 let receivers = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                     label: Some("receivers"),
                     contents: bytemuck::bytes_of(&region.receivers),
@@ -1574,7 +1644,8 @@ impl SceneRenderer {
                     if let (Some((vertices, indices)), Some(rects)) = (&triangles, region.eyes.get(k)) {
                         self.draw_relit(&mut pass, vertices, indices, rects, w, h);
                     }
-                    self.draw_all(&mut pass, Some(&self.lit), &dynamics, &vertex_lit);
+                    let visible = visible.as_ref().and_then(|(b, eyes)| Some((b, eyes.get(k)?)));
+                    self.draw_all_of(&mut pass, Some(&self.lit), &dynamics, &vertex_lit, visible);
                 }
             }
             _ => {

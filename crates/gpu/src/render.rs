@@ -1044,20 +1044,10 @@ impl SceneRenderer {
     /// Draws the placements in `order` (in the shadow pass, `lit` none, only the shadow
     /// casters), with the pipeline each one's material needs: back faces culled or not
     /// (double-sided materials), textured or not (`lit`'s two kinds), or the vertex-lit
-    /// one for the draws `vertex_lit` marks (by draw; empty: none).
+    /// one for the draws `vertex_lit` marks (by draw; empty: none). The draws `visible`
+    /// gives a range of its index buffer are drawn by those indices instead of their
+    /// mesh's ([`SceneRenderer::visible_draws`]).
     fn draw_all(
-        &self,
-        pass: &mut wgpu::RenderPass<'_>,
-        lit: Option<&[[wgpu::RenderPipeline; 2]; 2]>,
-        order: &[usize],
-        vertex_lit: &[bool],
-    ) {
-        self.draw_all_of(pass, lit, order, vertex_lit, None);
-    }
-
-    /// [`SceneRenderer::draw_all`], with the draws `visible` gives a range of its index
-    /// buffer drawn by those indices instead of their mesh's ([`SceneRenderer::visible_draws`]).
-    fn draw_all_of(
         &self,
         pass: &mut wgpu::RenderPass<'_>,
         lit: Option<&[[wgpu::RenderPipeline; 2]; 2]>,
@@ -1392,7 +1382,7 @@ impl SceneRenderer {
                     multiview_mask: None,
                 });
                 pass.set_bind_group(0, &group, &[]);
-                self.draw_all(&mut pass, None, order, &[]);
+                self.draw_all(&mut pass, None, order, &[], None);
             };
         if !self.static_ready {
             pass(&self.static_shadow, wgpu::LoadOp::Clear(1.0), &statics, enc);
@@ -1571,7 +1561,7 @@ impl SceneRenderer {
                 let depth = l.depth[k].create_view(&Default::default());
                 let mut pass = eye_pass(&mut enc, &colour, &depth, None, Some(self.clear), None);
                 pass.set_bind_group(0, group, &[]);
-                self.draw_all(&mut pass, Some(&self.lit), &statics, &[]);
+                self.draw_all(&mut pass, Some(&self.lit), &statics, &[], None);
             }
             // Its tiles' farthest depths, read back once the frame is done.
             farthest_reads =
@@ -1645,7 +1635,7 @@ impl SceneRenderer {
                         self.draw_relit(&mut pass, vertices, indices, rects, w, h);
                     }
                     let visible = visible.as_ref().and_then(|(b, eyes)| Some((b, eyes.get(k)?)));
-                    self.draw_all_of(&mut pass, Some(&self.lit), &dynamics, &vertex_lit, visible);
+                    self.draw_all(&mut pass, Some(&self.lit), &dynamics, &vertex_lit, visible);
                 }
             }
             _ => {
@@ -1657,8 +1647,8 @@ impl SceneRenderer {
                     // The room first, as the layer has it: where a participant touches the
                     // room (a foot on the rug) and their depths tie, the room keeps the sample
                     // in either way of drawing.
-                    self.draw_all(&mut pass, Some(&self.lit), &statics, &vertex_lit);
-                    self.draw_all(&mut pass, Some(&self.lit), &dynamics, &vertex_lit);
+                    self.draw_all(&mut pass, Some(&self.lit), &statics, &vertex_lit, None);
+                    self.draw_all(&mut pass, Some(&self.lit), &dynamics, &vertex_lit, None);
                 }
             }
         }

@@ -128,7 +128,8 @@ impl Columns {
 }
 
 /// The changing casters' shadow volumes in the key light's view (see the module): per
-/// caster, the prism over the convex hull of its silhouette, behind its nearest depth.
+/// caster, the prism over the convex hull of its silhouette, behind its nearest depth, and
+/// its columns of nearest depths within it.
 #[derive(Debug, Clone)]
 pub struct ShadowPrisms {
     /// World → the light's normalised device coordinates (orthographic: affine).

@@ -124,7 +124,7 @@ pub struct RoomLayer {
     pub key: Option<LayerKey>,
     /// Per eye slot, the farthest depth of each screen tile of `depth`
     /// ([`crate::tile_depth`]; none until read back after the layer is drawn).
-    pub farthest: Option<Vec<Vec<f32>>>,
+    pub farthest: Option<Vec<std::sync::Arc<[f32]>>>,
 }
 
 impl RoomLayer {

@@ -15,7 +15,8 @@
 //! participant's chair lies inside their prism, whole, but mostly not behind them along the
 //! light, nor where the room lets it be seen.
 
-use glam::{Mat4, Vec2, Vec3};
+use glam::{Mat4, Vec2, Vec3, Vec4};
+use std::sync::Arc;
 use vistel_scene::{Mesh, Vertex};
 
 /// Rows of the light's view in which a caster's extreme points are kept for its hull.
@@ -138,6 +139,8 @@ pub struct ShadowPrisms {
     /// orthogonal and uniformly scaled; the depth axis has its own scale).
     across: f32,
     along: f32,
+    /// Its inverse: the light's normalised coordinates → world.
+    from_light: Mat4,
     prisms: Vec<Prism>,
 }
 
@@ -174,7 +177,7 @@ impl ShadowPrisms {
         let rows = light.transpose();
         let across = rows.x_axis.truncate().length().max(rows.y_axis.truncate().length());
         let along = rows.z_axis.truncate().length();
-        ShadowPrisms { light, across, along, prisms: Vec::new() }
+        ShadowPrisms { light, across, along, from_light: light.inverse(), prisms: Vec::new() }
     }
 
     /// Adds a caster: its vertices (model space, placed by `model`) and its triangles
@@ -290,7 +293,7 @@ impl ShadowPrisms {
         else {
             return;
         };
-        let from_light = self.light.inverse();
+        let from_light = self.from_light;
         for r in &receivers.triangles {
             let Receiver { corners: _, at, lo, hi, wide, deep, plane, .. } = *r;
             let (x0, x1) = (lo.truncate() - Vec2::splat(wide), hi.truncate() + Vec2::splat(wide));
@@ -430,6 +433,11 @@ impl Receivers {
 /// Pixels per side of a screen tile ([`ScreenTiles`]).
 pub const TILE: u32 = 16;
 
+/// The tile column (or row) of pixel coordinate `v`, from 0 (not clamped at the far side).
+fn tile_of(v: f32) -> u32 {
+    (v / TILE as f32).floor().max(0.0) as u32
+}
+
 /// One eye's image in tiles of [`TILE`] pixels, marked where the relit pass must draw
 /// ([`ShadowPrisms::select`]); [`ScreenTiles::rects`] gives them as scissor rectangles.
 /// With the room layer's tiles' farthest depths ([`crate::tile_depth`]), a receiver is not
@@ -440,7 +448,8 @@ pub struct ScreenTiles {
     size: (u32, u32),
     tiles: (u32, u32),
     marked: Vec<bool>,
-    farthest: Option<Vec<f32>>,
+    /// Shared with the room layer (and the other draws' copies of these tiles).
+    farthest: Option<Arc<[f32]>>,
 }
 
 /// A rectangle of pixels: x, y (from the top left), width, height.
@@ -457,25 +466,28 @@ impl ScreenTiles {
     /// No tile marked, for an eye of `view_proj` (world → clip) and a `w × h` image, and
     /// the farthest depth of each tile where the room hides what lies behind (rows of
     /// tiles from the top; ignored unless one per tile).
-    pub fn new(view_proj: Mat4, w: u32, h: u32, farthest: Option<Vec<f32>>) -> ScreenTiles {
-        let tiles = (w.div_ceil(TILE).max(1), h.div_ceil(TILE).max(1));
+    pub fn new(view_proj: Mat4, w: u32, h: u32, farthest: Option<Arc<[f32]>>) -> ScreenTiles {
+        let tiles = crate::tile_depth::tiles(w, h);
         let n = (tiles.0 * tiles.1) as usize;
         let farthest = farthest.filter(|f| f.len() == n);
         ScreenTiles { view_proj, size: (w, h), tiles, marked: vec![false; n], farthest }
+    }
+
+    /// A clip-space point on the image: pixels (x right, y down) and normalised depth; none
+    /// behind the eye (or not finite).
+    fn on_image(&self, c: Vec4) -> Option<Vec3> {
+        let (w, h) = (self.size.0 as f32, self.size.1 as f32);
+        (c.w > 1e-6 && c.is_finite())
+            .then(|| Vec3::new((c.x / c.w + 1.0) * 0.5 * w, (1.0 - c.y / c.w) * 0.5 * h, c.z / c.w))
     }
 
     /// The pixel bounds and nearest depth of points placed by `m`; none when one is behind
     /// the eye (or not finite), as their projection then bounds nothing.
     fn bounds(&self, points: &[Vec3], m: Mat4) -> Option<ScreenBounds> {
         let to_clip = self.view_proj * m;
-        let (w, h) = (self.size.0 as f32, self.size.1 as f32);
         points.iter().try_fold((Vec2::INFINITY, Vec2::NEG_INFINITY, f32::INFINITY), |(lo, hi, near), &p| {
-            let c = to_clip * p.extend(1.0);
-            if !(c.w > 1e-6 && c.is_finite()) {
-                return None;
-            }
-            let q = Vec2::new((c.x / c.w + 1.0) * 0.5 * w, (1.0 - c.y / c.w) * 0.5 * h);
-            Some((lo.min(q), hi.max(q), near.min(c.z / c.w)))
+            let q = self.on_image(to_clip * p.extend(1.0))?;
+            Some((lo.min(q.truncate()), hi.max(q.truncate()), near.min(q.z)))
         })
     }
 
@@ -490,7 +502,7 @@ impl ScreenTiles {
         if lo.x > hi.x || lo.y > hi.y {
             return;
         }
-        let tile = |v: f32, n: u32| ((v / TILE as f32).floor().max(0.0) as u32).min(n);
+        let tile = |v: f32, n: u32| tile_of(v).min(n);
         let (a, b) = (lo - Vec2::ONE, hi + Vec2::ONE);
         let (x0, x1) = (tile(a.x, tx), (tile(b.x, tx) + 1).min(tx));
         let (y0, y1) = (tile(a.y, ty), (tile(b.y, ty) + 1).min(ty));
@@ -515,7 +527,7 @@ impl ScreenTiles {
             return true;
         }
         let (tx, ty) = self.tiles;
-        let tile = |v: f32, n: u32| ((v / TILE as f32).floor().max(0.0) as u32).min(n - 1);
+        let tile = |v: f32, n: u32| tile_of(v).min(n - 1);
         (tile(a.y, ty)..=tile(b.y, ty))
             .all(|y| (tile(a.x, tx)..=tile(b.x, tx)).all(|x| near > farthest[(y * tx + x) as usize] + HIDDEN_BY))
     }
@@ -531,16 +543,8 @@ impl ScreenTiles {
             return;
         }
         let to_clip = self.view_proj * model;
-        let (w, h) = (self.size.0 as f32, self.size.1 as f32);
-        // Each vertex on the image (x right, y down) and its depth; none behind the eye.
-        let on_image: Vec<Option<Vec3>> = positions
-            .iter()
-            .map(|&p| {
-                let c = to_clip * p.extend(1.0);
-                (c.w > 1e-6 && c.is_finite())
-                    .then(|| Vec3::new((c.x / c.w + 1.0) * 0.5 * w, (1.0 - c.y / c.w) * 0.5 * h, c.z / c.w))
-            })
-            .collect();
+        // Each vertex on the image and its depth (projected once, not per triangle).
+        let on_image: Vec<Option<Vec3>> = positions.iter().map(|&p| self.on_image(to_clip * p.extend(1.0))).collect();
         for t in indices.chunks_exact(3) {
             let corners = [t[0], t[1], t[2]].map(|i| on_image.get(i as usize).copied().flatten());
             let hidden = match corners {
@@ -625,7 +629,7 @@ impl ScreenTiles {
                 }
             }
         }
-        let tile = |v: f32, n: u32| ((v / TILE as f32).floor().max(0.0) as u32).min(n - 1);
+        let tile = |v: f32, n: u32| tile_of(v).min(n - 1);
         let mut seen = vec![usize::MAX; rects.len()];
         for (k, t) in triangles.chunks_exact(3).enumerate() {
             let p = [t[0], t[1], t[2]].map(|v| Vec3::from(v.position));
@@ -842,7 +846,7 @@ mod tests {
         // tile is marked; farther everywhere: the same tiles as without depths.
         for (farthest, want) in [(0.0, Vec::new()), (1.0, rects.clone())] {
             let n = (w.div_ceil(TILE) * h.div_ceil(TILE)) as usize;
-            let mut hidden = [ScreenTiles::new(view_proj, w, h, Some(vec![farthest; n]))];
+            let mut hidden = [ScreenTiles::new(view_proj, w, h, Some(vec![farthest; n].into()))];
             columns.select(&receivers, &mut Vec::new(), &mut hidden);
             assert_eq!(hidden[0].rects(), want, "the room's depths at {farthest}");
         }
@@ -922,7 +926,7 @@ mod tests {
         let wall = depth_at(Vec3::new(0.0, 0.3, 0.0));
         let tx = w.div_ceil(TILE);
         let farthest: Vec<f32> = (0..n as u32).map(|t| if (t % tx + 1) * TILE <= w / 2 { wall } else { 1.0 }).collect();
-        let tiles = ScreenTiles::new(view_proj, w, h, Some(farthest));
+        let tiles = ScreenTiles::new(view_proj, w, h, Some(farthest.into()));
         let pixel_of = |p: Vec3| {
             let c = view_proj.project_point3(p);
             Vec2::new((c.x + 1.0) * 0.5 * w as f32, (1.0 - c.y) * 0.5 * h as f32)

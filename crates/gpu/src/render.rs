@@ -1110,7 +1110,7 @@ impl SceneRenderer {
         views: &[EyeView],
         w: u32,
         h: u32,
-        farthest: &[Vec<f32>],
+        farthest: &[std::sync::Arc<[f32]>],
         draws: &[usize],
     ) -> (Vec<u32>, Vec<DrawRanges>, usize) {
         let (mut indices, mut eyes, mut hidden) = (Vec::new(), Vec::new(), 0);
@@ -1135,7 +1135,6 @@ impl SceneRenderer {
     /// Draws the relit pass's static triangles (`vertices`, by `indices`) inside each of
     /// one eye's rectangles, each with its draw's placement and material; the scissor left
     /// at the whole `w × h` image.
-    #[allow(clippy::too_many_arguments)]
     fn draw_relit(
         &self,
         pass: &mut wgpu::RenderPass<'_>,
@@ -1224,7 +1223,7 @@ impl SceneRenderer {
         views: &[EyeView],
         w: u32,
         h: u32,
-        farthest: Option<&[Vec<f32>]>,
+        farthest: Option<&[std::sync::Arc<[f32]>]>,
     ) -> Option<Relit> {
         let mut casters = Vec::new();
         let mut volumes = relit::ShadowPrisms::new(self.light_view_proj);
@@ -1317,19 +1316,21 @@ impl SceneRenderer {
         for t in &tiles {
             let rects = t.rects();
             share += relit::ScreenTiles::share(&rects, w, h) / views.len().max(1) as f64;
-            let mut binned: Vec<Vec<Vec<u32>>> = vec![vec![Vec::new(); pieces.len()]; rects.len()];
-            for (j, (k, range)) in pieces.iter().enumerate() {
-                let mut lists: Vec<Vec<u32>> = vec![Vec::new(); rects.len()];
-                let triangles = &vertices[range.start as usize..range.end as usize];
-                t.bin(&rects, triangles, self.transforms[*k], range.start, &mut lists);
-                for (r, list) in lists.into_iter().enumerate() {
-                    binned[r][j] = list;
-                }
-            }
+            // Per draw, per rectangle, its triangles' vertex indices.
+            let mut binned: Vec<Vec<Vec<u32>>> = pieces
+                .iter()
+                .map(|(k, range)| {
+                    let mut lists = vec![Vec::new(); rects.len()];
+                    let triangles = &vertices[range.start as usize..range.end as usize];
+                    t.bin(&rects, triangles, self.transforms[*k], range.start, &mut lists);
+                    lists
+                })
+                .collect();
             let mut eye = Vec::new();
-            for (rect, lists) in rects.into_iter().zip(binned) {
+            for (r, rect) in rects.into_iter().enumerate() {
                 let mut draws = Vec::new();
-                for ((k, _), list) in pieces.iter().zip(lists) {
+                for ((k, _), lists) in pieces.iter().zip(&mut binned) {
+                    let list = std::mem::take(&mut lists[r]);
                     if !list.is_empty() {
                         let start = indices.len() as u32;
                         indices.extend(list);
@@ -1675,7 +1676,7 @@ impl SceneRenderer {
         if !farthest_reads.is_empty() {
             let farthest = farthest_reads
                 .iter()
-                .map(|b| ctx.read_buffer(b).map(|bytes| bytemuck::pod_collect_to_vec::<u8, f32>(&bytes)))
+                .map(|b| ctx.read_buffer(b).map(|bytes| bytemuck::pod_collect_to_vec::<u8, f32>(&bytes).into()))
                 .collect::<Result<Vec<_>>>()?;
             if let Some(l) = self.layer.as_mut() {
                 l.farthest = Some(farthest);

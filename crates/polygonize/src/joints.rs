@@ -1052,6 +1052,7 @@ fn finish(prep: Prepared, meshes: Vec<TriangleMesh>) -> (Polygonized, Vec<Vec<u3
         // the surface (a tiny dome of one side poking across it): drop the sliver. A large
         // component without a partner is a real failure and is counted.
         result.unmatched_loops += drop_slivers(&mut out.mesh, &unmatched, SMALL_HOLE_CELLS * cell);
+        flip_flat_triangles(&mut out.mesh);
         out.cells = result.cells;
         result.meshes.push(out);
         unshaded.push(pending);
@@ -1345,6 +1346,82 @@ const SMALL_HOLE: usize = 12;
 /// box's diagonal): a boundary grazing the surface along a fold cuts many short edges there.
 const SMALL_HOLE_CELLS: f64 = 1.5;
 
+/// Passes of [`flip_flat_triangles`] (a flip can leave a flat neighbour of its own).
+const FLAT_PASSES: usize = 4;
+
+/// Whether the triangle `a, b, c` has no area: the test of [`check`]'s degenerate triangles.
+fn flat(a: DVec3, b: DVec3, c: DVec3) -> bool {
+    let scale = (b - a).length().max((c - a).length()).max(1e-300);
+    (b - a).cross(c - a).length() <= 1e-14 * scale * scale
+}
+
+/// Removes the zipper's flat triangles: where a retained loop and the region's loop run
+/// along one straight line (a flat facet of `W` cut by a flat face of a box, the region's
+/// surface just as flat there), a vertex of one loop can fall exactly on an edge of the
+/// other, and the strip's triangle over that edge has no area. Such a triangle `(p, q, m)`,
+/// `m` on its longest edge `pq`, is flipped with its neighbour `(q, p, r)` across that edge
+/// into `(p, r, m)` and `(r, q, m)`: the neighbour split at `m`, the same surface, closed
+/// and oriented as before. A mesh without a flat triangle (nearly every one) is left as it
+/// is after one pass over its triangles.
+fn flip_flat_triangles(mesh: &mut TriangleMesh) {
+    let at = |p: &[DVec3], v: u32| p.get(v as usize).copied().unwrap_or(DVec3::NAN);
+    for _ in 0..FLAT_PASSES {
+        let p = &mesh.positions;
+        let flats: Vec<usize> = (0..mesh.triangles.len())
+            .filter(|&t| {
+                let [a, b, c] = mesh.triangles[t].map(|v| at(p, v));
+                flat(a, b, c)
+            })
+            .collect();
+        if flats.is_empty() {
+            return;
+        }
+        // Directed edge → triangle, over the whole mesh (only when something is flat).
+        let mut by_edge: rustc_hash::FxHashMap<(u32, u32), usize> = rustc_hash::FxHashMap::default();
+        for (t, tri) in mesh.triangles.iter().enumerate() {
+            for k in 0..3 {
+                by_edge.insert((tri[k], tri[(k + 1) % 3]), t);
+            }
+        }
+        let mut touched = vec![false; mesh.triangles.len()];
+        let mut flipped = 0;
+        for t in flats {
+            if touched[t] {
+                continue;
+            }
+            let tri = mesh.triangles[t];
+            // The longest edge p → q, m opposite it.
+            let k = (0..3)
+                .max_by(|&i, &j| {
+                    let len = |i: usize| at(p, tri[i]).distance_squared(at(p, tri[(i + 1) % 3]));
+                    len(i).total_cmp(&len(j))
+                })
+                .unwrap_or(0);
+            let (pv, qv, mv) = (tri[k], tri[(k + 1) % 3], tri[(k + 2) % 3]);
+            let Some(&n) = by_edge.get(&(qv, pv)) else { continue };
+            if n == t || touched[n] {
+                continue;
+            }
+            let other = mesh.triangles[n];
+            let Some(rv) = other.iter().copied().find(|&v| v != pv && v != qv) else { continue };
+            let (pp, qp, mp, rp) = (at(p, pv), at(p, qv), at(p, mv), at(p, rv));
+            // m strictly inside pq, and the two halves with area (else leave it).
+            let s = (mp - pp).dot(qp - pp) / (qp - pp).length_squared().max(1e-300);
+            if rv == mv || !(0.0 < s && s < 1.0) || flat(pp, rp, mp) || flat(rp, qp, mp) {
+                continue;
+            }
+            mesh.triangles[t] = [pv, rv, mv];
+            mesh.triangles[n] = [rv, qv, mv];
+            touched[t] = true;
+            touched[n] = true;
+            flipped += 1;
+        }
+        if flipped == 0 {
+            return;
+        }
+    }
+}
+
 /// Removes the connected components that contain the loops in `loops` when they are small,
 /// caps small holes in large ones (few vertices, or spanning less than `small` metres);
 /// returns how many loops could be neither.
@@ -1457,7 +1534,35 @@ pub fn watertight(p: &Polygonized) -> bool {
 
 #[cfg(test)]
 mod tests {
-    use super::Defects;
+    use super::{Defects, flip_flat_triangles};
+    use crate::check;
+    use crate::tetra::TriangleMesh;
+    use glam::DVec3;
+
+    /// A tetrahedron whose face `ADB` is split at the middle `m` of `AB`, the seam closed by
+    /// the flat triangle `(A, m, B)` (what the zipper makes where two loops run along one
+    /// line): closed and oriented, but degenerate — until the flip, which splits `ABC` at `m`
+    /// instead.
+    #[test]
+    fn a_flat_zipper_triangle_is_flipped_into_its_neighbour() {
+        let (a, b, c, d) = (0u32, 1, 2, 3);
+        let m = 4;
+        let positions = vec![DVec3::ZERO, DVec3::X, DVec3::Y, DVec3::Z, DVec3::new(0.37, 0.0, 0.0)];
+        let triangles = vec![[a, b, c], [a, c, d], [b, d, c], [a, d, m], [m, d, b], [a, m, b]];
+        let mut mesh = TriangleMesh { positions, triangles };
+        let before = check(&mesh);
+        assert_eq!(before.degenerate_triangles, 1, "{before:?}");
+        assert_eq!(before.boundary_edges + before.non_manifold_edges + before.misoriented_edges, 0);
+        flip_flat_triangles(&mut mesh);
+        let after = check(&mesh);
+        assert!(after.is_watertight(), "{after:?}");
+        assert_eq!(mesh.triangles.len(), 6, "the same triangles, two of them redrawn");
+        assert!((after.volume - before.volume).abs() < 1e-15 && (after.area - before.area).abs() < 1e-15);
+        // A mesh without a flat triangle is left as it is.
+        let kept = mesh.clone();
+        flip_flat_triangles(&mut mesh);
+        assert_eq!(mesh, kept);
+    }
 
     /// Of two attempts with no open seam and no bad edge, the one without degenerate
     /// triangles is the better: it is closed, the other is not.

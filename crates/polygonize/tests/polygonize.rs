@@ -309,6 +309,8 @@ mod regions {
         for m in &r.meshes {
             let s = check(&m.mesh);
             assert!(s.boundary_edges == 0 && s.misoriented_edges == 0, "{} at {what}: {s:?}", m.name);
+            // No zero-area triangle either (the zipper's flat ones are flipped away).
+            assert_eq!(s.degenerate_triangles, 0, "{} at {what}: {s:?}", m.name);
             if m.name == "body" {
                 assert!(s.volume > 0.04, "{what}: body volume {}", s.volume);
             }
@@ -441,7 +443,10 @@ mod regions {
                         .map(|((a, b), n)| (m.mesh.positions[a as usize], m.mesh.positions[b as usize], n))
                         .collect();
                     assert!(
-                        s.boundary_edges == 0 && s.non_manifold_edges == 0 && s.misoriented_edges == 0,
+                        s.boundary_edges == 0
+                            && s.non_manifold_edges == 0
+                            && s.misoriented_edges == 0
+                            && s.degenerate_triangles == 0,
                         "{} at {} {a}°: {s:?} {bad:?}",
                         m.name,
                         bone.name()

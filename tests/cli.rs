@@ -577,6 +577,39 @@ fn bench_times_the_model_and_its_baselines_on_the_same_frames() {
     assert_eq!(g["gpu_polygonizer"]["cpu_fallbacks"], 0);
     assert!(g["runs"][0]["methods"]["implicit"]["triangles"].as_f64() > Some(4000.0));
     assert_eq!(r["polygonizer"], "cpu");
+    assert_eq!(r["pipeline"], false, "every stage in turn unless --pipeline");
+    // The window client's way: the next frame's skins made on a worker while this one
+    // renders. The frame still holds its render (and the upload); the skins overlap it.
+    let piped_json = dir.join("pipeline.json");
+    let out = vistel(&[
+        "bench",
+        "--pipeline",
+        "--participants",
+        "1",
+        "--frames",
+        "2",
+        "--warmup",
+        "1",
+        "--size",
+        "64x36",
+        "--cell",
+        "0.04",
+        "--json",
+        piped_json.to_str().expect("utf-8"),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let p: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&piped_json).expect("json")).expect("parses");
+    assert_eq!(p["pipeline"], true);
+    for method in ["implicit", "lbs", "naive"] {
+        let m = &p["runs"][0]["methods"][method];
+        assert_eq!(m["frames_ms"].as_array().map(Vec::len), Some(2), "{method}: {m}");
+        let mean = |k: &str| m["stages_ms"][k]["mean"].as_f64().unwrap_or_else(|| panic!("{method} {k}: {m}"));
+        let frame = m["frame_ms"]["mean"].as_f64().expect("frame");
+        assert!(frame * 1.01 + 0.1 >= mean("render") + mean("upload"), "{method}: {m}");
+        assert!(m["triangles"].as_f64() > Some(2000.0), "{method}: the skins made on the worker are drawn");
+    }
+    assert!(p["runs"][0]["methods"]["implicit"]["stages_ms"]["field"]["p50"].as_f64() > Some(0.0));
     // Bad input: a clear error before any work.
     let nowhere = "/nonexistent/dir/bench.json";
     for (args, says) in [

@@ -15,6 +15,11 @@
 //!
 //! Every method makes the participants' skins side by side (rayon); each skin is parallel
 //! inside too. The field and surface columns split the skins' wall time.
+//!
+//! With `--pipeline` a frame is timed as the window client runs it (`mesher::MeshWorker`):
+//! its skins were made on a worker while the frame before rendered, and the next frame's
+//! are made while this one renders, so the frame costs its upload plus the longer of the two
+//! (on a machine whose GPU is its CPU — lavapipe — they share the same cores).
 
 mod plot;
 mod stats;
@@ -130,6 +135,12 @@ pub struct BenchArgs {
     /// `low-power`. `VISTEL_ADAPTER=<name>` picks one by name.
     #[arg(long, default_value = "cpu", value_parser = parse_adapter)]
     pub adapter: AdapterPreference,
+    /// Make each frame's skins on a worker thread while the frame before renders, as the
+    /// window client does: a frame then costs its upload plus the longer of rendering and
+    /// making the next skins (which compete for the same cores), and the skins drawn are
+    /// one frame old. Without it every stage runs in turn.
+    #[arg(long)]
+    pub pipeline: bool,
     /// Where to write the results (JSON).
     #[arg(long)]
     pub json: PathBuf,
@@ -273,15 +284,11 @@ impl Harness<'_> {
 
     /// Participants' meshes by `method` at time `t`, with the frame's timings so far (pose,
     /// field, surface, upload into `renderer`).
-    fn geometry(
-        &self,
-        method: &str,
-        t: f32,
-        ctx: &GpuContext,
-        renderer: &mut SceneRenderer,
-        run: &mut MethodRun,
-    ) -> Result<()> {
-        let [mut pose, mut field, mut surface, mut simplified, mut upload, mut triangles, mut cells] = [0.0; 7];
+    /// The participants' skins of `method` at meeting time `t`, ready to upload; the pose,
+    /// field, surface and simplify stages (and the level, seam and reuse counts) go to `run`.
+    /// Touches no GPU state, so it can run on a worker while a frame renders.
+    fn make(&self, method: &str, t: f32, run: &mut MethodRun) -> Result<Made> {
+        let [mut pose, mut field, mut surface, mut simplified, mut upload, mut cells] = [0.0; 6];
         let start = Instant::now();
         let poses = (0..self.slots.len()).map(|k| self.bots.pose(k, t)).collect::<Result<Vec<_>>>()?;
         let levels: Vec<usize> = poses.iter().map(|p| self.level(p)).collect();
@@ -403,21 +410,36 @@ impl Harness<'_> {
                 m
             }
         };
-        for (&slot, mesh) in self.slots.iter().zip(&meshes) {
+        for (name, v) in [("pose", pose), ("field", field), ("surface", surface), ("simplify", simplified)] {
+            run.push_stage(name, v);
+        }
+        run.cells.push(cells);
+        Ok(Made { meshes, convert_ms: upload })
+    }
+
+    /// Hands `made`'s meshes to the renderer (the upload stage: their conversion to render
+    /// meshes and the upload; the triangle count).
+    fn upload(&self, made: &Made, ctx: &GpuContext, renderer: &mut SceneRenderer, run: &mut MethodRun) -> Result<()> {
+        let mut upload = made.convert_ms;
+        let mut triangles = 0.0;
+        for (&slot, mesh) in self.slots.iter().zip(&made.meshes) {
             let s = Instant::now();
             triangles += mesh.triangle_count() as f64;
             renderer.set_mesh(ctx, slot, mesh)?;
             upload += ms(s);
         }
-        for (name, v) in
-            [("pose", pose), ("field", field), ("surface", surface), ("simplify", simplified), ("upload", upload)]
-        {
-            run.push_stage(name, v);
-        }
+        run.push_stage("upload", upload);
         run.triangles.push(triangles);
-        run.cells.push(cells);
         Ok(())
     }
+}
+
+/// One frame's skins, made and not yet uploaded.
+struct Made {
+    /// One render mesh per participant.
+    meshes: Vec<Mesh>,
+    /// Time spent converting the skins to render meshes (part of the upload stage).
+    convert_ms: f64,
 }
 
 /// Results of one participant count.
@@ -532,13 +554,40 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             slots,
         };
         let mut methods = vec![MethodRun::default(); METHODS.len()];
+        // With `--pipeline`, per method: the skins of the coming frame, made while the frame
+        // before rendered, and what making them measured.
+        let mut next: Vec<Option<(Made, MethodRun)>> = (0..METHODS.len()).map(|_| None).collect();
         for f in 0..args.warmup + args.frames {
             let t = f as f32 * args.step;
             for (mi, method) in METHODS.iter().enumerate() {
                 let mut run = MethodRun::default();
                 let start = Instant::now();
-                harness.geometry(method, t, &ctx, &mut renderer, &mut run)?;
-                let (_, timings) = renderer.render(&ctx, &rig, args.stereo, w, h)?;
+                let made = match next[mi].take() {
+                    Some((made, measured)) => {
+                        merge(&mut run, measured);
+                        made
+                    }
+                    None => harness.make(method, t, &mut run)?,
+                };
+                harness.upload(&made, &ctx, &mut renderer, &mut run)?;
+                let timings = if args.pipeline {
+                    // The window client's way (`mesher::MeshWorker`): the next frame's skins
+                    // are made on a worker while this one renders.
+                    let t_next = (f + 1) as f32 * args.step;
+                    let (rendered, made_next) = std::thread::scope(|s| {
+                        let worker = s.spawn(|| {
+                            let mut measured = MethodRun::default();
+                            harness.make(method, t_next, &mut measured).map(|m| (m, measured))
+                        });
+                        let rendered = renderer.render(&ctx, &rig, args.stereo, w, h);
+                        (rendered, worker.join())
+                    });
+                    let made_next = made_next.map_err(|_| anyhow::anyhow!("the skin worker panicked"))??;
+                    next[mi] = Some(made_next);
+                    rendered?.1
+                } else {
+                    renderer.render(&ctx, &rig, args.stereo, w, h)?.1
+                };
                 run.frame.push(ms(start));
                 run.layer_frames += usize::from(timings.room == vistel_gpu::RoomDraw::LayerReused);
                 for (name, v) in
@@ -682,6 +731,8 @@ fn report(
         "links": !args.no_links,
         "lod_cells_m": vistel::lod::STEPS.iter().map(|s| args.cell * s).collect::<Vec<_>>(),
         "polygonizer": format!("{:?}", args.polygonizer).to_lowercase(),
+        // Skins made on a worker while the frame before renders (`--pipeline`).
+        "pipeline": args.pipeline,
         // Region surfaces kept from the frame before where nothing in their grid changed.
         "reuse": !args.no_reuse,
         "motion": if clip { args.motion.as_str() } else { "gestures" },

@@ -185,7 +185,10 @@ pub fn run(args: &MeshArgs) -> Result<()> {
     };
     let t = Instant::now();
     let mut gpu_stats = serde_json::Value::Null;
-    let (meshes, retained, generated, cells) = match args.method {
+    // Per method: the meshes, retained and generated triangles, cells, and (regions only)
+    // the attempts, the seams left open and the share of the surface's area that is
+    // retained faces.
+    let (meshes, retained, generated, cells, regions) = match args.method {
         Method::Regions => {
             let layout = Layout::new(&body, args.cell);
             let p = match &ctx {
@@ -215,13 +218,17 @@ pub fn run(args: &MeshArgs) -> Result<()> {
                     p.unmatched_loops
                 );
             }
-            (p.meshes, p.retained_triangles, p.generated_triangles, p.cells)
+            let regions = serde_json::json!({
+                "attempts": p.attempts, "open_seams": p.unmatched_loops,
+                "retained_area_fraction": p.retained_area_fraction(),
+            });
+            (p.meshes, p.retained_triangles, p.generated_triangles, p.cells, regions)
         }
         Method::Naive => {
             let m = polygonize_body(&PosedBody::new(&body, &pose)?, args.cell);
             let n = m.iter().map(|m| m.mesh.triangles.len()).sum();
             let c = m.iter().map(|m| m.cells).sum();
-            (m, 0, n, c)
+            (m, 0, n, c, serde_json::Value::Null)
         }
     };
     let ms = t.elapsed().as_secs_f64() * 1e3;
@@ -243,6 +250,8 @@ pub fn run(args: &MeshArgs) -> Result<()> {
         "method": format!("{:?}", args.method).to_lowercase(), "path": if gpu { "gpu" } else { "cpu" }, "gpu": gpu_stats,
         "cell_m": args.cell, "milliseconds": ms, "cells": cells,
         "triangles": retained + generated, "retained_triangles": retained, "generated_triangles": generated, "objects": per_object,
+        // The paper's polygonization only (null for the naive one).
+        "regions": regions,
     });
     if let Some(p) = &args.stats_json {
         std::fs::write(p, serde_json::to_string_pretty(&stats)?).with_context(|| format!("writing {}", p.display()))?;

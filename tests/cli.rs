@@ -285,6 +285,12 @@ fn mesh_export_is_readable_by_a_gltf_importer_and_watertight() {
     for o in s["objects"].as_array().expect("objects") {
         assert_eq!(o["watertight"], true, "{o}");
     }
+    // What the paper's polygonization did: its attempts, no seam left open, and the share of
+    // the surface that is retained faces (the body's `W`s as they are).
+    let r = &s["regions"];
+    assert!(r["attempts"].as_u64().is_some_and(|a| (1..=6).contains(&a)), "{r}");
+    assert_eq!(r["open_seams"], 0, "{r}");
+    assert!(r["retained_area_fraction"].as_f64().is_some_and(|f| f > 0.05 && f < 1.0), "{r}");
     let obj = dir.join("a.obj");
     assert!(
         vistel(&["mesh", "--cpu", "--cell", "0.03", "--method", "naive", "--out", obj.to_str().expect("utf-8")])

@@ -561,6 +561,12 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             let t = f as f32 * args.step;
             for (mi, method) in METHODS.iter().enumerate() {
                 let mut run = MethodRun::default();
+                if args.pipeline && next[mi].is_none() {
+                    // The first frame's skins, made before its clock starts, as the worker's
+                    // would have been.
+                    let mut measured = MethodRun::default();
+                    next[mi] = Some((harness.make(method, t, &mut measured)?, measured));
+                }
                 let start = Instant::now();
                 let made = match next[mi].take() {
                     Some((made, measured)) => {

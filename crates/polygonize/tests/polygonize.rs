@@ -359,6 +359,35 @@ mod regions {
         sweep_and_clip(&Body::from_gltf(&path).expect("CesiumMan imports").body, "CesiumMan");
     }
 
+    /// At a 1 cm cell CesiumMan's flat chest is cut along straight lines where the retained
+    /// loop and the region's loop run together, and the zipper made triangles without area
+    /// there (every pose of a ten-pose sweep had some, 125 in all, before the flat ones were
+    /// flipped into their neighbours): at rest, with the elbow at 150° and the knee at 140°
+    /// the skin is closed, manifold and free of them, in one or two attempts, and more than
+    /// two fifths of its surface at rest is retained faces.
+    #[test]
+    fn cesium_man_at_one_centimetre_has_no_zero_area_triangle() {
+        let path =
+            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/assets/avatars/CesiumMan.gltf");
+        assert!(path.exists(), "{} is missing: the shared assets must sit beside the repository", path.display());
+        let body = Body::from_gltf(&path).expect("CesiumMan imports").body;
+        let cell = 0.01;
+        let layout = Layout::new(&body, cell);
+        for (bone, degrees) in [(None, 0.0), (Some(Bone::LeftLowerArm), 150.0), (Some(Bone::LeftLowerLeg), 140.0)] {
+            let mut pose = Pose::rest(glam::Vec3::ZERO);
+            if let Some(b) = bone {
+                pose.set_motion(b, Motion::Flexion, degrees).expect("in range");
+            }
+            let what = format!("CesiumMan at 1 cm, {} {degrees}°", bone.map_or("rest", |b| b.name()));
+            let r = polygonize_regions(&body, &layout, &pose, cell);
+            assert_eq!(assert_closed(&r, &what), 0, "{what}: non-manifold edges");
+            assert!(r.attempts <= 2, "{what}: {} attempts", r.attempts);
+            if bone.is_none() {
+                assert!(r.retained_area_fraction() > 0.4, "{what}: {:.3} retained", r.retained_area_fraction());
+            }
+        }
+    }
+
     /// The sweeps (elbow 0–150°, knee 0–140°, shoulder abduction 0–170°) and every
     /// 50th frame of the CMU clip, through retained faces, regions and zippers; with the exact
     /// field and with the baked joint grids the app uses.

@@ -464,6 +464,15 @@ fn skin_report_over_a_motion_clip() {
     let _ = std::fs::remove_file(&json);
 }
 
+/// `vistel bench` with `args` on tiny eyes (64×36) and coarse cells (4 cm), its report
+/// written to `json` and read back (the run must succeed).
+fn small_bench(args: &[&str], json: &std::path::Path) -> serde_json::Value {
+    let path = json.to_str().expect("utf-8");
+    let out = vistel(&[&["bench"][..], args, &["--size", "64x36", "--cell", "0.04", "--json", path]].concat());
+    assert!(out.status.success(), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_str(&std::fs::read_to_string(json).expect("json")).expect("parses")
+}
+
 #[test]
 fn bench_times_the_model_and_its_baselines_on_the_same_frames() {
     const CMU: &str = "/usr/share/assimp/models/BVH/01_01.bvh";
@@ -472,25 +481,7 @@ fn bench_times_the_model_and_its_baselines_on_the_same_frames() {
     std::fs::create_dir_all(&dir).expect("temp dir");
     let (json, plot) = (dir.join("bench.json"), dir.join("bench.png"));
     let (json_s, plot_s) = (json.to_str().expect("utf-8"), plot.to_str().expect("utf-8"));
-    let out = vistel(&[
-        "bench",
-        "--participants",
-        "1,2",
-        "--frames",
-        "2",
-        "--warmup",
-        "1",
-        "--size",
-        "64x36",
-        "--cell",
-        "0.04",
-        "--json",
-        json_s,
-        "--plot",
-        plot_s,
-    ]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).expect("json")).expect("parses");
+    let r = small_bench(&["--participants", "1,2", "--frames", "2", "--warmup", "1", "--plot", plot_s], &json);
     assert!(r["adapter"].as_str().is_some_and(|a| !a.is_empty()));
     assert_eq!(r["motion"], CMU);
     assert_eq!(r["stereo"], "sbs");
@@ -553,28 +544,10 @@ fn bench_times_the_model_and_its_baselines_on_the_same_frames() {
         assert!(png.pixels().any(|p| p.0 == c), "no line of colour {c:?}");
     }
     // The model's region grids on the GPU (lavapipe here): the same report, and what the GPU did.
-    let gpu_json = dir.join("gpu.json");
-    let out = vistel(&[
-        "bench",
-        "--polygonizer",
-        "gpu",
-        "--no-links",
-        "--participants",
-        "2",
-        "--frames",
-        "1",
-        "--warmup",
-        "0",
-        "--size",
-        "64x36",
-        "--cell",
-        "0.04",
-        "--json",
-        gpu_json.to_str().expect("utf-8"),
-    ]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let g: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&gpu_json).expect("json")).expect("parses");
+    let g = small_bench(
+        &["--polygonizer", "gpu", "--no-links", "--participants", "2", "--frames", "1", "--warmup", "0"],
+        &dir.join("gpu.json"),
+    );
     assert_eq!(g["polygonizer"], "gpu");
     assert_eq!(g["links"], false, "--no-links");
     assert!(g["gpu_polygonizer"]["batches"].as_u64() >= Some(1), "{}", g["gpu_polygonizer"]);
@@ -586,26 +559,10 @@ fn bench_times_the_model_and_its_baselines_on_the_same_frames() {
     assert_eq!(r["pipeline"], false, "every stage in turn unless --pipeline");
     // The window client's way: the next frame's skins made on a worker while this one
     // renders. The frame still holds its render (and the upload); the skins overlap it.
-    let piped_json = dir.join("pipeline.json");
-    let out = vistel(&[
-        "bench",
-        "--pipeline",
-        "--participants",
-        "1",
-        "--frames",
-        "2",
-        "--warmup",
-        "1",
-        "--size",
-        "64x36",
-        "--cell",
-        "0.04",
-        "--json",
-        piped_json.to_str().expect("utf-8"),
-    ]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let p: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&piped_json).expect("json")).expect("parses");
+    let p = small_bench(
+        &["--pipeline", "--participants", "1", "--frames", "2", "--warmup", "1"],
+        &dir.join("pipeline.json"),
+    );
     assert_eq!(p["pipeline"], true);
     for method in ["implicit", "lbs", "naive"] {
         let m = &p["runs"][0]["methods"][method];

@@ -346,6 +346,14 @@ mod regions {
         }
     }
 
+    /// CesiumMan, from the shared assets beside the repository.
+    fn cesium_man() -> Body {
+        let path =
+            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/assets/avatars/CesiumMan.gltf");
+        assert!(path.exists(), "{} is missing: the shared assets must sit beside the repository", path.display());
+        Body::from_gltf(&path).expect("CesiumMan imports").body
+    }
+
     #[test]
     fn the_paper_polygonization_stays_closed_across_the_full_joint_sweeps_and_the_clip() {
         sweep_and_clip(&Body::procedural(BodyParams::default()).expect("builds"), "procedural");
@@ -353,10 +361,7 @@ mod regions {
 
     #[test]
     fn cesium_man_stays_closed_across_the_full_joint_sweeps_and_the_clip() {
-        let path =
-            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/assets/avatars/CesiumMan.gltf");
-        assert!(path.exists(), "{} is missing: the shared assets must sit beside the repository", path.display());
-        sweep_and_clip(&Body::from_gltf(&path).expect("CesiumMan imports").body, "CesiumMan");
+        sweep_and_clip(&cesium_man(), "CesiumMan");
     }
 
     /// At a 1 cm cell CesiumMan's flat chest is cut along straight lines where the retained
@@ -367,10 +372,7 @@ mod regions {
     /// two fifths of its surface at rest is retained faces.
     #[test]
     fn cesium_man_at_one_centimetre_has_no_zero_area_triangle() {
-        let path =
-            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/assets/avatars/CesiumMan.gltf");
-        assert!(path.exists(), "{} is missing: the shared assets must sit beside the repository", path.display());
-        let body = Body::from_gltf(&path).expect("CesiumMan imports").body;
+        let body = cesium_man();
         let cell = 0.01;
         let layout = Layout::new(&body, cell);
         for (bone, degrees) in [(None, 0.0), (Some(Bone::LeftLowerArm), 150.0), (Some(Bone::LeftLowerLeg), 140.0)] {

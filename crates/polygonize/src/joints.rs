@@ -1053,6 +1053,7 @@ fn finish(prep: Prepared, meshes: Vec<TriangleMesh>) -> (Polygonized, Vec<Vec<u3
         // component without a partner is a real failure and is counted.
         result.unmatched_loops += drop_slivers(&mut out.mesh, &unmatched, SMALL_HOLE_CELLS * cell);
         flip_flat_triangles(&mut out.mesh);
+        collapse_flat_triangles(&mut out.mesh, FLAT_COLLAPSE_CELLS * cell);
         out.cells = result.cells;
         result.meshes.push(out);
         unshaded.push(pending);
@@ -1422,6 +1423,121 @@ fn flip_flat_triangles(mesh: &mut TriangleMesh) {
     }
 }
 
+/// The longest edge of a flat triangle [`collapse_flat_triangles`] collapses, in cells.
+const FLAT_COLLAPSE_CELLS: f64 = 0.5;
+
+/// The flat triangles a flip cannot mend: where the two loops and the faces beside them all
+/// run along one line (CesiumMan's flat chest cut by a box face), the neighbour across the
+/// long edge is flat too, and so would both halves be. Such a triangle goes with one of its
+/// edges (the shortest first, at most `max_edge` long): the edge's first vertex moves onto
+/// the other — along the line, on the surface — and the two triangles on the edge go.
+/// Made only where the mesh stays a closed, oriented 2-manifold (the two vertices share
+/// exactly the neighbours opposite their edge) and no triangle the move changes turns
+/// over or loses its area. The vertex that moved is left unused. A mesh without a flat
+/// triangle is left as it is after one pass over its triangles.
+fn collapse_flat_triangles(mesh: &mut TriangleMesh, max_edge: f64) {
+    let flat_at = |m: &TriangleMesh, t: usize| {
+        let [a, b, c] = m.triangles[t].map(|v| m.positions.get(v as usize).copied().unwrap_or(DVec3::NAN));
+        flat(a, b, c)
+    };
+    for _ in 0..FLAT_PASSES {
+        let flats: Vec<usize> = (0..mesh.triangles.len()).filter(|&t| flat_at(mesh, t)).collect();
+        if flats.is_empty() {
+            return;
+        }
+        let n = mesh.positions.len();
+        let mut fans: Vec<Vec<u32>> = vec![Vec::new(); n];
+        for (t, tri) in mesh.triangles.iter().enumerate() {
+            for &v in tri {
+                if let Some(f) = fans.get_mut(v as usize) {
+                    f.push(t as u32);
+                }
+            }
+        }
+        let mut alive = vec![true; mesh.triangles.len()];
+        let mut collapsed = 0;
+        for t in flats {
+            if !alive[t] || !flat_at(mesh, t) {
+                continue;
+            }
+            let tri = mesh.triangles[t];
+            let len = |m: &TriangleMesh, (a, b): (u32, u32)| m.positions[a as usize].distance(m.positions[b as usize]);
+            let mut edges: Vec<(u32, u32)> = (0..3).map(|k| (tri[k], tri[(k + 1) % 3])).collect();
+            edges.sort_by(|&x, &y| len(mesh, x).total_cmp(&len(mesh, y)));
+            for (a, b) in edges {
+                if len(mesh, (a, b)) > max_edge {
+                    break;
+                }
+                if collapse_onto(mesh, &mut fans, &mut alive, a, b) || collapse_onto(mesh, &mut fans, &mut alive, b, a)
+                {
+                    collapsed += 1;
+                    break;
+                }
+            }
+        }
+        let mut k = 0;
+        mesh.triangles.retain(|_| {
+            k += 1;
+            alive[k - 1]
+        });
+        if collapsed == 0 {
+            return;
+        }
+    }
+}
+
+/// Moves vertex `a` onto `b` (see [`collapse_flat_triangles`]) when that keeps the mesh
+/// closed, manifold, oriented and without new flat triangles; `fans` (vertex → triangles,
+/// dead ones included) and `alive` follow. Returns whether it did.
+fn collapse_onto(mesh: &mut TriangleMesh, fans: &mut [Vec<u32>], alive: &mut [bool], a: u32, b: u32) -> bool {
+    let live = |fans: &[Vec<u32>], alive: &[bool], v: u32| -> Vec<u32> {
+        fans.get(v as usize).map_or_else(Vec::new, |f| f.iter().copied().filter(|&t| alive[t as usize]).collect())
+    };
+    let (fa, fb) = (live(fans, alive, a), live(fans, alive, b));
+    let shared: Vec<u32> = fa.iter().copied().filter(|t| mesh.triangles[*t as usize].contains(&b)).collect();
+    if shared.len() != 2 {
+        return false;
+    }
+    // Link condition: a's and b's neighbours in common are the two opposite the edge.
+    let ring = |fan: &[u32], v: u32| -> Vec<u32> {
+        let mut r: Vec<u32> = fan.iter().flat_map(|&t| mesh.triangles[t as usize]).filter(|&x| x != v).collect();
+        r.sort_unstable();
+        r.dedup();
+        r
+    };
+    let (ra, rb) = (ring(&fa, a), ring(&fb, b));
+    let common = ra.iter().filter(|x| rb.binary_search(x).is_ok() && **x != a && **x != b).count();
+    if common != 2 {
+        return false;
+    }
+    let pos = |v: u32| mesh.positions[v as usize];
+    let moved: Vec<u32> = fa.iter().copied().filter(|t| !shared.contains(t)).collect();
+    for &t in &moved {
+        let tri = mesh.triangles[t as usize];
+        let before = tri.map(pos);
+        let after = tri.map(|v| if v == a { pos(b) } else { pos(v) });
+        let (n0, n1) =
+            ((before[1] - before[0]).cross(before[2] - before[0]), (after[1] - after[0]).cross(after[2] - after[0]));
+        if flat(after[0], after[1], after[2]) || (!flat(before[0], before[1], before[2]) && n0.dot(n1) <= 0.0) {
+            return false;
+        }
+    }
+    for &t in &shared {
+        alive[t as usize] = false;
+    }
+    for &t in &moved {
+        for v in mesh.triangles[t as usize].iter_mut() {
+            if *v == a {
+                *v = b;
+            }
+        }
+        if let Some(f) = fans.get_mut(b as usize) {
+            f.push(t);
+        }
+    }
+    true
+}
+
 /// Removes the connected components that contain the loops in `loops` when they are small,
 /// caps small holes in large ones (few vertices, or spanning less than `small` metres);
 /// returns how many loops could be neither.
@@ -1534,7 +1650,7 @@ pub fn watertight(p: &Polygonized) -> bool {
 
 #[cfg(test)]
 mod tests {
-    use super::{Defects, flip_flat_triangles};
+    use super::{Defects, collapse_flat_triangles, flip_flat_triangles};
     use crate::check;
     use crate::tetra::TriangleMesh;
     use glam::DVec3;
@@ -1562,6 +1678,38 @@ mod tests {
         let kept = mesh.clone();
         flip_flat_triangles(&mut mesh);
         assert_eq!(mesh, kept);
+    }
+
+    /// Two flat triangles back to back on one line `p, m, r, q` (what is left where the loops
+    /// and the faces beside them all run along that line): no flip mends them — both halves
+    /// would be flat — so each goes with its shortest edge, and a tetrahedron is left.
+    #[test]
+    fn flat_triangles_back_to_back_go_with_their_shortest_edges() {
+        let (p, q, m, r, c, d) = (0u32, 1, 2, 3, 4, 5);
+        let positions = vec![
+            DVec3::ZERO,
+            DVec3::X,
+            DVec3::new(0.3, 0.0, 0.0),
+            DVec3::new(0.6, 0.0, 0.0),
+            DVec3::new(0.5, 1.0, 0.2),
+            DVec3::new(0.5, -1.0, 0.2),
+        ];
+        let triangles = vec![[p, q, m], [q, p, r], [p, m, c], [m, q, c], [r, p, d], [q, r, d], [p, c, d], [c, q, d]];
+        let mut mesh = TriangleMesh { positions, triangles };
+        let before = check(&mesh);
+        assert_eq!(before.degenerate_triangles, 2, "{before:?}");
+        assert_eq!(before.boundary_edges + before.non_manifold_edges + before.misoriented_edges, 0, "{before:?}");
+        let kept = mesh.clone();
+        flip_flat_triangles(&mut mesh);
+        assert_eq!(mesh, kept, "no flip helps here");
+        // Not when the edges are longer than allowed.
+        collapse_flat_triangles(&mut mesh, 0.2);
+        assert_eq!(mesh, kept);
+        collapse_flat_triangles(&mut mesh, 0.5);
+        let after = check(&mesh);
+        assert!(after.is_watertight(), "{after:?}");
+        assert_eq!(mesh.triangles.len(), 4, "a tetrahedron");
+        assert!((after.volume.abs() - before.volume.abs()).abs() < 1e-12, "the same solid");
     }
 
     /// Of two attempts with no open seam and no bad edge, the one without degenerate

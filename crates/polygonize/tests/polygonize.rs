@@ -364,28 +364,40 @@ mod regions {
         sweep_and_clip(&cesium_man(), "CesiumMan");
     }
 
-    /// At a 1 cm cell CesiumMan's flat chest is cut along straight lines where the retained
-    /// loop and the region's loop run together, and the zipper made triangles without area
-    /// there (every pose of a ten-pose sweep had some, 125 in all, before the flat ones were
-    /// flipped into their neighbours): at rest, with the elbow at 150° and the knee at 140°
-    /// the skin is closed, manifold and free of them, in one or two attempts, and more than
-    /// two fifths of its surface at rest is retained faces.
+    /// Where a retained loop and the region's loop run along one straight line — CesiumMan's
+    /// flat chest cut by a box face — the zipper made triangles without area (at 1 cm every
+    /// pose of a ten-pose sweep had some, 125 in all, before the flat ones were flipped into
+    /// their neighbours or, where the faces beside them lie on the line too, collapsed). At
+    /// 1 cm and 3 cm, at rest and bent, the skin is closed, manifold and free of them; at
+    /// 1 cm CesiumMan needs one or two attempts and keeps more than two fifths of its rest
+    /// surface as retained faces.
     #[test]
-    fn cesium_man_at_one_centimetre_has_no_zero_area_triangle() {
-        let body = cesium_man();
-        let cell = 0.01;
-        let layout = Layout::new(&body, cell);
-        for (bone, degrees) in [(None, 0.0), (Some(Bone::LeftLowerArm), 150.0), (Some(Bone::LeftLowerLeg), 140.0)] {
+    fn fine_and_coarse_cells_leave_no_zero_area_triangle() {
+        let cesium = cesium_man();
+        let procedural = Body::procedural(BodyParams::default()).expect("builds");
+        let cases: [(&Body, &str, f64, Option<Bone>, f32); 7] = [
+            (&cesium, "CesiumMan", 0.01, None, 0.0),
+            (&cesium, "CesiumMan", 0.01, Some(Bone::LeftLowerArm), 150.0),
+            (&cesium, "CesiumMan", 0.01, Some(Bone::LeftLowerLeg), 140.0),
+            (&cesium, "CesiumMan", 0.03, None, 0.0),
+            (&cesium, "CesiumMan", 0.03, Some(Bone::LeftLowerArm), 90.0),
+            (&procedural, "procedural", 0.01, Some(Bone::LeftUpperArm), 170.0),
+            (&procedural, "procedural", 0.01, Some(Bone::LeftLowerLeg), 140.0),
+        ];
+        for (body, name, cell, bone, degrees) in cases {
+            let layout = Layout::new(body, cell);
             let mut pose = Pose::rest(glam::Vec3::ZERO);
             if let Some(b) = bone {
                 pose.set_motion(b, Motion::Flexion, degrees).expect("in range");
             }
-            let what = format!("CesiumMan at 1 cm, {} {degrees}°", bone.map_or("rest", |b| b.name()));
-            let r = polygonize_regions(&body, &layout, &pose, cell);
+            let what = format!("{name} at {cell} m, {} {degrees}°", bone.map_or("rest", |b| b.name()));
+            let r = polygonize_regions(body, &layout, &pose, cell);
             assert_eq!(assert_closed(&r, &what), 0, "{what}: non-manifold edges");
-            assert!(r.attempts <= 2, "{what}: {} attempts", r.attempts);
-            if bone.is_none() {
-                assert!(r.retained_area_fraction() > 0.4, "{what}: {:.3} retained", r.retained_area_fraction());
+            if name == "CesiumMan" && cell == 0.01 {
+                assert!(r.attempts <= 2, "{what}: {} attempts", r.attempts);
+                if bone.is_none() {
+                    assert!(r.retained_area_fraction() > 0.4, "{what}: {:.3} retained", r.retained_area_fraction());
+                }
             }
         }
     }

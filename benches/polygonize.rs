@@ -10,8 +10,8 @@
 //! - `naive`: each whole body on one grid at the same cell size (`polygonize_one_grid`,
 //!   exact field), avatars in parallel.
 //!
-//! After the timings it prints, per avatar count and method, the cells evaluated, the
-//! triangles produced and (GPU) the bytes moved per frame.
+//! After the timings it prints, per avatar count and method, the cells (and the grid points
+//! where the field was sampled), the triangles produced and (GPU) the bytes moved per frame.
 //!
 //! Run: `cargo bench --bench polygonize`.
 
@@ -77,12 +77,14 @@ fn bench(c: &mut Criterion) {
                 r.iter().map(|p| p.cells).sum::<usize>(),
                 r.iter().map(|p| p.retained_triangles + p.generated_triangles).sum::<usize>(),
                 r.iter().map(|p| p.unmatched_loops).sum::<usize>(),
+                r.iter().map(|p| p.points_sampled).sum::<usize>(),
             )
         };
         let cpu: Vec<Polygonized> = polygonize_regions_batch(&items, PARTICIPANT_CELL, &CpuSurfaces);
         report.push(format!(
-            "{n:>2} avatars, cpu: cells {}, triangles {}, open seams {}",
+            "{n:>2} avatars, cpu: cells {} ({} points sampled), triangles {}, open seams {}",
             sum(&cpu).0,
+            sum(&cpu).3,
             sum(&cpu).1,
             sum(&cpu).2
         ));
@@ -108,8 +110,9 @@ fn bench(c: &mut Criterion) {
         }
         let naive: Vec<_> = posed.iter().map(|(_, p)| polygonize_one_grid(p, PARTICIPANT_CELL)).collect();
         report.push(format!(
-            "{n:>2} avatars, naive: cells {}, triangles {}",
+            "{n:>2} avatars, naive: cells {} ({} points sampled), triangles {}",
             naive.iter().map(|m| m.mesh.cells).sum::<usize>(),
+            naive.iter().map(|m| m.points).sum::<usize>(),
             naive.iter().map(|m| m.mesh.mesh.triangles.len()).sum::<usize>()
         ));
     }

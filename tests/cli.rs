@@ -521,6 +521,11 @@ fn bench_times_the_model_and_its_baselines_on_the_same_frames() {
             assert!(run["methods"][method]["stages_ms"]["field"]["p50"].as_f64() > Some(0.0));
             assert!(run["methods"][method]["cells"].as_f64() > Some(0.0));
         }
+        // The field samples: the naive grid's every point, the regions' only near them.
+        let points = |m: &str| run["methods"][m]["points_sampled"].as_f64().unwrap_or_else(|| panic!("{m}: {run}"));
+        assert!(points("naive") >= run["methods"]["naive"]["cells"].as_f64().unwrap_or(f64::MAX), "{run}");
+        assert!(0.0 < points("implicit") && points("implicit") < points("naive"), "{run}");
+        assert_eq!(points("lbs"), 0.0);
         for k in [
             "implicit_over_lbs_frame_p50",
             "naive_over_implicit_frame_p50",

@@ -261,9 +261,9 @@ struct Harness<'a> {
     slots: Vec<usize>,
 }
 
-/// A participant's skin as made: its meshes, and the time of sampling, of the rest of
-/// polygonization and of the collapse for drawing.
-type Skin = (Vec<ShadedMesh>, Duration, Duration, Duration);
+/// A participant's skin as made: its meshes; the time of sampling, of the rest of
+/// polygonization and of the collapse for drawing; the grid points sampled.
+type Skin = (Vec<ShadedMesh>, Duration, Duration, Duration, usize);
 
 /// Milliseconds since `t`.
 fn ms(t: Instant) -> f64 {
@@ -288,7 +288,7 @@ impl Harness<'_> {
     /// field, surface and simplify stages (and the level, seam and reuse counts) go to `run`.
     /// Touches no GPU state, so it can run on a worker while a frame renders.
     fn make(&self, method: &str, t: f32, run: &mut MethodRun) -> Result<Made> {
-        let [mut pose, mut field, mut surface, mut simplified, mut upload, mut cells] = [0.0; 6];
+        let [mut pose, mut field, mut surface, mut simplified, mut upload, mut cells, mut points] = [0.0; 7];
         let start = Instant::now();
         let poses = (0..self.slots.len()).map(|k| self.bots.pose(k, t)).collect::<Result<Vec<_>>>()?;
         let levels: Vec<usize> = poses.iter().map(|p| self.level(p)).collect();
@@ -348,7 +348,7 @@ impl Harness<'_> {
                                 Some(share) => polygonize_one_grid_for_display(p, cell, share),
                                 None => polygonize_one_grid_with(p, cell, None),
                             };
-                            (vec![g.mesh], g.field_time, g.extract_time, g.display_time)
+                            (vec![g.mesh], g.field_time, g.extract_time, g.display_time, g.points)
                         })
                         .collect()
                 } else {
@@ -380,7 +380,7 @@ impl Harness<'_> {
                         for (&k, r) in at.iter().zip(results) {
                             run.unmatched_seams += r.unmatched_loops;
                             run.attempts.push(r.attempts as f64);
-                            made[k] = Some((r.meshes, r.field_time, r.extract_time, r.display_time));
+                            made[k] = Some((r.meshes, r.field_time, r.extract_time, r.display_time, r.points_sampled));
                         }
                     }
                     made.into_iter().flatten().collect()
@@ -391,7 +391,8 @@ impl Harness<'_> {
                 let secs = |d: &Duration| d.as_secs_f64();
                 let [f, e, d] = skins
                     .iter()
-                    .fold([0.0; 3], |[f, e, d], (_, fi, ei, di)| [f + secs(fi), e + secs(ei), d + secs(di)]);
+                    .fold([0.0; 3], |[f, e, d], (_, fi, ei, di, _)| [f + secs(fi), e + secs(ei), d + secs(di)]);
+                points = skins.iter().map(|s| s.4 as f64).sum();
                 let all = f + e + d;
                 if all > 0.0 {
                     field += wall * f / all;
@@ -414,6 +415,7 @@ impl Harness<'_> {
             run.push_stage(name, v);
         }
         run.cells.push(cells);
+        run.points.push(points);
         Ok(Made { meshes, convert_ms: upload })
     }
 
@@ -642,6 +644,7 @@ fn merge(total: &mut MethodRun, frame: MethodRun) {
     }
     total.triangles.0.extend(frame.triangles.0);
     total.cells.0.extend(frame.cells.0);
+    total.points.0.extend(frame.points.0);
     total.unmatched_seams += frame.unmatched_seams;
     total.layer_frames += frame.layer_frames;
     total.attempts.0.extend(frame.attempts.0);
@@ -710,6 +713,8 @@ fn report(
                     "naive_over_implicit_frame_p50": stats::ratio(p50(naive), p50(implicit)),
                     "naive_over_implicit_polygonization_p50": stats::ratio(g50(naive), g50(implicit)),
                     "naive_over_implicit_skins_p50": stats::ratio(s50(naive), s50(implicit)),
+                    // The field samples each takes, per frame (means).
+                    "naive_over_implicit_points_sampled": stats::ratio(naive.points.mean(), implicit.points.mean()),
                 },
             })
         })

@@ -62,8 +62,11 @@ pub struct MethodRun {
     pub stages: [Series; STAGES.len()],
     /// Triangles drawn for the participants.
     pub triangles: Series,
-    /// Grid cells evaluated (polygonizing methods).
+    /// Cells of the grids polygonized (polygonizing methods; the region grids' whole boxes).
     pub cells: Series,
+    /// Grid points where the field was sampled (polygonizing methods; a region grid samples
+    /// only near its region, the naive grid everywhere; every attempt counted).
+    pub points: Series,
     /// Seams left unmatched by the region polygonizer, summed over frames.
     pub unmatched_seams: usize,
     /// Polygonization attempts per participant and frame (region polygonizer; 1 is best).
@@ -112,6 +115,7 @@ impl MethodRun {
             "skins_ms": self.skins().summary(),
             "triangles": round(self.triangles.mean()),
             "cells": round(self.cells.mean()),
+            "points_sampled": round(self.points.mean()),
             "unmatched_seams": self.unmatched_seams,
             "attempts": round(self.attempts.mean()),
             "region_grids": self.reused.0,

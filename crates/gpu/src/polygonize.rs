@@ -315,7 +315,16 @@ impl RegionSurfaces for GpuSurfaces<'_> {
                     s.extractions += made.extractions;
                     s.gpu_time += start.elapsed();
                 }
-                meshes.into_iter().map(|meshes| Surfaces { meshes, field_time: Duration::ZERO }).collect()
+                // Each body's grid points, as dispatched.
+                meshes
+                    .into_iter()
+                    .zip(batch)
+                    .map(|(meshes, (_, _, grids))| Surfaces {
+                        meshes,
+                        field_time: Duration::ZERO,
+                        points: grids.iter().map(|g| g.grid.point_count()).sum(),
+                    })
+                    .collect()
             }
             Err(e) => {
                 tracing::warn!("GPU polygonization failed ({e}); this batch's regions are made on the CPU");

@@ -388,8 +388,11 @@ pub struct Polygonized {
     pub retained_area: f64,
     /// Triangles made by the region polygonizer and the zippers.
     pub generated_triangles: usize,
-    /// Grid cells evaluated in the regions.
+    /// Cells of the region grids the kept attempt polygonized (their whole boxes; the field
+    /// is sampled only near the regions, see [`Polygonized::points_sampled`]).
     pub cells: usize,
+    /// Grid points where the field was sampled, over every attempt made.
+    pub points_sampled: usize,
     /// Seams that could not be matched (should be empty).
     pub unmatched_loops: usize,
     /// Attempts made: a failed one (a seam left open) is retried with the region boundaries
@@ -521,6 +524,7 @@ fn batch_unshaded(items: &[BatchItem], cell: f64, surfaces: &dyn RegionSurfaces)
         field_time: Duration,
         total: Duration,
         open: bool,
+        points: usize,
     }
     // The zones depend on the pose only; each attempt grows them a little.
     let mut states: Vec<State> = items
@@ -528,7 +532,15 @@ fn batch_unshaded(items: &[BatchItem], cell: f64, surfaces: &dyn RegionSurfaces)
         .map(|it| {
             let start = Instant::now();
             let zones = posed_zones(it.body, it.layout, it.posed, cell);
-            State { zones, best: None, attempts: 0, field_time: Duration::ZERO, total: start.elapsed(), open: true }
+            State {
+                zones,
+                best: None,
+                attempts: 0,
+                field_time: Duration::ZERO,
+                total: start.elapsed(),
+                open: true,
+                points: 0,
+            }
         })
         .collect();
     for extra in ATTEMPT_GROWTH {
@@ -561,7 +573,7 @@ fn batch_unshaded(items: &[BatchItem], cell: f64, surfaces: &dyn RegionSurfaces)
         let elapsed = start.elapsed();
         let points: Vec<usize> = prepared.iter().map(|p| p.grids.iter().map(|g| g.grid.point_count()).sum()).collect();
         let all = points.iter().sum::<usize>().max(1);
-        let field_times: Vec<Duration> = made.iter().map(|m| m.field_time).collect();
+        let field_times: Vec<(Duration, usize)> = made.iter().map(|m| (m.field_time, m.points)).collect();
         let finished: Vec<(Polygonized, Vec<Vec<u32>>, Defects, Duration)> = active
             .par_iter()
             .zip(prepared)
@@ -573,13 +585,14 @@ fn batch_unshaded(items: &[BatchItem], cell: f64, surfaces: &dyn RegionSurfaces)
                 (last, pending, found, start.elapsed())
             })
             .collect();
-        for (((&i, (last, pending, found, took)), pts), field) in
+        for (((&i, (last, pending, found, took)), pts), (field, sampled)) in
             active.iter().zip(finished).zip(points).zip(field_times)
         {
             let st = &mut states[i];
             let share = elapsed.mul_f64(pts as f64 / all as f64);
             st.total += share + took;
             st.field_time += field.min(share);
+            st.points += sampled;
             st.attempts += 1;
             let closed = found.closed;
             if st.best.as_ref().is_none_or(|b| found.rank() < b.2.rank()) {
@@ -594,6 +607,7 @@ fn batch_unshaded(items: &[BatchItem], cell: f64, surfaces: &dyn RegionSurfaces)
             let (mut last, pending) = st.best.map(|b| (b.0, b.1)).unwrap_or_default();
             last.attempts = st.attempts;
             last.field_time = st.field_time;
+            last.points_sampled = st.points;
             last.extract_time = st.total.saturating_sub(st.field_time);
             (last, pending)
         })
@@ -728,6 +742,10 @@ pub struct Surfaces {
     pub meshes: Vec<TriangleMesh>,
     /// Wall time of the field sampling (included in the total).
     pub field_time: Duration,
+    /// Grid points where the field was sampled (a region grid samples only the points near
+    /// its region, [`RegionGrid::near_mask`]; a surface kept from the frame before samples
+    /// none).
+    pub points: usize,
 }
 
 /// What samples the field on the region grids and extracts their surfaces: the CPU here
@@ -815,7 +833,9 @@ fn cpu_surfaces(posed: &PosedBody, grids: &[RegionGrid], collapse: Option<f64>) 
         };
         let field = |p: DVec3| posed.field_value(g.object, p);
         let sampling = Instant::now();
-        let values = sample_masked(&g.grid, &field, &g.near_mask());
+        let mask = g.near_mask();
+        out.points += mask.iter().filter(|&&m| m).count();
+        let values = sample_masked(&g.grid, &field, &mask);
         out.field_time += sampling.elapsed();
         let with_gradient = |p: DVec3| {
             let f = posed.field(g.object, p);

@@ -129,6 +129,8 @@ pub struct OneGrid {
     pub mesh: ShadedMesh,
     /// Wall time of sampling the field on the grid.
     pub field_time: std::time::Duration,
+    /// Grid points where the field was sampled (every point of the body's grid).
+    pub points: usize,
     /// Wall time of extraction, refinement and shading (the shading is in `display_time`
     /// instead with [`polygonize_one_grid_for_display`]).
     pub extract_time: std::time::Duration,
@@ -146,14 +148,14 @@ pub fn polygonize_one_grid(body: &PosedBody, cell: f64) -> OneGrid {
 /// gives a share of the cell ([`extract_refined_collapsed`], as [`CollapsedSurfaces`] does
 /// for the model's regions).
 pub fn polygonize_one_grid_with(body: &PosedBody, cell: f64, collapse: Option<f64>) -> OneGrid {
-    let Some((mesh, cells, field_time, start)) = one_grid_unshaded(body, cell, collapse) else {
+    let Some((mesh, (cells, points), field_time, start)) = one_grid_unshaded(body, cell, collapse) else {
         return OneGrid::default();
     };
     let (normals, colors): (Vec<DVec3>, Vec<DVec4>) =
         mesh.positions.par_iter().map(|&p| shade_by_winner(body, p)).unzip();
     let extract_time = start.elapsed().saturating_sub(field_time);
     let mesh = ShadedMesh { name: "body".into(), mesh, normals, colors, cells };
-    OneGrid { mesh, field_time, extract_time, display_time: std::time::Duration::ZERO }
+    OneGrid { mesh, field_time, points, extract_time, display_time: std::time::Duration::ZERO }
 }
 
 /// [`polygonize_one_grid_with`] (collapsed before refinement at `share`) made ready to draw
@@ -161,7 +163,7 @@ pub fn polygonize_one_grid_with(body: &PosedBody, cell: f64, collapse: Option<f6
 /// kept it — the naive baseline's twin of [`polygonize_regions_batch_for_display`], and the
 /// same mesh as `for_display` of `polygonize_one_grid_with`'s.
 pub fn polygonize_one_grid_for_display(body: &PosedBody, cell: f64, share: f64) -> OneGrid {
-    let Some((mesh, cells, field_time, start)) = one_grid_unshaded(body, cell, Some(share)) else {
+    let Some((mesh, (cells, points), field_time, start)) = one_grid_unshaded(body, cell, Some(share)) else {
         return OneGrid::default();
     };
     let extract_time = start.elapsed().saturating_sub(field_time);
@@ -172,7 +174,7 @@ pub fn polygonize_one_grid_for_display(body: &PosedBody, cell: f64, share: f64) 
         ShadedMesh { name: "body".into(), mesh, normals: vec![DVec3::ZERO; n], colors: vec![DVec4::ZERO; n], cells };
     let all: Vec<u32> = (0..n as u32).collect();
     let mesh = simplify::display_shaded(&unshaded, &all, cell, share, &|p| shade_by_winner(body, p));
-    OneGrid { mesh, field_time, extract_time, display_time: display.elapsed() }
+    OneGrid { mesh, field_time, points, extract_time, display_time: display.elapsed() }
 }
 
 /// The winning object at `p` (the largest field; none outside every object's bounds) and
@@ -193,13 +195,13 @@ fn shade_by_winner(body: &PosedBody, p: DVec3) -> (DVec3, DVec4) {
     }
 }
 
-/// The one grid's surface before shading: the mesh, the cells, the sampling time and when
-/// the work began; none for a body without bounds.
+/// The one grid's surface before shading: the mesh, the cells and the points sampled, the
+/// sampling time and when the work began; none for a body without bounds.
 fn one_grid_unshaded(
     body: &PosedBody,
     cell: f64,
     collapse: Option<f64>,
-) -> Option<(TriangleMesh, usize, std::time::Duration, std::time::Instant)> {
+) -> Option<(TriangleMesh, (usize, usize), std::time::Duration, std::time::Instant)> {
     let objects = body.objects().objects();
     let bounds = objects.iter().fold(Aabb::EMPTY, |b, o| b.union(o.bounds()));
     let field = |p: DVec3| winner(body, p).map_or(-1.0, |(_, v)| v);
@@ -229,5 +231,5 @@ fn one_grid_unshaded(
         ),
         None => extract_refined(&grid, &values, &with_gradient, &field, &straighten),
     };
-    Some((mesh, grid.cell_count(), field_time, start))
+    Some((mesh, (grid.cell_count(), grid.point_count()), field_time, start))
 }

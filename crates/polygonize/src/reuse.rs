@@ -216,7 +216,7 @@ impl<S: RegionSurfaces> RegionSurfaces for ReusedSurfaces<S> {
                     }
                 }
             }
-            out.push(Surfaces { meshes, field_time: new.field_time });
+            out.push(Surfaces { meshes, field_time: new.field_time, points: new.points });
         }
         out
     }

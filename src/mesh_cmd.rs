@@ -219,7 +219,7 @@ pub fn run(args: &MeshArgs) -> Result<()> {
                 );
             }
             let regions = serde_json::json!({
-                "attempts": p.attempts, "open_seams": p.unmatched_loops,
+                "attempts": p.attempts, "open_seams": p.unmatched_loops, "points_sampled": p.points_sampled,
                 "retained_area_fraction": p.retained_area_fraction(),
             });
             (p.meshes, p.retained_triangles, p.generated_triangles, p.cells, regions)

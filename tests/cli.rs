@@ -290,6 +290,7 @@ fn mesh_export_is_readable_by_a_gltf_importer_and_watertight() {
     let r = &s["regions"];
     assert!(r["attempts"].as_u64().is_some_and(|a| (1..=6).contains(&a)), "{r}");
     assert_eq!(r["open_seams"], 0, "{r}");
+    assert!(r["points_sampled"].as_u64().is_some_and(|n| n > 1000), "{r}");
     assert!(r["retained_area_fraction"].as_f64().is_some_and(|f| f > 0.05 && f < 1.0), "{r}");
     let obj = dir.join("a.obj");
     assert!(

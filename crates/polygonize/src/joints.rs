@@ -573,7 +573,7 @@ fn batch_unshaded(items: &[BatchItem], cell: f64, surfaces: &dyn RegionSurfaces)
         let elapsed = start.elapsed();
         let points: Vec<usize> = prepared.iter().map(|p| p.grids.iter().map(|g| g.grid.point_count()).sum()).collect();
         let all = points.iter().sum::<usize>().max(1);
-        let field_times: Vec<(Duration, usize)> = made.iter().map(|m| (m.field_time, m.points)).collect();
+        let sampling: Vec<(Duration, usize)> = made.iter().map(|m| (m.field_time, m.points)).collect();
         let finished: Vec<(Polygonized, Vec<Vec<u32>>, Defects, Duration)> = active
             .par_iter()
             .zip(prepared)
@@ -586,7 +586,7 @@ fn batch_unshaded(items: &[BatchItem], cell: f64, surfaces: &dyn RegionSurfaces)
             })
             .collect();
         for (((&i, (last, pending, found, took)), pts), (field, sampled)) in
-            active.iter().zip(finished).zip(points).zip(field_times)
+            active.iter().zip(finished).zip(points).zip(sampling)
         {
             let st = &mut states[i];
             let share = elapsed.mul_f64(pts as f64 / all as f64);

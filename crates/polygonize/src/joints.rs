@@ -1483,15 +1483,7 @@ fn collapse_flat_triangles(mesh: &mut TriangleMesh, max_edge: f64) {
         if flats.is_empty() {
             return;
         }
-        let n = mesh.positions.len();
-        let mut fans: Vec<Vec<u32>> = vec![Vec::new(); n];
-        for (t, tri) in mesh.triangles.iter().enumerate() {
-            for &v in tri {
-                if let Some(f) = fans.get_mut(v as usize) {
-                    f.push(t as u32);
-                }
-            }
-        }
+        let mut fans = triangles_by_vertex(mesh);
         let mut alive = vec![true; mesh.triangles.len()];
         let mut collapsed = 0;
         for t in flats {
@@ -1576,13 +1568,8 @@ fn collapse_onto(mesh: &mut TriangleMesh, fans: &mut [Vec<u32>], alive: &mut [bo
     true
 }
 
-/// Removes the connected components that contain the loops in `loops` when they are small,
-/// caps small holes in large ones (few vertices, or spanning less than `small` metres);
-/// returns how many loops could be neither.
-fn drop_slivers(mesh: &mut TriangleMesh, loops: &[Vec<u32>], small: f64) -> usize {
-    if loops.is_empty() {
-        return 0;
-    }
+/// Per vertex of `mesh`, the triangles that use it (an index past the vertices is skipped).
+fn triangles_by_vertex(mesh: &TriangleMesh) -> Vec<Vec<u32>> {
     let mut by_vertex: Vec<Vec<u32>> = vec![Vec::new(); mesh.positions.len()];
     for (t, tri) in mesh.triangles.iter().enumerate() {
         for &v in tri {
@@ -1591,6 +1578,17 @@ fn drop_slivers(mesh: &mut TriangleMesh, loops: &[Vec<u32>], small: f64) -> usiz
             }
         }
     }
+    by_vertex
+}
+
+/// Removes the connected components that contain the loops in `loops` when they are small,
+/// caps small holes in large ones (few vertices, or spanning less than `small` metres);
+/// returns how many loops could be neither.
+fn drop_slivers(mesh: &mut TriangleMesh, loops: &[Vec<u32>], small: f64) -> usize {
+    if loops.is_empty() {
+        return 0;
+    }
+    let by_vertex = triangles_by_vertex(mesh);
     let mut remove = vec![false; mesh.triangles.len()];
     let mut failures = 0;
     let mut caps = Vec::new();

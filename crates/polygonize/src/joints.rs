@@ -1237,27 +1237,8 @@ fn group_overlapping(zones: &[Zone], gap: f64) -> Vec<Vec<usize>> {
 /// loops cannot be told apart from the region's.
 fn regions_of(zones: &[Zone], extra: f64, gap: f64) -> Vec<Vec<Zone>> {
     let mut grown: Vec<Zone> = zones.iter().map(|z| z.grown(extra)).collect();
-    let mut groups = group_overlapping(&grown, gap);
-    // Growing a region's pieces towards each other and aligning their faces can carry a
-    // piece onto another region's: group again until no two regions meet.
-    for _ in 0..REGROUPINGS {
-        close_up(&mut grown, &groups, gap);
-        let again = group_overlapping(&grown, gap);
-        if again.len() == groups.len() {
-            break;
-        }
-        groups = again;
-    }
-    groups.into_iter().map(|g| g.into_iter().map(|i| grown[i]).collect()).collect()
-}
-
-/// Most times [`regions_of`] groups its pieces again.
-const REGROUPINGS: usize = 4;
-
-/// Within each group: pieces near each other but apart grown until they touch, then faces
-/// that nearly line up aligned (see [`align_faces`]).
-fn close_up(grown: &mut [Zone], groups: &[Vec<usize>], gap: f64) {
-    for g in groups {
+    let groups = group_overlapping(&grown, gap);
+    for g in &groups {
         for step in 0..4 {
             let apart: Vec<usize> = g
                 .iter()
@@ -1275,9 +1256,10 @@ fn close_up(grown: &mut [Zone], groups: &[Vec<usize>], gap: f64) {
             }
         }
     }
-    for g in groups {
-        align_faces(grown, g, gap);
+    for g in &groups {
+        align_faces(&mut grown, g, gap);
     }
+    groups.into_iter().map(|g| g.into_iter().map(|i| grown[i]).collect()).collect()
 }
 
 /// Overlapping boxes of one region that turn alike and have faces on the same side within
@@ -1686,10 +1668,9 @@ pub fn watertight(p: &Polygonized) -> bool {
 
 #[cfg(test)]
 mod tests {
-    use super::{Defects, collapse_flat_triangles, flip_flat_triangles, regions_of};
+    use super::{Defects, collapse_flat_triangles, flip_flat_triangles};
     use crate::check;
     use crate::tetra::TriangleMesh;
-    use crate::zone::Zone;
     use glam::DVec3;
 
     /// A tetrahedron whose face `ADB` is split at the middle `m` of `AB`, the seam closed by
@@ -1715,27 +1696,6 @@ mod tests {
         let kept = mesh.clone();
         flip_flat_triangles(&mut mesh);
         assert_eq!(mesh, kept);
-    }
-
-    /// Growing two pieces of a region until they touch can carry one within the gap of a
-    /// third piece that was apart from both: the three are one region then (two regions
-    /// that meet would polygonize the skin between them twice, and leave a loop of one
-    /// region's surface without a retained partner).
-    #[test]
-    fn pieces_grown_onto_another_region_join_it() {
-        let along = |lo: f64, hi: f64| {
-            Zone::aabb(vistel_field::Aabb::new(DVec3::new(lo, -0.1, -0.1), DVec3::new(hi, 0.1, 0.1)), 0.0)
-        };
-        let gap = 0.04;
-        // a and b 3 cm apart (one region, grown until they touch); c 5 cm past b.
-        let zones = [along(-0.1, 0.1), along(0.13, 0.33), along(0.38, 0.58)];
-        let regions = regions_of(&zones, 0.0, gap);
-        assert_eq!(regions.len(), 1, "{regions:?}");
-        // No two regions within the gap of each other, ever.
-        let apart = [along(-0.1, 0.1), along(0.5, 0.7)];
-        let two = regions_of(&apart, 0.0, gap);
-        assert_eq!(two.len(), 2);
-        assert!(two[0].iter().all(|a| two[1].iter().all(|b| !a.near(b, gap))));
     }
 
     /// Two flat triangles back to back on one line `p, m, r, q` (what is left where the loops

@@ -261,9 +261,17 @@ struct Harness<'a> {
     slots: Vec<usize>,
 }
 
-/// A participant's skin as made: its meshes; the time of sampling, of the rest of
-/// polygonization and of the collapse for drawing; the grid points sampled.
-type Skin = (Vec<ShadedMesh>, Duration, Duration, Duration, usize);
+/// A participant's skin as made.
+#[derive(Clone)]
+struct Skin {
+    /// Its meshes.
+    meshes: Vec<ShadedMesh>,
+    /// Time of sampling the field, of the rest of polygonization and of the collapse for
+    /// drawing.
+    times: [Duration; 3],
+    /// Grid points where the field was sampled.
+    points: usize,
+}
 
 /// Milliseconds since `t`.
 fn ms(t: Instant) -> f64 {
@@ -348,7 +356,11 @@ impl Harness<'_> {
                                 Some(share) => polygonize_one_grid_for_display(p, cell, share),
                                 None => polygonize_one_grid_with(p, cell, None),
                             };
-                            (vec![g.mesh], g.field_time, g.extract_time, g.display_time, g.points)
+                            Skin {
+                                meshes: vec![g.mesh],
+                                times: [g.field_time, g.extract_time, g.display_time],
+                                points: g.points,
+                            }
                         })
                         .collect()
                 } else {
@@ -380,7 +392,11 @@ impl Harness<'_> {
                         for (&k, r) in at.iter().zip(results) {
                             run.unmatched_seams += r.unmatched_loops;
                             run.attempts.push(r.attempts as f64);
-                            made[k] = Some((r.meshes, r.field_time, r.extract_time, r.display_time, r.points_sampled));
+                            made[k] = Some(Skin {
+                                meshes: r.meshes,
+                                times: [r.field_time, r.extract_time, r.display_time],
+                                points: r.points_sampled,
+                            });
                         }
                     }
                     made.into_iter().flatten().collect()
@@ -389,10 +405,10 @@ impl Harness<'_> {
                 // the participants' own timers split theirs (which overlap).
                 let wall = ms(s);
                 let secs = |d: &Duration| d.as_secs_f64();
-                let [f, e, d] = skins
-                    .iter()
-                    .fold([0.0; 3], |[f, e, d], (_, fi, ei, di, _)| [f + secs(fi), e + secs(ei), d + secs(di)]);
-                points = skins.iter().map(|s| s.4 as f64).sum();
+                let [f, e, d] = skins.iter().fold([0.0; 3], |[f, e, d], s| {
+                    [f + secs(&s.times[0]), e + secs(&s.times[1]), d + secs(&s.times[2])]
+                });
+                points = skins.iter().map(|s| s.points as f64).sum();
                 let all = f + e + d;
                 if all > 0.0 {
                     field += wall * f / all;
@@ -402,7 +418,7 @@ impl Harness<'_> {
                 let s = Instant::now();
                 let m = skins
                     .iter()
-                    .map(|(objects, ..)| {
+                    .map(|Skin { meshes: objects, .. }| {
                         cells += objects.iter().map(|m| m.cells).max().unwrap_or(0) as f64;
                         meeting::participant_mesh(objects)
                     })

@@ -41,6 +41,20 @@ fn edges_of(t: &[u32; 3]) -> [(u32, u32); 3] {
     [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])]
 }
 
+/// Whether a triangle with edges `e1 = b − a`, `e2 = c − a` from its first corner and
+/// normal `n = e1 × e2` has no area: `|n|` below `1e-14` of its longer edge squared (what
+/// [`MeshStats::degenerate_triangles`] counts).
+pub(crate) fn no_area(e1: DVec3, e2: DVec3, n: DVec3) -> bool {
+    let scale = e1.length().max(e2.length()).max(1e-300);
+    n.length() <= 1e-14 * scale * scale
+}
+
+/// Whether the triangle `a, b, c` has no area (see [`no_area`]).
+pub(crate) fn degenerate(a: DVec3, b: DVec3, c: DVec3) -> bool {
+    let (e1, e2) = (b - a, c - a);
+    no_area(e1, e2, e1.cross(e2))
+}
+
 /// Measures `mesh`.
 pub fn check(mesh: &TriangleMesh) -> MeshStats {
     let n = mesh.positions.len();
@@ -62,11 +76,11 @@ pub fn check(mesh: &TriangleMesh) -> MeshStats {
     let mut outside: HashMap<(u32, u32), (u32, u32)> = HashMap::default();
     for t in &mesh.triangles {
         let [a, b, c] = t.map(|v| mesh.positions.get(v as usize).copied().unwrap_or_default());
-        let nrm = (b - a).cross(c - a);
+        let (e1, e2) = (b - a, c - a);
+        let nrm = e1.cross(e2);
         stats.area += 0.5 * nrm.length();
         stats.volume += a.dot(b.cross(c)) / 6.0;
-        let scale = (b - a).length().max((c - a).length()).max(1e-300);
-        if nrm.length() <= 1e-14 * scale * scale {
+        if no_area(e1, e2, nrm) {
             stats.degenerate_triangles += 1;
         }
         for (p, q) in edges_of(t) {

@@ -30,6 +30,7 @@
 //! (the calf against the thigh at full flexion): they blend instead, and any seam that does
 //! not match is reported in [`Polygonized::unmatched_loops`].
 
+use crate::check::degenerate;
 use crate::clip::{Side, clip_signed_sided, zip};
 use crate::tetra::{Grid, TriangleMesh, extract_refined, ratio_form, sample_masked};
 use crate::zone::Zone;
@@ -1072,8 +1073,7 @@ fn finish(prep: Prepared, meshes: Vec<TriangleMesh>) -> (Polygonized, Vec<Vec<u3
         // the surface (a tiny dome of one side poking across it): drop the sliver. A large
         // component without a partner is a real failure and is counted.
         result.unmatched_loops += drop_slivers(&mut out.mesh, &unmatched, SMALL_HOLE_CELLS * cell);
-        flip_flat_triangles(&mut out.mesh);
-        collapse_flat_triangles(&mut out.mesh, FLAT_COLLAPSE_CELLS * cell);
+        mend_flat_triangles(&mut out.mesh, FLAT_COLLAPSE_CELLS * cell);
         out.cells = result.cells;
         result.meshes.push(out);
         unshaded.push(pending);
@@ -1370,10 +1370,28 @@ const SMALL_HOLE_CELLS: f64 = 1.5;
 /// Passes of [`flip_flat_triangles`] (a flip can leave a flat neighbour of its own).
 const FLAT_PASSES: usize = 4;
 
-/// Whether the triangle `a, b, c` has no area: the test of [`check`]'s degenerate triangles.
-fn flat(a: DVec3, b: DVec3, c: DVec3) -> bool {
-    let scale = (b - a).length().max((c - a).length()).max(1e-300);
-    (b - a).cross(c - a).length() <= 1e-14 * scale * scale
+/// Whether triangle `t` of `m` has no area (a corner past the vertices: no).
+fn flat_triangle(m: &TriangleMesh, t: usize) -> bool {
+    let [a, b, c] = m.triangles[t].map(|v| m.positions.get(v as usize).copied().unwrap_or(DVec3::NAN));
+    degenerate(a, b, c)
+}
+
+/// Keeps the triangles `keep` says yes to, by index.
+fn retain_by_index(triangles: &mut Vec<[u32; 3]>, keep: impl Fn(usize) -> bool) {
+    let mut k = 0;
+    triangles.retain(|_| {
+        k += 1;
+        keep(k - 1)
+    });
+}
+
+/// The zipper's flat triangles mended: flipped where they can be
+/// ([`flip_flat_triangles`]), the rest collapsed by an edge of at most `max_edge`
+/// ([`collapse_flat_triangles`]). A mesh without one costs one pass over its triangles.
+fn mend_flat_triangles(mesh: &mut TriangleMesh, max_edge: f64) {
+    if flip_flat_triangles(mesh) {
+        collapse_flat_triangles(mesh, max_edge);
+    }
 }
 
 /// Removes the zipper's flat triangles: where a retained loop and the region's loop run
@@ -1383,20 +1401,15 @@ fn flat(a: DVec3, b: DVec3, c: DVec3) -> bool {
 /// `m` on its longest edge `pq`, is flipped with its neighbour `(q, p, r)` across that edge
 /// into `(p, r, m)` and `(r, q, m)`: the neighbour split at `m`, the same surface, closed
 /// and oriented as before. A mesh without a flat triangle (nearly every one) is left as it
-/// is after one pass over its triangles.
-fn flip_flat_triangles(mesh: &mut TriangleMesh) {
+/// is after one pass over its triangles. Returns whether flat triangles may be left.
+fn flip_flat_triangles(mesh: &mut TriangleMesh) -> bool {
     let at = |p: &[DVec3], v: u32| p.get(v as usize).copied().unwrap_or(DVec3::NAN);
     for _ in 0..FLAT_PASSES {
-        let p = &mesh.positions;
-        let flats: Vec<usize> = (0..mesh.triangles.len())
-            .filter(|&t| {
-                let [a, b, c] = mesh.triangles[t].map(|v| at(p, v));
-                flat(a, b, c)
-            })
-            .collect();
+        let flats: Vec<usize> = (0..mesh.triangles.len()).filter(|&t| flat_triangle(mesh, t)).collect();
         if flats.is_empty() {
-            return;
+            return false;
         }
+        let p = &mesh.positions;
         // Directed edge → triangle, over the whole mesh (only when something is flat).
         let mut by_edge: rustc_hash::FxHashMap<(u32, u32), usize> = rustc_hash::FxHashMap::default();
         for (t, tri) in mesh.triangles.iter().enumerate() {
@@ -1428,7 +1441,7 @@ fn flip_flat_triangles(mesh: &mut TriangleMesh) {
             let (pp, qp, mp, rp) = (at(p, pv), at(p, qv), at(p, mv), at(p, rv));
             // m strictly inside pq, and the two halves with area (else leave it).
             let s = (mp - pp).dot(qp - pp) / (qp - pp).length_squared().max(1e-300);
-            if rv == mv || !(0.0 < s && s < 1.0) || flat(pp, rp, mp) || flat(rp, qp, mp) {
+            if rv == mv || !(0.0 < s && s < 1.0) || degenerate(pp, rp, mp) || degenerate(rp, qp, mp) {
                 continue;
             }
             mesh.triangles[t] = [pv, rv, mv];
@@ -1438,9 +1451,10 @@ fn flip_flat_triangles(mesh: &mut TriangleMesh) {
             flipped += 1;
         }
         if flipped == 0 {
-            return;
+            return true;
         }
     }
+    true
 }
 
 /// The longest edge of a flat triangle [`collapse_flat_triangles`] collapses, in cells.
@@ -1456,12 +1470,8 @@ const FLAT_COLLAPSE_CELLS: f64 = 0.5;
 /// over or loses its area. The vertex that moved is left unused. A mesh without a flat
 /// triangle is left as it is after one pass over its triangles.
 fn collapse_flat_triangles(mesh: &mut TriangleMesh, max_edge: f64) {
-    let flat_at = |m: &TriangleMesh, t: usize| {
-        let [a, b, c] = m.triangles[t].map(|v| m.positions.get(v as usize).copied().unwrap_or(DVec3::NAN));
-        flat(a, b, c)
-    };
     for _ in 0..FLAT_PASSES {
-        let flats: Vec<usize> = (0..mesh.triangles.len()).filter(|&t| flat_at(mesh, t)).collect();
+        let flats: Vec<usize> = (0..mesh.triangles.len()).filter(|&t| flat_triangle(mesh, t)).collect();
         if flats.is_empty() {
             return;
         }
@@ -1469,7 +1479,7 @@ fn collapse_flat_triangles(mesh: &mut TriangleMesh, max_edge: f64) {
         let mut alive = vec![true; mesh.triangles.len()];
         let mut collapsed = 0;
         for t in flats {
-            if !alive[t] || !flat_at(mesh, t) {
+            if !alive[t] || !flat_triangle(mesh, t) {
                 continue;
             }
             let tri = mesh.triangles[t];
@@ -1487,11 +1497,7 @@ fn collapse_flat_triangles(mesh: &mut TriangleMesh, max_edge: f64) {
                 }
             }
         }
-        let mut k = 0;
-        mesh.triangles.retain(|_| {
-            k += 1;
-            alive[k - 1]
-        });
+        retain_by_index(&mut mesh.triangles, |t| alive[t]);
         if collapsed == 0 {
             return;
         }
@@ -1530,7 +1536,9 @@ fn collapse_onto(mesh: &mut TriangleMesh, fans: &mut [Vec<u32>], alive: &mut [bo
         let after = tri.map(|v| if v == a { pos(b) } else { pos(v) });
         let (n0, n1) =
             ((before[1] - before[0]).cross(before[2] - before[0]), (after[1] - after[0]).cross(after[2] - after[0]));
-        if flat(after[0], after[1], after[2]) || (!flat(before[0], before[1], before[2]) && n0.dot(n1) <= 0.0) {
+        if degenerate(after[0], after[1], after[2])
+            || (!degenerate(before[0], before[1], before[2]) && n0.dot(n1) <= 0.0)
+        {
             return false;
         }
     }
@@ -1608,11 +1616,7 @@ fn drop_slivers(mesh: &mut TriangleMesh, loops: &[Vec<u32>], small: f64) -> usiz
             seen.into_iter().for_each(|t| remove[t as usize] = true);
         }
     }
-    let mut k = 0;
-    mesh.triangles.retain(|_| {
-        k += 1;
-        !remove[k - 1]
-    });
+    retain_by_index(&mut mesh.triangles, |t| !remove[t]);
     mesh.triangles.extend(caps);
     failures
 }

@@ -1,8 +1,11 @@
-// Marching tetrahedra on the GPU: every cell of every grid in one dispatch, triangles
-// appended to one buffer with an atomic counter (an overflow flag tells the host to grow the
-// buffer and retry), then indirect draw arguments. CPU reference:
-// vistel_polygonize::extract_linear — crates/gpu/tests/extract.rs compares the two on
-// lavapipe. The cell split, case handling and orientation are those of
+// Marching tetrahedra on the GPU: every cell of every grid in one dispatch, in two passes —
+// `classify` lists the cells the surface crosses (an atomic append), `extract` makes their
+// triangles, one invocation per listed cell (a SIMD rasterizer runs a workgroup's lanes in
+// step: cells in grid order leave most lanes of the triangle-making code idle, the list
+// keeps them busy) — triangles appended to one buffer with an atomic counter (an overflow
+// flag tells the host to grow the buffer and retry), then indirect draw arguments. CPU
+// reference: vistel_polygonize::extract_linear — crates/gpu/tests/extract.rs compares the
+// two on lavapipe. The cell split, case handling and orientation are those of
 // crates/polygonize/src/tetra.rs, so the result is closed wherever the CPU's is.
 
 // Rust twin: vistel_gpu::extract::GridDesc (64 bytes).
@@ -26,16 +29,26 @@ struct ExtractParams {
     _pad: u32,
 }
 
+// Whether each vertex's normal comes from the sampled field's gradient (a surface to draw);
+// false: every vertex gets its face's normal — for the polygonizer, which welds the
+// positions and keeps nothing else (the gradients are a third of the shader's work).
+override WITH_NORMALS: bool = true;
+
 @group(0) @binding(0) var<storage, read> grids: array<GridDesc>;
 @group(0) @binding(1) var<storage, read> values: array<f32>;
 // Three render vertices per triangle, 12 floats each in the layout of vistel_scene::Vertex
 // (position, normal, uv, colour): drawable as it is. uv.x holds the grid index.
 @group(0) @binding(2) var<storage, read_write> triangles: array<f32>;
-// [0]: triangles made (may exceed the capacity), [1]: 1 when some did not fit.
-@group(0) @binding(3) var<storage, read_write> counter: array<atomic<u32>, 2>;
+// [0]: triangles made (may exceed the capacity), [1]: 1 when some did not fit, [2]: cells
+// listed in `crossed`.
+@group(0) @binding(3) var<storage, read_write> counter: array<atomic<u32>, 3>;
 @group(0) @binding(4) var<uniform> params: ExtractParams;
 // Indirect draw arguments: vertex count, instance count, first vertex, first instance.
 @group(0) @binding(5) var<storage, read_write> draw: array<u32, 4>;
+// The cells the surface crosses (dispatch cell indices), as `classify` found them.
+@group(0) @binding(6) var<storage, read_write> crossed: array<u32>;
+// The workgroups of `extract` (x, y, z), written by `plan` for an indirect dispatch.
+@group(0) @binding(7) var<storage, read_write> work: array<u32, 3>;
 
 const CORNER = array<vec3<u32>, 8>(
     vec3<u32>(0u, 0u, 0u), vec3<u32>(1u, 0u, 0u), vec3<u32>(0u, 1u, 0u), vec3<u32>(1u, 1u, 0u),
@@ -166,7 +179,11 @@ fn emit(e0: array<vec3<u32>, 2>, e1: array<vec3<u32>, 2>, e2: array<vec3<u32>, 2
     var face = cross(p[1] - p[0], p[2] - p[0]);
     face = select(vec3<f32>(0.0, 1.0, 0.0), normalize(face), dot(face, face) > 1e-30);
     for (var q = 0u; q < 3u; q++) {
-        write_vertex(3u * slot + q, p[q], edge_normal(edges[q][0], edges[q][1], face));
+        var n = face;
+        if (WITH_NORMALS) {
+            n = edge_normal(edges[q][0], edges[q][1], face);
+        }
+        write_vertex(3u * slot + q, p[q], n);
     }
 }
 
@@ -224,12 +241,13 @@ fn tetra(k: vec4<u32>, corner: array<vec3<u32>, 8>, inside: array<bool, 8>) {
     }
 }
 
-@compute @workgroup_size(64)
-fn extract(@builtin(global_invocation_id) id: vec3<u32>) {
-    let cell = id.x + id.y * 65535u * 64u;
-    if (cell >= params.cells) {
-        return;
-    }
+// The cell's corners and which lie inside (for `tetra`).
+var<private> g_corner: array<vec3<u32>, 8>;
+var<private> g_inside: array<bool, 8>;
+
+// Loads dispatch cell `cell` (its grid, corners and their signs); whether the surface
+// crosses it (corners on both sides, none of them left out).
+fn load_cell(cell: u32) -> bool {
     // The cell's grid: the last whose first cell is at most `cell` (first cells ascend; a
     // grid of no cells shares its first cell with the next), by bisection — a meeting's
     // frame has hundreds of grids.
@@ -250,33 +268,57 @@ fn extract(@builtin(global_invocation_id) id: vec3<u32>) {
     let cx = p.x - 1u;
     let cy = p.y - 1u;
     let base = vec3<u32>(local % cx, (local / cx) % cy, local / (cx * cy));
-    var corner: array<vec3<u32>, 8>;
-    var inside: array<bool, 8>;
     var any_in = false;
     var any_out = false;
     for (var c = 0u; c < 8u; c++) {
-        corner[c] = base + CORNER[c];
-        let value = values[point_index(corner[c])];
+        g_corner[c] = base + CORNER[c];
+        let value = values[point_index(g_corner[c])];
         // NaN: a sample left out (see `sample_where`): skip the cell.
         if (is_nan(value)) {
-            return;
+            return false;
         }
-        inside[c] = value > 0.0;
-        any_in = any_in || inside[c];
-        any_out = any_out || !inside[c];
+        g_inside[c] = value > 0.0;
+        any_in = any_in || g_inside[c];
+        any_out = any_out || !g_inside[c];
     }
-    if (!(any_in && any_out)) {
+    return any_in && any_out;
+}
+
+// Pass 1, one invocation per cell of every grid: the crossed cells listed.
+@compute @workgroup_size(64)
+fn classify(@builtin(global_invocation_id) id: vec3<u32>) {
+    let cell = id.x + id.y * 65535u * 64u;
+    if (cell >= params.cells || !load_cell(cell)) {
+        return;
+    }
+    crossed[atomicAdd(&counter[2], 1u)] = cell;
+}
+
+// One invocation: the workgroups `extract` is dispatched with (rows of 65,535).
+@compute @workgroup_size(1)
+fn plan() {
+    let groups = (atomicLoad(&counter[2]) + 63u) / 64u;
+    work[0] = min(groups, 65535u);
+    work[1] = (groups + 65534u) / 65535u;
+    work[2] = 1u;
+}
+
+// Pass 2, one invocation per listed cell: its triangles.
+@compute @workgroup_size(64)
+fn extract(@builtin(global_invocation_id) id: vec3<u32>) {
+    let i = id.x + id.y * 65535u * 64u;
+    if (i >= atomicLoad(&counter[2]) || !load_cell(crossed[i])) {
         return;
     }
     g_tris = 0u;
     for (var t = 0u; t < 6u; t++) {
-        tetra(TETS[t], corner, inside);
+        tetra(TETS[t], g_corner, g_inside);
     }
     for (var q = 0u; q < g_tris; q++) {
         let e = g_tri_edges[q];
         let edge = array<vec3<u32>, 6>(
-            corner[e & 7u], corner[(e >> 3u) & 7u], corner[(e >> 6u) & 7u],
-            corner[(e >> 9u) & 7u], corner[(e >> 12u) & 7u], corner[(e >> 15u) & 7u],
+            g_corner[e & 7u], g_corner[(e >> 3u) & 7u], g_corner[(e >> 6u) & 7u],
+            g_corner[(e >> 9u) & 7u], g_corner[(e >> 12u) & 7u], g_corner[(e >> 15u) & 7u],
         );
         emit(array(edge[0], edge[1]), array(edge[2], edge[3]), array(edge[4], edge[5]), g_tri_inner[q]);
     }

@@ -1,7 +1,8 @@
 //! GPU surface extraction (`shaders/extract.wgsl`): marching tetrahedra over every cell of
-//! many sampled grids in one dispatch, triangles appended with an atomic counter, an overflow
-//! flag with grow-and-retry, and indirect draw arguments. CPU reference:
-//! `vistel_polygonize::extract_linear`.
+//! many sampled grids in one submission — a pass listing the cells the surface crosses, and
+//! one over the list (dispatched indirectly, its size counted on the GPU) making their
+//! triangles — appended with an atomic counter, an overflow flag with grow-and-retry, and
+//! indirect draw arguments. CPU reference: `vistel_polygonize::extract_linear`.
 
 use crate::device::GpuContext;
 use crate::error::{GpuError, Result};
@@ -107,7 +108,12 @@ pub struct GpuSurface {
 /// The extraction pipelines.
 #[derive(Debug)]
 pub struct ExtractStage {
+    classify: wgpu::ComputePipeline,
+    plan: wgpu::ComputePipeline,
     extract: wgpu::ComputePipeline,
+    /// `extract` built with `WITH_NORMALS = false`: every vertex gets its face's normal
+    /// (see [`ExtractStage::run_for_welding`]).
+    positions: wgpu::ComputePipeline,
     finish: wgpu::ComputePipeline,
 }
 
@@ -115,17 +121,23 @@ impl ExtractStage {
     /// Builds the pipelines.
     pub fn new(ctx: &GpuContext) -> Result<Self> {
         let module = crate::shader::module(&ctx.device, "extract.wgsl")?;
-        let pipeline = |entry: &str| {
+        let pipeline = |entry: &str, constants: &[(&str, f64)]| {
             ctx.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                 label: Some(entry),
                 layout: None,
                 module: &module,
                 entry_point: Some(entry),
-                compilation_options: Default::default(),
+                compilation_options: wgpu::PipelineCompilationOptions { constants, ..Default::default() },
                 cache: None,
             })
         };
-        Ok(ExtractStage { extract: pipeline("extract"), finish: pipeline("finish") })
+        Ok(ExtractStage {
+            classify: pipeline("classify", &[]),
+            plan: pipeline("plan", &[]),
+            extract: pipeline("extract", &[]),
+            positions: pipeline("extract", &[("WITH_NORMALS", 0.0)]),
+            finish: pipeline("finish", &[]),
+        })
     }
 
     /// Extracts the surfaces of all `grids` in one dispatch, starting with room for
@@ -201,6 +213,30 @@ impl ExtractStage {
         values: &wgpu::Buffer,
         capacity: u32,
     ) -> Result<Option<GpuSurface>> {
+        self.extract_values(ctx, grids, values, capacity, true)
+    }
+
+    /// [`ExtractStage::run_with_values`] for a caller that welds the triangles' positions and
+    /// keeps nothing else: the same triangles and positions, each vertex given its
+    /// triangle's face normal instead of the field's gradient.
+    pub fn run_for_welding(
+        &self,
+        ctx: &GpuContext,
+        grids: &[GridShape],
+        values: &wgpu::Buffer,
+        capacity: u32,
+    ) -> Result<Option<GpuSurface>> {
+        self.extract_values(ctx, grids, values, capacity, false)
+    }
+
+    fn extract_values(
+        &self,
+        ctx: &GpuContext,
+        grids: &[GridShape],
+        values: &wgpu::Buffer,
+        capacity: u32,
+        normals: bool,
+    ) -> Result<Option<GpuSurface>> {
         let mut descs = Vec::with_capacity(grids.len());
         let (mut samples, mut cells): (u64, u64) = (0, 0);
         for (g, grid) in grids.iter().enumerate() {
@@ -243,8 +279,9 @@ impl ExtractStage {
         let most = (limit / TRIANGLE_BYTES).clamp(1, u32::MAX as u64) as u32;
         let mut capacity = capacity.clamp(1, most);
         for attempt in 1.. {
+            let extract = if normals { &self.extract } else { &self.positions };
             let (made, overflow, vertices, draw) =
-                self.dispatch(ctx, &grid_buf, values, descs.len() as u32, cells, capacity)?;
+                self.dispatch(ctx, extract, (&grid_buf, values), (descs.len() as u32, cells), capacity)?;
             if !overflow {
                 return Ok(Some(GpuSurface { vertices, draw, triangles: made, attempts: attempt }));
             }
@@ -260,10 +297,9 @@ impl ExtractStage {
     fn dispatch(
         &self,
         ctx: &GpuContext,
-        grid_buf: &wgpu::Buffer,
-        value_buf: &wgpu::Buffer,
-        grids: u32,
-        cells: u32,
+        extract: &wgpu::ComputePipeline,
+        (grid_buf, value_buf): (&wgpu::Buffer, &wgpu::Buffer),
+        (grids, cells): (u32, u32),
         capacity: u32,
     ) -> Result<(u32, bool, wgpu::Buffer, wgpu::Buffer)> {
         let d = &ctx.device;
@@ -281,8 +317,21 @@ impl ExtractStage {
         let tri_buf = storage("extract triangles", capacity as u64 * TRIANGLE_BYTES);
         let counter = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("extract counter"),
-            contents: bytemuck::cast_slice(&[0u32; 2]),
+            contents: bytemuck::cast_slice(&[0u32; 3]),
             usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+        });
+        // The crossed cells (at most all of them) and the extraction's workgroups.
+        let crossed = d.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("extract crossed cells"),
+            size: 4 * u64::from(cells.max(1)),
+            usage: wgpu::BufferUsages::STORAGE,
+            mapped_at_creation: false,
+        });
+        let work = d.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("extract workgroups"),
+            size: 12,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::INDIRECT,
+            mapped_at_creation: false,
         });
         let params = ExtractParams { grids, cells, capacity, pad: 0 };
         let param_buf = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -291,29 +340,40 @@ impl ExtractStage {
             usage: wgpu::BufferUsages::UNIFORM,
         });
         let draw = storage("extract draw args", 16);
-        let entries = [grid_buf, value_buf, &tri_buf, &counter, &param_buf, &draw];
-        let bind = |pipeline: &wgpu::ComputePipeline| {
-            // Each entry point binds only what it uses (layouts are derived from the shader).
+        let entries = [grid_buf, value_buf, &tri_buf, &counter, &param_buf, &draw, &crossed, &work];
+        // Each entry point binds only what it uses (layouts are derived from the shader).
+        let bind = |pipeline: &wgpu::ComputePipeline, used: &[u32]| {
             let layout = pipeline.get_bind_group_layout(0);
-            let used: &[u32] = if std::ptr::eq(pipeline, &self.finish) { &[3, 4, 5] } else { &[0, 1, 2, 3, 4] };
             let e: Vec<wgpu::BindGroupEntry> = used
                 .iter()
                 .map(|&i| wgpu::BindGroupEntry { binding: i, resource: entries[i as usize].as_entire_binding() })
                 .collect();
             d.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("extract"), layout: &layout, entries: &e })
         };
-        let (bind_extract, bind_finish) = (bind(&self.extract), bind(&self.finish));
+        let passes = [
+            (&self.classify, bind(&self.classify, &[0, 1, 3, 4, 6])),
+            (&self.plan, bind(&self.plan, &[3, 7])),
+            (extract, bind(extract, &[0, 1, 2, 3, 4, 6])),
+            (&self.finish, bind(&self.finish, &[3, 4, 5])),
+        ];
         let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("extract") });
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes: None });
-            pass.set_pipeline(&self.extract);
-            pass.set_bind_group(0, &bind_extract, &[]);
-            let groups = cells.div_ceil(64);
-            let (x, y) = if groups <= 65_535 { (groups, 1) } else { (65_535, groups.div_ceil(65_535)) };
-            pass.dispatch_workgroups(x, y, 1);
-            pass.set_pipeline(&self.finish);
-            pass.set_bind_group(0, &bind_finish, &[]);
-            pass.dispatch_workgroups(1, 1, 1);
+            for (k, (pipeline, group)) in passes.iter().enumerate() {
+                pass.set_pipeline(pipeline);
+                pass.set_bind_group(0, group, &[]);
+                match k {
+                    // Every cell.
+                    0 => {
+                        let groups = cells.div_ceil(64);
+                        let (x, y) = if groups <= 65_535 { (groups, 1) } else { (65_535, groups.div_ceil(65_535)) };
+                        pass.dispatch_workgroups(x, y, 1);
+                    }
+                    // The crossed cells, as many as `plan` counted.
+                    2 => pass.dispatch_workgroups_indirect(&work, 0),
+                    _ => pass.dispatch_workgroups(1, 1, 1),
+                }
+            }
         }
         ctx.queue.submit([enc.finish()]);
         // Only the counter comes back (to know whether everything fitted).

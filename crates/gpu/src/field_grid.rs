@@ -9,7 +9,7 @@ use crate::error::{GpuError, Result};
 use bytemuck::{Pod, Zeroable};
 use glam::{DQuat, DVec3};
 use vistel_avatar::BakedBody;
-use vistel_field::{AxialScale, CreasePlane, Density, Primitive};
+use vistel_field::{Aabb, AxialScale, CreasePlane, Density, Primitive};
 use vistel_polygonize::Zone;
 use wgpu::util::DeviceExt;
 
@@ -190,7 +190,17 @@ impl FieldJob {
     pub fn position(&self, i: u32, j: u32, k: u32) -> DVec3 {
         self.origin + DVec3::new(i as f64, j as f64, k as f64) * self.cell
     }
+
+    /// The box its points span.
+    pub fn bounds(&self) -> Aabb {
+        let [nx, ny, nz] = self.points.map(|n| n.saturating_sub(1));
+        Aabb::new(self.origin, self.position(nx, ny, nz))
+    }
 }
+
+/// How far past a job's grid a segment's support may end and still be placed for it (the
+/// shader places points in `f32`, a few micrometres off over a body's size).
+const CULL_MARGIN: f64 = 1e-3;
 
 /// The baked grids of several avatars, on the GPU.
 #[derive(Debug)]
@@ -292,17 +302,52 @@ impl ResidentGrids {
                     job.creases.len()
                 )));
             }
-            let first = instances.len() as u32;
-            for (local, &(s, rot, t)) in job.segments.iter().enumerate() {
-                let &(g0, gn, support) = avatar.get(s).ok_or_else(|| bad(format!("no segment {s}")))?;
+            // Only the segments whose support reaches the job's grid are placed (the others
+            // are zero at every one of its points), renumbered in order, creases after them.
+            let reach = job.bounds().expanded(CULL_MARGIN);
+            let mut renumber: Vec<Option<usize>> = Vec::with_capacity(job.segments.len() + job.creases.len());
+            let mut placed = Vec::with_capacity(job.segments.len());
+            for &(s, rot, t) in &job.segments {
+                let &(_, _, support) = avatar.get(s).ok_or_else(|| bad(format!("no segment {s}")))?;
                 if !(rot.is_finite() && rot.length_squared() > 1e-12 && t.is_finite()) {
                     return Err(bad(format!("segment {s}: rotation and translation must be finite")));
                 }
-                let q = rot.normalize().inverse().as_quat();
                 let sc = job.stretch(s);
                 if !(sc.centre.is_finite() && sc.axis.is_finite() && sc.axial > 0.0 && sc.radial > 0.0) {
                     return Err(bad(format!("segment {s}: its scaling must be finite and positive")));
                 }
+                let rot = rot.normalize();
+                let world = Aabb::from_points(support.corners().iter().map(|&r| rot * sc.scale(r) + t));
+                let reaches = !support.is_empty() && !world.intersection(reach).is_empty();
+                renumber.push(reaches.then_some(placed.len()));
+                if reaches {
+                    placed.push(renumber.len() - 1);
+                }
+            }
+            let local_of = |s: usize| job.segments.iter().position(|x| x.0 == s);
+            // A crease is −(1 − β) min(fa, fb): zero where either segment is.
+            let kept_creases: Vec<usize> = (0..job.creases.len())
+                .filter(|&k| {
+                    let (a, b, _) = job.creases[k];
+                    let placed_at = |s| local_of(s).and_then(|l| renumber[l]);
+                    placed_at(a).is_some() && placed_at(b).is_some() || local_of(a).is_none() || local_of(b).is_none()
+                })
+                .collect();
+            for k in 0..job.creases.len() {
+                renumber.push(kept_creases.iter().position(|&x| x == k).map(|i| placed.len() + i));
+            }
+            let new_mask = |old: u64| -> u64 {
+                (0..64usize)
+                    .filter(|&j| (old >> j) & 1 == 1)
+                    .filter_map(|j| renumber.get(j).copied().flatten())
+                    .fold(0u64, |m, j| m | (1u64 << j))
+            };
+            let first = instances.len() as u32;
+            for &local in &placed {
+                let (s, rot, t) = job.segments[local];
+                let &(g0, gn, support) = avatar.get(s).ok_or_else(|| bad(format!("no segment {s}")))?;
+                let q = rot.normalize().inverse().as_quat();
+                let sc = job.stretch(s);
                 let (c, a) = (sc.centre.as_vec3(), sc.axis.as_vec3());
                 instances.push(SegmentInstance {
                     scale_axis: [a.x, a.y, a.z, (1.0 / sc.axial) as f32],
@@ -312,7 +357,7 @@ impl ResidentGrids {
                     support_min: [support.min.x as f32, support.min.y as f32, support.min.z as f32, 0.0],
                     support_max: [support.max.x as f32, support.max.y as f32, support.max.z as f32, 0.0],
                     grids: {
-                        let mask = job.blends.as_ref().map_or(0, |g| g.partners(local));
+                        let mask = job.blends.as_ref().map_or(0, |g| new_mask(g.partners(local)));
                         [g0, gn, mask as u32, (mask >> 32) as u32]
                     },
                 });
@@ -338,11 +383,11 @@ impl ResidentGrids {
                 }
             }
             let first_crease = balls.len() as u32;
-            for &(a, b, plane) in &job.creases {
+            for &k in &kept_creases {
+                let (a, b, plane) = job.creases[k];
                 let local = |s: usize| {
-                    job.segments
-                        .iter()
-                        .position(|x| x.0 == s)
+                    local_of(s)
+                        .and_then(|l| renumber[l])
                         .ok_or_else(|| bad(format!("crease segment {s} is not among the job's segments")))
                 };
                 let (la, lb) = (local(a)?, local(b)?);
@@ -358,14 +403,22 @@ impl ResidentGrids {
             let first_link = balls.len() as u32;
             let (locals, contacts) =
                 job.blends.as_ref().map_or((&[][..], &[][..]), |g| (g.local_blends(), g.contacts()));
+            // Links between two placed primitives (one with a zero is never looked at).
+            let pair =
+                |a: usize, b: usize| Some((renumber.get(a).copied().flatten()?, renumber.get(b).copied().flatten()?));
+            let (mut local_count, mut contact_count) = (0u32, 0u32);
             for l in locals {
+                let Some((a, b)) = pair(l.a, l.b) else { continue };
                 let c = l.centre.as_vec3();
                 balls.push([c.x, c.y, c.z, l.reach as f32]);
-                balls.push([l.a as f32, l.b as f32, 0.0, 0.0]);
+                balls.push([a as f32, b as f32, 0.0, 0.0]);
+                local_count += 1;
             }
             for c in contacts {
+                let Some((a, b)) = pair(c.a, c.b) else { continue };
                 balls.push([0.0, 0.0, 0.0, c.law.width() as f32]);
-                balls.push([c.a as f32, c.b as f32, c.law.bulge() as f32, 0.0]);
+                balls.push([a as f32, b as f32, c.law.bulge() as f32, 0.0]);
+                contact_count += 1;
             }
             let (coeffs, kind) = density_form(job.density);
             let ratio = if job.form == FieldForm::Ratio { 1.0 } else { 0.0 };
@@ -375,8 +428,8 @@ impl ResidentGrids {
                 instances: [first, instances.len() as u32 - first, first_point, u32::from(job.blends.is_some())],
                 threshold: [job.threshold as f32, ratio, kind as f32, job.density.inverse(job.threshold) as f32],
                 density: coeffs,
-                mask: [first_ball, job.near.len() as u32, first_crease, job.creases.len() as u32],
-                links: [first_link, locals.len() as u32, contacts.len() as u32, 0],
+                mask: [first_ball, job.near.len() as u32, first_crease, kept_creases.len() as u32],
+                links: [first_link, local_count, contact_count, 0],
             });
             points += job.point_count() as u64;
         }
@@ -407,6 +460,9 @@ pub struct GpuFieldValues {
     pub misses: wgpu::Buffer,
     /// Points evaluated.
     pub points: u32,
+    /// Segment placements uploaded over all jobs: per job only the segments whose support
+    /// reaches its grid (a region grid of a joint sees a few of its object's segments).
+    pub placed: u32,
 }
 
 /// Most missed points a field evaluation lists (beyond them only the counts are kept).
@@ -505,6 +561,7 @@ impl FieldStage {
         if 4 * points as u64 > limit {
             return Err(GpuError::InvalidInput(format!("{points} values exceed the device's storage limit")));
         }
+        let placed = instances.len() as u32;
         if instances.is_empty() {
             instances.push(SegmentInstance::zeroed());
         }
@@ -556,7 +613,7 @@ impl FieldStage {
             pass.dispatch_workgroups(x, y, 1);
         }
         ctx.queue.submit([enc.finish()]);
-        Ok(Some(GpuFieldValues { values, misses, points }))
+        Ok(Some(GpuFieldValues { values, misses, points, placed }))
     }
 }
 

@@ -242,7 +242,7 @@ impl<'a> GpuSurfaces<'a> {
         let per_point =
             self.density_of_triangles.lock().map_or(FIRST_TRIANGLES_PER_POINT, |d| *d).max(LEAST_TRIANGLES_PER_POINT);
         let capacity = (points as f64 * per_point * TRIANGLE_HEADROOM).clamp(1024.0, (4 << 20) as f64) as u32;
-        let surface = self.extract.run_with_values(self.ctx, &shapes, &values.values, capacity)?;
+        let surface = self.extract.run_for_welding(self.ctx, &shapes, &values.values, capacity)?;
         let extractions = surface.as_ref().map_or(0, |s| s.attempts as usize);
         if let (Some(made), Ok(mut d)) = (&surface, self.density_of_triangles.lock())
             && points > 0
@@ -252,7 +252,7 @@ impl<'a> GpuSurfaces<'a> {
         let got = self.extract.read_back(self.ctx, surface)?;
         let extracted = got.triangles.len() as u64;
         let meshes = weld(got.triangles, jobs.len());
-        let instances: u64 = jobs.iter().map(|j| j.segments.len() as u64).sum();
+        let instances = u64::from(values.placed);
         let stats = GpuRunStats {
             batches: 1,
             points,

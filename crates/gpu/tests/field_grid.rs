@@ -85,6 +85,12 @@ fn the_gpu_field_matches_its_cpu_reference_and_the_posed_baked_avatar() {
     let stage = FieldStage::new(&ctx).expect("pipeline");
     let gpu = stage.evaluate(&ctx, &grids, &jobs).expect("evaluates");
     let cpu = evaluate_cpu(&[&baked], &jobs);
+    // Each job places only the segments whose support reaches its grid (the CPU reference
+    // looks at all of them): what is compared below is that culling too.
+    let listed: usize = jobs.iter().map(|j| j.segments.len()).sum();
+    let placed = stage.evaluate_on_gpu(&ctx, &grids, &jobs).expect("evaluates").expect("points").placed as usize;
+    eprintln!("{placed} of {listed} segment placements uploaded");
+    assert!(placed > jobs.len() && placed < listed / 2, "{placed} of {listed} placements");
     assert_eq!(gpu.values.len(), jobs.iter().map(FieldJob::point_count).sum::<usize>());
     assert_eq!(gpu.values.len(), cpu.values.len());
     assert_eq!(gpu.misses, cpu.misses, "misses");
@@ -252,6 +258,33 @@ fn gpu_values_are_extracted_on_the_gpu_like_the_cpu_extracts_them() {
         .collect();
     let uploaded = extract.run(&ctx, &sampled, 1024).expect("extracts");
     assert!(uploaded.triangles.len().abs_diff(got.triangles.len()) <= 4 * jobs.len());
+    // For welding: the same triangles at the same positions (the append order differs from
+    // run to run), each vertex with its face's normal instead of the field's gradient.
+    let welding = extract.run_for_welding(&ctx, &shapes, &on_gpu.values, 1024).expect("extracts");
+    let welding = extract.read_back(&ctx, welding).expect("reads back");
+    let sorted = |t: &[([[f32; 3]; 3], u32)]| {
+        let mut k: Vec<_> = t.iter().map(|(v, g)| (*g, v.map(|p| p.map(f32::to_bits)))).collect();
+        k.sort_unstable();
+        k
+    };
+    assert_eq!(sorted(&welding.triangles), sorted(&got.triangles), "the same triangles");
+    let mut gradient_differs = 0;
+    for (t, (tri, v)) in welding.triangles.iter().zip(welding.vertices.chunks_exact(3)).enumerate() {
+        let [a, b, c] = tri.0.map(glam::Vec3::from_array);
+        let face = (b - a).cross(c - a).normalize_or(glam::Vec3::Y);
+        for q in v {
+            assert!((glam::Vec3::from_array(q.normal) - face).length() < 1e-5, "triangle {t}: not its face normal");
+        }
+        gradient_differs += usize::from(
+            got.vertices
+                .iter()
+                .any(|g| g.position == v[0].position && (glam::Vec3::from_array(g.normal) - face).length() > 1e-3),
+        );
+        if t >= 200 {
+            break;
+        }
+    }
+    assert!(gradient_differs > 100, "the drawable surface's normals are the field's, not the faces'");
 }
 
 #[test]

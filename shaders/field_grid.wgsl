@@ -2,7 +2,9 @@
 // sampling grid of the frame (a region of one participant's object), in one dispatch, the
 // object's field F = Σ f − T over the segments placed in the pose (or, where the object
 // restricts blending, the largest of its neighbourhoods' sums, see `restricted`), each looked
-// up in its own rest frame in the grids baked once per avatar (crates/avatar/src/bake.rs). CPU reference:
+// up in its own rest frame in the grids baked once per avatar (crates/avatar/src/bake.rs).
+// The grids come cut into bricks of at most 8³ points, each with only the segments whose
+// support reaches it and the mask zones near it. CPU reference:
 // vistel_gpu::field_grid::evaluate_cpu (and the avatar's PosedBody::with_grids) —
 // crates/gpu/tests/field_grid.rs compares them on lavapipe. The values feed
 // shaders/extract.wgsl without leaving the GPU.
@@ -39,7 +41,8 @@ struct SegmentInstance {
     scale_centre: vec4<f32>,
 }
 
-// Rust twin: vistel_gpu::field_grid::SampleJob (112 bytes). One sampling grid of the frame.
+// Rust twin: vistel_gpu::field_grid::SampleJob (128 bytes). One brick (at most 8³ points) of
+// a sampling grid of the frame, with the segments that reach it and the zones near it.
 struct SampleJob {
     // World position of point (0, 0, 0) (xyz), spacing (w).
     origin_cell: vec4<f32>,
@@ -61,6 +64,9 @@ struct SampleJob {
     // The blend graph's links in `balls`, two vec4 each (see `local_share`, `restricted`):
     // x: the first, y: local blends, z: contacts after them.
     links: vec4<u32>,
+    // The value of point (i, j, k) goes to points.w + k strides.y + j strides.x + i (a brick
+    // of a region's grid writes into the grid's values).
+    strides: vec4<u32>,
 }
 
 // Rust twin: vistel_gpu::field_grid::FieldParams (16 bytes).
@@ -362,6 +368,7 @@ fn evaluate(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroup
     let n = job.points.xyz;
     let c = vec3<u32>(local % n.x, (local / n.x) % n.y, local / (n.x * n.y));
     let p = job.origin_cell.xyz + vec3<f32>(c) * job.origin_cell.w;
+    let out = job.points.w + c.z * job.strides.y + c.y * job.strides.x + c.x;
     if (job.mask.y > 0u) {
         let reach = 1.75 * job.origin_cell.w;
         var near = false;
@@ -369,7 +376,7 @@ fn evaluate(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroup
             near = zone_distance(job.mask.x + 3u * b, p) < reach;
         }
         if (!near) {
-            values[job.points.w + local] = bitcast<f32>(0x7fc00000u);
+            values[out] = bitcast<f32>(0x7fc00000u);
             return;
         }
     }
@@ -389,7 +396,7 @@ fn evaluate(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroup
     if (missed) {
         let slot = atomicAdd(&misses[1], 1u);
         if (slot + 2u < arrayLength(&misses)) {
-            atomicStore(&misses[slot + 2u], job.points.w + local);
+            atomicStore(&misses[slot + 2u], out);
         }
     }
     for (var k = segs; k < total; k = k + 1u) {
@@ -415,8 +422,8 @@ fn evaluate(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroup
     // extraction's linear vertex placement lands near the surface without refinement.
     if (job.threshold.y == 1.0) {
         let kind = u32(job.threshold.z);
-        values[job.points.w + local] = job.threshold.w - density_inverse(job.density, kind, f);
+        values[out] = job.threshold.w - density_inverse(job.density, kind, f);
     } else {
-        values[job.points.w + local] = f - job.threshold.x;
+        values[out] = f - job.threshold.x;
     }
 }

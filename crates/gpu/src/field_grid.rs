@@ -1,7 +1,8 @@
 //! GPU field evaluation from the baked joint grids (`shaders/field_grid.wgsl`): every point of
 //! every sampling grid of a frame — all regions of all participants — in one dispatch, each
 //! segment looked up in its own rest frame. The grids are uploaded once per set of avatars
-//! ([`ResidentGrids`]); a frame uploads only the segments' placements and the sampling grids.
+//! ([`ResidentGrids`]); a frame uploads only the segments' placements and the sampling grids,
+//! each grid cut into bricks of at most 8³ points that place only the segments reaching them.
 //! CPU reference: [`evaluate_cpu`], the same sum (or restricted blend) through `vistel_avatar`'s f64 lookups.
 
 use crate::device::GpuContext;
@@ -52,7 +53,7 @@ pub struct SegmentInstance {
 }
 const _: () = assert!(std::mem::size_of::<SegmentInstance>() == 112);
 
-/// One sampling grid of a frame. WGSL twin: `SampleJob`.
+/// One brick of a sampling grid of a frame. WGSL twin: `SampleJob`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct SampleJob {
@@ -72,8 +73,11 @@ pub struct SampleJob {
     /// (centre, reach; the pair), then the contacts ((0, 0, 0, width); the pair, bulge), their
     /// counts (x: first, y: local blends, z: contacts).
     pub links: [u32; 4],
+    /// Where the values go: the index of point `(i, j, k)` is `points[3] + k strides[1] +
+    /// j strides[0] + i` (a brick of a job's grid writes into the job's values).
+    pub strides: [u32; 4],
 }
-const _: () = assert!(std::mem::size_of::<SampleJob>() == 112);
+const _: () = assert!(std::mem::size_of::<SampleJob>() == 128);
 
 /// What a job's values are.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -270,10 +274,16 @@ impl ResidentGrids {
         self.bytes
     }
 
-    /// The placed segments, jobs and mask balls of `jobs`, checked against what was uploaded.
+    /// The placed segments, sample bricks and mask balls of `jobs`, checked against what was
+    /// uploaded; and the points over all jobs.
+    ///
+    /// Each job's grid is cut into bricks of at most [`BRICK`]³ points, and each brick
+    /// places only the segments whose support reaches it and lists only the mask zones
+    /// within reach of it: a region grid spans a torso and its limbs, a brick a few
+    /// centimetres, where two or three segments and zones matter.
     #[allow(clippy::type_complexity)]
     fn layout(&self, jobs: &[FieldJob]) -> Result<(Vec<SegmentInstance>, Vec<SampleJob>, Vec<[f32; 4]>, u32)> {
-        let (mut instances, mut out, mut balls) = (Vec::new(), Vec::with_capacity(jobs.len()), Vec::new());
+        let mut laid = Laid::default();
         let mut points: u64 = 0;
         for (k, job) in jobs.iter().enumerate() {
             let bad = |what: String| GpuError::InvalidInput(format!("field job {k}: {what}"));
@@ -302,11 +312,8 @@ impl ResidentGrids {
                     job.creases.len()
                 )));
             }
-            // Only the segments whose support reaches the job's grid are placed (the others
-            // are zero at every one of its points), renumbered in order, creases after them.
-            let reach = job.bounds().expanded(CULL_MARGIN);
-            let mut renumber: Vec<Option<usize>> = Vec::with_capacity(job.segments.len() + job.creases.len());
-            let mut placed = Vec::with_capacity(job.segments.len());
+            // Each segment's support where the pose puts it (world bounds).
+            let mut supports = Vec::with_capacity(job.segments.len());
             for &(s, rot, t) in &job.segments {
                 let &(_, _, support) = avatar.get(s).ok_or_else(|| bad(format!("no segment {s}")))?;
                 if !(rot.is_finite() && rot.length_squared() > 1e-12 && t.is_finite()) {
@@ -317,124 +324,220 @@ impl ResidentGrids {
                     return Err(bad(format!("segment {s}: its scaling must be finite and positive")));
                 }
                 let rot = rot.normalize();
-                let world = Aabb::from_points(support.corners().iter().map(|&r| rot * sc.scale(r) + t));
-                let reaches = !support.is_empty() && !world.intersection(reach).is_empty();
-                renumber.push(reaches.then_some(placed.len()));
-                if reaches {
-                    placed.push(renumber.len() - 1);
-                }
-            }
-            let local_of = |s: usize| job.segments.iter().position(|x| x.0 == s);
-            // A crease is −(1 − β) min(fa, fb): zero where either segment is.
-            let kept_creases: Vec<usize> = (0..job.creases.len())
-                .filter(|&k| {
-                    let (a, b, _) = job.creases[k];
-                    let placed_at = |s| local_of(s).and_then(|l| renumber[l]);
-                    placed_at(a).is_some() && placed_at(b).is_some() || local_of(a).is_none() || local_of(b).is_none()
-                })
-                .collect();
-            for k in 0..job.creases.len() {
-                renumber.push(kept_creases.iter().position(|&x| x == k).map(|i| placed.len() + i));
-            }
-            let new_mask = |old: u64| -> u64 {
-                (0..64usize)
-                    .filter(|&j| (old >> j) & 1 == 1)
-                    .filter_map(|j| renumber.get(j).copied().flatten())
-                    .fold(0u64, |m, j| m | (1u64 << j))
-            };
-            let first = instances.len() as u32;
-            for &local in &placed {
-                let (s, rot, t) = job.segments[local];
-                let &(g0, gn, support) = avatar.get(s).ok_or_else(|| bad(format!("no segment {s}")))?;
-                let q = rot.normalize().inverse().as_quat();
-                let sc = job.stretch(s);
-                let (c, a) = (sc.centre.as_vec3(), sc.axis.as_vec3());
-                instances.push(SegmentInstance {
-                    scale_axis: [a.x, a.y, a.z, (1.0 / sc.axial) as f32],
-                    scale_centre: [c.x, c.y, c.z, (1.0 / sc.radial) as f32],
-                    to_rest: q.to_array(),
-                    translation: [t.x as f32, t.y as f32, t.z as f32, 0.0],
-                    support_min: [support.min.x as f32, support.min.y as f32, support.min.z as f32, 0.0],
-                    support_max: [support.max.x as f32, support.max.y as f32, support.max.z as f32, 0.0],
-                    grids: {
-                        let mask = job.blends.as_ref().map_or(0, |g| new_mask(g.partners(local)));
-                        [g0, gn, mask as u32, (mask >> 32) as u32]
-                    },
+                supports.push(if support.is_empty() {
+                    Aabb::EMPTY
+                } else {
+                    Aabb::from_points(support.corners().iter().map(|&r| rot * sc.scale(r) + t))
                 });
             }
-            let first_point = u32::try_from(points).map_err(|_| bad("too many points".into()))?;
             if job.near.iter().any(|z| !z.is_finite() || matches!(z, Zone::Ball { radius, .. } if *radius < 0.0)) {
                 return Err(bad("mask zones must be finite, their radii not negative".into()));
             }
-            let first_ball = balls.len() as u32;
-            for z in &job.near {
-                match *z {
-                    Zone::Ball { centre: c, radius } => {
-                        balls.extend([[c.x as f32, c.y as f32, c.z as f32, radius as f32], [0.0; 4], [0.0; 4]])
-                    }
-                    Zone::Box { centre: c, rotation, half: h, round } => {
-                        let q = rotation.normalize().inverse();
-                        balls.extend([
-                            [c.x as f32, c.y as f32, c.z as f32, -1.0],
-                            [q.x as f32, q.y as f32, q.z as f32, q.w as f32],
-                            [h.x as f32, h.y as f32, h.z as f32, round as f32],
-                        ])
-                    }
+            for &(a, b, plane) in &job.creases {
+                let listed = |s: usize| job.segments.iter().any(|x| x.0 == s);
+                if !listed(a) || !listed(b) {
+                    return Err(bad(format!("crease segments {a} and {b} are not both among the job's segments")));
                 }
-            }
-            let first_crease = balls.len() as u32;
-            for &k in &kept_creases {
-                let (a, b, plane) = job.creases[k];
-                let local = |s: usize| {
-                    local_of(s)
-                        .and_then(|l| renumber[l])
-                        .ok_or_else(|| bad(format!("crease segment {s} is not among the job's segments")))
-                };
-                let (la, lb) = (local(a)?, local(b)?);
-                let (c, n) = (plane.centre.as_vec3(), plane.normal.as_vec3());
+                let (c, n) = (plane.centre, plane.normal);
                 let depth_ok = (0.0..=1.0).contains(&plane.depth);
                 if !(c.is_finite() && n.is_finite() && plane.width.is_finite() && plane.width > 0.0 && depth_ok) {
                     return Err(bad("crease planes must be finite, their widths positive, depths in [0, 1]".into()));
                 }
-                balls.push([c.x, c.y, c.z, plane.width as f32]);
-                balls.push([n.x, n.y, n.z, 0.0]);
-                balls.push([la as f32, lb as f32, plane.depth as f32, 0.0]);
             }
-            let first_link = balls.len() as u32;
-            let (locals, contacts) =
-                job.blends.as_ref().map_or((&[][..], &[][..]), |g| (g.local_blends(), g.contacts()));
-            // Links between two placed primitives (one with a zero is never looked at).
-            let pair =
-                |a: usize, b: usize| Some((renumber.get(a).copied().flatten()?, renumber.get(b).copied().flatten()?));
-            let (mut local_count, mut contact_count) = (0u32, 0u32);
-            for l in locals {
-                let Some((a, b)) = pair(l.a, l.b) else { continue };
-                let c = l.centre.as_vec3();
-                balls.push([c.x, c.y, c.z, l.reach as f32]);
-                balls.push([a as f32, b as f32, 0.0, 0.0]);
-                local_count += 1;
+            let first_point = u32::try_from(points).map_err(|_| bad("too many points".into()))?;
+            if points + job.point_count() as u64 > u64::from(MAX_POINTS) {
+                return Err(bad(format!("{:?} points: a frame holds at most {MAX_POINTS}", job.points)));
             }
-            for c in contacts {
-                let Some((a, b)) = pair(c.a, c.b) else { continue };
-                balls.push([0.0, 0.0, 0.0, c.law.width() as f32]);
-                balls.push([a as f32, b as f32, c.law.bulge() as f32, 0.0]);
-                contact_count += 1;
+            let [nx, ny, nz] = job.points;
+            for k0 in (0..nz).step_by(BRICK as usize) {
+                for j0 in (0..ny).step_by(BRICK as usize) {
+                    for i0 in (0..nx).step_by(BRICK as usize) {
+                        let dims = [(nx - i0).min(BRICK), (ny - j0).min(BRICK), (nz - k0).min(BRICK)];
+                        let origin = job.position(i0, j0, k0);
+                        let span = DVec3::new(dims[0] as f64, dims[1] as f64, dims[2] as f64) - DVec3::ONE;
+                        let bounds = Aabb::new(origin, origin + span * job.cell);
+                        let first = first_point + (k0 * ny + j0) * nx + i0;
+                        laid.brick(
+                            job,
+                            avatar,
+                            &supports,
+                            Brick { origin, dims, bounds, first, strides: [nx, nx * ny] },
+                        );
+                    }
+                }
             }
-            let (coeffs, kind) = density_form(job.density);
-            let ratio = if job.form == FieldForm::Ratio { 1.0 } else { 0.0 };
-            out.push(SampleJob {
-                origin_cell: [job.origin.x as f32, job.origin.y as f32, job.origin.z as f32, job.cell as f32],
-                points: [job.points[0], job.points[1], job.points[2], first_point],
-                instances: [first, instances.len() as u32 - first, first_point, u32::from(job.blends.is_some())],
-                threshold: [job.threshold as f32, ratio, kind as f32, job.density.inverse(job.threshold) as f32],
-                density: coeffs,
-                mask: [first_ball, job.near.len() as u32, first_crease, kept_creases.len() as u32],
-                links: [first_link, local_count, contact_count, 0],
-            });
             points += job.point_count() as u64;
         }
         let points = u32::try_from(points).map_err(|_| GpuError::InvalidInput("too many points".into()))?;
-        Ok((instances, out, balls, points))
+        Ok((laid.instances, laid.jobs, laid.balls, points))
+    }
+}
+
+/// Whether crease `k` of `job` is placed: both its segments are (`renumber`: the segments'
+/// new indices).
+fn creases_kept(job: &FieldJob, renumber: &[Option<usize>], k: usize) -> bool {
+    let placed = |s: usize| job.segments.iter().position(|x| x.0 == s).and_then(|l| renumber.get(l).copied().flatten());
+    job.creases.get(k).is_some_and(|(a, b, _)| placed(*a).is_some() && placed(*b).is_some())
+}
+
+/// Most points of one frame's field evaluation (2²⁸: a gigabyte of values, far more than a
+/// device holds; each job is checked before its bricks are laid out).
+const MAX_POINTS: u32 = 1 << 28;
+
+/// Most points along each axis of one brick of a job's grid (see `ResidentGrids::layout`).
+const BRICK: u32 = 8;
+
+/// One brick of a job's grid: where its points are and where their values go.
+struct Brick {
+    /// Position of its point (0, 0, 0).
+    origin: DVec3,
+    /// Points along x, y, z.
+    dims: [u32; 3],
+    /// The box its points span.
+    bounds: Aabb,
+    /// Index of its first point's value.
+    first: u32,
+    /// The job's row and slab strides in the values.
+    strides: [u32; 2],
+}
+
+/// What `ResidentGrids::layout` uploads, as it grows brick by brick.
+#[derive(Default)]
+struct Laid {
+    instances: Vec<SegmentInstance>,
+    jobs: Vec<SampleJob>,
+    balls: Vec<[f32; 4]>,
+    /// Dispatch points so far.
+    slots: u64,
+}
+
+impl Laid {
+    /// Lays out brick `b` of `job` (checked already): the segments whose support reaches it
+    /// (`supports`: each one's world bounds in the pose), renumbered in order with the
+    /// creases after them, the mask zones within reach of it, and the blend graph's links
+    /// between the primitives it places.
+    fn brick(&mut self, job: &FieldJob, avatar: &[(u32, u32, Aabb)], supports: &[Aabb], b: Brick) {
+        let reach = b.bounds.expanded(CULL_MARGIN);
+        // The shader samples a point within 1.75 cells of a zone (`FieldJob::samples`).
+        let zone_reach = 1.75 * job.cell + CULL_MARGIN;
+        let mut near: Vec<&Zone> =
+            job.near.iter().filter(|z| !z.bounds().expanded(zone_reach).intersection(b.bounds).is_empty()).collect();
+        // Every point of a brick out of reach of all the zones is left out: one zone, far
+        // from all of them, says so, and nothing is placed.
+        let left_out = !job.near.is_empty() && near.is_empty();
+        if left_out {
+            near.extend(job.near.first());
+        }
+        let mut renumber: Vec<Option<usize>> = Vec::with_capacity(job.segments.len() + job.creases.len());
+        let mut placed = Vec::with_capacity(job.segments.len());
+        for (local, world) in supports.iter().enumerate() {
+            let reaches = !left_out && !world.intersection(reach).is_empty();
+            renumber.push(reaches.then_some(placed.len()));
+            if reaches {
+                placed.push(local);
+            }
+        }
+        let local_of = |s: usize| job.segments.iter().position(|x| x.0 == s);
+        // A crease is −(1 − β) min(fa, fb): zero where either segment is.
+        let creases: Vec<(usize, usize, &CreasePlane)> = job
+            .creases
+            .iter()
+            .filter_map(|(a, b, plane)| {
+                let placed_at = |s: usize| local_of(s).and_then(|l| renumber[l]);
+                Some((placed_at(*a)?, placed_at(*b)?, plane))
+            })
+            .collect();
+        for (k, _) in job.creases.iter().enumerate() {
+            let at = (0..k).filter(|&x| creases_kept(job, &renumber, x)).count();
+            renumber.push(creases_kept(job, &renumber, k).then(|| placed.len() + at));
+        }
+        let new_mask = |old: u64| -> u64 {
+            (0..64usize)
+                .filter(|&j| (old >> j) & 1 == 1)
+                .filter_map(|j| renumber.get(j).copied().flatten())
+                .fold(0u64, |m, j| m | (1u64 << j))
+        };
+        let first = self.instances.len() as u32;
+        for &local in &placed {
+            let (s, rot, t) = job.segments[local];
+            let Some(&(g0, gn, support)) = avatar.get(s) else { continue };
+            let q = rot.normalize().inverse().as_quat();
+            let sc = job.stretch(s);
+            let (c, a) = (sc.centre.as_vec3(), sc.axis.as_vec3());
+            self.instances.push(SegmentInstance {
+                scale_axis: [a.x, a.y, a.z, (1.0 / sc.axial) as f32],
+                scale_centre: [c.x, c.y, c.z, (1.0 / sc.radial) as f32],
+                to_rest: q.to_array(),
+                translation: [t.x as f32, t.y as f32, t.z as f32, 0.0],
+                support_min: [support.min.x as f32, support.min.y as f32, support.min.z as f32, 0.0],
+                support_max: [support.max.x as f32, support.max.y as f32, support.max.z as f32, 0.0],
+                grids: {
+                    let mask = job.blends.as_ref().map_or(0, |g| new_mask(g.partners(local)));
+                    [g0, gn, mask as u32, (mask >> 32) as u32]
+                },
+            });
+        }
+        let first_ball = self.balls.len() as u32;
+        for z in &near {
+            match **z {
+                Zone::Ball { centre: c, radius } => {
+                    self.balls.extend([[c.x as f32, c.y as f32, c.z as f32, radius as f32], [0.0; 4], [0.0; 4]])
+                }
+                Zone::Box { centre: c, rotation, half: h, round } => {
+                    let q = rotation.normalize().inverse();
+                    self.balls.extend([
+                        [c.x as f32, c.y as f32, c.z as f32, -1.0],
+                        [q.x as f32, q.y as f32, q.z as f32, q.w as f32],
+                        [h.x as f32, h.y as f32, h.z as f32, round as f32],
+                    ])
+                }
+            }
+        }
+        let first_crease = self.balls.len() as u32;
+        for &(la, lb, plane) in &creases {
+            let (c, n) = (plane.centre.as_vec3(), plane.normal.as_vec3());
+            self.balls.push([c.x, c.y, c.z, plane.width as f32]);
+            self.balls.push([n.x, n.y, n.z, 0.0]);
+            self.balls.push([la as f32, lb as f32, plane.depth as f32, 0.0]);
+        }
+        let first_link = self.balls.len() as u32;
+        let (locals, contacts) = job.blends.as_ref().map_or((&[][..], &[][..]), |g| (g.local_blends(), g.contacts()));
+        // Links between two placed primitives (one with a zero is never looked at).
+        let pair =
+            |a: usize, b: usize| Some((renumber.get(a).copied().flatten()?, renumber.get(b).copied().flatten()?));
+        let (mut local_count, mut contact_count) = (0u32, 0u32);
+        for l in locals {
+            let Some((a, b)) = pair(l.a, l.b) else { continue };
+            let c = l.centre.as_vec3();
+            self.balls.push([c.x, c.y, c.z, l.reach as f32]);
+            self.balls.push([a as f32, b as f32, 0.0, 0.0]);
+            local_count += 1;
+        }
+        for c in contacts {
+            let Some((a, b)) = pair(c.a, c.b) else { continue };
+            self.balls.push([0.0, 0.0, 0.0, c.law.width() as f32]);
+            self.balls.push([a as f32, b as f32, c.law.bulge() as f32, 0.0]);
+            contact_count += 1;
+        }
+        let (coeffs, kind) = density_form(job.density);
+        let ratio = if job.form == FieldForm::Ratio { 1.0 } else { 0.0 };
+        let [dx, dy, dz] = b.dims;
+        self.jobs.push(SampleJob {
+            origin_cell: [b.origin.x as f32, b.origin.y as f32, b.origin.z as f32, job.cell as f32],
+            points: [dx, dy, dz, b.first],
+            instances: [
+                first,
+                self.instances.len() as u32 - first,
+                self.slots.min(u32::MAX as u64) as u32,
+                u32::from(job.blends.is_some()),
+            ],
+            threshold: [job.threshold as f32, ratio, kind as f32, job.density.inverse(job.threshold) as f32],
+            density: coeffs,
+            mask: [first_ball, near.len() as u32, first_crease, creases.len() as u32],
+            links: [first_link, local_count, contact_count, 0],
+            strides: [b.strides[0], b.strides[1], 0, 0],
+        });
+        self.slots += u64::from(dx) * u64::from(dy) * u64::from(dz);
     }
 }
 
@@ -460,9 +563,13 @@ pub struct GpuFieldValues {
     pub misses: wgpu::Buffer,
     /// Points evaluated.
     pub points: u32,
-    /// Segment placements uploaded over all jobs: per job only the segments whose support
-    /// reaches its grid (a region grid of a joint sees a few of its object's segments).
+    /// Segment placements uploaded: per brick of a job's grid (at most 8³ points) only the
+    /// segments whose support reaches it.
     pub placed: u32,
+    /// Bricks the jobs' grids were cut into.
+    pub bricks: u32,
+    /// Bytes uploaded: placements, bricks, mask zones, creases and links, parameters.
+    pub bytes_up: u64,
 }
 
 /// Most missed points a field evaluation lists (beyond them only the counts are kept).
@@ -562,6 +669,10 @@ impl FieldStage {
             return Err(GpuError::InvalidInput(format!("{points} values exceed the device's storage limit")));
         }
         let placed = instances.len() as u32;
+        let bytes_up = (std::mem::size_of_val(instances.as_slice())
+            + std::mem::size_of_val(sample_jobs.as_slice())
+            + std::mem::size_of_val(balls.as_slice())
+            + std::mem::size_of::<FieldParams>()) as u64;
         if instances.is_empty() {
             instances.push(SegmentInstance::zeroed());
         }
@@ -613,7 +724,7 @@ impl FieldStage {
             pass.dispatch_workgroups(x, y, 1);
         }
         ctx.queue.submit([enc.finish()]);
-        Ok(Some(GpuFieldValues { values, misses, points, placed }))
+        Ok(Some(GpuFieldValues { values, misses, points, placed, bricks: sample_jobs.len() as u32, bytes_up }))
     }
 }
 

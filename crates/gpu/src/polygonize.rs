@@ -252,17 +252,17 @@ impl<'a> GpuSurfaces<'a> {
         let got = self.extract.read_back(self.ctx, surface)?;
         let extracted = got.triangles.len() as u64;
         let meshes = weld(got.triangles, jobs.len());
-        let instances = u64::from(values.placed);
         let stats = GpuRunStats {
             batches: 1,
             points,
             triangles: extracted,
             misses: missed.lookups as u64,
             patched: patched as u64,
-            // Placements and jobs (80 bytes each), grid descriptions (64), parameters.
-            bytes_up: 80 * (instances + jobs.len() as u64) + 64 * jobs.len() as u64 + 32 + 4 * patched as u64,
+            // The field's placements, bricks, zones and parameters; the extraction's grid
+            // descriptions (64 bytes each) and parameters; the patched values.
+            bytes_up: values.bytes_up + 64 * jobs.len() as u64 + 16 + 4 * patched as u64,
             // Three 48-byte vertices per triangle, the counters and draw arguments, the
-            // missed points' indices; up, their patched values.
+            // missed points' indices.
             bytes_down: 144 * extracted + 28 + 8 + 4 * patched as u64,
             extractions,
             ..Default::default()

@@ -85,12 +85,14 @@ fn the_gpu_field_matches_its_cpu_reference_and_the_posed_baked_avatar() {
     let stage = FieldStage::new(&ctx).expect("pipeline");
     let gpu = stage.evaluate(&ctx, &grids, &jobs).expect("evaluates");
     let cpu = evaluate_cpu(&[&baked], &jobs);
-    // Each job places only the segments whose support reaches its grid (the CPU reference
-    // looks at all of them): what is compared below is that culling too.
-    let listed: usize = jobs.iter().map(|j| j.segments.len()).sum();
-    let placed = stage.evaluate_on_gpu(&ctx, &grids, &jobs).expect("evaluates").expect("points").placed as usize;
-    eprintln!("{placed} of {listed} segment placements uploaded");
-    assert!(placed > jobs.len() && placed < listed / 2, "{placed} of {listed} placements");
+    // Each brick of a job's grid places only the segments whose support reaches it (the CPU
+    // reference looks at all of them): what is compared below is that culling too.
+    let listed = jobs.iter().map(|j| j.segments.len()).sum::<usize>() / jobs.len();
+    let on_gpu = stage.evaluate_on_gpu(&ctx, &grids, &jobs).expect("evaluates").expect("points");
+    let per_brick = on_gpu.placed as f64 / on_gpu.bricks as f64;
+    eprintln!("{} bricks, {per_brick:.1} of a job's {listed} segments placed per brick", on_gpu.bricks);
+    assert!(on_gpu.bricks as usize > 8 * jobs.len(), "{} bricks for {} jobs", on_gpu.bricks, jobs.len());
+    assert!(per_brick > 0.5 && per_brick < listed as f64 / 4.0, "{per_brick:.1} of {listed} placed per brick");
     assert_eq!(gpu.values.len(), jobs.iter().map(FieldJob::point_count).sum::<usize>());
     assert_eq!(gpu.values.len(), cpu.values.len());
     assert_eq!(gpu.misses, cpu.misses, "misses");

@@ -37,7 +37,8 @@ override WITH_NORMALS: bool = true;
 @group(0) @binding(0) var<storage, read> grids: array<GridDesc>;
 @group(0) @binding(1) var<storage, read> values: array<f32>;
 // Three render vertices per triangle, 12 floats each in the layout of vistel_scene::Vertex
-// (position, normal, uv, colour): drawable as it is. uv.x holds the grid index.
+// (position, normal, uv, colour): drawable as it is. uv.x holds the grid index (and, built for
+// welding, uv.y and the alpha where the triangle came from, see `write_vertex`).
 @group(0) @binding(2) var<storage, read_write> triangles: array<f32>;
 // [0]: triangles made (may exceed the capacity), [1]: 1 when some did not fit, [2]: cells
 // listed in `crossed`.
@@ -61,6 +62,9 @@ const TETS = array<vec4<u32>, 6>(
 );
 
 var<private> g_index: u32;
+// The cell being extracted (its dispatch index) and the triangle of it being emitted.
+var<private> g_cell: u32;
+var<private> g_order: u32;
 var<private> g_desc: GridDesc;
 
 fn point_index(c: vec3<u32>) -> u32 {
@@ -145,11 +149,19 @@ fn write_vertex(at: u32, p: vec3<f32>, n: vec3<f32>) {
     triangles[base + 4u] = n.y;
     triangles[base + 5u] = n.z;
     triangles[base + 6u] = f32(g_index);
-    triangles[base + 7u] = 0.0;
     triangles[base + 8u] = g_desc.color.x;
     triangles[base + 9u] = g_desc.color.y;
     triangles[base + 10u] = g_desc.color.z;
-    triangles[base + 11u] = g_desc.color.w;
+    if (WITH_NORMALS) {
+        triangles[base + 7u] = 0.0;
+        triangles[base + 11u] = g_desc.color.w;
+    } else {
+        // For welding, where it came from: its cell (uv.y, the bits of the dispatch cell
+        // index) and its place among the cell's triangles (alpha): the order the atomic
+        // append scrambles, restored by a sort on two integers.
+        triangles[base + 7u] = bitcast<f32>(g_cell);
+        triangles[base + 11u] = f32(g_order);
+    }
 }
 
 fn mid(a: vec3<u32>, b: vec3<u32>) -> vec3<f32> {
@@ -307,7 +319,11 @@ fn plan() {
 @compute @workgroup_size(64)
 fn extract(@builtin(global_invocation_id) id: vec3<u32>) {
     let i = id.x + id.y * 65535u * 64u;
-    if (i >= atomicLoad(&counter[2]) || !load_cell(crossed[i])) {
+    if (i >= atomicLoad(&counter[2])) {
+        return;
+    }
+    g_cell = crossed[i];
+    if (!load_cell(g_cell)) {
         return;
     }
     g_tris = 0u;
@@ -315,6 +331,7 @@ fn extract(@builtin(global_invocation_id) id: vec3<u32>) {
         tetra(TETS[t], g_corner, g_inside);
     }
     for (var q = 0u; q < g_tris; q++) {
+        g_order = q;
         let e = g_tri_edges[q];
         let edge = array<vec3<u32>, 6>(
             g_corner[e & 7u], g_corner[(e >> 3u) & 7u], g_corner[(e >> 6u) & 7u],

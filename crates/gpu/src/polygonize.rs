@@ -13,7 +13,7 @@ use crate::extract::{ExtractStage, GridShape};
 use crate::field_grid::{FieldForm, FieldJob, FieldStage, ResidentGrids};
 use glam::DVec3;
 use rayon::prelude::*;
-use std::collections::HashMap;
+use rustc_hash::FxHashMap;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 use vistel_avatar::{Body, PosedBody};
@@ -171,8 +171,11 @@ impl<'a> GpuSurfaces<'a> {
             }
             let grid =
                 vistel_polygonize::Grid { origin: job.origin, cell: job.cell, points: job.points.map(|n| n as usize) };
-            let soup: Vec<([[f32; 3]; 3], u32)> =
-                extract_linear(&grid, &values).into_iter().map(|t| (t.map(|p| p.as_vec3().to_array()), 0)).collect();
+            let soup: Vec<SoupTriangle> = extract_linear(&grid, &values)
+                .into_iter()
+                .enumerate()
+                .map(|(k, t)| (t.map(|p| p.as_vec3().to_array()), 0, k as u64))
+                .collect();
             meshes.push(weld(soup, 1).pop().unwrap_or_default());
         }
         Ok(per_item(batch, meshes))
@@ -251,7 +254,7 @@ impl<'a> GpuSurfaces<'a> {
         }
         let got = self.extract.read_back(self.ctx, surface)?;
         let extracted = got.triangles.len() as u64;
-        let meshes = weld(got.triangles, jobs.len());
+        let meshes = weld(keyed_soup(&got), jobs.len());
         let stats = GpuRunStats {
             batches: 1,
             points,
@@ -338,16 +341,30 @@ impl RegionSurfaces for GpuSurfaces<'_> {
     }
 }
 
-/// Welds a triangle soup (triangle, grid index) into one mesh per grid: a vertex on an edge
-/// is computed from the same two samples by every cell that shares the edge, so equal
-/// positions are bit-equal. The soup is sorted first — an atomic append leaves it in a
-/// different order each run — so the meshes (and the cutting and zippering after them) are
-/// the same every time. Triangles that weld to a point or a line are dropped.
-fn weld(mut soup: Vec<([[f32; 3]; 3], u32)>, grids: usize) -> Vec<TriangleMesh> {
-    soup.sort_unstable_by_key(|(t, g)| (*g, t.map(|p| p.map(f32::to_bits))));
+/// A triangle of an extraction's soup: its corners, its grid, and where it came from (a key
+/// that orders a soup the same way whatever order it was appended in).
+type SoupTriangle = ([[f32; 3]; 3], u32, u64);
+
+/// The soup of an extraction built for welding ([`ExtractStage::run_for_welding`]), each
+/// triangle keyed by its cell and its place among the cell's triangles.
+fn keyed_soup(got: &crate::extract::Extracted) -> Vec<SoupTriangle> {
+    got.triangles
+        .iter()
+        .zip(got.vertices.chunks_exact(3))
+        .map(|(&(t, g), v)| (t, g, (u64::from(v[0].uv[1].to_bits()) << 8) | v[0].color[3] as u64))
+        .collect()
+}
+
+/// Welds a triangle soup into one mesh per grid: a vertex on an edge is computed from the
+/// same two samples by every cell that shares the edge, so equal positions are bit-equal.
+/// The soup is sorted by grid and key first — an atomic append leaves it in a different
+/// order each run — so the meshes (and the cutting and zippering after them) are the same
+/// every time. Triangles that weld to a point or a line are dropped.
+fn weld(mut soup: Vec<SoupTriangle>, grids: usize) -> Vec<TriangleMesh> {
+    soup.sort_unstable_by_key(|&(_, g, key)| (g, key));
     let mut meshes = vec![TriangleMesh::default(); grids];
-    let mut index: Vec<HashMap<[u32; 3], u32>> = vec![HashMap::new(); grids];
-    for (tri, g) in &soup {
+    let mut index: Vec<FxHashMap<[u32; 3], u32>> = vec![FxHashMap::default(); grids];
+    for (tri, g, _) in &soup {
         let (Some(mesh), Some(map)) = (meshes.get_mut(*g as usize), index.get_mut(*g as usize)) else { continue };
         let t = tri.map(|p| {
             *map.entry(p.map(f32::to_bits)).or_insert_with(|| {

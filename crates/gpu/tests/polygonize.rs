@@ -248,3 +248,31 @@ fn gpu_region_surfaces_match_their_cpu_reference_grid_by_grid() {
     assert!(grids_checked > 10 && triangles > 20_000, "{grids_checked} grids, {triangles} triangles");
     assert_eq!(stray, 0, "GPU vertices without a reference vertex within 0.1 mm");
 }
+
+#[test]
+fn gpu_region_surfaces_are_the_same_every_run() {
+    // The extraction appends triangles in whatever order the GPU's invocations reach the
+    // counter; welding restores one order (each triangle's cell and place in it), so the
+    // meshes — and the cutting and zippering after them — are the same bits every run.
+    let f = Fixture::new();
+    let (body, baked, layout, cell) = (&f.body, &f.baked, &f.layout, f.cell);
+    let gpu = f.gpu();
+    let pose = posed(&[(Bone::LeftUpperLeg, Motion::Flexion, 88.0), (Bone::LeftLowerArm, Motion::Flexion, 95.0)]);
+    let p = PosedBody::with_grids(body, baked, &pose).expect("poses");
+    let grids = region_grids(&BatchItem { body, layout, posed: &p, avatar: 0 }, cell);
+    let runs: Vec<Vec<vistel_polygonize::TriangleMesh>> =
+        (0..3).map(|_| gpu.surfaces_batch(&[(0, &p, &grids[..])]).remove(0).meshes).collect();
+    let triangles: usize = runs[0].iter().map(|m| m.triangles.len()).sum();
+    assert!(triangles > 10_000, "{triangles} triangles");
+    for run in &runs[1..] {
+        assert_eq!(run.len(), runs[0].len());
+        for (a, b) in run.iter().zip(&runs[0]) {
+            assert!(a.triangles == b.triangles, "not the same triangles in the same order");
+            assert!(
+                a.positions.iter().zip(&b.positions).all(|(x, y)| x.to_array() == y.to_array()),
+                "bit-equal vertices"
+            );
+            assert_eq!(a.positions.len(), b.positions.len());
+        }
+    }
+}

@@ -126,7 +126,9 @@ fn shade_at(world: vec3<f32>, n: vec3<f32>, albedo: vec3<f32>) -> vec4<f32> {
     let rough = clamp(object.emissive_roughness.w, 0.05, 1.0);
     let shininess = 2.0 / (rough * rough * rough) + 1.0;
     let h = normalize(l + v);
-    let spec = pow(max(dot(n, h), 0.0), shininess) * (1.0 - rough) * 0.5 * shadow;
+    // No highlight on the side turned away from the light (seen at a grazing angle, its
+    // half vector can still face the normal).
+    let spec = select(0.0, pow(max(dot(n, h), 0.0), shininess) * (1.0 - rough) * 0.5 * shadow, dot(n, l) > 0.0);
     let color = albedo * (ambient + view.key_color.rgb * key + view.fill_color.rgb * fill)
         + view.key_color.rgb * spec
         + object.emissive_roughness.rgb;

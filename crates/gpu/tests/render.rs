@@ -393,3 +393,41 @@ fn the_room_layer_gives_the_directly_drawn_frame() {
     let (_, t) = kept.render(&ctx, &moved, StereoMode::Mono, W, H).expect("renders");
     assert_eq!(t.room, Direct);
 }
+
+/// A surface turned away from the key light gets no highlight from it: a black quad facing
+/// the camera, lit from just behind its plane (the half vector between the light and the
+/// eye still faces its normal, and nothing shadows it), stays black — only the specular
+/// term could light it, and Blinn–Phong has none where `n · l ≤ 0`.
+#[test]
+fn no_highlight_on_a_side_turned_away_from_the_light() {
+    use vistel_scene::{Lighting, Material, MeshBuilder};
+    let ctx = context();
+    let mut scene = vistel_scene::Scene {
+        lighting: Lighting {
+            key_direction: Vec3::new(0.95, 0.25, -0.06).normalize(),
+            fill_color: Vec3::ZERO,
+            sky_ambient: Vec3::ZERO,
+            ground_ambient: Vec3::ZERO,
+            ..Lighting::default()
+        },
+        ..Default::default()
+    };
+    let (l, r) = (Vec3::new(-1.5, 0.0, 0.5), Vec3::new(1.5, 0.0, 0.5));
+    let up = Vec3::Y * 2.0;
+    let mut b = MeshBuilder::new();
+    b.quad(l, r, r + up, l + up, glam::Vec4::ONE, glam::Vec2::ONE);
+    let mesh = scene.add_mesh(b.finish());
+    // Rough: a broad highlight, the one a missing n · l test would show.
+    let material = scene.add_material(Material { roughness: 0.8, ..Material::matte("black quad", Vec3::ZERO) });
+    scene.place(mesh, material, glam::Mat4::IDENTITY);
+    let img = &render(&ctx, &mut SceneRenderer::new(&ctx, &scene).expect("uploads"), StereoMode::Mono)[0];
+    // The quad covers the middle of the view.
+    let mut brightest = 0u8;
+    for y in H / 4..3 * H / 4 {
+        for x in W / 4..3 * W / 4 {
+            let i = 4 * (y * W + x) as usize;
+            brightest = brightest.max(img.rgba[i..i + 3].iter().copied().max().unwrap_or(0));
+        }
+    }
+    assert!(brightest <= 1, "a highlight of {brightest}/255 on the side away from the light");
+}

@@ -110,7 +110,9 @@ pub fn trace(
                         let r = roughness.clamp(0.05, 1.0);
                         let shininess = 2.0 / (r * r * r) + 1.0;
                         let hv = (key - d).normalize();
-                        let spec = n.dot(hv).max(0.0).powf(shininess) * (1.0 - r) * 0.5 * lit;
+                        // No highlight on the side turned away from the light (as `lit.wgsl`).
+                        let facing = if n.dot(key) > 0.0 { 1.0 } else { 0.0 };
+                        let spec = n.dot(hv).max(0.0).powf(shininess) * (1.0 - r) * 0.5 * lit * facing;
                         albedo * (ambient + light.key_color.as_dvec3() * kd + light.fill_color.as_dvec3() * fd)
                             + light.key_color.as_dvec3() * spec
                     }

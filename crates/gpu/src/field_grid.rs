@@ -657,16 +657,19 @@ impl FieldStage {
         grids: &ResidentGrids,
         jobs: &[FieldJob],
     ) -> Result<Option<GpuFieldValues>> {
-        let (mut instances, sample_jobs, mut balls, points) = grids.layout(jobs)?;
-        if points == 0 {
-            return Ok(None);
-        }
-        if points > ROW * 1024 {
+        // The frame's size first: a frame too large for the device is refused before its
+        // bricks are laid out.
+        let points: u64 = jobs.iter().map(|j| j.point_count() as u64).fold(0, u64::saturating_add);
+        if points > u64::from(ROW) * 1024 {
             return Err(GpuError::InvalidInput(format!("{points} points exceed one dispatch")));
         }
         let limit = ctx.device.limits().max_storage_buffer_binding_size;
-        if 4 * points as u64 > limit {
+        if 4 * points > limit {
             return Err(GpuError::InvalidInput(format!("{points} values exceed the device's storage limit")));
+        }
+        let (mut instances, sample_jobs, mut balls, points) = grids.layout(jobs)?;
+        if points == 0 {
+            return Ok(None);
         }
         let placed = instances.len() as u32;
         let bytes_up = (std::mem::size_of_val(instances.as_slice())

@@ -29,17 +29,19 @@ struct ExtractParams {
     _pad: u32,
 }
 
-// Whether each vertex's normal comes from the sampled field's gradient (a surface to draw);
-// false: every vertex gets its face's normal — for the polygonizer, which welds the
-// positions and keeps nothing else (the gradients are a third of the shader's work).
+// Whether the output is a surface to draw, each vertex's normal from the sampled field's
+// gradient; false: the corners and where each triangle came from, nothing else — for the
+// polygonizer, which welds the positions (the gradients are a third of the shader's work,
+// the render vertices three times the bytes to read back).
 override WITH_NORMALS: bool = true;
 
 @group(0) @binding(0) var<storage, read> grids: array<GridDesc>;
 @group(0) @binding(1) var<storage, read> values: array<f32>;
-// Three render vertices per triangle, 12 floats each in the layout of vistel_scene::Vertex
-// (position, normal, uv, colour): drawable as it is. uv.x holds the grid index (and, built for
-// welding, uv.y and the alpha where the triangle came from, see `write_vertex`).
-@group(0) @binding(2) var<storage, read_write> triangles: array<f32>;
+// Three render vertices per triangle, 12 words each (the bits of floats) in the layout of
+// vistel_scene::Vertex (position, normal, uv, colour): drawable as it is; uv.x holds the
+// grid index. Built for welding (`WITH_NORMALS = false`), twelve words per triangle instead
+// (see `emit`).
+@group(0) @binding(2) var<storage, read_write> triangles: array<u32>;
 // [0]: triangles made (may exceed the capacity), [1]: 1 when some did not fit, [2]: cells
 // listed in `crossed`.
 @group(0) @binding(3) var<storage, read_write> counter: array<atomic<u32>, 3>;
@@ -142,25 +144,12 @@ fn edge_normal(a: vec3<u32>, b: vec3<u32>, face: vec3<f32>) -> vec3<f32> {
 
 fn write_vertex(at: u32, p: vec3<f32>, n: vec3<f32>) {
     let base = 12u * at;
-    triangles[base] = p.x;
-    triangles[base + 1u] = p.y;
-    triangles[base + 2u] = p.z;
-    triangles[base + 3u] = n.x;
-    triangles[base + 4u] = n.y;
-    triangles[base + 5u] = n.z;
-    triangles[base + 6u] = f32(g_index);
-    triangles[base + 8u] = g_desc.color.x;
-    triangles[base + 9u] = g_desc.color.y;
-    triangles[base + 10u] = g_desc.color.z;
-    if (WITH_NORMALS) {
-        triangles[base + 7u] = 0.0;
-        triangles[base + 11u] = g_desc.color.w;
-    } else {
-        // For welding, where it came from: its cell (uv.y, the bits of the dispatch cell
-        // index) and its place among the cell's triangles (alpha): the order the atomic
-        // append scrambles, restored by a sort on two integers.
-        triangles[base + 7u] = bitcast<f32>(g_cell);
-        triangles[base + 11u] = f32(g_order);
+    let words = array<f32, 12>(
+        p.x, p.y, p.z, n.x, n.y, n.z, f32(g_index), 0.0, g_desc.color.x, g_desc.color.y, g_desc.color.z,
+        g_desc.color.w,
+    );
+    for (var k = 0u; k < 12u; k++) {
+        triangles[base + k] = bitcast<u32>(words[k]);
     }
 }
 
@@ -188,14 +177,25 @@ fn emit(e0: array<vec3<u32>, 2>, e1: array<vec3<u32>, 2>, e2: array<vec3<u32>, 2
     for (var q = 0u; q < 3u; q++) {
         p[q] = edge_point(edges[q][0], edges[q][1]);
     }
+    if (!WITH_NORMALS) {
+        // For welding, twelve words: the corners, then the grid, the cell (its dispatch
+        // index) and the triangle's place among the cell's — where it came from, the order
+        // the atomic append scrambles, restored by a sort on two integers.
+        let base = 12u * slot;
+        for (var q = 0u; q < 3u; q++) {
+            triangles[base + 3u * q] = bitcast<u32>(p[q].x);
+            triangles[base + 3u * q + 1u] = bitcast<u32>(p[q].y);
+            triangles[base + 3u * q + 2u] = bitcast<u32>(p[q].z);
+        }
+        triangles[base + 9u] = g_index;
+        triangles[base + 10u] = g_cell;
+        triangles[base + 11u] = g_order;
+        return;
+    }
     var face = cross(p[1] - p[0], p[2] - p[0]);
     face = select(vec3<f32>(0.0, 1.0, 0.0), normalize(face), dot(face, face) > 1e-30);
     for (var q = 0u; q < 3u; q++) {
-        var n = face;
-        if (WITH_NORMALS) {
-            n = edge_normal(edges[q][0], edges[q][1], face);
-        }
-        write_vertex(3u * slot + q, p[q], n);
+        write_vertex(3u * slot + q, p[q], edge_normal(edges[q][0], edges[q][1], face));
     }
 }
 

@@ -81,8 +81,13 @@ pub struct Extracted {
     /// Triangles: three vertices each, and the index of the grid it came from.
     pub triangles: Vec<([[f32; 3]; 3], u32)>,
     /// The render vertices, three per triangle in the same order (normals from the sampled
-    /// field's gradient, the grid's colour, the grid index in `uv[0]`).
+    /// field's gradient, the grid's colour, the grid index in `uv[0]`); none for a surface
+    /// extracted for welding.
     pub vertices: Vec<vistel_scene::Vertex>,
+    /// For a surface extracted for welding ([`ExtractStage::run_for_welding`]), per triangle
+    /// where it came from: its cell (the dispatch's cell index) times 256 plus its place among
+    /// the cell's triangles — an order the atomic append does not keep; empty otherwise.
+    pub keys: Vec<u64>,
     /// Dispatches made (more than one when the first output was too small).
     pub attempts: u32,
     /// The indirect draw arguments the GPU wrote: vertex count, instances, first vertex,
@@ -103,6 +108,10 @@ pub struct GpuSurface {
     pub triangles: u32,
     /// Dispatches made (more than one when the first output was too small).
     pub attempts: u32,
+    /// Made for welding ([`ExtractStage::run_for_welding`]): `vertices` holds twelve words
+    /// per triangle — its corners, its grid, its cell and its place in the cell — and is not
+    /// to be drawn.
+    pub for_welding: bool,
 }
 
 /// The extraction pipelines.
@@ -154,23 +163,32 @@ impl ExtractStage {
             return Ok(Extracted { draw_args: [0, 1, 0, 0], attempts: 0, ..Default::default() });
         };
         // Only the triangles made come back, not the whole (grown) output buffer.
-        let vertices: Vec<vistel_scene::Vertex> = if s.triangles == 0 {
+        let record = if s.for_welding { WELD_BYTES } else { TRIANGLE_BYTES };
+        let bytes = if s.triangles == 0 {
             Vec::new()
         } else {
-            let bytes = ctx.read_buffer(&copy_back_prefix(ctx, &s.vertices, s.triangles as u64 * TRIANGLE_BYTES))?;
-            let whole = bytes.len() - bytes.len() % std::mem::size_of::<vistel_scene::Vertex>();
-            bytemuck::pod_collect_to_vec::<u8, vistel_scene::Vertex>(&bytes[..whole])
-                .into_iter()
-                .take(3 * s.triangles as usize)
-                .collect()
+            ctx.read_buffer(&copy_back_prefix(ctx, &s.vertices, s.triangles as u64 * record))?
         };
-        let triangles = vertices
-            .chunks_exact(3)
-            .map(|v| ([v[0].position, v[1].position, v[2].position], v[0].uv[0] as u32))
-            .collect();
+        let whole = &bytes[..bytes.len() - bytes.len() % record as usize];
+        let (triangles, vertices, keys) = if s.for_welding {
+            let words: Vec<u32> = bytemuck::pod_collect_to_vec(whole);
+            let records = words.chunks_exact(12).take(s.triangles as usize);
+            let corner = |w: &[u32], q: usize| [0, 1, 2].map(|k| f32::from_bits(w[3 * q + k]));
+            let triangles = records.clone().map(|w| ([0, 1, 2].map(|q| corner(w, q)), w[9])).collect();
+            let keys = records.map(|w| (u64::from(w[10]) << 8) | u64::from(w[11])).collect();
+            (triangles, Vec::new(), keys)
+        } else {
+            let vertices: Vec<vistel_scene::Vertex> =
+                bytemuck::pod_collect_to_vec(whole).into_iter().take(3 * s.triangles as usize).collect();
+            let triangles = vertices
+                .chunks_exact(3)
+                .map(|v| ([v[0].position, v[1].position, v[2].position], v[0].uv[0] as u32))
+                .collect();
+            (triangles, vertices, Vec::new())
+        };
         let draw = ctx.read_buffer(&copy_back(ctx, &s.draw))?;
         let draw_args = bytemuck::cast_slice::<u8, u32>(&draw).try_into().unwrap_or([0; 4]);
-        Ok(Extracted { triangles, vertices, attempts: s.attempts, draw_args })
+        Ok(Extracted { triangles, vertices, keys, attempts: s.attempts, draw_args })
     }
 
     /// [`ExtractStage::run`] without reading the triangles back: they stay on the GPU, ready
@@ -276,14 +294,20 @@ impl ExtractStage {
             usage: wgpu::BufferUsages::STORAGE,
         });
         // The most triangles a buffer may hold on this device.
-        let most = (limit / TRIANGLE_BYTES).clamp(1, u32::MAX as u64) as u32;
+        let (extract, record) = if normals { (&self.extract, TRIANGLE_BYTES) } else { (&self.positions, WELD_BYTES) };
+        let most = (limit / record).clamp(1, u32::MAX as u64) as u32;
         let mut capacity = capacity.clamp(1, most);
         for attempt in 1.. {
-            let extract = if normals { &self.extract } else { &self.positions };
-            let (made, overflow, vertices, draw) =
-                self.dispatch(ctx, extract, (&grid_buf, values), (descs.len() as u32, cells), capacity)?;
+            let (made, overflow, vertices, draw) = self.dispatch(
+                ctx,
+                extract,
+                (&grid_buf, values),
+                (descs.len() as u32, cells),
+                (capacity, u64::from(capacity) * record),
+            )?;
             if !overflow {
-                return Ok(Some(GpuSurface { vertices, draw, triangles: made, attempts: attempt }));
+                let for_welding = !normals;
+                return Ok(Some(GpuSurface { vertices, draw, triangles: made, attempts: attempt, for_welding }));
             }
             if capacity >= most {
                 return Err(GpuError::InvalidInput(format!("{made} triangles exceed the device's storage limit")));
@@ -300,7 +324,7 @@ impl ExtractStage {
         extract: &wgpu::ComputePipeline,
         (grid_buf, value_buf): (&wgpu::Buffer, &wgpu::Buffer),
         (grids, cells): (u32, u32),
-        capacity: u32,
+        (capacity, bytes): (u32, u64),
     ) -> Result<(u32, bool, wgpu::Buffer, wgpu::Buffer)> {
         let d = &ctx.device;
         let storage = |label, size: u64| {
@@ -314,7 +338,7 @@ impl ExtractStage {
                 mapped_at_creation: false,
             })
         };
-        let tri_buf = storage("extract triangles", capacity as u64 * TRIANGLE_BYTES);
+        let tri_buf = storage("extract triangles", bytes);
         let counter = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("extract counter"),
             contents: bytemuck::cast_slice(&[0u32; 3]),
@@ -386,6 +410,9 @@ impl ExtractStage {
 
 /// Bytes per triangle in the output: three render vertices of 48 bytes.
 const TRIANGLE_BYTES: u64 = 3 * 48;
+
+/// Bytes per triangle in the output for welding: twelve words (see `shaders/extract.wgsl`).
+const WELD_BYTES: u64 = 12 * 4;
 const _: () = assert!(std::mem::size_of::<vistel_scene::Vertex>() == 48);
 
 /// A mappable copy of `buffer` (copied on the queue).

@@ -254,7 +254,7 @@ impl<'a> GpuSurfaces<'a> {
         }
         let got = self.extract.read_back(self.ctx, surface)?;
         let extracted = got.triangles.len() as u64;
-        let meshes = weld(keyed_soup(&got), jobs.len());
+        let meshes = weld(keyed_soup(got), jobs.len());
         let stats = GpuRunStats {
             batches: 1,
             points,
@@ -264,9 +264,9 @@ impl<'a> GpuSurfaces<'a> {
             // The field's placements, bricks, zones and parameters; the extraction's grid
             // descriptions (64 bytes each) and parameters; the patched values.
             bytes_up: values.bytes_up + 64 * jobs.len() as u64 + 16 + 4 * patched as u64,
-            // Three 48-byte vertices per triangle, the counters and draw arguments, the
-            // missed points' indices.
-            bytes_down: 144 * extracted + 28 + 8 + 4 * patched as u64,
+            // Twelve words per triangle, the counters and draw arguments, the missed points'
+            // indices.
+            bytes_down: 48 * extracted + 28 + 8 + 4 * patched as u64,
             extractions,
             ..Default::default()
         };
@@ -347,12 +347,8 @@ type SoupTriangle = ([[f32; 3]; 3], u32, u64);
 
 /// The soup of an extraction built for welding ([`ExtractStage::run_for_welding`]), each
 /// triangle keyed by its cell and its place among the cell's triangles.
-fn keyed_soup(got: &crate::extract::Extracted) -> Vec<SoupTriangle> {
-    got.triangles
-        .iter()
-        .zip(got.vertices.chunks_exact(3))
-        .map(|(&(t, g), v)| (t, g, (u64::from(v[0].uv[1].to_bits()) << 8) | v[0].color[3] as u64))
-        .collect()
+fn keyed_soup(got: crate::extract::Extracted) -> Vec<SoupTriangle> {
+    got.triangles.into_iter().zip(got.keys).map(|((t, g), key)| (t, g, key)).collect()
 }
 
 /// Welds a triangle soup into one mesh per grid: a vertex on an edge is computed from the

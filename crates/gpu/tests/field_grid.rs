@@ -261,32 +261,22 @@ fn gpu_values_are_extracted_on_the_gpu_like_the_cpu_extracts_them() {
     let uploaded = extract.run(&ctx, &sampled, 1024).expect("extracts");
     assert!(uploaded.triangles.len().abs_diff(got.triangles.len()) <= 4 * jobs.len());
     // For welding: the same triangles at the same positions (the append order differs from
-    // run to run), each vertex with its face's normal instead of the field's gradient.
-    let welding = extract.run_for_welding(&ctx, &shapes, &on_gpu.values, 1024).expect("extracts");
+    // run to run), each with where it came from (its cell and place in it: no two alike),
+    // and no render vertices — from a buffer far too small at first, grown until all fit.
+    let welding = extract.run_for_welding(&ctx, &shapes, &on_gpu.values, 16).expect("extracts");
     let welding = extract.read_back(&ctx, welding).expect("reads back");
+    assert!(welding.attempts > 1, "the buffer for 16 triangles was grown");
     let sorted = |t: &[([[f32; 3]; 3], u32)]| {
         let mut k: Vec<_> = t.iter().map(|(v, g)| (*g, v.map(|p| p.map(f32::to_bits)))).collect();
         k.sort_unstable();
         k
     };
     assert_eq!(sorted(&welding.triangles), sorted(&got.triangles), "the same triangles");
-    let mut gradient_differs = 0;
-    for (t, (tri, v)) in welding.triangles.iter().zip(welding.vertices.chunks_exact(3)).enumerate() {
-        let [a, b, c] = tri.0.map(glam::Vec3::from_array);
-        let face = (b - a).cross(c - a).normalize_or(glam::Vec3::Y);
-        for q in v {
-            assert!((glam::Vec3::from_array(q.normal) - face).length() < 1e-5, "triangle {t}: not its face normal");
-        }
-        gradient_differs += usize::from(
-            got.vertices
-                .iter()
-                .any(|g| g.position == v[0].position && (glam::Vec3::from_array(g.normal) - face).length() > 1e-3),
-        );
-        if t >= 200 {
-            break;
-        }
-    }
-    assert!(gradient_differs > 100, "the drawable surface's normals are the field's, not the faces'");
+    assert!(welding.vertices.is_empty() && got.keys.is_empty());
+    let mut keys = welding.keys.clone();
+    keys.sort_unstable();
+    keys.dedup();
+    assert_eq!(keys.len(), welding.triangles.len(), "a key per triangle, no two alike");
 }
 
 #[test]

@@ -120,8 +120,8 @@ pub struct ExtractStage {
     classify: wgpu::ComputePipeline,
     plan: wgpu::ComputePipeline,
     extract: wgpu::ComputePipeline,
-    /// `extract` built with `WITH_NORMALS = false`: every vertex gets its face's normal
-    /// (see [`ExtractStage::run_for_welding`]).
+    /// `extract` built with `WITH_NORMALS = false`: twelve words per triangle, no render
+    /// vertices (see [`ExtractStage::run_for_welding`]).
     positions: wgpu::ComputePipeline,
     finish: wgpu::ComputePipeline,
 }
@@ -235,8 +235,9 @@ impl ExtractStage {
     }
 
     /// [`ExtractStage::run_with_values`] for a caller that welds the triangles' positions and
-    /// keeps nothing else: the same triangles and positions, each vertex given its
-    /// triangle's face normal instead of the field's gradient.
+    /// keeps nothing else: the same triangles and positions, read back with where each came
+    /// from ([`Extracted::keys`]) and without render vertices (nothing to draw: no normals,
+    /// a third of the bytes).
     pub fn run_for_welding(
         &self,
         ctx: &GpuContext,

@@ -30,9 +30,8 @@ struct SegmentInstance {
     // The segment's support box in its rest frame (xyz; w unused): zero outside.
     support_min: vec4<f32>,
     support_max: vec4<f32>,
-    // x: first grid in `grids`, y: grid count; z, w: where the job restricts blending, the
-    // job-local primitives this segment blends with (bits 0–31, 32–63; the job's segments,
-    // then its creases; vistel_field::BlendGraph).
+    // x: first grid in `grids`, y: grid count; z, w unused (the partner masks are each
+    // brick's, in `entries`).
     grids: vec4<u32>,
     // A contracted muscle's scaling in the rest frame: unit axis (xyz), 1 / its scale along
     // the axis (w); (1, 0, 0, 1) for the other segments.
@@ -48,8 +47,9 @@ struct SampleJob {
     origin_cell: vec4<f32>,
     // Points along x, y, z; first output value.
     points: vec4<u32>,
-    // x: first instance, y: instance count, z: the job's first point in the dispatch, w: 1
-    // where blending is restricted to the instances' masks (see `restricted`), 0 for Σf.
+    // x: first entry in `entries`, y: entry count (the segments it places), z: its first
+    // point in the dispatch, w: 1 where blending is restricted to the entries' masks (see
+    // `restricted`), 0 for Σf.
     instances: vec4<u32>,
     // x: the object's threshold T; y: 1 for the ratio form g* − f⁻¹(Σf) (see `evaluate`),
     // 0 for F itself; z: the ratio form's density kind (as BakedGridDesc.kind.x); w: g* = f⁻¹(T).
@@ -89,6 +89,11 @@ struct FieldParams {
 @group(0) @binding(6) var<uniform> params: FieldParams;
 // Mask zones of the jobs (see `zone_distance`), then their creases.
 @group(0) @binding(7) var<storage, read> balls: array<vec4<f32>>;
+// Per brick, per segment it places (SampleJob.instances.xy): x the placement in
+// `instances` (shared by the bricks of a grid), y, z where the job restricts blending the
+// brick-local primitives it blends with (bits 0–31, 32–63; the brick's segments, then its
+// creases; vistel_field::BlendGraph); w unused.
+@group(0) @binding(8) var<storage, read> entries: array<vec4<u32>>;
 
 fn rotate(q: vec4<f32>, v: vec3<f32>) -> vec3<f32> {
     let t = 2.0 * cross(q.xyz, v);
@@ -288,11 +293,11 @@ fn restricted(job: SampleJob, count: u32, p: vec3<f32>) -> f32 {
         if (i >= job.instances.y) {
             continue;
         }
-        let inst = instances[job.instances.x + i];
+        let mask = entries[job.instances.x + i].yz;
         var rest = 0.0;
         for (var b = 0u; b < count; b = b + 1u) {
             let j = live[b];
-            if (j != i && has_bit(inst.grids.z, inst.grids.w, j)) {
+            if (j != i && has_bit(mask.x, mask.y, j)) {
                 rest = rest + local_share(job, i, j, p) * vals[j];
             }
         }
@@ -311,7 +316,7 @@ fn restricted(job: SampleJob, count: u32, p: vec3<f32>) -> f32 {
         if (i >= job.instances.y) {
             continue;
         }
-        let inst = instances[job.instances.x + i];
+        let mask = entries[job.instances.x + i].yz;
         var s = sums[a];
         for (var c = 0u; c < job.links.z; c = c + 1u) {
             let at = job.links.x + 2u * (job.links.y + c);
@@ -327,7 +332,7 @@ fn restricted(job: SampleJob, count: u32, p: vec3<f32>) -> f32 {
             for (var b = 0u; b < count; b = b + 1u) {
                 if (live[b] == j) {
                     var kappa = 1.0;
-                    if (has_bit(inst.grids.z, inst.grids.w, j)) {
+                    if (has_bit(mask.x, mask.y, j)) {
                         kappa = 1.0 - local_share(job, i, j, p);
                     }
                     s = s + kappa * contact_term(sums[b] - job.threshold.x, law.w, ids.z);
@@ -384,7 +389,7 @@ fn evaluate(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroup
     let total = min(segs + job.mask.w, MAX_PRIMITIVES);
     var missed = false;
     for (var s = 0u; s < segs; s = s + 1u) {
-        let v = instance_value(instances[job.instances.x + s], p);
+        let v = instance_value(instances[entries[job.instances.x + s].x], p);
         if (v < 0.0) {
             atomicAdd(&misses[0], 1u);
             missed = true;

@@ -41,9 +41,8 @@ pub struct SegmentInstance {
     pub support_min: [f32; 4],
     /// Rest-frame support box maximum (xyz).
     pub support_max: [f32; 4],
-    /// First grid and grid count; then, where the job restricts blending, the job-local
-    /// primitives the segment blends with as a 64-bit mask (z: bits 0–31, w: 32–63; see
-    /// [`FieldJob::blends`]).
+    /// First grid and grid count; z, w unused (each brick lists the primitives a segment
+    /// blends with in its own numbering, as a 64-bit mask beside the placement's index).
     pub grids: [u32; 4],
     /// A contracted muscle's scaling in the rest frame: its unit axis (xyz) and the inverse
     /// of its scale along it (w); `[1, 0, 0, 1]` for every other segment.
@@ -61,7 +60,9 @@ pub struct SampleJob {
     pub origin_cell: [f32; 4],
     /// Points along x, y, z; first output value.
     pub points: [u32; 4],
-    /// First instance, instance count, first point in the dispatch.
+    /// First entry and entry count in the brick entries (the segments it places, see
+    /// `shaders/field_grid.wgsl`), first point in the dispatch, 1 where blending is
+    /// restricted.
     pub instances: [u32; 4],
     /// Threshold `T` (x), 1 for the ratio form (y), its density kind (z), `g* = f⁻¹(T)` (w).
     pub threshold: [f32; 4],
@@ -281,8 +282,7 @@ impl ResidentGrids {
     /// places only the segments whose support reaches it and lists only the mask zones
     /// within reach of it: a region grid spans a torso and its limbs, a brick a few
     /// centimetres, where two or three segments and zones matter.
-    #[allow(clippy::type_complexity)]
-    fn layout(&self, jobs: &[FieldJob]) -> Result<(Vec<SegmentInstance>, Vec<SampleJob>, Vec<[f32; 4]>, u32)> {
+    fn layout(&self, jobs: &[FieldJob]) -> Result<(Laid, u32)> {
         let mut laid = Laid::default();
         let mut points: u64 = 0;
         for (k, job) in jobs.iter().enumerate() {
@@ -348,6 +348,32 @@ impl ResidentGrids {
             if points + job.point_count() as u64 > u64::from(MAX_POINTS) {
                 return Err(bad(format!("{:?} points: a frame holds at most {MAX_POINTS}", job.points)));
             }
+            // Each segment whose support reaches the grid is placed once, for all its bricks.
+            let reach = job.bounds().expanded(CULL_MARGIN);
+            let placements: Vec<Option<u32>> = job
+                .segments
+                .iter()
+                .zip(&supports)
+                .map(|(&(s, rot, t), world)| {
+                    let &(g0, gn, support) = avatar.get(s)?;
+                    if world.intersection(reach).is_empty() {
+                        return None;
+                    }
+                    let q = rot.normalize().inverse().as_quat();
+                    let sc = job.stretch(s);
+                    let (c, a) = (sc.centre.as_vec3(), sc.axis.as_vec3());
+                    laid.instances.push(SegmentInstance {
+                        scale_axis: [a.x, a.y, a.z, (1.0 / sc.axial) as f32],
+                        scale_centre: [c.x, c.y, c.z, (1.0 / sc.radial) as f32],
+                        to_rest: q.to_array(),
+                        translation: [t.x as f32, t.y as f32, t.z as f32, 0.0],
+                        support_min: [support.min.x as f32, support.min.y as f32, support.min.z as f32, 0.0],
+                        support_max: [support.max.x as f32, support.max.y as f32, support.max.z as f32, 0.0],
+                        grids: [g0, gn, 0, 0],
+                    });
+                    Some(laid.instances.len() as u32 - 1)
+                })
+                .collect();
             let [nx, ny, nz] = job.points;
             for k0 in (0..nz).step_by(BRICK as usize) {
                 for j0 in (0..ny).step_by(BRICK as usize) {
@@ -359,7 +385,7 @@ impl ResidentGrids {
                         let first = first_point + (k0 * ny + j0) * nx + i0;
                         laid.brick(
                             job,
-                            avatar,
+                            &placements,
                             &supports,
                             Brick { origin, dims, bounds, first, strides: [nx, nx * ny] },
                         );
@@ -369,7 +395,7 @@ impl ResidentGrids {
             points += job.point_count() as u64;
         }
         let points = u32::try_from(points).map_err(|_| GpuError::InvalidInput("too many points".into()))?;
-        Ok((laid.instances, laid.jobs, laid.balls, points))
+        Ok((laid, points))
     }
 }
 
@@ -405,6 +431,9 @@ struct Brick {
 #[derive(Default)]
 struct Laid {
     instances: Vec<SegmentInstance>,
+    /// Per brick, per segment it places: the placement's index in `instances`, the partner
+    /// mask in the brick's numbering (low and high words), 0.
+    entries: Vec<[u32; 4]>,
     jobs: Vec<SampleJob>,
     balls: Vec<[f32; 4]>,
     /// Dispatch points so far.
@@ -416,7 +445,7 @@ impl Laid {
     /// (`supports`: each one's world bounds in the pose), renumbered in order with the
     /// creases after them, the mask zones within reach of it, and the blend graph's links
     /// between the primitives it places.
-    fn brick(&mut self, job: &FieldJob, avatar: &[(u32, u32, Aabb)], supports: &[Aabb], b: Brick) {
+    fn brick(&mut self, job: &FieldJob, placements: &[Option<u32>], supports: &[Aabb], b: Brick) {
         let reach = b.bounds.expanded(CULL_MARGIN);
         // The shader samples a point within 1.75 cells of a zone (`FieldJob::samples`).
         let zone_reach = 1.75 * job.cell + CULL_MARGIN;
@@ -431,7 +460,8 @@ impl Laid {
         let mut renumber: Vec<Option<usize>> = Vec::with_capacity(job.segments.len() + job.creases.len());
         let mut placed = Vec::with_capacity(job.segments.len());
         for (local, world) in supports.iter().enumerate() {
-            let reaches = !left_out && !world.intersection(reach).is_empty();
+            // (A segment reaching the brick reaches its grid: it has a placement.)
+            let reaches = !left_out && placements[local].is_some() && !world.intersection(reach).is_empty();
             renumber.push(reaches.then_some(placed.len()));
             if reaches {
                 placed.push(local);
@@ -457,25 +487,10 @@ impl Laid {
                 .filter_map(|j| renumber.get(j).copied().flatten())
                 .fold(0u64, |m, j| m | (1u64 << j))
         };
-        let first = self.instances.len() as u32;
+        let first = self.entries.len() as u32;
         for &local in &placed {
-            let (s, rot, t) = job.segments[local];
-            let Some(&(g0, gn, support)) = avatar.get(s) else { continue };
-            let q = rot.normalize().inverse().as_quat();
-            let sc = job.stretch(s);
-            let (c, a) = (sc.centre.as_vec3(), sc.axis.as_vec3());
-            self.instances.push(SegmentInstance {
-                scale_axis: [a.x, a.y, a.z, (1.0 / sc.axial) as f32],
-                scale_centre: [c.x, c.y, c.z, (1.0 / sc.radial) as f32],
-                to_rest: q.to_array(),
-                translation: [t.x as f32, t.y as f32, t.z as f32, 0.0],
-                support_min: [support.min.x as f32, support.min.y as f32, support.min.z as f32, 0.0],
-                support_max: [support.max.x as f32, support.max.y as f32, support.max.z as f32, 0.0],
-                grids: {
-                    let mask = job.blends.as_ref().map_or(0, |g| new_mask(g.partners(local)));
-                    [g0, gn, mask as u32, (mask >> 32) as u32]
-                },
-            });
+            let mask = job.blends.as_ref().map_or(0, |g| new_mask(g.partners(local)));
+            self.entries.push([placements[local].unwrap_or(0), mask as u32, (mask >> 32) as u32, 0]);
         }
         let first_ball = self.balls.len() as u32;
         for z in &near {
@@ -527,7 +542,7 @@ impl Laid {
             points: [dx, dy, dz, b.first],
             instances: [
                 first,
-                self.instances.len() as u32 - first,
+                self.entries.len() as u32 - first,
                 self.slots.min(u32::MAX as u64) as u32,
                 u32::from(job.blends.is_some()),
             ],
@@ -563,12 +578,17 @@ pub struct GpuFieldValues {
     pub misses: wgpu::Buffer,
     /// Points evaluated.
     pub points: u32,
-    /// Segment placements uploaded: per brick of a job's grid (at most 8³ points) only the
-    /// segments whose support reaches it.
+    /// Segments placed over all bricks (each brick of a job's grid, at most 8³ points,
+    /// lists only the segments whose support reaches it; their placements are uploaded
+    /// once per grid).
     pub placed: u32,
+    /// Segment placements uploaded: once per job for each segment that reaches its grid,
+    /// shared by its bricks.
+    pub placements: u32,
     /// Bricks the jobs' grids were cut into.
     pub bricks: u32,
-    /// Bytes uploaded: placements, bricks, mask zones, creases and links, parameters.
+    /// Bytes uploaded: placements, the bricks' lists of them, bricks, mask zones, creases and
+    /// links, parameters.
     pub bytes_up: u64,
 }
 
@@ -667,17 +687,21 @@ impl FieldStage {
         if 4 * points > limit {
             return Err(GpuError::InvalidInput(format!("{points} values exceed the device's storage limit")));
         }
-        let (mut instances, sample_jobs, mut balls, points) = grids.layout(jobs)?;
+        let (Laid { mut instances, mut entries, jobs: sample_jobs, mut balls, .. }, points) = grids.layout(jobs)?;
         if points == 0 {
             return Ok(None);
         }
-        let placed = instances.len() as u32;
+        let (placed, placements) = (entries.len() as u32, instances.len() as u32);
         let bytes_up = (std::mem::size_of_val(instances.as_slice())
+            + std::mem::size_of_val(entries.as_slice())
             + std::mem::size_of_val(sample_jobs.as_slice())
             + std::mem::size_of_val(balls.as_slice())
             + std::mem::size_of::<FieldParams>()) as u64;
         if instances.is_empty() {
             instances.push(SegmentInstance::zeroed());
+        }
+        if entries.is_empty() {
+            entries.push([0; 4]);
         }
         if balls.is_empty() {
             balls.push([0.0; 4]);
@@ -689,6 +713,7 @@ impl FieldStage {
         let inst_buf = init("field instances", bytemuck::cast_slice(&instances), wgpu::BufferUsages::STORAGE);
         let job_buf = init("field jobs", bytemuck::cast_slice(&sample_jobs), wgpu::BufferUsages::STORAGE);
         let ball_buf = init("field mask balls", bytemuck::cast_slice(&balls), wgpu::BufferUsages::STORAGE);
+        let entry_buf = init("field brick entries", bytemuck::cast_slice(&entries), wgpu::BufferUsages::STORAGE);
         let params = FieldParams { jobs: sample_jobs.len() as u32, points, pad: [0; 2] };
         let param_buf = init("field params", bytemuck::bytes_of(&params), wgpu::BufferUsages::UNIFORM);
         let values = d.create_buffer(&wgpu::BufferDescriptor {
@@ -706,7 +731,8 @@ impl FieldStage {
             mapped_at_creation: false,
         });
         let layout = self.pipeline.get_bind_group_layout(0);
-        let buffers = [&grids.texels, &grids.grids, &inst_buf, &job_buf, &values, &misses, &param_buf, &ball_buf];
+        let buffers =
+            [&grids.texels, &grids.grids, &inst_buf, &job_buf, &values, &misses, &param_buf, &ball_buf, &entry_buf];
         let entries: Vec<wgpu::BindGroupEntry> = buffers
             .iter()
             .enumerate()
@@ -727,7 +753,15 @@ impl FieldStage {
             pass.dispatch_workgroups(x, y, 1);
         }
         ctx.queue.submit([enc.finish()]);
-        Ok(Some(GpuFieldValues { values, misses, points, placed, bricks: sample_jobs.len() as u32, bytes_up }))
+        Ok(Some(GpuFieldValues {
+            values,
+            misses,
+            points,
+            placed,
+            placements,
+            bricks: sample_jobs.len() as u32,
+            bytes_up,
+        }))
     }
 }
 

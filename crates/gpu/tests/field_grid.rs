@@ -93,6 +93,9 @@ fn the_gpu_field_matches_its_cpu_reference_and_the_posed_baked_avatar() {
     eprintln!("{} bricks, {per_brick:.1} of a job's {listed} segments placed per brick", on_gpu.bricks);
     assert!(on_gpu.bricks as usize > 8 * jobs.len(), "{} bricks for {} jobs", on_gpu.bricks, jobs.len());
     assert!(per_brick > 0.5 && per_brick < listed as f64 / 4.0, "{per_brick:.1} of {listed} placed per brick");
+    // A segment's placement goes up once per grid, whatever the number of its bricks.
+    assert!(on_gpu.placements < on_gpu.placed / 4, "{} placements for {} listings", on_gpu.placements, on_gpu.placed);
+    assert!(on_gpu.placements as usize <= listed * jobs.len());
     assert_eq!(gpu.values.len(), jobs.iter().map(FieldJob::point_count).sum::<usize>());
     assert_eq!(gpu.values.len(), cpu.values.len());
     assert_eq!(gpu.misses, cpu.misses, "misses");

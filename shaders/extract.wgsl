@@ -1,4 +1,4 @@
-// Marching tetrahedra on the GPU: every cell of every grid in one dispatch, in two passes —
+// Marching tetrahedra on the GPU: every cell of every grid in one submission of two passes —
 // `classify` lists the cells the surface crosses (an atomic append), `extract` makes their
 // triangles, one invocation per listed cell (a SIMD rasterizer runs a workgroup's lanes in
 // step: cells in grid order leave most lanes of the triangle-making code idle, the list

@@ -81,24 +81,20 @@ fn bench(c: &mut Criterion) {
             )
         };
         let cpu: Vec<Polygonized> = polygonize_regions_batch(&items, PARTICIPANT_CELL, &CpuSurfaces);
+        let (cells, triangles, open, points) = sum(&cpu);
         report.push(format!(
-            "{n:>2} avatars, cpu: cells {} ({} points sampled), triangles {}, open seams {}",
-            sum(&cpu).0,
-            sum(&cpu).3,
-            sum(&cpu).1,
-            sum(&cpu).2
+            "{n:>2} avatars, cpu: cells {cells} ({points} points sampled), triangles {triangles}, open seams {open}"
         ));
         if let Some(gpu) = &gpu {
             let before = gpu.stats();
             let r = polygonize_regions_batch(&items, PARTICIPANT_CELL, gpu);
             let after = gpu.stats();
             let batches = (after.batches - before.batches).max(1) as u64;
+            let (cells, triangles, open, _) = sum(&r);
             report.push(format!(
-                "{n:>2} avatars, gpu: cells {}, triangles {}, open seams {}; per frame {} GPU batches, {} grid points, \
-                 {} triangles extracted, {} bytes up, {} bytes down, {} texel bytes resident, {:.1} ms GPU",
-                sum(&r).0,
-                sum(&r).1,
-                sum(&r).2,
+                "{n:>2} avatars, gpu: cells {cells}, triangles {triangles}, open seams {open}; per frame {} GPU \
+                 batches, {} grid points, {} triangles extracted, {} bytes up, {} bytes down, {} texel bytes \
+                 resident, {:.1} ms GPU",
                 batches,
                 after.points - before.points,
                 after.triangles - before.triangles,

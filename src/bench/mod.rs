@@ -290,8 +290,6 @@ impl Harness<'_> {
         vistel::lod::cell_of(self.cell, level)
     }
 
-    /// Participants' meshes by `method` at time `t`, with the frame's timings so far (pose,
-    /// field, surface, upload into `renderer`).
     /// The participants' skins of `method` at meeting time `t`, ready to upload; the pose,
     /// field, surface and simplify stages (and the level, seam and reuse counts) go to `run`.
     /// Touches no GPU state, so it can run on a worker while a frame renders.

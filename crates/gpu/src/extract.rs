@@ -108,10 +108,29 @@ pub struct GpuSurface {
     pub triangles: u32,
     /// Dispatches made (more than one when the first output was too small).
     pub attempts: u32,
-    /// Made for welding ([`ExtractStage::run_for_welding`]): `vertices` holds twelve words
-    /// per triangle — its corners, its grid, its cell and its place in the cell — and is not
-    /// to be drawn.
-    pub for_welding: bool,
+    /// What `vertices` holds.
+    pub output: ExtractOutput,
+}
+
+/// What an extraction writes per triangle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ExtractOutput {
+    /// Three render vertices (`vistel_scene::Vertex`, normals from the field's gradient):
+    /// a surface to draw.
+    Drawable,
+    /// Twelve words: the corners, the grid, the cell and the triangle's place among the
+    /// cell's ([`ExtractStage::run_for_welding`]); not to be drawn.
+    Welding,
+}
+
+impl ExtractOutput {
+    /// Bytes per triangle.
+    pub const fn triangle_bytes(self) -> u64 {
+        match self {
+            ExtractOutput::Drawable => 3 * 48,
+            ExtractOutput::Welding => 12 * 4,
+        }
+    }
 }
 
 /// The extraction pipelines.
@@ -122,7 +141,7 @@ pub struct ExtractStage {
     extract: wgpu::ComputePipeline,
     /// `extract` built with `WITH_NORMALS = false`: twelve words per triangle, no render
     /// vertices (see [`ExtractStage::run_for_welding`]).
-    positions: wgpu::ComputePipeline,
+    welding: wgpu::ComputePipeline,
     finish: wgpu::ComputePipeline,
 }
 
@@ -144,7 +163,7 @@ impl ExtractStage {
             classify: pipeline("classify", &[]),
             plan: pipeline("plan", &[]),
             extract: pipeline("extract", &[]),
-            positions: pipeline("extract", &[("WITH_NORMALS", 0.0)]),
+            welding: pipeline("extract", &[("WITH_NORMALS", 0.0)]),
             finish: pipeline("finish", &[]),
         })
     }
@@ -163,14 +182,14 @@ impl ExtractStage {
             return Ok(Extracted { draw_args: [0, 1, 0, 0], attempts: 0, ..Default::default() });
         };
         // Only the triangles made come back, not the whole (grown) output buffer.
-        let record = if s.for_welding { WELD_BYTES } else { TRIANGLE_BYTES };
+        let record = s.output.triangle_bytes();
         let bytes = if s.triangles == 0 {
             Vec::new()
         } else {
             ctx.read_buffer(&copy_back_prefix(ctx, &s.vertices, s.triangles as u64 * record))?
         };
         let whole = &bytes[..bytes.len() - bytes.len() % record as usize];
-        let (triangles, vertices, keys) = if s.for_welding {
+        let (triangles, vertices, keys) = if s.output == ExtractOutput::Welding {
             let words: Vec<u32> = bytemuck::pod_collect_to_vec(whole);
             let records = words.chunks_exact(12).take(s.triangles as usize);
             let corner = |w: &[u32], q: usize| [0, 1, 2].map(|k| f32::from_bits(w[3 * q + k]));
@@ -231,7 +250,7 @@ impl ExtractStage {
         values: &wgpu::Buffer,
         capacity: u32,
     ) -> Result<Option<GpuSurface>> {
-        self.extract_values(ctx, grids, values, capacity, true)
+        self.extract_values(ctx, grids, values, capacity, ExtractOutput::Drawable)
     }
 
     /// [`ExtractStage::run_with_values`] for a caller that welds the triangles' positions and
@@ -245,7 +264,7 @@ impl ExtractStage {
         values: &wgpu::Buffer,
         capacity: u32,
     ) -> Result<Option<GpuSurface>> {
-        self.extract_values(ctx, grids, values, capacity, false)
+        self.extract_values(ctx, grids, values, capacity, ExtractOutput::Welding)
     }
 
     fn extract_values(
@@ -254,7 +273,7 @@ impl ExtractStage {
         grids: &[GridShape],
         values: &wgpu::Buffer,
         capacity: u32,
-        normals: bool,
+        output: ExtractOutput,
     ) -> Result<Option<GpuSurface>> {
         let mut descs = Vec::with_capacity(grids.len());
         let (mut samples, mut cells): (u64, u64) = (0, 0);
@@ -295,7 +314,11 @@ impl ExtractStage {
             usage: wgpu::BufferUsages::STORAGE,
         });
         // The most triangles a buffer may hold on this device.
-        let (extract, record) = if normals { (&self.extract, TRIANGLE_BYTES) } else { (&self.positions, WELD_BYTES) };
+        let extract = match output {
+            ExtractOutput::Drawable => &self.extract,
+            ExtractOutput::Welding => &self.welding,
+        };
+        let record = output.triangle_bytes();
         let most = (limit / record).clamp(1, u32::MAX as u64) as u32;
         let mut capacity = capacity.clamp(1, most);
         for attempt in 1.. {
@@ -307,8 +330,7 @@ impl ExtractStage {
                 (capacity, u64::from(capacity) * record),
             )?;
             if !overflow {
-                let for_welding = !normals;
-                return Ok(Some(GpuSurface { vertices, draw, triangles: made, attempts: attempt, for_welding }));
+                return Ok(Some(GpuSurface { vertices, draw, triangles: made, attempts: attempt, output }));
             }
             if capacity >= most {
                 return Err(GpuError::InvalidInput(format!("{made} triangles exceed the device's storage limit")));
@@ -375,30 +397,27 @@ impl ExtractStage {
                 .collect();
             d.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("extract"), layout: &layout, entries: &e })
         };
-        let passes = [
-            (&self.classify, bind(&self.classify, &[0, 1, 3, 4, 6])),
-            (&self.plan, bind(&self.plan, &[3, 7])),
-            (extract, bind(extract, &[0, 1, 2, 3, 4, 6])),
-            (&self.finish, bind(&self.finish, &[3, 4, 5])),
-        ];
+        let (classify, plan) = (bind(&self.classify, &[0, 1, 3, 4, 6]), bind(&self.plan, &[3, 7]));
+        let (triangles, finish) = (bind(extract, &[0, 1, 2, 3, 4, 6]), bind(&self.finish, &[3, 4, 5]));
         let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("extract") });
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes: None });
-            for (k, (pipeline, group)) in passes.iter().enumerate() {
-                pass.set_pipeline(pipeline);
-                pass.set_bind_group(0, group, &[]);
-                match k {
-                    // Every cell.
-                    0 => {
-                        let groups = cells.div_ceil(64);
-                        let (x, y) = if groups <= 65_535 { (groups, 1) } else { (65_535, groups.div_ceil(65_535)) };
-                        pass.dispatch_workgroups(x, y, 1);
-                    }
-                    // The crossed cells, as many as `plan` counted.
-                    2 => pass.dispatch_workgroups_indirect(&work, 0),
-                    _ => pass.dispatch_workgroups(1, 1, 1),
-                }
-            }
+            // Every cell, in rows of 65,535 workgroups.
+            pass.set_pipeline(&self.classify);
+            pass.set_bind_group(0, &classify, &[]);
+            let groups = cells.div_ceil(64);
+            let (x, y) = if groups <= 65_535 { (groups, 1) } else { (65_535, groups.div_ceil(65_535)) };
+            pass.dispatch_workgroups(x, y, 1);
+            pass.set_pipeline(&self.plan);
+            pass.set_bind_group(0, &plan, &[]);
+            pass.dispatch_workgroups(1, 1, 1);
+            // The crossed cells, as many as `plan` counted.
+            pass.set_pipeline(extract);
+            pass.set_bind_group(0, &triangles, &[]);
+            pass.dispatch_workgroups_indirect(&work, 0);
+            pass.set_pipeline(&self.finish);
+            pass.set_bind_group(0, &finish, &[]);
+            pass.dispatch_workgroups(1, 1, 1);
         }
         ctx.queue.submit([enc.finish()]);
         // Only the counter comes back (to know whether everything fitted).
@@ -409,12 +428,8 @@ impl ExtractStage {
     }
 }
 
-/// Bytes per triangle in the output: three render vertices of 48 bytes.
-const TRIANGLE_BYTES: u64 = 3 * 48;
-
-/// Bytes per triangle in the output for welding: twelve words (see `shaders/extract.wgsl`).
-const WELD_BYTES: u64 = 12 * 4;
-const _: () = assert!(std::mem::size_of::<vistel_scene::Vertex>() == 48);
+const _: () =
+    assert!(ExtractOutput::Drawable.triangle_bytes() == 3 * std::mem::size_of::<vistel_scene::Vertex>() as u64);
 
 /// A mappable copy of `buffer` (copied on the queue).
 pub(crate) fn copy_back(ctx: &GpuContext, buffer: &wgpu::Buffer) -> wgpu::Buffer {

@@ -312,10 +312,13 @@ impl ResidentGrids {
                     job.creases.len()
                 )));
             }
-            // Each segment's support where the pose puts it (world bounds).
-            let mut supports = Vec::with_capacity(job.segments.len());
-            for &(s, rot, t) in &job.segments {
-                let &(_, _, support) = avatar.get(s).ok_or_else(|| bad(format!("no segment {s}")))?;
+            // Each segment whose support, where the pose puts it, reaches the grid is placed
+            // once for all the grid's bricks: (its index in the job, its world bounds, its
+            // placement).
+            let reach = job.bounds().expanded(CULL_MARGIN);
+            let mut reaching: Vec<(usize, Aabb, u32)> = Vec::with_capacity(job.segments.len());
+            for (local, &(s, rot, t)) in job.segments.iter().enumerate() {
+                let &(g0, gn, support) = avatar.get(s).ok_or_else(|| bad(format!("no segment {s}")))?;
                 if !(rot.is_finite() && rot.length_squared() > 1e-12 && t.is_finite()) {
                     return Err(bad(format!("segment {s}: rotation and translation must be finite")));
                 }
@@ -324,11 +327,22 @@ impl ResidentGrids {
                     return Err(bad(format!("segment {s}: its scaling must be finite and positive")));
                 }
                 let rot = rot.normalize();
-                supports.push(if support.is_empty() {
-                    Aabb::EMPTY
-                } else {
-                    Aabb::from_points(support.corners().iter().map(|&r| rot * sc.scale(r) + t))
+                let world = Aabb::from_points(support.corners().iter().map(|&r| rot * sc.scale(r) + t));
+                if support.is_empty() || world.intersection(reach).is_empty() {
+                    continue;
+                }
+                let q = rot.inverse().as_quat();
+                let (c, a) = (sc.centre.as_vec3(), sc.axis.as_vec3());
+                laid.instances.push(SegmentInstance {
+                    scale_axis: [a.x, a.y, a.z, (1.0 / sc.axial) as f32],
+                    scale_centre: [c.x, c.y, c.z, (1.0 / sc.radial) as f32],
+                    to_rest: q.to_array(),
+                    translation: [t.x as f32, t.y as f32, t.z as f32, 0.0],
+                    support_min: [support.min.x as f32, support.min.y as f32, support.min.z as f32, 0.0],
+                    support_max: [support.max.x as f32, support.max.y as f32, support.max.z as f32, 0.0],
+                    grids: [g0, gn, 0, 0],
                 });
+                reaching.push((local, world, laid.instances.len() as u32 - 1));
             }
             if job.near.iter().any(|z| !z.is_finite() || matches!(z, Zone::Ball { radius, .. } if *radius < 0.0)) {
                 return Err(bad("mask zones must be finite, their radii not negative".into()));
@@ -348,32 +362,6 @@ impl ResidentGrids {
             if points + job.point_count() as u64 > u64::from(MAX_POINTS) {
                 return Err(bad(format!("{:?} points: a frame holds at most {MAX_POINTS}", job.points)));
             }
-            // Each segment whose support reaches the grid is placed once, for all its bricks.
-            let reach = job.bounds().expanded(CULL_MARGIN);
-            let placements: Vec<Option<u32>> = job
-                .segments
-                .iter()
-                .zip(&supports)
-                .map(|(&(s, rot, t), world)| {
-                    let &(g0, gn, support) = avatar.get(s)?;
-                    if world.intersection(reach).is_empty() {
-                        return None;
-                    }
-                    let q = rot.normalize().inverse().as_quat();
-                    let sc = job.stretch(s);
-                    let (c, a) = (sc.centre.as_vec3(), sc.axis.as_vec3());
-                    laid.instances.push(SegmentInstance {
-                        scale_axis: [a.x, a.y, a.z, (1.0 / sc.axial) as f32],
-                        scale_centre: [c.x, c.y, c.z, (1.0 / sc.radial) as f32],
-                        to_rest: q.to_array(),
-                        translation: [t.x as f32, t.y as f32, t.z as f32, 0.0],
-                        support_min: [support.min.x as f32, support.min.y as f32, support.min.z as f32, 0.0],
-                        support_max: [support.max.x as f32, support.max.y as f32, support.max.z as f32, 0.0],
-                        grids: [g0, gn, 0, 0],
-                    });
-                    Some(laid.instances.len() as u32 - 1)
-                })
-                .collect();
             let [nx, ny, nz] = job.points;
             for k0 in (0..nz).step_by(BRICK as usize) {
                 for j0 in (0..ny).step_by(BRICK as usize) {
@@ -383,12 +371,7 @@ impl ResidentGrids {
                         let span = DVec3::new(dims[0] as f64, dims[1] as f64, dims[2] as f64) - DVec3::ONE;
                         let bounds = Aabb::new(origin, origin + span * job.cell);
                         let first = first_point + (k0 * ny + j0) * nx + i0;
-                        laid.brick(
-                            job,
-                            &placements,
-                            &supports,
-                            Brick { origin, dims, bounds, first, strides: [nx, nx * ny] },
-                        );
+                        laid.brick(job, &reaching, Brick { origin, dims, bounds, first, strides: [nx, nx * ny] });
                     }
                 }
             }
@@ -397,13 +380,6 @@ impl ResidentGrids {
         let points = u32::try_from(points).map_err(|_| GpuError::InvalidInput("too many points".into()))?;
         Ok((laid, points))
     }
-}
-
-/// Whether crease `k` of `job` is placed: both its segments are (`renumber`: the segments'
-/// new indices).
-fn creases_kept(job: &FieldJob, renumber: &[Option<usize>], k: usize) -> bool {
-    let placed = |s: usize| job.segments.iter().position(|x| x.0 == s).and_then(|l| renumber.get(l).copied().flatten());
-    job.creases.get(k).is_some_and(|(a, b, _)| placed(*a).is_some() && placed(*b).is_some())
 }
 
 /// Most points of one frame's field evaluation (2²⁸: a gigabyte of values, far more than a
@@ -442,10 +418,11 @@ struct Laid {
 
 impl Laid {
     /// Lays out brick `b` of `job` (checked already): the segments whose support reaches it
-    /// (`supports`: each one's world bounds in the pose), renumbered in order with the
-    /// creases after them, the mask zones within reach of it, and the blend graph's links
-    /// between the primitives it places.
-    fn brick(&mut self, job: &FieldJob, placements: &[Option<u32>], supports: &[Aabb], b: Brick) {
+    /// (of `reaching`, the job's segments that reach its grid: index in the job, world
+    /// bounds in the pose, placement), renumbered in order with the creases after them, the
+    /// mask zones within reach of it, and the blend graph's links between the primitives it
+    /// places.
+    fn brick(&mut self, job: &FieldJob, reaching: &[(usize, Aabb, u32)], b: Brick) {
         let reach = b.bounds.expanded(CULL_MARGIN);
         // The shader samples a point within 1.75 cells of a zone (`FieldJob::samples`).
         let zone_reach = 1.75 * job.cell + CULL_MARGIN;
@@ -457,29 +434,25 @@ impl Laid {
         if left_out {
             near.extend(job.near.first());
         }
-        let mut renumber: Vec<Option<usize>> = Vec::with_capacity(job.segments.len() + job.creases.len());
-        let mut placed = Vec::with_capacity(job.segments.len());
-        for (local, world) in supports.iter().enumerate() {
-            // (A segment reaching the brick reaches its grid: it has a placement.)
-            let reaches = !left_out && placements[local].is_some() && !world.intersection(reach).is_empty();
-            renumber.push(reaches.then_some(placed.len()));
-            if reaches {
-                placed.push(local);
+        // The brick's numbering: its segments (index in the job, placement), then its creases.
+        let mut renumber: Vec<Option<usize>> = vec![None; job.segments.len()];
+        let mut placed: Vec<(usize, u32)> = Vec::with_capacity(reaching.len());
+        for &(local, world, placement) in reaching.iter().filter(|_| !left_out) {
+            if !world.intersection(reach).is_empty() {
+                renumber[local] = Some(placed.len());
+                placed.push((local, placement));
             }
         }
-        let local_of = |s: usize| job.segments.iter().position(|x| x.0 == s);
         // A crease is −(1 − β) min(fa, fb): zero where either segment is.
-        let creases: Vec<(usize, usize, &CreasePlane)> = job
-            .creases
-            .iter()
-            .filter_map(|(a, b, plane)| {
-                let placed_at = |s: usize| local_of(s).and_then(|l| renumber[l]);
-                Some((placed_at(*a)?, placed_at(*b)?, plane))
-            })
-            .collect();
-        for (k, _) in job.creases.iter().enumerate() {
-            let at = (0..k).filter(|&x| creases_kept(job, &renumber, x)).count();
-            renumber.push(creases_kept(job, &renumber, k).then(|| placed.len() + at));
+        let local_of = |s: usize| job.segments.iter().position(|x| x.0 == s);
+        let pairs: Vec<Option<(usize, usize)>> =
+            job.creases.iter().map(|&(a, b, _)| Some((renumber[local_of(a)?]?, renumber[local_of(b)?]?))).collect();
+        let mut creases: Vec<(usize, usize, &CreasePlane)> = Vec::new();
+        for (pair, (_, _, plane)) in pairs.into_iter().zip(&job.creases) {
+            renumber.push(pair.map(|(la, lb)| {
+                creases.push((la, lb, plane));
+                placed.len() + creases.len() - 1
+            }));
         }
         let new_mask = |old: u64| -> u64 {
             (0..64usize)
@@ -488,9 +461,9 @@ impl Laid {
                 .fold(0u64, |m, j| m | (1u64 << j))
         };
         let first = self.entries.len() as u32;
-        for &local in &placed {
+        for &(local, placement) in &placed {
             let mask = job.blends.as_ref().map_or(0, |g| new_mask(g.partners(local)));
-            self.entries.push([placements[local].unwrap_or(0), mask as u32, (mask >> 32) as u32, 0]);
+            self.entries.push([placement, mask as u32, (mask >> 32) as u32, 0]);
         }
         let first_ball = self.balls.len() as u32;
         for z in &near {

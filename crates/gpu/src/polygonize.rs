@@ -9,7 +9,7 @@
 //! and objects are evaluated without contact deformation (the eyes against the head).
 
 use crate::device::GpuContext;
-use crate::extract::{ExtractStage, GridShape};
+use crate::extract::{ExtractOutput, ExtractStage, GridShape};
 use crate::field_grid::{FieldForm, FieldJob, FieldStage, ResidentGrids};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -264,9 +264,9 @@ impl<'a> GpuSurfaces<'a> {
             // The field's placements, bricks, zones and parameters; the extraction's grid
             // descriptions (64 bytes each) and parameters; the patched values.
             bytes_up: values.bytes_up + 64 * jobs.len() as u64 + 16 + 4 * patched as u64,
-            // Twelve words per triangle, the counters and draw arguments, the missed points'
-            // indices.
-            bytes_down: 48 * extracted + 28 + 8 + 4 * patched as u64,
+            // The triangles as read for welding, the counters and draw arguments, the missed
+            // points' indices.
+            bytes_down: ExtractOutput::Welding.triangle_bytes() * extracted + 28 + 8 + 4 * patched as u64,
             extractions,
             ..Default::default()
         };

@@ -60,11 +60,9 @@ fn bench(c: &mut Criterion) {
         let mut g = c.benchmark_group(format!("polygonize_meeting_{n}"));
         g.sample_size(10);
         if let Some(gpu) = &gpu {
-            g.bench_function("gpu", |b| b.iter(|| black_box(polygonize_regions_batch(&items, PARTICIPANT_CELL, gpu))));
+            g.bench_function("gpu", |b| b.iter(|| black_box(polygonize_regions_batch(&items, gpu))));
         }
-        g.bench_function("cpu", |b| {
-            b.iter(|| black_box(polygonize_regions_batch(&items, PARTICIPANT_CELL, &CpuSurfaces)))
-        });
+        g.bench_function("cpu", |b| b.iter(|| black_box(polygonize_regions_batch(&items, &CpuSurfaces))));
         g.bench_function("naive", |b| {
             b.iter(|| {
                 black_box(posed.par_iter().map(|(_, p)| polygonize_one_grid(p, PARTICIPANT_CELL)).collect::<Vec<_>>())
@@ -80,14 +78,14 @@ fn bench(c: &mut Criterion) {
                 r.iter().map(|p| p.points_sampled).sum::<usize>(),
             )
         };
-        let cpu: Vec<Polygonized> = polygonize_regions_batch(&items, PARTICIPANT_CELL, &CpuSurfaces);
+        let cpu: Vec<Polygonized> = polygonize_regions_batch(&items, &CpuSurfaces);
         let (cells, triangles, open, points) = sum(&cpu);
         report.push(format!(
             "{n:>2} avatars, cpu: cells {cells} ({points} points sampled), triangles {triangles}, open seams {open}"
         ));
         if let Some(gpu) = &gpu {
             let before = gpu.stats();
-            let r = polygonize_regions_batch(&items, PARTICIPANT_CELL, gpu);
+            let r = polygonize_regions_batch(&items, gpu);
             let after = gpu.stats();
             let batches = (after.batches - before.batches).max(1) as u64;
             let (cells, triangles, open, _) = sum(&r);

@@ -78,16 +78,16 @@ fn bench(c: &mut Criterion) {
     g.bench_function("skin_linear_blend", |b| b.iter(|| black_box(skin.skin(&transforms))));
     g.bench_function("skin_dual_quaternion", |b| b.iter(|| black_box(skin.skin_dual_quaternion(&transforms))));
     g.bench_function("polygonize_regions_2cm", |b| {
-        b.iter(|| black_box(polygonize_regions_posed(&body, &layout, &posed, PARTICIPANT_CELL)))
+        b.iter(|| black_box(polygonize_regions_posed(&body, &layout, &posed)))
     });
     g.bench_function("polygonize_regions_2cm_baked", |b| {
-        b.iter(|| black_box(polygonize_regions_posed(&body, &layout, &baked, PARTICIPANT_CELL)))
+        b.iter(|| black_box(polygonize_regions_posed(&body, &layout, &baked)))
     });
     g.bench_function("polygonize_one_grid_2cm", |b| {
         b.iter(|| black_box(polygonize_one_grid(&posed, PARTICIPANT_CELL)))
     });
     // Short edges collapsed for drawing, on the baked polygonization's meshes.
-    let made = polygonize_regions_posed(&body, &layout, &baked, PARTICIPANT_CELL);
+    let made = polygonize_regions_posed(&body, &layout, &baked);
     g.bench_function("simplify_for_display", |b| {
         b.iter(|| black_box(simplify::for_display(&made.meshes, PARTICIPANT_CELL, simplify::DEFAULT_SHARE)))
     });
@@ -109,9 +109,7 @@ fn gpu_regions(c: &mut Criterion, body: &Body, layout: &Layout, grids: &BakedBod
     let mut g = c.benchmark_group("participant_stage");
     g.sample_size(10);
     g.bench_function("polygonize_regions_2cm_gpu", |b| {
-        b.iter(|| {
-            black_box(vistel_polygonize::polygonize_regions_with(body, layout, baked, PARTICIPANT_CELL, &surfaces))
-        })
+        b.iter(|| black_box(vistel_polygonize::polygonize_regions_with(body, layout, baked, &surfaces)))
     });
     g.finish();
     let s = surfaces.stats();

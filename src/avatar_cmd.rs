@@ -150,8 +150,7 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
     let layout_ms = t.elapsed().as_secs_f64() * 1e3;
     // The share of the body's surface (rest pose, polygonized at `cell`) that is retained
     // faces: the segments' shapes hidden inside their neighbours are not surface.
-    let rest =
-        vistel_polygonize::polygonize_regions(&body, &layout, &vistel_avatar::Pose::rest(glam::Vec3::ZERO), *cell);
+    let rest = vistel_polygonize::polygonize_regions(&body, &layout, &vistel_avatar::Pose::rest(glam::Vec3::ZERO));
     let surface_retained = rest.retained_area_fraction();
     let bar = progress_bar();
     let baked = BakedBody::bake(&body, &settings, &|done, total| {

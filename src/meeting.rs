@@ -76,8 +76,8 @@ pub fn seated_pose(body: &Body, seat: &Seat, k: usize, flex: &[(Bone, Motion, f3
 /// it: each region's short edges collapsed before its vertices are refined
 /// ([`CollapsedSurfaces`]), then the zippered skin's ([`simplify::for_display`]); and how
 /// many seams stayed open.
-pub fn skin_for_display(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64) -> (Vec<ShadedMesh>, usize) {
-    skin_for_display_with(body, layout, posed, cell, &CollapsedSurfaces { share: simplify::DEFAULT_SHARE })
+pub fn skin_for_display(body: &Body, layout: &Layout, posed: &PosedBody) -> (Vec<ShadedMesh>, usize) {
+    skin_for_display_with(body, layout, posed, &CollapsedSurfaces { share: simplify::DEFAULT_SHARE })
 }
 
 /// [`skin_for_display`] with the region surfaces made by `surfaces` (a
@@ -86,16 +86,14 @@ pub fn skin_for_display_with(
     body: &Body,
     layout: &Layout,
     posed: &PosedBody,
-    cell: f64,
     surfaces: &dyn vistel_polygonize::RegionSurfaces,
 ) -> (Vec<ShadedMesh>, usize) {
     // Shaded after the collapse (the vertices it removes are never shaded): the same skin
     // as `simplify::for_display` of `polygonize_regions_with`'s.
     let item = vistel_polygonize::BatchItem { body, layout, posed, avatar: 0 };
-    let made =
-        vistel_polygonize::polygonize_regions_batch_for_display(&[item], cell, surfaces, simplify::DEFAULT_SHARE)
-            .pop()
-            .unwrap_or_default();
+    let made = vistel_polygonize::polygonize_regions_batch_for_display(&[item], surfaces, simplify::DEFAULT_SHARE)
+        .pop()
+        .unwrap_or_default();
     (made.meshes, made.unmatched_loops)
 }
 
@@ -258,7 +256,7 @@ pub fn populate(
                 let cell = crate::lod::cell_of(PARTICIPANT_CELL, level);
                 let layout = layouts[level].get_or_insert_with(|| Layout::new(body, cell));
                 let posed = PosedBody::with_grids(body, grids, &pose)?;
-                let (shown, open) = skin_for_display(body, layout, &posed, cell);
+                let (shown, open) = skin_for_display(body, layout, &posed);
                 open_seams += open;
                 for m in &shown {
                     triangles += m.mesh.triangles.len();

@@ -198,7 +198,7 @@ pub fn run(args: &MeshArgs) -> Result<()> {
                     let grids = ResidentGrids::new(ctx, &[&baked])?;
                     let surfaces = GpuSurfaces::new(ctx, &[&body], &grids)?;
                     let posed = PosedBody::with_grids(&body, &baked, &pose)?;
-                    let p = polygonize_regions_with(&body, &layout, &posed, args.cell, &surfaces);
+                    let p = polygonize_regions_with(&body, &layout, &posed, &surfaces);
                     let s = surfaces.stats();
                     if let Some(e) = &s.last_error {
                         tracing::warn!("the GPU failed ({e}); its regions were made on the CPU");
@@ -210,7 +210,7 @@ pub fn run(args: &MeshArgs) -> Result<()> {
                     gpu_stats["bake_ms"] = (baked.bake_time.as_secs_f64() * 1e3).into();
                     p
                 }
-                None => polygonize_regions(&body, &layout, &pose, args.cell),
+                None => polygonize_regions(&body, &layout, &pose),
             };
             if p.unmatched_loops > 0 {
                 tracing::warn!(

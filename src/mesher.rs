@@ -282,13 +282,8 @@ impl Mesher {
             }
             Skinning::Implicit => {
                 let posed = PosedBody::with_grids(&self.body, &self.grids, pose)?;
-                let (shown, open) = crate::meeting::skin_for_display_with(
-                    &self.body,
-                    self.layout(level),
-                    &posed,
-                    self.cell_at(level),
-                    &self.surfaces,
-                );
+                let (shown, open) =
+                    crate::meeting::skin_for_display_with(&self.body, self.layout(level), &posed, &self.surfaces);
                 *open_seams += open;
                 crate::meeting::participant_mesh(&shown)
             }

@@ -50,7 +50,7 @@ fn arms_resting_against_the_torso_leave_no_seam_open() {
         let upper = rt.pose_at_time(&clip, (t + 1.7 * k as f32) % clip.duration()).expect("clip pose");
         let pose = Gestures::new(k as u32 + 1).apply(&with_upper_body(&base, &upper), t);
         let posed = PosedBody::with_grids(&body, &baked, &pose).expect("poses");
-        let r = polygonize_regions_posed(&body, &layout, &posed, PARTICIPANT_CELL);
+        let r = polygonize_regions_posed(&body, &layout, &posed);
         assert_eq!(r.unmatched_loops, 0, "seat {k}, frame {f}: open seams after {} attempts", r.attempts);
         for m in &r.meshes {
             let s = check(&m.mesh);
@@ -86,7 +86,7 @@ fn the_gpu_path_closes_seated_skins_at_the_first_attempt() {
             poses.iter().map(|pose| PosedBody::with_grids(&body, grids, pose).expect("poses")).collect();
         let items: Vec<BatchItem> =
             posed.iter().map(|p| BatchItem { body: &body, layout: &layout, posed: p, avatar: 0 }).collect();
-        (polygonize_regions_batch(&items, PARTICIPANT_CELL, &gpu), gpu.stats())
+        (polygonize_regions_batch(&items, &gpu), gpu.stats())
     };
     let (results, stats) = polygonize(&baked);
     assert_eq!(stats.cpu_fallbacks, 0, "{stats:?}");
@@ -116,7 +116,7 @@ fn a_sixteen_person_meeting_closes_at_the_first_attempt() {
     let (body, layout, posed) = sixteen_seated();
     let items: Vec<BatchItem> =
         posed.iter().map(|p| BatchItem { body: &body, layout: &layout, posed: p, avatar: 0 }).collect();
-    for (k, r) in polygonize_regions_batch(&items, PARTICIPANT_CELL, &CpuSurfaces).iter().enumerate() {
+    for (k, r) in polygonize_regions_batch(&items, &CpuSurfaces).iter().enumerate() {
         assert!(
             r.attempts == 1 && watertight(r),
             "seat {k}: {} attempts, {} open seams",
@@ -137,9 +137,8 @@ fn the_skins_as_drawn_close_alike() {
     let (body, layout, posed) = sixteen_seated();
     let items: Vec<BatchItem> =
         posed.iter().map(|p| BatchItem { body: &body, layout: &layout, posed: p, avatar: 0 }).collect();
-    let reference = polygonize_regions_batch(&items, PARTICIPANT_CELL, &CpuSurfaces);
-    let drawn =
-        polygonize_regions_batch(&items, PARTICIPANT_CELL, &CollapsedSurfaces { share: simplify::DEFAULT_SHARE });
+    let reference = polygonize_regions_batch(&items, &CpuSurfaces);
+    let drawn = polygonize_regions_batch(&items, &CollapsedSurfaces { share: simplify::DEFAULT_SHARE });
     let attempts: usize = drawn.iter().map(|r| r.attempts).sum();
     assert!(attempts <= 17, "{attempts} attempts for 16 skins");
     for (k, (r, d)) in reference.iter().zip(&drawn).enumerate() {
@@ -196,7 +195,7 @@ fn a_hand_waving_near_the_lap_closes_at_the_first_attempt() {
         gestures.wave(0.4 * seat as f32);
         let pose = gestures.apply(&seated_pose(&body, &room.seats[seat], seat, &[]).expect("seated"), t);
         let posed = PosedBody::with_grids(&body, &baked, &pose).expect("poses");
-        let r = polygonize_regions_posed(&body, &layout, &posed, PARTICIPANT_CELL);
+        let r = polygonize_regions_posed(&body, &layout, &posed);
         assert_eq!((r.attempts, r.unmatched_loops), (1, 0), "frame {f}: attempts, open seams");
         assert!(r.meshes.iter().all(|m| check(&m.mesh).is_watertight()), "frame {f}");
     }
@@ -218,7 +217,7 @@ fn the_skins_as_drawn_close_at_every_level_of_detail() {
         let layout = Layout::new(&body, cell);
         let items: Vec<BatchItem> =
             posed.iter().map(|p| BatchItem { body: &body, layout: &layout, posed: p, avatar: 0 }).collect();
-        let drawn = polygonize_regions_batch(&items, cell, &CollapsedSurfaces { share: simplify::DEFAULT_SHARE });
+        let drawn = polygonize_regions_batch(&items, &CollapsedSurfaces { share: simplify::DEFAULT_SHARE });
         for (k, d) in drawn.iter().enumerate() {
             assert!(
                 watertight(d),

@@ -362,42 +362,38 @@ impl Harness<'_> {
                         })
                         .collect()
                 } else {
-                    // One batch per level of detail (all of them at one level without
-                    // `--lod`); on the GPU, a level's region grids go in one batch per attempt.
+                    // Every participant in one batch, each at its level of detail's layout (on
+                    // the GPU, all region grids in one batch per attempt), as the live client
+                    // makes them side by side: levels in turn would leave a core idle while a
+                    // level's one body is cut and zipped.
                     // A new frame: what the last one did not ask for is dropped.
                     self.surfaces.next_frame();
-                    let mut made: Vec<Option<Skin>> = vec![None; posed.len()];
-                    for (l, layout) in self.layouts.iter().enumerate() {
-                        let at: Vec<usize> = (0..posed.len()).filter(|&k| levels[k] == l).collect();
-                        if at.is_empty() {
-                            continue;
-                        }
-                        let items: Vec<BatchItem> = at
-                            .iter()
-                            .map(|&k| BatchItem { body: self.body, layout, posed: &posed[k], avatar: 0 })
-                            .collect();
-                        let cell = self.cell_at(l);
-                        let surfaces: &dyn RegionSurfaces =
-                            if self.reuse { self.surfaces } else { self.surfaces.inner() };
-                        let before = self.surfaces.stats();
-                        let results = match collapse {
-                            Some(share) => polygonize_regions_batch_for_display(&items, cell, surfaces, share),
-                            None => polygonize_regions_batch(&items, cell, surfaces),
-                        };
-                        let after = self.surfaces.stats();
-                        run.reused.0 += after.grids - before.grids;
-                        run.reused.1 += after.reused - before.reused;
-                        for (&k, r) in at.iter().zip(results) {
+                    let items: Vec<BatchItem> = posed
+                        .iter()
+                        .zip(&levels)
+                        .map(|(p, &l)| BatchItem { body: self.body, layout: &self.layouts[l], posed: p, avatar: 0 })
+                        .collect();
+                    let surfaces: &dyn RegionSurfaces = if self.reuse { self.surfaces } else { self.surfaces.inner() };
+                    let before = self.surfaces.stats();
+                    let results = match collapse {
+                        Some(share) => polygonize_regions_batch_for_display(&items, surfaces, share),
+                        None => polygonize_regions_batch(&items, surfaces),
+                    };
+                    let after = self.surfaces.stats();
+                    run.reused.0 += after.grids - before.grids;
+                    run.reused.1 += after.reused - before.reused;
+                    results
+                        .into_iter()
+                        .map(|r| {
                             run.unmatched_seams += r.unmatched_loops;
                             run.attempts.push(r.attempts as f64);
-                            made[k] = Some(Skin {
+                            Skin {
                                 meshes: r.meshes,
                                 times: [r.field_time, r.extract_time, r.display_time],
                                 points: r.points_sampled,
-                            });
-                        }
-                    }
-                    made.into_iter().flatten().collect()
+                            }
+                        })
+                        .collect()
                 };
                 // The wall time of the skins, split between field, surface and simplify as
                 // the participants' own timers split theirs (which overlap).

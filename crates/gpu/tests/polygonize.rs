@@ -24,7 +24,6 @@ struct Fixture {
     baked: BakedBody,
     grids: ResidentGrids,
     layout: Layout,
-    cell: f64,
 }
 
 impl Fixture {
@@ -46,7 +45,7 @@ impl Fixture {
         let grids = ResidentGrids::new(&ctx, &[&baked]).expect("uploads");
         let cell = 0.02;
         let layout = Layout::new(&body, cell);
-        Fixture { ctx, body, baked, grids, layout, cell }
+        Fixture { ctx, body, baked, grids, layout }
     }
 
     fn gpu(&self) -> GpuSurfaces<'_> {
@@ -75,7 +74,7 @@ fn gpu_region_surfaces_close_like_the_cpu_ones_for_cesium_man() {
 /// The GPU path against the CPU reference for the same poses and grids: closed, the same
 /// retained faces, generated triangles and volume within a few percent.
 fn compare_with_cpu(f: &Fixture, name: &str) {
-    let (body, baked, layout, cell) = (&f.body, &f.baked, &f.layout, f.cell);
+    let (body, baked, layout) = (&f.body, &f.baked, &f.layout);
     let gpu = f.gpu();
     let seated = [
         (Bone::LeftUpperLeg, Motion::Flexion, 88.0),
@@ -104,8 +103,8 @@ fn compare_with_cpu(f: &Fixture, name: &str) {
     ] {
         let what = format!("{name} {what}");
         let p = PosedBody::with_grids(body, baked, &pose).expect("poses");
-        let on_gpu = polygonize_regions_with(body, layout, &p, cell, &gpu);
-        let on_cpu = polygonize_regions_posed(body, layout, &p, cell);
+        let on_gpu = polygonize_regions_with(body, layout, &p, &gpu);
+        let on_cpu = polygonize_regions_posed(body, layout, &p);
         assert_eq!(on_gpu.unmatched_loops, 0, "{what}: open seams on the GPU path");
         for m in &on_gpu.meshes {
             let s = check(&m.mesh);
@@ -157,7 +156,7 @@ fn compare_with_cpu(f: &Fixture, name: &str) {
 #[test]
 fn a_meeting_is_polygonized_in_one_gpu_batch_per_attempt() {
     let f = Fixture::new();
-    let (body, baked, layout, cell) = (&f.body, &f.baked, &f.layout, f.cell);
+    let (body, baked, layout) = (&f.body, &f.baked, &f.layout);
     let gpu = f.gpu();
     let poses: Vec<PosedBody> = [30.0, 75.0, 120.0]
         .iter()
@@ -168,7 +167,7 @@ fn a_meeting_is_polygonized_in_one_gpu_batch_per_attempt() {
         .collect();
     let items: Vec<BatchItem> = poses.iter().map(|p| BatchItem { body, layout, posed: p, avatar: 0 }).collect();
     let before = gpu.stats();
-    let together = polygonize_regions_batch(&items, cell, &gpu);
+    let together = polygonize_regions_batch(&items, &gpu);
     let most_attempts = together.iter().map(|r| r.attempts).max().unwrap_or(0);
     let after = gpu.stats();
     assert_eq!(after.batches - before.batches, most_attempts, "one GPU batch per attempt for the whole meeting");
@@ -176,7 +175,7 @@ fn a_meeting_is_polygonized_in_one_gpu_batch_per_attempt() {
     // guess): no batch extracts twice.
     assert_eq!(after.extractions - before.extractions, most_attempts, "{after:?}");
     for (r, p) in together.iter().zip(&poses) {
-        let alone = polygonize_regions_with(body, layout, p, cell, &gpu);
+        let alone = polygonize_regions_with(body, layout, p, &gpu);
         assert_eq!(r.unmatched_loops, 0);
         assert_eq!(
             (r.retained_triangles, r.generated_triangles, r.attempts),
@@ -186,7 +185,7 @@ fn a_meeting_is_polygonized_in_one_gpu_batch_per_attempt() {
     // An item naming an avatar the GPU does not hold: that batch is made on the CPU instead,
     // counted, never a panic.
     let stray = [BatchItem { avatar: 7, ..items[0] }];
-    let r = polygonize_regions_batch(&stray, cell, &gpu);
+    let r = polygonize_regions_batch(&stray, &gpu);
     assert_eq!(r.len(), 1);
     let s = gpu.stats();
     assert!(s.cpu_fallbacks >= 1 && s.last_error.as_deref().is_some_and(|e| e.contains("avatar 7")), "{s:?}");
@@ -199,7 +198,7 @@ fn gpu_region_surfaces_match_their_cpu_reference_grid_by_grid() {
     // (`field_grid::evaluate_cpu`, `extract_linear`, the same welding): for every region grid
     // of two seated participants, the same triangles within f32 rounding, closed alike.
     let f = Fixture::new();
-    let (body, baked, layout, cell) = (&f.body, &f.baked, &f.layout, f.cell);
+    let (body, baked, layout) = (&f.body, &f.baked, &f.layout);
     let gpu = f.gpu();
     let poses: Vec<PosedBody> = [
         posed(&[(Bone::LeftUpperLeg, Motion::Flexion, 88.0), (Bone::LeftLowerArm, Motion::Flexion, 95.0)]),
@@ -209,7 +208,7 @@ fn gpu_region_surfaces_match_their_cpu_reference_grid_by_grid() {
     .map(|p| PosedBody::with_grids(body, baked, p).expect("poses"))
     .collect();
     let region: Vec<Vec<vistel_polygonize::RegionGrid>> =
-        poses.iter().map(|p| region_grids(&BatchItem { body, layout, posed: p, avatar: 0 }, cell)).collect();
+        poses.iter().map(|p| region_grids(&BatchItem { body, layout, posed: p, avatar: 0 })).collect();
     let batch: Vec<(usize, &PosedBody, &[vistel_polygonize::RegionGrid])> =
         poses.iter().zip(&region).map(|(p, g)| (0, p, &g[..])).collect();
     let on_gpu = gpu.surfaces_batch(&batch);
@@ -255,11 +254,11 @@ fn gpu_region_surfaces_are_the_same_every_run() {
     // counter; welding restores one order (each triangle's cell and place in it), so the
     // meshes — and the cutting and zippering after them — are the same bits every run.
     let f = Fixture::new();
-    let (body, baked, layout, cell) = (&f.body, &f.baked, &f.layout, f.cell);
+    let (body, baked, layout) = (&f.body, &f.baked, &f.layout);
     let gpu = f.gpu();
     let pose = posed(&[(Bone::LeftUpperLeg, Motion::Flexion, 88.0), (Bone::LeftLowerArm, Motion::Flexion, 95.0)]);
     let p = PosedBody::with_grids(body, baked, &pose).expect("poses");
-    let grids = region_grids(&BatchItem { body, layout, posed: &p, avatar: 0 }, cell);
+    let grids = region_grids(&BatchItem { body, layout, posed: &p, avatar: 0 });
     let runs: Vec<Vec<vistel_polygonize::TriangleMesh>> =
         (0..3).map(|_| gpu.surfaces_batch(&[(0, &p, &grids[..])]).remove(0).meshes).collect();
     let triangles: usize = runs[0].iter().map(|m| m.triangles.len()).sum();

@@ -411,17 +411,17 @@ pub struct Polygonized {
     pub display_time: Duration,
 }
 
-/// Polygonizes `body` in `pose` the paper's way, using `layout` (made for the same body)
-/// and regions gridded at `cell`.
-pub fn polygonize_regions(body: &Body, layout: &Layout, pose: &Pose, cell: f64) -> Polygonized {
+/// Polygonizes `body` in `pose` the paper's way, using `layout` (made for the same body),
+/// its regions gridded at the layout's cell.
+pub fn polygonize_regions(body: &Body, layout: &Layout, pose: &Pose) -> Polygonized {
     let Ok(posed) = PosedBody::new(body, pose) else { return Polygonized::default() };
-    polygonize_regions_posed(body, layout, &posed, cell)
+    polygonize_regions_posed(body, layout, &posed)
 }
 
 /// [`polygonize_regions`] for a body already posed (`posed` made from `body`), so callers
 /// can time posing apart from polygonization.
-pub fn polygonize_regions_posed(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64) -> Polygonized {
-    polygonize_regions_with(body, layout, posed, cell, &CpuSurfaces)
+pub fn polygonize_regions_posed(body: &Body, layout: &Layout, posed: &PosedBody) -> Polygonized {
+    polygonize_regions_with(body, layout, posed, &CpuSurfaces)
 }
 
 /// [`polygonize_regions_posed`] with the region surfaces made by `surfaces` (the CPU
@@ -430,11 +430,10 @@ pub fn polygonize_regions_with(
     body: &Body,
     layout: &Layout,
     posed: &PosedBody,
-    cell: f64,
     surfaces: &dyn RegionSurfaces,
 ) -> Polygonized {
     let item = BatchItem { body, layout, posed, avatar: 0 };
-    polygonize_regions_batch(&[item], cell, surfaces).pop().unwrap_or_default()
+    polygonize_regions_batch(&[item], surfaces).pop().unwrap_or_default()
 }
 
 /// One body of a batch polygonized together.
@@ -442,7 +441,8 @@ pub fn polygonize_regions_with(
 pub struct BatchItem<'a> {
     /// The body.
     pub body: &'a Body,
-    /// Its layout (made for the same body and cell).
+    /// Its layout (made for the same body): the body's regions are gridded at its
+    /// [`Layout::cell`], so one batch can hold bodies at different levels of detail.
     pub layout: &'a Layout,
     /// The body in its pose.
     pub posed: &'a PosedBody,
@@ -466,9 +466,10 @@ const ATTEMPT_GROWTH: [f64; 6] = [0.0, 0.37, 0.71, 1.13, 1.9, 3.1];
 
 /// Several bodies polygonized the paper's way with their region grids made together — each
 /// attempt's grids of every body still open in one call of `surfaces` (one pair of GPU
-/// dispatches for a whole meeting). Results in the order of `items`.
-pub fn polygonize_regions_batch(items: &[BatchItem], cell: f64, surfaces: &dyn RegionSurfaces) -> Vec<Polygonized> {
-    let made = batch_unshaded(items, cell, surfaces);
+/// dispatches for a whole meeting), each at its layout's cell. Results in the order of
+/// `items`.
+pub fn polygonize_regions_batch(items: &[BatchItem], surfaces: &dyn RegionSurfaces) -> Vec<Polygonized> {
+    let made = batch_unshaded(items, surfaces);
     made.into_par_iter()
         .zip(items)
         .map(|((mut p, pending), item)| {
@@ -484,17 +485,16 @@ pub fn polygonize_regions_batch(items: &[BatchItem], cell: f64, surfaces: &dyn R
 
 /// [`polygonize_regions_batch`] with each skin made ready to draw as
 /// [`crate::simplify::for_display`] makes it (every object of at least
-/// [`crate::simplify::MIN_TRIANGLES`] triangles with its edges under `share` of `cell`
+/// [`crate::simplify::MIN_TRIANGLES`] triangles with its edges under `share` of its cell
 /// collapsed), for less work: the region vertices are shaded only once the collapse has kept
 /// them. The same meshes, normals and colours as `for_display` of the batch's results; the
 /// collapse and that shading are timed in [`Polygonized::display_time`].
 pub fn polygonize_regions_batch_for_display(
     items: &[BatchItem],
-    cell: f64,
     surfaces: &dyn RegionSurfaces,
     share: f64,
 ) -> Vec<Polygonized> {
-    let made = batch_unshaded(items, cell, surfaces);
+    let made = batch_unshaded(items, surfaces);
     made.into_par_iter()
         .zip(items)
         .map(|((mut p, pending), item)| {
@@ -505,6 +505,7 @@ pub fn polygonize_regions_batch_for_display(
                 .zip(pending)
                 .enumerate()
                 .map(|(oi, (m, pending))| {
+                    let cell = item.layout.cell;
                     crate::simplify::display_shaded(&m, &pending, cell, share, &|v| crate::shade(item.posed, oi, v))
                 })
                 .collect();
@@ -517,7 +518,7 @@ pub fn polygonize_regions_batch_for_display(
 /// The attempts of [`polygonize_regions_batch`], the best of each body kept with its region
 /// vertices not shaded yet: per object, the vertices still to shade (their normals and
 /// colours zero until then).
-fn batch_unshaded(items: &[BatchItem], cell: f64, surfaces: &dyn RegionSurfaces) -> Vec<(Polygonized, Vec<Vec<u32>>)> {
+fn batch_unshaded(items: &[BatchItem], surfaces: &dyn RegionSurfaces) -> Vec<(Polygonized, Vec<Vec<u32>>)> {
     struct State {
         zones: Vec<Zone>,
         best: Option<(Polygonized, Vec<Vec<u32>>, Defects)>,
@@ -532,7 +533,7 @@ fn batch_unshaded(items: &[BatchItem], cell: f64, surfaces: &dyn RegionSurfaces)
         .par_iter()
         .map(|it| {
             let start = Instant::now();
-            let zones = posed_zones(it.body, it.layout, it.posed, cell);
+            let zones = posed_zones(it.body, it.layout, it.posed, it.layout.cell);
             State {
                 zones,
                 best: None,
@@ -555,6 +556,7 @@ fn batch_unshaded(items: &[BatchItem], cell: f64, surfaces: &dyn RegionSurfaces)
             .par_iter()
             .map(|&i| {
                 let start = Instant::now();
+                let cell = items[i].layout.cell;
                 let p = prepare(&items[i], &states[i].zones, (cell, extra * cell), surfaces.display_share());
                 (p, start.elapsed())
             })
@@ -617,7 +619,8 @@ fn batch_unshaded(items: &[BatchItem], cell: f64, surfaces: &dyn RegionSurfaces)
 
 /// The region grids of `item`'s first attempt — what a [`RegionSurfaces`] is asked to make
 /// (for comparing surface makers on the same grids).
-pub fn region_grids(item: &BatchItem, cell: f64) -> Vec<RegionGrid> {
+pub fn region_grids(item: &BatchItem) -> Vec<RegionGrid> {
+    let cell = item.layout.cell;
     let zones = posed_zones(item.body, item.layout, item.posed, cell);
     prepare(item, &zones, (cell, 0.0), None).grids
 }

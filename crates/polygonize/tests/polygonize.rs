@@ -149,7 +149,7 @@ mod regions {
         let layout = Layout::new(&body, cell);
         let posed = PosedBody::new(&body, &seated(100.0, 85.0)).expect("poses");
         let item = vistel_polygonize::BatchItem { body: &body, layout: &layout, posed: &posed, avatar: 0 };
-        let grids = vistel_polygonize::region_grids(&item, cell);
+        let grids = vistel_polygonize::region_grids(&item);
         let pieces = grids.iter().map(|g| g.region.len()).max().unwrap_or(0);
         assert!(pieces > 10, "the seated body's largest region has {pieces} pieces");
         let mut wanted = 0;
@@ -179,6 +179,36 @@ mod regions {
     }
 
     #[test]
+    fn a_batch_holds_bodies_at_different_levels_of_detail() {
+        // Two seated bodies in one batch, one with the 2 cm layout and one with the 4 cm one
+        // (a near and a far participant): each comes out as it does alone, gridded at its own
+        // layout's cell.
+        let body = Body::procedural(BodyParams::default()).expect("builds");
+        let (near, far) = (Layout::new(&body, 0.02), Layout::new(&body, 0.04));
+        let a = PosedBody::new(&body, &seated(100.0, 85.0)).expect("poses");
+        let b = PosedBody::new(&body, &seated(70.0, 90.0)).expect("poses");
+        let item = |layout, posed| vistel_polygonize::BatchItem { body: &body, layout, posed, avatar: 0 };
+        let cpu = vistel_polygonize::CpuSurfaces;
+        let together = vistel_polygonize::polygonize_regions_batch(&[item(&near, &a), item(&far, &b)], &cpu);
+        let alone = [polygonize_regions_posed(&body, &near, &a), polygonize_regions_posed(&body, &far, &b)];
+        assert_eq!(together.len(), 2);
+        for (k, (t, s)) in together.iter().zip(&alone).enumerate() {
+            assert_eq!(t.attempts, s.attempts, "body {k}");
+            assert_eq!(t.unmatched_loops, 0, "body {k}");
+            for (mt, ms) in t.meshes.iter().zip(&s.meshes) {
+                assert_eq!(mt.mesh, ms.mesh, "body {k}, {}", mt.name);
+                assert_eq!(mt.normals, ms.normals, "body {k}, {}", mt.name);
+            }
+        }
+        // The far body's regions were gridded at 4 cm: far fewer triangles than the near
+        // one's, in cells of that size.
+        let tris = |p: &vistel_polygonize::Polygonized| p.meshes.iter().map(|m| m.mesh.triangles.len()).sum::<usize>();
+        assert!(tris(&together[1]) * 2 < tris(&together[0]), "{} vs {}", tris(&together[1]), tris(&together[0]));
+        let far_grids = vistel_polygonize::region_grids(&item(&far, &b));
+        assert!(!far_grids.is_empty() && far_grids.iter().all(|g| g.grid.cell == 0.04));
+    }
+
+    #[test]
     fn seated_poses_beyond_the_blend_range_close_their_seams_at_once() {
         // Seated: hips at 88°, knees and elbows bent well past the 45° the load-time regions
         // are sized for; the regions grow to the pose, so the seams close at the first try —
@@ -193,7 +223,7 @@ mod regions {
             .flat_map(|a| [(a, None), (a, Some(&grids))])
         {
             let t = Instant::now();
-            let r = polygonize_regions_posed(&body, &layout, &posed(&body, field, &seated(elbow, knee)), cell);
+            let r = polygonize_regions_posed(&body, &layout, &posed(&body, field, &seated(elbow, knee)));
             eprintln!(
                 "seated ({}), elbows {elbow}°, knees {knee}°: {} attempts, {} open seams, {} cells, {:.0} ms",
                 if field.is_some() { "baked" } else { "exact" },
@@ -288,7 +318,7 @@ mod regions {
             assert!(web > 25 && web * 20 < inside, "{what}: {web} web points, {inside} inside");
             // Polygonized the paper's way (exact and baked), the crease closes like any seam.
             for field in [None, Some(&grids)] {
-                let r = polygonize_regions_posed(&body, &layout, &posed(&body, field, &pose), cell);
+                let r = polygonize_regions_posed(&body, &layout, &posed(&body, field, &pose));
                 let how = format!("{what}, {}", if field.is_some() { "baked" } else { "exact" });
                 assert_eq!(assert_closed(&r, &how), 0, "{how}: non-manifold edges");
                 // The skin drawn is the restricted surface: along the crease its vertices lie
@@ -391,7 +421,7 @@ mod regions {
                 pose.set_motion(b, Motion::Flexion, degrees).expect("in range");
             }
             let what = format!("{name} at {cell} m, {} {degrees}°", bone.map_or("rest", |b| b.name()));
-            let r = polygonize_regions(body, &layout, &pose, cell);
+            let r = polygonize_regions(body, &layout, &pose);
             assert_eq!(assert_closed(&r, &what), 0, "{what}: non-manifold edges");
             if name == "CesiumMan" && cell == 0.01 {
                 assert!(r.attempts <= 2, "{what}: {} attempts", r.attempts);
@@ -427,7 +457,7 @@ mod regions {
                     let mut pose = Pose::rest(glam::Vec3::ZERO);
                     pose.set_motion(bone, motion, a).expect("in range");
                     let what = format!("{name} {kind} {} {a}°", bone.name());
-                    let r = polygonize_regions_posed(body, &layout, &posed(body, field, &pose), cell);
+                    let r = polygonize_regions_posed(body, &layout, &posed(body, field, &pose));
                     assert_eq!(assert_closed(&r, &what), 0, "{what}");
                     assert_on_the_body(&r, &posed(body, None, &pose), &what);
                     poses += 1;
@@ -439,7 +469,7 @@ mod regions {
             let mut non_manifold = Vec::new();
             for frame in (0..clip.frame_count()).step_by(50) {
                 let pose = rt.pose(&clip, frame).expect("pose");
-                let r = polygonize_regions_posed(body, &layout, &posed(body, field, &pose), cell);
+                let r = polygonize_regions_posed(body, &layout, &posed(body, field, &pose));
                 let what = format!("{name} {kind} clip frame {frame}");
                 let n = assert_closed(&r, &what);
                 assert_on_the_body(&r, &posed(body, None, &pose), &what);
@@ -477,7 +507,7 @@ mod regions {
             for a in angles {
                 let mut pose = Pose::rest(glam::Vec3::ZERO);
                 pose.set_motion(bone, motion, a).expect("in range");
-                let p = polygonize_regions(&body, &layout, &pose, 0.01);
+                let p = polygonize_regions(&body, &layout, &pose);
                 assert_eq!(p.unmatched_loops, 0, "{} {a}°: unmatched seams", bone.name());
                 for m in &p.meshes {
                     let s = check(&m.mesh);

@@ -27,7 +27,7 @@ fn procedural() -> (Body, Layout, BakedBody) {
 
 fn polygonize(body: &Body, layout: &Layout, posed: &[PosedBody], surfaces: &dyn RegionSurfaces) -> Vec<Polygonized> {
     let items: Vec<BatchItem> = posed.iter().map(|p| BatchItem { body, layout, posed: p, avatar: 0 }).collect();
-    polygonize_regions_batch(&items, CELL, surfaces)
+    polygonize_regions_batch(&items, surfaces)
 }
 
 fn assert_same(a: &[Polygonized], b: &[Polygonized], frame: usize) {

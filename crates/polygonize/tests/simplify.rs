@@ -53,7 +53,7 @@ fn a_seated_body_keeps_its_closed_surface_with_far_fewer_triangles() {
     let body = Body::procedural(BodyParams::default()).expect("builds");
     let grids = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
     let posed = PosedBody::with_grids(&body, &grids, &seated()).expect("poses");
-    let made = polygonize_regions_posed(&body, &Layout::new(&body, CELL), &posed, CELL);
+    let made = polygonize_regions_posed(&body, &Layout::new(&body, CELL), &posed);
     assert_eq!(made.unmatched_loops, 0, "the seated body closes");
     let shown = for_display(&made.meshes, CELL, DEFAULT_SHARE);
     assert_eq!(shown.len(), made.meshes.len());
@@ -253,7 +253,7 @@ fn the_retained_faces_drawn_come_from_each_segments_collapsed_shape() {
     let posed = PosedBody::new(&body, &seated()).expect("poses");
     let item = vistel_polygonize::BatchItem { body: &body, layout: &layout, posed: &posed, avatar: 0 };
     let cut = |s: &dyn vistel_polygonize::RegionSurfaces| {
-        let r = vistel_polygonize::polygonize_regions_batch(&[item], CELL, s).remove(0);
+        let r = vistel_polygonize::polygonize_regions_batch(&[item], s).remove(0);
         assert_eq!(r.unmatched_loops, 0);
         assert!(r.meshes.iter().all(|m| check(&m.mesh).is_watertight()));
         r.retained_triangles
@@ -285,8 +285,8 @@ fn skins_shaded_after_their_display_collapse_equal_the_collapse_of_shaded_skins(
         .map(|p| vistel_polygonize::BatchItem { body: &body, layout: &layout, posed: p, avatar: 0 })
         .collect();
     let surfaces = vistel_polygonize::CollapsedSurfaces { share: DEFAULT_SHARE };
-    let shaded = vistel_polygonize::polygonize_regions_batch(&items, CELL, &surfaces);
-    let deferred = vistel_polygonize::polygonize_regions_batch_for_display(&items, CELL, &surfaces, DEFAULT_SHARE);
+    let shaded = vistel_polygonize::polygonize_regions_batch(&items, &surfaces);
+    let deferred = vistel_polygonize::polygonize_regions_batch_for_display(&items, &surfaces, DEFAULT_SHARE);
     assert_eq!(deferred.len(), 2);
     let bits = |v: &[DVec3]| v.iter().map(|p| key(*p)).collect::<Vec<_>>();
     let colour_bits = |v: &[DVec4]| v.iter().map(|c| c.to_array().map(f64::to_bits)).collect::<Vec<_>>();

@@ -84,7 +84,7 @@ pub struct Extracted {
     /// field's gradient, the grid's colour, the grid index in `uv[0]`); none for a surface
     /// extracted for welding.
     pub vertices: Vec<vistel_scene::Vertex>,
-    /// For a surface extracted for welding ([`ExtractStage::run_for_welding`]), per triangle
+    /// For a surface extracted for welding ([`ExtractStage::run_with_values`]), per triangle
     /// where it came from: its cell (the dispatch's cell index) times 256 plus its place among
     /// the cell's triangles — an order the atomic append does not keep; empty otherwise.
     pub keys: Vec<u64>,
@@ -119,7 +119,7 @@ pub enum ExtractOutput {
     /// a surface to draw.
     Drawable,
     /// Twelve words: the corners, the grid, the cell and the triangle's place among the
-    /// cell's ([`ExtractStage::run_for_welding`]); not to be drawn.
+    /// cell's ([`ExtractStage::run_with_values`]); not to be drawn.
     Welding,
 }
 
@@ -140,7 +140,7 @@ pub struct ExtractStage {
     plan: wgpu::ComputePipeline,
     extract: wgpu::ComputePipeline,
     /// `extract` built with `WITH_NORMALS = false`: twelve words per triangle, no render
-    /// vertices (see [`ExtractStage::run_for_welding`]).
+    /// vertices (see [`ExtractStage::run_with_values`]).
     welding: wgpu::ComputePipeline,
     finish: wgpu::ComputePipeline,
 }
@@ -236,38 +236,17 @@ impl ExtractStage {
             contents: bytemuck::cast_slice(if values.is_empty() { &[0.0f32][..] } else { &values }),
             usage: wgpu::BufferUsages::STORAGE,
         });
-        self.run_with_values(ctx, &shapes, &value_buf, capacity)
+        self.run_with_values(ctx, &shapes, &value_buf, capacity, ExtractOutput::Drawable)
     }
 
     /// Extracts grids whose values are already on the GPU (`values`: the grids' samples one
     /// after another, x fastest — as `FieldStage::evaluate_on_gpu` leaves them), so a frame's
-    /// field evaluation and extraction never pass through the CPU. `None` when the grids have
-    /// no cells.
+    /// field evaluation and extraction never pass through the CPU, writing `output`: a
+    /// surface to draw, or for a caller that welds the triangles' positions and keeps nothing
+    /// else ([`ExtractOutput::Welding`]) the same triangles and positions with where each came
+    /// from ([`Extracted::keys`]) and no render vertices (no normals, a third of the bytes).
+    /// `None` when the grids have no cells.
     pub fn run_with_values(
-        &self,
-        ctx: &GpuContext,
-        grids: &[GridShape],
-        values: &wgpu::Buffer,
-        capacity: u32,
-    ) -> Result<Option<GpuSurface>> {
-        self.extract_values(ctx, grids, values, capacity, ExtractOutput::Drawable)
-    }
-
-    /// [`ExtractStage::run_with_values`] for a caller that welds the triangles' positions and
-    /// keeps nothing else: the same triangles and positions, read back with where each came
-    /// from ([`Extracted::keys`]) and without render vertices (nothing to draw: no normals,
-    /// a third of the bytes).
-    pub fn run_for_welding(
-        &self,
-        ctx: &GpuContext,
-        grids: &[GridShape],
-        values: &wgpu::Buffer,
-        capacity: u32,
-    ) -> Result<Option<GpuSurface>> {
-        self.extract_values(ctx, grids, values, capacity, ExtractOutput::Welding)
-    }
-
-    fn extract_values(
         &self,
         ctx: &GpuContext,
         grids: &[GridShape],

@@ -347,11 +347,14 @@ impl ResidentGrids {
             if job.near.iter().any(|z| !z.is_finite() || matches!(z, Zone::Ball { radius, .. } if *radius < 0.0)) {
                 return Err(bad("mask zones must be finite, their radii not negative".into()));
             }
+            // Each crease's two segments by their index in the job, found once for all bricks.
+            let mut crease_locals = Vec::with_capacity(job.creases.len());
             for &(a, b, plane) in &job.creases {
-                let listed = |s: usize| job.segments.iter().any(|x| x.0 == s);
-                if !listed(a) || !listed(b) {
+                let local = |s: usize| job.segments.iter().position(|x| x.0 == s);
+                let (Some(la), Some(lb)) = (local(a), local(b)) else {
                     return Err(bad(format!("crease segments {a} and {b} are not both among the job's segments")));
-                }
+                };
+                crease_locals.push((la, lb));
                 let (c, n) = (plane.centre, plane.normal);
                 let depth_ok = (0.0..=1.0).contains(&plane.depth);
                 if !(c.is_finite() && n.is_finite() && plane.width.is_finite() && plane.width > 0.0 && depth_ok) {
@@ -371,7 +374,8 @@ impl ResidentGrids {
                         let span = DVec3::new(dims[0] as f64, dims[1] as f64, dims[2] as f64) - DVec3::ONE;
                         let bounds = Aabb::new(origin, origin + span * job.cell);
                         let first = first_point + (k0 * ny + j0) * nx + i0;
-                        laid.brick(job, &reaching, Brick { origin, dims, bounds, first, strides: [nx, nx * ny] });
+                        let brick = Brick { origin, dims, bounds, first, strides: [nx, nx * ny] };
+                        laid.brick(job, &reaching, &crease_locals, brick);
                     }
                 }
             }
@@ -419,10 +423,11 @@ struct Laid {
 impl Laid {
     /// Lays out brick `b` of `job` (checked already): the segments whose support reaches it
     /// (of `reaching`, the job's segments that reach its grid: index in the job, world
-    /// bounds in the pose, placement), renumbered in order with the creases after them, the
+    /// bounds in the pose, placement), renumbered in order with the creases after them (each
+    /// crease's two segments by index in the job, `crease_locals`), the
     /// mask zones within reach of it, and the blend graph's links between the primitives it
     /// places.
-    fn brick(&mut self, job: &FieldJob, reaching: &[(usize, Aabb, u32)], b: Brick) {
+    fn brick(&mut self, job: &FieldJob, reaching: &[(usize, Aabb, u32)], crease_locals: &[(usize, usize)], b: Brick) {
         let reach = b.bounds.expanded(CULL_MARGIN);
         // The shader samples a point within 1.75 cells of a zone (`FieldJob::samples`).
         let zone_reach = 1.75 * job.cell + CULL_MARGIN;
@@ -444,9 +449,8 @@ impl Laid {
             }
         }
         // A crease is −(1 − β) min(fa, fb): zero where either segment is.
-        let local_of = |s: usize| job.segments.iter().position(|x| x.0 == s);
         let pairs: Vec<Option<(usize, usize)>> =
-            job.creases.iter().map(|&(a, b, _)| Some((renumber[local_of(a)?]?, renumber[local_of(b)?]?))).collect();
+            crease_locals.iter().map(|&(la, lb)| Some((renumber[la]?, renumber[lb]?))).collect();
         let mut creases: Vec<(usize, usize, &CreasePlane)> = Vec::new();
         for (pair, (_, _, plane)) in pairs.into_iter().zip(&job.creases) {
             renumber.push(pair.map(|(la, lb)| {

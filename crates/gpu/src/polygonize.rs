@@ -245,7 +245,8 @@ impl<'a> GpuSurfaces<'a> {
         let per_point =
             self.density_of_triangles.lock().map_or(FIRST_TRIANGLES_PER_POINT, |d| *d).max(LEAST_TRIANGLES_PER_POINT);
         let capacity = (points as f64 * per_point * TRIANGLE_HEADROOM).clamp(1024.0, (4 << 20) as f64) as u32;
-        let surface = self.extract.run_for_welding(self.ctx, &shapes, &values.values, capacity)?;
+        let surface =
+            self.extract.run_with_values(self.ctx, &shapes, &values.values, capacity, ExtractOutput::Welding)?;
         let extractions = surface.as_ref().map_or(0, |s| s.attempts as usize);
         if let (Some(made), Ok(mut d)) = (&surface, self.density_of_triangles.lock())
             && points > 0
@@ -345,7 +346,7 @@ impl RegionSurfaces for GpuSurfaces<'_> {
 /// that orders a soup the same way whatever order it was appended in).
 type SoupTriangle = ([[f32; 3]; 3], u32, u64);
 
-/// The soup of an extraction built for welding ([`ExtractStage::run_for_welding`]), each
+/// The soup of an extraction built for welding ([`ExtractStage::run_with_values`]), each
 /// triangle keyed by its cell and its place among the cell's triangles.
 fn keyed_soup(got: crate::extract::Extracted) -> Vec<SoupTriangle> {
     got.triangles.into_iter().zip(got.keys).map(|((t, g), key)| (t, g, key)).collect()

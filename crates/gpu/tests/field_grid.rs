@@ -4,7 +4,7 @@
 
 use glam::{DVec3, Vec3};
 use vistel_avatar::{BakedBody, Body, BodyParams, GridSettings, Pose, PosedBody};
-use vistel_gpu::extract::{ExtractStage, GridShape, SampledGrid};
+use vistel_gpu::extract::{ExtractOutput, ExtractStage, GridShape, SampledGrid};
 use vistel_gpu::field_grid::{FieldForm, FieldJob, FieldStage, ResidentGrids, evaluate_cpu};
 use vistel_gpu::{AdapterPreference, GpuContext};
 use vistel_humanoid::{Bone, Motion};
@@ -227,7 +227,8 @@ fn gpu_values_are_extracted_on_the_gpu_like_the_cpu_extracts_them() {
     let extract = ExtractStage::new(&ctx).expect("pipeline");
     let on_gpu = field.evaluate_on_gpu(&ctx, &grids, &jobs).expect("evaluates").expect("points");
     let shapes: Vec<GridShape> = jobs.iter().map(|j| j.shape([0.8, 0.6, 0.5, 1.0])).collect();
-    let surface = extract.run_with_values(&ctx, &shapes, &on_gpu.values, 1024).expect("extracts");
+    let surface =
+        extract.run_with_values(&ctx, &shapes, &on_gpu.values, 1024, ExtractOutput::Drawable).expect("extracts");
     let got = extract.read_back(&ctx, surface).expect("reads back");
     // CPU: the reference values, extracted by the CPU reference.
     let cpu = evaluate_cpu(&[&baked], &jobs);
@@ -266,7 +267,7 @@ fn gpu_values_are_extracted_on_the_gpu_like_the_cpu_extracts_them() {
     // For welding: the same triangles at the same positions (the append order differs from
     // run to run), each with where it came from (its cell and place in it: no two alike),
     // and no render vertices — from a buffer far too small at first, grown until all fit.
-    let welding = extract.run_for_welding(&ctx, &shapes, &on_gpu.values, 16).expect("extracts");
+    let welding = extract.run_with_values(&ctx, &shapes, &on_gpu.values, 16, ExtractOutput::Welding).expect("extracts");
     let welding = extract.read_back(&ctx, welding).expect("reads back");
     assert!(welding.attempts > 1, "the buffer for 16 triangles was grown");
     let sorted = |t: &[([[f32; 3]; 3], u32)]| {
@@ -348,5 +349,5 @@ fn bad_jobs_are_refused_and_empty_frames_are_empty() {
     let extract = ExtractStage::new(&ctx).expect("pipeline");
     let values = stage.evaluate_on_gpu(&ctx, &grids, &[good]).expect("evaluates").expect("points");
     let shape = GridShape { origin: [0.0; 3], cell: 0.01, points: [5, 5, 5], color: [1.0; 4] };
-    assert!(extract.run_with_values(&ctx, &[shape], &values.values, 16).is_err());
+    assert!(extract.run_with_values(&ctx, &[shape], &values.values, 16, ExtractOutput::Drawable).is_err());
 }

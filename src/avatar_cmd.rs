@@ -152,6 +152,11 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
     // faces: the segments' shapes hidden inside their neighbours are not surface.
     let rest = vistel_polygonize::polygonize_regions(&body, &layout, &vistel_avatar::Pose::rest(glam::Vec3::ZERO));
     let surface_retained = rest.retained_area_fraction();
+    // Which pieces hold the skin that is not retained, largest first.
+    let coverage = layout.coverage(&body);
+    let mut by_area: Vec<_> = coverage.pieces.clone();
+    by_area.sort_by(|a, b| b.area.total_cmp(&a.area));
+    let share = |a: f64| if coverage.visible > 0.0 { a / coverage.visible } else { 0.0 };
     let bar = progress_bar();
     let baked = BakedBody::bake(&body, &settings, &|done, total| {
         bar.set_length(total as u64);
@@ -243,6 +248,18 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
         "retained_fraction": layout.retained_fraction(),
         "retained_area_fraction": layout.retained_area_fraction(),
         "surface_retained_area_fraction": surface_retained,
+        "coverage": {
+            "visible_area_m2": coverage.visible,
+            "retained_area_m2": coverage.retained,
+            "retained_share": share(coverage.retained),
+            "pieces": by_area.iter().map(|c| {
+                let (kind, what) = piece_label(&body, &layout, c.piece);
+                serde_json::json!({
+                    "kind": kind, "what": what, "area_m2": c.area, "share": share(c.area),
+                    "alone_m2": c.alone, "alone_share": share(c.alone),
+                })
+            }).collect::<Vec<_>>(),
+        },
         "layers_below_the_grid": layout.coarse_layers.iter().map(|&(l, lift)| serde_json::json!({ "segment": body.segments[l].name, "lift_m": lift })).collect::<Vec<_>>(),
         "build_ms": build_ms,
         "layout_ms": layout_ms,
@@ -366,6 +383,21 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
                 100.0 * surface_retained
             );
             println!(
+                "where the rest is held ({:.2} m² of the segments' faces are visible, {:.1}% of it retained whole; \
+                 a face with a corner in several pieces counts for each, `alone` where no other holds it):",
+                coverage.visible,
+                100.0 * share(coverage.retained)
+            );
+            for c in by_area.iter().filter(|c| share(c.area) >= 0.005) {
+                let (kind, what) = piece_label(&body, &layout, c.piece);
+                println!(
+                    "  {:<34} {:>5.1}%  ({:>4.1}% alone)",
+                    format!("{what} ({kind})"),
+                    100.0 * share(c.area),
+                    100.0 * share(c.alone)
+                );
+            }
+            println!(
                 "field grids: {} boxes at a {} m cell, {:.2} MiB (budget {:.0} MiB), baked in {:.0} ms; \
                  surface vs exact: mean {:.2} mm, p99 {:.2} mm, max {:.2} mm",
                 baked.boxes.len(),
@@ -415,6 +447,21 @@ pub fn run(args: &AvatarArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// A region piece's kind (`joint`, `contact`, `under the skin`) and what it is for.
+fn piece_label(body: &Body, layout: &Layout, piece: usize) -> (&'static str, String) {
+    let Some(x) = layout.pieces.get(piece) else { return ("piece", format!("#{piece}")) };
+    match (x.joint, x.zone) {
+        (Some(j), _) => ("joint", j.name().to_string()),
+        (None, Zone::Ball { .. }) => {
+            let names: Vec<&str> = x.segments.iter().map(|&s| body.segments[s].name.as_str()).take(2).collect();
+            ("contact", names.join("–"))
+        }
+        (None, Zone::Box { .. }) => {
+            ("under the skin", x.segments.first().map_or_else(String::new, |&s| body.segments[s].name.clone()))
+        }
+    }
 }
 
 fn repair_name(r: Repair) -> &'static str {

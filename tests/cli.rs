@@ -225,6 +225,20 @@ fn avatar_inspect_describes_the_procedural_body() {
     assert_eq!(joints.iter().filter(|j| j["reach_m"].as_f64().is_some_and(|r| r > 0.1 && r < 0.14)).count(), 2);
     assert_eq!(v["blending"], "joints");
     assert!(v["retained_fraction"].as_f64().is_some_and(|f| f > 0.0 && f < 1.0));
+    // Where the skin that is not retained is held: every piece listed, largest first, the
+    // retained share of the visible faces near that of the polygonized rest surface.
+    let cover = &v["coverage"];
+    let held = cover["pieces"].as_array().expect("coverage pieces");
+    assert_eq!(
+        held.len(),
+        v["regions"].as_array().map_or(0, |r| r.iter().map(|x| x["pieces"].as_array().map_or(0, Vec::len)).sum())
+    );
+    let shares: Vec<f64> = held.iter().map(|c| c["share"].as_f64().unwrap_or(-1.0)).collect();
+    assert!(shares.windows(2).all(|w| w[0] >= w[1]) && shares[0] > 0.05, "{shares:?}");
+    assert!(held.iter().any(|c| c["kind"] == "under the skin" && c["what"] == "biceps.L"), "{held:?}");
+    let (faces, mesh) =
+        (cover["retained_share"].as_f64().unwrap_or(0.0), v["surface_retained_area_fraction"].as_f64().unwrap_or(1.0));
+    assert!((faces - mesh).abs() < 0.01, "{faces} of the faces, {mesh} of the mesh");
     // The baked joint grids: within the 8 MiB budget, a box at every joint side, measured.
     let bytes = v["grid_memory_bytes"].as_u64().unwrap_or(0);
     assert!(bytes > 0 && bytes <= 8 << 20, "{bytes} bytes of grids");
@@ -236,6 +250,7 @@ fn avatar_inspect_describes_the_procedural_body() {
     let table = vistel(&["avatar", "inspect", "procedural", "--grid-sweep", "0.02,0.01"]);
     let text = String::from_utf8_lossy(&table.stdout);
     assert!(text.contains("hand.L") && text.contains("field grids:") && text.contains("bake ms"), "{text}");
+    assert!(text.contains("where the rest is held") && text.contains("leftUpperLeg (joint)"), "{text}");
     assert!(text.contains("chest–upperArm.L (within 0.12 m)") && text.contains("contacts inside an object:"), "{text}");
     let bad = vistel(&["avatar", "inspect", "/nonexistent.toml"]);
     assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("reading"));

@@ -377,6 +377,101 @@ impl Layout {
     }
 }
 
+/// How much of the skin one region piece holds in the rest pose ([`Layout::coverage`]): what
+/// the retained faces lose to it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PieceCoverage {
+    /// Index into [`Layout::pieces`].
+    pub piece: usize,
+    /// Area of the visible faces of `W` with a corner inside the piece, m².
+    pub area: f64,
+    /// Of that, the area no other piece holds: the faces that would be retained without this
+    /// piece, m².
+    pub alone: f64,
+}
+
+/// [`Layout::coverage`]: each piece's share of the skin, and what it is measured against.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Coverage {
+    /// One per piece, in [`Layout::pieces`]' order.
+    pub pieces: Vec<PieceCoverage>,
+    /// Area of the visible faces of every segment's `W` at rest (a face is hidden when its
+    /// centre lies inside another segment of its object, by that segment's own field), m².
+    /// The share of it retained is close to the share of the polygonized rest surface
+    /// ([`Polygonized::retained_area_fraction`]) for the procedural body (20.7% against 20.8%
+    /// at 2 cm); for an imported figure, whose blends swell more, the mesh's share is lower
+    /// (CesiumMan: 32.2% of the faces, 26.0% of the mesh).
+    pub visible: f64,
+    /// Of that, the faces outside every piece (retained whole), m².
+    pub retained: f64,
+}
+
+impl Layout {
+    /// Where the retained faces go, piece by piece, in the rest pose: for each region piece
+    /// the visible skin it holds (a face with a corner inside is not retained, as in
+    /// [`Layout::new`]) and the part of it only that piece holds. For a body designer: the
+    /// pieces at the top of this list are what keeps the skin from being retained.
+    pub fn coverage(&self, body: &Body) -> Coverage {
+        let empty = || Coverage {
+            pieces: (0..self.pieces.len()).map(|piece| PieceCoverage { piece, area: 0.0, alone: 0.0 }).collect(),
+            ..Default::default()
+        };
+        let per_segment: Vec<Coverage> = body
+            .segments
+            .par_iter()
+            .enumerate()
+            .filter(|(_, s)| s.layer.is_none())
+            .map(|(si, s)| {
+                let w = s.primitive.shape();
+                // The other skin segments of its object, which may hide its faces.
+                let others: Vec<&ModifiedPolyblob> = body
+                    .objects
+                    .get(s.object)
+                    .map(|o| o.segments.as_slice())
+                    .unwrap_or_default()
+                    .iter()
+                    .filter(|&&q| q != si && body.segments[q].layer.is_none())
+                    .map(|&q| body.segments[q].primitive.as_ref())
+                    .collect();
+                let mut out = empty();
+                let mut inside = Vec::new();
+                for (t, tri) in w.triangles().iter().enumerate() {
+                    let corners = tri.map(|v| w.positions()[v as usize]);
+                    let centre = (corners[0] + corners[1] + corners[2]) / 3.0;
+                    if others.iter().any(|q| q.bounds().contains(centre) && q.value(centre) > body.threshold) {
+                        continue;
+                    }
+                    let area = 0.5 * w.face_normal(t).length();
+                    out.visible += area;
+                    inside.clear();
+                    inside.extend(
+                        (0..self.pieces.len()).filter(|&k| corners.iter().any(|&c| self.pieces[k].zone.contains(c))),
+                    );
+                    match inside[..] {
+                        [] => out.retained += area,
+                        [only] => {
+                            out.pieces[only].area += area;
+                            out.pieces[only].alone += area;
+                        }
+                        _ => inside.iter().for_each(|&k| out.pieces[k].area += area),
+                    }
+                }
+                out
+            })
+            .collect();
+        let mut out = empty();
+        for part in per_segment {
+            out.visible += part.visible;
+            out.retained += part.retained;
+            for (total, c) in out.pieces.iter_mut().zip(part.pieces) {
+                total.area += c.area;
+                total.alone += c.alone;
+            }
+        }
+        out
+    }
+}
+
 /// Result of a region polygonization.
 #[derive(Debug, Clone, Default)]
 pub struct Polygonized {

@@ -22,9 +22,9 @@ pub mod zone;
 pub use check::{MeshStats, check, closest_on_triangle};
 pub use hybrid::{Hybrid, HybridMesh, vertex_normals};
 pub use joints::{
-    BatchItem, CollapsedSurfaces, CpuSurfaces, Layout, Polygonized, RegionGrid, RegionSurfaces, Surfaces,
-    polygonize_regions, polygonize_regions_batch, polygonize_regions_batch_for_display, polygonize_regions_posed,
-    polygonize_regions_with, posed_zones, region_grids,
+    BatchItem, CollapsedSurfaces, Coverage, CpuSurfaces, Layout, PieceCoverage, Polygonized, RegionGrid,
+    RegionSurfaces, Surfaces, polygonize_regions, polygonize_regions_batch, polygonize_regions_batch_for_display,
+    polygonize_regions_posed, polygonize_regions_with, posed_zones, region_grids,
 };
 pub use reuse::{FrameStore, ReuseStats, ReusedSurfaces};
 pub use skin::{SkinnedMesh, bone_transforms};

@@ -612,3 +612,43 @@ fn layers_too_small_for_the_grid_get_no_region() {
         assert_eq!(kept, has_piece, "{}", seg.name);
     }
 }
+
+/// `Layout::coverage` accounts for the rest pose's visible skin: without pieces all of it is
+/// retained; dropping one piece retains exactly what it alone held; and the retained share
+/// of the visible faces agrees with the retained share of the polygonized rest surface (a
+/// different count: the mesh's own faces and area).
+#[test]
+fn each_pieces_coverage_is_what_the_retained_faces_lose_to_it() {
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let layout = vistel_polygonize::Layout::new(&body, 0.02);
+    let all = layout.coverage(&body);
+    assert_eq!(all.pieces.len(), layout.pieces.len());
+    assert!(all.visible > 1.0 && all.visible < 2.5, "{} m² visible", all.visible);
+    assert!(all.retained > 0.0 && all.retained < all.visible);
+    for c in &all.pieces {
+        assert!(c.alone >= 0.0 && c.alone <= c.area + 1e-12, "{c:?}");
+        // A face held by several pieces counts for each: together at least what is lost.
+    }
+    let held: f64 = all.pieces.iter().map(|c| c.area).sum();
+    assert!(held >= all.visible - all.retained - 1e-9);
+
+    let mut bare = layout.clone();
+    bare.pieces.clear();
+    let none = bare.coverage(&body);
+    assert!((none.visible - all.visible).abs() < 1e-12 && (none.retained - none.visible).abs() < 1e-12);
+
+    // The five pieces holding most skin alone, each dropped in turn.
+    let mut order: Vec<_> = all.pieces.clone();
+    order.sort_by(|a, b| b.alone.total_cmp(&a.alone));
+    for c in order.iter().take(5) {
+        assert!(c.alone > 0.0, "{c:?}");
+        let mut without = layout.clone();
+        without.pieces.remove(c.piece);
+        let gained = without.coverage(&body).retained - all.retained;
+        assert!((gained - c.alone).abs() < 1e-9, "piece {}: {gained} gained, {} alone", c.piece, c.alone);
+    }
+
+    let rest = vistel_polygonize::polygonize_regions(&body, &layout, &Pose::rest(glam::Vec3::ZERO));
+    let (by_faces, by_mesh) = (all.retained / all.visible, rest.retained_area_fraction());
+    assert!((by_faces - by_mesh).abs() < 0.01, "retained {by_faces:.4} of the visible faces, {by_mesh:.4} of the mesh");
+}

@@ -627,8 +627,8 @@ fn each_pieces_coverage_is_what_the_retained_faces_lose_to_it() {
     assert!(all.retained > 0.0 && all.retained < all.visible);
     for c in &all.pieces {
         assert!(c.alone >= 0.0 && c.alone <= c.area + 1e-12, "{c:?}");
-        // A face held by several pieces counts for each: together at least what is lost.
     }
+    // A face held by several pieces counts for each: together at least what is lost.
     let held: f64 = all.pieces.iter().map(|c| c.area).sum();
     assert!(held >= all.visible - all.retained - 1e-9);
 

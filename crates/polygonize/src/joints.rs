@@ -557,6 +557,7 @@ const SEAM_REACH_CELLS: f64 = 2.0;
 /// Balls closer than this many cells share a region (see `group_overlapping`).
 const REGION_GAP_CELLS: f64 = 2.0;
 
+/// How far each attempt moves the region boundaries out, in cells (the first not at all).
 const ATTEMPT_GROWTH: [f64; 6] = [0.0, 0.37, 0.71, 1.13, 1.9, 3.1];
 
 /// Several bodies polygonized the paper's way with their region grids made together — each
@@ -628,7 +629,7 @@ fn batch_unshaded(items: &[BatchItem], surfaces: &dyn RegionSurfaces) -> Vec<(Po
         .par_iter()
         .map(|it| {
             let start = Instant::now();
-            let zones = posed_zones(it.body, it.layout, it.posed, it.layout.cell);
+            let zones = posed_zones(it.body, it.layout, it.posed);
             State {
                 zones,
                 best: None,
@@ -640,7 +641,7 @@ fn batch_unshaded(items: &[BatchItem], surfaces: &dyn RegionSurfaces) -> Vec<(Po
             }
         })
         .collect();
-    for extra in ATTEMPT_GROWTH {
+    for growth in ATTEMPT_GROWTH {
         let active: Vec<usize> = (0..items.len()).filter(|&i| states[i].open).collect();
         if active.is_empty() {
             break;
@@ -651,8 +652,7 @@ fn batch_unshaded(items: &[BatchItem], surfaces: &dyn RegionSurfaces) -> Vec<(Po
             .par_iter()
             .map(|&i| {
                 let start = Instant::now();
-                let cell = items[i].layout.cell;
-                let p = prepare(&items[i], &states[i].zones, (cell, extra * cell), surfaces.display_share());
+                let p = prepare(&items[i], &states[i].zones, growth, surfaces.display_share());
                 (p, start.elapsed())
             })
             .collect::<Vec<_>>()
@@ -715,9 +715,8 @@ fn batch_unshaded(items: &[BatchItem], surfaces: &dyn RegionSurfaces) -> Vec<(Po
 /// The region grids of `item`'s first attempt — what a [`RegionSurfaces`] is asked to make
 /// (for comparing surface makers on the same grids).
 pub fn region_grids(item: &BatchItem) -> Vec<RegionGrid> {
-    let cell = item.layout.cell;
-    let zones = posed_zones(item.body, item.layout, item.posed, cell);
-    prepare(item, &zones, (cell, 0.0), None).grids
+    let zones = posed_zones(item.body, item.layout, item.posed);
+    prepare(item, &zones, 0.0, None).grids
 }
 
 /// One grid of a frame's regions: an object sampled over (part of) one region.
@@ -975,9 +974,10 @@ struct Prepared {
 
 /// Pass 1 of an attempt, per object: the retained faces (each segment's W moved with its
 /// bone, then cut by the regions) and their loops; and the grids of the regions its surface
-/// may enter.
-fn prepare(item: &BatchItem, zones: &[Zone], (cell, extra): (f64, f64), display: Option<f64>) -> Prepared {
-    let first = prepare_cut(item, zones, (cell, extra), display);
+/// may enter; the regions grown by `growth` cells of the item's layout (the attempt's).
+fn prepare(item: &BatchItem, zones: &[Zone], growth: f64, display: Option<f64>) -> Prepared {
+    let cell = item.layout.cell;
+    let first = prepare_cut(item, zones, growth, display);
     // A retained loop of a few vertices is where a region's boundary grazes the skin: the
     // region's surface there rarely makes a partner for it (another loop a few centimetres
     // off, or none), and the attempt fails. A ball over each such loop swallows the graze
@@ -999,7 +999,7 @@ fn prepare(item: &BatchItem, zones: &[Zone], (cell, extra): (f64, f64), display:
     }
     let mut more = zones.to_vec();
     more.extend(balls);
-    prepare_cut(item, &more, (cell, extra), display)
+    prepare_cut(item, &more, growth, display)
 }
 
 /// How far past a grazing retained loop the ball that swallows it reaches, in cells (in the
@@ -1008,8 +1008,9 @@ fn prepare(item: &BatchItem, zones: &[Zone], (cell, extra): (f64, f64), display:
 const GRAZE_BALL_CELLS: f64 = 1.5;
 
 /// [`prepare`] for one set of zones: the retained faces cut by their regions, and the grids.
-fn prepare_cut(item: &BatchItem, zones: &[Zone], (cell, extra): (f64, f64), display: Option<f64>) -> Prepared {
+fn prepare_cut(item: &BatchItem, zones: &[Zone], growth: f64, display: Option<f64>) -> Prepared {
     let BatchItem { body, layout, posed, .. } = *item;
+    let (cell, extra) = (layout.cell, growth * layout.cell);
     // The collapsed retained faces, when the surfaces are drawn at the share they were made for.
     let display = display.is_some_and(|share| (share - layout.display_share).abs() < 1e-12);
     let skin = |bone: Bone, p: DVec3| {
@@ -1185,7 +1186,9 @@ fn finish(prep: Prepared, meshes: Vec<TriangleMesh>) -> (Polygonized, Vec<Vec<u3
 /// every point where the two segments change each other in this very pose — measured as at
 /// load time, on the posed `W`s — so the kept faces outside stay exactly on the surface; and
 /// a box around where any two segments of one object touch in the pose away from a joint.
-pub fn posed_zones(body: &Body, layout: &Layout, posed: &PosedBody, cell: f64) -> Vec<Zone> {
+/// The new boxes get the margin of the layout's cell, as its pieces did.
+pub fn posed_zones(body: &Body, layout: &Layout, posed: &PosedBody) -> Vec<Zone> {
+    let cell = layout.cell;
     let transform = |bone: Bone| posed.skinning(bone.index()).unwrap_or((glam::DQuat::IDENTITY, DVec3::ZERO));
     let mut zones: Vec<Zone> = layout
         .pieces

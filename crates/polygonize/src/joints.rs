@@ -1188,6 +1188,12 @@ fn finish(prep: Prepared, meshes: Vec<TriangleMesh>) -> (Polygonized, Vec<Vec<u3
 /// a box around where any two segments of one object touch in the pose away from a joint.
 /// The new boxes get the margin of the layout's cell, as its pieces did.
 pub fn posed_zones(body: &Body, layout: &Layout, posed: &PosedBody) -> Vec<Zone> {
+    posed_zones_with(body, layout, posed, true)
+}
+
+/// [`posed_zones`]; `skip` false tests every vertex of every `W` instead of skipping those
+/// that cannot grow a box (the same zones, for the test that says so).
+fn posed_zones_with(body: &Body, layout: &Layout, posed: &PosedBody, skip: bool) -> Vec<Zone> {
     let cell = layout.cell;
     let transform = |bone: Bone| posed.skinning(bone.index()).unwrap_or((glam::DQuat::IDENTITY, DVec3::ZERO));
     let mut zones: Vec<Zone> = layout
@@ -1240,20 +1246,28 @@ pub fn posed_zones(body: &Body, layout: &Layout, posed: &PosedBody) -> Vec<Zone>
             let (ta, tb) = (transform(sa.bone), transform(sb.bone));
             // The exact supports decide what touches: a baked value near the edge of a
             // support (where f is near 0) can flip the sign and move the box.
-            let mut points = touching(&sa.primitive, ta, (&sb.primitive, tb, placed[b]));
-            points.extend(touching(&sb.primitive, tb, (&sa.primitive, ta, placed[a])));
-            if points.is_empty() {
-                return None;
-            }
             // A joint's box turns with the parent (the joint turns about its centre, fixed
             // in the parent); elsewhere the box is the world's.
+            let frame = match parent {
+                Some(parent) => {
+                    let (r, t) = if parent == a { ta } else { tb };
+                    (r.inverse(), t)
+                }
+                None => (glam::DQuat::IDENTITY, DVec3::ZERO),
+            };
+            let mut found = Found::new(frame, skip);
+            touching(&sa.primitive, ta, (&sb.primitive, tb, placed[b]), &mut found);
+            touching(&sb.primitive, tb, (&sa.primitive, ta, placed[a]), &mut found);
+            if found.points.is_empty() {
+                return None;
+            }
             let zone = match parent {
                 Some(parent) => {
                     let (r, t) = if parent == a { ta } else { tb };
                     let inv = r.inverse();
-                    region_box(points.iter().map(|&x| inv * (x - t)), cell).moved(r, t)
+                    region_box(found.points.iter().map(|&x| inv * (x - t)), cell).moved(r, t)
                 }
-                None => region_box(points, cell),
+                None => region_box(found.points, cell),
             };
             let covered = zones.iter().any(|z| z.holds(&zone));
             (!covered).then_some(zone)
@@ -1427,31 +1441,63 @@ fn aligned_pair(a: Zone, b: Zone, step: f64) -> Option<(Zone, Zone)> {
     changed.then(|| (rebuilt(ea, round_a), rebuilt(eb, round_b)))
 }
 
-/// Points of `p`'s `W` carried by `(pr, pt)` into the pose that lie inside `q`'s support
-/// (`q` carried by `(qr, qt)`; tested in its rest frame, exactly). `placed`, `q` as posed,
+/// The points of `W`s found inside another segment's support for one region box, and their
+/// bounds in the box's frame before its tilt (as [`region_box`] sees them): a point inside
+/// those bounds cannot change the box, so it is not tested.
+struct Found {
+    /// Into the box's frame: `inv * (x - t)`, then the inverse tilt.
+    frame: (DQuat, DVec3),
+    untilt: DQuat,
+    bounds: Aabb,
+    points: Vec<DVec3>,
+    /// Whether points inside `bounds` are skipped.
+    skip: bool,
+}
+
+impl Found {
+    fn new(frame: (DQuat, DVec3), skip: bool) -> Found {
+        Found { frame, untilt: box_tilt().inverse(), bounds: Aabb::EMPTY, points: Vec::new(), skip }
+    }
+
+    /// `x` in the frame the box is bounded in, computed as [`region_box`] computes it.
+    fn boxed(&self, x: DVec3) -> DVec3 {
+        let (inv, t) = self.frame;
+        let local = if t == DVec3::ZERO && inv == DQuat::IDENTITY { x } else { inv * (x - t) };
+        self.untilt * local
+    }
+}
+
+/// Adds to `found` the points of `p`'s `W` carried by `(pr, pt)` into the pose that lie
+/// inside `q`'s support (`q` carried by `(qr, qt)`; tested in its rest frame, exactly) and
+/// could still grow the box: a vertex within the bounds of the points found so far is
+/// skipped untested, so the box comes out as with every point. `placed`, `q` as posed,
 /// answers first for points well inside it (a value above [`SURELY_INSIDE`]); the rest, near
 /// the support's edge where a baked value can flip the sign, are asked of `q` itself.
 fn touching(
     p: &ModifiedPolyblob,
     (pr, pt): (glam::DQuat, DVec3),
     (q, (qr, qt), placed): (&ModifiedPolyblob, (glam::DQuat, DVec3), Option<&dyn Primitive>),
-) -> Vec<DVec3> {
+    found: &mut Found,
+) {
     let (bounds, inv) = (q.bounds(), qr.inverse());
     // p's rest frame into q's in one affine map (most of W falls outside q's bounds).
     let to_q = glam::DMat3::from_quat(inv * pr);
     let shift = inv * (pt - qt);
-    p.shape()
-        .positions()
-        .iter()
-        .filter_map(|&w| {
-            let y = to_q * w + shift;
-            if !bounds.contains(y) {
-                return None;
-            }
-            let x = pr * w + pt;
-            (placed.is_some_and(|q| q.value(x) > SURELY_INSIDE) || q.value(y) > 0.0).then_some(x)
-        })
-        .collect()
+    for &w in p.shape().positions() {
+        let y = to_q * w + shift;
+        if !bounds.contains(y) {
+            continue;
+        }
+        let x = pr * w + pt;
+        let b = found.boxed(x);
+        if found.skip && found.bounds.contains(b) {
+            continue;
+        }
+        if placed.is_some_and(|q| q.value(x) > SURELY_INSIDE) || q.value(y) > 0.0 {
+            found.points.push(x);
+            found.bounds = found.bounds.include(b);
+        }
+    }
 }
 
 /// A segment's (baked) field value above which a point is taken as inside its support
@@ -1773,7 +1819,7 @@ pub fn watertight(p: &Polygonized) -> bool {
 
 #[cfg(test)]
 mod tests {
-    use super::{Defects, collapse_flat_triangles, flip_flat_triangles};
+    use super::{Defects, Layout, collapse_flat_triangles, flip_flat_triangles, posed_zones_with};
     use crate::check;
     use crate::tetra::TriangleMesh;
     use glam::DVec3;
@@ -1844,5 +1890,51 @@ mod tests {
         let open = Defects { seams: 1, edges: 0, degenerate: 0, closed: false };
         assert!(clean.rank() < sliver.rank());
         assert!(sliver.rank() < open.rank(), "an open seam is worse than a sliver");
+    }
+
+    /// The posed zones come out bit for bit the same whether the vertices that cannot grow
+    /// a box are skipped or every one is tested: at rest, with an arm swung across the chest
+    /// (a hand against the body), deep elbow and knee flexion, and a twisted neck, at two
+    /// cells.
+    #[test]
+    fn skipping_the_vertices_inside_a_box_leaves_the_zones_as_they_are() {
+        use vistel_avatar::{Body, BodyParams, Pose, PosedBody};
+        use vistel_humanoid::{Bone, Motion};
+        let body = Body::procedural(BodyParams::default()).expect("default body");
+        let poses: Vec<Vec<(Bone, Motion, f32)>> = vec![
+            vec![],
+            vec![
+                (Bone::LeftUpperArm, Motion::Flexion, 90.0),
+                (Bone::LeftUpperArm, Motion::Abduction, 30.0),
+                (Bone::LeftLowerArm, Motion::Flexion, 130.0),
+            ],
+            vec![
+                (Bone::RightLowerArm, Motion::Flexion, 150.0),
+                (Bone::LeftLowerLeg, Motion::Flexion, 140.0),
+                (Bone::RightUpperLeg, Motion::Flexion, 90.0),
+            ],
+            vec![
+                (Bone::Neck, Motion::Twist, 40.0),
+                (Bone::Head, Motion::Flexion, 30.0),
+                (Bone::Spine, Motion::Flexion, 20.0),
+            ],
+        ];
+        let mut grown = 0;
+        for cell in [0.02, 0.035] {
+            let layout = Layout::new(&body, cell);
+            for moves in &poses {
+                let mut pose = Pose::rest(glam::Vec3::ZERO);
+                for &(b, m, d) in moves {
+                    pose.set_motion(b, m, d).expect("in range");
+                }
+                let posed = PosedBody::new(&body, &pose).expect("poses");
+                let (fast, all) =
+                    (posed_zones_with(&body, &layout, &posed, true), posed_zones_with(&body, &layout, &posed, false));
+                grown += all.len() - layout.pieces.len();
+                assert_eq!(fast, all, "{moves:?} at {cell}");
+            }
+        }
+        // The poses grow boxes past the layout's (else nothing was compared).
+        assert!(grown >= 8, "{grown} zones grown");
     }
 }

@@ -185,7 +185,7 @@ pub fn extract_refined(
         .par_iter()
         .zip(&guesses)
         .map(|(&(a, b), &guess)| {
-            refine_straightened(grid.position_of(a), grid.position_of(b), guess, value, straighten)
+            refine_straightened(grid.position_of(a), grid.position_of(b), guess, (value, straighten), REFINE_STEP)
         })
         .collect();
     TriangleMesh { positions, triangles }
@@ -200,7 +200,9 @@ pub type FieldValue<'a> = dyn Fn(DVec3) -> f64 + Sync + 'a;
 /// the edges shorter than `max_edge` between the first guesses collapse as
 /// [`crate::simplify::collapse`] does (`tolerance` measured on those guesses), and only the
 /// vertices left are refined onto the field, each along its own grid edge — the mesh a
-/// collapse of [`extract_refined`]'s would give, for about two fifths of its refinements.
+/// collapse of [`extract_refined`]'s would give, for about two fifths of its refinements
+/// (their steps stop at [`DISPLAY_REFINE_STEP`], so each vertex lies within a tenth of a
+/// micrometre of [`extract_refined`]'s on the same edge).
 /// Marching tetrahedra's slivers cost the refinement and the shading of every vertex, and a
 /// software rasterizer every triangle.
 pub fn extract_refined_collapsed(
@@ -228,7 +230,7 @@ pub fn extract_refined_collapsed(
         .par_iter()
         .map(|&v| {
             let (pa, pb) = ends(edges[v as usize]);
-            refine_straightened(pa, pb, shares[v as usize], value, straighten)
+            refine_straightened(pa, pb, shares[v as usize], (value, straighten), DISPLAY_REFINE_STEP)
         })
         .collect();
     TriangleMesh { positions, triangles: c.triangles }
@@ -452,6 +454,12 @@ fn tetra(v: &[usize; 4], inside: &[bool; 4], at: &[DVec3; 4], out: &mut Vec<[(us
 /// 3.0 at 10 µm, which leaves a raw quadratic field's vertices 0.2 µm off).
 const REFINE_STEP: f64 = 1e-6;
 
+/// [`REFINE_STEP`] for the surfaces made to be drawn ([`extract_refined_collapsed`]): 10 µm,
+/// a two-thousandth of a 2 cm cell and a fiftieth of the display collapse's tolerance
+/// ([`crate::simplify::TOLERANCE`]); the vertices land within about 0.2 µm of the surface,
+/// for 3.0 evaluations of the field each instead of 3.4–3.6.
+const DISPLAY_REFINE_STEP: f64 = 1e-5;
+
 /// Where along an edge the first guess lies, from its ends' (straightened) samples, inside
 /// first (`ra > 0 ≥ rb`): the linear zero, kept 1e-6 of the edge off its ends.
 fn first_guess(ra: f64, rb: f64) -> f64 {
@@ -518,13 +526,14 @@ fn first_guesses(
 /// so that the steps converge in two or three evaluations, none of them with a gradient.
 /// The first secant runs through the inside end (`ra > 0`, its straightened sample), the
 /// later ones through the last two values; a step that would leave the sign-change bracket
-/// bisects it instead. Stops when a step is under [`REFINE_STEP`] or the value is zero.
+/// bisects it instead. Stops when a step is under `stop` ([`REFINE_STEP`], or
+/// [`DISPLAY_REFINE_STEP`] for a surface made to be drawn) or the value is zero.
 fn refine_straightened(
     a: DVec3,
     b: DVec3,
     (guess, ra): (f64, f64),
-    value: &(dyn Fn(DVec3) -> f64 + Sync),
-    straighten: &(dyn Fn(f64) -> f64 + Sync),
+    (value, straighten): (&(dyn Fn(DVec3) -> f64 + Sync), &(dyn Fn(f64) -> f64 + Sync)),
+    stop: f64,
 ) -> DVec3 {
     let d = b - a;
     let len = d.length().max(1e-300);
@@ -547,7 +556,7 @@ fn refine_straightened(
         let next = if secant > lo && secant < hi { secant } else { 0.5 * (lo + hi) };
         let step = (next - t).abs() * len;
         t = next;
-        if step < REFINE_STEP || (hi - lo) * len < 1e-12 {
+        if step < stop || (hi - lo) * len < 1e-12 {
             break;
         }
     }

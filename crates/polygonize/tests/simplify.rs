@@ -217,9 +217,30 @@ fn collapsing_before_refinement_keeps_a_ball_closed_on_its_surface() {
     for p in &lean.positions {
         assert!(o.value(*p).abs() < 1e-6, "a vertex off the surface by {}", o.value(*p));
     }
-    // Each vertex is one the full extraction refined (the same edge, the same steps).
-    let placed: HashSet<[u64; 3]> = full.positions.iter().map(|p| key(*p)).collect();
-    assert!(lean.positions.iter().all(|p| placed.contains(&key(*p))));
+    // Each vertex is one the full extraction refined (the same edge), to within a tenth of a
+    // micrometre: the surfaces made to be drawn stop at 10 µm steps, the reference at 1 µm,
+    // and both land far closer to the surface than their last step (0.02 µm apart here).
+    let mut near: std::collections::HashMap<[i64; 3], Vec<DVec3>> = Default::default();
+    let cell = |p: DVec3| (p / 1e-3).floor().as_i64vec3().to_array();
+    for &p in &full.positions {
+        near.entry(cell(p)).or_default().push(p);
+    }
+    let offset = |p: DVec3| {
+        let c = cell(p);
+        let mut best = f64::INFINITY;
+        for dz in -1..=1 {
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    for q in near.get(&[c[0] + dx, c[1] + dy, c[2] + dz]).into_iter().flatten() {
+                        best = best.min(p.distance(*q));
+                    }
+                }
+            }
+        }
+        best
+    };
+    let worst = lean.positions.iter().map(|&p| offset(p)).fold(0.0, f64::max);
+    assert!(worst < 1e-7, "a vertex {worst} m from the full extraction's");
 }
 
 #[test]

@@ -10,7 +10,7 @@ use std::time::Instant;
 use vistel_avatar::gestures::WAVE_SECONDS;
 use vistel_avatar::{BakedBody, Body, Gestures, GridSettings, Pose, PosedBody};
 use vistel_humanoid::{Bone, Motion};
-use vistel_polygonize::{CollapsedSurfaces, Layout, ShadedMesh, polygonize_body, simplify};
+use vistel_polygonize::{DrawnSurfaces, Layout, ShadedMesh, polygonize_body, simplify};
 use vistel_scene::{Material, Mesh, Scene, Seat, Vertex, add_name_card, meeting_room};
 
 /// The overview camera: standing behind the first seat, looking at the table.
@@ -73,15 +73,15 @@ pub fn seated_pose(body: &Body, seat: &Seat, k: usize, flex: &[(Bone, Motion, f3
 }
 
 /// A posed body polygonized the paper's way and made ready to draw, as the meeting draws
-/// it: each region's short edges collapsed before its vertices are refined
-/// ([`CollapsedSurfaces`]), then the zippered skin's ([`simplify::for_display`]); and how
-/// many seams stayed open.
+/// it: each region by marching cubes, its vertices refined ([`DrawnSurfaces`]), then the
+/// zippered skin's short edges collapsed ([`simplify::for_display`]); and how many seams
+/// stayed open.
 pub fn skin_for_display(body: &Body, layout: &Layout, posed: &PosedBody) -> (Vec<ShadedMesh>, usize) {
-    skin_for_display_with(body, layout, posed, &CollapsedSurfaces { share: simplify::DEFAULT_SHARE })
+    skin_for_display_with(body, layout, posed, &DrawnSurfaces { share: simplify::DEFAULT_SHARE })
 }
 
 /// [`skin_for_display`] with the region surfaces made by `surfaces` (a
-/// [`vistel_polygonize::ReusedSurfaces`] over [`CollapsedSurfaces`] in the live client).
+/// [`vistel_polygonize::ReusedSurfaces`] over [`DrawnSurfaces`] in the live client).
 pub fn skin_for_display_with(
     body: &Body,
     layout: &Layout,

@@ -8,7 +8,7 @@ use std::sync::mpsc;
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Instant;
 use vistel_avatar::{BakedBody, Body, GridSettings, Pose, PosedBody};
-use vistel_polygonize::{CollapsedSurfaces, FrameStore, Layout, ReusedSurfaces, SkinnedMesh, bone_transforms};
+use vistel_polygonize::{DrawnSurfaces, FrameStore, Layout, ReusedSurfaces, SkinnedMesh, bone_transforms};
 use vistel_scene::Mesh;
 
 /// How participants' skins are made.
@@ -181,7 +181,7 @@ pub struct Mesher {
     cell: f64,
     /// The implicit skins' region surfaces, those of the frame before kept: a seated
     /// participant's knees and feet are not polygonized again while they keep still.
-    surfaces: ReusedSurfaces<CollapsedSurfaces>,
+    surfaces: ReusedSurfaces<DrawnSurfaces>,
     /// Whole skins of this frame and the one before (each with the seams it left open), by
     /// the exact bits of what made them: a participant who keeps still (no motion source,
     /// gestures off, a stalled stream) is not skinned again.
@@ -218,7 +218,7 @@ impl Mesher {
         // The skinning mode draws the rest polygonization with its short edges collapsed, as
         // the implicit skins are drawn (an imported figure's own mesh as it is).
         let skin = SkinnedMesh::for_display(&body, cell, vistel_polygonize::simplify::DEFAULT_SHARE);
-        let surfaces = ReusedSurfaces::new(CollapsedSurfaces { share: vistel_polygonize::simplify::DEFAULT_SHARE });
+        let surfaces = ReusedSurfaces::new(DrawnSurfaces { share: vistel_polygonize::simplify::DEFAULT_SHARE });
         Ok(Mesher { body, layouts, grids, skin, cell, surfaces, made: Mutex::new(FrameStore::default()) })
     }
 

@@ -31,7 +31,7 @@ fn check_reference(name: &str, img: &Image) {
 fn four_participants_in_the_room() {
     let body = Body::procedural(BodyParams::default()).expect("builds");
     let scene = meeting(&body, 4, &[], &[]).expect("builds the meeting");
-    // The room (3 k triangles) and four skins of about 13 k each (polygonized, short edges
+    // The room (3 k triangles) and four skins of about 10.5 k each (polygonized, short edges
     // collapsed for drawing).
     assert!(scene.triangle_count() > 40_000, "{} triangles", scene.triangle_count());
     let ctx = context();

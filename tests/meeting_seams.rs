@@ -126,19 +126,21 @@ fn a_sixteen_person_meeting_closes_at_the_first_attempt() {
     }
 }
 
-/// The skins as the meeting draws them — each region's short edges collapsed before its
-/// vertices are refined (`CollapsedSurfaces`), then the zippered skin's (`for_display`) —
-/// close like the reference's on the 16-person meeting's poses, with fewer than half the triangles, the same volume to half a percent and the vertices
-/// about as near the surface.
+/// The skins as the meeting draws them — each region by marching cubes, its vertices refined
+/// (`DrawnSurfaces`), then the zippered skin's short edges collapsed (`for_display`) —
+/// close like the reference's on the 16-person meeting's poses, with fewer than half the
+/// triangles, the same volume to a percent (0.76–0.80% less: marching cubes' facets are
+/// longer than the reference's marching tetrahedra's, so their chords cut further into the
+/// convex skin; the collapse takes another 0.07%) and the vertices about as near the surface.
 #[test]
 fn the_skins_as_drawn_close_alike() {
     use vistel_polygonize::joints::watertight;
-    use vistel_polygonize::{BatchItem, CollapsedSurfaces, CpuSurfaces, polygonize_regions_batch, simplify};
+    use vistel_polygonize::{BatchItem, CpuSurfaces, DrawnSurfaces, polygonize_regions_batch, simplify};
     let (body, layout, posed) = sixteen_seated();
     let items: Vec<BatchItem> =
         posed.iter().map(|p| BatchItem { body: &body, layout: &layout, posed: p, avatar: 0 }).collect();
     let reference = polygonize_regions_batch(&items, &CpuSurfaces);
-    let drawn = polygonize_regions_batch(&items, &CollapsedSurfaces { share: simplify::DEFAULT_SHARE });
+    let drawn = polygonize_regions_batch(&items, &DrawnSurfaces { share: simplify::DEFAULT_SHARE });
     let attempts: usize = drawn.iter().map(|r| r.attempts).sum();
     assert!(attempts <= 17, "{attempts} attempts for 16 skins");
     for (k, (r, d)) in reference.iter().zip(&drawn).enumerate() {
@@ -148,7 +150,7 @@ fn the_skins_as_drawn_close_alike() {
         assert!(after.is_watertight(), "seat {k}: {after:?}");
         assert!(after.triangles * 2 < before.triangles, "seat {k}: {} of {}", after.triangles, before.triangles);
         assert!(
-            (after.volume / before.volume - 1.0).abs() < 0.005,
+            (after.volume / before.volume - 1.0).abs() < 0.01,
             "seat {k}: volume {} → {}",
             before.volume,
             after.volume
@@ -171,8 +173,9 @@ fn the_skins_as_drawn_close_alike() {
             (d[(d.len() - 1) * 99 / 100], d.last().copied().unwrap_or(0.0))
         };
         let ((p0, w0), (p1, w1)) = (off(&r.meshes), off(&shown));
-        // (The reference: p99 about 0.6 mm, the worst 4–6 mm — cut vertices on chords at
-        // the seams; drawn: p99 about 0.9 mm, the worst alike.)
+        // (The reference: p99 about 0.5 mm, the worst 3.9 mm — a retained vertex where the
+        // blend starts; the cut vertices are moved onto the surface; drawn: p99 about 0.9 mm,
+        // the worst alike.)
         assert!(p1 <= p0 + 5e-4, "seat {k}: p99 {:.2} mm off the surface, the reference's {:.2}", p1 * 1e3, p0 * 1e3);
         assert!(w1 <= w0 + 2e-3, "seat {k}: a vertex {:.2} mm off, the reference's worst {:.2}", w1 * 1e3, w0 * 1e3);
     }
@@ -206,7 +209,7 @@ fn a_hand_waving_near_the_lap_closes_at_the_first_attempt() {
 #[test]
 fn the_skins_as_drawn_close_at_every_level_of_detail() {
     use vistel_polygonize::joints::watertight;
-    use vistel_polygonize::{BatchItem, CollapsedSurfaces, polygonize_regions_batch, simplify};
+    use vistel_polygonize::{BatchItem, DrawnSurfaces, polygonize_regions_batch, simplify};
     let body = Body::procedural(BodyParams::default()).expect("builds");
     let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
     let posed: Vec<PosedBody> =
@@ -217,7 +220,7 @@ fn the_skins_as_drawn_close_at_every_level_of_detail() {
         let layout = Layout::new(&body, cell);
         let items: Vec<BatchItem> =
             posed.iter().map(|p| BatchItem { body: &body, layout: &layout, posed: p, avatar: 0 }).collect();
-        let drawn = polygonize_regions_batch(&items, &CollapsedSurfaces { share: simplify::DEFAULT_SHARE });
+        let drawn = polygonize_regions_batch(&items, &DrawnSurfaces { share: simplify::DEFAULT_SHARE });
         for (k, d) in drawn.iter().enumerate() {
             assert!(
                 watertight(d),
@@ -238,15 +241,16 @@ fn the_skins_as_drawn_close_at_every_level_of_detail() {
                     "level {level}, seat {k}: {} triangles, {t0} at the finest",
                     s.triangles
                 );
-                // (About −1.4% at 1.5 cells, −3.4% at 2: the facets' chords cut further into
-                // the convex skin the longer they are.)
+                // (About −2.3% at 1.5 cells, −5.2% to −5.9% at 2: the facets' chords cut
+                // further into the convex skin the longer they are, and marching cubes' facets
+                // are longer than marching tetrahedra's, which lost −1.4% and −3.4%.)
                 eprintln!(
                     "level {level}, seat {k}: {} triangles ({t0}), volume {:+.2}%",
                     s.triangles,
                     100.0 * (s.volume / v0 - 1.0)
                 );
                 assert!(
-                    (s.volume / v0 - 1.0).abs() < 0.05,
+                    (s.volume / v0 - 1.0).abs() < 0.07,
                     "level {level}, seat {k}: volume {} against {v0}",
                     s.volume
                 );

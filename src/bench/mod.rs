@@ -38,7 +38,7 @@ use vistel_gpu::field_grid::ResidentGrids;
 use vistel_gpu::polygonize::GpuSurfaces;
 use vistel_gpu::{AdapterPreference, GpuContext, SceneRenderer, StereoMode};
 use vistel_polygonize::{
-    BatchItem, CollapsedSurfaces, CpuSurfaces, Layout, RegionSurfaces, ReusedSurfaces, ShadedMesh, SkinnedMesh,
+    BatchItem, CpuSurfaces, DrawnSurfaces, Layout, RegionSurfaces, ReusedSurfaces, ShadedMesh, SkinnedMesh,
     bone_transforms, polygonize_one_grid_for_display, polygonize_one_grid_with, polygonize_regions_batch,
     polygonize_regions_batch_for_display, simplify,
 };
@@ -337,8 +337,9 @@ impl Harness<'_> {
                     .collect::<std::result::Result<Vec<_>, _>>()?;
                 pose += ms(start);
                 let s = Instant::now();
-                // With `--collapse`, the regions' (and the naive grid's) short edges collapse
-                // before refinement (the GPU's surfaces are collapsed afterwards only).
+                // With `--collapse`, the regions (and the naive grid) are made to be drawn: by
+                // marching cubes, their short edges collapsed after refinement (the GPU's
+                // surfaces, by marching tetrahedra, are collapsed afterwards too).
                 let collapse = (self.collapse > 0.0).then_some(self.collapse);
                 // Per participant: the meshes, and the time of sampling, of the rest of
                 // polygonization and of the collapse for drawing (with `--collapse`, both
@@ -521,7 +522,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let gpu = resident.as_ref().map(|r| GpuSurfaces::new(&ctx, &[&body], r)).transpose()?;
     let inner: Box<dyn RegionSurfaces + '_> = match (&gpu, args.collapse > 0.0) {
         (Some(gpu), _) => Box::new(gpu),
-        (None, true) => Box::new(CollapsedSurfaces { share: args.collapse }),
+        (None, true) => Box::new(DrawnSurfaces { share: args.collapse }),
         (None, false) => Box::new(CpuSurfaces),
     };
     let surfaces = ReusedSurfaces::new(inner.as_ref());

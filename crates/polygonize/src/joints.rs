@@ -78,7 +78,7 @@ pub struct Retained {
 
 /// A segment's `W` with its edges shorter than [`Layout::display_share`] of the cell
 /// collapsed once ([`crate::simplify::collapse`]): the retained faces of a skin made to be
-/// drawn ([`CollapsedSurfaces`]) come from it, so the frame neither cuts nor collapses the
+/// drawn ([`DrawnSurfaces`]) come from it, so the frame neither cuts nor collapses the
 /// short edges a finely tessellated `W` (a hand, a forearm) has at every pose.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct DisplayShape {
@@ -117,7 +117,7 @@ pub struct Layout {
     pub cell: f64,
     /// The share of the cell under which the retained faces' [`Retained::display`] shapes
     /// had their edges collapsed ([`crate::simplify::DEFAULT_SHARE`] unless
-    /// [`Layout::with_display_share`] says otherwise); a [`CollapsedSurfaces`] of the same
+    /// [`Layout::with_display_share`] says otherwise); a [`DrawnSurfaces`] of the same
     /// share draws them.
     pub display_share: f64,
 }
@@ -676,9 +676,9 @@ fn batch_unshaded(items: &[BatchItem], surfaces: &dyn RegionSurfaces) -> Vec<(Po
             .par_iter()
             .zip(prepared)
             .zip(made)
-            .map(|((_, prep), made)| {
+            .map(|((&i, prep), made)| {
                 let start = Instant::now();
-                let (last, pending) = finish(prep, made.meshes);
+                let (last, pending) = finish(prep, made.meshes, items[i].posed);
                 let found = defects(&last);
                 (last, pending, found, start.elapsed())
             })
@@ -891,23 +891,26 @@ pub struct CpuSurfaces;
 
 impl RegionSurfaces for CpuSurfaces {
     fn surfaces(&self, posed: &PosedBody, grids: &[RegionGrid]) -> Surfaces {
-        cpu_surfaces(posed, grids, None)
+        cpu_surfaces(posed, grids, false)
     }
 }
 
-/// [`CpuSurfaces`] made ready to draw: each region's mesh has its edges shorter than `share`
-/// of the cell collapsed before its vertices are refined ([`crate::extract_refined_collapsed`];
-/// removed vertices cost no refinement and no shading). The meeting draws these; the
+/// The region surfaces the meeting draws: marching cubes, each face decided by its own
+/// corners ([`crate::extract_cubes_refined`]: a third of marching tetrahedra's vertices, each
+/// refined as [`CpuSurfaces`] refines it, to 10 µm); the drawn skin's short edges are then
+/// collapsed on the refined vertices ([`crate::polygonize_regions_batch_for_display`]). The
 /// reference and the GPU comparison use [`CpuSurfaces`].
 #[derive(Debug, Clone, Copy)]
-pub struct CollapsedSurfaces {
-    /// Edges shorter than this share of the cell collapse ([`crate::simplify::DEFAULT_SHARE`]).
+pub struct DrawnSurfaces {
+    /// The share of the cell under which the drawn skin's edges collapse
+    /// ([`crate::simplify::DEFAULT_SHARE`]): its retained faces come from the layout's display
+    /// shapes of that share ([`Layout::display_share`]).
     pub share: f64,
 }
 
-impl RegionSurfaces for CollapsedSurfaces {
+impl RegionSurfaces for DrawnSurfaces {
     fn surfaces(&self, posed: &PosedBody, grids: &[RegionGrid]) -> Surfaces {
-        cpu_surfaces(posed, grids, Some(self.share))
+        cpu_surfaces(posed, grids, true)
     }
 
     fn display_share(&self) -> Option<f64> {
@@ -915,9 +918,9 @@ impl RegionSurfaces for CollapsedSurfaces {
     }
 }
 
-/// The CPU surfaces of `grids`, their short edges collapsed first when `collapse` gives a
-/// share of the cell.
-fn cpu_surfaces(posed: &PosedBody, grids: &[RegionGrid], collapse: Option<f64>) -> Surfaces {
+/// The CPU surfaces of `grids`: marching tetrahedra refined to 1 µm, or with `drawn`
+/// marching cubes refined to 10 µm.
+fn cpu_surfaces(posed: &PosedBody, grids: &[RegionGrid], drawn: bool) -> Surfaces {
     let mut out = Surfaces::default();
     // Each object's straightened samples for the first guesses (every segment we build
     // has Wyvill's density; another's would only make those guesses a little worse).
@@ -939,19 +942,32 @@ fn cpu_surfaces(posed: &PosedBody, grids: &[RegionGrid], collapse: Option<f64>) 
             let f = posed.field(g.object, p);
             (f.value, f.gradient)
         };
-        out.meshes.push(match collapse {
-            Some(share) => crate::tetra::extract_refined_collapsed(
-                &g.grid,
-                &values,
-                (&with_gradient, &field),
-                straighten,
-                share * g.grid.cell,
-                crate::simplify::TOLERANCE * g.grid.cell,
-            ),
-            None => extract_refined(&g.grid, &values, &with_gradient, &field, straighten),
+        out.meshes.push(if drawn {
+            crate::tetra::extract_cubes_refined(&g.grid, &values, (&with_gradient, &field), straighten)
+        } else {
+            extract_refined(&g.grid, &values, &with_gradient, &field, straighten)
         });
     }
     out
+}
+
+/// `p` moved onto object `object`'s surface by up to three Newton steps along the field's
+/// gradient, each at most `max_step` long; where the gradient vanishes, `p` as it is.
+fn onto_surface(posed: &PosedBody, object: usize, mut p: DVec3, max_step: f64) -> DVec3 {
+    for _ in 0..3 {
+        let f = posed.field(object, p);
+        let g2 = f.gradient.length_squared();
+        if g2.is_nan() || g2 <= 1e-18 || !f.value.is_finite() {
+            break;
+        }
+        let step = -f.gradient * (f.value / g2);
+        let len = step.length();
+        if len.is_nan() || len <= 1e-7 {
+            break;
+        }
+        p += step * (max_step / len).min(1.0);
+    }
+    p
 }
 
 /// Retained loops: the region each lies on, and its vertices.
@@ -1097,7 +1113,7 @@ fn prepare_cut(item: &BatchItem, zones: &[Zone], growth: f64, display: Option<f6
 /// `prep`) cut to the region and zippered to the retained loops that lie on that region's
 /// boundary; and per object the region vertices, not shaded yet (their normals and colours
 /// zero until then).
-fn finish(prep: Prepared, meshes: Vec<TriangleMesh>) -> (Polygonized, Vec<Vec<u32>>) {
+fn finish(prep: Prepared, meshes: Vec<TriangleMesh>, posed: &PosedBody) -> (Polygonized, Vec<Vec<u32>>) {
     let Prepared { regions: posed_regions, objects, region_of_grid, grids, cell, retained_triangles, retained_area } =
         prep;
     let mut result = Polygonized { retained_triangles, retained_area, ..Default::default() };
@@ -1112,7 +1128,16 @@ fn finish(prep: Prepared, meshes: Vec<TriangleMesh>) -> (Polygonized, Vec<Vec<u3
             }
             result.cells += job.grid.cell_count();
             let zones = &posed_regions[ri];
-            let piece = clip_signed_sided(mt, &|p| union_contains(zones, p), &|p| union_distance(zones, p), true);
+            let mut piece = clip_signed_sided(mt, &|p| union_contains(zones, p), &|p| union_distance(zones, p), true);
+            // A cut vertex lies on a chord of the region's surface: onto the surface (a few
+            // Newton steps along the field's gradient, each at most a tenth of a cell).
+            let cuts: Vec<usize> =
+                (0..piece.origin.len()).filter(|&v| matches!(piece.origin[v], crate::clip::Origin::Cut(..))).collect();
+            let moved: Vec<DVec3> =
+                cuts.par_iter().map(|&v| onto_surface(posed, oi, piece.mesh.positions[v], 0.1 * cell)).collect();
+            for (&v, p) in cuts.iter().zip(moved) {
+                piece.mesh.positions[v] = p;
+            }
             let base = out.mesh.positions.len() as u32;
             pending.extend(base..base + piece.mesh.positions.len() as u32);
             out.mesh.positions.extend_from_slice(&piece.mesh.positions);

@@ -11,6 +11,7 @@
 
 pub mod check;
 pub mod clip;
+pub mod cubes;
 pub mod hybrid;
 pub mod joints;
 pub mod reuse;
@@ -22,14 +23,14 @@ pub mod zone;
 pub use check::{MeshStats, check, closest_on_triangle};
 pub use hybrid::{Hybrid, HybridMesh, vertex_normals};
 pub use joints::{
-    BatchItem, CollapsedSurfaces, Coverage, CpuSurfaces, Layout, PieceCoverage, Polygonized, RegionGrid,
-    RegionSurfaces, Surfaces, polygonize_regions, polygonize_regions_batch, polygonize_regions_batch_for_display,
+    BatchItem, Coverage, CpuSurfaces, DrawnSurfaces, Layout, PieceCoverage, Polygonized, RegionGrid, RegionSurfaces,
+    Surfaces, polygonize_regions, polygonize_regions_batch, polygonize_regions_batch_for_display,
     polygonize_regions_posed, polygonize_regions_with, posed_zones, region_grids,
 };
 pub use reuse::{FrameStore, ReuseStats, ReusedSurfaces};
 pub use skin::{SkinnedMesh, bone_transforms};
 pub use tetra::{
-    Grid, TriangleMesh, extract, extract_linear, extract_refined, extract_refined_collapsed, extract_with_gradient,
+    Grid, TriangleMesh, extract, extract_cubes_refined, extract_linear, extract_refined, extract_with_gradient,
     ratio_form, sample, sample_masked, sample_where,
 };
 pub use zone::Zone;
@@ -96,6 +97,12 @@ pub fn polygonize(field: &(dyn Fn(DVec3) -> f64 + Sync), bounds: Aabb, cell: f64
 
 /// Polygonizes every object of a posed body (contact-deformed fields) on a grid of `cell`.
 pub fn polygonize_body(body: &PosedBody, cell: f64) -> Vec<ShadedMesh> {
+    polygonize_body_with(body, cell, false)
+}
+
+/// [`polygonize_body`] made to be drawn (with `drawn`): by marching cubes, as
+/// [`DrawnSurfaces`] makes the model's regions ([`extract_cubes_refined`]).
+pub fn polygonize_body_with(body: &PosedBody, cell: f64, drawn: bool) -> Vec<ShadedMesh> {
     let set = body.objects();
     (0..set.objects().len())
         .map(|i| {
@@ -111,7 +118,12 @@ pub fn polygonize_body(body: &PosedBody, cell: f64) -> Vec<ShadedMesh> {
                 let grid = Grid::covering(obj.bounds().min, obj.bounds().max, cell);
                 let values = sample(&grid, &field);
                 let straighten = ratio_form(vistel_field::Density::Wyvill, obj.threshold());
-                (extract_refined(&grid, &values, &with_gradient, &field, &straighten), grid)
+                let mesh = if drawn {
+                    extract_cubes_refined(&grid, &values, (&with_gradient, &field), &straighten)
+                } else {
+                    extract_refined(&grid, &values, &with_gradient, &field, &straighten)
+                };
+                (mesh, grid)
             };
             let (normals, colors): (Vec<DVec3>, Vec<DVec4>) =
                 mesh.positions.par_iter().map(|&p| shade(body, i, p)).unzip();
@@ -144,9 +156,9 @@ pub fn polygonize_one_grid(body: &PosedBody, cell: f64) -> OneGrid {
     polygonize_one_grid_with(body, cell, None)
 }
 
-/// [`polygonize_one_grid`], its short edges collapsed before refinement when `collapse`
-/// gives a share of the cell ([`extract_refined_collapsed`], as [`CollapsedSurfaces`] does
-/// for the model's regions).
+/// [`polygonize_one_grid`]; when `collapse` gives a share of the cell, made to be drawn as
+/// [`DrawnSurfaces`] makes the model's regions (marching cubes, [`extract_cubes_refined`]),
+/// its short edges collapsed afterwards ([`polygonize_one_grid_for_display`]).
 pub fn polygonize_one_grid_with(body: &PosedBody, cell: f64, collapse: Option<f64>) -> OneGrid {
     let Some((mesh, (cells, points), field_time, start)) = one_grid_unshaded(body, cell, collapse) else {
         return OneGrid::default();
@@ -158,7 +170,7 @@ pub fn polygonize_one_grid_with(body: &PosedBody, cell: f64, collapse: Option<f6
     OneGrid { mesh, field_time, points, extract_time, display_time: std::time::Duration::ZERO }
 }
 
-/// [`polygonize_one_grid_with`] (collapsed before refinement at `share`) made ready to draw
+/// [`polygonize_one_grid_with`] (made to be drawn: marching cubes) made ready to draw
 /// as [`simplify::for_display`] makes it, each vertex shaded only once that collapse has
 /// kept it — the naive baseline's twin of [`polygonize_regions_batch_for_display`], and the
 /// same mesh as `for_display` of `polygonize_one_grid_with`'s.
@@ -221,14 +233,7 @@ fn one_grid_unshaded(
     // (The objects of a body share their threshold; the first's straightens the samples.)
     let straighten = ratio_form(vistel_field::Density::Wyvill, objects.first().map_or(0.5, |o| o.threshold()));
     let mesh = match collapse {
-        Some(share) => extract_refined_collapsed(
-            &grid,
-            &values,
-            (&with_gradient, &field),
-            &straighten,
-            share * cell,
-            simplify::TOLERANCE * cell,
-        ),
+        Some(_) => extract_cubes_refined(&grid, &values, (&with_gradient, &field), &straighten),
         None => extract_refined(&grid, &values, &with_gradient, &field, &straighten),
     };
     Some((mesh, (grid.cell_count(), grid.point_count()), field_time, start))

@@ -14,13 +14,13 @@
 //! [`MAX_TURN_COS`] or loses its area. Vertices with an open or pinched fan (a seam that did
 //! not close) are left alone, so an open mesh stays as open as it was.
 //!
-//! Used twice for the meeting's skins: on each region grid's mesh before its vertices are
-//! refined ([`crate::extract_refined_collapsed`], through [`crate::CollapsedSurfaces`]: a
-//! removed vertex costs no refinement and no shading), then on the zippered skin
-//! ([`for_display`]: the slivers the region cuts and the zipper make, and the short edges
-//! that refinement leaves; [`crate::polygonize_regions_batch_for_display`] does the same
-//! before the region vertices are shaded, so that the ones it removes never are). A large
-//! mesh is collapsed in two halves side by side.
+//! Used on the meeting's zippered skins ([`for_display`]: the short edges marching cubes
+//! leaves where the surface passes near a grid point — [`crate::DrawnSurfaces`] — and the
+//! slivers the region cuts and the zipper make; [`crate::polygonize_regions_batch_for_display`]
+//! does the same before the region vertices are shaded, so that the ones it removes never
+//! are), and once per layout on each segment's `W` (`Retained::display`). The collapse runs
+//! on refined vertices, where its tolerance means what it says. A large mesh is collapsed in
+//! two halves side by side.
 
 use crate::ShadedMesh;
 use crate::check::closest_on_triangle;

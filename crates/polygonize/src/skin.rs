@@ -3,7 +3,7 @@
 //! up to four bone weights from the segments' fields there (a segment's weight goes to its
 //! bone), and each frame the vertices are blended by the bones' skinning transforms.
 
-use crate::{ShadedMesh, polygonize_body};
+use crate::ShadedMesh;
 use glam::{DQuat, DVec3, DVec4, Vec3};
 use vistel_avatar::{Body, Pose, PosedBody};
 use vistel_field::Primitive;
@@ -49,11 +49,13 @@ impl SkinnedMesh {
         }
     }
 
-    /// The skinning mesh as drawn: [`SkinnedMesh::new`] with its short edges collapsed at
-    /// `share` of `cell` (see [`SkinnedMesh::simplified`]) when it is the body's rest
-    /// polygonization; an imported figure's own mesh, or a share of 0, as it is.
+    /// The skinning mesh as drawn: the body's rest pose polygonized as the model's drawn skins
+    /// are (marching cubes, [`crate::DrawnSurfaces`]), its short edges collapsed at `share` of
+    /// `cell` (see [`SkinnedMesh::simplified`]); an imported figure's own mesh as it is; a
+    /// share of 0, [`SkinnedMesh::new`]'s mesh as it is.
     pub fn for_display(body: &Body, cell: f64, share: f64) -> SkinnedMesh {
-        let skin = SkinnedMesh::new(body, cell);
+        // The rest pose made to be drawn as the model's skins are (marching cubes).
+        let skin = SkinnedMesh::with(body, cell, share > 0.0);
         if share > 0.0 && body.skin.is_none() { skin.simplified(cell, share) } else { skin }
     }
 
@@ -61,6 +63,12 @@ impl SkinnedMesh {
     /// else `body` polygonized in the rest pose at `cell`, with weights derived from the
     /// segments' fields.
     pub fn new(body: &Body, cell: f64) -> SkinnedMesh {
+        SkinnedMesh::with(body, cell, false)
+    }
+
+    /// [`SkinnedMesh::new`], the rest pose polygonized to be drawn with `drawn`
+    /// ([`crate::polygonize_body_with`]).
+    fn with(body: &Body, cell: f64, drawn: bool) -> SkinnedMesh {
         if let Some(skin) = &body.skin {
             return SkinnedMesh {
                 normals: crate::hybrid::vertex_normals(&skin.positions, &skin.triangles),
@@ -72,7 +80,7 @@ impl SkinnedMesh {
             };
         }
         let Ok(rest) = PosedBody::new(body, &Pose::rest(Vec3::ZERO)) else { return SkinnedMesh::default() };
-        let meshes: Vec<ShadedMesh> = polygonize_body(&rest, cell);
+        let meshes: Vec<ShadedMesh> = crate::polygonize_body_with(&rest, cell, drawn);
         let mut out = SkinnedMesh::default();
         for (oi, m) in meshes.iter().enumerate() {
             let base = out.positions.len() as u32;

@@ -7,7 +7,10 @@
 //! output is a closed, consistently oriented 2-manifold whenever the surface stays inside the
 //! grid and no sample is exactly zero (exact zeros are nudged outside). Marching cubes needs
 //! extra case tables (asymptotic deciders) for the same guarantee; surface nets can produce
-//! non-manifold vertices. The price is about twice the triangles of marching cubes.
+//! non-manifold vertices. The price is about twice the triangles of marching cubes. (The
+//! surfaces made to be drawn use marching cubes whose faces are each decided by their own
+//! corners, which keeps the same guarantee for a third of the vertices: [`crate::cubes`],
+//! [`extract_cubes_refined`].)
 //!
 //! Vertices sit on grid edges (axis edges, face and body diagonals) and are shared through
 //! an edge map, then moved onto the true isosurface of the exact field by bracketed secant
@@ -196,44 +199,39 @@ pub type FieldAndGradient<'a> = dyn Fn(DVec3) -> (f64, DVec3) + Sync + 'a;
 /// A field's value at a point.
 pub type FieldValue<'a> = dyn Fn(DVec3) -> f64 + Sync + 'a;
 
-/// [`extract_refined`] with the mesh's short edges collapsed before its vertices are refined:
-/// the edges shorter than `max_edge` between the first guesses collapse as
-/// [`crate::simplify::collapse`] does (`tolerance` measured on those guesses), and only the
-/// vertices left are refined onto the field, each along its own grid edge — the mesh a
-/// collapse of [`extract_refined`]'s would give, for about two fifths of its refinements
-/// (their steps stop at [`DISPLAY_REFINE_STEP`], so each vertex lies within a tenth of a
-/// micrometre of [`extract_refined`]'s on the same edge).
-/// Marching tetrahedra's slivers cost the refinement and the shading of every vertex, and a
-/// software rasterizer every triangle.
-pub fn extract_refined_collapsed(
+/// The surface made to be drawn: marching cubes ([`crate::cubes`]) on the samples, every
+/// vertex refined onto the field along its axis edge as [`extract_refined`] refines it, to
+/// [`DISPLAY_REFINE_STEP`] (each vertex within a tenth of a micrometre of
+/// [`extract_refined`]'s on the same edge, which marching tetrahedra cuts too). Marching
+/// tetrahedra cuts seven edges per grid point where marching cubes cuts three: about three
+/// times the vertices, most of them slivers that cost refinement, shading, the short-edge
+/// collapse and a software rasterizer. The drawn skin's short edges are collapsed after
+/// refinement, on the vertices' true places ([`crate::simplify::for_display`]).
+pub fn extract_cubes_refined(
     grid: &Grid,
     values: &[f64],
     (field, value): (&FieldAndGradient<'_>, &FieldValue<'_>),
     straighten: &(dyn Fn(f64) -> f64 + Sync),
-    max_edge: f64,
-    tolerance: f64,
 ) -> TriangleMesh {
-    let Some((edges, triangles)) = edges_and_triangles(grid, values) else { return TriangleMesh::default() };
+    let cells = EdgeIds::new(grid.point_count());
+    let Some((edges, triangles)) = edges_and_triangles_with(grid, values, cells, Cells::Cubes) else {
+        return TriangleMesh::default();
+    };
     let shares = first_guesses(grid, values, &edges, field, straighten);
-    let ends = |(a, b): (usize, usize)| (grid.position_of(a), grid.position_of(b));
-    let guesses: Vec<DVec3> = edges
-        .iter()
-        .zip(&shares)
-        .map(|(&e, &(t, _))| {
-            let (pa, pb) = ends(e);
-            pa + (pb - pa) * t
-        })
-        .collect();
-    let c = crate::simplify::collapse(&guesses, &triangles, max_edge, tolerance);
-    let positions = c
-        .kept
+    let positions = edges
         .par_iter()
-        .map(|&v| {
-            let (pa, pb) = ends(edges[v as usize]);
-            refine_straightened(pa, pb, shares[v as usize], (value, straighten), DISPLAY_REFINE_STEP)
+        .zip(&shares)
+        .map(|(&(a, b), &share)| {
+            refine_straightened(
+                grid.position_of(a),
+                grid.position_of(b),
+                share,
+                (value, straighten),
+                DISPLAY_REFINE_STEP,
+            )
         })
         .collect();
-    TriangleMesh { positions, triangles: c.triangles }
+    TriangleMesh { positions, triangles }
 }
 
 /// The samples of an object's field `F = Σ f − T` (densities `density`) as the distance
@@ -266,13 +264,22 @@ pub fn ratio_form(density: vistel_field::Density, threshold: f64) -> impl Fn(f64
 /// Crossed edges (grid point pairs, inside first) and the triangles over them.
 type EdgeMesh = (Vec<(usize, usize)>, Vec<[u32; 3]>);
 
-/// The crossed edges and the triangles over them.
-fn edges_and_triangles(grid: &Grid, values: &[f64]) -> Option<EdgeMesh> {
-    edges_and_triangles_with(grid, values, EdgeIds::new(grid.point_count()))
+/// How a grid's cells are cut into triangles.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Cells {
+    /// Six Kuhn tetrahedra per cell (the module notes).
+    Tetrahedra,
+    /// Marching cubes, each face decided by its own corners ([`crate::cubes`]).
+    Cubes,
 }
 
-/// [`edges_and_triangles`] numbering the edges through `ids`.
-fn edges_and_triangles_with(grid: &Grid, values: &[f64], mut numbering: EdgeIds) -> Option<EdgeMesh> {
+/// The crossed edges and the triangles over them (marching tetrahedra).
+fn edges_and_triangles(grid: &Grid, values: &[f64]) -> Option<EdgeMesh> {
+    edges_and_triangles_with(grid, values, EdgeIds::new(grid.point_count()), Cells::Tetrahedra)
+}
+
+/// [`edges_and_triangles`] numbering the edges through `ids`, the cells cut by `cells`.
+fn edges_and_triangles_with(grid: &Grid, values: &[f64], mut numbering: EdgeIds, cells: Cells) -> Option<EdgeMesh> {
     let [nx, ny, nz] = grid.points;
     if values.len() != grid.point_count() || nx < 2 || ny < 2 || nz < 2 {
         return None;
@@ -285,7 +292,10 @@ fn edges_and_triangles_with(grid: &Grid, values: &[f64], mut numbering: EdgeIds)
             let state = |p: usize| (!values[p].is_nan()).then(|| values[p] > 0.0);
             for j in 0..ny - 1 {
                 for i in 0..nx - 1 {
-                    cell_triangles(grid, [i, j, k], &state, &mut tris);
+                    match cells {
+                        Cells::Tetrahedra => cell_triangles(grid, [i, j, k], &state, &mut tris),
+                        Cells::Cubes => crate::cubes::cell_triangles(grid.points, [i, j, k], &state, &mut tris),
+                    }
                 }
             }
             tris
@@ -452,13 +462,13 @@ fn tetra(v: &[usize; 4], inside: &[bool; 4], at: &[DVec3; 4], out: &mut Vec<[(us
 /// secant step on the nearly linear straightened field squares the error, roughly): at 1 µm
 /// a seated meeting's vertices take 3.4 evaluations of the baked field each (3.7 at 0.1 µm,
 /// 3.0 at 10 µm, which leaves a raw quadratic field's vertices 0.2 µm off).
-const REFINE_STEP: f64 = 1e-6;
+pub const REFINE_STEP: f64 = 1e-6;
 
-/// [`REFINE_STEP`] for the surfaces made to be drawn ([`extract_refined_collapsed`]): 10 µm,
+/// [`REFINE_STEP`] for the surfaces made to be drawn ([`extract_cubes_refined`]): 10 µm,
 /// a two-thousandth of a 2 cm cell and a fiftieth of the display collapse's tolerance
 /// ([`crate::simplify::TOLERANCE`]); the vertices land within about 0.2 µm of the surface,
 /// for 3.0 evaluations of the field each instead of 3.4–3.6.
-const DISPLAY_REFINE_STEP: f64 = 1e-5;
+pub const DISPLAY_REFINE_STEP: f64 = 1e-5;
 
 /// Where along an edge the first guess lies, from its ends' (straightened) samples, inside
 /// first (`ra > 0 ≥ rb`): the linear zero, kept 1e-6 of the edge off its ends.
@@ -621,6 +631,76 @@ mod tests {
         }
     }
 
+    /// Marching cubes on random samples (every sign pattern a cell can have, and faces whose
+    /// corners alternate, many times over), the outermost points outside: closed,
+    /// manifold, consistently oriented, enclosing a positive volume; and on a ball the
+    /// volume of marching tetrahedra's, with under half its vertices.
+    #[test]
+    fn marching_cubes_closes_every_sign_pattern() {
+        let grid = Grid { origin: DVec3::ZERO, cell: 0.1, points: [12, 11, 10] };
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut cases = std::collections::HashSet::new();
+        for round in 0..40 {
+            let values: Vec<f64> = (0..grid.point_count())
+                .map(|idx| {
+                    seed ^= seed << 13;
+                    seed ^= seed >> 7;
+                    seed ^= seed << 17;
+                    let (i, j, k) = (idx % 12, idx / 12 % 11, idx / 132);
+                    let rim = i == 0 || j == 0 || k == 0 || i == 11 || j == 10 || k == 9;
+                    let v = (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.9 + 0.02 * round as f64;
+                    if rim {
+                        -1.0
+                    } else if v == 0.0 {
+                        -1e-300
+                    } else {
+                        v
+                    }
+                })
+                .collect();
+            for k in 0..9 {
+                for j in 0..10 {
+                    for i in 0..11 {
+                        let c = (0..8).fold(0u8, |c, n| {
+                            let o = CORNER[n];
+                            c | ((values[grid.index(i + o[0], j + o[1], k + o[2])] > 0.0) as u8) << n
+                        });
+                        cases.insert(c);
+                    }
+                }
+            }
+            let (edges, triangles) =
+                edges_and_triangles_with(&grid, &values, EdgeIds::new(grid.point_count()), Cells::Cubes).expect("grid");
+            let positions = edges.iter().map(|&(a, b)| grid_lerp(&grid, &values, a, b)).collect();
+            let m = TriangleMesh { positions, triangles };
+            let st = crate::check(&m);
+            assert!(st.boundary_edges == 0 && st.non_manifold_edges == 0 && st.misoriented_edges == 0, "{st:?}");
+            assert!(m.triangles.is_empty() || st.volume > 0.0, "{st:?}");
+        }
+        assert!(cases.len() > 250, "only {} of 256 sign patterns met", cases.len());
+        // A ball: the volume marching tetrahedra encloses, to a few parts in a thousand.
+        let ball = Grid::covering(DVec3::splat(-0.3), DVec3::splat(0.3), 0.03);
+        let values = sample(&ball, &|p: DVec3| 0.27 - p.length());
+        let mesh = |(edges, triangles): EdgeMesh| {
+            let positions = edges.iter().map(|&(a, b)| grid_lerp(&ball, &values, a, b)).collect();
+            TriangleMesh { positions, triangles }
+        };
+        let cells = EdgeIds::new(ball.point_count());
+        let cubes = mesh(edges_and_triangles_with(&ball, &values, cells, Cells::Cubes).expect("grid"));
+        let tets = mesh(edges_and_triangles(&ball, &values).expect("grid"));
+        let (c, t) = (crate::check(&cubes), crate::check(&tets));
+        assert!(c.is_watertight(), "{c:?}");
+        assert!((c.volume / t.volume - 1.0).abs() < 5e-3, "{} against {}", c.volume, t.volume);
+        assert!(cubes.positions.len() * 2 < tets.positions.len(), "{} against {}", c.vertices, t.vertices);
+    }
+
+    /// The linear zero on edge `(a, b)`, kept off its ends as the first guesses are (a grid
+    /// point on the sphere would put several vertices on it).
+    fn grid_lerp(grid: &Grid, values: &[f64], a: usize, b: usize) -> DVec3 {
+        let t = first_guess(values[a], values[b]);
+        grid.position_of(a).lerp(grid.position_of(b), t)
+    }
+
     #[test]
     fn the_edge_table_and_the_edge_map_number_the_same_mesh() {
         // A ball with a few unsampled points: the dense table (every grid we polygonize) and
@@ -629,8 +709,13 @@ mod tests {
         let field = |p: DVec3| 0.25 - p.length();
         let mut values = sample(&grid, &field);
         values[grid.index(3, 4, 5)] = f64::NAN;
-        let dense = edges_and_triangles_with(&grid, &values, EdgeIds::Dense(vec![u32::MAX; 7 * grid.point_count()]));
-        let sparse = edges_and_triangles_with(&grid, &values, EdgeIds::Sparse(Default::default()));
+        let dense = edges_and_triangles_with(
+            &grid,
+            &values,
+            EdgeIds::Dense(vec![u32::MAX; 7 * grid.point_count()]),
+            Cells::Tetrahedra,
+        );
+        let sparse = edges_and_triangles_with(&grid, &values, EdgeIds::Sparse(Default::default()), Cells::Tetrahedra);
         let (dense, sparse) = (dense.expect("a mesh"), sparse.expect("a mesh"));
         assert!(dense.1.len() > 100, "{} triangles", dense.1.len());
         assert_eq!(dense, sparse);

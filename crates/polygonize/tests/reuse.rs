@@ -4,7 +4,7 @@
 use vistel_avatar::{BakedBody, Body, BodyParams, GridSettings, Pose, PosedBody};
 use vistel_humanoid::{Bone, Motion};
 use vistel_polygonize::{
-    BatchItem, CollapsedSurfaces, Layout, Polygonized, RegionSurfaces, ReusedSurfaces, polygonize_regions_batch,
+    BatchItem, DrawnSurfaces, Layout, Polygonized, RegionSurfaces, ReusedSurfaces, polygonize_regions_batch,
 };
 
 const CELL: f64 = 0.02;
@@ -46,7 +46,7 @@ fn assert_same(a: &[Polygonized], b: &[Polygonized], frame: usize) {
 #[test]
 fn kept_surfaces_are_exactly_the_surfaces_made_afresh() {
     let (body, layout, baked) = procedural();
-    let fresh = CollapsedSurfaces { share: 0.5 };
+    let fresh = DrawnSurfaces { share: 0.5 };
     let reusing = ReusedSurfaces::new(fresh);
     let elbow = |d| (Bone::LeftLowerArm, Motion::Flexion, d);
     let knee = |d| (Bone::RightLowerLeg, Motion::Flexion, d);
@@ -91,7 +91,7 @@ fn kept_surfaces_are_exactly_the_surfaces_made_afresh() {
 #[test]
 fn a_broken_pose_is_repaired_the_same_way_every_frame_and_its_surfaces_kept() {
     let (body, layout, baked) = procedural();
-    let fresh = CollapsedSurfaces { share: 0.5 };
+    let fresh = DrawnSurfaces { share: 0.5 };
     let reusing = ReusedSurfaces::new(fresh);
     let mut broken = pose(&[(Bone::LeftLowerArm, Motion::Flexion, 30.0)]);
     broken.rotations[Bone::RightLowerLeg.index()] = glam::Quat::from_xyzw(f32::NAN, 0.0, 0.0, 1.0);

@@ -194,8 +194,8 @@ fn bad_input_comes_back_untouched() {
 }
 
 #[test]
-fn collapsing_before_refinement_keeps_a_ball_closed_on_its_surface() {
-    use vistel_polygonize::{Grid, extract_refined, extract_refined_collapsed, ratio_form, sample};
+fn the_drawn_surface_of_a_ball_is_closed_on_the_surface_with_fewer_triangles() {
+    use vistel_polygonize::{Grid, extract_cubes_refined, extract_refined, ratio_form, sample};
     let o = ImplicitObject::new("ball", 0.5)
         .expect("T")
         .with(Arc::new(PointOffset::new(DVec3::ZERO, 0.3, Density::Wyvill, Default::default()).expect("valid")));
@@ -209,11 +209,14 @@ fn collapsing_before_refinement_keeps_a_ball_closed_on_its_surface() {
     };
     let straighten = ratio_form(Density::Wyvill, 0.5);
     let full = extract_refined(&grid, &values, &field, &value, &straighten);
-    let lean = extract_refined_collapsed(&grid, &values, (&field, &value), &straighten, 0.015, TOLERANCE * 0.03);
+    // Marching cubes against the reference's marching tetrahedra: half the triangles or
+    // fewer, the same volume to about a percent on a ball five cells in radius (its chords
+    // are longer: 0.96% less).
+    let lean = extract_cubes_refined(&grid, &values, (&field, &value), &straighten);
     let (a, b) = (check(&full), check(&lean));
     assert!(b.is_watertight(), "{b:?}");
-    assert!(b.triangles * 4 < a.triangles * 3, "{} of {} triangles", b.triangles, a.triangles);
-    assert!((b.volume / a.volume - 1.0).abs() < 0.01, "volume {} → {}", a.volume, b.volume);
+    assert!(b.triangles * 2 < a.triangles, "{} of {} triangles", b.triangles, a.triangles);
+    assert!((b.volume / a.volume - 1.0).abs() < 0.0125, "volume {} → {}", a.volume, b.volume);
     for p in &lean.positions {
         assert!(o.value(*p).abs() < 1e-6, "a vertex off the surface by {}", o.value(*p));
     }
@@ -280,10 +283,10 @@ fn the_retained_faces_drawn_come_from_each_segments_collapsed_shape() {
         r.retained_triangles
     };
     let (full, drawn) =
-        (cut(&vistel_polygonize::CpuSurfaces), cut(&vistel_polygonize::CollapsedSurfaces { share: DEFAULT_SHARE }));
+        (cut(&vistel_polygonize::CpuSurfaces), cut(&vistel_polygonize::DrawnSurfaces { share: DEFAULT_SHARE }));
     assert!(drawn * 10 < full * 9, "{drawn} retained triangles drawn, {full} in W");
     // Another share than the layout's: W's own faces.
-    let other = cut(&vistel_polygonize::CollapsedSurfaces { share: 0.3 });
+    let other = cut(&vistel_polygonize::DrawnSurfaces { share: 0.3 });
     assert_eq!(other, full);
     // A layout without display shapes (share 0) keeps W's faces as well.
     let plain = layout.clone().with_display_share(&body, 0.0);
@@ -305,7 +308,7 @@ fn skins_shaded_after_their_display_collapse_equal_the_collapse_of_shaded_skins(
         .iter()
         .map(|p| vistel_polygonize::BatchItem { body: &body, layout: &layout, posed: p, avatar: 0 })
         .collect();
-    let surfaces = vistel_polygonize::CollapsedSurfaces { share: DEFAULT_SHARE };
+    let surfaces = vistel_polygonize::DrawnSurfaces { share: DEFAULT_SHARE };
     let shaded = vistel_polygonize::polygonize_regions_batch(&items, &surfaces);
     let deferred = vistel_polygonize::polygonize_regions_batch_for_display(&items, &surfaces, DEFAULT_SHARE);
     assert_eq!(deferred.len(), 2);

@@ -11,15 +11,13 @@
 //! corners alternate, the two inside corners stay apart). A face's segments depend only on
 //! its own four corners, so the two cells sharing it draw the same segments, run the
 //! opposite way; each crossed edge meets exactly two segments of its cell, so they close
-//! into loops, and each loop is a fan of triangles. The result is a closed, consistently
+//! into loops, and each loop is triangulated with no chord along a face (the neighbour could
+//! draw the same chord). The result is a closed, consistently
 //! oriented 2-manifold wherever the surface stays inside the grid — the guarantee marching
 //! tetrahedra gives, with every vertex on an axis edge that marching tetrahedra cuts too.
 
+use crate::tetra::{CORNER, Grid};
 use std::sync::OnceLock;
-
-/// The corners of a cell as offsets (corner `c` is `x + 2y + 4z`).
-const CORNER: [[usize; 3]; 8] =
-    [[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [0, 0, 1], [1, 0, 1], [0, 1, 1], [1, 1, 1]];
 
 /// Per sign case (bit `c` set: corner `c` inside), the triangles as pairs of corners (the
 /// edge each vertex lies on, inside corner first), counter-clockwise seen from outside.
@@ -140,24 +138,19 @@ fn triangulate(i: usize, j: usize, chord: &impl Fn(usize, usize) -> bool, out: &
     false
 }
 
-/// Appends the triangles of cell `(i, j, k)` of a grid with `points` per axis as edge keys
-/// (grid point pairs, inside first), oriented with normals pointing outside. `state(p)` says
-/// whether grid point `p` is inside (`None`: not sampled; the cell is skipped).
+/// Appends the triangles of cell `(i, j, k)` of `grid` as edge keys (grid point pairs,
+/// inside first), oriented with normals pointing outside. `state(p)` says whether grid point
+/// `p` is inside (`None`: not sampled; the cell is skipped).
 pub(crate) fn cell_triangles(
-    points: [usize; 3],
+    grid: &Grid,
     [i, j, k]: [usize; 3],
     state: &impl Fn(usize) -> Option<bool>,
     out: &mut Vec<[(usize, usize); 3]>,
 ) {
-    let index = |c: usize| {
-        let o = CORNER[c];
-        ((k + o[2]) * points[1] + (j + o[1])) * points[0] + (i + o[0])
-    };
+    let idx: [usize; 8] = CORNER.map(|c| grid.index(i + c[0], j + c[1], k + c[2]));
     let mut case = 0usize;
-    let mut idx = [0usize; 8];
-    for (c, slot) in idx.iter_mut().enumerate() {
-        *slot = index(c);
-        let Some(s) = state(*slot) else { return };
+    for (c, &p) in idx.iter().enumerate() {
+        let Some(s) = state(p) else { return };
         case |= (s as usize) << c;
     }
     if case == 0 || case == 255 {

@@ -32,7 +32,7 @@
 
 use crate::check::degenerate;
 use crate::clip::{Side, clip_signed_sided, zip};
-use crate::tetra::{Grid, TriangleMesh, extract_refined, ratio_form, sample_masked};
+use crate::tetra::{Grid, TriangleMesh, ratio_form, sample_masked};
 use crate::zone::Zone;
 use crate::{ShadedMesh, check};
 use glam::{DQuat, DVec3, DVec4, Quat};
@@ -216,10 +216,13 @@ fn box_tilt() -> DQuat {
 /// The region box holding `points` (in the frame it moves with) with the margin, turned by
 /// [`box_tilt`].
 fn region_box(points: impl IntoIterator<Item = DVec3>, cell: f64) -> Zone {
-    let tilt = box_tilt();
-    let inv = tilt.inverse();
-    let local = Aabb::from_points(points.into_iter().map(|p| inv * p)).expanded(MARGIN_CELLS * cell);
-    Zone::aabb(local, ROUND_CELLS * cell).moved(tilt, DVec3::ZERO)
+    let inv = box_tilt().inverse();
+    region_box_of(Aabb::from_points(points.into_iter().map(|p| inv * p)), cell)
+}
+
+/// [`region_box`] of points whose bounds, turned back by [`box_tilt`], are `untilted`.
+fn region_box_of(untilted: Aabb, cell: f64) -> Zone {
+    Zone::aabb(untilted.expanded(MARGIN_CELLS * cell), ROUND_CELLS * cell).moved(box_tilt(), DVec3::ZERO)
 }
 
 impl Layout {
@@ -942,14 +945,20 @@ fn cpu_surfaces(posed: &PosedBody, grids: &[RegionGrid], drawn: bool) -> Surface
             let f = posed.field(g.object, p);
             (f.value, f.gradient)
         };
-        out.meshes.push(if drawn {
-            crate::tetra::extract_cubes_refined(&g.grid, &values, (&with_gradient, &field), straighten)
-        } else {
-            extract_refined(&g.grid, &values, &with_gradient, &field, straighten)
-        });
+        out.meshes.push(crate::tetra::extract_refined_as(
+            &g.grid,
+            &values,
+            (&with_gradient, &field),
+            straighten,
+            drawn,
+        ));
     }
     out
 }
+
+/// Longest Newton step a region cut's vertex takes onto the surface, in cells
+/// ([`onto_surface`]): a chord of a cell's triangle lies far less than that off the skin.
+const CUT_STEP_CELLS: f64 = 0.1;
 
 /// `p` moved onto object `object`'s surface by up to three Newton steps along the field's
 /// gradient, each at most `max_step` long; where the gradient vanishes, `p` as it is.
@@ -1129,12 +1138,12 @@ fn finish(prep: Prepared, meshes: Vec<TriangleMesh>, posed: &PosedBody) -> (Poly
             result.cells += job.grid.cell_count();
             let zones = &posed_regions[ri];
             let mut piece = clip_signed_sided(mt, &|p| union_contains(zones, p), &|p| union_distance(zones, p), true);
-            // A cut vertex lies on a chord of the region's surface: onto the surface (a few
-            // Newton steps along the field's gradient, each at most a tenth of a cell).
+            // A cut vertex lies on a chord of the region's surface: onto the surface.
             let cuts: Vec<usize> =
                 (0..piece.origin.len()).filter(|&v| matches!(piece.origin[v], crate::clip::Origin::Cut(..))).collect();
+            let step = CUT_STEP_CELLS * cell;
             let moved: Vec<DVec3> =
-                cuts.par_iter().map(|&v| onto_surface(posed, oi, piece.mesh.positions[v], 0.1 * cell)).collect();
+                cuts.par_iter().map(|&v| onto_surface(posed, oi, piece.mesh.positions[v], step)).collect();
             for (&v, p) in cuts.iter().zip(moved) {
                 piece.mesh.positions[v] = p;
             }
@@ -1269,30 +1278,21 @@ fn posed_zones_with(body: &Body, layout: &Layout, posed: &PosedBody, skip: bool)
         .filter_map(|&(a, b, parent)| {
             let (sa, sb) = (&body.segments[a], &body.segments[b]);
             let (ta, tb) = (transform(sa.bone), transform(sb.bone));
-            // The exact supports decide what touches: a baked value near the edge of a
-            // support (where f is near 0) can flip the sign and move the box.
             // A joint's box turns with the parent (the joint turns about its centre, fixed
             // in the parent); elsewhere the box is the world's.
-            let frame = match parent {
-                Some(parent) => {
-                    let (r, t) = if parent == a { ta } else { tb };
-                    (r.inverse(), t)
-                }
-                None => (glam::DQuat::IDENTITY, DVec3::ZERO),
-            };
-            let mut found = Found::new(frame, skip);
+            let joint = parent.map(|parent| if parent == a { ta } else { tb });
+            // The exact supports decide what touches: a baked value near the edge of a
+            // support (where f is near 0) can flip the sign and move the box.
+            let mut found = Found::new(joint.map(|(r, t)| (r.inverse(), t)), skip);
             touching(&sa.primitive, ta, (&sb.primitive, tb, placed[b]), &mut found);
             touching(&sb.primitive, tb, (&sa.primitive, ta, placed[a]), &mut found);
-            if found.points.is_empty() {
+            if found.bounds.is_empty() {
                 return None;
             }
-            let zone = match parent {
-                Some(parent) => {
-                    let (r, t) = if parent == a { ta } else { tb };
-                    let inv = r.inverse();
-                    region_box(found.points.iter().map(|&x| inv * (x - t)), cell).moved(r, t)
-                }
-                None => region_box(found.points, cell),
+            let zone = region_box_of(found.bounds, cell);
+            let zone = match joint {
+                Some((r, t)) => zone.moved(r, t),
+                None => zone,
             };
             let covered = zones.iter().any(|z| z.holds(&zone));
             (!covered).then_some(zone)
@@ -1466,33 +1466,31 @@ fn aligned_pair(a: Zone, b: Zone, step: f64) -> Option<(Zone, Zone)> {
     changed.then(|| (rebuilt(ea, round_a), rebuilt(eb, round_b)))
 }
 
-/// The points of `W`s found inside another segment's support for one region box, and their
-/// bounds in the box's frame before its tilt (as [`region_box`] sees them): a point inside
-/// those bounds cannot change the box, so it is not tested.
+/// The bounds, in the box's frame before its tilt ([`region_box_of`]), of the points of `W`s
+/// found inside another segment's support for one region box: a point inside them cannot
+/// change the box, so it is not tested.
 struct Found {
-    /// Into the box's frame: `inv * (x - t)`, then the inverse tilt.
-    frame: (DQuat, DVec3),
+    /// Into the box's frame, a joint's (`inv * (x - t)`); none for the world's.
+    frame: Option<(DQuat, DVec3)>,
     untilt: DQuat,
     bounds: Aabb,
-    points: Vec<DVec3>,
     /// Whether points inside `bounds` are skipped.
     skip: bool,
 }
 
 impl Found {
-    fn new(frame: (DQuat, DVec3), skip: bool) -> Found {
-        Found { frame, untilt: box_tilt().inverse(), bounds: Aabb::EMPTY, points: Vec::new(), skip }
+    fn new(frame: Option<(DQuat, DVec3)>, skip: bool) -> Found {
+        Found { frame, untilt: box_tilt().inverse(), bounds: Aabb::EMPTY, skip }
     }
 
     /// `x` in the frame the box is bounded in, computed as [`region_box`] computes it.
     fn boxed(&self, x: DVec3) -> DVec3 {
-        let (inv, t) = self.frame;
-        let local = if t == DVec3::ZERO && inv == DQuat::IDENTITY { x } else { inv * (x - t) };
+        let local = self.frame.map_or(x, |(inv, t)| inv * (x - t));
         self.untilt * local
     }
 }
 
-/// Adds to `found` the points of `p`'s `W` carried by `(pr, pt)` into the pose that lie
+/// Grows `found` by the points of `p`'s `W` carried by `(pr, pt)` into the pose that lie
 /// inside `q`'s support (`q` carried by `(qr, qt)`; tested in its rest frame, exactly) and
 /// could still grow the box: a vertex within the bounds of the points found so far is
 /// skipped untested, so the box comes out as with every point. `placed`, `q` as posed,
@@ -1519,7 +1517,6 @@ fn touching(
             continue;
         }
         if placed.is_some_and(|q| q.value(x) > SURELY_INSIDE) || q.value(y) > 0.0 {
-            found.points.push(x);
             found.bounds = found.bounds.include(b);
         }
     }

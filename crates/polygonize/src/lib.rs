@@ -118,12 +118,7 @@ pub fn polygonize_body_with(body: &PosedBody, cell: f64, drawn: bool) -> Vec<Sha
                 let grid = Grid::covering(obj.bounds().min, obj.bounds().max, cell);
                 let values = sample(&grid, &field);
                 let straighten = ratio_form(vistel_field::Density::Wyvill, obj.threshold());
-                let mesh = if drawn {
-                    extract_cubes_refined(&grid, &values, (&with_gradient, &field), &straighten)
-                } else {
-                    extract_refined(&grid, &values, &with_gradient, &field, &straighten)
-                };
-                (mesh, grid)
+                (tetra::extract_refined_as(&grid, &values, (&with_gradient, &field), &straighten, drawn), grid)
             };
             let (normals, colors): (Vec<DVec3>, Vec<DVec4>) =
                 mesh.positions.par_iter().map(|&p| shade(body, i, p)).unzip();
@@ -232,9 +227,6 @@ fn one_grid_unshaded(
     };
     // (The objects of a body share their threshold; the first's straightens the samples.)
     let straighten = ratio_form(vistel_field::Density::Wyvill, objects.first().map_or(0.5, |o| o.threshold()));
-    let mesh = match collapse {
-        Some(_) => extract_cubes_refined(&grid, &values, (&with_gradient, &field), &straighten),
-        None => extract_refined(&grid, &values, &with_gradient, &field, &straighten),
-    };
+    let mesh = tetra::extract_refined_as(&grid, &values, (&with_gradient, &field), &straighten, collapse.is_some());
     Some((mesh, (grid.cell_count(), grid.point_count()), field_time, start))
 }

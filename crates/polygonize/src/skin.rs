@@ -54,9 +54,11 @@ impl SkinnedMesh {
     /// `cell` (see [`SkinnedMesh::simplified`]); an imported figure's own mesh as it is; a
     /// share of 0, [`SkinnedMesh::new`]'s mesh as it is.
     pub fn for_display(body: &Body, cell: f64, share: f64) -> SkinnedMesh {
-        // The rest pose made to be drawn as the model's skins are (marching cubes).
-        let skin = SkinnedMesh::with(body, cell, share > 0.0);
-        if share > 0.0 && body.skin.is_none() { skin.simplified(cell, share) } else { skin }
+        if share > 0.0 && body.skin.is_none() {
+            SkinnedMesh::with(body, cell, true).simplified(cell, share)
+        } else {
+            SkinnedMesh::new(body, cell)
+        }
     }
 
     /// The body's own skin when it came with one (an imported figure: its mesh and weights);

@@ -51,7 +51,7 @@ impl Grid {
         self.points.iter().map(|n| n.saturating_sub(1)).product()
     }
 
-    fn index(&self, i: usize, j: usize, k: usize) -> usize {
+    pub(crate) fn index(&self, i: usize, j: usize, k: usize) -> usize {
         (k * self.points[1] + j) * self.points[0] + i
     }
 
@@ -86,7 +86,7 @@ impl TriangleMesh {
 }
 
 /// Corner offsets of a cube, bit 0 = x, bit 1 = y, bit 2 = z.
-const CORNER: [[usize; 3]; 8] =
+pub(crate) const CORNER: [[usize; 3]; 8] =
     [[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [0, 0, 1], [1, 0, 1], [0, 1, 1], [1, 1, 1]];
 /// The six Kuhn tetrahedra (paths from corner 0 to corner 7).
 const TETS: [[usize; 4]; 6] = [[0, 1, 3, 7], [0, 1, 5, 7], [0, 2, 3, 7], [0, 2, 6, 7], [0, 4, 5, 7], [0, 4, 6, 7]];
@@ -182,13 +182,30 @@ pub fn extract_refined(
     value: &(dyn Fn(DVec3) -> f64 + Sync),
     straighten: &(dyn Fn(f64) -> f64 + Sync),
 ) -> TriangleMesh {
-    let Some((edges, triangles)) = edges_and_triangles(grid, values) else { return TriangleMesh::default() };
+    extract_refined_as(grid, values, (field, value), straighten, false)
+}
+
+/// [`extract_refined`], or with `drawn` [`extract_cubes_refined`]: the one extraction both
+/// are, by marching tetrahedra refined to [`REFINE_STEP`] or by marching cubes refined to
+/// [`DISPLAY_REFINE_STEP`].
+pub(crate) fn extract_refined_as(
+    grid: &Grid,
+    values: &[f64],
+    (field, value): (&FieldAndGradient<'_>, &FieldValue<'_>),
+    straighten: &(dyn Fn(f64) -> f64 + Sync),
+    drawn: bool,
+) -> TriangleMesh {
+    let (cells, stop) = if drawn { (Cells::Cubes, DISPLAY_REFINE_STEP) } else { (Cells::Tetrahedra, REFINE_STEP) };
+    let ids = EdgeIds::new(grid.point_count());
+    let Some((edges, triangles)) = edges_and_triangles_with(grid, values, ids, cells) else {
+        return TriangleMesh::default();
+    };
     let guesses = first_guesses(grid, values, &edges, field, straighten);
     let positions = edges
         .par_iter()
         .zip(&guesses)
         .map(|(&(a, b), &guess)| {
-            refine_straightened(grid.position_of(a), grid.position_of(b), guess, (value, straighten), REFINE_STEP)
+            refine_straightened(grid.position_of(a), grid.position_of(b), guess, (value, straighten), stop)
         })
         .collect();
     TriangleMesh { positions, triangles }
@@ -210,28 +227,10 @@ pub type FieldValue<'a> = dyn Fn(DVec3) -> f64 + Sync + 'a;
 pub fn extract_cubes_refined(
     grid: &Grid,
     values: &[f64],
-    (field, value): (&FieldAndGradient<'_>, &FieldValue<'_>),
+    fields: (&FieldAndGradient<'_>, &FieldValue<'_>),
     straighten: &(dyn Fn(f64) -> f64 + Sync),
 ) -> TriangleMesh {
-    let cells = EdgeIds::new(grid.point_count());
-    let Some((edges, triangles)) = edges_and_triangles_with(grid, values, cells, Cells::Cubes) else {
-        return TriangleMesh::default();
-    };
-    let shares = first_guesses(grid, values, &edges, field, straighten);
-    let positions = edges
-        .par_iter()
-        .zip(&shares)
-        .map(|(&(a, b), &share)| {
-            refine_straightened(
-                grid.position_of(a),
-                grid.position_of(b),
-                share,
-                (value, straighten),
-                DISPLAY_REFINE_STEP,
-            )
-        })
-        .collect();
-    TriangleMesh { positions, triangles }
+    extract_refined_as(grid, values, fields, straighten, true)
 }
 
 /// The samples of an object's field `F = Σ f − T` (densities `density`) as the distance
@@ -294,7 +293,7 @@ fn edges_and_triangles_with(grid: &Grid, values: &[f64], mut numbering: EdgeIds,
                 for i in 0..nx - 1 {
                     match cells {
                         Cells::Tetrahedra => cell_triangles(grid, [i, j, k], &state, &mut tris),
-                        Cells::Cubes => crate::cubes::cell_triangles(grid.points, [i, j, k], &state, &mut tris),
+                        Cells::Cubes => crate::cubes::cell_triangles(grid, [i, j, k], &state, &mut tris),
                     }
                 }
             }

@@ -8,7 +8,11 @@
 //! - `cpu`: the same on the CPU (baked field, Newton-refined vertices; `CpuSurfaces`), avatars
 //!   side by side;
 //! - `naive`: each whole body on one grid at the same cell size (`polygonize_one_grid`,
-//!   exact field), avatars in parallel.
+//!   exact field), avatars in parallel;
+//! - `gpu_drawn`, `cpu_drawn`, `naive_drawn`: the same three made to be drawn as the meeting
+//!   draws them — marching cubes (`GpuSurfaces::drawn`, `DrawnSurfaces`,
+//!   `polygonize_one_grid_for_display`), the skins' short edges collapsed and their vertices
+//!   shaded after (`polygonize_regions_batch_for_display`).
 //!
 //! After the timings it prints, per avatar count and method, the cells (and the grid points
 //! where the field was sampled), the triangles produced and (GPU) the bytes moved per frame.
@@ -22,7 +26,11 @@ use vistel::meeting::{PARTICIPANT_CELL, seated_pose};
 use vistel_avatar::{BakedBody, Body, BodyParams, Gestures, GridSettings, PosedBody};
 use vistel_gpu::field_grid::ResidentGrids;
 use vistel_gpu::polygonize::GpuSurfaces;
-use vistel_polygonize::{BatchItem, CpuSurfaces, Layout, Polygonized, polygonize_one_grid, polygonize_regions_batch};
+use vistel_polygonize::{
+    BatchItem, CpuSurfaces, DrawnSurfaces, Layout, Polygonized, RegionSurfaces, polygonize_one_grid,
+    polygonize_one_grid_for_display, polygonize_regions_batch, polygonize_regions_batch_for_display,
+    simplify::DEFAULT_SHARE,
+};
 
 fn bench(c: &mut Criterion) {
     let body = Body::procedural(BodyParams::default()).expect("builds");
@@ -34,6 +42,11 @@ fn bench(c: &mut Criterion) {
         (Some(ctx), Some(r)) => Some(GpuSurfaces::new(ctx, &[&body], r).expect("pipelines")),
         _ => None,
     };
+    let gpu_drawn = match (&ctx, &resident) {
+        (Some(ctx), Some(r)) => Some(GpuSurfaces::drawn(ctx, &[&body], r, DEFAULT_SHARE).expect("pipelines")),
+        _ => None,
+    };
+    let cpu_drawn = DrawnSurfaces { share: DEFAULT_SHARE };
     match &ctx {
         Some(ctx) => eprintln!("GPU path on {}", ctx.describe()),
         None => eprintln!("no GPU adapter: the GPU path is not measured"),
@@ -68,6 +81,24 @@ fn bench(c: &mut Criterion) {
                 black_box(posed.par_iter().map(|(_, p)| polygonize_one_grid(p, PARTICIPANT_CELL)).collect::<Vec<_>>())
             })
         });
+        if let Some(gpu) = &gpu_drawn {
+            g.bench_function("gpu_drawn", |b| {
+                b.iter(|| black_box(polygonize_regions_batch_for_display(&items, gpu, DEFAULT_SHARE)))
+            });
+        }
+        g.bench_function("cpu_drawn", |b| {
+            b.iter(|| black_box(polygonize_regions_batch_for_display(&items, &cpu_drawn, DEFAULT_SHARE)))
+        });
+        g.bench_function("naive_drawn", |b| {
+            b.iter(|| {
+                black_box(
+                    posed
+                        .par_iter()
+                        .map(|(_, p)| polygonize_one_grid_for_display(p, PARTICIPANT_CELL, DEFAULT_SHARE))
+                        .collect::<Vec<_>>(),
+                )
+            })
+        });
         g.finish();
         // What one frame does, per method.
         let sum = |r: &[Polygonized]| {
@@ -83,14 +114,23 @@ fn bench(c: &mut Criterion) {
         report.push(format!(
             "{n:>2} avatars, cpu: cells {cells} ({points} points sampled), triangles {triangles}, open seams {open}"
         ));
-        if let Some(gpu) = &gpu {
+        let drawn: Vec<Polygonized> = polygonize_regions_batch_for_display(&items, &cpu_drawn, DEFAULT_SHARE);
+        let (cells, triangles, open, points) = sum(&drawn);
+        report.push(format!(
+            "{n:>2} avatars, cpu_drawn: cells {cells} ({points} points sampled), triangles {triangles}, open seams {open}"
+        ));
+        for (name, gpu) in [("gpu", &gpu), ("gpu_drawn", &gpu_drawn)] {
+            let Some(gpu) = gpu else { continue };
             let before = gpu.stats();
-            let r = polygonize_regions_batch(&items, gpu);
+            let r = match gpu.display_share() {
+                Some(share) => polygonize_regions_batch_for_display(&items, gpu, share),
+                None => polygonize_regions_batch(&items, gpu),
+            };
             let after = gpu.stats();
             let batches = (after.batches - before.batches).max(1) as u64;
             let (cells, triangles, open, _) = sum(&r);
             report.push(format!(
-                "{n:>2} avatars, gpu: cells {cells}, triangles {triangles}, open seams {open}; per frame {} GPU \
+                "{n:>2} avatars, {name}: cells {cells}, triangles {triangles}, open seams {open}; per frame {} GPU \
                  batches, {} grid points, {} triangles extracted, {} bytes up, {} bytes down, {} texel bytes \
                  resident, {:.1} ms GPU",
                 batches,
@@ -102,13 +142,24 @@ fn bench(c: &mut Criterion) {
                 (after.gpu_time - before.gpu_time).as_secs_f64() * 1e3
             ));
         }
-        let naive: Vec<_> = posed.iter().map(|(_, p)| polygonize_one_grid(p, PARTICIPANT_CELL)).collect();
-        report.push(format!(
-            "{n:>2} avatars, naive: cells {} ({} points sampled), triangles {}",
-            naive.iter().map(|m| m.mesh.cells).sum::<usize>(),
-            naive.iter().map(|m| m.points).sum::<usize>(),
-            naive.iter().map(|m| m.mesh.mesh.triangles.len()).sum::<usize>()
-        ));
+        for (name, drawn) in [("naive", false), ("naive_drawn", true)] {
+            let naive: Vec<_> = posed
+                .iter()
+                .map(|(_, p)| {
+                    if drawn {
+                        polygonize_one_grid_for_display(p, PARTICIPANT_CELL, DEFAULT_SHARE)
+                    } else {
+                        polygonize_one_grid(p, PARTICIPANT_CELL)
+                    }
+                })
+                .collect();
+            report.push(format!(
+                "{n:>2} avatars, {name}: cells {} ({} points sampled), triangles {}",
+                naive.iter().map(|m| m.mesh.cells).sum::<usize>(),
+                naive.iter().map(|m| m.points).sum::<usize>(),
+                naive.iter().map(|m| m.mesh.mesh.triangles.len()).sum::<usize>()
+            ));
+        }
     }
     for line in report {
         eprintln!("{line}");

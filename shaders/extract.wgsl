@@ -1,12 +1,15 @@
-// Marching tetrahedra on the GPU: every cell of every grid in one submission of two passes —
-// `classify` lists the cells the surface crosses (an atomic append), `extract` makes their
-// triangles, one invocation per listed cell (a SIMD rasterizer runs a workgroup's lanes in
-// step: cells in grid order leave most lanes of the triangle-making code idle, the list
-// keeps them busy) — triangles appended to one buffer with an atomic counter (an overflow
-// flag tells the host to grow the buffer and retry), then indirect draw arguments. CPU
-// reference: vistel_polygonize::extract_linear — crates/gpu/tests/extract.rs compares the
-// two on lavapipe. The cell split, case handling and orientation are those of
-// crates/polygonize/src/tetra.rs, so the result is closed wherever the CPU's is.
+// Marching tetrahedra, or marching cubes (`extract_cubes`), on the GPU: every cell of every
+// grid in one submission of two passes — `classify` lists the cells the surface crosses (an
+// atomic append), `extract` makes their triangles, one invocation per listed cell (a SIMD
+// rasterizer runs a workgroup's lanes in step: cells in grid order leave most lanes of the
+// triangle-making code idle, the list keeps them busy) — triangles appended to one buffer
+// with an atomic counter (an overflow flag tells the host to grow the buffer and retry),
+// then indirect draw arguments. CPU reference: vistel_polygonize::extract_linear
+// (extract_linear_cubes for `extract_cubes`) — crates/gpu/tests/extract.rs compares them on
+// lavapipe. The cell split, case handling and orientation are those of
+// crates/polygonize/src/tetra.rs (marching cubes: the case table of
+// crates/polygonize/src/cubes.rs, uploaded as `cube_table`), so the result is closed
+// wherever the CPU's is.
 
 // Rust twin: vistel_gpu::extract::GridDesc (64 bytes).
 struct GridDesc {
@@ -52,6 +55,11 @@ override WITH_NORMALS: bool = true;
 @group(0) @binding(6) var<storage, read_write> crossed: array<u32>;
 // The workgroups of `extract` (x, y, z), written by `plan` for an indirect dispatch.
 @group(0) @binding(7) var<storage, read_write> work: array<u32, 3>;
+// Marching cubes' table (vistel_gpu::extract::cube_table): words 0..=256 where each sign
+// case's triangles start (case c: words table[c]..table[c + 1]), then one word per
+// triangle, its three edges as corner pairs (inside corner first, 3 bits each: edge q at
+// bits 6q..6q+5), counter-clockwise seen from outside. Bound only for `extract_cubes`.
+@group(0) @binding(8) var<storage, read> cube_table: array<u32>;
 
 const CORNER = array<vec3<u32>, 8>(
     vec3<u32>(0u, 0u, 0u), vec3<u32>(1u, 0u, 0u), vec3<u32>(0u, 1u, 0u), vec3<u32>(1u, 1u, 0u),
@@ -157,13 +165,9 @@ fn mid(a: vec3<u32>, b: vec3<u32>) -> vec3<f32> {
     return 0.5 * (position(a) + position(b));
 }
 
-// Appends triangle (e0, e1, e2) (edges as corner pairs, inside first), oriented so that
-// its normal points away from `inner`, as the CPU does (decided on the edge midpoints).
-fn emit(e0: array<vec3<u32>, 2>, e1: array<vec3<u32>, 2>, e2: array<vec3<u32>, 2>, inner: vec3<f32>) {
-    let a = mid(e0[0], e0[1]);
-    let b = mid(e1[0], e1[1]);
-    let c = mid(e2[0], e2[1]);
-    let flip = dot(cross(b - a, c - a), a - inner) < 0.0;
+// Appends triangle (e0, e1, e2) (edges as corner pairs, inside first), its last two
+// vertices swapped where `flip` says.
+fn emit(e0: array<vec3<u32>, 2>, e1: array<vec3<u32>, 2>, e2: array<vec3<u32>, 2>, flip: bool) {
     let slot = atomicAdd(&counter[0], 1u);
     if (slot >= params.capacity) {
         atomicMax(&counter[1], 1u);
@@ -200,19 +204,28 @@ fn emit(e0: array<vec3<u32>, 2>, e1: array<vec3<u32>, 2>, e2: array<vec3<u32>, 2
 }
 
 // A cell's triangles before they are emitted: per triangle its three edges as corner-slot
-// pairs (inside first; 3 bits each, edge q at bits 6q..6q+5) and its inner point. A cell
-// makes at most two per tetrahedron.
+// pairs (inside first; 3 bits each, edge q at bits 6q..6q+5), and bit 18 set where its last
+// two vertices are to be swapped. A cell makes at most two per tetrahedron.
 var<private> g_tri_edges: array<u32, 12>;
-var<private> g_tri_inner: array<vec3<f32>, 12>;
 var<private> g_tris: u32;
 
 fn edge_bits(a: u32, b: u32) -> u32 {
     return a | (b << 3u);
 }
 
+// The midpoint of the edge of corner slots `e` (6 bits, as in `g_tri_edges`).
+fn slot_mid(e: u32) -> vec3<f32> {
+    return mid(g_corner[e & 7u], g_corner[(e >> 3u) & 7u]);
+}
+
+// Lists triangle (e0, e1, e2) of a tetrahedron, oriented so that its normal points away
+// from `inner`, as the CPU does (decided on the edge midpoints).
 fn push_triangle(e0: u32, e1: u32, e2: u32, inner: vec3<f32>) {
-    g_tri_edges[g_tris] = e0 | (e1 << 6u) | (e2 << 12u);
-    g_tri_inner[g_tris] = inner;
+    let a = slot_mid(e0);
+    let b = slot_mid(e1);
+    let c = slot_mid(e2);
+    let flip = dot(cross(b - a, c - a), a - inner) < 0.0;
+    g_tri_edges[g_tris] = e0 | (e1 << 6u) | (e2 << 12u) | (select(0u, 1u, flip) << 18u);
     g_tris++;
 }
 
@@ -315,10 +328,21 @@ fn plan() {
     work[2] = 1u;
 }
 
-// Pass 2, one invocation per listed cell: its triangles.
+// Pass 2, one invocation per listed cell: its triangles by marching tetrahedra.
 @compute @workgroup_size(64)
 fn extract(@builtin(global_invocation_id) id: vec3<u32>) {
-    let i = id.x + id.y * 65535u * 64u;
+    extract_listed(id.x + id.y * 65535u * 64u, false);
+}
+
+// Pass 2 by marching cubes (the table in `cube_table`): a third of marching tetrahedra's
+// vertices, the surfaces the meeting draws.
+@compute @workgroup_size(64)
+fn extract_cubes(@builtin(global_invocation_id) id: vec3<u32>) {
+    extract_listed(id.x + id.y * 65535u * 64u, true);
+}
+
+// The triangles of listed cell `i`, by marching cubes where `cubes` says.
+fn extract_listed(i: u32, cubes: bool) {
     if (i >= atomicLoad(&counter[2])) {
         return;
     }
@@ -326,18 +350,37 @@ fn extract(@builtin(global_invocation_id) id: vec3<u32>) {
     if (!load_cell(g_cell)) {
         return;
     }
-    g_tris = 0u;
-    for (var t = 0u; t < 6u; t++) {
-        tetra(TETS[t], g_corner, g_inside);
+    // The cell's triangles, as table words (marching cubes: read where the case's start;
+    // marching tetrahedra: listed in `g_tri_edges`).
+    var first = 0u;
+    var count = 0u;
+    if (cubes) {
+        var signs = 0u;
+        for (var c = 0u; c < 8u; c++) {
+            signs |= select(0u, 1u << c, g_inside[c]);
+        }
+        first = cube_table[signs];
+        count = cube_table[signs + 1u] - first;
+    } else {
+        g_tris = 0u;
+        for (var t = 0u; t < 6u; t++) {
+            tetra(TETS[t], g_corner, g_inside);
+        }
+        count = g_tris;
     }
-    for (var q = 0u; q < g_tris; q++) {
+    for (var q = 0u; q < count; q++) {
         g_order = q;
-        let e = g_tri_edges[q];
+        var e = 0u;
+        if (cubes) {
+            e = cube_table[first + q];
+        } else {
+            e = g_tri_edges[q];
+        }
         let edge = array<vec3<u32>, 6>(
             g_corner[e & 7u], g_corner[(e >> 3u) & 7u], g_corner[(e >> 6u) & 7u],
             g_corner[(e >> 9u) & 7u], g_corner[(e >> 12u) & 7u], g_corner[(e >> 15u) & 7u],
         );
-        emit(array(edge[0], edge[1]), array(edge[2], edge[3]), array(edge[4], edge[5]), g_tri_inner[q]);
+        emit(array(edge[0], edge[1]), array(edge[2], edge[3]), array(edge[4], edge[5]), ((e >> 18u) & 1u) == 1u);
     }
 }
 

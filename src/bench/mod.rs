@@ -338,8 +338,8 @@ impl Harness<'_> {
                 pose += ms(start);
                 let s = Instant::now();
                 // With `--collapse`, the regions (and the naive grid) are made to be drawn: by
-                // marching cubes, their short edges collapsed after refinement (the GPU's
-                // surfaces, by marching tetrahedra, are collapsed afterwards too).
+                // marching cubes, their short edges collapsed after refinement (the GPU's by
+                // marching cubes too, placed linearly and collapsed the same way).
                 let collapse = (self.collapse > 0.0).then_some(self.collapse);
                 // Per participant: the meshes, and the time of sampling, of the rest of
                 // polygonization and of the collapse for drawing (with `--collapse`, both
@@ -519,7 +519,15 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         Polygonizer::Gpu => Some(ResidentGrids::new(&ctx, &[&grids])?),
         Polygonizer::Cpu => None,
     };
-    let gpu = resident.as_ref().map(|r| GpuSurfaces::new(&ctx, &[&body], r)).transpose()?;
+    // The GPU's skins made to be drawn as the CPU's are (marching cubes, collapsed after
+    // zipping) wherever `--collapse` draws them collapsed.
+    let gpu = resident
+        .as_ref()
+        .map(|r| match args.collapse > 0.0 {
+            true => GpuSurfaces::drawn(&ctx, &[&body], r, args.collapse),
+            false => GpuSurfaces::new(&ctx, &[&body], r),
+        })
+        .transpose()?;
     let inner: Box<dyn RegionSurfaces + '_> = match (&gpu, args.collapse > 0.0) {
         (Some(gpu), _) => Box::new(gpu),
         (None, true) => Box::new(DrawnSurfaces { share: args.collapse }),

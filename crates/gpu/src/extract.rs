@@ -1,8 +1,9 @@
-//! GPU surface extraction (`shaders/extract.wgsl`): marching tetrahedra over every cell of
-//! many sampled grids in one submission — a pass listing the cells the surface crosses, and
-//! one over the list (dispatched indirectly, its size counted on the GPU) making their
-//! triangles — appended with an atomic counter, an overflow flag with grow-and-retry, and
-//! indirect draw arguments. CPU reference: `vistel_polygonize::extract_linear`.
+//! GPU surface extraction (`shaders/extract.wgsl`): marching tetrahedra or marching cubes
+//! ([`Cells`]) over every cell of many sampled grids in one submission — a pass listing the
+//! cells the surface crosses, and one over the list (dispatched indirectly, its size counted
+//! on the GPU) making their triangles — appended with an atomic counter, an overflow flag
+//! with grow-and-retry, and indirect draw arguments. CPU references:
+//! `vistel_polygonize::extract_linear` and `extract_linear_cubes`.
 
 use crate::device::GpuContext;
 use crate::error::{GpuError, Result};
@@ -133,9 +134,46 @@ impl ExtractOutput {
     }
 }
 
+/// How an extraction cuts its cells into triangles.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Cells {
+    /// Six Kuhn tetrahedra per cell: the CPU reference polygonizer's cells
+    /// (`vistel_polygonize::extract_linear`).
+    #[default]
+    Tetrahedra,
+    /// Marching cubes with the case table of `vistel_polygonize::cubes` (each face decided by
+    /// its own corners): a third of the vertices, the cells of the skins the meeting draws
+    /// (`vistel_polygonize::extract_linear_cubes`).
+    Cubes,
+}
+
+/// Marching cubes' table as `shaders/extract.wgsl` reads it (`cube_table`): 257 words where
+/// each sign case's triangles start (case `c` spans words `table[c]..table[c + 1]`), then
+/// one word per triangle — its three edges as corner pairs, inside corner first, 3 bits a
+/// corner (edge `q` at bits `6q..6q + 5`) — from `vistel_polygonize::cubes`.
+pub fn cube_table() -> Vec<u32> {
+    let mut starts = Vec::with_capacity(257);
+    let mut triangles = Vec::new();
+    for case in 0..=255u8 {
+        starts.push(257 + triangles.len() as u32);
+        for t in vistel_polygonize::cubes::case_triangles_of(case) {
+            let word =
+                t.iter().enumerate().fold(0u32, |w, (q, &(a, b))| w | (u32::from(a) | u32::from(b) << 3) << (6 * q));
+            triangles.push(word);
+        }
+    }
+    starts.push(257 + triangles.len() as u32);
+    starts.extend(triangles);
+    starts
+}
+
 /// The extraction pipelines.
 #[derive(Debug)]
 pub struct ExtractStage {
+    /// How the cells are cut.
+    cells: Cells,
+    /// Marching cubes' table ([`cube_table`]), bound to both extraction entry points.
+    table: wgpu::Buffer,
     classify: wgpu::ComputePipeline,
     plan: wgpu::ComputePipeline,
     extract: wgpu::ComputePipeline,
@@ -146,8 +184,13 @@ pub struct ExtractStage {
 }
 
 impl ExtractStage {
-    /// Builds the pipelines.
+    /// Builds the pipelines of marching tetrahedra.
     pub fn new(ctx: &GpuContext) -> Result<Self> {
+        Self::with_cells(ctx, Cells::Tetrahedra)
+    }
+
+    /// Builds the pipelines that cut cells as `cells` says.
+    pub fn with_cells(ctx: &GpuContext, cells: Cells) -> Result<Self> {
         let module = crate::shader::module(&ctx.device, "extract.wgsl")?;
         let pipeline = |entry: &str, constants: &[(&str, f64)]| {
             ctx.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
@@ -159,13 +202,29 @@ impl ExtractStage {
                 cache: None,
             })
         };
+        let entry = match cells {
+            Cells::Tetrahedra => "extract",
+            Cells::Cubes => "extract_cubes",
+        };
+        let table = ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("marching cubes table"),
+            contents: bytemuck::cast_slice(&cube_table()),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
         Ok(ExtractStage {
+            cells,
+            table,
             classify: pipeline("classify", &[]),
             plan: pipeline("plan", &[]),
-            extract: pipeline("extract", &[]),
-            welding: pipeline("extract", &[("WITH_NORMALS", 0.0)]),
+            extract: pipeline(entry, &[]),
+            welding: pipeline(entry, &[("WITH_NORMALS", 0.0)]),
             finish: pipeline("finish", &[]),
         })
+    }
+
+    /// How this stage cuts its cells.
+    pub fn cells(&self) -> Cells {
+        self.cells
     }
 
     /// Extracts the surfaces of all `grids` in one dispatch, starting with room for
@@ -366,7 +425,7 @@ impl ExtractStage {
             usage: wgpu::BufferUsages::UNIFORM,
         });
         let draw = storage("extract draw args", 16);
-        let entries = [grid_buf, value_buf, &tri_buf, &counter, &param_buf, &draw, &crossed, &work];
+        let entries = [grid_buf, value_buf, &tri_buf, &counter, &param_buf, &draw, &crossed, &work, &self.table];
         // Each entry point binds only what it uses (layouts are derived from the shader).
         let bind = |pipeline: &wgpu::ComputePipeline, used: &[u32]| {
             let layout = pipeline.get_bind_group_layout(0);
@@ -377,7 +436,7 @@ impl ExtractStage {
             d.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("extract"), layout: &layout, entries: &e })
         };
         let (classify, plan) = (bind(&self.classify, &[0, 1, 3, 4, 6]), bind(&self.plan, &[3, 7]));
-        let (triangles, finish) = (bind(extract, &[0, 1, 2, 3, 4, 6]), bind(&self.finish, &[3, 4, 5]));
+        let (triangles, finish) = (bind(extract, &[0, 1, 2, 3, 4, 6, 8]), bind(&self.finish, &[3, 4, 5]));
         let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("extract") });
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes: None });

@@ -1,15 +1,17 @@
 //! The paper's polygonization with its per-frame grid work on the GPU: every region grid of
 //! a frame — field from the baked joint grids (`shaders/field_grid.wgsl`), then marching
-//! tetrahedra (`shaders/extract.wgsl`) on the values where they lie — in two dispatches,
-//! read back once; the CPU cuts the surfaces to their regions and zippers them to the
-//! retained faces (`vistel_polygonize::polygonize_regions_with`). Against the CPU reference
-//! ([`vistel_polygonize::CpuSurfaces`]) two things differ: vertices are placed by linear
+//! tetrahedra, or for the skins the meeting draws marching cubes ([`GpuSurfaces::drawn`]),
+//! on the values where they lie (`shaders/extract.wgsl`) — in two dispatches, read back
+//! once; the CPU cuts the surfaces to their regions and zippers them to the retained faces
+//! (`vistel_polygonize::polygonize_regions_with`). Against the CPU reference
+//! ([`vistel_polygonize::CpuSurfaces`], or [`vistel_polygonize::DrawnSurfaces`]) two things
+//! differ: vertices are placed by linear
 //! interpolation along cell edges of the ratio form of the field ([`FieldForm::Ratio`],
 //! nearly linear, so close to the surface without refinement), not refined onto the field;
 //! and objects are evaluated without contact deformation (the eyes against the head).
 
 use crate::device::GpuContext;
-use crate::extract::{ExtractOutput, ExtractStage, GridShape};
+use crate::extract::{Cells, ExtractOutput, ExtractStage, GridShape};
 use crate::field_grid::{FieldForm, FieldJob, FieldStage, ResidentGrids};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -17,7 +19,10 @@ use rustc_hash::FxHashMap;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 use vistel_avatar::{Body, PosedBody};
-use vistel_polygonize::{CpuSurfaces, RegionGrid, RegionSurfaces, Surfaces, TriangleMesh, extract_linear};
+use vistel_polygonize::{
+    CpuSurfaces, DrawnSurfaces, RegionGrid, RegionSurfaces, Surfaces, TriangleMesh, extract_linear,
+    extract_linear_cubes,
+};
 
 /// What the GPU did over the frames it polygonized.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -58,6 +63,9 @@ pub struct GpuSurfaces<'a> {
     grids: &'a ResidentGrids,
     field: FieldStage,
     extract: ExtractStage,
+    /// For skins made to be drawn ([`GpuSurfaces::drawn`]): the share of the cell under which
+    /// their short edges collapse, the cells cut by marching cubes.
+    display_share: Option<f64>,
     stats: Mutex<GpuRunStats>,
     /// Triangles per grid point of the last batch: the next batch's triangle buffer is
     /// sized from it (a buffer too small costs the whole extraction again).
@@ -77,8 +85,31 @@ const TRIANGLE_HEADROOM: f64 = 1.25;
 
 impl<'a> GpuSurfaces<'a> {
     /// Surfaces of `bodies`, whose baked grids were uploaded as `grids` in the same order
-    /// (the avatar index of a batch item is its index here).
+    /// (the avatar index of a batch item is its index here), by marching tetrahedra: the
+    /// twin of [`CpuSurfaces`].
     pub fn new(ctx: &'a GpuContext, bodies: &[&'a Body], grids: &'a ResidentGrids) -> crate::Result<Self> {
+        Self::with_display_share(ctx, bodies, grids, None)
+    }
+
+    /// [`GpuSurfaces::new`] for skins made to be drawn, the twin of [`DrawnSurfaces`] of
+    /// `share`: cells cut by marching cubes, the retained faces drawn from the layout's
+    /// display shapes and the skin's edges under `share` of the cell collapsed after zipping
+    /// (`vistel_polygonize::polygonize_regions_batch_for_display`).
+    pub fn drawn(
+        ctx: &'a GpuContext,
+        bodies: &[&'a Body],
+        grids: &'a ResidentGrids,
+        share: f64,
+    ) -> crate::Result<Self> {
+        Self::with_display_share(ctx, bodies, grids, Some(share))
+    }
+
+    fn with_display_share(
+        ctx: &'a GpuContext,
+        bodies: &[&'a Body],
+        grids: &'a ResidentGrids,
+        display_share: Option<f64>,
+    ) -> crate::Result<Self> {
         let density =
             |b: &Body| b.segments.first().and_then(|s| s.primitive.density(0)).unwrap_or(vistel_field::Density::Wyvill);
         Ok(GpuSurfaces {
@@ -86,7 +117,11 @@ impl<'a> GpuSurfaces<'a> {
             bodies: bodies.iter().map(|&b| (b, density(b))).collect(),
             grids,
             field: FieldStage::new(ctx)?,
-            extract: ExtractStage::new(ctx)?,
+            extract: ExtractStage::with_cells(
+                ctx,
+                if display_share.is_some() { Cells::Cubes } else { Cells::Tetrahedra },
+            )?,
+            display_share,
             stats: Mutex::new(GpuRunStats::default()),
             density_of_triangles: Mutex::new(FIRST_TRIANGLES_PER_POINT),
         })
@@ -150,8 +185,8 @@ impl<'a> GpuSurfaces<'a> {
 
     /// The CPU reference of [`GpuSurfaces::surfaces_batch`]: the same field jobs evaluated by
     /// `field_grid::evaluate_cpu` against `baked` (the avatars in upload order), the missed
-    /// points patched the same way, extracted by `extract_linear`, welded the same way. Per
-    /// item, per grid.
+    /// points patched the same way, extracted by `extract_linear` (`extract_linear_cubes` for
+    /// [`GpuSurfaces::drawn`]), welded the same way. Per item, per grid.
     pub fn reference(
         &self,
         baked: &[&vistel_avatar::BakedBody],
@@ -171,11 +206,12 @@ impl<'a> GpuSurfaces<'a> {
             }
             let grid =
                 vistel_polygonize::Grid { origin: job.origin, cell: job.cell, points: job.points.map(|n| n as usize) };
-            let soup: Vec<SoupTriangle> = extract_linear(&grid, &values)
-                .into_iter()
-                .enumerate()
-                .map(|(k, t)| (t.map(|p| p.as_vec3().to_array()), 0, k as u64))
-                .collect();
+            let soup = match self.extract.cells() {
+                Cells::Tetrahedra => extract_linear(&grid, &values),
+                Cells::Cubes => extract_linear_cubes(&grid, &values),
+            };
+            let soup: Vec<SoupTriangle> =
+                soup.into_iter().enumerate().map(|(k, t)| (t.map(|p| p.as_vec3().to_array()), 0, k as u64)).collect();
             meshes.push(weld(soup, 1).pop().unwrap_or_default());
         }
         Ok(per_item(batch, meshes))
@@ -336,9 +372,17 @@ impl RegionSurfaces for GpuSurfaces<'_> {
                     s.cpu_fallbacks += 1;
                     s.last_error = Some(e.to_string());
                 }
-                batch.iter().map(|(_, posed, grids)| CpuSurfaces.surfaces(posed, grids)).collect()
+                let cpu: &dyn RegionSurfaces = match self.display_share {
+                    Some(share) => &DrawnSurfaces { share },
+                    None => &CpuSurfaces,
+                };
+                batch.iter().map(|(_, posed, grids)| cpu.surfaces(posed, grids)).collect()
             }
         }
+    }
+
+    fn display_share(&self) -> Option<f64> {
+        self.display_share
     }
 }
 

@@ -1,13 +1,15 @@
-//! GPU marching tetrahedra (`shaders/extract.wgsl`) against its CPU reference
-//! (`vistel_polygonize::extract_linear`) on lavapipe: the same triangles, closed once welded,
-//! the overflow path, masked samples, bad input; and against the exact CPU polygonizer on a
-//! posed avatar's elbow.
+//! GPU marching tetrahedra and marching cubes (`shaders/extract.wgsl`) against their CPU
+//! references (`vistel_polygonize::extract_linear`, `extract_linear_cubes`) on lavapipe: the
+//! same triangles, closed once welded, the overflow path, masked samples, bad input; and
+//! against the exact CPU polygonizer on a posed avatar's elbow.
 
 use glam::{DVec3, Vec3};
 use std::collections::HashMap;
-use vistel_gpu::extract::{ExtractStage, SampledGrid};
+use vistel_gpu::extract::{Cells, ExtractStage, SampledGrid};
 use vistel_gpu::{AdapterPreference, GpuContext};
-use vistel_polygonize::{Grid, TriangleMesh, check, extract, extract_linear, sample, sample_where};
+use vistel_polygonize::{
+    Grid, TriangleMesh, check, extract, extract_linear, extract_linear_cubes, sample, sample_where,
+};
 
 fn context() -> GpuContext {
     GpuContext::headless(AdapterPreference::Cpu).unwrap_or_else(|e| panic!("GPU tests need an adapter: {e}"))
@@ -122,6 +124,60 @@ fn masked_samples_skip_their_cells_as_on_the_cpu() {
     let cpu = extract_linear(&g, &v);
     assert!(!cpu.is_empty());
     assert_same(&out.triangles, 0, &cpu, 1e-5);
+}
+
+#[test]
+fn gpu_marching_cubes_match_their_cpu_reference_with_a_third_of_the_vertices() {
+    let ctx = context();
+    let cubes = ExtractStage::with_cells(&ctx, Cells::Cubes).expect("pipelines");
+    let tetrahedra = ExtractStage::new(&ctx).expect("pipelines");
+    assert_eq!(cubes.cells(), Cells::Cubes);
+    let a = ball(DVec3::new(0.1, 0.2, 0.3), 0.31);
+    let b = |p: DVec3| ball(DVec3::new(2.0, 0.0, 0.0), 0.2)(p).max(ball(DVec3::new(2.25, 0.1, 0.0), 0.15)(p));
+    let ga = Grid::covering(DVec3::splat(-0.3), DVec3::splat(0.7), 0.037);
+    let gb = Grid::covering(DVec3::new(1.7, -0.3, -0.3), DVec3::new(2.5, 0.3, 0.3), 0.021);
+    // Signs at random inside a border left outside: every sign case, the ambiguous faces
+    // and cells among them, and still a closed surface.
+    let gc = Grid { origin: DVec3::new(-3.0, 0.0, 0.0), cell: 0.05, points: [14, 13, 12] };
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let vc: Vec<f32> = (0..gc.point_count())
+        .map(|n| {
+            let [nx, ny, nz] = gc.points;
+            let (i, j, k) = (n % nx, (n / nx) % ny, n / (nx * ny));
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            let r = (state >> 40) as f32 / (1u64 << 24) as f32;
+            let border = i == 0 || j == 0 || k == 0 || i == nx - 1 || j == ny - 1 || k == nz - 1;
+            if border { -0.5 } else { r - 0.5 }
+        })
+        .collect();
+    let (va, vb) = (to_f32(&sample(&ga, &a)), to_f32(&sample(&gb, &b)));
+    let grids = [sampled(&ga, &va), sampled(&gb, &vb), sampled(&gc, &vc)];
+    // Start far too small: the overflow path as for marching tetrahedra.
+    let out = cubes.run(&ctx, &grids, 16).expect("extracts");
+    assert!(out.attempts >= 2, "{} attempts", out.attempts);
+    let by_tetrahedra = tetrahedra.run(&ctx, &grids, 1 << 16).expect("extracts");
+    for (g, (grid, values)) in [(&ga, &va), (&gb, &vb), (&gc, &vc)].into_iter().enumerate() {
+        let g = g as u32;
+        assert_same(&out.triangles, g, &extract_linear_cubes(grid, values), 1e-5);
+        let part = |soup: &[([[f32; 3]; 3], u32)]| -> TriangleMesh {
+            weld(&soup.iter().filter(|t| t.1 == g).cloned().collect::<Vec<_>>())
+        };
+        let (mc, mt) = (part(&out.triangles), part(&by_tetrahedra.triangles));
+        let s = check(&mc);
+        assert!(s.is_watertight() && s.volume > 0.0, "grid {g}: {s:?}");
+        // Marching cubes cuts the axis edges alone; marching tetrahedra three times as many.
+        let ratio = mc.positions.len() as f64 / mt.positions.len() as f64;
+        assert!(ratio < 0.45, "grid {g}: {} vertices against {} ({ratio:.2})", mc.positions.len(), mt.positions.len());
+    }
+    assert_eq!(out.draw_args, [3 * out.triangles.len() as u32, 1, 0, 0], "indirect draw arguments");
+    // Masked samples skip their cells as on the CPU.
+    let f = ball(DVec3::ZERO, 0.4);
+    let g = Grid::covering(DVec3::splat(-0.5), DVec3::splat(0.5), 0.04);
+    let v = to_f32(&sample_where(&g, &f, &|p: DVec3| (p - DVec3::new(0.4, 0.0, 0.0)).length() < 0.2));
+    let masked = cubes.run(&ctx, &[sampled(&g, &v)], 1024).expect("extracts");
+    let cpu = extract_linear_cubes(&g, &v);
+    assert!(!cpu.is_empty());
+    assert_same(&masked.triangles, 0, &cpu, 1e-5);
 }
 
 #[test]

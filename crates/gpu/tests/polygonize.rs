@@ -1,6 +1,8 @@
 //! The paper's polygonization with the region grids evaluated and extracted on the GPU
 //! (lavapipe), against the CPU reference for the same poses: closed, the same surface within
-//! what linear vertex placement allows, the same retained faces.
+//! what linear vertex placement allows, the same retained faces — by marching tetrahedra
+//! against `CpuSurfaces`, and the skins made to be drawn by marching cubes against
+//! `DrawnSurfaces`.
 
 use glam::Vec3;
 use vistel_avatar::{BakedBody, Body, BodyParams, GridSettings, Pose, PosedBody};
@@ -9,8 +11,8 @@ use vistel_gpu::polygonize::GpuSurfaces;
 use vistel_gpu::{AdapterPreference, GpuContext};
 use vistel_humanoid::{Bone, Motion};
 use vistel_polygonize::{
-    BatchItem, Layout, RegionSurfaces, check, polygonize_regions_batch, polygonize_regions_posed,
-    polygonize_regions_with, region_grids,
+    BatchItem, DrawnSurfaces, Layout, RegionSurfaces, check, polygonize_regions_batch, polygonize_regions_posed,
+    polygonize_regions_with, region_grids, simplify,
 };
 
 fn context() -> GpuContext {
@@ -51,6 +53,11 @@ impl Fixture {
     fn gpu(&self) -> GpuSurfaces<'_> {
         GpuSurfaces::new(&self.ctx, &[&self.body], &self.grids).expect("pipelines")
     }
+
+    /// The GPU's surfaces made to be drawn (marching cubes), at the layout's display share.
+    fn gpu_drawn(&self) -> GpuSurfaces<'_> {
+        GpuSurfaces::drawn(&self.ctx, &[&self.body], &self.grids, simplify::DEFAULT_SHARE).expect("pipelines")
+    }
 }
 
 fn posed(moves: &[(Bone, Motion, f32)]) -> Pose {
@@ -63,19 +70,31 @@ fn posed(moves: &[(Bone, Motion, f32)]) -> Pose {
 
 #[test]
 fn gpu_region_surfaces_close_like_the_cpu_ones() {
-    compare_with_cpu(&Fixture::new(), "procedural");
+    compare_with_cpu(&Fixture::new(), "procedural", false);
 }
 
 #[test]
 fn gpu_region_surfaces_close_like_the_cpu_ones_for_cesium_man() {
-    compare_with_cpu(&Fixture::cesium_man(), "CesiumMan");
+    compare_with_cpu(&Fixture::cesium_man(), "CesiumMan", false);
+}
+
+#[test]
+fn gpu_drawn_region_surfaces_close_like_the_cpu_drawn_ones() {
+    compare_with_cpu(&Fixture::new(), "procedural", true);
+}
+
+#[test]
+fn gpu_drawn_region_surfaces_close_like_the_cpu_drawn_ones_for_cesium_man() {
+    compare_with_cpu(&Fixture::cesium_man(), "CesiumMan", true);
 }
 
 /// The GPU path against the CPU reference for the same poses and grids: closed, the same
-/// retained faces, generated triangles and volume within a few percent.
-fn compare_with_cpu(f: &Fixture, name: &str) {
+/// retained faces, generated triangles and volume within a few percent. With `drawn`, the
+/// skins made to be drawn (marching cubes, the retained faces' display shapes) on both.
+fn compare_with_cpu(f: &Fixture, name: &str, drawn: bool) {
     let (body, baked, layout) = (&f.body, &f.baked, &f.layout);
-    let gpu = f.gpu();
+    let gpu = if drawn { f.gpu_drawn() } else { f.gpu() };
+    let cpu_drawn = DrawnSurfaces { share: simplify::DEFAULT_SHARE };
     let seated = [
         (Bone::LeftUpperLeg, Motion::Flexion, 88.0),
         (Bone::RightUpperLeg, Motion::Flexion, 88.0),
@@ -104,7 +123,11 @@ fn compare_with_cpu(f: &Fixture, name: &str) {
         let what = format!("{name} {what}");
         let p = PosedBody::with_grids(body, baked, &pose).expect("poses");
         let on_gpu = polygonize_regions_with(body, layout, &p, &gpu);
-        let on_cpu = polygonize_regions_posed(body, layout, &p);
+        let on_cpu = if drawn {
+            polygonize_regions_with(body, layout, &p, &cpu_drawn)
+        } else {
+            polygonize_regions_posed(body, layout, &p)
+        };
         assert_eq!(on_gpu.unmatched_loops, 0, "{what}: open seams on the GPU path");
         for m in &on_gpu.meshes {
             let s = check(&m.mesh);
@@ -198,8 +221,20 @@ fn gpu_region_surfaces_match_their_cpu_reference_grid_by_grid() {
     // (`field_grid::evaluate_cpu`, `extract_linear`, the same welding): for every region grid
     // of two seated participants, the same triangles within f32 rounding, closed alike.
     let f = Fixture::new();
+    match_reference_grid_by_grid(&f, &f.gpu(), 20_000);
+}
+
+#[test]
+fn gpu_drawn_region_surfaces_match_their_cpu_reference_grid_by_grid() {
+    // As above by marching cubes (`extract_linear_cubes`): fewer triangles, the same checks.
+    let f = Fixture::new();
+    match_reference_grid_by_grid(&f, &f.gpu_drawn(), 8_000);
+}
+
+/// `gpu`'s surfaces against its CPU reference for every region grid of two seated
+/// participants (at least `least` triangles in all).
+fn match_reference_grid_by_grid(f: &Fixture, gpu: &GpuSurfaces<'_>, least: usize) {
     let (body, baked, layout) = (&f.body, &f.baked, &f.layout);
-    let gpu = f.gpu();
     let poses: Vec<PosedBody> = [
         posed(&[(Bone::LeftUpperLeg, Motion::Flexion, 88.0), (Bone::LeftLowerArm, Motion::Flexion, 95.0)]),
         posed(&[(Bone::RightUpperArm, Motion::Abduction, 120.0), (Bone::Head, Motion::Twist, 25.0)]),
@@ -244,7 +279,7 @@ fn gpu_region_surfaces_match_their_cpu_reference_grid_by_grid() {
             grids_checked += 1;
         }
     }
-    assert!(grids_checked > 10 && triangles > 20_000, "{grids_checked} grids, {triangles} triangles");
+    assert!(grids_checked > 10 && triangles > least, "{grids_checked} grids, {triangles} triangles");
     assert_eq!(stray, 0, "GPU vertices without a reference vertex within 0.1 mm");
 }
 

@@ -29,6 +29,13 @@ pub(crate) fn table() -> &'static Table {
     TABLE.get_or_init(|| (0..256).map(|case| case_triangles(case as u8)).collect())
 }
 
+/// The triangles of sign case `case` (bit `c` set: corner `c` of [`CORNER`] inside), each as
+/// three (inside corner, outside corner) edges, counter-clockwise seen from outside: the
+/// table the GPU's marching cubes reads (`shaders/extract.wgsl`), the one the CPU uses.
+pub fn case_triangles_of(case: u8) -> &'static [[(u8, u8); 3]] {
+    &table()[case as usize]
+}
+
 /// The four corners of each face, counter-clockwise seen from outside the cell.
 fn faces() -> [[u8; 4]; 6] {
     let mut out = [[0u8; 4]; 6];

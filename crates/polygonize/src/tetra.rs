@@ -272,6 +272,22 @@ enum Cells {
     Cubes,
 }
 
+impl Cells {
+    /// Appends the triangles of cell `ijk` as edge keys (see [`cell_triangles`]).
+    fn triangles(
+        self,
+        grid: &Grid,
+        ijk: [usize; 3],
+        state: &impl Fn(usize) -> Option<bool>,
+        out: &mut Vec<[(usize, usize); 3]>,
+    ) {
+        match self {
+            Cells::Tetrahedra => cell_triangles(grid, ijk, state, out),
+            Cells::Cubes => crate::cubes::cell_triangles(grid, ijk, state, out),
+        }
+    }
+}
+
 /// The crossed edges and the triangles over them (marching tetrahedra).
 fn edges_and_triangles(grid: &Grid, values: &[f64]) -> Option<EdgeMesh> {
     edges_and_triangles_with(grid, values, EdgeIds::new(grid.point_count()), Cells::Tetrahedra)
@@ -291,10 +307,7 @@ fn edges_and_triangles_with(grid: &Grid, values: &[f64], mut numbering: EdgeIds,
             let state = |p: usize| (!values[p].is_nan()).then(|| values[p] > 0.0);
             for j in 0..ny - 1 {
                 for i in 0..nx - 1 {
-                    match cells {
-                        Cells::Tetrahedra => cell_triangles(grid, [i, j, k], &state, &mut tris),
-                        Cells::Cubes => crate::cubes::cell_triangles(grid, [i, j, k], &state, &mut tris),
-                    }
+                    cells.triangles(grid, [i, j, k], &state, &mut tris);
                 }
             }
             tris
@@ -362,6 +375,18 @@ impl EdgeIds {
 /// `f32` samples (no refinement; endpoints taken lower grid index first, as on the GPU).
 /// A sample counts as inside where it is positive; NaN samples skip their cells.
 pub fn extract_linear(grid: &Grid, values: &[f32]) -> Vec<[DVec3; 3]> {
+    extract_linear_as(grid, values, Cells::Tetrahedra)
+}
+
+/// [`extract_linear`] by marching cubes ([`crate::cubes`], the cells [`extract_cubes_refined`]
+/// cuts): the CPU reference of the GPU's marching cubes, each cell's triangles in the order
+/// of its case's table.
+pub fn extract_linear_cubes(grid: &Grid, values: &[f32]) -> Vec<[DVec3; 3]> {
+    extract_linear_as(grid, values, Cells::Cubes)
+}
+
+/// [`extract_linear`] with the cells cut by `cells`.
+fn extract_linear_as(grid: &Grid, values: &[f32], cells: Cells) -> Vec<[DVec3; 3]> {
     let [nx, ny, nz] = grid.points;
     if values.len() != grid.point_count() || nx < 2 || ny < 2 || nz < 2 {
         return Vec::new();
@@ -377,7 +402,7 @@ pub fn extract_linear(grid: &Grid, values: &[f32]) -> Vec<[DVec3; 3]> {
     for k in 0..nz - 1 {
         for j in 0..ny - 1 {
             for i in 0..nx - 1 {
-                cell_triangles(grid, [i, j, k], &state, &mut tris);
+                cells.triangles(grid, [i, j, k], &state, &mut tris);
             }
         }
     }

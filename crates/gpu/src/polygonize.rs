@@ -40,6 +40,15 @@ pub struct GpuRunStats {
     pub patched: u64,
     /// Wall time of the GPU work including upload and read-back.
     pub gpu_time: Duration,
+    /// Of it: the field (placements and bricks uploaded, evaluated, the missed points read
+    /// back and patched).
+    pub field_time: Duration,
+    /// The extraction (until its counter is read back).
+    pub extract_time: Duration,
+    /// Reading the triangles back.
+    pub read_time: Duration,
+    /// Welding them into meshes (on the CPU).
+    pub weld_time: Duration,
     /// Bytes uploaded per batch, summed: placements, jobs, grid descriptions, parameters.
     pub bytes_up: u64,
     /// Bytes read back, summed: triangles (three render vertices each) and counters.
@@ -272,26 +281,34 @@ impl<'a> GpuSurfaces<'a> {
     ) -> crate::Result<(Vec<Vec<TriangleMesh>>, GpuRunStats)> {
         let jobs = self.jobs(batch)?;
         let points: u64 = jobs.iter().map(|j| j.point_count() as u64).sum();
+        let field_start = Instant::now();
         let Some(values) = self.field.evaluate_on_gpu(self.ctx, self.grids, &jobs)? else {
             return Ok((per_item(batch, Vec::new()), GpuRunStats { batches: 1, ..Default::default() }));
         };
         let missed = values.read_missed(self.ctx)?;
         let patched = self.patch_missed(batch, &jobs, &values.values, &missed)?;
+        let field_time = field_start.elapsed();
         let shapes: Vec<GridShape> = jobs.iter().map(|j| j.shape([1.0; 4])).collect();
         let per_point =
             self.density_of_triangles.lock().map_or(FIRST_TRIANGLES_PER_POINT, |d| *d).max(LEAST_TRIANGLES_PER_POINT);
         let capacity = (points as f64 * per_point * TRIANGLE_HEADROOM).clamp(1024.0, (4 << 20) as f64) as u32;
+        let extract_start = Instant::now();
         let surface =
             self.extract.run_with_values(self.ctx, &shapes, &values.values, capacity, ExtractOutput::Welding)?;
+        let extract_time = extract_start.elapsed();
         let extractions = surface.as_ref().map_or(0, |s| s.attempts as usize);
         if let (Some(made), Ok(mut d)) = (&surface, self.density_of_triangles.lock())
             && points > 0
         {
             *d = made.triangles as f64 / points as f64;
         }
+        let read_start = Instant::now();
         let got = self.extract.read_back(self.ctx, surface)?;
+        let read_time = read_start.elapsed();
         let extracted = got.triangles.len() as u64;
+        let weld_start = Instant::now();
         let meshes = weld(keyed_soup(got), jobs.len());
+        let weld_time = weld_start.elapsed();
         let stats = GpuRunStats {
             batches: 1,
             points,
@@ -305,6 +322,10 @@ impl<'a> GpuSurfaces<'a> {
             // points' indices.
             bytes_down: ExtractOutput::Welding.triangle_bytes() * extracted + 28 + 8 + 4 * patched as u64,
             extractions,
+            field_time,
+            extract_time,
+            read_time,
+            weld_time,
             ..Default::default()
         };
         Ok((per_item(batch, meshes), stats))
@@ -353,6 +374,10 @@ impl RegionSurfaces for GpuSurfaces<'_> {
                     s.bytes_up += made.bytes_up;
                     s.bytes_down += made.bytes_down;
                     s.extractions += made.extractions;
+                    s.field_time += made.field_time;
+                    s.extract_time += made.extract_time;
+                    s.read_time += made.read_time;
+                    s.weld_time += made.weld_time;
                     s.gpu_time += start.elapsed();
                 }
                 // Each body's grid points, as dispatched.

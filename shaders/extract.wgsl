@@ -58,7 +58,8 @@ override WITH_NORMALS: bool = true;
 // Marching cubes' table (vistel_gpu::extract::cube_table): words 0..=256 where each sign
 // case's triangles start (case c: words table[c]..table[c + 1]), then one word per
 // triangle, its three edges as corner pairs (inside corner first, 3 bits each: edge q at
-// bits 6q..6q+5), counter-clockwise seen from outside. Bound only for `extract_cubes`.
+// bits 6q..6q+5), counter-clockwise seen from outside. Read by `extract_cubes` alone (both
+// extraction entry points bind it: they share `extract_listed`).
 @group(0) @binding(8) var<storage, read> cube_table: array<u32>;
 
 const CORNER = array<vec3<u32>, 8>(

@@ -489,3 +489,27 @@ pub(crate) fn copy_back_prefix(ctx: &GpuContext, buffer: &wgpu::Buffer, bytes: u
     ctx.queue.submit([enc.finish()]);
     back
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_cube_table_holds_every_case_as_the_cpu_has_it() {
+        let t = cube_table();
+        assert_eq!(t[0], 257, "case 0 starts right after the offsets");
+        for case in 0..=255u8 {
+            let (first, last) = (t[case as usize] as usize, t[case as usize + 1] as usize);
+            let words = &t[first..last];
+            let cpu = vistel_polygonize::cubes::case_triangles_of(case);
+            assert_eq!(words.len(), cpu.len(), "case {case:08b}");
+            for (&w, tri) in words.iter().zip(cpu) {
+                assert_eq!(w >> 18, 0, "case {case:08b}: no flip bit, nothing above it");
+                let decoded: Vec<(u8, u8)> =
+                    (0..3).map(|q| (((w >> (6 * q)) & 7) as u8, ((w >> (6 * q + 3)) & 7) as u8)).collect();
+                assert_eq!(decoded, tri.to_vec(), "case {case:08b}");
+            }
+        }
+        assert_eq!(*t.get(256).unwrap_or(&0) as usize, t.len(), "the last offset ends the table");
+    }
+}

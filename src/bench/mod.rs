@@ -353,7 +353,7 @@ impl Harness<'_> {
                             let cell = self.cell_at(l);
                             let g = match collapse {
                                 Some(share) => polygonize_one_grid_for_display(p, cell, share),
-                                None => polygonize_one_grid_with(p, cell, None),
+                                None => polygonize_one_grid_with(p, cell, false),
                             };
                             Skin {
                                 meshes: vec![g.mesh],

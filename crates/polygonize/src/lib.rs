@@ -148,14 +148,14 @@ pub struct OneGrid {
 
 /// Polygonizes all of `body` on one grid of `cell` (see [`OneGrid`]).
 pub fn polygonize_one_grid(body: &PosedBody, cell: f64) -> OneGrid {
-    polygonize_one_grid_with(body, cell, None)
+    polygonize_one_grid_with(body, cell, false)
 }
 
-/// [`polygonize_one_grid`]; when `collapse` gives a share of the cell, made to be drawn as
-/// [`DrawnSurfaces`] makes the model's regions (marching cubes, [`extract_cubes_refined`]),
-/// its short edges collapsed afterwards ([`polygonize_one_grid_for_display`]).
-pub fn polygonize_one_grid_with(body: &PosedBody, cell: f64, collapse: Option<f64>) -> OneGrid {
-    let Some((mesh, (cells, points), field_time, start)) = one_grid_unshaded(body, cell, collapse) else {
+/// [`polygonize_one_grid`]; with `drawn`, made to be drawn as [`DrawnSurfaces`] makes the
+/// model's regions (marching cubes, [`extract_cubes_refined`]), to have its short edges
+/// collapsed afterwards ([`polygonize_one_grid_for_display`] does both).
+pub fn polygonize_one_grid_with(body: &PosedBody, cell: f64, drawn: bool) -> OneGrid {
+    let Some((mesh, (cells, points), field_time, start)) = one_grid_unshaded(body, cell, drawn) else {
         return OneGrid::default();
     };
     let (normals, colors): (Vec<DVec3>, Vec<DVec4>) =
@@ -170,7 +170,7 @@ pub fn polygonize_one_grid_with(body: &PosedBody, cell: f64, collapse: Option<f6
 /// kept it — the naive baseline's twin of [`polygonize_regions_batch_for_display`], and the
 /// same mesh as `for_display` of `polygonize_one_grid_with`'s.
 pub fn polygonize_one_grid_for_display(body: &PosedBody, cell: f64, share: f64) -> OneGrid {
-    let Some((mesh, (cells, points), field_time, start)) = one_grid_unshaded(body, cell, Some(share)) else {
+    let Some((mesh, (cells, points), field_time, start)) = one_grid_unshaded(body, cell, true) else {
         return OneGrid::default();
     };
     let extract_time = start.elapsed().saturating_sub(field_time);
@@ -203,11 +203,12 @@ fn shade_by_winner(body: &PosedBody, p: DVec3) -> (DVec3, DVec4) {
 }
 
 /// The one grid's surface before shading: the mesh, the cells and the points sampled, the
-/// sampling time and when the work began; none for a body without bounds.
+/// sampling time and when the work began (by marching cubes where `drawn`); none for a body
+/// without bounds.
 fn one_grid_unshaded(
     body: &PosedBody,
     cell: f64,
-    collapse: Option<f64>,
+    drawn: bool,
 ) -> Option<(TriangleMesh, (usize, usize), std::time::Duration, std::time::Instant)> {
     let objects = body.objects().objects();
     let bounds = objects.iter().fold(Aabb::EMPTY, |b, o| b.union(o.bounds()));
@@ -227,6 +228,6 @@ fn one_grid_unshaded(
     };
     // (The objects of a body share their threshold; the first's straightens the samples.)
     let straighten = ratio_form(vistel_field::Density::Wyvill, objects.first().map_or(0.5, |o| o.threshold()));
-    let mesh = tetra::extract_refined_as(&grid, &values, (&with_gradient, &field), &straighten, collapse.is_some());
+    let mesh = tetra::extract_refined_as(&grid, &values, (&with_gradient, &field), &straighten, drawn);
     Some((mesh, (grid.cell_count(), grid.point_count()), field_time, start))
 }

@@ -344,7 +344,7 @@ fn skins_shaded_after_their_display_collapse_equal_the_collapse_of_shaded_skins(
 fn the_naive_grid_shaded_after_its_display_collapse_equals_the_collapse_of_the_shaded_grid() {
     let body = Body::procedural(BodyParams::default()).expect("builds");
     let posed = PosedBody::new(&body, &seated()).expect("poses");
-    let shaded = vistel_polygonize::polygonize_one_grid_with(&posed, CELL, Some(DEFAULT_SHARE));
+    let shaded = vistel_polygonize::polygonize_one_grid_with(&posed, CELL, true);
     let shown = for_display(std::slice::from_ref(&shaded.mesh), CELL, DEFAULT_SHARE).remove(0);
     let deferred = vistel_polygonize::polygonize_one_grid_for_display(&posed, CELL, DEFAULT_SHARE);
     let d = &deferred.mesh;

@@ -88,7 +88,10 @@ fn position(c: vec3<u32>) -> vec3<f32> {
 }
 
 // The surface point on the edge between grid points a and b (lower index first, so that
-// the cells sharing the edge compute the same point).
+// the cells sharing the edge compute the same point): the nearer, from the inside end, of
+// the linear zero and the zero extrapolated from the inside end and its neighbour one step
+// further in — the linear zero overshoots where the samples flatten out beyond every
+// support (CPU reference and why: vistel_polygonize::extract_linear).
 fn edge_point(a: vec3<u32>, b: vec3<u32>) -> vec3<f32> {
     var lo = a;
     var hi = b;
@@ -100,6 +103,22 @@ fn edge_point(a: vec3<u32>, b: vec3<u32>) -> vec3<f32> {
     let pb = position(hi);
     let va = values[point_index(lo)];
     let vb = values[point_index(hi)];
+    let lo_inside = va > 0.0;
+    let i = select(hi, lo, lo_inside);
+    let o = select(lo, hi, lo_inside);
+    let vi = select(vb, va, lo_inside);
+    let vo = select(va, vb, lo_inside);
+    let q = 2 * vec3<i32>(i) - vec3<i32>(o);
+    if (all(q >= vec3<i32>(0)) && all(q < vec3<i32>(g_desc.points.xyz))) {
+        let vp = values[point_index(vec3<u32>(q))];
+        // (False for a NaN: a sample left out.)
+        if (vp > vi) {
+            let inward = vi / (vp - vi);
+            if (inward < vi / (vi - vo)) {
+                return position(i) + (position(o) - position(i)) * inward;
+            }
+        }
+    }
     return pa + (pb - pa) * (va / (va - vb));
 }
 

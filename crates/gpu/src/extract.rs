@@ -134,18 +134,11 @@ impl ExtractOutput {
     }
 }
 
-/// How an extraction cuts its cells into triangles.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Cells {
-    /// Six Kuhn tetrahedra per cell: the CPU reference polygonizer's cells
-    /// (`vistel_polygonize::extract_linear`).
-    #[default]
-    Tetrahedra,
-    /// Marching cubes with the case table of `vistel_polygonize::cubes` (each face decided by
-    /// its own corners): a third of the vertices, the cells of the skins the meeting draws
-    /// (`vistel_polygonize::extract_linear_cubes`).
-    Cubes,
-}
+/// How an extraction cuts its cells into triangles: six Kuhn tetrahedra (the CPU reference
+/// polygonizer's cells, `vistel_polygonize::extract_linear`) or marching cubes with the case
+/// table of `vistel_polygonize::cubes` (a third of the vertices, the cells of the skins the
+/// meeting draws, `vistel_polygonize::extract_linear_cubes`).
+pub use vistel_polygonize::Cells;
 
 /// Marching cubes' table as `shaders/extract.wgsl` reads it (`cube_table`): 257 words where
 /// each sign case's triangles start (case `c` spans words `table[c]..table[c + 1]`), then

@@ -5,10 +5,11 @@
 //! once; the CPU cuts the surfaces to their regions and zippers them to the retained faces
 //! (`vistel_polygonize::polygonize_regions_with`). Against the CPU reference
 //! ([`vistel_polygonize::CpuSurfaces`], or [`vistel_polygonize::DrawnSurfaces`]) two things
-//! differ: vertices are placed by linear
-//! interpolation along cell edges of the ratio form of the field ([`FieldForm::Ratio`],
-//! nearly linear, so close to the surface without refinement), not refined onto the field;
-//! and objects are evaluated without contact deformation (the eyes against the head).
+//! differ: vertices are placed along cell edges from the samples of the ratio form of the
+//! field ([`FieldForm::Ratio`], nearly linear, so close to the surface without refinement) —
+//! the nearer of the linear zero and the zero extrapolated from the inside, see
+//! `vistel_polygonize::extract_linear` — not refined onto the field; and objects are
+//! evaluated without contact deformation (the eyes against the head).
 
 use crate::device::GpuContext;
 use crate::extract::{Cells, ExtractOutput, ExtractStage, GridShape};

@@ -181,6 +181,37 @@ fn gpu_marching_cubes_match_their_cpu_reference_with_a_third_of_the_vertices() {
 }
 
 #[test]
+fn clamped_samples_do_not_pull_vertices_out_of_the_support() {
+    // A ball in a ratio form: g = |p − c| / 0.3 (the support's radius), the value g* − g
+    // with g* = 0.9 (the surface at 0.27), clamped to g* − 1 beyond the support, 3 cm out
+    // (a low threshold leaves the support as near the skin as this). The linear zero of an
+    // edge to a clamped sample lies 12.5 mm out by tetrahedra, 2.4 mm by cubes; the zero
+    // extrapolated from the inside is nearer.
+    let ctx = context();
+    let c = DVec3::new(0.013, -0.021, 0.007);
+    let field = |p: DVec3| 0.9 - ((p - c).length() / 0.3).min(1.0);
+    let g = Grid::covering(DVec3::splat(-0.4), DVec3::splat(0.4), 0.05);
+    let v = to_f32(&sample(&g, &field));
+    for (cells, most) in [(Cells::Tetrahedra, 0.006), (Cells::Cubes, 0.0015)] {
+        let stage = ExtractStage::with_cells(&ctx, cells).expect("pipelines");
+        let out = stage.run(&ctx, &[sampled(&g, &v)], 1 << 14).expect("extracts");
+        let cpu = match cells {
+            Cells::Tetrahedra => extract_linear(&g, &v),
+            Cells::Cubes => extract_linear_cubes(&g, &v),
+        };
+        assert_same(&out.triangles, 0, &cpu, 1e-5);
+        // How far the vertices lie off the sphere, and the farthest out.
+        let radii: Vec<f64> =
+            out.triangles.iter().flat_map(|t| t.0).map(|p| (Vec3::from(p).as_dvec3() - c).length()).collect();
+        let off = radii.iter().map(|r| (r - 0.27).abs()).fold(0.0, f64::max);
+        let out_to = radii.iter().copied().fold(0.0, f64::max);
+        assert!(off < most && out_to < 0.3, "{cells:?}: {off} off the sphere, out to {out_to}");
+        let welded = check(&weld(&out.triangles));
+        assert!(welded.is_watertight(), "{cells:?}: {welded:?}");
+    }
+}
+
+#[test]
 fn an_avatar_elbow_matches_the_exact_polygonizer() {
     use vistel_avatar::{Body, BodyParams, Pose, PosedBody};
     use vistel_humanoid::{Bone, Motion};

@@ -133,9 +133,9 @@ fn compare_with_cpu(f: &Fixture, name: &str, drawn: bool) {
             let s = check(&m.mesh);
             assert!(s.boundary_edges == 0 && s.misoriented_edges == 0, "{what}, {}: {s:?}", m.name);
         }
-        // Same regions, same retained faces; generated triangles and volume close: linear
-        // vertex placement on 2 cm cells sits a little outside the refined surface (about
-        // +2.5% volume here; +0.4% at 1 cm).
+        // Same regions, same retained faces; generated triangles and volume close: vertices
+        // placed from the samples on 2 cm cells sit a little outside the refined surface
+        // (+0.4% to +1.1% volume here; the linear zero alone, +1.3% to +3.0%).
         let tris = |r: &vistel_polygonize::Polygonized| r.generated_triangles as f64;
         let vol = |r: &vistel_polygonize::Polygonized| r.meshes.iter().map(|m| check(&m.mesh).volume).sum::<f64>();
         // (When one path needed another attempt than the other, its regions were grown a
@@ -150,7 +150,7 @@ fn compare_with_cpu(f: &Fixture, name: &str, drawn: bool) {
             on_cpu.attempts
         );
         assert!(
-            (vol(&on_gpu) / vol(&on_cpu) - 1.0).abs() < 0.035,
+            (vol(&on_gpu) / vol(&on_cpu) - 1.0).abs() < 0.02,
             "{what}: volume {} vs {}",
             vol(&on_gpu),
             vol(&on_cpu)

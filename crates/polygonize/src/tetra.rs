@@ -51,6 +51,20 @@ impl Grid {
         self.points.iter().map(|n| n.saturating_sub(1)).product()
     }
 
+    /// The grid point one step past `to` on the line from `from` (`2 to − from`), if the
+    /// grid holds it.
+    pub(crate) fn beyond(&self, from: usize, to: usize) -> Option<usize> {
+        let [nx, ny, nz] = self.points.map(|n| n as i64);
+        let coords = |p: usize| {
+            let p = p as i64;
+            [p % nx.max(1), (p / nx.max(1)) % ny.max(1), p / (nx * ny).max(1)]
+        };
+        let (f, t) = (coords(from), coords(to));
+        let q = [0, 1, 2].map(|k| 2 * t[k] - f[k]);
+        let inside = q.iter().zip([nx, ny, nz]).all(|(&c, n)| (0..n).contains(&c));
+        inside.then(|| ((q[2] * ny + q[1]) * nx + q[0]) as usize)
+    }
+
     pub(crate) fn index(&self, i: usize, j: usize, k: usize) -> usize {
         (k * self.points[1] + j) * self.points[0] + i
     }
@@ -264,8 +278,9 @@ pub fn ratio_form(density: vistel_field::Density, threshold: f64) -> impl Fn(f64
 type EdgeMesh = (Vec<(usize, usize)>, Vec<[u32; 3]>);
 
 /// How a grid's cells are cut into triangles.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Cells {
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Cells {
+    #[default]
     /// Six Kuhn tetrahedra per cell (the module notes).
     Tetrahedra,
     /// Marching cubes, each face decided by its own corners ([`crate::cubes`]).
@@ -371,9 +386,16 @@ impl EdgeIds {
 }
 
 /// CPU reference of the GPU extraction (`shaders/extract.wgsl`): the triangles [`extract`]
-/// makes, as a soup in cell order, each vertex linearly interpolated along its edge from the
-/// `f32` samples (no refinement; endpoints taken lower grid index first, as on the GPU).
-/// A sample counts as inside where it is positive; NaN samples skip their cells.
+/// makes, as a soup in cell order, each vertex placed along its edge from the `f32` samples
+/// (no refinement; endpoints taken lower grid index first, as on the GPU) at the nearer of
+/// two zeros, measured from the inside end: the linear one between the edge's samples, and
+/// the one extrapolated from the inside end and its neighbour one step further in (where
+/// that is sampled and larger). The nearer never lies outside the surface where the samples
+/// bend either way along the three points. Where they flatten out — beyond every support the
+/// ratio form of an object's field stops falling at `g* − 1`, and a low threshold leaves the
+/// support a few millimetres out — the linear zero overshoots, past the support itself,
+/// where the field has no gradient to shade by. A sample counts as inside where it is
+/// positive; NaN samples skip their cells.
 pub fn extract_linear(grid: &Grid, values: &[f32]) -> Vec<[DVec3; 3]> {
     extract_linear_as(grid, values, Cells::Tetrahedra)
 }
@@ -391,11 +413,20 @@ fn extract_linear_as(grid: &Grid, values: &[f32], cells: Cells) -> Vec<[DVec3; 3
     if values.len() != grid.point_count() || nx < 2 || ny < 2 || nz < 2 {
         return Vec::new();
     }
+    let at = |p: usize| grid.position_of(p).as_vec3();
     let lerp = |(a, b): (usize, usize)| {
         let (a, b) = if a < b { (a, b) } else { (b, a) };
-        let (pa, pb) = (grid.position_of(a).as_vec3(), grid.position_of(b).as_vec3());
         let (va, vb) = (values[a], values[b]);
-        (pa + (pb - pa) * (va / (va - vb))).as_dvec3()
+        let (i, o, vi, vo) = if va > 0.0 { (a, b, va, vb) } else { (b, a, vb, va) };
+        if let Some(vp) = grid.beyond(o, i).map(|p| values[p])
+            && vp > vi
+        {
+            let (inward, linear) = (vi / (vp - vi), vi / (vi - vo));
+            if inward < linear {
+                return (at(i) + (at(o) - at(i)) * inward).as_dvec3();
+            }
+        }
+        (at(a) + (at(b) - at(a)) * (va / (va - vb))).as_dvec3()
     };
     let state = |p: usize| (!values[p].is_nan()).then(|| values[p] > 0.0);
     let mut tris = Vec::new();

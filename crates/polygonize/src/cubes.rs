@@ -29,9 +29,10 @@ pub(crate) fn table() -> &'static Table {
     TABLE.get_or_init(|| (0..256).map(|case| case_triangles(case as u8)).collect())
 }
 
-/// The triangles of sign case `case` (bit `c` set: corner `c` of [`CORNER`] inside), each as
-/// three (inside corner, outside corner) edges, counter-clockwise seen from outside: the
-/// table the GPU's marching cubes reads (`shaders/extract.wgsl`), the one the CPU uses.
+/// The triangles of sign case `case` (bit `c` set: corner `c` inside, corners numbered
+/// `x + 2y + 4z`), each as three (inside corner, outside corner) edges, counter-clockwise
+/// seen from outside: the table the GPU's marching cubes reads (`shaders/extract.wgsl`),
+/// the one the CPU uses.
 pub fn case_triangles_of(case: u8) -> &'static [[(u8, u8); 3]] {
     &table()[case as usize]
 }

@@ -145,10 +145,15 @@ fn extraction(c: &mut Criterion, body: &Body, posed: &PosedBody) {
     g.sample_size(10);
     g.bench_function("cpu_exact_refined", |b| b.iter(|| black_box(extract(&grid, &values, &field))));
     g.bench_function("cpu_linear_reference", |b| b.iter(|| black_box(extract_linear(&grid, &values32))));
+    g.bench_function("cpu_linear_reference_cubes", |b| {
+        b.iter(|| black_box(vistel_polygonize::extract_linear_cubes(&grid, &values32)))
+    });
     match vistel_gpu::GpuContext::headless(vistel_gpu::AdapterPreference::HighPerformance) {
         Ok(ctx) => {
             eprintln!("GPU extraction on {}", ctx.describe());
             let stage = vistel_gpu::extract::ExtractStage::new(&ctx).expect("pipelines");
+            let cubes = vistel_gpu::extract::ExtractStage::with_cells(&ctx, vistel_gpu::extract::Cells::Cubes)
+                .expect("pipelines");
             let input = [vistel_gpu::extract::SampledGrid {
                 origin: grid.origin.as_vec3().to_array(),
                 cell: grid.cell as f32,
@@ -158,6 +163,9 @@ fn extraction(c: &mut Criterion, body: &Body, posed: &PosedBody) {
             }];
             g.bench_function("gpu_with_upload_and_readback", |b| {
                 b.iter(|| black_box(stage.run(&ctx, &input, 1 << 16).expect("extracts")))
+            });
+            g.bench_function("gpu_cubes_with_upload_and_readback", |b| {
+                b.iter(|| black_box(cubes.run(&ctx, &input, 1 << 16).expect("extracts")))
             });
         }
         Err(e) => eprintln!("no GPU adapter, GPU extraction not measured: {e}"),

@@ -310,3 +310,50 @@ fn gpu_region_surfaces_are_the_same_every_run() {
         }
     }
 }
+
+#[test]
+fn gpu_drawn_skins_are_shaded_like_the_cpu_ones() {
+    // Vertices placed from samples can lie beyond every support, where the field has no
+    // gradient: shaded from the field alone they faced straight up, bright patches at the
+    // inner elbow (up to 179° from the CPU skin's normal there). Every GPU vertex's normal
+    // within 20 cm of the elbow stays near the nearest CPU vertex's. (Elsewhere the GPU's
+    // fields differ by design: no contact between the eyes and the head.)
+    let f = Fixture::new();
+    let (body, baked, layout) = (&f.body, &f.baked, &f.layout);
+    let pose = posed(&[(Bone::LeftLowerArm, Motion::Flexion, 120.0), (Bone::LeftUpperArm, Motion::Abduction, 90.0)]);
+    let p = PosedBody::with_grids(body, baked, &pose).expect("poses");
+    let elbow = {
+        let (r, t) = p.skinning(Bone::LeftLowerArm.index()).expect("the bone");
+        let rest =
+            body.skeleton.forward_kinematics(Vec3::ZERO, glam::Quat::IDENTITY, &Pose::rest(Vec3::ZERO).rotations);
+        r * Vec3::from(rest[Bone::LeftLowerArm.index()].translation).as_dvec3() + t
+    };
+    let on_gpu = polygonize_regions_with(body, layout, &p, &f.gpu_drawn());
+    let on_cpu = polygonize_regions_with(body, layout, &p, &DrawnSurfaces { share: simplify::DEFAULT_SHARE });
+    let key = |q: glam::DVec3| (q / 0.01).floor().as_ivec3();
+    let mut buckets: std::collections::HashMap<glam::IVec3, Vec<(glam::DVec3, glam::DVec3)>> = Default::default();
+    for m in &on_cpu.meshes {
+        for (q, n) in m.mesh.positions.iter().zip(&m.normals) {
+            buckets.entry(key(*q)).or_default().push((*q, *n));
+        }
+    }
+    let (mut worst, mut checked) = (0.0f64, 0usize);
+    for m in &on_gpu.meshes {
+        for (q, n) in m.mesh.positions.iter().zip(&m.normals).filter(|(q, _)| q.distance(elbow) < 0.2) {
+            let k = key(*q);
+            let nearest = (-1..=1)
+                .flat_map(|x| (-1..=1).flat_map(move |y| (-1..=1).map(move |z| glam::IVec3::new(x, y, z))))
+                .filter_map(|d| buckets.get(&(k + d)))
+                .flatten()
+                .min_by(|a, b| a.0.distance(*q).total_cmp(&b.0.distance(*q)));
+            if let Some((_, cpu_normal)) = nearest {
+                let a = n.dot(*cpu_normal).clamp(-1.0, 1.0).acos().to_degrees();
+                worst = worst.max(a);
+                checked += 1;
+            }
+        }
+    }
+    eprintln!("{checked} vertices, the worst normal {worst:.0}° from the CPU skin's");
+    assert!(checked > 200, "{checked}");
+    assert!(worst < 60.0, "a GPU vertex's normal {worst:.0}° from the CPU skin's nearest");
+}

@@ -574,7 +574,7 @@ pub fn polygonize_regions_batch(items: &[BatchItem], surfaces: &dyn RegionSurfac
         .map(|((mut p, pending), item)| {
             let start = Instant::now();
             for (oi, (m, pending)) in p.meshes.iter_mut().zip(&pending).enumerate() {
-                crate::shade_listed(m, pending, &|v| crate::shade(item.posed, oi, v));
+                crate::shade_listed(m, pending, &|v| crate::shade_at(item.posed, oi, v));
             }
             p.extract_time += start.elapsed();
             p
@@ -605,7 +605,7 @@ pub fn polygonize_regions_batch_for_display(
                 .enumerate()
                 .map(|(oi, (m, pending))| {
                     let cell = item.layout.cell;
-                    crate::simplify::display_shaded(&m, &pending, cell, share, &|v| crate::shade(item.posed, oi, v))
+                    crate::simplify::display_shaded(&m, &pending, cell, share, &|v| crate::shade_at(item.posed, oi, v))
                 })
                 .collect();
             p.display_time += start.elapsed();

@@ -49,22 +49,82 @@ pub(crate) fn outward_normal(g: DVec3) -> DVec3 {
 /// A surface vertex's shading from object `object` of `body`: outward normal and colour, in
 /// one lookup per primitive ([`PosedBody::shade`]).
 pub(crate) fn shade(body: &PosedBody, object: usize, p: DVec3) -> (DVec3, DVec4) {
+    let (n, color) = shade_at(body, object, p);
+    (n.unwrap_or(DVec3::Y), color)
+}
+
+/// A vertex's shading from the field: its outward normal, `None` where the field has no
+/// gradient (a vertex placed from samples that lies beyond every support), and its colour.
+pub(crate) type Shading = (Option<DVec3>, DVec4);
+
+/// [`shade`], saying where the field gives no normal.
+pub(crate) fn shade_at(body: &PosedBody, object: usize, p: DVec3) -> Shading {
     let (f, color) = body.shade(object, p);
-    (outward_normal(f.gradient), color)
+    let g = f.gradient;
+    ((g.length_squared() > 0.0).then(|| -g.normalize()), color)
 }
 
 /// Shades the vertices `listed` of `m` by `shade` (side by side), into its normals and colours
-/// (an index past them is skipped).
-pub(crate) fn shade_listed(m: &mut ShadedMesh, listed: &[u32], shade: &(dyn Fn(DVec3) -> (DVec3, DVec4) + Sync)) {
+/// (an index past them is skipped). A vertex the field gives no normal takes its faces'
+/// (area-weighted) and its shaded neighbours' mean colour: without it, it would be drawn
+/// facing straight up in the default colour, a bright patch.
+pub(crate) fn shade_listed(m: &mut ShadedMesh, listed: &[u32], shade: &(dyn Fn(DVec3) -> Shading + Sync)) {
     let positions = &m.mesh.positions;
-    let shading: Vec<Option<(DVec3, DVec4)>> =
+    let shading: Vec<Option<Shading>> =
         listed.par_iter().map(|&v| positions.get(v as usize).map(|&p| shade(p))).collect();
+    let mut unknown = Vec::new();
     for (&v, s) in listed.iter().zip(shading) {
         if let (Some((n, c)), Some(normal), Some(color)) =
             (s, m.normals.get_mut(v as usize), m.colors.get_mut(v as usize))
         {
-            *normal = n;
             *color = c;
+            match n {
+                Some(n) => *normal = n,
+                None => unknown.push(v),
+            }
+        }
+    }
+    if !unknown.is_empty() {
+        shade_from_neighbours(m, &unknown);
+    }
+}
+
+/// Shades vertices `unknown` of `m` from their triangles: the normal of their faces
+/// (area-weighted; `+y` where they have none) and the mean colour of their neighbours that
+/// are not unknown themselves (their own colour where none is).
+fn shade_from_neighbours(m: &mut ShadedMesh, unknown: &[u32]) {
+    let n = m.mesh.positions.len();
+    let mut slot = vec![u32::MAX; n];
+    for (k, &v) in unknown.iter().enumerate() {
+        if let Some(s) = slot.get_mut(v as usize) {
+            *s = k as u32;
+        }
+    }
+    let mut normals = vec![DVec3::ZERO; unknown.len()];
+    let mut colors = vec![(DVec4::ZERO, 0usize); unknown.len()];
+    let p = &m.mesh.positions;
+    for t in &m.mesh.triangles {
+        if t.iter().any(|&v| v as usize >= n) || t.iter().all(|&v| slot[v as usize] == u32::MAX) {
+            continue;
+        }
+        let [a, b, c] = t.map(|v| p[v as usize]);
+        let face = (b - a).cross(c - a);
+        for &v in t {
+            let Some(&k) = slot.get(v as usize).filter(|&&k| k != u32::MAX) else { continue };
+            normals[k as usize] += face;
+            for &w in t {
+                if slot[w as usize] == u32::MAX {
+                    colors[k as usize].0 += m.colors[w as usize];
+                    colors[k as usize].1 += 1;
+                }
+            }
+        }
+    }
+    for (k, &v) in unknown.iter().enumerate() {
+        let v = v as usize;
+        m.normals[v] = normals[k].try_normalize().unwrap_or(DVec3::Y);
+        if let (sum, count @ 1..) = colors[k] {
+            m.colors[v] = sum / count as f64;
         }
     }
 }
@@ -180,7 +240,7 @@ pub fn polygonize_one_grid_for_display(body: &PosedBody, cell: f64, share: f64) 
     let unshaded =
         ShadedMesh { name: "body".into(), mesh, normals: vec![DVec3::ZERO; n], colors: vec![DVec4::ZERO; n], cells };
     let all: Vec<u32> = (0..n as u32).collect();
-    let mesh = simplify::display_shaded(&unshaded, &all, cell, share, &|p| shade_by_winner(body, p));
+    let mesh = simplify::display_shaded(&unshaded, &all, cell, share, &|p| shade_by_winner_at(body, p));
     OneGrid { mesh, field_time, points, extract_time, display_time: display.elapsed() }
 }
 
@@ -196,9 +256,15 @@ fn winner(body: &PosedBody, p: DVec3) -> Option<(usize, f64)> {
 
 /// A vertex of the one grid shaded by the object that wins there.
 fn shade_by_winner(body: &PosedBody, p: DVec3) -> (DVec3, DVec4) {
+    let (n, c) = shade_by_winner_at(body, p);
+    (n.unwrap_or(DVec3::Y), c)
+}
+
+/// [`shade_by_winner`], saying where the field gives no normal.
+fn shade_by_winner_at(body: &PosedBody, p: DVec3) -> Shading {
     match winner(body, p) {
-        Some((i, _)) => shade(body, i, p),
-        None => (DVec3::Y, DVec4::ONE),
+        Some((i, _)) => shade_at(body, i, p),
+        None => (None, DVec4::ONE),
     }
 }
 
@@ -230,4 +296,38 @@ fn one_grid_unshaded(
     let straighten = ratio_form(vistel_field::Density::Wyvill, objects.first().map_or(0.5, |o| o.threshold()));
     let mesh = tetra::extract_refined_as(&grid, &values, (&with_gradient, &field), &straighten, drawn);
     Some((mesh, (grid.cell_count(), grid.point_count()), field_time, start))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_vertex_the_field_gives_no_normal_is_shaded_from_its_faces_and_neighbours() {
+        // An octahedron, outward: vertex 0 at +x has no gradient; the others are red.
+        let positions = vec![DVec3::X, -DVec3::X, DVec3::Y, -DVec3::Y, DVec3::Z, -DVec3::Z];
+        let triangles = vec![[0, 2, 4], [0, 4, 3], [0, 3, 5], [0, 5, 2], [1, 4, 2], [1, 3, 4], [1, 5, 3], [1, 2, 5]];
+        let n = positions.len();
+        let mut m = ShadedMesh {
+            name: "octahedron".into(),
+            mesh: TriangleMesh { positions, triangles },
+            normals: vec![DVec3::ZERO; n],
+            colors: vec![DVec4::ZERO; n],
+            cells: 0,
+        };
+        assert!(check(&m.mesh).volume > 0.0, "outward");
+        let red = DVec4::new(1.0, 0.0, 0.0, 1.0);
+        let listed: Vec<u32> = (0..n as u32).collect();
+        shade_listed(&mut m, &listed, &|p: DVec3| {
+            if p == DVec3::X { (None, DVec4::ONE) } else { (Some(p.normalize()), red) }
+        });
+        assert!(m.normals[0].distance(DVec3::X) < 1e-12, "{:?}", m.normals[0]);
+        assert_eq!(m.colors[0], red, "the neighbours' colour, not the default");
+        assert_eq!(m.normals[1], -DVec3::X);
+        // A vertex with no neighbour shaded keeps its own colour; its normal still comes from
+        // its faces.
+        shade_listed(&mut m, &listed, &|p: DVec3| (None, DVec4::new(p.x, p.y, p.z, 1.0)));
+        assert!(m.normals[2].distance(DVec3::Y) < 1e-12);
+        assert_eq!(m.colors[2], DVec4::new(0.0, 1.0, 0.0, 1.0));
+    }
 }

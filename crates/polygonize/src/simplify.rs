@@ -459,7 +459,7 @@ pub(crate) fn display_shaded(
     pending: &[u32],
     cell: f64,
     share: f64,
-    shade: &(dyn Fn(DVec3) -> (DVec3, glam::DVec4) + Sync),
+    shade: &(dyn Fn(DVec3) -> crate::Shading + Sync),
 ) -> ShadedMesh {
     let (mut out, kept) = shown(m, cell, share);
     // The pending vertices in the kept mesh's numbering.

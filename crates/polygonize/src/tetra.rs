@@ -280,8 +280,8 @@ type EdgeMesh = (Vec<(usize, usize)>, Vec<[u32; 3]>);
 /// How a grid's cells are cut into triangles.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Cells {
-    #[default]
     /// Six Kuhn tetrahedra per cell (the module notes).
+    #[default]
     Tetrahedra,
     /// Marching cubes, each face decided by its own corners ([`crate::cubes`]).
     Cubes,

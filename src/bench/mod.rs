@@ -523,9 +523,12 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     // zipping) wherever `--collapse` draws them collapsed.
     let gpu = resident
         .as_ref()
-        .map(|r| match args.collapse > 0.0 {
-            true => GpuSurfaces::drawn(&ctx, &[&body], r, args.collapse),
-            false => GpuSurfaces::new(&ctx, &[&body], r),
+        .map(|r| {
+            if args.collapse > 0.0 {
+                GpuSurfaces::drawn(&ctx, &[&body], r, args.collapse)
+            } else {
+                GpuSurfaces::new(&ctx, &[&body], r)
+            }
         })
         .transpose()?;
     let inner: Box<dyn RegionSurfaces + '_> = match (&gpu, args.collapse > 0.0) {

@@ -21,8 +21,7 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 use vistel_avatar::{Body, PosedBody};
 use vistel_polygonize::{
-    CpuSurfaces, DrawnSurfaces, RegionGrid, RegionSurfaces, Surfaces, TriangleMesh, extract_linear,
-    extract_linear_cubes,
+    CpuSurfaces, DrawnSurfaces, RegionGrid, RegionSurfaces, Surfaces, TriangleMesh, extract_linear_as,
 };
 
 /// What the GPU did over the frames it polygonized.
@@ -61,6 +60,26 @@ pub struct GpuRunStats {
     pub cpu_fallbacks: usize,
     /// The last error, if any.
     pub last_error: Option<String>,
+}
+
+impl GpuRunStats {
+    /// Adds one batch's counts and times (`batch`'s fallbacks and error are not counted:
+    /// a batch the GPU made has none).
+    fn add(&mut self, batch: &GpuRunStats) {
+        self.batches += batch.batches;
+        self.points += batch.points;
+        self.triangles += batch.triangles;
+        self.misses += batch.misses;
+        self.patched += batch.patched;
+        self.gpu_time += batch.gpu_time;
+        self.field_time += batch.field_time;
+        self.extract_time += batch.extract_time;
+        self.read_time += batch.read_time;
+        self.weld_time += batch.weld_time;
+        self.bytes_up += batch.bytes_up;
+        self.bytes_down += batch.bytes_down;
+        self.extractions += batch.extractions;
+    }
 }
 
 /// The region surfaces of the avatars of a [`ResidentGrids`] made on the GPU, a whole batch
@@ -195,8 +214,8 @@ impl<'a> GpuSurfaces<'a> {
 
     /// The CPU reference of [`GpuSurfaces::surfaces_batch`]: the same field jobs evaluated by
     /// `field_grid::evaluate_cpu` against `baked` (the avatars in upload order), the missed
-    /// points patched the same way, extracted by `extract_linear` (`extract_linear_cubes` for
-    /// [`GpuSurfaces::drawn`]), welded the same way. Per item, per grid.
+    /// points patched the same way, extracted by `extract_linear_as` with the stage's cells
+    /// (marching cubes for [`GpuSurfaces::drawn`]), welded the same way. Per item, per grid.
     pub fn reference(
         &self,
         baked: &[&vistel_avatar::BakedBody],
@@ -216,12 +235,11 @@ impl<'a> GpuSurfaces<'a> {
             }
             let grid =
                 vistel_polygonize::Grid { origin: job.origin, cell: job.cell, points: job.points.map(|n| n as usize) };
-            let soup = match self.extract.cells() {
-                Cells::Tetrahedra => extract_linear(&grid, &values),
-                Cells::Cubes => extract_linear_cubes(&grid, &values),
-            };
-            let soup: Vec<SoupTriangle> =
-                soup.into_iter().enumerate().map(|(k, t)| (t.map(|p| p.as_vec3().to_array()), 0, k as u64)).collect();
+            let soup: Vec<SoupTriangle> = extract_linear_as(&grid, &values, self.extract.cells())
+                .into_iter()
+                .enumerate()
+                .map(|(k, t)| (t.map(|p| p.as_vec3().to_array()), 0, k as u64))
+                .collect();
             meshes.push(weld(soup, 1).pop().unwrap_or_default());
         }
         Ok(per_item(batch, meshes))
@@ -367,19 +385,7 @@ impl RegionSurfaces for GpuSurfaces<'_> {
         match self.on_gpu(batch) {
             Ok((meshes, made)) => {
                 if let Ok(mut s) = self.stats.lock() {
-                    s.batches += made.batches;
-                    s.points += made.points;
-                    s.triangles += made.triangles;
-                    s.misses += made.misses;
-                    s.patched += made.patched;
-                    s.bytes_up += made.bytes_up;
-                    s.bytes_down += made.bytes_down;
-                    s.extractions += made.extractions;
-                    s.field_time += made.field_time;
-                    s.extract_time += made.extract_time;
-                    s.read_time += made.read_time;
-                    s.weld_time += made.weld_time;
-                    s.gpu_time += start.elapsed();
+                    s.add(&GpuRunStats { gpu_time: start.elapsed(), ..made });
                 }
                 // Each body's grid points, as dispatched.
                 meshes

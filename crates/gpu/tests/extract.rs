@@ -8,7 +8,7 @@ use std::collections::HashMap;
 use vistel_gpu::extract::{Cells, ExtractStage, SampledGrid};
 use vistel_gpu::{AdapterPreference, GpuContext};
 use vistel_polygonize::{
-    Grid, TriangleMesh, check, extract, extract_linear, extract_linear_cubes, sample, sample_where,
+    Grid, TriangleMesh, check, extract, extract_linear, extract_linear_as, extract_linear_cubes, sample, sample_where,
 };
 
 fn context() -> GpuContext {
@@ -195,11 +195,7 @@ fn clamped_samples_do_not_pull_vertices_out_of_the_support() {
     for (cells, most) in [(Cells::Tetrahedra, 0.006), (Cells::Cubes, 0.0015)] {
         let stage = ExtractStage::with_cells(&ctx, cells).expect("pipelines");
         let out = stage.run(&ctx, &[sampled(&g, &v)], 1 << 14).expect("extracts");
-        let cpu = match cells {
-            Cells::Tetrahedra => extract_linear(&g, &v),
-            Cells::Cubes => extract_linear_cubes(&g, &v),
-        };
-        assert_same(&out.triangles, 0, &cpu, 1e-5);
+        assert_same(&out.triangles, 0, &extract_linear_as(&g, &v, cells), 1e-5);
         // How far the vertices lie off the sphere, and the farthest out.
         let radii: Vec<f64> =
             out.triangles.iter().flat_map(|t| t.0).map(|p| (Vec3::from(p).as_dvec3() - c).length()).collect();

@@ -54,15 +54,17 @@ impl Grid {
     /// The grid point one step past `to` on the line from `from` (`2 to − from`), if the
     /// grid holds it.
     pub(crate) fn beyond(&self, from: usize, to: usize) -> Option<usize> {
-        let [nx, ny, nz] = self.points.map(|n| n as i64);
-        let coords = |p: usize| {
-            let p = p as i64;
-            [p % nx.max(1), (p / nx.max(1)) % ny.max(1), p / (nx * ny).max(1)]
-        };
-        let (f, t) = (coords(from), coords(to));
-        let q = [0, 1, 2].map(|k| 2 * t[k] - f[k]);
-        let inside = q.iter().zip([nx, ny, nz]).all(|(&c, n)| (0..n).contains(&c));
-        inside.then(|| ((q[2] * ny + q[1]) * nx + q[0]) as usize)
+        let (f, t) = (self.coords(from), self.coords(to));
+        let q: [Option<usize>; 3] =
+            std::array::from_fn(|k| (2 * t[k]).checked_sub(f[k]).filter(|&c| c < self.points[k]));
+        let [Some(i), Some(j), Some(k)] = q else { return None };
+        Some(self.index(i, j, k))
+    }
+
+    /// The `(i, j, k)` of point `idx` (x fastest).
+    fn coords(&self, idx: usize) -> [usize; 3] {
+        let [nx, ny, _] = self.points;
+        [idx % nx, (idx / nx) % ny, idx / (nx * ny)]
     }
 
     pub(crate) fn index(&self, i: usize, j: usize, k: usize) -> usize {
@@ -75,9 +77,7 @@ impl Grid {
     }
 
     fn position_of(&self, idx: usize) -> DVec3 {
-        let i = idx % self.points[0];
-        let j = (idx / self.points[0]) % self.points[1];
-        let k = idx / (self.points[0] * self.points[1]);
+        let [i, j, k] = self.coords(idx);
         self.position(i, j, k)
     }
 }
@@ -407,8 +407,8 @@ pub fn extract_linear_cubes(grid: &Grid, values: &[f32]) -> Vec<[DVec3; 3]> {
     extract_linear_as(grid, values, Cells::Cubes)
 }
 
-/// [`extract_linear`] with the cells cut by `cells`.
-fn extract_linear_as(grid: &Grid, values: &[f32], cells: Cells) -> Vec<[DVec3; 3]> {
+/// [`extract_linear`] with the cells cut by `cells` (marching cubes: [`extract_linear_cubes`]).
+pub fn extract_linear_as(grid: &Grid, values: &[f32], cells: Cells) -> Vec<[DVec3; 3]> {
     let [nx, ny, nz] = grid.points;
     if values.len() != grid.point_count() || nx < 2 || ny < 2 || nz < 2 {
         return Vec::new();

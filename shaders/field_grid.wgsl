@@ -13,7 +13,7 @@
 struct BakedGridDesc {
     // Rest-frame position of node (0, 0, 0) (xyz) and the node spacing (w).
     origin_cell: vec4<f32>,
-    // Nodes along x, y, z; first texel in `texels`.
+    // Nodes along x, y, z; first node in `ratios`.
     dims_offset: vec4<u32>,
     // The density as a polynomial in u = g², ascending (kind 0).
     density: vec4<f32>,
@@ -48,8 +48,8 @@ struct SampleJob {
     // Points along x, y, z; first output value.
     points: vec4<u32>,
     // x: first entry in `entries`, y: entry count (the segments it places), z: its first
-    // point in the dispatch, w: 1 where blending is restricted to the entries' masks (see
-    // `restricted`), 0 for Σf.
+    // point over all jobs (not read: each brick has a workgroup of its own), w: 1 where
+    // blending is restricted to the entries' masks (see `restricted`), 0 for Σf.
     instances: vec4<u32>,
     // x: the object's threshold T; y: 1 for the ratio form g* − f⁻¹(Σf) (see `evaluate`),
     // 0 for F itself; z: the ratio form's density kind (as BakedGridDesc.kind.x); w: g* = f⁻¹(T).
@@ -76,7 +76,8 @@ struct FieldParams {
     _pad: vec2<u32>,
 }
 
-@group(0) @binding(0) var<storage, read> texels: array<vec4<u32>>;
+// Each baked grid's distance ratios g (vistel_avatar::GridTexel::value), one per node.
+@group(0) @binding(0) var<storage, read> ratios: array<f32>;
 @group(0) @binding(1) var<storage, read> grids: array<BakedGridDesc>;
 @group(0) @binding(2) var<storage, read> instances: array<SegmentInstance>;
 @group(0) @binding(3) var<storage, read> jobs: array<SampleJob>;
@@ -191,8 +192,7 @@ fn lookup(gi: u32, r: vec3<f32>) -> f32 {
         let w3 = select(vec3<f32>(1.0) - t, t, d == vec3<u32>(1u));
         let w = w3.x * w3.y * w3.z;
         let k = cell + d;
-        let texel = texels[desc.dims_offset.w + (k.z * n.y + k.y) * n.x + k.x];
-        g = g + w * bitcast<f32>(texel.x);
+        g = g + w * ratios[desc.dims_offset.w + (k.z * n.y + k.y) * n.x + k.x];
     }
     return density(desc, g);
 }
@@ -347,29 +347,28 @@ fn restricted(job: SampleJob, count: u32, p: vec3<f32>) -> f32 {
 // Per invocation: the primitives whose value is not zero.
 var<private> live: array<u32, 64>;
 
-// The job holding dispatch point `i` (jobs are in point order).
-fn job_of(i: u32) -> u32 {
-    var lo = 0u;
-    var hi = params.jobs;
-    while (hi - lo > 1u) {
-        let mid = (lo + hi) / 2u;
-        if (jobs[mid].instances.z <= i) {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    return lo;
-}
-
+// One workgroup per job (brick): its invocations take the brick's points in turn, so no
+// invocation searches for its job.
 @compute @workgroup_size(64)
-fn evaluate(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let i = id.x + id.y * groups.x * 64u;
-    if (i >= params.points) {
+fn evaluate(
+    @builtin(workgroup_id) group: vec3<u32>,
+    @builtin(local_invocation_index) lane: u32,
+    @builtin(num_workgroups) groups: vec3<u32>,
+) {
+    let j = group.x + group.y * groups.x;
+    if (j >= params.jobs) {
         return;
     }
-    let job = jobs[job_of(i)];
-    let local = i - job.instances.z;
+    let job = jobs[j];
+    let n = job.points.xyz;
+    let count = n.x * n.y * n.z;
+    for (var local = lane; local < count; local = local + 64u) {
+        evaluate_point(job, local);
+    }
+}
+
+// The value of point `local` (x fastest) of `job`.
+fn evaluate_point(job: SampleJob, local: u32) {
     let n = job.points.xyz;
     let c = vec3<u32>(local % n.x, (local / n.x) % n.y, local / (n.x * n.y));
     let p = job.origin_cell.xyz + vec3<f32>(c) * job.origin_cell.w;

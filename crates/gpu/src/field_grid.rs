@@ -61,7 +61,8 @@ pub struct SampleJob {
     /// Points along x, y, z; first output value.
     pub points: [u32; 4],
     /// First entry and entry count in the brick entries (the segments it places, see
-    /// `shaders/field_grid.wgsl`), first point in the dispatch, 1 where blending is
+    /// `shaders/field_grid.wgsl`), first point over all jobs (the shader runs a workgroup
+    /// per brick and does not read it), 1 where blending is
     /// restricted.
     pub instances: [u32; 4],
     /// Threshold `T` (x), 1 for the ratio form (y), its density kind (z), `g* = f⁻¹(T)` (w).
@@ -210,7 +211,8 @@ const CULL_MARGIN: f64 = 1e-3;
 /// The baked grids of several avatars, on the GPU.
 #[derive(Debug)]
 pub struct ResidentGrids {
-    texels: wgpu::Buffer,
+    /// Every grid's distance ratios (`GridTexel::value`), one `f32` per node.
+    ratios: wgpu::Buffer,
     grids: wgpu::Buffer,
     /// Per avatar, per segment: (first grid, grid count, support box).
     segments: Vec<Vec<(u32, u32, vistel_field::Aabb)>>,
@@ -220,15 +222,15 @@ pub struct ResidentGrids {
 impl ResidentGrids {
     /// Uploads the grids of `avatars` (their order gives [`FieldJob::avatar`]).
     pub fn new(ctx: &GpuContext, avatars: &[&BakedBody]) -> Result<Self> {
-        let (mut texels, mut descs, mut segments) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut ratios, mut descs, mut segments) = (Vec::new(), Vec::new(), Vec::new());
         for baked in avatars {
             let mut per = Vec::new();
             for seg in &baked.segments {
                 let first = descs.len() as u32;
                 let (coeffs, kind) = density_form(seg.exact().density(0).unwrap_or(Density::Wyvill));
                 for g in seg.grids() {
-                    let offset = u32::try_from(texels.len())
-                        .map_err(|_| GpuError::InvalidInput("too many grid texels".into()))?;
+                    let offset = u32::try_from(ratios.len())
+                        .map_err(|_| GpuError::InvalidInput("too many grid nodes".into()))?;
                     let [nx, ny, nz] = g.dims().map(|n| n as u32);
                     let o = g.origin().as_vec3();
                     descs.push(BakedGridDesc {
@@ -237,7 +239,9 @@ impl ResidentGrids {
                         density: coeffs,
                         kind: [kind, 0, 0, 0],
                     });
-                    texels.extend_from_slice(g.texels());
+                    // The field pass reads the distance ratios alone (a quarter of the bytes
+                    // of whole texels).
+                    ratios.extend(g.texels().iter().map(|t| t.value));
                 }
                 per.push((first, descs.len() as u32 - first, seg.bounds()));
             }
@@ -246,10 +250,10 @@ impl ResidentGrids {
         if descs.is_empty() {
             // Keep the bindings valid.
             descs.push(BakedGridDesc::zeroed());
-            texels.push(vistel_avatar::GridTexel::zeroed());
+            ratios.push(0.0f32);
         }
         let limit = ctx.device.limits().max_storage_buffer_binding_size;
-        let bytes = std::mem::size_of_val(texels.as_slice()) as u64;
+        let bytes = std::mem::size_of_val(ratios.as_slice()) as u64;
         if bytes > limit {
             return Err(GpuError::InvalidInput(format!(
                 "{bytes} bytes of field grids exceed the device's storage binding limit of {limit}"
@@ -263,14 +267,14 @@ impl ResidentGrids {
             })
         };
         Ok(ResidentGrids {
-            texels: init("field grid texels", bytemuck::cast_slice(&texels)),
+            ratios: init("field grid ratios", bytemuck::cast_slice(&ratios)),
             grids: init("field grid descs", bytemuck::cast_slice(&descs)),
             segments,
             bytes,
         })
     }
 
-    /// Bytes of grid texels on the GPU.
+    /// Bytes of grid values on the GPU.
     pub fn bytes(&self) -> u64 {
         self.bytes
     }
@@ -709,7 +713,7 @@ impl FieldStage {
         });
         let layout = self.pipeline.get_bind_group_layout(0);
         let buffers =
-            [&grids.texels, &grids.grids, &inst_buf, &job_buf, &values, &misses, &param_buf, &ball_buf, &entry_buf];
+            [&grids.ratios, &grids.grids, &inst_buf, &job_buf, &values, &misses, &param_buf, &ball_buf, &entry_buf];
         let entries: Vec<wgpu::BindGroupEntry> = buffers
             .iter()
             .enumerate()
@@ -725,7 +729,8 @@ impl FieldStage {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes: None });
             pass.set_pipeline(&self.pipeline);
             pass.set_bind_group(0, &bind, &[]);
-            let groups = points.div_ceil(64);
+            // One workgroup per brick.
+            let groups = sample_jobs.len() as u32;
             let (x, y) = if groups <= 65_535 { (groups, 1) } else { (65_535, groups.div_ceil(65_535)) };
             pass.dispatch_workgroups(x, y, 1);
         }

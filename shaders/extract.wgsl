@@ -290,12 +290,10 @@ fn tetra(k: vec4<u32>, corner: array<vec3<u32>, 8>, inside: array<bool, 8>) {
 var<private> g_corner: array<vec3<u32>, 8>;
 var<private> g_inside: array<bool, 8>;
 
-// Loads dispatch cell `cell` (its grid, corners and their signs); whether the surface
-// crosses it (corners on both sides, none of them left out).
-fn load_cell(cell: u32) -> bool {
-    // The cell's grid: the last whose first cell is at most `cell` (first cells ascend; a
-    // grid of no cells shares its first cell with the next), by bisection — a meeting's
-    // frame has hundreds of grids.
+// The grid of dispatch cell `cell`: the last whose first cell is at most `cell` (first
+// cells ascend; a grid of no cells shares its first cell with the next), by bisection — a
+// meeting's frame has hundreds of grids.
+fn grid_of(cell: u32) -> u32 {
     var g = 0u;
     var hi = max(params.grids, 1u);
     while (hi - g > 1u) {
@@ -306,6 +304,13 @@ fn load_cell(cell: u32) -> bool {
             hi = m;
         }
     }
+    return g;
+}
+
+// Loads dispatch cell `cell` (its grid, corners and their signs); whether the surface
+// crosses it (corners on both sides, none of them left out).
+fn load_cell(cell: u32) -> bool {
+    let g = grid_of(cell);
     g_index = g;
     g_desc = grids[g];
     let p = g_desc.points;
@@ -329,11 +334,36 @@ fn load_cell(cell: u32) -> bool {
     return any_in && any_out;
 }
 
+// Whether the surface crosses dispatch cell `cell`: `load_cell`'s answer without keeping
+// the cell's corners (pass 1 needs nothing else, and on a SIMD rasterizer the private
+// corner arrays cost most of the pass).
+fn is_crossed(cell: u32) -> bool {
+    let g = grid_of(cell);
+    let p = grids[g].points;
+    let local = cell - grids[g].first_cell.x;
+    let cx = p.x - 1u;
+    let cy = p.y - 1u;
+    let base = vec3<u32>(local % cx, (local / cx) % cy, local / (cx * cy));
+    let first = p.w + (base.z * p.y + base.y) * p.x + base.x;
+    let layer = p.x * p.y;
+    var any_in = false;
+    var any_out = false;
+    for (var c = 0u; c < 8u; c++) {
+        let value = values[first + (c & 1u) + ((c >> 1u) & 1u) * p.x + (c >> 2u) * layer];
+        if (is_nan(value)) {
+            return false;
+        }
+        any_in = any_in || value > 0.0;
+        any_out = any_out || !(value > 0.0);
+    }
+    return any_in && any_out;
+}
+
 // Pass 1, one invocation per cell of every grid: the crossed cells listed.
 @compute @workgroup_size(64)
 fn classify(@builtin(global_invocation_id) id: vec3<u32>) {
     let cell = id.x + id.y * 65535u * 64u;
-    if (cell >= params.cells || !load_cell(cell)) {
+    if (cell >= params.cells || !is_crossed(cell)) {
         return;
     }
     crossed[atomicAdd(&counter[2], 1u)] = cell;

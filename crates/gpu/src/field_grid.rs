@@ -390,6 +390,31 @@ impl ResidentGrids {
     }
 }
 
+/// How far past (or short of) a brick's reach a mask zone is still taken to reach it (or
+/// to hold it all), metres: the shader measures in `f32`.
+const MASK_MARGIN: f64 = 1e-4;
+
+/// The mask zones the shader tests for the points of a brick spanning `bounds` (a point is
+/// sampled within 1.75 cells of a zone, `FieldJob::samples`): those that can hold one of
+/// its points within reach, the nearest first (a point near any zone stops at it); `None`
+/// when one zone holds every point of the brick within reach, so that no point is tested.
+/// A zone's distance is 1-Lipschitz, so its value at the brick's centre bounds it over the
+/// brick.
+fn brick_zones(near: &[Zone], cell: f64, bounds: Aabb) -> Option<Vec<&Zone>> {
+    let sample_reach = 1.75 * cell;
+    let (centre, half_diagonal) = (bounds.center(), 0.5 * bounds.size().length());
+    let mut by_distance: Vec<(f64, &Zone)> = near
+        .iter()
+        .map(|z| (z.distance(centre), z))
+        .filter(|&(d, _)| d - half_diagonal < sample_reach + MASK_MARGIN)
+        .collect();
+    by_distance.sort_by(|a, b| a.0.total_cmp(&b.0));
+    if by_distance.first().is_some_and(|&(d, _)| d + half_diagonal < sample_reach - MASK_MARGIN) {
+        return None;
+    }
+    Some(by_distance.into_iter().map(|(_, z)| z).collect())
+}
+
 /// Most points of one frame's field evaluation (2²⁸: a gigabyte of values, far more than a
 /// device holds; each job is checked before its bricks are laid out).
 const MAX_POINTS: u32 = 1 << 28;
@@ -433,13 +458,12 @@ impl Laid {
     /// places.
     fn brick(&mut self, job: &FieldJob, reaching: &[(usize, Aabb, u32)], crease_locals: &[(usize, usize)], b: Brick) {
         let reach = b.bounds.expanded(CULL_MARGIN);
-        // The shader samples a point within 1.75 cells of a zone (`FieldJob::samples`).
-        let zone_reach = 1.75 * job.cell + CULL_MARGIN;
-        let mut near: Vec<&Zone> =
-            job.near.iter().filter(|z| !z.bounds().expanded(zone_reach).intersection(b.bounds).is_empty()).collect();
+        let zones = brick_zones(&job.near, job.cell, b.bounds);
+        let covered = zones.is_none();
+        let mut near: Vec<&Zone> = zones.unwrap_or_default();
         // Every point of a brick out of reach of all the zones is left out: one zone, far
         // from all of them, says so, and nothing is placed.
-        let left_out = !job.near.is_empty() && near.is_empty();
+        let left_out = !job.near.is_empty() && near.is_empty() && !covered;
         if left_out {
             near.extend(job.near.first());
         }
@@ -814,6 +838,70 @@ pub fn evaluate_cpu(avatars: &[&BakedBody], jobs: &[FieldJob]) -> FieldValues {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A brick's zones: none left out that a point of the brick lies within reach of, none
+    /// listed that no point does by more than the margin, and a brick said to be held whole
+    /// has every point within reach — over random bricks against balls and turned boxes.
+    #[test]
+    fn a_brick_lists_the_zones_its_points_can_be_near_and_none_when_one_holds_them_all() {
+        // A xorshift generator: numbers in [0, 1) and points in the unit cube.
+        struct Rng(u64);
+        impl Rng {
+            fn f(&mut self) -> f64 {
+                self.0 ^= self.0 << 13;
+                self.0 ^= self.0 >> 7;
+                self.0 ^= self.0 << 17;
+                (self.0 >> 11) as f64 / (1u64 << 53) as f64
+            }
+            fn v(&mut self) -> DVec3 {
+                DVec3::new(self.f(), self.f(), self.f())
+            }
+        }
+        let mut rng = Rng(0x2545_f491_4f6c_dd1d);
+        let cell = 0.02;
+        let (mut held, mut partial, mut out) = (0, 0, 0);
+        for _ in 0..400 {
+            let zones = vec![
+                Zone::ball(rng.v() * 0.4, 0.02 + 0.25 * rng.f()),
+                Zone::Box {
+                    centre: rng.v() * 0.4,
+                    rotation: glam::DQuat::from_euler(glam::EulerRot::XYZ, rng.f() * 3.0, rng.f() * 3.0, rng.f() * 3.0),
+                    half: DVec3::new(0.05, 0.03, 0.02) + rng.v() * 0.15,
+                    round: 0.01,
+                },
+            ];
+            let origin = rng.v() * 0.4;
+            let dims = [2 + (rng.f() * 7.0) as u32, 2 + (rng.f() * 7.0) as u32, 2 + (rng.f() * 7.0) as u32];
+            let span = DVec3::new(dims[0] as f64, dims[1] as f64, dims[2] as f64) - DVec3::ONE;
+            let bounds = Aabb::new(origin, origin + span * cell);
+            let points: Vec<DVec3> = (0..dims[2])
+                .flat_map(|k| (0..dims[1]).flat_map(move |j| (0..dims[0]).map(move |i| (i, j, k))))
+                .map(|(i, j, k)| origin + DVec3::new(i as f64, j as f64, k as f64) * cell)
+                .collect();
+            let reach = 1.75 * cell;
+            match brick_zones(&zones, cell, bounds) {
+                None => {
+                    held += 1;
+                    assert!(points.iter().all(|&p| zones.iter().any(|z| z.distance(p) < reach)));
+                }
+                Some(listed) => {
+                    if listed.is_empty() {
+                        out += 1
+                    } else {
+                        partial += 1
+                    }
+                    for z in &zones {
+                        let nearest = points.iter().map(|&p| z.distance(p)).fold(f64::INFINITY, f64::min);
+                        let is_listed = listed.iter().any(|l| std::ptr::eq(*l, z));
+                        assert!(is_listed || nearest >= reach, "a zone {nearest} m from the brick left out");
+                    }
+                    let d: Vec<f64> = listed.iter().map(|z| z.distance(bounds.center())).collect();
+                    assert!(d.windows(2).all(|w| w[0] <= w[1]), "nearest first: {d:?}");
+                }
+            }
+        }
+        assert!(held > 20 && partial > 20 && out > 20, "held {held}, partial {partial}, out of reach {out}");
+    }
 
     /// The shader inverts every even density as the shaped family `(1 − u)² (1 + k u)` with
     /// `k` its `u³` coefficient: each density the field crate offers has that form.

@@ -220,6 +220,32 @@ fn a_masked_job_evaluates_only_the_points_near_its_zones() {
 }
 
 #[test]
+fn bricks_held_by_a_zone_or_beyond_all_skip_the_same_points_as_the_cpu() {
+    // A ball large enough to hold whole bricks (1 cm cells, bricks 7 cm across): those are
+    // evaluated without a test per point, the bricks beyond every zone left out, the rest
+    // tested point by point — the CPU tests every point.
+    let (ctx, body, baked, grids) = setup();
+    let posed = PosedBody::with_grids(&body, &baked, &pose()).expect("poses");
+    let mut jobs = joint_jobs(&body, &posed, 0, 0.2, 0.01);
+    for j in &mut jobs {
+        let centre = j.origin + DVec3::splat(0.1);
+        j.near = vec![Zone::ball(centre + DVec3::splat(0.02), 0.075), Zone::ball(centre - DVec3::splat(0.07), 0.01)];
+    }
+    let gpu = FieldStage::new(&ctx).expect("pipeline").evaluate(&ctx, &grids, &jobs).expect("evaluates");
+    let cpu = evaluate_cpu(&[&baked], &jobs);
+    let skipped = gpu.values.iter().filter(|v| v.is_nan()).count();
+    assert!(skipped > gpu.values.len() / 4 && skipped < 3 * gpu.values.len() / 4, "{skipped} of {}", gpu.values.len());
+    let mut worst = 0.0f32;
+    for (k, (a, b)) in gpu.values.iter().zip(&cpu.values).enumerate() {
+        assert_eq!(a.is_nan(), b.is_nan(), "point {k}: GPU {a}, CPU {b}");
+        if !a.is_nan() {
+            worst = worst.max((a - b).abs());
+        }
+    }
+    assert!(worst < 2e-3, "fields differ by {worst}");
+}
+
+#[test]
 fn gpu_values_are_extracted_on_the_gpu_like_the_cpu_extracts_them() {
     let (ctx, body, baked, grids) = setup();
     let posed = PosedBody::with_grids(&body, &baked, &pose()).expect("poses");

@@ -839,9 +839,9 @@ pub fn evaluate_cpu(avatars: &[&BakedBody], jobs: &[FieldJob]) -> FieldValues {
 mod tests {
     use super::*;
 
-    /// A brick's zones: none left out that a point of the brick lies within reach of, none
-    /// listed that no point does by more than the margin, and a brick said to be held whole
-    /// has every point within reach — over random bricks against balls and turned boxes.
+    /// A brick's zones: none left out that a point of the brick lies within reach of, the
+    /// nearest first, and a brick said to be held whole has every point within reach of a
+    /// zone — over random bricks against balls and turned boxes.
     #[test]
     fn a_brick_lists_the_zones_its_points_can_be_near_and_none_when_one_holds_them_all() {
         // A xorshift generator: numbers in [0, 1) and points in the unit cube.

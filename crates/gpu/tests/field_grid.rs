@@ -5,7 +5,7 @@
 use glam::{DVec3, Vec3};
 use vistel_avatar::{BakedBody, Body, BodyParams, GridSettings, Pose, PosedBody};
 use vistel_gpu::extract::{ExtractOutput, ExtractStage, GridShape, SampledGrid};
-use vistel_gpu::field_grid::{FieldForm, FieldJob, FieldStage, ResidentGrids, evaluate_cpu};
+use vistel_gpu::field_grid::{FieldForm, FieldJob, FieldStage, FieldValues, ResidentGrids, evaluate_cpu};
 use vistel_gpu::{AdapterPreference, GpuContext};
 use vistel_humanoid::{Bone, Motion};
 use vistel_polygonize::{Grid, Zone, extract_linear};
@@ -174,26 +174,38 @@ fn the_gpu_evaluates_local_blends_and_contacts_like_the_cpu() {
     assert!(linked > 100, "only {linked} points where the links matter");
 }
 
-#[test]
-fn a_masked_job_evaluates_only_the_points_near_its_zones() {
+/// The test pose's joint jobs (20 cm, 1 cm cells), each masked by the zones `zones` gives
+/// for its centre and in `form`, evaluated on the GPU and by the CPU reference: the jobs,
+/// the GPU's values, the CPU's, and the baked body.
+fn masked_jobs(
+    zones: impl Fn(DVec3) -> Vec<Zone>,
+    form: FieldForm,
+) -> (Vec<FieldJob>, FieldValues, FieldValues, BakedBody) {
     let (ctx, body, baked, grids) = setup();
     let posed = PosedBody::with_grids(&body, &baked, &pose()).expect("poses");
     let mut jobs = joint_jobs(&body, &posed, 0, 0.2, 0.01);
     for j in &mut jobs {
-        let centre = j.origin + DVec3::splat(0.1);
-        // A ball, and a turned box (the GPU and the CPU must skip the same points of both).
+        j.near = zones(j.origin + DVec3::splat(0.1));
+        j.form = form;
+    }
+    let gpu = FieldStage::new(&ctx).expect("pipeline").evaluate(&ctx, &grids, &jobs).expect("evaluates");
+    let cpu = evaluate_cpu(&[&baked], &jobs);
+    (jobs, gpu, cpu, baked)
+}
+
+#[test]
+fn a_masked_job_evaluates_only_the_points_near_its_zones() {
+    // A ball, and a turned box (the GPU and the CPU must skip the same points of both).
+    let zones = |centre: DVec3| {
         let turned = Zone::Box {
             centre: centre + DVec3::new(-0.04, 0.03, 0.0),
             rotation: glam::DQuat::from_euler(glam::EulerRot::XYZ, 0.4, -0.3, 0.7),
             half: DVec3::new(0.03, 0.012, 0.02),
             round: 0.005,
         };
-        j.near = vec![Zone::ball(centre, 0.03), turned, Zone::ball(centre + DVec3::X * 0.05, 0.02)];
-        j.form = FieldForm::Ratio;
-    }
-    let stage = FieldStage::new(&ctx).expect("pipeline");
-    let gpu = stage.evaluate(&ctx, &grids, &jobs).expect("evaluates");
-    let cpu = evaluate_cpu(&[&baked], &jobs);
+        vec![Zone::ball(centre, 0.03), turned, Zone::ball(centre + DVec3::X * 0.05, 0.02)]
+    };
+    let (jobs, gpu, cpu, baked) = masked_jobs(zones, FieldForm::Ratio);
     let skipped = gpu.values.iter().filter(|v| v.is_nan()).count();
     assert!(skipped > gpu.values.len() / 2 && skipped < gpu.values.len(), "{skipped} of {} skipped", gpu.values.len());
     let (mut worst, mut worst_near) = (0.0f32, 0.0f32);
@@ -224,15 +236,10 @@ fn bricks_held_by_a_zone_or_beyond_all_skip_the_same_points_as_the_cpu() {
     // A ball large enough to hold whole bricks (1 cm cells, bricks 7 cm across): those are
     // evaluated without a test per point, the bricks beyond every zone left out, the rest
     // tested point by point — the CPU tests every point.
-    let (ctx, body, baked, grids) = setup();
-    let posed = PosedBody::with_grids(&body, &baked, &pose()).expect("poses");
-    let mut jobs = joint_jobs(&body, &posed, 0, 0.2, 0.01);
-    for j in &mut jobs {
-        let centre = j.origin + DVec3::splat(0.1);
-        j.near = vec![Zone::ball(centre + DVec3::splat(0.02), 0.075), Zone::ball(centre - DVec3::splat(0.07), 0.01)];
-    }
-    let gpu = FieldStage::new(&ctx).expect("pipeline").evaluate(&ctx, &grids, &jobs).expect("evaluates");
-    let cpu = evaluate_cpu(&[&baked], &jobs);
+    let zones = |centre: DVec3| {
+        vec![Zone::ball(centre + DVec3::splat(0.02), 0.075), Zone::ball(centre - DVec3::splat(0.07), 0.01)]
+    };
+    let (_, gpu, cpu, _) = masked_jobs(zones, FieldForm::Field);
     let skipped = gpu.values.iter().filter(|v| v.is_nan()).count();
     assert!(skipped > gpu.values.len() / 4 && skipped < 3 * gpu.values.len() / 4, "{skipped} of {}", gpu.values.len());
     let mut worst = 0.0f32;

@@ -307,17 +307,22 @@ fn grid_of(cell: u32) -> u32 {
     return g;
 }
 
+// The grid point at the lowest corner of dispatch cell `cell`, in the grid of `points` points
+// whose first cell is `first`.
+fn cell_base(points: vec4<u32>, first: u32, cell: u32) -> vec3<u32> {
+    let local = cell - first;
+    let cx = points.x - 1u;
+    let cy = points.y - 1u;
+    return vec3<u32>(local % cx, (local / cx) % cy, local / (cx * cy));
+}
+
 // Loads dispatch cell `cell` (its grid, corners and their signs); whether the surface
 // crosses it (corners on both sides, none of them left out).
 fn load_cell(cell: u32) -> bool {
     let g = grid_of(cell);
     g_index = g;
     g_desc = grids[g];
-    let p = g_desc.points;
-    let local = cell - g_desc.first_cell.x;
-    let cx = p.x - 1u;
-    let cy = p.y - 1u;
-    let base = vec3<u32>(local % cx, (local / cx) % cy, local / (cx * cy));
+    let base = cell_base(g_desc.points, g_desc.first_cell.x, cell);
     var any_in = false;
     var any_out = false;
     for (var c = 0u; c < 8u; c++) {
@@ -340,10 +345,7 @@ fn load_cell(cell: u32) -> bool {
 fn is_crossed(cell: u32) -> bool {
     let g = grid_of(cell);
     let p = grids[g].points;
-    let local = cell - grids[g].first_cell.x;
-    let cx = p.x - 1u;
-    let cy = p.y - 1u;
-    let base = vec3<u32>(local % cx, (local / cx) % cy, local / (cx * cy));
+    let base = cell_base(p, grids[g].first_cell.x, cell);
     let first = p.w + (base.z * p.y + base.y) * p.x + base.x;
     let layer = p.x * p.y;
     var any_in = false;

@@ -40,17 +40,25 @@ use rayon::prelude::*;
 use vistel_avatar::PosedBody;
 use vistel_field::Aabb;
 
+/// The normal a vertex is drawn with where nothing gives it one.
+const DEFAULT_NORMAL: DVec3 = DVec3::Y;
+
 /// The outward unit normal of a field with gradient `g` (inside positive): `−g/|g|`, or `+y`
 /// where the gradient vanishes.
 pub(crate) fn outward_normal(g: DVec3) -> DVec3 {
-    if g.length_squared() > 0.0 { -g.normalize() } else { DVec3::Y }
+    outward_normal_if_any(g).unwrap_or(DEFAULT_NORMAL)
+}
+
+/// [`outward_normal`], `None` where the gradient vanishes.
+fn outward_normal_if_any(g: DVec3) -> Option<DVec3> {
+    (g.length_squared() > 0.0).then(|| -g.normalize())
 }
 
 /// A surface vertex's shading from object `object` of `body`: outward normal and colour, in
 /// one lookup per primitive ([`PosedBody::shade`]).
 pub(crate) fn shade(body: &PosedBody, object: usize, p: DVec3) -> (DVec3, DVec4) {
     let (n, color) = shade_at(body, object, p);
-    (n.unwrap_or(DVec3::Y), color)
+    (n.unwrap_or(DEFAULT_NORMAL), color)
 }
 
 /// A vertex's shading from the field: its outward normal, `None` where the field has no
@@ -60,8 +68,7 @@ pub(crate) type Shading = (Option<DVec3>, DVec4);
 /// [`shade`], saying where the field gives no normal.
 pub(crate) fn shade_at(body: &PosedBody, object: usize, p: DVec3) -> Shading {
     let (f, color) = body.shade(object, p);
-    let g = f.gradient;
-    ((g.length_squared() > 0.0).then(|| -g.normalize()), color)
+    (outward_normal_if_any(f.gradient), color)
 }
 
 /// Shades the vertices `listed` of `m` by `shade` (side by side), into its normals and colours
@@ -122,7 +129,7 @@ fn shade_from_neighbours(m: &mut ShadedMesh, unknown: &[u32]) {
     }
     for (k, &v) in unknown.iter().enumerate() {
         let v = v as usize;
-        m.normals[v] = normals[k].try_normalize().unwrap_or(DVec3::Y);
+        m.normals[v] = normals[k].try_normalize().unwrap_or(DEFAULT_NORMAL);
         if let (sum, count @ 1..) = colors[k] {
             m.colors[v] = sum / count as f64;
         }
@@ -257,7 +264,7 @@ fn winner(body: &PosedBody, p: DVec3) -> Option<(usize, f64)> {
 /// A vertex of the one grid shaded by the object that wins there.
 fn shade_by_winner(body: &PosedBody, p: DVec3) -> (DVec3, DVec4) {
     let (n, c) = shade_by_winner_at(body, p);
-    (n.unwrap_or(DVec3::Y), c)
+    (n.unwrap_or(DEFAULT_NORMAL), c)
 }
 
 /// [`shade_by_winner`], saying where the field gives no normal.

@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use vistel::live::{DemoOptions, LiveMeeting};
-use vistel::mesher::{Avatars, Mesher, Skinning, mesh_all};
+use vistel::mesher::{Avatars, Mesher, PolygonizerChoice, Skinning, mesh_all};
 use vistel::stage::Stage;
 use vistel::ui::{CameraMode, UiState};
 use vistel_avatar::{Body, BodyParams};
@@ -61,6 +61,10 @@ pub struct DemoArgs {
     /// (on a software rasterizer most of their cost), `off` for per-pixel lighting always.
     #[arg(long, default_value_t = vistel::lod::VertexLighting::default(), value_parser = vistel::lod::parse_vertex_lighting)]
     pub vertex_lighting: vistel::lod::VertexLighting,
+    /// Where the implicit skins' joint regions are polygonized: `auto` (a hardware GPU when
+    /// there is one, else the CPU), `cpu` or `gpu` (a software adapter if that is all).
+    #[arg(long, value_enum, default_value_t = PolygonizerChoice::Auto)]
+    pub polygonizer: PolygonizerChoice,
     /// Camera: `orbit` (around the table) or `seat` (from your eyes).
     #[arg(long, default_value = "orbit", value_parser = ["orbit", "seat"])]
     pub camera: String,
@@ -144,6 +148,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         cell: args.cell,
         seconds: args.seconds,
         adapter: AdapterPreference::HighPerformance,
+        polygonizer: args.polygonizer,
     })
 }
 
@@ -153,7 +158,10 @@ fn headless(args: &DemoArgs, opts: &DemoOptions, stereo: vistel::ui::StereoSetti
     let (w, h) = args.size.unwrap_or((640, 360));
     let body = Arc::new(Body::procedural(BodyParams::default())?);
     let ctx = GpuContext::headless(AdapterPreference::Cpu)?;
-    let mut avatars = Avatars::new(Arc::new(Mesher::new(body.clone(), args.cell)?), args.cell);
+    let mesher = Arc::new(Mesher::with_regions(body.clone(), args.cell, &args.polygonizer.resolve()?)?);
+    let regions = mesher.regions().describe();
+    tracing::info!("the joint regions are polygonized on the {regions}");
+    let mut avatars = Avatars::new(mesher, args.cell);
     let mut live = LiveMeeting::demo(opts, &body)?;
     // Wait (at most 10 s) until every bot's pose has arrived, so the first frame shows all.
     let want = opts.bots + 1;
@@ -174,6 +182,7 @@ fn headless(args: &DemoArgs, opts: &DemoOptions, stereo: vistel::ui::StereoSetti
     let seat_view = args.camera == "seat";
     let mut written = Vec::new();
     let mut frame_ms = Vec::new();
+    let mut open_seams = 0;
     // Each seat's level of detail in the frame before.
     let mut levels: Vec<usize> = Vec::new();
     for f in 0..args.frames {
@@ -203,6 +212,7 @@ fn headless(args: &DemoArgs, opts: &DemoOptions, stereo: vistel::ui::StereoSetti
         let base = args.out.join(format!("frame-{f:04}"));
         let paths = crate::render::save_images(&images, &base.with_extension("png"))?;
         frame_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        open_seams += meshes.open_seams;
         tracing::info!(
             "frame {f}: {} participants, {} triangles, open seams {}, {} skins kept from the frame before, {:.0} ms",
             snap.participants.len(),
@@ -217,12 +227,14 @@ fn headless(args: &DemoArgs, opts: &DemoOptions, stereo: vistel::ui::StereoSetti
     live.leave();
     frame_ms.sort_by(f64::total_cmp);
     println!(
-        "wrote {} image(s) to {} — {} participants ({names}), frame p50 {:.0} ms on {}",
+        "wrote {} image(s) to {} — {} participants ({names}), frame p50 {:.0} ms on {}; joint regions \
+         polygonized on the {}, {open_seams} seams left open",
         written.len(),
         args.out.display(),
         stage.names().len(),
         frame_ms[frame_ms.len() / 2],
-        ctx.describe()
+        ctx.describe(),
+        regions
     );
     Ok(())
 }

@@ -57,6 +57,10 @@ pub struct JoinArgs {
     /// `stereo` setting, else anaglyph).
     #[arg(long, value_parser = crate::render::parse_mode)]
     pub stereo: Option<vistel_gpu::StereoMode>,
+    /// Where the implicit skins' joint regions are polygonized in the window: `auto` (a
+    /// hardware GPU when there is one, else the CPU), `cpu` or `gpu`.
+    #[arg(long, value_enum, default_value_t = vistel::mesher::PolygonizerChoice::Auto)]
+    pub polygonizer: vistel::mesher::PolygonizerChoice,
 }
 
 /// The join request with the settings filling what the flags left out.
@@ -108,6 +112,7 @@ pub fn run(args: &JoinArgs) -> Result<()> {
             cell: vistel::meeting::PARTICIPANT_CELL,
             seconds: args.seconds,
             adapter: AdapterPreference::HighPerformance,
+            polygonizer: args.polygonizer,
         });
     }
     let token = args.token.as_deref().context("--headless needs --token (from the host's `vistel token`)")?;

@@ -77,21 +77,12 @@ pub fn seated_pose(body: &Body, seat: &Seat, k: usize, flex: &[(Bone, Motion, f3
 /// zippered skin's short edges collapsed ([`simplify::for_display`]); and how many seams
 /// stayed open.
 pub fn skin_for_display(body: &Body, layout: &Layout, posed: &PosedBody) -> (Vec<ShadedMesh>, usize) {
-    skin_for_display_with(body, layout, posed, &DrawnSurfaces { share: simplify::DEFAULT_SHARE })
-}
-
-/// [`skin_for_display`] with the region surfaces made by `surfaces` (a
-/// [`vistel_polygonize::ReusedSurfaces`] over [`DrawnSurfaces`] in the live client).
-pub fn skin_for_display_with(
-    body: &Body,
-    layout: &Layout,
-    posed: &PosedBody,
-    surfaces: &dyn vistel_polygonize::RegionSurfaces,
-) -> (Vec<ShadedMesh>, usize) {
     // Shaded after the collapse (the vertices it removes are never shaded): the same skin
-    // as `simplify::for_display` of `polygonize_regions_with`'s.
+    // as `simplify::for_display` of `polygonize_regions_with`'s. (The live client makes its
+    // participants' skins in batches, `crate::mesher`.)
     let item = vistel_polygonize::BatchItem { body, layout, posed, avatar: 0 };
-    let made = vistel_polygonize::polygonize_regions_batch_for_display(&[item], surfaces, simplify::DEFAULT_SHARE)
+    let surfaces = DrawnSurfaces { share: simplify::DEFAULT_SHARE };
+    let made = vistel_polygonize::polygonize_regions_batch_for_display(&[item], &surfaces, simplify::DEFAULT_SHARE)
         .pop()
         .unwrap_or_default();
     (made.meshes, made.unmatched_loops)

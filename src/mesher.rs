@@ -8,7 +8,13 @@ use std::sync::mpsc;
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Instant;
 use vistel_avatar::{BakedBody, Body, GridSettings, Pose, PosedBody};
-use vistel_polygonize::{DrawnSurfaces, FrameStore, Layout, ReusedSurfaces, SkinnedMesh, bone_transforms};
+use vistel_gpu::GpuContext;
+use vistel_gpu::field_grid::ResidentGrids;
+use vistel_gpu::polygonize::GpuSurfaces;
+use vistel_polygonize::{
+    BatchItem, DrawnSurfaces, FrameStore, Layout, RegionGrid, RegionSurfaces, ReusedSurfaces, SkinnedMesh, Surfaces,
+    bone_transforms, polygonize_regions_batch_for_display,
+};
 use vistel_scene::Mesh;
 
 /// How participants' skins are made.
@@ -31,6 +37,95 @@ impl Skinning {
     }
 }
 
+/// Where the implicit skins' joint regions are polygonized, as a client is asked to
+/// (`--polygonizer`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum PolygonizerChoice {
+    /// On a hardware GPU when there is one, otherwise on the CPU (a software adapter such as
+    /// lavapipe evaluates the field slower than the CPU path does).
+    #[default]
+    Auto,
+    /// On the CPU, each participant's regions in parallel.
+    Cpu,
+    /// On the GPU (a software adapter if that is all there is): every participant of an
+    /// avatar in one batch of dispatches per attempt; cutting and zipping on the CPU.
+    Gpu,
+}
+
+/// Where a client's implicit skins are polygonized: the choice made
+/// ([`PolygonizerChoice::resolve`]).
+#[derive(Debug, Clone, Default)]
+pub enum Regions {
+    /// On the CPU.
+    #[default]
+    Cpu,
+    /// On this GPU (a context of the client's own, beside the renderer's).
+    Gpu(Arc<GpuContext>),
+}
+
+impl PolygonizerChoice {
+    /// The polygonizer this choice gives on this machine: `auto` takes the GPU only when the
+    /// best adapter is a hardware one; `gpu` fails when there is no adapter at all.
+    pub fn resolve(self) -> Result<Regions> {
+        let gpu = || GpuContext::headless(vistel_gpu::AdapterPreference::HighPerformance);
+        Ok(match self {
+            PolygonizerChoice::Cpu => Regions::Cpu,
+            PolygonizerChoice::Gpu => {
+                Regions::Gpu(Arc::new(gpu().context("--polygonizer gpu: no GPU adapter to polygonize on")?))
+            }
+            PolygonizerChoice::Auto => match gpu() {
+                Ok(ctx) if is_hardware(ctx.info.device_type) => Regions::Gpu(Arc::new(ctx)),
+                _ => Regions::Cpu,
+            },
+        })
+    }
+}
+
+/// True for an adapter that is a real GPU (not a software rasterizer).
+pub fn is_hardware(t: wgpu::DeviceType) -> bool {
+    use wgpu::DeviceType::*;
+    matches!(t, DiscreteGpu | IntegratedGpu | VirtualGpu)
+}
+
+impl Regions {
+    /// For logs and the side panel: `CPU`, or `GPU (adapter)`.
+    pub fn describe(&self) -> String {
+        match self {
+            Regions::Cpu => "CPU".into(),
+            Regions::Gpu(ctx) => format!("GPU ({})", ctx.info.name),
+        }
+    }
+}
+
+/// The region surfaces a [`Mesher`] draws: marching cubes on the CPU, or the same on the GPU.
+enum SkinSurfaces {
+    Cpu(DrawnSurfaces),
+    Gpu(Box<GpuSurfaces<'static>>),
+}
+
+impl SkinSurfaces {
+    fn as_dyn(&self) -> &dyn RegionSurfaces {
+        match self {
+            SkinSurfaces::Cpu(s) => s,
+            SkinSurfaces::Gpu(s) => s.as_ref(),
+        }
+    }
+}
+
+impl RegionSurfaces for SkinSurfaces {
+    fn surfaces(&self, posed: &PosedBody, grids: &[RegionGrid]) -> Surfaces {
+        self.as_dyn().surfaces(posed, grids)
+    }
+
+    fn display_share(&self) -> Option<f64> {
+        self.as_dyn().display_share()
+    }
+
+    fn surfaces_batch(&self, batch: &[(usize, &PosedBody, &[RegionGrid])]) -> Vec<Surfaces> {
+        self.as_dyn().surfaces_batch(batch)
+    }
+}
+
 /// The meshes of one frame.
 #[derive(Debug, Clone, Default)]
 pub struct MeshFrame {
@@ -48,6 +143,10 @@ pub struct MeshFrame {
     /// of detail were exactly the same.
     pub kept: usize,
 }
+
+/// A participant's skin as [`Mesher::mesh_batch`] hands it back: the mesh, the seams it
+/// left open, whether it was kept from the frame before.
+type Made = (Mesh, usize, bool);
 
 /// The avatar preset every client has.
 pub const DEFAULT_AVATAR: &str = "procedural";
@@ -181,7 +280,9 @@ pub struct Mesher {
     cell: f64,
     /// The implicit skins' region surfaces, those of the frame before kept: a seated
     /// participant's knees and feet are not polygonized again while they keep still.
-    surfaces: ReusedSurfaces<DrawnSurfaces>,
+    surfaces: ReusedSurfaces<SkinSurfaces>,
+    /// Where they are made.
+    regions: Regions,
     /// Whole skins of this frame and the one before (each with the seams it left open), by
     /// the exact bits of what made them: a participant who keeps still (no motion source,
     /// gestures off, a stalled stream) is not skinned again.
@@ -206,8 +307,16 @@ fn skin_key(pose: &Pose, skinning: Skinning, level: usize) -> Vec<u64> {
 }
 
 impl Mesher {
-    /// Prepares the body's retained faces and skinning mesh for cells of `cell` metres.
+    /// Prepares the body's retained faces and skinning mesh for cells of `cell` metres, its
+    /// regions polygonized on the CPU.
     pub fn new(body: Arc<Body>, cell: f64) -> Result<Self> {
+        Self::with_regions(body, cell, &Regions::Cpu)
+    }
+
+    /// [`Mesher::new`] with the regions polygonized where `regions` says. Where the GPU
+    /// cannot take the avatar (its grids do not upload, its pipelines do not build), the
+    /// regions are made on the CPU, with a warning.
+    pub fn with_regions(body: Arc<Body>, cell: f64, regions: &Regions) -> Result<Self> {
         if !(cell.is_finite() && (0.004..=0.1).contains(&cell)) {
             bail!("grid cell {cell} m is outside 0.004..=0.1");
         }
@@ -218,8 +327,37 @@ impl Mesher {
         // The skinning mode draws the rest polygonization with its short edges collapsed, as
         // the implicit skins are drawn (an imported figure's own mesh as it is).
         let skin = SkinnedMesh::for_display(&body, cell, vistel_polygonize::simplify::DEFAULT_SHARE);
-        let surfaces = ReusedSurfaces::new(DrawnSurfaces { share: vistel_polygonize::simplify::DEFAULT_SHARE });
-        Ok(Mesher { body, layouts, grids, skin, cell, surfaces, made: Mutex::new(FrameStore::default()) })
+        let share = vistel_polygonize::simplify::DEFAULT_SHARE;
+        let (surfaces, regions) = match regions {
+            Regions::Cpu => (SkinSurfaces::Cpu(DrawnSurfaces { share }), Regions::Cpu),
+            Regions::Gpu(ctx) => {
+                let made = ResidentGrids::new(ctx, &[&grids]).and_then(|resident| {
+                    GpuSurfaces::drawn_shared(ctx.clone(), vec![body.clone()], Arc::new(resident), share)
+                });
+                match made {
+                    Ok(gpu) => (SkinSurfaces::Gpu(Box::new(gpu)), Regions::Gpu(ctx.clone())),
+                    Err(e) => {
+                        tracing::warn!("the GPU cannot polygonize this avatar ({e}); its regions are made on the CPU");
+                        (SkinSurfaces::Cpu(DrawnSurfaces { share }), Regions::Cpu)
+                    }
+                }
+            }
+        };
+        Ok(Mesher {
+            body,
+            layouts,
+            grids,
+            skin,
+            cell,
+            surfaces: ReusedSurfaces::new(surfaces),
+            regions,
+            made: Mutex::new(FrameStore::default()),
+        })
+    }
+
+    /// Where this mesher's regions are polygonized.
+    pub fn regions(&self) -> &Regions {
+        &self.regions
     }
 
     /// The cell of level of detail `level` (the finest past the last level).
@@ -247,47 +385,76 @@ impl Mesher {
         }
     }
 
-    /// [`Mesher::mesh`], or the skin made for exactly this pose, skinning and level in this
-    /// frame or the one before; true when it was kept.
-    fn mesh_or_kept(
-        &self,
-        pose: &Pose,
-        skinning: Skinning,
-        level: usize,
-        open_seams: &mut usize,
-    ) -> Result<(Mesh, bool)> {
-        let key = skin_key(pose, skinning, level);
-        if let Some((mesh, open)) = self.made.lock().ok().and_then(|mut m| m.get(&key)) {
-            *open_seams += open;
-            return Ok((mesh, true));
+    /// The skins of `jobs` (a pose and a level of detail each) made with `skinning`: each
+    /// handed back where exactly the same skin was made in this frame or the one before, the
+    /// others made together (the implicit ones in one batch: on the GPU one set of
+    /// dispatches per attempt). Per job: the mesh, the seams it left open, whether it was
+    /// kept.
+    fn mesh_batch(&self, jobs: &[(&Pose, usize)], skinning: Skinning) -> Result<Vec<Made>> {
+        let keys: Vec<Vec<u64>> = jobs.iter().map(|&(pose, level)| skin_key(pose, skinning, level)).collect();
+        let mut out: Vec<Option<Made>> = match self.made.lock() {
+            Ok(mut m) => keys.iter().map(|k| m.get(k).map(|(mesh, open)| (mesh, open, true))).collect(),
+            Err(_) => vec![None; jobs.len()],
+        };
+        let missing: Vec<usize> = (0..jobs.len()).filter(|&i| out[i].is_none()).collect();
+        let made = self.make(&missing.iter().map(|&i| jobs[i]).collect::<Vec<_>>(), skinning)?;
+        let mut store = self.made.lock().ok();
+        for (i, (mesh, open)) in missing.into_iter().zip(made) {
+            if let Some(m) = store.as_mut() {
+                let bytes =
+                    std::mem::size_of_val(mesh.vertices.as_slice()) + std::mem::size_of_val(mesh.indices.as_slice());
+                m.put(keys[i].clone(), (mesh.clone(), open), bytes, MAX_MADE_SKIN_BYTES);
+            }
+            out[i] = Some((mesh, open, false));
         }
-        let mut open = 0;
-        let mesh = self.mesh(pose, skinning, level, &mut open)?;
-        *open_seams += open;
-        if let Ok(mut m) = self.made.lock() {
-            let bytes =
-                std::mem::size_of_val(mesh.vertices.as_slice()) + std::mem::size_of_val(mesh.indices.as_slice());
-            m.put(key, (mesh.clone(), open), bytes, MAX_MADE_SKIN_BYTES);
-        }
-        Ok((mesh, false))
+        Ok(out.into_iter().flatten().collect())
     }
 
-    /// One skin, the implicit one at level of detail `level`; open seams are added to
-    /// `open_seams`.
-    fn mesh(&self, pose: &Pose, skinning: Skinning, level: usize, open_seams: &mut usize) -> Result<Mesh> {
-        Ok(match skinning {
-            Skinning::LinearBlend => {
-                let (p, n) = self.skin.skin(&bone_transforms(&self.body, pose));
-                crate::meeting::render_vertices(&p, &n, &self.skin.colors, &self.skin.triangles)
-            }
+    /// The skins of `jobs` made with `skinning`, each with the seams it left open (the
+    /// implicit model only; 0 is watertight).
+    fn make(&self, jobs: &[(&Pose, usize)], skinning: Skinning) -> Result<Vec<(Mesh, usize)>> {
+        use rayon::prelude::*;
+        match skinning {
+            Skinning::LinearBlend => Ok(jobs
+                .par_iter()
+                .map(|&(pose, _)| {
+                    let (p, n) = self.skin.skin(&bone_transforms(&self.body, pose));
+                    (crate::meeting::render_vertices(&p, &n, &self.skin.colors, &self.skin.triangles), 0)
+                })
+                .collect()),
             Skinning::Implicit => {
-                let posed = PosedBody::with_grids(&self.body, &self.grids, pose)?;
-                let (shown, open) =
-                    crate::meeting::skin_for_display_with(&self.body, self.layout(level), &posed, &self.surfaces);
-                *open_seams += open;
-                crate::meeting::participant_mesh(&shown)
+                let posed: Vec<PosedBody> = jobs
+                    .par_iter()
+                    .map(|&(pose, _)| PosedBody::with_grids(&self.body, &self.grids, pose))
+                    .collect::<Result<_, _>>()?;
+                let items: Vec<BatchItem> = posed
+                    .iter()
+                    .zip(jobs)
+                    .map(|(posed, &(_, level))| BatchItem {
+                        body: &self.body,
+                        layout: self.layout(level),
+                        posed,
+                        avatar: 0,
+                    })
+                    .collect();
+                // Shaded after the collapse (the vertices it removes are never shaded): the
+                // same skins as `simplify::for_display` of the regions' polygonization.
+                let made = polygonize_regions_batch_for_display(
+                    &items,
+                    &self.surfaces,
+                    vistel_polygonize::simplify::DEFAULT_SHARE,
+                );
+                Ok(made.into_iter().map(|m| (crate::meeting::participant_mesh(&m.meshes), m.unmatched_loops)).collect())
             }
-        })
+        }
+    }
+
+    /// One skin, made afresh; its open seams are added to `open_seams`.
+    #[cfg(test)]
+    fn mesh(&self, pose: &Pose, skinning: Skinning, level: usize, open_seams: &mut usize) -> Result<Mesh> {
+        let (mesh, open) = self.make(&[(pose, level)], skinning)?.pop().context("one skin asked, none made")?;
+        *open_seams += open;
+        Ok(mesh)
     }
 }
 
@@ -334,13 +501,28 @@ pub fn mesh_all(sitters: &[Sitter], skinning: Skinning, generation: u64) -> Resu
             s.mesher.next_frame();
         }
     }
-    let made: Vec<(Mesh, usize, bool)> = sitters
-        .par_iter()
-        .map(|s| {
-            let mut open = 0;
-            s.mesher.mesh_or_kept(&s.pose, skinning, s.level, &mut open).map(|(m, kept)| (m, open, kept))
+    // Each avatar's participants in one batch; the avatars side by side.
+    let mut groups: Vec<(&Arc<Mesher>, Vec<usize>)> = Vec::new();
+    for (k, s) in sitters.iter().enumerate() {
+        match groups.iter_mut().find(|(m, _)| Arc::ptr_eq(m, &s.mesher)) {
+            Some((_, ks)) => ks.push(k),
+            None => groups.push((&s.mesher, vec![k])),
+        }
+    }
+    let batches: Vec<(Vec<usize>, Vec<Made>)> = groups
+        .into_par_iter()
+        .map(|(m, ks)| {
+            let jobs: Vec<(&Pose, usize)> = ks.iter().map(|&k| (&sitters[k].pose, sitters[k].level)).collect();
+            m.mesh_batch(&jobs, skinning).map(|made| (ks, made))
         })
         .collect::<Result<_>>()?;
+    let mut made: Vec<Option<Made>> = vec![None; sitters.len()];
+    for (ks, batch) in batches {
+        for (k, m) in ks.into_iter().zip(batch) {
+            made[k] = Some(m);
+        }
+    }
+    let made = made.into_iter().flatten();
     for (mesh, open, kept) in made {
         out.open_seams += open;
         out.kept += usize::from(kept);
@@ -351,7 +533,8 @@ pub fn mesh_all(sitters: &[Sitter], skinning: Skinning, generation: u64) -> Resu
     Ok(out)
 }
 
-/// Every avatar of a meeting: a [`Mesher`] per avatar description, made when first seen.
+/// Every avatar of a meeting: a [`Mesher`] per avatar description, made when first seen
+/// (its regions polygonized where the default avatar's are).
 /// A description that does not make a usable body (corrupt, hostile, too big) falls back to
 /// the default avatar, with one warning.
 pub struct Avatars {
@@ -373,7 +556,8 @@ impl Avatars {
         if let Some(m) = self.made.get(d) {
             return m.clone();
         }
-        let made = body_from_description(d).and_then(|b| Mesher::new(Arc::new(b), self.cell));
+        let made =
+            body_from_description(d).and_then(|b| Mesher::with_regions(Arc::new(b), self.cell, self.default.regions()));
         let m = match made {
             Ok(m) => Arc::new(m),
             Err(e) => {
@@ -525,6 +709,72 @@ mod tests {
         // Another skinning of the same pose is another skin.
         let lbs = mesh_all(&sitters(&moving), Skinning::LinearBlend, 4).expect("skins");
         assert_eq!(lbs.kept, 0);
+    }
+
+    /// The volume a closed render mesh encloses (its triangles' signed tetrahedra).
+    fn volume(m: &Mesh) -> f64 {
+        let p = |i: u32| glam::DVec3::from(m.vertices[i as usize].position.map(f64::from));
+        m.indices.chunks_exact(3).map(|t| p(t[0]).dot(p(t[1]).cross(p(t[2]))) / 6.0).sum()
+    }
+
+    #[test]
+    fn the_gpu_skins_a_meeting_as_the_cpu_does() {
+        // Three participants of one avatar, two levels of detail, polygonized on lavapipe in
+        // one batch: every seam closes, and each skin matches the CPU's. Not bit for bit: the
+        // GPU places its vertices linearly on the field's ratio form instead of refining them
+        // onto the field, about 1 mm out at 3 cm cells (2.6% of the volume measured, 0.2–0.4%
+        // at 2 cm), and leaves out the eyes' contact.
+        let body = Arc::new(body_from_description(DEFAULT_AVATAR).expect("the preset builds"));
+        let regions = PolygonizerChoice::Gpu.resolve().expect("lavapipe");
+        assert!(matches!(regions, Regions::Gpu(_)));
+        let gpu = Arc::new(Mesher::with_regions(body.clone(), 0.02, &regions).expect("mesher"));
+        assert!(gpu.regions().describe().starts_with("GPU ("), "{}", gpu.regions().describe());
+        let cpu = Arc::new(Mesher::new(body, 0.02).expect("mesher"));
+        let rest = Pose::rest(glam::Vec3::ZERO);
+        let mut elbow = Pose::rest(glam::Vec3::new(1.0, 0.0, 0.0));
+        elbow.set_motion(vistel_humanoid::Bone::LeftLowerArm, vistel_humanoid::Motion::Flexion, 120.0).expect("flexes");
+        let mut knee = Pose::rest(glam::Vec3::new(-1.0, 0.0, 0.0));
+        knee.set_motion(vistel_humanoid::Bone::RightLowerLeg, vistel_humanoid::Motion::Flexion, 90.0).expect("flexes");
+        let sitters = |m: &Arc<Mesher>| {
+            let mut s: Vec<Sitter> = [rest, elbow, knee].into_iter().map(|p| Sitter::new(m.clone(), p)).collect();
+            s[2].level = 1;
+            s
+        };
+        let on_gpu = mesh_all(&sitters(&gpu), Skinning::Implicit, 1).expect("GPU skins");
+        let on_cpu = mesh_all(&sitters(&cpu), Skinning::Implicit, 1).expect("CPU skins");
+        assert_eq!((on_gpu.open_seams, on_cpu.open_seams), (0, 0));
+        assert_eq!(on_gpu.meshes.len(), 3);
+        for (k, (g, c)) in on_gpu.meshes.iter().zip(&on_cpu.meshes).enumerate() {
+            let (tg, tc) = (g.triangle_count() as f64, c.triangle_count() as f64);
+            assert!((tg / tc - 1.0).abs() < 0.05, "participant {k}: {tg} triangles on the GPU, {tc} on the CPU");
+            let (vg, vc) = (volume(g), volume(c));
+            let tolerance = if k == 2 { 0.035 } else { 0.005 };
+            assert!(
+                vc > 0.03 && (vg / vc - 1.0).abs() < tolerance,
+                "participant {k}: {vg} m³ on the GPU, {vc} m³ on the CPU"
+            );
+        }
+        // The GPU made them: its stats count one batch per attempt, all three bodies' grids.
+        let SkinSurfaces::Gpu(s) = gpu.surfaces.inner() else { panic!("the GPU mesher polygonizes on the GPU") };
+        let stats = s.stats();
+        assert!(stats.batches >= 1 && stats.points > 0 && stats.cpu_fallbacks == 0, "{stats:?}");
+        // A second avatar's mesher polygonizes where the default one does.
+        let mut avatars = Avatars::new(gpu.clone(), 0.02);
+        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/body/procedural.toml"))
+            .expect("the body file");
+        assert!(matches!(avatars.get("Grace", Some(&text)).regions(), Regions::Gpu(_)));
+    }
+
+    #[test]
+    fn auto_polygonizes_on_a_hardware_gpu_only() {
+        use wgpu::DeviceType::*;
+        assert!(is_hardware(DiscreteGpu) && is_hardware(IntegratedGpu) && is_hardware(VirtualGpu));
+        assert!(!is_hardware(Cpu) && !is_hardware(Other));
+        // Here: the CPU where the best adapter is a software one (lavapipe in CI).
+        let best = GpuContext::headless(vistel_gpu::AdapterPreference::HighPerformance).expect("an adapter");
+        let auto = PolygonizerChoice::Auto.resolve().expect("resolves");
+        assert_eq!(matches!(auto, Regions::Gpu(_)), is_hardware(best.info.device_type), "{}", best.describe());
+        assert!(matches!(PolygonizerChoice::Cpu.resolve().expect("resolves"), Regions::Cpu));
     }
 
     #[test]

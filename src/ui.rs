@@ -237,6 +237,8 @@ pub struct UiState {
     pub motion: String,
     /// The adapter drawing the room.
     pub adapter: String,
+    /// Where the implicit skins' joint regions are polygonized (`CPU`, `GPU (name)`).
+    pub regions: String,
     /// The chat line being typed.
     pub chat_input: String,
     /// Errors and notices, newest last (at most 8).
@@ -260,6 +262,7 @@ impl Default for UiState {
             perf: PerfHistory::default(),
             motion: String::new(),
             adapter: String::new(),
+            regions: String::new(),
             chat_input: String::new(),
             messages: Vec::new(),
             actions: Vec::new(),
@@ -528,6 +531,9 @@ fn view_settings(ui: &mut egui::Ui, state: &mut UiState) {
     }
     if !state.adapter.is_empty() {
         ui.small(format!("drawn by {}", state.adapter));
+    }
+    if !state.regions.is_empty() {
+        ui.small(format!("joint regions polygonized on the {}", state.regions));
     }
 }
 

@@ -42,6 +42,8 @@ pub struct WindowOptions {
     pub seconds: Option<f64>,
     /// Adapter preference.
     pub adapter: AdapterPreference,
+    /// Where the implicit skins' regions are polygonized.
+    pub polygonizer: vistel::mesher::PolygonizerChoice,
 }
 
 struct Gfx {
@@ -89,7 +91,10 @@ struct App {
 /// Opens the window and runs until it is closed (or `seconds` pass).
 pub fn run(opts: WindowOptions) -> Result<()> {
     let body = Arc::new(Body::procedural(vistel_avatar::BodyParams::default())?);
-    let avatars = Avatars::new(Arc::new(Mesher::new(body.clone(), opts.cell)?), opts.cell);
+    let mesher = Arc::new(Mesher::with_regions(body.clone(), opts.cell, &opts.polygonizer.resolve()?)?);
+    let regions = mesher.regions().describe();
+    tracing::info!("the joint regions are polygonized on the {regions}");
+    let avatars = Avatars::new(mesher, opts.cell);
     let worker = MeshWorker::new()?;
     let event_loop = EventLoop::new().context(
         "cannot open a window: no display (set DISPLAY or WAYLAND_DISPLAY, or run under Xvfb); \
@@ -97,6 +102,7 @@ pub fn run(opts: WindowOptions) -> Result<()> {
     )?;
     event_loop.set_control_flow(ControlFlow::Poll);
     let mut ui = opts.ui.clone();
+    ui.regions = regions;
     if let Start::Dialog(form) = &opts.start {
         ui.join = form.clone();
     }

@@ -774,6 +774,31 @@ fn the_demo_runs_headless_through_the_network_and_writes_its_frames() {
 }
 
 #[test]
+fn the_demo_polygonizes_its_joint_regions_on_the_gpu_when_asked() {
+    // `--polygonizer gpu` on lavapipe (`auto` picks the CPU there): the skins' regions made
+    // on the GPU, every seam closed, the frames drawn.
+    let dir = std::env::temp_dir().join(format!("vistel-demo-gpu-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = Command::new(env!("CARGO_BIN_EXE_vistel"))
+        .args(["demo", "--headless", "--frames", "2", "--fps", "10", "--polygonizer", "gpu", "--size", "160x90"])
+        .args(["--stereo", "mono", "--out", dir.to_str().expect("utf-8")])
+        .env("VISTEL_CONFIG", dir.with_extension("toml"))
+        .output()
+        .expect("runs");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        stdout.contains("joint regions polygonized on the GPU (") && stdout.contains(", 0 seams left open"),
+        "{stdout}"
+    );
+    for f in ["frame-0000.png", "frame-0001.png"] {
+        let img = image::open(dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}")).to_rgb8();
+        assert_eq!(img.dimensions(), (160, 90), "{f}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn window_commands_without_a_display_say_what_to_do() {
     let run = |args: &[&str]| {
         Command::new(env!("CARGO_BIN_EXE_vistel"))
@@ -798,6 +823,7 @@ fn window_commands_without_a_display_say_what_to_do() {
         (&["demo", "--cell", "2"], "--cell"),
         (&["demo", "--skinning", "magic"], "implicit or lbs"),
         (&["demo", "--motion", "vmc:x"], "VMC port"),
+        (&["demo", "--polygonizer", "quantum"], "auto, cpu, gpu"),
         (&["join", "--headless", "127.0.0.1:9", "--room", "r", "--fingerprint", "f"], "--token"),
     ] {
         let out = run(args);

@@ -17,7 +17,7 @@ use crate::field_grid::{FieldForm, FieldJob, FieldStage, ResidentGrids};
 use glam::DVec3;
 use rayon::prelude::*;
 use rustc_hash::FxHashMap;
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use vistel_avatar::{Body, PosedBody};
 use vistel_polygonize::{
@@ -82,14 +82,33 @@ impl GpuRunStats {
     }
 }
 
+/// What a [`GpuSurfaces`] works with: borrowed for its lifetime (a bench, a test, one
+/// command), or shared (a long-lived client's maker, [`GpuSurfaces::drawn_shared`]).
+#[derive(Debug)]
+enum Held<'a, T> {
+    Borrowed(&'a T),
+    Shared(Arc<T>),
+}
+
+impl<T> std::ops::Deref for Held<'_, T> {
+    type Target = T;
+
+    fn deref(&self) -> &T {
+        match self {
+            Held::Borrowed(t) => t,
+            Held::Shared(t) => t,
+        }
+    }
+}
+
 /// The region surfaces of the avatars of a [`ResidentGrids`] made on the GPU, a whole batch
 /// of bodies in one field dispatch and one extraction dispatch.
 #[derive(Debug)]
 pub struct GpuSurfaces<'a> {
-    ctx: &'a GpuContext,
+    ctx: Held<'a, GpuContext>,
     /// Per avatar (as uploaded): the body and its density.
-    bodies: Vec<(&'a Body, vistel_field::Density)>,
-    grids: &'a ResidentGrids,
+    bodies: Vec<(Held<'a, Body>, vistel_field::Density)>,
+    grids: Held<'a, ResidentGrids>,
     field: FieldStage,
     extract: ExtractStage,
     /// For skins made to be drawn ([`GpuSurfaces::drawn`]): the share of the cell under which
@@ -117,7 +136,8 @@ impl<'a> GpuSurfaces<'a> {
     /// (the avatar index of a batch item is its index here), by marching tetrahedra: the
     /// twin of [`CpuSurfaces`].
     pub fn new(ctx: &'a GpuContext, bodies: &[&'a Body], grids: &'a ResidentGrids) -> crate::Result<Self> {
-        Self::with_display_share(ctx, bodies, grids, None)
+        let bodies = bodies.iter().map(|&b| Held::Borrowed(b)).collect();
+        Self::with_display_share(Held::Borrowed(ctx), bodies, Held::Borrowed(grids), None)
     }
 
     /// [`GpuSurfaces::new`] for skins made to be drawn, the twin of [`DrawnSurfaces`] of
@@ -130,26 +150,45 @@ impl<'a> GpuSurfaces<'a> {
         grids: &'a ResidentGrids,
         share: f64,
     ) -> crate::Result<Self> {
-        Self::with_display_share(ctx, bodies, grids, Some(share))
+        let bodies = bodies.iter().map(|&b| Held::Borrowed(b)).collect();
+        Self::with_display_share(Held::Borrowed(ctx), bodies, Held::Borrowed(grids), Some(share))
+    }
+
+    /// [`GpuSurfaces::drawn`] holding what it works with instead of borrowing it, for a maker
+    /// that lives as long as a client does (its own context, the avatar's body and grids).
+    pub fn drawn_shared(
+        ctx: Arc<GpuContext>,
+        bodies: Vec<Arc<Body>>,
+        grids: Arc<ResidentGrids>,
+        share: f64,
+    ) -> crate::Result<GpuSurfaces<'static>> {
+        let bodies = bodies.into_iter().map(Held::Shared).collect();
+        GpuSurfaces::with_display_share(Held::Shared(ctx), bodies, Held::Shared(grids), Some(share))
     }
 
     fn with_display_share(
-        ctx: &'a GpuContext,
-        bodies: &[&'a Body],
-        grids: &'a ResidentGrids,
+        ctx: Held<'a, GpuContext>,
+        bodies: Vec<Held<'a, Body>>,
+        grids: Held<'a, ResidentGrids>,
         display_share: Option<f64>,
     ) -> crate::Result<Self> {
         let density =
             |b: &Body| b.segments.first().and_then(|s| s.primitive.density(0)).unwrap_or(vistel_field::Density::Wyvill);
+        let field = FieldStage::new(&ctx)?;
+        let extract =
+            ExtractStage::with_cells(&ctx, if display_share.is_some() { Cells::Cubes } else { Cells::Tetrahedra })?;
         Ok(GpuSurfaces {
+            bodies: bodies
+                .into_iter()
+                .map(|b| {
+                    let d = density(&b);
+                    (b, d)
+                })
+                .collect(),
             ctx,
-            bodies: bodies.iter().map(|&b| (b, density(b))).collect(),
             grids,
-            field: FieldStage::new(ctx)?,
-            extract: ExtractStage::with_cells(
-                ctx,
-                if display_share.is_some() { Cells::Cubes } else { Cells::Tetrahedra },
-            )?,
+            field,
+            extract,
             display_share,
             stats: Mutex::new(GpuRunStats::default()),
             density_of_triangles: Mutex::new(FIRST_TRIANGLES_PER_POINT),
@@ -165,9 +204,10 @@ impl<'a> GpuSurfaces<'a> {
     fn jobs(&self, batch: &[(usize, &PosedBody, &[RegionGrid])]) -> crate::Result<Vec<FieldJob>> {
         let mut jobs: Vec<FieldJob> = Vec::new();
         for &(avatar, posed, grids) in batch {
-            let &(body, density) = self
+            let (body, density) = self
                 .bodies
                 .get(avatar)
+                .map(|(b, d)| (&**b, *d))
                 .ok_or_else(|| crate::GpuError::InvalidInput(format!("no avatar {avatar} on the GPU")))?;
             for g in grids {
                 let segments: Vec<_> = body
@@ -301,10 +341,10 @@ impl<'a> GpuSurfaces<'a> {
         let jobs = self.jobs(batch)?;
         let points: u64 = jobs.iter().map(|j| j.point_count() as u64).sum();
         let field_start = Instant::now();
-        let Some(values) = self.field.evaluate_on_gpu(self.ctx, self.grids, &jobs)? else {
+        let Some(values) = self.field.evaluate_on_gpu(&self.ctx, &self.grids, &jobs)? else {
             return Ok((per_item(batch, Vec::new()), GpuRunStats { batches: 1, ..Default::default() }));
         };
-        let missed = values.read_missed(self.ctx)?;
+        let missed = values.read_missed(&self.ctx)?;
         let patched = self.patch_missed(batch, &jobs, &values.values, &missed)?;
         let field_time = field_start.elapsed();
         let shapes: Vec<GridShape> = jobs.iter().map(|j| j.shape([1.0; 4])).collect();
@@ -313,7 +353,7 @@ impl<'a> GpuSurfaces<'a> {
         let capacity = (points as f64 * per_point * TRIANGLE_HEADROOM).clamp(1024.0, (4 << 20) as f64) as u32;
         let extract_start = Instant::now();
         let surface =
-            self.extract.run_with_values(self.ctx, &shapes, &values.values, capacity, ExtractOutput::Welding)?;
+            self.extract.run_with_values(&self.ctx, &shapes, &values.values, capacity, ExtractOutput::Welding)?;
         let extract_time = extract_start.elapsed();
         let extractions = surface.as_ref().map_or(0, |s| s.attempts as usize);
         if let (Some(made), Ok(mut d)) = (&surface, self.density_of_triangles.lock())
@@ -322,7 +362,7 @@ impl<'a> GpuSurfaces<'a> {
             *d = made.triangles as f64 / points as f64;
         }
         let read_start = Instant::now();
-        let got = self.extract.read_back(self.ctx, surface)?;
+        let got = self.extract.read_back(&self.ctx, surface)?;
         let read_time = read_start.elapsed();
         let extracted = got.triangles.len() as u64;
         let weld_start = Instant::now();

@@ -277,47 +277,46 @@ fn contact_term(x: f32, w: f32, k: f32) -> f32 {
     return 0.0;
 }
 
-// Per invocation: each live primitive's neighbourhood sum (by its position in `live`).
+// Per invocation: each primitive's neighbourhood sum (by its index, as `vals`; set for the
+// primitives with a value).
 var<private> sums: array<f32, 64>;
 
 // Restricted blending (vistel_field::BlendGraph::combine): max(0, maxᵢ Sᵢ) over the
 // primitives with a value, Nᵢ = fᵢ + w(fᵢ) Σ λᵢⱼ fⱼ over i's partners j ≠ i, w = smoothstep(0,
 // T/4, f), λ from `local_share`; Sᵢ = Nᵢ + Σ κ G(Nⱼ − T) over i's contacts (κ = 1 − λ for
-// partners, 1 for the others). `live` lists the `count` primitives whose value is not zero.
-fn restricted(job: SampleJob, count: u32, p: vec3<f32>) -> f32 {
+// partners, 1 for the others). Of the `total` primitives in `vals`, those whose value is
+// zero neither win nor add (skipped where they are met, in index order).
+fn restricted(job: SampleJob, total: u32, p: vec3<f32>) -> f32 {
     let reach = 0.25 * job.threshold.x;
+    let segs = min(job.instances.y, total);
     var best = 0.0;
-    for (var a = 0u; a < count; a = a + 1u) {
-        let i = live[a];
-        sums[a] = 0.0;
-        if (i >= job.instances.y) {
+    for (var i = 0u; i < segs; i = i + 1u) {
+        let fi = vals[i];
+        if (fi == 0.0) {
             continue;
         }
         let mask = entries[job.instances.x + i].yz;
         var rest = 0.0;
-        for (var b = 0u; b < count; b = b + 1u) {
-            let j = live[b];
-            if (j != i && has_bit(mask.x, mask.y, j)) {
+        for (var j = 0u; j < total; j = j + 1u) {
+            if (j != i && vals[j] != 0.0 && has_bit(mask.x, mask.y, j)) {
                 rest = rest + local_share(job, i, j, p) * vals[j];
             }
         }
-        let fi = vals[i];
         let s = clamp(fi / reach, 0.0, 1.0);
-        sums[a] = fi + s * s * (3.0 - 2.0 * s) * rest;
-        best = max(best, sums[a]);
+        sums[i] = fi + s * s * (3.0 - 2.0 * s) * rest;
+        best = max(best, sums[i]);
     }
     if (job.links.z == 0u) {
         return best;
     }
     // With contacts, the largest Sᵢ (a contact term may lower a sum below another's).
     best = 0.0;
-    for (var a = 0u; a < count; a = a + 1u) {
-        let i = live[a];
-        if (i >= job.instances.y) {
+    for (var i = 0u; i < segs; i = i + 1u) {
+        if (vals[i] == 0.0) {
             continue;
         }
         let mask = entries[job.instances.x + i].yz;
-        var s = sums[a];
+        var s = sums[i];
         for (var c = 0u; c < job.links.z; c = c + 1u) {
             let at = job.links.x + 2u * (job.links.y + c);
             let law = balls[at];
@@ -329,23 +328,20 @@ fn restricted(job: SampleJob, count: u32, p: vec3<f32>) -> f32 {
             } else if (pair.x != i) {
                 continue;
             }
-            for (var b = 0u; b < count; b = b + 1u) {
-                if (live[b] == j) {
-                    var kappa = 1.0;
-                    if (has_bit(mask.x, mask.y, j)) {
-                        kappa = 1.0 - local_share(job, i, j, p);
-                    }
-                    s = s + kappa * contact_term(sums[b] - job.threshold.x, law.w, ids.z);
+            if (j < total && vals[j] != 0.0) {
+                var kappa = 1.0;
+                if (has_bit(mask.x, mask.y, j)) {
+                    kappa = 1.0 - local_share(job, i, j, p);
                 }
+                // (A crease has no neighbourhood sum of its own: 0.)
+                let sj = select(0.0, sums[j], j < segs);
+                s = s + kappa * contact_term(sj - job.threshold.x, law.w, ids.z);
             }
         }
         best = max(best, s);
     }
     return best;
 }
-
-// Per invocation: the primitives whose value is not zero.
-var<private> live: array<u32, 64>;
 
 // One workgroup per job (brick): its invocations take the brick's points in turn, so no
 // invocation searches for its job.
@@ -408,14 +404,7 @@ fn evaluate_point(job: SampleJob, local: u32) {
     }
     var f = 0.0;
     if (job.instances.w == 1u) {
-        var count = 0u;
-        for (var k = 0u; k < total; k = k + 1u) {
-            if (vals[k] != 0.0) {
-                live[count] = k;
-                count = count + 1u;
-            }
-        }
-        f = restricted(job, count, p);
+        f = restricted(job, total, p);
     } else {
         for (var k = 0u; k < total; k = k + 1u) {
             f = f + vals[k];

@@ -474,13 +474,30 @@ fn keyed_soup(got: crate::extract::Extracted) -> Vec<SoupTriangle> {
 /// order each run — so the meshes (and the cutting and zippering after them) are the same
 /// every time. Triangles that weld to a point or a line are dropped.
 fn weld(mut soup: Vec<SoupTriangle>, grids: usize) -> Vec<TriangleMesh> {
-    soup.sort_unstable_by_key(|&(_, g, key)| (g, key));
+    soup.par_sort_unstable_by_key(|&(_, g, key)| (g, key));
+    // Each grid's run of the sorted soup welds on its own (the grids side by side).
+    let runs: Vec<&[SoupTriangle]> = soup.chunk_by(|a, b| a.1 == b.1).collect();
+    let welded: Vec<(usize, TriangleMesh)> = runs
+        .into_par_iter()
+        .filter_map(|run| {
+            let g = run.first()?.1 as usize;
+            (g < grids).then(|| (g, weld_one(run)))
+        })
+        .collect();
     let mut meshes = vec![TriangleMesh::default(); grids];
-    let mut index: Vec<FxHashMap<[u32; 3], u32>> = vec![FxHashMap::default(); grids];
-    for (tri, g, _) in &soup {
-        let (Some(mesh), Some(map)) = (meshes.get_mut(*g as usize), index.get_mut(*g as usize)) else { continue };
+    for (g, mesh) in welded {
+        meshes[g] = mesh;
+    }
+    meshes
+}
+
+/// One grid's sorted triangles welded into a mesh ([`weld`]).
+fn weld_one(run: &[SoupTriangle]) -> TriangleMesh {
+    let mut mesh = TriangleMesh::default();
+    let mut index: FxHashMap<[u32; 3], u32> = FxHashMap::default();
+    for (tri, _, _) in run {
         let t = tri.map(|p| {
-            *map.entry(p.map(f32::to_bits)).or_insert_with(|| {
+            *index.entry(p.map(f32::to_bits)).or_insert_with(|| {
                 mesh.positions.push(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64));
                 mesh.positions.len() as u32 - 1
             })
@@ -489,5 +506,5 @@ fn weld(mut soup: Vec<SoupTriangle>, grids: usize) -> Vec<TriangleMesh> {
             mesh.triangles.push(t);
         }
     }
-    meshes
+    mesh
 }

@@ -748,18 +748,26 @@ fn every_command_and_flag_is_documented_in_help() {
     assert!(checked > 100, "{checked} options and commands checked");
 }
 
-#[test]
-fn the_demo_runs_headless_through_the_network_and_writes_its_frames() {
-    let dir = std::env::temp_dir().join(format!("vistel-demo-{}", std::process::id()));
+/// `vistel demo --headless --frames 2 --fps 10` with `args`, its frames in a fresh folder
+/// `vistel-<name>-<pid>` (settings beside it): the folder and what the demo printed, after
+/// checking it succeeded.
+fn headless_demo(name: &str, args: &[&str]) -> (std::path::PathBuf, String) {
+    let dir = std::env::temp_dir().join(format!("vistel-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let out = Command::new(env!("CARGO_BIN_EXE_vistel"))
-        .args(["demo", "--headless", "--frames", "2", "--fps", "10", "--skinning", "lbs", "--size", "192x108"])
-        .args(["--stereo", "separate", "--out", dir.to_str().expect("utf-8")])
+        .args(["demo", "--headless", "--frames", "2", "--fps", "10", "--out", dir.to_str().expect("utf-8")])
+        .args(args)
         .env("VISTEL_CONFIG", dir.with_extension("toml"))
         .output()
         .expect("runs");
-    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
     assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    (dir, stdout)
+}
+
+#[test]
+fn the_demo_runs_headless_through_the_network_and_writes_its_frames() {
+    let (dir, stdout) = headless_demo("demo", &["--skinning", "lbs", "--size", "192x108", "--stereo", "separate"]);
     // Everyone arrived through the in-process server: you and three bots.
     assert!(stdout.contains("4 participants (You, Grace, Alan, Edsger)"), "{stdout}");
     for f in ["frame-0000-left.png", "frame-0000-right.png", "frame-0001-left.png", "frame-0001-right.png"] {
@@ -777,16 +785,7 @@ fn the_demo_runs_headless_through_the_network_and_writes_its_frames() {
 fn the_demo_polygonizes_its_joint_regions_on_the_gpu_when_asked() {
     // `--polygonizer gpu` on lavapipe (`auto` picks the CPU there): the skins' regions made
     // on the GPU, every seam closed, the frames drawn.
-    let dir = std::env::temp_dir().join(format!("vistel-demo-gpu-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    let out = Command::new(env!("CARGO_BIN_EXE_vistel"))
-        .args(["demo", "--headless", "--frames", "2", "--fps", "10", "--polygonizer", "gpu", "--size", "160x90"])
-        .args(["--stereo", "mono", "--out", dir.to_str().expect("utf-8")])
-        .env("VISTEL_CONFIG", dir.with_extension("toml"))
-        .output()
-        .expect("runs");
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    let (dir, stdout) = headless_demo("demo-gpu", &["--polygonizer", "gpu", "--size", "160x90", "--stereo", "mono"]);
     assert!(
         stdout.contains("joint regions polygonized on the GPU (") && stdout.contains(", 0 seams left open"),
         "{stdout}"

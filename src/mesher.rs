@@ -398,6 +398,9 @@ impl Mesher {
         };
         let missing: Vec<usize> = (0..jobs.len()).filter(|&i| out[i].is_none()).collect();
         let made = self.make(&missing.iter().map(|&i| jobs[i]).collect::<Vec<_>>(), skinning)?;
+        if made.len() != missing.len() {
+            bail!("{} skins asked of the batch, {} made", missing.len(), made.len());
+        }
         let mut store = self.made.lock().ok();
         for (i, (mesh, open)) in missing.into_iter().zip(made) {
             if let Some(m) = store.as_mut() {

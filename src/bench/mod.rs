@@ -659,6 +659,7 @@ pub(crate) fn gpu_run_json(s: &vistel_gpu::polygonize::GpuRunStats) -> Value {
         "read_ms": stats::round(s.read_time.as_secs_f64() * 1e3),
         "weld_ms": stats::round(s.weld_time.as_secs_f64() * 1e3),
         "bytes_up": s.bytes_up, "bytes_down": s.bytes_down, "cpu_fallbacks": s.cpu_fallbacks,
+        "gave_up": s.gave_up,
     })
 }
 

@@ -56,11 +56,19 @@ pub struct GpuRunStats {
     /// Extraction dispatches, summed: one per batch, and one more each time the triangles
     /// overflowed the buffer and it was grown (see [`GpuSurfaces`]).
     pub extractions: usize,
-    /// Batches the GPU refused (an error), made on the CPU instead, with the last error.
+    /// Batches the GPU refused (an error), made on the CPU instead, with the last error;
+    /// and, once it gave up, every batch after.
     pub cpu_fallbacks: usize,
     /// The last error, if any.
     pub last_error: Option<String>,
+    /// True once [`GIVE_UP_AFTER`] batches in a row failed: the GPU is not asked again (a
+    /// lost device would otherwise be tried, and warned about, every frame).
+    pub gave_up: bool,
 }
+
+/// Failed batches in a row after which a [`GpuSurfaces`] makes every batch on the CPU (more
+/// than a frame's attempts, so one bad frame does not turn the GPU off).
+pub const GIVE_UP_AFTER: usize = 8;
 
 impl GpuRunStats {
     /// Adds one batch's counts and times (`batch`'s fallbacks and error are not counted:
@@ -115,6 +123,8 @@ pub struct GpuSurfaces<'a> {
     /// their short edges collapse, the cells cut by marching cubes.
     display_share: Option<f64>,
     stats: Mutex<GpuRunStats>,
+    /// Batches the GPU refused since the last it made.
+    failures_in_a_row: std::sync::atomic::AtomicUsize,
     /// Triangles per grid point of the last batch: the next batch's triangle buffer is
     /// sized from it (a buffer too small costs the whole extraction again).
     density_of_triangles: Mutex<f64>,
@@ -191,6 +201,7 @@ impl<'a> GpuSurfaces<'a> {
             extract,
             display_share,
             stats: Mutex::new(GpuRunStats::default()),
+            failures_in_a_row: std::sync::atomic::AtomicUsize::new(0),
             density_of_triangles: Mutex::new(FIRST_TRIANGLES_PER_POINT),
         })
     }
@@ -421,9 +432,17 @@ impl RegionSurfaces for GpuSurfaces<'_> {
     }
 
     fn surfaces_batch(&self, batch: &[(usize, &PosedBody, &[RegionGrid])]) -> Vec<Surfaces> {
+        use std::sync::atomic::Ordering;
         let start = Instant::now();
-        match self.on_gpu(batch) {
+        let gave_up = self.failures_in_a_row.load(Ordering::Relaxed) >= GIVE_UP_AFTER;
+        let made = if gave_up {
+            Err(crate::GpuError::InvalidInput("the GPU polygonizer gave up".into()))
+        } else {
+            self.on_gpu(batch)
+        };
+        match made {
             Ok((meshes, made)) => {
+                self.failures_in_a_row.store(0, Ordering::Relaxed);
                 if let Ok(mut s) = self.stats.lock() {
                     s.add(&GpuRunStats { gpu_time: start.elapsed(), ..made });
                 }
@@ -439,10 +458,24 @@ impl RegionSurfaces for GpuSurfaces<'_> {
                     .collect()
             }
             Err(e) => {
-                tracing::warn!("GPU polygonization failed ({e}); this batch's regions are made on the CPU");
+                if !gave_up {
+                    let failed = self.failures_in_a_row.fetch_add(1, Ordering::Relaxed) + 1;
+                    // Said once when it starts failing and once when it gives up, not every frame.
+                    if failed == 1 {
+                        tracing::warn!("GPU polygonization failed ({e}); this batch's regions are made on the CPU");
+                    } else if failed == GIVE_UP_AFTER {
+                        tracing::warn!(
+                            "GPU polygonization failed {failed} batches in a row ({e}); the regions are made on the \
+                             CPU from now on"
+                        );
+                    }
+                }
                 if let Ok(mut s) = self.stats.lock() {
                     s.cpu_fallbacks += 1;
-                    s.last_error = Some(e.to_string());
+                    if !gave_up {
+                        s.last_error = Some(e.to_string());
+                    }
+                    s.gave_up = self.failures_in_a_row.load(Ordering::Relaxed) >= GIVE_UP_AFTER;
                 }
                 let cpu: &dyn RegionSurfaces = match self.display_share {
                     Some(share) => &DrawnSurfaces { share },

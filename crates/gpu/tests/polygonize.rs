@@ -213,6 +213,27 @@ fn a_meeting_is_polygonized_in_one_gpu_batch_per_attempt() {
     let s = gpu.stats();
     assert!(s.cpu_fallbacks >= 1 && s.last_error.as_deref().is_some_and(|e| e.contains("avatar 7")), "{s:?}");
     assert!(s.bytes_up > 0 && s.bytes_down > 144 * 1000, "{s:?}");
+    // A batch the GPU makes resets the count of failures; only so many in a row make it
+    // give up, after which even a good batch is made on the CPU (a lost device is not
+    // asked again every frame), with the same surfaces.
+    let grids = vistel_polygonize::region_grids(&items[0]);
+    let good = [(0, &poses[0], &grids[..])];
+    let stray_batch = [(7, &poses[0], &grids[..])];
+    let on_gpu = gpu.surfaces_batch(&good);
+    assert!(!gpu.stats().gave_up);
+    for k in 1..vistel_gpu::polygonize::GIVE_UP_AFTER {
+        gpu.surfaces_batch(&stray_batch);
+        assert!(!gpu.stats().gave_up, "gave up after {k} failures");
+    }
+    gpu.surfaces_batch(&stray_batch);
+    let s = gpu.stats();
+    assert!(s.gave_up, "{s:?}");
+    let on_cpu = gpu.surfaces_batch(&good);
+    let after = gpu.stats();
+    assert_eq!((after.batches, after.cpu_fallbacks), (s.batches, s.cpu_fallbacks + 1), "{after:?}");
+    assert_eq!(on_cpu.len(), 1);
+    assert_eq!(on_cpu[0].meshes.len(), on_gpu[0].meshes.len());
+    assert!(on_cpu[0].meshes.iter().any(|m| !m.triangles.is_empty()));
 }
 
 #[test]

@@ -279,10 +279,10 @@ pub struct Mesher {
     skin: SkinnedMesh,
     cell: f64,
     /// The implicit skins' region surfaces, those of the frame before kept: a seated
-    /// participant's knees and feet are not polygonized again while they keep still.
-    surfaces: ReusedSurfaces<SkinSurfaces>,
-    /// Where they are made.
-    regions: Regions,
+    /// participant's knees and feet are not polygonized again while they keep still; and
+    /// where they are made. Swapped whole by [`Mesher::set_regions`] (a batch under way
+    /// keeps the ones it started with).
+    surfaces: std::sync::RwLock<(Arc<ReusedSurfaces<SkinSurfaces>>, Regions)>,
     /// Whole skins of this frame and the one before (each with the seams it left open), by
     /// the exact bits of what made them: a participant who keeps still (no motion source,
     /// gestures off, a stalled stream) is not skinned again.
@@ -306,6 +306,33 @@ fn skin_key(pose: &Pose, skinning: Skinning, level: usize) -> Vec<u64> {
     k
 }
 
+/// The region surfaces of `body` made where `regions` says, and where that turned out to be:
+/// the CPU where the GPU cannot take the avatar (its grids do not upload, its pipelines do
+/// not build), with a warning.
+fn skin_surfaces(
+    body: &Arc<Body>,
+    grids: &BakedBody,
+    regions: &Regions,
+) -> (Arc<ReusedSurfaces<SkinSurfaces>>, Regions) {
+    let share = vistel_polygonize::simplify::DEFAULT_SHARE;
+    let (surfaces, regions) = match regions {
+        Regions::Cpu => (SkinSurfaces::Cpu(DrawnSurfaces { share }), Regions::Cpu),
+        Regions::Gpu(ctx) => {
+            let made = ResidentGrids::new(ctx, &[grids]).and_then(|resident| {
+                GpuSurfaces::drawn_shared(ctx.clone(), vec![body.clone()], Arc::new(resident), share)
+            });
+            match made {
+                Ok(gpu) => (SkinSurfaces::Gpu(Box::new(gpu)), Regions::Gpu(ctx.clone())),
+                Err(e) => {
+                    tracing::warn!("the GPU cannot polygonize this avatar ({e}); its regions are made on the CPU");
+                    (SkinSurfaces::Cpu(DrawnSurfaces { share }), Regions::Cpu)
+                }
+            }
+        }
+    };
+    (Arc::new(ReusedSurfaces::new(surfaces)), regions)
+}
+
 impl Mesher {
     /// Prepares the body's retained faces and skinning mesh for cells of `cell` metres, its
     /// regions polygonized on the CPU.
@@ -327,37 +354,39 @@ impl Mesher {
         // The skinning mode draws the rest polygonization with its short edges collapsed, as
         // the implicit skins are drawn (an imported figure's own mesh as it is).
         let skin = SkinnedMesh::for_display(&body, cell, vistel_polygonize::simplify::DEFAULT_SHARE);
-        let share = vistel_polygonize::simplify::DEFAULT_SHARE;
-        let (surfaces, regions) = match regions {
-            Regions::Cpu => (SkinSurfaces::Cpu(DrawnSurfaces { share }), Regions::Cpu),
-            Regions::Gpu(ctx) => {
-                let made = ResidentGrids::new(ctx, &[&grids]).and_then(|resident| {
-                    GpuSurfaces::drawn_shared(ctx.clone(), vec![body.clone()], Arc::new(resident), share)
-                });
-                match made {
-                    Ok(gpu) => (SkinSurfaces::Gpu(Box::new(gpu)), Regions::Gpu(ctx.clone())),
-                    Err(e) => {
-                        tracing::warn!("the GPU cannot polygonize this avatar ({e}); its regions are made on the CPU");
-                        (SkinSurfaces::Cpu(DrawnSurfaces { share }), Regions::Cpu)
-                    }
-                }
-            }
-        };
+        let surfaces = skin_surfaces(&body, &grids, regions);
         Ok(Mesher {
             body,
             layouts,
             grids,
             skin,
             cell,
-            surfaces: ReusedSurfaces::new(surfaces),
-            regions,
+            surfaces: std::sync::RwLock::new(surfaces),
             made: Mutex::new(FrameStore::default()),
         })
     }
 
     /// Where this mesher's regions are polygonized.
-    pub fn regions(&self) -> &Regions {
-        &self.regions
+    pub fn regions(&self) -> Regions {
+        self.surfaces.read().map(|s| s.1.clone()).unwrap_or_default()
+    }
+
+    /// From the next batch on, the regions are polygonized where `regions` says (on the CPU
+    /// where the GPU cannot take the avatar, with a warning); the skins and surfaces kept
+    /// from before are dropped, so the next frame shows the new path's.
+    pub fn set_regions(&self, regions: &Regions) {
+        let made = skin_surfaces(&self.body, &self.grids, regions);
+        if let Ok(mut s) = self.surfaces.write() {
+            *s = made;
+        }
+        if let Ok(mut m) = self.made.lock() {
+            *m = FrameStore::default();
+        }
+    }
+
+    /// The region surfaces in use.
+    fn surfaces(&self) -> Option<Arc<ReusedSurfaces<SkinSurfaces>>> {
+        self.surfaces.read().ok().map(|s| s.0.clone())
     }
 
     /// The cell of level of detail `level` (the finest past the last level).
@@ -379,7 +408,9 @@ impl Mesher {
     /// Starts a frame: the skins and region surfaces the frame that just ended did not ask
     /// for are dropped.
     fn next_frame(&self) {
-        self.surfaces.next_frame();
+        if let Some(s) = self.surfaces() {
+            s.next_frame();
+        }
         if let Ok(mut m) = self.made.lock() {
             m.next_frame();
         }
@@ -442,9 +473,10 @@ impl Mesher {
                     .collect();
                 // Shaded after the collapse (the vertices it removes are never shaded): the
                 // same skins as `simplify::for_display` of the regions' polygonization.
+                let surfaces = self.surfaces().context("the mesher's region surfaces are poisoned")?;
                 let made = polygonize_regions_batch_for_display(
                     &items,
-                    &self.surfaces,
+                    surfaces.as_ref(),
                     vistel_polygonize::simplify::DEFAULT_SHARE,
                 );
                 Ok(made.into_iter().map(|m| (crate::meeting::participant_mesh(&m.meshes), m.unmatched_loops)).collect())
@@ -559,8 +591,8 @@ impl Avatars {
         if let Some(m) = self.made.get(d) {
             return m.clone();
         }
-        let made =
-            body_from_description(d).and_then(|b| Mesher::with_regions(Arc::new(b), self.cell, self.default.regions()));
+        let made = body_from_description(d)
+            .and_then(|b| Mesher::with_regions(Arc::new(b), self.cell, &self.default.regions()));
         let m = match made {
             Ok(m) => Arc::new(m),
             Err(e) => {
@@ -570,6 +602,22 @@ impl Avatars {
         };
         self.made.insert(d.to_string(), m.clone());
         m
+    }
+
+    /// Every avatar's regions polygonized where `regions` says from the next batch on (and
+    /// those of avatars seen later).
+    pub fn set_regions(&mut self, regions: &Regions) {
+        self.default.set_regions(regions);
+        for m in self.made.values() {
+            if !Arc::ptr_eq(m, &self.default) {
+                m.set_regions(regions);
+            }
+        }
+    }
+
+    /// Where the default avatar's regions are polygonized (and so every other's).
+    pub fn regions(&self) -> Regions {
+        self.default.regions()
     }
 
     /// Warnings since the last call.
@@ -758,14 +806,32 @@ mod tests {
             );
         }
         // The GPU made them: its stats count one batch per attempt, all three bodies' grids.
-        let SkinSurfaces::Gpu(s) = gpu.surfaces.inner() else { panic!("the GPU mesher polygonizes on the GPU") };
-        let stats = s.stats();
+        let gpu_stats = || {
+            let surfaces = gpu.surfaces().expect("surfaces");
+            let SkinSurfaces::Gpu(s) = surfaces.inner() else { panic!("the GPU mesher polygonizes on the GPU") };
+            s.stats()
+        };
+        let stats = gpu_stats();
         assert!(stats.batches >= 1 && stats.points > 0 && stats.cpu_fallbacks == 0, "{stats:?}");
         // A second avatar's mesher polygonizes where the default one does.
         let mut avatars = Avatars::new(gpu.clone(), 0.02);
         let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/body/procedural.toml"))
             .expect("the body file");
-        assert!(matches!(avatars.get("Grace", Some(&text)).regions(), Regions::Gpu(_)));
+        let grace = avatars.get("Grace", Some(&text));
+        assert!(matches!(grace.regions(), Regions::Gpu(_)));
+        // Switched at run time (the side panel's choice): every avatar on the CPU, and back;
+        // the next frame is made afresh where asked, not handed back from before.
+        avatars.set_regions(&Regions::Cpu);
+        assert!(matches!((avatars.regions(), grace.regions()), (Regions::Cpu, Regions::Cpu)));
+        let switched = mesh_all(&sitters(&gpu), Skinning::Implicit, 2).expect("CPU skins");
+        assert_eq!((switched.kept, switched.open_seams), (0, 0));
+        assert_eq!(switched.meshes, on_cpu.meshes, "the CPU's skins, as the CPU mesher made them");
+        avatars.set_regions(&regions);
+        assert!(matches!(grace.regions(), Regions::Gpu(_)));
+        let back = mesh_all(&sitters(&gpu), Skinning::Implicit, 3).expect("GPU skins");
+        assert_eq!(back.kept, 0);
+        assert_eq!(back.meshes, on_gpu.meshes, "the GPU's skins again");
+        assert!(gpu_stats().batches >= 1);
     }
 
     #[test]

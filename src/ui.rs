@@ -26,6 +26,8 @@ pub enum Action {
     Shake,
     /// Say something to the room.
     Say(String),
+    /// Polygonize the implicit skins' joint regions on the GPU (true) or the CPU.
+    Regions(bool),
 }
 
 /// The join dialog's fields.
@@ -239,6 +241,9 @@ pub struct UiState {
     pub adapter: String,
     /// Where the implicit skins' joint regions are polygonized (`CPU`, `GPU (name)`).
     pub regions: String,
+    /// Whether that is a GPU (the side panel's choice shows it; choosing queues
+    /// [`Action::Regions`]).
+    pub regions_on_gpu: bool,
     /// The chat line being typed.
     pub chat_input: String,
     /// Errors and notices, newest last (at most 8).
@@ -263,6 +268,7 @@ impl Default for UiState {
             motion: String::new(),
             adapter: String::new(),
             regions: String::new(),
+            regions_on_gpu: false,
             chat_input: String::new(),
             messages: Vec::new(),
             actions: Vec::new(),
@@ -516,6 +522,19 @@ fn view_settings(ui: &mut egui::Ui, state: &mut UiState) {
         ui.label("Skin");
         for k in [Skinning::Implicit, Skinning::LinearBlend] {
             ui.selectable_value(&mut state.skinning, k, k.name());
+        }
+    });
+    ui.horizontal(|ui| {
+        ui.label("Joint regions");
+        for (on_gpu, name) in [(false, "CPU"), (true, "GPU")] {
+            if ui
+                .selectable_label(state.regions_on_gpu == on_gpu, name)
+                .on_hover_text("Where the implicit skins' joint regions are polygonized")
+                .clicked()
+                && state.regions_on_gpu != on_gpu
+            {
+                state.actions.push(Action::Regions(on_gpu));
+            }
         }
     });
     let mut lod = state.lod.is_some();

@@ -8,7 +8,7 @@ use std::sync::Arc;
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 use vistel::live::{DemoOptions, JoinRequest, LiveMeeting};
-use vistel::mesher::{Avatars, MeshWorker, Mesher, Sitter};
+use vistel::mesher::{Avatars, MeshWorker, Mesher, PolygonizerChoice, Regions, Sitter};
 use vistel::stage::Stage;
 use vistel::ui::{self, Action, CameraMode, FrameSample, UiState};
 use vistel_avatar::Body;
@@ -92,8 +92,8 @@ struct App {
 pub fn run(opts: WindowOptions) -> Result<()> {
     let body = Arc::new(Body::procedural(vistel_avatar::BodyParams::default())?);
     let mesher = Arc::new(Mesher::with_regions(body.clone(), opts.cell, &opts.polygonizer.resolve()?)?);
-    let regions = mesher.regions().describe();
-    tracing::info!("the joint regions are polygonized on the {regions}");
+    let regions = mesher.regions();
+    tracing::info!("the joint regions are polygonized on the {}", regions.describe());
     let avatars = Avatars::new(mesher, opts.cell);
     let worker = MeshWorker::new()?;
     let event_loop = EventLoop::new().context(
@@ -102,7 +102,8 @@ pub fn run(opts: WindowOptions) -> Result<()> {
     )?;
     event_loop.set_control_flow(ControlFlow::Poll);
     let mut ui = opts.ui.clone();
-    ui.regions = regions;
+    ui.regions_on_gpu = matches!(regions, Regions::Gpu(_));
+    ui.regions = regions.describe();
     if let Start::Dialog(form) = &opts.start {
         ui.join = form.clone();
     }
@@ -272,7 +273,27 @@ impl App {
                         self.ui.notify(format!("chat: {e:#}"));
                     }
                 }
+                Action::Regions(on_gpu) => self.set_regions(on_gpu),
             }
+        }
+    }
+
+    /// The joint regions polygonized on the GPU or the CPU from the next batch on (the side
+    /// panel's choice); a GPU that cannot be had is said in the window.
+    fn set_regions(&mut self, on_gpu: bool) {
+        let choice = if on_gpu { PolygonizerChoice::Gpu } else { PolygonizerChoice::Cpu };
+        match choice.resolve() {
+            Ok(regions) => {
+                self.avatars.set_regions(&regions);
+                let now = self.avatars.regions();
+                if on_gpu && !matches!(now, Regions::Gpu(_)) {
+                    self.ui.notify("the GPU cannot polygonize the avatars; their regions stay on the CPU");
+                }
+                tracing::info!("the joint regions are polygonized on the {}", now.describe());
+                self.ui.regions_on_gpu = matches!(now, Regions::Gpu(_));
+                self.ui.regions = now.describe();
+            }
+            Err(e) => self.ui.notify(format!("{e:#}")),
         }
     }
 

@@ -176,6 +176,27 @@ fn level_of_detail_is_switched_and_tuned_in_the_view_settings() {
 }
 
 #[test]
+fn the_joint_regions_are_moved_between_the_cpu_and_the_gpu_in_the_view_settings() {
+    let mut h = harness(UiState { regions: "CPU".into(), ..UiState::default() });
+    h.run();
+    h.get_by_label_contains("joint regions polygonized on the CPU");
+    // The one in use asks for nothing; the other queues the move (the window makes it and
+    // says where they went).
+    h.get_by_label("CPU").click();
+    h.run();
+    assert!(h.state().actions.is_empty());
+    h.get_by_label("GPU").click();
+    h.run();
+    assert!(matches!(h.state().actions.as_slice(), [Action::Regions(true)]), "{:?}", h.state().actions);
+    h.state_mut().actions.clear();
+    h.state_mut().regions_on_gpu = true;
+    h.run();
+    h.get_by_label("CPU").click();
+    h.run();
+    assert!(matches!(h.state().actions.as_slice(), [Action::Regions(false)]), "{:?}", h.state().actions);
+}
+
+#[test]
 fn keyboard_gestures_only_in_a_meeting_and_tab_hides_the_controls() {
     let mut h = harness(UiState::default());
     h.run();

@@ -47,9 +47,9 @@ struct SampleJob {
     origin_cell: vec4<f32>,
     // Points along x, y, z; first output value.
     points: vec4<u32>,
-    // x: first entry in `entries`, y: entry count (the segments it places), z: its first
-    // point over all jobs (not read: each brick has a workgroup of its own), w: 1 where
-    // blending is restricted to the entries' masks (see `restricted`), 0 for Σf.
+    // x: first entry in `entries`, y: entry count (the segments it places), z: 0 (unused:
+    // each brick has a workgroup of its own), w: 1 where blending is restricted to the
+    // entries' masks (see `restricted`), 0 for Σf.
     instances: vec4<u32>,
     // x: the object's threshold T; y: 1 for the ratio form g* − f⁻¹(Σf) (see `evaluate`),
     // 0 for F itself; z: the ratio form's density kind (as BakedGridDesc.kind.x); w: g* = f⁻¹(T).

@@ -529,13 +529,6 @@ pub fn mesh_all(sitters: &[Sitter], skinning: Skinning, generation: u64) -> Resu
     use rayon::prelude::*;
     let start = Instant::now();
     let mut out = MeshFrame { generation, ..Default::default() };
-    // A new frame for each avatar's kept skins and surfaces (once per mesher, however many
-    // sit).
-    for (k, s) in sitters.iter().enumerate() {
-        if !sitters[..k].iter().any(|o| Arc::ptr_eq(&o.mesher, &s.mesher)) {
-            s.mesher.next_frame();
-        }
-    }
     // Each avatar's participants in one batch; the avatars side by side.
     let mut groups: Vec<(&Arc<Mesher>, Vec<usize>)> = Vec::new();
     for (k, s) in sitters.iter().enumerate() {
@@ -543,6 +536,11 @@ pub fn mesh_all(sitters: &[Sitter], skinning: Skinning, generation: u64) -> Resu
             Some((_, ks)) => ks.push(k),
             None => groups.push((&s.mesher, vec![k])),
         }
+    }
+    // A new frame for each avatar's kept skins and surfaces (once per mesher, however many
+    // sit).
+    for (m, _) in &groups {
+        m.next_frame();
     }
     let batches: Vec<(Vec<usize>, Vec<Made>)> = groups
         .into_par_iter()

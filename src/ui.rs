@@ -283,6 +283,12 @@ impl UiState {
         let excess = self.messages.len().saturating_sub(8);
         self.messages.drain(..excess);
     }
+
+    /// Shows where the joint regions are polygonized now (`regions`, `regions_on_gpu`).
+    pub fn show_regions(&mut self, regions: &crate::mesher::Regions) {
+        self.regions_on_gpu = matches!(regions, crate::mesher::Regions::Gpu(_));
+        self.regions = regions.describe();
+    }
 }
 
 /// Draws every control into `ui` (the window's root).

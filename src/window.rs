@@ -102,8 +102,7 @@ pub fn run(opts: WindowOptions) -> Result<()> {
     )?;
     event_loop.set_control_flow(ControlFlow::Poll);
     let mut ui = opts.ui.clone();
-    ui.regions_on_gpu = matches!(regions, Regions::Gpu(_));
-    ui.regions = regions.describe();
+    ui.show_regions(&regions);
     if let Start::Dialog(form) = &opts.start {
         ui.join = form.clone();
     }
@@ -290,8 +289,7 @@ impl App {
                     self.ui.notify("the GPU cannot polygonize the avatars; their regions stay on the CPU");
                 }
                 tracing::info!("the joint regions are polygonized on the {}", now.describe());
-                self.ui.regions_on_gpu = matches!(now, Regions::Gpu(_));
-                self.ui.regions = now.describe();
+                self.ui.show_regions(&now);
             }
             Err(e) => self.ui.notify(format!("{e:#}")),
         }

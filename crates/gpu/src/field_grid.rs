@@ -61,9 +61,8 @@ pub struct SampleJob {
     /// Points along x, y, z; first output value.
     pub points: [u32; 4],
     /// First entry and entry count in the brick entries (the segments it places, see
-    /// `shaders/field_grid.wgsl`), first point over all jobs (the shader runs a workgroup
-    /// per brick and does not read it), 1 where blending is
-    /// restricted.
+    /// `shaders/field_grid.wgsl`), 0 (unused: the shader runs a workgroup per brick), 1
+    /// where blending is restricted.
     pub instances: [u32; 4],
     /// Threshold `T` (x), 1 for the ratio form (y), its density kind (z), `g* = f⁻¹(T)` (w).
     pub threshold: [f32; 4],
@@ -445,8 +444,6 @@ struct Laid {
     entries: Vec<[u32; 4]>,
     jobs: Vec<SampleJob>,
     balls: Vec<[f32; 4]>,
-    /// Dispatch points so far.
-    slots: u64,
 }
 
 impl Laid {
@@ -545,19 +542,13 @@ impl Laid {
         self.jobs.push(SampleJob {
             origin_cell: [b.origin.x as f32, b.origin.y as f32, b.origin.z as f32, job.cell as f32],
             points: [dx, dy, dz, b.first],
-            instances: [
-                first,
-                self.entries.len() as u32 - first,
-                self.slots.min(u32::MAX as u64) as u32,
-                u32::from(job.blends.is_some()),
-            ],
+            instances: [first, self.entries.len() as u32 - first, 0, u32::from(job.blends.is_some())],
             threshold: [job.threshold as f32, ratio, kind as f32, job.density.inverse(job.threshold) as f32],
             density: coeffs,
             mask: [first_ball, near.len() as u32, first_crease, creases.len() as u32],
             links: [first_link, local_count, contact_count, 0],
             strides: [b.strides[0], b.strides[1], 0, 0],
         });
-        self.slots += u64::from(dx) * u64::from(dy) * u64::from(dz);
     }
 }
 

@@ -62,7 +62,8 @@ pub struct GpuRunStats {
     /// The last error, if any.
     pub last_error: Option<String>,
     /// True once [`GIVE_UP_AFTER`] batches in a row failed: the GPU is not asked again (a
-    /// lost device would otherwise be tried, and warned about, every frame).
+    /// lost device would otherwise be tried, and warned about, every frame). Read from the
+    /// surfaces' count of failures by [`GpuSurfaces::stats`].
     pub gave_up: bool,
 }
 
@@ -208,7 +209,25 @@ impl<'a> GpuSurfaces<'a> {
 
     /// What the GPU has done so far.
     pub fn stats(&self) -> GpuRunStats {
-        self.stats.lock().map(|s| s.clone()).unwrap_or_default()
+        let s = self.stats.lock().map(|s| s.clone()).unwrap_or_default();
+        GpuRunStats { gave_up: self.gave_up(), ..s }
+    }
+
+    /// True once [`GIVE_UP_AFTER`] batches in a row failed.
+    fn gave_up(&self) -> bool {
+        self.failures_in_a_row.load(std::sync::atomic::Ordering::Relaxed) >= GIVE_UP_AFTER
+    }
+
+    /// A batch made on the CPU instead (the twin of the GPU's surfaces), counted.
+    fn on_cpu(&self, batch: &[(usize, &PosedBody, &[RegionGrid])]) -> Vec<Surfaces> {
+        if let Ok(mut s) = self.stats.lock() {
+            s.cpu_fallbacks += 1;
+        }
+        let cpu: &dyn RegionSurfaces = match self.display_share {
+            Some(share) => &DrawnSurfaces { share },
+            None => &CpuSurfaces,
+        };
+        batch.iter().map(|(_, posed, grids)| cpu.surfaces(posed, grids)).collect()
     }
 
     /// The field jobs of a batch: one per region grid, items in order.
@@ -433,14 +452,11 @@ impl RegionSurfaces for GpuSurfaces<'_> {
 
     fn surfaces_batch(&self, batch: &[(usize, &PosedBody, &[RegionGrid])]) -> Vec<Surfaces> {
         use std::sync::atomic::Ordering;
+        if self.gave_up() {
+            return self.on_cpu(batch);
+        }
         let start = Instant::now();
-        let gave_up = self.failures_in_a_row.load(Ordering::Relaxed) >= GIVE_UP_AFTER;
-        let made = if gave_up {
-            Err(crate::GpuError::InvalidInput("the GPU polygonizer gave up".into()))
-        } else {
-            self.on_gpu(batch)
-        };
-        match made {
+        match self.on_gpu(batch) {
             Ok((meshes, made)) => {
                 self.failures_in_a_row.store(0, Ordering::Relaxed);
                 if let Ok(mut s) = self.stats.lock() {
@@ -458,30 +474,20 @@ impl RegionSurfaces for GpuSurfaces<'_> {
                     .collect()
             }
             Err(e) => {
-                if !gave_up {
-                    let failed = self.failures_in_a_row.fetch_add(1, Ordering::Relaxed) + 1;
-                    // Said once when it starts failing and once when it gives up, not every frame.
-                    if failed == 1 {
-                        tracing::warn!("GPU polygonization failed ({e}); this batch's regions are made on the CPU");
-                    } else if failed == GIVE_UP_AFTER {
-                        tracing::warn!(
-                            "GPU polygonization failed {failed} batches in a row ({e}); the regions are made on the \
-                             CPU from now on"
-                        );
-                    }
+                let failed = self.failures_in_a_row.fetch_add(1, Ordering::Relaxed) + 1;
+                // Said once when it starts failing and once when it gives up, not every frame.
+                if failed == 1 {
+                    tracing::warn!("GPU polygonization failed ({e}); this batch's regions are made on the CPU");
+                } else if failed == GIVE_UP_AFTER {
+                    tracing::warn!(
+                        "GPU polygonization failed {failed} batches in a row ({e}); the regions are made on the \
+                         CPU from now on"
+                    );
                 }
                 if let Ok(mut s) = self.stats.lock() {
-                    s.cpu_fallbacks += 1;
-                    if !gave_up {
-                        s.last_error = Some(e.to_string());
-                    }
-                    s.gave_up = self.failures_in_a_row.load(Ordering::Relaxed) >= GIVE_UP_AFTER;
+                    s.last_error = Some(e.to_string());
                 }
-                let cpu: &dyn RegionSurfaces = match self.display_share {
-                    Some(share) => &DrawnSurfaces { share },
-                    None => &CpuSurfaces,
-                };
-                batch.iter().map(|(_, posed, grids)| cpu.surfaces(posed, grids)).collect()
+                self.on_cpu(batch)
             }
         }
     }

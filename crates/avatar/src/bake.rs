@@ -260,9 +260,29 @@ impl FieldGrid {
         Some(self.sample_at(&self.corners(p)?))
     }
 
-    /// The value of [`FieldGrid::sample`] alone.
+    /// The value of [`FieldGrid::sample`] alone: the weights of [`FieldGrid::corners`], mixed
+    /// in the same order, without listing the corners first (most of a frame's field lookups
+    /// want the value alone).
     pub fn value(&self, p: DVec3) -> Option<f64> {
-        Some(self.value_at(&self.corners(p)?))
+        let u = (p - self.origin) * (1.0 / self.cell);
+        let [nx, ny, nz] = self.dims;
+        let max = DVec3::new((nx - 1) as f64, (ny - 1) as f64, (nz - 1) as f64);
+        if !(u.cmpge(DVec3::ZERO).all() && u.cmple(max).all()) {
+            return None;
+        }
+        let i = (u.x as usize).min(nx - 2);
+        let j = (u.y as usize).min(ny - 2);
+        let k = (u.z as usize).min(nz - 2);
+        let t = u - DVec3::new(i as f64, j as f64, k as f64);
+        let (wx, wy, wz) = ([1.0 - t.x, t.x], [1.0 - t.y, t.y], [1.0 - t.z, t.z]);
+        let base = i + nx * (j + ny * k);
+        let texels = self.texels.get(base..=base + nx * ny + nx + 1)?;
+        let mut g = 0.0;
+        for c in 0..8 {
+            let (di, dj, dk) = (c & 1, (c >> 1) & 1, (c >> 2) & 1);
+            g += wx[di] * wy[dj] * wz[dk] * f64::from(texels[di + nx * (dj + ny * dk)].value);
+        }
+        Some(self.density.value(g))
     }
 
     /// Trilinear linear RGBA colour at `p`; `None` outside the grid.

@@ -348,3 +348,34 @@ fn value_alone_and_mixed_colours_agree_with_the_full_lookups() {
         assert!(mixed > 300, "{mixed} points where colours mix");
     }
 }
+
+/// A grid's value alone (the lookup that does not list its corners first) is, bit for bit,
+/// the value of its full sample and of its value with colour, inside every grid and on its
+/// faces (the last node row belongs to the cell before), and nothing outside.
+#[test]
+fn a_grids_value_alone_is_its_full_samples_value_exactly() {
+    let body = body();
+    let baked = bake(&body);
+    let mut inside = 0;
+    for grid in baked.segments.iter().flat_map(|s| s.grids()) {
+        let b = grid.bounds();
+        for i in 0..400 {
+            // Spread over the box grown by a tenth, so some fall outside; every tenth on a
+            // corner or face of the box itself (the last node row belongs to the cell before).
+            let u = DVec3::new(halton(i, 2), halton(i, 3), halton(i, 5));
+            let p = if i % 10 == 0 {
+                DVec3::new(if u.x < 0.5 { b.min.x } else { b.max.x }, b.min.y + u.y * b.size().y, b.max.z)
+            } else {
+                b.min - b.size() * 0.05 + u * b.size() * 1.1
+            };
+            let (alone, full, with_color) = (grid.value(p), grid.sample(p), grid.value_and_color(p, true));
+            if !b.expanded(1e-9).contains(p) {
+                assert!(alone.is_none(), "{p} outside {b:?}");
+            }
+            assert_eq!(alone.map(f64::to_bits), full.map(|s| s.value.to_bits()), "{p}");
+            assert_eq!(alone.map(f64::to_bits), with_color.map(|(v, _)| v.to_bits()), "{p}");
+            inside += usize::from(alone.is_some());
+        }
+    }
+    assert!(inside > 1000, "only {inside} lookups fell inside a grid");
+}

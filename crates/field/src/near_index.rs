@@ -1,25 +1,28 @@
-//! Which primitives of an object may hold a point: a coarse grid over the object's bounds
-//! with one bit per primitive in each cell, built once per object (a posed body builds its
-//! objects per pose). A body object has about forty primitives and a point lies inside the
-//! bounds of two to five of them, so testing every primitive's bounds was most of a cheap
-//! field lookup's cost.
+//! Which primitives of an object may hold a point: per axis, a row of bins over the object's
+//! bounds with one bit per primitive in each bin, built once per object (a posed body builds
+//! its objects per pose). A point's candidates are the primitives whose bounds reach its bin
+//! on all three axes — the primitives whose bounds meet the point's cell of a fine grid (64³
+//! cells for three rows of 64 masks). A body object has about forty primitives and a point
+//! lies inside the bounds of two to five of them, so testing every primitive's bounds was
+//! most of a cheap field lookup's cost, and a coarse grid (8³ cells, tried first) still left
+//! a handful of candidates per point whose bounds do not hold it.
 
 use crate::aabb::Aabb;
 use glam::DVec3;
 
-/// Cells per axis.
-const CELLS: usize = 8;
+/// Bins per axis.
+const BINS: usize = 64;
 
-/// Primitives an index can hold (one bit each in a cell's mask).
+/// Primitives an index can hold (one bit each in a bin's mask).
 pub(crate) const MAX_INDEXED: usize = 64;
 
-/// The grid: per cell the mask of the primitives whose bounds reach into it.
+/// The rows: per axis and bin, the mask of the primitives whose bounds reach into it.
 #[derive(Debug, Clone)]
 pub(crate) struct NearIndex {
     min: DVec3,
-    /// Cells per metre on each axis (0 on an axis of no extent: one cell).
+    /// Bins per metre on each axis (0 on an axis of no extent: one bin).
     scale: DVec3,
-    masks: Vec<u64>,
+    masks: [[u64; BINS]; 3],
 }
 
 impl NearIndex {
@@ -30,39 +33,37 @@ impl NearIndex {
             return None;
         }
         let size = bounds.size();
-        let per = |e: f64| if e > 0.0 { CELLS as f64 / e } else { 0.0 };
+        let per = |e: f64| if e > 0.0 { BINS as f64 / e } else { 0.0 };
         let mut index = NearIndex {
             min: bounds.min,
             scale: DVec3::new(per(size.x), per(size.y), per(size.z)),
-            masks: vec![0; CELLS.pow(3)],
+            masks: [[0; BINS]; 3],
         };
         for (i, b) in prims.iter().enumerate() {
             if b.is_empty() {
                 continue;
             }
             let (lo, hi) = (index.coords(b.min), index.coords(b.max));
-            for z in lo[2]..=hi[2] {
-                for y in lo[1]..=hi[1] {
-                    for x in lo[0]..=hi[0] {
-                        index.masks[(z * CELLS + y) * CELLS + x] |= 1 << i;
-                    }
+            for axis in 0..3 {
+                for bin in &mut index.masks[axis][lo[axis]..=hi[axis]] {
+                    *bin |= 1 << i;
                 }
             }
         }
         Some(index)
     }
 
-    /// The cell coordinates of `p`, clamped into the grid. Monotone in each coordinate, so a
-    /// point inside a primitive's bounds lies in a cell between those of the bounds' corners.
+    /// The bins of `p`, clamped into the rows. Monotone in each coordinate, so a point inside
+    /// a primitive's bounds lies in bins between those of the bounds' corners.
     fn coords(&self, p: DVec3) -> [usize; 3] {
         let c = (p - self.min) * self.scale;
-        [c.x, c.y, c.z].map(|v| if v > 0.0 { (v as usize).min(CELLS - 1) } else { 0 })
+        [c.x, c.y, c.z].map(|v| if v > 0.0 { (v as usize).min(BINS - 1) } else { 0 })
     }
 
     /// The primitives whose bounds may hold `p` (a superset of those that do), as a mask.
     pub(crate) fn candidates(&self, p: DVec3) -> u64 {
         let [x, y, z] = self.coords(p);
-        self.masks[(z * CELLS + y) * CELLS + x]
+        self.masks[0][x] & self.masks[1][y] & self.masks[2][z]
     }
 }
 

@@ -229,6 +229,12 @@ impl ImplicitObject {
 
     /// `F(P)` only.
     pub fn value(&self, p: DVec3) -> f64 {
+        // Outside the bounds no primitive is near, and either form below gives −T: most
+        // lookups of a small object (an eye, asked at every point of the body beside it for
+        // its contact term) end here.
+        if !self.bounds.contains(p) {
+            return -self.threshold;
+        }
         if let Some(g) = &self.graph {
             // Primitives of value 0 neither win nor add; most near ones are (loose bounds).
             let mut near: Near<f64> = SmallVec::new();

@@ -115,3 +115,28 @@ fn colours_come_from_the_winning_neighbourhood() {
     assert_eq!(c, graph.primitives()[2].color(x));
     assert_eq!(graph.color(x), c);
 }
+
+/// Outside an object's bounds its value is −T without looking at its primitives, bit for bit
+/// what its sample and the blend forms give there, with and without restricted blending.
+#[test]
+fn outside_the_bounds_the_value_is_minus_the_threshold_exactly() {
+    for restricted in [false, true] {
+        let o = lap(restricted);
+        let b = o.bounds();
+        let mut rng = Rng(11);
+        let mut outside = 0;
+        for _ in 0..3000 {
+            let x = b.center() + rng.vec(-1.0, 1.0) * b.size();
+            let (v, s) = (o.value(x), o.sample(x).value);
+            assert_eq!(v.to_bits(), s.to_bits(), "at {x}: {v} vs {s}");
+            if !b.contains(x) {
+                assert_eq!(v.to_bits(), (-T).to_bits(), "at {x}");
+                outside += 1;
+            }
+        }
+        for x in [DVec3::splat(f64::NAN), DVec3::splat(f64::INFINITY), b.max + DVec3::X * 1e-9] {
+            assert_eq!(o.value(x).to_bits(), (-T).to_bits(), "at {x}");
+        }
+        assert!(outside > 1000, "{outside} points outside");
+    }
+}

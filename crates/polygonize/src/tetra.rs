@@ -210,7 +210,7 @@ pub(crate) fn extract_refined_as(
     drawn: bool,
 ) -> TriangleMesh {
     let (cells, stop) = if drawn { (Cells::Cubes, DISPLAY_REFINE_STEP) } else { (Cells::Tetrahedra, REFINE_STEP) };
-    let ids = EdgeIds::new(grid.point_count());
+    let ids = EdgeIds::new(grid.point_count(), cells);
     let Some((edges, triangles)) = edges_and_triangles_with(grid, values, ids, cells) else {
         return TriangleMesh::default();
     };
@@ -305,7 +305,7 @@ impl Cells {
 
 /// The crossed edges and the triangles over them (marching tetrahedra).
 fn edges_and_triangles(grid: &Grid, values: &[f64]) -> Option<EdgeMesh> {
-    edges_and_triangles_with(grid, values, EdgeIds::new(grid.point_count()), Cells::Tetrahedra)
+    edges_and_triangles_with(grid, values, EdgeIds::new(grid.point_count(), Cells::Tetrahedra), Cells::Tetrahedra)
 }
 
 /// [`edges_and_triangles`] numbering the edges through `ids`, the cells cut by `cells`.
@@ -314,6 +314,11 @@ fn edges_and_triangles_with(grid: &Grid, values: &[f64], mut numbering: EdgeIds,
     if values.len() != grid.point_count() || nx < 2 || ny < 2 || nz < 2 {
         return None;
     }
+    // Each point's side once (bit 0: inside, bit 1: not sampled): a cell's eight corners
+    // then tell at a glance whether it is crossed — most are not (beyond the narrow band, or
+    // wholly on one side), and both cuttings skip such a cell whole.
+    let sides: Vec<u8> = values.par_iter().map(|v| if v.is_nan() { 2 } else { u8::from(*v > 0.0) }).collect();
+    let corners = CORNER.map(|c| c[0] + nx * (c[1] + ny * c[2]));
     // Per z-slab of cells: triangles as edge keys, merged afterwards.
     let slabs: Vec<Vec<[(usize, usize); 3]>> = (0..nz - 1)
         .into_par_iter()
@@ -322,6 +327,15 @@ fn edges_and_triangles_with(grid: &Grid, values: &[f64], mut numbering: EdgeIds,
             let state = |p: usize| (!values[p].is_nan()).then(|| values[p] > 0.0);
             for j in 0..ny - 1 {
                 for i in 0..nx - 1 {
+                    let base = (k * ny + j) * nx + i;
+                    let (any, all) = corners.iter().fold((0u8, 0xffu8), |(any, all), &o| {
+                        let s = sides[base + o];
+                        (any | s, all & s)
+                    });
+                    // Not sampled somewhere, or every corner on one side.
+                    if any & 2 != 0 || any == 0 || all == 1 {
+                        continue;
+                    }
                     cells.triangles(grid, [i, j, k], &state, &mut tris);
                 }
             }
@@ -356,15 +370,24 @@ const DENSE_EDGE_POINTS: usize = 1 << 25;
 
 /// Crossed edges' numbers: (lower point, offset index, upper point) -> edge id.
 enum EdgeIds {
-    Dense(Vec<u32>),
+    /// Per point, one slot per offset its edges can take: seven for tetrahedra, the three
+    /// axis edges for cubes (whose cells cut no diagonal) — less of a table to fill per grid.
+    Dense {
+        slots: Vec<u32>,
+        per_point: usize,
+    },
     // Integer keys from our own meshes: a fast non-cryptographic hash is safe.
     Sparse(rustc_hash::FxHashMap<(usize, usize), u32>),
 }
 
 impl EdgeIds {
-    fn new(points: usize) -> EdgeIds {
+    fn new(points: usize, cells: Cells) -> EdgeIds {
+        let per_point = match cells {
+            Cells::Tetrahedra => 7,
+            Cells::Cubes => 3,
+        };
         if points <= DENSE_EDGE_POINTS {
-            EdgeIds::Dense(vec![u32::MAX; 7 * points])
+            EdgeIds::Dense { slots: vec![u32::MAX; per_point * points], per_point }
         } else {
             EdgeIds::Sparse(Default::default())
         }
@@ -372,14 +395,14 @@ impl EdgeIds {
 
     fn get_or_insert(&mut self, (lo, dir, hi): (usize, usize, usize), new: impl FnOnce() -> u32) -> u32 {
         match self {
-            EdgeIds::Dense(slot) if dir < 7 => {
-                let id = &mut slot[7 * lo + dir];
+            EdgeIds::Dense { slots, per_point } if dir < *per_point => {
+                let id = &mut slots[*per_point * lo + dir];
                 if *id == u32::MAX {
                     *id = new();
                 }
                 *id
             }
-            EdgeIds::Dense(_) => new(),
+            EdgeIds::Dense { .. } => new(),
             EdgeIds::Sparse(map) => *map.entry((lo, hi)).or_insert_with(new),
         }
     }
@@ -725,7 +748,8 @@ mod tests {
                 }
             }
             let (edges, triangles) =
-                edges_and_triangles_with(&grid, &values, EdgeIds::new(grid.point_count()), Cells::Cubes).expect("grid");
+                edges_and_triangles_with(&grid, &values, EdgeIds::new(grid.point_count(), Cells::Cubes), Cells::Cubes)
+                    .expect("grid");
             let positions = edges.iter().map(|&(a, b)| grid_lerp(&grid, &values, a, b)).collect();
             let m = TriangleMesh { positions, triangles };
             let st = crate::check(&m);
@@ -740,7 +764,7 @@ mod tests {
             let positions = edges.iter().map(|&(a, b)| grid_lerp(&ball, &values, a, b)).collect();
             TriangleMesh { positions, triangles }
         };
-        let cells = EdgeIds::new(ball.point_count());
+        let cells = EdgeIds::new(ball.point_count(), Cells::Cubes);
         let cubes = mesh(edges_and_triangles_with(&ball, &values, cells, Cells::Cubes).expect("grid"));
         let tets = mesh(edges_and_triangles(&ball, &values).expect("grid"));
         let (c, t) = (crate::check(&cubes), crate::check(&tets));
@@ -758,25 +782,23 @@ mod tests {
 
     #[test]
     fn the_edge_table_and_the_edge_map_number_the_same_mesh() {
-        // A ball with a few unsampled points: the dense table (every grid we polygonize) and
-        // the map (grids too large for a table) give the same edges and triangles.
+        // A ball with a few unsampled points: the dense table (every grid we polygonize; seven
+        // slots per point for tetrahedra, three for cubes) and the map (grids too large for a
+        // table) give the same edges and triangles.
         let grid = Grid::covering(DVec3::splat(-0.3), DVec3::splat(0.3), 0.05);
         let field = |p: DVec3| 0.25 - p.length();
         let mut values = sample(&grid, &field);
         values[grid.index(3, 4, 5)] = f64::NAN;
-        let dense = edges_and_triangles_with(
-            &grid,
-            &values,
-            EdgeIds::Dense(vec![u32::MAX; 7 * grid.point_count()]),
-            Cells::Tetrahedra,
-        );
-        let sparse = edges_and_triangles_with(&grid, &values, EdgeIds::Sparse(Default::default()), Cells::Tetrahedra);
-        let (dense, sparse) = (dense.expect("a mesh"), sparse.expect("a mesh"));
-        assert!(dense.1.len() > 100, "{} triangles", dense.1.len());
-        assert_eq!(dense, sparse);
-        let m = TriangleMesh { positions: vec![DVec3::ZERO; dense.0.len()], triangles: dense.1 };
-        assert!(crate::check(&m).boundary_edges > 0, "the unsampled point opens the mesh");
-        assert_eq!(crate::check(&m).non_manifold_edges, 0);
+        for cells in [Cells::Tetrahedra, Cells::Cubes] {
+            let dense = edges_and_triangles_with(&grid, &values, EdgeIds::new(grid.point_count(), cells), cells);
+            let sparse = edges_and_triangles_with(&grid, &values, EdgeIds::Sparse(Default::default()), cells);
+            let (dense, sparse) = (dense.expect("a mesh"), sparse.expect("a mesh"));
+            assert!(dense.1.len() > 100, "{cells:?}: {} triangles", dense.1.len());
+            assert_eq!(dense, sparse, "{cells:?}");
+            let m = TriangleMesh { positions: vec![DVec3::ZERO; dense.0.len()], triangles: dense.1 };
+            assert!(crate::check(&m).boundary_edges > 0, "{cells:?}: the unsampled point opens the mesh");
+            assert_eq!(crate::check(&m).non_manifold_edges, 0, "{cells:?}");
+        }
     }
 
     #[test]

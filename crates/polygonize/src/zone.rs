@@ -291,12 +291,13 @@ fn boxes_overlap((ca, ra, ha): (DVec3, DQuat, DVec3), (cb, rb, hb): (DVec3, DQua
         let pb = hb.x * b[0].dot(axis).abs() + hb.y * b[1].dot(axis).abs() + hb.z * b[2].dot(axis).abs();
         d.dot(axis).abs() > pa + pb
     };
-    let mut axes: Vec<DVec3> = a.iter().chain(&b).copied().collect();
-    for x in a {
-        for y in b {
-            axes.push(x.cross(y));
-        }
-    }
+    // The fifteen candidate axes of the separating-axis test, on the stack (this runs for
+    // every pair of pieces while a frame's regions are grouped).
+    let axes: [DVec3; 15] = std::array::from_fn(|k| match k {
+        0..3 => a[k],
+        3..6 => b[k - 3],
+        _ => a[(k - 6) / 3].cross(b[(k - 6) % 3]),
+    });
     !axes.into_iter().any(separated)
 }
 

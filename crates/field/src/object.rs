@@ -189,6 +189,10 @@ impl ImplicitObject {
 
     /// `F(P)` and its gradient.
     pub fn sample(&self, p: DVec3) -> FieldSample {
+        // As in `value`: −T and no gradient wherever no primitive is near.
+        if !self.bounds.contains(p) {
+            return FieldSample { value: -self.threshold, gradient: DVec3::ZERO };
+        }
         if let Some(g) = &self.graph {
             // (A primitive of value 0 has no gradient either: its density is C¹ at its edge.)
             let near: Near<FieldSample> =

@@ -116,8 +116,9 @@ fn colours_come_from_the_winning_neighbourhood() {
     assert_eq!(graph.color(x), c);
 }
 
-/// Outside an object's bounds its value is −T without looking at its primitives, bit for bit
-/// what its sample and the blend forms give there, with and without restricted blending.
+/// Outside an object's bounds its value and sample are −T (no gradient) without looking at
+/// its primitives, bit for bit what the blend forms give where no primitive is near (inside
+/// the bounds, between the primitives'), with and without restricted blending.
 #[test]
 fn outside_the_bounds_the_value_is_minus_the_threshold_exactly() {
     for restricted in [false, true] {
@@ -131,7 +132,12 @@ fn outside_the_bounds_the_value_is_minus_the_threshold_exactly() {
             assert_eq!(v.to_bits(), s.to_bits(), "at {x}: {v} vs {s}");
             if !b.contains(x) {
                 assert_eq!(v.to_bits(), (-T).to_bits(), "at {x}");
+                assert_eq!(o.sample(x).gradient, DVec3::ZERO, "at {x}");
                 outside += 1;
+            } else if o.primitives().iter().all(|q| !q.bounds().contains(x)) {
+                // Inside the bounds but near no primitive: the blend forms' own −T.
+                assert_eq!(v.to_bits(), (-T).to_bits(), "at {x}");
+                assert_eq!(o.sample(x).gradient, DVec3::ZERO, "at {x}");
             }
         }
         for x in [DVec3::splat(f64::NAN), DVec3::splat(f64::INFINITY), b.max + DVec3::X * 1e-9] {

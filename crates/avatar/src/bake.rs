@@ -92,6 +92,10 @@ pub struct GridTexel {
 }
 const _: () = assert!(std::mem::size_of::<GridTexel>() == 16);
 
+/// Bytes a grid node takes: its [`GridTexel`], and its distance ratio once more on its own
+/// ([`FieldGrid::ratios`]).
+pub const NODE_BYTES: usize = std::mem::size_of::<GridTexel>() + std::mem::size_of::<f32>();
+
 fn srgb_encode(c: f64) -> f64 {
     let c = c.clamp(0.0, 1.0);
     if c <= 0.003_130_8 { 12.92 * c } else { 1.055 * c.powf(1.0 / 2.4) - 0.055 }
@@ -165,6 +169,10 @@ pub struct FieldGrid {
     cell: f64,
     dims: [usize; 3],
     texels: Vec<GridTexel>,
+    /// The texels' distance ratios alone, in the same order: a lookup of the value alone
+    /// (most of a frame's: the region grids' samples and refinement) reads a quarter of the
+    /// bytes, and the ratios of a body's grids stay in the cache where the texels did not.
+    ratios: Vec<f32>,
 }
 
 impl std::fmt::Debug for FieldGrid {
@@ -196,8 +204,9 @@ impl FieldGrid {
                 let s = prim.sample(p);
                 GridTexel::new(density.inverse(s.value), s.gradient, prim.color(p))
             })
-            .collect();
-        FieldGrid { density, origin, cell, dims, texels }
+            .collect::<Vec<GridTexel>>();
+        let ratios = texels.iter().map(|t| t.value).collect();
+        FieldGrid { density, origin, cell, dims, texels, ratios }
     }
 
     /// The box the grid covers, in the segment's rest frame.
@@ -226,9 +235,14 @@ impl FieldGrid {
         &self.texels
     }
 
-    /// Bytes the nodes take.
+    /// The nodes' distance ratios alone ([`GridTexel::value`]), in the nodes' order.
+    pub fn ratios(&self) -> &[f32] {
+        &self.ratios
+    }
+
+    /// Bytes the nodes take: the texels and their ratios ([`NODE_BYTES`] each).
     pub fn bytes(&self) -> usize {
-        std::mem::size_of_val(self.texels.as_slice())
+        std::mem::size_of_val(self.texels.as_slice()) + std::mem::size_of_val(self.ratios.as_slice())
     }
 
     /// The cell holding `p` (rest frame) and the trilinear weights of its eight nodes, in
@@ -276,11 +290,11 @@ impl FieldGrid {
         let t = u - DVec3::new(i as f64, j as f64, k as f64);
         let (wx, wy, wz) = ([1.0 - t.x, t.x], [1.0 - t.y, t.y], [1.0 - t.z, t.z]);
         let base = i + nx * (j + ny * k);
-        let texels = self.texels.get(base..=base + nx * ny + nx + 1)?;
+        let ratios = self.ratios.get(base..=base + nx * ny + nx + 1)?;
         let mut g = 0.0;
         for c in 0..8 {
             let (di, dj, dk) = (c & 1, (c >> 1) & 1, (c >> 2) & 1);
-            g += wx[di] * wy[dj] * wz[dk] * f64::from(texels[di + nx * (dj + ny * dk)].value);
+            g += wx[di] * wy[dj] * wz[dk] * f64::from(ratios[di + nx * (dj + ny * dk)]);
         }
         Some(self.density.value(g))
     }
@@ -446,7 +460,7 @@ pub const MIN_NODES_ACROSS: f64 = 8.0;
 impl PlannedBox {
     /// Bytes its grid will take.
     pub fn bytes(&self) -> usize {
-        self.dims.iter().product::<usize>() * std::mem::size_of::<GridTexel>()
+        self.dims.iter().product::<usize>() * NODE_BYTES
     }
 }
 

@@ -240,7 +240,7 @@ impl ResidentGrids {
                     });
                     // The field pass reads the distance ratios alone (a quarter of the bytes
                     // of whole texels).
-                    ratios.extend(g.texels().iter().map(|t| t.value));
+                    ratios.extend_from_slice(g.ratios());
                 }
                 per.push((first, descs.len() as u32 - first, seg.bounds()));
             }

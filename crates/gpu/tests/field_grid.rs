@@ -78,8 +78,9 @@ fn joint_jobs(body: &Body, posed: &PosedBody, avatar: usize, size: f64, cell: f6
 #[test]
 fn the_gpu_field_matches_its_cpu_reference_and_the_posed_baked_avatar() {
     let (ctx, body, baked, grids) = setup();
-    // The GPU holds each node's distance ratio alone: 4 of its texel's 16 bytes.
-    assert_eq!(grids.bytes() as usize * std::mem::size_of::<vistel_avatar::GridTexel>(), 4 * baked.bytes());
+    // The GPU holds each node's distance ratio alone: 4 of the 20 bytes it takes on the CPU
+    // (its texel, and the ratio once more for the value lookups).
+    assert_eq!(grids.bytes() as usize * vistel_avatar::bake::NODE_BYTES, 4 * baked.bytes());
     let pose = pose();
     let posed = PosedBody::with_grids(&body, &baked, &pose).expect("poses");
     let jobs = joint_jobs(&body, &posed, 0, 0.2, 0.01);

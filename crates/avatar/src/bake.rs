@@ -245,9 +245,9 @@ impl FieldGrid {
         std::mem::size_of_val(self.texels.as_slice()) + std::mem::size_of_val(self.ratios.as_slice())
     }
 
-    /// The cell holding `p` (rest frame) and the trilinear weights of its eight nodes, in
-    /// the order x, then y, then z; `None` outside the grid.
-    fn corners(&self, p: DVec3) -> Option<[(usize, f64); 8]> {
+    /// The cell holding `p` (rest frame): its first node's index and `p`'s place in it (each
+    /// coordinate in [0, 1]); `None` outside the grid.
+    fn cell_of(&self, p: DVec3) -> Option<(usize, DVec3)> {
         let u = (p - self.origin) * (1.0 / self.cell);
         let [nx, ny, nz] = self.dims;
         let max = DVec3::new((nx - 1) as f64, (ny - 1) as f64, (nz - 1) as f64);
@@ -258,13 +258,27 @@ impl FieldGrid {
         let i = (u.x as usize).min(nx - 2);
         let j = (u.y as usize).min(ny - 2);
         let k = (u.z as usize).min(nz - 2);
-        let t = u - DVec3::new(i as f64, j as f64, k as f64);
+        Some((i + nx * (j + ny * k), u - DVec3::new(i as f64, j as f64, k as f64)))
+    }
+
+    /// Corner `c` of a cell (bit 0: +x, bit 1: +y, bit 2: +z) as an offset from its first
+    /// node, and its trilinear weight at place `t`.
+    fn corner(&self, c: usize, t: DVec3) -> (usize, f64) {
+        let [nx, ny, _] = self.dims;
+        let (di, dj, dk) = (c & 1, (c >> 1) & 1, (c >> 2) & 1);
+        let w = (if di == 1 { t.x } else { 1.0 - t.x })
+            * (if dj == 1 { t.y } else { 1.0 - t.y })
+            * (if dk == 1 { t.z } else { 1.0 - t.z });
+        (di + nx * (dj + ny * dk), w)
+    }
+
+    /// The cell holding `p` (rest frame) and the trilinear weights of its eight nodes, in
+    /// the order x, then y, then z; `None` outside the grid.
+    fn corners(&self, p: DVec3) -> Option<[(usize, f64); 8]> {
+        let (base, t) = self.cell_of(p)?;
         Some(std::array::from_fn(|c| {
-            let (di, dj, dk) = (c & 1, (c >> 1) & 1, (c >> 2) & 1);
-            let w = (if di == 1 { t.x } else { 1.0 - t.x })
-                * (if dj == 1 { t.y } else { 1.0 - t.y })
-                * (if dk == 1 { t.z } else { 1.0 - t.z });
-            ((i + di) + nx * ((j + dj) + ny * (k + dk)), w)
+            let (offset, w) = self.corner(c, t);
+            (base + offset, w)
         }))
     }
 
@@ -276,25 +290,15 @@ impl FieldGrid {
 
     /// The value of [`FieldGrid::sample`] alone: the weights of [`FieldGrid::corners`], mixed
     /// in the same order, without listing the corners first (most of a frame's field lookups
-    /// want the value alone).
+    /// want the value alone), from the ratios kept on their own.
     pub fn value(&self, p: DVec3) -> Option<f64> {
-        let u = (p - self.origin) * (1.0 / self.cell);
-        let [nx, ny, nz] = self.dims;
-        let max = DVec3::new((nx - 1) as f64, (ny - 1) as f64, (nz - 1) as f64);
-        if !(u.cmpge(DVec3::ZERO).all() && u.cmple(max).all()) {
-            return None;
-        }
-        let i = (u.x as usize).min(nx - 2);
-        let j = (u.y as usize).min(ny - 2);
-        let k = (u.z as usize).min(nz - 2);
-        let t = u - DVec3::new(i as f64, j as f64, k as f64);
-        let (wx, wy, wz) = ([1.0 - t.x, t.x], [1.0 - t.y, t.y], [1.0 - t.z, t.z]);
-        let base = i + nx * (j + ny * k);
+        let (base, t) = self.cell_of(p)?;
+        let [nx, ny, _] = self.dims;
         let ratios = self.ratios.get(base..=base + nx * ny + nx + 1)?;
         let mut g = 0.0;
         for c in 0..8 {
-            let (di, dj, dk) = (c & 1, (c >> 1) & 1, (c >> 2) & 1);
-            g += wx[di] * wy[dj] * wz[dk] * f64::from(ratios[di + nx * (dj + ny * dk)]);
+            let (offset, w) = self.corner(c, t);
+            g += w * f64::from(ratios[offset]);
         }
         Some(self.density.value(g))
     }

@@ -242,7 +242,7 @@ impl FieldGrid {
 
     /// Bytes the nodes take: the texels and their ratios ([`NODE_BYTES`] each).
     pub fn bytes(&self) -> usize {
-        std::mem::size_of_val(self.texels.as_slice()) + std::mem::size_of_val(self.ratios.as_slice())
+        self.texels.len() * NODE_BYTES
     }
 
     /// The cell holding `p` (rest frame): its first node's index and `p`'s place in it (each
@@ -335,9 +335,10 @@ impl FieldGrid {
         FieldSample { value: self.density.value(g), gradient }
     }
 
-    /// The field alone mixed over `corners`.
+    /// The field alone mixed over `corners` (from the ratios kept on their own, as
+    /// [`FieldGrid::value`]).
     fn value_at(&self, corners: &[(usize, f64); 8]) -> f64 {
-        self.density.value(corners.iter().map(|&(n, w)| w * f64::from(self.texels[n].value)).sum())
+        self.density.value(corners.iter().map(|&(n, w)| w * f64::from(self.ratios[n])).sum())
     }
 
     /// The colour mixed over `corners`.

@@ -314,9 +314,9 @@ fn edges_and_triangles_with(grid: &Grid, values: &[f64], mut numbering: EdgeIds,
     if values.len() != grid.point_count() || nx < 2 || ny < 2 || nz < 2 {
         return None;
     }
-    // Each point's side once (bit 0: inside, bit 1: not sampled): a cell's eight corners
-    // then tell at a glance whether it is crossed — most are not (beyond the narrow band, or
-    // wholly on one side), and both cuttings skip such a cell whole.
+    // Each point's side once (bit 0: inside, bit 1: not sampled), which the cells are cut
+    // by: a cell's eight corners tell at a glance whether it is crossed — most are not
+    // (beyond the narrow band, or wholly on one side), and both cuttings skip such a cell.
     let sides: Vec<u8> = values.par_iter().map(|v| if v.is_nan() { 2 } else { u8::from(*v > 0.0) }).collect();
     let corners = CORNER.map(|c| c[0] + nx * (c[1] + ny * c[2]));
     // Per z-slab of cells: triangles as edge keys, merged afterwards.
@@ -324,7 +324,7 @@ fn edges_and_triangles_with(grid: &Grid, values: &[f64], mut numbering: EdgeIds,
         .into_par_iter()
         .map(|k| {
             let mut tris = Vec::new();
-            let state = |p: usize| (!values[p].is_nan()).then(|| values[p] > 0.0);
+            let state = |p: usize| (sides[p] & 2 == 0).then_some(sides[p] == 1);
             for j in 0..ny - 1 {
                 for i in 0..nx - 1 {
                     let base = (k * ny + j) * nx + i;

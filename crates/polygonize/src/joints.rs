@@ -548,19 +548,19 @@ pub struct BatchItem<'a> {
     pub avatar: usize,
 }
 
-/// Region attempts, how far each moves the boundaries out (cells): a region boundary that
-/// happens to graze the surface can leave a seam that does not close; moving every boundary
-/// out by a fraction of a cell removes the coincidence. Where an arm rests against the torso
-/// the seams can need two or three cells; the later steps are for them (over a 16-person
-/// meeting's clip and gestures, 4% of the frames need a third attempt, 1% a fifth).
 /// Farthest a retained loop's vertex may be from the region loop it is zipped to, in cells
 /// (the two run a fraction of a cell apart where they belong together).
 const SEAM_REACH_CELLS: f64 = 2.0;
 
-/// Balls closer than this many cells share a region (see `group_overlapping`).
+/// Pieces closer than this many cells share a region (see `group_overlapping`).
 const REGION_GAP_CELLS: f64 = 2.0;
 
-/// How far each attempt moves the region boundaries out, in cells (the first not at all).
+/// How far each attempt moves the region boundaries out, in cells (the first not at all): a
+/// region boundary that happens to graze the surface can leave a seam that does not close;
+/// moving every boundary out by a fraction of a cell removes the coincidence. Where an arm
+/// rests against the torso the seams can need two or three cells; the later steps are for
+/// them (over a 16-person meeting's clip and gestures, 4% of the frames need a third
+/// attempt, 1% a fifth).
 const ATTEMPT_GROWTH: [f64; 6] = [0.0, 0.37, 0.71, 1.13, 1.9, 3.1];
 
 /// Several bodies polygonized the paper's way with their region grids made together — each

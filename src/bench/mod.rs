@@ -653,7 +653,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
 pub(crate) fn gpu_run_json(s: &vistel_gpu::polygonize::GpuRunStats) -> Value {
     json!({
         "batches": s.batches, "extractions": s.extractions, "grid_points": s.points, "triangles_extracted": s.triangles,
-        "grid_misses": s.misses, "gpu_ms": stats::round(s.gpu_time.as_secs_f64() * 1e3),
+        "grid_misses": s.misses, "points_patched": s.patched, "contact_points": s.contact_points,
+        "contact_vertices_refined": s.contact_refined, "gpu_ms": stats::round(s.gpu_time.as_secs_f64() * 1e3),
         "field_ms": stats::round(s.field_time.as_secs_f64() * 1e3),
         "extract_ms": stats::round(s.extract_time.as_secs_f64() * 1e3),
         "read_ms": stats::round(s.read_time.as_secs_f64() * 1e3),

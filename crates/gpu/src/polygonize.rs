@@ -4,12 +4,18 @@
 //! on the values where they lie (`shaders/extract.wgsl`) — in two dispatches, read back
 //! once; the CPU cuts the surfaces to their regions and zippers them to the retained faces
 //! (`vistel_polygonize::polygonize_regions_with`). Against the CPU reference
-//! ([`vistel_polygonize::CpuSurfaces`], or [`vistel_polygonize::DrawnSurfaces`]) two things
-//! differ: vertices are placed along cell edges from the samples of the ratio form of the
+//! ([`vistel_polygonize::CpuSurfaces`], or [`vistel_polygonize::DrawnSurfaces`]) one thing
+//! differs: vertices are placed along cell edges from the samples of the ratio form of the
 //! field ([`FieldForm::Ratio`], nearly linear, so close to the surface without refinement) —
 //! the nearer of the linear zero and the zero extrapolated from the inside, see
-//! `vistel_polygonize::extract_linear` — not refined onto the field; and objects are
-//! evaluated without contact deformation (the eyes against the head).
+//! `vistel_polygonize::extract_linear` — not refined onto the field.
+//!
+//! Contact between objects (the eyes in their sockets, `ObjectSet::deformed`) is not in the
+//! field shader. The points of a grid within a contact partner's bounds — the only ones the
+//! contact law changes — are evaluated on the CPU, as the points outside every baked box
+//! are, and patched before extraction (`contact_points`); the vertices there, where the
+//! deformed field is far from linear, are moved onto it along their edges after welding
+//! (`refine_in_contact`). An eye and the skin around it come out as the CPU path makes them.
 
 use crate::device::GpuContext;
 use crate::extract::{Cells, ExtractOutput, ExtractStage, GridShape};
@@ -35,9 +41,16 @@ pub struct GpuRunStats {
     pub triangles: u64,
     /// Field lookups that fell outside every baked box.
     pub misses: u64,
-    /// Grid points with such a lookup, evaluated again on the CPU (exactly, as the CPU path
-    /// does) and their values patched on the GPU before extraction.
+    /// Grid points evaluated again on the CPU (as the CPU path does) and their values
+    /// patched on the GPU before extraction: those with such a lookup, and those within a
+    /// contact partner's bounds (`contact_points`).
     pub patched: u64,
+    /// Of the sampled grid points, those within a contact partner's bounds (the eyes and the
+    /// skin around them), whose contact-deformed values came from the CPU.
+    pub contact_points: u64,
+    /// Vertices within a contact partner's bounds moved onto the deformed field on the CPU
+    /// (`refine_in_contact`).
+    pub contact_refined: u64,
     /// Wall time of the GPU work including upload and read-back.
     pub gpu_time: Duration,
     /// Of it: the field (placements and bricks uploaded, evaluated, the missed points read
@@ -47,7 +60,7 @@ pub struct GpuRunStats {
     pub extract_time: Duration,
     /// Reading the triangles back.
     pub read_time: Duration,
-    /// Welding them into meshes (on the CPU).
+    /// Welding them into meshes, and moving the vertices in contact (on the CPU).
     pub weld_time: Duration,
     /// Bytes uploaded per batch, summed: placements, jobs, grid descriptions, parameters.
     pub bytes_up: u64,
@@ -80,6 +93,8 @@ impl GpuRunStats {
         self.triangles += batch.triangles;
         self.misses += batch.misses;
         self.patched += batch.patched;
+        self.contact_points += batch.contact_points;
+        self.contact_refined += batch.contact_refined;
         self.gpu_time += batch.gpu_time;
         self.field_time += batch.field_time;
         self.extract_time += batch.extract_time;
@@ -284,8 +299,9 @@ impl<'a> GpuSurfaces<'a> {
 
     /// The CPU reference of [`GpuSurfaces::surfaces_batch`]: the same field jobs evaluated by
     /// `field_grid::evaluate_cpu` against `baked` (the avatars in upload order), the missed
-    /// points patched the same way, extracted by `extract_linear_as` with the stage's cells
-    /// (marching cubes for [`GpuSurfaces::drawn`]), welded the same way. Per item, per grid.
+    /// points and the points in contact patched the same way, extracted by
+    /// `extract_linear_as` with the stage's cells (marching cubes for
+    /// [`GpuSurfaces::drawn`]), welded and moved in contact the same way. Per item, per grid.
     pub fn reference(
         &self,
         baked: &[&vistel_avatar::BakedBody],
@@ -297,8 +313,10 @@ impl<'a> GpuSurfaces<'a> {
         for (job, &(posed, object)) in jobs.iter().zip(&sources) {
             let field = crate::field_grid::evaluate_cpu(baked, std::slice::from_ref(job));
             let mut values = field.values;
-            // The missed points as the GPU path patches them.
-            for &i in &field.missed_points {
+            // The missed points and the points in contact as the GPU path patches them.
+            let mut patch = field.missed_points;
+            patch.extend(contact_points(std::slice::from_ref(job), &[(posed, object)]));
+            for &i in &patch {
                 if let Some(v) = values.get_mut(i as usize) {
                     *v = exact_value(job, posed, object, i as u64);
                 }
@@ -310,25 +328,30 @@ impl<'a> GpuSurfaces<'a> {
                 .enumerate()
                 .map(|(k, t)| (t.map(|p| p.as_vec3().to_array()), 0, k as u64))
                 .collect();
-            meshes.push(weld(soup, 1).pop().unwrap_or_default());
+            let mut welded = weld(soup, 1);
+            refine_in_contact(std::slice::from_ref(job), &[(posed, object)], &mut welded);
+            meshes.push(welded.pop().unwrap_or_default());
         }
         Ok(per_item(batch, meshes))
     }
 
-    /// Evaluates the `missed` points of `jobs` (value indices into `values`) with the CPU
-    /// path's field — the baked grids where they hold the point, the exact segment
-    /// elsewhere, contact included — and writes them into `values` before extraction: a
-    /// lookup outside every baked box (a hand resting on a thigh, a bent neck) otherwise reads
-    /// as outside the segment, which leaves a dent the retained faces do not follow and a
-    /// seam that does not close. Returns how many points were patched.
-    fn patch_missed(
+    /// Evaluates the `missed` points of `jobs` and the points `contact` lists (value indices
+    /// into `values`, sorted) with the CPU path's field — the baked grids where they hold the
+    /// point, the exact segment elsewhere, contact included — and writes them into `values`
+    /// before extraction: a lookup outside every baked box (a hand resting on a thigh, a bent
+    /// neck) otherwise reads as outside the segment, which leaves a dent the retained faces
+    /// do not follow and a seam that does not close; and the shader leaves out the contact
+    /// between objects, so an eye would sink into its socket. Returns how many points were
+    /// patched.
+    fn patch(
         &self,
         batch: &[(usize, &PosedBody, &[RegionGrid])],
         jobs: &[FieldJob],
         values: &wgpu::Buffer,
         missed: &crate::field_grid::Missed,
+        contact: &[u32],
     ) -> crate::Result<usize> {
-        if missed.points.is_empty() {
+        if missed.points.is_empty() && contact.is_empty() {
             return Ok(0);
         }
         if missed.overflow {
@@ -337,6 +360,10 @@ impl<'a> GpuSurfaces<'a> {
                 crate::field_grid::MISSED_POINTS
             )));
         }
+        // One list: a missed point in contact is evaluated once.
+        let mut points: Vec<u32> = missed.points.iter().chain(contact).copied().collect();
+        points.sort_unstable();
+        points.dedup();
         // Where each job's values start, and which body and object it samples.
         let sources = job_sources(batch);
         let mut starts = Vec::with_capacity(jobs.len());
@@ -345,8 +372,7 @@ impl<'a> GpuSurfaces<'a> {
             starts.push(at);
             at += j.point_count() as u64;
         }
-        let patches: Vec<(u32, f32)> = missed
-            .points
+        let patches: Vec<(u32, f32)> = points
             .par_iter()
             .filter_map(|&idx| {
                 let ji = starts.partition_point(|&s| s <= idx as u64).checked_sub(1)?;
@@ -375,7 +401,8 @@ impl<'a> GpuSurfaces<'a> {
             return Ok((per_item(batch, Vec::new()), GpuRunStats { batches: 1, ..Default::default() }));
         };
         let missed = values.read_missed(&self.ctx)?;
-        let patched = self.patch_missed(batch, &jobs, &values.values, &missed)?;
+        let contact = contact_points(&jobs, &job_sources(batch));
+        let patched = self.patch(batch, &jobs, &values.values, &missed, &contact)?;
         let field_time = field_start.elapsed();
         let shapes: Vec<GridShape> = jobs.iter().map(|j| j.shape([1.0; 4])).collect();
         let per_point =
@@ -396,7 +423,8 @@ impl<'a> GpuSurfaces<'a> {
         let read_time = read_start.elapsed();
         let extracted = got.triangles.len() as u64;
         let weld_start = Instant::now();
-        let meshes = weld(keyed_soup(got), jobs.len());
+        let mut meshes = weld(keyed_soup(got), jobs.len());
+        let refined = refine_in_contact(&jobs, &job_sources(batch), &mut meshes);
         let weld_time = weld_start.elapsed();
         let stats = GpuRunStats {
             batches: 1,
@@ -404,12 +432,14 @@ impl<'a> GpuSurfaces<'a> {
             triangles: extracted,
             misses: missed.lookups as u64,
             patched: patched as u64,
+            contact_points: contact.len() as u64,
+            contact_refined: refined as u64,
             // The field's placements, bricks, zones and parameters; the extraction's grid
             // descriptions (64 bytes each) and parameters; the patched values.
             bytes_up: values.bytes_up + 64 * jobs.len() as u64 + 16 + 4 * patched as u64,
             // The triangles as read for welding, the counters and draw arguments, the missed
             // points' indices.
-            bytes_down: ExtractOutput::Welding.triangle_bytes() * extracted + 28 + 8 + 4 * patched as u64,
+            bytes_down: ExtractOutput::Welding.triangle_bytes() * extracted + 28 + 8 + 4 * missed.points.len() as u64,
             extractions,
             field_time,
             extract_time,
@@ -430,6 +460,98 @@ fn exact_value(job: &FieldJob, posed: &PosedBody, object: usize, local: u64) -> 
     let p = job.position(i as u32, j as u32, k as u32);
     // The object's field is Σf − T.
     job.stored_value(posed.field(object, p).value + job.threshold)
+}
+
+/// How far past a contact partner's bounds a grid point is still taken to be in contact
+/// (the shader places points in `f32`; a point the law leaves alone is only evaluated twice).
+const CONTACT_MARGIN: f64 = 1e-3;
+
+/// The value indices (over all of `jobs`' points, in order) of the sampled points
+/// ([`FieldJob::samples`]) that lie within the bounds of a contact partner of the object
+/// their job samples, sorted: the contact law `G(Fⱼ)` is zero wherever the partner's field is
+/// `−T` (outside its bounds, with a law no wider than `T`), so only these points can differ
+/// from the shader's values, which leave contact out. `sources` names each job's body and
+/// object ([`job_sources`]).
+pub(crate) fn contact_points(jobs: &[FieldJob], sources: &[(&PosedBody, usize)]) -> Vec<u32> {
+    let mut out = Vec::new();
+    let mut start = 0u64;
+    for (job, &(posed, object)) in jobs.iter().zip(sources) {
+        let [nx, ny, nz] = job.points;
+        for b in contact_boxes(posed, object) {
+            // The index range of the job's points inside the partner's bounds, per axis.
+            let range = |axis: usize, n: u32| -> Option<(u32, u32)> {
+                let (lo, hi) = (b.min[axis], b.max[axis]);
+                let first = ((lo - job.origin[axis]) / job.cell).ceil().max(0.0);
+                let last = ((hi - job.origin[axis]) / job.cell).floor().min(f64::from(n) - 1.0);
+                (first <= last).then_some((first as u32, last as u32))
+            };
+            let (Some((i0, i1)), Some((j0, j1)), Some((k0, k1))) = (range(0, nx), range(1, ny), range(2, nz)) else {
+                continue;
+            };
+            for k in k0..=k1 {
+                for j in j0..=j1 {
+                    for i in i0..=i1 {
+                        if job.samples(job.position(i, j, k)) {
+                            let local = u64::from(i) + u64::from(nx) * (u64::from(j) + u64::from(ny) * u64::from(k));
+                            out.push((start + local) as u32);
+                        }
+                    }
+                }
+            }
+        }
+        start += job.point_count() as u64;
+    }
+    out.sort_unstable();
+    out.dedup();
+    out
+}
+
+/// The bounds of object `object`'s contact partners in `posed`, widened by
+/// [`CONTACT_MARGIN`]: where the contact law can change its field.
+fn contact_boxes(posed: &PosedBody, object: usize) -> Vec<vistel_field::Aabb> {
+    let set = posed.objects();
+    set.contacts()
+        .iter()
+        .filter_map(|c| match (c.a == object, c.b == object) {
+            (true, _) => Some(c.b),
+            (_, true) => Some(c.a),
+            _ => None,
+        })
+        .filter_map(|other| set.objects().get(other).map(|o| o.bounds()))
+        .filter(|b| !b.is_empty())
+        .map(|b| vistel_field::Aabb::new(b.min - DVec3::splat(CONTACT_MARGIN), b.max + DVec3::splat(CONTACT_MARGIN)))
+        .collect()
+}
+
+/// Moves the vertices of `meshes` (one per job) that lie within a contact partner's bounds
+/// onto their object's contact-deformed field along their cell edges
+/// ([`vistel_polygonize::refine_on_grid_edge`]), as the CPU path refines every vertex. The
+/// patched values there are right, but not nearly linear along an edge as the ratio form
+/// elsewhere is: where a partner presses in, the field falls far below the ratio form's
+/// floor, which clamps it, and the linear zero lands up to a cell off, inside the partner.
+/// Elsewhere linear placement stays (see the module documentation). Returns the vertices
+/// moved.
+fn refine_in_contact(jobs: &[FieldJob], sources: &[(&PosedBody, usize)], meshes: &mut [TriangleMesh]) -> usize {
+    let mut moved = 0;
+    for ((job, &(posed, object)), mesh) in jobs.iter().zip(sources).zip(meshes.iter_mut()) {
+        let boxes = contact_boxes(posed, object);
+        if boxes.is_empty() || mesh.positions.is_empty() {
+            continue;
+        }
+        let grid =
+            vistel_polygonize::Grid { origin: job.origin, cell: job.cell, points: job.points.map(|n| n as usize) };
+        let field = |q: DVec3| posed.field_value(object, q);
+        moved += mesh
+            .positions
+            .par_iter_mut()
+            .filter(|q| boxes.iter().any(|b| b.contains(**q)))
+            .filter_map(|q| {
+                *q = vistel_polygonize::refine_on_grid_edge(&grid, *q, &field)?;
+                Some(())
+            })
+            .count();
+    }
+    moved
 }
 
 /// The body and object each job of `batch` samples, in job order (one job per region grid,

@@ -337,8 +337,7 @@ fn gpu_drawn_skins_are_shaded_like_the_cpu_ones() {
     // Vertices placed from samples can lie beyond every support, where the field has no
     // gradient: shaded from the field alone they faced straight up, bright patches at the
     // inner elbow (up to 179° from the CPU skin's normal there). Every GPU vertex's normal
-    // within 20 cm of the elbow stays near the nearest CPU vertex's. (Elsewhere the GPU's
-    // fields differ by design: no contact between the eyes and the head.)
+    // within 20 cm of the elbow stays near the nearest CPU vertex's.
     let f = Fixture::new();
     let (body, baked, layout) = (&f.body, &f.baked, &f.layout);
     let pose = posed(&[(Bone::LeftLowerArm, Motion::Flexion, 120.0), (Bone::LeftUpperArm, Motion::Abduction, 90.0)]);
@@ -377,4 +376,58 @@ fn gpu_drawn_skins_are_shaded_like_the_cpu_ones() {
     eprintln!("{checked} vertices, the worst normal {worst:.0}° from the CPU skin's");
     assert!(checked > 200, "{checked}");
     assert!(worst < 60.0, "a GPU vertex's normal {worst:.0}° from the CPU skin's nearest");
+}
+
+/// The eyes meet their sockets by contact (`[[contact]] objects = ["eye.L", "body"]`): each
+/// surface gives way to the other, so no eye vertex lies inside the contact-deformed skin.
+/// The field shader leaves contact between objects out; the points within a partner's bounds
+/// are evaluated on the CPU and patched, and the vertices there moved onto the deformed
+/// field. Without that the GPU's eyes were the undeformed spheres, sunk into the head.
+#[test]
+fn gpu_eyes_meet_their_sockets_by_contact_as_the_cpu_ones_do() {
+    let f = Fixture::new();
+    let (body, baked) = (&f.body, &f.baked);
+    // An eye (2.4 cm across) needs cells finer than the meeting's 2 cm to show at all.
+    let layout = &Layout::new(body, 0.007);
+    let pose = posed(&[(Bone::Head, Motion::Twist, 15.0), (Bone::Head, Motion::Flexion, 10.0)]);
+    let p = PosedBody::with_grids(body, baked, &pose).expect("poses");
+    let gpu = f.gpu();
+    let on_gpu = polygonize_regions_with(body, layout, &p, &gpu);
+    let on_cpu = polygonize_regions_posed(body, layout, &p);
+    let skin = p.objects().objects().iter().position(|o| o.name() == "body").expect("the skin object");
+    let eye_mesh = |r: &vistel_polygonize::Polygonized, eye: &str| {
+        r.meshes.iter().find(|m| m.name == eye).unwrap_or_else(|| panic!("no {eye} mesh")).mesh.clone()
+    };
+    for eye in ["eye.L", "eye.R"] {
+        let (g, c) = (eye_mesh(&on_gpu, eye), eye_mesh(&on_cpu, eye));
+        for m in [&g, &c] {
+            let s = check(m);
+            assert!(m.positions.len() > 20, "{eye}: {} vertices", m.positions.len());
+            assert!(s.boundary_edges == 0 && s.misoriented_edges == 0, "{eye}: {s:?}");
+        }
+        // The skin's contact-deformed field at the eye's vertices: at most zero where the
+        // eye gives way to the skin (the field is ~5 per metre here: 0.005 is a millimetre).
+        let inside = |m: &vistel_polygonize::TriangleMesh| {
+            m.positions.iter().map(|&q| p.field(skin, q).value).fold(f64::NEG_INFINITY, f64::max)
+        };
+        // Each GPU vertex's distance to the CPU eye's nearest vertex.
+        let off = g
+            .positions
+            .iter()
+            .map(|q| c.positions.iter().map(|r| r.distance(*q)).fold(f64::INFINITY, f64::min))
+            .fold(0.0, f64::max);
+        let (ig, ic) = (inside(&g), inside(&c));
+        eprintln!(
+            "{eye}: {} and {} vertices; the skin's field at most {ig:.2e} at the GPU eye's, {ic:.2e} at the CPU \
+             eye's; a GPU vertex at most {:.2} mm from the CPU's nearest",
+            g.positions.len(),
+            c.positions.len(),
+            off * 1e3
+        );
+        assert!(ic < 5e-3, "{eye}: the CPU path's eye inside the skin ({ic})");
+        assert!(ig < 5e-3, "{eye}: the GPU path's eye inside the skin ({ig})");
+        assert!(off < 1.5e-3, "{eye}: a GPU vertex {off} m from the CPU eye's nearest");
+    }
+    let s = gpu.stats();
+    assert!(s.contact_points > 0 && s.patched >= s.contact_points && s.contact_refined > 0, "{s:?}");
 }

@@ -651,6 +651,60 @@ fn refine_straightened(
     a + d * t.clamp(1e-6, 1.0 - 1e-6)
 }
 
+/// Moves `p`, a vertex that linear placement put on an edge of `grid`'s cells — an edge of
+/// the cells' Kuhn tetrahedra (the twelve sides, six face diagonals and the long diagonal of
+/// a cell: corner pairs one of which holds the other's bits) or a side, for marching cubes —
+/// onto the zero of `field` (inside where positive) along that edge, by bracketed secant
+/// steps. `None` where `p` lies on no such edge (within a thousandth of a cell, what `f32`
+/// placement leaves) or `field` does not change sign between the edge's ends. For vertices
+/// made elsewhere (on the GPU) from values that are not nearly linear along the edge.
+pub fn refine_on_grid_edge(grid: &Grid, p: DVec3, field: &(dyn Fn(DVec3) -> f64 + Sync)) -> Option<DVec3> {
+    const TOL: f64 = 1e-3;
+    let u = (p - grid.origin) / grid.cell;
+    if !u.is_finite() {
+        return None;
+    }
+    // The cell holding `p` (a point on a cell's far side is held by that cell).
+    let mut base = [0usize; 3];
+    let mut w = [0.0f64; 3];
+    for k in 0..3 {
+        let last = grid.points[k].checked_sub(2)? as f64;
+        let b = u[k].floor().clamp(0.0, last);
+        base[k] = b as usize;
+        w[k] = u[k] - b;
+        if !(-TOL..=1.0 + TOL).contains(&w[k]) {
+            return None;
+        }
+    }
+    // Per axis: at the cell's near side (0), far side (1), or along the edge (its share t,
+    // the same on every such axis).
+    let (mut from, mut to, mut t) = ([0usize; 3], [0usize; 3], None::<f64>);
+    for k in 0..3 {
+        if w[k].abs() <= TOL {
+            continue;
+        }
+        if (w[k] - 1.0).abs() <= TOL {
+            from[k] = 1;
+            to[k] = 1;
+            continue;
+        }
+        match t {
+            Some(t) if (t - w[k]).abs() > TOL => return None,
+            _ => t = Some(w[k]),
+        }
+        to[k] = 1;
+    }
+    t?;
+    let corner = |c: [usize; 3]| grid.position(base[0] + c[0], base[1] + c[1], base[2] + c[2]);
+    let (a, b) = (corner(from), corner(to));
+    let (fa, fb) = (field(a), field(b));
+    match (fa > 0.0, fb > 0.0) {
+        (true, false) => Some(refine(a, fa, b, fb, field)),
+        (false, true) => Some(refine(b, fb, a, fa, field)),
+        _ => None,
+    }
+}
+
 /// The zero of `field` on segment `[a, b]` (`fa > 0 ≥ fb`), by bracketed secant (Illinois).
 fn refine(a: DVec3, fa: f64, b: DVec3, fb: f64, field: &(dyn Fn(DVec3) -> f64 + Sync)) -> DVec3 {
     let (mut lo, mut hi) = (0.0f64, 1.0f64);
@@ -830,5 +884,39 @@ mod tests {
         let (n_plain, n_newton) = (plain.into_inner(), newton.into_inner());
         let per_vertex = n_newton as f64 / b.positions.len() as f64;
         assert!(per_vertex <= 4.0 && n_newton < n_plain, "{per_vertex} per vertex; {n_newton} vs {n_plain}");
+    }
+
+    /// A sphere's vertices placed linearly on a coarse grid (every edge kind of the Kuhn
+    /// tetrahedra), each moved onto the sphere along its own edge; points on no edge, and
+    /// edges without a sign change, are left alone.
+    #[test]
+    fn a_vertex_on_a_cell_edge_is_moved_onto_the_field_along_that_edge() {
+        let r = 0.31;
+        let centre = DVec3::new(0.013, -0.007, 0.021);
+        let field = move |p: DVec3| r * r - (p - centre).length_squared();
+        let grid = Grid::covering(centre - DVec3::splat(r), centre + DVec3::splat(r), 0.1);
+        let values: Vec<f32> = (0..grid.point_count()).map(|i| field(grid.position_of(i)) as f32).collect();
+        let soup = extract_linear(&grid, &values);
+        assert!(soup.len() > 50, "{}", soup.len());
+        let mut worst_before: f64 = 0.0;
+        for p in soup.iter().flatten() {
+            let q = refine_on_grid_edge(&grid, *p, &field).expect("on an edge with a sign change");
+            worst_before = worst_before.max(((p - centre).length() - r).abs());
+            assert!(((q - centre).length() - r).abs() < 1e-9, "{q} off the sphere");
+            // Along the same edge: the move is parallel to one of the cell's Kuhn edges (to
+            // what the soup's `f32` positions allow).
+            let d = (q - *p) / grid.cell;
+            let m = d.abs().max_element();
+            if m > 1e-3 {
+                let dir = d / m;
+                assert!(dir.to_array().iter().all(|c| c.abs() < 1e-3 || (c.abs() - 1.0).abs() < 1e-3), "{dir}");
+            }
+        }
+        assert!(worst_before > 1e-3, "linear placement was already exact: {worst_before}");
+        // A grid point, a point inside a cell, an edge with no sign change.
+        assert_eq!(refine_on_grid_edge(&grid, grid.position(1, 1, 1), &field), None);
+        assert_eq!(refine_on_grid_edge(&grid, grid.position(1, 1, 1) + DVec3::new(0.03, 0.05, 0.07), &field), None);
+        assert_eq!(refine_on_grid_edge(&grid, grid.position(0, 0, 0) + DVec3::new(0.05, 0.0, 0.0), &field), None);
+        assert_eq!(refine_on_grid_edge(&grid, DVec3::NAN, &field), None);
     }
 }

@@ -380,23 +380,36 @@ fn evaluate_point(job: SampleJob, local: u32) {
             return;
         }
     }
-    let segs = min(job.instances.y, MAX_PRIMITIVES);
-    let total = min(segs + job.mask.w, MAX_PRIMITIVES);
-    var missed = false;
-    for (var s = 0u; s < segs; s = s + 1u) {
-        let v = instance_value(instances[entries[job.instances.x + s].x], p);
-        if (v < 0.0) {
-            atomicAdd(&misses[0], 1u);
-            missed = true;
-            vals[s] = 0.0;
-        } else {
-            vals[s] = v;
-        }
-    }
-    if (missed) {
+    let sampled = value_at(job, p);
+    if (sampled.misses > 0u) {
+        atomicAdd(&misses[0], sampled.misses);
         let slot = atomicAdd(&misses[1], 1u);
         if (slot + 2u < arrayLength(&misses)) {
             atomicStore(&misses[slot + 2u], out);
+        }
+    }
+    values[out] = sampled.value;
+}
+
+// A job's value at a point and the lookups that missed there (each read as 0).
+struct Sampled {
+    value: f32,
+    misses: u32,
+}
+
+// The value of `job` at world point `p` (any point its brick's segments cover: the brick's
+// points and one cell past them towards +x, +y, +z, see `refine`), in the job's form.
+fn value_at(job: SampleJob, p: vec3<f32>) -> Sampled {
+    let segs = min(job.instances.y, MAX_PRIMITIVES);
+    let total = min(segs + job.mask.w, MAX_PRIMITIVES);
+    var missed = 0u;
+    for (var s = 0u; s < segs; s = s + 1u) {
+        let v = instance_value(instances[entries[job.instances.x + s].x], p);
+        if (v < 0.0) {
+            missed = missed + 1u;
+            vals[s] = 0.0;
+        } else {
+            vals[s] = v;
         }
     }
     for (var k = segs; k < total; k = k + 1u) {
@@ -412,11 +425,174 @@ fn evaluate_point(job: SampleJob, local: u32) {
     }
     // F = Σf − T has the same zero set as g* − f⁻¹(Σf), g* = f⁻¹(T); the latter is close to
     // linear along cell edges (a polyblob's g is linear inside each face's cone), so the
-    // extraction's linear vertex placement lands near the surface without refinement.
+    // extraction's linear vertex placement lands near the surface, and `refine`'s secant
+    // steps converge in two or three.
     if (job.threshold.y == 1.0) {
         let kind = u32(job.threshold.z);
-        values[out] = job.threshold.w - density_inverse(job.density, kind, f);
-    } else {
-        values[out] = f - job.threshold.x;
+        return Sampled(job.threshold.w - density_inverse(job.density, kind, f), missed);
     }
+    return Sampled(f - job.threshold.x, missed);
+}
+
+// Rust twin: vistel_gpu::field_grid::RefineGrid (64 bytes). A job's grid as `refine` reads
+// it.
+struct RefineGrid {
+    // World position of point (0, 0, 0) (xyz), spacing (w).
+    origin_cell: vec4<f32>,
+    // Points along x, y, z; first value in `values`.
+    points: vec4<u32>,
+    // x: the grid's first brick in `jobs`, y, z: bricks along x and y; w unused.
+    bricks: vec4<u32>,
+    // x: first box in `RefineData.boxes` (two vec4 each: min, max), y: box count; zw unused.
+    skip: vec4<u32>,
+}
+
+// Most grids and skip-box rows one refinement dispatch reads (a frame with more grids is
+// refined in several dispatches, each over the whole soup, acting on its own grids).
+const REFINE_GRIDS: u32 = 192u;
+const REFINE_BOX_ROWS: u32 = 128u;
+
+// Rust twin: vistel_gpu::field_grid::RefineData (14,352 bytes). A uniform (under the 16 KiB a device must allow): the field pass
+// already binds the eight storage buffers a stage may have.
+struct RefineData {
+    // x: triangle corners in `soup` (three per triangle); y: the first grid this dispatch
+    // refines, z: how many (at most REFINE_GRIDS); w: the step under which refinement stops
+    // (metres, the bits of an f32).
+    params: vec4<u32>,
+    grids: array<RefineGrid, REFINE_GRIDS>,
+    // Boxes where a grid's vertices are left where they are (contact between objects, which
+    // the CPU refines: vistel_gpu::polygonize).
+    boxes: array<vec4<f32>, REFINE_BOX_ROWS>,
+}
+
+// The extraction's triangles built for welding (shaders/extract.wgsl, `emit`): twelve words
+// each, the corners' positions first, then the grid. (The refinement binds no miss list
+// and no field parameters: with the soup, eight storage buffers, what a stage may have.)
+@group(0) @binding(9) var<storage, read_write> soup: array<u32>;
+@group(0) @binding(10) var<uniform> refine_data: RefineData;
+
+// How far off a cell's edge (in cells) a vertex may lie and still be taken to be on it.
+const EDGE_TOL: f32 = 1e-3;
+
+// Moves each triangle corner of `soup` onto the field along the cell edge it lies on, as
+// the CPU path refines its vertices (vistel_polygonize::tetra, `refine_straightened`):
+// safeguarded secant steps on the ratio form from the linear placement, the first through
+// the inside end, bisecting where a step would leave the bracket. CPU reference:
+// vistel_gpu::field_grid::refine_cpu. A corner on no edge, on an edge whose ends' samples
+// do not change sign, with a lookup that misses, or in a skip box stays. Corners that share
+// an edge hold the same bits (the extraction computes them from the same two samples) and
+// are moved the same way, so the soup still welds. The field is read through the brick of
+// the edge's lower end: its segments cover one cell past its points.
+@compute @workgroup_size(64)
+fn refine(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let c = id.x + id.y * groups.x * 64u;
+    if (c >= refine_data.params.x) {
+        return;
+    }
+    let base = 12u * (c / 3u);
+    let at = base + 3u * (c % 3u);
+    // (A grid index below the dispatch's first wraps past its count.)
+    let gi = soup[base + 9u] - refine_data.params.y;
+    if (gi >= min(refine_data.params.z, REFINE_GRIDS)) {
+        return;
+    }
+    let p = vec3<f32>(bitcast<f32>(soup[at]), bitcast<f32>(soup[at + 1u]), bitcast<f32>(soup[at + 2u]));
+    let g = refine_data.grids[gi];
+    for (var k = 0u; k < g.skip.y; k = k + 1u) {
+        let row = g.skip.x + 2u * k;
+        if (row + 1u >= REFINE_BOX_ROWS) {
+            break;
+        }
+        let lo = refine_data.boxes[row].xyz;
+        let hi = refine_data.boxes[row + 1u].xyz;
+        if (all(p >= lo) && all(p <= hi)) {
+            return;
+        }
+    }
+    let n = g.points.xyz;
+    let u = (p - g.origin_cell.xyz) / g.origin_cell.w;
+    // The cell holding p, and the corners of its edge through p (see
+    // vistel_polygonize::refine_on_grid_edge).
+    var cell = vec3<u32>(0u);
+    var near_end = vec3<u32>(0u);
+    var far_end = vec3<u32>(0u);
+    var t = -1.0;
+    for (var k = 0u; k < 3u; k = k + 1u) {
+        let b = clamp(floor(u[k]), 0.0, f32(n[k]) - 2.0);
+        let w = u[k] - b;
+        if (!(w >= -EDGE_TOL && w <= 1.0 + EDGE_TOL)) {
+            return;
+        }
+        cell[k] = u32(b);
+        if (abs(w) <= EDGE_TOL) {
+            continue;
+        }
+        if (abs(w - 1.0) <= EDGE_TOL) {
+            near_end[k] = 1u;
+            far_end[k] = 1u;
+            continue;
+        }
+        if (t >= 0.0 && abs(t - w) > EDGE_TOL) {
+            return;
+        }
+        t = w;
+        far_end[k] = 1u;
+    }
+    if (t < 0.0) {
+        return;
+    }
+    let a = cell + near_end;
+    let b = cell + far_end;
+    let va = values[g.points.w + (a.z * n.y + a.y) * n.x + a.x];
+    let vb = values[g.points.w + (b.z * n.y + b.y) * n.x + b.x];
+    let a_in = va > 0.0 && vb <= 0.0;
+    if (!a_in && !(vb > 0.0 && va <= 0.0)) {
+        return;
+    }
+    let brick = a / 8u;
+    let job = jobs[g.bricks.x + (brick.z * g.bricks.z + brick.y) * g.bricks.y + brick.x];
+    let pa = g.origin_cell.xyz + vec3<f32>(a) * g.origin_cell.w;
+    let pb = g.origin_cell.xyz + vec3<f32>(b) * g.origin_cell.w;
+    // From the inside end: the share s of the edge, the bracket [lo, hi].
+    let inside = select(pb, pa, a_in);
+    let d = select(pa, pb, a_in) - inside;
+    let len = length(d);
+    var s = clamp(select(1.0 - t, t, a_in), 1e-6, 1.0 - 1e-6);
+    var lo = 0.0;
+    var hi = 1.0;
+    var prev_s = 0.0;
+    var prev_f = select(vb, va, a_in);
+    for (var it = 0u; it < 24u; it = it + 1u) {
+        let r = value_at(job, inside + d * s);
+        if (r.misses > 0u) {
+            return;
+        }
+        let f = r.value;
+        if (f == 0.0) {
+            break;
+        }
+        if (f > 0.0) {
+            lo = s;
+        } else {
+            hi = s;
+        }
+        var next = 0.5 * (lo + hi);
+        if (prev_s != s && f != prev_f) {
+            let secant = s - f * (s - prev_s) / (f - prev_f);
+            if (secant > lo && secant < hi) {
+                next = secant;
+            }
+        }
+        prev_s = s;
+        prev_f = f;
+        let step = abs(next - s) * len;
+        s = next;
+        if (step < bitcast<f32>(refine_data.params.w) || (hi - lo) * len < 1e-9) {
+            break;
+        }
+    }
+    let q = inside + d * clamp(s, 1e-6, 1.0 - 1e-6);
+    soup[at] = bitcast<u32>(q.x);
+    soup[at + 1u] = bitcast<u32>(q.y);
+    soup[at + 2u] = bitcast<u32>(q.z);
 }

@@ -80,6 +80,41 @@ pub struct SampleJob {
 }
 const _: () = assert!(std::mem::size_of::<SampleJob>() == 128);
 
+/// A job's grid as the refinement pass reads it. WGSL twin: `RefineGrid`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct RefineGrid {
+    /// World origin (xyz) and spacing (w).
+    pub origin_cell: [f32; 4],
+    /// Points along x, y, z; first value.
+    pub points: [u32; 4],
+    /// The grid's first brick (in the field pass's bricks), bricks along x and y; unused.
+    pub bricks: [u32; 4],
+    /// First skip box (two `[f32; 4]` each: min, max) and box count; unused, unused.
+    pub skip: [u32; 4],
+}
+const _: () = assert!(std::mem::size_of::<RefineGrid>() == 64);
+
+/// Most grids one refinement dispatch reads (WGSL `REFINE_GRIDS`).
+pub const REFINE_GRIDS: usize = 192;
+
+/// Most skip-box rows (two per box) one refinement dispatch reads (WGSL `REFINE_BOX_ROWS`).
+pub const REFINE_BOX_ROWS: usize = 128;
+
+/// What one refinement dispatch reads besides the field, a uniform. WGSL twin: `RefineData`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct RefineData {
+    /// Triangle corners, the first grid of the dispatch, its grid count, the stop (the bits
+    /// of an `f32`, metres).
+    pub params: [u32; 4],
+    /// The dispatch's grids.
+    pub grids: [RefineGrid; REFINE_GRIDS],
+    /// Their skip boxes: min, max rows.
+    pub boxes: [[f32; 4]; REFINE_BOX_ROWS],
+}
+const _: () = assert!(std::mem::size_of::<RefineData>() == 16 + 64 * REFINE_GRIDS + 16 * REFINE_BOX_ROWS);
+
 /// What a job's values are.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum FieldForm {
@@ -194,6 +229,12 @@ impl FieldJob {
     /// World position of point `(i, j, k)`.
     pub fn position(&self, i: u32, j: u32, k: u32) -> DVec3 {
         self.origin + DVec3::new(i as f64, j as f64, k as f64) * self.cell
+    }
+
+    /// Bricks along x, y, z its grid is cut into (at most [`BRICK`]³ points each, laid out
+    /// x fastest).
+    pub fn bricks(&self) -> [u32; 3] {
+        self.points.map(|n| n.div_ceil(BRICK))
     }
 
     /// The box its points span.
@@ -454,7 +495,11 @@ impl Laid {
     /// mask zones within reach of it, and the blend graph's links between the primitives it
     /// places.
     fn brick(&mut self, job: &FieldJob, reaching: &[(usize, Aabb, u32)], crease_locals: &[(usize, usize)], b: Brick) {
-        let reach = b.bounds.expanded(CULL_MARGIN);
+        // The segments reaching the brick's points and one cell past them towards +x, +y,
+        // +z: the refinement reads the field along a cell edge through the brick of its
+        // lower end (a segment that reaches no point adds zero to their values, which stay
+        // as they were).
+        let reach = Aabb::new(b.bounds.min, b.bounds.max + DVec3::splat(job.cell)).expanded(CULL_MARGIN);
         let zones = brick_zones(&job.near, job.cell, b.bounds);
         let covered = zones.is_none();
         let mut near: Vec<&Zone> = zones.unwrap_or_default();
@@ -586,6 +631,9 @@ pub struct GpuFieldValues {
     /// Bytes uploaded: placements, the bricks' lists of them, bricks, mask zones, creases and
     /// links, parameters.
     pub bytes_up: u64,
+    /// The pass's placements, bricks, zones and brick entries, kept for the refinement
+    /// ([`FieldStage::refine`]), which reads the field through them.
+    laid: [wgpu::Buffer; 4],
 }
 
 /// Most missed points a field evaluation lists (beyond them only the counts are kept).
@@ -629,10 +677,11 @@ impl GpuFieldValues {
     }
 }
 
-/// The field evaluation pipeline.
+/// The field evaluation pipeline, and the refinement of extracted vertices onto the field.
 #[derive(Debug)]
 pub struct FieldStage {
     pipeline: wgpu::ComputePipeline,
+    refine: wgpu::ComputePipeline,
 }
 
 /// Most points per dispatch row (65,535 workgroups of 64).
@@ -642,15 +691,134 @@ impl FieldStage {
     /// Builds the pipeline from `shaders/field_grid.wgsl`.
     pub fn new(ctx: &GpuContext) -> Result<Self> {
         let module = crate::shader::module(&ctx.device, "field_grid.wgsl")?;
-        let pipeline = ctx.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("field_grid.evaluate"),
-            layout: None,
-            module: &module,
-            entry_point: Some("evaluate"),
-            compilation_options: Default::default(),
-            cache: None,
-        });
-        Ok(FieldStage { pipeline })
+        let make = |label, entry| {
+            ctx.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(label),
+                layout: None,
+                module: &module,
+                entry_point: Some(entry),
+                compilation_options: Default::default(),
+                cache: None,
+            })
+        };
+        Ok(FieldStage {
+            pipeline: make("field_grid.evaluate", "evaluate"),
+            refine: make("field_grid.refine", "refine"),
+        })
+    }
+
+    /// Moves the corners of `triangles` triangles in `soup` — an extraction of `values`
+    /// built for welding (`ExtractOutput::Welding`, one grid per job of `jobs`, in order) —
+    /// onto the field along their cell edges (`refine` in `shaders/field_grid.wgsl`;
+    /// [`refine_cpu`] is its reference), stopping at a step under `stop` metres; a corner in
+    /// one of its job's `skip` boxes stays. Submitted after the extraction, before the soup
+    /// is read back.
+    #[allow(clippy::too_many_arguments)]
+    pub fn refine(
+        &self,
+        ctx: &GpuContext,
+        grids: &ResidentGrids,
+        values: &GpuFieldValues,
+        jobs: &[FieldJob],
+        skip: &[Vec<Aabb>],
+        soup: &wgpu::Buffer,
+        triangles: u32,
+        stop: f64,
+    ) -> Result<()> {
+        let corners = triangles.checked_mul(3).ok_or_else(|| GpuError::InvalidInput("too many triangles".into()))?;
+        if corners == 0 || jobs.is_empty() {
+            return Ok(());
+        }
+        // Each grid as the pass reads it, and its skip boxes (rows: min, max).
+        let mut refine_grids = Vec::with_capacity(jobs.len());
+        let (mut first_point, mut first_brick) = (0u32, 0u32);
+        for job in jobs {
+            let o = job.origin.as_vec3();
+            let [bx, by, bz] = job.bricks();
+            let [nx, ny, nz] = job.points;
+            refine_grids.push(RefineGrid {
+                origin_cell: [o.x, o.y, o.z, job.cell as f32],
+                points: [nx, ny, nz, first_point],
+                bricks: [first_brick, bx, by, 0],
+                skip: [0; 4],
+            });
+            first_point += job.point_count() as u32;
+            first_brick += bx * by * bz;
+        }
+        if first_brick != values.bricks {
+            return Err(GpuError::InvalidInput(format!(
+                "{} bricks for the refinement, {} evaluated",
+                first_brick, values.bricks
+            )));
+        }
+        let d = &ctx.device;
+        let [inst, bricks, balls, entries] = &values.laid;
+        let layout = self.refine.get_bind_group_layout(0);
+        let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("refine") });
+        // Dispatches over runs of grids whose data fits one uniform (each reads the whole
+        // soup and moves only its own grids' corners).
+        let mut g0 = 0;
+        while g0 < jobs.len() {
+            let mut data = RefineData::zeroed();
+            let (mut n, mut rows) = (0usize, 0usize);
+            while g0 + n < jobs.len() && n < REFINE_GRIDS {
+                let mine = skip.get(g0 + n).map_or(&[][..], Vec::as_slice);
+                if rows + 2 * mine.len() > REFINE_BOX_ROWS {
+                    if n == 0 {
+                        return Err(GpuError::InvalidInput(format!("{} skip boxes for one grid", mine.len())));
+                    }
+                    break;
+                }
+                let mut g = refine_grids[g0 + n];
+                g.skip = [rows as u32, mine.len() as u32, 0, 0];
+                for b in mine {
+                    let (lo, hi) = (b.min.as_vec3(), b.max.as_vec3());
+                    data.boxes[rows] = [lo.x, lo.y, lo.z, 0.0];
+                    data.boxes[rows + 1] = [hi.x, hi.y, hi.z, 0.0];
+                    rows += 2;
+                }
+                data.grids[n] = g;
+                n += 1;
+            }
+            data.params = [corners, g0 as u32, n as u32, (stop as f32).to_bits()];
+            let data_buf = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("refine data"),
+                contents: bytemuck::bytes_of(&data),
+                usage: wgpu::BufferUsages::UNIFORM,
+            });
+            let bound: [(u32, &wgpu::Buffer); 9] = [
+                (0, &grids.ratios),
+                (1, &grids.grids),
+                (2, inst),
+                (3, bricks),
+                (4, &values.values),
+                (7, balls),
+                (8, entries),
+                (9, soup),
+                (10, &data_buf),
+            ];
+            let entries: Vec<wgpu::BindGroupEntry> = bound
+                .iter()
+                .map(|&(binding, b)| wgpu::BindGroupEntry { binding, resource: b.as_entire_binding() })
+                .collect();
+            let bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("refine"),
+                layout: &layout,
+                entries: &entries,
+            });
+            {
+                let mut pass =
+                    enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes: None });
+                pass.set_pipeline(&self.refine);
+                pass.set_bind_group(0, &bind, &[]);
+                let groups = corners.div_ceil(64);
+                let (x, y) = if groups <= 65_535 { (groups, 1) } else { (65_535, groups.div_ceil(65_535)) };
+                pass.dispatch_workgroups(x, y, 1);
+            }
+            g0 += n;
+        }
+        ctx.queue.submit([enc.finish()]);
+        Ok(())
     }
 
     /// Evaluates every job on the GPU and reads the values back.
@@ -758,6 +926,7 @@ impl FieldStage {
             placements,
             bricks: sample_jobs.len() as u32,
             bytes_up,
+            laid: [inst_buf, job_buf, ball_buf, entry_buf],
         }))
     }
 }
@@ -777,53 +946,142 @@ pub fn evaluate_cpu(avatars: &[&BakedBody], jobs: &[FieldJob]) -> FieldValues {
                         out.values.push(f32::NAN);
                         continue;
                     }
-                    let value = |s: usize, rot: DQuat, t: DVec3| -> Option<f64> {
-                        let seg = baked.segments.get(s)?;
-                        let r = job.stretch(s).unscale(rot.normalize().inverse() * (p - t));
-                        if !seg.bounds().contains(r) {
-                            return Some(0.0);
-                        }
-                        seg.grids().iter().find_map(|g| g.value(r))
-                    };
-                    // Each primitive's value (a miss reads 0), the segments' then the creases'.
-                    let mut values: Vec<f64> = Vec::with_capacity(job.segments.len() + job.creases.len());
-                    let mut missed = false;
-                    for &(s, rot, t) in &job.segments {
-                        values.push(match value(s, rot, t) {
-                            Some(v) => v,
-                            None => {
-                                out.misses += u32::from(baked.segments.get(s).is_some());
-                                missed |= baked.segments.get(s).is_some();
-                                0.0
-                            }
-                        });
-                    }
-                    if missed {
+                    let (value, misses) = value_cpu(baked, job, p);
+                    if misses > 0 {
+                        out.misses += misses;
                         out.missed_points.push(out.values.len() as u32);
                     }
-                    for &(a, b, plane) in &job.creases {
-                        let local = |s: usize| job.segments.iter().position(|x| x.0 == s);
-                        let (weight, _) = plane.weight(p);
-                        let crease = match (local(a), local(b)) {
-                            (Some(la), Some(lb)) => -weight * values[la].min(values[lb]),
-                            _ => 0.0,
-                        };
-                        values.push(crease);
-                    }
-                    let f = match &job.blends {
-                        None => values.iter().sum(),
-                        Some(g) => {
-                            let near: Vec<(usize, f64)> =
-                                values.iter().copied().enumerate().filter(|&(_, v)| v != 0.0).collect();
-                            g.combine(p, &near).0
-                        }
-                    };
-                    out.values.push(job.stored_value(f));
+                    out.values.push(value);
                 }
             }
         }
     }
     out
+}
+
+/// CPU reference of the shader's `value_at`: `job`'s value at any point `p` (its form),
+/// through `baked`'s f64 grid lookups, and the lookups that missed (each read as 0).
+pub fn value_cpu(baked: &BakedBody, job: &FieldJob, p: DVec3) -> (f32, u32) {
+    let value = |s: usize, rot: DQuat, t: DVec3| -> Option<f64> {
+        let seg = baked.segments.get(s)?;
+        let r = job.stretch(s).unscale(rot.normalize().inverse() * (p - t));
+        if !seg.bounds().contains(r) {
+            return Some(0.0);
+        }
+        seg.grids().iter().find_map(|g| g.value(r))
+    };
+    // Each primitive's value (a miss reads 0), the segments' then the creases'.
+    let mut values: Vec<f64> = Vec::with_capacity(job.segments.len() + job.creases.len());
+    let mut misses = 0;
+    for &(s, rot, t) in &job.segments {
+        values.push(match value(s, rot, t) {
+            Some(v) => v,
+            None => {
+                misses += u32::from(baked.segments.get(s).is_some());
+                0.0
+            }
+        });
+    }
+    for &(a, b, plane) in &job.creases {
+        let local = |s: usize| job.segments.iter().position(|x| x.0 == s);
+        let (weight, _) = plane.weight(p);
+        let crease = match (local(a), local(b)) {
+            (Some(la), Some(lb)) => -weight * values[la].min(values[lb]),
+            _ => 0.0,
+        };
+        values.push(crease);
+    }
+    let f = match &job.blends {
+        None => values.iter().sum(),
+        Some(g) => {
+            let near: Vec<(usize, f64)> = values.iter().copied().enumerate().filter(|&(_, v)| v != 0.0).collect();
+            g.combine(p, &near).0
+        }
+    };
+    (job.stored_value(f), misses)
+}
+
+/// CPU reference of the shader's `refine` for one triangle corner `p` of `job`'s grid
+/// (its values `values`, as evaluated and patched): `p` moved onto `value` (the job's
+/// value at a point, `None` where a lookup misses) along the cell edge it lies on, by the
+/// same safeguarded secant steps from the same start, stopping at a step under `stop`
+/// metres; `None` where the shader leaves the corner (on no edge, no sign change between the
+/// edge's ends' samples, a miss on the way, or in a `skip` box).
+pub fn refine_cpu(
+    job: &FieldJob,
+    values: &[f32],
+    p: DVec3,
+    value: &dyn Fn(DVec3) -> Option<f64>,
+    stop: f64,
+    skip: &[Aabb],
+) -> Option<DVec3> {
+    const EDGE_TOL: f64 = 1e-3;
+    if skip.iter().any(|b| b.contains(p)) {
+        return None;
+    }
+    let n = job.points;
+    let u = (p - job.origin) / job.cell;
+    let (mut cell, mut from, mut to, mut t) = ([0u32; 3], [0u32; 3], [0u32; 3], None::<f64>);
+    for k in 0..3 {
+        let b = u[k].floor().clamp(0.0, f64::from(n[k]) - 2.0);
+        let w = u[k] - b;
+        if !(-EDGE_TOL..=1.0 + EDGE_TOL).contains(&w) {
+            return None;
+        }
+        cell[k] = b as u32;
+        if w.abs() <= EDGE_TOL {
+            continue;
+        }
+        if (w - 1.0).abs() <= EDGE_TOL {
+            (from[k], to[k]) = (1, 1);
+            continue;
+        }
+        if t.is_some_and(|t| (t - w).abs() > EDGE_TOL) {
+            return None;
+        }
+        t = Some(w);
+        to[k] = 1;
+    }
+    let t = t?;
+    let a: [u32; 3] = std::array::from_fn(|k| cell[k] + from[k]);
+    let b: [u32; 3] = std::array::from_fn(|k| cell[k] + to[k]);
+    let at = |c: [u32; 3]| (c[2] as usize * n[1] as usize + c[1] as usize) * n[0] as usize + c[0] as usize;
+    let (va, vb) = (*values.get(at(a))?, *values.get(at(b))?);
+    let (a_in, b_in) = (va > 0.0 && vb <= 0.0, vb > 0.0 && va <= 0.0);
+    if !(a_in || b_in) {
+        return None;
+    }
+    let (pa, pb) = (job.position(a[0], a[1], a[2]), job.position(b[0], b[1], b[2]));
+    let (inside, d) = if a_in { (pa, pb - pa) } else { (pb, pa - pb) };
+    let len = d.length();
+    let mut s = (if a_in { t } else { 1.0 - t }).clamp(1e-6, 1.0 - 1e-6);
+    let (mut lo, mut hi) = (0.0f64, 1.0f64);
+    let (mut prev_s, mut prev_f) = (0.0f64, f64::from(if a_in { va } else { vb }));
+    for _ in 0..24 {
+        let f = value(inside + d * s)?;
+        if f == 0.0 {
+            break;
+        }
+        if f > 0.0 {
+            lo = s;
+        } else {
+            hi = s;
+        }
+        let mut next = 0.5 * (lo + hi);
+        if prev_s != s && f != prev_f {
+            let secant = s - f * (s - prev_s) / (f - prev_f);
+            if secant > lo && secant < hi {
+                next = secant;
+            }
+        }
+        (prev_s, prev_f) = (s, f);
+        let step = (next - s).abs() * len;
+        s = next;
+        if step < stop || (hi - lo) * len < 1e-9 {
+            break;
+        }
+    }
+    Some(inside + d * s.clamp(1e-6, 1.0 - 1e-6))
 }
 
 #[cfg(test)]

@@ -4,11 +4,15 @@
 //! on the values where they lie (`shaders/extract.wgsl`) — in two dispatches, read back
 //! once; the CPU cuts the surfaces to their regions and zippers them to the retained faces
 //! (`vistel_polygonize::polygonize_regions_with`). Against the CPU reference
-//! ([`vistel_polygonize::CpuSurfaces`], or [`vistel_polygonize::DrawnSurfaces`]) one thing
-//! differs: vertices are placed along cell edges from the samples of the ratio form of the
-//! field ([`FieldForm::Ratio`], nearly linear, so close to the surface without refinement) —
-//! the nearer of the linear zero and the zero extrapolated from the inside, see
-//! `vistel_polygonize::extract_linear` — not refined onto the field.
+//! ([`vistel_polygonize::CpuSurfaces`], or [`vistel_polygonize::DrawnSurfaces`]), vertices
+//! are placed along cell edges from the samples of the ratio form of the field
+//! ([`FieldForm::Ratio`], nearly linear) — the nearer of the linear zero and the zero
+//! extrapolated from the inside, see `vistel_polygonize::extract_linear` — and then moved
+//! onto the field along their edges on the GPU by secant steps on the same ratio form
+//! (`refine` in the field shader, [`FieldStage::refine`]), as the CPU path refines its own:
+//! the field is the baked grids' there too. The two differ in precision (`f32` against
+//! `f64`) and where a lookup misses a baked box (the GPU leaves that vertex where linear
+//! placement put it; the CPU evaluates the segment exactly).
 //!
 //! Contact between objects (the eyes in their sockets, `ObjectSet::deformed`) is not in the
 //! field shader. The points of a grid within a contact partner's bounds — the only ones the
@@ -26,6 +30,7 @@ use rustc_hash::FxHashMap;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use vistel_avatar::{Body, PosedBody};
+use vistel_polygonize::tetra::{DISPLAY_REFINE_STEP, REFINE_STEP};
 use vistel_polygonize::{
     CpuSurfaces, DrawnSurfaces, RegionGrid, RegionSurfaces, Surfaces, TriangleMesh, extract_linear_as,
 };
@@ -51,6 +56,9 @@ pub struct GpuRunStats {
     /// Vertices within a contact partner's bounds moved onto the deformed field on the CPU
     /// (`refine_in_contact`).
     pub contact_refined: u64,
+    /// Vertices of grids with missed lookups that the GPU's refinement left off the surface,
+    /// moved onto the CPU path's field (`refine_missed`).
+    pub missed_refined: u64,
     /// Wall time of the GPU work including upload and read-back.
     pub gpu_time: Duration,
     /// Of it: the field (placements and bricks uploaded, evaluated, the missed points read
@@ -58,6 +66,9 @@ pub struct GpuRunStats {
     pub field_time: Duration,
     /// The extraction (until its counter is read back).
     pub extract_time: Duration,
+    /// Submitting the refinement of the vertices onto the field (its GPU time falls in
+    /// `read_time`: the read-back waits for it).
+    pub refine_time: Duration,
     /// Reading the triangles back.
     pub read_time: Duration,
     /// Welding them into meshes, and moving the vertices in contact (on the CPU).
@@ -93,8 +104,10 @@ impl GpuRunStats {
         self.triangles += batch.triangles;
         self.misses += batch.misses;
         self.patched += batch.patched;
+        self.refine_time += batch.refine_time;
         self.contact_points += batch.contact_points;
         self.contact_refined += batch.contact_refined;
+        self.missed_refined += batch.missed_refined;
         self.gpu_time += batch.gpu_time;
         self.field_time += batch.field_time;
         self.extract_time += batch.extract_time;
@@ -228,6 +241,12 @@ impl<'a> GpuSurfaces<'a> {
         GpuRunStats { gave_up: self.gave_up(), ..s }
     }
 
+    /// Where refinement stops, as the CPU path's twin does: [`REFINE_STEP`] for the
+    /// reference, [`DISPLAY_REFINE_STEP`] for skins made to be drawn.
+    fn refine_step(&self) -> f64 {
+        if self.display_share.is_some() { DISPLAY_REFINE_STEP } else { REFINE_STEP }
+    }
+
     /// True once [`GIVE_UP_AFTER`] batches in a row failed.
     fn gave_up(&self) -> bool {
         self.failures_in_a_row.load(std::sync::atomic::Ordering::Relaxed) >= GIVE_UP_AFTER
@@ -314,6 +333,7 @@ impl<'a> GpuSurfaces<'a> {
             let field = crate::field_grid::evaluate_cpu(baked, std::slice::from_ref(job));
             let mut values = field.values;
             // The missed points and the points in contact as the GPU path patches them.
+            let missed = field.missed_points.clone();
             let mut patch = field.missed_points;
             patch.extend(contact_points(std::slice::from_ref(job), &[(posed, object)]));
             for &i in &patch {
@@ -323,13 +343,28 @@ impl<'a> GpuSurfaces<'a> {
             }
             let grid =
                 vistel_polygonize::Grid { origin: job.origin, cell: job.cell, points: job.points.map(|n| n as usize) };
+            let baked_body = baked.get(job.avatar).copied();
+            let value = |q: DVec3| {
+                let (v, misses) = crate::field_grid::value_cpu(baked_body?, job, q.as_vec3().as_dvec3());
+                (misses == 0).then_some(f64::from(v))
+            };
+            let skip = refine_skip_boxes(job, posed, object);
+            let stop = self.refine_step();
             let soup: Vec<SoupTriangle> = extract_linear_as(&grid, &values, self.extract.cells())
                 .into_iter()
                 .enumerate()
-                .map(|(k, t)| (t.map(|p| p.as_vec3().to_array()), 0, k as u64))
+                .map(|(k, t)| {
+                    // Each corner as the GPU holds it (f32), moved as its refinement moves it.
+                    let t = t.map(|p| {
+                        let p = p.as_vec3().as_dvec3();
+                        crate::field_grid::refine_cpu(job, &values, p, &value, stop, &skip).unwrap_or(p)
+                    });
+                    (t.map(|p| p.as_vec3().to_array()), 0, k as u64)
+                })
                 .collect();
             let mut welded = weld(soup, 1);
             refine_in_contact(std::slice::from_ref(job), &[(posed, object)], &mut welded);
+            refine_missed(std::slice::from_ref(job), &[(posed, object)], &missed, &mut welded);
             meshes.push(welded.pop().unwrap_or_default());
         }
         Ok(per_item(batch, meshes))
@@ -412,6 +447,17 @@ impl<'a> GpuSurfaces<'a> {
         let surface =
             self.extract.run_with_values(&self.ctx, &shapes, &values.values, capacity, ExtractOutput::Welding)?;
         let extract_time = extract_start.elapsed();
+        // The vertices moved onto the field on the GPU, as the CPU path refines its own;
+        // those in contact stay for `refine_in_contact`.
+        let refine_start = Instant::now();
+        let sources = job_sources(batch);
+        if let Some(made) = &surface {
+            let skip: Vec<Vec<vistel_field::Aabb>> =
+                jobs.iter().zip(&sources).map(|(j, &(p, o))| refine_skip_boxes(j, p, o)).collect();
+            let stop = self.refine_step();
+            self.field.refine(&self.ctx, &self.grids, &values, &jobs, &skip, &made.vertices, made.triangles, stop)?;
+        }
+        let refine_time = refine_start.elapsed();
         let extractions = surface.as_ref().map_or(0, |s| s.attempts as usize);
         if let (Some(made), Ok(mut d)) = (&surface, self.density_of_triangles.lock())
             && points > 0
@@ -424,7 +470,8 @@ impl<'a> GpuSurfaces<'a> {
         let extracted = got.triangles.len() as u64;
         let weld_start = Instant::now();
         let mut meshes = weld(keyed_soup(got), jobs.len());
-        let refined = refine_in_contact(&jobs, &job_sources(batch), &mut meshes);
+        let refined = refine_in_contact(&jobs, &sources, &mut meshes);
+        let missed_refined = refine_missed(&jobs, &sources, &missed.points, &mut meshes);
         let weld_time = weld_start.elapsed();
         let stats = GpuRunStats {
             batches: 1,
@@ -434,6 +481,7 @@ impl<'a> GpuSurfaces<'a> {
             patched: patched as u64,
             contact_points: contact.len() as u64,
             contact_refined: refined as u64,
+            missed_refined: missed_refined as u64,
             // The field's placements, bricks, zones and parameters; the extraction's grid
             // descriptions (64 bytes each) and parameters; the patched values.
             bytes_up: values.bytes_up + 64 * jobs.len() as u64 + 16 + 4 * patched as u64,
@@ -443,6 +491,7 @@ impl<'a> GpuSurfaces<'a> {
             extractions,
             field_time,
             extract_time,
+            refine_time,
             read_time,
             weld_time,
             ..Default::default()
@@ -523,8 +572,17 @@ fn contact_boxes(posed: &PosedBody, object: usize) -> Vec<vistel_field::Aabb> {
         .collect()
 }
 
-/// Moves the vertices of `meshes` (one per job) that lie within a contact partner's bounds
-/// onto their object's contact-deformed field along their cell edges
+/// The boxes of `job`'s grid where the contact law can reach a vertex's cell edge: its
+/// object's [`contact_boxes`] widened by the longest edge of a cell (its diagonal). The
+/// GPU's refinement leaves the vertices in them to [`refine_in_contact`].
+fn refine_skip_boxes(job: &FieldJob, posed: &PosedBody, object: usize) -> Vec<vistel_field::Aabb> {
+    let reach = DVec3::splat(job.cell * 3f64.sqrt());
+    contact_boxes(posed, object).into_iter().map(|b| vistel_field::Aabb::new(b.min - reach, b.max + reach)).collect()
+}
+
+/// Moves the vertices of `meshes` (one per job) whose cell edge a contact partner's bounds
+/// can reach ([`refine_skip_boxes`]) onto their object's contact-deformed field along their
+/// cell edges
 /// ([`vistel_polygonize::refine_on_grid_edge`]), as the CPU path refines every vertex. The
 /// patched values there are right, but not nearly linear along an edge as the ratio form
 /// elsewhere is: where a partner presses in, the field falls far below the ratio form's
@@ -534,7 +592,7 @@ fn contact_boxes(posed: &PosedBody, object: usize) -> Vec<vistel_field::Aabb> {
 fn refine_in_contact(jobs: &[FieldJob], sources: &[(&PosedBody, usize)], meshes: &mut [TriangleMesh]) -> usize {
     let mut moved = 0;
     for ((job, &(posed, object)), mesh) in jobs.iter().zip(sources).zip(meshes.iter_mut()) {
-        let boxes = contact_boxes(posed, object);
+        let boxes = refine_skip_boxes(job, posed, object);
         if boxes.is_empty() || mesh.positions.is_empty() {
             continue;
         }
@@ -545,6 +603,51 @@ fn refine_in_contact(jobs: &[FieldJob], sources: &[(&PosedBody, usize)], meshes:
             .positions
             .par_iter_mut()
             .filter(|q| boxes.iter().any(|b| b.contains(**q)))
+            .filter_map(|q| {
+                *q = vistel_polygonize::refine_on_grid_edge(&grid, *q, &field)?;
+                Some(())
+            })
+            .count();
+    }
+    moved
+}
+
+/// How far off its object's surface (field over gradient, metres) a vertex of a grid with
+/// missed lookups may lie before the CPU moves it (see [`refine_missed`]).
+const OFF_SURFACE: f64 = 2e-6;
+
+/// Moves onto the CPU path's field the vertices of `meshes` (one per job) that the GPU's
+/// refinement left off it: in the grids with a lookup outside every baked box (`missed`,
+/// value indices over all jobs, sorted), whose points the CPU patched, the refinement finds
+/// the same miss on the way along an edge and leaves the vertex where linear placement put
+/// it. Each vertex of such a grid more than [`OFF_SURFACE`] off its object's surface is
+/// refined along its cell edge on the field the CPU path refines on (the exact segment where
+/// the boxes miss). Returns the vertices moved.
+fn refine_missed(
+    jobs: &[FieldJob],
+    sources: &[(&PosedBody, usize)],
+    missed: &[u32],
+    meshes: &mut [TriangleMesh],
+) -> usize {
+    let mut moved = 0;
+    let mut start = 0u64;
+    for ((job, &(posed, object)), mesh) in jobs.iter().zip(sources).zip(meshes.iter_mut()) {
+        let end = start + job.point_count() as u64;
+        let any = missed.partition_point(|&i| u64::from(i) < start) < missed.partition_point(|&i| u64::from(i) < end);
+        start = end;
+        if !any {
+            continue;
+        }
+        let grid =
+            vistel_polygonize::Grid { origin: job.origin, cell: job.cell, points: job.points.map(|n| n as usize) };
+        let field = |q: DVec3| posed.field_value(object, q);
+        moved += mesh
+            .positions
+            .par_iter_mut()
+            .filter(|q| {
+                let f = posed.field(object, **q);
+                f.value.abs() > OFF_SURFACE * f.gradient.length()
+            })
             .filter_map(|q| {
                 *q = vistel_polygonize::refine_on_grid_edge(&grid, *q, &field)?;
                 Some(())

@@ -89,8 +89,8 @@ fn gpu_drawn_region_surfaces_close_like_the_cpu_drawn_ones_for_cesium_man() {
 }
 
 /// The GPU path against the CPU reference for the same poses and grids: closed, the same
-/// retained faces, generated triangles and volume within a few percent. With `drawn`, the
-/// skins made to be drawn (marching cubes, the retained faces' display shapes) on both.
+/// retained faces and generated triangles, the vertices where the CPU's are. With `drawn`,
+/// the skins made to be drawn (marching cubes, the retained faces' display shapes) on both.
 fn compare_with_cpu(f: &Fixture, name: &str, drawn: bool) {
     let (body, baked, layout) = (&f.body, &f.baked, &f.layout);
     let gpu = if drawn { f.gpu_drawn() } else { f.gpu() };
@@ -133,35 +133,29 @@ fn compare_with_cpu(f: &Fixture, name: &str, drawn: bool) {
             let s = check(&m.mesh);
             assert!(s.boundary_edges == 0 && s.misoriented_edges == 0, "{what}, {}: {s:?}", m.name);
         }
-        // Same regions, same retained faces; generated triangles and volume close: vertices
-        // placed from the samples on 2 cm cells sit a little outside the refined surface
-        // (+0.4% to +1.1% volume here; the linear zero alone, +1.3% to +3.0%).
-        let tris = |r: &vistel_polygonize::Polygonized| r.generated_triangles as f64;
+        // The same surface: the same attempts, retained faces and generated triangles, the
+        // vertices refined onto the same field (the GPU's in f32) — nearly all within 20 µm
+        // of the CPU's nearest, the volume within 0.05% (0.011% at most here: CesiumMan's
+        // bent elbow, where a few edges cross the surface twice). Before the GPU refined its
+        // vertices, linear placement left them a little outside: +0.4% to +1.1% volume.
         let vol = |r: &vistel_polygonize::Polygonized| r.meshes.iter().map(|m| check(&m.mesh).volume).sum::<f64>();
-        // (When one path needed another attempt than the other, its regions were grown a
-        // little further: then within 10%.)
-        let within = if on_gpu.attempts == on_cpu.attempts { 0.05 } else { 0.10 };
+        assert_eq!(on_gpu.attempts, on_cpu.attempts, "{what}: attempts");
+        assert_eq!(on_gpu.retained_triangles, on_cpu.retained_triangles, "{what}: retained triangles");
+        assert_eq!(on_gpu.generated_triangles, on_cpu.generated_triangles, "{what}: generated triangles");
         assert!(
-            (tris(&on_gpu) / tris(&on_cpu) - 1.0).abs() < within,
-            "{what}: {} vs {} ({} vs {} attempts)",
-            tris(&on_gpu),
-            tris(&on_cpu),
-            on_gpu.attempts,
-            on_cpu.attempts
-        );
-        assert!(
-            (vol(&on_gpu) / vol(&on_cpu) - 1.0).abs() < 0.02,
+            (vol(&on_gpu) / vol(&on_cpu) - 1.0).abs() < 5e-4,
             "{what}: volume {} vs {}",
             vol(&on_gpu),
             vol(&on_cpu)
         );
-        // A seam that grazes a region boundary may need a retry (regions a little bigger) on
-        // one path and not the other; with the same attempts the retained faces are the same.
-        if on_gpu.attempts == on_cpu.attempts {
-            assert_eq!(on_gpu.retained_triangles, on_cpu.retained_triangles, "{what}");
-        }
+        // (Where the field crosses zero more than once along an edge the two may settle on
+        // different crossings: a vertex far from the CPU's is then on the surface as well.)
+        let (share, off) = vertices_apart(&on_gpu, &on_cpu, &p);
+        assert!(share < 1e-3, "{what}: {:.3}% of the GPU's vertices over 20 µm from the CPU's", share * 100.0);
+        assert!(off < 50e-6, "{what}: a GPU vertex {:.1} µm from the CPU's nearest and the surface", off * 1e6);
         eprintln!(
-            "{what}: GPU {} + {} triangles ({} attempts), CPU {} + {} ({}); volume {:.5} vs {:.5} m³",
+            "{what}: GPU {} + {} triangles ({} attempts), CPU {} + {} ({}); volume {:.6} vs {:.6} m³; {:.3}% of \
+             the GPU's vertices over 20 µm from the CPU's nearest, none over {:.1} µm from it and the surface",
             on_gpu.retained_triangles,
             on_gpu.generated_triangles,
             on_gpu.attempts,
@@ -169,11 +163,56 @@ fn compare_with_cpu(f: &Fixture, name: &str, drawn: bool) {
             on_cpu.generated_triangles,
             on_cpu.attempts,
             vol(&on_gpu),
-            vol(&on_cpu)
+            vol(&on_cpu),
+            share * 100.0,
+            off * 1e6
         );
     }
     let s = gpu.stats();
     assert!(s.batches >= 5 && s.cpu_fallbacks == 0 && s.points > 0 && s.triangles > 0, "{s:?}");
+}
+
+/// How far the vertices of `a`'s meshes lie from `b`'s (the mesh of the same name): the
+/// share of them over 20 µm from `b`'s nearest vertex, and the largest distance of one from
+/// `b`'s nearest vertex or from the surface of `posed` (its field over its gradient),
+/// whichever is nearer.
+fn vertices_apart(
+    a: &vistel_polygonize::Polygonized,
+    b: &vistel_polygonize::Polygonized,
+    posed: &PosedBody,
+) -> (f64, f64) {
+    let cell = 0.001;
+    let key = |q: glam::DVec3| (q / cell).floor().as_ivec3();
+    let (mut far, mut all, mut worst) = (0usize, 0usize, 0.0f64);
+    for m in &a.meshes {
+        let Some(other) = b.meshes.iter().find(|o| o.name == m.name) else { return (1.0, f64::INFINITY) };
+        let object = posed.objects().objects().iter().position(|o| o.name() == m.name);
+        let mut buckets: std::collections::HashMap<glam::IVec3, Vec<glam::DVec3>> = Default::default();
+        for q in &other.mesh.positions {
+            buckets.entry(key(*q)).or_default().push(*q);
+        }
+        for q in &m.mesh.positions {
+            let k = key(*q);
+            let nearest = (-1..=1)
+                .flat_map(|x| (-1..=1).flat_map(move |y| (-1..=1).map(move |z| glam::IVec3::new(x, y, z))))
+                .filter_map(|d| buckets.get(&(k + d)))
+                .flatten()
+                .map(|r| r.distance(*q))
+                .fold(f64::INFINITY, f64::min);
+            all += 1;
+            if nearest > 20e-6 {
+                far += 1;
+                let to_surface = object.map_or(f64::INFINITY, |o| {
+                    let f = posed.field(o, *q);
+                    f.value.abs() / f.gradient.length().max(1e-9)
+                });
+                worst = worst.max(nearest.min(to_surface));
+            } else {
+                worst = worst.max(nearest);
+            }
+        }
+    }
+    (far as f64 / all.max(1) as f64, worst)
 }
 
 #[test]
@@ -283,12 +322,14 @@ fn match_reference_grid_by_grid(f: &Fixture, gpu: &GpuSurfaces<'_>, least: usize
             let (sa, sb) = (check(a), check(b));
             assert_eq!(sa.misoriented_edges, 0);
             assert!(sa.boundary_edges.abs_diff(sb.boundary_edges) <= 8, "{sa:?} vs {sb:?}");
-            // Every GPU vertex has a reference vertex within f32 rounding.
+            // Every GPU vertex has a reference vertex within f32 rounding: placed and refined
+            // onto the field the same way (10 µm keys; refinement moves vertices by up to a
+            // millimetre on 2 cm cells).
             let mut keys: Vec<[i64; 3]> =
-                b.positions.iter().map(|p| (*p * 1e4).round().as_i64vec3().to_array()).collect();
+                b.positions.iter().map(|p| (*p * 1e5).round().as_i64vec3().to_array()).collect();
             keys.sort_unstable();
             for p in &a.positions {
-                let k = (*p * 1e4).round().as_i64vec3();
+                let k = (*p * 1e5).round().as_i64vec3();
                 let near = (-1..=1).any(|dx| {
                     (-1..=1).any(|dy| {
                         (-1..=1).any(|dz| keys.binary_search(&(k + glam::I64Vec3::new(dx, dy, dz)).to_array()).is_ok())
@@ -301,7 +342,11 @@ fn match_reference_grid_by_grid(f: &Fixture, gpu: &GpuSurfaces<'_>, least: usize
         }
     }
     assert!(grids_checked > 10 && triangles > least, "{grids_checked} grids, {triangles} triangles");
-    assert_eq!(stray, 0, "GPU vertices without a reference vertex within 0.1 mm");
+    // (As many as the triangles a sample flipped by rounding may move.)
+    eprintln!(
+        "{grids_checked} grids, {triangles} triangles, {stray} GPU vertices without a reference vertex within 10 µm"
+    );
+    assert!(stray <= 4, "{stray} GPU vertices without a reference vertex within 10 µm");
 }
 
 #[test]

@@ -455,7 +455,7 @@ const REFINE_BOX_ROWS: u32 = 128u;
 // Rust twin: vistel_gpu::field_grid::RefineData (14,352 bytes). A uniform (under the 16 KiB a device must allow): the field pass
 // already binds the eight storage buffers a stage may have.
 struct RefineData {
-    // x: triangle corners in `soup` (three per triangle); y: the first grid this dispatch
+    // x: vertices in `points`; y: the first grid this dispatch
     // refines, z: how many (at most REFINE_GRIDS); w: the step under which refinement stops
     // (metres, the bits of an f32).
     params: vec4<u32>,
@@ -465,38 +465,37 @@ struct RefineData {
     boxes: array<vec4<f32>, REFINE_BOX_ROWS>,
 }
 
-// The extraction's triangles built for welding (shaders/extract.wgsl, `emit`): twelve words
-// each, the corners' positions first, then the grid. (The refinement binds no miss list
-// and no field parameters: with the soup, eight storage buffers, what a stage may have.)
-@group(0) @binding(9) var<storage, read_write> soup: array<u32>;
+// The extracted surfaces' vertices, welded (one per crossed cell edge): position (xyz, the
+// bits of f32) and grid (w). (The refinement binds no miss list and no field parameters:
+// with these, eight storage buffers, what a stage may have.)
+@group(0) @binding(9) var<storage, read_write> points: array<vec4<u32>>;
 @group(0) @binding(10) var<uniform> refine_data: RefineData;
 
 // How far off a cell's edge (in cells) a vertex may lie and still be taken to be on it.
 const EDGE_TOL: f32 = 1e-3;
 
-// Moves each triangle corner of `soup` onto the field along the cell edge it lies on, as
-// the CPU path refines its vertices (vistel_polygonize::tetra, `refine_straightened`):
-// safeguarded secant steps on the ratio form from the linear placement, the first through
-// the inside end, bisecting where a step would leave the bracket. CPU reference:
-// vistel_gpu::field_grid::refine_cpu. A corner on no edge, on an edge whose ends' samples
-// do not change sign, with a lookup that misses, or in a skip box stays. Corners that share
-// an edge hold the same bits (the extraction computes them from the same two samples) and
-// are moved the same way, so the soup still welds. The field is read through the brick of
-// the edge's lower end: its segments cover one cell past its points.
+// Moves each vertex of `points` onto the field along the cell edge it lies on, as the CPU
+// path refines its vertices (vistel_polygonize::tetra, `refine_straightened`): safeguarded
+// secant steps on the ratio form from the linear placement, the first through the inside
+// end, bisecting where a step would leave the bracket. CPU reference:
+// vistel_gpu::field_grid::refine_cpu. A vertex on no edge, on an edge whose ends' samples
+// do not change sign, with a lookup that misses, or in a skip box stays. The vertices come
+// welded (one invocation per edge, not per triangle corner: a sixth of the work). The field
+// is read through the brick of the edge's lower end: its segments cover one cell past its
+// points.
 @compute @workgroup_size(64)
 fn refine(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let c = id.x + id.y * groups.x * 64u;
     if (c >= refine_data.params.x) {
         return;
     }
-    let base = 12u * (c / 3u);
-    let at = base + 3u * (c % 3u);
+    let vertex = points[c];
     // (A grid index below the dispatch's first wraps past its count.)
-    let gi = soup[base + 9u] - refine_data.params.y;
+    let gi = vertex.w - refine_data.params.y;
     if (gi >= min(refine_data.params.z, REFINE_GRIDS)) {
         return;
     }
-    let p = vec3<f32>(bitcast<f32>(soup[at]), bitcast<f32>(soup[at + 1u]), bitcast<f32>(soup[at + 2u]));
+    let p = bitcast<vec3<f32>>(vertex.xyz);
     let g = refine_data.grids[gi];
     for (var k = 0u; k < g.skip.y; k = k + 1u) {
         let row = g.skip.x + 2u * k;
@@ -592,7 +591,5 @@ fn refine(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroups)
         }
     }
     let q = inside + d * clamp(s, 1e-6, 1.0 - 1e-6);
-    soup[at] = bitcast<u32>(q.x);
-    soup[at + 1u] = bitcast<u32>(q.y);
-    soup[at + 2u] = bitcast<u32>(q.z);
+    points[c] = vec4<u32>(bitcast<vec3<u32>>(q), vertex.w);
 }

@@ -105,8 +105,8 @@ pub const REFINE_BOX_ROWS: usize = 128;
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
 pub struct RefineData {
-    /// Triangle corners, the first grid of the dispatch, its grid count, the stop (the bits
-    /// of an `f32`, metres).
+    /// Vertices, the first grid of the dispatch, its grid count, the stop (the bits of an
+    /// `f32`, metres).
     pub params: [u32; 4],
     /// The dispatch's grids.
     pub grids: [RefineGrid; REFINE_GRIDS],
@@ -707,13 +707,11 @@ impl FieldStage {
         })
     }
 
-    /// Moves the corners of `triangles` triangles in `soup` — an extraction of `values`
-    /// built for welding (`ExtractOutput::Welding`, one grid per job of `jobs`, in order) —
-    /// onto the field along their cell edges (`refine` in `shaders/field_grid.wgsl`;
-    /// [`refine_cpu`] is its reference), stopping at a step under `stop` metres; a corner in
-    /// one of its job's `skip` boxes stays. Submitted after the extraction, before the soup
-    /// is read back.
-    #[allow(clippy::too_many_arguments)]
+    /// Moves `vertices` — (position, grid) of the welded surfaces extracted from `values`,
+    /// one grid per job of `jobs`, in order — onto the field along their cell edges
+    /// (`refine` in `shaders/field_grid.wgsl`; [`refine_cpu`] is its reference), stopping
+    /// at a step under `stop` metres; a vertex in one of its job's `skip` boxes stays. One
+    /// upload, a dispatch per run of grids (see [`REFINE_GRIDS`]) and one read-back.
     pub fn refine(
         &self,
         ctx: &GpuContext,
@@ -721,14 +719,20 @@ impl FieldStage {
         values: &GpuFieldValues,
         jobs: &[FieldJob],
         skip: &[Vec<Aabb>],
-        soup: &wgpu::Buffer,
-        triangles: u32,
+        vertices: &mut [([f32; 3], u32)],
         stop: f64,
     ) -> Result<()> {
-        let corners = triangles.checked_mul(3).ok_or_else(|| GpuError::InvalidInput("too many triangles".into()))?;
-        if corners == 0 || jobs.is_empty() {
+        let count = u32::try_from(vertices.len()).map_err(|_| GpuError::InvalidInput("too many vertices".into()))?;
+        if count == 0 || jobs.is_empty() {
             return Ok(());
         }
+        let words: Vec<[u32; 4]> =
+            vertices.iter().map(|&(p, g)| [p[0].to_bits(), p[1].to_bits(), p[2].to_bits(), g]).collect();
+        let points = ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("refine vertices"),
+            contents: bytemuck::cast_slice(&words),
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+        });
         // Each grid as the pass reads it, and its skip boxes (rows: min, max).
         let mut refine_grids = Vec::with_capacity(jobs.len());
         let (mut first_point, mut first_brick) = (0u32, 0u32);
@@ -780,7 +784,7 @@ impl FieldStage {
                 data.grids[n] = g;
                 n += 1;
             }
-            data.params = [corners, g0 as u32, n as u32, (stop as f32).to_bits()];
+            data.params = [count, g0 as u32, n as u32, (stop as f32).to_bits()];
             let data_buf = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("refine data"),
                 contents: bytemuck::bytes_of(&data),
@@ -794,7 +798,7 @@ impl FieldStage {
                 (4, &values.values),
                 (7, balls),
                 (8, entries),
-                (9, soup),
+                (9, &points),
                 (10, &data_buf),
             ];
             let entries: Vec<wgpu::BindGroupEntry> = bound
@@ -811,13 +815,17 @@ impl FieldStage {
                     enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes: None });
                 pass.set_pipeline(&self.refine);
                 pass.set_bind_group(0, &bind, &[]);
-                let groups = corners.div_ceil(64);
+                let groups = count.div_ceil(64);
                 let (x, y) = if groups <= 65_535 { (groups, 1) } else { (65_535, groups.div_ceil(65_535)) };
                 pass.dispatch_workgroups(x, y, 1);
             }
             g0 += n;
         }
         ctx.queue.submit([enc.finish()]);
+        let back = ctx.read_buffer(&crate::extract::copy_back(ctx, &points))?;
+        for (v, w) in vertices.iter_mut().zip(bytemuck::pod_collect_to_vec::<u8, [u32; 4]>(&back)) {
+            v.0 = [f32::from_bits(w[0]), f32::from_bits(w[1]), f32::from_bits(w[2])];
+        }
         Ok(())
     }
 

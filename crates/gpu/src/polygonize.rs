@@ -8,8 +8,9 @@
 //! are placed along cell edges from the samples of the ratio form of the field
 //! ([`FieldForm::Ratio`], nearly linear) — the nearer of the linear zero and the zero
 //! extrapolated from the inside, see `vistel_polygonize::extract_linear` — and then moved
-//! onto the field along their edges on the GPU by secant steps on the same ratio form
-//! (`refine` in the field shader, [`FieldStage::refine`]), as the CPU path refines its own:
+//! onto the field along their edges on the GPU by secant steps on the same ratio form once
+//! the CPU has welded them (`refine` in the field shader, [`FieldStage::refine`]: one
+//! invocation per vertex, not per triangle corner), as the CPU path refines its own:
 //! the field is the baked grids' there too. The two differ in precision (`f32` against
 //! `f64`) and where a lookup misses a baked box (the GPU leaves that vertex where linear
 //! placement put it; the CPU evaluates the segment exactly).
@@ -66,12 +67,12 @@ pub struct GpuRunStats {
     pub field_time: Duration,
     /// The extraction (until its counter is read back).
     pub extract_time: Duration,
-    /// Submitting the refinement of the vertices onto the field (its GPU time falls in
-    /// `read_time`: the read-back waits for it).
+    /// Refining the welded vertices onto the field on the GPU: upload, dispatch, read-back.
     pub refine_time: Duration,
     /// Reading the triangles back.
     pub read_time: Duration,
-    /// Welding them into meshes, and moving the vertices in contact (on the CPU).
+    /// Welding them into meshes, and moving the vertices in contact and those the GPU's
+    /// refinement left off the surface (on the CPU).
     pub weld_time: Duration,
     /// Bytes uploaded per batch, summed: placements, jobs, grid descriptions, parameters.
     pub bytes_up: u64,
@@ -353,16 +354,16 @@ impl<'a> GpuSurfaces<'a> {
             let soup: Vec<SoupTriangle> = extract_linear_as(&grid, &values, self.extract.cells())
                 .into_iter()
                 .enumerate()
-                .map(|(k, t)| {
-                    // Each corner as the GPU holds it (f32), moved as its refinement moves it.
-                    let t = t.map(|p| {
-                        let p = p.as_vec3().as_dvec3();
-                        crate::field_grid::refine_cpu(job, &values, p, &value, stop, &skip).unwrap_or(p)
-                    });
-                    (t.map(|p| p.as_vec3().to_array()), 0, k as u64)
-                })
+                .map(|(k, t)| (t.map(|p| p.as_vec3().to_array()), 0, k as u64))
                 .collect();
             let mut welded = weld(soup, 1);
+            // Each vertex as the GPU holds it (f32), moved as its refinement moves it.
+            for m in &mut welded {
+                for p in &mut m.positions {
+                    let q = crate::field_grid::refine_cpu(job, &values, *p, &value, stop, &skip).unwrap_or(*p);
+                    *p = q.as_vec3().as_dvec3();
+                }
+            }
             refine_in_contact(std::slice::from_ref(job), &[(posed, object)], &mut welded);
             refine_missed(std::slice::from_ref(job), &[(posed, object)], &missed, &mut welded);
             meshes.push(welded.pop().unwrap_or_default());
@@ -447,17 +448,6 @@ impl<'a> GpuSurfaces<'a> {
         let surface =
             self.extract.run_with_values(&self.ctx, &shapes, &values.values, capacity, ExtractOutput::Welding)?;
         let extract_time = extract_start.elapsed();
-        // The vertices moved onto the field on the GPU, as the CPU path refines its own;
-        // those in contact stay for `refine_in_contact`.
-        let refine_start = Instant::now();
-        let sources = job_sources(batch);
-        if let Some(made) = &surface {
-            let skip: Vec<Vec<vistel_field::Aabb>> =
-                jobs.iter().zip(&sources).map(|(j, &(p, o))| refine_skip_boxes(j, p, o)).collect();
-            let stop = self.refine_step();
-            self.field.refine(&self.ctx, &self.grids, &values, &jobs, &skip, &made.vertices, made.triangles, stop)?;
-        }
-        let refine_time = refine_start.elapsed();
         let extractions = surface.as_ref().map_or(0, |s| s.attempts as usize);
         if let (Some(made), Ok(mut d)) = (&surface, self.density_of_triangles.lock())
             && points > 0
@@ -470,9 +460,30 @@ impl<'a> GpuSurfaces<'a> {
         let extracted = got.triangles.len() as u64;
         let weld_start = Instant::now();
         let mut meshes = weld(keyed_soup(got), jobs.len());
+        let weld_time = weld_start.elapsed();
+        // The welded vertices moved onto the field on the GPU, as the CPU path refines its
+        // own; those in contact stay for `refine_in_contact`.
+        let refine_start = Instant::now();
+        let sources = job_sources(batch);
+        let skip: Vec<Vec<vistel_field::Aabb>> =
+            jobs.iter().zip(&sources).map(|(j, &(p, o))| refine_skip_boxes(j, p, o)).collect();
+        let mut vertices: Vec<([f32; 3], u32)> = meshes
+            .iter()
+            .enumerate()
+            .flat_map(|(g, m)| m.positions.iter().map(move |p| (p.as_vec3().to_array(), g as u32)))
+            .collect();
+        self.field.refine(&self.ctx, &self.grids, &values, &jobs, &skip, &mut vertices, self.refine_step())?;
+        let mut moved = vertices.into_iter();
+        for m in &mut meshes {
+            for (p, (q, _)) in m.positions.iter_mut().zip(moved.by_ref()) {
+                *p = glam::Vec3::from_array(q).as_dvec3();
+            }
+        }
+        let refine_time = refine_start.elapsed();
+        let fix_start = Instant::now();
         let refined = refine_in_contact(&jobs, &sources, &mut meshes);
         let missed_refined = refine_missed(&jobs, &sources, &missed.points, &mut meshes);
-        let weld_time = weld_start.elapsed();
+        let weld_time = weld_time + fix_start.elapsed();
         let stats = GpuRunStats {
             batches: 1,
             points,

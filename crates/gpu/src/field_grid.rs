@@ -712,6 +712,8 @@ impl FieldStage {
     /// (`refine` in `shaders/field_grid.wgsl`; [`refine_cpu`] is its reference), stopping
     /// at a step under `stop` metres; a vertex in one of its job's `skip` boxes stays. One
     /// upload, a dispatch per run of grids (see [`REFINE_GRIDS`]) and one read-back.
+    // (The field pass's buffers, its jobs and what to move: each a different thing.)
+    #[allow(clippy::too_many_arguments)]
     pub fn refine(
         &self,
         ctx: &GpuContext,

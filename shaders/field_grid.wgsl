@@ -47,9 +47,10 @@ struct SampleJob {
     origin_cell: vec4<f32>,
     // Points along x, y, z; first output value.
     points: vec4<u32>,
-    // x: first entry in `entries`, y: entry count (the segments it places), z: 0 (unused:
-    // each brick has a workgroup of its own), w: 1 where blending is restricted to the
-    // entries' masks (see `restricted`), 0 for Σf.
+    // x: first entry in `entries`, y: entry count (the segments it places), z: how many of
+    // them, first, reach its points (the others reach only one cell past them towards +x,
+    // +y, +z, where `refine` reads the field; `evaluate` reads them as zero), w: 1 where
+    // blending is restricted to the entries' masks (see `restricted`), 0 for Σf.
     instances: vec4<u32>,
     // x: the object's threshold T; y: 1 for the ratio form g* − f⁻¹(Σf) (see `evaluate`),
     // 0 for F itself; z: the ratio form's density kind (as BakedGridDesc.kind.x); w: g* = f⁻¹(T).
@@ -380,7 +381,7 @@ fn evaluate_point(job: SampleJob, local: u32) {
             return;
         }
     }
-    let sampled = value_at(job, p);
+    let sampled = value_at(job, p, job.instances.z);
     if (sampled.misses > 0u) {
         atomicAdd(&misses[0], sampled.misses);
         let slot = atomicAdd(&misses[1], 1u);
@@ -397,13 +398,19 @@ struct Sampled {
     misses: u32,
 }
 
-// The value of `job` at world point `p` (any point its brick's segments cover: the brick's
-// points and one cell past them towards +x, +y, +z, see `refine`), in the job's form.
-fn value_at(job: SampleJob, p: vec3<f32>) -> Sampled {
+// The value of `job` at world point `p`, in the job's form, its first `reaching` segments
+// looked up and the others read as zero: at the brick's points, those that reach them
+// (`evaluate`); anywhere within one cell past them towards +x, +y, +z, all (`refine`). The
+// numbering, and so the sums, are the same either way.
+fn value_at(job: SampleJob, p: vec3<f32>, reaching: u32) -> Sampled {
     let segs = min(job.instances.y, MAX_PRIMITIVES);
     let total = min(segs + job.mask.w, MAX_PRIMITIVES);
     var missed = 0u;
     for (var s = 0u; s < segs; s = s + 1u) {
+        if (s >= reaching) {
+            vals[s] = 0.0;
+            continue;
+        }
         let v = instance_value(instances[entries[job.instances.x + s].x], p);
         if (v < 0.0) {
             missed = missed + 1u;
@@ -562,7 +569,7 @@ fn refine(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroups)
     var prev_s = 0.0;
     var prev_f = select(vb, va, a_in);
     for (var it = 0u; it < 24u; it = it + 1u) {
-        let r = value_at(job, inside + d * s);
+        let r = value_at(job, inside + d * s, job.instances.y);
         if (r.misses > 0u) {
             return;
         }

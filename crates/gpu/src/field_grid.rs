@@ -61,8 +61,8 @@ pub struct SampleJob {
     /// Points along x, y, z; first output value.
     pub points: [u32; 4],
     /// First entry and entry count in the brick entries (the segments it places, see
-    /// `shaders/field_grid.wgsl`), 0 (unused: the shader runs a workgroup per brick), 1
-    /// where blending is restricted.
+    /// `shaders/field_grid.wgsl`), how many of them reach its points (the others reach only
+    /// a cell past them, for the refinement), 1 where blending is restricted.
     pub instances: [u32; 4],
     /// Threshold `T` (x), 1 for the ratio form (y), its density kind (z), `g* = f⁻¹(T)` (w).
     pub threshold: [f32; 4],
@@ -495,11 +495,11 @@ impl Laid {
     /// mask zones within reach of it, and the blend graph's links between the primitives it
     /// places.
     fn brick(&mut self, job: &FieldJob, reaching: &[(usize, Aabb, u32)], crease_locals: &[(usize, usize)], b: Brick) {
-        // The segments reaching the brick's points and one cell past them towards +x, +y,
-        // +z: the refinement reads the field along a cell edge through the brick of its
-        // lower end (a segment that reaches no point adds zero to their values, which stay
-        // as they were).
-        let reach = Aabb::new(b.bounds.min, b.bounds.max + DVec3::splat(job.cell)).expanded(CULL_MARGIN);
+        // The segments reaching the brick's points, then those reaching only one cell past
+        // them towards +x, +y, +z: the refinement reads the field along a cell edge through
+        // the brick of its lower end; the field pass reads the first ones alone.
+        let reach = b.bounds.expanded(CULL_MARGIN);
+        let past = Aabb::new(b.bounds.min, b.bounds.max + DVec3::splat(job.cell)).expanded(CULL_MARGIN);
         let zones = brick_zones(&job.near, job.cell, b.bounds);
         let covered = zones.is_none();
         let mut near: Vec<&Zone> = zones.unwrap_or_default();
@@ -514,6 +514,13 @@ impl Laid {
         let mut placed: Vec<(usize, u32)> = Vec::with_capacity(reaching.len());
         for &(local, world, placement) in reaching.iter().filter(|_| !left_out) {
             if !world.intersection(reach).is_empty() {
+                renumber[local] = Some(placed.len());
+                placed.push((local, placement));
+            }
+        }
+        let own = placed.len() as u32;
+        for &(local, world, placement) in reaching.iter().filter(|_| !left_out) {
+            if renumber[local].is_none() && !world.intersection(past).is_empty() {
                 renumber[local] = Some(placed.len());
                 placed.push((local, placement));
             }
@@ -587,7 +594,7 @@ impl Laid {
         self.jobs.push(SampleJob {
             origin_cell: [b.origin.x as f32, b.origin.y as f32, b.origin.z as f32, job.cell as f32],
             points: [dx, dy, dz, b.first],
-            instances: [first, self.entries.len() as u32 - first, 0, u32::from(job.blends.is_some())],
+            instances: [first, self.entries.len() as u32 - first, own, u32::from(job.blends.is_some())],
             threshold: [job.threshold as f32, ratio, kind as f32, job.density.inverse(job.threshold) as f32],
             density: coeffs,
             mask: [first_ball, near.len() as u32, first_crease, creases.len() as u32],

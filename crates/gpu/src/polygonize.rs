@@ -74,9 +74,10 @@ pub struct GpuRunStats {
     /// Welding them into meshes, and moving the vertices in contact and those the GPU's
     /// refinement left off the surface (on the CPU).
     pub weld_time: Duration,
-    /// Bytes uploaded per batch, summed: placements, jobs, grid descriptions, parameters.
+    /// Bytes uploaded per batch, summed: placements, jobs, grid descriptions, parameters,
+    /// patched values, the welded vertices to refine and their grids.
     pub bytes_up: u64,
-    /// Bytes read back, summed: triangles (three render vertices each) and counters.
+    /// Bytes read back, summed: triangles, counters, missed points, refined vertices.
     pub bytes_down: u64,
     /// Extraction dispatches, summed: one per batch, and one more each time the triangles
     /// overflowed the buffer and it was grown (see [`GpuSurfaces`]).
@@ -467,17 +468,31 @@ impl<'a> GpuSurfaces<'a> {
         let sources = job_sources(batch);
         let skip: Vec<Vec<vistel_field::Aabb>> =
             jobs.iter().zip(&sources).map(|(j, &(p, o))| refine_skip_boxes(j, p, o)).collect();
-        let mut vertices: Vec<([f32; 3], u32)> = meshes
+        // In the order of the bricks they read (grid, then brick): a workgroup's lanes then
+        // walk the same segments, which a SIMD rasterizer runs in step.
+        let mut order: Vec<(u64, usize, usize)> = meshes
             .iter()
             .enumerate()
-            .flat_map(|(g, m)| m.positions.iter().map(move |p| (p.as_vec3().to_array(), g as u32)))
+            .flat_map(|(g, m)| {
+                let job = &jobs[g];
+                m.positions.iter().enumerate().map(move |(i, p)| {
+                    let [bx, by, _] = job.bricks();
+                    let b = ((*p - job.origin) / (job.cell * 8.0)).floor().max(DVec3::ZERO).as_uvec3();
+                    let brick = (u64::from(b.z) * u64::from(by) + u64::from(b.y)) * u64::from(bx) + u64::from(b.x);
+                    ((g as u64) << 40 | brick, g, i)
+                })
+            })
             .collect();
+        order.par_sort_unstable_by_key(|o| o.0);
+        let mut vertices: Vec<([f32; 3], u32)> =
+            order.iter().map(|&(_, g, i)| (meshes[g].positions[i].as_vec3().to_array(), g as u32)).collect();
+        // Up and back: 16 bytes a vertex; up, a uniform per run of grids.
+        let refine_bytes = 16 * vertices.len() as u64;
+        let refine_uniforms = (jobs.len().div_ceil(crate::field_grid::REFINE_GRIDS)
+            * std::mem::size_of::<crate::field_grid::RefineData>()) as u64;
         self.field.refine(&self.ctx, &self.grids, &values, &jobs, &skip, &mut vertices, self.refine_step())?;
-        let mut moved = vertices.into_iter();
-        for m in &mut meshes {
-            for (p, (q, _)) in m.positions.iter_mut().zip(moved.by_ref()) {
-                *p = glam::Vec3::from_array(q).as_dvec3();
-            }
+        for (&(_, g, i), (q, _)) in order.iter().zip(vertices) {
+            meshes[g].positions[i] = glam::Vec3::from_array(q).as_dvec3();
         }
         let refine_time = refine_start.elapsed();
         let fix_start = Instant::now();
@@ -494,11 +509,21 @@ impl<'a> GpuSurfaces<'a> {
             contact_refined: refined as u64,
             missed_refined: missed_refined as u64,
             // The field's placements, bricks, zones and parameters; the extraction's grid
-            // descriptions (64 bytes each) and parameters; the patched values.
-            bytes_up: values.bytes_up + 64 * jobs.len() as u64 + 16 + 4 * patched as u64,
+            // descriptions (64 bytes each) and parameters; the patched values; the welded
+            // vertices and the refinement's grids.
+            bytes_up: values.bytes_up
+                + 64 * jobs.len() as u64
+                + 16
+                + 4 * patched as u64
+                + refine_bytes
+                + refine_uniforms,
             // The triangles as read for welding, the counters and draw arguments, the missed
-            // points' indices.
-            bytes_down: ExtractOutput::Welding.triangle_bytes() * extracted + 28 + 8 + 4 * missed.points.len() as u64,
+            // points' indices, the refined vertices.
+            bytes_down: ExtractOutput::Welding.triangle_bytes() * extracted
+                + 28
+                + 8
+                + 4 * missed.points.len() as u64
+                + refine_bytes,
             extractions,
             field_time,
             extract_time,

@@ -770,9 +770,10 @@ mod tests {
     fn the_gpu_skins_a_meeting_as_the_cpu_does() {
         // Three participants of one avatar, two levels of detail, polygonized on lavapipe in
         // one batch: every seam closes, and each skin matches the CPU's. Not bit for bit: the
-        // GPU places its vertices linearly on the field's ratio form instead of refining them
-        // onto the field, about 1 mm out at 3 cm cells (2.6% of the volume measured, 0.2–0.4%
-        // at 2 cm), and leaves out the eyes' contact.
+        // GPU refines its vertices in f32 (and where an edge crosses the surface twice may
+        // settle on the other crossing). Before it refined them it placed them linearly on
+        // the field's ratio form, about 1 mm out at 3 cm cells (2.6% of the volume, 0.2–0.4%
+        // at 2 cm).
         let body = Arc::new(body_from_description(DEFAULT_AVATAR).expect("the preset builds"));
         let regions = PolygonizerChoice::Gpu.resolve().expect("lavapipe");
         assert!(matches!(regions, Regions::Gpu(_)));
@@ -795,9 +796,10 @@ mod tests {
         assert_eq!(on_gpu.meshes.len(), 3);
         for (k, (g, c)) in on_gpu.meshes.iter().zip(&on_cpu.meshes).enumerate() {
             let (tg, tc) = (g.triangle_count() as f64, c.triangle_count() as f64);
-            assert!((tg / tc - 1.0).abs() < 0.05, "participant {k}: {tg} triangles on the GPU, {tc} on the CPU");
+            assert!((tg / tc - 1.0).abs() < 0.005, "participant {k}: {tg} triangles on the GPU, {tc} on the CPU");
             let (vg, vc) = (volume(g), volume(c));
-            let tolerance = if k == 2 { 0.035 } else { 0.005 };
+            eprintln!("participant {k}: {tg} and {tc} triangles, {vg} and {vc} m³");
+            let tolerance = 0.001;
             assert!(
                 vc > 0.03 && (vg / vc - 1.0).abs() < tolerance,
                 "participant {k}: {vg} m³ on the GPU, {vc} m³ on the CPU"

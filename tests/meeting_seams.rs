@@ -64,7 +64,7 @@ fn arms_resting_against_the_torso_leave_no_seam_open() {
 /// bent neck, hands in the lap); the GPU used to read them as outside the segment, and the
 /// dents left seams open for three or four more attempts. They are now evaluated again on
 /// the CPU and patched before extraction. (By default those segments are baked whole, and
-/// nothing is missed.)
+/// nothing is missed; the points in contact between objects are patched either way.)
 #[test]
 fn the_gpu_path_closes_seated_skins_at_the_first_attempt() {
     use vistel_gpu::field_grid::ResidentGrids;
@@ -91,7 +91,10 @@ fn the_gpu_path_closes_seated_skins_at_the_first_attempt() {
     let (results, stats) = polygonize(&baked);
     assert_eq!(stats.cpu_fallbacks, 0, "{stats:?}");
     assert_eq!(stats.batches, 1, "one batch for all four: {stats:?}");
-    assert!(stats.patched > 0, "these poses reach outside the baked boxes: {stats:?}");
+    assert!(
+        stats.misses > 0 && stats.patched > stats.contact_points,
+        "these poses reach outside the baked boxes: {stats:?}"
+    );
     for (k, r) in results.iter().enumerate() {
         assert_eq!(r.attempts, 1, "seat {k}");
         assert!(watertight(r), "seat {k}: {} open seams", r.unmatched_loops);
@@ -99,7 +102,8 @@ fn the_gpu_path_closes_seated_skins_at_the_first_attempt() {
     // Baked by default, the same poses miss nothing and close alike.
     let whole = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
     let (results, stats) = polygonize(&whole);
-    assert!(stats.misses == 0 && stats.patched == 0 && stats.batches == 1, "{stats:?}");
+    // (Only the points in contact between objects, the eyes, are patched then.)
+    assert!(stats.misses == 0 && stats.patched == stats.contact_points && stats.batches == 1, "{stats:?}");
     for (k, r) in results.iter().enumerate() {
         assert!(r.attempts == 1 && watertight(r), "seat {k}, baked whole: {} attempts", r.attempts);
     }

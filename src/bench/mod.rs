@@ -657,6 +657,7 @@ pub(crate) fn gpu_run_json(s: &vistel_gpu::polygonize::GpuRunStats) -> Value {
         "contact_vertices_refined": s.contact_refined, "gpu_ms": stats::round(s.gpu_time.as_secs_f64() * 1e3),
         "field_ms": stats::round(s.field_time.as_secs_f64() * 1e3),
         "extract_ms": stats::round(s.extract_time.as_secs_f64() * 1e3),
+        "refine_ms": stats::round(s.refine_time.as_secs_f64() * 1e3), "vertices_missed_refined": s.missed_refined,
         "read_ms": stats::round(s.read_time.as_secs_f64() * 1e3),
         "weld_ms": stats::round(s.weld_time.as_secs_f64() * 1e3),
         "bytes_up": s.bytes_up, "bytes_down": s.bytes_down, "cpu_fallbacks": s.cpu_fallbacks,

@@ -568,7 +568,7 @@ fn refine(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroups)
     var hi = 1.0;
     var prev_s = 0.0;
     var prev_f = select(vb, va, a_in);
-    for (var it = 0u; it < 24u; it = it + 1u) {
+    for (var it = 0u; it < 40u; it = it + 1u) {
         let r = value_at(job, inside + d * s, job.instances.y);
         if (r.misses > 0u) {
             return;
@@ -593,7 +593,8 @@ fn refine(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroups)
         prev_f = f;
         let step = abs(next - s) * len;
         s = next;
-        if (step < bitcast<f32>(refine_data.params.w) || (hi - lo) * len < 1e-9) {
+        // (The bracket test is vistel_polygonize::secant_along's: in f32 the steps stop it.)
+        if (step < bitcast<f32>(refine_data.params.w) || (hi - lo) * len < 1e-12) {
             break;
         }
     }

@@ -1018,12 +1018,13 @@ pub fn value_cpu(baked: &BakedBody, job: &FieldJob, p: DVec3) -> (f32, u32) {
     (job.stored_value(f), misses)
 }
 
-/// CPU reference of the shader's `refine` for one triangle corner `p` of `job`'s grid
-/// (its values `values`, as evaluated and patched): `p` moved onto `value` (the job's
-/// value at a point, `None` where a lookup misses) along the cell edge it lies on, by the
-/// same safeguarded secant steps from the same start, stopping at a step under `stop`
-/// metres; `None` where the shader leaves the corner (on no edge, no sign change between the
-/// edge's ends' samples, a miss on the way, or in a `skip` box).
+/// CPU reference of the shader's `refine` for one vertex `p` of `job`'s grid (its values
+/// `values`, as evaluated and patched): `p` moved onto `value` (the job's value at a point,
+/// `None` where a lookup misses) along the cell edge it lies on
+/// ([`vistel_polygonize::cell_edge`]), by the same safeguarded secant steps from the same
+/// start ([`vistel_polygonize::secant_along`]), stopping at a step under `stop` metres;
+/// `None` where the shader leaves the vertex (on no edge, no sign change between the edge's
+/// ends' samples, a miss on the way, or in a `skip` box).
 pub fn refine_cpu(
     job: &FieldJob,
     values: &[f32],
@@ -1032,73 +1033,22 @@ pub fn refine_cpu(
     stop: f64,
     skip: &[Aabb],
 ) -> Option<DVec3> {
-    const EDGE_TOL: f64 = 1e-3;
     if skip.iter().any(|b| b.contains(p)) {
         return None;
     }
-    let n = job.points;
-    let u = (p - job.origin) / job.cell;
-    let (mut cell, mut from, mut to, mut t) = ([0u32; 3], [0u32; 3], [0u32; 3], None::<f64>);
-    for k in 0..3 {
-        let b = u[k].floor().clamp(0.0, f64::from(n[k]) - 2.0);
-        let w = u[k] - b;
-        if !(-EDGE_TOL..=1.0 + EDGE_TOL).contains(&w) {
-            return None;
-        }
-        cell[k] = b as u32;
-        if w.abs() <= EDGE_TOL {
-            continue;
-        }
-        if (w - 1.0).abs() <= EDGE_TOL {
-            (from[k], to[k]) = (1, 1);
-            continue;
-        }
-        if t.is_some_and(|t| (t - w).abs() > EDGE_TOL) {
-            return None;
-        }
-        t = Some(w);
-        to[k] = 1;
-    }
-    let t = t?;
-    let a: [u32; 3] = std::array::from_fn(|k| cell[k] + from[k]);
-    let b: [u32; 3] = std::array::from_fn(|k| cell[k] + to[k]);
-    let at = |c: [u32; 3]| (c[2] as usize * n[1] as usize + c[1] as usize) * n[0] as usize + c[0] as usize;
-    let (va, vb) = (*values.get(at(a))?, *values.get(at(b))?);
+    let grid = vistel_polygonize::Grid { origin: job.origin, cell: job.cell, points: job.points.map(|n| n as usize) };
+    let (a, b, t) = vistel_polygonize::cell_edge(&grid, p)?;
+    let (va, vb) = (*values.get(a)?, *values.get(b)?);
     let (a_in, b_in) = (va > 0.0 && vb <= 0.0, vb > 0.0 && va <= 0.0);
     if !(a_in || b_in) {
         return None;
     }
-    let (pa, pb) = (job.position(a[0], a[1], a[2]), job.position(b[0], b[1], b[2]));
-    let (inside, d) = if a_in { (pa, pb - pa) } else { (pb, pa - pb) };
-    let len = d.length();
-    let mut s = (if a_in { t } else { 1.0 - t }).clamp(1e-6, 1.0 - 1e-6);
-    let (mut lo, mut hi) = (0.0f64, 1.0f64);
-    let (mut prev_s, mut prev_f) = (0.0f64, f64::from(if a_in { va } else { vb }));
-    for _ in 0..24 {
-        let f = value(inside + d * s)?;
-        if f == 0.0 {
-            break;
-        }
-        if f > 0.0 {
-            lo = s;
-        } else {
-            hi = s;
-        }
-        let mut next = 0.5 * (lo + hi);
-        if prev_s != s && f != prev_f {
-            let secant = s - f * (s - prev_s) / (f - prev_f);
-            if secant > lo && secant < hi {
-                next = secant;
-            }
-        }
-        (prev_s, prev_f) = (s, f);
-        let step = (next - s).abs() * len;
-        s = next;
-        if step < stop || (hi - lo) * len < 1e-9 {
-            break;
-        }
-    }
-    Some(inside + d * s.clamp(1e-6, 1.0 - 1e-6))
+    let at = |i: usize| {
+        let [nx, ny, _] = grid.points;
+        grid.position(i % nx, (i / nx) % ny, i / (nx * ny))
+    };
+    let (inside, outside, s, ri) = if a_in { (at(a), at(b), t, va) } else { (at(b), at(a), 1.0 - t, vb) };
+    vistel_polygonize::secant_along(inside, outside, (s.clamp(1e-6, 1.0 - 1e-6), f64::from(ri)), value, stop)
 }
 
 #[cfg(test)]

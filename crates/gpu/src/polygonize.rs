@@ -632,20 +632,31 @@ fn refine_in_contact(jobs: &[FieldJob], sources: &[(&PosedBody, usize)], meshes:
         if boxes.is_empty() || mesh.positions.is_empty() {
             continue;
         }
-        let grid =
-            vistel_polygonize::Grid { origin: job.origin, cell: job.cell, points: job.points.map(|n| n as usize) };
-        let field = |q: DVec3| posed.field_value(object, q);
-        moved += mesh
-            .positions
-            .par_iter_mut()
-            .filter(|q| boxes.iter().any(|b| b.contains(**q)))
-            .filter_map(|q| {
-                *q = vistel_polygonize::refine_on_grid_edge(&grid, *q, &field)?;
-                Some(())
-            })
-            .count();
+        moved += move_onto_field(job, posed, object, mesh, &|q| boxes.iter().any(|b| b.contains(q)));
     }
     moved
+}
+
+/// Moves the vertices of `mesh` (`job`'s grid) that `pick` takes onto `posed`'s field of
+/// object `object` (the CPU path's, contact included) along their cell edges
+/// ([`vistel_polygonize::refine_on_grid_edge`]); returns how many moved.
+fn move_onto_field(
+    job: &FieldJob,
+    posed: &PosedBody,
+    object: usize,
+    mesh: &mut TriangleMesh,
+    pick: &(dyn Fn(DVec3) -> bool + Sync),
+) -> usize {
+    let grid = vistel_polygonize::Grid { origin: job.origin, cell: job.cell, points: job.points.map(|n| n as usize) };
+    let field = |q: DVec3| posed.field_value(object, q);
+    mesh.positions
+        .par_iter_mut()
+        .filter(|q| pick(**q))
+        .filter_map(|q| {
+            *q = vistel_polygonize::refine_on_grid_edge(&grid, *q, &field)?;
+            Some(())
+        })
+        .count()
 }
 
 /// How far off its object's surface (field over gradient, metres) a vertex of a grid with
@@ -674,21 +685,10 @@ fn refine_missed(
         if !any {
             continue;
         }
-        let grid =
-            vistel_polygonize::Grid { origin: job.origin, cell: job.cell, points: job.points.map(|n| n as usize) };
-        let field = |q: DVec3| posed.field_value(object, q);
-        moved += mesh
-            .positions
-            .par_iter_mut()
-            .filter(|q| {
-                let f = posed.field(object, **q);
-                f.value.abs() > OFF_SURFACE * f.gradient.length()
-            })
-            .filter_map(|q| {
-                *q = vistel_polygonize::refine_on_grid_edge(&grid, *q, &field)?;
-                Some(())
-            })
-            .count();
+        moved += move_onto_field(job, posed, object, mesh, &|q| {
+            let f = posed.field(object, q);
+            f.value.abs() > OFF_SURFACE * f.gradient.length()
+        });
     }
     moved
 }

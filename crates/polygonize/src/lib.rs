@@ -30,8 +30,9 @@ pub use joints::{
 pub use reuse::{FrameStore, ReuseStats, ReusedSurfaces};
 pub use skin::{SkinnedMesh, bone_transforms};
 pub use tetra::{
-    Cells, Grid, TriangleMesh, extract, extract_cubes_refined, extract_linear, extract_linear_as, extract_linear_cubes,
-    extract_refined, extract_with_gradient, ratio_form, refine_on_grid_edge, sample, sample_masked, sample_where,
+    Cells, Grid, TriangleMesh, cell_edge, extract, extract_cubes_refined, extract_linear, extract_linear_as,
+    extract_linear_cubes, extract_refined, extract_with_gradient, ratio_form, refine_on_grid_edge, sample,
+    sample_masked, sample_where, secant_along,
 };
 pub use zone::Zone;
 

@@ -623,13 +623,30 @@ fn refine_straightened(
     (value, straighten): (&(dyn Fn(DVec3) -> f64 + Sync), &(dyn Fn(f64) -> f64 + Sync)),
     stop: f64,
 ) -> DVec3 {
+    let straightened = |p: DVec3| Some(straighten(value(p)));
+    secant_along(a, b, (guess, ra), &straightened, stop).unwrap_or(a + (b - a) * guess.clamp(1e-6, 1.0 - 1e-6))
+}
+
+/// The steps of [`refine_straightened`] on a `value` already straightened (the GPU's ratio
+/// form: `vistel_gpu::field_grid::refine_cpu`, the reference of its shader, which takes the
+/// same steps): from `guess` (a share of `[a, b]` from `a`, where `ra > 0` was sampled), the
+/// first secant through `a`, the later ones through the last two values, a step leaving the
+/// sign-change bracket bisecting it instead, until a step is under `stop` metres. `None`
+/// where `value` gives none (a lookup that misses).
+pub fn secant_along(
+    a: DVec3,
+    b: DVec3,
+    (guess, ra): (f64, f64),
+    value: &dyn Fn(DVec3) -> Option<f64>,
+    stop: f64,
+) -> Option<DVec3> {
     let d = b - a;
     let len = d.length().max(1e-300);
     let (mut lo, mut hi) = (0.0f64, 1.0f64);
     let mut t = guess;
     let mut prev = (0.0, ra);
     for _ in 0..40 {
-        let f = straighten(value(a + d * t));
+        let f = value(a + d * t)?;
         if f == 0.0 {
             break;
         }
@@ -648,7 +665,7 @@ fn refine_straightened(
             break;
         }
     }
-    a + d * t.clamp(1e-6, 1.0 - 1e-6)
+    Some(a + d * t.clamp(1e-6, 1.0 - 1e-6))
 }
 
 /// Moves `p`, a vertex that linear placement put on an edge of `grid`'s cells — an edge of
@@ -659,50 +676,51 @@ fn refine_straightened(
 /// placement leaves) or `field` does not change sign between the edge's ends. For vertices
 /// made elsewhere (on the GPU) from values that are not nearly linear along the edge.
 pub fn refine_on_grid_edge(grid: &Grid, p: DVec3, field: &(dyn Fn(DVec3) -> f64 + Sync)) -> Option<DVec3> {
-    const TOL: f64 = 1e-3;
-    let u = (p - grid.origin) / grid.cell;
-    if !u.is_finite() {
-        return None;
-    }
-    // The cell holding `p` (a point on a cell's far side is held by that cell).
-    let mut base = [0usize; 3];
-    let mut w = [0.0f64; 3];
-    for k in 0..3 {
-        let last = grid.points[k].checked_sub(2)? as f64;
-        let b = u[k].floor().clamp(0.0, last);
-        base[k] = b as usize;
-        w[k] = u[k] - b;
-        if !(-TOL..=1.0 + TOL).contains(&w[k]) {
-            return None;
-        }
-    }
-    // Per axis: at the cell's near side (0), far side (1), or along the edge (its share t,
-    // the same on every such axis).
-    let (mut from, mut to, mut t) = ([0usize; 3], [0usize; 3], None::<f64>);
-    for k in 0..3 {
-        if w[k].abs() <= TOL {
-            continue;
-        }
-        if (w[k] - 1.0).abs() <= TOL {
-            from[k] = 1;
-            to[k] = 1;
-            continue;
-        }
-        match t {
-            Some(t) if (t - w[k]).abs() > TOL => return None,
-            _ => t = Some(w[k]),
-        }
-        to[k] = 1;
-    }
-    t?;
-    let corner = |c: [usize; 3]| grid.position(base[0] + c[0], base[1] + c[1], base[2] + c[2]);
-    let (a, b) = (corner(from), corner(to));
+    let (a, b, _) = cell_edge(grid, p)?;
+    let (a, b) = (grid.position_of(a), grid.position_of(b));
     let (fa, fb) = (field(a), field(b));
     match (fa > 0.0, fb > 0.0) {
         (true, false) => Some(refine(a, fa, b, fb, field)),
         (false, true) => Some(refine(b, fb, a, fa, field)),
         _ => None,
     }
+}
+
+/// The cell edge of `grid` that `p` lies on (see [`refine_on_grid_edge`]): its ends' point
+/// indices, the lower end first (the other holds its bits), and where along it `p` lies (a
+/// share from the lower end); `None` where `p` lies at a grid point or on no edge.
+pub fn cell_edge(grid: &Grid, p: DVec3) -> Option<(usize, usize, f64)> {
+    const TOL: f64 = 1e-3;
+    let u = (p - grid.origin) / grid.cell;
+    if !u.is_finite() {
+        return None;
+    }
+    // Per axis: the cell holding `p` (a point on a cell's far side is held by that cell),
+    // and `p` at the cell's near side, its far side, or along the edge (its share t, the
+    // same on every such axis).
+    let (mut from, mut to, mut t) = ([0usize; 3], [0usize; 3], None::<f64>);
+    for k in 0..3 {
+        let last = grid.points[k].checked_sub(2)? as f64;
+        let base = u[k].floor().clamp(0.0, last);
+        let w = u[k] - base;
+        if !(-TOL..=1.0 + TOL).contains(&w) {
+            return None;
+        }
+        let (near, far) = if w.abs() <= TOL {
+            (0, 0)
+        } else if (w - 1.0).abs() <= TOL {
+            (1, 1)
+        } else {
+            if t.is_some_and(|t| (t - w).abs() > TOL) {
+                return None;
+            }
+            t = Some(w);
+            (0, 1)
+        };
+        from[k] = base as usize + near;
+        to[k] = base as usize + far;
+    }
+    Some((grid.index(from[0], from[1], from[2]), grid.index(to[0], to[1], to[2]), t?))
 }
 
 /// The zero of `field` on segment `[a, b]` (`fa > 0 ≥ fb`), by bracketed secant (Illinois).

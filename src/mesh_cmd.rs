@@ -42,7 +42,8 @@ pub struct MeshArgs {
     pub stats_json: Option<PathBuf>,
     /// Polygonize on the CPU: the reference path (field evaluated exactly, vertices refined
     /// onto it). Without it the joint regions' grids are evaluated from the baked field
-    /// grids and extracted on the GPU (cutting and zippering stay on the CPU).
+    /// grids, extracted and their vertices refined onto that field on the GPU (welding,
+    /// cutting and zippering stay on the CPU, and the eyes' contact with their sockets).
     #[arg(long)]
     pub cpu: bool,
     /// GPU adapter for the GPU path: `gpu` (a discrete GPU if any), `low-power` or `cpu`

@@ -1002,7 +1002,7 @@ struct Prepared {
 /// may enter; the regions grown by `growth` cells of the item's layout (the attempt's).
 fn prepare(item: &BatchItem, zones: &[Zone], growth: f64, display: Option<f64>) -> Prepared {
     let cell = item.layout.cell;
-    let first = prepare_cut(item, zones, growth, display);
+    let first = prepare_cut(item, zones, growth, display, &[]);
     // A retained loop of a few vertices is where a region's boundary grazes the skin: the
     // region's surface there rarely makes a partner for it (another loop a few centimetres
     // off, or none), and the attempt fails. A ball over each such loop swallows the graze
@@ -1019,12 +1019,75 @@ fn prepare(item: &BatchItem, zones: &[Zone], growth: f64, display: Option<f64>) 
             })
         })
         .collect();
-    if balls.is_empty() {
+    // A retained loop that runs along two regions' boundaries is a band of kept skin between
+    // them pinched to nothing somewhere (at fine cells, between the torso's region and the
+    // shoulders'): each region's surface leaves a loop along its own side, neither of which
+    // lies along the whole retained one, and the attempt fails. The two regions become one,
+    // whose surface's boundary runs around the band as the retained loop does. Each pair is
+    // named by a point on either boundary (the regions are made anew with the balls).
+    let merges: Vec<(DVec3, DVec3)> = first
+        .objects
+        .iter()
+        .flat_map(|(out, loops)| {
+            let regions = &first.regions;
+            loops.iter().filter_map(move |(reg, lp)| {
+                let at = |v: u32| out.mesh.positions[v as usize];
+                let other = lp.iter().map(|&v| at(v)).find(|&p| {
+                    (0..regions.len())
+                        .any(|r| r != *reg && union_distance(&regions[r], p).abs() < MERGE_TOUCH_CELLS * cell)
+                })?;
+                Some((at(*lp.first()?), other))
+            })
+        })
+        .collect();
+    if balls.is_empty() && merges.is_empty() {
         return first;
     }
     let mut more = zones.to_vec();
     more.extend(balls);
-    prepare_cut(item, &more, growth, display)
+    prepare_cut(item, &more, growth, display, &merges)
+}
+
+/// How near (cells) a retained loop's vertex must lie to a region's boundary to be on it (a
+/// loop's vertices are cut on a boundary's zero set; see [`prepare`]).
+const MERGE_TOUCH_CELLS: f64 = 0.01;
+
+/// The regions of `regions` (lists of zones) with the pairs `merges` names — a point on
+/// each one's boundary, each taken to the region whose boundary passes nearest — made one.
+fn merge_regions(regions: Vec<Vec<Zone>>, merges: &[(DVec3, DVec3)]) -> Vec<Vec<Zone>> {
+    if merges.is_empty() || regions.len() < 2 {
+        return regions;
+    }
+    let nearest = |p: DVec3| {
+        (0..regions.len())
+            .min_by(|&a, &b| union_distance(&regions[a], p).abs().total_cmp(&union_distance(&regions[b], p).abs()))
+            .unwrap_or(0)
+    };
+    let mut root: Vec<usize> = (0..regions.len()).collect();
+    fn find(root: &mut [usize], mut i: usize) -> usize {
+        while root[i] != i {
+            root[i] = root[root[i]];
+            i = root[i];
+        }
+        i
+    }
+    for &(a, b) in merges {
+        let (ra, rb) = (find(&mut root, nearest(a)), find(&mut root, nearest(b)));
+        if ra != rb {
+            root[ra.max(rb)] = ra.min(rb);
+        }
+    }
+    let mut merged: Vec<Vec<Zone>> = Vec::new();
+    let mut slot = vec![usize::MAX; regions.len()];
+    for (i, zones) in regions.into_iter().enumerate() {
+        let r = find(&mut root, i);
+        if slot[r] == usize::MAX {
+            slot[r] = merged.len();
+            merged.push(Vec::new());
+        }
+        merged[slot[r]].extend(zones);
+    }
+    merged
 }
 
 /// How far past a grazing retained loop the ball that swallows it reaches, in cells (in the
@@ -1032,8 +1095,15 @@ fn prepare(item: &BatchItem, zones: &[Zone], growth: f64, display: Option<f64>) 
 /// cell, 5 at 1.5 and at 2–3 cells).
 const GRAZE_BALL_CELLS: f64 = 1.5;
 
-/// [`prepare`] for one set of zones: the retained faces cut by their regions, and the grids.
-fn prepare_cut(item: &BatchItem, zones: &[Zone], growth: f64, display: Option<f64>) -> Prepared {
+/// [`prepare`] for one set of zones: the retained faces cut by their regions (those
+/// `merges` names made one, see [`merge_regions`]), and the grids.
+fn prepare_cut(
+    item: &BatchItem,
+    zones: &[Zone],
+    growth: f64,
+    display: Option<f64>,
+    merges: &[(DVec3, DVec3)],
+) -> Prepared {
     let BatchItem { body, layout, posed, .. } = *item;
     let (cell, extra) = (layout.cell, growth * layout.cell);
     // The collapsed retained faces, when the surfaces are drawn at the share they were made for.
@@ -1043,7 +1113,7 @@ fn prepare_cut(item: &BatchItem, zones: &[Zone], growth: f64, display: Option<f6
         (r * p + t, r)
     };
     let (mut retained_triangles, mut retained_area) = (0, 0.0);
-    let posed_regions = regions_of(zones, extra, REGION_GAP_CELLS * cell);
+    let posed_regions = merge_regions(regions_of(zones, extra, REGION_GAP_CELLS * cell), merges);
     let all_zones: Vec<(Zone, Aabb)> = posed_regions.iter().flatten().map(|z| (*z, z.bounds())).collect();
     let mut objects = Vec::with_capacity(body.objects.len());
     let mut grids: Vec<(usize, RegionGrid)> = Vec::new();
@@ -1841,10 +1911,26 @@ pub fn watertight(p: &Polygonized) -> bool {
 
 #[cfg(test)]
 mod tests {
-    use super::{Defects, Layout, collapse_flat_triangles, flip_flat_triangles, posed_zones_with};
+    use super::{Defects, Layout, collapse_flat_triangles, flip_flat_triangles, merge_regions, posed_zones_with};
     use crate::check;
     use crate::tetra::TriangleMesh;
+    use crate::zone::Zone;
     use glam::DVec3;
+
+    /// Regions named by a point on either boundary become one, chains of pairs join all
+    /// their regions, and a pair naming one region twice changes nothing.
+    #[test]
+    fn regions_a_loop_runs_along_are_merged() {
+        let ball = |x: f64| Zone::ball(DVec3::new(x, 0.0, 0.0), 0.1);
+        let regions = vec![vec![ball(0.0)], vec![ball(1.0)], vec![ball(2.0)], vec![ball(3.0)]];
+        let on = |x: f64| DVec3::new(x + 0.1, 0.0, 0.0);
+        assert_eq!(merge_regions(regions.clone(), &[]), regions);
+        assert_eq!(merge_regions(regions.clone(), &[(on(1.0), DVec3::new(1.0, 0.1, 0.0))]), regions);
+        let merged = merge_regions(regions.clone(), &[(on(0.0), on(2.0))]);
+        assert_eq!(merged, vec![vec![ball(0.0), ball(2.0)], vec![ball(1.0)], vec![ball(3.0)]]);
+        let chained = merge_regions(regions, &[(on(3.0), on(1.0)), (on(1.0), on(0.0))]);
+        assert_eq!(chained, vec![vec![ball(0.0), ball(1.0), ball(3.0)], vec![ball(2.0)]]);
+    }
 
     /// A tetrahedron whose face `ADB` is split at the middle `m` of `AB`, the seam closed by
     /// the flat triangle `(A, m, B)` (what the zipper makes where two loops run along one

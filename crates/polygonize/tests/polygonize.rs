@@ -384,6 +384,35 @@ mod regions {
         Body::from_gltf(&path).expect("CesiumMan imports").body
     }
 
+    /// At 1 cm (`vistel mesh`'s cell) the rest pose, bent elbows and knees and a raised arm
+    /// close at the first attempt. A band of kept skin between two regions (across the chest,
+    /// between the torso's region and the shoulders') pinched to nothing somewhere, so one
+    /// retained loop ran along both regions' boundaries and matched neither region's loop:
+    /// every pose here but one took a second attempt, the raised arm six. The two regions are
+    /// now made one before anything is sampled.
+    #[test]
+    fn at_one_centimetre_a_band_pinched_between_two_regions_closes_at_the_first_attempt() {
+        let body = Body::procedural(BodyParams::default()).expect("builds");
+        let layout = Layout::new(&body, 0.01);
+        for (bone, motion, angle) in [
+            (Bone::LeftLowerArm, Motion::Flexion, 0.0),
+            (Bone::LeftLowerArm, Motion::Flexion, 45.0),
+            (Bone::LeftLowerArm, Motion::Flexion, 150.0),
+            (Bone::LeftLowerLeg, Motion::Flexion, 110.0),
+            (Bone::LeftUpperArm, Motion::Flexion, 170.0),
+        ] {
+            let mut pose = Pose::rest(glam::Vec3::ZERO);
+            pose.set_motion(bone, motion, angle).expect("in range");
+            let r = polygonize_regions(&body, &layout, &pose);
+            let what = format!("{} {angle}°", bone.name());
+            assert_eq!(r.unmatched_loops, 0, "{what}");
+            assert_eq!(r.attempts, 1, "{what}: {} attempts", r.attempts);
+            for m in &r.meshes {
+                assert!(check(&m.mesh).is_watertight(), "{what}, {}", m.name);
+            }
+        }
+    }
+
     #[test]
     fn the_paper_polygonization_stays_closed_across_the_full_joint_sweeps_and_the_clip() {
         sweep_and_clip(&Body::procedural(BodyParams::default()).expect("builds"), "procedural");

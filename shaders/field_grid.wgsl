@@ -518,7 +518,7 @@ fn refine(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroups)
     let n = g.points.xyz;
     let u = (p - g.origin_cell.xyz) / g.origin_cell.w;
     // The cell holding p, and the corners of its edge through p (see
-    // vistel_polygonize::refine_on_grid_edge).
+    // vistel_polygonize::cell_edge).
     var cell = vec3<u32>(0u);
     var near_end = vec3<u32>(0u);
     var far_end = vec3<u32>(0u);
@@ -555,6 +555,7 @@ fn refine(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroups)
     if (!a_in && !(vb > 0.0 && va <= 0.0)) {
         return;
     }
+    // (Bricks of 8³ points: vistel_gpu::field_grid::BRICK.)
     let brick = a / 8u;
     let job = jobs[g.bricks.x + (brick.z * g.bricks.z + brick.y) * g.bricks.y + brick.x];
     let pa = g.origin_cell.xyz + vec3<f32>(a) * g.origin_cell.w;

@@ -237,6 +237,19 @@ impl FieldJob {
         self.points.map(|n| n.div_ceil(BRICK))
     }
 
+    /// The index among its grid's bricks of the brick holding the cell around `p` (clamped
+    /// to the grid).
+    pub fn brick_of(&self, p: DVec3) -> u32 {
+        let [bx, by, bz] = self.bricks();
+        let b = ((p - self.origin) / (self.cell * f64::from(BRICK))).floor().max(DVec3::ZERO).as_uvec3();
+        (b.z.min(bz.saturating_sub(1)) * by + b.y.min(by.saturating_sub(1))) * bx + b.x.min(bx.saturating_sub(1))
+    }
+
+    /// Its grid as the polygonizer takes it.
+    pub fn grid(&self) -> vistel_polygonize::Grid {
+        vistel_polygonize::Grid { origin: self.origin, cell: self.cell, points: self.points.map(|n| n as usize) }
+    }
+
     /// The box its points span.
     pub fn bounds(&self) -> Aabb {
         let [nx, ny, nz] = self.points.map(|n| n.saturating_sub(1));
@@ -718,7 +731,8 @@ impl FieldStage {
     /// one grid per job of `jobs`, in order — onto the field along their cell edges
     /// (`refine` in `shaders/field_grid.wgsl`; [`refine_cpu`] is its reference), stopping
     /// at a step under `stop` metres; a vertex in one of its job's `skip` boxes stays. One
-    /// upload, a dispatch per run of grids (see [`REFINE_GRIDS`]) and one read-back.
+    /// upload, a dispatch per run of grids (see [`REFINE_GRIDS`]) and one read-back; returns
+    /// the bytes uploaded (the vertices and each dispatch's uniform).
     // (The field pass's buffers, its jobs and what to move: each a different thing.)
     #[allow(clippy::too_many_arguments)]
     pub fn refine(
@@ -730,11 +744,12 @@ impl FieldStage {
         skip: &[Vec<Aabb>],
         vertices: &mut [([f32; 3], u32)],
         stop: f64,
-    ) -> Result<()> {
+    ) -> Result<u64> {
         let count = u32::try_from(vertices.len()).map_err(|_| GpuError::InvalidInput("too many vertices".into()))?;
         if count == 0 || jobs.is_empty() {
-            return Ok(());
+            return Ok(0);
         }
+        let mut bytes_up = std::mem::size_of_val(vertices) as u64;
         let words: Vec<[u32; 4]> =
             vertices.iter().map(|&(p, g)| [p[0].to_bits(), p[1].to_bits(), p[2].to_bits(), g]).collect();
         let points = ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -799,6 +814,7 @@ impl FieldStage {
                 contents: bytemuck::bytes_of(&data),
                 usage: wgpu::BufferUsages::UNIFORM,
             });
+            bytes_up += std::mem::size_of::<RefineData>() as u64;
             let bound: [(u32, &wgpu::Buffer); 9] = [
                 (0, &grids.ratios),
                 (1, &grids.grids),
@@ -835,7 +851,7 @@ impl FieldStage {
         for (v, w) in vertices.iter_mut().zip(bytemuck::pod_collect_to_vec::<u8, [u32; 4]>(&back)) {
             v.0 = [f32::from_bits(w[0]), f32::from_bits(w[1]), f32::from_bits(w[2])];
         }
-        Ok(())
+        Ok(bytes_up)
     }
 
     /// Evaluates every job on the GPU and reads the values back.
@@ -1036,18 +1052,15 @@ pub fn refine_cpu(
     if skip.iter().any(|b| b.contains(p)) {
         return None;
     }
-    let grid = vistel_polygonize::Grid { origin: job.origin, cell: job.cell, points: job.points.map(|n| n as usize) };
+    let grid = job.grid();
     let (a, b, t) = vistel_polygonize::cell_edge(&grid, p)?;
     let (va, vb) = (*values.get(a)?, *values.get(b)?);
     let (a_in, b_in) = (va > 0.0 && vb <= 0.0, vb > 0.0 && va <= 0.0);
     if !(a_in || b_in) {
         return None;
     }
-    let at = |i: usize| {
-        let [nx, ny, _] = grid.points;
-        grid.position(i % nx, (i / nx) % ny, i / (nx * ny))
-    };
-    let (inside, outside, s, ri) = if a_in { (at(a), at(b), t, va) } else { (at(b), at(a), 1.0 - t, vb) };
+    let (pa, pb) = (grid.position_of(a), grid.position_of(b));
+    let (inside, outside, s, ri) = if a_in { (pa, pb, t, va) } else { (pb, pa, 1.0 - t, vb) };
     vistel_polygonize::secant_along(inside, outside, (s.clamp(1e-6, 1.0 - 1e-6), f64::from(ri)), value, stop)
 }
 

@@ -335,22 +335,22 @@ impl<'a> GpuSurfaces<'a> {
             let field = crate::field_grid::evaluate_cpu(baked, std::slice::from_ref(job));
             let mut values = field.values;
             // The missed points and the points in contact as the GPU path patches them.
-            let missed = field.missed_points.clone();
-            let mut patch = field.missed_points;
-            patch.extend(contact_points(std::slice::from_ref(job), &[(posed, object)]));
+            let contact = vec![contact_boxes(posed, object)];
+            let missed = field.missed_points;
+            let mut patch = missed.clone();
+            patch.extend(contact_points(std::slice::from_ref(job), &contact));
             for &i in &patch {
                 if let Some(v) = values.get_mut(i as usize) {
                     *v = exact_value(job, posed, object, i as u64);
                 }
             }
-            let grid =
-                vistel_polygonize::Grid { origin: job.origin, cell: job.cell, points: job.points.map(|n| n as usize) };
+            let grid = job.grid();
             let baked_body = baked.get(job.avatar).copied();
             let value = |q: DVec3| {
                 let (v, misses) = crate::field_grid::value_cpu(baked_body?, job, q.as_vec3().as_dvec3());
                 (misses == 0).then_some(f64::from(v))
             };
-            let skip = refine_skip_boxes(job, posed, object);
+            let skip = refine_skip_boxes(job, &contact[0]);
             let stop = self.refine_step();
             let soup: Vec<SoupTriangle> = extract_linear_as(&grid, &values, self.extract.cells())
                 .into_iter()
@@ -365,7 +365,7 @@ impl<'a> GpuSurfaces<'a> {
                     *p = q.as_vec3().as_dvec3();
                 }
             }
-            refine_in_contact(std::slice::from_ref(job), &[(posed, object)], &mut welded);
+            refine_in_contact(std::slice::from_ref(job), &[(posed, object)], std::slice::from_ref(&skip), &mut welded);
             refine_missed(std::slice::from_ref(job), &[(posed, object)], &missed, &mut welded);
             meshes.push(welded.pop().unwrap_or_default());
         }
@@ -382,7 +382,7 @@ impl<'a> GpuSurfaces<'a> {
     /// patched.
     fn patch(
         &self,
-        batch: &[(usize, &PosedBody, &[RegionGrid])],
+        sources: &[(&PosedBody, usize)],
         jobs: &[FieldJob],
         values: &wgpu::Buffer,
         missed: &crate::field_grid::Missed,
@@ -401,8 +401,7 @@ impl<'a> GpuSurfaces<'a> {
         let mut points: Vec<u32> = missed.points.iter().chain(contact).copied().collect();
         points.sort_unstable();
         points.dedup();
-        // Where each job's values start, and which body and object it samples.
-        let sources = job_sources(batch);
+        // Where each job's values start (`sources`: which body and object it samples).
         let mut starts = Vec::with_capacity(jobs.len());
         let mut at = 0u64;
         for j in jobs {
@@ -438,8 +437,10 @@ impl<'a> GpuSurfaces<'a> {
             return Ok((per_item(batch, Vec::new()), GpuRunStats { batches: 1, ..Default::default() }));
         };
         let missed = values.read_missed(&self.ctx)?;
-        let contact = contact_points(&jobs, &job_sources(batch));
-        let patched = self.patch(batch, &jobs, &values.values, &missed, &contact)?;
+        let sources = job_sources(batch);
+        let contact_boxes: Vec<Vec<vistel_field::Aabb>> = sources.iter().map(|&(p, o)| contact_boxes(p, o)).collect();
+        let contact = contact_points(&jobs, &contact_boxes);
+        let patched = self.patch(&sources, &jobs, &values.values, &missed, &contact)?;
         let field_time = field_start.elapsed();
         let shapes: Vec<GridShape> = jobs.iter().map(|j| j.shape([1.0; 4])).collect();
         let per_point =
@@ -465,9 +466,8 @@ impl<'a> GpuSurfaces<'a> {
         // The welded vertices moved onto the field on the GPU, as the CPU path refines its
         // own; those in contact stay for `refine_in_contact`.
         let refine_start = Instant::now();
-        let sources = job_sources(batch);
         let skip: Vec<Vec<vistel_field::Aabb>> =
-            jobs.iter().zip(&sources).map(|(j, &(p, o))| refine_skip_boxes(j, p, o)).collect();
+            jobs.iter().zip(&contact_boxes).map(|(j, boxes)| refine_skip_boxes(j, boxes)).collect();
         // In the order of the bricks they read (grid, then brick): a workgroup's lanes then
         // walk the same segments, which a SIMD rasterizer runs in step.
         let mut order: Vec<(u64, usize, usize)> = meshes
@@ -475,28 +475,22 @@ impl<'a> GpuSurfaces<'a> {
             .enumerate()
             .flat_map(|(g, m)| {
                 let job = &jobs[g];
-                m.positions.iter().enumerate().map(move |(i, p)| {
-                    let [bx, by, _] = job.bricks();
-                    let b = ((*p - job.origin) / (job.cell * 8.0)).floor().max(DVec3::ZERO).as_uvec3();
-                    let brick = (u64::from(b.z) * u64::from(by) + u64::from(b.y)) * u64::from(bx) + u64::from(b.x);
-                    ((g as u64) << 40 | brick, g, i)
-                })
+                m.positions.iter().enumerate().map(move |(i, p)| ((g as u64) << 32 | u64::from(job.brick_of(*p)), g, i))
             })
             .collect();
         order.par_sort_unstable_by_key(|o| o.0);
         let mut vertices: Vec<([f32; 3], u32)> =
             order.iter().map(|&(_, g, i)| (meshes[g].positions[i].as_vec3().to_array(), g as u32)).collect();
-        // Up and back: 16 bytes a vertex; up, a uniform per run of grids.
-        let refine_bytes = 16 * vertices.len() as u64;
-        let refine_uniforms = (jobs.len().div_ceil(crate::field_grid::REFINE_GRIDS)
-            * std::mem::size_of::<crate::field_grid::RefineData>()) as u64;
-        self.field.refine(&self.ctx, &self.grids, &values, &jobs, &skip, &mut vertices, self.refine_step())?;
+        let refine_up =
+            self.field.refine(&self.ctx, &self.grids, &values, &jobs, &skip, &mut vertices, self.refine_step())?;
+        // (They come back as they went up.)
+        let refine_down = std::mem::size_of_val(vertices.as_slice()) as u64;
         for (&(_, g, i), (q, _)) in order.iter().zip(vertices) {
             meshes[g].positions[i] = glam::Vec3::from_array(q).as_dvec3();
         }
         let refine_time = refine_start.elapsed();
         let fix_start = Instant::now();
-        let refined = refine_in_contact(&jobs, &sources, &mut meshes);
+        let refined = refine_in_contact(&jobs, &sources, &skip, &mut meshes);
         let missed_refined = refine_missed(&jobs, &sources, &missed.points, &mut meshes);
         let weld_time = weld_time + fix_start.elapsed();
         let stats = GpuRunStats {
@@ -511,19 +505,14 @@ impl<'a> GpuSurfaces<'a> {
             // The field's placements, bricks, zones and parameters; the extraction's grid
             // descriptions (64 bytes each) and parameters; the patched values; the welded
             // vertices and the refinement's grids.
-            bytes_up: values.bytes_up
-                + 64 * jobs.len() as u64
-                + 16
-                + 4 * patched as u64
-                + refine_bytes
-                + refine_uniforms,
+            bytes_up: values.bytes_up + 64 * jobs.len() as u64 + 16 + 4 * patched as u64 + refine_up,
             // The triangles as read for welding, the counters and draw arguments, the missed
             // points' indices, the refined vertices.
             bytes_down: ExtractOutput::Welding.triangle_bytes() * extracted
                 + 28
                 + 8
                 + 4 * missed.points.len() as u64
-                + refine_bytes,
+                + refine_down,
             extractions,
             field_time,
             extract_time,
@@ -555,14 +544,14 @@ const CONTACT_MARGIN: f64 = 1e-3;
 /// ([`FieldJob::samples`]) that lie within the bounds of a contact partner of the object
 /// their job samples, sorted: the contact law `G(Fⱼ)` is zero wherever the partner's field is
 /// `−T` (outside its bounds, with a law no wider than `T`), so only these points can differ
-/// from the shader's values, which leave contact out. `sources` names each job's body and
-/// object ([`job_sources`]).
-pub(crate) fn contact_points(jobs: &[FieldJob], sources: &[(&PosedBody, usize)]) -> Vec<u32> {
+/// from the shader's values, which leave contact out. `boxes` holds each job's
+/// [`contact_boxes`].
+pub(crate) fn contact_points(jobs: &[FieldJob], boxes: &[Vec<vistel_field::Aabb>]) -> Vec<u32> {
     let mut out = Vec::new();
     let mut start = 0u64;
-    for (job, &(posed, object)) in jobs.iter().zip(sources) {
+    for (job, boxes) in jobs.iter().zip(boxes) {
         let [nx, ny, nz] = job.points;
-        for b in contact_boxes(posed, object) {
+        for b in boxes {
             // The index range of the job's points inside the partner's bounds, per axis.
             let range = |axis: usize, n: u32| -> Option<(u32, u32)> {
                 let (lo, hi) = (b.min[axis], b.max[axis]);
@@ -611,13 +600,13 @@ fn contact_boxes(posed: &PosedBody, object: usize) -> Vec<vistel_field::Aabb> {
 /// The boxes of `job`'s grid where the contact law can reach a vertex's cell edge: its
 /// object's [`contact_boxes`] widened by the longest edge of a cell (its diagonal). The
 /// GPU's refinement leaves the vertices in them to [`refine_in_contact`].
-fn refine_skip_boxes(job: &FieldJob, posed: &PosedBody, object: usize) -> Vec<vistel_field::Aabb> {
+fn refine_skip_boxes(job: &FieldJob, contact: &[vistel_field::Aabb]) -> Vec<vistel_field::Aabb> {
     let reach = DVec3::splat(job.cell * 3f64.sqrt());
-    contact_boxes(posed, object).into_iter().map(|b| vistel_field::Aabb::new(b.min - reach, b.max + reach)).collect()
+    contact.iter().map(|b| vistel_field::Aabb::new(b.min - reach, b.max + reach)).collect()
 }
 
 /// Moves the vertices of `meshes` (one per job) whose cell edge a contact partner's bounds
-/// can reach ([`refine_skip_boxes`]) onto their object's contact-deformed field along their
+/// can reach (in the job's `skip` boxes, [`refine_skip_boxes`]) onto their object's contact-deformed field along their
 /// cell edges
 /// ([`vistel_polygonize::refine_on_grid_edge`]), as the CPU path refines every vertex. The
 /// patched values there are right, but not nearly linear along an edge as the ratio form
@@ -625,10 +614,14 @@ fn refine_skip_boxes(job: &FieldJob, posed: &PosedBody, object: usize) -> Vec<vi
 /// floor, which clamps it, and the linear zero lands up to a cell off, inside the partner.
 /// Elsewhere linear placement stays (see the module documentation). Returns the vertices
 /// moved.
-fn refine_in_contact(jobs: &[FieldJob], sources: &[(&PosedBody, usize)], meshes: &mut [TriangleMesh]) -> usize {
+fn refine_in_contact(
+    jobs: &[FieldJob],
+    sources: &[(&PosedBody, usize)],
+    skip: &[Vec<vistel_field::Aabb>],
+    meshes: &mut [TriangleMesh],
+) -> usize {
     let mut moved = 0;
-    for ((job, &(posed, object)), mesh) in jobs.iter().zip(sources).zip(meshes.iter_mut()) {
-        let boxes = refine_skip_boxes(job, posed, object);
+    for (((job, &(posed, object)), boxes), mesh) in jobs.iter().zip(sources).zip(skip).zip(meshes.iter_mut()) {
         if boxes.is_empty() || mesh.positions.is_empty() {
             continue;
         }
@@ -647,7 +640,7 @@ fn move_onto_field(
     mesh: &mut TriangleMesh,
     pick: &(dyn Fn(DVec3) -> bool + Sync),
 ) -> usize {
-    let grid = vistel_polygonize::Grid { origin: job.origin, cell: job.cell, points: job.points.map(|n| n as usize) };
+    let grid = job.grid();
     let field = |q: DVec3| posed.field_value(object, q);
     mesh.positions
         .par_iter_mut()

@@ -76,7 +76,8 @@ impl Grid {
         self.origin + DVec3::new(i as f64, j as f64, k as f64) * self.cell
     }
 
-    fn position_of(&self, idx: usize) -> DVec3 {
+    /// Position of the point with index `idx` (x fastest).
+    pub fn position_of(&self, idx: usize) -> DVec3 {
         let [i, j, k] = self.coords(idx);
         self.position(i, j, k)
     }

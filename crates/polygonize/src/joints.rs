@@ -1018,6 +1018,17 @@ fn prepare(item: &BatchItem, zones: &[Zone], growth: f64, display: Option<f64>) 
                 Zone::ball(c, r + GRAZE_BALL_CELLS * cell)
             })
         })
+        .chain(first.objects.iter().flat_map(|(out, loops)| {
+            // Necks in each region's cut (see `crate::pinch`).
+            (0..first.regions.len()).flat_map(move |ri| {
+                let on: Vec<Vec<DVec3>> = loops
+                    .iter()
+                    .filter(|(reg, _)| *reg == ri)
+                    .map(|(_, lp)| lp.iter().map(|&v| out.mesh.positions[v as usize]).collect())
+                    .collect();
+                crate::pinch::neck_balls(&on, cell)
+            })
+        }))
         .collect();
     // A retained loop that runs along two regions' boundaries is a band of kept skin between
     // them pinched to nothing somewhere (at fine cells, between the torso's region and the
@@ -1054,16 +1065,33 @@ const MERGE_TOUCH_CELLS: f64 = 0.01;
 
 /// The regions of `regions` (lists of zones) with the pairs `merges` names — a point on
 /// each one's boundary, each taken to the region whose boundary passes nearest — made one.
+#[cfg(test)]
 fn merge_regions(regions: Vec<Vec<Zone>>, merges: &[(DVec3, DVec3)]) -> Vec<Vec<Zone>> {
-    if merges.is_empty() || regions.len() < 2 {
-        return regions;
+    let zones: Vec<Zone> = regions.iter().flatten().copied().collect();
+    let mut next = 0;
+    let groups: Vec<Vec<usize>> = regions
+        .iter()
+        .map(|r| {
+            next += r.len();
+            (next - r.len()..next).collect()
+        })
+        .collect();
+    merge_groups(groups, &zones, merges).into_iter().map(|g| g.into_iter().map(|i| zones[i]).collect()).collect()
+}
+
+/// [`merge_regions`] for regions given as groups of indices into `zones`: the merged groups
+/// in the order of their first members, each in increasing order.
+fn merge_groups(groups: Vec<Vec<usize>>, zones: &[Zone], merges: &[(DVec3, DVec3)]) -> Vec<Vec<usize>> {
+    if merges.is_empty() || groups.len() < 2 {
+        return groups;
     }
+    let distance = |g: &[usize], p: DVec3| g.iter().map(|&i| zones[i].distance(p)).fold(f64::INFINITY, f64::min);
     let nearest = |p: DVec3| {
-        (0..regions.len())
-            .min_by(|&a, &b| union_distance(&regions[a], p).abs().total_cmp(&union_distance(&regions[b], p).abs()))
+        (0..groups.len())
+            .min_by(|&a, &b| distance(&groups[a], p).abs().total_cmp(&distance(&groups[b], p).abs()))
             .unwrap_or(0)
     };
-    let mut root: Vec<usize> = (0..regions.len()).collect();
+    let mut root: Vec<usize> = (0..groups.len()).collect();
     fn find(root: &mut [usize], mut i: usize) -> usize {
         while root[i] != i {
             root[i] = root[root[i]];
@@ -1077,16 +1105,20 @@ fn merge_regions(regions: Vec<Vec<Zone>>, merges: &[(DVec3, DVec3)]) -> Vec<Vec<
             root[ra.max(rb)] = ra.min(rb);
         }
     }
-    let mut merged: Vec<Vec<Zone>> = Vec::new();
-    let mut slot = vec![usize::MAX; regions.len()];
-    for (i, zones) in regions.into_iter().enumerate() {
+    let mut merged: Vec<Vec<usize>> = Vec::new();
+    let mut slot = vec![usize::MAX; groups.len()];
+    for (i, g) in groups.into_iter().enumerate() {
         let r = find(&mut root, i);
         if slot[r] == usize::MAX {
             slot[r] = merged.len();
             merged.push(Vec::new());
         }
-        merged[slot[r]].extend(zones);
+        merged[slot[r]].extend(g);
     }
+    for g in &mut merged {
+        g.sort_unstable();
+    }
+    merged.sort_by_key(|g| g.first().copied());
     merged
 }
 
@@ -1113,7 +1145,18 @@ fn prepare_cut(
         (r * p + t, r)
     };
     let (mut retained_triangles, mut retained_area) = (0, 0.0);
-    let posed_regions = merge_regions(regions_of(zones, extra, REGION_GAP_CELLS * cell), merges);
+    // The posed skin (each segment's W and its normals), for the faces it grazes.
+    let grazing: Vec<(DVec3, DVec3)> = body
+        .segments
+        .iter()
+        .zip(&layout.retained)
+        .filter(|(s, _)| s.layer.is_none())
+        .flat_map(|(seg, r)| {
+            let (_, rot) = skin(seg.bone, DVec3::ZERO);
+            seg.primitive.shape().positions().iter().zip(&r.normals).map(move |(&p, &n)| (skin(seg.bone, p).0, rot * n))
+        })
+        .collect();
+    let posed_regions = regions_of(zones, extra, REGION_GAP_CELLS * cell, &grazing, cell, merges);
     let all_zones: Vec<(Zone, Aabb)> = posed_regions.iter().flatten().map(|z| (*z, z.bounds())).collect();
     let mut objects = Vec::with_capacity(body.objects.len());
     let mut grids: Vec<(usize, RegionGrid)> = Vec::new();
@@ -1445,10 +1488,50 @@ fn group_overlapping(zones: &[Zone], gap: f64) -> Vec<Vec<usize>> {
 /// Pieces of one region that come within the gap of each other without overlapping grow
 /// until they do: the skin between them would be a narrow band kept between two cuts, whose
 /// loops cannot be told apart from the region's.
-fn regions_of(zones: &[Zone], extra: f64, gap: f64) -> Vec<Vec<Zone>> {
+fn regions_of(
+    zones: &[Zone],
+    extra: f64,
+    gap: f64,
+    skin: &[(DVec3, DVec3)],
+    cell: f64,
+    merges: &[(DVec3, DVec3)],
+) -> Vec<Vec<Zone>> {
     let mut grown: Vec<Zone> = zones.iter().map(|z| z.grown(extra)).collect();
-    let groups = group_overlapping(&grown, gap);
+    let joined = |zones: &[Zone]| merge_groups(group_overlapping(zones, gap), zones, merges);
+    let mut groups = joined(&grown);
+    // Pieces grown towards each other can come within the gap of another region's: the two
+    // regions then become one, whose pieces grow again.
+    for round in 0..=REGROUP_ROUNDS {
+        grow_apart(&mut grown, &groups, gap);
+        if round == REGROUP_ROUNDS {
+            break;
+        }
+        let again = joined(&grown);
+        if again == groups {
+            break;
+        }
+        groups = again;
+    }
     for g in &groups {
+        let mut region: Vec<Zone> = g.iter().map(|&i| grown[i]).collect();
+        if crate::graze::push_grazed_faces(&mut region, skin, cell) > 0 {
+            for (&i, z) in g.iter().zip(region) {
+                grown[i] = z;
+            }
+        }
+        bridge_junctions(&mut grown, g, JOIN_DEPTH_CELLS * cell);
+        align_faces(&mut grown, g, gap);
+    }
+    groups.into_iter().map(|g| g.into_iter().map(|i| grown[i]).collect()).collect()
+}
+
+/// Most times the regions are grouped again after their pieces grew (see [`regions_of`]).
+const REGROUP_ROUNDS: usize = 3;
+
+/// Pieces of each group that come within `gap` of each other without overlapping grown
+/// (by half the gap, then by quarters, at most four times) until they do.
+fn grow_apart(grown: &mut [Zone], groups: &[Vec<usize>], gap: f64) {
+    for g in groups {
         for step in 0..4 {
             let apart: Vec<usize> = g
                 .iter()
@@ -1466,10 +1549,33 @@ fn regions_of(zones: &[Zone], extra: f64, gap: f64) -> Vec<Vec<Zone>> {
             }
         }
     }
-    for g in &groups {
-        align_faces(&mut grown, g, gap);
+}
+
+/// How deep past their roundings two boxes of one region overlap where they meet, in cells.
+/// Measured over the ten poses at 1 cm to 5 mm and the four-participant meeting at 2 cm and
+/// 1 cm: 0, 0.5 and 1 cell close the same poses at the first attempt, but the meeting at
+/// 1 cm took 1.21, 1.38 and 1.38 attempts a participant, and at 2 cm each cell of depth
+/// samples about 3% more points (2 cells: 1.08 attempts at 2 cm).
+const JOIN_DEPTH_CELLS: f64 = 0.0;
+
+/// Boxes of one region that meet: each one's face towards the other moved into it until the
+/// two overlap by both roundings and `depth` along the axis they meet on. Two rounded boxes
+/// that only touch leave a groove around their junction; where the skin crosses it, it
+/// runs a millimetre or two from the region's boundary, and whether `W` and the grid's
+/// surface (a chord of the field's) are cut there or not is chance: the cut of one is one
+/// loop where the other's is two, and the seam cannot close.
+fn bridge_junctions(zones: &mut [Zone], group: &[usize], depth: f64) {
+    for (x, &i) in group.iter().enumerate() {
+        for &k in &group[x + 1..] {
+            let (a, b) = (zones[i], zones[k]);
+            if !a.near(&b, 0.0) {
+                continue;
+            }
+            if let (Some(na), Some(nb)) = (a.reaching_into(&b, depth), b.reaching_into(&a, depth)) {
+                (zones[i], zones[k]) = (na, nb);
+            }
+        }
     }
-    groups.into_iter().map(|g| g.into_iter().map(|i| grown[i]).collect()).collect()
 }
 
 /// Overlapping boxes of one region that turn alike and have faces on the same side within
@@ -1911,7 +2017,9 @@ pub fn watertight(p: &Polygonized) -> bool {
 
 #[cfg(test)]
 mod tests {
-    use super::{Defects, Layout, collapse_flat_triangles, flip_flat_triangles, merge_regions, posed_zones_with};
+    use super::{
+        Defects, Layout, collapse_flat_triangles, flip_flat_triangles, merge_regions, posed_zones_with, regions_of,
+    };
     use crate::check;
     use crate::tetra::TriangleMesh;
     use crate::zone::Zone;
@@ -1919,6 +2027,22 @@ mod tests {
 
     /// Regions named by a point on either boundary become one, chains of pairs join all
     /// their regions, and a pair naming one region twice changes nothing.
+    #[test]
+    fn pieces_grown_near_another_region_join_it() {
+        // A and B come within the gap of each other and grow until they overlap; B grown
+        // comes within the gap of C, which joins their region and grows too.
+        let ball = |x: f64| Zone::ball(DVec3::new(x, 0.0, 0.0), 0.05);
+        let (cell, gap) = (0.01, 0.02);
+        let zones = [ball(0.0), ball(0.115), ball(0.236)];
+        let regions = regions_of(&zones, 0.0, gap, &[], cell, &[]);
+        assert_eq!(regions.len(), 1, "{regions:?}");
+        let r = &regions[0];
+        assert!(r[0].near(&r[1], 0.0) && r[1].near(&r[2], 0.0), "{r:?}");
+        // Farther apart, C stays a region of its own.
+        let regions = regions_of(&[ball(0.0), ball(0.115), ball(0.26)], 0.0, gap, &[], cell, &[]);
+        assert_eq!(regions.len(), 2, "{regions:?}");
+    }
+
     #[test]
     fn regions_a_loop_runs_along_are_merged() {
         let ball = |x: f64| Zone::ball(DVec3::new(x, 0.0, 0.0), 0.1);

@@ -12,8 +12,10 @@
 pub mod check;
 pub mod clip;
 pub mod cubes;
+pub mod graze;
 pub mod hybrid;
 pub mod joints;
+pub mod pinch;
 pub mod reuse;
 pub mod simplify;
 pub mod skin;

@@ -110,6 +110,30 @@ impl Zone {
         }
     }
 
+    /// A box that meets `other` with its face towards it moved in so that, along the
+    /// box's axis on which the two overlap least, they overlap by both roundings and
+    /// `depth` (half of what is missing: the other's face moves as much); `None` where
+    /// either is a ball or nothing moves.
+    pub fn reaching_into(&self, other: &Zone, depth: f64) -> Option<Zone> {
+        let Zone::Box { centre, rotation, half, round } = *self else { return None };
+        let Zone::Box { round: theirs, .. } = *other else { return None };
+        let e = other.extent_in(centre, rotation);
+        let overlap = |k: usize| e.max[k].min(half[k]) - e.min[k].max(-half[k]);
+        let k = (0..3).min_by(|&x, &y| overlap(x).total_cmp(&overlap(y)))?;
+        let short = 0.5 * (round + theirs + depth - overlap(k));
+        if short.is_nan() || short <= 1e-9 {
+            return None;
+        }
+        let mut l = Aabb::new(-half, half);
+        // Towards the other's middle along that axis.
+        if e.center()[k] >= 0.0 {
+            l.max[k] += short;
+        } else {
+            l.min[k] -= short;
+        }
+        Some(Zone::Box { centre: centre + rotation * l.center(), rotation, half: 0.5 * l.size(), round })
+    }
+
     /// The zone carried by the rigid motion `p ↦ r p + t`.
     pub fn moved(&self, r: DQuat, t: DVec3) -> Zone {
         match *self {
@@ -412,6 +436,36 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn boxes_reaching_into_each_other_leave_no_groove_where_they_meet() {
+        let tilt = DQuat::from_rotation_y(0.2);
+        let boxed = |x: f64| Zone::Box {
+            centre: tilt * DVec3::new(x, 0.0, 0.0),
+            rotation: tilt,
+            half: DVec3::new(0.05, 0.03, 0.03),
+            round: 0.01,
+        };
+        let (a, b) = (boxed(-0.05), boxed(0.05));
+        let union = |z: &[Zone], p: DVec3| z.iter().map(|z| z.distance(p)).fold(f64::INFINITY, f64::min);
+        // A millimetre under the top faces, where the two meet: outside both before (in the
+        // groove their rounded edges leave), inside after.
+        let p = tilt * DVec3::new(0.0, 0.029, 0.0);
+        assert!(union(&[a, b], p) > 0.0);
+        let depth = 0.005;
+        let (na, nb) = (a.reaching_into(&b, depth).expect("a box"), b.reaching_into(&a, depth).expect("a box"));
+        assert!(union(&[na, nb], p) < -0.0009);
+        // Only the faces towards each other moved, each by half of both roundings and the
+        // depth (12.5 mm: the box 12.5 mm longer, its middle 6.25 mm further along).
+        let Zone::Box { half, rotation, .. } = na else { panic!("a box stays a box") };
+        assert!((half - DVec3::new(0.05 + 0.00625, 0.03, 0.03)).abs().max_element() < 1e-12);
+        assert!(turned_alike(rotation, tilt) && na.holds(&a) && nb.holds(&b));
+        assert!(!na.contains(tilt * DVec3::new(-0.101, 0.0, 0.0)));
+        // Boxes that overlap deeply enough, and balls, stay.
+        assert_eq!(na.reaching_into(&nb, depth), None);
+        assert_eq!(a.reaching_into(&Zone::ball(DVec3::ZERO, 0.05), depth), None);
+        assert_eq!(Zone::ball(DVec3::ZERO, 0.05).reaching_into(&a, depth), None);
     }
 
     #[test]

@@ -413,6 +413,36 @@ mod regions {
         }
     }
 
+    /// At 7.5 mm four of these poses took four attempts each and the rest pose as many:
+    /// where two pieces of a region met, their rounded edges left a groove around the limb
+    /// within a millimetre or two of the skin; the growth that joins a region's pieces
+    /// brought a forearm piece 3 mm from the wrist's box of another region; the wrist box's
+    /// side lay along the forearm. Each time `W`'s cut was one loop where the grid surface's
+    /// was two. The pieces now reach into each other past their roundings, regions that come
+    /// near each other after growing are joined, grazing faces move out and necks in the cut
+    /// get a ball.
+    #[test]
+    fn at_seven_and_a_half_millimetres_grooves_grazes_and_necks_close_at_the_first_attempt() {
+        let body = Body::procedural(BodyParams::default()).expect("builds");
+        let layout = Layout::new(&body, 0.0075);
+        for (bone, motion, angle) in [
+            (Bone::LeftLowerArm, Motion::Flexion, 0.0),
+            (Bone::LeftLowerLeg, Motion::Flexion, 70.0),
+            (Bone::LeftLowerLeg, Motion::Flexion, 140.0),
+            (Bone::LeftUpperArm, Motion::Flexion, 30.0),
+        ] {
+            let mut pose = Pose::rest(glam::Vec3::ZERO);
+            pose.set_motion(bone, motion, angle).expect("in range");
+            let r = polygonize_regions(&body, &layout, &pose);
+            let what = format!("{} {angle}°", bone.name());
+            assert_eq!(r.unmatched_loops, 0, "{what}");
+            assert_eq!(r.attempts, 1, "{what}: {} attempts", r.attempts);
+            for m in &r.meshes {
+                assert!(check(&m.mesh).is_watertight(), "{what}, {}", m.name);
+            }
+        }
+    }
+
     #[test]
     fn the_paper_polygonization_stays_closed_across_the_full_joint_sweeps_and_the_clip() {
         sweep_and_clip(&Body::procedural(BodyParams::default()).expect("builds"), "procedural");

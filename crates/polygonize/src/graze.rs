@@ -6,6 +6,7 @@
 //! out by a cell before anything is cut, so that it clears the skin or crosses it steeply.
 
 use glam::DVec3;
+use vistel_field::Aabb;
 
 use crate::zone::Zone;
 
@@ -20,11 +21,15 @@ pub const GRAZE_COS: f64 = 0.82;
 /// How far a grazed face moves out, in cells.
 pub const PUSH_CELLS: f64 = 1.0;
 
+/// Points of the skin (posed positions and unit normals), in patches with their bounds (a
+/// segment's `W` each), so that a box skips the patches it cannot reach.
+pub type SkinPatches = [(Aabb, Vec<(DVec3, DVec3)>)];
+
 /// Moves out by [`PUSH_CELLS`] each face of the boxes of `region` (one region's pieces)
-/// that a point of `skin` (positions and unit normals, posed) grazes, for cells of `cell`;
-/// points inside another piece of the region by more than the graze distance do not count
-/// (the face is inside the region there). Returns how many faces moved.
-pub fn push_grazed_faces(region: &mut [Zone], skin: &[(DVec3, DVec3)], cell: f64) -> usize {
+/// that a point of `skin` grazes, for cells of `cell`; points inside another piece of the
+/// region by more than the graze distance do not count (the face is inside the region
+/// there). Returns how many faces moved.
+pub fn push_grazed_faces(region: &mut [Zone], skin: &SkinPatches, cell: f64) -> usize {
     let (near, push) = (GRAZE_CELLS * cell, PUSH_CELLS * cell);
     if !(near.is_finite() && near > 0.0) {
         return 0;
@@ -33,25 +38,36 @@ pub fn push_grazed_faces(region: &mut [Zone], skin: &[(DVec3, DVec3)], cell: f64
     for i in 0..region.len() {
         let Zone::Box { centre, rotation, half, round } = region[i] else { continue };
         let bounds = region[i].bounds().expanded(near);
-        let inv = rotation.inverse();
+        // (A matrix: most points are tested against most of a region's boxes.)
+        let to_box = glam::DMat3::from_quat(rotation.inverse());
+        let flat = half - DVec3::splat(round);
         // Per axis: whether the − and the + face are grazed.
         let mut grazed = [[false; 2]; 3];
-        for &(p, n) in skin {
+        let reached = skin.iter().filter(|(b, _)| !b.intersection(bounds).is_empty());
+        // The other pieces that can hold a point near this box.
+        let others: Vec<Zone> = region
+            .iter()
+            .enumerate()
+            .filter(|&(o, z)| o != i && !z.bounds().intersection(bounds).is_empty())
+            .map(|(_, z)| *z)
+            .collect();
+        for &(p, n) in reached.flat_map(|(_, points)| points) {
             if !bounds.contains(p) {
                 continue;
             }
-            let (l, m) = (inv * (p - centre), inv * n);
+            let l = to_box * (p - centre);
+            let a = l.abs();
             for k in 0..3 {
-                let d = l[k].abs() - half[k];
-                let on_face = (0..3).all(|j| j == k || l[j].abs() < half[j] - round);
-                if d.abs() >= near || !on_face || m[k].abs() < GRAZE_COS {
+                // Near the face's plane, on its flat part, and nearly parallel to it.
+                let (j1, j2) = ((k + 1) % 3, (k + 2) % 3);
+                if (a[k] - half[k]).abs() >= near || a[j1] >= flat[j1] || a[j2] >= flat[j2] {
                     continue;
                 }
                 let side = usize::from(l[k] > 0.0);
-                if grazed[k][side] {
+                if grazed[k][side] || to_box.row(k).dot(n).abs() < GRAZE_COS {
                     continue;
                 }
-                let elsewhere = region.iter().enumerate().any(|(o, z)| o != i && z.within(p, -near));
+                let elsewhere = others.iter().any(|z| z.within(p, -near));
                 if !elsewhere {
                     grazed[k][side] = true;
                 }
@@ -82,7 +98,7 @@ mod tests {
     use glam::DQuat;
 
     /// Points and normals of a cylinder of radius `r` along x, from x = −0.3 to 0.3.
-    fn limb(r: f64) -> Vec<(DVec3, DVec3)> {
+    fn limb(r: f64) -> Vec<(Aabb, Vec<(DVec3, DVec3)>)> {
         let mut out = Vec::new();
         for a in 0..60 {
             for k in 0..32 {
@@ -91,7 +107,7 @@ mod tests {
                 out.push((DVec3::new(-0.3 + 0.01 * a as f64, 0.0, 0.0) + r * n, n));
             }
         }
-        out
+        vec![(Aabb::from_points(out.iter().map(|p| p.0)), out)]
     }
 
     fn boxed(half: DVec3) -> Zone {
@@ -122,6 +138,7 @@ mod tests {
         assert_eq!(push_grazed_faces(&mut region, &limb(0.04), 0.01), 0);
         let mut region = vec![boxed(DVec3::new(0.1, 0.041, 0.06))];
         assert_eq!(push_grazed_faces(&mut region, &limb(0.04), f64::NAN), 0);
-        assert_eq!(push_grazed_faces(&mut region, &[(DVec3::NAN, DVec3::Y)], 0.01), 0);
+        let bad = [(Aabb::new(DVec3::splat(-1.0), DVec3::ONE), vec![(DVec3::NAN, DVec3::Y)])];
+        assert_eq!(push_grazed_faces(&mut region, &bad, 0.01), 0);
     }
 }

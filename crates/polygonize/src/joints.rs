@@ -1146,14 +1146,22 @@ fn prepare_cut(
     };
     let (mut retained_triangles, mut retained_area) = (0, 0.0);
     // The posed skin (each segment's W and its normals), for the faces it grazes.
-    let grazing: Vec<(DVec3, DVec3)> = body
+    let grazing: Vec<(Aabb, Vec<(DVec3, DVec3)>)> = body
         .segments
         .iter()
         .zip(&layout.retained)
         .filter(|(s, _)| s.layer.is_none())
-        .flat_map(|(seg, r)| {
+        .map(|(seg, r)| {
             let (_, rot) = skin(seg.bone, DVec3::ZERO);
-            seg.primitive.shape().positions().iter().zip(&r.normals).map(move |(&p, &n)| (skin(seg.bone, p).0, rot * n))
+            let points: Vec<(DVec3, DVec3)> = seg
+                .primitive
+                .shape()
+                .positions()
+                .iter()
+                .zip(&r.normals)
+                .map(|(&p, &n)| (skin(seg.bone, p).0, rot * n))
+                .collect();
+            (Aabb::from_points(points.iter().map(|p| p.0)), points)
         })
         .collect();
     let posed_regions = regions_of(zones, extra, REGION_GAP_CELLS * cell, &grazing, cell, merges);
@@ -1492,7 +1500,7 @@ fn regions_of(
     zones: &[Zone],
     extra: f64,
     gap: f64,
-    skin: &[(DVec3, DVec3)],
+    skin: &crate::graze::SkinPatches,
     cell: f64,
     merges: &[(DVec3, DVec3)],
 ) -> Vec<Vec<Zone>> {
@@ -1558,12 +1566,14 @@ fn grow_apart(grown: &mut [Zone], groups: &[Vec<usize>], gap: f64) {
 /// samples about 3% more points (2 cells: 1.08 attempts at 2 cm).
 const JOIN_DEPTH_CELLS: f64 = 0.0;
 
-/// Boxes of one region that meet: each one's face towards the other moved into it until the
-/// two overlap by both roundings and `depth` along the axis they meet on. Two rounded boxes
-/// that only touch leave a groove around their junction; where the skin crosses it, it
-/// runs a millimetre or two from the region's boundary, and whether `W` and the grid's
-/// surface (a chord of the field's) are cut there or not is chance: the cut of one is one
-/// loop where the other's is two, and the seam cannot close.
+/// Boxes of one region that meet: the face of the one with the smaller section across the
+/// axis they meet on moved into the other until the two overlap by both roundings and
+/// `depth` along it. Two rounded boxes that only touch leave a groove around their junction;
+/// where the skin crosses it, it runs a millimetre or two from the region's boundary, and
+/// whether `W` and the grid's surface (a chord of the field's) are cut there or not is
+/// chance: the cut of one is one loop where the other's is two, and the seam cannot close.
+/// (The smaller box reaches into the larger one, mostly inside it: the region grows
+/// little. Both reaching half the way sampled 2% more points in the meeting at 2 cm.)
 fn bridge_junctions(zones: &mut [Zone], group: &[usize], depth: f64) {
     for (x, &i) in group.iter().enumerate() {
         for &k in &group[x + 1..] {
@@ -1571,8 +1581,13 @@ fn bridge_junctions(zones: &mut [Zone], group: &[usize], depth: f64) {
             if !a.near(&b, 0.0) {
                 continue;
             }
-            if let (Some(na), Some(nb)) = (a.reaching_into(&b, depth), b.reaching_into(&a, depth)) {
-                (zones[i], zones[k]) = (na, nb);
+            let (Some(sa), Some(sb)) = (a.meeting_section(&b), b.meeting_section(&a)) else { continue };
+            if sa <= sb {
+                if let Some(na) = a.reaching_into(&b, depth, 1.0) {
+                    zones[i] = na;
+                }
+            } else if let Some(nb) = b.reaching_into(&a, depth, 1.0) {
+                zones[k] = nb;
             }
         }
     }

@@ -110,23 +110,40 @@ impl Zone {
         }
     }
 
-    /// A box that meets `other` with its face towards it moved in so that, along the
-    /// box's axis on which the two overlap least, they overlap by both roundings and
-    /// `depth` (half of what is missing: the other's face moves as much); `None` where
-    /// either is a ball or nothing moves.
-    pub fn reaching_into(&self, other: &Zone, depth: f64) -> Option<Zone> {
+    /// The box's axis on which it overlaps `other` least (in its own frame, `other` taken
+    /// by its bounds there), that overlap, and the area of the box's section across that
+    /// axis; `None` where either is a ball.
+    fn meeting(&self, other: &Zone) -> Option<(usize, f64, f64)> {
+        let Zone::Box { centre, rotation, half, .. } = *self else { return None };
+        let Zone::Ball { .. } = *other else {
+            let e = other.extent_in(centre, rotation);
+            let overlap = |k: usize| e.max[k].min(half[k]) - e.min[k].max(-half[k]);
+            let k = (0..3).min_by(|&x, &y| overlap(x).total_cmp(&overlap(y)))?;
+            return Some((k, overlap(k), 4.0 * half[(k + 1) % 3] * half[(k + 2) % 3]));
+        };
+        None
+    }
+
+    /// The area of the box's section across the axis it meets `other` on (see
+    /// [`Zone::reaching_into`]); `None` where either is a ball.
+    pub fn meeting_section(&self, other: &Zone) -> Option<f64> {
+        self.meeting(other).map(|(_, _, area)| area)
+    }
+
+    /// A box that meets `other` with its face towards it moved in by `share` of what the two
+    /// lack, along the box's axis on which they overlap least, to overlap by both roundings
+    /// and `depth`; `None` where either is a ball or nothing moves.
+    pub fn reaching_into(&self, other: &Zone, depth: f64, share: f64) -> Option<Zone> {
         let Zone::Box { centre, rotation, half, round } = *self else { return None };
         let Zone::Box { round: theirs, .. } = *other else { return None };
-        let e = other.extent_in(centre, rotation);
-        let overlap = |k: usize| e.max[k].min(half[k]) - e.min[k].max(-half[k]);
-        let k = (0..3).min_by(|&x, &y| overlap(x).total_cmp(&overlap(y)))?;
-        let short = 0.5 * (round + theirs + depth - overlap(k));
+        let (k, overlap, _) = self.meeting(other)?;
+        let short = share * (round + theirs + depth - overlap);
         if short.is_nan() || short <= 1e-9 {
             return None;
         }
         let mut l = Aabb::new(-half, half);
         // Towards the other's middle along that axis.
-        if e.center()[k] >= 0.0 {
+        if other.extent_in(centre, rotation).center()[k] >= 0.0 {
             l.max[k] += short;
         } else {
             l.min[k] -= short;
@@ -454,7 +471,8 @@ mod tests {
         let p = tilt * DVec3::new(0.0, 0.029, 0.0);
         assert!(union(&[a, b], p) > 0.0);
         let depth = 0.005;
-        let (na, nb) = (a.reaching_into(&b, depth).expect("a box"), b.reaching_into(&a, depth).expect("a box"));
+        let (na, nb) =
+            (a.reaching_into(&b, depth, 0.5).expect("a box"), b.reaching_into(&a, depth, 0.5).expect("a box"));
         assert!(union(&[na, nb], p) < -0.0009);
         // Only the faces towards each other moved, each by half of both roundings and the
         // depth (12.5 mm: the box 12.5 mm longer, its middle 6.25 mm further along).
@@ -462,10 +480,16 @@ mod tests {
         assert!((half - DVec3::new(0.05 + 0.00625, 0.03, 0.03)).abs().max_element() < 1e-12);
         assert!(turned_alike(rotation, tilt) && na.holds(&a) && nb.holds(&b));
         assert!(!na.contains(tilt * DVec3::new(-0.101, 0.0, 0.0)));
+        // One box reaching the whole way closes the groove as well.
+        let whole = a.reaching_into(&b, depth, 1.0).expect("a box");
+        assert!(union(&[whole, b], p) < -0.0009);
+        assert!((a.meeting_section(&b).expect("boxes") - 0.06 * 0.06).abs() < 1e-12);
         // Boxes that overlap deeply enough, and balls, stay.
-        assert_eq!(na.reaching_into(&nb, depth), None);
-        assert_eq!(a.reaching_into(&Zone::ball(DVec3::ZERO, 0.05), depth), None);
-        assert_eq!(Zone::ball(DVec3::ZERO, 0.05).reaching_into(&a, depth), None);
+        assert_eq!(na.reaching_into(&nb, depth, 0.5), None);
+        assert_eq!(whole.reaching_into(&b, depth, 1.0), None);
+        assert_eq!(a.reaching_into(&Zone::ball(DVec3::ZERO, 0.05), depth, 1.0), None);
+        assert_eq!(Zone::ball(DVec3::ZERO, 0.05).reaching_into(&a, depth, 1.0), None);
+        assert_eq!(Zone::ball(DVec3::ZERO, 0.05).meeting_section(&a), None);
     }
 
     #[test]

@@ -392,19 +392,29 @@ mod regions {
     /// now made one before anything is sampled.
     #[test]
     fn at_one_centimetre_a_band_pinched_between_two_regions_closes_at_the_first_attempt() {
+        closes_at_the_first_attempt(
+            0.01,
+            &[
+                (Bone::LeftLowerArm, 0.0),
+                (Bone::LeftLowerArm, 45.0),
+                (Bone::LeftLowerArm, 150.0),
+                (Bone::LeftLowerLeg, 110.0),
+                (Bone::LeftUpperArm, 170.0),
+            ],
+        );
+    }
+
+    /// The default body polygonized at `cell` with each of `flexions` (a bone flexed by so
+    /// many degrees, the rest at rest): every seam closed at the first attempt, every mesh
+    /// watertight.
+    fn closes_at_the_first_attempt(cell: f64, flexions: &[(Bone, f32)]) {
         let body = Body::procedural(BodyParams::default()).expect("builds");
-        let layout = Layout::new(&body, 0.01);
-        for (bone, motion, angle) in [
-            (Bone::LeftLowerArm, Motion::Flexion, 0.0),
-            (Bone::LeftLowerArm, Motion::Flexion, 45.0),
-            (Bone::LeftLowerArm, Motion::Flexion, 150.0),
-            (Bone::LeftLowerLeg, Motion::Flexion, 110.0),
-            (Bone::LeftUpperArm, Motion::Flexion, 170.0),
-        ] {
+        let layout = Layout::new(&body, cell);
+        for &(bone, angle) in flexions {
             let mut pose = Pose::rest(glam::Vec3::ZERO);
-            pose.set_motion(bone, motion, angle).expect("in range");
+            pose.set_motion(bone, Motion::Flexion, angle).expect("in range");
             let r = polygonize_regions(&body, &layout, &pose);
-            let what = format!("{} {angle}°", bone.name());
+            let what = format!("{} {angle}° at {cell} m", bone.name());
             assert_eq!(r.unmatched_loops, 0, "{what}");
             assert_eq!(r.attempts, 1, "{what}: {} attempts", r.attempts);
             for m in &r.meshes {
@@ -423,24 +433,15 @@ mod regions {
     /// get a ball.
     #[test]
     fn at_seven_and_a_half_millimetres_grooves_grazes_and_necks_close_at_the_first_attempt() {
-        let body = Body::procedural(BodyParams::default()).expect("builds");
-        let layout = Layout::new(&body, 0.0075);
-        for (bone, motion, angle) in [
-            (Bone::LeftLowerArm, Motion::Flexion, 0.0),
-            (Bone::LeftLowerLeg, Motion::Flexion, 70.0),
-            (Bone::LeftLowerLeg, Motion::Flexion, 140.0),
-            (Bone::LeftUpperArm, Motion::Flexion, 30.0),
-        ] {
-            let mut pose = Pose::rest(glam::Vec3::ZERO);
-            pose.set_motion(bone, motion, angle).expect("in range");
-            let r = polygonize_regions(&body, &layout, &pose);
-            let what = format!("{} {angle}°", bone.name());
-            assert_eq!(r.unmatched_loops, 0, "{what}");
-            assert_eq!(r.attempts, 1, "{what}: {} attempts", r.attempts);
-            for m in &r.meshes {
-                assert!(check(&m.mesh).is_watertight(), "{what}, {}", m.name);
-            }
-        }
+        closes_at_the_first_attempt(
+            0.0075,
+            &[
+                (Bone::LeftLowerArm, 0.0),
+                (Bone::LeftLowerLeg, 70.0),
+                (Bone::LeftLowerLeg, 140.0),
+                (Bone::LeftUpperArm, 30.0),
+            ],
+        );
     }
 
     #[test]

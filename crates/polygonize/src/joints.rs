@@ -1002,7 +1002,8 @@ struct Prepared {
 /// may enter; the regions grown by `growth` cells of the item's layout (the attempt's).
 fn prepare(item: &BatchItem, zones: &[Zone], growth: f64, display: Option<f64>) -> Prepared {
     let cell = item.layout.cell;
-    let first = prepare_cut(item, zones, growth, display, &[]);
+    let grazing = posed_skin(item);
+    let first = prepare_cut(item, zones, growth, display, &grazing, &[]);
     // A retained loop of a few vertices is where a region's boundary grazes the skin: the
     // region's surface there rarely makes a partner for it (another loop a few centimetres
     // off, or none), and the attempt fails. A ball over each such loop swallows the graze
@@ -1056,7 +1057,34 @@ fn prepare(item: &BatchItem, zones: &[Zone], growth: f64, display: Option<f64>) 
     }
     let mut more = zones.to_vec();
     more.extend(balls);
-    prepare_cut(item, &more, growth, display, &merges)
+    prepare_cut(item, &more, growth, display, &grazing, &merges)
+}
+
+/// The posed skin for the faces it grazes (`crate::graze`): each segment's `W` with its
+/// normals, moved with its bone (once per attempt: both of its cuts read it).
+fn posed_skin(item: &BatchItem) -> Vec<(Aabb, Vec<(DVec3, DVec3)>)> {
+    let BatchItem { body, layout, posed, .. } = *item;
+    let skin = |bone: Bone, p: DVec3| {
+        let (r, t) = posed.skinning(bone.index()).unwrap_or((glam::DQuat::IDENTITY, DVec3::ZERO));
+        (r * p + t, r)
+    };
+    body.segments
+        .iter()
+        .zip(&layout.retained)
+        .filter(|(s, _)| s.layer.is_none())
+        .map(|(seg, r)| {
+            let (_, rot) = skin(seg.bone, DVec3::ZERO);
+            let points: Vec<(DVec3, DVec3)> = seg
+                .primitive
+                .shape()
+                .positions()
+                .iter()
+                .zip(&r.normals)
+                .map(|(&p, &n)| (skin(seg.bone, p).0, rot * n))
+                .collect();
+            (Aabb::from_points(points.iter().map(|p| p.0)), points)
+        })
+        .collect()
 }
 
 /// How near (cells) a retained loop's vertex must lie to a region's boundary to be on it (a
@@ -1092,13 +1120,6 @@ fn merge_groups(groups: Vec<Vec<usize>>, zones: &[Zone], merges: &[(DVec3, DVec3
             .unwrap_or(0)
     };
     let mut root: Vec<usize> = (0..groups.len()).collect();
-    fn find(root: &mut [usize], mut i: usize) -> usize {
-        while root[i] != i {
-            root[i] = root[root[i]];
-            i = root[i];
-        }
-        i
-    }
     for &(a, b) in merges {
         let (ra, rb) = (find(&mut root, nearest(a)), find(&mut root, nearest(b)));
         if ra != rb {
@@ -1134,6 +1155,7 @@ fn prepare_cut(
     zones: &[Zone],
     growth: f64,
     display: Option<f64>,
+    grazing: &crate::graze::SkinPatches,
     merges: &[(DVec3, DVec3)],
 ) -> Prepared {
     let BatchItem { body, layout, posed, .. } = *item;
@@ -1145,26 +1167,7 @@ fn prepare_cut(
         (r * p + t, r)
     };
     let (mut retained_triangles, mut retained_area) = (0, 0.0);
-    // The posed skin (each segment's W and its normals), for the faces it grazes.
-    let grazing: Vec<(Aabb, Vec<(DVec3, DVec3)>)> = body
-        .segments
-        .iter()
-        .zip(&layout.retained)
-        .filter(|(s, _)| s.layer.is_none())
-        .map(|(seg, r)| {
-            let (_, rot) = skin(seg.bone, DVec3::ZERO);
-            let points: Vec<(DVec3, DVec3)> = seg
-                .primitive
-                .shape()
-                .positions()
-                .iter()
-                .zip(&r.normals)
-                .map(|(&p, &n)| (skin(seg.bone, p).0, rot * n))
-                .collect();
-            (Aabb::from_points(points.iter().map(|p| p.0)), points)
-        })
-        .collect();
-    let posed_regions = regions_of(zones, extra, REGION_GAP_CELLS * cell, &grazing, cell, merges);
+    let posed_regions = regions_of(zones, extra, REGION_GAP_CELLS * cell, grazing, cell, merges);
     let all_zones: Vec<(Zone, Aabb)> = posed_regions.iter().flatten().map(|z| (*z, z.bounds())).collect();
     let mut objects = Vec::with_capacity(body.objects.len());
     let mut grids: Vec<(usize, RegionGrid)> = Vec::new();
@@ -1459,22 +1462,24 @@ fn union_distance(zones: &[Zone], p: DVec3) -> f64 {
     best
 }
 
+/// The root of `i` in the union-find forest `root` (paths halved on the way).
+fn find(root: &mut [usize], mut i: usize) -> usize {
+    while root[i] != i {
+        root[i] = root[root[i]];
+        i = root[i];
+    }
+    i
+}
+
 /// Groups of pieces that overlap or come within `gap` of each other (connected components),
 /// as indices into `zones`. Kept skin narrower than the gap between two pieces would be a
 /// sliver whose seam loops run along both pieces' boundaries, so such pieces share a region.
 fn group_overlapping(zones: &[Zone], gap: f64) -> Vec<Vec<usize>> {
     let mut group: Vec<usize> = (0..zones.len()).collect();
-    fn root(g: &mut [usize], mut i: usize) -> usize {
-        while g[i] != i {
-            g[i] = g[g[i]];
-            i = g[i];
-        }
-        i
-    }
     for i in 0..zones.len() {
         for k in 0..i {
             if zones[i].near(&zones[k], gap) {
-                let (a, b) = (root(&mut group, i), root(&mut group, k));
+                let (a, b) = (find(&mut group, i), find(&mut group, k));
                 group[a] = b;
             }
         }
@@ -1482,7 +1487,7 @@ fn group_overlapping(zones: &[Zone], gap: f64) -> Vec<Vec<usize>> {
     let mut out: Vec<Vec<usize>> = Vec::new();
     let mut id = vec![usize::MAX; zones.len()];
     for i in 0..zones.len() {
-        let r = root(&mut group, i);
+        let r = find(&mut group, i);
         if id[r] == usize::MAX {
             id[r] = out.len();
             out.push(Vec::new());

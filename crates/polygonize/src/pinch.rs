@@ -20,7 +20,7 @@ pub const NECK_CELLS: f64 = 1.5;
 /// How much longer (times their distance) the way along one loop between two of its vertices
 /// must be for them to lie on two stretches rather than one (around a circle the ratio is at
 /// most π/2).
-const NECK_ARC_RATIO: f64 = 4.0;
+pub const NECK_ARC_RATIO: f64 = 4.0;
 
 /// How far past a neck the ball over it reaches, in cells.
 pub const NECK_BALL_CELLS: f64 = 1.5;

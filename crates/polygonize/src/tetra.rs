@@ -628,7 +628,7 @@ fn refine_straightened(
     secant_along(a, b, (guess, ra), &straightened, stop).unwrap_or(a + (b - a) * guess.clamp(1e-6, 1.0 - 1e-6))
 }
 
-/// The steps of [`refine_straightened`] on a `value` already straightened (the GPU's ratio
+/// The steps of `refine_straightened` on a `value` already straightened (the GPU's ratio
 /// form: `vistel_gpu::field_grid::refine_cpu`, the reference of its shader, which takes the
 /// same steps): from `guess` (a share of `[a, b]` from `a`, where `ra > 0` was sampled), the
 /// first secant through `a`, the later ones through the last two values, a step leaving the

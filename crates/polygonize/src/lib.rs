@@ -19,6 +19,7 @@ pub mod pinch;
 pub mod reuse;
 pub mod simplify;
 pub mod skin;
+pub mod split;
 pub mod tetra;
 pub mod zone;
 

@@ -444,6 +444,20 @@ mod regions {
         );
     }
 
+    /// At 5 mm the elbow at 45° and 90° and the shoulder raised to 120° took three or four
+    /// attempts: the kept skin between the forearm's vein box and the wrist's box, a band
+    /// two cells wide, lay across one facet of the forearm's `W` (its edges up to 2.7 cm),
+    /// whose edges ran from inside one box to inside the other. `W`'s cut missed the band
+    /// (one loop), the grid's surface did not (two). The retained faces' long edges near a
+    /// boundary are now split before the cut (`vistel_polygonize::split`).
+    #[test]
+    fn at_five_millimetres_bands_narrower_than_a_facet_close_at_the_first_attempt() {
+        closes_at_the_first_attempt(
+            0.005,
+            &[(Bone::LeftLowerArm, 45.0), (Bone::LeftLowerArm, 90.0), (Bone::LeftUpperArm, 120.0)],
+        );
+    }
+
     #[test]
     fn the_paper_polygonization_stays_closed_across_the_full_joint_sweeps_and_the_clip() {
         sweep_and_clip(&Body::procedural(BodyParams::default()).expect("builds"), "procedural");

@@ -137,6 +137,15 @@ pub struct BatchItem<'a> {
 /// (the two run a fraction of a cell apart where they belong together).
 const SEAM_REACH_CELLS: f64 = 2.0;
 
+/// Longest edge of the retained faces, in cells, that a region's boundary may cross
+/// (longer ones near a boundary are split first, [`crate::split`]: `W`'s facets are 2–7 cm
+/// across, wider than a band of kept skin a few fine cells wide). Measured over the ten
+/// poses of `docs/results.md` at 5 mm (attempts 14, 10, 10, 10 at 1, 1.5, 2, 3 cells) and
+/// the four-participant meeting at 1 cm, 7.5 mm and 5 mm (1.00, 1.00, 1.33 attempts a
+/// participant at 1.5 cells; 1.21, 1.04, 1.33 at 2; 1.21, 1.04, 1.38 at 3). At 2 cm it
+/// splits almost nothing (five more triangles in the meeting's four participants).
+const SPLIT_CELLS: f64 = 1.5;
+
 /// Pieces closer than this many cells share a region (see `group_overlapping`).
 const REGION_GAP_CELLS: f64 = 2.0;
 
@@ -486,7 +495,7 @@ fn prepare_cut(
             };
             // A vertex's index in W, for its normal and colour.
             let in_w = |v: u32| of_w.map_or(v, |m| m[v as usize]) as usize;
-            let moved = TriangleMesh {
+            let mut moved = TriangleMesh {
                 positions: rest.iter().map(|&p| skin(seg.bone, p).0).collect(),
                 triangles: triangles.to_vec(),
             };
@@ -495,18 +504,27 @@ fn prepare_cut(
             let reach = Aabb::from_points(moved.positions.iter().copied()).expanded(1e-6);
             let near: Vec<Zone> =
                 all_zones.iter().filter(|(_, b)| !b.intersection(reach).is_empty()).map(|(z, _)| *z).collect();
+            // Each vertex's normal (rest frame) and colour: W's, and the midpoints' of the
+            // edges split where the cut may cross them twice (`crate::split`).
+            let mut attributes: Vec<(DVec3, DVec4)> =
+                (0..moved.positions.len() as u32).map(|v| (r.normals[in_w(v)], r.colors[in_w(v)])).collect();
+            let split = crate::split::split_near(&mut moved, SPLIT_CELLS * cell, &|p| union_distance(&near, p));
+            for (a, b) in split {
+                let ((na, ca), (nb, cb)) = (attributes[a as usize], attributes[b as usize]);
+                attributes.push(((na + nb).normalize_or(na), 0.5 * (ca + cb)));
+            }
             let kept = clip_signed_sided(&moved, &|p| union_contains(&near, p), &|p| union_distance(&near, p), false);
             let base = out.mesh.positions.len() as u32;
             for (&p, o) in kept.mesh.positions.iter().zip(&kept.origin) {
                 out.mesh.positions.push(p);
                 let (n, c) = match *o {
-                    crate::clip::Origin::Vertex(v) => (rot * r.normals[in_w(v)], r.colors[in_w(v)]),
+                    crate::clip::Origin::Vertex(v) => {
+                        let (n, c) = attributes[v as usize];
+                        (rot * n, c)
+                    }
                     crate::clip::Origin::Cut(a, b, t) => {
-                        let (a, b) = (in_w(a), in_w(b));
-                        (
-                            (rot * r.normals[a].lerp(r.normals[b], t)).normalize_or(DVec3::Y),
-                            r.colors[a].lerp(r.colors[b], t),
-                        )
+                        let ((na, ca), (nb, cb)) = (attributes[a as usize], attributes[b as usize]);
+                        ((rot * na.lerp(nb, t)).normalize_or(DVec3::Y), ca.lerp(cb, t))
                     }
                 };
                 out.normals.push(n);

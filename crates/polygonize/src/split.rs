@@ -15,7 +15,7 @@ use std::collections::HashMap;
 use crate::tetra::TriangleMesh;
 
 /// Most rounds of splitting (each halves the edges it splits).
-const MOST_ROUNDS: usize = 6;
+pub const MOST_ROUNDS: usize = 6;
 
 /// An edge looked at and not split, in a round's map of midpoints.
 const NOT_SPLIT: u32 = u32::MAX;

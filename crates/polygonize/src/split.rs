@@ -25,7 +25,8 @@ const NOT_SPLIT: u32 = u32::MAX;
 /// `distance` must change by at most the distance moved (as a signed distance to a union of
 /// zones does), so an edge can meet its zero set only where its ends' distances add up to
 /// no more than its length and its midpoint's is at most half of it: those are split. It is
-/// evaluated once per vertex and once per edge that passes the first test. Each triangle is split by the
+/// evaluated at most once per end of an edge longer than `longest`, and once per edge that
+/// passes the first test. Each triangle is split by the
 /// pattern of its split edges, so the mesh stays conforming and keeps its orientation.
 /// Returns the new vertices' parents in order (vertex `n + i` is the midpoint of
 /// `parents[i]`, `n` the vertex count before; a parent may be a new vertex itself), for the
@@ -35,7 +36,8 @@ pub fn split_near(mesh: &mut TriangleMesh, longest: f64, distance: &dyn Fn(DVec3
     if !(longest.is_finite() && longest > 0.0) {
         return parents;
     }
-    let mut at: Vec<f64> = mesh.positions.iter().map(|&p| distance(p).abs()).collect();
+    // Each vertex's |distance|, asked only of the ends of long edges (at coarse cells few).
+    let mut at: Vec<Option<f64>> = vec![None; mesh.positions.len()];
     for _ in 0..MOST_ROUNDS {
         let mut mids: HashMap<(u32, u32), u32> = HashMap::new();
         // Ends of the edges split this round: a triangle with none is left as it is unasked.
@@ -47,8 +49,16 @@ pub fn split_near(mesh: &mut TriangleMesh, longest: f64, distance: &dyn Fn(DVec3
                     continue;
                 };
                 let length = pa.distance(pb);
-                // Most edges fail here, before the map is asked; NaN distances split nothing.
-                if !(length > longest && at[a as usize] + at[b as usize] <= length) {
+                let long = length > longest;
+                if !long {
+                    continue;
+                }
+                let da = *at[a as usize].get_or_insert_with(|| distance(pa).abs());
+                let db = *at[b as usize].get_or_insert_with(|| distance(pb).abs());
+                // Most long edges fail here, before the map is asked; NaN distances split
+                // nothing.
+                let may_meet = da + db <= length;
+                if !may_meet {
                     continue;
                 }
                 let key = (a.min(b), a.max(b));
@@ -60,7 +70,7 @@ pub fn split_near(mesh: &mut TriangleMesh, longest: f64, distance: &dyn Fn(DVec3
                 if dm <= 0.5 * length {
                     mids.insert(key, mesh.positions.len() as u32);
                     mesh.positions.push(m);
-                    at.push(dm);
+                    at.push(Some(dm));
                     parents.push(key);
                     touched[a as usize] = true;
                     touched[b as usize] = true;

@@ -38,8 +38,12 @@ pub fn split_near(mesh: &mut TriangleMesh, longest: f64, distance: &dyn Fn(DVec3
     }
     // Each vertex's |distance|, asked only of the ends of long edges (at coarse cells few).
     let mut at: Vec<Option<f64>> = vec![None; mesh.positions.len()];
+    // Every edge looked at: its midpoint's index, or NOT_SPLIT. Kept over the rounds, so
+    // that an edge turned down is not asked again (an edge between two old vertices is
+    // never made anew: every edge a split makes ends at a midpoint).
+    let mut mids: HashMap<(u32, u32), u32> = HashMap::new();
     for _ in 0..MOST_ROUNDS {
-        let mut mids: HashMap<(u32, u32), u32> = HashMap::new();
+        let before = parents.len();
         // Ends of the edges split this round: a triangle with none is left as it is unasked.
         let mut touched = vec![false; mesh.positions.len()];
         for t in &mesh.triangles {
@@ -79,7 +83,7 @@ pub fn split_near(mesh: &mut TriangleMesh, longest: f64, distance: &dyn Fn(DVec3
                 }
             }
         }
-        if mids.is_empty() {
+        if parents.len() == before {
             break;
         }
         let mid = |a: u32, b: u32| mids.get(&(a.min(b), a.max(b))).copied().filter(|&m| m != NOT_SPLIT);

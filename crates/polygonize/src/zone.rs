@@ -32,6 +32,17 @@ pub enum Zone {
     },
 }
 
+/// How a box meets another zone (`Zone::meeting`): the box's axis on which the two overlap
+/// least, that overlap, the area of the box's section across the axis, and whether the other
+/// lies towards the axis's + side.
+#[derive(Debug, Clone, Copy)]
+struct Meeting {
+    axis: usize,
+    overlap: f64,
+    section: f64,
+    ahead: bool,
+}
+
 impl Zone {
     /// Appends the zone's exact bits (kind, then every number) to `out`: equal words, equal
     /// zones.
@@ -113,21 +124,26 @@ impl Zone {
     /// The box's axis on which it overlaps `other` least (in its own frame, `other` taken
     /// by its bounds there), that overlap, and the area of the box's section across that
     /// axis; `None` where either is a ball.
-    fn meeting(&self, other: &Zone) -> Option<(usize, f64, f64)> {
+    fn meeting(&self, other: &Zone) -> Option<Meeting> {
         let Zone::Box { centre, rotation, half, .. } = *self else { return None };
-        let Zone::Ball { .. } = *other else {
-            let e = other.extent_in(centre, rotation);
-            let overlap = |k: usize| e.max[k].min(half[k]) - e.min[k].max(-half[k]);
-            let k = (0..3).min_by(|&x, &y| overlap(x).total_cmp(&overlap(y)))?;
-            return Some((k, overlap(k), 4.0 * half[(k + 1) % 3] * half[(k + 2) % 3]));
-        };
-        None
+        if let Zone::Ball { .. } = other {
+            return None;
+        }
+        let e = other.extent_in(centre, rotation);
+        let overlap = |k: usize| e.max[k].min(half[k]) - e.min[k].max(-half[k]);
+        let axis = (0..3).min_by(|&x, &y| overlap(x).total_cmp(&overlap(y)))?;
+        Some(Meeting {
+            axis,
+            overlap: overlap(axis),
+            section: 4.0 * half[(axis + 1) % 3] * half[(axis + 2) % 3],
+            ahead: e.center()[axis] >= 0.0,
+        })
     }
 
     /// The area of the box's section across the axis it meets `other` on (see
     /// [`Zone::reaching_into`]); `None` where either is a ball.
     pub fn meeting_section(&self, other: &Zone) -> Option<f64> {
-        self.meeting(other).map(|(_, _, area)| area)
+        self.meeting(other).map(|m| m.section)
     }
 
     /// A box that meets `other` with its face towards it moved in by `share` of what the two
@@ -136,17 +152,17 @@ impl Zone {
     pub fn reaching_into(&self, other: &Zone, depth: f64, share: f64) -> Option<Zone> {
         let Zone::Box { centre, rotation, half, round } = *self else { return None };
         let Zone::Box { round: theirs, .. } = *other else { return None };
-        let (k, overlap, _) = self.meeting(other)?;
+        let Meeting { axis, overlap, ahead, .. } = self.meeting(other)?;
         let short = share * (round + theirs + depth - overlap);
         if short.is_nan() || short <= 1e-9 {
             return None;
         }
         let mut l = Aabb::new(-half, half);
         // Towards the other's middle along that axis.
-        if other.extent_in(centre, rotation).center()[k] >= 0.0 {
-            l.max[k] += short;
+        if ahead {
+            l.max[axis] += short;
         } else {
-            l.min[k] -= short;
+            l.min[axis] -= short;
         }
         Some(Zone::Box { centre: centre + rotation * l.center(), rotation, half: 0.5 * l.size(), round })
     }

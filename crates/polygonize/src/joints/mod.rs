@@ -504,26 +504,32 @@ fn prepare_cut(
             let reach = Aabb::from_points(moved.positions.iter().copied()).expanded(1e-6);
             let near: Vec<Zone> =
                 all_zones.iter().filter(|(_, b)| !b.intersection(reach).is_empty()).map(|(z, _)| *z).collect();
-            // Each vertex's normal (rest frame) and colour: W's, and the midpoints' of the
-            // edges split where the cut may cross them twice (`crate::split`).
-            let mut attributes: Vec<(DVec3, DVec4)> =
-                (0..moved.positions.len() as u32).map(|v| (r.normals[in_w(v)], r.colors[in_w(v)])).collect();
+            // Each vertex's normal (rest frame) and colour: W's for its own vertices, and for
+            // the midpoints of the edges split where the cut may cross them twice
+            // (`crate::split`) their parents' means, kept in `added`.
+            let own = moved.positions.len();
+            let attribute = |added: &[(DVec3, DVec4)], v: u32| match (v as usize).checked_sub(own) {
+                None => (r.normals[in_w(v)], r.colors[in_w(v)]),
+                Some(i) => added[i],
+            };
             let split = crate::split::split_near(&mut moved, SPLIT_CELLS * cell, &|p| union_distance(&near, p));
+            let mut added: Vec<(DVec3, DVec4)> = Vec::with_capacity(split.len());
             for (a, b) in split {
-                let ((na, ca), (nb, cb)) = (attributes[a as usize], attributes[b as usize]);
-                attributes.push(((na + nb).normalize_or(na), 0.5 * (ca + cb)));
+                let ((na, ca), (nb, cb)) = (attribute(&added, a), attribute(&added, b));
+                added.push(((na + nb).normalize_or(na), 0.5 * (ca + cb)));
             }
+            let attributes = |v: u32| attribute(&added, v);
             let kept = clip_signed_sided(&moved, &|p| union_contains(&near, p), &|p| union_distance(&near, p), false);
             let base = out.mesh.positions.len() as u32;
             for (&p, o) in kept.mesh.positions.iter().zip(&kept.origin) {
                 out.mesh.positions.push(p);
                 let (n, c) = match *o {
                     crate::clip::Origin::Vertex(v) => {
-                        let (n, c) = attributes[v as usize];
+                        let (n, c) = attributes(v);
                         (rot * n, c)
                     }
                     crate::clip::Origin::Cut(a, b, t) => {
-                        let ((na, ca), (nb, cb)) = (attributes[a as usize], attributes[b as usize]);
+                        let ((na, ca), (nb, cb)) = (attributes(a), attributes(b));
                         ((rot * na.lerp(nb, t)).normalize_or(DVec3::Y), ca.lerp(cb, t))
                     }
                 };

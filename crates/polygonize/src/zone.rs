@@ -271,7 +271,10 @@ impl Zone {
             (a, b) => {
                 let (ca, ra, ha) = a.as_box();
                 let (cb, rb, hb) = b.as_box();
-                boxes_overlap((ca, ra, ha + DVec3::splat(gap)), (cb, rb, hb))
+                let ha = ha + DVec3::splat(gap);
+                // Boxes whose bounding balls are apart are (most pairs of a body's pieces).
+                let reach = ha.length() + hb.length();
+                (ca - cb).length_squared() <= reach * reach && boxes_overlap((ca, ra, ha), (cb, rb, hb))
             }
         }
     }

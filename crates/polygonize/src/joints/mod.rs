@@ -355,6 +355,9 @@ struct Prepared {
     cell: f64,
     retained_triangles: usize,
     retained_area: f64,
+    /// Segments whose cut was taken from the first cut of the attempt (see [`SegmentCut`]).
+    #[cfg_attr(not(test), expect(dead_code, reason = "what the tests see of the reuse"))]
+    reused_cuts: usize,
 }
 
 /// Pass 1 of an attempt, per object: the retained faces (each segment's W moved with its
@@ -363,7 +366,7 @@ struct Prepared {
 fn prepare(item: &BatchItem, zones: &[Zone], growth: f64, display: Option<f64>) -> Prepared {
     let cell = item.layout.cell;
     let grazing = posed_skin(item);
-    let first = prepare_cut(item, zones, growth, display, &grazing, &[]);
+    let (first, cuts) = prepare_cut(item, zones, growth, display, &grazing, &[], Vec::new());
     // A retained loop of a few vertices is where a region's boundary grazes the skin: the
     // region's surface there rarely makes a partner for it (another loop a few centimetres
     // off, or none), and the attempt fails. A ball over each such loop swallows the graze
@@ -417,7 +420,7 @@ fn prepare(item: &BatchItem, zones: &[Zone], growth: f64, display: Option<f64>) 
     }
     let mut more = zones.to_vec();
     more.extend(balls);
-    prepare_cut(item, &more, growth, display, &grazing, &merges)
+    prepare_cut(item, &more, growth, display, &grazing, &merges, cuts).0
 }
 
 /// The posed skin for the faces it grazes (`crate::graze`): each segment's `W` with its
@@ -456,8 +459,24 @@ const MERGE_TOUCH_CELLS: f64 = 0.01;
 /// cell, 5 at 1.5 and at 2–3 cells).
 const GRAZE_BALL_CELLS: f64 = 1.5;
 
+/// One segment's retained faces cut by the regions near it (in the pose), with the zones
+/// that cut it: a second cut of the same attempt whose zones near the segment are the same
+/// takes it as it is (the cut is a function of the moved `W` and those zones alone).
+struct SegmentCut {
+    /// The zones that reach the segment, in the order they were tested.
+    near: Vec<Zone>,
+    /// The kept faces, their normals (posed) and colours.
+    mesh: ShadedMesh,
+    /// Its loops, as vertex indices of `mesh`.
+    loops: Vec<Vec<u32>>,
+    /// Area of the kept faces, m².
+    area: f64,
+}
+
 /// [`prepare`] for one set of zones: the retained faces cut by their regions (those
-/// `merges` names made one, see [`merge_regions`]), and the grids.
+/// `merges` names made one, see [`merge_regions`]), and the grids; with each segment's cut,
+/// by segment index, for a second call. `earlier` holds the cuts of a first call (or
+/// nothing): a segment whose near zones are the same is not cut again.
 fn prepare_cut(
     item: &BatchItem,
     zones: &[Zone],
@@ -465,88 +484,52 @@ fn prepare_cut(
     display: Option<f64>,
     grazing: &crate::graze::SkinPatches,
     merges: &[(DVec3, DVec3)],
-) -> Prepared {
+    mut earlier: Vec<Option<SegmentCut>>,
+) -> (Prepared, Vec<Option<SegmentCut>>) {
     let BatchItem { body, layout, posed, .. } = *item;
     let (cell, extra) = (layout.cell, growth * layout.cell);
-    // The collapsed retained faces, when the surfaces are drawn at the share they were made for.
-    let display = display.is_some_and(|share| (share - layout.display_share).abs() < 1e-12);
-    let skin = |bone: Bone, p: DVec3| {
-        let (r, t) = posed.skinning(bone.index()).unwrap_or((glam::DQuat::IDENTITY, DVec3::ZERO));
-        (r * p + t, r)
-    };
     let (mut retained_triangles, mut retained_area) = (0, 0.0);
     let posed_regions = regions_of(zones, extra, REGION_GAP_CELLS * cell, grazing, cell, merges);
     let all_zones: Vec<(Zone, Aabb)> = posed_regions.iter().flatten().map(|z| (*z, z.bounds())).collect();
+    let mut cuts: Vec<Option<SegmentCut>> = (0..body.segments.len()).map(|_| None).collect();
+    let mut reused_cuts = 0;
     let mut objects = Vec::with_capacity(body.objects.len());
     let mut grids: Vec<(usize, RegionGrid)> = Vec::new();
     for (oi, obj) in body.objects.iter().enumerate() {
         let mut out = ShadedMesh { name: obj.name.clone(), ..Default::default() };
         let mut loops: Vec<(usize, Vec<u32>)> = Vec::new();
         for &si in &obj.segments {
-            let seg = &body.segments[si];
-            if seg.layer.is_some() {
+            if body.segments.get(si).is_none_or(|s| s.layer.is_some()) {
                 continue;
             }
-            let r = &layout.retained[si];
-            let w = seg.primitive.shape();
-            let (rest, triangles, of_w) = match r.display.as_ref().filter(|_| display) {
-                Some(d) => (&d.positions[..], &d.triangles[..], Some(&d.of_w[..])),
-                None => (w.positions(), w.triangles(), None),
-            };
-            // A vertex's index in W, for its normal and colour.
-            let in_w = |v: u32| of_w.map_or(v, |m| m[v as usize]) as usize;
-            let mut moved = TriangleMesh {
-                positions: rest.iter().map(|&p| skin(seg.bone, p).0).collect(),
-                triangles: triangles.to_vec(),
-            };
-            let (_, rot) = skin(seg.bone, DVec3::ZERO);
+            let (moved, of_w) = moved_faces(item, si, display);
             // Only the pieces that can reach this segment cut it.
             let reach = Aabb::from_points(moved.positions.iter().copied()).expanded(1e-6);
             let near: Vec<Zone> =
                 all_zones.iter().filter(|(_, b)| !b.intersection(reach).is_empty()).map(|(z, _)| *z).collect();
-            // Each vertex's normal (rest frame) and colour: W's for its own vertices, and for
-            // the midpoints of the edges split where the cut may cross them twice
-            // (`crate::split`) their parents' means, kept in `added`.
-            let own = moved.positions.len();
-            let attribute = |added: &[(DVec3, DVec4)], v: u32| match (v as usize).checked_sub(own) {
-                None => (r.normals[in_w(v)], r.colors[in_w(v)]),
-                Some(i) => added[i],
+            let cut = match earlier.get_mut(si).and_then(Option::take) {
+                Some(c) if c.near == near => {
+                    reused_cuts += 1;
+                    c
+                }
+                _ => cut_segment(item, si, moved, of_w, near),
             };
-            let split = crate::split::split_near(&mut moved, SPLIT_CELLS * cell, &|p| union_distance(&near, p));
-            let mut added: Vec<(DVec3, DVec4)> = Vec::with_capacity(split.len());
-            for (a, b) in split {
-                let ((na, ca), (nb, cb)) = (attribute(&added, a), attribute(&added, b));
-                added.push(((na + nb).normalize_or(na), 0.5 * (ca + cb)));
-            }
-            let attributes = |v: u32| attribute(&added, v);
-            let kept = clip_signed_sided(&moved, &|p| union_contains(&near, p), &|p| union_distance(&near, p), false);
             let base = out.mesh.positions.len() as u32;
-            for (&p, o) in kept.mesh.positions.iter().zip(&kept.origin) {
-                out.mesh.positions.push(p);
-                let (n, c) = match *o {
-                    crate::clip::Origin::Vertex(v) => {
-                        let (n, c) = attributes(v);
-                        (rot * n, c)
-                    }
-                    crate::clip::Origin::Cut(a, b, t) => {
-                        let ((na, ca), (nb, cb)) = (attributes(a), attributes(b));
-                        ((rot * na.lerp(nb, t)).normalize_or(DVec3::Y), ca.lerp(cb, t))
-                    }
-                };
-                out.normals.push(n);
-                out.colors.push(c);
-            }
-            out.mesh.triangles.extend(kept.mesh.triangles.iter().map(|t| t.map(|v| v + base)));
-            retained_triangles += kept.mesh.triangles.len();
-            retained_area += kept.mesh.area();
-            for lp in &kept.loops {
+            out.mesh.positions.extend_from_slice(&cut.mesh.mesh.positions);
+            out.normals.extend_from_slice(&cut.mesh.normals);
+            out.colors.extend_from_slice(&cut.mesh.colors);
+            out.mesh.triangles.extend(cut.mesh.mesh.triangles.iter().map(|t| t.map(|v| v + base)));
+            retained_triangles += cut.mesh.mesh.triangles.len();
+            retained_area += cut.area;
+            for lp in &cut.loops {
                 // A loop runs along one region's boundary: the region whose boundary passes
                 // through its first vertex (every other one is off it).
-                let p = lp.first().map_or(DVec3::ZERO, |&v| kept.mesh.positions[v as usize]);
+                let p = lp.first().map_or(DVec3::ZERO, |&v| cut.mesh.mesh.positions[v as usize]);
                 let off = |ri: usize| union_distance(&posed_regions[ri], p).abs();
                 let reg = (0..posed_regions.len()).min_by(|&x, &y| off(x).total_cmp(&off(y))).unwrap_or(0);
                 loops.push((reg, lp.iter().map(|v| v + base).collect()));
             }
+            cuts[si] = Some(cut);
         }
         for (ri, region) in posed_regions.iter().enumerate() {
             let bounds = region.iter().fold(Aabb::EMPTY, |bx, z| bx.union(z.bounds()));
@@ -562,7 +545,85 @@ fn prepare_cut(
         objects.push((out, loops));
     }
     let (region_of_grid, grids) = grids.into_iter().unzip();
-    Prepared { regions: posed_regions, objects, region_of_grid, grids, cell, retained_triangles, retained_area }
+    let prepared = Prepared {
+        regions: posed_regions,
+        objects,
+        region_of_grid,
+        grids,
+        cell,
+        retained_triangles,
+        retained_area,
+        reused_cuts,
+    };
+    (prepared, cuts)
+}
+
+/// Segment `si`'s faces to be cut in the pose (its `W`, or its display shape when the
+/// surfaces are drawn at the share the layout collapsed them for), moved with its bone, and
+/// per vertex its index in `W` (none: the same).
+fn moved_faces<'a>(item: &BatchItem<'a>, si: usize, display: Option<f64>) -> (TriangleMesh, Option<&'a [u32]>) {
+    let BatchItem { body, layout, posed, .. } = *item;
+    let seg = &body.segments[si];
+    let w = seg.primitive.shape();
+    let display = display.is_some_and(|share| (share - layout.display_share).abs() < 1e-12);
+    let (rest, triangles, of_w) = match layout.retained[si].display.as_ref().filter(|_| display) {
+        Some(d) => (&d.positions[..], &d.triangles[..], Some(&d.of_w[..])),
+        None => (w.positions(), w.triangles(), None),
+    };
+    let (r, t) = posed.skinning(seg.bone.index()).unwrap_or((glam::DQuat::IDENTITY, DVec3::ZERO));
+    (TriangleMesh { positions: rest.iter().map(|&p| r * p + t).collect(), triangles: triangles.to_vec() }, of_w)
+}
+
+/// Segment `si`'s faces `moved` into the pose ([`moved_faces`]; `of_w` their `W` indices)
+/// cut by the zones `near` it: what stays outside them, shaded, and its loops.
+fn cut_segment(
+    item: &BatchItem,
+    si: usize,
+    mut moved: TriangleMesh,
+    of_w: Option<&[u32]>,
+    near: Vec<Zone>,
+) -> SegmentCut {
+    let BatchItem { body, layout, posed, .. } = *item;
+    let seg = &body.segments[si];
+    let r = &layout.retained[si];
+    let cell = layout.cell;
+    let rot = posed.skinning(seg.bone.index()).map_or(glam::DQuat::IDENTITY, |(r, _)| r);
+    // A vertex's index in W, for its normal and colour.
+    let in_w = |v: u32| of_w.map_or(v, |m| m[v as usize]) as usize;
+    // Each vertex's normal (rest frame) and colour: W's for its own vertices, and for the
+    // midpoints of the edges split where the cut may cross them twice (`crate::split`) their
+    // parents' means, kept in `added`.
+    let own = moved.positions.len();
+    let attribute = |added: &[(DVec3, DVec4)], v: u32| match (v as usize).checked_sub(own) {
+        None => (r.normals[in_w(v)], r.colors[in_w(v)]),
+        Some(i) => added[i],
+    };
+    let split = crate::split::split_near(&mut moved, SPLIT_CELLS * cell, &|p| union_distance(&near, p));
+    let mut added: Vec<(DVec3, DVec4)> = Vec::with_capacity(split.len());
+    for (a, b) in split {
+        let ((na, ca), (nb, cb)) = (attribute(&added, a), attribute(&added, b));
+        added.push(((na + nb).normalize_or(na), 0.5 * (ca + cb)));
+    }
+    let attributes = |v: u32| attribute(&added, v);
+    let kept = clip_signed_sided(&moved, &|p| union_contains(&near, p), &|p| union_distance(&near, p), false);
+    let mut mesh = ShadedMesh::default();
+    for o in &kept.origin {
+        let (n, c) = match *o {
+            crate::clip::Origin::Vertex(v) => {
+                let (n, c) = attributes(v);
+                (rot * n, c)
+            }
+            crate::clip::Origin::Cut(a, b, t) => {
+                let ((na, ca), (nb, cb)) = (attributes(a), attributes(b));
+                ((rot * na.lerp(nb, t)).normalize_or(DVec3::Y), ca.lerp(cb, t))
+            }
+        };
+        mesh.normals.push(n);
+        mesh.colors.push(c);
+    }
+    let area = kept.mesh.area();
+    mesh.mesh = kept.mesh;
+    SegmentCut { near, mesh, loops: kept.loops, area }
 }
 
 /// Pass 2 of an attempt, per object: each region's surface (`meshes`, one per grid of
@@ -570,8 +631,16 @@ fn prepare_cut(
 /// boundary; and per object the region vertices, not shaded yet (their normals and colours
 /// zero until then).
 fn finish(prep: Prepared, meshes: Vec<TriangleMesh>, posed: &PosedBody) -> (Polygonized, Vec<Vec<u32>>) {
-    let Prepared { regions: posed_regions, objects, region_of_grid, grids, cell, retained_triangles, retained_area } =
-        prep;
+    let Prepared {
+        regions: posed_regions,
+        objects,
+        region_of_grid,
+        grids,
+        cell,
+        retained_triangles,
+        retained_area,
+        ..
+    } = prep;
     let mut result = Polygonized { retained_triangles, retained_area, ..Default::default() };
     let mut unshaded = Vec::with_capacity(objects.len());
     for (oi, (mut out, loops)) in objects.into_iter().enumerate() {
@@ -862,5 +931,44 @@ mod tests {
         }
         // The poses grow boxes past the layout's (else nothing was compared).
         assert!(grown >= 8, "{grown} zones grown");
+    }
+
+    /// A second cut of an attempt hands back, as they were, the cuts of the segments whose
+    /// near zones did not change, and cuts the others again: the same retained faces and
+    /// loops as cutting every segment afresh.
+    #[test]
+    fn a_second_cut_recuts_only_the_segments_its_new_zones_reach() {
+        use super::{BatchItem, posed_skin, prepare_cut};
+        use vistel_avatar::{Body, BodyParams, Pose, PosedBody};
+        use vistel_humanoid::{Bone, Motion};
+        let body = Body::procedural(BodyParams::default()).expect("default body");
+        let layout = Layout::new(&body, 0.02);
+        let mut pose = Pose::rest(glam::Vec3::ZERO);
+        pose.set_motion(Bone::LeftLowerArm, Motion::Flexion, 60.0).expect("in range");
+        pose.set_motion(Bone::RightLowerLeg, Motion::Flexion, 80.0).expect("in range");
+        let posed = PosedBody::new(&body, &pose).expect("poses");
+        let item = BatchItem { body: &body, layout: &layout, posed: &posed, avatar: 0 };
+        let zones = super::regions::posed_zones(&body, &layout, &posed);
+        let grazing = posed_skin(&item);
+        let (_, cuts) = prepare_cut(&item, &zones, 0.0, None, &grazing, &[], Vec::new());
+        // A ball over the left hand: the hand's and forearm's cuts change, the legs' do not.
+        let hand = body.segments.iter().find(|s| s.bone == Bone::LeftHand && s.layer.is_none()).expect("a hand");
+        let (r, t) = posed.skinning(Bone::LeftHand.index()).expect("posed");
+        let hand = r * vistel_field::Primitive::bounds(hand.primitive.as_ref()).center() + t;
+        let mut more = zones.clone();
+        more.push(Zone::ball(hand, 0.06));
+        let (again, _) = prepare_cut(&item, &more, 0.0, None, &grazing, &[], cuts);
+        let (fresh, _) = prepare_cut(&item, &more, 0.0, None, &grazing, &[], Vec::new());
+        let skin = body.segments.iter().filter(|s| s.layer.is_none()).count();
+        assert!(again.reused_cuts > skin / 2 && again.reused_cuts < skin, "{} of {skin} reused", again.reused_cuts);
+        assert_eq!(fresh.reused_cuts, 0);
+        assert_eq!(again.objects.len(), fresh.objects.len());
+        for ((a, la), (f, lf)) in again.objects.iter().zip(&fresh.objects) {
+            assert_eq!(a.mesh, f.mesh, "{}", a.name);
+            assert_eq!((&a.normals, &a.colors), (&f.normals, &f.colors), "{}", a.name);
+            assert_eq!(la, lf, "{}", a.name);
+        }
+        assert_eq!(again.retained_triangles, fresh.retained_triangles);
+        assert_eq!(again.retained_area.to_bits(), fresh.retained_area.to_bits());
     }
 }

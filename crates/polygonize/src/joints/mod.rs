@@ -631,17 +631,12 @@ fn cut_segment(
 /// boundary; and per object the region vertices, not shaded yet (their normals and colours
 /// zero until then).
 fn finish(prep: Prepared, meshes: Vec<TriangleMesh>, posed: &PosedBody) -> (Polygonized, Vec<Vec<u32>>) {
-    let Prepared {
-        regions: posed_regions,
-        objects,
-        region_of_grid,
-        grids,
-        cell,
-        retained_triangles,
-        retained_area,
-        ..
-    } = prep;
-    let mut result = Polygonized { retained_triangles, retained_area, ..Default::default() };
+    let mut result = Polygonized {
+        retained_triangles: prep.retained_triangles,
+        retained_area: prep.retained_area,
+        ..Default::default()
+    };
+    let Prepared { regions: posed_regions, objects, region_of_grid, grids, cell, .. } = prep;
     let mut unshaded = Vec::with_capacity(objects.len());
     for (oi, (mut out, loops)) in objects.into_iter().enumerate() {
         let mut pending = Vec::new();

@@ -262,3 +262,46 @@ fn the_skins_as_drawn_close_at_every_level_of_detail() {
         }
     }
 }
+
+/// An eye's contact with its socket stays inside the regions when the head turns. The eye's
+/// ball grows the head's box at rest, but that box moves with the neck and the eye with the
+/// head: with the head turned by a seated participant's gestures, the ball now goes with the
+/// eye, where before the box's face cut through the socket and left retained faces of the
+/// head's `W` inside the eye's contact, far off the skin. At 5 mm (the waving seat of four,
+/// at the start) the seam there took three attempts; now one, with every vertex near the eye
+/// on the skin.
+#[test]
+fn an_eye_socket_stays_in_its_region_when_the_head_turns() {
+    use vistel_polygonize::joints::watertight;
+    use vistel_polygonize::{BatchItem, DrawnSurfaces, polygonize_regions_batch, simplify};
+    let body = Body::procedural(BodyParams::default()).expect("builds");
+    let cell = 0.005;
+    let layout = Layout::new(&body, cell);
+    let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
+    let room = vistel_scene::meeting_room(4);
+    let k = 1;
+    let mut gestures = Gestures::new(k as u32 + 1);
+    gestures.wave(0.4 * k as f32);
+    let pose = gestures.apply(&seated_pose(&body, &room.seats[k], k, &[]).expect("seated"), 0.0);
+    let posed = PosedBody::with_grids(&body, &baked, &pose).expect("poses");
+    let items = [BatchItem { body: &body, layout: &layout, posed: &posed, avatar: 0 }];
+    let r = &polygonize_regions_batch(&items, &DrawnSurfaces { share: simplify::DEFAULT_SHARE })[0];
+    assert!(r.attempts == 1 && watertight(r), "{} attempts, {} open seams", r.attempts, r.unmatched_loops);
+    let objects = posed.objects().objects();
+    let body_object = objects.iter().position(|o| o.name() == "body").expect("the body object");
+    let eye = objects.iter().find(|o| o.name() == "eye.L").expect("the left eye").bounds().center();
+    let skin = r.meshes.iter().find(|m| m.name == "body").expect("the body's skin");
+    let mut near = 0;
+    for &p in skin.mesh.positions.iter().filter(|p| p.distance(eye) < 0.03) {
+        let f = posed.field(body_object, p);
+        let off = f.value.abs() / f.gradient.length().max(1e-9);
+        assert!(
+            off < 0.002,
+            "a vertex {:.1} mm from the eye lies {:.1} mm off the skin",
+            p.distance(eye) * 1e3,
+            off * 1e3
+        );
+        near += 1;
+    }
+    assert!(near > 50, "{near} vertices near the eye");
+}

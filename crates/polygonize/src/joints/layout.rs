@@ -22,6 +22,10 @@ pub struct Piece {
     pub joint: Option<Bone>,
     /// Segments it clips.
     pub segments: Vec<usize>,
+    /// The piece grown to enclose it in the rest pose, if any (a small contact ball: an eye
+    /// in the head's box). It moves with its own bone and counts in a pose only where it
+    /// leaves that piece.
+    pub within: Option<usize>,
 }
 
 /// Shading data of a segment's retained faces (its `W`, rest coordinates).
@@ -217,6 +221,7 @@ impl Layout {
                 bone: body.segments[j.parent].bone,
                 joint: Some(j.bone),
                 segments: vec![j.parent, j.child],
+                within: None,
             });
         }
         for &(a, b) in &body.contacts {
@@ -240,19 +245,26 @@ impl Layout {
                 bone: body.segments[first].bone,
                 joint: None,
                 segments,
+                within: None,
             });
         }
         // A small contact ball overlapping a bigger piece (an eye next to the head joint)
         // leaves thin slivers of kept skin between them whose seams cannot be matched: grow
-        // the bigger piece to enclose the small one and drop it. (Joint boxes are left alone:
-        // merging them cascades along a body whose joint pieces are all of a size; so are the
-        // boxes over what lies under the skin, which hug the skin they change.)
+        // the bigger piece to enclose the small one. The small one stays, moving with its own
+        // bone: the bigger piece moves with another (the head's box with the neck), and when
+        // the head turns the eye would leave it, its socket's contact cut by the box's face.
+        // (Joint boxes are left alone: merging them cascades along a body whose joint pieces
+        // are all of a size; so are the boxes over what lies under the skin, which hug the
+        // skin they change.)
         let joint_count = body.joints.len();
         loop {
-            let pair = (joint_count..pieces.len()).find_map(|i| {
+            // (A piece enclosed neither encloses another nor is enclosed again.)
+            let free = |i: usize| pieces[i].within.is_none();
+            let pair = (joint_count..pieces.len()).filter(|&i| free(i)).find_map(|i| {
                 (0..pieces.len())
                     .find(|&k| {
                         k != i
+                            && free(k)
                             && pieces[i].zone.bounding_radius() < 0.5 * pieces[k].zone.bounding_radius()
                             && pieces[i].zone.near(&pieces[k].zone, 0.0)
                     })
@@ -263,7 +275,7 @@ impl Layout {
             let mut segments = b.segments.clone();
             segments.extend(a.segments.iter().filter(|s| !b.segments.contains(s)));
             pieces[big] = Piece { zone: b.zone.enclosing(&a.zone), segments, ..b };
-            pieces.remove(small);
+            pieces[small].within = Some(big);
         }
         // Primitives under the skin (muscles, bones, veins): boxes over the skin each changes —
         // when it changes it by enough for the grid to show (a 3 mm vein is no detail of a
@@ -285,7 +297,7 @@ impl Layout {
                         && body.segments[s].layer.is_none()
                         && body.segments[s].primitive.shape().positions().iter().any(|&p| zone.contains(p))
                 }));
-                pieces.push(Piece { zone, bone: seg.bone, joint: None, segments });
+                pieces.push(Piece { zone, bone: seg.bone, joint: None, segments, within: None });
             }
         }
         let regions = group_overlapping(&pieces.iter().map(|b| b.zone).collect::<Vec<_>>(), REGION_GAP_CELLS * cell);
@@ -301,7 +313,7 @@ impl Layout {
             }
             let w = s.primitive.shape();
             total += w.triangles().len();
-            let inside = |p: DVec3| pieces.iter().any(|b| b.zone.contains(p));
+            let inside = |p: DVec3| pieces.iter().any(|b| b.within.is_none() && b.zone.contains(p));
             let outside = |t: &[u32; 3]| t.iter().all(|&v| !inside(w.positions()[v as usize]));
             let kept_whole = w.triangles().iter().filter(|t| outside(t)).count();
             let tri_area = |t: usize| w.face_normal(t).length() * 0.5;
@@ -415,9 +427,10 @@ impl Layout {
                     let area = 0.5 * w.face_normal(t).length();
                     out.visible += area;
                     inside.clear();
-                    inside.extend(
-                        (0..self.pieces.len()).filter(|&k| corners.iter().any(|&c| self.pieces[k].zone.contains(c))),
-                    );
+                    // (A piece enclosed by another holds nothing at rest that the other does not.)
+                    inside.extend((0..self.pieces.len()).filter(|&k| {
+                        self.pieces[k].within.is_none() && corners.iter().any(|&c| self.pieces[k].zone.contains(c))
+                    }));
                     match inside[..] {
                         [] => out.retained += area,
                         [only] => {

@@ -920,7 +920,7 @@ mod tests {
                 let posed = PosedBody::new(&body, &pose).expect("poses");
                 let (fast, all) =
                     (posed_zones_with(&body, &layout, &posed, true), posed_zones_with(&body, &layout, &posed, false));
-                grown += all.len() - layout.pieces.len();
+                grown += all.len() - super::regions::moved_pieces(&layout, &posed).len();
                 assert_eq!(fast, all, "{moves:?} at {cell}");
             }
         }

@@ -77,14 +77,7 @@ pub fn posed_zones(body: &Body, layout: &Layout, posed: &PosedBody) -> Vec<Zone>
 pub(super) fn posed_zones_with(body: &Body, layout: &Layout, posed: &PosedBody, skip: bool) -> Vec<Zone> {
     let cell = layout.cell;
     let transform = |bone: Bone| posed.skinning(bone.index()).unwrap_or((glam::DQuat::IDENTITY, DVec3::ZERO));
-    let mut zones: Vec<Zone> = layout
-        .pieces
-        .iter()
-        .map(|b| {
-            let (r, t) = transform(b.bone);
-            b.zone.moved(r, t)
-        })
-        .collect();
+    let mut zones = moved_pieces(layout, posed);
     // Every pair of segments of one object whose supports meet in the pose: the two ends of a
     // joint, and limbs that touch elsewhere (a hand resting on a thigh, a forearm across the
     // chest), which change each other's surface there too — by blending, or, where the body
@@ -147,6 +140,30 @@ pub(super) fn posed_zones_with(body: &Body, layout: &Layout, posed: &PosedBody, 
         .collect();
     zones.extend(grown);
     zones
+}
+
+/// The layout's pieces moved with their bones into `posed`, but for each piece enclosed by
+/// another at rest ([`Piece::within`](super::Piece::within)) that still lies inside it: an
+/// eye's ball goes with the head's box while the head turns little, and stays where it
+/// turns the eye out of the box (which moves with the neck).
+pub(super) fn moved_pieces(layout: &Layout, posed: &PosedBody) -> Vec<Zone> {
+    let moved: Vec<Zone> = layout
+        .pieces
+        .iter()
+        .map(|b| {
+            let (r, t) = posed.skinning(b.bone.index()).unwrap_or((glam::DQuat::IDENTITY, DVec3::ZERO));
+            b.zone.moved(r, t)
+        })
+        .collect();
+    layout
+        .pieces
+        .iter()
+        .zip(&moved)
+        // (Held to a nanometre: the enclosing piece was sized to the ball, and rounding may
+        // leave its face that far inside the ball's.)
+        .filter(|(b, z)| b.within.and_then(|k| moved.get(k)).is_none_or(|outer| !outer.holds(&z.grown(-1e-9))))
+        .map(|(_, z)| *z)
+        .collect()
 }
 
 /// Whether `p` lies inside one of `zones`: `union_distance(zones, p) < 0`, stopping at the

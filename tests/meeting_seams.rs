@@ -22,6 +22,15 @@ fn meeting_poses(body: &Body, n: usize) -> Vec<vistel_avatar::Pose> {
         .collect()
 }
 
+/// The pose at meeting time `t` of the bench's seat 1 of 4, which waves once (as
+/// `vistel bench`'s odd seats do), without the clip.
+fn waving_seat(body: &Body, t: f32) -> vistel_avatar::Pose {
+    let (room, seat) = (vistel_scene::meeting_room(4), 1);
+    let mut gestures = Gestures::new(seat as u32 + 1);
+    gestures.wave(0.4 * seat as f32);
+    gestures.apply(&seated_pose(body, &room.seats[seat], seat, &[]).expect("seated"), t)
+}
+
 /// The body, its layout and the 16-person meeting's poses on the default baked grids.
 fn sixteen_seated() -> (Body, Layout, Vec<PosedBody>) {
     let body = Body::procedural(BodyParams::default()).expect("builds");
@@ -194,13 +203,8 @@ fn a_hand_waving_near_the_lap_closes_at_the_first_attempt() {
     let body = Body::procedural(BodyParams::default()).expect("builds");
     let layout = Layout::new(&body, PARTICIPANT_CELL);
     let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
-    let room = vistel_scene::meeting_room(4);
-    let seat = 1;
     for f in [18u32, 19, 20, 25, 26, 27] {
-        let t = f as f32 / 30.0;
-        let mut gestures = Gestures::new(seat as u32 + 1);
-        gestures.wave(0.4 * seat as f32);
-        let pose = gestures.apply(&seated_pose(&body, &room.seats[seat], seat, &[]).expect("seated"), t);
+        let pose = waving_seat(&body, f as f32 / 30.0);
         let posed = PosedBody::with_grids(&body, &baked, &pose).expect("poses");
         let r = polygonize_regions_posed(&body, &layout, &posed);
         assert_eq!((r.attempts, r.unmatched_loops), (1, 0), "frame {f}: attempts, open seams");
@@ -278,11 +282,7 @@ fn an_eye_socket_stays_in_its_region_when_the_head_turns() {
     let cell = 0.005;
     let layout = Layout::new(&body, cell);
     let baked = BakedBody::bake(&body, &GridSettings::default(), &|_, _| {}).expect("bakes");
-    let room = vistel_scene::meeting_room(4);
-    let k = 1;
-    let mut gestures = Gestures::new(k as u32 + 1);
-    gestures.wave(0.4 * k as f32);
-    let pose = gestures.apply(&seated_pose(&body, &room.seats[k], k, &[]).expect("seated"), 0.0);
+    let pose = waving_seat(&body, 0.0);
     let posed = PosedBody::with_grids(&body, &baked, &pose).expect("poses");
     let items = [BatchItem { body: &body, layout: &layout, posed: &posed, avatar: 0 }];
     let r = &polygonize_regions_batch(&items, &DrawnSurfaces { share: simplify::DEFAULT_SHARE })[0];

@@ -488,6 +488,8 @@ fn prepare_cut(
 ) -> (Prepared, Vec<Option<SegmentCut>>) {
     let BatchItem { body, layout, posed, .. } = *item;
     let (cell, extra) = (layout.cell, growth * layout.cell);
+    // The collapsed retained faces, when the surfaces are drawn at the share they were made for.
+    let display = display.is_some_and(|share| (share - layout.display_share).abs() < 1e-12);
     let (mut retained_triangles, mut retained_area) = (0, 0.0);
     let posed_regions = regions_of(zones, extra, REGION_GAP_CELLS * cell, grazing, cell, merges);
     let all_zones: Vec<(Zone, Aabb)> = posed_regions.iter().flatten().map(|z| (*z, z.bounds())).collect();
@@ -502,9 +504,9 @@ fn prepare_cut(
             if body.segments.get(si).is_none_or(|s| s.layer.is_some()) {
                 continue;
             }
-            let (moved, of_w) = moved_faces(item, si, display);
+            let (moved, triangles, of_w) = moved_faces(item, si, display);
             // Only the pieces that can reach this segment cut it.
-            let reach = Aabb::from_points(moved.positions.iter().copied()).expanded(1e-6);
+            let reach = Aabb::from_points(moved.iter().copied()).expanded(1e-6);
             let near: Vec<Zone> =
                 all_zones.iter().filter(|(_, b)| !b.intersection(reach).is_empty()).map(|(z, _)| *z).collect();
             let cut = match earlier.get_mut(si).and_then(Option::take) {
@@ -512,7 +514,9 @@ fn prepare_cut(
                     reused_cuts += 1;
                     c
                 }
-                _ => cut_segment(item, si, moved, of_w, near),
+                _ => {
+                    cut_segment(item, si, TriangleMesh { positions: moved, triangles: triangles.to_vec() }, of_w, near)
+                }
             };
             let base = out.mesh.positions.len() as u32;
             out.mesh.positions.extend_from_slice(&cut.mesh.mesh.positions);
@@ -558,20 +562,20 @@ fn prepare_cut(
     (prepared, cuts)
 }
 
-/// Segment `si`'s faces to be cut in the pose (its `W`, or its display shape when the
-/// surfaces are drawn at the share the layout collapsed them for), moved with its bone, and
-/// per vertex its index in `W` (none: the same).
-fn moved_faces<'a>(item: &BatchItem<'a>, si: usize, display: Option<f64>) -> (TriangleMesh, Option<&'a [u32]>) {
+/// Segment `si`'s faces to be cut in the pose (its `W`, or its display shape where
+/// `display`: the surfaces are drawn at the share the layout collapsed them for): the
+/// positions moved with its bone, the triangles, and per vertex its index in `W` (none: the
+/// same).
+fn moved_faces<'a>(item: &BatchItem<'a>, si: usize, display: bool) -> (Vec<DVec3>, &'a [[u32; 3]], Option<&'a [u32]>) {
     let BatchItem { body, layout, posed, .. } = *item;
     let seg = &body.segments[si];
     let w = seg.primitive.shape();
-    let display = display.is_some_and(|share| (share - layout.display_share).abs() < 1e-12);
     let (rest, triangles, of_w) = match layout.retained[si].display.as_ref().filter(|_| display) {
         Some(d) => (&d.positions[..], &d.triangles[..], Some(&d.of_w[..])),
         None => (w.positions(), w.triangles(), None),
     };
     let (r, t) = posed.skinning(seg.bone.index()).unwrap_or((glam::DQuat::IDENTITY, DVec3::ZERO));
-    (TriangleMesh { positions: rest.iter().map(|&p| r * p + t).collect(), triangles: triangles.to_vec() }, of_w)
+    (rest.iter().map(|&p| r * p + t).collect(), triangles, of_w)
 }
 
 /// Segment `si`'s faces `moved` into the pose ([`moved_faces`]; `of_w` their `W` indices)
